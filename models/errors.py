@@ -1,0 +1,24 @@
+"""Errors the user can act on.  The CLI turns them into one line and exit code 2."""
+from __future__ import annotations
+
+import difflib
+
+
+class InputError(ValueError):
+    """Bad user input: names the value, where it is, and what is allowed."""
+
+
+class ConvergenceError(RuntimeError):
+    """A numerical procedure (sizing loop, solver) did not converge."""
+
+
+class InfeasibleError(ValueError):
+    """A mission or design that cannot be driven within the limits."""
+
+
+def suggest(name: str, known) -> str:
+    """' (did you mean 'x' or 'y'?)' for near-misses of ``name`` in ``known``, else ''."""
+    close = difflib.get_close_matches(str(name), list(known), n=3, cutoff=0.5)
+    if not close:
+        return ""
+    return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"

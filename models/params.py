@@ -1,0 +1,396 @@
+"""Parameter sets: frozen, validated dataclasses and the TOML schema of INTERFACE.md.
+
+Each section of the TOML file is one dataclass; every key may be left out and then takes
+the preset's value.  A ``[motor]`` section that gives the four motor constants overrides
+the sizing loop (eqs. 17-26); ``[fixed_gear] ratio`` overrides eqs. (22)-(23).
+
+Every choice the paper leaves open is a named setting (ERRATA.md, "Ambiguities"):
+  robot.design_speed_m_s       2.5 (text) or 2.6 (Table II);            preset 2.5
+  robot.design_terrain         the terrain P_req is computed on;       preset asphalt
+  sizing.power_basis           what P_req sizes: "motor_output" (one motor's output
+                               power through the fixed gear), "track_per_motor",
+                               "track_total";                          preset motor_output
+  sizing.efficiency_point      how omega_eff,max is read: "max_voltage" (full-voltage
+                               curve) or "required_power" (at P_req);  preset max_voltage
+  motor.max_voltage_V          V_max of eq. (21);                       preset 28.8 (battery)
+  battery.count                batteries in the pack;                  preset 8
+  robot.low_speed_floor_m_s    below it the resisting force of eqs. (1)-(2) is held
+                               constant (see models.terrain);           preset 0.05
+  robot.standstill_speed_m_s   below it the robot stands still with its motors off and
+                               draws only accessory power;              preset 0.001
+  sizing.cvt_motor             the CVT robot keeps the direct-drive motor ("shared", the
+                               paper's Figs. 2-4) or is re-sized with its CVT mass
+                               ("resized", the added-mass scenario, Figs. 6-7); preset shared
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from .errors import InputError, suggest
+from .terrain import TERRAINS
+
+
+def _check(cond: bool, key: str, value, allowed: str) -> None:
+    if not cond:
+        raise InputError(f"{key} = {value!r}: must be {allowed}")
+
+
+def _positive(obj, section, *names):
+    for n in names:
+        v = getattr(obj, n)
+        _check(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and math.isfinite(v),
+               f"{section}.{n}", v, "a finite number > 0")
+
+
+def _nonnegative(obj, section, *names):
+    for n in names:
+        v = getattr(obj, n)
+        _check(isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0 and math.isfinite(v),
+               f"{section}.{n}", v, "a finite number >= 0")
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Table II robot: masses, wheel, design point, accessory load, low-speed treatment."""
+
+    base_mass_kg: float = 100.0
+    wheel_radius_m: float = 0.1
+    motor_count: int = 2
+    design_speed_m_s: float = 2.5
+    design_terrain: str = "asphalt"
+    accessory_power_W: float = 0.0
+    low_speed_floor_m_s: float = 0.05
+    standstill_speed_m_s: float = 0.001
+    regenerative_braking: bool = False
+
+    def __post_init__(self):
+        _positive(self, "robot", "base_mass_kg", "wheel_radius_m", "design_speed_m_s",
+                  "low_speed_floor_m_s")
+        _nonnegative(self, "robot", "accessory_power_W", "standstill_speed_m_s")
+        _check(isinstance(self.motor_count, int) and not isinstance(self.motor_count, bool)
+               and self.motor_count >= 1, "robot.motor_count", self.motor_count, "an integer >= 1")
+        _check(isinstance(self.design_terrain, str) and self.design_terrain in TERRAINS,
+               "robot.design_terrain", self.design_terrain,
+               "one of " + ", ".join(TERRAINS) + suggest(str(self.design_terrain), TERRAINS))
+        _check(self.standstill_speed_m_s < self.low_speed_floor_m_s, "robot.standstill_speed_m_s",
+               self.standstill_speed_m_s, "below robot.low_speed_floor_m_s")
+        _check(isinstance(self.regenerative_braking, bool), "robot.regenerative_braking",
+               self.regenerative_braking, "true or false")
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """A DC motor (eqs. 9-13): the four constants of Table III plus its limits."""
+
+    motor_constant_Nm_per_A: float
+    no_load_current_A: float
+    armature_resistance_ohm: float
+    no_load_speed_rad_s: float
+    max_voltage_V: float = 28.8
+    max_current_A: float = math.inf
+    rotor_inertia_kg_m2: float = 0.0
+
+    def __post_init__(self):
+        _positive(self, "motor", "motor_constant_Nm_per_A", "no_load_current_A",
+                  "armature_resistance_ohm", "no_load_speed_rad_s", "max_voltage_V")
+        _nonnegative(self, "motor", "rotor_inertia_kg_m2")
+        _check(isinstance(self.max_current_A, (int, float)) and self.max_current_A > 0,
+               "motor.max_current_A", self.max_current_A, "a number > 0 (inf for no limit)")
+
+    @property
+    def shunt_resistance_ohm(self) -> float:
+        """Eq. (10): R_h = K omega_0 / I_0."""
+        return self.motor_constant_Nm_per_A * self.no_load_speed_rad_s / self.no_load_current_A
+
+
+MOTOR_CONSTANT_KEYS = ("motor_constant_Nm_per_A", "no_load_current_A", "armature_resistance_ohm",
+                       "no_load_speed_rad_s")
+
+
+@dataclass(frozen=True)
+class MotorSection:
+    """The ``[motor]`` section: the four constants (all given, or none: then sized) and limits."""
+
+    motor_constant_Nm_per_A: float | None = None
+    no_load_current_A: float | None = None
+    armature_resistance_ohm: float | None = None
+    no_load_speed_rad_s: float | None = None
+    max_voltage_V: float = 28.8
+    max_current_A: float = math.inf
+    rotor_inertia_kg_m2: float = 0.0
+
+    def __post_init__(self):
+        given = [k for k in MOTOR_CONSTANT_KEYS if getattr(self, k) is not None]
+        if given and len(given) != len(MOTOR_CONSTANT_KEYS):
+            missing = [k for k in MOTOR_CONSTANT_KEYS if k not in given]
+            raise InputError(
+                f"motor: {', '.join(given)} given without {', '.join(missing)}: give all four "
+                "motor constants, or none to have the sizing loop (eqs. 17-26) choose them")
+        if given:
+            self.as_motor()  # validates
+        else:
+            MotorParams(1.0, 1.0, 1.0, 1.0, self.max_voltage_V, self.max_current_A,
+                        self.rotor_inertia_kg_m2)
+
+    @property
+    def is_given(self) -> bool:
+        return self.motor_constant_Nm_per_A is not None
+
+    def as_motor(self) -> MotorParams:
+        return MotorParams(self.motor_constant_Nm_per_A, self.no_load_current_A,
+                           self.armature_resistance_ohm, self.no_load_speed_rad_s,
+                           self.max_voltage_V, self.max_current_A, self.rotor_inertia_kg_m2)
+
+
+@dataclass(frozen=True)
+class FixedGearParams:
+    """The fixed reduction; ``ratio = None`` lets eqs. (22)-(23) choose it."""
+
+    ratio: float | None = None
+
+    def __post_init__(self):
+        if self.ratio is not None:
+            _positive(self, "fixed_gear", "ratio")
+
+
+@dataclass(frozen=True)
+class CvtParams:
+    """The CVT (Table II): ratio range, mass per CVT (one per motor), ratio-rate limit."""
+
+    ratio_min: float = 0.57
+    ratio_max: float = 2.0
+    mass_kg: float = 3.8
+    max_ratio_rate_per_s: float = math.inf
+
+    def __post_init__(self):
+        _positive(self, "cvt", "ratio_min", "ratio_max")
+        _nonnegative(self, "cvt", "mass_kg")
+        _check(self.ratio_min < self.ratio_max, "cvt.ratio_min", self.ratio_min,
+               f"below cvt.ratio_max = {self.ratio_max}")
+        _check(isinstance(self.max_ratio_rate_per_s, (int, float)) and self.max_ratio_rate_per_s > 0,
+               "cvt.max_ratio_rate_per_s", self.max_ratio_rate_per_s, "a number > 0 (inf for no limit)")
+
+
+@dataclass(frozen=True)
+class BatteryParams:
+    """One battery type (Table II; BB-2590-like) and how many make the pack."""
+
+    voltage_V: float = 28.8
+    capacity_Ah: float = 7.2
+    rating_time_h: float = 20.0
+    peukert_exponent: float = 1.1
+    count: int = 8
+    unit_mass_kg: float = 1.4
+
+    def __post_init__(self):
+        _positive(self, "battery", "voltage_V", "capacity_Ah", "rating_time_h", "unit_mass_kg")
+        _check(isinstance(self.peukert_exponent, (int, float)) and math.isfinite(self.peukert_exponent)
+               and self.peukert_exponent >= 1, "battery.peukert_exponent", self.peukert_exponent,
+               "a number >= 1")
+        _check(isinstance(self.count, int) and not isinstance(self.count, bool) and self.count >= 1,
+               "battery.count", self.count, "an integer >= 1")
+
+    @property
+    def rated_power_W(self) -> float:
+        """Pack rated power P_R = count V C / R (see models.battery)."""
+        return self.count * self.voltage_V * self.capacity_Ah / self.rating_time_h
+
+    @property
+    def nominal_energy_J(self) -> float:
+        return self.count * self.voltage_V * self.capacity_Ah * 3600.0
+
+
+POWER_BASES = ("motor_output", "track_per_motor", "track_total")
+EFFICIENCY_POINTS = ("max_voltage", "required_power")
+CVT_MOTORS = ("shared", "resized")
+
+
+@dataclass(frozen=True)
+class SizingParams:
+    """How the sizing loop reads the paper's open choices (module docstring)."""
+
+    power_basis: str = "motor_output"
+    efficiency_point: str = "max_voltage"
+    cvt_motor: str = "shared"
+    max_iterations: int = 50
+    tolerance_kg: float = 1e-9
+
+    def __post_init__(self):
+        for key, allowed in (("power_basis", POWER_BASES), ("efficiency_point", EFFICIENCY_POINTS),
+                             ("cvt_motor", CVT_MOTORS)):
+            v = getattr(self, key)
+            _check(v in allowed, f"sizing.{key}", v,
+                   "one of " + ", ".join(repr(a) for a in allowed) + suggest(str(v), allowed))
+        _check(isinstance(self.max_iterations, int) and self.max_iterations >= 1,
+               "sizing.max_iterations", self.max_iterations, "an integer >= 1")
+        _positive(self, "sizing", "tolerance_kg")
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """A whole parameter set, one attribute per TOML section."""
+
+    preset: str = "paper"
+    robot: RobotParams = field(default_factory=RobotParams)
+    motor: MotorSection = field(default_factory=MotorSection)
+    fixed_gear: FixedGearParams = field(default_factory=FixedGearParams)
+    cvt: CvtParams = field(default_factory=CvtParams)
+    battery: BatteryParams = field(default_factory=BatteryParams)
+    sizing: SizingParams = field(default_factory=SizingParams)
+
+    def replace(self, **sections) -> "Parameters":
+        return dataclasses.replace(self, **sections)
+
+    def with_values(self, values: dict[str, float]) -> "Parameters":
+        """A copy with ``{"section.key": value}`` replaced (used by sweeps and sensitivities)."""
+        out = self
+        for dotted, value in values.items():
+            section, _, key = dotted.partition(".")
+            if section not in SECTIONS:
+                raise InputError(f"unknown parameter section {section!r}{suggest(section, SECTIONS)}")
+            cls = SECTIONS[section]
+            names = [f.name for f in fields(cls)]
+            if key not in names:
+                raise InputError(f"unknown parameter {dotted!r}{suggest(key, names)}")
+            out = dataclasses.replace(out, **{section: dataclasses.replace(getattr(out, section), **{key: value})})
+        return out
+
+    def to_dict(self) -> dict:
+        """The parameter set in the TOML schema (``None`` values, i.e. 'sized', left out)."""
+        out: dict = {"preset": self.preset}
+        for name in SECTIONS:
+            sec = {}
+            for f in fields(getattr(self, name)):
+                v = getattr(getattr(self, name), f.name)
+                if v is not None:
+                    sec[f.name] = v
+            out[name] = sec
+        return out
+
+
+SECTIONS: dict[str, type] = {
+    "robot": RobotParams,
+    "motor": MotorSection,
+    "fixed_gear": FixedGearParams,
+    "cvt": CvtParams,
+    "battery": BatteryParams,
+    "sizing": SizingParams,
+}
+
+
+def paper_preset() -> Parameters:
+    """Tables II and III of the paper, with the documented choices of the module docstring."""
+    return Parameters()
+
+
+def table3_preset() -> Parameters:
+    """The paper preset with Table III's motor and gear given instead of sized."""
+    return Parameters(
+        preset="paper-table3",
+        motor=MotorSection(0.039, 1.04, 0.17, 714.0),
+        fixed_gear=FixedGearParams(27.0),
+    )
+
+
+PRESETS = {"paper": paper_preset, "paper-table3": table3_preset}
+
+_INT_KEYS = {("robot", "motor_count"), ("battery", "count"), ("sizing", "max_iterations")}
+
+
+def _coerce(section: str, key: str, value, cls, where: str):
+    ftype = {f.name: f.type for f in fields(cls)}[key]
+    if (section, key) in _INT_KEYS:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise InputError(f"{where}{section}.{key} = {value!r}: must be an integer")
+        return value
+    if "bool" in str(ftype):
+        if not isinstance(value, bool):
+            raise InputError(f"{where}{section}.{key} = {value!r}: must be true or false")
+        return value
+    if "str" in str(ftype):
+        if not isinstance(value, str):
+            raise InputError(f"{where}{section}.{key} = {value!r}: must be a string")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{where}{section}.{key} = {value!r}: must be a number")
+    if math.isnan(value):
+        raise InputError(f"{where}{section}.{key} = nan: must be a number")
+    return float(value)
+
+
+def from_dict(data: dict, where: str = "") -> Parameters:
+    """Build parameters from a TOML-schema dict; ``where`` (e.g. 'file.toml: ') prefixes errors."""
+    if not isinstance(data, dict):
+        raise InputError(f"{where}parameters must be a table")
+    preset = data.get("preset", "paper")
+    if preset not in PRESETS:
+        raise InputError(f"{where}preset = {preset!r}: unknown preset{suggest(str(preset), PRESETS)}; "
+                         f"known: {', '.join(PRESETS)}")
+    base = PRESETS[preset]()
+    known = ["preset", *SECTIONS]
+    changes = {}
+    for section, table in data.items():
+        if section == "preset":
+            continue
+        if section not in SECTIONS:
+            raise InputError(f"{where}unknown section or key {section!r}{suggest(section, known)}")
+        if not isinstance(table, dict):
+            raise InputError(f"{where}{section} must be a table ([{section}])")
+        cls = SECTIONS[section]
+        names = [f.name for f in fields(cls)]
+        values = {}
+        for key, value in table.items():
+            if key not in names:
+                raise InputError(f"{where}unknown key {section}.{key}{suggest(key, names)}")
+            values[key] = _coerce(section, key, value, cls, where)
+        try:
+            changes[section] = dataclasses.replace(getattr(base, section), **values)
+        except InputError as e:
+            raise InputError(f"{where}{e}") from None
+    return dataclasses.replace(base, **changes)
+
+
+def load(path: str | Path | None) -> Parameters:
+    """Read a parameter TOML file (None: the paper preset)."""
+    if path is None:
+        return paper_preset()
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{p}: parameter file not found") from None
+    except (UnicodeDecodeError, IsADirectoryError, PermissionError) as e:
+        raise InputError(f"{p}: cannot read parameter file ({e})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{p}: not valid TOML: {e}") from None
+    return from_dict(data, where=f"{p}: ")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def to_toml(params: Parameters) -> str:
+    """The parameter set as a TOML file that :func:`load` reads back to an equal object."""
+    d = params.to_dict()
+    lines = [f"preset = {_toml_value(d.pop('preset'))}"]
+    for section, table in d.items():
+        lines.append(f"\n[{section}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"

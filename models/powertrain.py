@@ -1,0 +1,140 @@
+"""The powertrain chain from track to battery, paper eqs. (1)-(16) with the typo fixes.
+
+Per motor (one motor, one fixed gear and, on the CVT robot, one CVT per driven side):
+
+  F        = F_res(V) + m a + m g sin(theta)        eqs. (1)-(2) as a force; a and grade
+                                                     are the planner's additions
+  eta      = eta_F * eta_CVT                        eq. (6), typo fixed: efficiencies in
+                                                     series multiply (printed as a sum)
+  P_shaft  = F V / eta             if F >= 0        eq. (6)-(7), eq. (7)'s left side is
+           = 0                     if F < 0          P_move (typo fixed); braking: the
+           = F V eta               if F < 0, regen   brakes take the surplus unless regen
+  omega_m  = V GR_CVT GR_F / r_w                    eq. (8), typo fixed: GR = w_in/w_out
+                                                     so the motor turns faster (eq. 3)
+  T        = P_shaft / (n omega_m) + J d(omega_m)/dt rotor inertia reflected through the
+                                                     ratio: a ratio change costs energy
+  I        = T / K + K omega_m / R_h                eq. (9) solved for I, R_h from (10)
+  V        = K omega_m + R_a I                      eqs. (9), (11)
+  P_m,in   = V I                                    eq. (12)
+  P_bat    = n P_m,in + P_accessory                 Section II-D: battery power = motor
+                                                     input power (plus accessories)
+
+Without regeneration the current is clipped at zero: when the load would drive the motor
+as a generator (I < 0), the motor is unpowered and the brakes and the motor's own
+friction absorb the surplus, so the battery supplies nothing to it.  At standstill
+(V < robot.standstill_speed_m_s) the motors are off and only the accessory load draws.
+
+Every function here works on floats, numpy arrays and CasADi symbols.  ``cfg`` is a
+:class:`models.design.Configuration` (or an object with the same attributes).
+"""
+from __future__ import annotations
+
+from . import _backend as B
+from . import motor as M
+from . import terrain as T
+from . import transmission as TR
+
+GRAVITY_M_S2 = 9.80665
+
+
+def grade_force_N(mass_kg, grade_percent):
+    """m g sin(theta) for a grade given in percent (rise over run x 100)."""
+    g = grade_percent / 100.0
+    return mass_kg * GRAVITY_M_S2 * g / (1.0 + g * g) ** 0.5
+
+
+def traction_force_N(cfg, terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0):
+    """Total force the tracks must deliver: resistance (eqs. 1-2) + inertia + climbing."""
+    m = cfg.mass_kg
+    f = T.resistance_force_N(m, speed_m_s, terrain.k_m_s2, terrain.b_m2_s3,
+                             cfg.robot.low_speed_floor_m_s)
+    return f + m * accel_m_s2 + grade_force_N(m, grade_percent)
+
+
+def drivetrain_efficiency(cfg, cvt_ratio=1.0, cvt_log_magnitude=None):
+    """Eq. (6), corrected: eta_F * eta_CVT (eta_CVT = 1 on the direct-drive robot).
+
+    ``cvt_log_magnitude`` replaces |ln GR_CVT| by an epigraph variable s >= |ln GR_CVT|
+    (exact at the optimum; see models.transmission).
+    """
+    eta_f = TR.efficiency(cfg.fixed_gear_ratio)
+    if not cfg.has_cvt:
+        return eta_f
+    if cvt_log_magnitude is None:
+        return eta_f * TR.efficiency(cvt_ratio)
+    return eta_f * TR.efficiency_from_log_magnitude(cvt_log_magnitude)
+
+
+def motor_speed_rad_s(cfg, speed_m_s, cvt_ratio=1.0):
+    """Eq. (8), corrected: omega_m = V GR_CVT GR_F / r_w."""
+    return speed_m_s * cvt_ratio * cfg.fixed_gear_ratio / cfg.robot.wheel_radius_m
+
+
+def motor_torque_Nm(cfg, force_N, cvt_ratio=1.0, eta=None, motor_accel_rad_s2=0.0):
+    """Torque per motor: the load through the gears (eqs. 6-7) plus the rotor's J dw/dt.
+
+    The load torque is F r_w / (n GR_CVT GR_F eta) when driving; braking gives 0, or
+    F r_w eta / (n GR_CVT GR_F) with regeneration.  Written with the force, not P/omega,
+    so it is finite at zero speed.
+    """
+    if eta is None:
+        eta = drivetrain_efficiency(cfg, cvt_ratio)
+    n = cfg.robot.motor_count
+    lever = cfg.robot.wheel_radius_m / (n * cvt_ratio * cfg.fixed_gear_ratio)
+    driving = B.fmax(force_N, 0.0) * lever / eta
+    braking = B.fmin(force_N, 0.0) * lever
+    braking = braking * eta if cfg.robot.regenerative_braking else 0.0 * braking
+    return driving + braking + cfg.motor.rotor_inertia_kg_m2 * motor_accel_rad_s2
+
+
+def motor_accel_rad_s2(cfg, speed_m_s, accel_m_s2, cvt_ratio=1.0, cvt_ratio_rate_per_s=0.0):
+    """d(omega_m)/dt = (GR_F / r_w) (a GR_CVT + V dGR_CVT/dt), from eq. (8)."""
+    return cfg.fixed_gear_ratio / cfg.robot.wheel_radius_m * (
+        accel_m_s2 * cvt_ratio + speed_m_s * cvt_ratio_rate_per_s)
+
+
+def battery_power_from_current_W(cfg, current_A, speed_rad_s, moving=1.0):
+    """P_bat = n V I + P_acc (eq. 12 per motor; Section II-D), ``moving`` 0 at standstill."""
+    p_motor = M.input_power_W(current_A, speed_rad_s, cfg.motor)
+    return cfg.robot.motor_count * p_motor * moving + cfg.robot.accessory_power_W
+
+
+def operating_point(cfg, terrain, speed_m_s, cvt_ratio=1.0, accel_m_s2=0.0, grade_percent=0.0,
+                    cvt_ratio_rate_per_s=0.0):
+    """Every quantity of the chain for given speed(s) and ratio(s); a dict keyed with units.
+
+    ``moving`` marks speeds at or above the standstill threshold; below it current,
+    voltage and motor input power are zero.  Efficiencies are 0 where their denominator
+    is not positive (the paper: powertrain efficiency is zero at standstill).
+    """
+    v = speed_m_s
+    moving = B.where(v >= cfg.robot.standstill_speed_m_s, 1.0 + 0.0 * v, 0.0 * v)
+    force = traction_force_N(cfg, terrain, v, accel_m_s2, grade_percent)
+    eta = drivetrain_efficiency(cfg, cvt_ratio)
+    w = motor_speed_rad_s(cfg, v, cvt_ratio)
+    dw = motor_accel_rad_s2(cfg, v, accel_m_s2, cvt_ratio, cvt_ratio_rate_per_s)
+    torque = motor_torque_Nm(cfg, force, cvt_ratio, eta, dw)
+    i_raw = M.current_A(torque, w, cfg.motor)
+    i = i_raw if cfg.robot.regenerative_braking else B.fmax(i_raw, 0.0)
+    i = i * moving
+    volt = (M.back_emf_V(w, cfg.motor) + cfg.motor.armature_resistance_ohm * i) * moving
+    p_in_motor = volt * i
+    p_bat = cfg.robot.motor_count * p_in_motor + cfg.robot.accessory_power_W
+    p_track = T.track_power_W(cfg.mass_kg, v, terrain.k_m_s2, terrain.b_m2_s3,
+                              cfg.robot.low_speed_floor_m_s) * moving
+    p_out = torque * w * moving
+    return {
+        "moving": moving,
+        "traction_force_N": force,
+        "track_power_W": p_track,
+        "drivetrain_efficiency": eta,
+        "motor_speed_rad_s": w,
+        "motor_torque_Nm": torque,
+        "motor_current_A": i,
+        "motor_voltage_V": volt,
+        "motor_output_power_W": p_out,
+        "motor_input_power_W": p_in_motor,
+        "battery_power_W": p_bat,
+        "motor_efficiency": B.where(p_in_motor > 0, p_out / B.fmax(p_in_motor, 1e-300), 0.0 * v),
+        "powertrain_efficiency": B.where(p_bat > 0, p_track / B.fmax(p_bat, 1e-300), 0.0 * v),
+    }

@@ -1,0 +1,224 @@
+"""Motor and gearbox sizing, paper eqs. (17)-(26), iterated to a fixed point.
+
+One pass (Section III):
+  1. P_req from eqs. (1)-(2) at the design speed and terrain with the current mass,
+     on the basis chosen by ``SizingParams.power_basis`` (the paper leaves open whether it
+     is the whole robot's track power, one motor's share, or one motor's output power
+     through the fixed gear);
+  2. motor mass and constants from the vendor fits (17)-(20), no-load speed from (21);
+  3. the speed of maximum motor efficiency (``SizingParams.efficiency_point``) and the
+     fixed gear ratio GR_F = omega_eff,max / (V_design / r_w), eqs. (22)-(23);
+  4. gearbox mass (24)-(25) and robot mass (26), with one motor and one gearbox per
+     driven side: m = m_base + motor_count (m_motor + m_GB) + extra (e.g. CVTs).
+The pass repeats until the mass changes by less than the tolerance; the paper reports
+convergence "within five iterations".
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from . import motor as M
+from . import terrain as T
+from . import transmission as TR
+from .errors import ConvergenceError, InfeasibleError
+
+
+def motor_mass_kg(required_power_W):
+    """Eq. (17): m_motor = 0.0386 P_req^0.7098."""
+    return 0.0386 * required_power_W**0.7098
+
+
+def motor_constant_Nm_per_A(required_power_W):
+    """Eq. (18): K = -1e-9 P^2 + 3e-5 P + 0.0323."""
+    return -1e-9 * required_power_W**2 + 3e-5 * required_power_W + 0.0323
+
+
+def no_load_current_A(required_power_W):
+    """Eq. (19): I_0 = 5e-6 P^2 + 0.0028 P + 0.1589."""
+    return 5e-6 * required_power_W**2 + 0.0028 * required_power_W + 0.1589
+
+
+def armature_resistance_ohm(required_power_W):
+    """Eq. (20): R_a = 41.245 P^-1.005."""
+    return 41.245 * required_power_W**-1.005
+
+
+def no_load_speed_rad_s(no_load_current, armature_resistance, motor_constant, max_voltage_V):
+    """Eq. (21): omega_0 = (I_0 R_a - V_max) / (-K)."""
+    return (no_load_current * armature_resistance - max_voltage_V) / (-motor_constant)
+
+
+def gearbox_mass_fraction(ratio):
+    """Eq. (24): GB_mf = 0.004 GR + 0.560."""
+    return 0.004 * ratio + 0.560
+
+
+def gearbox_mass_kg(ratio, motor_mass):
+    """Eq. (25): m_GB = GB_mf m_motor."""
+    return gearbox_mass_fraction(ratio) * motor_mass
+
+
+@dataclass(frozen=True)
+class _Motor:
+    motor_constant_Nm_per_A: float
+    no_load_current_A: float
+    armature_resistance_ohm: float
+    no_load_speed_rad_s: float
+
+
+def max_efficiency_speed_rad_s(motor, max_voltage_V, point, output_power_W=None):
+    """The motor speed of maximum efficiency, searched over (0, omega_0] (Section III).
+
+    ``point = "max_voltage"``: along the full-voltage curve V = V_max (the catalogue
+    reading of "the speed at which the motor achieved maximum efficiency").
+    ``point = "required_power"``: at the fixed output power ``output_power_W``, over the
+    speeds whose voltage stays within V_max.
+    The paper increments the speed on a grid; a bounded scalar search gives the same
+    maximiser to 1e-9 rad/s.
+    """
+    w0 = motor.no_load_speed_rad_s
+    if point == "max_voltage":
+        def neg_eta(w):
+            return -float(M.full_voltage_efficiency(w, motor, max_voltage_V))
+    elif point == "required_power":
+        def neg_eta(w):
+            op = M.operating_point(output_power_W / w, w, motor)
+            if op["voltage_V"] > max_voltage_V:
+                return 1.0 + (op["voltage_V"] - max_voltage_V)
+            return -float(op["efficiency"])
+    else:  # validated in SizingParams
+        raise ValueError(point)
+    grid = np.linspace(w0 * 1e-3, w0, 2001)
+    vals = np.array([neg_eta(w) for w in grid])
+    k = int(np.argmin(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    res = minimize_scalar(neg_eta, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+    if -res.fun <= 0.0:
+        raise InfeasibleError(
+            "sizing: the motor reaches no positive efficiency at any speed up to its "
+            f"no-load speed {w0:.1f} rad/s"
+        )
+    return float(res.x)
+
+
+@dataclass(frozen=True)
+class SizingIteration:
+    required_power_W: float
+    motor_mass_kg: float
+    gearbox_mass_kg: float
+    fixed_gear_ratio: float
+    robot_mass_kg: float
+
+
+@dataclass(frozen=True)
+class SizingResult:
+    """The fixed point of eqs. (17)-(26) and the path to it."""
+
+    required_power_W: float
+    motor_constant_Nm_per_A: float
+    no_load_current_A: float
+    armature_resistance_ohm: float
+    no_load_speed_rad_s: float
+    max_efficiency_speed_rad_s: float
+    fixed_gear_ratio: float
+    motor_mass_kg: float
+    gearbox_mass_kg: float
+    robot_mass_kg: float
+    iterations: tuple[SizingIteration, ...] = field(default=())
+
+    @property
+    def iteration_count(self) -> int:
+        return len(self.iterations)
+
+
+def required_power_W(track_power_W, basis, motor_count, fixed_gear_efficiency):
+    """P_req on the chosen basis (the paper's ambiguity; see :class:`SizingParams`)."""
+    if basis == "track_total":
+        return track_power_W
+    if basis == "track_per_motor":
+        return track_power_W / motor_count
+    if basis == "motor_output":
+        return track_power_W / (motor_count * fixed_gear_efficiency)
+    raise ValueError(basis)
+
+
+def size_drive(
+    base_mass_kg,
+    extra_mass_kg,
+    wheel_radius_m,
+    motor_count,
+    design_speed_m_s,
+    design_terrain,
+    max_voltage_V,
+    power_basis,
+    efficiency_point,
+    max_iterations=50,
+    tolerance_kg=1e-9,
+    motor=None,
+    fixed_gear_ratio=None,
+):
+    """Iterate eqs. (17)-(26) to a fixed point of the robot mass.
+
+    ``extra_mass_kg`` is mass carried besides base, motors and gearboxes (CVTs in the
+    added-mass scenario).  If ``motor`` (an object with the four motor constants) is
+    given, eqs. (18)-(21) are skipped and only masses and the gear ratio iterate; if
+    ``fixed_gear_ratio`` is given, eqs. (22)-(23) are skipped.
+    Raises :class:`ConvergenceError` if the mass has not settled in ``max_iterations``.
+    """
+    ter = T.terrain_by_name(design_terrain, "robot.design_terrain")
+    wheel_speed = design_speed_m_s / wheel_radius_m  # eq. (22)
+    mass = base_mass_kg + extra_mass_kg
+    ratio = fixed_gear_ratio if fixed_gear_ratio is not None else 1.0
+    history = []
+    for _ in range(max_iterations):
+        p_track = float(T.move_power_W(mass, design_speed_m_s, ter.k_m_s2, ter.b_m2_s3))
+        p_req = required_power_W(p_track, power_basis, motor_count, float(TR.efficiency(ratio)))
+        m_motor = motor_mass_kg(p_req)
+        if motor is None:
+            k = motor_constant_Nm_per_A(p_req)
+            i0 = no_load_current_A(p_req)
+            ra = armature_resistance_ohm(p_req)
+            w0 = no_load_speed_rad_s(i0, ra, k, max_voltage_V)
+            if not (k > 0 and i0 > 0 and ra > 0 and w0 > 0):
+                raise InfeasibleError(
+                    f"sizing: at P_req = {p_req:.1f} W the vendor fits (18)-(21) give a motor "
+                    f"with K={k:.4g}, I0={i0:.4g}, Ra={ra:.4g}, omega0={w0:.4g}; all must be "
+                    "> 0 (raise motor.max_voltage_V or lower the design speed)"
+                )
+            mot = _Motor(k, i0, ra, w0)
+        else:
+            mot = motor
+        w_eff = max_efficiency_speed_rad_s(
+            mot, max_voltage_V, efficiency_point, p_req if efficiency_point == "required_power" else None
+        )
+        if fixed_gear_ratio is None:
+            ratio = w_eff / wheel_speed  # eq. (23)
+        m_gb = gearbox_mass_kg(ratio, m_motor)
+        new_mass = base_mass_kg + extra_mass_kg + motor_count * (m_motor + m_gb)  # eq. (26)
+        history.append(SizingIteration(p_req, m_motor, m_gb, ratio, new_mass))
+        if abs(new_mass - mass) < tolerance_kg:
+            return SizingResult(
+                required_power_W=p_req,
+                motor_constant_Nm_per_A=mot.motor_constant_Nm_per_A,
+                no_load_current_A=mot.no_load_current_A,
+                armature_resistance_ohm=mot.armature_resistance_ohm,
+                no_load_speed_rad_s=mot.no_load_speed_rad_s,
+                max_efficiency_speed_rad_s=w_eff,
+                fixed_gear_ratio=ratio,
+                motor_mass_kg=m_motor,
+                gearbox_mass_kg=m_gb,
+                robot_mass_kg=new_mass,
+                iterations=tuple(history),
+            )
+        if not math.isfinite(new_mass):
+            break
+        mass = new_mass
+    raise ConvergenceError(
+        f"sizing: the robot mass did not settle within {max_iterations} iterations "
+        f"(last change {abs(new_mass - mass):.3g} kg, tolerance {tolerance_kg:g} kg); "
+        "raise sizing.max_iterations or check the design speed and masses"
+    )

@@ -1,0 +1,202 @@
+"""Quasi-static analysis: steady driving at each speed, no ratio-rate limit, no inertia.
+
+For the direct-drive robot the ratio is fixed; for the CVT robot the ratio in
+[ratio_min, ratio_max] that minimises battery power under the voltage and current limits
+is found exactly: eq. (5) has a kink at GR = 1 (|ln GR|), so each smooth branch
+[ratio_min, 1] and [1, ratio_max] is searched on its own (a log-spaced grid, then a
+golden-section refinement to 1e-13 in ln GR, with the constraint boundary located by
+bisection when it binds), and GR = 1 itself is a candidate.  A ratio reported as 1.0 on
+the plateau of Fig. 4 is exactly 1.0.  Everything is vectorised over the speeds.
+
+The pointwise optimum is also the lower bound the optimal control problem is checked
+against (``quasi_static_bound_J`` in plan.json).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import powertrain as PT
+from models.design import Configuration
+from models.terrain import Terrain
+
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+_GRID_PER_BRANCH = 96
+_TOL_LOG = 1e-13
+
+
+def _evaluate(cfg, terrain, speed, ratio, accel, grade):
+    op = PT.operating_point(cfg, terrain, speed, ratio, accel, grade)
+    i_max = cfg.motor.max_current_A
+    v_max = cfg.motor.max_voltage_V
+    violation = np.fmax(op["motor_voltage_V"] - v_max, 0.0) / v_max
+    if np.isfinite(i_max):
+        violation = violation + np.fmax(op["motor_current_A"] - i_max, 0.0) / i_max
+    return op["battery_power_W"], violation
+
+
+def _objective(cfg, terrain, speed, ratio, accel, grade):
+    """Battery power, +inf where a limit is violated (ratios broadcast against speeds)."""
+    p, viol = _evaluate(cfg, terrain, speed, ratio, accel, grade)
+    return np.where(viol > 0, np.inf, p), viol
+
+
+def _branch_optimum(cfg, terrain, v, a, g, lo_log, hi_log):
+    """Best feasible ln(ratio) on [lo_log, hi_log] for each speed (vectorised).
+
+    Returns (log_ratio, power) with power = inf where the branch has no feasible ratio.
+    """
+    n = v.size
+    grid = np.linspace(lo_log, hi_log, _GRID_PER_BRANCH)
+    vv, aa, gg = (np.broadcast_to(x[:, None], (n, grid.size)) for x in (v, a, g))
+    pw, _ = _objective(cfg, terrain, vv, np.exp(grid)[None, :], aa, gg)
+    k = np.argmin(pw, axis=1)
+    best = pw[np.arange(n), k]
+    ok = np.isfinite(best)
+    lo = grid[np.clip(k - 1, 0, grid.size - 1)]
+    hi = grid[np.clip(k + 1, 0, grid.size - 1)]
+
+    def feasible(x):
+        return np.isfinite(_objective(cfg, terrain, v, np.exp(x), a, g)[0])
+
+    # Where a neighbour is infeasible, move that end of the bracket to the limit boundary.
+    x_best = grid[k]
+    for end in ("lo", "hi"):
+        e = lo if end == "lo" else hi
+        bad = ok & ~feasible(e)
+        if bad.any():
+            inner, outer = x_best.copy(), e.copy()
+            for _ in range(60):
+                mid = 0.5 * (inner + outer)
+                f = feasible(mid)
+                inner = np.where(f, mid, inner)
+                outer = np.where(f, outer, mid)
+            e = np.where(bad, inner, e)
+        if end == "lo":
+            lo = e
+        else:
+            hi = e
+
+    # Golden-section search on each bracket (objective unimodal there).
+    c = hi - _GOLDEN * (hi - lo)
+    d = lo + _GOLDEN * (hi - lo)
+    fc = _objective(cfg, terrain, v, np.exp(c), a, g)[0]
+    fd = _objective(cfg, terrain, v, np.exp(d), a, g)[0]
+    for _ in range(80):
+        if np.all(hi - lo < _TOL_LOG):
+            break
+        left = fc < fd
+        hi = np.where(left, d, hi)
+        lo = np.where(left, lo, c)
+        d_new = np.where(left, c, lo + _GOLDEN * (hi - lo))
+        c_new = np.where(left, hi - _GOLDEN * (hi - lo), d)
+        fd_new = np.where(left, fc, np.nan)
+        fc_new = np.where(left, np.nan, fd)
+        need_c = left
+        c, d = c_new, d_new
+        fc = np.where(need_c, _objective(cfg, terrain, v, np.exp(c), a, g)[0], fc_new)
+        fd = np.where(~need_c, _objective(cfg, terrain, v, np.exp(d), a, g)[0], fd_new)
+    x = 0.5 * (lo + hi)
+    px = _objective(cfg, terrain, v, np.exp(x), a, g)[0]
+    # keep the grid point if refinement did not improve (e.g. flat or boundary cases)
+    use_grid = ~(px <= best)
+    x = np.where(use_grid, x_best, x)
+    px = np.where(use_grid, best, px)
+    return np.where(ok, x, np.nan), np.where(ok, px, np.inf)
+
+
+def optimal_ratio(cfg: Configuration, terrain: Terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0):
+    """The battery-power-minimising CVT ratio at each speed, and whether any ratio is feasible.
+
+    Returns (ratio, feasible); where infeasible the ratio is the one of least limit
+    violation (so an initial guess or a report can still use it).
+    """
+    v = np.atleast_1d(np.asarray(speed_m_s, dtype=float))
+    a = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), v.shape).astype(float)
+    g = np.broadcast_to(np.asarray(grade_percent, dtype=float), v.shape).astype(float)
+    rmin, rmax = cfg.ratio_bounds
+    if not cfg.has_cvt:
+        _, viol = _evaluate(cfg, terrain, v, 1.0, a, g)
+        return np.ones_like(v), viol <= 0
+    cands_x, cands_p = [], []
+    lo, hi = np.log(rmin), np.log(rmax)
+    if lo < 0:
+        x, p = _branch_optimum(cfg, terrain, v, a, g, lo, min(hi, 0.0))
+        cands_x.append(x), cands_p.append(p)
+    if hi > 0:
+        x, p = _branch_optimum(cfg, terrain, v, a, g, max(lo, 0.0), hi)
+        cands_x.append(x), cands_p.append(p)
+    if lo <= 0 <= hi:
+        p1, _ = _objective(cfg, terrain, v, 1.0, a, g)
+        cands_x.append(np.zeros_like(v)), cands_p.append(p1)
+    X, P = np.array(cands_x), np.array(cands_p)
+    # prefer exactly 1.0 (last candidate) when it ties with a branch end to rounding
+    k = np.argmin(P, axis=0)
+    if lo <= 0 <= hi:
+        p_one = P[-1]
+        near = np.isfinite(p_one) & (p_one <= P.min(axis=0) * (1 + 1e-13) + 1e-12)
+        k = np.where(near, P.shape[0] - 1, k)
+    best_x = X[k, np.arange(v.size)]
+    feasible = np.isfinite(P[k, np.arange(v.size)])
+    if (~feasible).any():
+        grid = np.linspace(lo, hi, 400)
+        idx = np.where(~feasible)[0]
+        _, viol = _evaluate(cfg, terrain, v[idx, None], np.exp(grid)[None, :], a[idx, None], g[idx, None])
+        best_x[idx] = grid[np.argmin(viol, axis=1)]
+    ratio = np.exp(best_x)
+    ratio[best_x == 0.0] = 1.0
+    return ratio, feasible
+
+
+def steady_state(cfg: Configuration, terrain: Terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0):
+    """The operating point with the best ratio (direct drive: its only ratio) at each speed.
+
+    Adds ``cvt_ratio`` and ``feasible`` to the dict of :func:`models.powertrain.operating_point`.
+    """
+    v = np.atleast_1d(np.asarray(speed_m_s, dtype=float))
+    ratio, feasible = optimal_ratio(cfg, terrain, v, accel_m_s2, grade_percent)
+    op = PT.operating_point(cfg, terrain, v, ratio, accel_m_s2, grade_percent)
+    op = {k: np.asarray(np.broadcast_to(val, v.shape), dtype=float) for k, val in op.items()}
+    op["cvt_ratio"] = ratio
+    op["feasible"] = feasible
+    return op
+
+
+def top_speed_m_s(cfg: Configuration, terrain: Terrain, grade_percent=0.0, upper_m_s=50.0):
+    """The highest steady speed drivable within the limits (bisection on feasibility)."""
+    def ok(v):
+        return bool(optimal_ratio(cfg, terrain, np.array([v]), 0.0, grade_percent)[1][0])
+
+    lo, hi = 0.0, upper_m_s
+    if not ok(cfg.robot.low_speed_floor_m_s):
+        return 0.0
+    lo = cfg.robot.low_speed_floor_m_s
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+@dataclass(frozen=True)
+class Curves:
+    """Quasi-static curves of both robots on one terrain (the data of Figs. 2-4)."""
+
+    terrain: str
+    speeds_m_s: np.ndarray
+    direct: dict
+    cvt: dict
+    top_speed_direct_m_s: float
+    top_speed_cvt_m_s: float
+
+
+def curves(configs: dict[str, Configuration], terrain: Terrain, speeds_m_s) -> Curves:
+    v = np.asarray(speeds_m_s, dtype=float)
+    return Curves(
+        terrain=terrain.name,
+        speeds_m_s=v,
+        direct=steady_state(configs["direct"], terrain, v),
+        cvt=steady_state(configs["cvt"], terrain, v),
+        top_speed_direct_m_s=top_speed_m_s(configs["direct"], terrain),
+        top_speed_cvt_m_s=top_speed_m_s(configs["cvt"], terrain),
+    )
