@@ -99,34 +99,32 @@ def battery_power_from_current_W(cfg, current_A, speed_rad_s, moving=1.0):
     return cfg.robot.motor_count * p_motor * moving + cfg.robot.accessory_power_W
 
 
-def operating_point(cfg, terrain, speed_m_s, cvt_ratio=1.0, accel_m_s2=0.0, grade_percent=0.0,
-                    cvt_ratio_rate_per_s=0.0):
-    """Every quantity of the chain for given speed(s) and ratio(s); a dict keyed with units.
+def operating_point_from_force(cfg, speed_m_s, force_N, cvt_ratio=1.0, accel_m_s2=0.0,
+                               cvt_ratio_rate_per_s=0.0):
+    """Every quantity of the chain for a given traction force (see :func:`operating_point`).
 
-    ``moving`` marks speeds at or above the standstill threshold; below it current,
-    voltage and motor input power are zero.  Efficiencies are 0 where their denominator
-    is not positive (the paper: powertrain efficiency is zero at standstill).
+    ``accel_m_s2`` here enters only the rotor inertia term (the robot's own m a is part of
+    ``force_N``).  ``moving`` marks speeds at or above the standstill threshold; below it
+    current, voltage and motor input power are zero.  Efficiencies are 0 where their
+    denominator is not positive.
     """
     v = speed_m_s
     moving = B.where(v >= cfg.robot.standstill_speed_m_s, 1.0 + 0.0 * v, 0.0 * v)
-    force = traction_force_N(cfg, terrain, v, accel_m_s2, grade_percent)
     eta = drivetrain_efficiency(cfg, cvt_ratio)
     w = motor_speed_rad_s(cfg, v, cvt_ratio)
     dw = motor_accel_rad_s2(cfg, v, accel_m_s2, cvt_ratio, cvt_ratio_rate_per_s)
-    torque = motor_torque_Nm(cfg, force, cvt_ratio, eta, dw)
+    torque = motor_torque_Nm(cfg, force_N * moving, cvt_ratio, eta, dw * moving)
     i_raw = M.current_A(torque, w, cfg.motor)
     i = i_raw if cfg.robot.regenerative_braking else B.fmax(i_raw, 0.0)
     i = i * moving
     volt = (M.back_emf_V(w, cfg.motor) + cfg.motor.armature_resistance_ohm * i) * moving
     p_in_motor = volt * i
     p_bat = cfg.robot.motor_count * p_in_motor + cfg.robot.accessory_power_W
-    p_track = T.track_power_W(cfg.mass_kg, v, terrain.k_m_s2, terrain.b_m2_s3,
-                              cfg.robot.low_speed_floor_m_s) * moving
     p_out = torque * w * moving
     return {
         "moving": moving,
-        "traction_force_N": force,
-        "track_power_W": p_track,
+        "traction_force_N": force_N,
+        "traction_power_W": force_N * v * moving,
         "drivetrain_efficiency": eta,
         "motor_speed_rad_s": w,
         "motor_torque_Nm": torque,
@@ -136,5 +134,23 @@ def operating_point(cfg, terrain, speed_m_s, cvt_ratio=1.0, accel_m_s2=0.0, grad
         "motor_input_power_W": p_in_motor,
         "battery_power_W": p_bat,
         "motor_efficiency": B.where(p_in_motor > 0, p_out / B.fmax(p_in_motor, 1e-300), 0.0 * v),
-        "powertrain_efficiency": B.where(p_bat > 0, p_track / B.fmax(p_bat, 1e-300), 0.0 * v),
     }
+
+
+def operating_point(cfg, terrain, speed_m_s, cvt_ratio=1.0, accel_m_s2=0.0, grade_percent=0.0,
+                    cvt_ratio_rate_per_s=0.0):
+    """Every quantity of the chain for given speed(s) and ratio(s); a dict keyed with units.
+
+    Adds to :func:`operating_point_from_force` the track power of eqs. (1)-(2) (resistance
+    only) and the powertrain efficiency track power / battery power (Fig. 2), which is 0
+    at standstill as in the paper.
+    """
+    v = speed_m_s
+    force = traction_force_N(cfg, terrain, v, accel_m_s2, grade_percent)
+    op = operating_point_from_force(cfg, v, force, cvt_ratio, accel_m_s2, cvt_ratio_rate_per_s)
+    p_track = T.track_power_W(cfg.mass_kg, v, terrain.k_m_s2, terrain.b_m2_s3,
+                              cfg.robot.low_speed_floor_m_s) * op["moving"]
+    p_bat = op["battery_power_W"]
+    op["track_power_W"] = p_track
+    op["powertrain_efficiency"] = B.where(p_bat > 0, p_track / B.fmax(p_bat, 1e-300), 0.0 * v)
+    return op

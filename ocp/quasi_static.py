@@ -26,8 +26,8 @@ _GRID_PER_BRANCH = 96
 _TOL_LOG = 1e-13
 
 
-def _evaluate(cfg, terrain, speed, ratio, accel, grade):
-    op = PT.operating_point(cfg, terrain, speed, ratio, accel, grade)
+def _evaluate(cfg, speed, ratio, force, accel):
+    op = PT.operating_point_from_force(cfg, speed, force, ratio, accel)
     i_max = cfg.motor.max_current_A
     v_max = cfg.motor.max_voltage_V
     violation = np.fmax(op["motor_voltage_V"] - v_max, 0.0) / v_max
@@ -36,21 +36,21 @@ def _evaluate(cfg, terrain, speed, ratio, accel, grade):
     return op["battery_power_W"], violation
 
 
-def _objective(cfg, terrain, speed, ratio, accel, grade):
+def _objective(cfg, speed, ratio, force, accel):
     """Battery power, +inf where a limit is violated (ratios broadcast against speeds)."""
-    p, viol = _evaluate(cfg, terrain, speed, ratio, accel, grade)
+    p, viol = _evaluate(cfg, speed, ratio, force, accel)
     return np.where(viol > 0, np.inf, p), viol
 
 
-def _branch_optimum(cfg, terrain, v, a, g, lo_log, hi_log):
+def _branch_optimum(cfg, v, f, a, lo_log, hi_log):
     """Best feasible ln(ratio) on [lo_log, hi_log] for each speed (vectorised).
 
     Returns (log_ratio, power) with power = inf where the branch has no feasible ratio.
     """
     n = v.size
     grid = np.linspace(lo_log, hi_log, _GRID_PER_BRANCH)
-    vv, aa, gg = (np.broadcast_to(x[:, None], (n, grid.size)) for x in (v, a, g))
-    pw, _ = _objective(cfg, terrain, vv, np.exp(grid)[None, :], aa, gg)
+    vv, ff, aa = (np.broadcast_to(x[:, None], (n, grid.size)) for x in (v, f, a))
+    pw, _ = _objective(cfg, vv, np.exp(grid)[None, :], ff, aa)
     k = np.argmin(pw, axis=1)
     best = pw[np.arange(n), k]
     ok = np.isfinite(best)
@@ -58,7 +58,7 @@ def _branch_optimum(cfg, terrain, v, a, g, lo_log, hi_log):
     hi = grid[np.clip(k + 1, 0, grid.size - 1)]
 
     def feasible(x):
-        return np.isfinite(_objective(cfg, terrain, v, np.exp(x), a, g)[0])
+        return np.isfinite(_objective(cfg, v, np.exp(x), f, a)[0])
 
     # Where a neighbour is infeasible, move that end of the bracket to the limit boundary.
     x_best = grid[k]
@@ -69,9 +69,9 @@ def _branch_optimum(cfg, terrain, v, a, g, lo_log, hi_log):
             inner, outer = x_best.copy(), e.copy()
             for _ in range(60):
                 mid = 0.5 * (inner + outer)
-                f = feasible(mid)
-                inner = np.where(f, mid, inner)
-                outer = np.where(f, outer, mid)
+                ok_mid = feasible(mid)
+                inner = np.where(ok_mid, mid, inner)
+                outer = np.where(ok_mid, outer, mid)
             e = np.where(bad, inner, e)
         if end == "lo":
             lo = e
@@ -81,8 +81,8 @@ def _branch_optimum(cfg, terrain, v, a, g, lo_log, hi_log):
     # Golden-section search on each bracket (objective unimodal there).
     c = hi - _GOLDEN * (hi - lo)
     d = lo + _GOLDEN * (hi - lo)
-    fc = _objective(cfg, terrain, v, np.exp(c), a, g)[0]
-    fd = _objective(cfg, terrain, v, np.exp(d), a, g)[0]
+    fc = _objective(cfg, v, np.exp(c), f, a)[0]
+    fd = _objective(cfg, v, np.exp(d), f, a)[0]
     for _ in range(80):
         if np.all(hi - lo < _TOL_LOG):
             break
@@ -95,10 +95,10 @@ def _branch_optimum(cfg, terrain, v, a, g, lo_log, hi_log):
         fc_new = np.where(left, np.nan, fd)
         need_c = left
         c, d = c_new, d_new
-        fc = np.where(need_c, _objective(cfg, terrain, v, np.exp(c), a, g)[0], fc_new)
-        fd = np.where(~need_c, _objective(cfg, terrain, v, np.exp(d), a, g)[0], fd_new)
+        fc = np.where(need_c, _objective(cfg, v, np.exp(c), f, a)[0], fc_new)
+        fd = np.where(~need_c, _objective(cfg, v, np.exp(d), f, a)[0], fd_new)
     x = 0.5 * (lo + hi)
-    px = _objective(cfg, terrain, v, np.exp(x), a, g)[0]
+    px = _objective(cfg, v, np.exp(x), f, a)[0]
     # keep the grid point if refinement did not improve (e.g. flat or boundary cases)
     use_grid = ~(px <= best)
     x = np.where(use_grid, x_best, x)
@@ -115,25 +115,37 @@ def optimal_ratio(cfg: Configuration, terrain: Terrain, speed_m_s, accel_m_s2=0.
     v = np.atleast_1d(np.asarray(speed_m_s, dtype=float))
     a = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), v.shape).astype(float)
     g = np.broadcast_to(np.asarray(grade_percent, dtype=float), v.shape).astype(float)
+    force = np.broadcast_to(PT.traction_force_N(cfg, terrain, v, a, g), v.shape).astype(float)
+    return optimal_ratio_for_force(cfg, v, force, a)
+
+
+def optimal_ratio_for_force(cfg: Configuration, speed_m_s, force_N, accel_m_s2=0.0):
+    """:func:`optimal_ratio` for given traction forces (1-D arrays of equal length).
+
+    ``accel_m_s2`` enters only the rotor-inertia term (pass 0 for the inertia-free bound).
+    """
+    v = np.asarray(speed_m_s, dtype=float).ravel()
+    f = np.broadcast_to(np.asarray(force_N, dtype=float), v.shape).astype(float).ravel()
+    a = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), v.shape).astype(float).ravel()
     rmin, rmax = cfg.ratio_bounds
     if not cfg.has_cvt:
-        _, viol = _evaluate(cfg, terrain, v, 1.0, a, g)
+        _, viol = _evaluate(cfg, v, 1.0, f, a)
         return np.ones_like(v), viol <= 0
     cands_x, cands_p = [], []
     lo, hi = np.log(rmin), np.log(rmax)
     if lo < 0:
-        x, p = _branch_optimum(cfg, terrain, v, a, g, lo, min(hi, 0.0))
+        x, p = _branch_optimum(cfg, v, f, a, lo, min(hi, 0.0))
         cands_x.append(x), cands_p.append(p)
     if hi > 0:
-        x, p = _branch_optimum(cfg, terrain, v, a, g, max(lo, 0.0), hi)
+        x, p = _branch_optimum(cfg, v, f, a, max(lo, 0.0), hi)
         cands_x.append(x), cands_p.append(p)
     if lo <= 0 <= hi:
-        p1, _ = _objective(cfg, terrain, v, 1.0, a, g)
+        p1, _ = _objective(cfg, v, 1.0, f, a)
         cands_x.append(np.zeros_like(v)), cands_p.append(p1)
     X, P = np.array(cands_x), np.array(cands_p)
-    # prefer exactly 1.0 (last candidate) when it ties with a branch end to rounding
     k = np.argmin(P, axis=0)
     if lo <= 0 <= hi:
+        # prefer exactly 1.0 (last candidate) when it ties with a branch end to rounding
         p_one = P[-1]
         near = np.isfinite(p_one) & (p_one <= P.min(axis=0) * (1 + 1e-13) + 1e-12)
         k = np.where(near, P.shape[0] - 1, k)
@@ -142,7 +154,7 @@ def optimal_ratio(cfg: Configuration, terrain: Terrain, speed_m_s, accel_m_s2=0.
     if (~feasible).any():
         grid = np.linspace(lo, hi, 400)
         idx = np.where(~feasible)[0]
-        _, viol = _evaluate(cfg, terrain, v[idx, None], np.exp(grid)[None, :], a[idx, None], g[idx, None])
+        _, viol = _evaluate(cfg, v[idx, None], np.exp(grid)[None, :], f[idx, None], a[idx, None])
         best_x[idx] = grid[np.argmin(viol, axis=1)]
     ratio = np.exp(best_x)
     ratio[best_x == 0.0] = 1.0
