@@ -1,0 +1,79 @@
+"""Exact evaluation of a ratio schedule on the collocation points (numpy, no CasADi).
+
+Used for the direct-drive robot (ratio 1, no CVT), for the quasi-static bound, for the
+initial guess, and to report the optimal schedule's energies with the exact Peukert law
+(the NLP's objective carries a tiny smoothing, see :mod:`ocp.problem`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models import battery as BAT
+from models import powertrain as PT
+from models.design import Configuration
+
+from .collocation import CollocationScheme
+from .problem import PointData
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Physics at every collocation point (arrays of shape (d, N)) and the energies."""
+
+    ratio: np.ndarray
+    quantities: dict
+    feasible: np.ndarray            # per point: within voltage and current limits
+    battery_energy_J: float         # Peukert state-of-charge energy (eqs. 14-16, rate form)
+    electrical_energy_J: float      # integral of battery power
+    track_energy_J: float           # integral of positive traction power
+    weights_s: np.ndarray           # quadrature weights B_j h_k, (d, N)
+
+
+def quadrature_weights(scheme: CollocationScheme, pts: PointData) -> np.ndarray:
+    return scheme.B[:, None] * pts.interval_s[None, :]
+
+
+def evaluate(cfg: Configuration, scheme: CollocationScheme, pts: PointData, ratio, rate=0.0,
+             inertia=True, mask=None) -> Evaluation:
+    """Evaluate ``ratio`` (shape (d, N) or scalar) and ``rate`` (per interval or scalar).
+
+    ``inertia=False`` drops the rotor-inertia term (the quasi-static bound).  ``mask``
+    (bool, (d, N)) limits the energy sums to those points (the drivable part of a mission).
+    """
+    shape = pts.speed_m_s.shape
+    r = np.broadcast_to(np.asarray(ratio, float), shape)
+    u = np.broadcast_to(np.asarray(rate, float), shape)
+    accel = pts.accel_m_s2 if inertia else np.zeros(shape)
+    op = PT.operating_point_from_force(cfg, pts.speed_m_s, pts.traction_force_N, r, accel, u)
+    op = {k: np.broadcast_to(np.asarray(v, float), shape) for k, v in op.items()}
+    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V * (1 + 1e-9) + 1e-9
+    if np.isfinite(cfg.motor.max_current_A):
+        ok &= op["motor_current_A"] <= cfg.motor.max_current_A * (1 + 1e-9) + 1e-9
+    w = quadrature_weights(scheme, pts)
+    m = np.ones(shape, bool) if mask is None else mask
+    p = op["battery_power_W"]
+    soc = BAT.soc_rate_W(p, cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
+    return Evaluation(
+        ratio=np.array(r), quantities=op, feasible=ok,
+        battery_energy_J=float(np.sum(w * soc * m)),
+        electrical_energy_J=float(np.sum(w * p * m)),
+        track_energy_J=float(np.sum(w * np.fmax(op["traction_power_W"], 0.0) * m)),
+        weights_s=w)
+
+
+def spans(times: np.ndarray, bad: np.ndarray, join_s: float = 0.0) -> list[tuple[int, int]]:
+    """Index ranges [i0, i1] of consecutive True entries of ``bad`` along a sorted time axis."""
+    out = []
+    idx = np.flatnonzero(bad)
+    if idx.size == 0:
+        return out
+    start = prev = idx[0]
+    for i in idx[1:]:
+        if i != prev + 1 and times[i] - times[prev] > join_s:
+            out.append((start, prev))
+            start = i
+        prev = i
+    out.append((start, prev))
+    return out

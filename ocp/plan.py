@@ -1,0 +1,216 @@
+"""Plan the optimal CVT schedule over a mission and compare it with direct drive.
+
+``plan(mission, params)`` runs, in order:
+  1. resolve the two robots (sizing loop as needed);
+  2. a feasibility pre-check with the quasi-static model: time spans that no ratio within
+     [ratio_min, ratio_max] can drive under the voltage and current limits stop the
+     planner with an :class:`~models.errors.InfeasibleError` naming the spans;
+  3. direct drive on the same collocation points (its energy covers the drivable part);
+  4. the quasi-static bound (pointwise optimum, no rate limit, no rotor inertia);
+  5. the initial guess: the quasi-static ratio made rate-feasible;
+  6. the direct-collocation NLP solved with IPOPT; a failure raises
+     :class:`~ocp.solve.SolverFailure` with the status in words;
+  7. the optimal schedule re-evaluated with the exact physics.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from models import powertrain as PT
+from models.design import Configuration, resolve
+from models.errors import InfeasibleError, InputError
+from models.params import Parameters
+from models.terrain import TERRAINS
+
+from . import quasi_static as QS
+from .collocation import collocation_scheme
+from .evaluate import Evaluation, evaluate, spans
+from .problem import MissionData, RatioProblem, point_data
+from .result import DirectResult, PlanResult, SolverInfo
+from .solve import SolverFailure, SolverOptions, describe_status, solve
+from .transcription import transcribe
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """How the mission is transcribed and solved."""
+
+    scheme: str = "radau"
+    degree: int = 3
+    refine: int = 1                 # split each mission interval into this many
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    progress: bool = False
+
+
+def _log(opts: PlanOptions, msg: str) -> None:
+    if opts.progress:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def _flat(a: np.ndarray) -> np.ndarray:
+    """(d, N) point array in time order."""
+    return np.asarray(a).T.ravel()
+
+
+def _binding_limit(cfg: Configuration, v, f, a, ratio) -> str:
+    op = PT.operating_point_from_force(cfg, v, f, ratio, a)
+    if op["motor_voltage_V"] > cfg.motor.max_voltage_V:
+        return f"motor voltage {float(op['motor_voltage_V']):.1f} V > max_voltage_V {cfg.motor.max_voltage_V:g} V"
+    return f"motor current {float(op['motor_current_A']):.1f} A > max_current_A {cfg.motor.max_current_A:g} A"
+
+
+def _best_speed(cfg: Configuration, terrain: str, accel: float, grade: float) -> float:
+    """The highest speed drivable with this terrain, grade and acceleration (bisection)."""
+    ter = TERRAINS[terrain]
+
+    def ok(v):
+        f = PT.traction_force_N(cfg, ter, np.array([v]), accel, grade)
+        return bool(QS.optimal_ratio_for_force(cfg, np.array([v]), np.atleast_1d(f), accel)[1][0])
+
+    lo, hi = 0.0, 20.0
+    if not ok(cfg.robot.standstill_speed_m_s + 1e-9):
+        return 0.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.ndarray, ratio) -> list[dict]:
+    """Spans of infeasible points: times, speed asked, best reachable, binding limit."""
+    t = _flat(pts.time_s)
+    bad = ~_flat(feasible)
+    out = []
+    k_of_point = np.repeat(np.arange(pts.interval_s.size), pts.time_s.shape[0])
+    for i0, i1 in spans(t, bad):
+        sl = slice(i0, i1 + 1)
+        v = _flat(pts.speed_m_s)[sl]
+        j = i0 + int(np.argmax(v))
+        k = int(k_of_point[j])
+        a = float(_flat(pts.accel_m_s2)[j])
+        grade = float(md.grade_percent[k])
+        terrain = md.terrain[k]
+        out.append({
+            "start_s": float(md.time_s[int(k_of_point[i0])]),
+            "end_s": float(md.time_s[int(k_of_point[i1]) + 1]),
+            "speed_m_s": float(v.max()),
+            "best_speed_m_s": _best_speed(cfg, terrain, a, grade),
+            "terrain": terrain, "grade_percent": grade, "accel_m_s2": a,
+            "limit": _binding_limit(cfg, float(_flat(pts.speed_m_s)[j]), float(_flat(pts.traction_force_N)[j]),
+                                    a, float(_flat(np.asarray(ratio))[j]) if np.ndim(ratio) else float(ratio)),
+        })
+    return out
+
+
+def _format_spans(report: list[dict], what: str, limit_n: int = 5) -> str:
+    lines = []
+    for s in report[:limit_n]:
+        lines.append(
+            f"t = {s['start_s']:g}-{s['end_s']:g} s: {s['speed_m_s']:.3g} m/s asked on {s['terrain']}"
+            + (f" at {s['grade_percent']:g} % grade" if s["grade_percent"] else "")
+            + (f" accelerating {s['accel_m_s2']:.2g} m/s^2" if abs(s["accel_m_s2"]) > 1e-9 else "")
+            + f", best reachable {s['best_speed_m_s']:.3g} m/s ({s['limit']})")
+    more = f"; and {len(report) - limit_n} more spans" if len(report) > limit_n else ""
+    return f"{what}: " + "; ".join(lines) + more
+
+
+def rate_feasible(times: np.ndarray, target: np.ndarray, max_rate: float, lo: float, hi: float) -> np.ndarray:
+    """Closest-to-target knot ratios with |dGR/dt| <= max_rate (forward then backward clamp)."""
+    x = np.clip(np.asarray(target, float).copy(), lo, hi)
+    if not np.isfinite(max_rate):
+        return x
+    h = np.diff(times)
+    for k in range(1, x.size):
+        x[k] = np.clip(x[k], x[k - 1] - max_rate * h[k - 1], x[k - 1] + max_rate * h[k - 1])
+    for k in range(x.size - 2, -1, -1):
+        x[k] = np.clip(x[k], x[k + 1] - max_rate * h[k], x[k + 1] + max_rate * h[k])
+    return x
+
+
+def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> PlanResult:
+    """Optimal CVT schedule over ``mission`` and direct drive on the same mission."""
+    if params.robot.regenerative_braking:
+        raise InputError("robot.regenerative_braking = true: the planner does not model charging the "
+                         "battery; set it to false")
+    md = mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)
+    if md.time_s.size < 2:
+        raise InputError("the mission has one sample: a plan needs at least two (a duration)")
+    md = md.refined(options.refine)
+    _log(options, f"cvtplan: mission {md.name!r}: {md.duration_s:g} s, {md.distance_m:.1f} m, "
+                  f"{md.time_s.size - 1} intervals")
+    configs = resolve(params)
+    cvt, direct = configs["cvt"], configs["direct"]
+    scheme = collocation_scheme(options.scheme, options.degree)
+
+    # 2. feasibility pre-check (quasi-static, with the rotor inertia of the speed profile)
+    pts = point_data(cvt, md, scheme.tau)
+    shape = pts.speed_m_s.shape
+    qs_ratio, qs_ok = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
+                                                 pts.accel_m_s2.ravel())
+    qs_ratio, qs_ok = qs_ratio.reshape(shape), qs_ok.reshape(shape)
+    if not qs_ok.all():
+        rep = infeasible_report(cvt, md, pts, qs_ok, qs_ratio)
+        raise InfeasibleError(_format_spans(rep, "the CVT robot cannot drive the mission within its limits")
+                              + ". Slow the mission down there, or raise motor.max_voltage_V / "
+                                "motor.max_current_A, or widen the CVT ratio range")
+
+    # 3. direct drive on the same points
+    pts_d = point_data(direct, md, scheme.tau)
+    ev_d0 = evaluate(direct, scheme, pts_d, 1.0, 0.0)
+    ev_d = evaluate(direct, scheme, pts_d, 1.0, 0.0, mask=ev_d0.feasible)
+    d_report = infeasible_report(direct, md, pts_d, ev_d.feasible, 1.0) if not ev_d.feasible.all() else []
+    direct_result = DirectResult(ev_d, d_report, direct)
+
+    # 4. quasi-static bound: pointwise optimum without rotor inertia or rate limit
+    b_ratio, _ = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(), 0.0)
+    ev_bound = evaluate(cvt, scheme, pts, b_ratio.reshape(shape), 0.0, inertia=False)
+
+    # 5. initial guess
+    rmin, rmax = cvt.ratio_bounds
+    knots_t = md.time_s
+    target = np.interp(knots_t, _flat(pts.time_s), _flat(qs_ratio))
+    x_knots = rate_feasible(knots_t, target, cvt.cvt.max_ratio_rate_per_s, rmin, rmax)
+    u0 = np.diff(x_knots) / pts.interval_s
+    xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
+    problem = RatioProblem(cvt)
+    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :])
+    i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
+    guess = {"ratio_start": x_knots[None, :], "ratio": xc0, "ratio_rate_per_s": u0[None, :],
+             "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
+
+    # 6. transcribe and solve
+    _log(options, f"cvtplan: building the collocation NLP ({options.scheme} degree {options.degree})")
+    tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0))
+    x0 = np.clip(tr.layout.stack(guess), tr.lbx, tr.ubx)
+    _log(options, f"cvtplan: built in {tr.build_s:.2f} s; solving with IPOPT")
+    out = solve(tr, x0, SolverOptions(**{**options.solver.__dict__, "progress": options.progress}))
+    info = SolverInfo(out.status, out.success, out.iterations, tr.build_s + out.setup_s, out.solve_s,
+                      out.variables, out.constraints, options.scheme, options.degree, tr.n_intervals)
+    if not out.success:
+        raise SolverFailure(describe_status(out.status, options.solver.max_iter)
+                            + _violation_summary(tr, out, md, pts), out)
+    sol = tr.layout.split(out.x)
+    knots = sol["ratio_start"].ravel()
+    rate = sol["ratio_rate_per_s"].ravel()
+    ev = evaluate(cvt, scheme, pts, sol["ratio"], rate[None, :])
+    _log(options, f"cvtplan: IPOPT {out.status} in {out.iterations} iterations, {out.solve_s:.2f} s")
+    return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
+                      knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
+                      bound=ev_bound, solver=info, nlp_objective_J=out.objective)
+
+
+def _violation_summary(tr, out, md: MissionData, pts) -> str:
+    """Where the last iterate breaks a limit, in time spans (for an infeasible solve)."""
+    a, b = tr.constraint_groups["path"]
+    d = tr.scheme.degree
+    g = out.g[a:b].reshape(4, d, tr.n_intervals, order="F")  # rows: current, voltage, +log, -log
+    viol_v = g[1] > 1e-6
+    if not viol_v.any():
+        return ""
+    t = _flat(pts.time_s)
+    parts = [f"{t[i0]:.0f}-{t[i1]:.0f} s" for i0, i1 in spans(t, _flat(viol_v))[:5]]
+    return "; at its last iterate the voltage limit is exceeded at t = " + ", ".join(parts)

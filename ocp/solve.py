@@ -1,0 +1,136 @@
+"""IPOPT through CasADi: options, status in words, and what to try when it fails."""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from models.errors import ConvergenceError
+
+from .transcription import Transcription
+
+#: IPOPT return statuses that mean a usable optimum.
+SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+
+_ADVICE = {
+    "Maximum_Iterations_Exceeded": "IPOPT stopped at its iteration cap ({max_iter}); raise --max-iter",
+    "Maximum_CpuTime_Exceeded": "IPOPT ran out of time; raise the time limit or shorten the mission",
+    "Infeasible_Problem_Detected": "no schedule satisfies every limit: relax cvt.max_ratio_rate_per_s, "
+                                   "motor.max_voltage_V or motor.max_current_A, or slow the mission down",
+    "Restoration_Failed": "IPOPT could not recover feasibility; the mission is probably at the edge of what "
+                          "the limits allow: relax a limit or slow the mission down",
+    "Search_Direction_Becomes_Too_Small": "IPOPT stalled; try --degree 2 or a looser tolerance",
+    "Error_In_Step_Computation": "the linear algebra failed; try --degree 2",
+    "Invalid_Number_Detected": "a NaN or inf appeared in the model; report this mission as a bug",
+    "User_Requested_Stop": "the solve was interrupted",
+}
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    max_iter: int = 3000
+    tol: float = 1e-8
+    linear_solver: str = "mumps"
+    expand: bool = False
+    progress: bool = False
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    x: np.ndarray
+    g: np.ndarray
+    objective: float
+    status: str
+    success: bool
+    iterations: int
+    solve_s: float
+    setup_s: float
+    variables: int
+    constraints: int
+
+
+class _Progress(ca.Callback):
+    """Prints the objective every few IPOPT iterations to stderr (long solves show progress)."""
+
+    def __init__(self, nx, ng, scale_J, every=5):
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.scale_J, self.every, self.count = nx, ng, scale_J, every, 0
+        self.construct("progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        if self.count % self.every == 0:
+            f = float(arg[ca.nlpsol_out().index("f")]) * self.scale_J
+            print(f"  IPOPT iteration {self.count:4d}: objective {f:14.1f} J", file=sys.stderr, flush=True)
+        self.count += 1
+        return [0]
+
+
+def describe_status(status: str, max_iter: int) -> str:
+    advice = _ADVICE.get(status, "see IPOPT's documentation of this status")
+    return f"IPOPT returned {status.replace('_', ' ').lower()}: {advice.format(max_iter=max_iter)}"
+
+
+def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
+    t0 = time.perf_counter()
+    ipopt = {
+        "max_iter": options.max_iter,
+        "tol": options.tol,
+        "linear_solver": options.linear_solver,
+        "print_level": 0,
+        "sb": "yes",
+        "mu_strategy": "adaptive",
+        "fixed_variable_treatment": "make_parameter",
+    }
+    opts = {"ipopt": ipopt, "print_time": False, "expand": options.expand, "error_on_fail": False}
+    if options.progress:
+        cb = _Progress(tr.layout.size, int(tr.lbg.size), tr.objective_scale_J)
+        opts["iteration_callback"] = cb
+    solver = ca.nlpsol("ocp", "ipopt", tr.nlp, opts)
+    setup = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    if options.progress:
+        print(f"  IPOPT: {tr.layout.size} variables, {tr.lbg.size} constraints", file=sys.stderr)
+        sys.stderr.flush()
+    sol = solver(x0=x0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
+    solve_s = time.perf_counter() - t1
+    st = solver.stats()
+    status = st.get("return_status", "unknown")
+    return SolveOutcome(
+        x=np.asarray(sol["x"]).ravel(), g=np.asarray(sol["g"]).ravel(),
+        objective=float(sol["f"]) * tr.objective_scale_J, status=status,
+        success=bool(st.get("success", False)) and status in SUCCESS,
+        iterations=int(st.get("iter_count", -1)), solve_s=solve_s, setup_s=setup,
+        variables=tr.layout.size, constraints=int(tr.lbg.size))
+
+
+class SolverFailure(ConvergenceError):
+    """IPOPT did not converge; the message says why in the user's terms."""
+
+    def __init__(self, message: str, outcome: SolveOutcome):
+        super().__init__(message)
+        self.outcome = outcome
