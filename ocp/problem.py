@@ -158,7 +158,7 @@ class RatioProblem:
         w = PT.motor_speed_rad_s(cfg, speed, ratio)
         dw = PT.motor_accel_rad_s2(cfg, speed, accel, ratio, rate)
         torque = PT.motor_torque_Nm(cfg, force * moving, ratio, eta, dw * moving)
-        i_raw = M.current_A(torque, w, cfg.motor)
+        i_raw = M.current_A(torque, w, cfg.motor) * moving  # motors off at standstill
         volt = M.voltage_V(current_pos, w, cfg.motor)
         p_bat = PT.battery_power_from_current_W(cfg, current_pos, w)
         return {"eta": eta, "motor_speed_rad_s": w, "torque_Nm": torque, "current_raw_A": i_raw,
