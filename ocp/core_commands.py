@@ -1,0 +1,355 @@
+"""The ``curves``, ``design`` and ``reproduce`` commands (INTERFACE.md).
+
+Each ``<name>_command(args)`` validates all of its input before it writes anything (a bad
+value leaves no output file), prints a readable report on stdout, progress on stderr, and
+returns the exit code.  Bad input raises :class:`models.errors.InputError`, which the CLI
+turns into one line and exit code 2.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from models import params as P
+from models import sizing as S
+from models.design import Configuration, resolve
+from models.errors import InputError
+from models.terrain import terrain_by_name
+
+from . import _io
+from . import quasi_static as Q
+
+#: Step sizes (m/s) tried for the default speed grid, finest first.
+_NICE_STEPS_M_S = (0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0)
+_DEFAULT_GRID_MAX_INTERVALS = 60
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _output_path(value: str | None, option: str) -> Path | None:
+    """Check an output file path up front, so that a bad one fails before any work."""
+    if value is None:
+        return None
+    p = Path(value)
+    if p.is_dir():
+        raise InputError(f"{option} {value!r}: is a directory; give a file name")
+    if p.parent.exists() and not p.parent.is_dir():
+        raise InputError(f"{option} {value!r}: {p.parent} is not a directory")
+    return p
+
+
+def _parameters_and_configs(args):
+    params = P.load(getattr(args, "params", None))
+    return params, resolve(params)
+
+
+def resolved_entry(cfg: Configuration) -> dict:
+    """``mass_kg``, ``motor`` and ``fixed_gear_ratio`` as INTERFACE.md asks for every config."""
+    return cfg.resolved()
+
+
+# ------------------------------------------------------------------------------ curves
+def parse_speeds(text: str) -> np.ndarray:
+    """``"0.1,0.5,1"`` -> speeds in m/s; each must be a finite number >= 0."""
+    items = text.split(",")
+    speeds = []
+    for item in items:
+        s = item.strip()
+        if not s:
+            raise InputError(f"--speeds {text!r}: empty entry; give speeds in m/s separated by "
+                             "commas, e.g. --speeds 0.1,0.5,1")
+        try:
+            v = float(s)
+        except ValueError:
+            raise InputError(f"--speeds: {s!r} is not a number; give speeds in m/s separated by "
+                             "commas, e.g. --speeds 0.1,0.5,1") from None
+        if not math.isfinite(v) or v < 0:
+            raise InputError(f"--speeds: {s!r} is not allowed; each speed must be a finite "
+                             "number >= 0 m/s")
+        speeds.append(v)
+    return np.array(speeds, dtype=float)
+
+
+def default_speeds(top_speeds_m_s, design_speed_m_s: float) -> np.ndarray:
+    """From standstill to 10 % beyond the faster top speed, on a round step (<= 60 steps)."""
+    upper = 1.1 * max(max(top_speeds_m_s), design_speed_m_s)
+    for step in _NICE_STEPS_M_S:
+        if upper / step <= _DEFAULT_GRID_MAX_INTERVALS:
+            break
+    n = int(math.ceil(upper / step - 1e-9))
+    return np.round(np.arange(n + 1) * step, 10)
+
+
+def _nulled(values, feasible) -> list:
+    """Values as floats, infeasible ones as None (INTERFACE.md: infeasible values are null)."""
+    return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible)]
+
+
+def curves_json(params, configs, curves: Q.Curves) -> dict:
+    out = {"parameters": params.to_dict(), "terrain": curves.terrain,
+           "speeds_m_s": curves.speeds_m_s}
+    keys = {"direct": ("powertrain_efficiency", "motor_efficiency", "battery_power_W", "motor_voltage_V"),
+            "cvt": ("powertrain_efficiency", "motor_efficiency", "cvt_ratio", "battery_power_W",
+                    "motor_voltage_V")}
+    top = {"direct": curves.top_speed_direct_m_s, "cvt": curves.top_speed_cvt_m_s}
+    for name, state in (("direct", curves.direct), ("cvt", curves.cvt)):
+        feas = [bool(f) for f in state["feasible"]]
+        entry = {k: _nulled(state[k], feas) for k in keys[name]}
+        entry["feasible"] = feas
+        entry.update(resolved_entry(configs[name]))
+        entry["top_speed_m_s"] = top[name]
+        out[name] = entry
+    return out
+
+
+def _cell(x, fmt, ok=True, width=8):
+    if not ok or x is None or not math.isfinite(x):
+        return "-".rjust(width)
+    return format(x, fmt).rjust(width)
+
+
+def curves_table(configs, curves: Q.Curves) -> str:
+    d, c = curves.direct, curves.cvt
+    L = [f"Quasi-static curves on {curves.terrain}: direct drive (fixed gear "
+         f"{configs['direct'].fixed_gear_ratio:.2f}, {configs['direct'].mass_kg:.2f} kg) and CVT "
+         f"({configs['cvt'].mass_kg:.2f} kg).",
+         f"Top speed: direct {curves.top_speed_direct_m_s:.3f} m/s, CVT {curves.top_speed_cvt_m_s:.3f} m/s "
+         f"(V_max = {configs['direct'].motor.max_voltage_V:g} V).  '-' = infeasible.",
+         "",
+         "   speed |  powertrain eff % |  motor eff %      |   CVT |  motor voltage V  | "
+         "battery power W   | feasible",
+         "     m/s |   direct      CVT |   direct      CVT | ratio |   direct      CVT | "
+         "  direct      CVT | dir cvt",
+         "-" * 112]
+    for i, v in enumerate(curves.speeds_m_s):
+        fd, fc = bool(d["feasible"][i]), bool(c["feasible"][i])
+        L.append(
+            f"{v:8.3f} |{_cell(100 * d['powertrain_efficiency'][i], '.1f', fd, 9)}"
+            f"{_cell(100 * c['powertrain_efficiency'][i], '.1f', fc, 9)} |"
+            f"{_cell(100 * d['motor_efficiency'][i], '.1f', fd, 9)}"
+            f"{_cell(100 * c['motor_efficiency'][i], '.1f', fc, 9)} |"
+            f"{_cell(c['cvt_ratio'][i], '.3f', fc, 6)} |"
+            f"{_cell(d['motor_voltage_V'][i], '.2f', fd, 9)}{_cell(c['motor_voltage_V'][i], '.2f', fc, 9)} |"
+            f"{_cell(d['battery_power_W'][i], '.1f', fd, 9)}{_cell(c['battery_power_W'][i], '.1f', fc, 9)} |"
+            f"  {'yes' if fd else ' no'} {'yes' if fc else ' no'}")
+    return "\n".join(L)
+
+
+def curves_command(args) -> int:
+    json_path = _output_path(getattr(args, "json", None), "--json")
+    plot_path = _output_path(getattr(args, "plot", None), "--plot")
+    speeds = parse_speeds(args.speeds) if getattr(args, "speeds", None) is not None else None
+    params = P.load(getattr(args, "params", None))
+    terrain = terrain_by_name(args.terrain if getattr(args, "terrain", None) is not None
+                              else params.robot.design_terrain, "--terrain")
+    configs = resolve(params)
+    top = (Q.top_speed_m_s(configs["direct"], terrain), Q.top_speed_m_s(configs["cvt"], terrain))
+    if speeds is None:
+        speeds = default_speeds(top, params.robot.design_speed_m_s)
+    curves = Q.Curves(terrain.name, speeds, Q.steady_state(configs["direct"], terrain, speeds),
+                      Q.steady_state(configs["cvt"], terrain, speeds), top[0], top[1])
+    print(curves_table(configs, curves))
+    if json_path is not None:
+        _io.write_json_atomic(json_path, curves_json(params, configs, curves))
+        print(f"\nwrote {json_path}")
+    if plot_path is not None:
+        from . import figures
+        _io.save_figure_atomic(figures.curves_figure(curves), plot_path)
+        print(f"wrote {plot_path}")
+    return 0
+
+
+# ------------------------------------------------------------------------------ design
+def _sizing_dict(cfg: Configuration, params) -> dict:
+    s = cfg.sizing
+    return {
+        "required_power_W": s.required_power_W,
+        "motor_mass_kg": s.motor_mass_kg,
+        "gearbox_mass_kg": s.gearbox_mass_kg,
+        "motor_count": params.robot.motor_count,
+        "robot_mass_kg": s.robot_mass_kg,
+        "motor_constant_Nm_per_A": s.motor_constant_Nm_per_A,
+        "no_load_current_A": s.no_load_current_A,
+        "armature_resistance_ohm": s.armature_resistance_ohm,
+        "no_load_speed_rad_s": s.no_load_speed_rad_s,
+        "max_efficiency_speed_rad_s": s.max_efficiency_speed_rad_s,
+        "fixed_gear_ratio": s.fixed_gear_ratio,
+        "iteration_count": s.iteration_count,
+        "converged": True,
+        "tolerance_kg": params.sizing.tolerance_kg,
+        "iterations": [
+            {"iteration": k + 1, "required_power_W": it.required_power_W,
+             "motor_mass_kg": it.motor_mass_kg, "gearbox_mass_kg": it.gearbox_mass_kg,
+             "fixed_gear_ratio": it.fixed_gear_ratio, "robot_mass_kg": it.robot_mass_kg}
+            for k, it in enumerate(s.iterations)],
+    }
+
+
+def _settings(params) -> dict:
+    return {"design_speed_m_s": params.robot.design_speed_m_s,
+            "design_terrain": params.robot.design_terrain,
+            "power_basis": params.sizing.power_basis,
+            "efficiency_point": params.sizing.efficiency_point,
+            "max_voltage_V": params.motor.max_voltage_V,
+            "cvt_motor": params.sizing.cvt_motor,
+            "motor_given": params.motor.is_given,
+            "fixed_gear_given": params.fixed_gear.ratio is not None}
+
+
+def design_json(params, configs) -> dict:
+    out = {"parameters": params.to_dict(), "settings": _settings(params)}
+    shared = params.sizing.cvt_motor == "shared"
+    for name, cfg in configs.items():
+        entry = dict(resolved_entry(cfg))
+        if name == "cvt" and shared:
+            entry["sizing"] = None
+            entry["shares_direct_drive_motor"] = True
+            entry["cvt_mass_kg"] = params.robot.motor_count * params.cvt.mass_kg
+        else:
+            entry["sizing"] = _sizing_dict(cfg, params)
+            if name == "cvt":
+                entry["shares_direct_drive_motor"] = False
+        out[name] = entry
+    return out
+
+
+_TABLE3 = {"motor_constant_Nm_per_A": 0.039, "no_load_current_A": 1.04,
+           "armature_resistance_ohm": 0.17, "no_load_speed_rad_s": 714.0, "fixed_gear_ratio": 27.0}
+
+
+def _sizing_report(name: str, cfg: Configuration, params) -> list[str]:
+    s = cfg.sizing
+    n = params.robot.motor_count
+    given = params.motor.is_given
+    L = [f"{name}", ""]
+    head = "  iter   P_req W  m_motor kg   m_GB kg     GR_F  m_robot kg"
+    if not given:
+        head += "   K N m/A     I0 A   Ra ohm  w0 rad/s"
+    L += [head, "  " + "-" * (len(head) - 2)]
+    for k, it in enumerate(s.iterations):
+        row = (f"  {k + 1:4d} {it.required_power_W:9.3f} {it.motor_mass_kg:11.5f} "
+               f"{it.gearbox_mass_kg:9.5f} {it.fixed_gear_ratio:8.4f} {it.robot_mass_kg:11.6f}")
+        if not given:
+            p = it.required_power_W
+            k_, i0, ra = S.motor_constant_Nm_per_A(p), S.no_load_current_A(p), S.armature_resistance_ohm(p)
+            w0 = S.no_load_speed_rad_s(i0, ra, k_, params.motor.max_voltage_V)
+            row += f" {k_:9.5f} {i0:8.4f} {ra:8.5f} {w0:9.2f}"
+        L.append(row)
+    last_change = (abs(s.iterations[-1].robot_mass_kg - s.iterations[-2].robot_mass_kg)
+                   if len(s.iterations) > 1 else float("nan"))
+    L += ["", f"  converged after {s.iteration_count} iterations (last mass change "
+              f"{last_change:.2e} kg < tolerance {params.sizing.tolerance_kg:g} kg)", ""]
+    m = cfg.motor
+    src = "given in [motor]" if given else "sized, eqs. (18)-(21)"
+    gsrc = "given in [fixed_gear]" if params.fixed_gear.ratio is not None else "eqs. (22)-(23)"
+    rows = [
+        ("required power P_req", f"{s.required_power_W:.2f} W per motor ({params.sizing.power_basis})", None),
+        ("motor mass", f"{n} x {s.motor_mass_kg:.4f} kg (eq. 17)", None),
+        ("gearbox mass", f"{n} x {s.gearbox_mass_kg:.4f} kg (eqs. 24-25)", None),
+        ("robot mass", f"{cfg.mass_kg:.4f} kg (eq. 26)", None),
+        ("motor constant K", f"{m.motor_constant_Nm_per_A:.5f} N m/A ({src})", "motor_constant_Nm_per_A"),
+        ("no-load current I0", f"{m.no_load_current_A:.4f} A", "no_load_current_A"),
+        ("armature resistance Ra", f"{m.armature_resistance_ohm:.5f} ohm", "armature_resistance_ohm"),
+        ("no-load speed w0", f"{m.no_load_speed_rad_s:.2f} rad/s", "no_load_speed_rad_s"),
+        ("max-efficiency speed w_eff", f"{s.max_efficiency_speed_rad_s:.2f} rad/s "
+                                       f"({params.sizing.efficiency_point})", None),
+        ("fixed gear ratio GR_F", f"{cfg.fixed_gear_ratio:.4f} ({gsrc})", "fixed_gear_ratio"),
+    ]
+    for label, text, key in rows:
+        extra = ""
+        if key is not None:
+            val = cfg.fixed_gear_ratio if key == "fixed_gear_ratio" else getattr(m, key)
+            ref = _TABLE3[key]
+            extra = f"   [paper Table III {ref:g}, {100 * (val - ref) / ref:+.1f} %]"
+        L.append(f"  {label:<28s} {text}{extra}")
+    return L
+
+
+def design_report(params, configs) -> str:
+    p = params
+    L = [f"Sizing loop (eqs. 17-26), preset {p.preset}: design speed {p.robot.design_speed_m_s:g} m/s "
+         f"on {p.robot.design_terrain}, P_req basis {p.sizing.power_basis}, max-efficiency point "
+         f"{p.sizing.efficiency_point}, V_max {p.motor.max_voltage_V:g} V, {p.robot.motor_count} motors", ""]
+    L += _sizing_report("direct drive", configs["direct"], params)
+    L.append("")
+    cvt = configs["cvt"]
+    if p.sizing.cvt_motor == "shared":
+        L += ["CVT", "",
+              f"  shares the direct-drive motor and fixed gear (sizing.cvt_motor = \"shared\", "
+              f"the paper's Figs. 2-4);",
+              f"  mass {configs['direct'].mass_kg:.4f} + {p.robot.motor_count} x {p.cvt.mass_kg:g} kg CVT "
+              f"= {cvt.mass_kg:.4f} kg; ratio range {p.cvt.ratio_min:g}-{p.cvt.ratio_max:g}"]
+    else:
+        L += _sizing_report(f"CVT (re-sized with {p.robot.motor_count} x {p.cvt.mass_kg:g} kg of CVTs)",
+                            cvt, params)
+    return "\n".join(L)
+
+
+def design_command(args) -> int:
+    json_path = _output_path(getattr(args, "json", None), "--json")
+    params, configs = _parameters_and_configs(args)
+    print(design_report(params, configs))
+    if json_path is not None:
+        _io.write_json_atomic(json_path, design_json(params, configs))
+        print(f"\nwrote {json_path}")
+    return 0
+
+
+# ------------------------------------------------------------------------------ reproduce
+def reproduce_command(args) -> int:
+    from . import figures as F
+    from . import reproduce as R
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {args.out!r}: exists and is not a directory")
+    params = P.load(getattr(args, "params", None))
+
+    def log(msg):
+        _progress(f"reproduce: {msg}")
+
+    study = R.Study(params, log=log)
+    claims = R.run_claims(study)
+    curves = study.curves
+
+    log("figures")
+    share = study.peak_share("cvt")
+    figs = {
+        "fig1_cvt_efficiency.png": F.cvt_efficiency_figure(params.cvt.ratio_min, params.cvt.ratio_max),
+        "fig2_powertrain_efficiency.png": F.powertrain_efficiency_figure(curves, study.crossover_m_s),
+        "fig3_motor_efficiency.png": F.motor_efficiency_figure(
+            curves, share["peak_efficiency"], R.PEAK_BAND_EFFICIENCY, share["share_percent"]),
+        "fig4_cvt_ratio.png": F.cvt_ratio_figure(curves, params.cvt.ratio_min, params.cvt.ratio_max,
+                                                 study.plateau, study.voltage_band),
+    }
+    rows = R.alternative_rows(params, log=log)
+    gain_fix = R.ratio_min_for_gain(params, 20.0, log=log)
+
+    log(f"writing {out}/")
+    for name, fig in figs.items():
+        _io.save_figure_atomic(fig, out / name)
+    doc = {
+        "claims": [c.to_dict() for c in claims],
+        "parameters": params.to_dict(),
+        "terrain": study.terrain.name,
+        "direct": resolved_entry(study.direct),
+        "cvt": resolved_entry(study.cvt),
+        "alternatives": rows,
+        "ratio_min_for_20_percent_gain": gain_fix,
+        "figures": list(figs),
+    }
+    _io.write_json_atomic(out / "reproduction.json", doc)
+    _io.write_text_atomic(out / "reproduction.md",
+                          R.markdown_report(study, claims, rows, gain_fix, list(figs), P.to_toml(params)))
+
+    print(f"{'claim':<50s} {'paper':>9s} {'computed':>11s}  unit    status")
+    for c in claims:
+        comp = "—" if c.computed is None else f"{c.computed:.5g}"
+        print(f"{c.id:<50s} {c.paper:>9g} {comp:>11s}  {c.unit:<7s} {c.status}")
+    print(f"\nwrote {out}/reproduction.json, {out}/reproduction.md and {len(figs)} figures")
+    return 0

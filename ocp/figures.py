@@ -1,0 +1,174 @@
+"""Figures of the quasi-static results (the paper's Figs. 1-4, and ``curves --plot``).
+
+Plain functions of the data that return a :class:`matplotlib.figure.Figure`; no pyplot
+state, so they are safe in tests and in parallel runs.  Saving is left to
+:func:`ocp._io.save_figure_atomic`.  Infeasible points (beyond a top speed) are not
+drawn: each curve ends at its robot's top speed, which is marked.
+"""
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from models import transmission as TR
+
+DIRECT_STYLE = {"color": "tab:blue", "label": "direct drive"}
+CVT_STYLE = {"color": "tab:orange", "label": "CVT"}
+_FIGSIZE = (7.0, 4.4)
+
+
+def _new(figsize=_FIGSIZE):
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.add_subplot()
+
+
+def _feasible(values, state) -> np.ndarray:
+    return np.where(np.asarray(state["feasible"], dtype=bool), np.asarray(values, dtype=float), np.nan)
+
+
+def _mark_top_speeds(ax, curves, y_text, with_text=True):
+    """Dotted verticals at each robot's top speed (where the motor voltage limit binds)."""
+    for v, style, name in ((curves.top_speed_direct_m_s, DIRECT_STYLE, "direct"),
+                           (curves.top_speed_cvt_m_s, CVT_STYLE, "CVT")):
+        ax.axvline(v, color=style["color"], ls=":", lw=1.2)
+        if with_text:
+            ax.text(v, y_text, f"{name} top speed \n{v:.2f} m/s \n(V = V$_{{max}}$) ",
+                    color=style["color"], fontsize=8, va="top", ha="right",
+                    transform=ax.get_xaxis_transform())
+
+
+def cvt_efficiency_figure(ratio_min: float, ratio_max: float) -> Figure:
+    """Fig. 1: eq. (5) with the inverse rule below 1, over the CVT's ratio range."""
+    fig, ax = _new((6.4, 4.0))
+    pad = 0.08 * (ratio_max - ratio_min)
+    r = np.linspace(max(ratio_min - pad, 1e-3), ratio_max + pad, 800)
+    r = np.unique(np.append(r, 1.0))
+    inside = (r >= ratio_min) & (r <= ratio_max)
+    eta = TR.efficiency(r)
+    ax.plot(r, np.where(inside, eta, np.nan) * 100, color="tab:orange", lw=2,
+            label=r"$\eta_{CVT} = 0.93 - 0.06\,|\ln GR_{CVT}|$ (eq. 5)")
+    ax.plot(r, np.where(inside, np.nan, eta) * 100, color="tab:orange", lw=1, ls="--", alpha=0.5,
+            label="outside the CVT's range")
+    for b, name in ((ratio_min, "ratio_min"), (ratio_max, "ratio_max")):
+        ax.axvline(b, color="grey", ls=":", lw=1)
+        ax.text(b, 0.03, f" {name} = {b:g}\n η = {100 * TR.efficiency(b):.1f} %", fontsize=8,
+                color="grey", transform=ax.get_xaxis_transform(),
+                ha="left" if b == ratio_min else "right")
+    ax.plot([1.0], [93.0], "o", color="tab:orange")
+    ax.annotate("peak 93 % at GR = 1\n(kink of |ln GR|)", (1.0, 93.0), xytext=(1.25, 92.2),
+                fontsize=8, arrowprops={"arrowstyle": "->", "color": "grey"})
+    ax.set_xlabel(r"CVT gear ratio $GR_{CVT} = \omega_{in}/\omega_{out}$ (–)")
+    ax.set_ylabel("CVT efficiency (%)")
+    ax.set_title("Fig. 1: modelled CVT efficiency over its ratio range")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    return fig
+
+
+def powertrain_efficiency_figure(curves, crossover_m_s: float | None) -> Figure:
+    """Fig. 2: track power / battery power against speed for both robots."""
+    fig, ax = _new()
+    v = curves.speeds_m_s
+    for st, style in ((curves.direct, DIRECT_STYLE), (curves.cvt, CVT_STYLE)):
+        ax.plot(v, _feasible(st["powertrain_efficiency"], st) * 100, lw=2, **style)
+    if crossover_m_s is not None:
+        y = np.interp(crossover_m_s, v, np.nan_to_num(curves.direct["powertrain_efficiency"])) * 100
+        ax.plot([crossover_m_s], [y], "ko", ms=5)
+        ax.annotate(f"crossover {crossover_m_s:.3f} m/s\nCVT better below, direct above",
+                    (crossover_m_s, y), xytext=(crossover_m_s + 0.35, y - 22), fontsize=8,
+                    arrowprops={"arrowstyle": "->"})
+    _mark_top_speeds(ax, curves, 0.35)
+    ax.set_xlim(0, v[-1])
+    ax.set_ylim(0, 70)
+    ax.set_xlabel("robot speed (m/s)")
+    ax.set_ylabel("powertrain efficiency,\ntrack power / battery power (%)")
+    ax.set_title(f"Fig. 2: powertrain efficiency on {curves.terrain}")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    return fig
+
+
+def motor_efficiency_figure(curves, peak_efficiency: float, band: float,
+                            share_percent: float | None = None) -> Figure:
+    """Fig. 3: motor efficiency against speed (full range, and a zoom on the peak band)."""
+    fig = Figure(figsize=(7.0, 6.4), layout="constrained")
+    ax, zoom = fig.subplots(2, 1, sharex=True, height_ratios=(1.0, 1.0))
+    v = curves.speeds_m_s
+    lo, hi = 100 * (peak_efficiency - band), 100 * peak_efficiency
+    label = f"within {100 * band:g} point of the CVT motor's peak ({hi:.1f} %)"
+    if share_percent is not None:
+        label += f":\nthe CVT motor is there over {share_percent:.0f} % of [0, CVT top speed]"
+    for a in (ax, zoom):
+        a.axhspan(lo, hi, color="tab:green", alpha=0.18, label=label)
+        for st, style in ((curves.direct, DIRECT_STYLE), (curves.cvt, CVT_STYLE)):
+            a.plot(v, _feasible(st["motor_efficiency"], st) * 100, lw=2, **style)
+        a.set_xlim(0, v[-1])
+        a.grid(alpha=0.3)
+        a.set_ylabel("DC motor efficiency (%)")
+    _mark_top_speeds(ax, curves, 0.55)
+    _mark_top_speeds(zoom, curves, 0.0, with_text=False)
+    ax.set_ylim(0, 100)
+    zoom.set_ylim(hi - 6 * 100 * band, hi + 1.5 * 100 * band)
+    zoom.set_title("zoom on the peak band", fontsize=9)
+    zoom.set_xlabel("robot speed (m/s)")
+    ax.set_title(f"Fig. 3: motor efficiency on {curves.terrain}")
+    ax.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+def cvt_ratio_figure(curves, ratio_min: float, ratio_max: float, plateau=None,
+                     voltage_band=None) -> Figure:
+    """Fig. 4: the battery-power-optimal CVT ratio, its bounds, the plateau at 1."""
+    fig, ax = _new()
+    v = curves.speeds_m_s
+    moving = np.asarray(curves.cvt["motor_speed_rad_s"]) > 0
+    r = np.where(moving, _feasible(curves.cvt["cvt_ratio"], curves.cvt), np.nan)
+    for b, name in ((ratio_max, "ratio_max"), (ratio_min, "ratio_min")):
+        ax.axhline(b, color="grey", ls="--", lw=1)
+        ax.text(0.5 * v[-1], b, f"{name} = {b:g}", color="grey", fontsize=8, ha="center",
+                va="bottom")
+    if voltage_band is not None:
+        ax.axvspan(voltage_band.start_m_s, voltage_band.end_m_s, color="tab:red", alpha=0.10,
+                   label="motor at V$_{max}$: ratio falls to hold it")
+    if plateau is not None:
+        ax.plot([plateau.start_m_s, plateau.end_m_s], [1.0, 1.0], color="tab:green", lw=6, alpha=0.5,
+                solid_capstyle="butt",
+                label=f"plateau at exactly 1: {plateau.start_m_s:.2f}–{plateau.end_m_s:.2f} m/s")
+    ax.plot(v, r, lw=2, **CVT_STYLE)
+    ax.axvline(curves.top_speed_cvt_m_s, color=CVT_STYLE["color"], ls=":", lw=1.2)
+    ax.text(curves.top_speed_cvt_m_s, 0.5, f"CVT top speed \n{curves.top_speed_cvt_m_s:.2f} m/s ",
+            color=CVT_STYLE["color"], fontsize=8, ha="right", transform=ax.get_xaxis_transform())
+    ax.set_xlim(0, v[-1])
+    ax.set_ylim(0.4, 2.2)
+    ax.set_xlabel("robot speed (m/s)")
+    ax.set_ylabel(r"CVT gear ratio $GR_{CVT}$ (–)")
+    ax.set_title(f"Fig. 4: CVT ratio minimising battery power on {curves.terrain}")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False)
+    return fig
+
+
+def curves_figure(curves) -> Figure:
+    """``cvtplan curves --plot``: the four quantities of the table, both robots."""
+    fig = Figure(figsize=(10, 7), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True)
+    v = curves.speeds_m_s
+    marker = "o" if v.size <= 40 else None
+    panels = (("powertrain_efficiency", 100, "powertrain efficiency (%)"),
+              ("motor_efficiency", 100, "motor efficiency (%)"),
+              ("cvt_ratio", 1, r"CVT ratio $GR_{CVT}$ (–)"),
+              ("battery_power_W", 1, "battery power (W)"))
+    for ax, (key, scale, label) in zip(axes.flat, panels):
+        for st, style in ((curves.direct, DIRECT_STYLE), (curves.cvt, CVT_STYLE)):
+            if key == "cvt_ratio" and st is curves.direct:
+                continue
+            ax.plot(v, _feasible(st[key], st) * scale, marker=marker, ms=3, lw=1.6, **style)
+        _mark_top_speeds(ax, curves, 0.95, with_text=False)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("robot speed (m/s)")
+    axes[0, 0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(f"Quasi-static curves on {curves.terrain} (dotted: top speeds, "
+                 f"direct {curves.top_speed_direct_m_s:.2f} m/s, CVT {curves.top_speed_cvt_m_s:.2f} m/s)")
+    return fig
