@@ -242,8 +242,11 @@ def _sizing_report(name: str, cfg: Configuration, params) -> list[str]:
         L.append(row)
     last_change = (abs(s.iterations[-1].robot_mass_kg - s.iterations[-2].robot_mass_kg)
                    if len(s.iterations) > 1 else float("nan"))
+    final = s.iterations[-1].robot_mass_kg
+    within_g = next(k + 1 for k, it in enumerate(s.iterations) if abs(it.robot_mass_kg - final) < 1e-3)
     L += ["", f"  converged after {s.iteration_count} iterations (last mass change "
-              f"{last_change:.2e} kg < tolerance {params.sizing.tolerance_kg:g} kg)", ""]
+              f"{last_change:.2e} kg < tolerance {params.sizing.tolerance_kg:g} kg); within 1 g of "
+              f"the final mass after {within_g} (the paper: 'usually within five')", ""]
     m = cfg.motor
     src = "given in [motor]" if given else "sized, eqs. (18)-(21)"
     gsrc = "given in [fixed_gear]" if params.fixed_gear.ratio is not None else "eqs. (22)-(23)"

@@ -162,7 +162,10 @@ def curves_figure(curves) -> Figure:
         for st, style in ((curves.direct, DIRECT_STYLE), (curves.cvt, CVT_STYLE)):
             if key == "cvt_ratio" and st is curves.direct:
                 continue
-            ax.plot(v, _feasible(st[key], st) * scale, marker=marker, ms=3, lw=1.6, **style)
+            y = _feasible(st[key], st) * scale
+            if key == "cvt_ratio":  # at standstill the motors are off: no ratio to show
+                y = np.where(np.asarray(st["motor_speed_rad_s"]) > 0, y, np.nan)
+            ax.plot(v, y, marker=marker, ms=3, lw=1.6, **style)
         _mark_top_speeds(ax, curves, 0.95, with_text=False)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)

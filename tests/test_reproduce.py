@@ -1,0 +1,205 @@
+"""`cvtplan reproduce` through ocp.cli.main: reproduction.json against INTERFACE.md, the
+paper's numbers with stated tolerances, physical bounds computed by hand, the figures,
+and bad input (exit 2, one line, nothing written)."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ocp import reproduce as R
+from ocp.cli import main
+
+REQUIRED_IDS = [
+    "table3.no_load_speed_rad_s", "table3.no_load_current_A", "table3.armature_resistance_ohm",
+    "table3.motor_constant_Nm_per_A", "table3.fixed_gear_ratio", "fig2.crossover_speed_m_s",
+    "fig3.max_speed_gain_percent", "fig3.motor_peak_efficiency_speed_share_percent",
+    "fig4.low_speed_ratio", "fig4.plateau_ratio", "fig5.offset_recovered_percent",
+    "sec5.effective_efficiency_direct", "sec5.effective_efficiency_cvt",
+]
+PENDING_IDS = ["fig5.offset_recovered_percent", "sec5.effective_efficiency_direct",
+               "sec5.effective_efficiency_cvt"]
+#: Table III of the paper.
+TABLE3 = {"no_load_speed_rad_s": 714.0, "no_load_current_A": 1.04, "armature_resistance_ohm": 0.17,
+          "motor_constant_Nm_per_A": 0.039, "fixed_gear_ratio": 27.0}
+FIGURES = ["fig1_cvt_efficiency.png", "fig2_powertrain_efficiency.png",
+           "fig3_motor_efficiency.png", "fig4_cvt_ratio.png"]
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    d = tmp_path_factory.mktemp("repro") / "out"
+    assert main(["reproduce", "--out", str(d)]) == 0
+    return d
+
+
+@pytest.fixture(scope="module")
+def doc(out):
+    return json.loads((out / "reproduction.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def claims(doc):
+    return {c["id"]: c for c in doc["claims"]}
+
+
+def test_claims_structure(doc, claims):
+    assert [c["id"] for c in doc["claims"]][:len(REQUIRED_IDS)] == REQUIRED_IDS
+    for c in doc["claims"]:
+        assert {"id", "paper", "computed", "unit", "assumption", "status", "tolerance"} <= set(c)
+        assert c["status"] in ("pass", "fail", "pending")
+        assert isinstance(c["assumption"], str) and len(c["assumption"]) > 20
+        assert isinstance(c["tolerance"], float) and c["tolerance"] > 0
+    assert {"direct", "cvt", "parameters"} <= set(doc)
+    for name in ("direct", "cvt"):
+        assert {"mass_kg", "motor", "fixed_gear_ratio"} <= set(doc[name])
+
+
+@pytest.mark.parametrize("cid", PENDING_IDS)
+def test_later_claims_are_pending(claims, cid):
+    c = claims[cid]
+    assert c["computed"] is None and c["status"] == "pending" and "pending" in c["assumption"]
+
+
+@pytest.mark.parametrize("key", list(TABLE3))
+def test_table3_within_5_percent(claims, key):
+    c = claims[f"table3.{key}"]
+    assert c["paper"] == TABLE3[key]
+    assert abs(c["computed"] - TABLE3[key]) / TABLE3[key] <= 0.05
+    assert c["status"] == "pass"
+
+
+def test_fig2_crossover_near_half_a_metre_per_second(claims):
+    c = claims["fig2.crossover_speed_m_s"]
+    assert 0.4 <= c["computed"] <= 0.7  # the paper: CVT better below 0.5 m/s, direct above
+    assert c["status"] == "pass"
+
+
+def test_fig4_ratios_exact(claims):
+    low, plateau = claims["fig4.low_speed_ratio"], claims["fig4.plateau_ratio"]
+    assert low["computed"] == pytest.approx(2.0, abs=1e-6)
+    assert plateau["computed"] == pytest.approx(1.0, abs=1e-6)
+    a, b = plateau["details"]["plateau_m_s"]
+    assert 0 < a < b  # a real interval, not a single grid point
+    assert plateau["details"]["max_deviation"] <= 1e-6
+    assert str(round(a, 4)) in plateau["assumption"] or f"{a:.4f}" in plateau["assumption"]
+
+
+def test_top_speeds_below_back_emf_bound(doc, claims):
+    """By hand: the motor voltage exceeds its back-EMF K w, so V <= V_max needs
+    v <= V_max r_w / (K GR_CVT GR_F); the CVT can use GR_CVT = 0.57, direct drive 1."""
+    c = claims["fig3.max_speed_gain_percent"]
+    vd, vc = c["details"]["top_speed_direct_m_s"], c["details"]["top_speed_cvt_m_s"]
+    k = doc["direct"]["motor"]["motor_constant_Nm_per_A"]
+    gr = doc["direct"]["fixed_gear_ratio"]
+    assert 0 < vd < 28.8 * 0.1 / (k * gr)
+    assert vd < vc < 28.8 * 0.1 / (k * 0.57 * gr)
+    assert c["computed"] == pytest.approx(100 * (vc / vd - 1), rel=1e-12)
+    assert "m/s" in c["assumption"]
+
+
+def test_peak_share_defined_on_stated_range(claims):
+    c = claims["fig3.motor_peak_efficiency_speed_share_percent"]
+    lo, hi = c["details"]["speed_range_m_s"]
+    assert lo == 0.0 and hi == pytest.approx(
+        claims["fig3.max_speed_gain_percent"]["details"]["top_speed_cvt_m_s"], rel=1e-12)
+    assert 0 < c["computed"] < 100
+    # a motor with a fixed ratio cannot stay near its peak over as much of the range
+    assert c["details"]["direct_share_percent"] < c["computed"]
+    assert "percentage point" in c["assumption"] and f"{hi:.4f}" in c["assumption"]
+
+
+def test_ratio_min_for_20_percent_gain_cross_checked(doc, tmp_path):
+    """The explanatory ratio_min, fed back through `curves`, gives a 20 % gain."""
+    fix = doc["ratio_min_for_20_percent_gain"]
+    r = fix["ratio_min"]
+    assert 0.57 < r < 1.0
+    f = tmp_path / "p.toml"
+    f.write_text(f"[cvt]\nratio_min = {r!r}\n")
+    path = tmp_path / "c.json"
+    assert main(["curves", "--params", str(f), "--speeds", "1", "--json", str(path)]) == 0
+    d = json.loads(path.read_text())
+    assert d["cvt"]["top_speed_m_s"] / d["direct"]["top_speed_m_s"] == pytest.approx(1.2, abs=1e-5)
+
+
+def test_markdown_report(out, claims):
+    md = (out / "reproduction.md").read_text()
+    for cid in REQUIRED_IDS:
+        assert f"`{cid}`" in md
+    for label in ["robot.design_speed_m_s = 2.5", "robot.design_speed_m_s = 2.6",
+                  "sizing.power_basis = motor_output", "sizing.power_basis = track_per_motor",
+                  "sizing.power_basis = track_total", "sizing.efficiency_point = max_voltage",
+                  "sizing.efficiency_point = required_power", "motor.max_voltage_V = 28.8",
+                  "motor.max_voltage_V = 28",
+                  *[f"robot.design_terrain = {t}" for t in
+                    ("asphalt", "grass", "tile", "dirt", "gravel", "brush")]]:
+        assert f"| {label}" in md, label
+    assert "ratio_min" in md and "20 %" in md
+    assert "**pass**" in md and "**pending**" in md
+
+
+def test_alternatives_change_table3(doc):
+    rows = {r["setting"]: r for r in doc["alternatives"]}
+    # more power to size for -> a smaller armature resistance (eq. 20 falls with P_req)
+    a, b = rows["sizing.power_basis = track_per_motor"], rows["sizing.power_basis = track_total"]
+    assert a["required_power_W"] < b["required_power_W"]
+    assert a["table3"]["armature_resistance_ohm"] > b["table3"]["armature_resistance_ohm"]
+    # eq. (21): a lower V_max gives a lower no-load speed
+    v288, v28 = rows["motor.max_voltage_V = 28.8"], rows["motor.max_voltage_V = 28"]
+    assert v28["table3"]["no_load_speed_rad_s"] < v288["table3"]["no_load_speed_rad_s"]
+
+
+@pytest.mark.parametrize("name", FIGURES)
+def test_figures_non_trivial(out, name):
+    import matplotlib.image as mpimg
+
+    path = out / name
+    assert path.stat().st_size > 20_000
+    img = mpimg.imread(str(path))
+    assert img.shape[0] > 300 and img.shape[1] > 400
+    assert float(np.std(img[..., :3])) > 0.05  # not a blank canvas
+
+
+# ---------------------------------------------------------------------------- units
+def test_claim_registry_is_extensible():
+    specs = list(R.CLAIMS)
+    spec = R.ClaimSpec("test.answer", 42.0, "1", 0.01, "relative", lambda st: (42.2, "a test claim"))
+    from models.params import paper_preset
+
+    (c,) = R.run_claims(R.Study(paper_preset()), [spec])  # lazy: the study computes nothing here
+    assert (c.id, c.computed, c.status, c.tolerance_kind) == ("test.answer", 42.2, "pass", "relative")
+    assert R.judge(spec, 42.2) == "pass" and R.judge(spec, 43.0) == "fail"
+    assert R.judge(spec, None) == "pending" and R.judge(spec, math.nan) == "fail"
+    with pytest.raises(ValueError):
+        R.claim("table3.fixed_gear_ratio", 27.0, "1", 0.05)(lambda st: (27.0, ""))
+    assert R.CLAIMS == specs
+
+
+def test_vectorised_edge_search_finds_a_known_edge():
+    edge = math.pi / 3
+    x = R.last_true(lambda v: np.asarray(v) <= edge, 0.0, 5.0, tol=1e-12)
+    assert x <= edge and edge - x < 1e-11
+
+
+# ---------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("text,named", [("[robot]\nbase_mass_kg = 0\n", "robot.base_mass_kg"),
+                                        ("[cvt]\nratio_mni = 0.5\n", "ratio_min")])
+def test_bad_params_write_nothing(tmp_path, capsys, text, named):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    d = tmp_path / "out"
+    rc = main(["reproduce", "--out", str(d), "--params", str(f)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0]
+    assert not d.exists()
+
+
+def test_out_is_a_file(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["reproduce", "--out", str(f)]) == 2
+    assert "--out" in capsys.readouterr().err
