@@ -1,0 +1,22 @@
+"""Missions: what the robot drives.  Formats in ../shared/INTERFACE.md; conventions in
+:mod:`missions.mission` (samples), :mod:`missions.segments` (TOML segments and their
+acceleration shaping), :mod:`missions.synth` (histogram synthesis) and
+:mod:`missions.importer` (robot logs)."""
+from .catalog import (EOD_PAPER_HISTOGRAM, EOD_PAPER_SYNTHESIS, builtin_names, builtin_summaries,
+                      eod_paper_mission, load_builtin, load_mission)
+from .csv_format import DEFAULT_TERRAIN, load_csv, parse_csv, save_csv, to_csv_text
+from .importer import LOG_TERRAIN_MAP, ImportReport, import_log
+from .mission import MAX_SAMPLES, Mission
+from .segments import Segment, SegmentPlan
+from .synth import SpeedHistogram, measured_percents, synthesize
+from .toml_format import load_toml, parse_toml, save_toml, to_toml_text
+
+__all__ = [
+    "EOD_PAPER_HISTOGRAM", "EOD_PAPER_SYNTHESIS", "builtin_names", "builtin_summaries",
+    "eod_paper_mission", "load_builtin", "load_mission",
+    "DEFAULT_TERRAIN", "load_csv", "parse_csv", "save_csv", "to_csv_text",
+    "LOG_TERRAIN_MAP", "ImportReport", "import_log",
+    "MAX_SAMPLES", "Mission", "Segment", "SegmentPlan",
+    "SpeedHistogram", "measured_percents", "synthesize",
+    "load_toml", "parse_toml", "save_toml", "to_toml_text",
+]

@@ -1,0 +1,55 @@
+"""Checked conversion of user-given scalars (TOML values, function arguments).
+
+Every check raises :class:`models.errors.InputError` naming the key, the value and what is
+allowed, in the form ``key = value: must be ...``.  Booleans are not numbers here (TOML
+``true`` is not a speed), and integers too large for a float are "not finite".
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from models.errors import InputError
+
+_NUMBER_TYPES = (int, float, np.integer, np.floating)
+
+
+def number(key: str, value, allowed: str, ok: Callable[[float], bool]) -> float:
+    """``value`` as a float when it is a finite number passing ``ok``, else an InputError."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, _NUMBER_TYPES):
+        raise InputError(f"{key} = {_show(value)}: must be a number, {allowed}")
+    try:
+        f = float(value)
+    except OverflowError:
+        f = math.inf
+    if not (math.isfinite(f) and ok(f)):
+        raise InputError(f"{key} = {_show(value)}: must be {allowed}")
+    return f
+
+
+def positive(key: str, value) -> float:
+    return number(key, value, "a finite number > 0", lambda f: f > 0)
+
+
+def nonnegative(key: str, value) -> float:
+    return number(key, value, "a finite number >= 0", lambda f: f >= 0)
+
+
+def integer(key: str, value, minimum: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise InputError(f"{key} = {_show(value)}: must be an integer >= {minimum}")
+    return int(value)
+
+
+def text(key: str, value) -> str:
+    if not isinstance(value, str):
+        raise InputError(f"{key} = {_show(value)}: must be a string")
+    return value
+
+
+def _show(value) -> str:
+    """A short repr for messages (fuzzed input can be huge)."""
+    s = repr(value)
+    return s if len(s) <= 60 else s[:57] + "..."

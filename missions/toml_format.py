@@ -1,0 +1,138 @@
+"""Mission TOML files (INTERFACE.md): segments, shaped as :mod:`missions.segments` says.
+
+```toml
+name = "site-inspection"          # optional; default: the file name without extension
+description = "what and why"      # optional: assumptions, sources
+accel_limit_m_s2 = 0.5            # optional; without it a speed change takes one sample period
+sample_period_s = 1.0             # optional; default 1 s (breakpoints are added exactly)
+
+[[segment]]
+duration_s = 30.0                 # exactly one of duration_s or distance_m
+speed_m_s = 0.0
+terrain = "asphalt"               # a Table I name
+grade_percent = 0.0               # optional, default 0; positive uphill
+```
+
+Errors name the file and the key, ``plan.toml: segment[3].speed_m_s = -1: must be ...``
+(segments numbered from 1 in file order); TOML syntax errors keep tomllib's line and
+column.  Unknown keys are errors that suggest the nearest known key.
+The writer reproduces the segment description (floats as ``repr``), so a mission built
+from segments reads back equal, samples bit for bit.
+"""
+from __future__ import annotations
+
+import os
+import tomllib
+from pathlib import Path
+
+from models.errors import InputError, suggest
+
+from . import _values
+from ._files import decode_utf8, read_bytes, write_text_atomic
+from .mission import Mission
+from .segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan
+
+TOP_KEYS = ("name", "description", "accel_limit_m_s2", "sample_period_s", "segment")
+SEGMENT_KEYS = ("duration_s", "distance_m", "speed_m_s", "terrain", "grade_percent")
+_REQUIRED_SEGMENT_KEYS = ("speed_m_s", "terrain")
+
+
+def parse_toml(data: bytes | str, source: str = "<toml>") -> Mission:
+    """A mission from TOML bytes or text; ``source`` is the file name used in errors."""
+    raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else bytes(data)
+    text = decode_utf8(raw, source)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{source}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise InputError(f"{source}: not valid TOML: nested too deeply") from None
+    return mission_from_dict(doc, source)
+
+
+def mission_from_dict(doc: dict, source: str) -> Mission:
+    """The mission of a parsed TOML document (see the module docstring for the keys)."""
+    where = f"{source}: "
+    for key in doc:
+        if key not in TOP_KEYS:
+            raise InputError(f"{where}unknown key {key!r}{suggest(key, TOP_KEYS)}; "
+                             f"known keys: {', '.join(TOP_KEYS)}")
+    if "segment" not in doc:
+        raise InputError(f"{where}no segments: give at least one [[segment]] table")
+    tables = doc["segment"]
+    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+        raise InputError(f"{where}segment must be an array of tables ([[segment]])")
+    segments = tuple(_segment(t, f"{source}: segment[{i}]") for i, t in enumerate(tables, start=1))
+    accel = doc.get("accel_limit_m_s2")  # optional by the format: None means "no limit given"
+    plan = SegmentPlan(segments, accel, doc.get("sample_period_s", DEFAULT_SAMPLE_PERIOD_S),
+                       where=where)
+    name = _values.text(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
+    if not name.strip():
+        raise InputError(f"{where}name = {name!r}: must not be empty")
+    description = _values.text(f"{where}description", doc.get("description", ""))
+    return plan.to_mission(name, description)
+
+
+def _segment(table: dict, where: str) -> Segment:
+    for key in table:
+        if key not in SEGMENT_KEYS:
+            raise InputError(f"{where}: unknown key {key!r}{suggest(key, SEGMENT_KEYS)}; "
+                             f"segment keys: {', '.join(SEGMENT_KEYS)}")
+    for key in _REQUIRED_SEGMENT_KEYS:
+        if key not in table:
+            raise InputError(f"{where}: missing {key}")
+    return Segment(where=where, **table)
+
+
+def load_toml(path: str | os.PathLike) -> Mission:
+    """Read a mission TOML file (see the module docstring)."""
+    return parse_toml(read_bytes(path, "mission file"), str(path))
+
+
+def to_toml_text(mission: Mission) -> str:
+    """The TOML segment file of a mission that was built from segments."""
+    plan = mission.segment_plan
+    if plan is None:
+        raise InputError(f"mission {mission.name!r} has no segment description (it was read from "
+                         "samples): save it as CSV instead")
+    lines = [f"name = {_basic_string(mission.name)}"]
+    if mission.description:
+        lines.append(f"description = {_multiline_string(mission.description)}")
+    if plan.accel_limit_m_s2 is not None:
+        lines.append(f"accel_limit_m_s2 = {plan.accel_limit_m_s2!r}")
+    lines.append(f"sample_period_s = {plan.sample_period_s!r}")
+    for seg in plan.segments:
+        lines += ["", "[[segment]]"]
+        if seg.duration_s is not None:
+            lines.append(f"duration_s = {seg.duration_s!r}")
+        else:
+            lines.append(f"distance_m = {seg.distance_m!r}")
+        lines += [f"speed_m_s = {seg.speed_m_s!r}", f"terrain = {_basic_string(seg.terrain)}"]
+        if seg.grade_percent != 0 or str(seg.grade_percent).startswith("-"):
+            lines.append(f"grade_percent = {seg.grade_percent!r}")
+    return "\n".join(lines) + "\n"
+
+
+def save_toml(mission: Mission, path: str | os.PathLike) -> None:
+    """Write the mission's segment description as TOML, atomically."""
+    write_text_atomic(path, to_toml_text(mission))
+
+
+def _escape(ch: str) -> str:
+    return {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f",
+            "\r": "\\r"}.get(ch) or (f"\\u{ord(ch):04x}" if ord(ch) < 0x20 or ord(ch) == 0x7F else ch)
+
+
+def _basic_string(s: str) -> str:
+    """A one-line TOML basic string (every control character escaped)."""
+    return '"' + "".join(map(_escape, s)) + '"'
+
+
+def _multiline_string(s: str) -> str:
+    """A TOML multi-line basic string keeping line breaks readable.
+
+    The newline right after the opening quotes is trimmed by TOML, so the text starts on
+    the next line; quotes and backslashes are escaped, so no ``\"\"\"`` can end it early.
+    """
+    body = "".join("\n" if ch == "\n" else _escape(ch) for ch in s)
+    return '"""\n' + body + '"""'
