@@ -68,6 +68,8 @@ class RobotParams:
     regenerative_braking: bool = False
 
     def __post_init__(self):
+        if isinstance(self.design_terrain, str):  # Table I names are case-insensitive
+            object.__setattr__(self, "design_terrain", self.design_terrain.strip().lower())
         _positive(self, "robot", "base_mass_kg", "wheel_radius_m", "design_speed_m_s",
                   "low_speed_floor_m_s")
         _nonnegative(self, "robot", "accessory_power_W", "standstill_speed_m_s")
@@ -329,7 +331,7 @@ def from_dict(data: dict, where: str = "") -> Parameters:
     if not isinstance(data, dict):
         raise InputError(f"{where}parameters must be a table")
     preset = data.get("preset", "paper")
-    if preset not in PRESETS:
+    if not isinstance(preset, str) or preset not in PRESETS:
         raise InputError(f"{where}preset = {preset!r}: unknown preset{suggest(str(preset), PRESETS)}; "
                          f"known: {', '.join(PRESETS)}")
     base = PRESETS[preset]()

@@ -7,8 +7,8 @@ Per motor (one motor, one fixed gear and, on the CVT robot, one CVT per driven s
   eta      = eta_F * eta_CVT                        eq. (6), typo fixed: efficiencies in
                                                      series multiply (printed as a sum)
   P_shaft  = F V / eta             if F >= 0        eq. (6)-(7), eq. (7)'s left side is
-           = 0                     if F < 0          P_move (typo fixed); braking: the
-           = F V eta               if F < 0, regen   brakes take the surplus unless regen
+           = F V eta               if F < 0          P_move (typo fixed); braking: the
+                                                     wheels back-drive the gears
   omega_m  = V GR_CVT GR_F / r_w                    eq. (8), typo fixed: GR = w_in/w_out
                                                      so the motor turns faster (eq. 3)
   T        = P_shaft / (n omega_m) + J d(omega_m)/dt rotor inertia reflected through the
@@ -21,7 +21,9 @@ Per motor (one motor, one fixed gear and, on the CVT robot, one CVT per driven s
 
 Without regeneration the current is clipped at zero: when the load would drive the motor
 as a generator (I < 0), the motor is unpowered and the brakes and the motor's own
-friction absorb the surplus, so the battery supplies nothing to it.  At standstill
+friction absorb the surplus, so the battery supplies nothing to it.  A gentle
+deceleration that the motor's no-load friction alone would overdo still needs a small
+positive current (0 < I < K omega / R_h), which the battery supplies.  At standstill
 (V < robot.standstill_speed_m_s) the motors are off and only the accessory load draws.
 
 Every function here works on floats, numpy arrays and CasADi symbols.  ``cfg`` is a
@@ -73,17 +75,18 @@ def motor_speed_rad_s(cfg, speed_m_s, cvt_ratio=1.0):
 def motor_torque_Nm(cfg, force_N, cvt_ratio=1.0, eta=None, motor_accel_rad_s2=0.0):
     """Torque per motor: the load through the gears (eqs. 6-7) plus the rotor's J dw/dt.
 
-    The load torque is F r_w / (n GR_CVT GR_F eta) when driving; braking gives 0, or
-    F r_w eta / (n GR_CVT GR_F) with regeneration.  Written with the force, not P/omega,
-    so it is finite at zero speed.
+    Driving (F >= 0) the motor supplies F r_w / (n GR_CVT GR_F eta); braking (F < 0) the
+    wheels drive the gears backwards and the motor sees F r_w eta / (n GR_CVT GR_F) (the
+    gear losses help braking).  Whether a negative current is allowed (regeneration) is
+    decided on the current, see :func:`operating_point_from_force`.  Written with the
+    force, not P/omega, so it is finite at zero speed.
     """
     if eta is None:
         eta = drivetrain_efficiency(cfg, cvt_ratio)
     n = cfg.robot.motor_count
     lever = cfg.robot.wheel_radius_m / (n * cvt_ratio * cfg.fixed_gear_ratio)
     driving = B.fmax(force_N, 0.0) * lever / eta
-    braking = B.fmin(force_N, 0.0) * lever
-    braking = braking * eta if cfg.robot.regenerative_braking else 0.0 * braking
+    braking = B.fmin(force_N, 0.0) * lever * eta
     return driving + braking + cfg.motor.rotor_inertia_kg_m2 * motor_accel_rad_s2
 
 
@@ -109,6 +112,8 @@ def operating_point_from_force(cfg, speed_m_s, force_N, cvt_ratio=1.0, accel_m_s
     denominator is not positive.
     """
     v = speed_m_s
+    if not cfg.has_cvt:  # the direct-drive robot has no CVT: its ratio is 1
+        cvt_ratio, cvt_ratio_rate_per_s = 1.0, 0.0
     moving = B.where(v >= cfg.robot.standstill_speed_m_s, 1.0 + 0.0 * v, 0.0 * v)
     eta = drivetrain_efficiency(cfg, cvt_ratio)
     w = motor_speed_rad_s(cfg, v, cvt_ratio)

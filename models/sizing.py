@@ -214,11 +214,12 @@ def size_drive(
                 robot_mass_kg=new_mass,
                 iterations=tuple(history),
             )
+        change = abs(new_mass - mass)
         if not math.isfinite(new_mass):
             break
         mass = new_mass
     raise ConvergenceError(
         f"sizing: the robot mass did not settle within {max_iterations} iterations "
-        f"(last change {abs(new_mass - mass):.3g} kg, tolerance {tolerance_kg:g} kg); "
+        f"(last change {change:.3g} kg, tolerance {tolerance_kg:g} kg); "
         "raise sizing.max_iterations or check the design speed and masses"
     )
