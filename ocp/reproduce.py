@@ -206,7 +206,7 @@ class Study:
                 roots.append(float(brentq(self.efficiency_difference, v[i], v[i + 1], xtol=1e-10)))
         return roots
 
-    @property
+    @cached_property
     def crossover_m_s(self) -> float | None:
         """The first speed where the CVT's advantage turns into a deficit (Fig. 2)."""
         for r in self.crossovers_m_s:

@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-sys.path.insert(0, "/work/main/tests")
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
 from test_models_powertrain import (DIRECT, GR_F, I0, K, MASS_DIRECT, N_MOTORS, RA, R_W, TABLE_I, W0,  # noqa
                                     eta5, make_cfg, paper_chain)
 
