@@ -322,11 +322,12 @@ def reproduce_command(args) -> int:
 
     log("figures")
     share = study.peak_share("cvt")
+    limits = {name: study.binding_limit(name) for name in ("direct", "cvt")}
     figs = {
         "fig1_cvt_efficiency.png": F.cvt_efficiency_figure(params.cvt.ratio_min, params.cvt.ratio_max),
-        "fig2_powertrain_efficiency.png": F.powertrain_efficiency_figure(curves, study.crossover_m_s),
+        "fig2_powertrain_efficiency.png": F.powertrain_efficiency_figure(curves, study.crossover_m_s, limits),
         "fig3_motor_efficiency.png": F.motor_efficiency_figure(
-            curves, share["peak_efficiency"], R.PEAK_BAND_EFFICIENCY, share["share_percent"]),
+            curves, share["peak_efficiency"], R.PEAK_BAND_EFFICIENCY, share["share_percent"], limits),
         "fig4_cvt_ratio.png": F.cvt_ratio_figure(curves, params.cvt.ratio_min, params.cvt.ratio_max,
                                                  study.plateau, study.voltage_band),
     }

@@ -26,13 +26,16 @@ def _feasible(values, state) -> np.ndarray:
     return np.where(np.asarray(state["feasible"], dtype=bool), np.asarray(values, dtype=float), np.nan)
 
 
-def _mark_top_speeds(ax, curves, y_text, with_text=True):
-    """Dotted verticals at each robot's top speed (where the motor voltage limit binds)."""
-    for v, style, name in ((curves.top_speed_direct_m_s, DIRECT_STYLE, "direct"),
-                           (curves.top_speed_cvt_m_s, CVT_STYLE, "CVT")):
+def _mark_top_speeds(ax, curves, y_text, with_text=True, limits=None):
+    """Dotted verticals at each robot's top speed, labelled with the limit that binds there
+    (``limits = {"direct": "V = V$_{max}$", "cvt": ...}``)."""
+    limits = limits or {}
+    for v, style, name, dy in ((curves.top_speed_direct_m_s, DIRECT_STYLE, "direct", 0.0),
+                               (curves.top_speed_cvt_m_s, CVT_STYLE, "CVT", 0.17)):
         ax.axvline(v, color=style["color"], ls=":", lw=1.2)
-        if with_text:
-            ax.text(v, y_text, f"{name} top speed \n{v:.2f} m/s \n(V = V$_{{max}}$) ",
+        if with_text:  # the CVT label sits lower, so that close top speeds stay legible
+            limit = limits.get(name.lower(), "limit")
+            ax.text(v, y_text - dy, f"{name} top speed \n{v:.2f} m/s \n({limit}) ",
                     color=style["color"], fontsize=8, va="top", ha="right",
                     transform=ax.get_xaxis_transform())
 
@@ -65,7 +68,7 @@ def cvt_efficiency_figure(ratio_min: float, ratio_max: float) -> Figure:
     return fig
 
 
-def powertrain_efficiency_figure(curves, crossover_m_s: float | None) -> Figure:
+def powertrain_efficiency_figure(curves, crossover_m_s: float | None, limits=None) -> Figure:
     """Fig. 2: track power / battery power against speed for both robots."""
     fig, ax = _new()
     v = curves.speeds_m_s
@@ -77,19 +80,19 @@ def powertrain_efficiency_figure(curves, crossover_m_s: float | None) -> Figure:
         ax.annotate(f"crossover {crossover_m_s:.3f} m/s\nCVT better below, direct above",
                     (crossover_m_s, y), xytext=(crossover_m_s + 0.35, y - 22), fontsize=8,
                     arrowprops={"arrowstyle": "->"})
-    _mark_top_speeds(ax, curves, 0.35)
+    _mark_top_speeds(ax, curves, 0.35, limits=limits)
     ax.set_xlim(0, v[-1])
     ax.set_ylim(0, 70)
     ax.set_xlabel("robot speed (m/s)")
     ax.set_ylabel("powertrain efficiency,\ntrack power / battery power (%)")
     ax.set_title(f"Fig. 2: powertrain efficiency on {curves.terrain}")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    ax.legend(loc="center right")
     return fig
 
 
 def motor_efficiency_figure(curves, peak_efficiency: float, band: float,
-                            share_percent: float | None = None) -> Figure:
+                            share_percent: float | None = None, limits=None) -> Figure:
     """Fig. 3: motor efficiency against speed (full range, and a zoom on the peak band)."""
     fig = Figure(figsize=(7.0, 6.4), layout="constrained")
     ax, zoom = fig.subplots(2, 1, sharex=True, height_ratios=(1.0, 1.0))
@@ -105,7 +108,7 @@ def motor_efficiency_figure(curves, peak_efficiency: float, band: float,
         a.set_xlim(0, v[-1])
         a.grid(alpha=0.3)
         a.set_ylabel("DC motor efficiency (%)")
-    _mark_top_speeds(ax, curves, 0.55)
+    _mark_top_speeds(ax, curves, 0.72, limits=limits)
     _mark_top_speeds(zoom, curves, 0.0, with_text=False)
     ax.set_ylim(0, 100)
     zoom.set_ylim(hi - 6 * 100 * band, hi + 1.5 * 100 * band)

@@ -69,20 +69,28 @@ def last_true(pred: Callable[[np.ndarray], np.ndarray], inside: float, outside: 
     return float(inside)
 
 
-def top_speed_m_s(cfg: Configuration, terrain: Terrain, upper_m_s: float = 50.0) -> float:
-    """The same top speed as :func:`ocp.quasi_static.top_speed_m_s` (highest speed where the
-    pointwise optimum is feasible), found with the vectorised bisection :func:`last_true`:
-    about 8 calls of the optimum instead of 60."""
-    floor = cfg.robot.low_speed_floor_m_s
+def top_speed_m_s(cfg: Configuration, terrain: Terrain, upper_m_s: float = 50.0,
+                  scan_points: int = 257) -> float:
+    """The highest steady speed where the pointwise optimum is feasible (0 if none is).
 
+    The criterion of :func:`ocp.quasi_static.top_speed_m_s`, found differently: a scan of
+    ``scan_points`` speeds from the low-speed floor to ``upper_m_s`` in one vectorised call,
+    then :func:`last_true` after the last feasible one: about 8 calls of the optimum
+    instead of 60.  The scan also copes with robots that cannot crawl at the floor speed
+    but can drive faster (a current limit against eq. (1)'s large low-speed force), where
+    a bisection from the floor would report 0.
+    """
     def feasible(v):
         return Q.optimal_ratio(cfg, terrain, np.asarray(v, dtype=float))[1]
 
-    if not feasible(np.array([floor]))[0]:
+    grid = np.linspace(cfg.robot.low_speed_floor_m_s, upper_m_s, scan_points)
+    ok = np.asarray(feasible(grid), dtype=bool)
+    if not ok.any():
         return 0.0
-    if feasible(np.array([upper_m_s]))[0]:
+    k = int(np.flatnonzero(ok)[-1])
+    if k == grid.size - 1:
         return float(upper_m_s)
-    return last_true(feasible, floor, upper_m_s, tol=1e-12)
+    return last_true(feasible, float(grid[k]), float(grid[k + 1]), tol=1e-12)
 
 
 # ----------------------------------------------------------------------------- study
@@ -268,6 +276,23 @@ class Study:
         return {"share_percent": 100.0 * float(np.mean(inside)), "peak_efficiency": peak,
                 "range_m_s": (0.0, vc)}
 
+    def binding_limit(self, cfg_name: str) -> str:
+        """Which limit stops ``cfg_name`` at its top speed: "V = V_max", "I = I_max" or none."""
+        cfg = self.configs[cfg_name]
+        v = self.top_speeds_m_s[0 if cfg_name == "direct" else 1]
+        if v <= 0:
+            return "no feasible speed"
+        s = self._state(cfg, v)
+        m = cfg.motor
+        names = []
+        # the top speed is the last feasible point of a 1e-12 m/s search: a limit binds
+        # there to well within 1e-3 of its value
+        if s["motor_voltage_V"] >= m.max_voltage_V * (1 - 1e-3):
+            names.append("V = V$_{max}$")
+        if math.isfinite(m.max_current_A) and s["motor_current_A"] >= m.max_current_A * (1 - 1e-3):
+            names.append("I = I$_{max}$")
+        return ", ".join(names) if names else "search bound"
+
     # -- Table III -------------------------------------------------------------
     def table3(self) -> dict[str, float]:
         d = self.direct
@@ -406,6 +431,10 @@ def _crossover(study: Study):
 def _speed_gain(study: Study):
     vd, vc = study.top_speeds_m_s
     m = study.cvt.motor
+    if vd <= 0:
+        return (math.nan, f"the direct-drive robot has no feasible steady speed on "
+                          f"{study.terrain.name}: no gain can be formed (CVT top speed {vc:.4f} m/s)",
+                {"top_speed_direct_m_s": vd, "top_speed_cvt_m_s": vc})
     limits = f"V <= V_max = {m.max_voltage_V:g} V"
     if math.isfinite(m.max_current_A):
         limits += f", I <= {m.max_current_A:g} A"
@@ -540,6 +569,10 @@ def ratio_min_for_gain(params: Parameters, gain_percent: float = 20.0,
     base = Study(params)
     vd = base.top_speeds_m_s[0]
     terrain = base.terrain
+    if vd <= 0:
+        return {"gain_percent": gain_percent, "top_speed_direct_m_s": vd, "ratio_min": None,
+                "top_speed_cvt_m_s": None, "gain_at_bounds_percent": None,
+                "search_interval": None, "reason": "the direct-drive robot cannot drive at all"}
     cache: dict[float, float] = {}
 
     def top_cvt(rmin):
@@ -610,18 +643,23 @@ def markdown_report(study: Study, claims: list[Claim], rows: list[dict], gain_fi
     L += ["", "### Assumptions", ""]
     L += [f"- `{c.id}`: {c.assumption}" for c in claims]
 
-    L += ["", "## Why the top-speed gain is larger than the paper's 20 %", "",
-          f"The direct-drive robot reaches V_max = {study.direct.motor.max_voltage_V:g} V at "
-          f"{vd:.3f} m/s. The CVT robot can shift below 1 down to ratio_min = "
-          f"{study.params.cvt.ratio_min:g}, which lowers the motor speed (and its back-EMF) by "
-          f"that factor at a given robot speed, so it stays under V_max up to {vc:.3f} m/s "
-          f"(+{study.max_speed_gain_percent:.1f} %). Nothing else limits it in the model "
-          "(no current limit in the preset)."]
+    def lim(name):
+        return study.binding_limit(name).replace("$_{max}$", "_max")
+
+    L += ["", "## The top-speed gain against the paper's 20 %", "",
+          f"The direct-drive robot stops at {vd:.3f} m/s ({lim('direct')}), the CVT robot at "
+          f"{vc:.3f} m/s ({lim('cvt')}): {_fmt(study.max_speed_gain_percent, 1, True)} %. "
+          f"Shifting below 1, down to ratio_min = {study.params.cvt.ratio_min:g}, lowers the motor "
+          "speed, and with it the back-EMF, by that factor at a given robot speed, so the CVT "
+          f"motor stays under V_max = {study.cvt.motor.max_voltage_V:g} V past the speed "
+          "where the direct-drive motor reaches it."]
     if gain_fix.get("ratio_min") is not None:
         L.append(f"A gain of {gain_fix['gain_percent']:g} % would follow from ratio_min = "
                  f"{gain_fix['ratio_min']:.4f} (CVT top speed {gain_fix['top_speed_cvt_m_s']:.3f} "
                  "m/s; Brent's method on the gain as a function of ratio_min, every other "
                  "setting unchanged). This is an explanation, not a setting we use.")
+    elif gain_fix.get("reason"):
+        L.append(f"No ratio_min is searched: {gain_fix['reason']}.")
     else:
         g0, g1 = gain_fix["gain_at_bounds_percent"]
         L.append(f"No ratio_min in [{gain_fix['search_interval'][0]:g}, 1) gives "

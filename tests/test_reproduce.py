@@ -203,3 +203,15 @@ def test_out_is_a_file(tmp_path, capsys):
     f.write_text("x")
     assert main(["reproduce", "--out", str(f)]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["direct", "cvt"])
+def test_fast_top_speed_agrees_with_quasi_static(name):
+    from models.design import resolve
+    from models.params import paper_preset
+    from models.terrain import terrain_by_name
+    from ocp import quasi_static as Q
+
+    cfg = resolve(paper_preset())[name]
+    t = terrain_by_name("asphalt")
+    assert R.top_speed_m_s(cfg, t) == pytest.approx(Q.top_speed_m_s(cfg, t), abs=1e-9)
