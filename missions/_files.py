@@ -30,7 +30,8 @@ def decode_utf8(data: bytes, source: str) -> str:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        raise InputError(f"{source}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
+        line = data.count(b"\n", 0, e.start) + 1
+        raise InputError(f"{source}:{line}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
                          f"{e.start}); is this a binary file?") from None
     if "\x00" in text:
         line = text.count("\n", 0, text.index("\x00")) + 1

@@ -50,6 +50,6 @@ def text(key: str, value) -> str:
 
 
 def _show(value) -> str:
-    """A short repr for messages (fuzzed input can be huge)."""
-    s = repr(value)
+    """A short repr for messages (fuzzed input can be huge); booleans as TOML spells them."""
+    s = ("true" if value else "false") if isinstance(value, (bool, np.bool_)) else repr(value)
     return s if len(s) <= 60 else s[:57] + "..."

@@ -145,10 +145,10 @@ class Mission:
         for field, a in (("time_s", t), ("speed_m_s", v), ("grade_percent", g)):
             i = first_bad(field, a)
             if i is not None:
-                raise InputError(f"{where}: {field}[{i}] = {a[i]!r}: {RULES[field].allowed}")
+                raise InputError(f"{where}: {field}[{i}] = {float(a[i])!r}: {RULES[field].allowed}")
         i = first_not_increasing(t)
         if i is not None:
-            raise InputError(f"{where}: time_s[{i}] = {t[i]!r}: {INCREASING} {t[i - 1]!r}")
+            raise InputError(f"{where}: time_s[{i}] = {float(t[i])!r}: {INCREASING} {float(t[i - 1])!r}")
         for i, name in enumerate(ter):
             problem = terrain_problem(name)
             if problem is not None:
