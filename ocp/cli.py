@@ -86,6 +86,12 @@ def main(argv=None) -> int:
     except (InputError, InfeasibleError, ConvergenceError) as e:
         print(f"cvtplan {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. `cvtplan curves | head`: the reader left, nothing is wrong
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     except KeyboardInterrupt:
         print("cvtplan: interrupted", file=sys.stderr)
         return 130

@@ -42,6 +42,7 @@ class PlanOptions:
     scheme: str = "radau"
     degree: int = 3
     refine: int = 1                 # split each mission interval into this many
+    rate_regularisation: float = 1e-2  # see ocp.transcription.RATE_REGULARISATION
     solver: SolverOptions = field(default_factory=SolverOptions)
     progress: bool = False
 
@@ -184,9 +185,10 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
 
     # 6. transcribe and solve
     _log(options, f"cvtplan: building the collocation NLP ({options.scheme} degree {options.degree})")
-    tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0))
+    tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0),
+                    rate_regularisation=options.rate_regularisation)
     x0 = np.clip(tr.layout.stack(guess), tr.lbx, tr.ubx)
-    _log(options, f"cvtplan: built in {tr.build_s:.2f} s; solving with IPOPT")
+    _log(options, f"cvtplan: NLP graph built in {tr.build_s:.2f} s; creating the IPOPT solver")
     out = solve(tr, x0, SolverOptions(**{**options.solver.__dict__, "progress": options.progress}))
     info = SolverInfo(out.status, out.success, out.iterations, tr.build_s + out.setup_s, out.solve_s,
                       out.variables, out.constraints, options.scheme, options.degree, tr.n_intervals)

@@ -63,9 +63,18 @@ def interval_function(problem: RatioProblem, scheme: CollocationScheme) -> ca.Fu
         ["x0", "xc", "u", "s", "ip", "data", "h"], ["col", "x_end", "g", "energy"])
 
 
+#: Weight of the ratio-rate regularisation, relative to the energy scale, per (1/s)^2 s
+#: over the mission duration.  It only decides where the energy is indifferent to the
+#: ratio (standstill, coasting); its effect on the energy is tested to stay < 0.01 %.
+RATE_REGULARISATION = 1e-2
+
+
 def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
-               energy_scale_J: float) -> Transcription:
-    """Build the NLP for the collocation points ``pts`` (from :func:`ocp.problem.point_data`)."""
+               energy_scale_J: float, rate_regularisation: float = RATE_REGULARISATION) -> Transcription:
+    """Build the NLP for the collocation points ``pts`` (from :func:`ocp.problem.point_data`).
+
+    Objective: energy / energy_scale_J + w * sum_k h_k u_k^2 / T, with T the duration.
+    """
     t0 = time.perf_counter()
     d = scheme.degree
     n = pts.interval_s.size
@@ -102,7 +111,9 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
     # Standstill points: motors off, current fixed at zero.
     ub_i = np.where(pts.moving > 0, imax, 0.0)
     ub["current_scaled"] = ub_i
-    f = ca.sum2(energy) / energy_scale_J
+    duration = float(np.sum(pts.interval_s))
+    h_row = ca.DM(pts.interval_s).T
+    f = ca.sum2(energy) / energy_scale_J + rate_regularisation * ca.sum2(h_row * U**2) / duration
     nlp = {"x": lay.vector, "f": f, "g": g}
     return Transcription(nlp, lay, lay.stack(lb), lay.stack(ub), lbg, ubg, energy_scale_J, n,
                          scheme, time.perf_counter() - t0, groups)

@@ -175,3 +175,11 @@ def test_sample_on_any_grid(free_plan):
     # sampled energy at the end, by trapezoid on a fine grid, close to the collocation energy
     assert abs(s["cvt"]["battery_energy_J"][-1] / free_plan.cvt.battery_energy_J - 1) < 2e-3
     assert np.all(np.isfinite(s["cvt"]["motor_voltage_V"]))
+
+
+@pytest.mark.parametrize("rate", [math.inf, 0.05])
+def test_rate_regularisation_moves_energy_less_than_0_01_percent(rate):
+    mission = stop_and_go()
+    reg = plan(mission, params(rate=rate))
+    raw = plan(mission, params(rate=rate), PlanOptions(rate_regularisation=0.0))
+    assert abs(reg.cvt.battery_energy_J / raw.cvt.battery_energy_J - 1) < 1e-4
