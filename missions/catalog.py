@@ -2,14 +2,13 @@
 
 The built-ins are TOML segment files in ``missions/data/`` read through
 ``importlib.resources``, so they are found in an installed package as well as in the
-source tree.  ``eod-paper.toml`` is generated: ``python -m missions.catalog`` rewrites it
-from :data:`EOD_PAPER_HISTOGRAM` and :data:`EOD_PAPER_SYNTHESIS` (fixed seed), and a test
-checks that the stored file is what that produces.
+source tree.  ``eod-paper.toml`` is generated from :data:`EOD_PAPER_HISTOGRAM` and
+:data:`EOD_PAPER_SYNTHESIS` (fixed seed) by ``python -m missions.regenerate_builtins``,
+and a test checks that the stored file is what that produces.
 """
 from __future__ import annotations
 
 import os
-import sys
 import textwrap
 from dataclasses import dataclass
 from importlib import resources
@@ -20,7 +19,7 @@ from models.errors import InputError, suggest
 from .csv_format import load_csv, parse_csv
 from .mission import Mission
 from .synth import SpeedHistogram, measured_percents, synthesize
-from .toml_format import load_toml, parse_toml, to_toml_text
+from .toml_format import load_toml, parse_toml
 
 MISSION_SUFFIXES = {".csv": load_csv, ".toml": load_toml}
 _PARSERS = {".csv": parse_csv, ".toml": parse_toml}
@@ -66,7 +65,7 @@ def eod_paper_mission() -> Mission:
         f"Synthesised by missions.synthesize: {s['duration_s']:g} s, accel_limit_m_s2 = "
         f"{s['accel_limit_m_s2']:g}, seed {s['seed']}, dwells of mean {s['mean_dwell_s']:g} s "
         f"(at least {s['min_dwell_s']:g} s) at speeds drawn in the middle 80 % of each bin; "
-        "regenerate with 'python -m missions.catalog'.  Terrain: "
+        "regenerate with 'python -m missions.regenerate_builtins'.  Terrain: "
         f"{s['terrain']} throughout, level (the terrain of the paper's efficiency curves); "
         "stairs and obstacles appear only through their low speeds.",
         "Achieved histogram:\n" + achieved.table(),
@@ -135,14 +134,3 @@ def builtin_summaries() -> list[BuiltinSummary]:
         out.append(BuiltinSummary(name, m.duration_s, m.distance_m, m.terrains_used, summary))
     return out
 
-
-def _regenerate(folder: Path) -> Path:
-    """Rewrite the generated built-ins into ``folder`` (the source tree's missions/data)."""
-    from ._files import write_text_atomic
-    target = folder / "eod-paper.toml"
-    write_text_atomic(target, to_toml_text(eod_paper_mission()))
-    return target
-
-
-if __name__ == "__main__":  # pragma: no cover - maintenance entry point
-    print(_regenerate(Path(__file__).resolve().parent / "data"), file=sys.stdout)

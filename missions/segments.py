@@ -177,7 +177,10 @@ class SegmentPlan:
         for seg, tm in zip(self.segments, self.timings):
             end = tm.start_s + tm.duration_s
             ramp_end = tm.start_s + tm.ramp_s
-            if tm.ramp_s > 0 and end - ramp_end > _REL_TOL * max(1.0, end):
+            # A ramp or a hold too short for the float grid merges into its neighbour: the
+            # speed then changes over the whole segment, more gently than the limit.
+            tol = _REL_TOL * max(1.0, end)
+            if ramp_end - tm.start_s > tol and end - ramp_end > tol:
                 bp_t.append(ramp_end)
                 bp_v.append(seg.speed_m_s)
             bp_t.append(end)

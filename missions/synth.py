@@ -14,8 +14,10 @@ segment mission that saves to TOML).  How it is built, reproducibly from ``seed`
    share the rest of its target time (at least ``min_dwell_s`` each, the remainder split
    by gamma(2) weights).  The time-weighted histogram then matches the target up to the
    rounding of segment durations to 10 ms (a few hundredths of a percentage point).
-5. When the ramps alone overfill some bin, the draw is repeated with fewer dwells; if no
-   draw fits, the error says which bin and what to change.
+5. A speed profile cannot skip a bin, so ramps may overfill bins by up to
+   ``OVERFILL_TOLERANCE_PERCENT`` of the duration in all (taken back from the other
+   classes); beyond that the draw is repeated with fewer dwells, and if no draw fits,
+   the error says which bin and what to change.
 
 Terrain: one Table I name for the whole profile, or several, drawn per moving dwell (a
 stop keeps the terrain it stopped on).  Grade is level.
@@ -36,6 +38,10 @@ from .segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan
 
 #: Percentages must add up to 100 within this (so rounded tables are accepted as given).
 PERCENT_SUM_TOLERANCE = 0.1
+#: Ramps may overfill bins by this much of the duration in all (percentage points): a
+#: continuous speed cannot skip a bin, so a 0 % bin between two used ones gets the time
+#: of the ramps through it.
+OVERFILL_TOLERANCE_PERCENT = 0.5
 
 _ATTEMPTS_PER_COUNT = 25
 _PER_DURATION_QUANTUM = 100  # segment durations in whole 10 ms
@@ -144,8 +150,12 @@ def synthesize(
             ramp_bin_s[1:] = _overlap_s(speeds[:-1], speeds[1:], lo[1:], hi[1:], a).sum(axis=0)
             n_per_class = np.bincount(classes, minlength=target_s.size)
             spare = target_s - ramp_bin_s - n_per_class * min_dwell
-            if np.all(spare >= 0):
-                holds = _split_holds(classes, spare, min_dwell, rng)
+            overfill_s = np.clip(-spare, 0.0, None).sum()
+            free = np.clip(spare, 0.0, None)
+            if overfill_s <= OVERFILL_TOLERANCE_PERCENT / 100.0 * T and free.sum() > overfill_s:
+                # Bins the ramps overfill (an empty bin between two used ones, say) keep the
+                # excess; the other classes give it back in proportion to their spare time.
+                holds = _split_holds(classes, free * (1.0 - overfill_s / free.sum()), min_dwell, rng)
                 return _build(hist, classes, speeds, holds, a, dt, T, terrains, rng, name,
                               description, seed, mean_dwell)
             k = int(np.argmin(spare))
