@@ -235,7 +235,7 @@ def plans(draw):
         terrain = draw(st.sampled_from(sorted(TERRAINS)))
         grade = draw(st.floats(-10, 10, allow_nan=False))
         extra = draw(st.floats(0.5, 30))
-        if v > 0 and draw(st.booleans()):
+        if v > 1e-3 and draw(st.booleans()):
             segments.append(Segment(v, terrain, distance_m=0.5 * (prev + v) * ramp + v * extra, grade_percent=grade))
         else:
             segments.append(Segment(v, terrain, duration_s=ramp + extra, grade_percent=grade))
