@@ -175,19 +175,55 @@ def steady_state(cfg: Configuration, terrain: Terrain, speed_m_s, accel_m_s2=0.0
     return op
 
 
-def top_speed_m_s(cfg: Configuration, terrain: Terrain, grade_percent=0.0, upper_m_s=50.0):
-    """The highest steady speed drivable within the limits (bisection on feasibility)."""
-    def ok(v):
-        return bool(optimal_ratio(cfg, terrain, np.array([v]), 0.0, grade_percent)[1][0])
+def last_true(pred, inside: float, outside: float, points: int = 129, tol: float = 1e-11) -> float:
+    """The edge of ``pred`` between ``inside`` (true) and ``outside`` (false).
 
-    lo, hi = 0.0, upper_m_s
-    if not ok(cfg.robot.low_speed_floor_m_s):
+    A vectorised bisection: each round evaluates ``pred`` at ``points`` speeds across the
+    bracket at once (one call of the vectorised optimum) and keeps the sub-interval where
+    it turns false; ``pred`` is assumed to change once in the bracket.  Returns the last
+    point known true, within ``tol`` of the edge.
+    """
+    for _ in range(40):
+        if abs(outside - inside) <= tol:
+            break
+        x = np.linspace(inside, outside, points)
+        ok = np.asarray(pred(x), dtype=bool)
+        ok[0] = True  # inside is true by construction
+        if ok.all():  # the edge is at ``outside`` itself, or pred is not monotone here
+            return float(outside)
+        k = int(np.argmin(ok))
+        inside, outside = float(x[k - 1]), float(x[k])
+    return float(inside)
+
+
+#: Speeds scanned between the low-speed floor and ``upper_m_s`` by :func:`top_speed_m_s`.
+TOP_SPEED_SCAN_POINTS = 257
+
+
+def top_speed_m_s(cfg: Configuration, terrain: Terrain, grade_percent=0.0, upper_m_s=50.0):
+    """The highest steady speed drivable within the voltage and current limits (0 if none).
+
+    A scan of :data:`TOP_SPEED_SCAN_POINTS` speeds from ``robot.low_speed_floor_m_s`` to
+    ``upper_m_s`` in one vectorised call of :func:`optimal_ratio`, then :func:`last_true`
+    between the last feasible scanned speed and the next one (to 1e-12 m/s): about 8
+    calls of the optimum instead of 60 bisection steps.  The scan copes with a robot that
+    cannot crawl at the floor speed but can drive faster (a current limit against the
+    large low-speed force of eq. (1)), where a bisection from the floor would report 0.
+    It assumes feasibility does not come back between two scanned speeds beyond the last
+    feasible one (one feasible band at the high end, as the voltage limit gives).
+    """
+    def feasible(v):
+        v = np.asarray(v, dtype=float)
+        return optimal_ratio(cfg, terrain, v, 0.0, grade_percent)[1]
+
+    grid = np.linspace(cfg.robot.low_speed_floor_m_s, upper_m_s, TOP_SPEED_SCAN_POINTS)
+    ok = np.asarray(feasible(grid), dtype=bool)
+    if not ok.any():
         return 0.0
-    lo = cfg.robot.low_speed_floor_m_s
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    return lo
+    k = int(np.flatnonzero(ok)[-1])
+    if k == grid.size - 1:
+        return float(upper_m_s)
+    return last_true(feasible, float(grid[k]), float(grid[k + 1]), tol=1e-12)
 
 
 @dataclass(frozen=True)

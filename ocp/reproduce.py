@@ -46,53 +46,6 @@ def _noop(_msg: str) -> None:
     return None
 
 
-# ----------------------------------------------------------------------------- search
-def last_true(pred: Callable[[np.ndarray], np.ndarray], inside: float, outside: float,
-              points: int = 129, tol: float = 1e-11) -> float:
-    """The edge of ``pred`` between ``inside`` (true) and ``outside`` (false).
-
-    A vectorised bisection: each round evaluates ``pred`` at ``points`` speeds across the
-    bracket at once (one call of the vectorised quasi-static optimum) and keeps the
-    sub-interval where it turns false; ``pred`` is assumed to change once in the bracket.
-    Returns the last point known true, within ``tol`` of the edge.
-    """
-    for _ in range(40):
-        if abs(outside - inside) <= tol:
-            break
-        x = np.linspace(inside, outside, points)
-        ok = np.asarray(pred(x), dtype=bool)
-        ok[0] = True  # inside is true by construction
-        k = int(np.argmin(ok)) if not ok.all() else points - 1
-        if ok.all():  # the edge is at ``outside`` itself, or pred is not monotone here
-            return float(outside)
-        inside, outside = float(x[k - 1]), float(x[k])
-    return float(inside)
-
-
-def top_speed_m_s(cfg: Configuration, terrain: Terrain, upper_m_s: float = 50.0,
-                  scan_points: int = 257) -> float:
-    """The highest steady speed where the pointwise optimum is feasible (0 if none is).
-
-    The criterion of :func:`ocp.quasi_static.top_speed_m_s`, found differently: a scan of
-    ``scan_points`` speeds from the low-speed floor to ``upper_m_s`` in one vectorised call,
-    then :func:`last_true` after the last feasible one: about 8 calls of the optimum
-    instead of 60.  The scan also copes with robots that cannot crawl at the floor speed
-    but can drive faster (a current limit against eq. (1)'s large low-speed force), where
-    a bisection from the floor would report 0.
-    """
-    def feasible(v):
-        return Q.optimal_ratio(cfg, terrain, np.asarray(v, dtype=float))[1]
-
-    grid = np.linspace(cfg.robot.low_speed_floor_m_s, upper_m_s, scan_points)
-    ok = np.asarray(feasible(grid), dtype=bool)
-    if not ok.any():
-        return 0.0
-    k = int(np.flatnonzero(ok)[-1])
-    if k == grid.size - 1:
-        return float(upper_m_s)
-    return last_true(feasible, float(grid[k]), float(grid[k + 1]), tol=1e-12)
-
-
 # ----------------------------------------------------------------------------- study
 @dataclass(frozen=True)
 class Band:
@@ -137,7 +90,7 @@ class Study:
     @cached_property
     def top_speeds_m_s(self) -> tuple[float, float]:
         self.log("top speeds (voltage and current limits)")
-        return (top_speed_m_s(self.direct, self.terrain), top_speed_m_s(self.cvt, self.terrain))
+        return (Q.top_speed_m_s(self.direct, self.terrain), Q.top_speed_m_s(self.cvt, self.terrain))
 
     @property
     def max_speed_gain_percent(self) -> float:
@@ -190,8 +143,8 @@ class Study:
         if best is None:
             return None
         i0, i1 = best[0], best[1] - 1
-        lo = v[i0] if i0 == 0 else last_true(pred, v[i0], v[i0 - 1])
-        hi = v[i1] if i1 == v.size - 1 else last_true(pred, v[i1], v[i1 + 1])
+        lo = v[i0] if i0 == 0 else Q.last_true(pred, v[i0], v[i0 - 1])
+        hi = v[i1] if i1 == v.size - 1 else Q.last_true(pred, v[i1], v[i1 + 1])
         return Band(float(lo), float(hi))
 
     # -- Fig. 2 ----------------------------------------------------------------
@@ -578,7 +531,7 @@ def ratio_min_for_gain(params: Parameters, gain_percent: float = 20.0,
     def top_cvt(rmin):
         if rmin not in cache:
             p = params.replace(cvt=dataclasses.replace(params.cvt, ratio_min=rmin))
-            cache[rmin] = top_speed_m_s(resolve(p)["cvt"], terrain)
+            cache[rmin] = Q.top_speed_m_s(resolve(p)["cvt"], terrain)
         return cache[rmin]
 
     def f(rmin):

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from ocp import quasi_static as Q
 from ocp import reproduce as R
 from ocp.cli import main
 
@@ -179,7 +180,7 @@ def test_claim_registry_is_extensible():
 
 def test_vectorised_edge_search_finds_a_known_edge():
     edge = math.pi / 3
-    x = R.last_true(lambda v: np.asarray(v) <= edge, 0.0, 5.0, tol=1e-12)
+    x = Q.last_true(lambda v: np.asarray(v) <= edge, 0.0, 5.0, tol=1e-12)
     assert x <= edge and edge - x < 1e-11
 
 
@@ -205,8 +206,31 @@ def test_out_is_a_file(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
 
 
+def _lowest_voltage_V(cfg, terrain, v):
+    """The least motor voltage any allowed ratio gives at speed v (bounded scalar search in
+    ln GR on each side of the kink at 1, and the ends), from models.powertrain directly."""
+    from scipy.optimize import minimize_scalar
+
+    from models import powertrain as PT
+
+    def volt(log_r):
+        return float(PT.operating_point(cfg, terrain, v, math.exp(log_r))["motor_voltage_V"])
+
+    lo, hi = (math.log(b) for b in cfg.ratio_bounds)
+    cands = [volt(lo), volt(hi), volt(0.0) if lo <= 0 <= hi else math.inf]
+    for a, b in ((lo, min(hi, 0.0)), (max(lo, 0.0), hi)):
+        if b > a:
+            r = minimize_scalar(volt, bounds=(a, b), method="bounded", options={"xatol": 1e-12})
+            cands.append(r.fun)
+    return min(cands)
+
+
 @pytest.mark.parametrize("name", ["direct", "cvt"])
-def test_fast_top_speed_agrees_with_quasi_static(name):
+def test_top_speed_agrees_with_an_independent_root(name):
+    """Without a current limit the top speed is where the least reachable motor voltage
+    equals V_max: Brent's method on that, independent of ocp.quasi_static."""
+    from scipy.optimize import brentq
+
     from models.design import resolve
     from models.params import paper_preset
     from models.terrain import terrain_by_name
@@ -214,4 +238,31 @@ def test_fast_top_speed_agrees_with_quasi_static(name):
 
     cfg = resolve(paper_preset())[name]
     t = terrain_by_name("asphalt")
-    assert R.top_speed_m_s(cfg, t) == pytest.approx(Q.top_speed_m_s(cfg, t), abs=1e-9)
+    vmax = cfg.motor.max_voltage_V
+    root = brentq(lambda v: _lowest_voltage_V(cfg, t, v) - vmax, 0.5, 20.0, xtol=1e-12)
+    assert Q.top_speed_m_s(cfg, t) == pytest.approx(root, rel=1e-7)
+
+
+def test_top_speed_with_a_current_limit_at_crawl_speeds():
+    """A current limit below what eq. (1)'s large force at the low-speed floor needs, but
+    above what a faster speed needs: the robot cannot crawl, yet has a top speed."""
+    import dataclasses
+
+    from models.design import resolve
+    from models.params import paper_preset
+    from models.terrain import terrain_by_name
+    from ocp import quasi_static as Q
+
+    p = paper_preset()
+    base = resolve(p)["direct"]
+    t = terrain_by_name("asphalt")
+    v = np.array([p.robot.low_speed_floor_m_s, 1.0])
+    cur = Q.steady_state(base, t, v)["motor_current_A"]
+    assert cur[0] > cur[1]  # by eq. (1): force m k at the floor speed, more current
+    limit = 0.5 * (cur[0] + cur[1])
+    cfg = dataclasses.replace(base, motor=dataclasses.replace(base.motor, max_current_A=float(limit)))
+    ok = Q.steady_state(cfg, t, v)["feasible"]
+    assert not ok[0] and ok[1]
+    top = Q.top_speed_m_s(cfg, t)
+    assert top >= 1.0
+    assert top == pytest.approx(Q.top_speed_m_s(base, t), rel=1e-9)  # voltage still binds on top
