@@ -15,7 +15,9 @@ Shaping (the contract of the TOML format and of :func:`missions.synthesize`):
 * Sampling: every ``sample_period_s`` from the start (default 1 s), plus every breakpoint
   exactly (segment starts and ends, ramp ends), so the piecewise-linear samples are the
   profile itself, not an approximation of it.  Grid points closer than a quarter of a
-  period to a breakpoint are dropped so no interval is needlessly tiny.
+  period to a breakpoint are dropped so no interval is needlessly tiny; intervals then
+  never exceed 1.5 periods (two breakpoints just inside the quarters around two grid
+  points).
 
 A sample at a segment boundary carries the new segment's terrain and grade (forward hold).
 """
