@@ -1,0 +1,190 @@
+"""Robot-log import (missions/importer.py): every shared BorealTC log, and small logs whose
+answers are worked out by hand."""
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from missions import LOG_TERRAIN_MAP, import_log
+from missions.importer import TURN_MAX_MEAN_SHARE, TURN_MIN_SIDE_M_S, nice_period_s
+from models.errors import InputError
+from models.terrain import TERRAINS
+
+BOREALTC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "borealtc"
+LOGS = sorted(BOREALTC.glob("*.csv")) if BOREALTC.is_dir() else []
+
+
+def _log_params():
+    if not LOGS:
+        return [pytest.param(None, marks=pytest.mark.skip(reason=f"{BOREALTC} is absent"))]
+    return [pytest.param(p, id=p.name) for p in LOGS]
+
+
+def _terrain_options(path):
+    label = path.name.split("-")[0]  # asphalt-pro_01.csv -> asphalt; the README's terrain
+    return dict(terrain_col="terrain") if label == "mixed" else dict(terrain=LOG_TERRAIN_MAP[label])
+
+
+def _raw(path):
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["time"]) for r in rows])
+    left = np.array([float(r["velL"]) for r in rows])
+    right = np.array([float(r["velR"]) for r in rows])
+    return rows, t, left, right
+
+
+@pytest.fixture(params=_log_params())
+def log(request):
+    path = request.param
+    mission, report = import_log(path, "time", ["velL", "velR"], **_terrain_options(path))
+    return path, mission, report
+
+
+def test_every_log_is_resampled_onto_a_uniform_grid(log):
+    path, m, report = log
+    rows, t, _, _ = _raw(path)
+    # About 6.5 Hz: the median period 1/6.5 = 0.1538 s to two significant digits is 0.15 s.
+    assert report.sample_period_s == 0.15
+    assert np.diff(m.time_s) == pytest.approx(np.full(m.sample_count - 1, 0.15), abs=1e-9)
+    assert m.time_s[0] == 0.0, "mission time starts at 0"
+    assert 0 <= (t[-1] - t[0]) - m.duration_s < 0.15, "only a tail shorter than dt is dropped"
+    assert report.samples_read == len(rows) and report.non_increasing_dropped == 0
+
+
+def test_every_log_counts_reversing_by_magnitude(log):
+    path, m, report = log
+    _, t, left, right = _raw(path)
+    mean = (left + right) / 2
+    expected_speed = np.abs(np.interp(m.time_s, t - t[0], mean))
+    assert m.speed_m_s == pytest.approx(expected_speed, abs=1e-12), "|interpolated mean of the sides|"
+    intervals = np.append(np.diff(t), 0.0)
+    assert report.reversing_s == pytest.approx(intervals[mean < 0].sum()), "time with a negative mean"
+    if mean.min() < -0.05:
+        assert m.distance_m > abs(np.sum(0.5 * (mean[1:] + mean[:-1]) * np.diff(t))), \
+            "driven distance exceeds the net displacement when reversing"
+
+
+def test_every_log_reports_turning_on_the_spot(log):
+    path, m, report = log
+    _, t, left, right = _raw(path)
+    mean = (left + right) / 2
+    opposite = ((np.maximum(left, right) >= TURN_MIN_SIDE_M_S)
+                & (np.minimum(left, right) <= -TURN_MIN_SIDE_M_S))
+    turning = opposite & (np.abs(mean) <= TURN_MAX_MEAN_SHARE * np.maximum(np.abs(left), np.abs(right)))
+    assert report.turn_samples == int(turning.sum())
+    assert f"turning on the spot: {report.turn_episodes} episodes" in str(report)
+    if path.name.startswith("sandy_loam"):
+        assert report.turn_samples == 0, "velL == velR throughout that log"
+    if path.name.startswith(("mixed", "flooring")):
+        assert report.turn_episodes > 0, "the README lists turns"
+
+
+def test_every_log_has_table_i_terrain(log):
+    path, m, report = log
+    assert set(m.terrains_used) <= set(TERRAINS)
+    if path.name.startswith("mixed"):
+        rows, _, _, _ = _raw(path)
+        assert report.unlabelled_samples == sum(1 for r in rows if not r["terrain"].strip())
+        assert set(m.terrains_used) == {"tile", "asphalt", "brush"}, "FLOORING, ASPHALT, SNOW mapped"
+
+
+@pytest.mark.parametrize("median, expected", [
+    (1 / 6.5, 0.15), (1.0003, 1.0), (0.0999, 0.1), (2.345, 2.3), (0.01, 0.01), (12.7, 13.0),
+])
+def test_default_period_is_the_median_to_two_significant_digits(median, expected):
+    assert nice_period_s(median) == expected
+
+
+def write_log(tmp_path, header, rows, name="log.csv"):
+    p = tmp_path / name
+    p.write_text("\n".join([",".join(header)] + [",".join(map(str, r)) for r in rows]) + "\n")
+    return p
+
+
+def test_non_increasing_time_stamps_are_dropped_and_counted(tmp_path):
+    times = [0, 0.25, 0.5, 0.5, 0.375, 0.75, 1.0]
+    p = write_log(tmp_path, ["time", "v"], [(t, 1.0) for t in times])
+    m, r = import_log(p, "time", ["v"], terrain="asphalt")
+    assert r.non_increasing_dropped == 2, "the repeated 0.5 and the 0.375 after it"
+    assert m.time_s.tolist() == [0, 0.25, 0.5, 0.75, 1.0], "median period 0.25 s"
+    assert r.samples_written == 5
+
+
+def test_jittery_time_stamps_are_interpolated(tmp_path):
+    # Speed = 2 t m/s, stamps jittered: periods 0.52, 0.48, 0.49, 0.51, median 0.5 s.
+    times = [0, 0.52, 1.0, 1.49, 2.0]
+    p = write_log(tmp_path, ["t", "v"], [(t, 2 * t) for t in times])
+    m, r = import_log(p, "t", ["v"], terrain="asphalt")
+    assert r.sample_period_s == 0.5 and r.median_log_period_s == pytest.approx(0.5)
+    assert m.time_s.tolist() == [0, 0.5, 1.0, 1.5, 2.0]
+    assert m.speed_m_s == pytest.approx([0, 1, 2, 3, 4], abs=1e-12), "linear between stamps"
+    assert r.max_log_gap_s == pytest.approx(0.52)
+
+
+def test_reversing_by_magnitude_passes_through_zero(tmp_path):
+    sides = [0.5] * 3 + [-0.5] * 4 + [0.5] * 4
+    p = write_log(tmp_path, ["time", "velL", "velR"], [(k * 0.25, v, v) for k, v in enumerate(sides)])
+    m, r = import_log(p, "time", ["velL", "velR"], terrain="grass", sample_period_s=0.125)
+    assert r.reversing_episodes == 1 and r.reversing_s == pytest.approx(4 * 0.25), "4 samples of 0.25 s"
+    assert m.speed_m_s[6] == pytest.approx(0.5), "t = 0.75 s: reversing at 0.5 m/s counts as 0.5"
+    assert m.speed_m_s[5] == pytest.approx(0.0, abs=1e-12), "t = 0.625 s, halfway 0.5 -> -0.5"
+    # Distance: |v| is 0.5 except V-shaped dips at the two reversals (0.125 m lost each).
+    assert m.distance_m == pytest.approx(0.5 * 2.5 - 2 * 0.0625, abs=1e-12)
+    assert r.reversing_distance_m == pytest.approx(0.5 * 0.25 * 3 + 2 * 0.0625 / 2, abs=1e-12)
+
+
+def test_turning_on_the_spot_is_detected_and_reported(tmp_path):
+    left = [0.3, 0.3, 0.3, 0.3, 0.5, 0.3]
+    right = [0.3, -0.3, -0.3, -0.3, -0.1, 0.3]  # the 5th: mean 0.2 > 0.25 * 0.5, a wide turn
+    p = write_log(tmp_path, ["time", "velL", "velR"], [(k * 0.5, a, b) for k, (a, b) in enumerate(zip(left, right))])
+    m, r = import_log(p, "time", ["velL", "velR"], terrain="asphalt")
+    assert (r.turn_episodes, r.turn_samples, r.turn_s) == (1, 3, 1.5)
+    assert m.speed_m_s.tolist() == pytest.approx([0.3, 0, 0, 0, 0.2, 0.3]), "mean of the sides"
+    assert "turning on the spot: 1 episodes, 3 samples, 1.5 s" in str(r)
+
+
+def test_terrain_column_is_mapped_and_gaps_take_the_previous_label(tmp_path):
+    labels = ["", "ASPHALT", "", "snow", "Flooring", "sandy loam", ""]
+    p = write_log(tmp_path, ["time", "v", "terrain"], [(k * 0.5, 1, lab) for k, lab in enumerate(labels)])
+    m, r = import_log(p, "time", ["v"], terrain_col="terrain")
+    assert m.terrain.tolist() == ["asphalt", "asphalt", "asphalt", "brush", "tile", "dirt", "dirt"]
+    assert r.unlabelled_samples == 3 and r.unlabelled_s == pytest.approx(1.0), "the last has no interval"
+    m2, _ = import_log(p, "time", ["v"], terrain_col="terrain", terrain="grass")
+    assert m2.terrain.tolist() == ["grass", "asphalt", "grass", "brush", "tile", "dirt", "grass"]
+
+
+@pytest.mark.parametrize("rows, kwargs, message", [
+    ([(0, 1, "asphalt"), (1, 1, "lava")], dict(terrain_col="terrain"),
+     "log.csv:3:3: value 'lava' in column terrain: no Table I terrain for this label"),
+    ([(0, 1, ""), (1, 1, "")], dict(terrain_col="terrain"), "column 'terrain' has no label at all"),
+    ([(0, "abc", "x"), (1, 1, "x")], dict(terrain="asphalt"), "log.csv:2:2: value 'abc' in column v: must be a finite number"),
+    ([(0, 1, "x"), ("nan", 1, "x")], dict(terrain="asphalt"), "log.csv:3:1: value 'nan' in column time"),
+    ([(0, 1, "x"), (1, "1e999", "x")], dict(terrain="asphalt"), "log.csv:3:2: value '1e999' in column v"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(), "no terrain: give a Table I terrain"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asfalt"), "terrain 'asfalt': must be a Table I terrain (did you mean 'asphalt'?)"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", terrain_col="terain"), "log.csv:1: no column 'terain' (did you mean 'terrain'?)"),
+    ([(0, 1, "x")], dict(terrain="asphalt"), "log.csv: 1 data rows: a mission needs at least 2 samples"),
+    ([(0, 1, "x"), (0, 1, "x")], dict(terrain="asphalt"), "fewer than 2 samples with increasing time stamps"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", sample_period_s=5), "less than one sample period"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", sample_period_s=0), "sample period (--dt) = 0: must be"),
+])
+def test_bad_logs_name_file_line_and_column(tmp_path, rows, kwargs, message):
+    p = write_log(tmp_path, ["time", "v", "terrain"], rows)
+    with pytest.raises(InputError) as e:
+        import_log(p, "time", ["v"], **kwargs)
+    assert message in str(e.value), str(e.value)
+
+
+def test_unknown_speed_column_suggests_one(tmp_path):
+    p = write_log(tmp_path, ["time", "velL", "velR"], [(0, 1, 1), (1, 1, 1)])
+    with pytest.raises(InputError, match=r"no column 'velX' \(did you mean 'velR' or 'velL'\?\)"):
+        import_log(p, "time", ["velL", "velX"], terrain="asphalt")
+
+
+def test_binary_log_is_a_clean_error(tmp_path):
+    p = tmp_path / "log.csv"
+    p.write_bytes(b"\x00\x01\x02\xff" * 10)
+    with pytest.raises(InputError, match="not UTF-8"):
+        import_log(p, "time", ["v"], terrain="asphalt")
