@@ -205,6 +205,23 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
                       bound=ev_bound, solver=info, nlp_objective_J=out.objective)
 
 
+def plan_profile(time_s, speed_m_s, terrain="asphalt", grade_percent=0.0, params: Parameters | None = None,
+                 options: PlanOptions = PlanOptions(), name: str = "profile") -> PlanResult:
+    """:func:`plan` for plain arrays: times, speeds, one terrain or one per sample, grades.
+
+    The arrays are validated as a mission file would be (finite, strictly increasing
+    times, non-negative speeds, Table I terrains); bad values raise InputError.
+    """
+    from missions import Mission
+    from models.params import paper_preset
+
+    t = np.asarray(time_s, dtype=float)
+    ter = [terrain] * t.size if isinstance(terrain, str) else list(terrain)
+    grade = np.broadcast_to(np.asarray(grade_percent, dtype=float), t.shape)
+    mission = Mission(name, t, np.asarray(speed_m_s, dtype=float), ter, grade)
+    return plan(mission, params or paper_preset(), options)
+
+
 def _violation_summary(tr, out, md: MissionData, pts) -> str:
     """Where the last iterate breaks a limit, in time spans (for an infeasible solve)."""
     a, b = tr.constraint_groups["path"]

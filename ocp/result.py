@@ -114,6 +114,15 @@ class PlanResult:
             out[name] = op
         return out
 
+    def on_collocation_grid(self) -> dict:
+        """The schedule at the collocation points, in time order (flat arrays)."""
+        flat = {"time_s": self.points.time_s.T.ravel(), "speed_m_s": self.points.speed_m_s.T.ravel(),
+                "cvt_ratio": self.cvt.ratio.T.ravel()}
+        for q in SAMPLED[1:]:
+            if q in self.cvt.quantities:
+                flat[q] = np.asarray(self.cvt.quantities[q]).T.ravel()
+        return flat
+
     # ---- outputs ----------------------------------------------------------------------
     def to_dict(self) -> dict:
         d = self.direct.evaluation

@@ -183,3 +183,16 @@ def test_rate_regularisation_moves_energy_less_than_0_01_percent(rate):
     reg = plan(mission, params(rate=rate))
     raw = plan(mission, params(rate=rate), PlanOptions(rate_regularisation=0.0))
     assert abs(reg.cvt.battery_energy_J / raw.cvt.battery_energy_J - 1) < 1e-4
+
+
+def test_plan_profile_api_takes_arrays_and_validates():
+    from ocp.plan import plan_profile
+    t = np.arange(0.0, 61.0)
+    res = plan_profile(t, np.full(t.size, 0.5), terrain="grass")
+    grid = res.on_collocation_grid()
+    assert np.all(np.diff(grid["time_s"]) > 0) and grid["cvt_ratio"].size == 3 * 60
+    assert res.battery_energy_J > 0
+    with pytest.raises(InputError, match="speed_m_s"):
+        plan_profile(t, np.full(t.size, -1.0))
+    with pytest.raises(InputError, match="terrain"):
+        plan_profile(t, np.full(t.size, 0.5), terrain="grsas")
