@@ -21,8 +21,8 @@ from models.errors import InputError, suggest
 
 from ._files import read_bytes, write_text_atomic
 from ._table import Table, table_from_bytes
-from .mission import (INCREASING, NEED_TWO_SAMPLES, RULES, Mission, canonical_terrain,
-                      first_bad, first_not_increasing, terrain_problem)
+from .mission import (INCREASING, NEED_TWO_SAMPLES, RULES, Mission, check_terrains, first_bad,
+                      first_not_increasing)
 
 #: Terrain of every sample when a CSV has no ``terrain`` column: the paper's design terrain.
 DEFAULT_TERRAIN = "asphalt"
@@ -57,12 +57,9 @@ def parse_csv(data: bytes | str, source: str = "<csv>", name: str | None = None)
                                            f"(line {table.lines[bad - 1]})")
     if "terrain" in table.header:
         col = table.column("terrain")
-        terrain = table.strings(col)
-        for r, cell in enumerate(terrain):
-            problem = terrain_problem(cell)
-            if problem is not None:
-                raise table.cell_error(r, col, problem)
-        terrain = [canonical_terrain(x) for x in terrain]
+        terrain, bad, problem = check_terrains(table.strings(col))
+        if bad is not None:
+            raise table.cell_error(bad, col, problem)
     else:
         terrain = [DEFAULT_TERRAIN] * len(table.rows)
     return Mission(

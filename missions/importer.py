@@ -45,7 +45,7 @@ from models.terrain import TERRAINS
 from . import _values
 from ._files import read_bytes
 from ._table import Table, table_from_bytes
-from .mission import MAX_SAMPLES, NEED_TWO_SAMPLES, Mission, canonical_terrain, terrain_problem
+from .mission import MAX_SAMPLES, NEED_TWO_SAMPLES, Mission, checked_terrain
 
 #: Log terrain labels (lower case) to Table I terrains.  BorealTC's labels are not Table I
 #: names; the choices: indoor flooring is a hard smooth floor -> tile; sandy loam is a
@@ -158,10 +158,7 @@ def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terra
         raise InputError(f"{source}: no terrain: give a Table I terrain ({', '.join(TERRAINS)}) "
                          "or a terrain column to map")
     if terrain is not None:
-        problem = terrain_problem(terrain)
-        if problem is not None:
-            raise InputError(f"terrain {terrain!r}: {problem}")
-        terrain = canonical_terrain(terrain)
+        terrain = checked_terrain("terrain", terrain)
     t_col = table.column(time_col)
     v_cols = [table.column(c) for c in speed_cols]
     if len(table.rows) < 2:

@@ -88,6 +88,30 @@ def canonical_terrain(name) -> str:
     return str(name).strip().lower()
 
 
+def checked_terrain(key: str, name) -> str:
+    """The Table I spelling of ``name``, or an InputError ``key = 'name': must be ...``."""
+    problem = terrain_problem(name)
+    if problem is not None:
+        raise InputError(f"{key} = {_values._show(name)}: {problem}")
+    return canonical_terrain(name)
+
+
+def check_terrains(names) -> tuple[np.ndarray, int | None, str | None]:
+    """(Table I spellings, index of the first unknown name or None, what is wrong with it).
+
+    Each distinct name is looked up once, so long missions validate quickly.
+    """
+    raw = np.array([str(x) for x in names], dtype=np.str_)
+    uniq, inverse = np.unique(raw, return_inverse=True)
+    problems = [terrain_problem(u) for u in uniq]
+    bad = [k for k, p in enumerate(problems) if p is not None]
+    if bad:
+        first = int(np.flatnonzero(np.isin(inverse, bad))[0])
+        return raw, first, problems[inverse[first]]
+    canonical = np.array([canonical_terrain(u) for u in uniq], dtype=np.str_)
+    return canonical[inverse], None, None
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
@@ -149,11 +173,9 @@ class Mission:
         i = first_not_increasing(t)
         if i is not None:
             raise InputError(f"{where}: time_s[{i}] = {float(t[i])!r}: {INCREASING} {float(t[i - 1])!r}")
-        for i, name in enumerate(ter):
-            problem = terrain_problem(name)
-            if problem is not None:
-                raise InputError(f"{where}: terrain[{i}] = {str(name)!r}: {problem}")
-        terrain = np.array([canonical_terrain(x) for x in ter], dtype=np.str_)
+        terrain, i, problem = check_terrains(ter)
+        if i is not None:
+            raise InputError(f"{where}: terrain[{i}] = {str(ter[i])!r}: {problem}")
         for field, a in (("time_s", t), ("speed_m_s", v), ("grade_percent", g), ("terrain", terrain)):
             object.__setattr__(self, field, _readonly(a))
         if self.segment_plan is not None and not self._matches_plan():

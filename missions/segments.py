@@ -33,7 +33,7 @@ import numpy as np
 from models.errors import InputError
 
 from . import _values
-from .mission import MAX_ABS_GRADE_PERCENT, MAX_SAMPLES, Mission, canonical_terrain, terrain_problem
+from .mission import MAX_ABS_GRADE_PERCENT, MAX_SAMPLES, Mission, checked_terrain
 
 DEFAULT_SAMPLE_PERIOD_S = 1.0
 
@@ -73,10 +73,7 @@ class Segment:
             f"a finite number within +-{MAX_ABS_GRADE_PERCENT:g}",
             lambda g: abs(g) <= MAX_ABS_GRADE_PERCENT))
         _values.text(f"{where}.terrain", self.terrain)
-        problem = terrain_problem(self.terrain)
-        if problem is not None:
-            raise InputError(f"{where}.terrain = {self.terrain!r}: {problem}")
-        set_("terrain", canonical_terrain(self.terrain))
+        set_("terrain", checked_terrain(f"{where}.terrain", self.terrain))
 
 
 class SegmentTiming(NamedTuple):

@@ -33,7 +33,7 @@ import numpy as np
 from models.errors import InputError
 
 from . import _values
-from .mission import Mission, canonical_terrain, terrain_problem
+from .mission import Mission, checked_terrain
 from .segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan
 
 #: Percentages must add up to 100 within this (so rounded tables are accepted as given).
@@ -176,11 +176,7 @@ def _terrains(terrain) -> tuple[str, ...]:
     names = (terrain,) if isinstance(terrain, str) else tuple(terrain)
     if not names:
         raise InputError("terrain: give at least one Table I terrain")
-    for name in names:
-        problem = terrain_problem(name)
-        if problem is not None:
-            raise InputError(f"terrain = {name!r}: {problem}")
-    return tuple(dict.fromkeys(canonical_terrain(n) for n in names))
+    return tuple(dict.fromkeys(checked_terrain("terrain", n) for n in names))
 
 
 def _order(counts: dict[int, int], rng) -> np.ndarray:

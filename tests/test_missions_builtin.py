@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import missions
 from missions import EOD_PAPER_HISTOGRAM, builtin_names, eod_paper_mission, load_mission, to_toml_text
 from models.errors import InputError
 

@@ -96,7 +96,7 @@ def test_import_writes_csv_and_prints_the_report(tmp_path, capsys):
 @needs_logs
 @pytest.mark.parametrize("change, message", [
     (["--speed-cols", "velL,velX"], "no column 'velX'"),
-    (["--terrain", "lava"], "terrain 'lava'"),
+    (["--terrain", "lava"], "terrain = 'lava'"),
     (["--dt", "-1"], "sample period (--dt) = -1.0: must be"),
     (["--out", "x.toml"], "the file must end in .csv"),
 ])

@@ -163,7 +163,7 @@ def test_terrain_column_is_mapped_and_gaps_take_the_previous_label(tmp_path):
     ([(0, 1, "x"), ("nan", 1, "x")], dict(terrain="asphalt"), "log.csv:3:1: value 'nan' in column time"),
     ([(0, 1, "x"), (1, "1e999", "x")], dict(terrain="asphalt"), "log.csv:3:2: value '1e999' in column v"),
     ([(0, 1, "x"), (1, 1, "x")], dict(), "no terrain: give a Table I terrain"),
-    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asfalt"), "terrain 'asfalt': must be a Table I terrain (did you mean 'asphalt'?)"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asfalt"), "terrain = 'asfalt': must be a Table I terrain (did you mean 'asphalt'?)"),
     ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", terrain_col="terain"), "log.csv:1: no column 'terain' (did you mean 'terrain'?)"),
     ([(0, 1, "x")], dict(terrain="asphalt"), "log.csv: 1 data rows: a mission needs at least 2 samples"),
     ([(0, 1, "x"), (0, 1, "x")], dict(terrain="asphalt"), "fewer than 2 samples with increasing time stamps"),

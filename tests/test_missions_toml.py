@@ -1,7 +1,6 @@
 """Mission TOML segment files (missions/toml_format.py, missions/segments.py): shaping by
 acceleration with hand-computed durations and distances, errors naming the key, round
 trips, and fuzzing."""
-import math
 
 import numpy as np
 import pytest
@@ -277,6 +276,7 @@ def test_segment_distances_and_durations_add_up(plan):
     for seg, tm in zip(plan.segments, plan.timings):
         if seg.distance_m is not None:
             assert tm.distance_m == seg.distance_m, "a distance segment covers exactly its distance"
+    assert np.diff(m.time_s).max() <= 1.5 * plan.sample_period_s * (1 + 1e-12), "documented interval bound"
 
 
 # -- fuzzing ------------------------------------------------------------------------------
