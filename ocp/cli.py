@@ -56,6 +56,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also report how long each robot runs the mission repeated on a full pack")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
+    p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)")
+    p.add_argument("mission", help="mission file (CSV or TOML) or built-in name")
+    _add_params(p)
+    p.add_argument("--json", metavar="F")
+    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
     try:
         from missions import cli as mcli
     except ImportError:  # pragma: no cover - missions package always present when installed
@@ -73,6 +80,9 @@ def _dispatch(args) -> int:
     if cmd == "plan":
         from . import plan_command
         return plan_command.plan_command(args)
+    if cmd == "sensitivity":
+        from . import sensitivity_command
+        return sensitivity_command.sensitivity_command(args)
     if hasattr(args, "handler"):
         return args.handler(args)
     raise InputError(f"unknown command {cmd!r}")  # pragma: no cover

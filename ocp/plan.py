@@ -30,7 +30,7 @@ from . import quasi_static as QS
 from .collocation import collocation_scheme
 from .evaluate import Evaluation, evaluate, spans
 from .problem import MissionData, RatioProblem, point_data
-from .result import DirectResult, PlanResult, SolverInfo
+from .result import DirectResult, NlpSolution, PlanResult, SolverInfo
 from .solve import SolverFailure, SolverOptions, describe_status, solve
 from .transcription import transcribe
 
@@ -202,7 +202,9 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     _log(options, f"cvtplan: IPOPT {out.status} in {out.iterations} iterations, {out.solve_s:.2f} s")
     return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
                       knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
-                      bound=ev_bound, solver=info, nlp_objective_J=out.objective)
+                      bound=ev_bound, solver=info, nlp_objective_J=out.objective,
+                      nlp_solution=NlpSolution(out.x, out.lam_x, out.lam_g, tr.objective_scale_J,
+                                               options.rate_regularisation))
 
 
 def plan_profile(time_s, speed_m_s, terrain="asphalt", grade_percent=0.0, params: Parameters | None = None,

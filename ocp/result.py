@@ -37,6 +37,17 @@ class SolverInfo:
 
 
 @dataclass(frozen=True)
+class NlpSolution:
+    """The transcribed problem's primal-dual solution (for sensitivities and warm starts)."""
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    energy_scale_J: float
+    rate_regularisation: float
+
+
+@dataclass(frozen=True)
 class DirectResult:
     """Direct drive on the same mission: energy over the drivable part, and the rest."""
 
@@ -67,6 +78,7 @@ class PlanResult:
     bound: Evaluation
     solver: SolverInfo
     nlp_objective_J: float
+    nlp_solution: NlpSolution | None = None
 
     # ---- headline numbers -------------------------------------------------------------
     @property

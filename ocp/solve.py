@@ -42,6 +42,8 @@ class SolverOptions:
 class SolveOutcome:
     x: np.ndarray
     g: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
     objective: float
     status: str
     success: bool
@@ -122,6 +124,7 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOut
     status = st.get("return_status", "unknown")
     return SolveOutcome(
         x=np.asarray(sol["x"]).ravel(), g=np.asarray(sol["g"]).ravel(),
+        lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(),
         objective=float(sol["f"]) * tr.objective_scale_J, status=status,
         success=bool(st.get("success", False)) and status in SUCCESS,
         iterations=int(st.get("iter_count", -1)), solve_s=solve_s, setup_s=setup,

@@ -1,0 +1,134 @@
+"""Sensitivity of the optimal CVT battery energy to every parameter.
+
+By the envelope theorem, at an optimum of  min f(x; p)  s.t.  g(x; p) in [lbg, ubg],
+lbx(p) <= x <= ubx(p),  the derivative of the optimal value is the partial derivative of
+the Lagrangian at the fixed primal-dual solution:
+
+    dV/dp = df/dp + lam_g' dg/dp - sum_i lam_x,i d(bound_i)/dp,
+
+where bound_i is the upper bound where lam_x,i > 0 and the lower bound where it is < 0.
+The partials are central differences of the *re-transcribed* problem evaluated at the
+optimal x (no re-solve): each perturbed parameter set is resolved again (the sizing loop
+included, so a heavier base mass also means bigger motors), the mission data recomputed,
+and f, g and the bounds re-evaluated.  This is exact to the difference step for smooth
+dependence and costs two NLP builds per parameter instead of two solves.  Tests check it
+against re-solved finite differences.
+
+Motor constants and the fixed gear ratio that the sizing loop chose are perturbed as a
+given motor (the other constants pinned at their sized values); a limit that is
+infinite (no limit) has sensitivity 0; an integer count is differenced by one unit.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+
+import casadi as ca
+import numpy as np
+
+from models.design import resolve
+from models.errors import InputError
+from models.params import MOTOR_CONSTANT_KEYS, SECTIONS, FixedGearParams, MotorSection, Parameters
+
+from .problem import RatioProblem, point_data
+from .transcription import transcribe
+
+#: Parameters that do not enter the planned CVT energy, or are not continuous.
+SKIPPED = {"robot.standstill_speed_m_s", "robot.regenerative_braking", "robot.design_terrain",
+           "robot.motor_count", "sizing.power_basis", "sizing.efficiency_point", "sizing.cvt_motor",
+           "sizing.max_iterations", "sizing.tolerance_kg", "battery.unit_mass_kg"}
+
+
+@dataclass(frozen=True)
+class Sensitivity:
+    name: str
+    value: float
+    derivative_J_per_unit: float
+
+    @property
+    def elasticity(self) -> float:
+        """Percent change of the energy per percent change of the parameter."""
+        return self.value * self.derivative_J_per_unit
+
+
+def _pinned(params: Parameters, res) -> Parameters:
+    """The parameter set with the sized motor and gear written in as given values."""
+    cfg = res.configs["cvt"]
+    m = cfg.motor
+    motor = dataclasses.replace(params.motor, **{k: getattr(m, k) for k in MOTOR_CONSTANT_KEYS})
+    return params.replace(motor=motor, fixed_gear=FixedGearParams(cfg.fixed_gear_ratio))
+
+
+def parameter_names(params: Parameters) -> list[str]:
+    out = []
+    for section in SECTIONS:
+        for f in fields(SECTIONS[section]):
+            name = f"{section}.{f.name}"
+            if name in SKIPPED:
+                continue
+            out.append(name)
+    return out
+
+
+def _value(params: Parameters, name: str):
+    section, key = name.split(".")
+    return getattr(getattr(params, section), key)
+
+
+def _lagrangian(params: Parameters, res, x, lam_x, lam_g, sign_bounds):
+    """f + lam_g' g at x, and the active bounds, for the problem built from ``params``."""
+    cfg = resolve(params)["cvt"]
+    pts = point_data(cfg, res.mission, res.scheme.tau)
+    sol = res.nlp_solution
+    tr = transcribe(RatioProblem(cfg), res.scheme, pts, sol.energy_scale_J, sol.rate_regularisation)
+    fg = ca.Function("fg", [tr.nlp["x"]], [tr.nlp["f"], tr.nlp["g"]])
+    f, g = fg(x)
+    active = np.where(sign_bounds > 0, tr.ubx, tr.lbx)
+    return float(f) + float(np.dot(lam_g, np.asarray(g).ravel())), active
+
+
+def sensitivities(res, names=None, rel_step: float = 1e-4, progress=None) -> list[Sensitivity]:
+    """d(optimal CVT battery energy)/d(parameter) for a solved plan ``res``."""
+    if res.nlp_solution is None:
+        raise ValueError("the plan result carries no NLP solution")
+    base = res.params
+    sol = res.nlp_solution
+    x, lam_x, lam_g = sol.x, sol.lam_x, sol.lam_g
+    sign = np.sign(lam_x)
+    pinned = _pinned(base, res)
+    out = []
+    for name in names or parameter_names(base):
+        value = _value(base, name)
+        use = base
+        section, key = name.split(".")
+        if value is None:  # sized motor constant or fixed gear: perturb as a given value
+            use = pinned
+            value = _value(pinned, name)
+        if section == "motor" and key in MOTOR_CONSTANT_KEYS:
+            use = pinned
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            continue
+        if not math.isfinite(value):
+            out.append(Sensitivity(name, float(value), 0.0))
+            continue
+        # integers (battery.count): a difference of one unit on either side
+        step = 1 if isinstance(value, int) else rel_step * max(abs(value), 1e-3)
+        if progress:
+            progress(name)
+        lp, bp = _lagrangian(use.with_values({name: value + step}), res, x, lam_x, lam_g, sign)
+        try:  # central difference, or forward at the edge of the allowed range (e.g. 0 W)
+            lm, bm = _lagrangian(use.with_values({name: value - step}), res, x, lam_x, lam_g, sign)
+            width = 2 * step
+        except InputError:
+            lm, bm = _lagrangian(use.with_values({name: value}), res, x, lam_x, lam_g, sign)
+            width = step
+        with np.errstate(invalid="ignore"):
+            db = np.where(lam_x != 0, (bp - bm) / width, 0.0)
+        db = np.where(np.isfinite(db), db, 0.0)
+        dv = (lp - lm) / width - float(np.dot(lam_x, db))
+        out.append(Sensitivity(name, float(value), dv * sol.energy_scale_J))
+    return out
+
+
+__all__ = ["Sensitivity", "sensitivities", "parameter_names", "MotorSection"]

@@ -1,0 +1,50 @@
+"""``cvtplan sensitivity MISSION``: d(optimal CVT battery energy)/d(parameter)."""
+from __future__ import annotations
+
+import sys
+
+from models.params import load as load_params
+
+from ._io import write_json_atomic
+from .plan import PlanOptions, plan
+from .sensitivity import sensitivities
+from .solve import SolverOptions
+
+
+def sensitivity_command(args) -> int:
+    from missions import load_mission
+
+    params = load_params(args.params)
+    mission = load_mission(args.mission)
+    res = plan(mission, params, PlanOptions(solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet))
+    if not args.quiet:
+        print("cvtplan: sensitivities by the envelope theorem (two NLP builds per parameter)", file=sys.stderr)
+
+    def progress(name):
+        if not args.quiet:
+            print(f"  {name}", file=sys.stderr, flush=True)
+
+    sens = sensitivities(res, progress=progress)
+    e = res.battery_energy_J
+    print(f"Mission {res.mission.name!r}: optimal CVT battery energy {e:,.0f} J ({e / 3600:.3f} Wh)")
+    print(f"{'parameter':34s} {'value':>12s} {'dE/dp [J per unit]':>20s} {'elasticity [%/%]':>17s}")
+    for s in sorted(sens, key=lambda s: -abs(s.elasticity) if s.elasticity == s.elasticity else 0):
+        el = s.elasticity / e if e > 0 and s.value not in (float("inf"),) else 0.0
+        print(f"{s.name:34s} {s.value:12.6g} {s.derivative_J_per_unit:20.6g} {el:17.4f}")
+    if args.json:
+        data = {
+            "parameters": params.to_dict(),
+            "mission": {"name": res.mission.name, "duration_s": res.mission.duration_s,
+                        "distance_m": res.mission.distance_m},
+            "battery_energy_J": e,
+            "sensitivities": {s.name: s.derivative_J_per_unit for s in sens},
+            "elasticities": {s.name: (s.elasticity / e if e > 0 and s.value != float("inf") else 0.0)
+                             for s in sens},
+            "values": {s.name: s.value for s in sens},
+            "method": "envelope theorem: Lagrangian partial derivatives at the optimum, central differences "
+                      "of the re-transcribed problem (sizing loop included)",
+            "cvt": res.configs["cvt"].resolved(),
+            "direct": res.configs["direct"].resolved(),
+        }
+        write_json_atomic(args.json, data)
+    return 0
