@@ -86,14 +86,14 @@ class ImportReport:
     turn_samples: int
     turn_s: float
     terrain_source: str
-    terrain_seconds: dict[str, float]
+    terrain_seconds: tuple[tuple[str, float], ...]  # (Table I terrain, seconds), in order met
     unlabelled_samples: int
     unlabelled_s: float
     max_speed_m_s: float
     distance_m: float
 
     def lines(self) -> list[str]:
-        terr = ", ".join(f"{k} {v:.1f} s" for k, v in self.terrain_seconds.items())
+        terr = ", ".join(f"{k} {v:.1f} s" for k, v in self.terrain_seconds)
         out = [
             f"imported {self.source}",
             f"  samples: {self.samples_read} read, {self.non_increasing_dropped} with a non-increasing "
@@ -225,7 +225,7 @@ def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terra
         turn_samples=int(turning.sum()),
         turn_s=float(weight_s[turning].sum()),
         terrain_source=terrain_source,
-        terrain_seconds=seconds,
+        terrain_seconds=tuple(seconds.items()),
         unlabelled_samples=int(unlabelled.sum()),
         unlabelled_s=float(weight_s[unlabelled].sum()),
         max_speed_m_s=mission.max_speed_m_s,

@@ -5,9 +5,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from missions import LOG_TERRAIN_MAP, import_log
-from missions.importer import TURN_MAX_MEAN_SHARE, TURN_MIN_SIDE_M_S, nice_period_s
+from missions._table import table_from_bytes
+from missions.importer import TURN_MAX_MEAN_SHARE, TURN_MIN_SIDE_M_S, log_to_mission, nice_period_s
 from models.errors import InputError
 from models.terrain import TERRAINS
 
@@ -188,3 +191,19 @@ def test_binary_log_is_a_clean_error(tmp_path):
     p.write_bytes(b"\x00\x01\x02\xff" * 10)
     with pytest.raises(InputError, match="not UTF-8"):
         import_log(p, "time", ["v"], terrain="asphalt")
+
+
+@given(st.lists(st.lists(st.sampled_from(["0", "1", "-1", "0.5", "nan", "1e400", "", "x", "snow", "ASPHALT",
+                                          "lava", "2", "0.25"]), min_size=3, max_size=3), max_size=8),
+       st.sampled_from([None, 0.1, 1.0]), st.booleans())
+@settings(max_examples=300, deadline=None)
+def test_fuzz_logs_give_a_mission_or_an_input_error(rows, dt, with_column):
+    text = "time,v,terrain\n" + "\n".join(",".join(r) for r in rows) + "\n"
+    table = table_from_bytes(text.encode(), "fuzz.csv")
+    terrain, terrain_col = (None, "terrain") if with_column else ("asphalt", None)
+    try:
+        m, r = log_to_mission(table, "time", ["v"], terrain, terrain_col, dt, "fuzz")
+    except InputError:
+        return
+    assert m.sample_count == r.samples_written >= 2
+    assert dict(r.terrain_seconds), "seconds per terrain"
