@@ -331,6 +331,16 @@ def reproduce_command(args) -> int:
         "fig4_cvt_ratio.png": F.cvt_ratio_figure(curves, params.cvt.ratio_min, params.cvt.ratio_max,
                                                  study.plateau, study.voltage_band),
     }
+    run = study.constant_mass(R.REMOVAL_RULE)
+    if run is not None:
+        figs["fig5_constant_mass_discharge.png"] = F.constant_mass_figure(
+            run, R.LOW_SPEED_REFERENCE_M_S, study.terrain.name, R.REMOVAL_TEXT[R.REMOVAL_RULE])
+    added = study.added_mass
+    figs["fig6_added_mass_move_power.png"] = F.added_mass_move_power_figure(added)
+    figs["fig7_added_mass_motor_power.png"] = F.added_mass_motor_power_figure(added, added.power_crossover_m_s)
+    stand, moving = study.eod_measured
+    figs["fig8_speed_histogram.png"] = F.speed_histogram_figure(study.eod_histogram, stand, moving,
+                                                                R.EOD_MISSION)
     rows = R.alternative_rows(params, log=log)
     gain_fix = R.ratio_min_for_gain(params, 20.0, log=log)
 
@@ -345,6 +355,10 @@ def reproduce_command(args) -> int:
         "cvt": resolved_entry(study.cvt),
         "alternatives": rows,
         "ratio_min_for_20_percent_gain": gain_fix,
+        "added_mass": {"direct": resolved_entry(added.direct), "cvt": resolved_entry(added.cvt),
+                       "required_power_W": {"direct": added.direct.sizing.required_power_W,
+                                            "cvt": added.cvt.sizing.required_power_W}},
+        "speed_histogram": R.histogram_summary(study),
         "figures": list(figs),
     }
     _io.write_json_atomic(out / "reproduction.json", doc)

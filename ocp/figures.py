@@ -178,3 +178,140 @@ def curves_figure(curves) -> Figure:
     fig.suptitle(f"Quasi-static curves on {curves.terrain} (dotted: top speeds, "
                  f"direct {curves.top_speed_direct_m_s:.2f} m/s, CVT {curves.top_speed_cvt_m_s:.2f} m/s)")
     return fig
+
+
+# ------------------------------------------------------------------ mission-level figures
+_HOURS = 1.0 / 3600.0
+_WH = 1.0 / 3600.0
+
+
+def constant_mass_figure(recovery, speed_m_s: float, terrain: str, rule_text: str) -> Figure:
+    """Fig. 5: remaining state-of-charge energy of both packs at constant speed, the initial
+    offset (the removed batteries) and the part of it recovered when the CVT pack is empty.
+
+    ``recovery`` is a :class:`ocp.reproduce.OffsetRecovery`.
+    """
+    fig, ax = _new((7.6, 4.8))
+    d, c = recovery.direct, recovery.cvt
+    t_end = max(d.empty_time_s, c.empty_time_s)
+    for run, style, what in ((d, DIRECT_STYLE, "direct drive"), (c, CVT_STYLE, "CVT")):
+        tr = np.linspace(0.0, run.empty_time_s, 300)
+        ax.plot(tr * _HOURS, run.remaining_J(tr) * _WH, lw=2, color=style["color"],
+                label=f"{what}: {run.battery_count:.3g} batteries, {run.battery_power_W:.1f} W, "
+                      f"empty after {run.empty_time_s * _HOURS:.2f} h")
+        ax.plot([run.empty_time_s * _HOURS], [0.0], "o", color=style["color"], ms=5)
+    # the initial offset, at t = 0
+    e_d0, e_c0 = d.nominal_energy_J * _WH, c.nominal_energy_J * _WH
+    off = recovery.offset_J * _WH
+    x0 = 0.012 * t_end * _HOURS
+    ax.annotate("", (x0, e_c0), (x0, e_d0), arrowprops={"arrowstyle": "<->", "color": "k"})
+    ax.text(x0 * 2.2, 0.5 * (e_c0 + off),
+            f"initial offset {recovery.offset_J * _WH:.0f} Wh\n"
+            f"({recovery.removed_batteries:.3g} batteries removed)", fontsize=8, va="center")
+    # at the CVT pack's end: the offset split into still open and recovered
+    tc = recovery.time_s * _HOURS
+    gap = float(d.remaining_J(recovery.time_s)) * _WH
+    ax.plot([tc, tc], [0.0, gap], color="tab:red", lw=5, alpha=0.35, solid_capstyle="butt",
+            label=f"offset still open when the CVT pack is empty: {gap:.0f} Wh")
+    ax.plot([tc, tc], [gap, off], color="tab:green", lw=5, alpha=0.6, solid_capstyle="butt",
+            label=f"recovered: {recovery.recovered_J * _WH:.0f} Wh = "
+                  f"{recovery.recovered_percent:.1f} % of the offset")
+    ax.hlines(off, 0, tc, color="grey", ls=":", lw=1)
+    ax.text(tc, off, " initial offset", color="grey", fontsize=7, va="center", ha="left")
+    ax.set_xlim(0, t_end * _HOURS * 1.02)
+    ax.set_ylim(0, e_d0 * 1.08)
+    ax.set_xlabel("time (h)")
+    ax.set_ylabel("remaining state-of-charge energy (Wh)")
+    ax.set_title(f"Fig. 5: constant mass, {speed_m_s:g} m/s on {terrain} (Peukert rate form)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=7.5, title=f"removal: {rule_text}", title_fontsize=7.5)
+    return fig
+
+
+def _added_mass_curves(ax, study, key_fn, with_crossover, top_speed_text=True):
+    c = study.curves
+    v = c.speeds_m_s
+    masses = {"direct": study.direct.mass_kg, "cvt": study.cvt.mass_kg}
+    for name, st, style in (("direct", c.direct, DIRECT_STYLE), ("cvt", c.cvt, CVT_STYLE)):
+        cfg = study.configs[name]
+        y = _feasible(key_fn(cfg, st), st)
+        label = (f"{style['label']} ({masses[name]:.1f} kg, P$_{{req}}$ "
+                 f"{cfg.sizing.required_power_W:.0f} W/motor)")
+        ax.plot(v, y, lw=2, color=style["color"], label=label)
+    limits = {name: study.binding_limit(name) for name in ("direct", "cvt")}
+    _mark_top_speeds(ax, c, 0.97, with_text=top_speed_text, limits=limits)
+    if with_crossover is not None:
+        x = with_crossover
+        cfg = study.direct
+        y = float(np.interp(x, v, np.nan_to_num(key_fn(cfg, c.direct))))
+        ax.plot([x], [y], "ko", ms=5)
+        ax.annotate(f"crossover {x:.3f} m/s\nCVT needs less below, more above", (x, y),
+                    xytext=(x + 0.3, y * 0.35), fontsize=8, arrowprops={"arrowstyle": "->"})
+    ax.set_xlim(0, v[-1])
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("robot speed (m/s)")
+    ax.grid(alpha=0.3)
+
+
+def added_mass_move_power_figure(study) -> Figure:
+    """Fig. 6: power to move the robot (track power, eqs. 1-2) against speed, added mass.
+
+    ``study`` is the added-mass :class:`ocp.reproduce.Study` (CVT robot re-sized)."""
+    fig, ax = _new()
+    _added_mass_curves(ax, study, lambda cfg, st: np.asarray(st["track_power_W"], dtype=float), None)
+    ax.set_ylabel("power to move the robot,\ntrack power (W)")
+    ax.set_title(f"Fig. 6: power to move, added mass, on {study.terrain.name}")
+    ax.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+def added_mass_motor_power_figure(study, crossover_m_s: float | None, zoom_m_s: float = 1.0) -> Figure:
+    """Fig. 7: power into the motors (n V I, eq. 12) against speed, added mass, with the
+    crossover; a second panel zooms on the low speeds where the CVT robot needs less."""
+    fig = Figure(figsize=(7.0, 6.6), layout="constrained")
+    ax, zoom = fig.subplots(2, 1)
+
+    def key(cfg, st):
+        return cfg.robot.motor_count * np.asarray(st["motor_input_power_W"], dtype=float)
+
+    _added_mass_curves(ax, study, key, crossover_m_s)
+    _added_mass_curves(zoom, study, key, crossover_m_s, top_speed_text=False)
+    upper = max(zoom_m_s, 2.0 * (crossover_m_s or 0.0))
+    v = study.curves.speeds_m_s
+    inside = v <= upper
+    top = np.nanmax(_feasible(key(study.direct, study.curves.direct), study.curves.direct)[inside])
+    zoom.set_xlim(0, upper)
+    zoom.set_ylim(0, 1.15 * top)
+    for a in (ax, zoom):
+        a.set_ylabel("power into the motors,\nn V I (W)")
+    ax.set_title(f"Fig. 7: power into the motors, added mass, on {study.terrain.name}")
+    zoom.set_title(f"zoom on 0-{upper:g} m/s (the peak at the low-speed floor: eq. (1)'s "
+                   "large force at a crawl)", fontsize=9)
+    ax.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+def speed_histogram_figure(histogram, measured_standstill_percent: float, measured_percents,
+                           mission_name: str) -> Figure:
+    """Fig. 8: percent of mission time per speed bin, the assumed histogram beside the one
+    measured from the synthesised mission."""
+    fig, ax = _new((7.6, 4.4))
+    e = histogram.bin_edges_m_s
+    labels = ["standstill\n(0 m/s)"] + [f"{a:g}–{b:g}" for a, b in zip(e, e[1:])]
+    assumed = np.concatenate([[histogram.standstill_percent], histogram.percents])
+    measured = np.concatenate([[measured_standstill_percent], np.asarray(measured_percents, dtype=float)])
+    x = np.arange(len(labels))
+    w = 0.4
+    b1 = ax.bar(x - w / 2, assumed, w, color="tab:grey", label="assumed histogram (Fig. 8 stand-in)")
+    b2 = ax.bar(x + w / 2, measured, w, color="tab:purple", alpha=0.8,
+                label=f"measured from the synthesised mission {mission_name!r}")
+    ax.bar_label(b1, fmt="%.0f", fontsize=7, padding=1)
+    ax.bar_label(b2, fmt="%.1f", fontsize=7, padding=1)
+    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_xlabel("robot speed bin (m/s)")
+    ax.set_ylabel("share of mission time (%)")
+    ax.set_ylim(0, 1.15 * max(assumed.max(), measured.max()))
+    ax.set_title("Fig. 8: speed histogram of the mission (assumed: the paper gives no numbers)")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(loc="upper right", fontsize=8)
+    return fig

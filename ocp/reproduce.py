@@ -25,17 +25,23 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import brentq
 
+from models import battery as BAT
 from models.design import Configuration, resolve
 from models.errors import ConvergenceError, InfeasibleError, InputError
 from models.params import EFFICIENCY_POINTS, POWER_BASES, Parameters
 from models.terrain import TERRAINS, Terrain, terrain_by_name
 
+from . import effective as EF
 from . import quasi_static as Q
 
 #: Speed at which the paper's low-speed behaviour is read (its own reference speed, Fig. 5).
 LOW_SPEED_REFERENCE_M_S = 0.16
 #: Tolerance of "at peak motor efficiency" (Fig. 3 share claim), in efficiency points.
 PEAK_BAND_EFFICIENCY = 0.01
+#: The built-in mission whose histogram stands for Fig. 8.
+EOD_MISSION = "eod-paper"
+#: The paper's Fig. 5 share (the count table looks for the count that gives it).
+FIG5_PAPER_PERCENT = 36.0
 #: Speeds on the uniform grid used for the Fig. 3 share.
 SHARE_GRID_POINTS = 4001
 #: Ratio equality used to recognise the bounds and the plateau exactly.
@@ -44,6 +50,146 @@ RATIO_EXACT_TOL = 1e-9
 
 def _noop(_msg: str) -> None:
     return None
+
+
+# ----------------------------------------------------------------------------- constant mass
+#: Ways of turning the CVT mass into a number of batteries removed (Fig. 5).
+REMOVAL_RULES = ("fractional", "whole", "two_per_cvt")
+REMOVAL_TEXT = {
+    "fractional": "fractional: exactly the CVT mass of batteries (total mass equal)",
+    "whole": "whole batteries: the nearest whole number to the CVT mass",
+    "two_per_cvt": "two per CVT (the paper's wording 'approximately two ... with each CVT')",
+}
+#: The rule the Fig. 5 claim uses.
+REMOVAL_RULE = "fractional"
+#: Battery counts of the Fig. 5 count table.
+COUNT_TABLE = tuple(range(4, 21))
+
+
+def batteries_removed(params: Parameters, rule: str) -> float:
+    """How many batteries the constant-mass CVT robot gives up for its CVTs."""
+    cvt_mass = params.robot.motor_count * params.cvt.mass_kg
+    exact = cvt_mass / params.battery.unit_mass_kg
+    if rule == "fractional":
+        return exact
+    if rule == "whole":
+        return float(math.floor(exact + 0.5))
+    if rule == "two_per_cvt":
+        return 2.0 * params.robot.motor_count
+    raise InputError(f"battery removal rule {rule!r}: must be one of {', '.join(REMOVAL_RULES)}")
+
+
+def constant_mass_cvt(direct: Configuration, params: Parameters, removed: float) -> Configuration:
+    """The constant-mass CVT robot: the direct robot's motor and gear, its CVTs, and
+    ``removed`` batteries fewer (their mass taken off; the pack itself is in
+    ``robot.base_mass_kg``)."""
+    cvt_mass = params.robot.motor_count * params.cvt.mass_kg
+    return dataclasses.replace(direct, name="cvt (constant mass)", has_cvt=True,
+                               mass_kg=direct.mass_kg + cvt_mass - removed * params.battery.unit_mass_kg)
+
+
+@dataclass(frozen=True)
+class Discharge:
+    """A pack drained at constant battery power, Peukert rate form (models.battery):
+    dE_soc/dt = P_R (P / P_R)^N with the pack's own rated power P_R = count V C / R."""
+
+    battery_count: float
+    battery_power_W: float
+    rated_power_W: float
+    nominal_energy_J: float
+    soc_rate_W: float  # state-of-charge energy drawn per second
+
+    @property
+    def empty_time_s(self) -> float:
+        return self.nominal_energy_J / self.soc_rate_W
+
+    def remaining_J(self, time_s):
+        return np.fmax(self.nominal_energy_J - self.soc_rate_W * np.asarray(time_s, dtype=float), 0.0)
+
+
+def discharge(power_W: float, battery, count: float) -> Discharge:
+    """:class:`Discharge` of ``count`` batteries (a fractional count is a pro-rata pack)."""
+    p_r = BAT.rated_power_W(battery.voltage_V, battery.capacity_Ah, battery.rating_time_h, count)
+    e = BAT.nominal_energy_J(battery.voltage_V, battery.capacity_Ah, count)
+    return Discharge(float(count), float(power_W), float(p_r), float(e),
+                     float(BAT.soc_rate_W(float(power_W), p_r, battery.peukert_exponent)))
+
+
+@dataclass(frozen=True)
+class OffsetRecovery:
+    """Fig. 5: how much of the energy removed with the batteries the CVT robot wins back.
+
+    offset_J    = removed x E_nom of one battery (the initial gap between the packs)
+    recovered_J = (rate_direct - rate_cvt) t_cvt_empty: the state-of-charge energy the
+                  direct robot draws in the time the CVT robot's pack lasts, minus what the
+                  CVT robot draws in it (its whole pack); while the direct pack lasts longer
+                  this is also offset_J minus the gap left between the packs at t_cvt_empty
+    """
+
+    rule: str
+    removed_batteries: float
+    mass_difference_kg: float  # CVT robot minus direct robot
+    direct: Discharge
+    cvt: Discharge
+
+    @property
+    def offset_J(self) -> float:
+        return self.direct.nominal_energy_J - self.cvt.nominal_energy_J
+
+    @property
+    def time_s(self) -> float:
+        return self.cvt.empty_time_s
+
+    @property
+    def recovered_J(self) -> float:
+        return (self.direct.soc_rate_W - self.cvt.soc_rate_W) * self.time_s
+
+    @property
+    def recovered_percent(self) -> float:
+        return 100.0 * self.recovered_J / self.offset_J
+
+    @property
+    def recovered_electrical_percent(self) -> float:
+        """The same share with electrical energy (integral of P) instead of the Peukert-
+        weighted state-of-charge energy: (P_direct - P_cvt) t_cvt_empty / offset."""
+        return 100.0 * (self.direct.battery_power_W - self.cvt.battery_power_W) * self.time_s / self.offset_J
+
+    def to_dict(self) -> dict:
+        return {"rule": self.rule, "removed_batteries": self.removed_batteries,
+                "mass_difference_kg": self.mass_difference_kg,
+                "battery_power_W": {"direct": self.direct.battery_power_W, "cvt": self.cvt.battery_power_W},
+                "battery_count": {"direct": self.direct.battery_count, "cvt": self.cvt.battery_count},
+                "empty_time_s": {"direct": self.direct.empty_time_s, "cvt": self.cvt.empty_time_s},
+                "offset_J": self.offset_J, "recovered_J": self.recovered_J,
+                "recovered_percent": self.recovered_percent,
+                "recovered_electrical_percent": self.recovered_electrical_percent}
+
+
+def offset_recovery(p_direct_W: float, p_cvt_W: float, battery, count: float, removed: float,
+                    rule: str = REMOVAL_RULE, mass_difference_kg: float = 0.0) -> OffsetRecovery | None:
+    """:class:`OffsetRecovery` for a pack of ``count``; None if the CVT robot would have
+    no battery left (``count <= removed``: the paper's "impossible on small robots")."""
+    if count - removed <= 0:
+        return None
+    return OffsetRecovery(rule, removed, mass_difference_kg, discharge(p_direct_W, battery, count),
+                          discharge(p_cvt_W, battery, count - removed))
+
+
+def count_for_recovery(p_direct_W: float, p_cvt_W: float, battery, removed: float,
+                       target_percent: float, upper_count: float = 1000.0) -> float | None:
+    """The (real) battery count at which the recovered share equals ``target_percent``.
+
+    The share grows with the count (a bigger pack runs longer and saves for longer), from
+    below zero just above ``removed``; Brent's method on [removed + 1e-6, upper_count].
+    None when the target is not reached there.
+    """
+    def f(n):
+        return offset_recovery(p_direct_W, p_cvt_W, battery, n, removed).recovered_percent - target_percent
+
+    lo = removed + 1e-6
+    if f(lo) * f(upper_count) > 0:
+        return None
+    return float(brentq(f, lo, upper_count, xtol=1e-9))
 
 
 # ----------------------------------------------------------------------------- study
@@ -147,33 +293,63 @@ class Study:
         hi = v[i1] if i1 == v.size - 1 else Q.last_true(pred, v[i1], v[i1 + 1])
         return Band(float(lo), float(hi))
 
-    # -- Fig. 2 ----------------------------------------------------------------
-    @cached_property
-    def crossovers_m_s(self) -> list[float]:
-        """Speeds below the direct top speed where the CVT stops (or starts) being better.
-
-        Sign changes of the efficiency difference on the grid, each located by Brent's
-        method on the difference itself (not read off the grid).
-        """
+    # -- Fig. 2 and Fig. 7 ------------------------------------------------------
+    def _sign_changes(self, diff: np.ndarray, diff_at: Callable[[float], float]) -> list[float]:
+        """Roots of ``diff_at`` (positive: the CVT is better) between grid brackets where
+        ``diff`` (its values on the grid) changes sign, below the direct top speed while
+        both robots move; each by Brent's method on ``diff_at`` itself, not read off the grid."""
         c = self.curves
         v = c.speeds_m_s
         ok = (c.direct["feasible"] & c.cvt["feasible"] & (v >= self.params.robot.standstill_speed_m_s)
               & (v <= c.top_speed_direct_m_s))
-        diff = np.where(ok, c.cvt["powertrain_efficiency"] - c.direct["powertrain_efficiency"], np.nan)
+        d = np.where(ok, diff, np.nan)
         roots = []
         for i in range(v.size - 1):
-            a, b = diff[i], diff[i + 1]
+            a, b = d[i], d[i + 1]
             if np.isfinite(a) and np.isfinite(b) and a * b < 0:
-                roots.append(float(brentq(self.efficiency_difference, v[i], v[i + 1], xtol=1e-10)))
+                roots.append(float(brentq(diff_at, v[i], v[i + 1], xtol=1e-10)))
         return roots
+
+    @staticmethod
+    def _first_loss(roots: list[float], diff_at: Callable[[float], float]) -> float | None:
+        """The first root where the CVT's advantage turns into a deficit."""
+        for r in roots:
+            if diff_at(r * 0.999) > 0:
+                return r
+        return None
+
+    @cached_property
+    def crossovers_m_s(self) -> list[float]:
+        """Speeds where the CVT powertrain efficiency crosses the direct drive's (Fig. 2)."""
+        c = self.curves
+        return self._sign_changes(c.cvt["powertrain_efficiency"] - c.direct["powertrain_efficiency"],
+                                  self.efficiency_difference)
 
     @cached_property
     def crossover_m_s(self) -> float | None:
-        """The first speed where the CVT's advantage turns into a deficit (Fig. 2)."""
-        for r in self.crossovers_m_s:
-            if self.efficiency_difference(r * 0.999) > 0:
-                return r
-        return None
+        """The first speed where the CVT's efficiency advantage turns into a deficit (Fig. 2)."""
+        return self._first_loss(self.crossovers_m_s, self.efficiency_difference)
+
+    def motor_power_W(self, cfg: Configuration, state: dict) -> np.ndarray:
+        """Power into the motors, n V I (eq. 12; the battery power less accessories)."""
+        return cfg.robot.motor_count * np.asarray(state["motor_input_power_W"], dtype=float)
+
+    def motor_power_saving_W(self, speed_m_s: float) -> float:
+        """Direct-drive minus CVT power into the motors at one speed (Fig. 7)."""
+        return float(self.motor_power_W(self.direct, self._state(self.direct, speed_m_s))
+                     - self.motor_power_W(self.cvt, self._state(self.cvt, speed_m_s)))
+
+    @cached_property
+    def power_crossovers_m_s(self) -> list[float]:
+        """Speeds where the two robots need equal power into their motors (Fig. 7)."""
+        c = self.curves
+        return self._sign_changes(self.motor_power_W(self.direct, c.direct)
+                                  - self.motor_power_W(self.cvt, c.cvt), self.motor_power_saving_W)
+
+    @cached_property
+    def power_crossover_m_s(self) -> float | None:
+        """The first speed above which the CVT robot needs more power into its motors."""
+        return self._first_loss(self.power_crossovers_m_s, self.motor_power_saving_W)
 
     # -- Fig. 4 ----------------------------------------------------------------
     def _moving_feasible(self, state: dict, speed) -> np.ndarray:
@@ -245,6 +421,107 @@ class Study:
         if math.isfinite(m.max_current_A) and s["motor_current_A"] >= m.max_current_A * (1 - 1e-3):
             names.append("I = I$_{max}$")
         return ", ".join(names) if names else "search bound"
+
+    # -- Section V: effective efficiency (eq. 27) -------------------------------
+    @cached_property
+    def eod_histogram(self):
+        """The assumed Fig. 8 histogram (missions.EOD_PAPER_HISTOGRAM)."""
+        import missions
+        return missions.EOD_PAPER_HISTOGRAM
+
+    @cached_property
+    def eod_mission(self):
+        import missions
+        self.log("loading the built-in mission eod-paper")
+        return missions.load_mission(EOD_MISSION)
+
+    @cached_property
+    def eod_measured(self) -> tuple[float, np.ndarray]:
+        """(standstill percent, percent per bin) measured from the synthesised mission."""
+        import missions
+        return missions.measured_percents(self.eod_mission, self.eod_histogram.bin_edges_m_s)
+
+    @cached_property
+    def effective(self) -> dict[str, EF.EffectiveEfficiency]:
+        """Eq. (27) for both robots of Fig. 2 with the assumed Fig. 8 histogram."""
+        self.log("effective efficiency, eq. (27)")
+        return {name: EF.from_percent_histogram(cfg, self.terrain, self.eod_histogram)
+                for name, cfg in self.configs.items()}
+
+    @cached_property
+    def effective_cross_checks(self) -> dict[str, dict[str, float]]:
+        """Eq. (27) with the histogram measured from the synthesised mission, and the time
+        average of the efficiency along the mission itself (infinitely narrow bins)."""
+        stand, moving = self.eod_measured
+        edges = self.eod_histogram.bin_edges_m_s
+        m = self.eod_mission
+        return {name: {
+            "measured_histogram": EF.effective_efficiency(cfg, self.terrain, edges, moving / 100.0,
+                                                          stand / 100.0).effective_efficiency,
+            "mission_time_average": EF.time_weighted_efficiency(cfg, self.terrain, m.time_s, m.speed_m_s),
+        } for name, cfg in self.configs.items()}
+
+    @property
+    def effective_gain_percent(self) -> float:
+        d, c = (self.effective[k].effective_efficiency for k in ("direct", "cvt"))
+        return 100.0 * (c / d - 1.0) if d > 0 else math.nan
+
+    # -- Fig. 5: constant mass ---------------------------------------------------
+    def _power_at(self, cfg: Configuration, speed_m_s: float) -> float:
+        s = self._state(cfg, speed_m_s)
+        if not s["feasible"]:
+            raise InfeasibleError(f"the {cfg.name} robot cannot drive {speed_m_s:g} m/s steadily on "
+                                  f"{self.terrain.name} within its limits")
+        return float(s["battery_power_W"])
+
+    @cached_property
+    def constant_mass_robots(self) -> dict[str, Configuration]:
+        """The constant-mass CVT robot for each battery-removal rule."""
+        return {rule: constant_mass_cvt(self.direct, self.params, batteries_removed(self.params, rule))
+                for rule in REMOVAL_RULES}
+
+    @cached_property
+    def constant_mass_powers_W(self) -> dict[str, float]:
+        """Battery power at the Fig. 5 speed: "direct" and each removal rule's CVT robot."""
+        v = LOW_SPEED_REFERENCE_M_S
+        out = {"direct": self._power_at(self.direct, v)}
+        out.update({rule: self._power_at(cfg, v) for rule, cfg in self.constant_mass_robots.items()})
+        return out
+
+    def constant_mass(self, rule: str = REMOVAL_RULE, count: float | None = None) -> OffsetRecovery | None:
+        """Fig. 5 for one removal rule and pack size (default: ``battery.count``)."""
+        p = self.constant_mass_powers_W
+        n = self.params.battery.count if count is None else count
+        cfg = self.constant_mass_robots[rule]
+        return offset_recovery(p["direct"], p[rule], self.params.battery, n,
+                               batteries_removed(self.params, rule), rule,
+                               cfg.mass_kg - self.direct.mass_kg)
+
+    @cached_property
+    def count_table(self) -> list[dict]:
+        """The Fig. 5 share for each count of :data:`COUNT_TABLE` and each removal rule
+        (robot masses held: the pack is part of ``robot.base_mass_kg``)."""
+        rows = []
+        for n in COUNT_TABLE:
+            row = {"count": n}
+            for rule in REMOVAL_RULES:
+                r = self.constant_mass(rule, n)
+                row[rule] = None if r is None else r.recovered_percent
+            rows.append(row)
+        return rows
+
+    def count_for_paper_share(self, rule: str = REMOVAL_RULE) -> float | None:
+        p = self.constant_mass_powers_W
+        return count_for_recovery(p["direct"], p[rule], self.params.battery,
+                                  batteries_removed(self.params, rule), FIG5_PAPER_PERCENT)
+
+    # -- Figs. 6-7: added mass ---------------------------------------------------
+    @cached_property
+    def added_mass(self) -> "Study":
+        """The same parameters with the CVT robot re-sized with its CVT mass (eqs. 17-26)."""
+        self.log("added mass: re-sizing the CVT robot with its CVT mass (sizing.cvt_motor = resized)")
+        return Study(self.params.with_values({"sizing.cvt_motor": "resized"}),
+                     grid_points=self.grid_points, log=self.log)
 
     # -- Table III -------------------------------------------------------------
     def table3(self) -> dict[str, float]:
@@ -444,19 +721,118 @@ def _plateau(study: Study):
             {"plateau_m_s": [b.start_m_s, b.end_m_s], "max_deviation": dev})
 
 
-def _pending(what: str):
-    def compute(_study: Study):
-        return (None, f"pending: {what} (missions issue)")
-    return compute
+def _histogram_text(h) -> str:
+    e = h.bin_edges_m_s
+    bins = ", ".join(f"{a:g}-{b:g} m/s {p:g} %" for a, b, p in zip(e, e[1:], h.percents))
+    return f"standstill {h.standstill_percent:g} %, {bins}"
 
 
-claim("fig5.offset_recovered_percent", 36.0, "%", 5.0, "absolute")(_pending(
-    "needs the constant-mass battery discharge at 0.16 m/s with the battery count removed for "
-    "the CVT mass (Fig. 5)"))
-claim("sec5.effective_efficiency_direct", 0.23, "1", 0.03, "absolute")(_pending(
-    "needs the mission speed histogram of Fig. 8 and eq. (27)"))
-claim("sec5.effective_efficiency_cvt", 0.29, "1", 0.03, "absolute")(_pending(
-    "needs the mission speed histogram of Fig. 8 and eq. (27)"))
+def _effective_assumption(study: Study, name: str) -> str:
+    r = study.effective[name]
+    other = study.effective["cvt" if name == "direct" else "direct"]
+    checks = study.effective_cross_checks[name]
+    undrivable = (f"; {100 * r.undrivable_share:.2f} % of the mission time is above this robot's "
+                  "top speed and counts with efficiency 0" if r.undrivable_share > 0 else
+                  "; every bin is below this robot's top speed")
+    return (f"eq. (27) eta_o = sum_k eta_k T_k for the {'direct-drive' if name == 'direct' else 'CVT'} "
+            f"robot of Fig. 2 on {study.terrain.name} (the other robot: "
+            f"{other.effective_efficiency:.4f}); eta_k = mean of the Fig. 2 powertrain efficiency "
+            f"over the speeds of bin k (midpoint rule, {EF.POINTS_PER_BIN} points per bin), 0 at "
+            f"standstill as the paper assumes, 0 above the top speed{undrivable}. T_k from the "
+            f"ASSUMED Fig. 8 histogram of the built-in mission {EOD_MISSION!r} "
+            f"(missions.EOD_PAPER_HISTOGRAM; the paper gives no numbers): "
+            f"{_histogram_text(study.eod_histogram)}. The missions package chose these shares (its note "
+            "says so) for eq. (27) to give about 23 % and 29 % with these curves: the agreement "
+            "with the paper is by construction, not a test of the model. Cross-checks: the histogram measured from the "
+            f"synthesised mission gives {checks['measured_histogram']:.4f}, the time average of the "
+            f"efficiency along the mission's own samples {checks['mission_time_average']:.4f}")
+
+
+@claim("fig5.offset_recovered_percent", FIG5_PAPER_PERCENT, "%", 5.0, "absolute")
+def _offset_recovered(study: Study):
+    p = study.params
+    r = study.constant_mass(REMOVAL_RULE)
+    if r is None:
+        return (math.nan, f"battery.count = {p.battery.count} is not more than the "
+                          f"{batteries_removed(p, REMOVAL_RULE):.2f} batteries the CVT mass "
+                          "replaces: the constant-mass CVT robot has no pack left")
+    others = {rule: study.constant_mass(rule) for rule in REMOVAL_RULES if rule != REMOVAL_RULE}
+    n36 = study.count_for_paper_share(REMOVAL_RULE)
+    others_text = "; ".join(
+        f"{REMOVAL_TEXT[rule]} ({o.removed_batteries:g} removed): "
+        + ("no pack left" if o is None else f"{o.recovered_percent:.1f} %")
+        for rule, o in others.items())
+    h = 1 / 3600
+    return (r.recovered_percent,
+            f"constant mass at {LOW_SPEED_REFERENCE_M_S} m/s on {study.terrain.name}: the CVT robot "
+            f"carries {p.robot.motor_count} x {p.cvt.mass_kg:g} kg of CVTs and, to keep the direct "
+            f"robot's total mass ({study.direct.mass_kg:.2f} kg), {r.removed_batteries:.3f} of its "
+            f"battery.count = {p.battery.count} batteries ({p.battery.unit_mass_kg:g} kg each) are "
+            f"removed ({REMOVAL_TEXT[REMOVAL_RULE]}; the paper gives no count, {p.battery.count} is "
+            "the preset's choice). Both packs discharge in the Peukert rate form dE/dt = P_R "
+            "(P/P_R)^N with each pack's own rated power P_R = count V C / R "
+            f"(direct {r.direct.rated_power_W:.1f} W, CVT {r.cvt.rated_power_W:.1f} W) at the steady "
+            f"battery power (direct {r.direct.battery_power_W:.2f} W, CVT {r.cvt.battery_power_W:.2f} W, "
+            "both sharing the direct robot's motor and gear); the CVT pack is empty after "
+            f"{r.cvt.empty_time_s * h:.2f} h, the direct pack after {r.direct.empty_time_s * h:.2f} h. "
+            "Recovered share = (state-of-charge energy the direct robot draws in the CVT pack's "
+            "lifetime - the CVT pack's energy) / (nominal energy of the removed batteries) = "
+            f"{r.recovered_J / 1e6:.3f} MJ / {r.offset_J / 1e6:.3f} MJ, i.e. the part of the initial "
+            "gap between the packs closed when the CVT pack is empty. With electrical energy "
+            f"(integral of P) instead: {r.recovered_electrical_percent:.1f} %. Other removal rules: "
+            f"{others_text}. The share grows with the pack: "
+            + (f"{FIG5_PAPER_PERCENT:g} % needs {n36:.2f} batteries" if n36 is not None else
+               f"no count up to 1000 gives {FIG5_PAPER_PERCENT:g} %")
+            + " (table in reproduction.md)",
+            {"runs": {rule: (None if (o := study.constant_mass(rule)) is None else o.to_dict())
+                      for rule in REMOVAL_RULES},
+             "count_table": study.count_table,
+             "count_for_paper_share": {rule: study.count_for_paper_share(rule) for rule in REMOVAL_RULES}})
+
+
+@claim("sec5.effective_efficiency_direct", 0.23, "1", 0.03, "absolute")
+def _effective_direct(study: Study):
+    return (study.effective["direct"].effective_efficiency, _effective_assumption(study, "direct"),
+            {**study.effective["direct"].to_dict(), "cross_checks": study.effective_cross_checks["direct"]})
+
+
+@claim("sec5.effective_efficiency_cvt", 0.29, "1", 0.03, "absolute")
+def _effective_cvt(study: Study):
+    return (study.effective["cvt"].effective_efficiency, _effective_assumption(study, "cvt"),
+            {**study.effective["cvt"].to_dict(), "cross_checks": study.effective_cross_checks["cvt"]})
+
+
+@claim("sec5.effective_efficiency_gain_percent", 25.0, "%", 5.0, "absolute")
+def _effective_gain(study: Study):
+    d, c = (study.effective[k].effective_efficiency for k in ("direct", "cvt"))
+    return (study.effective_gain_percent,
+            f"relative improvement of the effective efficiency, eta_o,CVT / eta_o,direct - 1 = "
+            f"{c:.4f} / {d:.4f} - 1 (the paper's 0.29 / 0.23 - 1 is 26 %, 'roughly 25 %'); same "
+            f"assumed histogram as sec5.effective_efficiency_direct, so likewise by construction")
+
+
+@claim("fig7.crossover_speed_m_s", 0.5, "m/s", 0.2, "absolute")
+def _added_mass_crossover(study: Study):
+    a = study.added_mass
+    x = a.power_crossover_m_s
+    d, c = a.direct, a.cvt
+    setting = (f"added mass (sizing.cvt_motor = resized): the CVT robot is re-sized by eqs. (17)-(26) "
+               f"with its {study.params.robot.motor_count} x {study.params.cvt.mass_kg:g} kg of CVTs: "
+               f"{c.mass_kg:.2f} kg against {d.mass_kg:.2f} kg, P_req {c.sizing.required_power_W:.1f} W "
+               f"against {d.sizing.required_power_W:.1f} W per motor, on {a.terrain.name}")
+    if x is None:
+        return (math.nan, f"{setting}; no speed below the direct top speed where the CVT robot "
+                          "starts needing more power into its motors")
+    return (x, f"{setting}; first speed where both need the same power into the motors (n V I, "
+               "eq. 12; Fig. 7), CVT lower below; Brent's method between grid brackets; all "
+               "crossings below the direct top speed: "
+               + ", ".join(f"{r:.4f}" for r in a.power_crossovers_m_s)
+               + f" m/s; the powertrain efficiencies (Fig. 2 measure) of this pair cross at "
+               + _fmt(a.crossover_m_s, 4, True) + " m/s",
+            {"crossovers_m_s": a.power_crossovers_m_s, "efficiency_crossover_m_s": a.crossover_m_s,
+             "mass_kg": {"direct": d.mass_kg, "cvt": c.mass_kg},
+             "required_power_W": {"direct": d.sizing.required_power_W, "cvt": c.sizing.required_power_W},
+             "top_speed_m_s": dict(zip(("direct", "cvt"), a.top_speeds_m_s))})
 
 
 # ----------------------------------------------------------------------------- alternatives
@@ -576,15 +952,114 @@ def _diff_text(c: Claim) -> str:
     return f"{c.computed - c.paper:+.4g}{_unit(c)}"
 
 
+def histogram_summary(study: Study) -> dict:
+    """The assumed Fig. 8 histogram and the one measured from the synthesised mission."""
+    h = study.eod_histogram
+    stand, moving = study.eod_measured
+    return {"mission": EOD_MISSION, "bin_edges_m_s": list(h.bin_edges_m_s),
+            "assumed": {"standstill_percent": h.standstill_percent, "percents": list(h.percents)},
+            "measured": {"standstill_percent": float(stand), "percents": [float(x) for x in moving]},
+            "note": h.note}
+
+
+def _mission_sections(study: Study) -> list[str]:
+    """Section V, Fig. 5 and Figs. 6-7 in reproduction.md."""
+    h = study.eod_histogram
+    stand, moving = study.eod_measured
+    eff = study.effective
+    L = ["", "## Effective efficiency, eq. (27), and the Fig. 8 histogram", "",
+         f"T_k: the assumed histogram of the built-in mission `{EOD_MISSION}` "
+         "(`missions.EOD_PAPER_HISTOGRAM`). The paper's Fig. 8 gives no numbers; the missions "
+         "package chose these shares so that eq. (27) gives about 23 % and 29 %, so the two "
+         "Section V claims agree by construction. eta_k: the mean of the Fig. 2 efficiency over "
+         f"each bin ({EF.POINTS_PER_BIN}-point midpoint rule), 0 at standstill, 0 above a top speed.", "",
+         "| speed bin (m/s) | assumed share (%) | measured in the mission (%) | eta_k direct | eta_k CVT |",
+         "|---|---|---|---|---|",
+         f"| standstill | {h.standstill_percent:g} | {stand:.2f} | 0 | 0 |"]
+    for k, (bd, bc) in enumerate(zip(eff["direct"].bins, eff["cvt"].bins)):
+        L.append(f"| {bd.lo_m_s:g}–{bd.hi_m_s:g} | {h.percents[k]:g} | {moving[k]:.2f} | "
+                 f"{bd.mean_efficiency:.4f} | {bc.mean_efficiency:.4f} |")
+    d, c = eff["direct"].effective_efficiency, eff["cvt"].effective_efficiency
+    moving_share = 1.0 - h.standstill_percent / 100.0
+    cx = study.effective_cross_checks
+    L += [f"| **eta_o** |  |  | **{d:.4f}** | **{c:.4f}** |", "",
+          f"Relative improvement {study.effective_gain_percent:.1f} % (paper: roughly 25 %). "
+          f"Measured histogram of the synthesised mission: {cx['direct']['measured_histogram']:.4f} "
+          f"and {cx['cvt']['measured_histogram']:.4f}; time average along the mission's samples: "
+          f"{cx['direct']['mission_time_average']:.4f} and {cx['cvt']['mission_time_average']:.4f}. "
+          "How much the standstill share matters: over moving time only (the same shares "
+          f"renormalised) eq. (27) would give {d / moving_share:.4f} and {c / moving_share:.4f}."]
+
+    p = study.params
+    L += ["", "## Constant mass (Fig. 5)", "",
+          f"Both robots drive {LOW_SPEED_REFERENCE_M_S} m/s on {study.terrain.name} until each pack "
+          "is empty (Peukert rate form, each pack's own rated power count V C / R). The CVT robot "
+          f"carries {p.robot.motor_count} x {p.cvt.mass_kg:g} kg of CVTs and gives up that mass of "
+          f"{p.battery.unit_mass_kg:g} kg batteries. Recovered share = (state-of-charge energy the "
+          "direct robot draws while the CVT pack lasts - the CVT pack's energy) / (nominal energy "
+          "of the removed batteries): the part of the initial gap between the packs that is closed "
+          "when the CVT pack is empty (above 100 %: the CVT robot outlasts the direct one). The "
+          f"claim uses the rule `{REMOVAL_RULE}` and the preset's battery.count = {p.battery.count} "
+          "(the paper gives no count).", "",
+          "| removal rule | batteries removed | CVT robot mass − direct (kg) | P direct (W) | "
+          "P CVT (W) | CVT pack empty (h) | direct pack empty (h) | recovered (%) | "
+          "electrical-energy reading (%) | count for 36 % |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for rule in REMOVAL_RULES:
+        r = study.constant_mass(rule)
+        n36 = study.count_for_paper_share(rule)
+        mark = " *" if rule == REMOVAL_RULE else ""
+        if r is None:
+            L.append(f"| {REMOVAL_TEXT[rule]}{mark} | {batteries_removed(p, rule):.3f} | no pack left |"
+                     "  |  |  |  |  |  |  |")
+            continue
+        L.append(f"| {REMOVAL_TEXT[rule]}{mark} | {r.removed_batteries:.3f} | {r.mass_difference_kg:+.2f} | "
+                 f"{r.direct.battery_power_W:.2f} | {r.cvt.battery_power_W:.2f} | "
+                 f"{r.cvt.empty_time_s / 3600:.2f} | {r.direct.empty_time_s / 3600:.2f} | "
+                 f"{r.recovered_percent:.1f} | {r.recovered_electrical_percent:.1f} | {_fmt(n36, 2, True)} |")
+    L += ["", "### The recovered share against the battery count", "",
+          "The robot masses are held (the pack is part of `robot.base_mass_kg`), so only the "
+          "pack sizes change: a bigger pack runs longer and saves for longer. "
+          "'—': the CVT robot would have no battery left.", "",
+          "| battery.count | " + " | ".join(f"{rule} (%)" for rule in REMOVAL_RULES) + " |",
+          "|---" * (1 + len(REMOVAL_RULES)) + "|"]
+    for row in study.count_table:
+        mark = " *" if row["count"] == p.battery.count else ""
+        L.append(f"| {row['count']}{mark} | " + " | ".join(_fmt(row[rule], 1, True) for rule in REMOVAL_RULES)
+                 + " |")
+    parts = []
+    for rule in REMOVAL_RULES:
+        n36 = study.count_for_paper_share(rule)
+        parts.append(f"`{rule}`: " + (f"{n36:.2f} batteries (between {math.floor(n36)} and "
+                                      f"{math.ceil(n36)})" if n36 is not None else "none up to 1000"))
+    L += ["", f"The count that gives the paper's {FIG5_PAPER_PERCENT:g} %: " + "; ".join(parts)
+          + ". The preset is not changed to match."]
+
+    a = study.added_mass
+    L += ["", "## Added mass (Figs. 6-7)", "",
+          "The CVT robot re-sized by eqs. (17)-(26) with its CVT mass (`sizing.cvt_motor = "
+          "\"resized\"`); the direct robot as above.", "",
+          "| robot | mass (kg) | P_req (W per motor) | K (N m/A) | Ra (ohm) | GR_F | top speed (m/s) |",
+          "|---|---|---|---|---|---|---|"]
+    for name, cfg, vt in (("direct", a.direct, a.top_speeds_m_s[0]), ("CVT", a.cvt, a.top_speeds_m_s[1])):
+        L.append(f"| {name} | {cfg.mass_kg:.2f} | {cfg.sizing.required_power_W:.1f} | "
+                 f"{cfg.motor.motor_constant_Nm_per_A:.5f} | {cfg.motor.armature_resistance_ohm:.5f} | "
+                 f"{cfg.fixed_gear_ratio:.3f} | {vt:.3f} |")
+    L += ["", f"Power into the motors: equal at {_fmt(a.power_crossover_m_s, 3, True)} m/s, the CVT "
+              f"robot needing less below and more above (paper: 0.5 m/s); the powertrain "
+              f"efficiencies of this pair cross at {_fmt(a.crossover_m_s, 3, True)} m/s."]
+    return L
+
+
 def markdown_report(study: Study, claims: list[Claim], rows: list[dict], gain_fix: dict,
                     figures: list[str], params_toml: str) -> str:
     vd, vc = study.top_speeds_m_s
     n_pass = sum(c.status == "pass" for c in claims)
     n_fail = sum(c.status == "fail" for c in claims)
     n_pend = sum(c.status == "pending" for c in claims)
-    L = ["# Reproduction of Pentzer & Brennan: quasi-static results", "",
+    L = ["# Reproduction of Pentzer & Brennan", "",
          f"Parameter preset `{study.params.preset}`; {study.settings_text()}. "
-         f"Figures 2-4 on {study.terrain.name}. "
+         f"Figures 2-7 on {study.terrain.name}. "
          f"Claims: {n_pass} pass, {n_fail} fail, {n_pend} pending.", "",
          "## Claims", "",
          "| id | paper | computed | unit | difference | relative difference | tolerance | status |",
@@ -637,6 +1112,7 @@ def markdown_report(study: Study, claims: list[Claim], rows: list[dict], gain_fi
                  f"{t['motor_constant_Nm_per_A']:.4f} | {t['fixed_gear_ratio']:.2f} | "
                  f"{_fmt(r['crossover_speed_m_s'], 3, True)} | {_fmt(r['max_speed_gain_percent'], 1, True)} |")
 
+    L += _mission_sections(study)
     L += ["", "## Figures", ""]
     L += [f"- `{f}`" for f in figures]
     L += ["", "## Parameters used", "", "```toml", params_toml.rstrip(), "```", ""]

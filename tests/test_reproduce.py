@@ -20,13 +20,13 @@ REQUIRED_IDS = [
     "fig4.low_speed_ratio", "fig4.plateau_ratio", "fig5.offset_recovered_percent",
     "sec5.effective_efficiency_direct", "sec5.effective_efficiency_cvt",
 ]
-PENDING_IDS = ["fig5.offset_recovered_percent", "sec5.effective_efficiency_direct",
-               "sec5.effective_efficiency_cvt"]
 #: Table III of the paper.
 TABLE3 = {"no_load_speed_rad_s": 714.0, "no_load_current_A": 1.04, "armature_resistance_ohm": 0.17,
           "motor_constant_Nm_per_A": 0.039, "fixed_gear_ratio": 27.0}
 FIGURES = ["fig1_cvt_efficiency.png", "fig2_powertrain_efficiency.png",
-           "fig3_motor_efficiency.png", "fig4_cvt_ratio.png"]
+           "fig3_motor_efficiency.png", "fig4_cvt_ratio.png", "fig5_constant_mass_discharge.png",
+           "fig6_added_mass_move_power.png", "fig7_added_mass_motor_power.png",
+           "fig8_speed_histogram.png"]
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +50,7 @@ def test_claims_structure(doc, claims):
     assert [c["id"] for c in doc["claims"]][:len(REQUIRED_IDS)] == REQUIRED_IDS
     for c in doc["claims"]:
         assert {"id", "paper", "computed", "unit", "assumption", "status", "tolerance"} <= set(c)
-        assert c["status"] in ("pass", "fail", "pending")
+        assert c["status"] in ("pass", "fail")
         assert isinstance(c["assumption"], str) and len(c["assumption"]) > 20
         assert isinstance(c["tolerance"], float) and c["tolerance"] > 0
     assert {"direct", "cvt", "parameters"} <= set(doc)
@@ -58,10 +58,11 @@ def test_claims_structure(doc, claims):
         assert {"mass_kg", "motor", "fixed_gear_ratio"} <= set(doc[name])
 
 
-@pytest.mark.parametrize("cid", PENDING_IDS)
-def test_later_claims_are_pending(claims, cid):
+@pytest.mark.parametrize("cid", REQUIRED_IDS)
+def test_no_claim_is_pending(claims, cid):
     c = claims[cid]
-    assert c["computed"] is None and c["status"] == "pending" and "pending" in c["assumption"]
+    assert c["computed"] is not None and math.isfinite(c["computed"])
+    assert c["status"] in ("pass", "fail") and "pending" not in c["assumption"]
 
 
 @pytest.mark.parametrize("key", list(TABLE3))
@@ -138,7 +139,7 @@ def test_markdown_report(out, claims):
                     ("asphalt", "grass", "tile", "dirt", "gravel", "brush")]]:
         assert f"| {label}" in md, label
     assert "ratio_min" in md and "20 %" in md
-    assert "**pass**" in md and "**pending**" in md
+    assert "**pass**" in md and "**pending**" not in md
 
 
 def test_alternatives_change_table3(doc):
