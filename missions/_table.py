@@ -16,7 +16,7 @@ import numpy as np
 from models.errors import InputError, suggest
 
 from ._files import decode_utf8
-from ._values import _show
+from ._values import show_value
 
 # A plain decimal number: no underscores, hex, "inf" or "nan" (float() would accept those).
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
@@ -43,7 +43,7 @@ class Table:
         return f"{self.source}:{self.lines[row]}:{col + 1}"
 
     def cell_error(self, row: int, col: int, allowed: str) -> InputError:
-        return InputError(f"{self.where(row, col)}: value {_show(self.rows[row][col])} in column "
+        return InputError(f"{self.where(row, col)}: value {show_value(self.rows[row][col])} in column "
                           f"{self.header[col]}: {allowed}")
 
     def numbers(self, col: int, allowed: str) -> np.ndarray:

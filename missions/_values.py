@@ -19,13 +19,13 @@ _NUMBER_TYPES = (int, float, np.integer, np.floating)
 def number(key: str, value, allowed: str, ok: Callable[[float], bool]) -> float:
     """``value`` as a float when it is a finite number passing ``ok``, else an InputError."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, _NUMBER_TYPES):
-        raise InputError(f"{key} = {_show(value)}: must be a number, {allowed}")
+        raise InputError(f"{key} = {show_value(value)}: must be a number, {allowed}")
     try:
         f = float(value)
     except OverflowError:
         f = math.inf
     if not (math.isfinite(f) and ok(f)):
-        raise InputError(f"{key} = {_show(value)}: must be {allowed}")
+        raise InputError(f"{key} = {show_value(value)}: must be {allowed}")
     return f
 
 
@@ -39,17 +39,17 @@ def nonnegative(key: str, value) -> float:
 
 def integer(key: str, value, minimum: int) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise InputError(f"{key} = {_show(value)}: must be an integer >= {minimum}")
+        raise InputError(f"{key} = {show_value(value)}: must be an integer >= {minimum}")
     return int(value)
 
 
 def text(key: str, value) -> str:
     if not isinstance(value, str):
-        raise InputError(f"{key} = {_show(value)}: must be a string")
+        raise InputError(f"{key} = {show_value(value)}: must be a string")
     return value
 
 
-def _show(value) -> str:
+def show_value(value) -> str:
     """A short repr for messages (fuzzed input can be huge); booleans as TOML spells them."""
     s = ("true" if value else "false") if isinstance(value, (bool, np.bool_)) else repr(value)
     return s if len(s) <= 60 else s[:57] + "..."

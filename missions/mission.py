@@ -92,7 +92,7 @@ def checked_terrain(key: str, name) -> str:
     """The Table I spelling of ``name``, or an InputError ``key = 'name': must be ...``."""
     problem = terrain_problem(name)
     if problem is not None:
-        raise InputError(f"{key} = {_values._show(name)}: {problem}")
+        raise InputError(f"{key} = {_values.show_value(name)}: {problem}")
     return canonical_terrain(name)
 
 
@@ -178,8 +178,12 @@ class Mission:
             raise InputError(f"{where}: terrain[{i}] = {str(ter[i])!r}: {problem}")
         for field, a in (("time_s", t), ("speed_m_s", v), ("grade_percent", g), ("terrain", terrain)):
             object.__setattr__(self, field, _readonly(a))
-        if self.segment_plan is not None and not self._matches_plan():
-            raise InputError(f"{where}: the samples are not the expansion of its segment_plan")
+        if self.segment_plan is not None:
+            from .segments import SegmentPlan  # segments builds Missions: import on use
+            if not isinstance(self.segment_plan, SegmentPlan):
+                raise InputError(f"{where}: segment_plan must be a SegmentPlan or None")
+            if not self._matches_plan():
+                raise InputError(f"{where}: the samples are not the expansion of its segment_plan")
 
     def _matches_plan(self) -> bool:
         s = self.segment_plan.samples

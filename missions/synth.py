@@ -33,7 +33,7 @@ import numpy as np
 from models.errors import InputError
 
 from . import _values
-from .mission import Mission, checked_terrain
+from .mission import MAX_SAMPLES, Mission, checked_terrain
 from .segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan
 
 #: Percentages must add up to 100 within this (so rounded tables are accepted as given).
@@ -127,6 +127,9 @@ def synthesize(
     min_dwell = _values.number("min_dwell_s", min_dwell_s, "a finite number >= 0.1",
                                lambda f: f >= 0.1)
     seed = _values.integer("seed", seed, minimum=0)
+    if T / dt > MAX_SAMPLES:
+        raise InputError(f"duration_s = {T:g}: at sample_period_s = {dt:g} that is more than "
+                         f"{MAX_SAMPLES} samples")
     terrains = _terrains(terrain)
     rng = np.random.default_rng(seed)
 

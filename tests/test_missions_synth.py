@@ -86,6 +86,7 @@ def test_synthesised_mission_saves_and_reloads_as_toml():
     (dict(terrain="lava"), "terrain = 'lava': must be a Table I terrain"),
     (dict(terrain=[]), "give at least one Table I terrain"),
     (dict(duration_s=3.0), "too short"),
+    (dict(duration_s=1e12), "more than 2000000 samples"),
     # 0.2 m/s (the narrowest gap between the two bins' dwell speeds) at 1e-5 m/s^2 takes 20000 s.
     (dict(accel_limit_m_s2=1e-5), "raise accel_limit_m_s2 or duration_s"),
 ])
