@@ -62,7 +62,8 @@ def add_subcommands(subparsers) -> None:
     i.add_argument("--terrain", default=None, metavar="T",
                    help="Table I terrain of the whole log, or of unlabelled cells with --terrain-col")
     i.add_argument("--terrain-col", default=None, metavar="C",
-                   help="log column of terrain labels, mapped to Table I (missions.importer.LOG_TERRAIN_MAP)")
+                   help="log column of terrain labels, mapped to Table I: Table I names as they are, "
+                        "flooring->tile, sandy_loam->dirt, snow->brush (missions.importer.LOG_TERRAIN_MAP)")
     i.add_argument("--dt", type=float, default=None, metavar="S",
                    help="sample period (default: the median log period to 2 significant digits)")
     i.add_argument("--name", default=None, help="mission name (default: the output file name)")
