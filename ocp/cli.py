@@ -63,6 +63,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
+    p = sub.add_parser("sweep", help="parameter/mission sweeps (grid of plans)")
+    p.add_argument("config", help="sweep TOML file")
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a Dask distributed scheduler address (needs the 'dask[distributed]' extra)")
+    p.add_argument("--resume", action="store_true", help="skip cases already in the output folder")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: from the config)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+    p = sub.add_parser("check", help="design requirements, each pass/fail with its margin (exit 3 on a fail)")
+    p.add_argument("config", help="requirements TOML file")
+    p.add_argument("--json", metavar="F")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
     try:
         from missions import cli as mcli
     except ImportError:  # pragma: no cover - missions package always present when installed
@@ -80,6 +94,12 @@ def _dispatch(args) -> int:
     if cmd == "plan":
         from . import plan_command
         return plan_command.plan_command(args)
+    if cmd == "sweep":
+        from . import sweep
+        return sweep.sweep_command(args)
+    if cmd == "check":
+        from . import check
+        return check.check_command(args)
     if cmd == "sensitivity":
         from . import sensitivity_command
         return sensitivity_command.sensitivity_command(args)
