@@ -65,20 +65,8 @@ def _binding_limit(cfg: Configuration, v, f, a, ratio) -> str:
 
 
 def _best_speed(cfg: Configuration, terrain: str, accel: float, grade: float) -> float:
-    """The highest speed drivable with this terrain, grade and acceleration (bisection)."""
-    ter = TERRAINS[terrain]
-
-    def ok(v):
-        f = PT.traction_force_N(cfg, ter, np.array([v]), accel, grade)
-        return bool(QS.optimal_ratio_for_force(cfg, np.array([v]), np.atleast_1d(f), accel)[1][0])
-
-    lo, hi = 0.0, 20.0
-    if not ok(cfg.robot.standstill_speed_m_s + 1e-9):
-        return 0.0
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    return lo
+    """The highest speed drivable with this terrain, grade and acceleration."""
+    return QS.top_speed_m_s(cfg, TERRAINS[terrain], grade, upper_m_s=20.0, accel_m_s2=accel)
 
 
 def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.ndarray, ratio) -> list[dict]:

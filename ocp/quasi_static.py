@@ -200,8 +200,11 @@ def last_true(pred, inside: float, outside: float, points: int = 129, tol: float
 TOP_SPEED_SCAN_POINTS = 257
 
 
-def top_speed_m_s(cfg: Configuration, terrain: Terrain, grade_percent=0.0, upper_m_s=50.0):
+def top_speed_m_s(cfg: Configuration, terrain: Terrain, grade_percent=0.0, upper_m_s=50.0, accel_m_s2=0.0):
     """The highest steady speed drivable within the voltage and current limits (0 if none).
+
+    ``accel_m_s2`` asks instead for the highest speed at which that acceleration is
+    possible (used to report infeasible mission spans).
 
     A scan of :data:`TOP_SPEED_SCAN_POINTS` speeds from ``robot.low_speed_floor_m_s`` to
     ``upper_m_s`` in one vectorised call of :func:`optimal_ratio`, then :func:`last_true`
@@ -214,7 +217,7 @@ def top_speed_m_s(cfg: Configuration, terrain: Terrain, grade_percent=0.0, upper
     """
     def feasible(v):
         v = np.asarray(v, dtype=float)
-        return optimal_ratio(cfg, terrain, v, 0.0, grade_percent)[1]
+        return optimal_ratio(cfg, terrain, v, accel_m_s2, grade_percent)[1]
 
     grid = np.linspace(cfg.robot.low_speed_floor_m_s, upper_m_s, TOP_SPEED_SCAN_POINTS)
     ok = np.asarray(feasible(grid), dtype=bool)
