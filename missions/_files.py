@@ -5,6 +5,7 @@ so after an error (or an interrupt) no half-written file exists under the target
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -39,21 +40,30 @@ def decode_utf8(data: bytes, source: str) -> str:
     return text
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically; parents are created."""
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike, suffix: str = ".tmp"):
+    """Yield a temporary path beside ``path``; on success it replaces ``path``.
+
+    On any error the temporary file is removed, so no half-written file exists under the
+    target name; OS errors become InputError naming the file.  The file gets the
+    permissions ``open()`` would give (mkstemp makes 0600).
+    """
     p = Path(path)
     try:
-        data = text.encode("utf-8")
-    except UnicodeEncodeError as e:
-        raise InputError(f"{p}: cannot write {text[e.start:e.end]!r}: not encodable as UTF-8") from None
-    try:
         p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
+        os.close(fd)
     except OSError as e:
         raise InputError(f"{p}: cannot write here ({e.strerror or e})") from None
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
+        yield tmp
+        os.chmod(tmp, _umask_mode())
         os.replace(tmp, p)
     except BaseException as e:
         if os.path.exists(tmp):
@@ -61,3 +71,15 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
         if isinstance(e, OSError):
             raise InputError(f"{p}: cannot write ({e.strerror or e})") from None
         raise
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically; parents are created."""
+    p = Path(path)
+    try:
+        data = text.encode("utf-8")
+    except UnicodeEncodeError as e:
+        raise InputError(f"{p}: cannot write {text[e.start:e.end]!r}: not encodable as UTF-8") from None
+    with atomic_output(p) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
