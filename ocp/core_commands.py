@@ -16,7 +16,7 @@ import numpy as np
 from models import params as P
 from models import sizing as S
 from models.design import Configuration, resolve
-from models.errors import InputError
+from models.errors import InfeasibleError, InputError
 from models.terrain import terrain_by_name
 
 from . import _io
@@ -331,7 +331,10 @@ def reproduce_command(args) -> int:
         "fig4_cvt_ratio.png": F.cvt_ratio_figure(curves, params.cvt.ratio_min, params.cvt.ratio_max,
                                                  study.plateau, study.voltage_band),
     }
-    run = study.constant_mass(R.REMOVAL_RULE)
+    try:
+        run = study.constant_mass(R.REMOVAL_RULE)
+    except InfeasibleError:  # the claim says why; no discharge to draw
+        run = None
     if run is not None:
         figs["fig5_constant_mass_discharge.png"] = F.constant_mass_figure(
             run, R.LOW_SPEED_REFERENCE_M_S, study.terrain.name, R.REMOVAL_TEXT[R.REMOVAL_RULE])

@@ -279,9 +279,11 @@ def added_mass_motor_power_figure(study, crossover_m_s: float | None, zoom_m_s: 
     upper = max(zoom_m_s, 2.0 * (crossover_m_s or 0.0))
     v = study.curves.speeds_m_s
     inside = v <= upper
-    top = np.nanmax(_feasible(key(study.direct, study.curves.direct), study.curves.direct)[inside])
+    both = np.concatenate([_feasible(key(study.configs[n], st), st)[inside]
+                           for n, st in (("direct", study.curves.direct), ("cvt", study.curves.cvt))])
     zoom.set_xlim(0, upper)
-    zoom.set_ylim(0, 1.15 * top)
+    if np.isfinite(both).any() and np.nanmax(both) > 0:  # nothing to scale to if nothing drives
+        zoom.set_ylim(0, 1.15 * np.nanmax(both))
     for a in (ax, zoom):
         a.set_ylabel("power into the motors,\nn V I (W)")
     ax.set_title(f"Fig. 7: power into the motors, added mass, on {study.terrain.name}")

@@ -1,18 +1,25 @@
-"""The paper's quasi-static results (Table III, Figs. 1-4) recomputed, claim by claim.
+"""The paper's results recomputed, claim by claim: Table III and Figs. 1-4 (quasi-static),
+Fig. 5 (constant mass), Figs. 6-7 (added mass), Fig. 8 and Section V (eq. 27).
 
 A :class:`Study` ties one parameter set to its two resolved robots and computes, once and
 on demand, everything the claims and the figures read: top speeds, the curves on a fine
-speed grid, the Fig. 2 crossover, the Fig. 4 ratio bands.
+speed grid, the Fig. 2 crossover, the Fig. 4 ratio bands, the effective efficiencies, the
+constant-mass discharge and (as a second study, ``Study.added_mass``) the re-sized CVT robot.
 
 Each claim is a small function registered with :func:`claim`; it receives the study and
-returns ``(computed, assumption)`` (``computed = None`` marks it pending).  Adding a claim
-later (the Fig. 5 and Section V ones belong to the missions issue) is adding one
-function.  :func:`run_claims` evaluates them in registration order and judges each
-against its stated tolerance.
+returns ``(computed, assumption[, details])`` (``computed = None`` would mark it pending;
+none is).  Adding a claim is adding one function.  :func:`run_claims` evaluates them in
+registration order and judges each against its stated tolerance.
 
-Which terrain: the paper does not say which terrain Figs. 2-4 are drawn on; we evaluate
+Which terrain: the paper does not say which terrain Figs. 2-7 are drawn on; we evaluate
 them on the design terrain (``robot.design_terrain``, asphalt in the ``paper`` preset),
-the terrain the motor and gear were sized on.
+the terrain the motor and gear were sized on, and the terrain of the ``eod-paper`` mission.
+
+Constant mass (Fig. 5): the CVT robot keeps the direct robot's motor and gear (its mass is
+the same, so the sizing loop would give the same drive) and gives up batteries for its
+CVTs; how many is a rule (:data:`REMOVAL_RULES`), the paper saying only "approximately two
+batteries ... with each added CVT" (3.8 / 1.4 = 2.7).  The pack is part of
+``robot.base_mass_kg``: changing ``battery.count`` changes the pack, not the mass.
 """
 from __future__ import annotations
 
@@ -741,17 +748,21 @@ def _effective_assumption(study: Study, name: str) -> str:
             f"standstill as the paper assumes, 0 above the top speed{undrivable}. T_k from the "
             f"ASSUMED Fig. 8 histogram of the built-in mission {EOD_MISSION!r} "
             f"(missions.EOD_PAPER_HISTOGRAM; the paper gives no numbers): "
-            f"{_histogram_text(study.eod_histogram)}. The missions package chose these shares (its note "
-            "says so) for eq. (27) to give about 23 % and 29 % with these curves: the agreement "
-            "with the paper is by construction, not a test of the model. Cross-checks: the histogram measured from the "
-            f"synthesised mission gives {checks['measured_histogram']:.4f}, the time average of the "
-            f"efficiency along the mission's own samples {checks['mission_time_average']:.4f}")
+            f"{_histogram_text(study.eod_histogram)}. The missions package chose these shares "
+            "(its note says so) for eq. (27) to give about 23 % and 29 % with these curves: the "
+            "agreement with the paper is by construction, not a test of the model. Cross-checks: "
+            "the histogram measured from the synthesised mission gives "
+            f"{checks['measured_histogram']:.4f}, the time average of the efficiency along the "
+            f"mission's own samples {checks['mission_time_average']:.4f}")
 
 
 @claim("fig5.offset_recovered_percent", FIG5_PAPER_PERCENT, "%", 5.0, "absolute")
 def _offset_recovered(study: Study):
     p = study.params
-    r = study.constant_mass(REMOVAL_RULE)
+    try:
+        r = study.constant_mass(REMOVAL_RULE)
+    except InfeasibleError as e:
+        return (math.nan, f"constant mass at {LOW_SPEED_REFERENCE_M_S} m/s: {e}")
     if r is None:
         return (math.nan, f"battery.count = {p.battery.count} is not more than the "
                           f"{batteries_removed(p, REMOVAL_RULE):.2f} batteries the CVT mass "
@@ -990,21 +1001,31 @@ def _mission_sections(study: Study) -> list[str]:
           "How much the standstill share matters: over moving time only (the same shares "
           f"renormalised) eq. (27) would give {d / moving_share:.4f} and {c / moving_share:.4f}."]
 
+    L += ["", "## Constant mass (Fig. 5)", ""]
+    try:
+        L += _constant_mass_section(study)
+    except InfeasibleError as e:
+        L.append(f"Not computed: {e}.")
+    L += _added_mass_section(study)
+    return L
+
+
+def _constant_mass_section(study: Study) -> list[str]:
     p = study.params
-    L += ["", "## Constant mass (Fig. 5)", "",
-          f"Both robots drive {LOW_SPEED_REFERENCE_M_S} m/s on {study.terrain.name} until each pack "
-          "is empty (Peukert rate form, each pack's own rated power count V C / R). The CVT robot "
-          f"carries {p.robot.motor_count} x {p.cvt.mass_kg:g} kg of CVTs and gives up that mass of "
-          f"{p.battery.unit_mass_kg:g} kg batteries. Recovered share = (state-of-charge energy the "
-          "direct robot draws while the CVT pack lasts - the CVT pack's energy) / (nominal energy "
-          "of the removed batteries): the part of the initial gap between the packs that is closed "
-          "when the CVT pack is empty (above 100 %: the CVT robot outlasts the direct one). The "
-          f"claim uses the rule `{REMOVAL_RULE}` and the preset's battery.count = {p.battery.count} "
-          "(the paper gives no count).", "",
-          "| removal rule | batteries removed | CVT robot mass − direct (kg) | P direct (W) | "
-          "P CVT (W) | CVT pack empty (h) | direct pack empty (h) | recovered (%) | "
-          "electrical-energy reading (%) | count for 36 % |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+    L = [
+        f"Both robots drive {LOW_SPEED_REFERENCE_M_S} m/s on {study.terrain.name} until each pack "
+        "is empty (Peukert rate form, each pack's own rated power count V C / R). The CVT robot "
+        f"carries {p.robot.motor_count} x {p.cvt.mass_kg:g} kg of CVTs and gives up that mass of "
+        f"{p.battery.unit_mass_kg:g} kg batteries. Recovered share = (state-of-charge energy the "
+        "direct robot draws while the CVT pack lasts - the CVT pack's energy) / (nominal energy "
+        "of the removed batteries): the part of the initial gap between the packs that is closed "
+        "when the CVT pack is empty (above 100 %: the CVT robot outlasts the direct one). The "
+        f"claim uses the rule `{REMOVAL_RULE}` and the preset's battery.count = {p.battery.count} "
+        "(the paper gives no count).", "",
+        "| removal rule | batteries removed | CVT robot mass − direct (kg) | P direct (W) | "
+        "P CVT (W) | CVT pack empty (h) | direct pack empty (h) | recovered (%) | "
+        "electrical-energy reading (%) | count for 36 % |",
+        "|---|---|---|---|---|---|---|---|---|---|"]
     for rule in REMOVAL_RULES:
         r = study.constant_mass(rule)
         n36 = study.count_for_paper_share(rule)
@@ -1035,8 +1056,12 @@ def _mission_sections(study: Study) -> list[str]:
     L += ["", f"The count that gives the paper's {FIG5_PAPER_PERCENT:g} %: " + "; ".join(parts)
           + ". The preset is not changed to match."]
 
+    return L
+
+
+def _added_mass_section(study: Study) -> list[str]:
     a = study.added_mass
-    L += ["", "## Added mass (Figs. 6-7)", "",
+    L = ["", "## Added mass (Figs. 6-7)", "",
           "The CVT robot re-sized by eqs. (17)-(26) with its CVT mass (`sizing.cvt_motor = "
           "\"resized\"`); the direct robot as above.", "",
           "| robot | mass (kg) | P_req (W per motor) | K (N m/A) | Ra (ohm) | GR_F | top speed (m/s) |",

@@ -347,3 +347,11 @@ def test_fig8_histogram_in_the_json(doc):
     meas = h["measured"]
     assert meas["standstill_percent"] + sum(meas["percents"]) == pytest.approx(100.0, abs=0.5)
     np.testing.assert_allclose(meas["percents"], ref.percents, atol=1.0)
+
+
+@pytest.mark.parametrize("values,reason", [({"battery.count": 4}, "no pack left"),
+                                           ({"motor.max_current_A": 3.0}, "cannot drive 0.16 m/s")])
+def test_fig5_claim_when_it_cannot_be_formed(values, reason):
+    (spec,) = [s for s in R.CLAIMS if s.id == "fig5.offset_recovered_percent"]
+    (c,) = R.run_claims(R.Study(paper_preset().with_values(values)), [spec])
+    assert math.isnan(c.computed) and c.status == "fail" and reason in c.assumption
