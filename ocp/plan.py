@@ -14,8 +14,8 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import sys
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,10 +28,10 @@ from models.terrain import TERRAINS
 
 from . import quasi_static as QS
 from .collocation import collocation_scheme
-from .evaluate import Evaluation, evaluate, spans
+from .evaluate import evaluate, spans
 from .problem import MissionData, RatioProblem, point_data
 from .result import DirectResult, NlpSolution, PlanResult, SolverInfo
-from .solve import SolverFailure, SolverOptions, describe_status, solve
+from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
 from .transcription import transcribe
 
 
@@ -177,7 +177,16 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
                     rate_regularisation=options.rate_regularisation)
     x0 = np.clip(tr.layout.stack(guess), tr.lbx, tr.ubx)
     _log(options, f"cvtplan: NLP graph built in {tr.build_s:.2f} s; creating the IPOPT solver")
-    out = solve(tr, x0, SolverOptions(**{**options.solver.__dict__, "progress": options.progress}))
+    sopts = dataclasses.replace(options.solver, progress=options.progress)
+    out = solve(tr, x0, sopts)
+    if not out.success and out.status in RETRYABLE and sopts.mu_strategy != "monotone":
+        _log(options, f"cvtplan: IPOPT {out.status}; retrying with the monotone barrier strategy")
+        first = out.status
+        out = solve(tr, x0, dataclasses.replace(sopts, mu_strategy="monotone"))
+        if not out.success:
+            raise SolverFailure(describe_status(out.status, options.solver.max_iter)
+                                + f" (first attempt: {first.replace('_', ' ').lower()})"
+                                + _violation_summary(tr, out, md, pts), out)
     info = SolverInfo(out.status, out.success, out.iterations, tr.build_s + out.setup_s, out.solve_s,
                       out.variables, out.constraints, options.scheme, options.degree, tr.n_intervals)
     if not out.success:

@@ -15,7 +15,7 @@ def plan_figure(res, path=None):
     n = max(2000, md.time_s.size)
     t = np.linspace(md.time_s[0], md.time_s[-1], min(n, 20000))
     s = res.sample(t)
-    cvt, direct = res.configs["cvt"], res.configs["direct"]
+    cvt = res.configs["cvt"]
     fig, ax = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
     ax[0].plot(t, s["speed_m_s"], color="k", lw=1)
     ax[0].set_ylabel("speed [m/s]")

@@ -34,6 +34,7 @@ class SolverOptions:
     max_iter: int = 3000
     tol: float = 1e-8
     linear_solver: str = "mumps"
+    mu_strategy: str = "adaptive"
     expand: bool = False
     progress: bool = False
 
@@ -92,6 +93,11 @@ class _Progress(ca.Callback):
         return [0]
 
 
+#: Statuses after which a second attempt with IPOPT's monotone barrier update is worth it.
+RETRYABLE = {"Restoration_Failed", "Search_Direction_Becomes_Too_Small", "Error_In_Step_Computation",
+             "Infeasible_Problem_Detected"}
+
+
 def describe_status(status: str, max_iter: int) -> str:
     advice = _ADVICE.get(status, "see IPOPT's documentation of this status")
     return f"IPOPT returned {status.replace('_', ' ').lower()}: {advice.format(max_iter=max_iter)}"
@@ -105,7 +111,7 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOut
         "linear_solver": options.linear_solver,
         "print_level": 0,
         "sb": "yes",
-        "mu_strategy": "adaptive",
+        "mu_strategy": options.mu_strategy,
         "fixed_variable_treatment": "make_parameter",
     }
     opts = {"ipopt": ipopt, "print_time": False, "expand": options.expand, "error_on_fail": False}
