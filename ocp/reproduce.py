@@ -1001,12 +1001,35 @@ def _mission_sections(study: Study) -> list[str]:
           "How much the standstill share matters: over moving time only (the same shares "
           f"renormalised) eq. (27) would give {d / moving_share:.4f} and {c / moving_share:.4f}."]
 
+    L += _other_missions_section(study)
     L += ["", "## Constant mass (Fig. 5)", ""]
     try:
         L += _constant_mass_section(study)
     except InfeasibleError as e:
         L.append(f"Not computed: {e}.")
     L += _added_mass_section(study)
+    return L
+
+
+#: Built-in missions whose speed profiles were not chosen with the paper's numbers in mind.
+INDEPENDENT_MISSIONS = ("site-inspection", "patrol", "constant-0.16")
+
+
+def _other_missions_section(study: Study) -> list[str]:
+    """Eq. (27) on missions not tuned to Section V: how much the answer depends on the mission."""
+    from missions import load_mission
+    L = ["", "Because the eod-paper histogram was chosen with Section V in mind, here is eq. (27) "
+         "(its narrow-bin limit: the time average of the Fig. 2 efficiency along the mission's own "
+         f"speeds, on {study.terrain.name}) for built-in missions whose profiles were not:", "",
+         "| mission | standstill (%) | mean moving speed (m/s) | eta_o direct | eta_o CVT | CVT gain (%) |",
+         "|---|---|---|---|---|---|"]
+    for name in INDEPENDENT_MISSIONS:
+        m = load_mission(name)
+        d = EF.time_weighted_efficiency(study.direct, study.terrain, m.time_s, m.speed_m_s)
+        c = EF.time_weighted_efficiency(study.cvt, study.terrain, m.time_s, m.speed_m_s)
+        moving = m.speed_m_s > 0
+        L.append(f"| {name} | {100 * m.standstill_share:.1f} | {float(np.mean(m.speed_m_s[moving])):.2f} | "
+                 f"{d:.4f} | {c:.4f} | {100 * (c / d - 1):+.1f} |")
     return L
 
 
