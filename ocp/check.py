@@ -1,0 +1,628 @@
+"""``cvtplan check CONFIG``: design requirements, each pass/fail with its margin.
+
+Exit codes (INTERFACE.md): 0 when every requirement holds, 3 when any fails, 2 for a bad
+config (nothing is computed and no file is written), 1 for an internal failure.
+
+The config file (TOML)
+----------------------
+::
+
+    params = "robot.toml"        # optional: a parameter file, relative to this file;
+                                 # left out: the paper preset
+    [parameters]                 # optional: overrides in the parameter TOML schema
+    robot = { base_mass_kg = 110.0 }   # (same sections and keys), applied on top of
+    cvt = { mass_kg = 3.0 }            # `params`; a `preset` here replaces the file's
+
+    [planner]                    # optional: how missions are planned (as `cvtplan plan`)
+    scheme = "radau"             # or "legendre"
+    degree = 3                   # collocation degree, 1 to 9
+    max_iter = 3000              # IPOPT iteration cap
+
+    [[requirement]]
+    name = "reach 3 m/s on asphalt"   # optional label (default: made from the keys)
+    quantity = "top_speed_m_s"        # one of QUANTITIES below
+    robot = "cvt"                     # "cvt" (default) or "direct"
+    terrain = "asphalt"               # default: robot.design_terrain
+    grade_percent = 0.0               # default: level
+    min = 3.0                         # and/or max = ...; in the quantity's unit
+
+    [[requirement]]
+    quantity = "saving_percent"
+    mission = "eod-paper"             # a built-in name, or a .csv/.toml file relative
+    min = 10.0                        # to this file
+
+Requirements are numbered from 1 in file order; errors name them as
+``requirement[N].key``.  A key that does not apply to the quantity (``terrain`` on a
+mission quantity, ``speed_m_s`` on ``top_speed_m_s``, ...) is an error rather than being
+silently ignored.
+
+Quantities
+----------
+Quasi-static (steady driving, :mod:`ocp.quasi_static`; keys ``robot``, ``terrain``,
+``grade_percent``, and ``speed_m_s`` for the ``_at`` ones):
+
+- ``top_speed_m_s``: the highest steady speed within the voltage and current limits.
+- ``mass_kg``: total robot mass (sizing loop, eqs. 17-26; the CVTs on the CVT robot).
+- ``powertrain_efficiency_at``: track power / battery power at ``speed_m_s`` (Fig. 2),
+  with the best ratio on the CVT robot.  Dimensionless (0-1).
+- ``battery_power_W_at``: battery power at ``speed_m_s``, best ratio on the CVT robot.
+- ``max_grade_percent_at``: the steepest steady grade drivable at ``speed_m_s`` (no
+  ``grade_percent`` key).  Feasibility falls monotonically with the climbing force, so
+  the edge is found by bisection on the slope angle in [-89.9, 89.9] degrees; a value at
+  the top of that range means "steeper than 57,000 %".
+
+Mission-level (key ``mission``, required; ``robot`` except for ``saving_percent``).  Each
+distinct mission is planned once (:func:`ocp.plan.plan`) and the plan serves every
+requirement on it:
+
+- ``battery_energy_Wh``: the Peukert-weighted battery energy of the mission.
+- ``saving_percent``: the CVT's saving against direct drive (no ``robot``).
+- ``endurance_h``: how long the robot runs the mission repeated on a full pack
+  (:func:`ocp.plan_command.endurance`).
+- ``peak_motor_voltage_V``, ``peak_motor_current_A``: the largest value over the
+  collocation points.
+- ``mission_feasible``: whether the robot drives every span of the mission within its
+  limits (the planner's own feasibility test; needs no solve).  A boolean: give
+  ``equals = true`` (or ``false``), or ``min = 1``.
+
+A mission the CVT robot cannot drive (the planner's InfeasibleError) makes every
+mission-level requirement on it fail with that reason, except ``mission_feasible``, which
+is then simply false.  On a mission that direct drive cannot drive in full, its energy,
+endurance and peaks, and the saving, are undefined: those requirements fail and say why.
+
+Margins
+-------
+``margin`` is ``value - min`` or ``max - value`` in the quantity's unit (with both
+limits, the smaller of the two, and ``binding`` says which); ``relative_margin`` is the
+margin over the limit's magnitude (null for a limit of 0).  A requirement passes when
+its margin is >= 0.  A boolean counts as 1 (true) or 0 (false).  A requirement whose
+value cannot be had (a speed beyond reach, an undrivable mission) fails with a
+``reason``; a value at the edge of a search range carries a ``note``.
+
+``--json F`` writes ``{"config", "parameters", "direct", "cvt", "requirements": [...],
+"all_pass"}``, with ``direct`` and ``cvt`` the resolved configurations (INTERFACE.md).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from models import params as P
+from models.design import Configuration, resolve
+from models.errors import ConvergenceError, InfeasibleError, InputError, suggest
+from models.terrain import Terrain, terrain_by_name
+
+from . import _io
+from . import quasi_static as QS
+from .collocation import collocation_scheme
+from .core_commands import _output_path
+from .evaluate import evaluate
+from .plan import PlanOptions, plan
+from .plan_command import endurance
+from .problem import MissionData, point_data
+from .solve import SolverOptions
+
+ROBOTS = ("cvt", "direct")
+#: Requirement keys every quantity accepts.
+COMMON_KEYS = ("name", "quantity", "min", "max")
+TOP_KEYS = ("params", "parameters", "planner", "requirement")
+PLANNER_KEYS = ("scheme", "degree", "max_iter")
+#: The steepest slope angle :func:`max_grade_percent` searches (degrees either way).
+MAX_GRADE_ANGLE_DEG = 89.9
+#: The highest speed :func:`ocp.quasi_static.top_speed_m_s` is asked to search.
+TOP_SPEED_CAP_M_S = 50.0
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One checkable quantity: its unit, whether it needs a mission, and its keys."""
+
+    name: str
+    unit: str
+    mission: bool
+    keys: tuple[str, ...]          # keys beyond COMMON_KEYS that apply
+    required: tuple[str, ...] = ()
+    boolean: bool = False
+
+
+QUANTITIES: dict[str, Quantity] = {q.name: q for q in (
+    Quantity("top_speed_m_s", "m/s", False, ("robot", "terrain", "grade_percent")),
+    Quantity("mass_kg", "kg", False, ("robot",)),
+    Quantity("powertrain_efficiency_at", "", False, ("robot", "terrain", "grade_percent", "speed_m_s"),
+             ("speed_m_s",)),
+    Quantity("battery_power_W_at", "W", False, ("robot", "terrain", "grade_percent", "speed_m_s"),
+             ("speed_m_s",)),
+    Quantity("max_grade_percent_at", "%", False, ("robot", "terrain", "speed_m_s"), ("speed_m_s",)),
+    Quantity("battery_energy_Wh", "Wh", True, ("robot", "mission"), ("mission",)),
+    Quantity("saving_percent", "%", True, ("mission",), ("mission",)),
+    Quantity("endurance_h", "h", True, ("robot", "mission"), ("mission",)),
+    Quantity("mission_feasible", "", True, ("robot", "mission", "equals"), ("mission",), boolean=True),
+    Quantity("peak_motor_voltage_V", "V", True, ("robot", "mission"), ("mission",)),
+    Quantity("peak_motor_current_A", "A", True, ("robot", "mission"), ("mission",)),
+)}
+REQUIREMENT_KEYS = tuple(dict.fromkeys(COMMON_KEYS + sum((q.keys for q in QUANTITIES.values()), ())))
+
+
+# ---------------------------------------------------------------------------- the config
+@dataclass(frozen=True)
+class Requirement:
+    """One parsed ``[[requirement]]`` table (numbered from 1)."""
+
+    index: int
+    name: str | None
+    quantity: Quantity
+    robot: str | None = None
+    terrain: Terrain | None = None
+    grade_percent: float | None = None
+    speed_m_s: float | None = None
+    mission: str | None = None          # as written in the config
+    mission_key: tuple | None = None    # identifies the mission file or built-in
+    min: float | None = None
+    max: float | None = None
+    equals: bool | None = None
+
+    @property
+    def label(self) -> str:
+        if self.name:
+            return self.name
+        q = self.quantity
+        parts = [p for p in (self.robot,) if p]
+        if self.terrain is not None:
+            parts.append(self.terrain.name)
+        if self.grade_percent:
+            parts.append(f"{self.grade_percent:g} % grade")
+        if self.speed_m_s is not None:
+            parts.append(f"at {self.speed_m_s:g} m/s")
+        if self.mission is not None:
+            parts.append(f"on {self.mission}")
+        return f"{q.name} ({', '.join(parts)})" if parts else q.name
+
+
+@dataclass(frozen=True)
+class CheckConfig:
+    path: Path
+    params: P.Parameters
+    requirements: tuple[Requirement, ...]
+    missions: dict = field(default_factory=dict)   # mission_key -> Mission
+    planner: PlanOptions = field(default_factory=PlanOptions)
+
+
+def _read_toml(path: Path, what: str) -> dict:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: {what} not found") from None
+    except (UnicodeDecodeError, IsADirectoryError, PermissionError) as e:
+        raise InputError(f"{path}: cannot read {what} ({e})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{path}: not valid TOML: {e}") from None
+
+
+def _number(where: str, value, allowed: str = "a finite number") -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"{where} = {value!r}: must be {allowed}")
+    return float(value)
+
+
+def _parameters(path: Path, data: dict) -> P.Parameters:
+    """The `params` file (or the preset) with the inline `[parameters]` on top."""
+    src = data.get("params")
+    inline = data.get("parameters", {})
+    if src is not None and not isinstance(src, str):
+        raise InputError(f"{path}: params = {src!r}: must be a parameter file path (a string); "
+                         "inline values go in a [parameters] table")
+    if not isinstance(inline, dict):
+        raise InputError(f"{path}: parameters = {inline!r}: must be a table ([parameters]) in the "
+                         "parameter TOML schema")
+    raw: dict = {}
+    base = P.paper_preset()
+    if src is not None:
+        file = path.parent / src
+        try:
+            base = P.load(file)  # validates the file on its own, errors naming it
+        except InputError as e:
+            raise InputError(f"{path}: params = {src!r}: {e}") from None
+        raw = _read_toml(file, "parameter file")
+    if not inline:
+        return base
+    merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
+    for section, table in inline.items():
+        if isinstance(table, dict) and isinstance(merged.get(section), dict):
+            merged[section].update(table)
+        else:
+            merged[section] = table
+    where = f"{path}: [parameters]" + (f" on top of {src}" if src else "") + ": "
+    return P.from_dict(merged, where=where)
+
+
+def _planner(path: Path, data) -> PlanOptions:
+    if data is None:
+        return PlanOptions()
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: planner = {data!r}: must be a table ([planner])")
+    for k in data:
+        if k not in PLANNER_KEYS:
+            raise InputError(f"{path}: unknown key planner.{k}{suggest(k, PLANNER_KEYS)}; "
+                             f"known: {', '.join(PLANNER_KEYS)}")
+    scheme = data.get("scheme", "radau")
+    degree = data.get("degree", 3)
+    max_iter = data.get("max_iter", 3000)
+    if not isinstance(scheme, str):
+        raise InputError(f"{path}: planner.scheme = {scheme!r}: must be \"radau\" or \"legendre\"")
+    if isinstance(degree, bool):
+        raise InputError(f"{path}: planner.degree = {degree!r}: must be an integer from 1 to 9")
+    try:
+        collocation_scheme(scheme, degree)
+    except InputError as e:
+        raise InputError(f"{path}: planner: {e}") from None
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+        raise InputError(f"{path}: planner.max_iter = {max_iter!r}: must be an integer >= 1")
+    return PlanOptions(scheme=scheme, degree=degree, solver=SolverOptions(max_iter=max_iter))
+
+
+def _mission(path: Path, where: str, value, cache: dict):
+    """The key of a built-in mission or a file relative to the config; loads it into ``cache``."""
+    from missions import builtin_names, load_mission
+    from missions.catalog import MISSION_SUFFIXES
+
+    if not isinstance(value, str) or not value.strip():
+        raise InputError(f"{where} = {value!r}: must be a built-in mission name or a .csv/.toml path")
+    if Path(value).suffix.lower() in MISSION_SUFFIXES:
+        file = (path.parent / value).resolve()
+        key = ("file", str(file))
+        target = file
+    else:
+        key = ("builtin", value)
+        target = value
+        if value not in builtin_names():
+            raise InputError(f"{where} = {value!r}: unknown built-in mission{suggest(value, builtin_names())}; "
+                             f"built-in missions: {', '.join(builtin_names())}; or give a .csv or .toml file "
+                             f"(relative to {path})")
+    if key not in cache:
+        try:
+            cache[key] = load_mission(target)
+        except InputError as e:
+            raise InputError(f"{where} = {value!r}: {e}") from None
+    return key
+
+
+def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict) -> Requirement:
+    at = f"{path}: requirement[{i}]"
+    if not isinstance(table, dict):
+        raise InputError(f"{at}: must be a table ([[requirement]])")
+    for k in table:
+        if k not in REQUIREMENT_KEYS:
+            raise InputError(f"{at}: unknown key {k!r}{suggest(k, REQUIREMENT_KEYS)}; "
+                             f"known keys: {', '.join(REQUIREMENT_KEYS)}")
+    if "quantity" not in table:
+        raise InputError(f"{at}: no quantity; give quantity = one of {', '.join(QUANTITIES)}")
+    qn = table["quantity"]
+    if not isinstance(qn, str) or qn not in QUANTITIES:
+        raise InputError(f"{at}.quantity = {qn!r}: unknown quantity{suggest(str(qn), QUANTITIES)}; "
+                         f"known: {', '.join(QUANTITIES)}")
+    q = QUANTITIES[qn]
+    for k in table:
+        if k not in COMMON_KEYS and k not in q.keys:
+            raise InputError(f"{at}.{k}: does not apply to quantity {qn!r} (its keys: "
+                             f"{', '.join(COMMON_KEYS + q.keys)})")
+    for k in q.required:
+        if k not in table:
+            hint = ("a built-in mission name or a .csv/.toml file" if k == "mission"
+                    else "a speed in m/s")
+            raise InputError(f"{at} ({qn}): no {k}; give {k} = {hint}")
+    name = table.get("name")
+    if name is not None and not isinstance(name, str):
+        raise InputError(f"{at}.name = {name!r}: must be a string")
+    kw: dict = {}
+    if "robot" in q.keys:
+        robot = table.get("robot", "cvt")
+        if robot not in ROBOTS:
+            raise InputError(f"{at}.robot = {robot!r}: must be \"cvt\" or \"direct\"{suggest(str(robot), ROBOTS)}")
+        kw["robot"] = robot
+    if "terrain" in q.keys:
+        kw["terrain"] = terrain_by_name(table.get("terrain", params.robot.design_terrain),
+                                        where=f"{at}.terrain")
+    if "grade_percent" in q.keys:
+        kw["grade_percent"] = _number(f"{at}.grade_percent", table.get("grade_percent", 0.0),
+                                      "a finite number (percent; negative is downhill)")
+    if "speed_m_s" in q.keys:
+        v = _number(f"{at}.speed_m_s", table["speed_m_s"], "a finite number >= 0 (m/s)")
+        if v < 0 or (qn == "max_grade_percent_at" and v <= 0):
+            raise InputError(f"{at}.speed_m_s = {v!r}: must be "
+                             + ("> 0 m/s (at a standstill the motors are off)" if qn == "max_grade_percent_at"
+                                else ">= 0 m/s"))
+        kw["speed_m_s"] = v
+    if "mission" in q.keys:
+        kw["mission"] = table["mission"]
+        kw["mission_key"] = _mission(path, f"{at}.mission", table["mission"], missions)
+    number = f"a finite number ({q.unit or 'dimensionless'})"
+    lo = None if "min" not in table else _number(f"{at}.min", table["min"], number)
+    hi = None if "max" not in table else _number(f"{at}.max", table["max"], number)
+    eq = table.get("equals")
+    if eq is not None and not isinstance(eq, bool):
+        raise InputError(f"{at}.equals = {eq!r}: must be true or false")
+    if eq is not None and (lo is not None or hi is not None):
+        raise InputError(f"{at}: equals with min or max: give one of them")
+    if lo is None and hi is None and eq is None:
+        unit = f" (in {q.unit})" if q.unit else ""
+        what = "equals = true, or min = 1" if q.boolean else f"min = ... and/or max = ...{unit}"
+        raise InputError(f"{at} ({qn}): no limit; give {what}")
+    if lo is not None and hi is not None and lo > hi:
+        raise InputError(f"{at}: min = {lo:g} > max = {hi:g}: no value can pass")
+    return Requirement(i, name, q, min=lo, max=hi, equals=eq, **kw)
+
+
+def load_config(path) -> CheckConfig:
+    """Read and validate a check config; every error is an InputError naming its place."""
+    path = Path(path)
+    data = _read_toml(path, "check config")
+    for k in data:
+        if k not in TOP_KEYS:
+            raise InputError(f"{path}: unknown key {k!r}{suggest(k, TOP_KEYS)}; known: {', '.join(TOP_KEYS)}")
+    params = _parameters(path, data)
+    planner = _planner(path, data.get("planner"))
+    reqs = data.get("requirement")
+    if reqs is None:
+        raise InputError(f"{path}: no [[requirement]] tables: nothing to check")
+    if not isinstance(reqs, list):
+        raise InputError(f"{path}: requirement must be an array of tables: write [[requirement]]")
+    if not reqs:
+        raise InputError(f"{path}: no [[requirement]] tables: nothing to check")
+    missions: dict = {}
+    parsed = tuple(_requirement(path, i, t, params, missions) for i, t in enumerate(reqs, start=1))
+    return CheckConfig(path, params, parsed, missions, planner)
+
+
+# ------------------------------------------------------------------------- evaluation
+def max_grade_percent(cfg: Configuration, terrain: Terrain, speed_m_s: float) -> float | None:
+    """The steepest steady grade (percent) drivable at ``speed_m_s``; None if none is.
+
+    Bisection (:func:`ocp.quasi_static.last_true`) on the slope angle: a steeper slope
+    only adds climbing force, so feasibility is monotone in the angle.
+    """
+    edge = math.radians(MAX_GRADE_ANGLE_DEG)
+
+    def feasible(theta):
+        theta = np.atleast_1d(np.asarray(theta, dtype=float))
+        v = np.full(theta.shape, float(speed_m_s))
+        return QS.optimal_ratio(cfg, terrain, v, 0.0, 100.0 * np.tan(theta))[1]
+
+    ok_lo, ok_hi = feasible([-edge, edge])
+    if not ok_lo:
+        return None
+    if ok_hi:
+        return 100.0 * math.tan(edge)
+    return 100.0 * math.tan(QS.last_true(feasible, -edge, edge, tol=1e-12))
+
+
+def _static_value(req: Requirement, configs: dict) -> tuple[object, str | None, str | None]:
+    """(value, reason it could not be had, note) for a quasi-static quantity."""
+    cfg = configs[req.robot]
+    q = req.quantity.name
+    if q == "mass_kg":
+        return cfg.mass_kg, None, None
+    if q == "top_speed_m_s":
+        top = QS.top_speed_m_s(cfg, req.terrain, req.grade_percent, TOP_SPEED_CAP_M_S)
+        if top <= 0:
+            return top, "cannot drive steadily at any speed", None
+        return top, None, (f"at the search cap of {TOP_SPEED_CAP_M_S:g} m/s: faster than that"
+                           if top >= TOP_SPEED_CAP_M_S else None)
+    if q == "max_grade_percent_at":
+        g = max_grade_percent(cfg, req.terrain, req.speed_m_s)
+        if g is None:
+            return None, f"cannot drive {req.speed_m_s:g} m/s at any grade", None
+        cap = 100.0 * math.tan(math.radians(MAX_GRADE_ANGLE_DEG))
+        return g, None, (f"at the search cap of {MAX_GRADE_ANGLE_DEG:g} degrees: the drive out-pulls the "
+                         "robot's weight at this speed (traction is not modelled)" if g >= cap else None)
+    op = QS.steady_state(cfg, req.terrain, req.speed_m_s, 0.0, req.grade_percent)
+    if not bool(op["feasible"][0]):
+        top = QS.top_speed_m_s(cfg, req.terrain, req.grade_percent, TOP_SPEED_CAP_M_S)
+        return None, (f"cannot drive {req.speed_m_s:g} m/s steadily on {req.terrain.name} at "
+                      f"{req.grade_percent:g} % grade (top speed {top:.3g} m/s)"), None
+    key = {"powertrain_efficiency_at": "powertrain_efficiency", "battery_power_W_at": "battery_power_W"}[q]
+    return float(op[key][0]), None, None
+
+
+class _MissionCase:
+    """One mission with the config's parameters: planned at most once, on first need."""
+
+    def __init__(self, mission, params: P.Parameters, configs: dict, options: PlanOptions, progress):
+        self.mission, self.params, self.configs, self.options = mission, params, configs, options
+        self.progress = progress
+        self._plan = None
+        self._feasible = None
+
+    def result(self):
+        """(PlanResult, None), or (None, reason) when the CVT robot cannot drive it."""
+        if self._plan is None:
+            self.progress(f"cvtplan check: planning mission {self.mission.name!r}")
+            try:
+                self._plan = (plan(self.mission, self.params, self.options), None)
+            except InfeasibleError as e:
+                self._plan = (None, str(e))
+            except ConvergenceError as e:  # not a verdict on the design: exit 2, say which mission
+                raise ConvergenceError(f"mission {self.mission.name!r}: {e}; try [planner] max_iter "
+                                       "or a different degree") from e
+        return self._plan
+
+    def feasible(self) -> dict[str, bool]:
+        """Per robot: every collocation point within the limits (the planner's own test)."""
+        if self._feasible is None:
+            md = MissionData.from_mission(self.mission).refined(self.options.refine)
+            scheme = collocation_scheme(self.options.scheme, self.options.degree)
+            out = {}
+            for name, cfg in self.configs.items():
+                pts = point_data(cfg, md, scheme.tau)
+                if cfg.has_cvt:  # the pre-check of ocp.plan.plan: any ratio will do
+                    ok = QS.optimal_ratio_for_force(cfg, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
+                                                    pts.accel_m_s2.ravel())[1]
+                else:            # direct drive as ocp.plan.plan evaluates it
+                    ok = evaluate(cfg, scheme, pts, 1.0, 0.0).feasible
+                out[name] = bool(np.all(ok))
+            self._feasible = out
+        return self._feasible
+
+
+def _direct_spans(res) -> str:
+    spans = res.direct.infeasible_spans
+    parts = [f"t = {s['start_s']:g}-{s['end_s']:g} s ({s['speed_m_s']:.3g} m/s asked, best "
+             f"{s['best_speed_m_s']:.3g} m/s)" for s in spans[:3]]
+    more = f" and {len(spans) - 3} more spans" if len(spans) > 3 else ""
+    return "direct drive cannot drive " + ", ".join(parts) + more
+
+
+def _mission_value(req: Requirement, case: _MissionCase) -> tuple[object, str | None, str | None]:
+    q = req.quantity.name
+    if q == "mission_feasible":
+        return case.feasible()[req.robot], None, None
+    res, reason = case.result()
+    if res is None:
+        return None, reason, None
+    if q == "saving_percent":
+        if res.saving_percent is None:
+            return None, "undefined: " + _direct_spans(res), None
+        return res.saving_percent, None, None
+    if req.robot == "direct" and not res.direct.feasible:
+        return None, _direct_spans(res), None
+    ev = res.cvt if req.robot == "cvt" else res.direct.evaluation
+    if q == "battery_energy_Wh":
+        return ev.battery_energy_J / 3600.0, None, None
+    if q == "endurance_h":
+        hours = endurance(res)[req.robot]["endurance_h"]
+        return hours, (None if hours is not None else "undefined: the mission draws no battery energy"), None
+    if q == "peak_motor_voltage_V":
+        return float(np.max(ev.quantities["motor_voltage_V"])), None, None
+    if q == "peak_motor_current_A":
+        return float(np.max(ev.quantities["motor_current_A"])), None, None
+    raise AssertionError(q)  # pragma: no cover - QUANTITIES and this function agree
+
+
+def judge(req: Requirement, value, reason: str | None = None, note: str | None = None) -> dict:
+    """The requirement's verdict: value, limits, margin (absolute and relative), pass."""
+    out = {"index": req.index, "name": req.name, "label": req.label, "quantity": req.quantity.name,
+           "unit": req.quantity.unit}
+    for k in ("robot", "mission"):
+        if k in req.quantity.keys:
+            out[k] = getattr(req, k)
+    if req.terrain is not None:
+        out["terrain"] = req.terrain.name
+    for k in ("grade_percent", "speed_m_s"):
+        if k in req.quantity.keys:
+            out[k] = getattr(req, k)
+    out.update({"value": value, "min": req.min, "max": req.max})
+    if req.quantity.boolean:
+        out["equals"] = req.equals
+    margin = relative = binding = None
+    passed = False
+    if value is not None:
+        x = float(value)
+        if req.equals is not None:
+            binding, passed = "equals", bool(value) == req.equals
+        else:
+            cands = []
+            if req.min is not None:
+                cands.append((x - req.min, req.min, "min"))
+            if req.max is not None:
+                cands.append((req.max - x, req.max, "max"))
+            margin, limit, binding = min(cands, key=lambda c: c[0])
+            relative = margin / abs(limit) if limit != 0 else None
+            passed = margin >= 0
+    out.update({"margin": margin, "relative_margin": relative, "binding": binding, "pass": passed,
+                "reason": reason, "note": note})
+    return out
+
+
+def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
+    """Evaluate every requirement; the JSON document of ``--json``."""
+    configs = resolve(config.params)
+    cases = {key: _MissionCase(m, config.params, configs, config.planner, progress)
+             for key, m in config.missions.items()}
+    results = []
+    for req in config.requirements:
+        if req.quantity.mission:
+            value, reason, note = _mission_value(req, cases[req.mission_key])
+        else:
+            value, reason, note = _static_value(req, configs)
+        results.append(judge(req, value, reason, note))
+    return {"config": str(config.path), "parameters": config.params.to_dict(),
+            "direct": configs["direct"].resolved(), "cvt": configs["cvt"].resolved(),
+            "requirements": results, "all_pass": all(r["pass"] for r in results)}
+
+
+# ---------------------------------------------------------------------------- report
+def _fmt(x, unit: str = "") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, (bool, np.bool_)):
+        return "yes" if x else "no"
+    return f"{x:.5g}" + (f" {unit}" if unit else "")
+
+
+def _limit_text(r: dict) -> str:
+    u = r["unit"]
+    if r.get("equals") is not None:
+        return "= " + _fmt(r["equals"])
+    if r["min"] is not None and r["max"] is not None:
+        return f"{r['min']:g} to {r['max']:g}" + (f" {u}" if u else "")
+    if r["min"] is not None:
+        return ">= " + _fmt(r["min"], u)
+    return "<= " + _fmt(r["max"], u)
+
+
+def _margin_text(r: dict) -> str:
+    if r["margin"] is None:
+        return "-"
+    text = f"{r['margin']:+.4g}" + (f" {r['unit']}" if r["unit"] else "")
+    if r["relative_margin"] is not None:
+        text += f" ({100 * r['relative_margin']:+.3g} %)"
+    return text
+
+
+def format_table(doc: dict) -> str:
+    rows = [("#", "requirement", "value", "limit", "margin", "result")]
+    for r in doc["requirements"]:
+        rows.append((str(r["index"]), r["label"], _fmt(r["value"], r["unit"]), _limit_text(r),
+                     _margin_text(r), "pass" if r["pass"] else "FAIL"))
+    widths = [max(len(row[c]) for row in rows) for c in range(len(rows[0]))]
+    lines = ["  ".join(cell.ljust(w) if c in (1, 3) else cell.rjust(w) if c in (0, 2, 4) else cell
+                       for c, (cell, w) in enumerate(zip(row, widths))).rstrip() for row in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    reqs = doc["requirements"]
+    failed = [r for r in reqs if not r["pass"]]
+    for r in reqs:
+        for text in (r["reason"], r["note"]):
+            if text:
+                lines.append(f"#{r['index']}: {text}")
+    if failed:
+        lines.append(f"{len(failed)} of {len(reqs)} requirements FAIL: "
+                     + ", ".join(f"#{r['index']}" for r in failed))
+    else:
+        lines.append(f"All {len(reqs)} requirements hold.")
+    return "\n".join(lines)
+
+
+def check_command(args) -> int:
+    """``cvtplan check CONFIG [--json F] [--quiet]``: 0 all hold, 3 any fails."""
+    json_path = _output_path(args.json, "--json")
+    config = load_config(args.config)
+
+    def progress(msg):
+        if not args.quiet:
+            print(msg, file=sys.stderr, flush=True)
+
+    if not args.quiet:
+        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=True))
+    doc = run_check(config, progress)
+    print(f"Design check {config.path}: {len(config.requirements)} requirements")
+    print(format_table(doc))
+    if json_path is not None:
+        _io.write_json_atomic(json_path, doc)
+    return 0 if doc["all_pass"] else 3

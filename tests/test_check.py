@@ -1,0 +1,494 @@
+"""`cvtplan check CONFIG`: requirement values against independent routes, margins by
+arithmetic, exit codes 0 / 3 / 2, the JSON document, and every config error."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from missions import load_mission
+from models import paper_preset, resolve
+from models import powertrain as PT
+from models import sizing as S
+from models import terrain as T
+from models.params import from_dict
+from models.terrain import TERRAINS
+from ocp import check as C
+from ocp._io import to_json_text
+from ocp.cli import main
+from ocp.plan import PlanOptions, plan
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "check.toml"
+
+
+def write_csv(path: Path, t, v) -> Path:
+    rows = ["time_s,speed_m_s"] + [f"{float(a)!r},{float(b)!r}" for a, b in zip(t, v)]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def short_mission(path: Path, top_m_s: float) -> Path:
+    """40 s: ramp to ``top_m_s``, hold, slow to 0.3 m/s."""
+    t = np.arange(0.0, 41.0)
+    return write_csv(path, t, np.interp(t, [0, 8, 25, 32, 40], [0, top_m_s, top_m_s, 0.3, 0.3]))
+
+
+def run(config: Path, capsys, *extra):
+    rc = main(["check", str(config), "--quiet", *extra])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def min_over_ratio(fun, lo=0.57, hi=2.0):
+    """Least ``fun(ratio)`` on [lo, hi], each side of the kink of eq. (5) at 1 on its own."""
+    best = min(fun(1.0), fun(lo), fun(hi))
+    for a, b in ((lo, 1.0), (1.0, hi)):
+        r = minimize_scalar(fun, bounds=(a, b), method="bounded", options={"xatol": 1e-12})
+        best = min(best, float(r.fun))
+    return best
+
+
+# ----------------------------------------------------------------- all requirements hold
+ALL_PASS = """
+[[requirement]]
+name = "cvt top speed"
+quantity = "top_speed_m_s"
+min = 3.0
+
+[[requirement]]
+quantity = "top_speed_m_s"
+robot = "direct"
+terrain = "grass"
+grade_percent = 5.0
+min = 2.0
+max = 2.6
+
+[[requirement]]
+quantity = "mass_kg"
+robot = "direct"
+max = 110.0
+
+[[requirement]]
+quantity = "mass_kg"
+min = 110.0
+
+[[requirement]]
+quantity = "powertrain_efficiency_at"
+robot = "direct"
+speed_m_s = 1.0
+min = 0.2
+
+[[requirement]]
+quantity = "battery_power_W_at"
+speed_m_s = 1.0
+terrain = "dirt"
+max = 1000.0
+
+[[requirement]]
+quantity = "max_grade_percent_at"
+robot = "direct"
+terrain = "dirt"
+speed_m_s = 2.0
+min = 5.0
+
+[[requirement]]
+quantity = "battery_energy_Wh"
+mission = "m.csv"
+max = 100.0
+
+[[requirement]]
+quantity = "battery_energy_Wh"
+robot = "direct"
+mission = "./m.csv"
+max = 100.0
+
+[[requirement]]
+quantity = "saving_percent"
+mission = "m.csv"
+min = -50.0
+
+[[requirement]]
+quantity = "endurance_h"
+mission = "m.csv"
+min = 1.0
+
+[[requirement]]
+quantity = "mission_feasible"
+robot = "direct"
+mission = "m.csv"
+equals = true
+
+[[requirement]]
+quantity = "mission_feasible"
+mission = "m.csv"
+min = 1
+
+[[requirement]]
+quantity = "peak_motor_voltage_V"
+mission = "m.csv"
+max = 28.8
+
+[[requirement]]
+quantity = "peak_motor_current_A"
+robot = "direct"
+mission = "m.csv"
+max = 500.0
+"""
+
+
+@pytest.fixture(scope="module")
+def all_pass(tmp_path_factory):
+    """The ALL_PASS config run once through the CLI; plan() calls counted."""
+    d = tmp_path_factory.mktemp("check")
+    mission = short_mission(d / "m.csv", 1.5)
+    cfg = d / "check.toml"
+    cfg.write_text(ALL_PASS)
+    calls = []
+    real_plan = C.plan
+    mp = pytest.MonkeyPatch()
+    mp.setattr(C, "plan", lambda *a, **k: calls.append(a) or real_plan(*a, **k))
+    try:
+        rc = main(["check", str(cfg), "--quiet", "--json", str(d / "out.json")])
+    finally:
+        mp.undo()
+    doc = json.loads((d / "out.json").read_text())
+    return {"rc": rc, "doc": doc, "req": {r["index"]: r for r in doc["requirements"]},
+            "plan_calls": len(calls), "mission": mission}
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return resolve(paper_preset())
+
+
+def test_all_pass_exits_0_and_json_structure(all_pass):
+    assert all_pass["rc"] == 0
+    doc = all_pass["doc"]
+    assert set(doc) >= {"parameters", "direct", "cvt", "requirements", "all_pass"}
+    assert doc["all_pass"] is True
+    assert doc["parameters"] == json.loads(to_json_text(paper_preset().to_dict()))
+    for conf in ("direct", "cvt"):
+        assert set(doc[conf]) == {"mass_kg", "motor", "fixed_gear_ratio"}
+    reqs = doc["requirements"]
+    assert [r["index"] for r in reqs] == list(range(1, 16))
+    for r in reqs:
+        assert set(r) >= {"quantity", "unit", "value", "min", "max", "margin", "relative_margin", "pass", "reason"}
+        assert r["pass"] is True and r["reason"] is None
+    assert reqs[0]["name"] == "cvt top speed" and reqs[0]["unit"] == "m/s"
+    assert reqs[0]["robot"] == "cvt" and reqs[0]["terrain"] == "asphalt", "defaults: CVT, design terrain"
+
+
+def test_one_plan_per_mission(all_pass):
+    # seven mission requirements on m.csv (two spelled ./m.csv), mission_feasible needs no solve
+    assert all_pass["plan_calls"] == 1
+
+
+def test_table_printed(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[requirement]]\nname = "light"\nquantity = "mass_kg"\nmax = 200.0\n')
+    rc, out, err = run(cfg, capsys)
+    assert rc == 0 and err == ""
+    assert "light" in out and "<= 200 kg" in out and "pass" in out
+    assert out.rstrip().endswith("All 1 requirements hold.")
+
+
+# ------------------------------------------------------- values by independent routes
+def test_cvt_top_speed_puts_the_least_voltage_at_its_limit(all_pass, robots):
+    cfg, ter = robots["cvt"], TERRAINS["asphalt"]
+    v = all_pass["req"][1]["value"]
+
+    def volts(ratio, speed):
+        return float(PT.operating_point(cfg, ter, speed, ratio)["motor_voltage_V"])
+
+    assert min_over_ratio(lambda r: volts(r, v)) == pytest.approx(28.8, abs=1e-6)
+    assert min_over_ratio(lambda r: volts(r, v + 1e-5)) > 28.8, "just faster, no ratio is within the limit"
+
+
+def test_direct_top_speed_on_a_grade(all_pass, robots):
+    cfg = robots["direct"]
+    v = all_pass["req"][2]["value"]
+    op = PT.operating_point(cfg, TERRAINS["grass"], v, 1.0, 0.0, 5.0)
+    assert float(op["motor_voltage_V"]) == pytest.approx(28.8, abs=1e-6)
+    # both limits given: the margin is the smaller of value - min and max - value
+    r = all_pass["req"][2]
+    assert r["margin"] == pytest.approx(min(v - 2.0, 2.6 - v))
+    assert r["binding"] == ("min" if v - 2.0 < 2.6 - v else "max")
+
+
+def test_mass_from_the_sizing_equations(all_pass, robots):
+    s = robots["direct"].sizing
+    m_motor = S.motor_mass_kg(s.required_power_W)                          # eq. (17)
+    m_gb = S.gearbox_mass_kg(s.fixed_gear_ratio, m_motor)                  # eq. (25)
+    direct = 100.0 + 2 * (m_motor + m_gb)                                  # eq. (26), 2 motors
+    req = all_pass["req"]
+    assert req[3]["value"] == pytest.approx(direct, abs=1e-6)
+    assert req[4]["value"] == pytest.approx(direct + 2 * 3.8, abs=1e-6)    # two CVTs of 3.8 kg
+    assert req[3]["margin"] == pytest.approx(110.0 - req[3]["value"], abs=1e-12)
+    assert req[3]["relative_margin"] == pytest.approx((110.0 - req[3]["value"]) / 110.0)
+    assert req[4]["margin"] == pytest.approx(req[4]["value"] - 110.0, abs=1e-12)
+    assert all_pass["doc"]["direct"]["mass_kg"] == pytest.approx(direct, abs=1e-6)
+
+
+def test_powertrain_efficiency_and_battery_power(all_pass, robots):
+    req = all_pass["req"]
+    d = robots["direct"]
+    op = PT.operating_point(d, TERRAINS["asphalt"], 1.0, 1.0)
+    assert req[5]["value"] == pytest.approx(float(op["track_power_W"] / op["battery_power_W"]), rel=1e-12)
+    cvt, dirt = robots["cvt"], TERRAINS["dirt"]
+    least = min_over_ratio(lambda r: float(PT.operating_point(cvt, dirt, 1.0, r)["battery_power_W"]))
+    assert req[6]["value"] == pytest.approx(least, rel=1e-7)
+    assert req[6]["margin"] == pytest.approx(1000.0 - req[6]["value"], abs=1e-9)
+
+
+def climbing_force_at_max_voltage_N(cfg, speed_m_s):
+    """Direct drive: the traction force that puts the motor at V_max, eqs. (8)-(11) inverted."""
+    m = cfg.motor
+    w = speed_m_s * cfg.fixed_gear_ratio / cfg.robot.wheel_radius_m          # eq. (8), ratio 1
+    current = (m.max_voltage_V - m.motor_constant_Nm_per_A * w) / m.armature_resistance_ohm
+    r_h = m.motor_constant_Nm_per_A * m.no_load_speed_rad_s / m.no_load_current_A
+    torque = m.motor_constant_Nm_per_A * (current - m.motor_constant_Nm_per_A * w / r_h)
+    eta = PT.drivetrain_efficiency(cfg)
+    return torque * cfg.robot.motor_count * cfg.fixed_gear_ratio * eta / cfg.robot.wheel_radius_m
+
+
+def test_max_grade_by_inverting_the_motor(all_pass, robots):
+    """At the steepest grade the direct drive motor sits at V_max."""
+    cfg, ter, v = robots["direct"], TERRAINS["dirt"], 2.0
+    f_res = T.resistance_force_N(cfg.mass_kg, v, ter.k_m_s2, ter.b_m2_s3, cfg.robot.low_speed_floor_m_s)
+    sin_theta = (climbing_force_at_max_voltage_N(cfg, v) - f_res) / (cfg.mass_kg * PT.GRAVITY_M_S2)
+    assert 0 < sin_theta < 1
+    assert all_pass["req"][7]["value"] == pytest.approx(100 * math.tan(math.asin(sin_theta)), rel=1e-7)
+
+
+def test_max_grade_at_the_search_cap(robots):
+    """Without a current limit, at 1 m/s direct drive out-pulls its own weight: the cap is reported."""
+    cfg, ter = robots["direct"], TERRAINS["dirt"]
+    f_res = T.resistance_force_N(cfg.mass_kg, 1.0, ter.k_m_s2, ter.b_m2_s3, cfg.robot.low_speed_floor_m_s)
+    assert climbing_force_at_max_voltage_N(cfg, 1.0) - f_res > cfg.mass_kg * PT.GRAVITY_M_S2
+    assert C.max_grade_percent(cfg, ter, 1.0) == pytest.approx(100 * math.tan(math.radians(89.9)))
+
+
+def test_value_at_a_search_cap_carries_a_note(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[requirement]]\nquantity = "max_grade_percent_at"\nrobot = "direct"\n'
+                   'speed_m_s = 1.0\nmin = 30.0\n')
+    rc, out, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 0
+    r = json.loads((tmp_path / "o.json").read_text())["requirements"][0]
+    assert r["pass"] is True and "search cap of 89.9 degrees" in r["note"]
+    assert "#1: at the search cap" in out
+
+
+def test_mission_quantities(all_pass):
+    res = plan(load_mission(all_pass["mission"]), paper_preset(), PlanOptions())
+    req = all_pass["req"]
+    e_cvt, e_dir = res.cvt.battery_energy_J, res.direct.evaluation.battery_energy_J
+    assert req[8]["value"] == pytest.approx(e_cvt / 3600, rel=1e-6)
+    assert req[9]["value"] == pytest.approx(e_dir / 3600, rel=1e-6)
+    assert req[9]["margin"] == pytest.approx(100.0 - req[9]["value"], abs=1e-12)
+    assert req[10]["value"] == pytest.approx(100 * (e_dir - e_cvt) / e_dir, rel=1e-5)
+    pack_J = 8 * 28.8 * 7.2 * 3600                                         # count x V x Ah
+    assert req[11]["value"] == pytest.approx(pack_J / e_cvt * 40.0 / 3600, rel=1e-6)
+    assert req[12]["value"] is True and req[12]["margin"] is None
+    assert req[13]["value"] is True and req[13]["margin"] == 0.0             # true counts as 1
+    assert req[14]["value"] == pytest.approx(float(np.max(res.cvt.quantities["motor_voltage_V"])), rel=1e-6)
+    assert req[14]["value"] <= 28.8 * (1 + 1e-6)
+    assert req[15]["value"] == pytest.approx(
+        float(np.max(res.direct.evaluation.quantities["motor_current_A"])), rel=1e-6)
+
+
+# -------------------------------------------------------------------------- failures: 3
+def test_one_fail_exits_3_with_the_margin(tmp_path, capsys, robots):
+    cfg = tmp_path / "c.toml"
+    js = tmp_path / "out.json"
+    cfg.write_text('[[requirement]]\nquantity = "mass_kg"\nmax = 200.0\n'
+                   '[[requirement]]\nname = "fast"\nquantity = "top_speed_m_s"\nrobot = "direct"\nmin = 10.0\n')
+    rc, out, _ = run(cfg, capsys, "--json", str(js))
+    assert rc == 3
+    doc = json.loads(js.read_text())
+    assert doc["all_pass"] is False
+    ok, fail = doc["requirements"]
+    assert ok["pass"] is True and fail["pass"] is False
+    assert fail["margin"] == pytest.approx(fail["value"] - 10.0, abs=1e-12)
+    assert fail["relative_margin"] == pytest.approx((fail["value"] - 10.0) / 10.0)
+    assert "FAIL" in out and "1 of 2 requirements FAIL: #2" in out
+
+
+def test_not_drivable_at_any_grade_fails_with_a_reason(tmp_path, capsys):
+    # direct drive at 3 m/s: the back-EMF alone exceeds V_max (top speed 2.56 m/s)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[requirement]]\nquantity = "max_grade_percent_at"\nrobot = "direct"\n'
+                   'speed_m_s = 3.0\nmin = 0.0\n'
+                   '[[requirement]]\nquantity = "powertrain_efficiency_at"\nrobot = "direct"\n'
+                   'speed_m_s = 3.0\nmin = 0.0\n')
+    rc, _, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 3
+    a, b = json.loads((tmp_path / "o.json").read_text())["requirements"]
+    assert a["value"] is None and "any grade" in a["reason"]
+    assert b["value"] is None and "cannot drive 3 m/s" in b["reason"]
+
+
+def test_cvt_infeasible_mission_fails_its_requirements(tmp_path, capsys, monkeypatch):
+    short_mission(tmp_path / "fast.csv", 6.0)                              # CVT top speed 4.2 m/s
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[requirement]]\nquantity = "battery_energy_Wh"\nmission = "fast.csv"\nmax = 1e6\n'
+                   '[[requirement]]\nquantity = "mission_feasible"\nmission = "fast.csv"\nequals = false\n'
+                   '[[requirement]]\nquantity = "mission_feasible"\nrobot = "direct"\nmission = "fast.csv"\nmin = 1\n'
+                   '[[requirement]]\nquantity = "mass_kg"\nmax = 200.0\n')
+    rc, out, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 3
+    energy, cvt_ok, direct_ok, mass = json.loads((tmp_path / "o.json").read_text())["requirements"]
+    assert energy["pass"] is False and energy["value"] is None
+    assert "cannot drive the mission" in energy["reason"]
+    assert cvt_ok["value"] is False and cvt_ok["pass"] is True
+    assert direct_ok["value"] is False and direct_ok["pass"] is False and direct_ok["margin"] == -1.0
+    assert mass["pass"] is True
+    assert "#1: the CVT robot cannot drive the mission" in out
+
+
+def test_direct_infeasible_mission(tmp_path, capsys):
+    path = short_mission(tmp_path / "m.csv", 3.0)                          # between 2.56 and 4.2 m/s
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[requirement]]\nquantity = "saving_percent"\nmission = "m.csv"\nmin = 0.0\n'
+                   '[[requirement]]\nquantity = "battery_energy_Wh"\nmission = "m.csv"\nmax = 1e6\n'
+                   '[[requirement]]\nquantity = "endurance_h"\nrobot = "direct"\nmission = "m.csv"\nmin = 0.0\n'
+                   '[[requirement]]\nquantity = "mission_feasible"\nrobot = "direct"\nmission = "m.csv"\n'
+                   'equals = false\n')
+    rc, _, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 3
+    saving, energy, endurance, feasible = json.loads((tmp_path / "o.json").read_text())["requirements"]
+    assert saving["pass"] is False and saving["reason"].startswith("undefined: direct drive cannot drive t = ")
+    assert energy["pass"] is True
+    assert endurance["pass"] is False and "direct drive cannot drive" in endurance["reason"]
+    res = plan(load_mission(path), paper_preset(), PlanOptions())
+    assert feasible["value"] is res.direct.feasible is False and feasible["pass"] is True
+
+
+# ------------------------------------------------------------------------ parameters
+def test_params_file_and_inline_overrides(tmp_path, capsys):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "robot.toml").write_text("[robot]\nbase_mass_kg = 120.0\n[cvt]\nmass_kg = 4.5\n")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('params = "sub/robot.toml"\n[parameters]\ncvt = { mass_kg = 5.0 }\n'
+                   '[[requirement]]\nquantity = "mass_kg"\nrobot = "direct"\nmax = 1000.0\n')
+    rc, _, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 0
+    doc = json.loads((tmp_path / "o.json").read_text())
+    assert doc["parameters"]["robot"]["base_mass_kg"] == 120.0, "the file's value is kept"
+    assert doc["parameters"]["cvt"]["mass_kg"] == 5.0, "the inline value wins"
+    assert doc["cvt"]["mass_kg"] - doc["direct"]["mass_kg"] == pytest.approx(2 * 5.0)
+    s = resolve(from_dict({"robot": {"base_mass_kg": 120.0}}))["direct"].sizing
+    m_motor = S.motor_mass_kg(s.required_power_W)
+    expected = 120.0 + 2 * (m_motor + S.gearbox_mass_kg(s.fixed_gear_ratio, m_motor))
+    assert doc["requirements"][0]["value"] == pytest.approx(expected, abs=1e-6)
+
+
+def test_inline_preset_gives_table3_motor(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[parameters]\npreset = "paper-table3"\nrobot = { accessory_power_W = 5.0 }\n'
+                   '[[requirement]]\nquantity = "battery_power_W_at"\nspeed_m_s = 0.0\nmin = 5.0\nmax = 5.0\n')
+    rc, _, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 0
+    doc = json.loads((tmp_path / "o.json").read_text())
+    assert doc["direct"]["motor"]["motor_constant_Nm_per_A"] == 0.039
+    assert doc["direct"]["fixed_gear_ratio"] == 27.0
+    r = doc["requirements"][0]
+    assert r["value"] == 5.0 and r["margin"] == 0.0, "at a standstill only the accessory load draws"
+
+
+def test_example_config_parses():
+    config = C.load_config(EXAMPLE)
+    assert len(config.requirements) >= 5
+    assert {r.quantity.mission for r in config.requirements} == {True, False}
+
+
+# ---------------------------------------------------------------------- errors: exit 2
+REQ = '[[requirement]]\nquantity = "mass_kg"\nmax = 200.0\n'
+
+ERRORS = {
+    "unknown top-level key": ('[[requirements]]\nquantity = "mass_kg"\nmax = 1.0\n',
+                              "unknown key 'requirements' (did you mean 'requirement'?)"),
+    "single table": ('[requirement]\nquantity = "mass_kg"\nmax = 1.0\n', "write [[requirement]]"),
+    "no requirement": ('[parameters]\nrobot = { base_mass_kg = 90.0 }\n', "nothing to check"),
+    "unknown quantity": ('[[requirement]]\nquantity = "top_sped"\nmin = 1.0\n',
+                         ("c.toml: requirement[1].quantity = 'top_sped': unknown quantity "
+                          "(did you mean 'top_speed_m_s'?)")),
+    "no quantity": ('[[requirement]]\nmin = 1.0\n', "requirement[1]: no quantity"),
+    "unknown key": (REQ + '[[requirement]]\nquantity = "top_speed_m_s"\nspeed = 1.0\nmin = 1.0\n',
+                    "requirement[2]: unknown key 'speed' (did you mean 'speed_m_s'"),
+    "key does not apply": ('[[requirement]]\nquantity = "saving_percent"\nmission = "m.csv"\nrobot = "cvt"\nmin = 1.0\n',
+                           "requirement[1].robot: does not apply"),
+    "no limit": ('[[requirement]]\nquantity = "top_speed_m_s"\n', "requirement[1] (top_speed_m_s): no limit"),
+    "no limit, boolean": ('[[requirement]]\nquantity = "mission_feasible"\nmission = "m.csv"\n',
+                          "give equals = true, or min = 1"),
+    "min above max": ('[[requirement]]\nquantity = "mass_kg"\nmin = 3.0\nmax = 2.0\n', "no value can pass"),
+    "limit not a number": ('[[requirement]]\nquantity = "mass_kg"\nmax = "100"\n',
+                           "requirement[1].max = '100': must be a finite number (kg)"),
+    "equals on a number": ('[[requirement]]\nquantity = "mass_kg"\nequals = true\n',
+                           "requirement[1].equals: does not apply"),
+    "no mission": ('[[requirement]]\nquantity = "battery_energy_Wh"\nmax = 1.0\n',
+                   "requirement[1] (battery_energy_Wh): no mission"),
+    "no speed": ('[[requirement]]\nquantity = "battery_power_W_at"\nmax = 1.0\n',
+                 "requirement[1] (battery_power_W_at): no speed_m_s"),
+    "negative speed": ('[[requirement]]\nquantity = "battery_power_W_at"\nspeed_m_s = -1.0\nmax = 1.0\n',
+                       "requirement[1].speed_m_s = -1.0"),
+    "bad robot": ('[[requirement]]\nquantity = "mass_kg"\nrobot = "cvtt"\nmax = 1.0\n',
+                  "requirement[1].robot = 'cvtt': must be \"cvt\" or \"direct\" (did you mean 'cvt'"),
+    "bad terrain": ('[[requirement]]\nquantity = "top_speed_m_s"\nterrain = "asfalt"\nmin = 1.0\n',
+                    "requirement[1].terrain: unknown terrain 'asfalt' (did you mean 'asphalt'"),
+    "missing mission file": ('[[requirement]]\nquantity = "saving_percent"\nmission = "gone.csv"\nmin = 1.0\n',
+                             "requirement[1].mission = 'gone.csv': "),
+    "unknown built-in mission": ('[[requirement]]\nquantity = "saving_percent"\nmission = "eod-papr"\nmin = 1.0\n',
+                                 "unknown built-in mission (did you mean 'eod-paper'"),
+    "missing params file": ('params = "robot.toml"\n' + REQ, "c.toml: params = 'robot.toml': "),
+    "params as a table": ('[params]\nrobot = { base_mass_kg = 90.0 }\n' + REQ, "inline values go in a [parameters]"),
+    "bad inline key": ('[parameters]\nrobot = { bse_mass_kg = 90.0 }\n' + REQ,
+                       "c.toml: [parameters]: unknown key robot.bse_mass_kg (did you mean 'base_mass_kg'?)"),
+    "bad inline value": ('[parameters]\ncvt = { ratio_min = 3.0 }\n' + REQ, "cvt.ratio_min = 3.0"),
+    "bad planner key": ('[planner]\ndegre = 2\n' + REQ, "unknown key planner.degre (did you mean 'degree'?)"),
+    "bad planner degree": ('[planner]\ndegree = 12\n' + REQ, "collocation degree 12"),
+    "not TOML": ('[[requirement]\n', "not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(ERRORS))
+def test_config_errors_exit_2_one_line_no_output(tmp_path, capsys, case):
+    text, fragment = ERRORS[case]
+    write_csv(tmp_path / "m.csv", [0.0, 1.0], [0.5, 0.5])
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    js = tmp_path / "out.json"
+    rc = main(["check", str(cfg), "--quiet", "--json", str(js)])
+    out, err = capsys.readouterr()
+    assert rc == 2
+    assert out == ""
+    assert err.count("\n") == 1 and err.startswith("cvtplan check: error: ")
+    assert fragment.replace("c.toml", str(cfg)) in err
+    assert not js.exists()
+
+
+def test_missing_config_file(tmp_path, capsys):
+    rc = main(["check", str(tmp_path / "none.toml"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "none.toml: check config not found" in err
+
+
+def test_mission_feasible_needs_no_solve(tmp_path, capsys, monkeypatch):
+    short_mission(tmp_path / "m.csv", 1.0)
+    monkeypatch.setattr(C, "plan", lambda *a, **k: pytest.fail("mission_feasible must not plan"))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[requirement]]\nquantity = "mission_feasible"\nmission = "m.csv"\nequals = true\n')
+    rc, out, _ = run(cfg, capsys)
+    assert rc == 0 and "yes" in out
+
+
+def test_json_path_is_a_directory(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(REQ)
+    rc = main(["check", str(cfg), "--quiet", "--json", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert rc == 2 and out == "" and "is a directory" in err
