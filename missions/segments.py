@@ -176,11 +176,16 @@ class SegmentPlan:
         for seg, tm in zip(self.segments, self.timings):
             end = tm.start_s + tm.duration_s
             ramp_end = tm.start_s + tm.ramp_s
-            # A ramp or a hold too short for the float grid merges into its neighbour: the
-            # speed then changes over the whole segment, more gently than the limit.
+            # A hold too short for the float grid merges into its ramp (the speed reaches the
+            # segment's at its end).  A ramp too short for it ends one tolerance after the
+            # start instead: a near-step, still within the acceleration limit (the ramp at the
+            # limit was shorter still), so distances stay those of the timing.
             tol = _REL_TOL * max(1.0, end)
             if ramp_end - tm.start_s > tol and end - ramp_end > tol:
                 bp_t.append(ramp_end)
+                bp_v.append(seg.speed_m_s)
+            elif tm.ramp_s > 0 and end - tm.start_s > 2 * tol:
+                bp_t.append(tm.start_s + tol)
                 bp_v.append(seg.speed_m_s)
             bp_t.append(end)
             bp_v.append(seg.speed_m_s)
