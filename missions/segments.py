@@ -177,15 +177,15 @@ class SegmentPlan:
             end = tm.start_s + tm.duration_s
             ramp_end = tm.start_s + tm.ramp_s
             # A hold too short for the float grid merges into its ramp (the speed reaches the
-            # segment's at its end).  A ramp too short for it ends one tolerance after the
+            # segment's at its end).  A ramp too short for it ends two tolerances after the
             # start instead: a near-step, still within the acceleration limit (the ramp at the
             # limit was shorter still), so distances stay those of the timing.
             tol = _REL_TOL * max(1.0, end)
             if ramp_end - tm.start_s > tol and end - ramp_end > tol:
-                bp_t.append(ramp_end)
+                bp_t.append(self._within_limit(bp_t[-1], bp_v[-1], ramp_end, seg.speed_m_s))
                 bp_v.append(seg.speed_m_s)
-            elif tm.ramp_s > 0 and end - tm.start_s > 2 * tol:
-                bp_t.append(tm.start_s + tol)
+            elif tm.ramp_s > 0 and ramp_end - tm.start_s <= tol and end - tm.start_s > 4 * tol:
+                bp_t.append(self._within_limit(bp_t[-1], bp_v[-1], tm.start_s + 2 * tol, seg.speed_m_s))
                 bp_v.append(seg.speed_m_s)
             bp_t.append(end)
             bp_v.append(seg.speed_m_s)
@@ -205,6 +205,17 @@ class SegmentPlan:
         for a in (t, v, terrain, grade):
             a.setflags(write=False)
         return Samples(t, v, terrain, grade)
+
+    def _within_limit(self, t0: float, v0: float, t1: float, v1: float) -> float:
+        """``t1``, moved up by ulps if rounding made |v1 - v0| / (t1 - t0) exceed the limit."""
+        if not self.accel_limit_m_s2:
+            return t1
+        for _ in range(64):
+            if abs(v1 - v0) / (t1 - t0) <= self.accel_limit_m_s2:
+                return t1
+            t1 = float(np.nextafter(t1, math.inf))
+        raise RuntimeError(f"ramp from {v0!r} m/s at {t0!r} s to {v1!r} m/s cannot end near {t1!r} s "
+                           f"within accel_limit_m_s2 = {self.accel_limit_m_s2!r}")
 
     def to_mission(self, name: str, description: str = "") -> Mission:
         s = self.samples
