@@ -64,9 +64,26 @@ def _binding_limit(cfg: Configuration, v, f, a, ratio) -> str:
     return f"motor current {float(op['motor_current_A']):.1f} A > max_current_A {cfg.motor.max_current_A:g} A"
 
 
-def _best_speed(cfg: Configuration, terrain: str, accel: float, grade: float) -> float:
-    """The highest speed drivable with this terrain, grade and acceleration."""
-    return QS.top_speed_m_s(cfg, TERRAINS[terrain], grade, upper_m_s=20.0, accel_m_s2=accel)
+def _best_speed(cfg: Configuration, terrain: str, accel: float, grade: float, asked_m_s: float) -> float:
+    """The drivable speed nearest to the one asked, with this terrain, grade and acceleration.
+
+    Too fast: the top speed.  Too slow (a current limit against the large low-speed force of
+    eq. 1): the slowest drivable speed, found by a scan and an edge search.
+    """
+    ter = TERRAINS[terrain]
+    top = QS.top_speed_m_s(cfg, ter, grade, upper_m_s=20.0, accel_m_s2=accel)
+    if top <= 0.0 or asked_m_s >= top:
+        return top
+
+    def feasible(v):
+        return QS.optimal_ratio(cfg, ter, np.asarray(v, dtype=float), accel, grade)[1]
+
+    grid = np.linspace(cfg.robot.standstill_speed_m_s, top, 257)
+    ok = np.asarray(feasible(grid), dtype=bool)
+    first = int(np.argmax(ok))
+    if first == 0:
+        return top
+    return QS.last_true(feasible, float(grid[first]), float(grid[first - 1]), tol=1e-9)
 
 
 def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.ndarray, ratio) -> list[dict]:
@@ -78,7 +95,10 @@ def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.nda
     for i0, i1 in spans(t, bad):
         sl = slice(i0, i1 + 1)
         v = _flat(pts.speed_m_s)[sl]
-        j = i0 + int(np.argmax(v))
+        acc = np.abs(_flat(pts.accel_m_s2)[sl])
+        # the representative point: the fastest, and among near-fastest the steadiest
+        near = v >= v.max() * 0.99
+        j = i0 + int(np.flatnonzero(near)[np.argmin(acc[near])])
         k = int(k_of_point[j])
         a = float(_flat(pts.accel_m_s2)[j])
         grade = float(md.grade_percent[k])
@@ -87,12 +107,24 @@ def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.nda
             "start_s": float(md.time_s[int(k_of_point[i0])]),
             "end_s": float(md.time_s[int(k_of_point[i1]) + 1]),
             "speed_m_s": float(v.max()),
-            "best_speed_m_s": _best_speed(cfg, terrain, a, grade),
+            "best_speed_m_s": _best_speed(cfg, terrain, a, grade, float(v.max())),
             "terrain": terrain, "grade_percent": grade, "accel_m_s2": a,
             "limit": _binding_limit(cfg, float(_flat(pts.speed_m_s)[j]), float(_flat(pts.traction_force_N)[j]),
                                     a, float(_flat(np.asarray(ratio))[j]) if np.ndim(ratio) else float(ratio)),
         })
     return out
+
+
+def _span_advice(s: dict) -> str:
+    """What the user can change for one infeasible span."""
+    if s["best_speed_m_s"] <= 0.0:
+        if s["accel_m_s2"] > 0:
+            return f"no speed allows accelerating at {s['accel_m_s2']:.2g} m/s^2 here: accelerate more gently"
+        return "no speed is drivable here: lower the grade or raise the limit"
+    if s["speed_m_s"] < s["best_speed_m_s"]:
+        return (f"slowest drivable {s['best_speed_m_s']:.3g} m/s (creeping needs more torque than the limit "
+                "allows, eq. 1's low-speed force): drive at least that fast there")
+    return f"best reachable {s['best_speed_m_s']:.3g} m/s: slow the mission down there"
 
 
 def _format_spans(report: list[dict], what: str, limit_n: int = 5) -> str:
@@ -102,7 +134,7 @@ def _format_spans(report: list[dict], what: str, limit_n: int = 5) -> str:
             f"t = {s['start_s']:g}-{s['end_s']:g} s: {s['speed_m_s']:.3g} m/s asked on {s['terrain']}"
             + (f" at {s['grade_percent']:g} % grade" if s["grade_percent"] else "")
             + (f" accelerating {s['accel_m_s2']:.2g} m/s^2" if abs(s["accel_m_s2"]) > 1e-9 else "")
-            + f", best reachable {s['best_speed_m_s']:.3g} m/s ({s['limit']})")
+            + f" ({s['limit']}); {_span_advice(s)}")
     more = f"; and {len(report) - limit_n} more spans" if len(report) > limit_n else ""
     return f"{what}: " + "; ".join(lines) + more
 
@@ -144,8 +176,8 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     if not qs_ok.all():
         rep = infeasible_report(cvt, md, pts, qs_ok, qs_ratio)
         raise InfeasibleError(_format_spans(rep, "the CVT robot cannot drive the mission within its limits")
-                              + ". Slow the mission down there, or raise motor.max_voltage_V / "
-                                "motor.max_current_A, or widen the CVT ratio range")
+                              + ". Or raise motor.max_voltage_V / motor.max_current_A, or widen the CVT "
+                                "ratio range")
 
     # 3. direct drive on the same points
     pts_d = point_data(direct, md, scheme.tau)

@@ -196,3 +196,21 @@ def test_plan_profile_api_takes_arrays_and_validates():
         plan_profile(t, np.full(t.size, -1.0))
     with pytest.raises(InputError, match="terrain"):
         plan_profile(t, np.full(t.size, 0.5), terrain="grsas")
+
+
+def test_too_slow_for_a_current_limit_is_reported_as_such():
+    """Eq. (1)'s low-speed force needs more current than a 12 A limit at a crawl."""
+    t = np.arange(0.0, 61.0)
+    v = np.where(t < 30, 0.06, 1.0)
+    p = paper_preset().replace(motor=MotorSection(max_current_A=12.0))
+    with pytest.raises(InfeasibleError) as e:
+        plan(MissionData("crawl", t, v, ("asphalt",) * t.size, np.zeros(t.size)), p)
+    msg = str(e.value)
+    assert "max_current_A 12 A" in msg and "slowest drivable" in msg and "drive at least that fast" in msg
+    slowest = float(msg.split("slowest drivable ")[1].split(" m/s")[0])
+    # independently: at the reported speed some ratio keeps the current within 12 A, just below it none
+    from models.terrain import TERRAINS
+    from ocp.quasi_static import optimal_ratio
+    cfg = __import__("models.design", fromlist=["resolve"]).resolve(p)["cvt"]
+    ok_at, _ = optimal_ratio(cfg, TERRAINS["asphalt"], np.array([slowest * 1.002, slowest * 0.99]))[1], None
+    assert ok_at.tolist() == [True, False]
