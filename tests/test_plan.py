@@ -209,8 +209,9 @@ def test_too_slow_for_a_current_limit_is_reported_as_such():
     assert "max_current_A 12 A" in msg and "slowest drivable" in msg and "drive at least that fast" in msg
     slowest = float(msg.split("slowest drivable ")[1].split(" m/s")[0])
     # independently: at the reported speed some ratio keeps the current within 12 A, just below it none
+    from models.design import resolve
     from models.terrain import TERRAINS
     from ocp.quasi_static import optimal_ratio
-    cfg = __import__("models.design", fromlist=["resolve"]).resolve(p)["cvt"]
-    ok_at, _ = optimal_ratio(cfg, TERRAINS["asphalt"], np.array([slowest * 1.002, slowest * 0.99]))[1], None
-    assert ok_at.tolist() == [True, False]
+    cfg = resolve(p)["cvt"]
+    _, ok = optimal_ratio(cfg, TERRAINS["asphalt"], np.array([slowest * 1.002, slowest * 0.99]))
+    assert ok.tolist() == [True, False]
