@@ -1,0 +1,916 @@
+"""``cvtplan sweep CONFIG``: plan many (mission, parameter set) cases and tabulate them.
+
+The config file
+---------------
+A TOML file; relative paths in it are relative to the file itself::
+
+    name = "mass-vs-mission"          # optional; default: the file's stem
+    out = "sweep-out"                 # optional; default "<stem>-out"; --out overrides
+    params = "robot.toml"             # optional base parameter file (or an inline table in
+                                      # the parameter schema); default: the paper preset
+    missions = ["eod-paper", "site-inspection"]   # built-in names or .csv/.toml paths
+
+    [grid]                            # full factorial over these parameters
+    "cvt.mass_kg" = [2.0, 3.8, 5.0]   # quoted "section.key" ...
+    robot.base_mass_kg = [80.0, 100.0, 120.0]     # ... or TOML's dotted key, the same thing
+
+    [[case]]                          # optional explicit cases, besides (or instead of) the grid
+    "cvt.mass_kg" = 0.0               # the parameters this case sets on top of the base
+    mission = "patrol"                # optional: one mission; default: every one in `missions`
+
+    [options]                         # optional planner options
+    scheme = "radau"                  # "radau" or "legendre"
+    degree = 3                        # collocation degree, 1-9
+    refine = 1                        # split each mission interval into this many
+    max_iter = 3000                   # IPOPT iteration cap
+
+The cases are every mission times every grid combination (missions outermost, then the
+grid keys in file order, the first one varying slowest), followed by the explicit cases.
+A ``[[case]]`` with no parameter keys is the base parameter set itself (a reference).
+Everything is checked before anything runs: unknown keys (with the nearest known ones
+suggested), every grid value and every combination (each builds its
+:class:`~models.params.Parameters`), the missions (loaded), the options and the output
+folder.  A problem raises :class:`~models.errors.InputError` naming the file and the key;
+the command line turns it into one line and exit code 2, and nothing is written.
+
+Case ids
+--------
+A case's id is the first 16 hex digits of the SHA-256 of its canonical JSON: the mission
+(label as written in the config, and a SHA-256 of its samples), the *whole* parameter set
+(``Parameters.to_dict()``, values coerced as the TOML reader does, so ``2`` and ``2.0``
+are the same case) and the planner options.  The id does not depend on the case's position
+in the config, so cases can be added or reordered; editing the base parameter file, a
+mission file or an option gives new ids, and ``--resume`` re-runs exactly what changed.
+
+Outputs (in OUT)
+----------------
+- ``results.jsonl``: one JSON object per line per finished case, appended as each finishes
+  (a complete line in one write, then fsync): ``id``, ``mission``, ``values`` (what the
+  case sets), ``status`` (``"ok"``; ``"failed"`` for a physics or solver failure: an
+  infeasible mission, IPOPT not converging, a sizing loop that does not converge;
+  ``"error"`` for an internal failure), ``error`` and ``error_type`` (null when ok),
+  ``parameters`` (the full set), ``plan`` (the ``plan.json`` content, null unless ok),
+  ``endurance`` (as ``plan --endurance``), ``solver`` (status and iterations, also for a
+  solver that failed), ``run_s``, ``finished_at`` (UTC, ISO 8601), ``pid`` and ``host``.
+- ``summary.csv``: one row per case in config order: ``case_id``, ``mission``, the varied
+  parameters (the value in effect), ``status``, ``cvt_battery_energy_J``,
+  ``direct_battery_energy_J``, ``saving_percent``, ``direct_feasible``, ``cvt_mass_kg``,
+  ``direct_mass_kg``, ``solver_status``, ``iterations``, ``solve_s``, ``run_s``, ``error``.
+  Written atomically at the end (also after an interruption, with what has finished).
+- ``sweep.json``: the config echo (as read, and as resolved: base parameters, missions with
+  their digests, options), the case list, counts, timing and the failed cases.
+- ``saving.png``: saving_percent against the first varied parameter, one line per mission
+  (and per combination of the other varied parameters), when that parameter is numeric.
+
+Exit codes: 0 when every case ran, even if some failed as physics (the counts and the
+failed cases are printed); 1 when a case hit an internal error (recorded with its
+traceback; the other cases still run) or a worker process died; 2 for a bad config.
+
+``--resume`` reads ``results.jsonl`` and skips the cases already recorded as ``ok`` or
+``failed`` (``error`` cases are run again); a truncated last line (a crash mid-write) is
+cut off and its case re-run; lines of cases no longer in the config are kept in the file
+but left out of the summary.  Without ``--resume`` an existing ``results.jsonl`` is an
+error, so that hours of results are never overwritten by accident.
+
+Parallel runs: ``--workers N`` runs the cases in N processes of a
+:class:`concurrent.futures.ProcessPoolExecutor` started with the ``spawn`` method (a fresh
+interpreter per worker; CasADi is not fork-safe in every build, and spawn behaves the same
+on every platform; a script calling :func:`run_sweep` with workers needs the usual
+``if __name__ == "__main__":`` guard).  Each worker's numerical libraries get
+cores // workers threads (THREAD_ENV), so that idle BLAS threads do not steal the other
+workers' cores.  ``--scheduler ADDRESS`` maps the cases onto a Dask distributed cluster
+(``pip install "dask[distributed]"``; cvtplan must be installed on its workers; start
+them with one thread each, ``dask worker ADDRESS --nthreads 1 --nworkers N``, as cvtplan
+does not rely on CasADi being thread-safe).  Results are written by this process only, as
+they arrive, whatever runs the cases.
+
+Python API: :func:`run_sweep` (returns a :class:`SweepResult`) and :func:`load_sweep`.
+"""
+from __future__ import annotations
+
+import contextlib
+import copy
+import csv
+import datetime as _dt
+import hashlib
+import importlib
+import io
+import itertools
+import json
+import math
+import os
+import socket
+import sys
+import time
+import tomllib
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import ConvergenceError, InfeasibleError, InputError, suggest
+from models.params import SECTIONS, Parameters, from_dict, paper_preset
+from models.params import load as load_params
+
+from ._io import _clean, save_figure_atomic, write_json_atomic, write_text_atomic
+
+CONFIG_KEYS = ("name", "out", "params", "missions", "grid", "case", "options")
+OPTION_KEYS = ("scheme", "degree", "refine", "max_iter")
+DEFAULT_OPTIONS = {"scheme": "radau", "degree": 3, "refine": 1, "max_iter": 3000}
+RESULTS, SUMMARY, SWEEP_JSON, FIGURE = "results.jsonl", "summary.csv", "sweep.json", "saving.png"
+#: Statuses that --resume keeps; an "error" (internal failure) is run again.
+FINAL_STATUSES = ("ok", "failed")
+PARAMETER_KEYS = tuple(f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls))
+MISSION_FILE_SUFFIXES = (".csv", ".toml")
+DASK_HINT = 'pip install "dask[distributed]"'
+
+
+# ---- the config ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Case:
+    """One plan to run: a mission and the parameter values set on top of the base."""
+
+    id: str
+    mission: str                  # the mission's label, as written in the config
+    values: dict                  # {"section.key": value} this case sets (coerced)
+    params: Parameters            # the whole parameter set
+    origin: str                   # "grid" or "case N" (1-based [[case]] table)
+
+    def label(self) -> str:
+        return _label(self.mission, self.values)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep config (see the module docstring)."""
+
+    name: str
+    source: str                   # the config file, or "sweep config" for a dict
+    out_dir: Path | None          # from the config (None: none given)
+    base_params: Parameters
+    missions: dict                # label -> missions.Mission, in config order
+    mission_digests: dict         # label -> SHA-256 of the samples
+    grid: dict                    # {"section.key": [values...]} (coerced), file order
+    options: dict                 # scheme, degree, refine, max_iter
+    cases: tuple                  # of Case, in run order
+    varied: tuple                 # every key set by the grid or a case, in first-seen order
+    raw: dict = field(repr=False, default_factory=dict)  # the config as read (for the echo)
+
+    def plan_options(self):
+        from .plan import PlanOptions
+        from .solve import SolverOptions
+        o = self.options
+        return PlanOptions(scheme=o["scheme"], degree=o["degree"], refine=o["refine"],
+                           solver=SolverOptions(max_iter=o["max_iter"]), progress=False)
+
+
+def _show(v) -> str:
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return str(v)
+
+
+def _label(mission: str, values: dict) -> str:
+    """``eod-paper cvt.mass_kg=2.0 robot.base_mass_kg=80.0``."""
+    return " ".join([mission, *(f"{k}={_show(v)}" for k, v in values.items())])
+
+
+def _canonical(obj) -> str:
+    return json.dumps(_clean(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def mission_digest(mission) -> str:
+    """SHA-256 of a mission's samples (times, speeds, grades as little-endian float64; terrains)."""
+    h = hashlib.sha256()
+    for a in (mission.time_s, mission.speed_m_s, mission.grade_percent):
+        h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+    h.update("\n".join(str(x) for x in mission.terrain).encode())
+    return h.hexdigest()
+
+
+def case_id(mission_label: str, digest: str, params: Parameters, options: dict) -> str:
+    """The stable id of a case: a hash of its canonical JSON (module docstring)."""
+    canon = _canonical({"mission": {"label": mission_label, "sha256": digest},
+                        "parameters": params.to_dict(), "options": options})
+    return hashlib.sha256(canon.encode()).hexdigest()[:16]
+
+
+def _check_param_key(key, where: str) -> tuple[str, str]:
+    if not isinstance(key, str) or key.count(".") != 1:
+        raise InputError(f"{where}{key!r}: a parameter is named \"section.key\", e.g. \"cvt.mass_kg\""
+                         f"{suggest(str(key), PARAMETER_KEYS)}")
+    if key not in PARAMETER_KEYS:
+        raise InputError(f"{where}unknown parameter {key!r}{suggest(key, PARAMETER_KEYS)}")
+    section, _, name = key.partition(".")
+    return section, name
+
+
+def _flatten(table: dict, where: str, extra: tuple = ()) -> dict:
+    """``{"cvt.mass_kg": v}`` and TOML's dotted ``cvt.mass_kg = v`` (``{"cvt": {"mass_kg": v}}``)
+    alike, as one flat dict; keys in ``extra`` (e.g. ``mission``) are kept as they are."""
+    out: dict = {}
+
+    def put(key, value):
+        if key in out:
+            raise InputError(f"{where}{key} is given twice (as \"{key}\" and as a dotted key)")
+        out[key] = value
+
+    for k, v in table.items():
+        if k in extra:
+            out[k] = v
+        elif isinstance(v, dict):
+            if k not in SECTIONS:
+                raise InputError(f"{where}unknown parameter section {k!r}{suggest(str(k), SECTIONS)}; "
+                                 f"sections: {', '.join(SECTIONS)}")
+            for kk, vv in v.items():
+                if isinstance(vv, dict):
+                    raise InputError(f"{where}{k}.{kk}.{next(iter(vv), '')}: too many dots; a parameter is "
+                                     "\"section.key\"")
+                put(f"{k}.{kk}", vv)
+        elif "." not in str(k):
+            known = (*extra, *PARAMETER_KEYS)
+            raise InputError(f"{where}unknown key {k!r}{suggest(str(k), known)}; parameters are "
+                             "named \"section.key\"" + (f", and {', '.join(extra)} is allowed" if extra else ""))
+        else:
+            put(k, v)
+    return out
+
+
+def _build(base: dict, values: dict, where: str) -> Parameters:
+    """The base parameter dict with ``values`` set, read as a parameter file would be."""
+    d = copy.deepcopy(base)
+    for key, value in values.items():
+        section, name = key.split(".")
+        d.setdefault(section, {})[name] = value
+    return from_dict(d, where=where)
+
+
+def _coerced(params: Parameters, key: str):
+    section, name = key.split(".")
+    return getattr(getattr(params, section), name)
+
+
+def _load_missions(labels: list, base_dir: Path, where: str) -> tuple[dict, dict]:
+    from missions import builtin_names, load_mission
+
+    missions, digests = {}, {}
+    for i, label in enumerate(labels):
+        if label in missions:
+            continue
+        path = Path(label)
+        try:
+            if path.suffix.lower() in MISSION_FILE_SUFFIXES:
+                m = load_mission(path if path.is_absolute() else base_dir / path)
+            elif label in builtin_names():
+                m = load_mission(label)
+            elif (base_dir / path).exists():
+                m = load_mission(base_dir / path)  # says which suffixes are known
+            else:
+                m = load_mission(label)           # unknown built-in: suggests the nearest
+        except InputError as e:
+            raise InputError(f"{where}{label!r}: {e}") from None
+        missions[label] = m
+        digests[label] = mission_digest(m)
+    return missions, digests
+
+
+def _mission_labels(value, where: str) -> list:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not value:
+        raise InputError(f"{where}must be a non-empty list of mission names or files, e.g. "
+                         "[\"eod-paper\", \"runs/log.csv\"]")
+    for i, m in enumerate(value):
+        if not isinstance(m, str) or not m.strip():
+            raise InputError(f"{where}[{i}] = {m!r}: must be a built-in mission name or a file path")
+    if len(set(value)) != len(value):
+        dup = next(m for m in value if value.count(m) > 1)
+        raise InputError(f"{where}{dup!r} is listed twice")
+    return list(value)
+
+
+def _options(table, where: str) -> dict:
+    from .collocation import collocation_scheme
+
+    if not isinstance(table, dict):
+        raise InputError(f"{where}options must be a table ([options])")
+    out = dict(DEFAULT_OPTIONS)
+    for k, v in table.items():
+        if k not in OPTION_KEYS:
+            raise InputError(f"{where}unknown key options.{k}{suggest(str(k), OPTION_KEYS)}; "
+                             f"known: {', '.join(OPTION_KEYS)}")
+        if k == "scheme":
+            if not isinstance(v, str):
+                raise InputError(f"{where}options.scheme = {v!r}: must be \"radau\" or \"legendre\"")
+        elif isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise InputError(f"{where}options.{k} = {v!r}: must be an integer >= 1")
+        out[k] = v
+    try:
+        collocation_scheme(out["scheme"], out["degree"])
+    except InputError as e:
+        raise InputError(f"{where}options: {e}") from None
+    return out
+
+
+def load_sweep(config, base_dir: str | os.PathLike | None = None) -> Sweep:
+    """Read and validate a sweep config: a TOML file path, or the same content as a dict.
+
+    Relative paths are relative to the file's folder (for a dict: ``base_dir``, default the
+    current folder).  Raises InputError naming the file and key.
+    """
+    if isinstance(config, (str, os.PathLike)):
+        path = Path(config)
+        src = str(path)
+        try:
+            raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise InputError(f"{path}: sweep config not found") from None
+        except (UnicodeDecodeError, IsADirectoryError, PermissionError) as e:
+            raise InputError(f"{path}: cannot read the sweep config ({e})") from None
+        except tomllib.TOMLDecodeError as e:
+            raise InputError(f"{path}: not valid TOML: {e}") from None
+        base = path.parent if base_dir is None else Path(base_dir)
+        stem = path.stem
+    elif isinstance(config, dict):
+        raw, src, stem = copy.deepcopy(config), "sweep config", "sweep"
+        base = Path.cwd() if base_dir is None else Path(base_dir)
+    else:
+        raise InputError(f"sweep config {config!r}: give a TOML file path or a dict")
+    w = f"{src}: "
+
+    for k in raw:
+        if k not in CONFIG_KEYS:
+            raise InputError(f"{w}unknown key {k!r}{suggest(str(k), CONFIG_KEYS)}; known: {', '.join(CONFIG_KEYS)}")
+    name = raw.get("name", stem)
+    if not isinstance(name, str) or not name.strip():
+        raise InputError(f"{w}name = {name!r}: must be a non-empty string")
+    out_dir = None
+    if "out" in raw:
+        if not isinstance(raw["out"], str) or not raw["out"].strip():
+            raise InputError(f"{w}out = {raw['out']!r}: must be a folder path")
+        out_dir = base / raw["out"]
+    elif isinstance(config, (str, os.PathLike)):
+        out_dir = base / f"{stem}-out"
+
+    # base parameters
+    pv = raw.get("params")
+    if pv is None:
+        base_params = paper_preset()
+    elif isinstance(pv, str):
+        p = Path(pv)
+        try:
+            base_params = load_params(p if p.is_absolute() else base / p)
+        except InputError as e:
+            raise InputError(f"{w}params: {e}") from None
+    elif isinstance(pv, dict):
+        base_params = from_dict(pv, where=f"{w}[params] ")
+    else:
+        raise InputError(f"{w}params = {pv!r}: must be a parameter file path or a table in the parameter schema")
+    base_dict = base_params.to_dict()
+
+    # grid
+    grid_raw = raw.get("grid", {})
+    if not isinstance(grid_raw, dict):
+        raise InputError(f"{w}grid must be a table ([grid]) of \"section.key\" = [values]")
+    grid: dict = {}
+    for key, values in _flatten(grid_raw, f"{w}[grid] ").items():
+        gw = f"{w}[grid] {key}: "
+        _check_param_key(key, f"{w}[grid] ")
+        if not isinstance(values, list) or not values:
+            raise InputError(f"{gw}must be a non-empty list of values, e.g. [2.0, 3.8]; a value "
+                             "every case shares belongs in params")
+        coerced = []
+        for i, v in enumerate(values):
+            p = _build(base_dict, {key: v}, f"{w}[grid] value {i + 1} of {len(values)}: ")
+            c = _coerced(p, key)
+            if c in coerced:
+                raise InputError(f"{gw}value {v!r} is listed twice")
+            coerced.append(c)
+        grid[key] = coerced
+
+    # explicit cases
+    case_raw = raw.get("case", [])
+    if not isinstance(case_raw, list) or not all(isinstance(c, dict) for c in case_raw):
+        raise InputError(f"{w}case must be an array of tables ([[case]])")
+    explicit = []
+    for n, table in enumerate(case_raw, start=1):
+        cw = f"{w}[[case]] {n}: "
+        flat = _flatten(table, cw, extra=("mission",))
+        mission = flat.pop("mission", None)
+        if mission is not None and (not isinstance(mission, str) or not mission.strip()):
+            raise InputError(f"{cw}mission = {mission!r}: must be a built-in mission name or a file path")
+        for key in flat:
+            _check_param_key(key, cw)
+        p = _build(base_dict, flat, cw)
+        explicit.append((n, mission, {k: _coerced(p, k) for k in flat}, p))
+
+    # missions
+    labels = None
+    if "missions" in raw:
+        labels = _mission_labels(raw["missions"], f"{w}missions: ")
+    needs_all = bool(grid) or not explicit or any(m is None for _, m, _, _ in explicit)
+    if labels is None and needs_all:
+        raise InputError(f"{w}missions: missing; give missions = [\"eod-paper\", ...] (built-in names "
+                         "or .csv/.toml files), or a mission in every [[case]]")
+    all_labels = list(labels or [])
+    for _, m, _, _ in explicit:
+        if m is not None and m not in all_labels:
+            all_labels.append(m)
+    missions, digests = _load_missions(all_labels, base, f"{w}missions: ")
+
+    options = _options(raw.get("options", {}), w)
+
+    # the cases: missions x grid, then the explicit ones
+    cases: list[Case] = []
+    seen: set = set()
+
+    def add(label, values, params, origin):
+        cid = case_id(label, digests[label], params, options)
+        if cid not in seen:
+            seen.add(cid)
+            cases.append(Case(cid, label, dict(values), params, origin))
+
+    combos = list(itertools.product(*grid.values())) if grid else []
+    for label in labels or []:
+        for combo in combos:
+            values = dict(zip(grid, combo))
+            p = _build(base_dict, values, f"{w}[grid] combination "
+                       + ", ".join(f"{k} = {_show(v)}" for k, v in values.items()) + ": ")
+            add(label, values, p, "grid")
+        if not grid and not explicit:
+            add(label, {}, base_params, "base")
+    for n, mission, values, p in explicit:
+        for label in ([mission] if mission is not None else labels):
+            add(label, values, p, f"case {n}")
+
+    varied = tuple(dict.fromkeys([*grid, *(k for _, _, v, _ in explicit for k in v)]))
+    return Sweep(name=name, source=src, out_dir=out_dir, base_params=base_params, missions=missions,
+                 mission_digests=digests, grid=grid, options=options, cases=tuple(cases),
+                 varied=varied, raw=raw)
+
+
+# ---- running one case (in this process, a worker process or a Dask worker) --------------
+
+def _utc_now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
+
+
+def run_case(task: dict) -> dict:
+    """Plan one case and return its results.jsonl record (never raises for a case's failure).
+
+    ``task`` = ``{"id", "mission", "values", "params", "mission_data", "options"}`` with
+    ``params`` a Parameters, ``mission_data`` a Mission and ``options`` a PlanOptions.
+    """
+    from .plan import plan
+    from .plan_command import endurance
+    from .solve import SolverFailure
+
+    rec = {"id": task["id"], "mission": task["mission"], "values": task["values"], "status": "ok",
+           "error": None, "error_type": None, "parameters": task["params"].to_dict(), "plan": None,
+           "endurance": None, "solver": None}
+    t0 = time.perf_counter()
+    try:
+        res = plan(task["mission_data"], task["params"], task["options"])
+        rec["plan"] = res.to_dict()
+        rec["endurance"] = endurance(res)
+        rec["solver"] = {"status": res.solver.status, "iterations": res.solver.iterations,
+                         "solve_s": res.solver.solve_s}
+    except (InfeasibleError, ConvergenceError, InputError) as e:
+        rec.update(status="failed", error=str(e), error_type=type(e).__name__)
+        if isinstance(e, SolverFailure):
+            o = e.outcome
+            rec["solver"] = {"status": o.status, "iterations": o.iterations, "solve_s": o.solve_s}
+    except Exception as e:  # noqa: BLE001 - an internal failure: recorded, the sweep goes on, exit 1
+        rec.update(status="error", error=str(e), error_type=type(e).__name__,
+                   traceback=traceback.format_exc())
+    rec["run_s"] = time.perf_counter() - t0
+    rec["finished_at"] = _utc_now()
+    rec["pid"] = os.getpid()
+    rec["host"] = socket.gethostname()
+    return _clean(rec)
+
+
+def _task(sweep: Sweep, case: Case, options) -> dict:
+    return {"id": case.id, "mission": case.mission, "values": case.values, "params": case.params,
+            "mission_data": sweep.missions[case.mission], "options": options}
+
+
+# ---- results.jsonl ------------------------------------------------------------------------
+
+def read_results(path: Path) -> tuple[dict, int]:
+    """``({id: last record}, lines skipped)`` of a results.jsonl (unreadable lines skipped)."""
+    records, bad = {}, 0
+    if not path.exists():
+        return records, bad
+    for line in path.read_bytes().split(b"\n"):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            bad += 1
+            continue
+        if isinstance(rec, dict) and isinstance(rec.get("id"), str) and "status" in rec:
+            records[rec["id"]] = rec
+        else:
+            bad += 1
+    return records, bad
+
+
+def _cut_partial_line(path: Path) -> bool:
+    """Truncate a last line without its newline (a write cut short); True if one was cut."""
+    if not path.exists():
+        return False
+    data = path.read_bytes()
+    if not data or data.endswith(b"\n"):
+        return False
+    with open(path, "r+b") as f:
+        f.truncate(data.rfind(b"\n") + 1)
+        f.flush()
+        os.fsync(f.fileno())
+    return True
+
+
+class _LineWriter:
+    """Appends complete lines: one write of the whole line, then fsync."""
+
+    def __init__(self, path: Path):
+        self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+
+    def write(self, record: dict) -> None:
+        data = (json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n").encode()
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self.fd, view):]
+        os.fsync(self.fd)
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
+# ---- the result ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SweepResult:
+    """What a sweep produced: one record per case of the config (None if it never finished)."""
+
+    sweep: Sweep
+    out_dir: Path
+    records: tuple                # in case order, each a results.jsonl record or None
+    ran: int                      # cases run by this call
+    resumed: int                  # cases taken from an earlier results.jsonl
+    wall_s: float
+    complete: bool
+
+    def record(self, cid: str) -> dict | None:
+        return dict(zip((c.id for c in self.sweep.cases), self.records)).get(cid)
+
+    @property
+    def counts(self) -> dict:
+        st = [r["status"] if r else "pending" for r in self.records]
+        return {"total": len(st), "ok": st.count("ok"), "failed": st.count("failed"),
+                "error": st.count("error"), "pending": st.count("pending"),
+                "ran": self.ran, "resumed": self.resumed}
+
+    @property
+    def failed(self) -> list:
+        return [r for r in self.records if r and r["status"] != "ok"]
+
+    def rows(self) -> list[dict]:
+        """The summary.csv rows."""
+        out = []
+        for case, rec in zip(self.sweep.cases, self.records):
+            row = {"case_id": case.id, "mission": case.mission}
+            for k in self.sweep.varied:
+                row[k] = _coerced(case.params, k)
+            pl = (rec or {}).get("plan") or {}
+            sv = (rec or {}).get("solver") or {}
+            row.update({
+                "status": rec["status"] if rec else "pending",
+                "cvt_battery_energy_J": pl.get("cvt", {}).get("battery_energy_J"),
+                "direct_battery_energy_J": pl.get("direct", {}).get("battery_energy_J"),
+                "saving_percent": pl.get("saving_percent"),
+                "direct_feasible": pl.get("direct", {}).get("feasible"),
+                "cvt_mass_kg": pl.get("cvt", {}).get("mass_kg"),
+                "direct_mass_kg": pl.get("direct", {}).get("mass_kg"),
+                "solver_status": sv.get("status"),
+                "iterations": sv.get("iterations"),
+                "solve_s": sv.get("solve_s"),
+                "run_s": (rec or {}).get("run_s"),
+                "error": (rec or {}).get("error"),
+            })
+            out.append(row)
+        return out
+
+
+def _csv_cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def summary_csv(result: SweepResult) -> str:
+    rows = result.rows()
+    cols = ["case_id", "mission", *result.sweep.varied, "status", "cvt_battery_energy_J",
+            "direct_battery_energy_J", "saving_percent", "direct_feasible", "cvt_mass_kg", "direct_mass_kg",
+            "solver_status", "iterations", "solve_s", "run_s", "error"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_csv_cell(r[c]) for c in cols])
+    return buf.getvalue()
+
+
+def _numeric(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def saving_figure(result: SweepResult):
+    """saving_percent against the first varied parameter, one line per mission and combination
+    of the other varied parameters; None when there is nothing numeric to plot."""
+    from matplotlib.figure import Figure
+
+    sw = result.sweep
+    if not sw.varied:
+        return None
+    xkey, others = sw.varied[0], sw.varied[1:]
+    rows = result.rows()
+    if not all(_numeric(r[xkey]) for r in rows):
+        return None
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["mission"], tuple(r[k] for k in others)), []).append(r)
+    if not any(r["saving_percent"] is not None for r in rows):
+        return None
+    fig = Figure(figsize=(7.5, 4.6), layout="constrained")
+    ax = fig.add_subplot()
+    colors = {m: f"C{i % 10}" for i, m in enumerate(sw.missions)}
+    styles = ["-", "--", ":", "-."]
+    markers = ["o", "s", "^", "D", "v", "P", "X"]
+    other_combos = list(dict.fromkeys(k[1] for k in groups))
+    for (mission, combo), rs in groups.items():
+        rs = sorted(rs, key=lambda r: r[xkey])
+        x = np.array([r[xkey] for r in rs], dtype=float)
+        y = np.array([np.nan if r["saving_percent"] is None else r["saving_percent"] for r in rs], dtype=float)
+        j = other_combos.index(combo)
+        label = mission + ("" if not others else ", " + ", ".join(f"{k}={_show(v)}" for k, v in zip(others, combo)))
+        n_missing = int(np.isnan(y).sum())
+        if n_missing:
+            label += f" ({n_missing} without a saving)"
+        ax.plot(x, y, color=colors[mission], ls=styles[j % len(styles)], marker=markers[j % len(markers)],
+                ms=5, lw=1.5, label=label)
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.text(1.0, 0.0, "break-even ", color="0.4", fontsize=8, ha="right", va="bottom",
+            transform=ax.get_yaxis_transform())
+    ax.set_xlabel(xkey)
+    ax.set_ylabel("battery energy saved by the CVT [%]")
+    ax.set_title(f"Sweep {sw.name!r}: CVT against direct drive", fontsize=11)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best" if len(groups) <= 6 else "upper left",
+              bbox_to_anchor=None if len(groups) <= 6 else (1.01, 1.0))
+    return fig
+
+
+# ---- running the sweep --------------------------------------------------------------------
+
+def format_progress(record: dict, done: int, total: int) -> str:
+    """``[3/18] eod-paper cvt.mass_kg=2.0: saving 21.3 % (2.1 s)``."""
+    label = _label(record["mission"], record["values"])
+    st = record["status"]
+    if st == "ok":
+        sv = record["plan"]["saving_percent"]
+        what = "saving n/a: direct drive cannot drive all of it" if sv is None else f"saving {sv:.1f} %"
+    else:
+        msg = record["error"] or ""
+        what = ("FAILED" if st == "failed" else "INTERNAL ERROR") + f" {record['error_type']}: " + \
+            (msg if len(msg) <= 100 else msg[:97] + "...")
+    return f"[{done}/{total}] {label}: {what} ({record['run_s']:.1f} s)"
+
+
+def _check_out_dir(out: Path, resume: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    if (out / RESULTS).exists() and not resume:
+        raise InputError(f"{out / RESULTS} exists: pass --resume to continue that sweep (finished cases "
+                         "are skipped), or choose another --out")
+
+
+def check_run(sweep: Sweep, out_dir, workers: int, resume: bool, scheduler: str | None) -> Path:
+    """Validate how a sweep is to run (nothing is written); returns the output folder."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"--workers {workers!r}: must be an integer >= 1")
+    if scheduler is not None and workers > 1:
+        raise InputError("--workers and --scheduler: give one (the Dask cluster has its own workers)")
+    if scheduler is not None:
+        try:
+            importlib.import_module("distributed")
+        except ImportError:
+            raise InputError(f"--scheduler {scheduler}: Dask distributed is not installed; {DASK_HINT}") from None
+    if out_dir is None:
+        if sweep.out_dir is None:
+            raise InputError(f"{sweep.source}: no output folder: give out = \"...\" or --out")
+        out_dir = sweep.out_dir
+    out = Path(out_dir)
+    _check_out_dir(out, resume)
+    return out
+
+
+def _dask_client(address: str):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError(f"--scheduler {address}: Dask distributed is not installed; {DASK_HINT}") from None
+    try:
+        return Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise InputError(f"--scheduler {address}: cannot connect to the Dask scheduler ({e})") from None
+
+
+#: Thread pools of the numerical libraries (OpenBLAS, OpenMP, MKL).  Left to themselves each
+#: worker starts one spinning thread per core, and N workers on N cores then steal each
+#: other's time; like joblib's loky, each worker gets cores // workers threads.
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _thread_limits(threads: int):
+    """Set the thread-count variables the spawned workers inherit (the user's own settings
+    win), and restore this process's environment afterwards."""
+    saved = {k: os.environ.get(k) for k in THREAD_ENV}
+    try:
+        for k in THREAD_ENV:
+            os.environ.setdefault(k, str(threads))
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _iterate(tasks: list, workers: int, client):
+    """Yield records as the cases finish, in this process, a process pool or on Dask."""
+    if client is not None:
+        from distributed import as_completed
+        futures = client.map(run_case, tasks, pure=False)
+        try:
+            for fut in as_completed(futures, loop=client.loop):
+                yield fut.result()
+        finally:
+            client.cancel(futures)
+        return
+    if workers <= 1 or len(tasks) <= 1:
+        for t in tasks:
+            yield run_case(t)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    n = min(workers, len(tasks))
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"))
+    try:
+        with _thread_limits(max(1, (os.cpu_count() or 1) // n)):
+            futures = [pool.submit(run_case, t) for t in tasks]  # the first n submits spawn the workers
+        for fut in as_completed(futures):
+            try:
+                yield fut.result()
+            except BrokenProcessPool as e:
+                raise RuntimeError(f"a worker process died ({e}); finished cases are kept: "
+                                   "run again with --resume") from None
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def run_sweep(config, out_dir=None, workers: int = 1, resume: bool = False,
+              progress: Callable[[dict, int, int], None] | None = None,
+              scheduler: str | None = None) -> SweepResult:
+    """Run a sweep: ``config`` a TOML path, a dict (see the module docstring) or a :class:`Sweep`.
+
+    ``out_dir`` defaults to the config's ``out``.  ``progress(record, done, total)`` is called
+    in this process after each case run now has been written (``done`` counts resumed cases
+    too).  ``scheduler`` is a Dask scheduler address.  Everything is validated before
+    anything is written or run.
+    """
+    sweep = config if isinstance(config, Sweep) else load_sweep(config)
+    out = check_run(sweep, out_dir, workers, resume, scheduler)
+    client = _dask_client(scheduler) if scheduler is not None else None
+
+    t_start, started_at = time.perf_counter(), _utc_now()
+    results_path = out / RESULTS
+    out.mkdir(parents=True, exist_ok=True)
+    cut = _cut_partial_line(results_path) if resume else False
+    previous, unreadable = read_results(results_path) if resume else ({}, 0)
+    done_before = {cid: r for cid, r in previous.items() if r.get("status") in FINAL_STATUSES}
+    ids = {c.id for c in sweep.cases}
+    records = {c.id: done_before[c.id] for c in sweep.cases if c.id in done_before}
+    resumed = len(records)
+    pending = [c for c in sweep.cases if c.id not in records]
+    options = sweep.plan_options()
+    total, ran, complete = len(sweep.cases), 0, False
+    writer = _LineWriter(results_path)
+    try:
+        for rec in _iterate([_task(sweep, c, options) for c in pending], workers, client):
+            writer.write(rec)
+            records[rec["id"]] = rec
+            ran += 1
+            if progress is not None:
+                progress(rec, resumed + ran, total)
+        complete = True
+    finally:
+        writer.close()
+        if client is not None:
+            client.close()
+        result = SweepResult(sweep, out, tuple(records.get(c.id) for c in sweep.cases), ran, resumed,
+                             time.perf_counter() - t_start, complete)
+        _write_outputs(result, started_at, workers, scheduler,
+                       {"partial_line_cut": cut, "unreadable_lines": unreadable,
+                        "other_cases_in_results": len(set(previous) - ids)})
+    return result
+
+
+def _write_outputs(result: SweepResult, started_at: str, workers: int, scheduler, resume_info: dict) -> None:
+    sw, out = result.sweep, result.out_dir
+    write_text_atomic(out / SUMMARY, summary_csv(result))
+    fig = saving_figure(result)
+    if fig is not None:
+        save_figure_atomic(fig, out / FIGURE)
+    run_s = [r["run_s"] for r in result.records if r and r.get("run_s") is not None]
+    data = {
+        "name": sw.name,
+        "config_file": sw.source,
+        "config": sw.raw,
+        "base_parameters": sw.base_params.to_dict(),
+        "missions": [{"label": k, "name": m.name, "duration_s": m.duration_s, "distance_m": m.distance_m,
+                      "samples_sha256": sw.mission_digests[k]} for k, m in sw.missions.items()],
+        "grid": sw.grid,
+        "varied": list(sw.varied),
+        "options": sw.options,
+        "cases": [{"id": c.id, "mission": c.mission, "values": c.values, "origin": c.origin} for c in sw.cases],
+        "counts": result.counts,
+        "complete": result.complete,
+        "resume": resume_info,
+        "timing": {"started_at": started_at, "finished_at": _utc_now(), "wall_s": result.wall_s,
+                   "sum_case_run_s": float(sum(run_s)), "workers": workers, "scheduler": scheduler},
+        "failed_cases": [{"id": r["id"], "mission": r["mission"], "values": r["values"], "status": r["status"],
+                          "error_type": r["error_type"], "error": r["error"]} for r in result.failed],
+        "outputs": {"results": RESULTS, "summary": SUMMARY, "figure": FIGURE if fig is not None else None},
+    }
+    write_json_atomic(out / SWEEP_JSON, data)
+
+
+# ---- the command --------------------------------------------------------------------------
+
+def _report(result: SweepResult) -> str:
+    c, sw = result.counts, result.sweep
+    lines = [f"Sweep {sw.name!r}: {c['total']} cases: {c['ok']} ok, {c['failed']} failed"
+             + (f", {c['error']} internal errors" if c["error"] else "")
+             + (f", {c['pending']} not run" if c["pending"] else "")
+             + f"; {c['ran']} run now, {c['resumed']} from an earlier run; {result.wall_s:.1f} s"]
+    rows = result.rows()
+    if len(rows) <= 40:
+        head = ["mission", *sw.varied, "saving %", "status"]
+        table = [[r["mission"], *(_show(r[k]) if r[k] is not None else "sized" for k in sw.varied),
+                  "-" if r["saving_percent"] is None else f"{r['saving_percent']:.2f}", r["status"]]
+                 for r in rows]
+        widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(head)]
+        lines.append("  ".join(h.ljust(wd) for h, wd in zip(head, widths)).rstrip())
+        lines += ["  ".join(v.ljust(wd) for v, wd in zip(t, widths)).rstrip() for t in table]
+    if result.failed:
+        lines.append("Failed cases:")
+        for r in result.failed:
+            lines.append(f"  {r['id']} {_label(r['mission'], r['values'])}: {r['status']}: "
+                         f"{r['error_type']}: {r['error']}")
+    out = result.out_dir
+    lines.append(f"Wrote {out / RESULTS}, {out / SUMMARY}, {out / SWEEP_JSON}"
+                 + (f", {out / FIGURE}" if (out / FIGURE).exists() else ""))
+    return "\n".join(lines)
+
+
+def sweep_command(args) -> int:
+    sweep = load_sweep(args.config)
+    out = check_run(sweep, args.out, args.workers, args.resume, args.scheduler)
+
+    def progress(rec, done, total):
+        print(format_progress(rec, done, total), file=sys.stderr, flush=True)
+
+    if not args.quiet:
+        where = f"Dask scheduler {args.scheduler}" if args.scheduler else \
+            f"{args.workers} worker process{'es' if args.workers > 1 else ''}" if args.workers > 1 else "this process"
+        print(f"cvtplan sweep {sweep.name!r}: {len(sweep.cases)} cases ({len(sweep.missions)} missions); "
+              f"running on {where}; writing {out}", file=sys.stderr, flush=True)
+    result = run_sweep(sweep, out, workers=args.workers, resume=args.resume,
+                       progress=None if args.quiet else progress, scheduler=args.scheduler)
+    print(_report(result))
+    return 1 if result.counts["error"] else 0
