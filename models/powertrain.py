@@ -96,6 +96,12 @@ def motor_accel_rad_s2(cfg, speed_m_s, accel_m_s2, cvt_ratio=1.0, cvt_ratio_rate
         accel_m_s2 * cvt_ratio + speed_m_s * cvt_ratio_rate_per_s)
 
 
+def rotor_kinetic_energy_J(cfg, speed_m_s, cvt_ratio=1.0):
+    """n J omega_m^2 / 2: the kinetic energy of the motor rotors (omega_m from eq. 8)."""
+    w = motor_speed_rad_s(cfg, speed_m_s, cvt_ratio)
+    return 0.5 * cfg.robot.motor_count * cfg.motor.rotor_inertia_kg_m2 * w * w
+
+
 def battery_power_from_current_W(cfg, current_A, speed_rad_s, moving=1.0):
     """P_bat = n V I + P_acc (eq. 12 per motor; Section II-D), ``moving`` 0 at standstill."""
     p_motor = M.input_power_W(current_A, speed_rad_s, cfg.motor)

@@ -36,8 +36,10 @@ def ratio_grid(cfg: Configuration, n_ratios: int) -> np.ndarray:
 
 
 def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
-             quadrature_points: int = 4) -> DPResult:
+             quadrature_points: int = 4, initial_ratio: float | None = None) -> DPResult:
     grid = ratio_grid(cfg, n_ratios)
+    if initial_ratio is not None:
+        grid = np.unique(np.concatenate([grid, [initial_ratio]]))
     G = grid.size
     xg, wg = np.polynomial.legendre.leggauss(quadrature_points)
     tau, wq = 0.5 * (xg + 1.0), 0.5 * wg
@@ -68,7 +70,10 @@ def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
         total = stage + cost_to_go[None, :]
         choice[k] = np.argmin(total, axis=1)
         cost_to_go = total[np.arange(G), choice[k]]
-    start = int(np.argmin(cost_to_go))
+    if initial_ratio is None:
+        start = int(np.argmin(cost_to_go))
+    else:  # the planner's given initial ratio (ocp.problem), put on the grid
+        start = int(np.argmin(np.abs(grid - initial_ratio)))
     if not np.isfinite(cost_to_go[start]):
         raise ValueError("dynamic programming found no feasible schedule on this ratio grid")
     path = [start]

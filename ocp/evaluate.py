@@ -29,6 +29,9 @@ class Evaluation:
     electrical_energy_J: float      # integral of battery power
     track_energy_J: float           # integral of positive traction power
     weights_s: np.ndarray           # quadrature weights B_j h_k, (d, N)
+    initial_rotor_energy_J: float   # the rotors' kinetic energy at the start (reported only)
+    interval_battery_J: np.ndarray  # (N,) per-interval state-of-charge energy (masked)
+    interval_electrical_J: np.ndarray
 
 
 def quadrature_weights(scheme: CollocationScheme, pts: PointData) -> np.ndarray:
@@ -36,11 +39,12 @@ def quadrature_weights(scheme: CollocationScheme, pts: PointData) -> np.ndarray:
 
 
 def evaluate(cfg: Configuration, scheme: CollocationScheme, pts: PointData, ratio, rate=0.0,
-             inertia=True, mask=None) -> Evaluation:
+             inertia=True, mask=None, initial_ratio=None) -> Evaluation:
     """Evaluate ``ratio`` (shape (d, N) or scalar) and ``rate`` (per interval or scalar).
 
     ``inertia=False`` drops the rotor-inertia term (the quasi-static bound).  ``mask``
     (bool, (d, N)) limits the energy sums to those points (the drivable part of a mission).
+    ``initial_ratio`` (default: the first point's) gives the reported initial rotor energy.
     """
     shape = pts.speed_m_s.shape
     r = np.broadcast_to(np.asarray(ratio, float), shape)
@@ -55,12 +59,17 @@ def evaluate(cfg: Configuration, scheme: CollocationScheme, pts: PointData, rati
     m = np.ones(shape, bool) if mask is None else mask
     p = op["battery_power_W"]
     soc = BAT.soc_rate_W(p, cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
+    r0 = float(r[0, 0]) if initial_ratio is None else float(initial_ratio)
+    rotor0 = float(PT.rotor_kinetic_energy_J(cfg, pts.start_speed_m_s, r0)) if inertia else 0.0
+    per_soc = np.sum(w * soc * m, axis=0)
+    per_el = np.sum(w * p * m, axis=0)
     return Evaluation(
         ratio=np.array(r), quantities=op, feasible=ok,
-        battery_energy_J=float(np.sum(w * soc * m)),
-        electrical_energy_J=float(np.sum(w * p * m)),
+        battery_energy_J=float(np.sum(per_soc)),
+        electrical_energy_J=float(np.sum(per_el)),
         track_energy_J=float(np.sum(w * np.fmax(op["traction_power_W"], 0.0) * m)),
-        weights_s=w)
+        weights_s=w, initial_rotor_energy_J=rotor0, interval_battery_J=per_soc,
+        interval_electrical_J=per_el)
 
 
 def spans(times: np.ndarray, bad: np.ndarray, join_s: float = 0.0) -> list[tuple[int, int]]:

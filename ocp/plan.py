@@ -43,6 +43,7 @@ class PlanOptions:
     degree: int = 3
     refine: int = 1                 # split each mission interval into this many
     rate_regularisation: float = 1e-2  # see ocp.transcription.RATE_REGULARISATION
+    initial_ratio: float | None = None  # None: the quasi-static optimum at the start (ocp.problem)
     solver: SolverOptions = field(default_factory=SolverOptions)
     progress: bool = False
 
@@ -139,16 +140,29 @@ def _format_spans(report: list[dict], what: str, limit_n: int = 5) -> str:
     return f"{what}: " + "; ".join(lines) + more
 
 
-def rate_feasible(times: np.ndarray, target: np.ndarray, max_rate: float, lo: float, hi: float) -> np.ndarray:
-    """Closest-to-target knot ratios with |dGR/dt| <= max_rate (forward then backward clamp)."""
+def rate_feasible(times: np.ndarray, target: np.ndarray, max_rate: float, lo: float, hi: float,
+                  start: float | None = None) -> np.ndarray:
+    """Closest-to-target knot ratios with |dGR/dt| <= max_rate (forward then backward clamp).
+
+    With ``start`` the first knot is that value (a last forward pass keeps it so).
+    """
     x = np.clip(np.asarray(target, float).copy(), lo, hi)
+    if start is not None:
+        x[0] = start
     if not np.isfinite(max_rate):
         return x
     h = np.diff(times)
-    for k in range(1, x.size):
-        x[k] = np.clip(x[k], x[k - 1] - max_rate * h[k - 1], x[k - 1] + max_rate * h[k - 1])
+
+    def forward():
+        for k in range(1, x.size):
+            x[k] = np.clip(x[k], x[k - 1] - max_rate * h[k - 1], x[k - 1] + max_rate * h[k - 1])
+
+    forward()
     for k in range(x.size - 2, -1, -1):
         x[k] = np.clip(x[k], x[k + 1] - max_rate * h[k], x[k + 1] + max_rate * h[k])
+    if start is not None and x[0] != start:
+        x[0] = start
+        forward()
     return x
 
 
@@ -194,11 +208,22 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     rmin, rmax = cvt.ratio_bounds
     knots_t = md.time_s
     target = np.interp(knots_t, _flat(pts.time_s), _flat(qs_ratio))
-    x_knots = rate_feasible(knots_t, target, cvt.cvt.max_ratio_rate_per_s, rmin, rmax)
+    if options.initial_ratio is not None:
+        if not rmin <= options.initial_ratio <= rmax:
+            raise InputError(f"initial ratio {options.initial_ratio!r}: must be within cvt.ratio_min "
+                             f"{rmin:g} and cvt.ratio_max {rmax:g}")
+        x_start = float(options.initial_ratio)
+    elif md.speed_m_s[0] >= cvt.robot.standstill_speed_m_s:
+        # in motion: the quasi-static optimum at the first sample (steady, no rotor inertia)
+        f0 = point_data(cvt, md, np.array([0.0])).traction_force_N[0, 0]
+        x_start = float(QS.optimal_ratio_for_force(cvt, np.array([md.speed_m_s[0]]), np.array([f0]), 0.0)[0][0])
+    else:  # from rest the rotors hold no energy: the initial ratio is free
+        x_start = None
+    x_knots = rate_feasible(knots_t, target, cvt.cvt.max_ratio_rate_per_s, rmin, rmax, start=x_start)
     u0 = np.diff(x_knots) / pts.interval_s
     xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
     problem = RatioProblem(cvt)
-    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :])
+    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :], initial_ratio=float(x_knots[0]))
     i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
     guess = {"ratio_start": x_knots[None, :], "ratio": xc0, "ratio_rate_per_s": u0[None, :],
              "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
@@ -206,7 +231,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     # 6. transcribe and solve
     _log(options, f"cvtplan: building the collocation NLP ({options.scheme} degree {options.degree})")
     tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0),
-                    rate_regularisation=options.rate_regularisation)
+                    rate_regularisation=options.rate_regularisation, initial_ratio=x_start)
     x0 = np.clip(tr.layout.stack(guess), tr.lbx, tr.ubx)
     _log(options, f"cvtplan: NLP graph built in {tr.build_s:.2f} s; creating the IPOPT solver")
     sopts = dataclasses.replace(options.solver, progress=options.progress)
@@ -227,7 +252,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     sol = tr.layout.split(out.x)
     knots = sol["ratio_start"].ravel()
     rate = sol["ratio_rate_per_s"].ravel()
-    ev = evaluate(cvt, scheme, pts, sol["ratio"], rate[None, :])
+    ev = evaluate(cvt, scheme, pts, sol["ratio"], rate[None, :], initial_ratio=float(knots[0]))
     _log(options, f"cvtplan: IPOPT {out.status} in {out.iterations} iterations, {out.solve_s:.2f} s")
     return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
                       knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,

@@ -21,6 +21,14 @@ The energy is a quadrature rather than a state: with x' = f(.) collocated on the
 points, an energy state would reproduce exactly this quadrature (sum_j B_j h f_j), so the
 state would only add variables and equations.
 
+Initial ratio.  For a mission that starts in motion the initial ratio is given, not free:
+by default the quasi-static optimum there (what a CVT driven optimally before the mission
+would show).
+A free initial ratio would let the optimiser start a mission that begins in motion with
+its rotors spun fast and spend that kinetic energy, never paid for, on the load.  From
+rest the rotors hold no energy and the initial ratio is free.  The rotors' initial kinetic energy, n J omega_m(t0)^2 / 2,
+is reported.
+
 The one regularisation: the Peukert law P^N has unbounded curvature at P = 0 (N > 1),
 reached wherever the motors are idle (braking, standstill).  The objective uses
 P_R((P + eps)/P_R)^N - P_R(eps/P_R)^N with eps = 1e-6 P_R, which is 0 at P = 0, smooth,
@@ -92,6 +100,7 @@ class PointData:
     traction_force_N: np.ndarray
     moving: np.ndarray
     interval_s: np.ndarray  # (N,)
+    start_speed_m_s: float  # the mission's first sample
 
 
 def point_data(cfg: Configuration, mission: MissionData, tau: np.ndarray) -> PointData:
@@ -108,7 +117,7 @@ def point_data(cfg: Configuration, mission: MissionData, tau: np.ndarray) -> Poi
     grade = mission.grade_percent[None, :-1]
     force = PT.traction_force_N(cfg, ter, vp, ap, grade)
     moving = (vp >= cfg.robot.standstill_speed_m_s).astype(float)
-    return PointData(tp, vp, np.array(ap), np.broadcast_to(force, vp.shape).copy(), moving, h)
+    return PointData(tp, vp, np.array(ap), np.broadcast_to(force, vp.shape).copy(), moving, h, float(v[0]))
 
 
 @dataclass(frozen=True)

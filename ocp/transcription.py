@@ -70,7 +70,8 @@ RATE_REGULARISATION = 1e-2
 
 
 def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
-               energy_scale_J: float, rate_regularisation: float = RATE_REGULARISATION) -> Transcription:
+               energy_scale_J: float, rate_regularisation: float = RATE_REGULARISATION,
+               initial_ratio: float | None = None) -> Transcription:
     """Build the NLP for the collocation points ``pts`` (from :func:`ocp.problem.point_data`).
 
     Objective: energy / energy_scale_J + w * sum_k h_k u_k^2 / T, with T the duration.
@@ -104,9 +105,13 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
     rmin, rmax = problem.ratio_bounds
     rate = problem.max_rate if np.isfinite(problem.max_rate) else np.inf
     imax = problem.cfg.motor.max_current_A / problem.current_scale_A
-    lb = {"ratio_start": rmin, "ratio": rmin, "ratio_rate_per_s": -rate,
+    # the initial ratio is given (see ocp.problem); None leaves it free
+    start_lb, start_ub = np.full((1, n + 1), rmin), np.full((1, n + 1), rmax)
+    if initial_ratio is not None:
+        start_lb[0, 0] = start_ub[0, 0] = initial_ratio
+    lb = {"ratio_start": start_lb, "ratio": rmin, "ratio_rate_per_s": -rate,
           "log_ratio_magnitude": 0.0, "current_scaled": 0.0}
-    ub = {"ratio_start": rmax, "ratio": rmax, "ratio_rate_per_s": rate,
+    ub = {"ratio_start": start_ub, "ratio": rmax, "ratio_rate_per_s": rate,
           "log_ratio_magnitude": problem.log_bound, "current_scaled": imax}
     # Standstill points: motors off, current fixed at zero.
     ub_i = np.where(pts.moving > 0, imax, 0.0)

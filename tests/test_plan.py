@@ -91,7 +91,7 @@ def test_schemes_agree(free_plan, scheme, degree):
 def test_dynamic_programming_agrees_without_rate_limit():
     mission = sine_mission(duration_s=120.0, period_s=60.0)
     res = plan(mission, params(inertia=1e-4))
-    dp = solve_dp(res.configs["cvt"], mission, n_ratios=161)
+    dp = solve_dp(res.configs["cvt"], mission, n_ratios=161, initial_ratio=float(res.knot_ratio[0]))
     # the DP grid optimum is feasible for the NLP, so the NLP is at least as good (to quadrature)
     assert res.cvt.battery_energy_J <= dp.battery_energy_J * (1 + 2e-5)
     assert abs(dp.battery_energy_J / res.cvt.battery_energy_J - 1) < 1e-4
@@ -100,7 +100,7 @@ def test_dynamic_programming_agrees_without_rate_limit():
 def test_dynamic_programming_agrees_with_rate_limit():
     mission = sine_mission(duration_s=120.0, period_s=60.0)
     res = plan(mission, params(rate=0.05, inertia=1e-4))
-    dp = solve_dp(res.configs["cvt"], mission, n_ratios=161)
+    dp = solve_dp(res.configs["cvt"], mission, n_ratios=161, initial_ratio=float(res.knot_ratio[0]))
     assert res.cvt.battery_energy_J <= dp.battery_energy_J * (1 + 2e-5)
     assert dp.battery_energy_J / res.cvt.battery_energy_J - 1 < 2e-3
 
@@ -215,3 +215,33 @@ def test_too_slow_for_a_current_limit_is_reported_as_such():
     cfg = resolve(p)["cvt"]
     _, ok = optimal_ratio(cfg, TERRAINS["asphalt"], np.array([slowest * 1.002, slowest * 0.99]))
     assert ok.tolist() == [True, False]
+
+
+@pytest.mark.parametrize("inertia", [1e-4, 1e-3, 1e-2])
+def test_from_rest_rotor_inertia_never_beats_the_bound(inertia):
+    """From rest the rotors hold no energy: inertia can only cost (the review's exploit)."""
+    res = plan(stop_and_go(), params(inertia=inertia))
+    assert res.cvt.battery_energy_J >= res.bound.battery_energy_J * (1 - 1e-6)
+
+
+def test_in_motion_start_fixes_the_initial_ratio_and_bounds_the_gain():
+    """Starting in motion, the initial ratio is the quasi-static optimum there, so the only
+    energy the planner can take from the rotors is what they held at the start (J = 1e-2 is
+    a deliberately large rotor, to make the effect visible)."""
+    from models.terrain import TERRAINS
+    from ocp.quasi_static import optimal_ratio
+    t = np.arange(0.0, 11.0)
+    v = np.ones(t.size)
+    res = plan(MissionData("cruise", t, v, ("asphalt",) * t.size, np.zeros(t.size)), params(inertia=1e-2))
+    expected_r0, _ = optimal_ratio(res.configs["cvt"], TERRAINS["asphalt"], np.array([1.0]))
+    assert res.knot_ratio[0] == pytest.approx(expected_r0[0], abs=1e-9)
+    # n J omega^2 / 2 with omega = v GR GR_F / r_w, by hand
+    cfg = res.configs["cvt"]
+    w0 = 1.0 * expected_r0[0] * cfg.fixed_gear_ratio / 0.1
+    rotor0 = 0.5 * 2 * 1e-2 * w0**2
+    assert res.cvt.initial_rotor_energy_J == pytest.approx(rotor0)
+    # released to the track, that energy replaces at most what the battery would have paid for
+    # it through the powertrain (battery energy per joule of track work at the bound)
+    worth = rotor0 * res.bound.battery_energy_J / res.bound.track_energy_J
+    assert res.cvt.battery_energy_J >= res.bound.battery_energy_J - worth
+    assert res.cvt.battery_energy_J < res.bound.battery_energy_J  # and the gain is real here
