@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
     p.add_argument("--scheme", default="radau", choices=("radau", "legendre"))
     p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap")
+    p.add_argument("--refine", type=int, default=1, help="split each mission interval into N (default 1)")
+    p.add_argument("--max-interval", type=float, default=2.0, metavar="S",
+                   help="split intervals longer than S seconds (default 2; sparse missions)")
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
     p.add_argument("--quiet", action="store_true", help="no progress output")

@@ -42,6 +42,7 @@ class PlanOptions:
     scheme: str = "radau"
     degree: int = 3
     refine: int = 1                 # split each mission interval into this many
+    max_interval_s: float = 2.0     # and split intervals longer than this (sparse missions)
     rate_regularisation: float = 1e-2  # see ocp.transcription.RATE_REGULARISATION
     initial_ratio: float | None = None  # None: the quasi-static optimum at the start (ocp.problem)
     solver: SolverOptions = field(default_factory=SolverOptions)
@@ -108,6 +109,8 @@ def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.nda
             "start_s": float(md.time_s[int(k_of_point[i0])]),
             "end_s": float(md.time_s[int(k_of_point[i1]) + 1]),
             "speed_m_s": float(v.max()),
+            "touches_standstill": bool(np.min(md.speed_m_s[int(k_of_point[i0]):int(k_of_point[i1]) + 2])
+                                       < cfg.robot.standstill_speed_m_s),
             "best_speed_m_s": _best_speed(cfg, terrain, a, grade, float(v.max())),
             "terrain": terrain, "grade_percent": grade, "accel_m_s2": a,
             "limit": _binding_limit(cfg, float(_flat(pts.speed_m_s)[j]), float(_flat(pts.traction_force_N)[j]),
@@ -123,16 +126,20 @@ def _span_advice(s: dict) -> str:
             return f"no speed allows accelerating at {s['accel_m_s2']:.2g} m/s^2 here: accelerate more gently"
         return "no speed is drivable here: lower the grade or raise the limit"
     if s["speed_m_s"] < s["best_speed_m_s"]:
-        return (f"slowest drivable {s['best_speed_m_s']:.3g} m/s (creeping needs more torque than the limit "
-                "allows, eq. 1's low-speed force): drive at least that fast there")
-    return f"best reachable {s['best_speed_m_s']:.3g} m/s: slow the mission down there"
+        msg = (f"slowest drivable {s['best_speed_m_s']:.4g} m/s (creeping needs more torque than the limit "
+               "allows, eq. 1's low-speed force)")
+        if s.get("touches_standstill"):
+            return msg + (": a start or stop must pass through these speeds, so raise motor.max_current_A "
+                          "(or robot.low_speed_floor_m_s, the speed below which the force is held)")
+        return msg + ": drive at least that fast there"
+    return f"best reachable {s['best_speed_m_s']:.4g} m/s: slow the mission down there"
 
 
 def _format_spans(report: list[dict], what: str, limit_n: int = 5) -> str:
     lines = []
     for s in report[:limit_n]:
         lines.append(
-            f"t = {s['start_s']:g}-{s['end_s']:g} s: {s['speed_m_s']:.3g} m/s asked on {s['terrain']}"
+            f"t = {s['start_s']:g}-{s['end_s']:g} s: {s['speed_m_s']:.4g} m/s asked on {s['terrain']}"
             + (f" at {s['grade_percent']:g} % grade" if s["grade_percent"] else "")
             + (f" accelerating {s['accel_m_s2']:.2g} m/s^2" if abs(s["accel_m_s2"]) > 1e-9 else "")
             + f" ({s['limit']}); {_span_advice(s)}")
@@ -174,7 +181,15 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     md = mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)
     if md.time_s.size < 2:
         raise InputError("the mission has one sample: a plan needs at least two (a duration)")
-    md = md.refined(options.refine)
+    if not (isinstance(options.refine, int) and options.refine >= 1):
+        raise InputError(f"refine {options.refine!r}: must be an integer >= 1")
+    if not options.max_interval_s > 0:
+        raise InputError(f"max interval {options.max_interval_s!r} s: must be > 0")
+    n_given = md.time_s.size - 1
+    md = md.refined(options.refine, options.max_interval_s)
+    if md.time_s.size - 1 != n_given:
+        _log(options, f"cvtplan: {n_given} mission intervals split into {md.time_s.size - 1} "
+                      f"(refine {options.refine}, at most {options.max_interval_s:g} s each)")
     _log(options, f"cvtplan: mission {md.name!r}: {md.duration_s:g} s, {md.distance_m:.1f} m, "
                   f"{md.time_s.size - 1} intervals")
     configs = resolve(params)

@@ -41,7 +41,8 @@ def format_table(res, endurance_info=None) -> str:
         ("mean powertrain efficiency", f"{res.mean_powertrain_efficiency(c):.3f}",
          f"{res.mean_powertrain_efficiency(d):.3f}"),
         ("robot mass [kg]", f"{res.configs['cvt'].mass_kg:.2f}", f"{res.configs['direct'].mass_kg:.2f}"),
-        ("drives the whole mission", "yes", "yes" if res.direct.feasible else "NO (energy: drivable part)"),
+        ("drives the whole mission", "yes" if res.cvt_feasible else "NO (limits exceeded)",
+         "yes" if res.direct.feasible else "NO (energy: drivable part)"),
     ]
     if endurance_info:
         def fmt(e):
@@ -53,7 +54,9 @@ def format_table(res, endurance_info=None) -> str:
     md = res.mission
     head = f"Mission {md.name!r}: {md.duration_s:g} s, {md.distance_m:.1f} m"
     sv = res.saving_percent
-    if sv is None:
+    if sv is None and res.direct.feasible:
+        verdict = f"Verdict: no comparison: {res.saving_note}"
+    elif sv is None:
         verdict = ("Verdict: direct drive cannot drive all of this mission; the CVT can "
                    f"({len(res.direct.infeasible_spans)} span(s) out of reach: "
                    + ", ".join(f"{s['start_s']:g}-{s['end_s']:g} s" for s in res.direct.infeasible_spans[:5]) + ")")
@@ -73,7 +76,8 @@ def plan_command(args) -> int:
 
     params = load_params(args.params)
     mission = load_mission(args.mission)
-    opts = PlanOptions(scheme=args.scheme, degree=args.degree,
+    opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
+                       max_interval_s=args.max_interval,
                        solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet)
     if args.max_iter < 1:
         from models.errors import InputError

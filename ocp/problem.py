@@ -78,15 +78,18 @@ class MissionData:
     def distance_m(self) -> float:
         return float(np.trapezoid(self.speed_m_s, self.time_s))
 
-    def refined(self, factor: int) -> "MissionData":
-        """Each interval split into ``factor`` equal parts (same piecewise-linear speed)."""
-        if factor == 1:
-            return self
+    def refined(self, factor: int = 1, max_interval_s: float = np.inf) -> "MissionData":
+        """Each interval split into ``factor`` equal parts, and further so that none is longer
+        than ``max_interval_s`` (same piecewise-linear speed; the mission's samples kept)."""
         t, v = self.time_s, self.speed_m_s
-        frac = np.arange(factor) / factor
-        tt = np.concatenate([(t[:-1, None] + frac[None, :] * np.diff(t)[:, None]).ravel(), t[-1:]])
+        h = np.diff(t)
+        parts = np.maximum(factor, np.ceil(h / max_interval_s - 1e-9)).astype(int)
+        if np.all(parts == 1):
+            return self
+        idx = np.concatenate([np.repeat(np.arange(t.size - 1), parts), [t.size - 1]])
+        frac = np.concatenate([np.arange(p) / p for p in parts])
+        tt = np.concatenate([t[idx[:-1]] + frac * h[idx[:-1]], t[-1:]])
         vv = np.interp(tt, t, v)
-        idx = np.concatenate([np.repeat(np.arange(t.size - 1), factor), [t.size - 1]])
         return MissionData(self.name, tt, vv, tuple(self.terrain[i] for i in idx), self.grade_percent[idx])
 
 

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import battery as BAT
 from models import powertrain as PT
 from models.design import Configuration
 from models.params import Parameters
@@ -87,11 +86,28 @@ class PlanResult:
 
     @property
     def saving_percent(self) -> float | None:
-        """Battery energy saved by the CVT against direct drive (None if direct is infeasible)."""
-        if not self.direct.feasible:
-            return None
+        """Battery energy saved by the CVT against direct drive.
+
+        None when direct drive cannot drive the whole mission, or when it draws nothing
+        (a mission spent at rest with no accessory load): see :attr:`saving_note`.
+        """
         d = self.direct.evaluation.battery_energy_J
+        if not self.direct.feasible or d <= 0.0:
+            return None
         return 100.0 * (d - self.cvt.battery_energy_J) / d
+
+    @property
+    def saving_note(self) -> str:
+        if not self.direct.feasible:
+            return "direct drive cannot drive the whole mission"
+        if self.direct.evaluation.battery_energy_J <= 0.0:
+            return "neither robot draws energy on this mission (it never moves)"
+        return ""
+
+    @property
+    def cvt_feasible(self) -> bool:
+        """The optimal schedule within every limit at every point (to 1e-6 relative)."""
+        return bool(self.cvt.feasible.all())
 
     @staticmethod
     def mean_powertrain_efficiency(ev: Evaluation) -> float:
@@ -106,8 +122,10 @@ class PlanResult:
         """Every schedule quantity at the times ``t_s`` (default: the mission's samples).
 
         Speed is linear between mission samples, terrain and grade those of the interval's
-        first sample; the state-of-charge energy is the running Peukert integral of the
-        sampled battery power (trapezoid on the given grid).
+        first sample.  ``battery_energy_J`` is the planner's own running state-of-charge
+        energy (its quadrature, interval by interval; undrivable direct-drive spans count
+        nothing, as in plan.json), exact at the mission's samples and linear between them,
+        so the last value equals the reported total.
         """
         md = self.mission
         t = md.time_s if t_s is None else np.asarray(t_s, float)
@@ -121,8 +139,9 @@ class PlanResult:
             op = PT.operating_point(cfg, ter, v, ratio, a, md.grade_percent[k], rate)
             op = {key: np.broadcast_to(np.asarray(val, float), t.shape) for key, val in op.items()}
             op["cvt_ratio"] = np.asarray(ratio, float)
-            soc = BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
-            op["battery_energy_J"] = np.concatenate([[0.0], np.cumsum(0.5 * (soc[1:] + soc[:-1]) * np.diff(t))])
+            ev = self.cvt if name == "cvt" else self.direct.evaluation
+            running = np.concatenate([[0.0], np.cumsum(ev.interval_battery_J)])
+            op["battery_energy_J"] = np.interp(t, md.time_s, running)
             out[name] = op
         return out
 
@@ -144,12 +163,14 @@ class PlanResult:
             "mission": {"name": self.mission.name, "duration_s": self.mission.duration_s,
                         "distance_m": self.mission.distance_m},
             "cvt": {"battery_energy_J": self.cvt.battery_energy_J,
-                    "electrical_energy_J": self.cvt.electrical_energy_J, "feasible": True,
+                    "electrical_energy_J": self.cvt.electrical_energy_J, "feasible": self.cvt_feasible,
+                    "initial_rotor_energy_J": self.cvt.initial_rotor_energy_J,
                     "battery_energy_Wh": self.cvt.battery_energy_J / 3600.0,
                     "mean_powertrain_efficiency": self.mean_powertrain_efficiency(self.cvt),
                     **self.configs["cvt"].resolved()},
             "direct": {"battery_energy_J": d.battery_energy_J, "electrical_energy_J": d.electrical_energy_J,
                        "feasible": direct.feasible,
+                       "initial_rotor_energy_J": d.initial_rotor_energy_J,
                        "infeasible_intervals_s": [[s["start_s"], s["end_s"]] for s in direct.infeasible_spans],
                        "infeasible_detail": direct.infeasible_spans,
                        "energy_covers": "whole mission" if direct.feasible else "drivable part only",
@@ -157,6 +178,7 @@ class PlanResult:
                        "mean_powertrain_efficiency": self.mean_powertrain_efficiency(d),
                        **self.configs["direct"].resolved()},
             "saving_percent": self.saving_percent,
+            "saving_note": self.saving_note,
             "quasi_static_bound_J": self.bound.battery_energy_J,
             "solver": {"status": self.solver.status, "iterations": self.solver.iterations,
                        "build_s": self.solver.build_s, "solve_s": self.solver.solve_s,

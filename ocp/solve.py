@@ -113,6 +113,8 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOut
         "sb": "yes",
         "mu_strategy": options.mu_strategy,
         "fixed_variable_treatment": "make_parameter",
+        # an "acceptable" stop must still meet the limits: constraints are scaled to order 1
+        "acceptable_constr_viol_tol": 1e-6,
     }
     opts = {"ipopt": ipopt, "print_time": False, "expand": options.expand, "error_on_fail": False}
     if options.progress:

@@ -63,8 +63,27 @@ def test_plan_writes_outputs_and_contract(tmp_path, small_mission, capsys):
     # endurance: a full pack (8 x 28.8 V x 7.2 Ah x 3600 s/h) over the mission's energy
     e_nom = 8 * 28.8 * 7.2 * 3600
     assert data["endurance"]["cvt"]["repetitions"] == pytest.approx(e_nom / e_c)
-    header = (out / "schedule.csv").read_text().splitlines()[0].split(",")
+    rows = (out / "schedule.csv").read_text().splitlines()
+    header = rows[0].split(",")
     assert header[:3] == ["time_s", "speed_m_s", "cvt_cvt_ratio"]
+    last = dict(zip(header, (float(x) for x in rows[-1].split(","))))
+    # the schedule's running energy ends at plan.json's totals
+    assert last["cvt_battery_energy_J"] == pytest.approx(e_c, rel=1e-12)
+    assert last["direct_battery_energy_J"] == pytest.approx(e_d, rel=1e-12)
+    # the parameter echo loads back as the same parameter set
+    from models.params import from_dict, paper_preset
+    assert from_dict(data["parameters"]) == paper_preset()
+
+
+def test_mission_at_rest_has_no_saving_and_no_crash(tmp_path, capsys):
+    m = tmp_path / "rest.csv"
+    m.write_text("time_s,speed_m_s\n0,0\n100,0\n")
+    js = tmp_path / "p.json"
+    assert main(["plan", str(m), "--json", str(js), "--quiet"]) == 0
+    data = json.loads(js.read_text())
+    assert data["saving_percent"] is None and "never moves" in data["saving_note"]
+    assert data["cvt"]["battery_energy_J"] == 0.0 and data["direct"]["battery_energy_J"] == 0.0
+    assert "no comparison" in capsys.readouterr().out
 
 
 def test_plan_builtin_mission_runs(tmp_path):

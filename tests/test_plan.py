@@ -172,8 +172,12 @@ def test_sample_on_any_grid(free_plan):
     t = np.linspace(0.0, 300.0, 1234)
     s = free_plan.sample(t)
     assert s["cvt"]["cvt_ratio"].shape == t.shape
-    # sampled energy at the end, by trapezoid on a fine grid, close to the collocation energy
-    assert abs(s["cvt"]["battery_energy_J"][-1] / free_plan.cvt.battery_energy_J - 1) < 2e-3
+    # the running energy ends at the reported total and is exact at the mission's samples
+    assert s["cvt"]["battery_energy_J"][-1] == pytest.approx(free_plan.cvt.battery_energy_J, rel=1e-12)
+    on_knots = free_plan.sample()
+    running = np.concatenate([[0.0], np.cumsum(free_plan.cvt.interval_battery_J)])
+    assert np.allclose(on_knots["cvt"]["battery_energy_J"], running, rtol=1e-12, atol=1e-9)
+    assert np.all(np.diff(on_knots["cvt"]["battery_energy_J"]) >= 0), "no regeneration: never charges"
     assert np.all(np.isfinite(s["cvt"]["motor_voltage_V"]))
 
 
