@@ -173,6 +173,24 @@ def rate_feasible(times: np.ndarray, target: np.ndarray, max_rate: float, lo: fl
     return x
 
 
+def initial_ratio(cvt: Configuration, md: MissionData, given: float | None = None) -> float | None:
+    """The ratio the schedule must start at (see :mod:`ocp.problem`), None if free.
+
+    ``given`` if set; from rest None (free); in motion the quasi-static optimum at the first
+    sample (steady, no rotor inertia).
+    """
+    rmin, rmax = cvt.ratio_bounds
+    if given is not None:
+        if not rmin <= given <= rmax:
+            raise InputError(f"initial ratio {given!r}: must be within cvt.ratio_min "
+                             f"{rmin:g} and cvt.ratio_max {rmax:g}")
+        return float(given)
+    if md.speed_m_s[0] < cvt.robot.standstill_speed_m_s:
+        return None
+    f0 = point_data(cvt, md, np.array([0.0])).traction_force_N[0, 0]
+    return float(QS.optimal_ratio_for_force(cvt, np.array([md.speed_m_s[0]]), np.array([f0]), 0.0)[0][0])
+
+
 def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> PlanResult:
     """Optimal CVT schedule over ``mission`` and direct drive on the same mission."""
     if params.robot.regenerative_braking:
@@ -223,17 +241,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     rmin, rmax = cvt.ratio_bounds
     knots_t = md.time_s
     target = np.interp(knots_t, _flat(pts.time_s), _flat(qs_ratio))
-    if options.initial_ratio is not None:
-        if not rmin <= options.initial_ratio <= rmax:
-            raise InputError(f"initial ratio {options.initial_ratio!r}: must be within cvt.ratio_min "
-                             f"{rmin:g} and cvt.ratio_max {rmax:g}")
-        x_start = float(options.initial_ratio)
-    elif md.speed_m_s[0] >= cvt.robot.standstill_speed_m_s:
-        # in motion: the quasi-static optimum at the first sample (steady, no rotor inertia)
-        f0 = point_data(cvt, md, np.array([0.0])).traction_force_N[0, 0]
-        x_start = float(QS.optimal_ratio_for_force(cvt, np.array([md.speed_m_s[0]]), np.array([f0]), 0.0)[0][0])
-    else:  # from rest the rotors hold no energy: the initial ratio is free
-        x_start = None
+    x_start = initial_ratio(cvt, md, options.initial_ratio)
     x_knots = rate_feasible(knots_t, target, cvt.cvt.max_ratio_rate_per_s, rmin, rmax, start=x_start)
     u0 = np.diff(x_knots) / pts.interval_s
     xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
@@ -273,7 +281,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
                       knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
                       bound=ev_bound, solver=info, nlp_objective_J=out.objective,
                       nlp_solution=NlpSolution(out.x, out.lam_x, out.lam_g, tr.objective_scale_J,
-                                               options.rate_regularisation))
+                                               options.rate_regularisation, options.initial_ratio))
 
 
 def plan_profile(time_s, speed_m_s, terrain="asphalt", grade_percent=0.0, params: Parameters | None = None,

@@ -44,6 +44,7 @@ class NlpSolution:
     lam_g: np.ndarray
     energy_scale_J: float
     rate_regularisation: float
+    given_initial_ratio: float | None = None   # PlanOptions.initial_ratio (None: by rule)
 
 
 @dataclass(frozen=True)

@@ -31,13 +31,23 @@ from models.design import resolve
 from models.errors import InputError
 from models.params import MOTOR_CONSTANT_KEYS, SECTIONS, FixedGearParams, MotorSection, Parameters
 
+from .plan import initial_ratio
 from .problem import RatioProblem, point_data
 from .transcription import transcribe
 
-#: Parameters that do not enter the planned CVT energy, or are not continuous.
-SKIPPED = {"robot.standstill_speed_m_s", "robot.regenerative_braking", "robot.design_terrain",
-           "robot.motor_count", "sizing.power_basis", "sizing.efficiency_point", "sizing.cvt_motor",
-           "sizing.max_iterations", "sizing.tolerance_kg", "battery.unit_mass_kg"}
+#: Parameters not differentiated, and why (reported as null in the JSON).
+SKIPPED = {
+    "robot.standstill_speed_m_s": "a threshold: the energy jumps where a sample crosses it",
+    "robot.regenerative_braking": "not a number (true/false)",
+    "robot.design_terrain": "not a number (a terrain name)",
+    "robot.motor_count": "an integer that changes the drive's structure (one motor per side)",
+    "sizing.power_basis": "not a number (a choice)",
+    "sizing.efficiency_point": "not a number (a choice)",
+    "sizing.cvt_motor": "not a number (a choice)",
+    "sizing.max_iterations": "a numerical setting of the sizing loop, not of the robot",
+    "sizing.tolerance_kg": "a numerical setting of the sizing loop, not of the robot",
+    "battery.unit_mass_kg": "does not enter the plan (both robots carry the same pack)",
+}
 
 
 @dataclass(frozen=True)
@@ -81,7 +91,8 @@ def _lagrangian(params: Parameters, res, x, lam_x, lam_g, sign_bounds):
     cfg = resolve(params)["cvt"]
     pts = point_data(cfg, res.mission, res.scheme.tau)
     sol = res.nlp_solution
-    tr = transcribe(RatioProblem(cfg), res.scheme, pts, sol.energy_scale_J, sol.rate_regularisation)
+    x0 = initial_ratio(cfg, res.mission, sol.given_initial_ratio)
+    tr = transcribe(RatioProblem(cfg), res.scheme, pts, sol.energy_scale_J, sol.rate_regularisation, x0)
     fg = ca.Function("fg", [tr.nlp["x"]], [tr.nlp["f"], tr.nlp["g"]])
     f, g = fg(x)
     active = np.where(sign_bounds > 0, tr.ubx, tr.lbx)

@@ -7,7 +7,7 @@ from models.params import load as load_params
 
 from ._io import write_json_atomic
 from .plan import PlanOptions, plan
-from .sensitivity import sensitivities
+from .sensitivity import SKIPPED, sensitivities
 from .solve import SolverOptions
 
 
@@ -37,7 +37,9 @@ def sensitivity_command(args) -> int:
             "mission": {"name": res.mission.name, "duration_s": res.mission.duration_s,
                         "distance_m": res.mission.distance_m},
             "battery_energy_J": e,
-            "sensitivities": {s.name: s.derivative_J_per_unit for s in sens},
+            "sensitivities": {**{s.name: s.derivative_J_per_unit for s in sens},
+                              **{name: None for name in SKIPPED}},
+            "not_differentiated": dict(SKIPPED),
             "elasticities": {s.name: (s.elasticity / e if e > 0 and s.value != float("inf") else 0.0)
                              for s in sens},
             "values": {s.name: s.value for s in sens},

@@ -24,17 +24,23 @@ def solved():
 
 @pytest.mark.parametrize("name", ["robot.base_mass_kg", "robot.accessory_power_W", "cvt.ratio_max",
                                   "cvt.max_ratio_rate_per_s", "cvt.mass_kg", "battery.peukert_exponent",
-                                  "motor.armature_resistance_ohm", "battery.capacity_Ah"])
+                                  "motor.armature_resistance_ohm", "battery.capacity_Ah",
+                                  "battery.rating_time_h", "motor.motor_constant_Nm_per_A",
+                                  "robot.design_speed_m_s", "fixed_gear.ratio"])
 def test_matches_resolved_finite_difference(solved, name):
     res, sens = solved
     s = sens[name]
-    base = _pinned(PARAMS, res) if name.startswith("motor.") else PARAMS
+    # a sized motor constant or gear is perturbed as a given one (ocp.sensitivity)
+    base = _pinned(PARAMS, res) if name.startswith("motor.") or name == "fixed_gear.ratio" else PARAMS
     h = 1e-3 * max(abs(s.value), 1.0)
     lo = max(s.value - h, 0.0)
     e_hi = plan_profile(T, V, params=base.with_values({name: s.value + h})).battery_energy_J
     e_lo = plan_profile(T, V, params=base.with_values({name: lo})).battery_energy_J
     fd = (e_hi - e_lo) / (s.value + h - lo)
-    assert s.derivative_J_per_unit == pytest.approx(fd, rel=1e-2, abs=1e-3 * res.battery_energy_J)
+    # 3 % of the derivative (the optimal value is only piecewise smooth: active sets of the
+    # rate limit change), or, for a parameter the energy barely depends on, 1e-6 of the
+    # energy per percent of the parameter
+    assert s.derivative_J_per_unit == pytest.approx(fd, rel=3e-2, abs=1e-8 * res.battery_energy_J / max(abs(s.value), 1e-3))
 
 
 def test_signs_make_physical_sense(solved):
@@ -65,3 +71,10 @@ def test_cli_sensitivity_json(tmp_path):
     assert set(data) >= {"parameters", "battery_energy_J", "sensitivities", "cvt", "direct"}
     assert "robot.base_mass_kg" in data["sensitivities"]
     assert all("." in k for k in data["sensitivities"])
+    # every parameter of the schema is listed; those that cannot be differentiated are null
+    from dataclasses import fields
+    from models.params import SECTIONS
+    names = {f"{sec}.{f.name}" for sec, cls in SECTIONS.items() for f in fields(cls)}
+    assert set(data["sensitivities"]) == names
+    assert data["sensitivities"]["robot.design_terrain"] is None
+    assert "not a number" in data["not_differentiated"]["robot.design_terrain"]
