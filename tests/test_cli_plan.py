@@ -173,3 +173,17 @@ def test_every_borealtc_log_imports_and_plans(tmp_path, log, capsys):
     data = json.loads(js.read_text())
     assert data["solver"]["status"] == "Solve_Succeeded"
     assert data["cvt"]["battery_energy_J"] > 0
+
+
+@pytest.mark.skipif(not (SHARED / "data" / "borealtc").is_dir(), reason="../shared/data/borealtc absent")
+def test_borealtc_terrain_labels_are_planned_through_the_mapping(tmp_path):
+    """mixed-pro_00 carries a terrain column: import it by its labels, not --terrain."""
+    src = SHARED / "data" / "borealtc" / "mixed-pro_00.csv"
+    mission = tmp_path / "m.csv"
+    assert main(["mission", "import", str(src), "--time-col", "time", "--speed-cols", "velL,velR",
+                 "--terrain-col", "terrain", "--out", str(mission)]) == 0
+    terrains = {line.split(",")[2] for line in mission.read_text().splitlines()[1:]}
+    assert len(terrains) > 1 and terrains <= {"asphalt", "grass", "tile", "dirt", "gravel", "brush"}
+    js = tmp_path / "p.json"
+    assert main(["plan", str(mission), "--json", str(js), "--quiet"]) == 0
+    assert json.loads(js.read_text())["solver"]["status"] == "Solve_Succeeded"
