@@ -21,6 +21,16 @@ Every choice the paper leaves open is a named setting (ERRATA.md, "Ambiguities")
   sizing.cvt_motor             the CVT robot keeps the direct-drive motor ("shared", the
                                paper's Figs. 2-4) or is re-sized with its CVT mass
                                ("resized", the added-mass scenario, Figs. 6-7); preset shared
+
+Accepted ranges (:data:`RANGES`, :data:`INT_RANGES`): generous physical bounds, so that a
+typo is an error naming the key rather than an overflow deep in the sizing loop, and so that
+every equation stays finite.  Gear ratios (``fixed_gear.ratio``, ``cvt.ratio_min/max``) are
+held to 1e-4..1e4, inside the range exp(+-15.5) where eq. (5) keeps a positive efficiency.
+Masses are at most 1e5 kg (base), 1e4 kg (a CVT, a battery); the wheel radius 1 mm..10 m;
+speeds (design speed, low-speed floor) at most 100 m/s; voltages 0.01..1e4 V; the accessory
+load at most 1 MW; motor counts 1..1000, battery counts 1..100000; the Peukert exponent
+1..2.  Infinity is accepted only where it means "no limit" (``motor.max_current_A``,
+``cvt.max_ratio_rate_per_s``).
 """
 from __future__ import annotations
 
@@ -39,18 +49,114 @@ def _check(cond: bool, key: str, value, allowed: str) -> None:
         raise InputError(f"{key} = {value!r}: must be {allowed}")
 
 
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def _positive(obj, section, *names):
     for n in names:
         v = getattr(obj, n)
-        _check(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and math.isfinite(v),
-               f"{section}.{n}", v, "a finite number > 0")
+        _check(_is_number(v) and v > 0 and math.isfinite(v), f"{section}.{n}", v, "a finite number > 0")
 
 
-def _nonnegative(obj, section, *names):
+@dataclass(frozen=True)
+class Range:
+    """An accepted range of one parameter: ``low`` (open or closed) to ``high`` (closed).
+
+    ``unlimited``: ``inf`` is also accepted and means "no limit".
+    """
+
+    low: float
+    high: float
+    unit: str
+    low_closed: bool = False
+    why: str = ""
+    unlimited: bool = False
+
+    def allows(self, v) -> bool:
+        if not _is_number(v) or math.isnan(v):
+            return False
+        if self.unlimited and v == math.inf:
+            return True
+        return math.isfinite(v) and (v >= self.low if self.low_closed else v > self.low) and v <= self.high
+
+    def describe(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        text = (f"a finite number {'>=' if self.low_closed else '>'} {self.low:g} and "
+                f"<= {self.high:g}{unit}")
+        if self.unlimited:
+            text += " (inf for no limit)"
+        return text + (f" ({self.why})" if self.why else "")
+
+
+#: Gear ratios (fixed or CVT bounds): eq. (5) gives eta = 0.93 - 0.06 |ln GR|, which is
+#: positive only for exp(-15.5) < GR < exp(15.5) (1.9e-7 to 5.4e6).  The range accepted is
+#: tighter and physical: 1e-4 to 1e4 (no gear train reduces more than 10000:1), where
+#: eq. (5) stays >= 0.377.  The sizing loop holds its computed GR_F to the same range.
+GEAR_RATIO_RANGE = Range(1e-4, 1e4, "", low_closed=True,
+                         why="eq. (5) efficiency 0.93 - 0.06 |ln GR| stays >= 0.377 there; it "
+                             "reaches 0 at exp(+-15.5)")
+
+#: Accepted ranges, by "section.key".  Generous physical bounds, not design advice: they
+#: turn a typo (1e300 kg, a 1e9:1 gear) into a clear error before any arithmetic, and they
+#: keep every equation finite (no overflow, no complex powers of negative numbers).
+RANGES: dict[str, Range] = {
+    "robot.base_mass_kg": Range(0.0, 1e5, "kg", why="100 t; no ground robot is heavier"),
+    "robot.wheel_radius_m": Range(1e-3, 10.0, "m", low_closed=True),
+    "robot.design_speed_m_s": Range(0.0, 100.0, "m/s", why="no ground robot drives faster"),
+    "robot.accessory_power_W": Range(0.0, 1e6, "W", low_closed=True),
+    "robot.low_speed_floor_m_s": Range(1e-4, 100.0, "m/s", low_closed=True),
+    "robot.standstill_speed_m_s": Range(0.0, 100.0, "m/s", low_closed=True),
+    "motor.motor_constant_Nm_per_A": Range(1e-4, 100.0, "N m/A", low_closed=True),
+    "motor.no_load_current_A": Range(1e-6, 1e4, "A", low_closed=True),
+    "motor.armature_resistance_ohm": Range(1e-6, 1e4, "ohm", low_closed=True),
+    "motor.no_load_speed_rad_s": Range(1.0, 1e6, "rad/s", low_closed=True),
+    "motor.max_voltage_V": Range(0.01, 1e4, "V", low_closed=True),
+    "motor.max_current_A": Range(1e-3, 1e6, "A", low_closed=True, unlimited=True),
+    "motor.rotor_inertia_kg_m2": Range(0.0, 100.0, "kg m^2", low_closed=True),
+    "fixed_gear.ratio": GEAR_RATIO_RANGE,
+    "cvt.ratio_min": GEAR_RATIO_RANGE,
+    "cvt.ratio_max": GEAR_RATIO_RANGE,
+    "cvt.mass_kg": Range(0.0, 1e4, "kg", low_closed=True),
+    "cvt.max_ratio_rate_per_s": Range(1e-6, 1e6, "1/s", low_closed=True, unlimited=True),
+    "battery.voltage_V": Range(0.01, 1e4, "V", low_closed=True),
+    "battery.capacity_Ah": Range(1e-3, 1e5, "Ah", low_closed=True),
+    "battery.rating_time_h": Range(0.01, 1e5, "h", low_closed=True),
+    "battery.peukert_exponent": Range(1.0, 2.0, "", low_closed=True,
+                                      why="measured exponents are 1.0-1.6"),
+    "battery.unit_mass_kg": Range(0.0, 1e4, "kg"),
+}
+
+#: Accepted integer ranges (inclusive), by "section.key".
+INT_RANGES: dict[str, tuple[int, int]] = {
+    "robot.motor_count": (1, 1000),
+    "battery.count": (1, 100_000),
+    "sizing.max_iterations": (1, 100_000),
+}
+
+
+def _ranged(obj, section, *names):
     for n in names:
+        key = f"{section}.{n}"
         v = getattr(obj, n)
-        _check(isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0 and math.isfinite(v),
-               f"{section}.{n}", v, "a finite number >= 0")
+        _check(RANGES[key].allows(v), key, v, RANGES[key].describe())
+
+
+def _integer(obj, section, name):
+    key = f"{section}.{name}"
+    lo, hi = INT_RANGES[key]
+    v = getattr(obj, name)
+    _check(isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi, key, v,
+           f"an integer >= {lo} and <= {hi}")
+
+
+def range_problem(key: str, value) -> str | None:
+    """None when ``value`` is in the accepted range of parameter ``key``, else what is allowed.
+
+    Used by the sizing loop to hold what it computes to the ranges a given value must meet.
+    """
+    rng = RANGES[key]
+    return None if rng.allows(value) else rng.describe()
 
 
 @dataclass(frozen=True)
@@ -70,11 +176,9 @@ class RobotParams:
     def __post_init__(self):
         if isinstance(self.design_terrain, str):  # Table I names are case-insensitive
             object.__setattr__(self, "design_terrain", self.design_terrain.strip().lower())
-        _positive(self, "robot", "base_mass_kg", "wheel_radius_m", "design_speed_m_s",
-                  "low_speed_floor_m_s")
-        _nonnegative(self, "robot", "accessory_power_W", "standstill_speed_m_s")
-        _check(isinstance(self.motor_count, int) and not isinstance(self.motor_count, bool)
-               and self.motor_count >= 1, "robot.motor_count", self.motor_count, "an integer >= 1")
+        _ranged(self, "robot", "base_mass_kg", "wheel_radius_m", "design_speed_m_s",
+                "low_speed_floor_m_s", "accessory_power_W", "standstill_speed_m_s")
+        _integer(self, "robot", "motor_count")
         _check(isinstance(self.design_terrain, str) and self.design_terrain in TERRAINS,
                "robot.design_terrain", self.design_terrain,
                "one of " + ", ".join(TERRAINS) + suggest(str(self.design_terrain), TERRAINS))
@@ -97,11 +201,9 @@ class MotorParams:
     rotor_inertia_kg_m2: float = 0.0
 
     def __post_init__(self):
-        _positive(self, "motor", "motor_constant_Nm_per_A", "no_load_current_A",
-                  "armature_resistance_ohm", "no_load_speed_rad_s", "max_voltage_V")
-        _nonnegative(self, "motor", "rotor_inertia_kg_m2")
-        _check(isinstance(self.max_current_A, (int, float)) and self.max_current_A > 0,
-               "motor.max_current_A", self.max_current_A, "a number > 0 (inf for no limit)")
+        _ranged(self, "motor", "motor_constant_Nm_per_A", "no_load_current_A",
+                "armature_resistance_ohm", "no_load_speed_rad_s", "max_voltage_V",
+                "max_current_A", "rotor_inertia_kg_m2")
 
     @property
     def shunt_resistance_ohm(self) -> float:
@@ -156,7 +258,7 @@ class FixedGearParams:
 
     def __post_init__(self):
         if self.ratio is not None:
-            _positive(self, "fixed_gear", "ratio")
+            _ranged(self, "fixed_gear", "ratio")
 
 
 @dataclass(frozen=True)
@@ -169,12 +271,9 @@ class CvtParams:
     max_ratio_rate_per_s: float = math.inf
 
     def __post_init__(self):
-        _positive(self, "cvt", "ratio_min", "ratio_max")
-        _nonnegative(self, "cvt", "mass_kg")
+        _ranged(self, "cvt", "ratio_min", "ratio_max", "mass_kg", "max_ratio_rate_per_s")
         _check(self.ratio_min < self.ratio_max, "cvt.ratio_min", self.ratio_min,
                f"below cvt.ratio_max = {self.ratio_max}")
-        _check(isinstance(self.max_ratio_rate_per_s, (int, float)) and self.max_ratio_rate_per_s > 0,
-               "cvt.max_ratio_rate_per_s", self.max_ratio_rate_per_s, "a number > 0 (inf for no limit)")
 
 
 @dataclass(frozen=True)
@@ -189,12 +288,9 @@ class BatteryParams:
     unit_mass_kg: float = 1.4
 
     def __post_init__(self):
-        _positive(self, "battery", "voltage_V", "capacity_Ah", "rating_time_h", "unit_mass_kg")
-        _check(isinstance(self.peukert_exponent, (int, float)) and math.isfinite(self.peukert_exponent)
-               and self.peukert_exponent >= 1, "battery.peukert_exponent", self.peukert_exponent,
-               "a number >= 1")
-        _check(isinstance(self.count, int) and not isinstance(self.count, bool) and self.count >= 1,
-               "battery.count", self.count, "an integer >= 1")
+        _ranged(self, "battery", "voltage_V", "capacity_Ah", "rating_time_h", "peukert_exponent",
+                "unit_mass_kg")
+        _integer(self, "battery", "count")
 
     @property
     def rated_power_W(self) -> float:
@@ -227,8 +323,7 @@ class SizingParams:
             v = getattr(self, key)
             _check(v in allowed, f"sizing.{key}", v,
                    "one of " + ", ".join(repr(a) for a in allowed) + suggest(str(v), allowed))
-        _check(isinstance(self.max_iterations, int) and self.max_iterations >= 1,
-               "sizing.max_iterations", self.max_iterations, "an integer >= 1")
+        _integer(self, "sizing", "max_iterations")
         _positive(self, "sizing", "tolerance_kg")
 
 
@@ -302,6 +397,10 @@ PRESETS = {"paper": paper_preset, "paper-table3": table3_preset}
 
 _INT_KEYS = {("robot", "motor_count"), ("battery", "count"), ("sizing", "max_iterations")}
 
+#: Strings a float key accepts for infinity, any case: the JSON outputs echo the parameter
+#: set with infinity as "inf", and :func:`from_dict` reads that echo back.
+_INFINITY_WORDS = ("inf", "+inf", "-inf", "infinity")
+
 
 def _coerce(section: str, key: str, value, cls, where: str):
     ftype = {f.name: f.type for f in fields(cls)}[key]
@@ -319,6 +418,9 @@ def _coerce(section: str, key: str, value, cls, where: str):
         if not isinstance(value, str):
             raise InputError(f"{where}{section}.{key} = {value!r}: must be a string")
         return value
+    if isinstance(value, str) and value.strip().lower() in _INFINITY_WORDS:
+        # the JSON echo of a parameter set writes infinity as "inf" (JSON has no infinity)
+        return -math.inf if value.strip().startswith("-") else math.inf
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"{where}{section}.{key} = {value!r}: must be a number")
     if math.isnan(value):
@@ -327,7 +429,12 @@ def _coerce(section: str, key: str, value, cls, where: str):
 
 
 def from_dict(data: dict, where: str = "") -> Parameters:
-    """Build parameters from a TOML-schema dict; ``where`` (e.g. 'file.toml: ') prefixes errors."""
+    """Build parameters from a TOML-schema dict; ``where`` (e.g. 'file.toml: ') prefixes errors.
+
+    The ``"parameters"`` echo of every JSON output reads back to an equal object: float keys
+    also take the strings "inf", "+inf", "-inf" and "infinity" (any case) that JSON uses
+    for infinity.
+    """
     if not isinstance(data, dict):
         raise InputError(f"{where}parameters must be a table")
     preset = data.get("preset", "paper")

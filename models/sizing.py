@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from . import motor as M
+from . import params as P
 from . import terrain as T
 from . import transmission as TR
 from .errors import ConvergenceError, InfeasibleError
@@ -93,16 +94,82 @@ def max_efficiency_speed_rad_s(motor, max_voltage_V, point, output_power_W=None)
     else:  # validated in SizingParams
         raise ValueError(point)
     grid = np.linspace(w0 * 1e-3, w0, 2001)
-    vals = np.array([neg_eta(w) for w in grid])
-    k = int(np.argmin(vals))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    res = minimize_scalar(neg_eta, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+    # The efficiency is a where(): its unused branch (P_out / 1e-300 where P_in <= 0) may
+    # overflow for a strong motor; that value is discarded, so numpy need not warn of it.
+    with np.errstate(over="ignore"):
+        vals = np.array([neg_eta(w) for w in grid])
+        k = int(np.argmin(vals))
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+        res = minimize_scalar(neg_eta, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
     if -res.fun <= 0.0:
         raise InfeasibleError(
             "sizing: the motor reaches no positive efficiency at any speed up to its "
             f"no-load speed {w0:.1f} rad/s"
         )
     return float(res.x)
+
+
+#: Eq. (18) turns negative above this required power (its positive root), W.
+EQ18_ROOT_W = (3e-5 + math.sqrt(3e-5**2 + 4 * 1e-9 * 0.0323)) / (2 * 1e-9)
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+
+def _show(x) -> str:
+    return f"{x:.6g}" if _is_real(x) else repr(x)
+
+
+def _sized_motor(p_req: float, max_voltage_V: float) -> _Motor:
+    """Eqs. (18)-(21) at ``p_req`` (> 0), checked: every constant > 0 and in the range a
+    ``[motor]`` value must meet (models.params.RANGES), else an InfeasibleError that says
+    what to change."""
+    k = motor_constant_Nm_per_A(p_req)
+    i0 = no_load_current_A(p_req)
+    ra = armature_resistance_ohm(p_req)
+    w0 = no_load_speed_rad_s(i0, ra, k, max_voltage_V)
+    values = {"motor_constant_Nm_per_A": k, "no_load_current_A": i0, "armature_resistance_ohm": ra,
+              "no_load_speed_rad_s": w0}
+    if not all(_is_real(v) and math.isfinite(v) and v > 0 for v in values.values()):
+        if not (_is_real(k) and k > 0):
+            hint = (f"P_req is above the {EQ18_ROOT_W:.4g} W where eq. (18) turns negative: lower "
+                    "robot.design_speed_m_s or robot.base_mass_kg, raise robot.motor_count, or give "
+                    "the [motor] constants")
+        else:
+            hint = (f"eq. (21): I0 Ra = {_show(i0 * ra)} V is not below V_max = {max_voltage_V:g} V: "
+                    "raise motor.max_voltage_V or give the [motor] constants")
+        raise InfeasibleError(
+            f"sizing: at P_req = {p_req:.6g} W the vendor fits (18)-(21) give a motor "
+            f"with K={_show(k)}, I0={_show(i0)}, Ra={_show(ra)}, omega0={_show(w0)}; all must be "
+            f"> 0 ({hint})")
+    for name, v in values.items():
+        problem = P.range_problem(f"motor.{name}", v)
+        if problem is not None:
+            raise InfeasibleError(
+                f"sizing: at P_req = {p_req:.6g} W the vendor fits (18)-(21) give {name} = {v:.4g}, "
+                f"outside the range a [motor] value must meet ({problem}): the fits do not cover "
+                "this design; change robot.design_speed_m_s, robot.base_mass_kg or "
+                "motor.max_voltage_V, or give the [motor] constants")
+    return _Motor(k, i0, ra, w0)
+
+
+def _check_sized_ratio(ratio, w_eff, wheel_speed, design: str, sized_motor: bool) -> None:
+    """GR_F of eq. (23) must lie in models.params.GEAR_RATIO_RANGE (eq. (5) stays positive)."""
+    problem = P.range_problem("fixed_gear.ratio", ratio)
+    if problem is None:
+        return
+    if ratio > 1:
+        hint = "raise robot.design_speed_m_s or lower robot.wheel_radius_m"
+        if sized_motor:
+            hint += ", lower motor.max_voltage_V"
+    else:
+        hint = "lower robot.design_speed_m_s or raise robot.wheel_radius_m"
+    raise InfeasibleError(
+        f"sizing: eqs. (22)-(23) give a fixed gear ratio GR_F = {_show(ratio)} (motor speed of "
+        f"maximum efficiency {_show(w_eff)} rad/s over the wheel speed {_show(wheel_speed)} rad/s "
+        f"at {design}); it must be {problem}: {hint}, or give [fixed_gear] ratio")
+
 
 
 @dataclass(frozen=True)
@@ -174,50 +241,59 @@ def size_drive(
     mass = base_mass_kg + extra_mass_kg
     ratio = fixed_gear_ratio if fixed_gear_ratio is not None else 1.0
     history = []
-    for _ in range(max_iterations):
-        p_track = float(T.move_power_W(mass, design_speed_m_s, ter.k_m_s2, ter.b_m2_s3))
-        p_req = required_power_W(p_track, power_basis, motor_count, float(TR.efficiency(ratio)))
-        m_motor = motor_mass_kg(p_req)
-        if motor is None:
-            k = motor_constant_Nm_per_A(p_req)
-            i0 = no_load_current_A(p_req)
-            ra = armature_resistance_ohm(p_req)
-            w0 = no_load_speed_rad_s(i0, ra, k, max_voltage_V)
-            if not (k > 0 and i0 > 0 and ra > 0 and w0 > 0):
+    change = math.nan
+    design = (f"robot.design_speed_m_s = {design_speed_m_s:g} m/s on {ter.name}, "
+              f"robot.wheel_radius_m = {wheel_radius_m:g} m")
+    try:
+        for _ in range(max_iterations):
+            p_track = float(T.move_power_W(mass, design_speed_m_s, ter.k_m_s2, ter.b_m2_s3))
+            p_req = required_power_W(p_track, power_basis, motor_count, float(TR.efficiency(ratio)))
+            if not (_is_real(p_req) and math.isfinite(p_req) and p_req > 0):
                 raise InfeasibleError(
-                    f"sizing: at P_req = {p_req:.1f} W the vendor fits (18)-(21) give a motor "
-                    f"with K={k:.4g}, I0={i0:.4g}, Ra={ra:.4g}, omega0={w0:.4g}; all must be "
-                    "> 0 (raise motor.max_voltage_V or lower the design speed)"
-                )
-            mot = _Motor(k, i0, ra, w0)
-        else:
-            mot = motor
-        w_eff = max_efficiency_speed_rad_s(
-            mot, max_voltage_V, efficiency_point, p_req if efficiency_point == "required_power" else None
-        )
-        if fixed_gear_ratio is None:
-            ratio = w_eff / wheel_speed  # eq. (23)
-        m_gb = gearbox_mass_kg(ratio, m_motor)
-        new_mass = base_mass_kg + extra_mass_kg + motor_count * (m_motor + m_gb)  # eq. (26)
-        history.append(SizingIteration(p_req, m_motor, m_gb, ratio, new_mass))
-        if abs(new_mass - mass) < tolerance_kg:
-            return SizingResult(
-                required_power_W=p_req,
-                motor_constant_Nm_per_A=mot.motor_constant_Nm_per_A,
-                no_load_current_A=mot.no_load_current_A,
-                armature_resistance_ohm=mot.armature_resistance_ohm,
-                no_load_speed_rad_s=mot.no_load_speed_rad_s,
-                max_efficiency_speed_rad_s=w_eff,
-                fixed_gear_ratio=ratio,
-                motor_mass_kg=m_motor,
-                gearbox_mass_kg=m_gb,
-                robot_mass_kg=new_mass,
-                iterations=tuple(history),
+                    f"sizing: the required power P_req = {_show(p_req)} W (sizing.power_basis = "
+                    f"{power_basis!r}, robot mass {mass:.6g} kg, fixed gear ratio {ratio:.4g}, {design}) "
+                    "must be finite and > 0 for the vendor fits (17)-(20): change the design speed, "
+                    "the base mass or the fixed gear ratio")
+            m_motor = motor_mass_kg(p_req)
+            if motor is None:
+                mot = _sized_motor(p_req, max_voltage_V)
+            else:
+                mot = motor
+            w_eff = max_efficiency_speed_rad_s(
+                mot, max_voltage_V, efficiency_point, p_req if efficiency_point == "required_power" else None
             )
-        change = abs(new_mass - mass)
-        if not math.isfinite(new_mass):
-            break
-        mass = new_mass
+            if fixed_gear_ratio is None:
+                ratio = w_eff / wheel_speed  # eq. (23)
+                _check_sized_ratio(ratio, w_eff, wheel_speed, design, motor is None)
+            m_gb = gearbox_mass_kg(ratio, m_motor)
+            new_mass = base_mass_kg + extra_mass_kg + motor_count * (m_motor + m_gb)  # eq. (26)
+            if not (_is_real(new_mass) and math.isfinite(new_mass)):
+                raise InfeasibleError(
+                    f"sizing: eq. (26) gives a robot mass of {_show(new_mass)} kg at P_req = "
+                    f"{_show(p_req)} W ({design}): lower robot.base_mass_kg or the design speed")
+            history.append(SizingIteration(p_req, m_motor, m_gb, ratio, new_mass))
+            if abs(new_mass - mass) < tolerance_kg:
+                return SizingResult(
+                    required_power_W=p_req,
+                    motor_constant_Nm_per_A=mot.motor_constant_Nm_per_A,
+                    no_load_current_A=mot.no_load_current_A,
+                    armature_resistance_ohm=mot.armature_resistance_ohm,
+                    no_load_speed_rad_s=mot.no_load_speed_rad_s,
+                    max_efficiency_speed_rad_s=w_eff,
+                    fixed_gear_ratio=ratio,
+                    motor_mass_kg=m_motor,
+                    gearbox_mass_kg=m_gb,
+                    robot_mass_kg=new_mass,
+                    iterations=tuple(history),
+                )
+            change = abs(new_mass - mass)
+            mass = new_mass
+    except (OverflowError, ZeroDivisionError) as e:
+        # Python floats raise on ** overflow (1e300 ** 2); the ranges of models.params keep
+        # a parameter file clear of this, so only direct calls with extreme values get here.
+        raise InfeasibleError(
+            f"sizing: eqs. (17)-(26) overflow ({e}) at robot mass {mass:.6g} kg, {design}: "
+            "lower robot.base_mass_kg or the design speed, or raise the wheel radius") from None
     raise ConvergenceError(
         f"sizing: the robot mass did not settle within {max_iterations} iterations "
         f"(last change {change:.3g} kg, tolerance {tolerance_kg:g} kg); "

@@ -197,8 +197,10 @@ def test_impossible_voltage_raises_an_infeasible_error():
 
 
 def test_oversized_design_raises_an_infeasible_error():
-    # a design speed so high that P_req passes the root of eq. (18) (K < 0 above ~31 kW)
-    params = paper_preset().replace(robot=dataclasses.replace(paper_preset().robot, design_speed_m_s=200.0))
+    # a robot so heavy that P_req passes the root of eq. (18) (K < 0 above ~31 kW): 20 t at
+    # 2.5 m/s on asphalt needs 3.18 W/kg, 34 kW per motor through GR_F = 1 (design speeds
+    # are capped at 100 m/s, which 106 kg does not reach it with)
+    params = paper_preset().replace(robot=dataclasses.replace(paper_preset().robot, base_mass_kg=20000.0))
     with pytest.raises(InfeasibleError, match=r"K=-"):
         resolve(params)
 
