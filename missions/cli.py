@@ -12,11 +12,12 @@ from pathlib import Path
 from models.errors import InputError
 from models.terrain import TERRAINS
 
+from ._files import check_output_file
 from .catalog import builtin_summaries
 from .csv_format import save_csv
 from .importer import import_log
-from .mission import Mission
-from .synth import measured_percents, synthesize
+from .mission import SPEED_ALLOWED, Mission
+from .synth import measured_percents, speed_edge, synthesize
 from .toml_format import save_toml
 
 _SAVERS = {".csv": save_csv, ".toml": save_toml}
@@ -72,6 +73,8 @@ def add_subcommands(subparsers) -> None:
 
 
 def _saver(out: str, allowed=tuple(_SAVERS)):
+    """The writer for ``--out``, chosen by its extension; the path is checked first."""
+    check_output_file(out, "--out")
     suffix = Path(out).suffix.lower()
     if suffix not in allowed:
         raise InputError(f"--out {out}: the file must end in {' or '.join(allowed)}")
@@ -85,6 +88,17 @@ def _floats(option: str, text: str) -> list[float]:
             values.append(float(item))
         except ValueError:
             raise InputError(f"{option} {text}: item {k} {item.strip()!r} is not a number") from None
+    return values
+
+
+def _speeds(option: str, text: str) -> list[float]:
+    """Comma-separated speeds, each within the mission speed range (missions.mission)."""
+    values = _floats(option, text)
+    for k, (item, v) in enumerate(zip(text.split(","), values), start=1):
+        try:
+            speed_edge(option, v)
+        except InputError:
+            raise InputError(f"{option} {text}: item {k} {item.strip()!r}: must be {SPEED_ALLOWED}") from None
     return values
 
 
@@ -113,7 +127,7 @@ def _summary(mission: Mission, out: str) -> str:
 
 def synth_command(args) -> int:
     save = _saver(args.out)
-    edges = _floats("--bins", args.bins)
+    edges = _speeds("--bins", args.bins)
     mission = synthesize(
         edges, _floats("--percents", args.percents), args.duration_s, args.accel_limit,
         sample_period_s=args.sample_period_s, seed=args.seed,

@@ -4,7 +4,8 @@ What the importer assumes and does, in order:
 
 * **Columns** are chosen by name: one time column (s) and one or more wheel/side speed
   columns (m/s); other columns are ignored.  Cells of the chosen columns must be plain
-  finite numbers; errors name ``file:line:column``.
+  finite numbers, times within +-1e10 s and speeds within +-100 m/s (the mission limits of
+  :mod:`missions.mission`); errors name ``file:line:column``.
 * **Time stamps** that do not increase (duplicates, jumps back) are dropped, keeping the
   first sample at each time, and counted in the report.
 * **Speed** is the mean of the speed columns, and the mission speed is its magnitude:
@@ -45,7 +46,8 @@ from models.terrain import TERRAINS
 from . import _values
 from ._files import read_bytes
 from ._table import Table, table_from_bytes
-from .mission import MAX_SAMPLES, NEED_TWO_SAMPLES, Mission, checked_terrain
+from .mission import (MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S, NEED_TWO_SAMPLES, TIME_ALLOWED, Mission,
+                      checked_terrain)
 
 #: Log terrain labels (lower case) to Table I terrains.  BorealTC's labels are not Table I
 #: names; the choices: indoor flooring is a hard smooth floor -> tile; sandy loam is a
@@ -163,8 +165,8 @@ def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terra
     v_cols = [table.column(c) for c in speed_cols]
     if len(table.rows) < 2:
         raise InputError(f"{source}: {len(table.rows)} data rows: {NEED_TWO_SAMPLES}")
-    t = _finite_column(table, t_col)
-    sides = np.column_stack([_finite_column(table, c) for c in v_cols])
+    t = _bounded_column(table, t_col, TIME_ALLOWED, MAX_ABS_TIME_S)
+    sides = np.column_stack([_bounded_column(table, c, _SIDE_SPEED_ALLOWED, MAX_SPEED_M_S) for c in v_cols])
 
     # Keep a sample only when its time is after every time kept before it.
     running_max = np.maximum.accumulate(t)
@@ -177,13 +179,17 @@ def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terra
     weight_s = np.append(periods, 0.0)
     median_period = float(np.median(periods))
     dt = (nice_period_s(median_period) if sample_period_s is None
-          else _values.positive("sample period (--dt)", sample_period_s))
+          else _values.number("sample period (--dt)", sample_period_s,
+                              f"a finite number > 0 and <= {MAX_ABS_TIME_S:g} s",
+                              lambda f: 0 < f <= MAX_ABS_TIME_S))
     span = float(t[-1] - t[0])
-    steps = math.floor(span / dt * (1 + 1e-12))
+    ratio = span / dt * (1 + 1e-12)
+    if not ratio < MAX_SAMPLES:  # floor(ratio) + 1 samples; also catches ratio = inf
+        raise InputError(f"sample period {dt:g} s: more than {MAX_SAMPLES} samples over the "
+                         f"{span:g} s of the log")
+    steps = math.floor(ratio)
     if steps < 1:
         raise InputError(f"{source}: the log lasts {span:g} s, less than one sample period {dt:g} s")
-    if steps + 1 > MAX_SAMPLES:
-        raise InputError(f"sample period {dt:g} s: {steps + 1} samples, more than {MAX_SAMPLES}")
 
     mean = sides.mean(axis=1)
     reversing = mean < 0
@@ -234,10 +240,15 @@ def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terra
     return mission, report
 
 
-def _finite_column(table: Table, col: int) -> np.ndarray:
-    allowed = "must be a finite number"
+_SIDE_SPEED_ALLOWED = f"a finite number within +-{MAX_SPEED_M_S:g} m/s (no ground robot drives faster)"
+
+
+def _bounded_column(table: Table, col: int, allowed: str, limit: float) -> np.ndarray:
+    """Column ``col`` as floats, each finite and within +-``limit``, else a cell error."""
+    allowed = f"must be {allowed}"
     a = table.numbers(col, allowed)
-    bad = np.flatnonzero(~np.isfinite(a))
+    with np.errstate(invalid="ignore"):
+        bad = np.flatnonzero(~(np.isfinite(a) & (np.abs(a) <= limit)))
     if bad.size:
         raise table.cell_error(int(bad[0]), col, allowed)
     return a

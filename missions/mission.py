@@ -7,8 +7,10 @@ road grade per sample.  Conventions every reader, writer and the planner share:
 * ``terrain[i]`` and ``grade_percent[i]`` hold from ``time_s[i]`` until ``time_s[i+1]``
   (forward hold); the value at the last sample only closes the profile.
 * Times are finite and strictly increasing with any spacing; they need not start at zero
-  (``duration_s`` is last minus first).  At least two samples: a plan needs a duration.
-* Speeds are finite and >= 0: the robot's speed magnitude (reversing counts by magnitude).
+  (``duration_s`` is last minus first), and lie within +-:data:`MAX_ABS_TIME_S`.  At least
+  two samples: a plan needs a duration.
+* Speeds are finite, >= 0 and <= :data:`MAX_SPEED_M_S`: the robot's speed magnitude
+  (reversing counts by magnitude).
 * Grades are finite, within +-100 % (45 degrees), positive uphill.
 
 The arrays are numpy arrays, copied on construction and made read-only.
@@ -39,6 +41,17 @@ NEED_TWO_SAMPLES = "a mission needs at least 2 samples (a plan needs a duration)
 
 MAX_ABS_GRADE_PERCENT = 100.0
 
+#: Fastest mission speed accepted, m/s: no ground robot drives faster (360 km/h).  The cap
+#: also keeps every product of speeds, masses and times finite.
+MAX_SPEED_M_S = 100.0
+
+#: Largest time stamp magnitude accepted, s (about 317 years): room for Unix time stamps in
+#: seconds, and durations and distances stay finite (at most 2e10 s, 2e12 m).
+MAX_ABS_TIME_S = 1e10
+
+SPEED_ALLOWED = f"a finite number >= 0 and <= {MAX_SPEED_M_S:g} m/s (no ground robot drives faster)"
+TIME_ALLOWED = f"a finite number within +-{MAX_ABS_TIME_S:g} s"
+
 
 @dataclass(frozen=True)
 class Rule:
@@ -50,8 +63,9 @@ class Rule:
 
 #: Per-sample rules, one definition for the Mission, the CSV reader and the importer.
 RULES: dict[str, Rule] = {
-    "time_s": Rule("must be a finite number", np.isfinite),
-    "speed_m_s": Rule("must be a finite number >= 0", lambda v: np.isfinite(v) & (v >= 0)),
+    "time_s": Rule(f"must be {TIME_ALLOWED}", lambda t: np.isfinite(t) & (np.abs(t) <= MAX_ABS_TIME_S)),
+    "speed_m_s": Rule(f"must be {SPEED_ALLOWED}",
+                      lambda v: np.isfinite(v) & (v >= 0) & (v <= MAX_SPEED_M_S)),
     "grade_percent": Rule(
         f"must be a finite number within +-{MAX_ABS_GRADE_PERCENT:g}",
         lambda g: np.isfinite(g) & (np.abs(g) <= MAX_ABS_GRADE_PERCENT),
@@ -63,7 +77,7 @@ INCREASING = "must be greater than the previous time"
 
 def first_bad(field: str, values: np.ndarray) -> int | None:
     """Index of the first value of ``field`` that breaks its rule, or None."""
-    with np.errstate(invalid="ignore"):
+    with np.errstate(all="ignore"):
         bad = ~RULES[field].ok(values)
     return int(np.argmax(bad)) if bad.any() else None
 
@@ -292,11 +306,12 @@ class Mission:
         kept: the samples are no longer its expansion.
         """
         dt = _values.positive("dt_s", dt_s)
-        steps = math.floor(self.duration_s / dt * (1 + 1e-12))
+        ratio = self.duration_s / dt * (1 + 1e-12)
+        if not ratio < MAX_SAMPLES:  # floor(ratio) + 1 samples; also catches ratio = inf
+            raise InputError(f"dt_s = {dt!r}: would give more than {MAX_SAMPLES} samples")
+        steps = math.floor(ratio)
         if steps < 1:
             raise InputError(f"dt_s = {dt!r}: longer than the mission ({self.duration_s!r} s)")
-        if steps + 1 > MAX_SAMPLES:
-            raise InputError(f"dt_s = {dt!r}: would give more than {MAX_SAMPLES} samples")
         t_new = np.arange(steps + 1) * dt
         return Mission(
             name=self.name,

@@ -33,12 +33,27 @@ import numpy as np
 from models.errors import InputError
 
 from . import _values
-from .mission import MAX_ABS_GRADE_PERCENT, MAX_SAMPLES, Mission, checked_terrain
+from .mission import (MAX_ABS_GRADE_PERCENT, MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S,
+                      SPEED_ALLOWED, Mission, checked_terrain)
 
 DEFAULT_SAMPLE_PERIOD_S = 1.0
 
+#: Hardest acceleration limit accepted, m/s^2 (about 100 g; no ground robot accelerates
+#: harder).  Leave ``accel_limit_m_s2`` out for changes as fast as the sampling shows.
+MAX_ACCEL_M_S2 = 1000.0
+#: Longest segment distance accepted, m: what MAX_SPEED_M_S covers in MAX_ABS_TIME_S.
+MAX_DISTANCE_M = MAX_SPEED_M_S * MAX_ABS_TIME_S
+
+TIME_SPAN_ALLOWED = f"a finite number > 0 and <= {MAX_ABS_TIME_S:g} s"
+
 # Rounding slack when a segment is exactly as long as its ramp (4.0 s for 2 m/s at 0.5).
 _REL_TOL = 1e-9
+
+
+def accel_limit(key: str, value) -> float:
+    """An acceleration limit: a finite number > 0 and <= :data:`MAX_ACCEL_M_S2`."""
+    return _values.number(key, value, f"a finite number > 0 and <= {MAX_ACCEL_M_S2:g} m/s^2 (100 g)",
+                          lambda f: 0 < f <= MAX_ACCEL_M_S2)
 
 
 @dataclass(frozen=True)
@@ -57,14 +72,18 @@ class Segment:
 
     def __post_init__(self, where):
         set_ = functools.partial(object.__setattr__, self)
-        set_("speed_m_s", _values.nonnegative(f"{where}.speed_m_s", self.speed_m_s))
+        set_("speed_m_s", _values.number(f"{where}.speed_m_s", self.speed_m_s, SPEED_ALLOWED,
+                                         lambda v: 0 <= v <= MAX_SPEED_M_S))
         if (self.duration_s is None) == (self.distance_m is None):
             given = "both" if self.duration_s is not None else "neither"
             raise InputError(f"{where}: give exactly one of duration_s or distance_m ({given} given)")
         if self.duration_s is not None:
-            set_("duration_s", _values.positive(f"{where}.duration_s", self.duration_s))
+            set_("duration_s", _values.number(f"{where}.duration_s", self.duration_s, TIME_SPAN_ALLOWED,
+                                              lambda f: 0 < f <= MAX_ABS_TIME_S))
         else:
-            set_("distance_m", _values.positive(f"{where}.distance_m", self.distance_m))
+            set_("distance_m", _values.number(
+                f"{where}.distance_m", self.distance_m,
+                f"a finite number > 0 and <= {MAX_DISTANCE_M:g} m", lambda f: 0 < f <= MAX_DISTANCE_M))
             if self.speed_m_s == 0:
                 raise InputError(f"{where}.distance_m = {self.distance_m!r}: a distance segment needs "
                                  "speed_m_s > 0 (use duration_s for a stop)")
@@ -114,9 +133,10 @@ class SegmentPlan:
             raise InputError(f"{where}segments must be Segment objects")
         object.__setattr__(self, "segments", segs)
         if self.accel_limit_m_s2 is not None:
-            object.__setattr__(self, "accel_limit_m_s2",
-                               _values.positive(f"{where}accel_limit_m_s2", self.accel_limit_m_s2))
-        dt = _values.positive(f"{where}sample_period_s", self.sample_period_s)
+            object.__setattr__(self, "accel_limit_m_s2", accel_limit(f"{where}accel_limit_m_s2",
+                                                                     self.accel_limit_m_s2))
+        dt = _values.number(f"{where}sample_period_s", self.sample_period_s, TIME_SPAN_ALLOWED,
+                            lambda f: 0 < f <= MAX_ABS_TIME_S)
         object.__setattr__(self, "sample_period_s", dt)
         object.__setattr__(self, "timings", self._time_segments(where))
         end_s = self.timings[-1].start_s + self.timings[-1].duration_s
@@ -152,9 +172,12 @@ class SegmentPlan:
                     f"{where}segment[{i}].{key} = {have!r}: shorter than the {need:.6g} {unit} "
                     f"needed to change from {v_prev:g} to {v:g} m/s {how}")
             distance = ramp_m + v * (duration - ramp) if seg.duration_s is not None else seg.distance_m
-            if not math.isfinite(start + duration) or start + duration <= start:
+            if not start + duration <= MAX_ABS_TIME_S:
+                raise InputError(f"{where}segment[{i}]: the mission would last {start + duration:.6g} s "
+                                 f"by its end: at most {MAX_ABS_TIME_S:g} s are accepted")
+            if start + duration <= start:
                 raise InputError(f"{where}segment[{i}]: its {duration!r} s do not register after "
-                                 f"{start!r} s (too short, or the total is not finite)")
+                                 f"{start!r} s (too short)")
             out.append(SegmentTiming(start, ramp, duration, distance))
             start += duration
             v_prev = v

@@ -33,8 +33,8 @@ import numpy as np
 from models.errors import InputError
 
 from . import _values
-from .mission import MAX_SAMPLES, Mission, checked_terrain
-from .segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan
+from .mission import MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S, SPEED_ALLOWED, Mission, checked_terrain
+from .segments import DEFAULT_SAMPLE_PERIOD_S, TIME_SPAN_ALLOWED, Segment, SegmentPlan, accel_limit
 
 #: Percentages must add up to 100 within this (so rounded tables are accepted as given).
 PERCENT_SUM_TOLERANCE = 0.1
@@ -46,6 +46,16 @@ OVERFILL_TOLERANCE_PERCENT = 0.5
 _ATTEMPTS_PER_COUNT = 25
 _PER_DURATION_QUANTUM = 100  # segment durations in whole 10 ms
 _PER_SPEED_QUANTUM = 1000  # dwell speeds in whole mm/s
+
+
+def speed_edge(key: str, value) -> float:
+    """A bin edge: a speed from 0 to :data:`missions.mission.MAX_SPEED_M_S`."""
+    return _values.number(key, value, SPEED_ALLOWED, lambda f: 0 <= f <= MAX_SPEED_M_S)
+
+
+def time_span(key: str, value) -> float:
+    """A duration: > 0 and at most :data:`missions.mission.MAX_ABS_TIME_S`."""
+    return _values.number(key, value, TIME_SPAN_ALLOWED, lambda f: 0 < f <= MAX_ABS_TIME_S)
 
 
 @dataclass(frozen=True)
@@ -63,7 +73,7 @@ class SpeedHistogram:
     note: str = ""
 
     def __post_init__(self):
-        edges = tuple(_values.nonnegative(f"bin_edges_m_s[{i}]", e) for i, e in enumerate(self.bin_edges_m_s))
+        edges = tuple(speed_edge(f"bin_edges_m_s[{i}]", e) for i, e in enumerate(self.bin_edges_m_s))
         if len(edges) < 2 or edges[0] != 0 or any(b <= a for a, b in zip(edges, edges[1:])):
             raise InputError(f"bin_edges_m_s = {list(edges)}: must start at 0 and increase strictly "
                              "(at least 2 edges)")
@@ -120,12 +130,12 @@ def synthesize(
     exceeds ``accel_limit_m_s2``.  The same arguments give the same mission.
     """
     hist = SpeedHistogram(tuple(bin_edges_m_s), tuple(percents), standstill_percent)
-    T = _values.positive("duration_s", duration_s)
-    a = _values.positive("accel_limit_m_s2", accel_limit_m_s2)
-    dt = _values.positive("sample_period_s", sample_period_s)
-    mean_dwell = _values.positive("mean_dwell_s", mean_dwell_s)
-    min_dwell = _values.number("min_dwell_s", min_dwell_s, "a finite number >= 0.1",
-                               lambda f: f >= 0.1)
+    T = time_span("duration_s", duration_s)
+    a = accel_limit("accel_limit_m_s2", accel_limit_m_s2)
+    dt = time_span("sample_period_s", sample_period_s)
+    mean_dwell = time_span("mean_dwell_s", mean_dwell_s)
+    min_dwell = _values.number("min_dwell_s", min_dwell_s, f"a finite number >= 0.1 and <= {MAX_ABS_TIME_S:g}",
+                               lambda f: 0.1 <= f <= MAX_ABS_TIME_S)
     seed = _values.integer("seed", seed, minimum=0)
     if T / dt > MAX_SAMPLES:
         raise InputError(f"duration_s = {T:g}: at sample_period_s = {dt:g} that is more than "

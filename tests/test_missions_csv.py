@@ -97,9 +97,10 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 
 @st.composite
 def missions(draw):
-    times = draw(st.lists(st.floats(-1e12, 1e12, allow_nan=False), min_size=2, max_size=40, unique=True))
+    # the whole accepted range: |time| <= 1e10 s, speeds 0..100 m/s (missions.mission)
+    times = draw(st.lists(st.floats(-1e10, 1e10, allow_nan=False), min_size=2, max_size=40, unique=True))
     n = len(times)
-    speeds = draw(st.lists(st.floats(0, 1e6, allow_nan=False) | st.just(-0.0), min_size=n, max_size=n))
+    speeds = draw(st.lists(st.floats(0, 100, allow_nan=False) | st.just(-0.0), min_size=n, max_size=n))
     grades = draw(st.none() | st.lists(st.floats(-100, 100, allow_nan=False), min_size=n, max_size=n))
     terrain = draw(st.lists(st.sampled_from(sorted(TERRAINS)), min_size=n, max_size=n))
     return Mission(name="rt", time_s=sorted(times), speed_m_s=speeds, terrain=terrain, grade_percent=grades)
