@@ -32,15 +32,24 @@ def _progress(msg: str) -> None:
 
 
 def _output_path(value: str | None, option: str) -> Path | None:
-    """Check an output file path up front, so that a bad one fails before any work."""
-    if value is None:
-        return None
-    p = Path(value)
-    if p.is_dir():
+    """Check an output file path up front: :func:`ocp._io.check_output_file`, kept for
+    ocp/check.py with its former wording for a folder ("is a directory"); new code calls
+    ``_io.check_output_file`` directly."""
+    if value is not None and Path(value).is_dir():
         raise InputError(f"{option} {value!r}: is a directory; give a file name")
-    if p.parent.exists() and not p.parent.is_dir():
-        raise InputError(f"{option} {value!r}: {p.parent} is not a directory")
-    return p
+    return _io.check_output_file(value, option)
+
+
+def _distinct_outputs(*named) -> None:
+    """Two options must not name the same file (the second would overwrite the first)."""
+    seen = {}
+    for option, path in named:
+        if path is None:
+            continue
+        key = path.resolve()
+        if key in seen:
+            raise InputError(f"{option} {path}: the same file as {seen[key]}; give another name")
+        seen[key] = option
 
 
 def _parameters_and_configs(args):
@@ -141,8 +150,9 @@ def curves_table(configs, curves: Q.Curves) -> str:
 
 
 def curves_command(args) -> int:
-    json_path = _output_path(getattr(args, "json", None), "--json")
-    plot_path = _output_path(getattr(args, "plot", None), "--plot")
+    json_path = _io.check_output_file(getattr(args, "json", None), "--json")
+    plot_path = _io.check_figure_path(getattr(args, "plot", None), "--plot")
+    _distinct_outputs(("--json", json_path), ("--plot", plot_path))
     speeds = parse_speeds(args.speeds) if getattr(args, "speeds", None) is not None else None
     params = P.load(getattr(args, "params", None))
     terrain = terrain_by_name(args.terrain if getattr(args, "terrain", None) is not None
@@ -154,12 +164,16 @@ def curves_command(args) -> int:
     curves = Q.Curves(terrain.name, speeds, Q.steady_state(configs["direct"], terrain, speeds),
                       Q.steady_state(configs["cvt"], terrain, speeds), top[0], top[1])
     print(curves_table(configs, curves))
+    doc = curves_json(params, configs, curves) if json_path is not None else None
+    fig = None
+    if plot_path is not None:  # drawn before anything is written
+        from . import figures
+        fig = figures.curves_figure(curves)
     if json_path is not None:
-        _io.write_json_atomic(json_path, curves_json(params, configs, curves))
+        _io.write_json_atomic(json_path, doc)
         print(f"\nwrote {json_path}")
     if plot_path is not None:
-        from . import figures
-        _io.save_figure_atomic(figures.curves_figure(curves), plot_path)
+        _io.save_figure_atomic(fig, plot_path)
         print(f"wrote {plot_path}")
     return 0
 
@@ -294,7 +308,7 @@ def design_report(params, configs) -> str:
 
 
 def design_command(args) -> int:
-    json_path = _output_path(getattr(args, "json", None), "--json")
+    json_path = _io.check_output_file(getattr(args, "json", None), "--json")
     params, configs = _parameters_and_configs(args)
     print(design_report(params, configs))
     if json_path is not None:
@@ -308,9 +322,7 @@ def reproduce_command(args) -> int:
     from . import figures as F
     from . import reproduce as R
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {args.out!r}: exists and is not a directory")
+    out = _io.check_output_dir(args.out, "--out")
     params = P.load(getattr(args, "params", None))
 
     def log(msg):

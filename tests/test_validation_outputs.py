@@ -1,0 +1,167 @@
+"""Output paths are checked before any work (ocp._io.check_output_file, check_output_dir,
+check_figure_path): a bad one is one line, exit 2, and no output file at all."""
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from missions._files import write_text_atomic
+from models.errors import InputError
+from ocp import _io
+from ocp.cli import main
+from ocp.core_commands import _output_path
+
+
+def run(argv, capsys):
+    rc = main(argv)
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+@pytest.fixture
+def place(tmp_path, monkeypatch):
+    """A working folder with a folder ``out`` and a file ``afile``."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "afile").write_text("x")
+    return tmp_path
+
+
+def files(folder):
+    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*"))
+
+
+# ---------------------------------------------------------------------------- the helpers
+@pytest.mark.parametrize("path, message", [
+    ("out/", "--json out/: is a folder, not a file"),
+    ("out", "--json out: is a folder, not a file"),
+    ("nowhere/", "--json nowhere/: is a folder, not a file"),
+    ("afile/x.json", "--json afile/x.json: afile is a file, not a folder"),
+    ("afile/deeper/x.json", "--json afile/deeper/x.json: afile is a file, not a folder"),
+    ("", "--json '': empty; give a file name"),
+    ("/dev/null", "--json /dev/null: exists and is not a regular file"),
+])
+def test_check_output_file_refuses(place, path, message):
+    with pytest.raises(InputError) as e:
+        _io.check_output_file(path, "--json")
+    assert str(e.value) == message
+
+
+@pytest.mark.parametrize("path", ["new.json", "afile", "out/new.json", "a/b/c/new.json"])
+def test_check_output_file_accepts_and_creates_nothing(place, path):
+    before = files(place)
+    assert _io.check_output_file(path, "--json") == type(place)(path)
+    assert files(place) == before, "checking writes nothing"
+
+
+def test_check_output_file_none_is_none():
+    assert _io.check_output_file(None, "--json") is None
+    assert _io.check_output_dir(None, "--out") is None
+    assert _io.check_figure_path(None, "--plot") is None
+
+
+@pytest.mark.parametrize("path, message", [
+    ("afile", "--out afile: is a file, not a folder"),
+    ("afile/sub", "--out afile/sub: afile is a file, not a folder"),
+    ("", "--out '': empty; give a folder name"),
+    ("/dev/null", "--out /dev/null: is not a folder"),
+])
+def test_check_output_dir_refuses(place, path, message):
+    with pytest.raises(InputError) as e:
+        _io.check_output_dir(path, "--out")
+    assert str(e.value) == message
+
+
+@pytest.mark.parametrize("path", ["out", "out/", "new", "new/sub/deeper"])
+def test_check_output_dir_accepts_and_creates_nothing(place, path):
+    before = files(place)
+    assert _io.check_output_dir(path, "--out") is not None
+    assert files(place) == before
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root may write anywhere")
+def test_check_output_dir_refuses_a_read_only_folder(place):
+    ro = place / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        with pytest.raises(InputError, match=r"--out ro/sub: cannot create files in ro \(permission denied\)"):
+            _io.check_output_dir("ro/sub", "--out")
+    finally:
+        ro.chmod(0o700)
+
+
+@pytest.mark.parametrize("path, message", [
+    ("x.txt", "--plot x.txt: .txt is not a figure format; give one of "),
+    ("x", "--plot x: no file extension; give one of "),
+    ("x.json", "--plot x.json: .json is not a figure format"),
+    ("out/", "--plot out/: is a folder, not a file"),
+])
+def test_check_figure_path_refuses(place, path, message):
+    with pytest.raises(InputError) as e:
+        _io.check_figure_path(path, "--plot")
+    assert str(e.value).startswith(message), str(e.value)
+    if "folder" not in message:
+        assert ".png" in str(e.value) and ".pdf" in str(e.value), "lists what is allowed"
+
+
+@pytest.mark.parametrize("path", ["x.png", "x.PNG", "x.pdf", "x.svg", "out/x.jpg"])
+def test_check_figure_path_accepts_matplotlib_formats(place, path):
+    assert _io.check_figure_path(path, "--plot") == type(place)(path)
+
+
+def test_figure_formats_are_matplotlibs():
+    from matplotlib.backend_bases import FigureCanvasBase
+    supported = set(FigureCanvasBase.get_supported_filetypes())
+    assert {"png", "pdf", "svg"} <= set(_io.figure_formats()) <= supported
+
+
+def test_output_path_of_check_py_is_the_file_check(place):
+    assert _output_path(None, "--json") is None
+    with pytest.raises(InputError, match=r"^--json 'out': is a directory; give a file name$"):
+        _output_path("out", "--json")  # ocp/check.py's wording, until it calls check_output_file
+    with pytest.raises(InputError, match=r"^--json afile/x.json: afile is a file, not a folder$"):
+        _output_path("afile/x.json", "--json")
+
+
+def test_atomic_write_under_a_file_says_so(place):
+    with pytest.raises(InputError) as e:
+        write_text_atomic("afile/plan.json", "{}")
+    assert str(e.value) == "afile/plan.json: afile is a file, not a folder", "not 'cannot write here (File exists)'"
+
+
+def test_atomic_write_onto_a_folder_says_so(place):
+    with pytest.raises(InputError, match=r"^out: is a folder, not a file$"):
+        write_text_atomic("out", "{}")
+    assert files(place) == ["afile", "out"], "no temporary file left"
+
+
+# ---------------------------------------------------------------------------- the commands
+@pytest.mark.parametrize("argv, message", [
+    (["curves", "--json", "a.json", "--plot", "x.txt"], "--plot x.txt: .txt is not a figure format"),
+    (["curves", "--json", "out/"], "--json out/: is a folder, not a file"),
+    (["curves", "--plot", "afile/c.png"], "--plot afile/c.png: afile is a file, not a folder"),
+    (["curves", "--json", "same.png", "--plot", "same.png"], "--plot same.png: the same file as --json"),
+    (["design", "--json", "out"], "--json out: is a folder, not a file"),
+    (["design", "--json", "afile/d.json"], "--json afile/d.json: afile is a file, not a folder"),
+    (["reproduce", "--out", "afile"], "--out afile: is a file, not a folder"),
+    (["reproduce", "--out", "afile/sub"], "--out afile/sub: afile is a file, not a folder"),
+    (["mission", "synth", "--bins", "0,1", "--percents", "100", "--duration-s", "100", "--accel-limit", "0.5",
+      "--out", "out/"], "--out out/: is a folder, not a file"),
+    (["mission", "synth", "--bins", "0,1", "--percents", "100", "--duration-s", "100", "--accel-limit", "0.5",
+      "--out", "afile/m.toml"], "--out afile/m.toml: afile is a file, not a folder"),
+])
+def test_bad_output_path_fails_first_and_writes_nothing(place, capsys, argv, message):
+    rc, out, err = run(argv, capsys)
+    assert rc == 2, err
+    assert message in err and err.count("\n") == 1, err
+    assert "Traceback" not in err and "Warning" not in err
+    assert files(place) == ["afile", "out"], "no output file at all"
+    assert out == "", "no work was done"
+
+
+def test_curves_writes_both_outputs_when_both_are_good(place, capsys):
+    rc, out, err = run(["curves", "--speeds", "0.5,1", "--json", "o/c.json", "--plot", "o/c.png"], capsys)
+    assert rc == 0, err
+    assert files(place) == ["afile", "o", "o/c.json", "o/c.png", "out"]
