@@ -133,7 +133,8 @@ def synthesize(
     T = time_span("duration_s", duration_s)
     a = accel_limit("accel_limit_m_s2", accel_limit_m_s2)
     dt = time_span("sample_period_s", sample_period_s)
-    mean_dwell = time_span("mean_dwell_s", mean_dwell_s)
+    mean_dwell = _values.number("mean_dwell_s", mean_dwell_s, f"a finite number >= 0.1 and <= {MAX_ABS_TIME_S:g} s",
+                                lambda f: 0.1 <= f <= MAX_ABS_TIME_S)
     min_dwell = _values.number("min_dwell_s", min_dwell_s, f"a finite number >= 0.1 and <= {MAX_ABS_TIME_S:g}",
                                lambda f: 0.1 <= f <= MAX_ABS_TIME_S)
     seed = _values.integer("seed", seed, minimum=0)
@@ -149,7 +150,10 @@ def synthesize(
     hi = np.concatenate([[0.0], edges[1:]])
     target_s = np.array([hist.standstill_percent, *hist.percents]) / 100.0 * T
     present = np.flatnonzero(target_s > 0)
-    counts = {int(c): max(1, round(target_s[c] / mean_dwell)) for c in present}
+    counts = {int(c): max(1, round(float(target_s[c]) / mean_dwell)) for c in present}
+    if sum(counts.values()) > MAX_SAMPLES:  # each dwell is at least one sample
+        raise InputError(f"mean_dwell_s = {mean_dwell:g}: {sum(counts.values())} dwells in "
+                         f"duration_s = {T:g}, more than {MAX_SAMPLES}; raise mean_dwell_s")
     if sum(counts.values()) * min_dwell > T:
         raise InputError(f"duration_s = {T:g}: too short for {len(present)} speed classes of at "
                          f"least min_dwell_s = {min_dwell:g} s each")

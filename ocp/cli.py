@@ -111,13 +111,21 @@ def _dispatch(args) -> int:
     raise InputError(f"unknown command {cmd!r}")  # pragma: no cover
 
 
+def _one_line(message) -> str:
+    """The message on one line (a multi-line text from a library would break the contract)."""
+    return " ".join(part.strip() for part in str(message).splitlines() if part.strip())
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # No np.errstate here: bad input is rejected where it is read (models.params ranges,
+    # missions caps, ocp._io path checks) before any arithmetic, and tests calling main()
+    # must still see any numpy warning (filterwarnings = error).
     try:
         return int(_dispatch(args) or 0)
     except (InputError, InfeasibleError, ConvergenceError) as e:
-        print(f"cvtplan {args.command}: error: {e}", file=sys.stderr)
+        print(f"cvtplan {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `cvtplan curves | head`: the reader left, nothing is wrong
         try:
@@ -131,7 +139,7 @@ def main(argv=None) -> int:
     except Exception as e:  # an internal failure: one line, exit 1
         if os.environ.get("CVTPLAN_DEBUG"):
             raise
-        print(f"cvtplan {args.command}: internal error: {type(e).__name__}: {e} "
+        print(f"cvtplan {args.command}: internal error: {type(e).__name__}: {_one_line(e)} "
               "(set CVTPLAN_DEBUG=1 for a traceback)", file=sys.stderr)
         return 1
 

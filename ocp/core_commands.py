@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
 from models import params as P
 from models import sizing as S
 from models.design import Configuration, resolve
@@ -64,7 +65,8 @@ def resolved_entry(cfg: Configuration) -> dict:
 
 # ------------------------------------------------------------------------------ curves
 def parse_speeds(text: str) -> np.ndarray:
-    """``"0.1,0.5,1"`` -> speeds in m/s; each must be a finite number >= 0."""
+    """``"0.1,0.5,1"`` -> speeds in m/s; each a finite number from 0 to the mission speed cap
+    (:data:`missions.mission.MAX_SPEED_M_S`, 100 m/s)."""
     items = text.split(",")
     speeds = []
     for item in items:
@@ -77,9 +79,8 @@ def parse_speeds(text: str) -> np.ndarray:
         except ValueError:
             raise InputError(f"--speeds: {s!r} is not a number; give speeds in m/s separated by "
                              "commas, e.g. --speeds 0.1,0.5,1") from None
-        if not math.isfinite(v) or v < 0:
-            raise InputError(f"--speeds: {s!r} is not allowed; each speed must be a finite "
-                             "number >= 0 m/s")
+        if not (math.isfinite(v) and 0 <= v <= MAX_SPEED_M_S):
+            raise InputError(f"--speeds: {s!r} is not allowed; each speed must be {SPEED_ALLOWED}")
         speeds.append(v)
     return np.array(speeds, dtype=float)
 

@@ -210,7 +210,9 @@ def test_design_resized_cvt(tmp_path):
 
 
 # ---------------------------------------------------------------------------- bad input
-BAD_SPEEDS = [("abc", "abc"), ("0.1,,2", "empty"), ("=-1", "-1"), ("nan", "nan"), ("1,inf", "inf")]
+BAD_SPEEDS = [("abc", "abc"), ("0.1,,2", "empty"), ("=-1", "-1"), ("nan", "nan"), ("1,inf", "inf"),
+              ("1e308", "'1e308' is not allowed; each speed must be a finite number >= 0 and <= 100 m/s"),
+              ("1,100.5", "'100.5'")]
 
 
 @pytest.mark.parametrize("value,named", BAD_SPEEDS)
@@ -223,6 +225,11 @@ def test_bad_speeds(tmp_path, capsys, value, named):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and named in lines[0] and "--speeds" in lines[0]
     assert not path.exists()
+
+
+def test_speeds_up_to_the_cap_give_no_warnings(tmp_path, capsys):
+    rc, out, err = run(["curves", "--speeds", "0,5e-324,50,100"], capsys)
+    assert rc == 0 and err == "", err
 
 
 def test_unknown_terrain_suggests(tmp_path, capsys):

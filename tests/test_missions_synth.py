@@ -91,7 +91,10 @@ def test_synthesised_mission_saves_and_reloads_as_toml():
     (dict(bin_edges_m_s=[0, 1e308]), "bin_edges_m_s[1] = 1e+308: must be a finite number >= 0 and <= 100 m/s"),
     (dict(bin_edges_m_s=[0, 1, 100.5]), "bin_edges_m_s[2] = 100.5: must be a finite number >= 0 and <= 100 m/s"),
     (dict(accel_limit_m_s2=1e4), "accel_limit_m_s2 = 10000.0: must be a finite number > 0 and <= 1000 m/s^2"),
-    (dict(mean_dwell_s=1e300), "mean_dwell_s = 1e+300: must be a finite number > 0 and <= 1e+10 s"),
+    (dict(mean_dwell_s=1e300), "mean_dwell_s = 1e+300: must be a finite number >= 0.1 and <= 1e+10 s"),
+    (dict(mean_dwell_s=5e-324), "mean_dwell_s = 5e-324: must be a finite number >= 0.1"),
+    (dict(duration_s=1e9, sample_period_s=1e4, mean_dwell_s=0.1, min_dwell_s=0.1),
+     "mean_dwell_s = 0.1: 10000000000 dwells in duration_s = 1e+09, more than 2000000; raise mean_dwell_s"),
     (dict(min_dwell_s=1e300), "min_dwell_s = 1e+300: must be a finite number >= 0.1 and <= 1e+10"),
     # 0.2 m/s (the narrowest gap between the two bins' dwell speeds) at 1e-5 m/s^2 takes 20000 s.
     (dict(accel_limit_m_s2=1e-5), "raise accel_limit_m_s2 or duration_s"),
