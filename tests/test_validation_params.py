@@ -53,6 +53,15 @@ def test_curves_json_parameters_read_back(tmp_path):
     assert from_dict(json.loads(out.read_text())["parameters"]) == paper_preset()
 
 
+def test_plan_json_parameters_read_back(tmp_path):
+    mission = tmp_path / "tiny.csv"
+    mission.write_text("time_s,speed_m_s\n0,0\n2,1\n4,1\n")
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(mission), "--json", str(out), "--quiet"]) == 0
+    with open(out) as f:
+        assert from_dict(json.load(f)["parameters"]) == paper_preset(), "the reviewer's round trip"
+
+
 @pytest.mark.parametrize("word", ["inf", "INF", "+inf", "Infinity", "infinity", " inf "])
 def test_float_key_accepts_infinity_words(word):
     p = from_dict({"motor": {"max_current_A": word}, "cvt": {"max_ratio_rate_per_s": word}})
