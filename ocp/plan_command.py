@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from models.params import load as load_params
 
-from ._io import write_json_atomic, write_text_atomic
+from ._io import check_output_dir, check_output_file, write_json_atomic, write_text_atomic
 from .plan import PlanOptions, plan
 from .solve import SolverOptions
 
@@ -74,6 +73,11 @@ def format_table(res, endurance_info=None) -> str:
 def plan_command(args) -> int:
     from missions import load_mission
 
+    out_dir = check_output_dir(args.out, "--out")      # every output checked before any work
+    json_path = check_output_file(args.json, "--json")
+    if out_dir is not None:
+        for name in ("plan.json", "schedule.csv", "plan.png"):
+            check_output_file(out_dir / name, "--out")
     params = load_params(args.params)
     mission = load_mission(args.mission)
     opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
@@ -88,13 +92,12 @@ def plan_command(args) -> int:
     if endu:
         data["endurance"] = endu
     print(format_table(res, endu))
-    if args.out:
-        out = Path(args.out)
+    if out_dir is not None:
         if not args.quiet:
-            print(f"cvtplan: writing {out}/plan.json, schedule.csv, plan.png", file=sys.stderr)
-        write_json_atomic(out / "plan.json", data)
-        write_text_atomic(out / "schedule.csv", res.to_csv())
-        res.plot(out / "plan.png")
-    if args.json:
-        write_json_atomic(args.json, data)
+            print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
+        write_json_atomic(out_dir / "plan.json", data)
+        write_text_atomic(out_dir / "schedule.csv", res.to_csv())
+        res.plot(out_dir / "plan.png")
+    if json_path is not None:
+        write_json_atomic(json_path, data)
     return 0

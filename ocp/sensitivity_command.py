@@ -5,7 +5,7 @@ import sys
 
 from models.params import load as load_params
 
-from ._io import write_json_atomic
+from ._io import check_output_file, write_json_atomic
 from .plan import PlanOptions, plan
 from .sensitivity import SKIPPED, sensitivities
 from .solve import SolverOptions
@@ -14,6 +14,7 @@ from .solve import SolverOptions
 def sensitivity_command(args) -> int:
     from missions import load_mission
 
+    json_path = check_output_file(args.json, "--json")  # checked before any work
     params = load_params(args.params)
     mission = load_mission(args.mission)
     res = plan(mission, params, PlanOptions(solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet))
@@ -31,7 +32,7 @@ def sensitivity_command(args) -> int:
     for s in sorted(sens, key=lambda s: -abs(s.elasticity) if s.elasticity == s.elasticity else 0):
         el = s.elasticity / e if e > 0 and s.value not in (float("inf"),) else 0.0
         print(f"{s.name:34s} {s.value:12.6g} {s.derivative_J_per_unit:20.6g} {el:17.4f}")
-    if args.json:
+    if json_path is not None:
         data = {
             "parameters": params.to_dict(),
             "mission": {"name": res.mission.name, "duration_s": res.mission.duration_s,
@@ -48,5 +49,5 @@ def sensitivity_command(args) -> int:
             "cvt": res.configs["cvt"].resolved(),
             "direct": res.configs["direct"].resolved(),
         }
-        write_json_atomic(args.json, data)
+        write_json_atomic(json_path, data)
     return 0

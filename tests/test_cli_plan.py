@@ -187,3 +187,19 @@ def test_borealtc_terrain_labels_are_planned_through_the_mapping(tmp_path):
     js = tmp_path / "p.json"
     assert main(["plan", str(mission), "--json", str(js), "--quiet"]) == 0
     assert json.loads(js.read_text())["solver"]["status"] == "Solve_Succeeded"
+
+
+@pytest.mark.parametrize("bad", ["dir", "file-as-dir"])
+def test_bad_json_path_rejected_before_any_work(tmp_path, small_mission, capsys, bad):
+    """A --json that cannot be written stops the command before planning: no --out files."""
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("x")
+    target = tmp_path / "adir" if bad == "dir" else tmp_path / "afile" / "p.json"
+    expect_error(capsys, ["plan", str(small_mission), "--out", str(tmp_path / "out"), "--json", str(target),
+                          "--quiet"], "--json", tmp_path=tmp_path)
+
+
+def test_out_naming_a_file_is_rejected(tmp_path, small_mission, capsys):
+    (tmp_path / "afile").write_text("x")
+    err = expect_error(capsys, ["plan", str(small_mission), "--out", str(tmp_path / "afile"), "--quiet"], "--out")
+    assert "not a folder" in err
