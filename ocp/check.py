@@ -93,6 +93,7 @@ from pathlib import Path
 
 import numpy as np
 
+from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
 from models import params as P
 from models.design import Configuration, resolve
 from models.errors import ConvergenceError, InfeasibleError, InputError, suggest
@@ -335,6 +336,8 @@ def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict
                                       "a finite number (percent; negative is downhill)")
     if "speed_m_s" in q.keys:
         v = _number(f"{at}.speed_m_s", table["speed_m_s"], "a finite number >= 0 (m/s)")
+        if v > MAX_SPEED_M_S:
+            raise InputError(f"{at}.speed_m_s = {v!r}: must be {SPEED_ALLOWED}")
         if v < 0 or (qn == "max_grade_percent_at" and v <= 0):
             raise InputError(f"{at}.speed_m_s = {v!r}: must be "
                              + ("> 0 m/s (at a standstill the motors are off)" if qn == "max_grade_percent_at"

@@ -35,6 +35,11 @@ from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, sol
 from .transcription import transcribe
 
 
+#: The most collocation intervals one plan builds (a 24-h mission at 1 s is 86,400; memory
+#: grows about 20 kB per interval with IPOPT and MUMPS).
+MAX_INTERVALS = 200_000
+
+
 @dataclass(frozen=True)
 class PlanOptions:
     """How the mission is transcribed and solved."""
@@ -204,6 +209,12 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     if not options.max_interval_s > 0:
         raise InputError(f"max interval {options.max_interval_s!r} s: must be > 0")
     n_given = md.time_s.size - 1
+    h = np.diff(md.time_s)
+    n_split = int(np.sum(np.maximum(options.refine, np.ceil(h / options.max_interval_s - 1e-9))))
+    if n_split > MAX_INTERVALS:
+        raise InputError(f"the mission would need {n_split} collocation intervals ({md.duration_s:g} s at "
+                         f"most {options.max_interval_s:g} s each, refine {options.refine}); at most "
+                         f"{MAX_INTERVALS} are planned: raise --max-interval or plan a shorter mission")
     md = md.refined(options.refine, options.max_interval_s)
     if md.time_s.size - 1 != n_given:
         _log(options, f"cvtplan: {n_given} mission intervals split into {md.time_s.size - 1} "

@@ -249,3 +249,10 @@ def test_in_motion_start_fixes_the_initial_ratio_and_bounds_the_gain():
     worth = rotor0 * res.bound.battery_energy_J / res.bound.track_energy_J
     assert res.cvt.battery_energy_J >= res.bound.battery_energy_J - worth
     assert res.cvt.battery_energy_J < res.bound.battery_energy_J  # and the gain is real here
+
+
+def test_a_mission_too_long_to_plan_is_an_input_error():
+    t = np.array([0.0, 1e10])
+    m = MissionData("long", t, np.array([0.0, 1.0]), ("asphalt",) * 2, np.zeros(2))
+    with pytest.raises(InputError, match="collocation intervals"):
+        plan(m, params())
