@@ -465,22 +465,27 @@ def from_dict(data: dict, where: str = "") -> Parameters:
     return dataclasses.replace(base, **changes)
 
 
-def load(path: str | Path | None) -> Parameters:
-    """Read a parameter TOML file (None: the paper preset)."""
-    if path is None:
-        return paper_preset()
+def read_toml(path: str | Path, what: str) -> dict:
+    """A TOML file as a dict; a missing, unreadable or malformed file is an InputError
+    naming it (TOML syntax errors keep tomllib's line and column)."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise InputError(f"{p}: parameter file not found") from None
+        raise InputError(f"{p}: {what} not found") from None
     except (UnicodeDecodeError, IsADirectoryError, PermissionError) as e:
-        raise InputError(f"{p}: cannot read parameter file ({e})") from None
+        raise InputError(f"{p}: cannot read {what} ({e})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{p}: not valid TOML: {e}") from None
-    return from_dict(data, where=f"{p}: ")
+
+
+def load(path: str | Path | None) -> Parameters:
+    """Read a parameter TOML file (None: the paper preset)."""
+    if path is None:
+        return paper_preset()
+    return from_dict(read_toml(path, "parameter file"), where=f"{Path(path)}: ")
 
 
 def _toml_value(v) -> str:

@@ -87,13 +87,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
+from models.params import read_toml
 from models import params as P
 from models.design import Configuration, resolve
 from models.errors import ConvergenceError, InfeasibleError, InputError, suggest
@@ -194,19 +194,6 @@ class CheckConfig:
     planner: PlanOptions = field(default_factory=PlanOptions)
 
 
-def _read_toml(path: Path, what: str) -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: {what} not found") from None
-    except (UnicodeDecodeError, IsADirectoryError, PermissionError) as e:
-        raise InputError(f"{path}: cannot read {what} ({e})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: not valid TOML: {e}") from None
-
-
 def _number(where: str, value, allowed: str = "a finite number") -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise InputError(f"{where} = {value!r}: must be {allowed}")
@@ -231,7 +218,7 @@ def _parameters(path: Path, data: dict) -> P.Parameters:
             base = P.load(file)  # validates the file on its own, errors naming it
         except InputError as e:
             raise InputError(f"{path}: params = {src!r}: {e}") from None
-        raw = _read_toml(file, "parameter file")
+        raw = read_toml(file, "parameter file")
     if not inline:
         return base
     merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
@@ -366,7 +353,7 @@ def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict
 def load_config(path) -> CheckConfig:
     """Read and validate a check config; every error is an InputError naming its place."""
     path = Path(path)
-    data = _read_toml(path, "check config")
+    data = read_toml(path, "check config")
     for k in data:
         if k not in TOP_KEYS:
             raise InputError(f"{path}: unknown key {k!r}{suggest(k, TOP_KEYS)}; known: {', '.join(TOP_KEYS)}")

@@ -29,21 +29,7 @@ FIGURES = ["fig1_cvt_efficiency.png", "fig2_powertrain_efficiency.png",
            "fig8_speed_histogram.png"]
 
 
-@pytest.fixture(scope="module")
-def out(tmp_path_factory):
-    d = tmp_path_factory.mktemp("repro") / "out"
-    assert main(["reproduce", "--out", str(d)]) == 0
-    return d
-
-
-@pytest.fixture(scope="module")
-def doc(out):
-    return json.loads((out / "reproduction.json").read_text())
-
-
-@pytest.fixture(scope="module")
-def claims(doc):
-    return {c["id"]: c for c in doc["claims"]}
+# out, doc, claims: one reproduce run for the session (tests/conftest.py)
 
 
 def test_claims_structure(doc, claims):

@@ -7,7 +7,6 @@ form E_nom / (P_R (P / P_R)^N).  No expected value is read from the code under t
 """
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -21,7 +20,6 @@ from models.params import paper_preset
 from models.terrain import terrain_by_name
 from ocp import effective as E
 from ocp import reproduce as R
-from ocp.cli import main
 
 REQUIRED_IDS = [
     "table3.no_load_speed_rad_s", "table3.no_load_current_A", "table3.armature_resistance_ohm",
@@ -141,21 +139,7 @@ def asphalt():
     return terrain_by_name("asphalt")
 
 
-@pytest.fixture(scope="module")
-def out(tmp_path_factory):
-    d = tmp_path_factory.mktemp("repro_missions") / "out"
-    assert main(["reproduce", "--out", str(d)]) == 0
-    return d
-
-
-@pytest.fixture(scope="module")
-def doc(out):
-    return json.loads((out / "reproduction.json").read_text())
-
-
-@pytest.fixture(scope="module")
-def claims(doc):
-    return {c["id"]: c for c in doc["claims"]}
+# out, doc, claims: one reproduce run for the session (tests/conftest.py)
 
 
 # ---------------------------------------------------------------------------- every claim
