@@ -298,8 +298,8 @@ def design_report(params, configs) -> str:
     cvt = configs["cvt"]
     if p.sizing.cvt_motor == "shared":
         L += ["CVT", "",
-              f"  shares the direct-drive motor and fixed gear (sizing.cvt_motor = \"shared\", "
-              f"the paper's Figs. 2-4);",
+              "  shares the direct-drive motor and fixed gear (sizing.cvt_motor = \"shared\", "
+              "the paper's Figs. 2-4);",
               f"  mass {configs['direct'].mass_kg:.4f} + {p.robot.motor_count} x {p.cvt.mass_kg:g} kg CVT "
               f"= {cvt.mass_kg:.4f} kg; ratio range {p.cvt.ratio_min:g}-{p.cvt.ratio_max:g}"]
     else:

@@ -838,7 +838,7 @@ def _added_mass_crossover(study: Study):
                "eq. 12; Fig. 7), CVT lower below; Brent's method between grid brackets; all "
                "crossings below the direct top speed: "
                + ", ".join(f"{r:.4f}" for r in a.power_crossovers_m_s)
-               + f" m/s; the powertrain efficiencies (Fig. 2 measure) of this pair cross at "
+               + " m/s; the powertrain efficiencies (Fig. 2 measure) of this pair cross at "
                + _fmt(a.crossover_m_s, 4, True) + " m/s",
             {"crossovers_m_s": a.power_crossovers_m_s, "efficiency_crossover_m_s": a.crossover_m_s,
              "mass_kg": {"direct": d.mass_kg, "cvt": c.mass_kg},
