@@ -25,12 +25,12 @@ def plan_figure(res, path=None):
     ax[1].axhline(cvt.cvt.ratio_min, color="C3", ls="--", lw=0.8)
     ax[1].axhline(1.0, color="0.6", ls=":", lw=0.8, label="ratio 1 (kink of eq. 5)")
     ax[1].set_ylabel("CVT ratio [-]")
-    ax[1].legend(loc="upper right", fontsize=8)
+    ax[1].legend(loc="lower left", ncol=3, fontsize=8)
     ax[2].plot(t, s["cvt"]["motor_voltage_V"], color="C0", lw=1, label="CVT")
     ax[2].plot(t, s["direct"]["motor_voltage_V"], color="C1", lw=1, label="direct drive")
     ax[2].axhline(cvt.motor.max_voltage_V, color="C3", ls="--", lw=0.8, label="max voltage")
     ax[2].set_ylabel("motor voltage [V]")
-    ax[2].legend(loc="upper right", fontsize=8)
+    ax[2].legend(loc="upper left", ncol=3, fontsize=8)
     e_c = s["cvt"]["battery_energy_J"] / 3600
     e_d = s["direct"]["battery_energy_J"] / 3600
     ax[3].plot(t, e_c, color="C0", label=f"CVT: {res.cvt.battery_energy_J / 3600:.2f} Wh")
