@@ -25,7 +25,7 @@ import os
 import tomllib
 from pathlib import Path
 
-from models.errors import InputError, suggest
+from models.errors import InputError, reject_unknown_keys
 
 from . import _values
 from ._files import decode_utf8, read_bytes, write_text_atomic
@@ -53,10 +53,7 @@ def parse_toml(data: bytes | str, source: str = "<toml>") -> Mission:
 def mission_from_dict(doc: dict, source: str) -> Mission:
     """The mission of a parsed TOML document (see the module docstring for the keys)."""
     where = f"{source}: "
-    for key in doc:
-        if key not in TOP_KEYS:
-            raise InputError(f"{where}unknown key {key!r}{suggest(key, TOP_KEYS)}; "
-                             f"known keys: {', '.join(TOP_KEYS)}")
+    reject_unknown_keys(doc, TOP_KEYS, where)
     if "segment" not in doc:
         raise InputError(f"{where}no segments: give at least one [[segment]] table")
     tables = doc["segment"]
@@ -74,10 +71,7 @@ def mission_from_dict(doc: dict, source: str) -> Mission:
 
 
 def _segment(table: dict, where: str) -> Segment:
-    for key in table:
-        if key not in SEGMENT_KEYS:
-            raise InputError(f"{where}: unknown key {key!r}{suggest(key, SEGMENT_KEYS)}; "
-                             f"segment keys: {', '.join(SEGMENT_KEYS)}")
+    reject_unknown_keys(table, SEGMENT_KEYS, f"{where}: ", label="segment keys")
     for key in _REQUIRED_SEGMENT_KEYS:
         if key not in table:
             raise InputError(f"{where}: missing {key}")

@@ -22,3 +22,15 @@ def suggest(name: str, known) -> str:
     if not close:
         return ""
     return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
+
+
+def reject_unknown_keys(table, known, where: str, prefix: str = "", label: str = "known keys") -> None:
+    """InputError naming the first key of ``table`` not in ``known``, with near-misses.
+
+    ``where`` prefixes the message (e.g. ``"file.toml: "``); a ``prefix`` such as
+    ``"planner."`` is shown before the bare key, otherwise the key is quoted.
+    """
+    for k in table:
+        if k not in known:
+            name = f"{prefix}{k}" if prefix else repr(k)
+            raise InputError(f"{where}unknown key {name}{suggest(str(k), known)}; {label}: {', '.join(known)}")

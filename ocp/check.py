@@ -96,7 +96,7 @@ from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
 from models.params import read_toml
 from models import params as P
 from models.design import Configuration, resolve
-from models.errors import ConvergenceError, InfeasibleError, InputError, suggest
+from models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
 from models.terrain import Terrain, terrain_by_name
 
 from . import _io
@@ -236,10 +236,7 @@ def _planner(path: Path, data) -> PlanOptions:
         return PlanOptions()
     if not isinstance(data, dict):
         raise InputError(f"{path}: planner = {data!r}: must be a table ([planner])")
-    for k in data:
-        if k not in PLANNER_KEYS:
-            raise InputError(f"{path}: unknown key planner.{k}{suggest(k, PLANNER_KEYS)}; "
-                             f"known: {', '.join(PLANNER_KEYS)}")
+    reject_unknown_keys(data, PLANNER_KEYS, f"{path}: ", prefix="planner.", label="known")
     scheme = data.get("scheme", "radau")
     degree = data.get("degree", 3)
     max_iter = data.get("max_iter", 3000)
@@ -286,10 +283,7 @@ def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict
     at = f"{path}: requirement[{i}]"
     if not isinstance(table, dict):
         raise InputError(f"{at}: must be a table ([[requirement]])")
-    for k in table:
-        if k not in REQUIREMENT_KEYS:
-            raise InputError(f"{at}: unknown key {k!r}{suggest(k, REQUIREMENT_KEYS)}; "
-                             f"known keys: {', '.join(REQUIREMENT_KEYS)}")
+    reject_unknown_keys(table, REQUIREMENT_KEYS, f"{at}: ")
     if "quantity" not in table:
         raise InputError(f"{at}: no quantity; give quantity = one of {', '.join(QUANTITIES)}")
     qn = table["quantity"]
@@ -354,9 +348,7 @@ def load_config(path) -> CheckConfig:
     """Read and validate a check config; every error is an InputError naming its place."""
     path = Path(path)
     data = read_toml(path, "check config")
-    for k in data:
-        if k not in TOP_KEYS:
-            raise InputError(f"{path}: unknown key {k!r}{suggest(k, TOP_KEYS)}; known: {', '.join(TOP_KEYS)}")
+    reject_unknown_keys(data, TOP_KEYS, f"{path}: ", label="known")
     params = _parameters(path, data)
     planner = _planner(path, data.get("planner"))
     reqs = data.get("requirement")

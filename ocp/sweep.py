@@ -110,7 +110,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import ConvergenceError, InfeasibleError, InputError, suggest
+from models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
 from models.params import SECTIONS, Parameters, from_dict, paper_preset
 from models.params import load as load_params
 
@@ -300,10 +300,8 @@ def _options(table, where: str) -> dict:
     if not isinstance(table, dict):
         raise InputError(f"{where}options must be a table ([options])")
     out = dict(DEFAULT_OPTIONS)
+    reject_unknown_keys(table, OPTION_KEYS, where, prefix="options.", label="known")
     for k, v in table.items():
-        if k not in OPTION_KEYS:
-            raise InputError(f"{where}unknown key options.{k}{suggest(str(k), OPTION_KEYS)}; "
-                             f"known: {', '.join(OPTION_KEYS)}")
         if k == "scheme":
             if not isinstance(v, str):
                 raise InputError(f"{where}options.scheme = {v!r}: must be \"radau\" or \"legendre\"")
@@ -343,9 +341,7 @@ def load_sweep(config, base_dir: str | os.PathLike | None = None) -> Sweep:
         raise InputError(f"sweep config {config!r}: give a TOML file path or a dict")
     w = f"{src}: "
 
-    for k in raw:
-        if k not in CONFIG_KEYS:
-            raise InputError(f"{w}unknown key {k!r}{suggest(str(k), CONFIG_KEYS)}; known: {', '.join(CONFIG_KEYS)}")
+    reject_unknown_keys(raw, CONFIG_KEYS, w, label="known")
     name = raw.get("name", stem)
     if not isinstance(name, str) or not name.strip():
         raise InputError(f"{w}name = {name!r}: must be a non-empty string")
