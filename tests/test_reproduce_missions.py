@@ -21,13 +21,7 @@ from models.terrain import terrain_by_name
 from ocp import effective as E
 from ocp import reproduce as R
 
-REQUIRED_IDS = [
-    "table3.no_load_speed_rad_s", "table3.no_load_current_A", "table3.armature_resistance_ohm",
-    "table3.motor_constant_Nm_per_A", "table3.fixed_gear_ratio", "fig2.crossover_speed_m_s",
-    "fig3.max_speed_gain_percent", "fig3.motor_peak_efficiency_speed_share_percent",
-    "fig4.low_speed_ratio", "fig4.plateau_ratio", "fig5.offset_recovered_percent",
-    "sec5.effective_efficiency_direct", "sec5.effective_efficiency_cvt",
-]
+from test_reproduce import REQUIRED_IDS  # noqa: E402  (the INTERFACE.md claim ids, listed once)
 EXTRA_IDS = ["sec5.effective_efficiency_gain_percent", "fig7.crossover_speed_m_s"]
 
 # Paper inputs, written out for the hand computations.
