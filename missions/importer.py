@@ -22,8 +22,21 @@ What the importer assumes and does, in order:
   taken afterwards (a reversal passes through 0 m/s); terrain holds forward.  The grid
   ends at the last point within the log, so a tail shorter than ``dt`` is dropped.
   Mission time starts at 0; the log's first time stamp is in the report.
-* **Terrain**: ``terrain`` (a Table I name) for the whole log, or ``terrain_col``, a log
-  column mapped with :data:`LOG_TERRAIN_MAP` (any case; Table I names map to themselves).
+* **Gaps**: an interval between kept samples longer than ``max_gap_s`` (default
+  :data:`DEFAULT_MAX_GAP_S` = 5 s) is a gap: the log was not recording, and any speed put
+  there is invented.  ``gap`` says what to do (:data:`GAP_RULES`):
+
+  - ``"error"`` (default): an InputError naming the line (message) after the gap;
+  - ``"standstill"``: the robot is taken at rest in the gap: grid points strictly inside
+    it get speed 0 (the mission ramps to and from 0 over one grid step at each end);
+  - ``"split"``: one mission per piece between gaps, each resampled from its own first
+    sample (same ``dt`` for all); a piece shorter than one ``dt`` cannot be a mission and
+    is dropped and reported (:func:`import_log_pieces`);
+  - ``"interpolate"``: the speed is interpolated linearly across the gap (the old
+    behaviour), and reported.
+* **Terrain**: ``terrain`` for the whole log, or ``terrain_col``, a log column of labels.
+  Both go through one mapping, :data:`LOG_TERRAIN_MAP` (any case; spaces and hyphens read
+  as underscores; Table I names map to themselves; :data:`TERRAIN_MAP_TEXT` lists it).
   With both, ``terrain`` fills unlabelled cells; with the column alone an unlabelled cell
   takes the previous label (the first label before any), counted in the report.
 
@@ -36,7 +49,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -46,20 +59,38 @@ from models.terrain import TERRAINS
 from . import _values
 from ._files import read_bytes
 from ._table import Table, table_from_bytes
-from .mission import (MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S, NEED_TWO_SAMPLES, TIME_ALLOWED, Mission,
-                      checked_terrain)
+from .mission import MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S, NEED_TWO_SAMPLES, TIME_ALLOWED, Mission
 
-#: Log terrain labels (lower case) to Table I terrains.  BorealTC's labels are not Table I
-#: names; the choices: indoor flooring is a hard smooth floor -> tile; sandy loam is a
-#: loose natural soil -> dirt; snow has no Table I entry and is the most resistive ground
-#: of the logs -> brush, Table I's most resistive terrain (a conservative stand-in: it
-#: over- rather than under-states the energy).
+#: Log terrain labels (lower case) to Table I terrains, for ``--terrain`` and
+#: ``--terrain-col`` alike.  BorealTC's labels are not Table I names; the choices (nearest
+#: Table I terrain by what the ground does to a track):
+#:
+#: * flooring: indoor flooring is a hard smooth floor -> tile;
+#: * sandy_loam: a loose natural soil -> dirt;
+#: * snow: no Table I entry, the most resistive ground of the logs (the track sinks and
+#:   compacts it) -> brush, Table I's most resistive terrain (a conservative stand-in: it
+#:   over- rather than under-states the energy);
+#: * ice: hard, smooth and non-deforming, so the loss is the track's own rolling loss with
+#:   no sinkage, as on a hard smooth floor -> tile.  Gravel has a lower k, but its loss is
+#:   that of a loose bed, not of a rigid surface; tile is the nearer kind of ground.  The
+#:   model has no slip, so ice's low traction is not represented.
 LOG_TERRAIN_MAP: dict[str, str] = {
     **{name: name for name in TERRAINS},
     "flooring": "tile",
     "sandy_loam": "dirt",
     "snow": "brush",
+    "ice": "tile",
 }
+
+#: The mapping in words, for help texts and error messages.
+TERRAIN_MAP_TEXT = (f"Table I terrains ({', '.join(TERRAINS)}) as they are, and the log labels "
+                    + ", ".join(f"{k}->{v}" for k, v in LOG_TERRAIN_MAP.items() if k not in TERRAINS)
+                    + " (any case)")
+
+#: What ``gap`` may be (module docstring).
+GAP_RULES = ("error", "standstill", "split", "interpolate")
+#: Default longest interval between two log samples that is not a gap, in seconds.
+DEFAULT_MAX_GAP_S = 5.0
 
 TURN_MIN_SIDE_M_S = 0.01
 TURN_MAX_MEAN_SHARE = 0.25
@@ -93,6 +124,13 @@ class ImportReport:
     unlabelled_s: float
     max_speed_m_s: float
     distance_m: float
+    gap_rule: str = "error"
+    max_gap_s: float = DEFAULT_MAX_GAP_S
+    gaps: tuple[tuple[float, float], ...] = ()  # (start in log time from its first sample, length), s
+    piece: int = 1  # with gap "split": this mission's piece (from 1) of ``pieces``
+    pieces: int = 1
+    pieces_dropped: tuple[str, ...] = ()  # where each piece shorter than one sample period began
+    time_note: str = ""
 
     def lines(self) -> list[str]:
         terr = ", ".join(f"{k} {v:.1f} s" for k, v in self.terrain_seconds)
@@ -100,8 +138,10 @@ class ImportReport:
             f"imported {self.source}",
             f"  samples: {self.samples_read} read, {self.non_increasing_dropped} with a non-increasing "
             f"time stamp dropped",
-            f"  time ({self.time_column}): {self.log_duration_s:.2f} s from {self.log_start_time_s:g} s, "
-            f"median period {self.median_log_period_s:.4g} s, largest gap {self.max_log_gap_s:.4g} s",
+            f"  time ({self.time_column}{self.time_note}): {self.log_duration_s:.2f} s from "
+            f"{self.log_start_time_s:.9g} s, median period {self.median_log_period_s:.4g} s, "
+            f"largest interval {self.max_log_gap_s:.4g} s",
+            self._gap_line(),
             f"  resampled: every {self.sample_period_s:g} s, {self.samples_written} samples "
             f"({self.tail_dropped_s:.3g} s tail dropped)",
             f"  speed: |mean of {', '.join(self.speed_columns)}|, max {self.max_speed_m_s:.3f} m/s, "
@@ -116,6 +156,21 @@ class ImportReport:
             out.append(f"  unlabelled terrain: {self.unlabelled_samples} samples, {self.unlabelled_s:.1f} s, "
                        "filled as described above")
         return out
+
+    def _gap_line(self) -> str:
+        head = f"  gaps longer than {self.max_gap_s:g} s (--max-gap-s): "
+        if not self.gaps:
+            return head + "none"
+        shown = ", ".join(f"{length:.4g} s at {at:.4g} s" for at, length in self.gaps[:5])
+        more = f" and {len(self.gaps) - 5} more" if len(self.gaps) > 5 else ""
+        total = sum(length for _, length in self.gaps)
+        what = {"standstill": "taken as standstill",
+                "interpolate": "speed interpolated linearly across them",
+                "split": f"split: this is piece {self.piece} of {self.pieces}"}[self.gap_rule]
+        if self.pieces_dropped:
+            what += (f" ({len(self.pieces_dropped)} piece(s) shorter than one sample period dropped, "
+                     f"at {', '.join(self.pieces_dropped)})")
+        return head + f"{len(self.gaps)} ({total:.4g} s: {shown}{more}), {what}"
 
     def __str__(self):
         return "\n".join(self.lines())
@@ -132,6 +187,55 @@ def nice_period_s(period_s: float) -> float:
     return round(period_s, digits)
 
 
+def _terrain_key(label) -> str:
+    return str(label).strip().lower().replace(" ", "_").replace("-", "_")
+
+
+def log_terrain(label) -> str | None:
+    """The Table I terrain of a log label through :data:`LOG_TERRAIN_MAP`, or None."""
+    return LOG_TERRAIN_MAP.get(_terrain_key(label))
+
+
+def checked_log_terrain(key: str, label) -> str:
+    """:func:`log_terrain`, or an InputError ``key = 'label': must be ...`` with near names."""
+    mapped = log_terrain(label)
+    if mapped is None:
+        raise InputError(f"{key} = {_values.show_value(label)}: no Table I terrain for this label"
+                         f"{suggest(_terrain_key(label), LOG_TERRAIN_MAP)}; mapped: {TERRAIN_MAP_TEXT}")
+    return mapped
+
+
+def given_terrain_text(given, terrain: str) -> str:
+    """How a terrain given for the whole log reads in the report ("snow->brush (given)")."""
+    shown = str(given).strip()
+    return f"{terrain} (given)" if shown == terrain else f"{shown}->{terrain} (given)"
+
+
+@dataclass(frozen=True)
+class LogSamples:
+    """A drive log read from any source (CSV, ROS bag), before resampling.
+
+    ``time_s`` strictly increasing; ``sides_m_s`` one column per side/wheel speed (m/s);
+    ``terrain`` the Table I terrain per sample.  ``where(k)`` locates sample ``k`` for
+    error messages (``file:line`` or ``bag: topic message n``).
+    """
+
+    source: str
+    time_name: str
+    speed_names: tuple[str, ...]
+    time_s: np.ndarray
+    start_time_s: float
+    sides_m_s: np.ndarray
+    terrain: np.ndarray
+    terrain_source: str
+    unlabelled: np.ndarray
+    samples_read: int
+    dropped: int
+    where: Callable[[int], str]
+    time_note: str = ""
+    speed_rule: str = ""
+
+
 def import_log(
     path: str | os.PathLike,
     time_col: str,
@@ -140,29 +244,78 @@ def import_log(
     terrain_col: str | None = None,
     sample_period_s: float | None = None,
     name: str | None = None,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    gap: str = "error",
 ) -> tuple[Mission, ImportReport]:
-    """Read a drive log and return the mission and the import report (module docstring)."""
+    """Read a drive log and return the mission and the import report (module docstring).
+
+    ``gap = "split"`` gives several missions: use :func:`import_log_pieces` for it.
+    """
+    return _single(import_log_pieces(path, time_col, speed_cols, terrain, terrain_col, sample_period_s,
+                                     name, max_gap_s, _not_split(gap)))
+
+
+def import_log_pieces(
+    path: str | os.PathLike,
+    time_col: str,
+    speed_cols: Sequence[str],
+    terrain: str | None = None,
+    terrain_col: str | None = None,
+    sample_period_s: float | None = None,
+    name: str | None = None,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    gap: str = "error",
+) -> list[tuple[Mission, ImportReport]]:
+    """:func:`import_log` for any ``gap`` rule: one (mission, report) per piece of the log
+    (one unless ``gap = "split"``; then the missions are named ``name-1``, ``name-2``, ...)."""
     source = str(path)
     table = table_from_bytes(read_bytes(path, "log file"), source)
-    return log_to_mission(table, time_col, speed_cols, terrain, terrain_col, sample_period_s,
-                          name or Path(source).stem)
+    return log_to_missions(table, time_col, speed_cols, terrain, terrain_col, sample_period_s,
+                           name or Path(source).stem, max_gap_s, gap)
 
 
 def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terrain: str | None,
-                   terrain_col: str | None, sample_period_s: float | None, name: str
-                   ) -> tuple[Mission, ImportReport]:
+                   terrain_col: str | None, sample_period_s: float | None, name: str,
+                   max_gap_s: float = DEFAULT_MAX_GAP_S, gap: str = "error") -> tuple[Mission, ImportReport]:
     """:func:`import_log` on a parsed table."""
+    return _single(log_to_missions(table, time_col, speed_cols, terrain, terrain_col, sample_period_s,
+                                   name, max_gap_s, _not_split(gap)))
+
+
+def _not_split(gap: str) -> str:
+    if gap == "split":
+        raise InputError("gap = 'split' gives several missions: use import_log_pieces (or "
+                         "missions_from_samples), which returns one per piece")
+    return gap
+
+
+def _single(pieces):
+    (only,) = pieces
+    return only
+
+
+def log_to_missions(table: Table, time_col: str, speed_cols: Sequence[str], terrain: str | None,
+                    terrain_col: str | None, sample_period_s: float | None, name: str,
+                    max_gap_s: float = DEFAULT_MAX_GAP_S, gap: str = "error"
+                    ) -> list[tuple[Mission, ImportReport]]:
+    """:func:`import_log_pieces` on a parsed table."""
     source = table.source
     speed_cols = (speed_cols,) if isinstance(speed_cols, str) else tuple(speed_cols)
     if not speed_cols:
         raise InputError("speed columns: give at least one")
-    if terrain is None and terrain_col is None:
-        raise InputError(f"{source}: no terrain: give a Table I terrain ({', '.join(TERRAINS)}) "
-                         "or a terrain column to map")
-    if terrain is not None:
-        terrain = checked_terrain("terrain", terrain)
+    # Columns first: a misspelt column is the first thing to fix, terrain or not.
     t_col = table.column(time_col)
     v_cols = [table.column(c) for c in speed_cols]
+    if terrain_col is not None:
+        table.column(terrain_col)
+    if terrain is None and terrain_col is None:
+        raise InputError(f"{source}: no terrain: give --terrain T for the whole log ({TERRAIN_MAP_TEXT}) "
+                         "or --terrain-col C, a column of such labels")
+    given = terrain
+    if terrain is not None:
+        terrain = checked_log_terrain("terrain", terrain)
+    gap = check_gap_rule(gap)
+    max_gap_s = check_max_gap(max_gap_s)
     if len(table.rows) < 2:
         raise InputError(f"{source}: {len(table.rows)} data rows: {NEED_TWO_SAMPLES}")
     t = _bounded_column(table, t_col, TIME_ALLOWED, MAX_ABS_TIME_S)
@@ -175,13 +328,84 @@ def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terra
     t, sides = t[keep], sides[keep]
     if t.size < 2:
         raise InputError(f"{source}: fewer than 2 samples with increasing time stamps: {NEED_TWO_SAMPLES}")
+    labels, terrain_source, unlabelled = _terrain_labels(table, rows, terrain, terrain_col)
+    if terrain_col is None:
+        terrain_source = given_terrain_text(given, terrain)
+    samples = LogSamples(
+        source=source, time_name=time_col, speed_names=speed_cols, time_s=t - t[0], start_time_s=float(t[0]),
+        sides_m_s=sides, terrain=labels, terrain_source=terrain_source, unlabelled=unlabelled,
+        samples_read=len(table.rows), dropped=int(len(table.rows) - t.size),
+        where=lambda k: f"{source}:{table.lines[rows[k]]}",
+        speed_rule=f"|mean of {', '.join(speed_cols)}|")
+    return missions_from_samples(samples, sample_period_s, name, max_gap_s, gap)
+
+
+def check_gap_rule(gap) -> str:
+    if gap not in GAP_RULES:
+        raise InputError(f"gap = {_values.show_value(gap)}: must be one of {', '.join(GAP_RULES)}"
+                         f"{suggest(str(gap), GAP_RULES)}")
+    return gap
+
+
+def check_max_gap(max_gap_s) -> float:
+    return _values.number("largest interval that is not a gap (--max-gap-s)", max_gap_s,
+                          "a finite number > 0 s", lambda f: f > 0)
+
+
+def missions_from_samples(s: LogSamples, sample_period_s: float | None, name: str,
+                          max_gap_s: float = DEFAULT_MAX_GAP_S, gap: str = "error"
+                          ) -> list[tuple[Mission, ImportReport]]:
+    """Resample a log onto a uniform grid and apply the gap rule (module docstring).
+
+    One (mission, report) per piece; more than one only with ``gap = "split"``.
+    """
+    gap = check_gap_rule(gap)
+    max_gap_s = check_max_gap(max_gap_s)
+    t = s.time_s
     periods = np.diff(t)
-    weight_s = np.append(periods, 0.0)
     median_period = float(np.median(periods))
     dt = (nice_period_s(median_period) if sample_period_s is None
           else _values.number("sample period (--dt)", sample_period_s,
                               f"a finite number > 0 and <= {MAX_ABS_TIME_S:g} s",
                               lambda f: 0 < f <= MAX_ABS_TIME_S))
+    big = np.flatnonzero(periods > max_gap_s)
+    if big.size and gap == "error":
+        k = int(big[0])
+        more = f" (and {big.size - 1} more)" if big.size > 1 else ""
+        raise InputError(
+            f"{s.where(k + 1)}: a gap of {periods[k]:.6g} s since the previous sample{more}, longer than "
+            f"--max-gap-s {max_gap_s:g} s: the log was not recording there; choose --gap standstill, "
+            "--gap split or --gap interpolate, or raise --max-gap-s")
+    gaps = tuple((float(t[k] - t[0]), float(periods[k])) for k in big)
+    if gap == "split":
+        bounds = [0, *(int(k) + 1 for k in big), t.size]
+        parts = [(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+        usable = [(a, b) for a, b in parts if float(t[b - 1] - t[a]) * (1 + 1e-12) >= dt]
+        dropped = tuple(s.where(a) for a, b in parts if (a, b) not in usable)
+        if not usable:
+            raise InputError(f"{s.source}: --gap split: each of the {len(parts)} pieces between gaps is "
+                             f"shorter than one sample period {dt:g} s")
+    else:
+        usable, dropped = [(0, t.size)], ()
+    out = []
+    for n, (a, b) in enumerate(usable, start=1):
+        piece_name = f"{name}-{n}" if gap == "split" else name
+        stand = big if gap == "standstill" else np.array([], dtype=int)
+        mission, fields = _resample(s, a, b, dt, piece_name, stand)
+        report = ImportReport(
+            **fields, median_log_period_s=median_period, gap_rule=gap, max_gap_s=max_gap_s, gaps=gaps,
+            piece=n, pieces=len(usable), pieces_dropped=dropped, time_note=s.time_note,
+            source=s.source if gap != "split" else f"{s.source} (piece {n} from {s.where(a)})",
+            time_column=s.time_name, speed_columns=s.speed_names,
+            samples_read=s.samples_read, non_increasing_dropped=s.dropped)
+        out.append((mission, report))
+    return out
+
+
+def _resample(s: LogSamples, a: int, b: int, dt: float, name: str, standstill_gaps: np.ndarray):
+    """Mission and report fields of samples ``a:b`` of ``s`` (module docstring)."""
+    t = s.time_s[a:b]
+    sides = s.sides_m_s[a:b]
     span = float(t[-1] - t[0])
     ratio = span / dt * (1 + 1e-12)
     if not ratio < MAX_SAMPLES:  # floor(ratio) + 1 samples; also catches ratio = inf
@@ -189,37 +413,37 @@ def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terra
                          f"{span:g} s of the log")
     steps = math.floor(ratio)
     if steps < 1:
-        raise InputError(f"{source}: the log lasts {span:g} s, less than one sample period {dt:g} s")
+        raise InputError(f"{s.source}: the log lasts {span:g} s, less than one sample period {dt:g} s")
+    periods = np.diff(t)
+    weight_s = np.append(periods, 0.0)
+    local_gaps = standstill_gaps[(standstill_gaps >= a) & (standstill_gaps < b - 1)] - a
+    weight_s[local_gaps] = 0.0  # time in a gap taken as standstill is neither reversing nor turning
 
     mean = sides.mean(axis=1)
     reversing = mean < 0
     opposite = (sides.max(axis=1) >= TURN_MIN_SIDE_M_S) & (sides.min(axis=1) <= -TURN_MIN_SIDE_M_S)
     turning = opposite & (np.abs(mean) <= TURN_MAX_MEAN_SHARE * np.abs(sides).max(axis=1))
+    unlabelled = s.unlabelled[a:b]
 
-    labels, terrain_source, unlabelled = _terrain_labels(table, rows, terrain, terrain_col)
-
+    rel = t - t[0]
     grid = np.arange(steps + 1) * dt
-    signed = np.interp(grid, t - t[0], mean)
+    signed = np.interp(grid, rel, mean)
+    for k in local_gaps:  # grid points strictly inside a gap: at rest
+        signed[(grid > rel[k]) & (grid < rel[k + 1])] = 0.0
     speed = np.abs(signed)
-    hold = np.clip(np.searchsorted(t - t[0], grid, side="right") - 1, 0, t.size - 1)
-    terrain_grid = labels[hold]
-    description = (f"Imported from the robot log {Path(source).name}: speed |mean({', '.join(speed_cols)})|, "
-                   f"resampled every {dt:g} s; terrain {terrain_source}.")
+    hold = np.clip(np.searchsorted(rel, grid, side="right") - 1, 0, t.size - 1)
+    terrain_grid = s.terrain[a:b][hold]
+    description = (f"Imported from the robot log {Path(s.source).name}: speed {s.speed_rule}, "
+                   f"resampled every {dt:g} s; terrain {s.terrain_source}.")
     mission = Mission(name=name, time_s=grid, speed_m_s=speed, terrain=terrain_grid,
                       description=description)
-    seconds = {}
+    seconds: dict[str, float] = {}
     for lab, w in zip(terrain_grid[:-1].tolist(), np.diff(grid).tolist()):
         seconds[lab] = seconds.get(lab, 0.0) + w
     rev_dist = float(np.sum(np.abs(0.5 * (signed[1:] + signed[:-1])) * dt * (signed[1:] + signed[:-1] < 0)))
-    report = ImportReport(
-        source=source,
-        time_column=time_col,
-        speed_columns=speed_cols,
-        samples_read=len(table.rows),
-        non_increasing_dropped=int(len(table.rows) - t.size),
-        log_start_time_s=float(t[0]),
+    fields = dict(
+        log_start_time_s=float(s.start_time_s + t[0]),
         log_duration_s=span,
-        median_log_period_s=median_period,
         max_log_gap_s=float(periods.max()),
         sample_period_s=dt,
         samples_written=mission.sample_count,
@@ -230,14 +454,14 @@ def log_to_mission(table: Table, time_col: str, speed_cols: Sequence[str], terra
         turn_episodes=_runs(turning),
         turn_samples=int(turning.sum()),
         turn_s=float(weight_s[turning].sum()),
-        terrain_source=terrain_source,
+        terrain_source=s.terrain_source,
         terrain_seconds=tuple(seconds.items()),
         unlabelled_samples=int(unlabelled.sum()),
         unlabelled_s=float(weight_s[unlabelled].sum()),
         max_speed_m_s=mission.max_speed_m_s,
         distance_m=mission.distance_m,
     )
-    return mission, report
+    return mission, fields
 
 
 _SIDE_SPEED_ALLOWED = f"a finite number within +-{MAX_SPEED_M_S:g} m/s (no ground robot drives faster)"
@@ -267,14 +491,13 @@ def _terrain_labels(table: Table, rows: np.ndarray, terrain: str | None, terrain
         if not cell:
             mapped.append(None)
             continue
-        key = cell.lower().replace(" ", "_").replace("-", "_")
-        if key not in LOG_TERRAIN_MAP:
+        label = log_terrain(cell)
+        if label is None:
             raise table.cell_error(int(r), col,
-                                   f"no Table I terrain for this label{suggest(key, LOG_TERRAIN_MAP)}; "
-                                   f"mapped labels: {', '.join(LOG_TERRAIN_MAP)} (or give --terrain "
-                                   "for the whole log)")
-        mapped.append(LOG_TERRAIN_MAP[key])
-        used[cell] = LOG_TERRAIN_MAP[key]
+                                   f"no Table I terrain for this label{suggest(_terrain_key(cell), LOG_TERRAIN_MAP)}"
+                                   f"; mapped: {TERRAIN_MAP_TEXT} (or give --terrain for the whole log)")
+        mapped.append(label)
+        used[cell] = label
     unlabelled = np.array([m is None for m in mapped], dtype=bool)
     mapping = ", ".join(f"{k}->{v}" for k, v in used.items())
     if terrain is not None:

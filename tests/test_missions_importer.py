@@ -165,13 +165,17 @@ def test_terrain_column_is_mapped_and_gaps_take_the_previous_label(tmp_path):
     ([(0, "abc", "x"), (1, 1, "x")], dict(terrain="asphalt"), "log.csv:2:2: value 'abc' in column v: must be a finite number"),
     ([(0, 1, "x"), ("nan", 1, "x")], dict(terrain="asphalt"), "log.csv:3:1: value 'nan' in column time"),
     ([(0, 1, "x"), (1, "1e999", "x")], dict(terrain="asphalt"), "log.csv:3:2: value '1e999' in column v"),
-    ([(0, 1, "x"), (1, 1, "x")], dict(), "no terrain: give a Table I terrain"),
-    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asfalt"), "terrain = 'asfalt': must be a Table I terrain (did you mean 'asphalt'?)"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(), "no terrain: give --terrain T for the whole log"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asfalt"),
+     "terrain = 'asfalt': no Table I terrain for this label (did you mean 'asphalt'?)"),
     ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", terrain_col="terain"), "log.csv:1: no column 'terain' (did you mean 'terrain'?)"),
     ([(0, 1, "x")], dict(terrain="asphalt"), "log.csv: 1 data rows: a mission needs at least 2 samples"),
     ([(0, 1, "x"), (0, 1, "x")], dict(terrain="asphalt"), "fewer than 2 samples with increasing time stamps"),
     ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", sample_period_s=5), "less than one sample period"),
     ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", sample_period_s=0), "sample period (--dt) = 0: must be"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", gap="stop"), "gap = 'stop': must be one of error, "),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", max_gap_s=0), "(--max-gap-s) = 0: must be a finite number > 0"),
+    ([(0, 1, "x"), (1, 1, "x")], dict(terrain="asphalt", gap="split"), "gap = 'split' gives several missions"),
 ])
 def test_bad_logs_name_file_line_and_column(tmp_path, rows, kwargs, message):
     p = write_log(tmp_path, ["time", "v", "terrain"], rows)
@@ -207,3 +211,85 @@ def test_fuzz_logs_give_a_mission_or_an_input_error(rows, dt, with_column):
         return
     assert m.sample_count == r.samples_written >= 2
     assert dict(r.terrain_seconds), "seconds per terrain"
+
+
+def test_a_wrong_speed_column_is_reported_before_the_missing_terrain(tmp_path):
+    p = write_log(tmp_path, ["time", "velL", "velR"], [(0, 1, 1), (1, 1, 1)])
+    with pytest.raises(InputError, match=r"no column 'velX'"):
+        import_log(p, "time", ["velL", "velX"])
+    with pytest.raises(InputError, match=r"no column 'tme'"):
+        import_log(p, "tme", ["velL"])
+
+
+@pytest.mark.parametrize("label, expected", [
+    ("snow", "brush"), ("SNOW", "brush"), ("sandy_loam", "dirt"), ("Sandy Loam", "dirt"), ("sandy-loam", "dirt"),
+    ("flooring", "tile"), ("ICE", "tile"), ("ice", "tile"), ("Asphalt", "asphalt"), ("gravel", "gravel"),
+])
+def test_one_terrain_mapping_for_terrain_and_terrain_col(tmp_path, label, expected):
+    p = write_log(tmp_path, ["time", "v", "terrain"], [(0, 1, label), (0.5, 1, label), (1, 1, label)])
+    by_option, r1 = import_log(p, "time", ["v"], terrain=label)
+    by_column, _ = import_log(p, "time", ["v"], terrain_col="terrain")
+    assert by_option.terrain.tolist() == by_column.terrain.tolist() == [expected] * 3
+    assert expected in r1.terrain_source
+
+
+def test_the_mapping_text_lists_every_label():
+    from missions.importer import TERRAIN_MAP_TEXT
+    for label, terrain in LOG_TERRAIN_MAP.items():
+        assert (label in TERRAIN_MAP_TEXT) and (terrain in TERRAIN_MAP_TEXT)
+    assert "ice->tile" in TERRAIN_MAP_TEXT and "snow->brush" in TERRAIN_MAP_TEXT
+
+
+# A log with one 100 s gap: 1 m/s at 0, 1, 2 s; then 2 m/s at 102, 103, 104 s (lines 2-7).
+GAP_ROWS = [(0, 1), (1, 1), (2, 1), (102, 2), (103, 2), (104, 2)]
+
+
+def test_a_gap_longer_than_max_gap_is_an_error_naming_the_line(tmp_path):
+    p = write_log(tmp_path, ["time", "v"], GAP_ROWS)
+    with pytest.raises(InputError) as e:
+        import_log(p, "time", ["v"], terrain="asphalt")
+    text = str(e.value)
+    assert "log.csv:5: a gap of 100 s since the previous sample, longer than --max-gap-s 5 s" in text, text
+    assert "--gap standstill, --gap split or --gap interpolate" in text
+    m, r = import_log(p, "time", ["v"], terrain="asphalt", max_gap_s=100)  # 100 s is not longer than 100 s
+    assert r.gaps == () and "gaps longer than 100 s (--max-gap-s): none" in str(r)
+
+
+def test_a_gap_at_standstill(tmp_path):
+    p = write_log(tmp_path, ["time", "v"], GAP_ROWS)
+    m, r = import_log(p, "time", ["v"], terrain="asphalt", gap="standstill")
+    assert r.sample_period_s == 1.0 and m.sample_count == 105
+    expected = np.zeros(105)
+    expected[[0, 1, 2]] = 1.0
+    expected[[102, 103, 104]] = 2.0
+    assert m.speed_m_s.tolist() == expected.tolist()
+    # Distance by the trapezoid: 2 m, ramps 0.5 m down and 1 m up, then 4 m.
+    assert m.distance_m == pytest.approx(2 + 0.5 + 1 + 4, abs=1e-12)
+    assert r.gaps == ((2.0, 100.0),)
+    assert "gaps longer than 5 s (--max-gap-s): 1 (100 s: 100 s at 2 s), taken as standstill" in str(r)
+
+
+def test_a_gap_interpolated(tmp_path):
+    p = write_log(tmp_path, ["time", "v"], GAP_ROWS)
+    m, r = import_log(p, "time", ["v"], terrain="asphalt", gap="interpolate")
+    assert m.speed_m_s[52] == pytest.approx(1.5), "halfway through the gap, halfway from 1 to 2 m/s"
+    assert m.distance_m == pytest.approx(2 + 150 + 4, abs=1e-9)
+    assert "speed interpolated linearly across them" in str(r)
+
+
+def test_a_gap_split_into_missions(tmp_path):
+    from missions.importer import import_log_pieces
+    rows = GAP_ROWS + [(200, 3), (300, 1), (300.5, 1), (301, 1)]  # a lone sample at 200 s
+    p = write_log(tmp_path, ["time", "v"], rows)
+    pieces = import_log_pieces(p, "time", ["v"], terrain="asphalt", gap="split", name="run")
+    assert [m.name for m, _ in pieces] == ["run-1", "run-2", "run-3"]
+    times = [m.time_s.tolist() for m, _ in pieces]
+    assert times == [[0, 1, 2], [0, 1, 2], [0, 1]], "each from its own first sample, dt = 1 s (median)"
+    assert [m.speed_m_s.tolist() for m, _ in pieces] == [[1, 1, 1], [2, 2, 2], [1, 1]]
+    r = pieces[1][1]
+    assert (r.piece, r.pieces, r.log_start_time_s) == (2, 3, 102.0)
+    assert r.pieces_dropped == (f"{p}:8",), "the lone sample at 200 s (line 8) is shorter than dt"
+    assert "split: this is piece 2 of 3" in str(r) and "dropped" in str(r)
+    with pytest.raises(InputError, match="pieces between gaps is shorter than one sample period"):
+        import_log_pieces(write_log(tmp_path, ["time", "v"], [(0, 1), (10, 1)], "two.csv"), "time", ["v"],
+                          terrain="asphalt", gap="split", sample_period_s=1)
