@@ -1,4 +1,5 @@
-"""Mission commands of ``cvtplan``: ``missions``, ``mission synth``, ``mission import``.
+"""Mission commands of ``cvtplan``: ``missions``, ``mission synth``, ``mission import``,
+``mission topics``.
 
 :func:`add_subcommands` registers them on ocp.cli's subparsers; each sets ``handler``,
 which returns the exit code.  Bad input raises InputError (ocp.cli: one line, exit 2).
@@ -7,6 +8,7 @@ TOML needs a segment description, so an imported log is written as CSV).
 """
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 from models.errors import InputError
@@ -15,7 +17,10 @@ from models.terrain import TERRAINS
 from ._files import check_output_file
 from .catalog import builtin_summaries
 from .csv_format import save_csv
-from .importer import import_log
+from ._files import atomic_output
+from .csv_format import to_csv_text
+from .importer import DEFAULT_MAX_GAP_S, GAP_RULES, TERRAIN_MAP_TEXT, import_log_pieces
+from .rosbag import SUPPORTED_TYPES, bag_topics, import_bag_pieces, is_bag
 from .mission import SPEED_ALLOWED, Mission
 from .synth import measured_percents, speed_edge, synthesize
 from .toml_format import save_toml
@@ -28,9 +33,10 @@ def add_subcommands(subparsers) -> None:
                               description="List the built-in missions (usable wherever a mission path is).")
     p.set_defaults(handler=list_command)
 
-    m = subparsers.add_parser("mission", help="make mission files: synthesise one or import a robot log",
+    m = subparsers.add_parser("mission", help="make mission files: synthesise one or import a robot log "
+                                                    "(CSV or ROS bag)",
                               description="Make mission files.")
-    msub = m.add_subparsers(dest="mission_command", required=True, metavar="{synth,import}")
+    msub = m.add_subparsers(dest="mission_command", required=True, metavar="{synth,import,topics}")
 
     s = msub.add_parser("synth", help="a profile with bounded acceleration following a speed histogram",
                         description="Synthesise a speed profile whose time-weighted histogram follows "
@@ -53,23 +59,54 @@ def add_subcommands(subparsers) -> None:
     s.add_argument("--out", required=True, metavar="F", help="output mission file, .toml or .csv")
     s.set_defaults(handler=synth_command)
 
-    i = msub.add_parser("import", help="a robot drive log (CSV) as a mission",
-                        description="Import a robot drive log: speed = |mean of the speed columns| "
-                                    "(reversing by magnitude), resampled to a uniform grid; prints "
-                                    "the import report (missions.importer).")
-    i.add_argument("log", metavar="LOG", help="log CSV file with a header")
-    i.add_argument("--time-col", required=True, metavar="C", help="time column (s)")
-    i.add_argument("--speed-cols", required=True, metavar="C1,C2,...", help="speed columns (m/s), averaged")
+    i = msub.add_parser(
+        "import", help="a robot drive log (CSV or ROS bag) as a mission",
+        usage=("%(prog)s LOG.csv --time-col C --speed-cols C1,C2,... (--terrain T | --terrain-col C "
+               "[--terrain T]) --out F.csv [options]\n"
+               "       %(prog)s RUN.bag|RUN_DIR|RUN.mcap --topic TOPIC [--field F | --joints L,R "
+               "--wheel-radius-m R] --terrain T --out F.csv [options]"),
+        description="Import a robot drive log, a CSV file or one topic of a ROS bag: speed = |mean of the "
+                    "speed columns| (reversing by magnitude), resampled to a uniform grid; prints the "
+                    "import report (missions.importer, missions.rosbag). --terrain is required unless a "
+                    f"CSV log has a --terrain-col. Terrain labels map to Table I: {TERRAIN_MAP_TEXT}.")
+    i.add_argument("log", metavar="LOG", help="log CSV file with a header, or a ROS bag: RUN.bag (ROS 1), "
+                                              "RUN_DIR (ROS 2, sqlite3 or mcap), RUN.mcap or RUN.db3")
+    c = i.add_argument_group("CSV logs")
+    c.add_argument("--time-col", default=None, metavar="C", help="time column (s); required for a CSV log")
+    c.add_argument("--speed-cols", default=None, metavar="C1,C2,...",
+                   help="speed columns (m/s), averaged; required for a CSV log")
+    c.add_argument("--terrain-col", default=None, metavar="C",
+                   help="log column of terrain labels, mapped to Table I as --terrain is")
+    b = i.add_argument_group("ROS bags (needs the extra: pip install 'cvtplan[rosbag]')")
+    b.add_argument("--topic", default=None, metavar="TOPIC",
+                   help="topic to import (cvtplan mission topics RUN lists them): "
+                        + ", ".join(SUPPORTED_TYPES))
+    b.add_argument("--field", default=None, metavar="F",
+                   help="dotted speed field (m/s) instead of the type's forward speed (Odometry "
+                        "twist.twist.linear.x, TwistStamped twist.linear.x, Twist linear.x)")
+    b.add_argument("--joints", default=None, metavar="L,R,...",
+                   help="JointState: the wheel joints; speed = --wheel-radius-m x mean wheel rate")
+    b.add_argument("--wheel-radius-m", type=float, default=None, metavar="R", help="JointState: wheel radius (m)")
     i.add_argument("--terrain", default=None, metavar="T",
-                   help="Table I terrain of the whole log, or of unlabelled cells with --terrain-col")
-    i.add_argument("--terrain-col", default=None, metavar="C",
-                   help="log column of terrain labels, mapped to Table I: Table I names as they are, "
-                        "flooring->tile, sandy_loam->dirt, snow->brush (missions.importer.LOG_TERRAIN_MAP)")
+                   help="terrain of the whole log (required without --terrain-col), or of unlabelled cells "
+                        f"with --terrain-col: {TERRAIN_MAP_TEXT}")
     i.add_argument("--dt", type=float, default=None, metavar="S",
                    help="sample period (default: the median log period to 2 significant digits)")
+    i.add_argument("--max-gap-s", type=float, default=DEFAULT_MAX_GAP_S, metavar="S",
+                   help=f"longest interval between log samples that is not a gap (default {DEFAULT_MAX_GAP_S:g} s)")
+    i.add_argument("--gap", choices=GAP_RULES, default="error",
+                   help="a gap longer than --max-gap-s: error (default, names the line), standstill (the "
+                        "robot at rest in it), split (one mission per piece, written as OUT-1.csv, "
+                        "OUT-2.csv, ..., all or none), interpolate (speed linear across it)")
     i.add_argument("--name", default=None, help="mission name (default: the output file name)")
     i.add_argument("--out", required=True, metavar="F", help="output mission file (.csv)")
     i.set_defaults(handler=import_command)
+
+    t = msub.add_parser("topics", help="the topics of a ROS bag, marking those mission import reads",
+                        description="List a ROS bag's topics: message type, count, duration (receive "
+                                    "times), and whether (and how) `mission import` can read it.")
+    t.add_argument("bag", metavar="RUN", help="RUN.bag (ROS 1), RUN_DIR (ROS 2), RUN.mcap or RUN.db3")
+    t.set_defaults(handler=topics_command)
 
 
 def _saver(out: str, allowed=tuple(_SAVERS)):
@@ -141,13 +178,79 @@ def synth_command(args) -> int:
     return 0
 
 
+_CSV_OPTIONS = (("time_col", "--time-col"), ("speed_cols", "--speed-cols"), ("terrain_col", "--terrain-col"))
+_BAG_OPTIONS = (("topic", "--topic"), ("field", "--field"), ("joints", "--joints"),
+                ("wheel_radius_m", "--wheel-radius-m"))
+
+
+def _refuse(args, options, what: str) -> None:
+    for attr, option in options:
+        if getattr(args, attr) is not None:
+            raise InputError(f"{option}: {args.log} is {what}")
+
+
 def import_command(args) -> int:
     save = _saver(args.out, allowed=(".csv",))
-    mission, report = import_log(
-        args.log, args.time_col, _names("--speed-cols", args.speed_cols), terrain=args.terrain,
-        terrain_col=args.terrain_col, sample_period_s=args.dt, name=args.name or Path(args.out).stem)
+    name = args.name or Path(args.out).stem
+    if is_bag(args.log):
+        _refuse(args, _CSV_OPTIONS, "a ROS bag, which takes --topic (and --field or --joints), not CSV columns")
+        if args.topic is None:
+            raise InputError(f"{args.log}: a ROS bag needs --topic TOPIC (cvtplan mission topics {args.log} "
+                             "lists them)")
+        joints = None if args.joints is None else _names("--joints", args.joints)
+        pieces = import_bag_pieces(args.log, args.topic, args.terrain, field=args.field, joints=joints,
+                                   wheel_radius_m=args.wheel_radius_m, sample_period_s=args.dt, name=name,
+                                   max_gap_s=args.max_gap_s, gap=args.gap)
+    else:
+        _refuse(args, _BAG_OPTIONS, "a CSV log, which takes --time-col and --speed-cols (bag options are for "
+                                    f"{', '.join(('.bag', '.mcap', '.db3'))} files and ROS 2 bag folders)")
+        missing = [o for a, o in _CSV_OPTIONS[:2] if getattr(args, a) is None]
+        if missing:
+            raise InputError(f"{args.log}: a CSV log needs {' and '.join(missing)} (the time column and the "
+                             "speed columns of its header)")
+        pieces = import_log_pieces(
+            args.log, args.time_col, _names("--speed-cols", args.speed_cols), terrain=args.terrain,
+            terrain_col=args.terrain_col, sample_period_s=args.dt, name=name, max_gap_s=args.max_gap_s,
+            gap=args.gap)
+    if args.gap == "split":
+        return _write_pieces(pieces, args.out)
+    ((mission, report),) = pieces
     save(mission, args.out)
     print(report)
     print(_summary(mission, args.out))
     return 0
 
+
+def piece_paths(out: str, count: int) -> list[Path]:
+    """Where ``--gap split`` writes its missions: OUT-1.csv, OUT-2.csv, ... beside OUT."""
+    p = Path(out)
+    return [p.with_name(f"{p.stem}-{n}{p.suffix}") for n in range(1, count + 1)]
+
+
+def _write_pieces(pieces, out: str) -> int:
+    """All or nothing: every piece into a temporary file beside its target, renamed into
+    place only when all are written (missions._files.atomic_output, nested)."""
+    paths = piece_paths(out, len(pieces))
+    for p in paths:
+        check_output_file(p, "--out")
+    texts = [to_csv_text(m) for m, _ in pieces]
+    with contextlib.ExitStack() as stack:
+        for p, text in zip(paths, texts):
+            tmp = stack.enter_context(atomic_output(p))
+            with open(tmp, "w", encoding="utf-8", newline="\n") as f:
+                f.write(text)
+    for (mission, report), p in zip(pieces, paths):
+        print(report)
+        print(_summary(mission, str(p)))
+    return 0
+
+
+def topics_command(args) -> int:
+    rows = [(s.topic, s.msgtype, str(s.count), f"{s.duration_s:.1f} s", "yes" if s.importable else "no", s.how)
+            for s in bag_topics(args.bag)]
+    header = ("topic", "type", "messages", "duration", "importable", "how")
+    widths = [max(len(r[k]) for r in rows + [header]) for k in range(5)]
+    for r in [header, *rows]:
+        print("  ".join(c.rjust(w) if k in (2, 3) else c.ljust(w) for k, (c, w) in enumerate(zip(r[:5], widths)))
+              + "  " + r[5])
+    return 0

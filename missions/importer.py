@@ -139,7 +139,7 @@ class ImportReport:
             f"  samples: {self.samples_read} read, {self.non_increasing_dropped} with a non-increasing "
             f"time stamp dropped",
             f"  time ({self.time_column}{self.time_note}): {self.log_duration_s:.2f} s from "
-            f"{self.log_start_time_s:.9g} s, median period {self.median_log_period_s:.4g} s, "
+            f"{_seconds(self.log_start_time_s)} s, median period {self.median_log_period_s:.4g} s, "
             f"largest interval {self.max_log_gap_s:.4g} s",
             self._gap_line(),
             f"  resampled: every {self.sample_period_s:g} s, {self.samples_written} samples "
@@ -174,6 +174,11 @@ class ImportReport:
 
     def __str__(self):
         return "\n".join(self.lines())
+
+
+def _seconds(x: float) -> str:
+    """A time in s to the microsecond, without trailing zeros (0, 12.5, 1700000000.25)."""
+    return f"{x:.6f}".rstrip("0").rstrip(".")
 
 
 def _runs(mask: np.ndarray) -> int:

@@ -1,0 +1,351 @@
+"""ROS bags as drive logs: ROS 1 (``.bag``), ROS 2 folders (sqlite3 or mcap storage) and
+single ROS 2 storage files (``.mcap``, ``.db3``), read with the pure-Python ``rosbags``
+library (the optional extra ``rosbag``: ``pip install 'cvtplan[rosbag]'``; no ROS install).
+
+One topic of the bag is the log.  Its messages, and what the importer takes as the
+signed forward speed (its magnitude becomes the mission speed, reversing counted by
+magnitude, as for a CSV log; :mod:`missions.importer`):
+
+* ``nav_msgs/msg/Odometry``: ``twist.twist.linear.x`` (m/s, in the child frame);
+* ``geometry_msgs/msg/TwistStamped``: ``twist.linear.x``;
+* ``geometry_msgs/msg/Twist``: ``linear.x``;
+* ``sensor_msgs/msg/JointState``: the wheel joints named by ``joints`` (``--joints
+  left,right``): each wheel's ground speed is ``wheel_radius_m`` x its ``velocity`` (rad/s),
+  one "side" per joint, and the speed is their mean (turning on the spot is then detected
+  as for a CSV log's side columns).  Assumes no wheel slip.
+
+``field`` (``--field``) replaces the default field of the first three by another dotted
+field path of the message (e.g. ``twist.twist.linear.y`` for a robot whose forward axis is
+y).  ROS 1 type names (``nav_msgs/Odometry``) are the same types.
+
+**Time** is the header stamp (``header.stamp``) where the message type has a header, else
+(``Twist``) the bag's receive time; the report says which.  Messages are read in receive
+order: a stamp equal to the one before is dropped and counted (as a CSV log's repeated
+stamps are), a stamp earlier than the one before is an error naming the message (index
+from 0 within the topic), since out-of-order stamps on one topic mean mixed publishers or
+clocks, which dropping would hide.  Mission time starts at 0; the first stamp is in the
+report.  Then everything is as for a CSV log: the same resampling, gap rules
+(``max_gap_s``, ``gap``), report and caps (speeds within +-100 m/s).
+
+**Terrain**: a bag has no terrain column, so ``terrain`` is required, mapped with
+:data:`missions.importer.LOG_TERRAIN_MAP` as ``--terrain`` is for CSV logs.
+"""
+from __future__ import annotations
+
+import os
+import sqlite3
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from models.errors import InputError, suggest
+
+from . import _values
+from .importer import (DEFAULT_MAX_GAP_S, TERRAIN_MAP_TEXT, ImportReport, LogSamples, _not_split, _single,
+                       check_gap_rule, check_max_gap, checked_log_terrain, given_terrain_text,
+                       missions_from_samples)
+from .mission import MAX_SPEED_M_S, NEED_TWO_SAMPLES, Mission
+
+#: Message type -> (default speed field, has a header).
+SPEED_FIELDS: dict[str, tuple[str, bool]] = {
+    "nav_msgs/msg/Odometry": ("twist.twist.linear.x", True),
+    "geometry_msgs/msg/TwistStamped": ("twist.linear.x", True),
+    "geometry_msgs/msg/Twist": ("linear.x", False),
+}
+JOINT_STATE = "sensor_msgs/msg/JointState"
+#: Every message type that can be imported.
+SUPPORTED_TYPES = (*SPEED_FIELDS, JOINT_STATE)
+#: Suffixes of bag files; a folder is read as a ROS 2 bag.
+BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+EXTRA_HINT = "pip install 'cvtplan[rosbag]' (the optional extra 'rosbag', the rosbags library)"
+MAX_WHEEL_RADIUS_M = 10.0
+
+
+def is_bag(path: str | os.PathLike) -> bool:
+    """True when ``path`` names a bag (by suffix, or a folder), so is not a CSV log."""
+    p = Path(path)
+    return p.suffix.lower() in BAG_SUFFIXES or p.is_dir()
+
+
+def _rosbags():
+    """The rosbags reader pieces, or an InputError naming the extra to install."""
+    try:
+        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.rosbag1 import ReaderError as ReaderError1
+        from rosbags.rosbag2 import ReaderError as ReaderError2
+        from rosbags.serde import SerdeError
+        from rosbags.typesys import Stores, TypesysError, get_typestore
+    except ImportError:
+        raise InputError(f"reading ROS bags needs the rosbags library: {EXTRA_HINT}") from None
+    errors = (AnyReaderError, ReaderError1, ReaderError2, SerdeError, TypesysError, sqlite3.Error,
+              struct.error, EOFError, ValueError, IndexError, KeyError, UnicodeDecodeError, OSError,
+              AssertionError, AttributeError, TypeError)
+    return AnyReader, errors, get_typestore(Stores.LATEST)
+
+
+def _kind(p: Path) -> str:
+    if p.is_dir():
+        return "ROS 2 bag folder"
+    return {".bag": "ROS 1 bag", ".mcap": "ROS 2 mcap file", ".db3": "ROS 2 sqlite3 file"}.get(
+        p.suffix.lower(), "ROS bag")
+
+
+class _Bag:
+    """An open bag; rosbags errors become one-line InputErrors naming the file."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.kind = _kind(self.path)
+        any_reader, self.errors, default_types = _rosbags()
+        if not os.path.lexists(self.path):
+            raise InputError(f"{self.path}: bag not found")
+        if self.path.is_dir() and not (self.path / "metadata.yaml").is_file():
+            raise InputError(f"{self.path}: not a ROS 2 bag folder (no metadata.yaml); give a ROS 2 bag "
+                             f"folder, or a {', '.join(BAG_SUFFIXES)} file")
+        if not self.path.is_dir() and self.path.suffix.lower() not in BAG_SUFFIXES:
+            raise InputError(f"{self.path}: not a bag: give a ROS 2 bag folder or a "
+                             f"{', '.join(BAG_SUFFIXES)} file")
+        with self.guard():
+            self.reader = any_reader([self.path], default_typestore=default_types)
+            self.reader.open()
+
+    def guard(self):
+        return _Guard(self)
+
+    def close(self) -> None:
+        try:
+            self.reader.close()
+        except Exception:  # closing a broken bag must not hide the first error
+            pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if hasattr(self, "reader"):
+            self.close()
+        return False
+
+    def topics(self) -> dict:
+        with self.guard():
+            return {name: info for name, info in self.reader.topics.items()}
+
+    def connections(self, topic: str):
+        return [c for c in self.reader.connections if c.topic == topic]
+
+    def messages(self, topic: str):
+        """(receive time ns, message) of ``topic``, in receive order."""
+        conns = self.connections(topic)
+        with self.guard():
+            for conn, stamp_ns, raw in self.reader.messages(connections=conns):
+                yield stamp_ns, self.reader.deserialize(raw, conn.msgtype)
+
+    def receive_times(self, topic: str) -> list[int]:
+        with self.guard():
+            return [ns for _, ns, _ in self.reader.messages(connections=self.connections(topic))]
+
+
+class _Guard:
+    def __init__(self, bag: _Bag):
+        self.bag = bag
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc is None or isinstance(exc, InputError) or not isinstance(exc, self.bag.errors):
+            return False
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"{self.bag.path}: not a readable {self.bag.kind} (truncated or not a bag?): "
+                         f"{reason[:200]}") from None
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """One topic of a bag, for ``cvtplan mission topics``."""
+
+    topic: str
+    msgtype: str
+    count: int
+    duration_s: float  # first to last receive time
+    importable: bool
+    how: str  # how to import it, or why not
+
+
+def bag_topics(path: str | os.PathLike) -> list[TopicSummary]:
+    """Every topic of the bag with its type, message count, receive-time span, and whether
+    (and how) :func:`import_bag` can read it."""
+    with _Bag(path) as bag:
+        out = []
+        for name, info in sorted(bag.topics().items()):
+            msgtype = info.msgtype or "(several types)"
+            times = bag.receive_times(name) if info.msgcount else []
+            duration = (max(times) - min(times)) * 1e-9 if times else 0.0
+            if msgtype in SPEED_FIELDS:
+                field, header = SPEED_FIELDS[msgtype]
+                how = f"--topic {name}: speed {field}, time {'header stamp' if header else 'receive time'}"
+            elif msgtype == JOINT_STATE:
+                joints = _first_joint_names(bag, name) if info.msgcount else []
+                how = (f"--topic {name} --joints L,R --wheel-radius-m R (joints: "
+                       f"{', '.join(joints) or 'none'})")
+            else:
+                how = "not a speed message"
+            if not info.msgcount:
+                how += "; no messages"
+            out.append(TopicSummary(name, msgtype, int(info.msgcount), duration,
+                                    msgtype in SUPPORTED_TYPES and info.msgcount > 0, how))
+        return out
+
+
+def _first_joint_names(bag: _Bag, topic: str) -> list[str]:
+    for _, msg in bag.messages(topic):
+        return list(msg.name)
+    return []
+
+
+def import_bag(path: str | os.PathLike, topic: str, terrain: str, field: str | None = None,
+               joints: Sequence[str] | None = None, wheel_radius_m: float | None = None,
+               sample_period_s: float | None = None, name: str | None = None,
+               max_gap_s: float = DEFAULT_MAX_GAP_S, gap: str = "error") -> tuple[Mission, ImportReport]:
+    """One topic of a bag as a mission, and the import report (module docstring).
+
+    ``gap = "split"`` gives several missions: use :func:`import_bag_pieces`.
+    """
+    return _single(import_bag_pieces(path, topic, terrain, field, joints, wheel_radius_m, sample_period_s,
+                                     name, max_gap_s, _not_split(gap)))
+
+
+def import_bag_pieces(path: str | os.PathLike, topic: str, terrain: str, field: str | None = None,
+                      joints: Sequence[str] | None = None, wheel_radius_m: float | None = None,
+                      sample_period_s: float | None = None, name: str | None = None,
+                      max_gap_s: float = DEFAULT_MAX_GAP_S, gap: str = "error"
+                      ) -> list[tuple[Mission, ImportReport]]:
+    """:func:`import_bag` for any gap rule: one (mission, report) per piece."""
+    gap = check_gap_rule(gap)
+    max_gap_s = check_max_gap(max_gap_s)
+    samples = read_bag_samples(path, topic, terrain, field, joints, wheel_radius_m)
+    return missions_from_samples(samples, sample_period_s, name or Path(path).stem, max_gap_s, gap)
+
+
+def read_bag_samples(path: str | os.PathLike, topic: str, terrain: str, field: str | None = None,
+                     joints: Sequence[str] | None = None, wheel_radius_m: float | None = None) -> LogSamples:
+    """The topic's time stamps and side speeds, checked (module docstring)."""
+    if terrain is None:
+        raise InputError(f"{path}: a bag has no terrain column: give --terrain T ({TERRAIN_MAP_TEXT})")
+    mapped_terrain = checked_log_terrain("terrain", terrain)
+    with _Bag(path) as bag:
+        topics = bag.topics()
+        if topic not in topics:
+            raise InputError(f"{path}: no topic {topic!r}{suggest(topic, topics)}; its topics: "
+                             f"{', '.join(sorted(topics)) or 'none'}")
+        msgtype = topics[topic].msgtype
+        if msgtype not in SUPPORTED_TYPES:
+            raise InputError(f"{path}: topic {topic} is {msgtype}: can import {', '.join(SUPPORTED_TYPES)}")
+        extract, speed_names, header = _extractor(path, topic, msgtype, field, joints, wheel_radius_m)
+        stamps: list[int] = []
+        values: list = []
+        for k, (receive_ns, msg) in enumerate(bag.messages(topic)):
+            if header:
+                stamp = msg.header.stamp
+                stamps.append(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+            else:
+                stamps.append(int(receive_ns))
+            values.append(extract(msg, k))
+    where_msg = f"{path}: topic {topic}"
+    if not stamps:
+        raise InputError(f"{where_msg}: no messages: {NEED_TWO_SAMPLES}")
+    ns = np.array(stamps, dtype=np.int64)
+    sides = np.array(values, dtype=float).reshape(len(values), -1)
+    bad = np.flatnonzero(~(np.isfinite(sides) & (np.abs(sides) <= MAX_SPEED_M_S)).all(axis=1))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(f"{where_msg}, message {k} (from 0): speed {sides[k].tolist()} m/s: must be "
+                         f"finite and within +-{MAX_SPEED_M_S:g} m/s (no ground robot drives faster)")
+    step = np.diff(ns)
+    back = np.flatnonzero(step < 0)
+    time_name = "header stamp" if header else "receive time (Twist has no header)"
+    if back.size:
+        k = int(back[0]) + 1
+        raise InputError(f"{where_msg}, message {k} (from 0): {time_name} {ns[k] * 1e-9:.9f} s is earlier "
+                         f"than the one before ({ns[k - 1] * 1e-9:.9f} s): stamps must not go back "
+                         "(a repeated stamp is dropped; out-of-order stamps mean mixed publishers or clocks)")
+    keep = np.concatenate([[True], step > 0])
+    index = np.flatnonzero(keep)
+    if index.size < 2:
+        raise InputError(f"{where_msg}: {len(stamps)} message(s), fewer than 2 distinct stamps: "
+                         f"{NEED_TWO_SAMPLES}")
+    kept = ns[keep]
+    n = int(index.size)
+    return LogSamples(
+        source=f"{path} topic {topic}", time_name=time_name, speed_names=speed_names,
+        time_s=(kept - kept[0]) * 1e-9, start_time_s=float(kept[0]) * 1e-9, sides_m_s=sides[keep],
+        terrain=np.array([mapped_terrain] * n, dtype=np.str_), terrain_source=given_terrain_text(terrain, mapped_terrain),
+        unlabelled=np.zeros(n, dtype=bool), samples_read=len(stamps), dropped=len(stamps) - n,
+        where=lambda j: f"{where_msg}, message {int(index[j])} (from 0)",
+        speed_rule=(f"|{speed_names[0]}|" if len(speed_names) == 1 and joints is None
+                    else f"|wheel radius {wheel_radius_m:g} m x mean of {', '.join(speed_names)} rates|"))
+
+
+def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_radius_m):
+    """(function(msg, index) -> side speeds, their names, whether the time is the header stamp)."""
+    if msgtype == JOINT_STATE:
+        if field is not None:
+            raise InputError(f"--field {field}: topic {topic} is {JOINT_STATE}, whose speed comes from "
+                             "--joints and --wheel-radius-m")
+        if not joints:
+            raise InputError(f"{path}: topic {topic} is {JOINT_STATE}: give the wheel joints "
+                             "(--joints L,R) and --wheel-radius-m R")
+        if wheel_radius_m is None:
+            raise InputError(f"{path}: topic {topic} is {JOINT_STATE}: give --wheel-radius-m R, the wheel "
+                             "radius that turns the joint rates (rad/s) into ground speed")
+        radius = _values.number("wheel radius (--wheel-radius-m)", wheel_radius_m,
+                                f"a finite number > 0 and <= {MAX_WHEEL_RADIUS_M:g} m",
+                                lambda f: 0 < f <= MAX_WHEEL_RADIUS_M)
+        joints = tuple(joints)
+        cache: dict[tuple, list[int]] = {}
+
+        def wheels(msg, k):
+            names = tuple(msg.name)
+            idx = cache.get(names)
+            if idx is None:
+                missing = [j for j in joints if j not in names]
+                if missing:
+                    raise InputError(f"{path}: topic {topic}, message {k} (from 0): no joint {missing[0]!r}"
+                                     f"{suggest(missing[0], names)}; its joints: {', '.join(names) or 'none'}")
+                idx = cache[names] = [names.index(j) for j in joints]
+            vel = msg.velocity
+            if len(vel) != len(names):
+                raise InputError(f"{path}: topic {topic}, message {k} (from 0): {len(vel)} velocities for "
+                                 f"{len(names)} joints: the wheel rates must be in the message")
+            return [radius * float(vel[i]) for i in idx]
+        return wheels, joints, True
+    if joints is not None or wheel_radius_m is not None:
+        raise InputError(f"--joints/--wheel-radius-m: topic {topic} is {msgtype}, not {JOINT_STATE}")
+    default, header = SPEED_FIELDS[msgtype]
+    path_parts = (field or default).split(".")
+    checked = [False]
+
+    def speed(msg, k):
+        value = msg
+        if not checked[0]:
+            for depth, part in enumerate(path_parts):
+                if not part or part.startswith("_") or not hasattr(value, "__dataclass_fields__") \
+                        or part not in value.__dataclass_fields__:
+                    at = ".".join(path_parts[:depth]) or "the message"
+                    known = [f for f in getattr(value, "__dataclass_fields__", {}) if not f.startswith("_")]
+                    raise InputError(f"--field {field or default}: {msgtype} has no field {part!r} in {at}"
+                                     f"{suggest(part, known)}; fields there: {', '.join(known) or 'none'}")
+                value = getattr(value, part)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise InputError(f"--field {field or default}: a {type(value).__name__} in {msgtype}, not a "
+                                 "number (give a speed field in m/s)")
+            checked[0] = True
+            return float(value)
+        for part in path_parts:
+            value = getattr(value, part)
+        return float(value)
+    return speed, (field or default,), header
+
