@@ -131,6 +131,7 @@ class ImportReport:
     pieces: int = 1
     pieces_dropped: tuple[str, ...] = ()  # where each piece shorter than one sample period began
     time_note: str = ""
+    speed_rule: str = ""  # how the speed was made, when not "|mean of the speed columns|"
 
     def lines(self) -> list[str]:
         terr = ", ".join(f"{k} {v:.1f} s" for k, v in self.terrain_seconds)
@@ -144,7 +145,7 @@ class ImportReport:
             self._gap_line(),
             f"  resampled: every {self.sample_period_s:g} s, {self.samples_written} samples "
             f"({self.tail_dropped_s:.3g} s tail dropped)",
-            f"  speed: |mean of {', '.join(self.speed_columns)}|, max {self.max_speed_m_s:.3f} m/s, "
+            f"  speed: {self.speed_rule or '|mean of ' + ', '.join(self.speed_columns) + '|'}, max {self.max_speed_m_s:.3f} m/s, "
             f"distance {self.distance_m:.1f} m",
             f"  reversing (counted by magnitude): {self.reversing_episodes} episodes, "
             f"{self.reversing_s:.1f} s, {self.reversing_distance_m:.1f} m",
@@ -399,7 +400,7 @@ def missions_from_samples(s: LogSamples, sample_period_s: float | None, name: st
         mission, fields = _resample(s, a, b, dt, piece_name, stand)
         report = ImportReport(
             **fields, median_log_period_s=median_period, gap_rule=gap, max_gap_s=max_gap_s, gaps=gaps,
-            piece=n, pieces=len(usable), pieces_dropped=dropped, time_note=s.time_note,
+            piece=n, pieces=len(usable), pieces_dropped=dropped, time_note=s.time_note, speed_rule=s.speed_rule,
             source=s.source if gap != "split" else f"{s.source} (piece {n} from {s.where(a)})",
             time_column=s.time_name, speed_columns=s.speed_names,
             samples_read=s.samples_read, non_increasing_dropped=s.dropped)

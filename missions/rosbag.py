@@ -286,7 +286,7 @@ def read_bag_samples(path: str | os.PathLike, topic: str, terrain: str, field: s
         unlabelled=np.zeros(n, dtype=bool), samples_read=len(stamps), dropped=len(stamps) - n,
         where=lambda j: f"{where_msg}, message {int(index[j])} (from 0)",
         speed_rule=(f"|{speed_names[0]}|" if len(speed_names) == 1 and joints is None
-                    else f"|wheel radius {wheel_radius_m:g} m x mean of {', '.join(speed_names)} rates|"))
+                    else f"|{wheel_radius_m:g} m wheel radius x mean rate of {', '.join(speed_names)}|"))
 
 
 def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_radius_m):

@@ -115,3 +115,121 @@ def test_import_of_a_missing_log_exits_2(tmp_path, capsys):
                  "--terrain", "asphalt", "--out", str(tmp_path / "o.csv")])
     assert code == 2 and "log file not found" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def _gap_log(tmp_path):
+    log = tmp_path / "in" / "run.csv"
+    log.parent.mkdir()
+    # 1 m/s at 0, 1, 2 s; nothing for 100 s; 2 m/s at 102, 103, 104 s.
+    log.write_text("t,v\n0,1\n1,1\n2,1\n102,2\n103,2\n104,2\n")
+    return log
+
+
+def test_import_gap_is_an_error_naming_the_line(tmp_path, capsys):
+    log = _gap_log(tmp_path)
+    out = tmp_path / "m.csv"
+    args = ["mission", "import", str(log), "--time-col", "t", "--speed-cols", "v", "--terrain", "asphalt",
+            "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "run.csv:5: a gap of 100 s since the previous sample, longer than --max-gap-s 5 s" in err, err
+    assert err.count("\n") == 1 and not out.exists()
+    assert main(args + ["--max-gap-s", "200"]) == 0
+    assert load_mission(out).distance_m == pytest.approx(2 + 150 + 4), "interpolated within --max-gap-s"
+
+
+def test_import_gap_standstill_and_interpolate(tmp_path, capsys):
+    log = _gap_log(tmp_path)
+    base = ["mission", "import", str(log), "--time-col", "t", "--speed-cols", "v", "--terrain", "asphalt"]
+    assert main(base + ["--gap", "standstill", "--out", str(tmp_path / "s.csv")]) == 0
+    assert "taken as standstill" in capsys.readouterr().out
+    assert load_mission(tmp_path / "s.csv").distance_m == pytest.approx(2 + 0.5 + 1 + 4)
+    assert main(base + ["--gap", "interpolate", "--out", str(tmp_path / "i.csv")]) == 0
+    assert load_mission(tmp_path / "i.csv").distance_m == pytest.approx(2 + 150 + 4)
+
+
+def test_import_gap_split_writes_numbered_missions(tmp_path, capsys):
+    log = _gap_log(tmp_path)
+    out = tmp_path / "out" / "run.csv"
+    assert main(["mission", "import", str(log), "--time-col", "t", "--speed-cols", "v", "--terrain", "ice",
+                 "--gap", "split", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert sorted(p.name for p in out.parent.iterdir()) == ["run-1.csv", "run-2.csv"]
+    first, second = load_mission(out.parent / "run-1.csv"), load_mission(out.parent / "run-2.csv")
+    assert first.time_s.tolist() == [0, 1, 2] and first.speed_m_s.tolist() == [1, 1, 1]
+    assert second.time_s.tolist() == [0, 1, 2] and second.speed_m_s.tolist() == [2, 2, 2]
+    assert first.terrains_used == ("tile",), "ice -> tile"
+    assert "piece 1 of 2" in text and "piece 2 of 2" in text and f"wrote {out.parent / 'run-2.csv'}" in text
+
+
+def test_import_gap_split_is_all_or_nothing(tmp_path, capsys, monkeypatch):
+    import missions.cli as mcli
+    log = _gap_log(tmp_path)
+    out = tmp_path / "out" / "run.csv"
+    out.parent.mkdir()
+    real = mcli.to_csv_text
+    calls = []
+
+    def full_disk_on_the_second(mission):
+        calls.append(mission.name)
+        return real(mission)
+
+    monkeypatch.setattr(mcli, "to_csv_text", full_disk_on_the_second)
+    real_open = open
+
+    def failing_open(path, *a, **k):
+        if "run-2.csv" in str(path):
+            raise OSError(28, "No space left on device")
+        return real_open(path, *a, **k)
+
+    monkeypatch.setattr("builtins.open", failing_open)
+    code = main(["mission", "import", str(log), "--time-col", "t", "--speed-cols", "v", "--terrain", "asphalt",
+                 "--gap", "split", "--out", str(out)])
+    monkeypatch.undo()
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "run-2.csv: cannot write (No space left on device)" in err, err
+    assert list(out.parent.iterdir()) == [], "neither run-1.csv nor a temporary file is left"
+    assert calls == ["run-1", "run-2"]
+
+
+@needs_logs
+def test_import_accepts_a_log_label_as_terrain(tmp_path, capsys):
+    out = tmp_path / "snow.csv"
+    assert main(["mission", "import", str(BOREALTC / "snow-pro_11.csv"), "--time-col", "time",
+                 "--speed-cols", "velL,velR", "--terrain", "snow", "--out", str(out)]) == 0
+    assert "terrain: snow->brush (given)" in capsys.readouterr().out
+    assert load_mission(out).terrains_used == ("brush",)
+
+
+@pytest.mark.parametrize("change, message", [
+    (["--speed-cols", "v,w"], "no column 'w'"),  # before the missing terrain
+    (["--time-col", "time"], "no column 'time'"),
+    (["--topic", "/odom"], "--topic: "),
+])
+def test_import_csv_column_errors_come_first(tmp_path, capsys, change, message):
+    log = _gap_log(tmp_path)
+    args = ["mission", "import", str(log), "--time-col", "t", "--speed-cols", "v", "--out", str(tmp_path / "m.csv")]
+    assert main(with_options(args, change)) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+
+
+def test_import_csv_without_columns_says_what_is_needed(tmp_path, capsys):
+    log = _gap_log(tmp_path)
+    assert main(["mission", "import", str(log), "--terrain", "asphalt", "--out", str(tmp_path / "m.csv")]) == 2
+    assert "a CSV log needs --time-col and --speed-cols" in capsys.readouterr().err
+    assert main(["mission", "import", str(log), "--time-col", "t", "--speed-cols", "v",
+                 "--out", str(tmp_path / "m.csv")]) == 2
+    assert "no terrain: give --terrain T for the whole log" in capsys.readouterr().err
+
+
+def test_import_help_shows_terrain_required_and_the_mapping(capsys):
+    with pytest.raises(SystemExit):
+        main(["mission", "import", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(--terrain T | --terrain-col C [--terrain T])" in text
+    assert "--topic TOPIC" in text and "--terrain T --out F.csv" in text
+    for pair in ("flooring->tile", "sandy_loam->dirt", "snow->brush", "ice->tile"):
+        assert pair in text
+    assert "--max-gap-s" in text and "default 5 s" in text and "OUT-1.csv" in text
