@@ -143,6 +143,18 @@ class _Bag:
             for conn, stamp_ns, raw in self.reader.messages(connections=conns):
                 yield stamp_ns, self.reader.deserialize(raw, conn.msgtype)
 
+    def raw_messages(self, topic: str):
+        """(receive time ns, serialized bytes, deserialize function) of ``topic``."""
+        conns = self.connections(topic)
+        with self.guard():
+            for conn, stamp_ns, raw in self.reader.messages(connections=conns):
+                yield stamp_ns, raw, lambda raw=raw, t=conn.msgtype: self.reader.deserialize(raw, t)
+
+    def decode(self, fn):
+        """``fn()`` (a deserialisation) with the bag's errors as InputErrors."""
+        with self.guard():
+            return fn()
+
     def receive_times(self, topic: str) -> list[int]:
         with self.guard():
             return [ns for _, ns, _ in self.reader.messages(connections=self.connections(topic))]
@@ -241,19 +253,23 @@ def read_bag_samples(path: str | os.PathLike, topic: str, terrain: str, field: s
         if topic not in topics:
             raise InputError(f"{path}: no topic {topic!r}{suggest(topic, topics)}; its topics: "
                              f"{', '.join(sorted(topics)) or 'none'}")
-        msgtype = topics[topic].msgtype
+        msgtype = topics[topic].msgtype or "(messages of several types)"
         if msgtype not in SUPPORTED_TYPES:
             raise InputError(f"{path}: topic {topic} is {msgtype}: can import {', '.join(SUPPORTED_TYPES)}")
         extract, speed_names, header = _extractor(path, topic, msgtype, field, joints, wheel_radius_m)
+        fast = _fast_decoder(msgtype, bag.reader.is2) if field is None else None
         stamps: list[int] = []
         values: list = []
-        for k, (receive_ns, msg) in enumerate(bag.messages(topic)):
-            if header:
-                stamp = msg.header.stamp
-                stamps.append(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
-            else:
-                stamps.append(int(receive_ns))
-            values.append(extract(msg, k))
+        for k, (receive_ns, raw, deserialize) in enumerate(bag.raw_messages(topic)):
+            quick = fast(raw) if fast is not None else None
+            if quick is not None and k == 0:  # the fast path must read the first message as rosbags does
+                if quick != _slow_fields(bag.decode(deserialize), msgtype, header):
+                    fast, quick = None, None
+            if quick is None:
+                quick = _slow_fields(bag.decode(deserialize), msgtype, header, whole=field is not None)
+            stamp_ns, payload = quick
+            stamps.append(int(receive_ns) if stamp_ns is None else stamp_ns)
+            values.append(extract(payload, k))
     where_msg = f"{path}: topic {topic}"
     if not stamps:
         raise InputError(f"{where_msg}: no messages: {NEED_TWO_SAMPLES}")
@@ -307,8 +323,8 @@ def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_
         joints = tuple(joints)
         cache: dict[tuple, list[int]] = {}
 
-        def wheels(msg, k):
-            names = tuple(msg.name)
+        def wheels(payload, k):
+            names, vel = payload
             idx = cache.get(names)
             if idx is None:
                 missing = [j for j in joints if j not in names]
@@ -316,7 +332,6 @@ def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_
                     raise InputError(f"{path}: topic {topic}, message {k} (from 0): no joint {missing[0]!r}"
                                      f"{suggest(missing[0], names)}; its joints: {', '.join(names) or 'none'}")
                 idx = cache[names] = [names.index(j) for j in joints]
-            vel = msg.velocity
             if len(vel) != len(names):
                 raise InputError(f"{path}: topic {topic}, message {k} (from 0): {len(vel)} velocities for "
                                  f"{len(names)} joints: the wheel rates must be in the message")
@@ -329,6 +344,8 @@ def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_
     checked = [False]
 
     def speed(msg, k):
+        if isinstance(msg, float):  # the default field, read by the fast path or _slow_fields
+            return msg
         value = msg
         if not checked[0]:
             for depth, part in enumerate(path_parts):
@@ -349,3 +366,120 @@ def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_
         return float(value)
     return speed, (field or default,), header
 
+
+
+def _slow_fields(msg, msgtype: str, header: bool, whole: bool = False):
+    """(header stamp ns or None, payload) of a deserialised message: the payload is the
+    default speed field as a float, (joint names, velocities) for JointState, or the
+    message itself when ``--field`` is given (then read by the extractor)."""
+    stamp_ns = None
+    if header:
+        stamp = msg.header.stamp
+        stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    if msgtype == JOINT_STATE:
+        return stamp_ns, (tuple(msg.name), tuple(float(v) for v in msg.velocity))
+    if whole:
+        return stamp_ns, msg
+    value = msg
+    for part in SPEED_FIELDS[msgtype][0].split("."):
+        value = getattr(value, part)
+    return stamp_ns, float(value)
+
+
+_U32 = struct.Struct("<I")
+_I32 = struct.Struct("<i")
+_F64 = struct.Struct("<d")
+_POSE_WITH_COVARIANCE_BYTES = (7 + 36) * 8
+_TWIST_WITH_COVARIANCE_BYTES = (6 + 36) * 8
+_TWIST_BYTES = 6 * 8
+
+
+class _Slow(Exception):
+    """The fast path cannot read this message; deserialise it."""
+
+
+def _fast_decoder(msgtype: str, cdr: bool):
+    """A function reading (stamp ns or None, payload) as :func:`_slow_fields` does, straight
+    from the serialized bytes (ROS 1, or little-endian CDR for ROS 2), for the default
+    fields; it returns None for any message it cannot read for certain, which is then
+    deserialised by rosbags.  Deserialising every message costs most of an import; these
+    few offsets are all the importer needs.  The first message is checked against rosbags.
+    """
+    base = 4 if cdr else 0  # CDR: a 4-byte encapsulation header, alignment counted after it
+
+    def align(off: int, n: int) -> int:
+        return off + (-(off - base)) % n if cdr else off
+
+    def string_end(raw, off: int) -> int:
+        off = align(off, 4)
+        return off + 4 + _U32.unpack_from(raw, off)[0]
+
+    def header(raw):
+        if cdr and raw[:2] != b"\x00\x01":
+            raise _Slow
+        off = base if cdr else 4  # ROS 1 headers start with a sequence number
+        sec = (_I32 if cdr else _U32).unpack_from(raw, off)[0]
+        nsec = _U32.unpack_from(raw, off + 4)[0]
+        return sec * 1_000_000_000 + nsec, string_end(raw, off + 8)
+
+    def tail_float(raw, off: int, size: int) -> float:
+        if not 0 <= len(raw) - (off + size) < 8:  # the message must end right there (CDR pads < 8)
+            raise _Slow
+        return _F64.unpack_from(raw, off)[0]
+
+    def odometry(raw):
+        stamp, off = header(raw)
+        off = align(string_end(raw, off), 8) + _POSE_WITH_COVARIANCE_BYTES
+        return stamp, tail_float(raw, off, _TWIST_WITH_COVARIANCE_BYTES)
+
+    def twist_stamped(raw):
+        stamp, off = header(raw)
+        return stamp, tail_float(raw, align(off, 8), _TWIST_BYTES)
+
+    def twist(raw):
+        if cdr and raw[:2] != b"\x00\x01":
+            raise _Slow
+        return None, tail_float(raw, base, _TWIST_BYTES)
+
+    names_cache: dict[bytes, tuple[str, ...]] = {}
+
+    def joint_state(raw):
+        stamp, off = header(raw)
+        off = align(off, 4)
+        count = _U32.unpack_from(raw, off)[0]
+        start = off = off + 4
+        for _ in range(count):
+            off = string_end(raw, off)
+        key = bytes(raw[start:off])
+        names = names_cache.get(key)
+        if names is None:
+            names, pos = [], start
+            for _ in range(count):
+                pos = align(pos, 4)
+                n = _U32.unpack_from(raw, pos)[0]
+                text = bytes(raw[pos + 4:pos + 4 + n])
+                names.append((text[:-1] if cdr else text).decode("utf-8"))
+                pos += 4 + n
+            names = names_cache[key] = tuple(names)
+        arrays = []
+        for _ in range(2):  # position, then velocity
+            off = align(off, 4)
+            n = _U32.unpack_from(raw, off)[0]
+            off += 4
+            if n:
+                off = align(off, 8)
+                arrays.append(struct.unpack_from(f"<{n}d", raw, off))
+                off += 8 * n
+            else:
+                arrays.append(())
+        return stamp, (names, tuple(arrays[1]))
+
+    read = {"nav_msgs/msg/Odometry": odometry, "geometry_msgs/msg/TwistStamped": twist_stamped,
+            "geometry_msgs/msg/Twist": twist, JOINT_STATE: joint_state}[msgtype]
+
+    def fast(raw):
+        try:
+            return read(raw)
+        except (_Slow, struct.error, UnicodeDecodeError):
+            return None
+    return fast

@@ -37,11 +37,15 @@ def _time(ts, ns):
     return ts.types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+FRAME = {"id": "odom"}  # tests that vary the frame names (and so the byte offsets) set these
+CHILD = {"id": "base_link"}
+
+
 def _header(ts, ns, seq=0):
     H = ts.types["std_msgs/msg/Header"]
     if ts is TS1:
-        return H(seq=seq, stamp=_time(ts, ns), frame_id="odom")
-    return H(stamp=_time(ts, ns), frame_id="odom")
+        return H(seq=seq, stamp=_time(ts, ns), frame_id=FRAME["id"])
+    return H(stamp=_time(ts, ns), frame_id=FRAME["id"])
 
 
 def _vec(ts, x=0.0, y=0.0, z=0.0):
@@ -63,15 +67,16 @@ def make_message(ts, msgtype, stamp_ns, value, seq=0):
                                                                                            w=1.0)),
             covariance=np.zeros(36))
         twist = T["geometry_msgs/msg/TwistWithCovariance"](twist=_twist(ts, value), covariance=np.zeros(36))
-        return T[msgtype](header=_header(ts, stamp_ns, seq), child_frame_id="base_link", pose=pose, twist=twist)
+        return T[msgtype](header=_header(ts, stamp_ns, seq), child_frame_id=CHILD["id"], pose=pose, twist=twist)
     if msgtype == "geometry_msgs/msg/TwistStamped":
         return T[msgtype](header=_header(ts, stamp_ns, seq), twist=_twist(ts, value))
     if msgtype == "geometry_msgs/msg/Twist":
         return _twist(ts, value)
     if msgtype == "sensor_msgs/msg/JointState":
-        names, rates = value
+        names, rates = value[:2]
+        positions = value[2] if len(value) > 2 else np.zeros(len(rates))
         return T[msgtype](header=_header(ts, stamp_ns, seq), name=list(names),
-                          position=np.zeros(len(rates)), velocity=np.array(rates, dtype=float),
+                          position=np.array(positions, dtype=float), velocity=np.array(rates, dtype=float),
                           effort=np.zeros(len(rates)))
     if msgtype == "std_msgs/msg/String":
         return T[msgtype](data=str(value))
@@ -356,3 +361,90 @@ def test_without_the_extra_the_command_names_it(tmp_path, capsys, monkeypatch):
         err = capsys.readouterr().err
         assert "pip install 'cvtplan[rosbag]'" in err and err.count("\n") == 1, err
     assert not (tmp_path / "m.csv").exists()
+
+
+class _Frames:
+    """Frame names of lengths 0-8 in turn, so every alignment of the fields after them occurs."""
+
+    def __init__(self):
+        self.k = 0
+
+    def __call__(self):
+        self.k += 1
+        FRAME["id"] = "f" * (self.k % 9)
+        CHILD["id"] = "c" * ((self.k * 5) % 9)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_fast_byte_reader_agrees_with_rosbags_on_every_message(tmp_path, kind, monkeypatch):
+    import missions.rosbag as rb
+    rng = np.random.default_rng(7)
+    n = 60
+    times = np.cumsum(rng.uniform(0.05, 0.3, n))
+    speeds = rng.uniform(-2, 2, n)
+    stamps = [EPOCH_NS + round(t * 1e9) for t in times]
+    joint_sets = [("l", "r"), ("left_wheel_joint", "right_wheel_joint", "x"), ("r", "l", "abc")]
+    bag_path = tmp_path / "run"
+    frames = _Frames()
+    # Messages are built one by one (frames change per message) and written in receive order.
+    writer_topics = {}
+    for topic, msgtype in (("/odom", "nav_msgs/msg/Odometry"), ("/vel", "geometry_msgs/msg/TwistStamped"),
+                           ("/cmd", "geometry_msgs/msg/Twist"), ("/js", "sensor_msgs/msg/JointState")):
+        msgs = []
+        for k in range(n):
+            if msgtype.endswith("JointState"):
+                names = joint_sets[k % 3]
+                rates = [speeds[k] * (j + 1) for j in range(len(names))]
+                value = (names, rates, [] if k % 2 else [0.5] * len(names))  # empty position arrays too
+            else:
+                value = speeds[k]
+            msgs.append((stamps[k] + k, stamps[k], value))
+        writer_topics[topic] = (msgtype, msgs)
+
+    real_make = make_message
+
+    def varying_make(ts, msgtype, stamp_ns, value, seq=0):
+        frames()
+        return real_make(ts, msgtype, stamp_ns, value, seq)
+
+    monkeypatch.setitem(globals(), "make_message", varying_make)
+    bag = write_bag(bag_path, kind, writer_topics)
+    monkeypatch.setitem(globals(), "make_message", real_make)
+    cases = [("/odom", {}), ("/vel", {}), ("/cmd", {}), ("/js", dict(joints=["l", "r"], wheel_radius_m=0.2))]
+    for topic, extra in cases:
+        if topic == "/js":  # joint_sets[1] has no "l": read only the messages whose names include l and r
+            continue
+        fast = rb.read_bag_samples(bag, topic, "asphalt", **extra)
+        with monkeypatch.context() as m:
+            m.setattr(rb, "_fast_decoder", lambda *a: None)
+            slow = rb.read_bag_samples(bag, topic, "asphalt", **extra)
+        assert fast.time_s.tolist() == slow.time_s.tolist()
+        assert fast.sides_m_s.tolist() == slow.sides_m_s.tolist()
+        assert fast.sides_m_s[:, 0] == pytest.approx(speeds, abs=0), "and both are the values written"
+    # JointState: the missing joint is found by both paths at the same message.
+    for decoder in (rb._fast_decoder, lambda *a: None):
+        with monkeypatch.context() as m:
+            m.setattr(rb, "_fast_decoder", decoder)
+            with pytest.raises(InputError, match=r"message 1 \(from 0\): no joint 'l'"):
+                rb.read_bag_samples(bag, "/js", "asphalt", joints=["l", "r"], wheel_radius_m=0.2)
+    js_fast = rb._fast_decoder("sensor_msgs/msg/JointState", kind != "ros1")
+    calls = []
+    with rb._Bag(bag) as b:
+        for k, (_, raw, deserialize) in enumerate(b.raw_messages("/js")):
+            msg = deserialize()
+            got = js_fast(raw)
+            assert got is not None, f"message {k} read by the fast path"
+            assert got == (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                           (tuple(msg.name), tuple(msg.velocity.tolist())))
+            calls.append(k)
+    assert len(calls) == n
+
+
+def test_the_fast_path_is_used(tmp_path, monkeypatch):
+    import missions.rosbag as rb
+    bag = write_bag(tmp_path / "run", "mcap", simple_topic([0, 1, 2, 3], [1, 1, 1, 1]))
+    count = []
+    real = rb._slow_fields
+    monkeypatch.setattr(rb, "_slow_fields", lambda *a, **k: count.append(1) or real(*a, **k))
+    rb.read_bag_samples(bag, "/odom", "asphalt")
+    assert len(count) == 1, "only the first message is deserialised, to check the fast path"
