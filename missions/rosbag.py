@@ -27,6 +27,12 @@ clocks, which dropping would hide.  Mission time starts at 0; the first stamp is
 report.  Then everything is as for a CSV log: the same resampling, gap rules
 (``max_gap_s``, ``gap``), report and caps (speeds within +-100 m/s).
 
+**Speed of reading**: deserialising every message costs most of an import, so the default
+fields are read straight from the serialized bytes (fixed offsets after the header and
+frame names, ROS 1 or little-endian CDR); the first message is checked against rosbags'
+own deserialiser, and any message the byte reader cannot read for certain (or every one,
+with ``--field``) is deserialised by rosbags.
+
 **Terrain**: a bag has no terrain column, so ``terrain`` is required, mapped with
 :data:`missions.importer.LOG_TERRAIN_MAP` as ``--terrain`` is for CSV logs.
 """
