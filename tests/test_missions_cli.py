@@ -233,3 +233,15 @@ def test_import_help_shows_terrain_required_and_the_mapping(capsys):
     for pair in ("flooring->tile", "sandy_loam->dirt", "snow->brush", "ice->tile"):
         assert pair in text
     assert "--max-gap-s" in text and "default 5 s" in text and "OUT-1.csv" in text
+
+
+def test_a_bag_without_the_rosbag_extra_names_it(tmp_path, capsys, monkeypatch):
+    import sys
+    bag = tmp_path / "run.bag"
+    bag.write_bytes(b"#ROSBAG V2.0\n")
+    monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)  # as if rosbags were not installed
+    assert main(["mission", "import", str(bag), "--topic", "/odom", "--terrain", "asphalt",
+                 "--out", str(tmp_path / "m.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "needs the rosbags library: pip install 'cvtplan[rosbag]'" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "m.csv").exists()

@@ -448,3 +448,32 @@ def test_the_fast_path_is_used(tmp_path, monkeypatch):
     monkeypatch.setattr(rb, "_slow_fields", lambda *a, **k: count.append(1) or real(*a, **k))
     rb.read_bag_samples(bag, "/odom", "asphalt")
     assert len(count) == 1, "only the first message is deserialised, to check the fast path"
+
+
+def test_bag_gap_split_through_the_cli(tmp_path, capsys):
+    times = [0, 1, 2, 102, 103, 104]
+    bag = write_bag(tmp_path / "run", "mcap", simple_topic(times, [1, 1, 1, 2, 2, 2], "geometry_msgs/msg/TwistStamped"))
+    out = tmp_path / "out" / "m.csv"
+    assert main(["mission", "import", str(bag), "--topic", "/odom", "--terrain", "gravel", "--gap", "split",
+                 "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.parent.iterdir()) == ["m-1.csv", "m-2.csv"]
+    assert load_mission(out.parent / "m-2.csv").speed_m_s.tolist() == [2, 2, 2]
+    assert "split: this is piece 2 of 2" in capsys.readouterr().out
+
+
+def test_an_interrupt_while_reading_a_bag_exits_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    import missions.rosbag as rb
+    bag = write_bag(tmp_path / "run", "ros1", simple_topic([0, 1, 2], [1, 1, 1]))
+
+    def interrupted(*args):
+        def read(raw):
+            raise KeyboardInterrupt
+        return read
+
+    monkeypatch.setattr(rb, "_fast_decoder", interrupted)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["mission", "import", str(bag), "--topic", "/odom", "--terrain", "asphalt",
+                 "--out", str(out / "m.csv")]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert list(out.iterdir()) == []
