@@ -39,6 +39,8 @@ MAX_SAMPLES = 2_000_000
 #: Why a mission needs two samples; used by every reader so the wording is the same.
 NEED_TWO_SAMPLES = "a mission needs at least 2 samples (a plan needs a duration)"
 
+#: Steepest road grade accepted, percent either way (45 degrees): the one cap for mission
+#: files, built missions and ``cvtplan check``'s ``grade_percent`` keys.
 MAX_ABS_GRADE_PERCENT = 100.0
 
 #: Fastest mission speed accepted, m/s: no ground robot drives faster (360 km/h).  The cap
@@ -51,6 +53,7 @@ MAX_ABS_TIME_S = 1e10
 
 SPEED_ALLOWED = f"a finite number >= 0 and <= {MAX_SPEED_M_S:g} m/s (no ground robot drives faster)"
 TIME_ALLOWED = f"a finite number within +-{MAX_ABS_TIME_S:g} s"
+GRADE_ALLOWED = f"a finite number within +-{MAX_ABS_GRADE_PERCENT:g} % (45 degrees; negative is downhill)"
 
 
 @dataclass(frozen=True)
@@ -67,7 +70,7 @@ RULES: dict[str, Rule] = {
     "speed_m_s": Rule(f"must be {SPEED_ALLOWED}",
                       lambda v: np.isfinite(v) & (v >= 0) & (v <= MAX_SPEED_M_S)),
     "grade_percent": Rule(
-        f"must be a finite number within +-{MAX_ABS_GRADE_PERCENT:g}",
+        f"must be {GRADE_ALLOWED}",
         lambda g: np.isfinite(g) & (np.abs(g) <= MAX_ABS_GRADE_PERCENT),
     ),
 }

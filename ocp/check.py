@@ -48,19 +48,27 @@ Quasi-static (steady driving, :mod:`ocp.quasi_static`; keys ``robot``, ``terrain
 - ``battery_power_W_at``: battery power at ``speed_m_s``, best ratio on the CVT robot.
 - ``max_grade_percent_at``: the steepest steady grade drivable at ``speed_m_s`` (no
   ``grade_percent`` key).  Feasibility falls monotonically with the climbing force, so
-  the edge is found by bisection on the slope angle in [-89.9, 89.9] degrees; a value at
-  the top of that range means "steeper than 57,000 %".
+  the edge is found by bisection on the slope angle within the mission grade cap
+  (+-100 %, 45 degrees, :data:`missions.mission.MAX_ABS_GRADE_PERCENT`); a value of 100
+  (with a note) means "at least as steep as any mission may be".
+
+``grade_percent`` keys obey the same cap as mission files (within +-100 %).
 
 Mission-level (key ``mission``, required; ``robot`` except for ``saving_percent``).  Each
-distinct mission is planned once (:func:`ocp.plan.plan`) and the plan serves every
-requirement on it:
+distinct mission is planned once (:func:`ocp.plan.plan`; one plan gives both robots, and a
+config has one parameter set) and the plan serves every requirement on it; likewise each
+distinct quasi-static question (quantity, robot, terrain, grade, speed) is computed once:
 
 - ``battery_energy_Wh``: the Peukert-weighted battery energy of the mission.
 - ``saving_percent``: the CVT's saving against direct drive (no ``robot``).
 - ``endurance_h``: how long the robot runs the mission repeated on a full pack
-  (:func:`ocp.plan_command.endurance`).
+  (:meth:`ocp.result.PlanResult.endurance`).
 - ``peak_motor_voltage_V``, ``peak_motor_current_A``: the largest value over the
-  collocation points.
+  collocation points.  A plan that rides a motor limit may compute a peak a hair above
+  it; a peak within the planner's tolerance (:data:`ocp.evaluate.LIMIT_REL_TOL`, 1e-6
+  relative, the same test that makes the plan feasible) is reported as the limit itself,
+  with a note giving the computed value, so ``max = 28.8`` on a 28.8 V motor passes
+  exactly when the plan is feasible.
 - ``mission_feasible``: whether the robot drives every span of the mission within its
   limits (the planner's own feasibility test; needs no solve).  A boolean: give
   ``equals = true`` (or ``false``), or ``min = 1``.
@@ -92,7 +100,7 @@ from pathlib import Path
 
 import numpy as np
 
-from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
+from missions.mission import GRADE_ALLOWED, MAX_ABS_GRADE_PERCENT, MAX_SPEED_M_S, SPEED_ALLOWED
 from models.params import read_toml
 from models import params as P
 from models.design import Configuration, resolve
@@ -102,10 +110,8 @@ from models.terrain import Terrain, terrain_by_name
 from . import _io
 from . import quasi_static as QS
 from .collocation import collocation_scheme
-from .core_commands import _output_path
-from .evaluate import evaluate
+from .evaluate import LIMIT_REL_TOL, evaluate
 from .plan import PlanOptions, plan
-from .plan_command import endurance
 from .problem import MissionData, point_data
 from .solve import SolverOptions
 
@@ -114,8 +120,9 @@ ROBOTS = ("cvt", "direct")
 COMMON_KEYS = ("name", "quantity", "min", "max")
 TOP_KEYS = ("params", "parameters", "planner", "requirement")
 PLANNER_KEYS = ("scheme", "degree", "max_iter")
-#: The steepest slope angle :func:`max_grade_percent` searches (degrees either way).
-MAX_GRADE_ANGLE_DEG = 89.9
+#: The steepest slope angle :func:`max_grade_percent` searches (degrees either way): the
+#: mission grade cap, +-100 %.
+MAX_GRADE_ANGLE_DEG = math.degrees(math.atan(MAX_ABS_GRADE_PERCENT / 100.0))
 #: The highest speed :func:`ocp.quasi_static.top_speed_m_s` is asked to search.
 TOP_SPEED_CAP_M_S = 50.0
 
@@ -313,8 +320,10 @@ def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict
         kw["terrain"] = terrain_by_name(table.get("terrain", params.robot.design_terrain),
                                         where=f"{at}.terrain")
     if "grade_percent" in q.keys:
-        kw["grade_percent"] = _number(f"{at}.grade_percent", table.get("grade_percent", 0.0),
-                                      "a finite number (percent; negative is downhill)")
+        g = _number(f"{at}.grade_percent", table.get("grade_percent", 0.0), GRADE_ALLOWED)
+        if abs(g) > MAX_ABS_GRADE_PERCENT:   # the mission cap: one limit for missions and check
+            raise InputError(f"{at}.grade_percent = {g!r}: must be {GRADE_ALLOWED}")
+        kw["grade_percent"] = g
     if "speed_m_s" in q.keys:
         v = _number(f"{at}.speed_m_s", table["speed_m_s"], "a finite number >= 0 (m/s)")
         if v > MAX_SPEED_M_S:
@@ -381,7 +390,7 @@ def max_grade_percent(cfg: Configuration, terrain: Terrain, speed_m_s: float) ->
     if not ok_lo:
         return None
     if ok_hi:
-        return 100.0 * math.tan(edge)
+        return MAX_ABS_GRADE_PERCENT
     return 100.0 * math.tan(QS.last_true(feasible, -edge, edge, tol=1e-12))
 
 
@@ -401,9 +410,9 @@ def _static_value(req: Requirement, configs: dict) -> tuple[object, str | None, 
         g = max_grade_percent(cfg, req.terrain, req.speed_m_s)
         if g is None:
             return None, f"cannot drive {req.speed_m_s:g} m/s at any grade", None
-        cap = 100.0 * math.tan(math.radians(MAX_GRADE_ANGLE_DEG))
-        return g, None, (f"at the search cap of {MAX_GRADE_ANGLE_DEG:g} degrees: the drive out-pulls the "
-                         "robot's weight at this speed (traction is not modelled)" if g >= cap else None)
+        return g, None, (f"at the search cap of {MAX_ABS_GRADE_PERCENT:g} % ({MAX_GRADE_ANGLE_DEG:g} degrees), "
+                         "the steepest grade a mission may have: the drive climbs at least that "
+                         "(traction is not modelled)" if g >= MAX_ABS_GRADE_PERCENT else None)
     op = QS.steady_state(cfg, req.terrain, req.speed_m_s, 0.0, req.grade_percent)
     if not bool(op["feasible"][0]):
         top = QS.top_speed_m_s(cfg, req.terrain, req.grade_percent, TOP_SPEED_CAP_M_S)
@@ -478,12 +487,15 @@ def _mission_value(req: Requirement, case: _MissionCase) -> tuple[object, str | 
     if q == "battery_energy_Wh":
         return ev.battery_energy_J / 3600.0, None, None
     if q == "endurance_h":
-        hours = endurance(res)[req.robot]["endurance_h"]
-        return hours, (None if hours is not None else "undefined: the mission draws no battery energy"), None
-    if q == "peak_motor_voltage_V":
-        return float(np.max(ev.quantities["motor_voltage_V"])), None, None
-    if q == "peak_motor_current_A":
-        return float(np.max(ev.quantities["motor_current_A"])), None, None
+        e = res.endurance()[req.robot]
+        return e["endurance_h"], (None if e["reason"] is None else "undefined: " + e["reason"]), None
+    if q in ("peak_motor_voltage_V", "peak_motor_current_A"):
+        quantity = q.removeprefix("peak_")
+        value = res.peak(req.robot, quantity)
+        raw = float(np.max(ev.quantities[quantity]))
+        note = (f"rides the motor's limit: {raw!r} {req.quantity.unit} computed, within the planner's "
+                f"relative tolerance {LIMIT_REL_TOL:g}" if raw != value else None)
+        return value, None, note
     raise AssertionError(q)  # pragma: no cover - QUANTITIES and this function agree
 
 
@@ -527,12 +539,17 @@ def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
     configs = resolve(config.params)
     cases = {key: _MissionCase(m, config.params, configs, config.planner, progress)
              for key, m in config.missions.items()}
+    static: dict = {}   # identical quasi-static requirements are computed once
     results = []
     for req in config.requirements:
         if req.quantity.mission:
             value, reason, note = _mission_value(req, cases[req.mission_key])
         else:
-            value, reason, note = _static_value(req, configs)
+            key = (req.quantity.name, req.robot, req.terrain.name if req.terrain else None,
+                   req.grade_percent, req.speed_m_s)
+            if key not in static:
+                static[key] = _static_value(req, configs)
+            value, reason, note = static[key]
         results.append(judge(req, value, reason, note))
     return {"config": str(config.path), "parameters": config.params.to_dict(),
             "direct": configs["direct"].resolved(), "cvt": configs["cvt"].resolved(),
@@ -540,6 +557,10 @@ def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
 
 
 # ---------------------------------------------------------------------------- report
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 def _fmt(x, unit: str = "") -> str:
     if x is None:
         return "-"
@@ -583,9 +604,10 @@ def format_table(doc: dict) -> str:
         for text in (r["reason"], r["note"]):
             if text:
                 lines.append(f"#{r['index']}: {text}")
-    if failed:
-        lines.append(f"{len(failed)} of {len(reqs)} requirements FAIL: "
-                     + ", ".join(f"#{r['index']}" for r in failed))
+    if len(reqs) == 1:
+        lines.append("The requirement FAILS." if failed else "The requirement holds.")
+    elif failed:
+        lines.append(f"{len(failed)} of {len(reqs)} requirements FAIL: " + ", ".join(f"#{r['index']}" for r in failed))
     else:
         lines.append(f"All {len(reqs)} requirements hold.")
     return "\n".join(lines)
@@ -593,7 +615,7 @@ def format_table(doc: dict) -> str:
 
 def check_command(args) -> int:
     """``cvtplan check CONFIG [--json F] [--quiet]``: 0 all hold, 3 any fails."""
-    json_path = _output_path(args.json, "--json")
+    json_path = _io.check_output_file(args.json, "--json")
     config = load_config(args.config)
 
     def progress(msg):
@@ -603,7 +625,7 @@ def check_command(args) -> int:
     if not args.quiet:
         config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=True))
     doc = run_check(config, progress)
-    print(f"Design check {config.path}: {len(config.requirements)} requirements")
+    print(f"Design check {config.path}: {_plural(len(config.requirements), 'requirement')}")
     print(format_table(doc))
     if json_path is not None:
         _io.write_json_atomic(json_path, doc)

@@ -17,6 +17,32 @@ from models.design import Configuration
 from .collocation import CollocationScheme
 from .problem import PointData
 
+#: Relative tolerance of every "within a limit" test on a plan: a motor voltage or current
+#: ``x`` is within its maximum ``L`` when ``x <= L (1 + LIMIT_REL_TOL)``.  The NLP states
+#: the limits as rows scaled to order one, ``(V - V_max) / V_max <= 0`` and the current
+#: epigraph in units of 10 A (:mod:`ocp.problem`), and IPOPT reports success for a point
+#: whose scaled violation is at most its ``acceptable_constr_viol_tol`` (set to this same
+#: 1e-6 in :mod:`ocp.solve`; a fully converged solve meets ``tol`` = 1e-8).  So an
+#: optimal schedule that rides a limit may end up to 1e-6 of it above the limit (29 uV
+#: on 28.8 V), which is numerical noise, not a violation.  The feasibility test here, the
+#: plan's table and plan.json (:class:`ocp.result.PlanResult`) and ``cvtplan check`` all
+#: use this one number; reported peaks within it above a limit are reported as the limit
+#: (:func:`at_limit`).
+LIMIT_REL_TOL = 1e-6
+
+
+def within_limit(value, limit):
+    """``value <= limit`` to :data:`LIMIT_REL_TOL` (elementwise; an infinite limit always holds)."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray(value, float) <= np.asarray(limit, float) * (1.0 + LIMIT_REL_TOL)
+
+
+def at_limit(value: float, limit: float) -> float:
+    """A peak as reported: ``limit`` when ``value`` is above it but within :data:`LIMIT_REL_TOL`
+    (the schedule rides the limit), else ``value`` unchanged."""
+    value = float(value)
+    return float(limit) if value > limit and bool(within_limit(value, limit)) else value
+
 
 @dataclass(frozen=True)
 class Evaluation:
@@ -24,7 +50,7 @@ class Evaluation:
 
     ratio: np.ndarray
     quantities: dict
-    feasible: np.ndarray            # per point: within voltage and current limits
+    feasible: np.ndarray            # per point: within voltage and current limits (LIMIT_REL_TOL)
     battery_energy_J: float         # Peukert state-of-charge energy (eqs. 14-16, rate form)
     electrical_energy_J: float      # integral of battery power
     track_energy_J: float           # integral of positive traction power
@@ -52,9 +78,9 @@ def evaluate(cfg: Configuration, scheme: CollocationScheme, pts: PointData, rati
     accel = pts.accel_m_s2 if inertia else np.zeros(shape)
     op = PT.operating_point_from_force(cfg, pts.speed_m_s, pts.traction_force_N, r, accel, u)
     op = {k: np.broadcast_to(np.asarray(v, float), shape) for k, v in op.items()}
-    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V * (1 + 1e-9) + 1e-9
+    ok = within_limit(op["motor_voltage_V"], cfg.motor.max_voltage_V)
     if np.isfinite(cfg.motor.max_current_A):
-        ok &= op["motor_current_A"] <= cfg.motor.max_current_A * (1 + 1e-9) + 1e-9
+        ok &= within_limit(op["motor_current_A"], cfg.motor.max_current_A)
     w = quadrature_weights(scheme, pts)
     m = np.ones(shape, bool) if mask is None else mask
     p = op["battery_power_W"]

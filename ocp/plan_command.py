@@ -11,63 +11,84 @@ from .solve import SolverOptions
 
 
 def endurance(res) -> dict:
-    """How long each robot runs the mission, repeated, on a full pack.
+    """:meth:`ocp.result.PlanResult.endurance` (kept here for callers of the former function)."""
+    return res.endurance()
 
-    With the Peukert rate form the state-of-charge energy of identical repetitions adds
-    up, so the pack lasts E_nom / E_mission repetitions (a fractional last one counted
-    pro rata in time).
-    """
-    out = {}
-    for name, energy in (("cvt", res.cvt.battery_energy_J), ("direct", res.direct.evaluation.battery_energy_J)):
-        cfg = res.configs[name]
-        feasible = name == "cvt" or res.direct.feasible
-        if not feasible or energy <= 0:
-            out[name] = {"repetitions": None, "endurance_s": None, "endurance_h": None}
-            continue
-        reps = cfg.battery.nominal_energy_J / energy
-        out[name] = {"repetitions": reps, "endurance_s": reps * res.mission.duration_s,
-                     "endurance_h": reps * res.mission.duration_s / 3600.0}
-    return out
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
 
 
 def format_table(res, endurance_info=None) -> str:
-    c, d = res.cvt, res.direct.evaluation
+    """The result table and verdict ``cvtplan plan`` prints.
+
+    Numbers are right-aligned in their columns.  A value that is undefined (direct drive's
+    totals on a mission it cannot drive in full, an efficiency or endurance when nothing is
+    drawn) is ``-`` with a note mark, and the notes under the table say why.
+    """
+    c, d, direct = res.cvt, res.direct.evaluation, res.direct
+    ok = direct.feasible
+    marks = {"cvt": " [2]", "direct": " [2]" if ok else " [1]"}
+
+    def cells(fmt, cvt_value, direct_value):
+        return tuple("-" + marks[name] if v is None else format(v, fmt)
+                     for name, v in (("cvt", cvt_value), ("direct", direct_value)))
+
+    def wh(x):
+        return None if x is None else x / 3600
+
+    e_d = res.direct_battery_energy_J
+    el_d = d.electrical_energy_J if ok else None
     rows = [
         ("", "CVT (optimal)", "direct drive"),
-        ("battery energy [J]", f"{c.battery_energy_J:,.0f}", f"{d.battery_energy_J:,.0f}"),
-        ("battery energy [Wh]", f"{c.battery_energy_J / 3600:.3f}", f"{d.battery_energy_J / 3600:.3f}"),
-        ("electrical energy [Wh]", f"{c.electrical_energy_J / 3600:.3f}", f"{d.electrical_energy_J / 3600:.3f}"),
-        ("mean powertrain efficiency", f"{res.mean_powertrain_efficiency(c):.3f}",
-         f"{res.mean_powertrain_efficiency(d):.3f}"),
-        ("robot mass [kg]", f"{res.configs['cvt'].mass_kg:.2f}", f"{res.configs['direct'].mass_kg:.2f}"),
+        ("battery energy [J]", *cells(",.0f", c.battery_energy_J, e_d)),
+        ("battery energy [Wh]", *cells(".3f", wh(c.battery_energy_J), wh(e_d))),
+        ("electrical energy [Wh]", *cells(".3f", wh(c.electrical_energy_J), wh(el_d))),
+        ("mean powertrain efficiency", *cells(".3f", res.mean_powertrain_efficiency(c),
+                                              res.mean_powertrain_efficiency(d) if ok else None)),
+        ("robot mass [kg]", *cells(".2f", res.configs["cvt"].mass_kg, res.configs["direct"].mass_kg)),
         ("drives the whole mission", "yes" if res.cvt_feasible else "NO (limits exceeded)",
-         "yes" if res.direct.feasible else "NO (energy: drivable part)"),
+         "yes" if ok else "NO" + marks["direct"]),
     ]
     if endurance_info:
-        def fmt(e):
-            return "-" if e["endurance_h"] is None else f"{e['endurance_h']:.2f} h ({e['repetitions']:.2f} missions)"
-        rows.append(("endurance on a full pack", fmt(endurance_info["cvt"]), fmt(endurance_info["direct"])))
-    w0 = max(len(r[0]) for r in rows)
-    w1 = max(len(r[1]) for r in rows)
-    lines = [f"{r[0]:<{w0}}  {r[1]:>{w1}}  {r[2]}" for r in rows]
+        def fmt(name):
+            e = endurance_info[name]
+            if e["endurance_h"] is None:
+                return "-" + marks[name]
+            return f"{e['endurance_h']:.2f} h ({e['repetitions']:.2f} missions)"
+        rows.append(("endurance on a full pack", fmt("cvt"), fmt("direct")))
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    lines = [f"{r[0]:<{widths[0]}}  {r[1]:>{widths[1]}}  {r[2]:>{widths[2]}}".rstrip() for r in rows]
+    notes = []
+    if not ok:
+        part = (f"the {direct.drivable_s:.4g} s of it that it can drive draw {d.battery_energy_J:,.0f} J"
+                if direct.drivable_s > 0 else "it can drive no part of it")
+        notes.append(f"[1] {direct.undefined_reason}; {part}")
+    if any(cell.endswith("[2]") for r in rows for cell in r):
+        notes.append("[2] undefined: the mission draws no battery energy")
     md = res.mission
     head = f"Mission {md.name!r}: {md.duration_s:g} s, {md.distance_m:.1f} m"
     sv = res.saving_percent
-    if sv is None and res.direct.feasible:
+    if not res.cvt_feasible:
+        verdict = ("Verdict: the CVT schedule exceeds a motor limit by more than the planner's tolerance; "
+                   "no comparison (try --degree 2 or a larger --max-iter)")
+    elif sv is None and ok:
         verdict = f"Verdict: no comparison: {res.saving_note}"
     elif sv is None:
+        spans = direct.infeasible_spans
         verdict = ("Verdict: direct drive cannot drive all of this mission; the CVT can "
-                   f"({len(res.direct.infeasible_spans)} span(s) out of reach: "
-                   + ", ".join(f"{s['start_s']:g}-{s['end_s']:g} s" for s in res.direct.infeasible_spans[:5]) + ")")
+                   f"({_plural(len(spans), 'span')} out of reach: "
+                   + ", ".join(f"{s['start_s']:g}-{s['end_s']:g} s" for s in spans[:5])
+                   + (f" and {len(spans) - 5} more" if len(spans) > 5 else "") + ")")
     elif sv > 0:
         verdict = f"Verdict: the CVT saves {sv:.2f} % of the battery energy on this mission"
     else:
         verdict = f"Verdict: the CVT costs {-sv:.2f} % more battery energy than direct drive on this mission"
     s = res.solver
     tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: IPOPT {s.status}, "
-            f"{s.iterations} iterations, build {s.build_s:.2f} s, solve {s.solve_s:.2f} s, "
-            f"{s.variables} variables ({s.scheme} degree {s.degree}, {s.intervals} intervals)")
-    return "\n".join([head, *lines, verdict, tail])
+            f"{_plural(s.iterations, 'iteration')}, build {s.build_s:.2f} s, solve {s.solve_s:.2f} s, "
+            f"{_plural(s.variables, 'variable')} ({s.scheme} degree {s.degree}, {_plural(s.intervals, 'interval')})")
+    return "\n".join([head, *lines, *notes, verdict, tail])
 
 
 def plan_command(args) -> int:
@@ -88,7 +109,7 @@ def plan_command(args) -> int:
         raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
     res = plan(mission, params, opts)
     data = res.to_dict()
-    endu = endurance(res) if args.endurance else None
+    endu = res.endurance() if args.endurance else None
     if endu:
         data["endurance"] = endu
     print(format_table(res, endu))

@@ -17,7 +17,7 @@ from models import powertrain as PT
 from models.design import Configuration
 from models.params import Parameters
 
-from .evaluate import Evaluation
+from .evaluate import Evaluation, at_limit
 from .problem import MissionData, terrain_arrays
 
 
@@ -58,6 +58,22 @@ class DirectResult:
     @property
     def feasible(self) -> bool:
         return not self.infeasible_spans
+
+    @property
+    def drivable_s(self) -> float:
+        """Time of the mission direct drive can drive (the quadrature weight of its feasible points)."""
+        return float(np.sum(self.evaluation.weights_s * self.evaluation.feasible))
+
+    @property
+    def undefined_reason(self) -> str | None:
+        """Why direct drive's mission totals are undefined (None when it drives all of it)."""
+        if self.feasible:
+            return None
+        n = len(self.infeasible_spans)
+        where = ", ".join(f"{s['start_s']:g}-{s['end_s']:g} s" for s in self.infeasible_spans[:3])
+        more = f" and {n - 3} more" if n > 3 else ""
+        return (f"direct drive cannot drive {n} span{'' if n == 1 else 's'} of the mission "
+                f"(t = {where}{more}): its totals for the mission are undefined")
 
 
 SAMPLED = ("cvt_ratio", "motor_speed_rad_s", "motor_voltage_V", "motor_current_A", "battery_power_W",
@@ -107,13 +123,57 @@ class PlanResult:
 
     @property
     def cvt_feasible(self) -> bool:
-        """The optimal schedule within every limit at every point (to 1e-6 relative)."""
+        """The optimal schedule within every limit at every point (to
+        :data:`ocp.evaluate.LIMIT_REL_TOL` relative)."""
         return bool(self.cvt.feasible.all())
 
+    @property
+    def direct_battery_energy_J(self) -> float | None:
+        """Direct drive's battery energy for the mission; None when it cannot drive all of it
+        (:attr:`DirectResult.undefined_reason`; the drivable part's energy is in plan.json's
+        ``direct.drivable_part``)."""
+        return self.direct.evaluation.battery_energy_J if self.direct.feasible else None
+
     @staticmethod
-    def mean_powertrain_efficiency(ev: Evaluation) -> float:
-        """Track energy over electrical energy (positive traction power, drivable points)."""
-        return ev.track_energy_J / ev.electrical_energy_J if ev.electrical_energy_J > 0 else 0.0
+    def mean_powertrain_efficiency(ev: Evaluation) -> float | None:
+        """Track energy over electrical energy (positive traction power, drivable points);
+        None when no electrical energy is drawn (the ratio is then undefined)."""
+        return ev.track_energy_J / ev.electrical_energy_J if ev.electrical_energy_J > 0 else None
+
+    def peak(self, robot: str, quantity: str) -> float | None:
+        """The largest ``motor_voltage_V`` or ``motor_current_A`` of ``robot`` ("cvt" or
+        "direct") over the collocation points; None for direct drive on a mission it cannot
+        drive.  A peak above the motor's limit by no more than LIMIT_REL_TOL is reported as
+        the limit (:func:`ocp.evaluate.at_limit`): the schedule rides it."""
+        if robot == "direct" and not self.direct.feasible:
+            return None
+        ev = self.cvt if robot == "cvt" else self.direct.evaluation
+        motor = self.configs[robot].motor
+        limit = {"motor_voltage_V": motor.max_voltage_V, "motor_current_A": motor.max_current_A}[quantity]
+        return at_limit(float(np.max(ev.quantities[quantity])), limit)
+
+    def endurance(self) -> dict:
+        """How long each robot runs the mission, repeated, on a full pack.
+
+        With the Peukert rate form (eqs. 14-16) the state-of-charge energy of identical
+        repetitions adds up, so the pack lasts E_nom / E_mission repetitions (a fractional
+        last one counted pro rata in time).  Per robot ``{"repetitions", "endurance_s",
+        "endurance_h", "reason"}``: the values are None, and ``reason`` says why, when the
+        robot cannot drive the mission or the mission draws no energy.
+        """
+        out = {}
+        for name, energy in (("cvt", self.cvt.battery_energy_J), ("direct", self.direct_battery_energy_J)):
+            if energy is None:
+                reason = self.direct.undefined_reason
+            elif energy <= 0:
+                reason = "the mission draws no battery energy"
+            else:
+                reps = self.configs[name].battery.nominal_energy_J / energy
+                out[name] = {"repetitions": reps, "endurance_s": reps * self.mission.duration_s,
+                             "endurance_h": reps * self.mission.duration_s / 3600.0, "reason": None}
+                continue
+            out[name] = {"repetitions": None, "endurance_s": None, "endurance_h": None, "reason": reason}
+        return out
 
     # ---- sampling ---------------------------------------------------------------------
     def ratio_at(self, t_s) -> np.ndarray:
@@ -125,7 +185,7 @@ class PlanResult:
         Speed is linear between mission samples, terrain and grade those of the interval's
         first sample.  ``battery_energy_J`` is the planner's own running state-of-charge
         energy (its quadrature, interval by interval; undrivable direct-drive spans count
-        nothing, as in plan.json), exact at the mission's samples and linear between them,
+        nothing, as in plan.json's ``direct.drivable_part``), exact at the mission's samples and linear between them,
         so the last value equals the reported total.
         """
         md = self.mission
@@ -157,26 +217,41 @@ class PlanResult:
 
     # ---- outputs ----------------------------------------------------------------------
     def to_dict(self) -> dict:
-        d = self.direct.evaluation
+        """plan.json.  Undefined values are None (JSON null) with the reason beside them:
+        direct drive's mission totals when it cannot drive all of the mission (``undefined_reason``;
+        the energy of the part it can drive is then in ``drivable_part``), a mean efficiency
+        when nothing is drawn, the saving (``saving_note``)."""
+        c, d = self.cvt, self.direct.evaluation
         direct = self.direct
+        ok = direct.feasible
+        drivable = None
+        if not ok and direct.drivable_s > 0:
+            drivable = {"battery_energy_J": d.battery_energy_J, "electrical_energy_J": d.electrical_energy_J,
+                        "duration_s": direct.drivable_s}
         return {
             "parameters": self.params.to_dict(),
             "mission": {"name": self.mission.name, "duration_s": self.mission.duration_s,
                         "distance_m": self.mission.distance_m},
-            "cvt": {"battery_energy_J": self.cvt.battery_energy_J,
-                    "electrical_energy_J": self.cvt.electrical_energy_J, "feasible": self.cvt_feasible,
-                    "initial_rotor_energy_J": self.cvt.initial_rotor_energy_J,
-                    "battery_energy_Wh": self.cvt.battery_energy_J / 3600.0,
-                    "mean_powertrain_efficiency": self.mean_powertrain_efficiency(self.cvt),
+            "cvt": {"battery_energy_J": c.battery_energy_J,
+                    "electrical_energy_J": c.electrical_energy_J, "feasible": self.cvt_feasible,
+                    "initial_rotor_energy_J": c.initial_rotor_energy_J,
+                    "battery_energy_Wh": c.battery_energy_J / 3600.0,
+                    "mean_powertrain_efficiency": self.mean_powertrain_efficiency(c),
+                    "peak_motor_voltage_V": self.peak("cvt", "motor_voltage_V"),
+                    "peak_motor_current_A": self.peak("cvt", "motor_current_A"),
                     **self.configs["cvt"].resolved()},
-            "direct": {"battery_energy_J": d.battery_energy_J, "electrical_energy_J": d.electrical_energy_J,
-                       "feasible": direct.feasible,
+            "direct": {"battery_energy_J": d.battery_energy_J if ok else None,
+                       "electrical_energy_J": d.electrical_energy_J if ok else None,
+                       "feasible": ok,
+                       "undefined_reason": direct.undefined_reason,
                        "initial_rotor_energy_J": d.initial_rotor_energy_J,
                        "infeasible_intervals_s": [[s["start_s"], s["end_s"]] for s in direct.infeasible_spans],
                        "infeasible_detail": direct.infeasible_spans,
-                       "energy_covers": "whole mission" if direct.feasible else "drivable part only",
-                       "battery_energy_Wh": d.battery_energy_J / 3600.0,
-                       "mean_powertrain_efficiency": self.mean_powertrain_efficiency(d),
+                       "drivable_part": drivable,
+                       "battery_energy_Wh": d.battery_energy_J / 3600.0 if ok else None,
+                       "mean_powertrain_efficiency": self.mean_powertrain_efficiency(d) if ok else None,
+                       "peak_motor_voltage_V": self.peak("direct", "motor_voltage_V"),
+                       "peak_motor_current_A": self.peak("direct", "motor_current_A"),
                        **self.configs["direct"].resolved()},
             "saving_percent": self.saving_percent,
             "saving_note": self.saving_note,

@@ -193,7 +193,8 @@ def test_table_printed(tmp_path, capsys):
     rc, out, err = run(cfg, capsys)
     assert rc == 0 and err == ""
     assert "light" in out and "<= 200 kg" in out and "pass" in out
-    assert out.rstrip().endswith("All 1 requirements hold.")
+    assert out.rstrip().endswith("The requirement holds.")
+    assert "c.toml: 1 requirement\n" in out
 
 
 # ------------------------------------------------------- values by independent routes
@@ -265,11 +266,12 @@ def test_max_grade_by_inverting_the_motor(all_pass, robots):
 
 
 def test_max_grade_at_the_search_cap(robots):
-    """Without a current limit, at 1 m/s direct drive out-pulls its own weight: the cap is reported."""
+    """Without a current limit, at 1 m/s direct drive climbs a 45-degree slope: the cap (the
+    mission grade cap, 100 %) is reported."""
     cfg, ter = robots["direct"], TERRAINS["dirt"]
     f_res = T.resistance_force_N(cfg.mass_kg, 1.0, ter.k_m_s2, ter.b_m2_s3, cfg.robot.low_speed_floor_m_s)
-    assert climbing_force_at_max_voltage_N(cfg, 1.0) - f_res > cfg.mass_kg * PT.GRAVITY_M_S2
-    assert C.max_grade_percent(cfg, ter, 1.0) == pytest.approx(100 * math.tan(math.radians(89.9)))
+    assert climbing_force_at_max_voltage_N(cfg, 1.0) - f_res > cfg.mass_kg * PT.GRAVITY_M_S2 * math.sin(math.pi / 4)
+    assert C.max_grade_percent(cfg, ter, 1.0) == 100.0
 
 
 def test_value_at_a_search_cap_carries_a_note(tmp_path, capsys):
@@ -279,7 +281,7 @@ def test_value_at_a_search_cap_carries_a_note(tmp_path, capsys):
     rc, out, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
     assert rc == 0
     r = json.loads((tmp_path / "o.json").read_text())["requirements"][0]
-    assert r["pass"] is True and "search cap of 89.9 degrees" in r["note"]
+    assert r["pass"] is True and "search cap of 100 % (45 degrees)" in r["note"]
     assert "#1: at the search cap" in out
 
 
@@ -491,4 +493,4 @@ def test_json_path_is_a_directory(tmp_path, capsys):
     cfg.write_text(REQ)
     rc = main(["check", str(cfg), "--quiet", "--json", str(tmp_path)])
     out, err = capsys.readouterr()
-    assert rc == 2 and out == "" and "is a directory" in err
+    assert rc == 2 and out == "" and "is a folder, not a file" in err
