@@ -494,3 +494,41 @@ def test_json_path_is_a_directory(tmp_path, capsys):
     rc = main(["check", str(cfg), "--quiet", "--json", str(tmp_path)])
     out, err = capsys.readouterr()
     assert rc == 2 and out == "" and "is a folder, not a file" in err
+
+
+# ------------------------------------------------------------- repeated requirements
+def test_identical_requirements_are_computed_once(tmp_path, capsys, monkeypatch):
+    """1,000 copies of a mission requirement plan the mission once; 1,000 copies of a
+    quasi-static one search the top speed once; every copy gets the same verdict."""
+    short_mission(tmp_path / "m.csv", 1.0)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(('[[requirement]]\nquantity = "battery_energy_Wh"\nmission = "m.csv"\nmax = 100.0\n'
+                    '[[requirement]]\nquantity = "peak_motor_current_A"\nrobot = "direct"\nmission = "./m.csv"\n'
+                    'max = 1e6\n'
+                    '[[requirement]]\nquantity = "top_speed_m_s"\nterrain = "grass"\nmin = 1.0\n') * 1000)
+    plans, searches = [], []
+    real_plan, real_top = C.plan, C.QS.top_speed_m_s
+    monkeypatch.setattr(C, "plan", lambda *a, **k: plans.append(a) or real_plan(*a, **k))
+    monkeypatch.setattr(C.QS, "top_speed_m_s", lambda *a, **k: searches.append(a) or real_top(*a, **k))
+    rc, out, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 0 and out.rstrip().endswith("All 3000 requirements hold.")
+    assert len(plans) == 1 and len(searches) == 1
+    reqs = json.loads((tmp_path / "o.json").read_text())["requirements"]
+    for k in range(3):
+        assert len({json.dumps({**r, "index": 0}) for r in reqs[k::3]}) == 1
+
+
+# ------------------------------------------------------------------- the grade cap
+@pytest.mark.parametrize("grade, ok", [(1e6, False), (100.5, False), (-100.5, False), (100.0, True), (-100.0, True)])
+def test_grade_cap_is_the_mission_cap(tmp_path, capsys, grade, ok):
+    from missions.mission import MAX_ABS_GRADE_PERCENT, RULES
+    assert MAX_ABS_GRADE_PERCENT == 100.0
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[[requirement]]\nquantity = "top_speed_m_s"\ngrade_percent = {grade!r}\nmin = 0.0\n')
+    rc, out, err = run(cfg, capsys)
+    if ok:
+        assert rc in (0, 3) and err == ""
+        return
+    assert rc == 2 and out == "" and err.count("\n") == 1
+    # the same words as a mission file's grade error
+    assert f"requirement[1].grade_percent = {grade!r}: {RULES['grade_percent'].allowed}" in err
