@@ -3,8 +3,8 @@
 Columns, in any order: ``time_s`` and ``speed_m_s`` (required), ``terrain`` (a Table I
 name, any case; default :data:`DEFAULT_TERRAIN` for every sample when the column is absent)
 and ``grade_percent`` (default 0).  Any other column is an error, so that a misspelt
-``grade_percnt`` cannot silently become level ground.  Times strictly increasing, any
-spacing; the conventions of :mod:`missions.mission` apply (terrain and grade hold forward).
+``grade_percnt`` cannot silently become level ground.  Times strictly increasing, at
+least :data:`missions.mission.MIN_TIME_STEP_S` (1e-6 s) apart; the conventions of :mod:`missions.mission` apply (terrain and grade hold forward).
 The mission's name is the file name without its extension; CSV carries no description.
 
 Errors name ``file:line:column`` (column = field number from 1) and the value.
@@ -21,8 +21,8 @@ from models.errors import InputError, suggest
 
 from ._files import read_bytes, write_text_atomic
 from ._table import Table, table_from_bytes
-from .mission import (INCREASING, NEED_TWO_SAMPLES, RULES, Mission, check_terrains, first_bad,
-                      first_not_increasing)
+from .mission import (INCREASING, NEED_TWO_SAMPLES, RULES, STEP_ALLOWED, Mission, check_terrains, first_bad,
+                      first_not_increasing, first_short_step)
 
 #: Terrain of every sample when a CSV has no ``terrain`` column: the paper's design terrain.
 DEFAULT_TERRAIN = "asphalt"
@@ -54,6 +54,10 @@ def parse_csv(data: bytes | str, source: str = "<csv>", name: str | None = None)
     bad = first_not_increasing(values["time_s"])
     if bad is not None:
         raise table.cell_error(bad, t_col, f"{INCREASING} {table.rows[bad - 1][t_col].strip()} "
+                                           f"(line {table.lines[bad - 1]})")
+    bad = first_short_step(values["time_s"])
+    if bad is not None:
+        raise table.cell_error(bad, t_col, f"{STEP_ALLOWED} {table.rows[bad - 1][t_col].strip()} "
                                            f"(line {table.lines[bad - 1]})")
     if "terrain" in table.header:
         col = table.column("terrain")

@@ -6,9 +6,10 @@ road grade per sample.  Conventions every reader, writer and the planner share:
 * Speed is piecewise linear between samples (distance is the trapezoid rule, exact for it).
 * ``terrain[i]`` and ``grade_percent[i]`` hold from ``time_s[i]`` until ``time_s[i+1]``
   (forward hold); the value at the last sample only closes the profile.
-* Times are finite and strictly increasing with any spacing; they need not start at zero
-  (``duration_s`` is last minus first), and lie within +-:data:`MAX_ABS_TIME_S`.  At least
-  two samples: a plan needs a duration.
+* Times are finite and strictly increasing, consecutive ones at least
+  :data:`MIN_TIME_STEP_S` (1 microsecond) apart, otherwise with any spacing; they need not
+  start at zero (``duration_s`` is last minus first), and lie within +-:data:`MAX_ABS_TIME_S`.
+  At least two samples: a plan needs a duration.
 * Speeds are finite, >= 0 and <= :data:`MAX_SPEED_M_S`: the robot's speed magnitude
   (reversing counts by magnitude).
 * Grades are finite, within +-100 % (45 degrees), positive uphill.
@@ -51,6 +52,11 @@ MAX_SPEED_M_S = 100.0
 #: seconds, and durations and distances stay finite (at most 2e10 s, 2e12 m).
 MAX_ABS_TIME_S = 1e10
 
+#: Shortest time step accepted between consecutive samples, s.  No ground robot's speed
+#: log or plan needs finer (a 100 kHz log has 10 us), and the planner divides by the step
+#: (accelerations, quadrature weights): a step of 1e-300 s would turn into inf and NaN.
+MIN_TIME_STEP_S = 1e-6
+
 SPEED_ALLOWED = f"a finite number >= 0 and <= {MAX_SPEED_M_S:g} m/s (no ground robot drives faster)"
 TIME_ALLOWED = f"a finite number within +-{MAX_ABS_TIME_S:g} s"
 GRADE_ALLOWED = f"a finite number within +-{MAX_ABS_GRADE_PERCENT:g} % (45 degrees; negative is downhill)"
@@ -76,6 +82,7 @@ RULES: dict[str, Rule] = {
 }
 
 INCREASING = "must be greater than the previous time"
+STEP_ALLOWED = f"must be at least {MIN_TIME_STEP_S:g} s (the shortest time step) after the previous time"
 
 
 def first_bad(field: str, values: np.ndarray) -> int | None:
@@ -88,6 +95,12 @@ def first_bad(field: str, values: np.ndarray) -> int | None:
 def first_not_increasing(time_s: np.ndarray) -> int | None:
     """Index i of the first time with ``time_s[i] <= time_s[i-1]``, or None."""
     bad = np.diff(time_s) <= 0
+    return int(np.argmax(bad)) + 1 if bad.any() else None
+
+
+def first_short_step(time_s: np.ndarray) -> int | None:
+    """Index i of the first time less than :data:`MIN_TIME_STEP_S` after ``time_s[i-1]``, or None."""
+    bad = np.diff(time_s) < MIN_TIME_STEP_S
     return int(np.argmax(bad)) + 1 if bad.any() else None
 
 
@@ -190,6 +203,10 @@ class Mission:
         i = first_not_increasing(t)
         if i is not None:
             raise InputError(f"{where}: time_s[{i}] = {float(t[i])!r}: {INCREASING} {float(t[i - 1])!r}")
+        i = first_short_step(t)
+        if i is not None:
+            raise InputError(f"{where}: time_s[{i}] = {float(t[i])!r}: {STEP_ALLOWED} {float(t[i - 1])!r} "
+                             f"(a step of {float(t[i] - t[i - 1]):.3g} s)")
         terrain, i, problem = check_terrains(ter)
         if i is not None:
             raise InputError(f"{where}: terrain[{i}] = {str(ter[i])!r}: {problem}")
@@ -261,7 +278,8 @@ class Mission:
             # Time with speed < x (<= x for the closing edge): flat pieces count whole,
             # ramps by the fraction of their speed range below x.
             flat_below = (lo <= x) if closed else (lo < x)
-            frac = np.where(ramp, np.clip((x - lo) / span, 0.0, 1.0), flat_below)
+            with np.errstate(over="ignore"):  # a ramp over a subnormal speed range: the fraction is 0 or 1
+                frac = np.where(ramp, np.clip((x - lo) / span, 0.0, 1.0), flat_below)
             return float(np.sum(dt * frac))
 
         below = np.array([time_below(x, closed=(k == edges.size - 1)) for k, x in enumerate(edges)])
@@ -308,7 +326,8 @@ class Mission:
         dropped (the duration becomes a multiple of ``dt_s``).  The segment plan is not
         kept: the samples are no longer its expansion.
         """
-        dt = _values.positive("dt_s", dt_s)
+        dt = _values.number("dt_s", dt_s, f"a finite number >= {MIN_TIME_STEP_S:g} s (the shortest time step)",
+                            lambda f: f >= MIN_TIME_STEP_S)
         ratio = self.duration_s / dt * (1 + 1e-12)
         if not ratio < MAX_SAMPLES:  # floor(ratio) + 1 samples; also catches ratio = inf
             raise InputError(f"dt_s = {dt!r}: would give more than {MAX_SAMPLES} samples")

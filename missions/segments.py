@@ -34,7 +34,7 @@ from models.errors import InputError
 
 from . import _values
 from .mission import (MAX_ABS_GRADE_PERCENT, MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S,
-                      SPEED_ALLOWED, Mission, checked_terrain)
+                      MIN_TIME_STEP_S, SPEED_ALLOWED, Mission, checked_terrain)
 
 DEFAULT_SAMPLE_PERIOD_S = 1.0
 
@@ -203,7 +203,7 @@ class SegmentPlan:
             # segment's at its end).  A ramp too short for it ends two tolerances after the
             # start instead: a near-step, still within the acceleration limit (the ramp at the
             # limit was shorter still), so distances stay those of the timing.
-            tol = _REL_TOL * max(1.0, end)
+            tol = max(_REL_TOL * max(1.0, end), MIN_TIME_STEP_S)   # no step below the minimum
             if ramp_end - tm.start_s > tol and end - ramp_end > tol:
                 bp_t.append(self._within_limit(bp_t[-1], bp_v[-1], ramp_end, seg.speed_m_s))
                 bp_v.append(seg.speed_m_s)

@@ -15,7 +15,9 @@ grade_percent = 0.0               # optional, default 0; positive uphill
 
 Errors name the file and the key, ``plan.toml: segment[3].speed_m_s = -1: must be ...``
 (segments numbered from 1 in file order); TOML syntax errors keep tomllib's line and
-column.  Unknown keys are errors that suggest the nearest known key.
+column.  Samples must lie at least 1e-6 s apart (:data:`missions.mission.MIN_TIME_STEP_S`):
+a ``sample_period_s`` or a segment's length that would give a shorter step is an error
+naming that key (speed changes quicker than that are shaped as a 2e-6 s near-step).  Unknown keys are errors that suggest the nearest known key.
 The writer reproduces the segment description (floats as ``repr``), so a mission built
 from segments reads back equal, samples bit for bit.
 """
@@ -25,11 +27,13 @@ import os
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 from models.errors import InputError, reject_unknown_keys
 
 from . import _values
 from ._files import decode_utf8, read_bytes, write_text_atomic
-from .mission import Mission
+from .mission import MIN_TIME_STEP_S, Mission, first_short_step
 from .segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan
 
 TOP_KEYS = ("name", "description", "accel_limit_m_s2", "sample_period_s", "segment")
@@ -61,13 +65,37 @@ def mission_from_dict(doc: dict, source: str) -> Mission:
         raise InputError(f"{where}segment must be an array of tables ([[segment]])")
     segments = tuple(_segment(t, f"{source}: segment[{i}]") for i, t in enumerate(tables, start=1))
     accel = doc.get("accel_limit_m_s2")  # optional by the format: None means "no limit given"
-    plan = SegmentPlan(segments, accel, doc.get("sample_period_s", DEFAULT_SAMPLE_PERIOD_S),
-                       where=where)
+    period = doc.get("sample_period_s", DEFAULT_SAMPLE_PERIOD_S)
+    if isinstance(period, (int, float)) and not isinstance(period, bool) and 0 < period < MIN_TIME_STEP_S:
+        raise InputError(f"{where}sample_period_s = {period!r}: must be at least {MIN_TIME_STEP_S:g} s "
+                         "(the shortest time step)")
+    plan = SegmentPlan(segments, accel, period, where=where)
+    _check_steps(plan, where)
     name = _values.text(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
     if not name.strip():
         raise InputError(f"{where}name = {name!r}: must not be empty")
     description = _values.text(f"{where}description", doc.get("description", ""))
     return plan.to_mission(name, description)
+
+
+def _check_steps(plan: SegmentPlan, where: str) -> None:
+    """Samples at least MIN_TIME_STEP_S apart, or an error naming the segment key at fault."""
+    t = plan.samples.time_s
+    i = first_short_step(t)
+    if i is None:
+        return
+    step = float(t[i] - t[i - 1])
+    starts = [tm.start_s for tm in plan.timings]
+    k = max(0, int(np.searchsorted(starts, t[i - 1], side="right")) - 1)
+    seg, tm = plan.segments[k], plan.timings[k]
+    at = f"{where}segment[{k + 1}]"
+    shortest = f"below the shortest time step, {MIN_TIME_STEP_S:g} s"
+    if tm.duration_s < MIN_TIME_STEP_S:
+        key = "duration_s" if seg.duration_s is not None else "distance_m"
+        raise InputError(f"{at}.{key} = {getattr(seg, key)!r}: the segment lasts {tm.duration_s:.3g} s, {shortest}")
+    raise InputError(f"{where}sample_period_s = {plan.sample_period_s!r}: puts a sample {step:.6g} s from a "
+                     f"breakpoint of segment[{k + 1}] (t = {float(t[i - 1])!r} s), {shortest}; use "
+                     f"sample_period_s >= {4 * MIN_TIME_STEP_S:g} s")
 
 
 def _segment(table: dict, where: str) -> Segment:

@@ -203,3 +203,27 @@ def test_out_naming_a_file_is_rejected(tmp_path, small_mission, capsys):
     (tmp_path / "afile").write_text("x")
     err = expect_error(capsys, ["plan", str(small_mission), "--out", str(tmp_path / "afile"), "--quiet"], "--out")
     assert "not a folder" in err
+
+
+@pytest.mark.parametrize("step", ["5e-324", "1e-300", "1e-7"])
+def test_tiny_time_step_is_a_clean_input_error(tmp_path, capfd, step):
+    """Below the 1e-6 s minimum step: exit 2, one line naming file:line:column, no numpy or
+    CasADi warning text."""
+    m = tmp_path / "tiny.csv"
+    m.write_text(f"time_s,speed_m_s\n0,0\n{step},1\n10,1\n")
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rc = main(["plan", str(m), "--out", str(tmp_path / "out"), "--quiet"])
+    out, err = capfd.readouterr()
+    assert rc == 2 and out == ""
+    assert err.count("\n") == 1, err
+    assert f"tiny.csv:3:1: value '{step}' in column time_s: must be at least 1e-06 s" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_plan_profile_names_the_array_index():
+    from models.errors import InputError
+    from ocp.plan import plan_profile
+    with pytest.raises(InputError, match=r"time_s\[1\] = 1e-300: must be at least 1e-06 s"):
+        plan_profile([0.0, 1e-300, 10.0], [0.0, 1.0, 1.0])

@@ -4,10 +4,11 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from missions import DEFAULT_TERRAIN, Mission, load_csv, parse_csv, save_csv, to_csv_text
+from missions.mission import MIN_TIME_STEP_S
 from models.errors import InputError
 from models.terrain import TERRAINS
 
@@ -45,6 +46,11 @@ def test_blank_lines_bom_crlf_and_quotes_are_accepted():
     (HEADER + "0,1\nx,1\n", "f.csv:3:1: value 'x' in column time_s: must be a finite number"),
     (HEADER + "0,1\n-1e400,1\n", "f.csv:3:1: value '-1e400' in column time_s: must be a finite number"),
     (HEADER + "0,1\n0,1\n", "f.csv:3:1: value '0' in column time_s: must be greater than the previous time 0 (line 2)"),
+    (HEADER + "0,1\n5e-324,1\n", "f.csv:3:1: value '5e-324' in column time_s: must be at least 1e-06 s "
+                                  "(the shortest time step) after the previous time 0 (line 2)"),
+    (HEADER + "0,1\n1,1\n1.0000000001,1\n", "f.csv:4:1: value '1.0000000001' in column time_s: must be at least "
+                                              "1e-06 s (the shortest time step) after the previous time 1 (line 3)"),
+    (HEADER + "0,1\n1e-300,1\n", "f.csv:3:1: value '1e-300' in column time_s: must be at least 1e-06 s"),
     (HEADER + "\n0,1\n\n5,1\n\n4,1\n", "f.csv:7:1: value '4' in column time_s: must be greater than the previous time 5 (line 5)"),
     (HEADER + "0,1\n1,1,asphalt\n", "f.csv:3: 3 values, expected 2 (time_s,speed_m_s)"),
     (HEADER + "0,1\n1\n", "f.csv:3: 1 values, expected 2"),
@@ -98,7 +104,13 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 @st.composite
 def missions(draw):
     # the whole accepted range: |time| <= 1e10 s, speeds 0..100 m/s (missions.mission)
-    times = draw(st.lists(st.floats(-1e10, 1e10, allow_nan=False), min_size=2, max_size=40, unique=True))
+    # consecutive times at least MIN_TIME_STEP_S apart (the greedy subsequence of a sorted draw)
+    raw = sorted(draw(st.lists(st.floats(-1e10, 1e10, allow_nan=False), min_size=2, max_size=40, unique=True)))
+    times = [raw[0]]
+    for x in raw[1:]:
+        if x - times[-1] >= MIN_TIME_STEP_S:
+            times.append(x)
+    assume(len(times) >= 2)
     n = len(times)
     speeds = draw(st.lists(st.floats(0, 100, allow_nan=False) | st.just(-0.0), min_size=n, max_size=n))
     grades = draw(st.none() | st.lists(st.floats(-100, 100, allow_nan=False), min_size=n, max_size=n))

@@ -138,3 +138,23 @@ def test_resampled_rejects_bad_periods(dt):
 def test_equality_compares_arrays():
     assert mission([0, 1], [0, 1]) == mission([0, 1], [0, 1])
     assert mission([0, 1], [0, 1]) != mission([0, 1], [0, 2])
+
+
+@pytest.mark.parametrize("step", [5e-324, 1e-300, 1e-9, 9.99e-7])
+def test_time_steps_below_the_minimum_are_rejected_by_index(step):
+    with pytest.raises(InputError) as e:
+        mission([-1.0, 0.0, step, 3.0], [0, 1, 1, 1])
+    assert f"time_s[2] = {step!r}: must be at least 1e-06 s (the shortest time step) after the previous time 0.0" \
+        in str(e.value)
+
+
+def test_the_minimum_time_step_itself_is_accepted():
+    from missions.mission import MIN_TIME_STEP_S
+    assert MIN_TIME_STEP_S == 1e-6
+    assert mission([0.0, 1e-6, 1.0], [0, 0, 1]).sample_count == 3
+
+
+@pytest.mark.parametrize("dt", [1e-7, 5e-324])
+def test_resampled_rejects_periods_below_the_minimum_step(dt):
+    with pytest.raises(InputError, match=r"dt_s = .*must be a finite number >= 1e-06 s"):
+        mission([0, 10], [0, 10]).resampled(dt)

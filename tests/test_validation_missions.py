@@ -77,7 +77,7 @@ def test_mission_beyond_the_caps(t, v, message):
 @pytest.mark.parametrize("dt", [5e-324, 1e-300, 1e-9])
 def test_resampling_to_a_tiny_period_is_an_input_error(dt):
     m = Mission(name="m", time_s=[0, 10], speed_m_s=[0, 1], terrain=["asphalt"] * 2)
-    with pytest.raises(InputError, match=r"dt_s = .*more than 2000000 samples"):
+    with pytest.raises(InputError, match=r"dt_s = .*(more than 2000000 samples|must be a finite number >= 1e-06 s)"):
         m.resampled(dt)
 
 
