@@ -140,11 +140,15 @@ max = 500.0
 """
 
 
+CONSTANT_M_S = 1.0
+
+
 @pytest.fixture(scope="module")
 def all_pass(tmp_path_factory):
     """The ALL_PASS config run once through the CLI; plan() calls counted."""
     d = tmp_path_factory.mktemp("check")
-    mission = short_mission(d / "m.csv", 1.5)
+    t = np.arange(0.0, 41.0)
+    mission = write_csv(d / "m.csv", t, np.full(t.shape, CONSTANT_M_S))   # 40 s at 1 m/s on asphalt
     cfg = d / "check.toml"
     cfg.write_text(ALL_PASS)
     calls = []
@@ -285,22 +289,48 @@ def test_value_at_a_search_cap_carries_a_note(tmp_path, capsys):
     assert "#1: at the search cap" in out
 
 
-def test_mission_quantities(all_pass):
-    res = plan(load_mission(all_pass["mission"]), paper_preset(), PlanOptions())
+def argmin_over_ratio(fun, lo=0.57, hi=2.0):
+    """The ratio of least ``fun`` on [lo, hi] (each side of the kink at 1 on its own)."""
+    cands = [(fun(x), x) for x in (lo, 1.0, hi)]
+    for a, b in ((lo, 1.0), (1.0, hi)):
+        r = minimize_scalar(fun, bounds=(a, b), method="bounded", options={"xatol": 1e-12})
+        cands.append((float(r.fun), float(r.x)))
+    return min(cands)[1]
+
+
+def test_mission_quantities(all_pass, robots):
+    """40 s at a constant 1 m/s on level asphalt, starting in motion: no acceleration, so
+    each robot draws its quasi-static battery power P throughout (the CVT at the ratio of
+    least power, held: nothing is gained by moving it), and the Peukert-weighted energy is
+    T P_R (P / P_R)^N by eqs. (14)-(16) (rate form), with the pack's P_R = n V C / R."""
     req = all_pass["req"]
-    e_cvt, e_dir = res.cvt.battery_energy_J, res.direct.evaluation.battery_energy_J
-    assert req[8]["value"] == pytest.approx(e_cvt / 3600, rel=1e-6)
-    assert req[9]["value"] == pytest.approx(e_dir / 3600, rel=1e-6)
+    asphalt, duration_s = TERRAINS["asphalt"], 40.0
+
+    def power_W(robot, ratio):
+        return float(PT.operating_point(robots[robot], asphalt, CONSTANT_M_S, ratio)["battery_power_W"])
+
+    r_best = argmin_over_ratio(lambda r: power_W("cvt", r))
+    p_cvt, p_dir = power_W("cvt", r_best), power_W("direct", 1.0)
+    p_rated = 8 * 28.8 * 7.2 / 20.0                                       # count x V x Ah / h = 82.944 W
+    assert p_rated == pytest.approx(82.944, rel=1e-15)
+
+    def peukert_J(p):
+        return duration_s * p_rated * (p / p_rated) ** 1.1
+
+    e_cvt, e_dir = peukert_J(p_cvt), peukert_J(p_dir)
+    assert req[8]["value"] == pytest.approx(e_cvt / 3600, rel=1e-7)
+    assert req[9]["value"] == pytest.approx(e_dir / 3600, rel=1e-9)
     assert req[9]["margin"] == pytest.approx(100.0 - req[9]["value"], abs=1e-12)
     assert req[10]["value"] == pytest.approx(100 * (e_dir - e_cvt) / e_dir, rel=1e-5)
-    pack_J = 8 * 28.8 * 7.2 * 3600                                         # count x V x Ah
-    assert req[11]["value"] == pytest.approx(pack_J / e_cvt * 40.0 / 3600, rel=1e-6)
+    assert req[10]["value"] < 0, "at 1 m/s on asphalt the heavier CVT robot draws more (269 W against 235 W)"
+    pack_J = 8 * 28.8 * 7.2 * 3600                                         # count x V x Ah x s/h
+    assert req[11]["value"] == pytest.approx(pack_J / e_cvt * duration_s / 3600, rel=1e-7)
     assert req[12]["value"] is True and req[12]["margin"] is None
     assert req[13]["value"] is True and req[13]["margin"] == 0.0             # true counts as 1
-    assert req[14]["value"] == pytest.approx(float(np.max(res.cvt.quantities["motor_voltage_V"])), rel=1e-6)
-    assert req[14]["value"] <= 28.8 * (1 + 1e-6)
-    assert req[15]["value"] == pytest.approx(
-        float(np.max(res.direct.evaluation.quantities["motor_current_A"])), rel=1e-6)
+    op_cvt = PT.operating_point(robots["cvt"], asphalt, CONSTANT_M_S, r_best)
+    assert req[14]["value"] == pytest.approx(float(op_cvt["motor_voltage_V"]), rel=1e-4)
+    op_dir = PT.operating_point(robots["direct"], asphalt, CONSTANT_M_S, 1.0)
+    assert req[15]["value"] == pytest.approx(float(op_dir["motor_current_A"]), rel=1e-9)
 
 
 # -------------------------------------------------------------------------- failures: 3
