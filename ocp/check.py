@@ -17,6 +17,8 @@ The config file (TOML)
     scheme = "radau"             # or "legendre"
     degree = 3                   # collocation degree, 1 to 9
     max_iter = 3000              # IPOPT iteration cap
+    max_interval_s = 2.0         # split mission intervals longer than this (s)
+    refine = 1                   # split every mission interval into this many
 
     [[requirement]]
     name = "reach 3 m/s on asphalt"   # optional label (default: made from the keys)
@@ -94,6 +96,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -119,7 +122,11 @@ ROBOTS = ("cvt", "direct")
 #: Requirement keys every quantity accepts.
 COMMON_KEYS = ("name", "quantity", "min", "max")
 TOP_KEYS = ("params", "parameters", "planner", "requirement")
-PLANNER_KEYS = ("scheme", "degree", "max_iter")
+PLANNER_KEYS = ("scheme", "degree", "max_iter", "max_interval_s", "refine")
+#: ``cvtplan plan`` options named in the planner's hints, and the [planner] keys that do the same here.
+PLAN_OPTION_KEYS = {"--max-iter": "[planner] max_iter", "--degree": "[planner] degree",
+                    "--scheme": "[planner] scheme", "--max-interval": "[planner] max_interval_s",
+                    "--refine": "[planner] refine"}
 #: The steepest slope angle :func:`max_grade_percent` searches (degrees either way): the
 #: mission grade cap, +-100 %.
 MAX_GRADE_ANGLE_DEG = math.degrees(math.atan(MAX_ABS_GRADE_PERCENT / 100.0))
@@ -257,7 +264,22 @@ def _planner(path: Path, data) -> PlanOptions:
         raise InputError(f"{path}: planner: {e}") from None
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise InputError(f"{path}: planner.max_iter = {max_iter!r}: must be an integer >= 1")
-    return PlanOptions(scheme=scheme, degree=degree, solver=SolverOptions(max_iter=max_iter))
+    defaults = PlanOptions()
+    max_interval = data.get("max_interval_s", defaults.max_interval_s)
+    max_interval = _number(f"{path}: planner.max_interval_s", max_interval, "a finite number > 0 (s)")
+    if max_interval <= 0:
+        raise InputError(f"{path}: planner.max_interval_s = {max_interval!r}: must be a finite number > 0 (s)")
+    refine = data.get("refine", defaults.refine)
+    if isinstance(refine, bool) or not isinstance(refine, int) or refine < 1:
+        raise InputError(f"{path}: planner.refine = {refine!r}: must be an integer >= 1")
+    return PlanOptions(scheme=scheme, degree=degree, refine=refine, max_interval_s=max_interval,
+                       solver=SolverOptions(max_iter=max_iter))
+
+
+def in_check_terms(message: str) -> str:
+    """A planner message with each ``cvtplan plan`` option it suggests named as the check
+    config's [planner] key that does the same (:data:`PLAN_OPTION_KEYS`)."""
+    return re.sub(r"--[a-z][a-z-]*", lambda m: PLAN_OPTION_KEYS.get(m.group(0), m.group(0)), message)
 
 
 def _mission(path: Path, where: str, value, cache: dict):
@@ -438,16 +460,17 @@ class _MissionCase:
             try:
                 self._plan = (plan(self.mission, self.params, self.options), None)
             except InfeasibleError as e:
-                self._plan = (None, str(e))
+                self._plan = (None, in_check_terms(str(e)))
             except ConvergenceError as e:  # not a verdict on the design: exit 2, say which mission
-                raise ConvergenceError(f"mission {self.mission.name!r}: {e}; try [planner] max_iter "
-                                       "or a different degree") from e
+                raise ConvergenceError(f"mission {self.mission.name!r}: {in_check_terms(str(e))}") from e
+            except InputError as e:        # e.g. too many collocation intervals
+                raise InputError(f"mission {self.mission.name!r}: {in_check_terms(str(e))}") from e
         return self._plan
 
     def feasible(self) -> dict[str, bool]:
         """Per robot: every collocation point within the limits (the planner's own test)."""
         if self._feasible is None:
-            md = MissionData.from_mission(self.mission).refined(self.options.refine)
+            md = MissionData.from_mission(self.mission).refined(self.options.refine, self.options.max_interval_s)
             scheme = collocation_scheme(self.options.scheme, self.options.degree)
             out = {}
             for name, cfg in self.configs.items():

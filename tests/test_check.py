@@ -562,3 +562,47 @@ def test_grade_cap_is_the_mission_cap(tmp_path, capsys, grade, ok):
     assert rc == 2 and out == "" and err.count("\n") == 1
     # the same words as a mission file's grade error
     assert f"requirement[1].grade_percent = {grade!r}: {RULES['grade_percent'].allowed}" in err
+
+
+# ------------------------------------------------------------- hints in check's terms
+@pytest.mark.parametrize("planner, hint", [
+    ("max_iter = 1", "raise [planner] max_iter"),
+    ("max_interval_s = 0.0001", "raise [planner] max_interval_s"),
+])
+def test_planner_hints_name_check_keys(tmp_path, capsys, planner, hint):
+    """A planner failure's hint names the [planner] key of the check config, never a
+    `cvtplan plan` option (check has no --max-iter)."""
+    short_mission(tmp_path / "m.csv", 1.0)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[planner]\n{planner}\n[[requirement]]\nquantity = "battery_energy_Wh"\nmission = "m.csv"\n'
+                   'max = 1e6\n')
+    rc, out, err = run(cfg, capsys)
+    assert rc == 2 and out == "" and err.count("\n") == 1
+    assert hint in err and "--" not in err, err
+    for key in ("max_iter", "max_interval_s"):
+        assert key in C.PLANNER_KEYS
+
+
+def test_planner_refine_and_max_interval_reach_the_plan(tmp_path, capsys, monkeypatch):
+    short_mission(tmp_path / "m.csv", 1.0)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[planner]\nrefine = 2\nmax_interval_s = 0.5\n[[requirement]]\nquantity = "battery_energy_Wh"\n'
+                   'mission = "m.csv"\nmax = 1e6\n')
+    seen = []
+    real_plan = C.plan
+    monkeypatch.setattr(C, "plan", lambda m, p, o: seen.append(o) or real_plan(m, p, o))
+    rc, _, _ = run(cfg, capsys)
+    assert rc == 0 and (seen[0].refine, seen[0].max_interval_s) == (2, 0.5)
+
+
+@pytest.mark.parametrize("planner, fragment", [
+    ("refine = 0", "planner.refine = 0: must be an integer >= 1"),
+    ("refine = 1.5", "planner.refine = 1.5: must be an integer >= 1"),
+    ("max_interval_s = 0.0", "planner.max_interval_s = 0.0: must be a finite number > 0 (s)"),
+    ("max_interval_s = nan", "planner.max_interval_s = nan: must be a finite number > 0 (s)"),
+])
+def test_bad_planner_values(tmp_path, capsys, planner, fragment):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[planner]\n{planner}\n" + REQ)
+    rc, out, err = run(cfg, capsys)
+    assert rc == 2 and out == "" and fragment in err, err
