@@ -489,7 +489,7 @@ def _direct_spans(res) -> str:
     spans = res.direct.infeasible_spans
     parts = [f"t = {s['start_s']:g}-{s['end_s']:g} s ({s['speed_m_s']:.3g} m/s asked, best "
              f"{s['best_speed_m_s']:.3g} m/s)" for s in spans[:3]]
-    more = f" and {len(spans) - 3} more spans" if len(spans) > 3 else ""
+    more = f" and {_plural(len(spans) - 3, 'more span')}" if len(spans) > 3 else ""
     return "direct drive cannot drive " + ", ".join(parts) + more
 
 

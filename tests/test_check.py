@@ -606,3 +606,22 @@ def test_bad_planner_values(tmp_path, capsys, planner, fragment):
     cfg.write_text(f"[planner]\n{planner}\n" + REQ)
     rc, out, err = run(cfg, capsys)
     assert rc == 2 and out == "" and fragment in err, err
+
+
+def test_table_columns_align_and_counts_read_right(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(REQ + '[[requirement]]\nname = "a much longer requirement name"\nquantity = "mass_kg"\n'
+                   'robot = "direct"\nmin = 1.0\nmax = 1000.0\n'
+                   '[[requirement]]\nquantity = "top_speed_m_s"\nmin = 100.0\n')
+    rc, out, _ = run(cfg, capsys)
+    assert rc == 3
+    lines = out.splitlines()
+    assert lines[0].endswith(": 3 requirements")
+    header, rule, *rows = lines[1:5]
+    # each column starts where its header does; numbers are right-aligned to the header's end
+    for col in ("requirement", "limit", "result"):
+        at = header.index(col)
+        assert all(r[at - 2:at] == "  " and r[at] != " " for r in rows), (col, rows)
+    end = header.index("value") + len("value")
+    assert all(r[end - 1] != " " and r[end] == " " for r in rows)
+    assert lines[-1] == "1 of 3 requirements FAIL: #3"
