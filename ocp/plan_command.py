@@ -109,7 +109,7 @@ def plan_command(args) -> int:
         raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
     res = plan(mission, params, opts)
     data = res.to_dict()
-    endu = res.endurance() if args.endurance else None
+    endu = endurance(res) if args.endurance else None
     if endu:
         data["endurance"] = endu
     print(format_table(res, endu))

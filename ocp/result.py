@@ -268,22 +268,28 @@ class PlanResult:
         return to_json_text(self.to_dict())
 
     def to_csv(self, t_s=None) -> str:
-        """The schedule on the mission's samples (or ``t_s``): one row per time."""
+        """The schedule on the mission's samples (or ``t_s``): one row per time.
+
+        ``direct_battery_energy_J`` (the running mission energy) is empty when direct drive
+        cannot drive the whole mission: its total is undefined (plan.json says why).
+        """
         s = self.sample(t_s)
         cols = ["time_s", "speed_m_s"]
         rows = [s["time_s"], s["speed_m_s"]]
+        blank = [None] * len(s["time_s"])
         for name in ("cvt", "direct"):
             for q in ("cvt_ratio", "motor_speed_rad_s", "motor_voltage_V", "motor_current_A",
                       "battery_power_W", "battery_energy_J", "motor_efficiency", "powertrain_efficiency"):
                 if name == "direct" and q == "cvt_ratio":
                     continue
                 cols.append(f"{name}_{q}")
-                rows.append(s[name][q])
+                undefined = name == "direct" and q == "battery_energy_J" and not self.direct.feasible
+                rows.append(blank if undefined else s[name][q])
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(cols)
         for row in zip(*rows):
-            w.writerow([repr(float(x)) for x in row])
+            w.writerow(["" if x is None else repr(float(x)) for x in row])
         return buf.getvalue()
 
     def plot(self, path=None):

@@ -158,6 +158,10 @@ def test_direct_drive_out_of_reach_throughout(tmp_path, capsys):
                                            "reason": direct["undefined_reason"]}
     assert data["endurance"]["cvt"]["reason"] is None
     assert "it can drive no part of it" in out
+    assert main(["plan", str(m), "--quiet", "--out", str(tmp_path / "out")]) == 0
+    rows = (tmp_path / "out" / "schedule.csv").read_text().splitlines()
+    col = rows[0].split(",").index("direct_battery_energy_J")
+    assert all(r.split(",")[col] == "" for r in rows[1:]), "an undefined running energy is empty, not 0"
     row = next(ln for ln in out.splitlines() if ln.startswith("battery energy [J]"))
     assert row.split()[-2:] == ["-", "[1]"]
 
