@@ -17,6 +17,8 @@ The config file (TOML)
     scheme = "radau"             # or "legendre"
     degree = 3                   # collocation degree, 1 to 9
     max_iter = 3000              # IPOPT iteration cap
+    max_interval_s = 2.0         # split mission intervals longer than this (s)
+    refine = 1                   # split every mission interval into this many
 
     [[requirement]]
     name = "reach 3 m/s on asphalt"   # optional label (default: made from the keys)
@@ -48,19 +50,27 @@ Quasi-static (steady driving, :mod:`ocp.quasi_static`; keys ``robot``, ``terrain
 - ``battery_power_W_at``: battery power at ``speed_m_s``, best ratio on the CVT robot.
 - ``max_grade_percent_at``: the steepest steady grade drivable at ``speed_m_s`` (no
   ``grade_percent`` key).  Feasibility falls monotonically with the climbing force, so
-  the edge is found by bisection on the slope angle in [-89.9, 89.9] degrees; a value at
-  the top of that range means "steeper than 57,000 %".
+  the edge is found by bisection on the slope angle within the mission grade cap
+  (+-100 %, 45 degrees, :data:`missions.mission.MAX_ABS_GRADE_PERCENT`); a value of 100
+  (with a note) means "at least as steep as any mission may be".
+
+``grade_percent`` keys obey the same cap as mission files (within +-100 %).
 
 Mission-level (key ``mission``, required; ``robot`` except for ``saving_percent``).  Each
-distinct mission is planned once (:func:`ocp.plan.plan`) and the plan serves every
-requirement on it:
+distinct mission is planned once (:func:`ocp.plan.plan`; one plan gives both robots, and a
+config has one parameter set) and the plan serves every requirement on it; likewise each
+distinct quasi-static question (quantity, robot, terrain, grade, speed) is computed once:
 
 - ``battery_energy_Wh``: the Peukert-weighted battery energy of the mission.
 - ``saving_percent``: the CVT's saving against direct drive (no ``robot``).
 - ``endurance_h``: how long the robot runs the mission repeated on a full pack
-  (:func:`ocp.plan_command.endurance`).
+  (:meth:`ocp.result.PlanResult.endurance`).
 - ``peak_motor_voltage_V``, ``peak_motor_current_A``: the largest value over the
-  collocation points.
+  collocation points.  A plan that rides a motor limit may compute a peak a hair above
+  it; a peak within the planner's tolerance (:data:`ocp.evaluate.LIMIT_REL_TOL`, 1e-6
+  relative, the same test that makes the plan feasible) is reported as the limit itself,
+  with a note giving the computed value, so ``max = 28.8`` on a 28.8 V motor passes
+  exactly when the plan is feasible.
 - ``mission_feasible``: whether the robot drives every span of the mission within its
   limits (the planner's own feasibility test; needs no solve).  A boolean: give
   ``equals = true`` (or ``false``), or ``min = 1``.
@@ -86,13 +96,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
+from missions.mission import GRADE_ALLOWED, MAX_ABS_GRADE_PERCENT, MAX_SPEED_M_S, SPEED_ALLOWED
 from models.params import read_toml
 from models import params as P
 from models.design import Configuration, resolve
@@ -102,10 +113,8 @@ from models.terrain import Terrain, terrain_by_name
 from . import _io
 from . import quasi_static as QS
 from .collocation import collocation_scheme
-from .core_commands import _output_path
-from .evaluate import evaluate
+from .evaluate import LIMIT_REL_TOL, evaluate
 from .plan import PlanOptions, plan
-from .plan_command import endurance
 from .problem import MissionData, point_data
 from .solve import SolverOptions
 
@@ -113,9 +122,14 @@ ROBOTS = ("cvt", "direct")
 #: Requirement keys every quantity accepts.
 COMMON_KEYS = ("name", "quantity", "min", "max")
 TOP_KEYS = ("params", "parameters", "planner", "requirement")
-PLANNER_KEYS = ("scheme", "degree", "max_iter")
-#: The steepest slope angle :func:`max_grade_percent` searches (degrees either way).
-MAX_GRADE_ANGLE_DEG = 89.9
+PLANNER_KEYS = ("scheme", "degree", "max_iter", "max_interval_s", "refine")
+#: ``cvtplan plan`` options named in the planner's hints, and the [planner] keys that do the same here.
+PLAN_OPTION_KEYS = {"--max-iter": "[planner] max_iter", "--degree": "[planner] degree",
+                    "--scheme": "[planner] scheme", "--max-interval": "[planner] max_interval_s",
+                    "--refine": "[planner] refine"}
+#: The steepest slope angle :func:`max_grade_percent` searches (degrees either way): the
+#: mission grade cap, +-100 %.
+MAX_GRADE_ANGLE_DEG = math.degrees(math.atan(MAX_ABS_GRADE_PERCENT / 100.0))
 #: The highest speed :func:`ocp.quasi_static.top_speed_m_s` is asked to search.
 TOP_SPEED_CAP_M_S = 50.0
 
@@ -250,7 +264,22 @@ def _planner(path: Path, data) -> PlanOptions:
         raise InputError(f"{path}: planner: {e}") from None
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise InputError(f"{path}: planner.max_iter = {max_iter!r}: must be an integer >= 1")
-    return PlanOptions(scheme=scheme, degree=degree, solver=SolverOptions(max_iter=max_iter))
+    defaults = PlanOptions()
+    max_interval = data.get("max_interval_s", defaults.max_interval_s)
+    max_interval = _number(f"{path}: planner.max_interval_s", max_interval, "a finite number > 0 (s)")
+    if max_interval <= 0:
+        raise InputError(f"{path}: planner.max_interval_s = {max_interval!r}: must be a finite number > 0 (s)")
+    refine = data.get("refine", defaults.refine)
+    if isinstance(refine, bool) or not isinstance(refine, int) or refine < 1:
+        raise InputError(f"{path}: planner.refine = {refine!r}: must be an integer >= 1")
+    return PlanOptions(scheme=scheme, degree=degree, refine=refine, max_interval_s=max_interval,
+                       solver=SolverOptions(max_iter=max_iter))
+
+
+def in_check_terms(message: str) -> str:
+    """A planner message with each ``cvtplan plan`` option it suggests named as the check
+    config's [planner] key that does the same (:data:`PLAN_OPTION_KEYS`)."""
+    return re.sub(r"--[a-z][a-z-]*", lambda m: PLAN_OPTION_KEYS.get(m.group(0), m.group(0)), message)
 
 
 def _mission(path: Path, where: str, value, cache: dict):
@@ -313,8 +342,10 @@ def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict
         kw["terrain"] = terrain_by_name(table.get("terrain", params.robot.design_terrain),
                                         where=f"{at}.terrain")
     if "grade_percent" in q.keys:
-        kw["grade_percent"] = _number(f"{at}.grade_percent", table.get("grade_percent", 0.0),
-                                      "a finite number (percent; negative is downhill)")
+        g = _number(f"{at}.grade_percent", table.get("grade_percent", 0.0), GRADE_ALLOWED)
+        if abs(g) > MAX_ABS_GRADE_PERCENT:   # the mission cap: one limit for missions and check
+            raise InputError(f"{at}.grade_percent = {g!r}: must be {GRADE_ALLOWED}")
+        kw["grade_percent"] = g
     if "speed_m_s" in q.keys:
         v = _number(f"{at}.speed_m_s", table["speed_m_s"], "a finite number >= 0 (m/s)")
         if v > MAX_SPEED_M_S:
@@ -381,7 +412,7 @@ def max_grade_percent(cfg: Configuration, terrain: Terrain, speed_m_s: float) ->
     if not ok_lo:
         return None
     if ok_hi:
-        return 100.0 * math.tan(edge)
+        return MAX_ABS_GRADE_PERCENT
     return 100.0 * math.tan(QS.last_true(feasible, -edge, edge, tol=1e-12))
 
 
@@ -401,9 +432,9 @@ def _static_value(req: Requirement, configs: dict) -> tuple[object, str | None, 
         g = max_grade_percent(cfg, req.terrain, req.speed_m_s)
         if g is None:
             return None, f"cannot drive {req.speed_m_s:g} m/s at any grade", None
-        cap = 100.0 * math.tan(math.radians(MAX_GRADE_ANGLE_DEG))
-        return g, None, (f"at the search cap of {MAX_GRADE_ANGLE_DEG:g} degrees: the drive out-pulls the "
-                         "robot's weight at this speed (traction is not modelled)" if g >= cap else None)
+        return g, None, (f"at the search cap of {MAX_ABS_GRADE_PERCENT:g} % ({MAX_GRADE_ANGLE_DEG:g} degrees), "
+                         "the steepest grade a mission may have: the drive climbs at least that "
+                         "(traction is not modelled)" if g >= MAX_ABS_GRADE_PERCENT else None)
     op = QS.steady_state(cfg, req.terrain, req.speed_m_s, 0.0, req.grade_percent)
     if not bool(op["feasible"][0]):
         top = QS.top_speed_m_s(cfg, req.terrain, req.grade_percent, TOP_SPEED_CAP_M_S)
@@ -429,16 +460,17 @@ class _MissionCase:
             try:
                 self._plan = (plan(self.mission, self.params, self.options), None)
             except InfeasibleError as e:
-                self._plan = (None, str(e))
+                self._plan = (None, in_check_terms(str(e)))
             except ConvergenceError as e:  # not a verdict on the design: exit 2, say which mission
-                raise ConvergenceError(f"mission {self.mission.name!r}: {e}; try [planner] max_iter "
-                                       "or a different degree") from e
+                raise ConvergenceError(f"mission {self.mission.name!r}: {in_check_terms(str(e))}") from e
+            except InputError as e:        # e.g. too many collocation intervals
+                raise InputError(f"mission {self.mission.name!r}: {in_check_terms(str(e))}") from e
         return self._plan
 
     def feasible(self) -> dict[str, bool]:
         """Per robot: every collocation point within the limits (the planner's own test)."""
         if self._feasible is None:
-            md = MissionData.from_mission(self.mission).refined(self.options.refine)
+            md = MissionData.from_mission(self.mission).refined(self.options.refine, self.options.max_interval_s)
             scheme = collocation_scheme(self.options.scheme, self.options.degree)
             out = {}
             for name, cfg in self.configs.items():
@@ -457,7 +489,7 @@ def _direct_spans(res) -> str:
     spans = res.direct.infeasible_spans
     parts = [f"t = {s['start_s']:g}-{s['end_s']:g} s ({s['speed_m_s']:.3g} m/s asked, best "
              f"{s['best_speed_m_s']:.3g} m/s)" for s in spans[:3]]
-    more = f" and {len(spans) - 3} more spans" if len(spans) > 3 else ""
+    more = f" and {_plural(len(spans) - 3, 'more span')}" if len(spans) > 3 else ""
     return "direct drive cannot drive " + ", ".join(parts) + more
 
 
@@ -478,12 +510,15 @@ def _mission_value(req: Requirement, case: _MissionCase) -> tuple[object, str | 
     if q == "battery_energy_Wh":
         return ev.battery_energy_J / 3600.0, None, None
     if q == "endurance_h":
-        hours = endurance(res)[req.robot]["endurance_h"]
-        return hours, (None if hours is not None else "undefined: the mission draws no battery energy"), None
-    if q == "peak_motor_voltage_V":
-        return float(np.max(ev.quantities["motor_voltage_V"])), None, None
-    if q == "peak_motor_current_A":
-        return float(np.max(ev.quantities["motor_current_A"])), None, None
+        e = res.endurance()[req.robot]
+        return e["endurance_h"], (None if e["reason"] is None else "undefined: " + e["reason"]), None
+    if q in ("peak_motor_voltage_V", "peak_motor_current_A"):
+        quantity = q.removeprefix("peak_")
+        value = res.peak(req.robot, quantity)
+        raw = float(np.max(ev.quantities[quantity]))
+        note = (f"rides the motor's limit: {raw!r} {req.quantity.unit} computed, within the planner's "
+                f"relative tolerance {LIMIT_REL_TOL:g}" if raw != value else None)
+        return value, None, note
     raise AssertionError(q)  # pragma: no cover - QUANTITIES and this function agree
 
 
@@ -527,12 +562,17 @@ def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
     configs = resolve(config.params)
     cases = {key: _MissionCase(m, config.params, configs, config.planner, progress)
              for key, m in config.missions.items()}
+    static: dict = {}   # identical quasi-static requirements are computed once
     results = []
     for req in config.requirements:
         if req.quantity.mission:
             value, reason, note = _mission_value(req, cases[req.mission_key])
         else:
-            value, reason, note = _static_value(req, configs)
+            key = (req.quantity.name, req.robot, req.terrain.name if req.terrain else None,
+                   req.grade_percent, req.speed_m_s)
+            if key not in static:
+                static[key] = _static_value(req, configs)
+            value, reason, note = static[key]
         results.append(judge(req, value, reason, note))
     return {"config": str(config.path), "parameters": config.params.to_dict(),
             "direct": configs["direct"].resolved(), "cvt": configs["cvt"].resolved(),
@@ -540,6 +580,10 @@ def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
 
 
 # ---------------------------------------------------------------------------- report
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 def _fmt(x, unit: str = "") -> str:
     if x is None:
         return "-"
@@ -583,9 +627,10 @@ def format_table(doc: dict) -> str:
         for text in (r["reason"], r["note"]):
             if text:
                 lines.append(f"#{r['index']}: {text}")
-    if failed:
-        lines.append(f"{len(failed)} of {len(reqs)} requirements FAIL: "
-                     + ", ".join(f"#{r['index']}" for r in failed))
+    if len(reqs) == 1:
+        lines.append("The requirement FAILS." if failed else "The requirement holds.")
+    elif failed:
+        lines.append(f"{len(failed)} of {len(reqs)} requirements FAIL: " + ", ".join(f"#{r['index']}" for r in failed))
     else:
         lines.append(f"All {len(reqs)} requirements hold.")
     return "\n".join(lines)
@@ -593,7 +638,7 @@ def format_table(doc: dict) -> str:
 
 def check_command(args) -> int:
     """``cvtplan check CONFIG [--json F] [--quiet]``: 0 all hold, 3 any fails."""
-    json_path = _output_path(args.json, "--json")
+    json_path = _io.check_output_file(args.json, "--json")
     config = load_config(args.config)
 
     def progress(msg):
@@ -603,7 +648,7 @@ def check_command(args) -> int:
     if not args.quiet:
         config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=True))
     doc = run_check(config, progress)
-    print(f"Design check {config.path}: {len(config.requirements)} requirements")
+    print(f"Design check {config.path}: {_plural(len(config.requirements), 'requirement')}")
     print(format_table(doc))
     if json_path is not None:
         _io.write_json_atomic(json_path, doc)

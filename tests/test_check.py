@@ -140,11 +140,15 @@ max = 500.0
 """
 
 
+CONSTANT_M_S = 1.0
+
+
 @pytest.fixture(scope="module")
 def all_pass(tmp_path_factory):
     """The ALL_PASS config run once through the CLI; plan() calls counted."""
     d = tmp_path_factory.mktemp("check")
-    mission = short_mission(d / "m.csv", 1.5)
+    t = np.arange(0.0, 41.0)
+    mission = write_csv(d / "m.csv", t, np.full(t.shape, CONSTANT_M_S))   # 40 s at 1 m/s on asphalt
     cfg = d / "check.toml"
     cfg.write_text(ALL_PASS)
     calls = []
@@ -193,7 +197,8 @@ def test_table_printed(tmp_path, capsys):
     rc, out, err = run(cfg, capsys)
     assert rc == 0 and err == ""
     assert "light" in out and "<= 200 kg" in out and "pass" in out
-    assert out.rstrip().endswith("All 1 requirements hold.")
+    assert out.rstrip().endswith("The requirement holds.")
+    assert "c.toml: 1 requirement\n" in out
 
 
 # ------------------------------------------------------- values by independent routes
@@ -265,11 +270,12 @@ def test_max_grade_by_inverting_the_motor(all_pass, robots):
 
 
 def test_max_grade_at_the_search_cap(robots):
-    """Without a current limit, at 1 m/s direct drive out-pulls its own weight: the cap is reported."""
+    """Without a current limit, at 1 m/s direct drive climbs a 45-degree slope: the cap (the
+    mission grade cap, 100 %) is reported."""
     cfg, ter = robots["direct"], TERRAINS["dirt"]
     f_res = T.resistance_force_N(cfg.mass_kg, 1.0, ter.k_m_s2, ter.b_m2_s3, cfg.robot.low_speed_floor_m_s)
-    assert climbing_force_at_max_voltage_N(cfg, 1.0) - f_res > cfg.mass_kg * PT.GRAVITY_M_S2
-    assert C.max_grade_percent(cfg, ter, 1.0) == pytest.approx(100 * math.tan(math.radians(89.9)))
+    assert climbing_force_at_max_voltage_N(cfg, 1.0) - f_res > cfg.mass_kg * PT.GRAVITY_M_S2 * math.sin(math.pi / 4)
+    assert C.max_grade_percent(cfg, ter, 1.0) == 100.0
 
 
 def test_value_at_a_search_cap_carries_a_note(tmp_path, capsys):
@@ -279,26 +285,52 @@ def test_value_at_a_search_cap_carries_a_note(tmp_path, capsys):
     rc, out, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
     assert rc == 0
     r = json.loads((tmp_path / "o.json").read_text())["requirements"][0]
-    assert r["pass"] is True and "search cap of 89.9 degrees" in r["note"]
+    assert r["pass"] is True and "search cap of 100 % (45 degrees)" in r["note"]
     assert "#1: at the search cap" in out
 
 
-def test_mission_quantities(all_pass):
-    res = plan(load_mission(all_pass["mission"]), paper_preset(), PlanOptions())
+def argmin_over_ratio(fun, lo=0.57, hi=2.0):
+    """The ratio of least ``fun`` on [lo, hi] (each side of the kink at 1 on its own)."""
+    cands = [(fun(x), x) for x in (lo, 1.0, hi)]
+    for a, b in ((lo, 1.0), (1.0, hi)):
+        r = minimize_scalar(fun, bounds=(a, b), method="bounded", options={"xatol": 1e-12})
+        cands.append((float(r.fun), float(r.x)))
+    return min(cands)[1]
+
+
+def test_mission_quantities(all_pass, robots):
+    """40 s at a constant 1 m/s on level asphalt, starting in motion: no acceleration, so
+    each robot draws its quasi-static battery power P throughout (the CVT at the ratio of
+    least power, held: nothing is gained by moving it), and the Peukert-weighted energy is
+    T P_R (P / P_R)^N by eqs. (14)-(16) (rate form), with the pack's P_R = n V C / R."""
     req = all_pass["req"]
-    e_cvt, e_dir = res.cvt.battery_energy_J, res.direct.evaluation.battery_energy_J
-    assert req[8]["value"] == pytest.approx(e_cvt / 3600, rel=1e-6)
-    assert req[9]["value"] == pytest.approx(e_dir / 3600, rel=1e-6)
+    asphalt, duration_s = TERRAINS["asphalt"], 40.0
+
+    def power_W(robot, ratio):
+        return float(PT.operating_point(robots[robot], asphalt, CONSTANT_M_S, ratio)["battery_power_W"])
+
+    r_best = argmin_over_ratio(lambda r: power_W("cvt", r))
+    p_cvt, p_dir = power_W("cvt", r_best), power_W("direct", 1.0)
+    p_rated = 8 * 28.8 * 7.2 / 20.0                                       # count x V x Ah / h = 82.944 W
+    assert p_rated == pytest.approx(82.944, rel=1e-15)
+
+    def peukert_J(p):
+        return duration_s * p_rated * (p / p_rated) ** 1.1
+
+    e_cvt, e_dir = peukert_J(p_cvt), peukert_J(p_dir)
+    assert req[8]["value"] == pytest.approx(e_cvt / 3600, rel=1e-7)
+    assert req[9]["value"] == pytest.approx(e_dir / 3600, rel=1e-9)
     assert req[9]["margin"] == pytest.approx(100.0 - req[9]["value"], abs=1e-12)
     assert req[10]["value"] == pytest.approx(100 * (e_dir - e_cvt) / e_dir, rel=1e-5)
-    pack_J = 8 * 28.8 * 7.2 * 3600                                         # count x V x Ah
-    assert req[11]["value"] == pytest.approx(pack_J / e_cvt * 40.0 / 3600, rel=1e-6)
+    assert req[10]["value"] < 0, "at 1 m/s on asphalt the heavier CVT robot draws more (269 W against 235 W)"
+    pack_J = 8 * 28.8 * 7.2 * 3600                                         # count x V x Ah x s/h
+    assert req[11]["value"] == pytest.approx(pack_J / e_cvt * duration_s / 3600, rel=1e-7)
     assert req[12]["value"] is True and req[12]["margin"] is None
     assert req[13]["value"] is True and req[13]["margin"] == 0.0             # true counts as 1
-    assert req[14]["value"] == pytest.approx(float(np.max(res.cvt.quantities["motor_voltage_V"])), rel=1e-6)
-    assert req[14]["value"] <= 28.8 * (1 + 1e-6)
-    assert req[15]["value"] == pytest.approx(
-        float(np.max(res.direct.evaluation.quantities["motor_current_A"])), rel=1e-6)
+    op_cvt = PT.operating_point(robots["cvt"], asphalt, CONSTANT_M_S, r_best)
+    assert req[14]["value"] == pytest.approx(float(op_cvt["motor_voltage_V"]), rel=1e-4)
+    op_dir = PT.operating_point(robots["direct"], asphalt, CONSTANT_M_S, 1.0)
+    assert req[15]["value"] == pytest.approx(float(op_dir["motor_current_A"]), rel=1e-9)
 
 
 # -------------------------------------------------------------------------- failures: 3
@@ -491,4 +523,105 @@ def test_json_path_is_a_directory(tmp_path, capsys):
     cfg.write_text(REQ)
     rc = main(["check", str(cfg), "--quiet", "--json", str(tmp_path)])
     out, err = capsys.readouterr()
-    assert rc == 2 and out == "" and "is a directory" in err
+    assert rc == 2 and out == "" and "is a folder, not a file" in err
+
+
+# ------------------------------------------------------------- repeated requirements
+def test_identical_requirements_are_computed_once(tmp_path, capsys, monkeypatch):
+    """1,000 copies of a mission requirement plan the mission once; 1,000 copies of a
+    quasi-static one search the top speed once; every copy gets the same verdict."""
+    short_mission(tmp_path / "m.csv", 1.0)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(('[[requirement]]\nquantity = "battery_energy_Wh"\nmission = "m.csv"\nmax = 100.0\n'
+                    '[[requirement]]\nquantity = "peak_motor_current_A"\nrobot = "direct"\nmission = "./m.csv"\n'
+                    'max = 1e6\n'
+                    '[[requirement]]\nquantity = "top_speed_m_s"\nterrain = "grass"\nmin = 1.0\n') * 1000)
+    plans, searches = [], []
+    real_plan, real_top = C.plan, C.QS.top_speed_m_s
+    monkeypatch.setattr(C, "plan", lambda *a, **k: plans.append(a) or real_plan(*a, **k))
+    monkeypatch.setattr(C.QS, "top_speed_m_s", lambda *a, **k: searches.append(a) or real_top(*a, **k))
+    rc, out, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 0 and out.rstrip().endswith("All 3000 requirements hold.")
+    assert len(plans) == 1 and len(searches) == 1
+    reqs = json.loads((tmp_path / "o.json").read_text())["requirements"]
+    for k in range(3):
+        assert len({json.dumps({**r, "index": 0}) for r in reqs[k::3]}) == 1
+
+
+# ------------------------------------------------------------------- the grade cap
+@pytest.mark.parametrize("grade, ok", [(1e6, False), (100.5, False), (-100.5, False), (100.0, True), (-100.0, True)])
+def test_grade_cap_is_the_mission_cap(tmp_path, capsys, grade, ok):
+    from missions.mission import MAX_ABS_GRADE_PERCENT, RULES
+    assert MAX_ABS_GRADE_PERCENT == 100.0
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[[requirement]]\nquantity = "top_speed_m_s"\ngrade_percent = {grade!r}\nmin = 0.0\n')
+    rc, out, err = run(cfg, capsys)
+    if ok:
+        assert rc in (0, 3) and err == ""
+        return
+    assert rc == 2 and out == "" and err.count("\n") == 1
+    # the same words as a mission file's grade error
+    assert f"requirement[1].grade_percent = {grade!r}: {RULES['grade_percent'].allowed}" in err
+
+
+# ------------------------------------------------------------- hints in check's terms
+@pytest.mark.parametrize("planner, hint", [
+    ("max_iter = 1", "raise [planner] max_iter"),
+    ("max_interval_s = 0.0001", "raise [planner] max_interval_s"),
+])
+def test_planner_hints_name_check_keys(tmp_path, capsys, planner, hint):
+    """A planner failure's hint names the [planner] key of the check config, never a
+    `cvtplan plan` option (check has no --max-iter)."""
+    short_mission(tmp_path / "m.csv", 1.0)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[planner]\n{planner}\n[[requirement]]\nquantity = "battery_energy_Wh"\nmission = "m.csv"\n'
+                   'max = 1e6\n')
+    rc, out, err = run(cfg, capsys)
+    assert rc == 2 and out == "" and err.count("\n") == 1
+    assert hint in err and "--" not in err, err
+    for key in ("max_iter", "max_interval_s"):
+        assert key in C.PLANNER_KEYS
+
+
+def test_planner_refine_and_max_interval_reach_the_plan(tmp_path, capsys, monkeypatch):
+    short_mission(tmp_path / "m.csv", 1.0)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[planner]\nrefine = 2\nmax_interval_s = 0.5\n[[requirement]]\nquantity = "battery_energy_Wh"\n'
+                   'mission = "m.csv"\nmax = 1e6\n')
+    seen = []
+    real_plan = C.plan
+    monkeypatch.setattr(C, "plan", lambda m, p, o: seen.append(o) or real_plan(m, p, o))
+    rc, _, _ = run(cfg, capsys)
+    assert rc == 0 and (seen[0].refine, seen[0].max_interval_s) == (2, 0.5)
+
+
+@pytest.mark.parametrize("planner, fragment", [
+    ("refine = 0", "planner.refine = 0: must be an integer >= 1"),
+    ("refine = 1.5", "planner.refine = 1.5: must be an integer >= 1"),
+    ("max_interval_s = 0.0", "planner.max_interval_s = 0.0: must be a finite number > 0 (s)"),
+    ("max_interval_s = nan", "planner.max_interval_s = nan: must be a finite number > 0 (s)"),
+])
+def test_bad_planner_values(tmp_path, capsys, planner, fragment):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[planner]\n{planner}\n" + REQ)
+    rc, out, err = run(cfg, capsys)
+    assert rc == 2 and out == "" and fragment in err, err
+
+
+def test_table_columns_align_and_counts_read_right(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(REQ + '[[requirement]]\nname = "a much longer requirement name"\nquantity = "mass_kg"\n'
+                   'robot = "direct"\nmin = 1.0\nmax = 1000.0\n'
+                   '[[requirement]]\nquantity = "top_speed_m_s"\nmin = 100.0\n')
+    rc, out, _ = run(cfg, capsys)
+    assert rc == 3
+    lines = out.splitlines()
+    assert lines[0].endswith(": 3 requirements")
+    header, rule, *rows = lines[1:5]
+    # each column starts where its header does; numbers are right-aligned to the header's end
+    for col in ("requirement", "limit", "result"):
+        at = header.index(col)
+        assert all(r[at - 2:at] == "  " and r[at] != " " for r in rows), (col, rows)
+    end = header.index("value") + len("value")
+    assert all(r[end - 1] != " " and r[end] == " " for r in rows)
+    assert lines[-1] == "1 of 3 requirements FAIL: #3"
