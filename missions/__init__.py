@@ -1,4 +1,4 @@
-"""Missions: what the robot drives.  Formats in ../shared/INTERFACE.md; conventions in
+"""Missions: what the robot drives.  Formats in docs/missions.md; conventions in
 :mod:`missions.mission` (samples), :mod:`missions.segments` (TOML segments and their
 acceleration shaping), :mod:`missions.synth` (histogram synthesis) and
 :mod:`missions.importer` (robot logs)."""

@@ -1,4 +1,4 @@
-"""Mission CSV files (INTERFACE.md): a header, then one sample per line.
+"""Mission CSV files (docs/missions.md): a header, then one sample per line.
 
 Columns, in any order: ``time_s`` and ``speed_m_s`` (required), ``terrain`` (a Table I
 name, any case; default :data:`DEFAULT_TERRAIN` for every sample when the column is absent)

@@ -1,4 +1,4 @@
-"""Mission TOML files (INTERFACE.md): segments, shaped as :mod:`missions.segments` says.
+"""Mission TOML files (docs/missions.md): segments, shaped as :mod:`missions.segments` says.
 
 ```toml
 name = "site-inspection"          # optional; default: the file name without extension

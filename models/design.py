@@ -36,7 +36,7 @@ class Configuration:
         return (self.cvt.ratio_min, self.cvt.ratio_max) if self.has_cvt else (1.0, 1.0)
 
     def resolved(self) -> dict:
-        """What INTERFACE.md asks each configuration to report."""
+        """What every JSON output reports for each configuration (docs/outputs.md)."""
         m = self.motor
         return {
             "mass_kg": self.mass_kg,

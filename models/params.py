@@ -1,10 +1,10 @@
-"""Parameter sets: frozen, validated dataclasses and the TOML schema of INTERFACE.md.
+"""Parameter sets: frozen, validated dataclasses and the TOML schema (docs/parameters.md).
 
 Each section of the TOML file is one dataclass; every key may be left out and then takes
 the preset's value.  A ``[motor]`` section that gives the four motor constants overrides
 the sizing loop (eqs. 17-26); ``[fixed_gear] ratio`` overrides eqs. (22)-(23).
 
-Every choice the paper leaves open is a named setting (ERRATA.md, "Ambiguities"):
+Every choice the paper leaves open is a named setting (docs/errata.md, "Open choices"):
   robot.design_speed_m_s       2.5 (text) or 2.6 (Table II);            preset 2.5
   robot.design_terrain         the terrain P_req is computed on;       preset asphalt
   sizing.power_basis           what P_req sizes: "motor_output" (one motor's output

@@ -66,7 +66,7 @@ def track_loss_W(mass_kg, speed_m_s):
 
 
 def move_power_W(mass_kg, speed_m_s, k_m_s2, b_m2_s3):
-    """Eq. (7), corrected (ERRATA): P_move = P_loss,g-t + P_loss,r-t, the power at the track.
+    """Eq. (7), corrected (docs/errata.md): P_move = P_loss,g-t + P_loss,r-t, the power at the track.
 
     The paper prints the left side as P_m,out; it is the track power, and P_m,out follows
     from eq. (6).  No low-speed treatment here: see :func:`resistance_force_N`.

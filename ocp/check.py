@@ -1,6 +1,6 @@
 """``cvtplan check CONFIG``: design requirements, each pass/fail with its margin.
 
-Exit codes (INTERFACE.md): 0 when every requirement holds, 3 when any fails, 2 for a bad
+Exit codes (docs/cli.md): 0 when every requirement holds, 3 when any fails, 2 for a bad
 config (nothing is computed and no file is written), 1 for an internal failure.
 
 The config file (TOML)
@@ -80,7 +80,7 @@ value cannot be had (a speed beyond reach, an undrivable mission) fails with a
 ``reason``; a value at the edge of a search range carries a ``note``.
 
 ``--json F`` writes ``{"config", "parameters", "direct", "cvt", "requirements": [...],
-"all_pass"}``, with ``direct`` and ``cvt`` the resolved configurations (INTERFACE.md).
+"all_pass"}``, with ``direct`` and ``cvt`` the resolved configurations (docs/outputs.md).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The ``cvtplan`` command line (INTERFACE.md).
+"""The ``cvtplan`` command line (docs/cli.md).
 
 Exit codes: 0 success; 2 bad usage, bad input, an infeasible mission or a solver that did
 not converge (the message says what to change); 3 a design check that fails; 1 an

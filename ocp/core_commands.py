@@ -1,4 +1,4 @@
-"""The ``curves``, ``design`` and ``reproduce`` commands (INTERFACE.md).
+"""The ``curves``, ``design`` and ``reproduce`` commands (docs/cli.md, docs/outputs.md).
 
 Each ``<name>_command(args)`` validates all of its input before it writes anything (a bad
 value leaves no output file), prints a readable report on stdout, progress on stderr, and
@@ -59,7 +59,7 @@ def _parameters_and_configs(args):
 
 
 def resolved_entry(cfg: Configuration) -> dict:
-    """``mass_kg``, ``motor`` and ``fixed_gear_ratio`` as INTERFACE.md asks for every config."""
+    """``mass_kg``, ``motor`` and ``fixed_gear_ratio``, reported for every config (docs/outputs.md)."""
     return cfg.resolved()
 
 
@@ -96,7 +96,7 @@ def default_speeds(top_speeds_m_s, design_speed_m_s: float) -> np.ndarray:
 
 
 def _nulled(values, feasible) -> list:
-    """Values as floats, infeasible ones as None (INTERFACE.md: infeasible values are null)."""
+    """Values as floats, infeasible ones as None (docs/outputs.md: infeasible values are null)."""
     return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible)]
 
 

@@ -848,7 +848,7 @@ def _added_mass_crossover(study: Study):
 
 # ----------------------------------------------------------------------------- alternatives
 def alternatives(params: Parameters) -> list[tuple[str, dict[str, object]]]:
-    """The paper's open choices (ERRATA.md), each as ``(label, {"section.key": value})``."""
+    """The paper's open choices (docs/errata.md), each as ``(label, {"section.key": value})``."""
     base_v = params.motor.max_voltage_V
     out: list[tuple[str, dict[str, object]]] = []
     for v in (2.5, 2.6):
@@ -1142,7 +1142,7 @@ def markdown_report(study: Study, claims: list[Claim], rows: list[dict], gain_fi
                  f"{gain_fix['gain_percent']:g} % (the gain runs from {g0:.1f} % to {g1:.1f} %).")
 
     L += ["", "## Alternative settings", "",
-          "Each row changes one of the paper's open choices (ERRATA.md) from the settings above "
+          "Each row changes one of the paper's open choices (cvtplan's docs/errata.md) from the settings above "
           "and re-runs the sizing loop. The row marked * is the setting used for the claims. "
           "Crossover and gain are on each row's design terrain.", "",
           "| setting | P_req (W) | ω0 (rad/s) | I0 (A) | Ra (ohm) | K (N m/A) | GR_F | "

@@ -6,7 +6,7 @@ piecewise-constant rate u_k (so the rate bound holds everywhere, not only at poi
 and the epigraph variables S_kj, I+_kj.  One interval's equations are a single SX
 function, mapped over all N intervals (``casadi.Function.map``) and called once on the
 matrices of decision variables, so building the NLP costs O(1) Python work and the graph
-has one node per block instead of one per interval (../shared/PERFORMANCE.md).
+has one node per block instead of one per interval (benchmarks/bench_plan.py measures it).
 """
 from __future__ import annotations
 

@@ -1,0 +1,230 @@
+"""The parameter TOML schema, described from the code that validates it.
+
+:data:`DESCRIPTIONS` says what each key of :mod:`models.params` means (one line each);
+units, accepted ranges and defaults are read from :data:`models.params.RANGES`,
+:data:`models.params.INT_RANGES`, the allowed choices and the dataclasses themselves, so
+that the two generated documents cannot drift from what the code accepts:
+
+- :func:`parameters_markdown`: ``docs/parameters.md``, a table per section;
+- :func:`template_toml`: ``examples/robot.toml``, every key commented with its unit, range
+  and default; it loads back to the paper preset (``cvtplan params --template`` writes it).
+
+Regenerate both after a schema change with
+``python -m models.schema docs/parameters.md examples/robot.toml`` (a test fails until
+they are regenerated).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+from . import params as P
+from .terrain import TERRAINS
+
+#: One line per key: what it means, with the paper's equation or table where it has one.
+DESCRIPTIONS: dict[str, str] = {
+    "preset": "the parameter set every left-out key takes its value from",
+    "robot.base_mass_kg": "everything but motors, fixed gearboxes and CVTs (m_robot-base, eq. 26)",
+    "robot.wheel_radius_m": "drive wheel (sprocket) radius r_w (eq. 8)",
+    "robot.motor_count": "drive motors; each has its own fixed gear and, on the CVT robot, its own CVT",
+    "robot.design_speed_m_s": "speed the motor is sized for (2.5 m/s in the text, 2.6 m/s in Table II)",
+    "robot.design_terrain": "Table I terrain the required power P_req is computed on",
+    "robot.accessory_power_W": "constant electrical load besides the drive",
+    "robot.low_speed_floor_m_s": "below it the resisting force of eqs. (1)-(2) is held constant",
+    "robot.standstill_speed_m_s": "below it the robot stands still, motors off, drawing only accessory power",
+    "robot.regenerative_braking": "braking current may flow back (the models accept it; the planner rejects true)",
+    "motor.motor_constant_Nm_per_A": "motor constant K (eq. 9); give all four constants or none (sized, eq. 18)",
+    "motor.no_load_current_A": "no-load current I_0 (eq. 10); sized by eq. (19) when left out",
+    "motor.armature_resistance_ohm": "armature resistance R_a (eq. 9); sized by eq. (20) when left out",
+    "motor.no_load_speed_rad_s": "no-load speed omega_0 (eq. 10); sized by eq. (21) when left out",
+    "motor.max_voltage_V": "motor voltage limit V_max (eq. 21), taken as the battery voltage",
+    "motor.max_current_A": "motor current limit",
+    "motor.rotor_inertia_kg_m2": "rotor inertia J; a ratio change then costs J d(omega_m)/dt of torque",
+    "fixed_gear.ratio": "fixed reduction GR_F; chosen by eqs. (22)-(23) when left out",
+    "cvt.ratio_min": "lowest CVT ratio (Table II)",
+    "cvt.ratio_max": "highest CVT ratio (Table II)",
+    "cvt.mass_kg": "mass of one CVT; one CVT per motor",
+    "cvt.max_ratio_rate_per_s": "how fast the CVT ratio may change",
+    "battery.voltage_V": "voltage of one battery (Table II)",
+    "battery.capacity_Ah": "rated capacity C of one battery (eqs. 14-16)",
+    "battery.rating_time_h": "discharge time R at which the capacity is rated (eqs. 14-16)",
+    "battery.peukert_exponent": "Peukert exponent N (eq. 16)",
+    "battery.count": "batteries in the pack (the paper gives no count)",
+    "battery.unit_mass_kg": "mass of one battery",
+    "sizing.power_basis": "what P_req sizes: one motor's output through the fixed gear, or track power",
+    "sizing.efficiency_point": "where omega_eff,max is read: the full-voltage curve, or at P_req (eq. 22)",
+    "sizing.cvt_motor": "the CVT robot keeps the direct-drive motor (Figs. 2-4) or is re-sized (Figs. 6-7)",
+    "sizing.max_iterations": "iteration cap of the sizing loop (eqs. 17-26)",
+    "sizing.tolerance_kg": "the loop stops when the robot mass changes by less than this",
+}
+
+#: What each section holds (the dataclass docstrings speak to programmers).
+SECTION_TEXT: dict[str, str] = {
+    "robot": "The robot of Table II: mass, wheel, motors, design point, accessory load, low-speed treatment.",
+    "motor": "The DC motor (eqs. 9-13). Without the four constants the sizing loop (eqs. 17-26) "
+             "chooses them; the limits apply either way.",
+    "fixed_gear": "The fixed reduction between motor and wheel.",
+    "cvt": "The CVT of Table II, one per motor, on the CVT robot only.",
+    "battery": "One battery type (Table II, BB-2590-like) and how many make the pack.",
+    "sizing": "How the sizing loop reads the choices the paper leaves open (docs/errata.md).",
+}
+
+#: Keys whose value is one of a fixed list of strings.
+CHOICES: dict[str, tuple[str, ...]] = {
+    "preset": tuple(P.PRESETS),
+    "robot.design_terrain": tuple(TERRAINS),
+    "sizing.power_basis": P.POWER_BASES,
+    "sizing.efficiency_point": P.EFFICIENCY_POINTS,
+    "sizing.cvt_motor": P.CVT_MOTORS,
+}
+
+#: Keys checked in ``__post_init__`` rather than through RANGES (what they accept, and unit).
+_OTHER_RULES: dict[str, tuple[str, str]] = {
+    "robot.regenerative_braking": ("true or false", ""),
+    "sizing.tolerance_kg": ("a finite number > 0", "kg"),
+}
+
+#: Rules between keys, stated once for both documents.
+CROSS_RULES = (
+    "`cvt.ratio_min` must be below `cvt.ratio_max`.",
+    "`robot.standstill_speed_m_s` must be below `robot.low_speed_floor_m_s`.",
+    "The four motor constants (`motor_constant_Nm_per_A`, `no_load_current_A`,\n"
+    "`armature_resistance_ohm`, `no_load_speed_rad_s`) are given together or not at all.",
+)
+
+
+def _number(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf"
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def keys() -> list[tuple[str, str, object]]:
+    """Every key as ``(section, name, default)``, in file order; default None means sized."""
+    out = []
+    base = P.paper_preset()
+    for section in P.SECTIONS:
+        for f in fields(P.SECTIONS[section]):
+            out.append((section, f.name, getattr(getattr(base, section), f.name)))
+    return out
+
+
+def unit(dotted: str) -> str:
+    if dotted in P.RANGES:
+        return P.RANGES[dotted].unit
+    return _OTHER_RULES.get(dotted, ("", ""))[1]
+
+
+def allowed(dotted: str) -> str:
+    """What the key accepts, in the words of the validation (the error message's wording)."""
+    if dotted in P.RANGES:
+        return P.RANGES[dotted].describe()
+    if dotted in P.INT_RANGES:
+        lo, hi = P.INT_RANGES[dotted]
+        return f"an integer >= {lo} and <= {hi}"
+    if dotted in CHOICES:
+        return "one of " + ", ".join(f'"{c}"' for c in CHOICES[dotted])
+    if dotted in _OTHER_RULES:
+        return _OTHER_RULES[dotted][0]
+    raise KeyError(f"{dotted}: no rule known to models.schema; add it")
+
+
+def default_text(dotted: str, default) -> str:
+    if default is None:
+        return "sized (eqs. 18-21)" if dotted.startswith("motor.") else "sized (eqs. 22-23)"
+    if isinstance(default, str):
+        return f'"{default}"'
+    return _number(default)
+
+
+def parameters_markdown() -> str:
+    """docs/parameters.md: the parameter file reference."""
+    L = ["# Parameter files", "",
+         "<!-- Generated by `python -m models.schema docs/parameters.md examples/robot.toml` from",
+         "     models/params.py and models/schema.py; tests/test_docs.py fails when it drifts. -->", "",
+         "A parameter file is TOML. Every key may be left out: it then takes the value of the",
+         "preset named by `preset` (default `\"paper\"`). An unknown section or key is an error",
+         "that names it and suggests the nearest known one. Pass the file with `--params F`",
+         "(`plan`, `curves`, `design`, `sensitivity`, `reproduce`), or name it in a sweep or",
+         "check file. `cvtplan params --template` writes a commented file with every key",
+         "(the same as `examples/robot.toml`).", "",
+         "Float keys take integers too; `inf` (TOML) or the string `\"inf\"` (as the JSON outputs",
+         "echo it) means no limit where the table says so. Every JSON output echoes the full",
+         "parameter set under `\"parameters\"` in this schema, and that echo reads back to the",
+         "same parameters.", "",
+         "Presets: `paper` (Tables II and III with the sizing loop choosing motor and gear) and",
+         "`paper-table3` (the same with Table III's motor and fixed gear given instead of sized).", ""]
+    L += ["## Top level", "",
+          "| key | accepted | default | meaning |", "|---|---|---|---|",
+          f"| `preset` | {allowed('preset')} | \"paper\" | {DESCRIPTIONS['preset']} |", ""]
+    for section in P.SECTIONS:
+        L += [f"## `[{section}]`", "",
+              SECTION_TEXT[section], "",
+              "| key | unit | accepted | default (paper preset) | meaning |", "|---|---|---|---|---|"]
+        for sec, name, default in keys():
+            if sec != section:
+                continue
+            dotted = f"{sec}.{name}"
+            u = unit(dotted) or "-"
+            L.append(f"| `{name}` | {u} | {allowed(dotted)} | {default_text(dotted, default)} | "
+                     f"{DESCRIPTIONS[dotted]} |")
+        L.append("")
+    L += ["## Rules between keys", ""] + [f"- {r.replace(chr(10), ' ')}" for r in CROSS_RULES]
+    L += ["", "## Why these ranges", "",
+          "The ranges are generous physical bounds, not design advice: they turn a typo (a",
+          "1e300 kg robot, a 1e9:1 gear) into an error naming the key before any arithmetic,",
+          "and they keep every equation finite. Gear ratios are held to 1e-4..1e4, inside",
+          "exp(+-15.5), where eq. (5) still gives a positive efficiency. The modelling choices",
+          "the paper leaves open (design speed, `sizing.*`, `battery.count`, the low-speed",
+          "settings) are explained in [errata.md](errata.md).", ""]
+    return "\n".join(L)
+
+
+def template_toml() -> str:
+    """examples/robot.toml: every key, commented; it loads back to the paper preset."""
+    L = ["# A cvtplan parameter file with every key, set to the paper preset's value.",
+         "# Generated by `cvtplan params --template` (models/schema.py); reference: docs/parameters.md.",
+         "# Every key may be left out: it then takes the preset's value. Units are in the key names.",
+         "# Rules between keys:"]
+    L += ["#   " + line for r in CROSS_RULES for line in r.replace("`", "").splitlines()]
+    L += ["", f"# {DESCRIPTIONS['preset']}", f"#   unit: -; accepted: {allowed('preset')}; default: \"paper\"",
+          'preset = "paper"']
+    for section in P.SECTIONS:
+        L += ["", f"# {SECTION_TEXT[section]}", f"[{section}]"]
+        if section == "motor":
+            L.append("# Leave the four constants out to have the sizing loop (eqs. 17-26) choose them;")
+            L.append("# uncomment all four (Table III's values shown) to give the motor instead.")
+        for sec, name, default in keys():
+            if sec != section:
+                continue
+            dotted = f"{sec}.{name}"
+            u = unit(dotted)
+            L.append(f"# {DESCRIPTIONS[dotted]}")
+            L.append(f"#   unit: {u or '-'}; accepted: {allowed(dotted)}; default: {default_text(dotted, default)}")
+            if default is None:
+                table3 = getattr(getattr(P.table3_preset(), sec), name)
+                L.append(f"# {name} = {P._toml_value(table3)}")
+            else:
+                L.append(f"{name} = {P._toml_value(default)}")
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None) -> int:
+    """``python -m models.schema PARAMETERS_MD TEMPLATE_TOML``: (re)write both documents."""
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2:
+        print("usage: python -m models.schema docs/parameters.md examples/robot.toml", file=sys.stderr)
+        return 2
+    Path(args[0]).write_text(parameters_markdown(), encoding="utf-8")
+    Path(args[1]).write_text(template_toml(), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
