@@ -112,3 +112,73 @@ def test_outputs_md_names_every_key_of_the_json(tmp_path, command, heading):
         keys |= set(doc["settings"]) | set(doc["direct"]["sizing"])
     missing = sorted(k for k in keys if f'"{k}"' not in section)
     assert missing == []
+
+
+def _readme_python_blocks() -> list[str]:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+def test_readme_python_example_runs_verbatim(tmp_path, monkeypatch, capsys):
+    blocks = _readme_python_blocks()
+    assert len(blocks) == 1
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(blocks[0], "README.md", "exec"), namespace)
+    res = namespace["res"]
+    assert (tmp_path / "plan.png").stat().st_size > 1000
+    # the printed energy and saving are the plan's own, and both robots were sampled on t
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == f"{res.battery_energy_J} {res.saving_percent}"
+    assert len(namespace["s"]["cvt"]["cvt_ratio"]) == 11
+    assert 0 < res.saving_percent < 100
+
+
+def test_import_cvtplan_is_light_and_versioned():
+    code = ("import sys, cvtplan; print(cvtplan.__version__); "
+            "print(sorted(m for m in ('casadi', 'matplotlib', 'numpy', 'ocp') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, capture_output=True,
+                         text=True).stdout.splitlines()
+    import tomllib
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    assert pyproject["project"]["dynamic"] == ["version"]
+    assert pyproject["tool"]["setuptools"]["dynamic"]["version"]["attr"] == "cvtplan._version.__version__"
+    assert re.fullmatch(r"\d+\.\d+\.\d+", out[0]) and out[1] == "[]"
+    assert "cvtplan" in pyproject["tool"]["setuptools"]["packages"]
+
+
+def test_python_m_cvtplan_runs_the_cli():
+    r = subprocess.run([sys.executable, "-m", "cvtplan", "missions"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0 and "eod-paper" in r.stdout
+
+
+def test_facade_names_are_the_implementation():
+    import cvtplan
+    import missions
+    import ocp.plan
+    assert cvtplan.plan is ocp.plan.plan and cvtplan.PlanOptions is ocp.plan.PlanOptions
+    assert cvtplan.load_mission is missions.load_mission and cvtplan.Mission is missions.Mission
+    assert cvtplan.paper_preset() == P.paper_preset()
+    assert set(cvtplan.__all__) <= set(dir(cvtplan))
+    with pytest.raises(AttributeError):
+        cvtplan.not_a_name  # noqa: B018
+
+
+def test_facade_studies_against_the_models(tmp_path):
+    import cvtplan
+    robots = cvtplan.design()
+    assert abs(robots["direct"].fixed_gear_ratio - 27) / 27 < 0.05  # Table III, within 5 %
+    c = cvtplan.curves(speeds_m_s=[0.3])
+    cfg = robots["direct"]
+    # direct drive at 0.3 m/s: the battery power is n V I + P_acc with V = K w + Ra I (eqs. 9, 12)
+    i = c.direct["motor_current_A"][0]
+    w = 0.3 * cfg.fixed_gear_ratio / cfg.robot.wheel_radius_m
+    v = cfg.motor.motor_constant_Nm_per_A * w + cfg.motor.armature_resistance_ohm * i
+    assert i > 0 and c.direct["motor_speed_rad_s"][0] == pytest.approx(w, rel=1e-14)
+    assert c.direct["battery_power_W"][0] == pytest.approx(cfg.robot.motor_count * v * i, rel=1e-12)
+    cfg_file = tmp_path / "check.toml"
+    cfg_file.write_text('[[requirement]]\nquantity = "mass_kg"\nrobot = "direct"\nmax = 1e6\n'
+                        '[[requirement]]\nquantity = "mass_kg"\nrobot = "direct"\nmax = 1.0\n')
+    doc = cvtplan.check(cfg_file)
+    assert [r["pass"] for r in doc["requirements"]] == [True, False] and doc["all_pass"] is False
+    assert doc["requirements"][0]["value"] == pytest.approx(cfg.mass_kg, rel=1e-12)

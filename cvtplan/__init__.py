@@ -1,0 +1,48 @@
+"""cvtplan: optimal CVT shift schedules for battery-powered ground robots.
+
+The public Python interface, in one name::
+
+    import cvtplan
+    res = cvtplan.plan(cvtplan.load_mission("eod-paper"), cvtplan.paper_preset())
+
+Planning: :func:`plan` (with :class:`PlanOptions`, :class:`SolverOptions`) returns a
+:class:`PlanResult`.  Inputs: :func:`load_mission` / :class:`Mission` (docs/missions.md),
+:func:`load_params` / :func:`paper_preset` / :class:`Parameters` (docs/parameters.md).
+Studies: :func:`design` (the sizing loop, eqs. 17-26), :func:`curves` (quasi-static
+efficiency against speed, Figs. 2-4), :func:`sensitivity` (d energy / d parameter),
+:func:`run_sweep` (many plans), :func:`check` (design requirements).  Errors the user can
+act on: :class:`InputError`, :class:`InfeasibleError`, :class:`ConvergenceError`.
+
+The implementation lives in the top-level packages ``models`` (physics), ``ocp`` (the
+planner and the studies) and ``missions``, installed alongside this one.  Names are
+loaded on first use, so ``import cvtplan`` stays light.
+"""
+from __future__ import annotations
+
+from ._version import __version__
+
+#: Public name -> module that defines it.
+_EXPORTS = {
+    "plan": "cvtplan._api", "PlanOptions": "cvtplan._api", "PlanResult": "cvtplan._api",
+    "SolverOptions": "cvtplan._api",
+    "load_mission": "cvtplan._api", "Mission": "cvtplan._api",
+    "load_params": "cvtplan._api", "paper_preset": "cvtplan._api", "Parameters": "cvtplan._api",
+    "design": "cvtplan._api", "curves": "cvtplan._api", "sensitivity": "cvtplan._api",
+    "run_sweep": "cvtplan._api", "check": "cvtplan._api",
+    "InputError": "cvtplan._api", "InfeasibleError": "cvtplan._api", "ConvergenceError": "cvtplan._api",
+}
+
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        import importlib
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'cvtplan' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)
