@@ -41,7 +41,7 @@ def add_subcommands(subparsers) -> None:
                    help="share of time per bin in percent; with --standstill-percent they add up to 100")
     s.add_argument("--standstill-percent", type=float, default=0.0, metavar="P",
                    help="share of time at exactly 0 m/s (default 0)")
-    s.add_argument("--duration-s", type=float, required=True, metavar="S")
+    s.add_argument("--duration-s", type=float, required=True, metavar="S", help="mission duration in s")
     s.add_argument("--accel-limit", type=float, required=True, metavar="A", help="m/s^2")
     s.add_argument("--sample-period-s", type=float, default=1.0, metavar="S", help="default 1 s")
     s.add_argument("--seed", type=int, default=0, help="random seed (default 0): same seed, same mission")

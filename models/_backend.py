@@ -4,18 +4,30 @@ Physics in :mod:`models` is written once with these helpers, so the same functio
 serves the quasi-static curves (numpy), the optimal control problem (CasADi symbols)
 and the tests (floats).  Dispatch is on the argument types: if any argument is a
 CasADi type, CasADi's operation is used, otherwise numpy's.
+
+CasADi is not imported here: an argument can only be a CasADi matrix once CasADi has been
+imported, so the dispatch looks it up in ``sys.modules``.  Numeric callers (mission files,
+the quasi-static curves, the command line's parser) then never pay for importing it.
 """
 from __future__ import annotations
 
-import casadi as ca
+import sys
+
 import numpy as np
 
-_CASADI_TYPES = (ca.SX, ca.MX, ca.DM)
+
+def _casadi():
+    """The casadi module if it has been imported, else None."""
+    return sys.modules.get("casadi")
 
 
 def is_symbolic(*args) -> bool:
     """True when any argument is a CasADi matrix (SX, MX or DM)."""
-    return any(isinstance(a, _CASADI_TYPES) for a in args)
+    ca = _casadi()
+    if ca is None:
+        return False
+    types = (ca.SX, ca.MX, ca.DM)
+    return any(isinstance(a, types) for a in args)
 
 
 def _unwrap(x):
@@ -26,19 +38,19 @@ def _unwrap(x):
 
 
 def log(x):
-    return ca.log(x) if is_symbolic(x) else _unwrap(np.log(x))
+    return _casadi().log(x) if is_symbolic(x) else _unwrap(np.log(x))
 
 
 def fabs(x):
-    return ca.fabs(x) if is_symbolic(x) else _unwrap(np.abs(x))
+    return _casadi().fabs(x) if is_symbolic(x) else _unwrap(np.abs(x))
 
 
 def fmax(a, b):
-    return ca.fmax(a, b) if is_symbolic(a, b) else _unwrap(np.fmax(a, b))
+    return _casadi().fmax(a, b) if is_symbolic(a, b) else _unwrap(np.fmax(a, b))
 
 
 def fmin(a, b):
-    return ca.fmin(a, b) if is_symbolic(a, b) else _unwrap(np.fmin(a, b))
+    return _casadi().fmin(a, b) if is_symbolic(a, b) else _unwrap(np.fmin(a, b))
 
 
 def where(cond, a, b):
@@ -48,7 +60,7 @@ def where(cond, a, b):
     propagates (casadi issue 1878): callers guard both branches themselves.
     """
     if is_symbolic(cond, a, b):
-        return ca.if_else(cond, a, b)
+        return _casadi().if_else(cond, a, b)
     return _unwrap(np.where(cond, a, b))
 
 

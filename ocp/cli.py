@@ -1,18 +1,41 @@
 """The ``cvtplan`` command line (docs/cli.md).
 
+Every command is a subparser whose ``handler`` (``set_defaults(handler=...)``) takes the
+parsed arguments and returns the exit code; handlers are imported only when their command
+runs, so ``cvtplan --help`` imports neither CasADi nor matplotlib.
+
+Conventions, the same on every command: ``--version``; ``-q/--quiet`` (no progress
+messages; ``reproduce``, whose results are files, then prints nothing); ``-v/--verbose``
+(an internal failure prints its traceback, as ``CVTPLAN_DEBUG=1``); ``--json -`` writes the
+JSON document to stdout, and the report that would go there goes to stderr instead.
+
 Exit codes: 0 success; 2 bad usage, bad input, an infeasible mission or a solver that did
-not converge (the message says what to change); 3 a design check that fails; 1 an
-internal failure.  Errors are one line on stderr, never a traceback.
+not converge (the message says what to change); 3 a design check that fails, or a
+``reproduce --strict`` claim outside its tolerance; 1 an internal failure; 130 an
+interrupt.  Errors are one line on stderr, never a traceback.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
 import os
 import sys
+import tempfile
+from pathlib import Path
 
-os.environ.setdefault("MPLBACKEND", "Agg")
+from cvtplan._version import __version__
+from models.errors import ConvergenceError, InfeasibleError, InputError
 
-from models.errors import ConvergenceError, InfeasibleError, InputError  # noqa: E402
+DESCRIPTION = ("Optimal CVT shift schedules for battery-powered ground robots, and whether a "
+               "CVT is worth its mass against a fixed-ratio direct drive.")
+EPILOG = ("Run 'cvtplan COMMAND --help' for a command's options. Exit codes: 0 success, 2 bad "
+          "input or an infeasible mission, 3 a failed check (or reproduce --strict), 1 an "
+          "internal failure, 130 interrupted.")
+
+#: Exit code of ``check`` when a requirement fails and of ``reproduce --strict`` when a
+#: claim is outside its tolerance.
+EXIT_FAILED_CHECK = 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -21,94 +44,238 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+class _Lazy:
+    """A handler ``module:function`` imported when called (keeps ``--help`` light)."""
+
+    def __init__(self, module: str, function: str):
+        self.module, self.function = module, function
+
+    def __call__(self, args) -> int:
+        return getattr(importlib.import_module(self.module), self.function)(args)
+
+    def __repr__(self) -> str:
+        return f"{self.module}:{self.function}"
+
+
 def _add_params(p):
-    p.add_argument("--params", metavar="F", help="parameter TOML file (default: the paper preset)")
+    p.add_argument("--params", metavar="F",
+                   help="parameter TOML file (docs/parameters.md; default: the paper preset)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="cvtplan", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+def _add_json(p, what="the results"):
+    p.add_argument("--json", metavar="F", help=f"also write {what} as JSON to F ('-': to stdout only)")
 
-    p = sub.add_parser("reproduce", help="every figure and table of the paper")
-    p.add_argument("--out", default="reproduction", metavar="DIR")
+
+def _add_common(p) -> None:
+    """--version, -q, -v on a (sub)command parser, unless it has them already."""
+    have = p._option_string_actions
+    if "--version" not in have:
+        p.add_argument("--version", action="version", version=f"cvtplan {__version__}",
+                       help="print the version and exit")
+    if "--quiet" not in have and "-q" not in have:
+        p.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    if "--verbose" not in have and "-v" not in have:
+        p.add_argument("-v", "--verbose", action="store_true",
+                       help="print the traceback of an internal failure (as CVTPLAN_DEBUG=1)")
+
+
+def _leaf_parsers(parser):
+    """Every parser that runs a command: the subparsers without subparsers of their own."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield parser
+        return
+    for action in subs:
+        for child in dict.fromkeys(action.choices.values()):
+            yield from _leaf_parsers(child)
+
+
+#: The mission commands' one-line help, so that the top-level listing (``cvtplan --help``)
+#: need not import :mod:`missions` and numpy; a test holds them equal to missions.cli's.
+MISSION_COMMANDS = {
+    "missions": "list the built-in missions",
+    "mission": "make mission files: synthesise one or import a robot log",
+}
+
+
+def _command_word(argv) -> str | None:
+    """The command named in ``argv`` (its first word that is not an option), if any."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole parser; with ``argv``, only what parsing ``argv`` needs (the mission
+    commands are then registered only when ``argv`` names one of them)."""
+    parser = _Parser(prog="cvtplan", description=DESCRIPTION, epilog=EPILOG)
+    parser.add_argument("--version", action="version", version=f"cvtplan {__version__}",
+                        help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    p = sub.add_parser("plan", help="optimal CVT schedule vs direct drive on a mission",
+                       description="Plan the optimal CVT ratio schedule over a mission by direct "
+                                   "collocation and compare it with direct drive.")
+    p.add_argument("mission", help="mission file (CSV or TOML) or built-in name (see 'cvtplan missions')")
     _add_params(p)
-
-    p = sub.add_parser("curves", help="quasi-static efficiency against speed")
-    _add_params(p)
-    p.add_argument("--terrain", default=None, help="a Table I terrain (default: the design terrain)")
-    p.add_argument("--speeds", default=None, metavar="V1,V2,...", help="speeds in m/s")
-    p.add_argument("--json", metavar="F")
-    p.add_argument("--plot", metavar="PNG", help="also draw the curves to this file")
-
-    p = sub.add_parser("design", help="the sizing loop (eqs. 17-26) and its iterations")
-    _add_params(p)
-    p.add_argument("--json", metavar="F")
-
-    p = sub.add_parser("plan", help="optimal CVT schedule vs direct drive on a mission")
-    p.add_argument("mission", help="mission file (CSV or TOML) or built-in name")
-    _add_params(p)
-    p.add_argument("--out", default=None, metavar="DIR", help="write plan.json, schedule.csv and figures here")
-    p.add_argument("--json", metavar="F")
-    p.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
-    p.add_argument("--scheme", default="radau", choices=("radau", "legendre"))
-    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap")
+    p.add_argument("--out", default=None, metavar="DIR", help="write plan.json, schedule.csv and plan.png here")
+    _add_json(p, "plan.json")
+    p.add_argument("--degree", type=int, default=3, help="collocation degree, 1-9 (default 3)")
+    p.add_argument("--scheme", default="radau", choices=("radau", "legendre"),
+                   help="collocation points: Radau IIA or Gauss-Legendre (default radau)")
+    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap (default 3000)")
     p.add_argument("--refine", type=int, default=1, help="split each mission interval into N (default 1)")
     p.add_argument("--max-interval", type=float, default=2.0, metavar="S",
                    help="split intervals longer than S seconds (default 2; sparse missions)")
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(handler=_Lazy("ocp.plan_command", "plan_command"))
 
-    p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)")
+    p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)",
+                       description="Sensitivity of the optimal CVT battery energy to every "
+                                   "parameter, by the envelope theorem at the optimum.")
     p.add_argument("mission", help="mission file (CSV or TOML) or built-in name")
     _add_params(p)
-    p.add_argument("--json", metavar="F")
-    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_json(p, "the sensitivities")
+    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap (default 3000)")
+    p.set_defaults(handler=_Lazy("ocp.sensitivity_command", "sensitivity_command"))
 
-    p = sub.add_parser("sweep", help="parameter/mission sweeps (grid of plans)")
+    p = sub.add_parser("sweep", help="parameter/mission sweeps (grid of plans)",
+                       description="Plan every mission and parameter combination of a sweep file "
+                                   "(docs/sweep.md).")
     p.add_argument("config", help="sweep TOML file")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a Dask distributed scheduler address (needs the 'dask[distributed]' extra)")
     p.add_argument("--resume", action="store_true", help="skip cases already in the output folder")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: from the config)")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(handler=_Lazy("ocp.sweep", "sweep_command"))
 
-    p = sub.add_parser("check", help="design requirements, each pass/fail with its margin (exit 3 on a fail)")
+    p = sub.add_parser("check", help="design requirements, each pass/fail with its margin (exit 3 on a fail)",
+                       description="Check a design against the requirements of a TOML file "
+                                   "(docs/check.md); exit 3 when any fails.")
     p.add_argument("config", help="requirements TOML file")
-    p.add_argument("--json", metavar="F")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_json(p, "every requirement's verdict")
+    p.set_defaults(handler=_Lazy("ocp.check", "check_command"))
 
-    try:
+    p = sub.add_parser("curves", help="quasi-static efficiency against speed",
+                       description="Quasi-static efficiency, voltage and battery power against "
+                                   "speed, for direct drive and the CVT (the paper's Figs. 2-4).")
+    _add_params(p)
+    p.add_argument("--terrain", default=None, help="a Table I terrain (default: the design terrain)")
+    p.add_argument("--speeds", default=None, metavar="V1,V2,...",
+                   help="speeds in m/s (default: 0 to 10 %% past the faster top speed)")
+    _add_json(p, "the curves")
+    p.add_argument("--plot", metavar="PNG", help="also draw the curves to this file")
+    p.set_defaults(handler=_Lazy("ocp.core_commands", "curves_command"))
+
+    p = sub.add_parser("design", help="the sizing loop (eqs. 17-26) and its iterations",
+                       description="Size the motor and gearbox (eqs. 17-26) and print every iteration.")
+    _add_params(p)
+    _add_json(p, "the design")
+    p.set_defaults(handler=_Lazy("ocp.core_commands", "design_command"))
+
+    p = sub.add_parser("params", help="a parameter file: the one in use, or a commented template",
+                       description="Print the full parameter set in use as TOML, or, with "
+                                   "--template, a commented parameter file with every key, unit, "
+                                   "range and default (examples/robot.toml).")
+    _add_params(p)
+    p.add_argument("--template", action="store_true",
+                   help="the commented template with every key instead of the parameters in use")
+    p.add_argument("--out", metavar="F", default=None, help="write to F instead of stdout")
+    p.set_defaults(handler=params_command)
+
+    p = sub.add_parser("reproduce", help="every figure and claim of the paper",
+                       description="Recompute every figure and claim of the paper: "
+                                   "reproduction.json, reproduction.md and PNG figures.")
+    p.add_argument("--out", default="reproduction", metavar="DIR",
+                   help="output folder (default: reproduction)")
+    _add_params(p)
+    p.add_argument("--strict", action="store_true",
+                   help=f"exit {EXIT_FAILED_CHECK} when a claim is outside its tolerance "
+                        "(default: exit 0 and report it)")
+    p.set_defaults(handler=reproduce_handler)
+
+    if argv is None or _command_word(argv) in MISSION_COMMANDS:
         from missions import cli as mcli
-    except ImportError:  # pragma: no cover - missions package always present when installed
-        mcli = None
-    if mcli is not None and hasattr(mcli, "add_subcommands"):
         mcli.add_subcommands(sub)
+    else:  # listed in the top-level help only; never parsed (argv names another command)
+        for name, text in MISSION_COMMANDS.items():
+            sub.add_parser(name, help=text)
+    for leaf in _leaf_parsers(parser):
+        _add_common(leaf)
     return parser
 
 
+# ------------------------------------------------------------------------------ handlers
+def params_command(args) -> int:
+    """``cvtplan params [--params F] [--template] [--out F]``."""
+    if args.template:
+        if args.params is not None:
+            raise InputError("--template and --params: the template is always the paper preset; "
+                             "give one of them")
+        from models.schema import template_toml
+        text = template_toml()
+    else:
+        from models.params import load, to_toml
+        text = to_toml(load(args.params))
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    from . import _io
+    path = _io.check_output_file(args.out, "--out")
+    _io.write_text_atomic(path, text)
+    if not args.quiet:
+        print(f"cvtplan: wrote {path}", file=sys.stderr)
+    return 0
+
+
+def reproduce_handler(args) -> int:
+    """``cvtplan reproduce``; with ``-q`` nothing is printed, with ``--strict`` a claim
+    outside its tolerance exits 3 (the files are written either way)."""
+    from . import core_commands
+    from . import reproduce as R
+    with contextlib.ExitStack() as stack:
+        if args.quiet:
+            devnull = stack.enter_context(open(os.devnull, "w"))
+            stack.enter_context(contextlib.redirect_stdout(devnull))
+            stack.enter_context(contextlib.redirect_stderr(devnull))
+        rc = core_commands.reproduce_command(args)
+    if rc or not args.strict:
+        return rc
+    import json
+    doc = json.loads((Path(args.out) / "reproduction.json").read_text(encoding="utf-8"))
+    bad = R.claims_outside_tolerance(doc)
+    if bad:
+        print(f"cvtplan reproduce: --strict: {R.strict_summary(bad)}", file=sys.stderr)
+        return EXIT_FAILED_CHECK
+    return 0
+
+
+def _json_to_stdout(args) -> int:
+    """``--json -``: the handler writes its JSON to a private file, its report goes to
+    stderr, and the JSON document alone is copied to stdout when the handler has finished."""
+    with tempfile.TemporaryDirectory(prefix="cvtplan-json-") as tmp:
+        args.json = str(Path(tmp) / "out.json")
+        with contextlib.redirect_stdout(sys.stderr):
+            rc = args.handler(args)
+        doc = Path(args.json)
+        if doc.exists():
+            text = doc.read_text(encoding="utf-8")
+            sys.stdout.write(text if text.endswith("\n") else text + "\n")
+            sys.stdout.flush()
+    return rc
+
+
 def _dispatch(args) -> int:
-    cmd = args.command
-    if cmd in ("reproduce", "curves", "design"):
-        from . import core_commands
-        return getattr(core_commands, f"{cmd}_command")(args)
-    if cmd == "plan":
-        from . import plan_command
-        return plan_command.plan_command(args)
-    if cmd == "sweep":
-        from . import sweep
-        return sweep.sweep_command(args)
-    if cmd == "check":
-        from . import check
-        return check.check_command(args)
-    if cmd == "sensitivity":
-        from . import sensitivity_command
-        return sensitivity_command.sensitivity_command(args)
-    if hasattr(args, "handler"):
-        return args.handler(args)
-    raise InputError(f"unknown command {cmd!r}")  # pragma: no cover
+    if getattr(args, "json", None) == "-":
+        return _json_to_stdout(args)
+    return args.handler(args)
+
+
+def _choose_backend() -> None:
+    """The CLI only writes figures to files: matplotlib's Agg backend, whatever the user's."""
+    os.environ["MPLBACKEND"] = "Agg"
+    if "matplotlib" in sys.modules:
+        sys.modules["matplotlib"].use("Agg")
 
 
 def _one_line(message) -> str:
@@ -117,8 +284,10 @@ def _one_line(message) -> str:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
+    _choose_backend()
     # No np.errstate here: bad input is rejected where it is read (models.params ranges,
     # missions caps, ocp._io path checks) before any arithmetic, and tests calling main()
     # must still see any numpy warning (filterwarnings = error).
@@ -137,7 +306,7 @@ def main(argv=None) -> int:
         print("cvtplan: interrupted", file=sys.stderr)
         return 130
     except Exception as e:  # an internal failure: one line, exit 1
-        if os.environ.get("CVTPLAN_DEBUG"):
+        if os.environ.get("CVTPLAN_DEBUG") or getattr(args, "verbose", False):
             raise
         print(f"cvtplan {args.command}: internal error: {type(e).__name__}: {_one_line(e)} "
               "(set CVTPLAN_DEBUG=1 for a traceback)", file=sys.stderr)

@@ -1,13 +1,15 @@
-"""Figures of a plan: speed, ratio with its bounds, voltage with its limit, battery energy."""
+"""Figures of a plan: speed, ratio with its bounds, voltage with its limit, battery energy.
+
+The backend is the user's: this module does not choose one (the command line chooses Agg).
+With a ``path`` the figure is saved and closed; without one it is returned open, so that
+a notebook or an interactive session shows it.
+"""
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ._io import save_figure_atomic  # noqa: E402
+from ._io import save_figure_atomic
 
 
 def plan_figure(res, path=None):

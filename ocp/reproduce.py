@@ -627,6 +627,24 @@ def run_claims(study: Study, specs: list[ClaimSpec] | None = None) -> list[Claim
     return out
 
 
+def claims_outside_tolerance(doc: dict) -> list[dict]:
+    """The claims of a ``reproduction.json`` document that ``reproduce --strict`` rejects:
+    every claim whose status is not ``pass`` (outside its tolerance, or not computed)."""
+    return [c for c in doc["claims"] if c["status"] != "pass"]
+
+
+def strict_summary(claims: list[dict]) -> str:
+    """One line naming each rejected claim with its paper value, computed value and tolerance."""
+    def one(c):
+        computed = "not computed" if c["computed"] is None else f"{c['computed']:.5g}"
+        tol = (f"{100 * c['tolerance']:g} % relative" if c["tolerance_kind"] == "relative"
+               else f"+-{c['tolerance']:g} {c['unit']}")
+        return f"{c['id']} = {computed} (paper {c['paper']:g}, tolerance {tol})"
+    n = len(claims)
+    return (f"{n} claim{'s' if n != 1 else ''} outside {'their' if n != 1 else 'its'} tolerance: "
+            + "; ".join(one(c) for c in claims))
+
+
 def _table3_claim(key: str, symbol: str):
     def compute(study: Study):
         d = study.direct

@@ -10,7 +10,7 @@ import pytest
 
 from ocp.cli import main
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+from conftest import BOREALTC, borealtc_logs, needs_borealtc
 
 
 def write_csv(path: Path, t, v, terrain=None):
@@ -160,11 +160,11 @@ def test_rate_limit_from_params_is_respected(tmp_path, small_mission):
     assert math.isclose(js["cvt"]["motor"]["rotor_inertia_kg_m2"], 1e-4)
 
 
-@pytest.mark.skipif(not (SHARED / "data" / "borealtc").is_dir(), reason="../shared/data/borealtc absent")
-@pytest.mark.parametrize("log", sorted(p.name for p in (SHARED / "data" / "borealtc").glob("*.csv"))
-                         if (SHARED / "data" / "borealtc").is_dir() else [])
+@needs_borealtc
+@pytest.mark.slow
+@pytest.mark.parametrize("log", [p.name for p in borealtc_logs()])
 def test_every_borealtc_log_imports_and_plans(tmp_path, log, capsys):
-    src = SHARED / "data" / "borealtc" / log
+    src = BOREALTC / log
     mission = tmp_path / "m.csv"
     assert main(["mission", "import", str(src), "--time-col", "time", "--speed-cols", "velL,velR",
                  "--terrain", "asphalt", "--out", str(mission)]) == 0
@@ -175,10 +175,11 @@ def test_every_borealtc_log_imports_and_plans(tmp_path, log, capsys):
     assert data["cvt"]["battery_energy_J"] > 0
 
 
-@pytest.mark.skipif(not (SHARED / "data" / "borealtc").is_dir(), reason="../shared/data/borealtc absent")
+@needs_borealtc
+@pytest.mark.slow
 def test_borealtc_terrain_labels_are_planned_through_the_mapping(tmp_path):
     """mixed-pro_00 carries a terrain column: import it by its labels, not --terrain."""
-    src = SHARED / "data" / "borealtc" / "mixed-pro_00.csv"
+    src = BOREALTC / "mixed-pro_00.csv"
     mission = tmp_path / "m.csv"
     assert main(["mission", "import", str(src), "--time-col", "time", "--speed-cols", "velL,velR",
                  "--terrain-col", "terrain", "--out", str(mission)]) == 0

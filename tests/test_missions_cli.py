@@ -8,6 +8,7 @@ from missions import load_mission
 from ocp.cli import main
 
 BOREALTC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "borealtc"
+from conftest import SKIP_NO_BOREALTC  # noqa: E402  (one skip wording for absent test data)
 
 
 def with_options(args, change):
@@ -77,7 +78,7 @@ def test_synth_missing_required_option_is_usage_error(tmp_path):
     assert e.value.code == 2
 
 
-needs_logs = pytest.mark.skipif(not BOREALTC.is_dir(), reason=f"{BOREALTC} is absent")
+needs_logs = pytest.mark.skipif(not BOREALTC.is_dir(), reason=SKIP_NO_BOREALTC)
 
 
 @needs_logs

@@ -15,12 +15,13 @@ from models.errors import InputError
 from models.terrain import TERRAINS
 
 BOREALTC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "borealtc"
+from conftest import SKIP_NO_BOREALTC  # noqa: E402  (one skip wording for absent test data)
 LOGS = sorted(BOREALTC.glob("*.csv")) if BOREALTC.is_dir() else []
 
 
 def _log_params():
     if not LOGS:
-        return [pytest.param(None, marks=pytest.mark.skip(reason=f"{BOREALTC} is absent"))]
+        return [pytest.param(None, marks=pytest.mark.skip(reason=SKIP_NO_BOREALTC))]
     return [pytest.param(p, id=p.name) for p in LOGS]
 
 
