@@ -50,7 +50,7 @@ def operating_point(torque_Nm, speed_rad_s, motor):
     """
     i = current_A(torque_Nm, speed_rad_s, motor)
     v = voltage_V(i, speed_rad_s, motor)
-    p_in = v * i
+    p_in = input_power_W(i, speed_rad_s, motor)
     p_out = torque_Nm * speed_rad_s
     safe = B.fmax(p_in, 1e-300)
     eta = B.where(p_in > 0, p_out / safe, 0.0 * p_in)

@@ -103,7 +103,12 @@ def rotor_kinetic_energy_J(cfg, speed_m_s, cvt_ratio=1.0):
 
 
 def battery_power_from_current_W(cfg, current_A, speed_rad_s, moving=1.0):
-    """P_bat = n V I + P_acc (eq. 12 per motor; Section II-D), ``moving`` 0 at standstill."""
+    """P_bat = n V I + P_acc (eq. 12 per motor; Section II-D), ``moving`` 0 at standstill.
+
+    The one definition of the battery power: :func:`operating_point_from_force` and the
+    planner (:mod:`ocp.problem`) both call it.  Assumption (Section II-D): the battery
+    supplies exactly the motors' input power plus the accessory load (no converter loss).
+    """
     p_motor = M.input_power_W(current_A, speed_rad_s, cfg.motor)
     return cfg.robot.motor_count * p_motor * moving + cfg.robot.accessory_power_W
 
@@ -128,9 +133,9 @@ def operating_point_from_force(cfg, speed_m_s, force_N, cvt_ratio=1.0, accel_m_s
     i_raw = M.current_A(torque, w, cfg.motor)
     i = i_raw if cfg.robot.regenerative_braking else B.fmax(i_raw, 0.0)
     i = i * moving
-    volt = (M.back_emf_V(w, cfg.motor) + cfg.motor.armature_resistance_ohm * i) * moving
-    p_in_motor = volt * i
-    p_bat = cfg.robot.motor_count * p_in_motor + cfg.robot.accessory_power_W
+    volt = M.voltage_V(i, w, cfg.motor) * moving              # eq. (9)
+    p_in_motor = M.input_power_W(i, w, cfg.motor) * moving    # eq. (12)
+    p_bat = battery_power_from_current_W(cfg, i, w, moving)   # Section II-D
     p_out = torque * w * moving
     return {
         "moving": moving,

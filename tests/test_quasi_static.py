@@ -133,10 +133,38 @@ def test_fig2_crossover_between_04_and_07(robots):
     assert sign[0] > 0 and sign[-1] < 0, "CVT better below, direct better above"
 
 
-def test_powertrain_efficiency_is_track_over_battery_power(robots):
-    st = Q.steady_state(robots["cvt"], TERRAINS["asphalt"], np.array([0.16, 1.0, 2.0]))
-    np.testing.assert_allclose(st["powertrain_efficiency"], st["track_power_W"] / st["battery_power_W"],
-                               rtol=1e-14, err_msg="Fig. 2 efficiency = P_track / P_bat")
+def hand_powertrain_efficiency(cfg, terrain, v, cvt_ratio=None):
+    """Fig. 2's efficiency P_track / P_bat by hand from the paper's equations, v above the
+    low-speed floor, level ground, no rotor inertia, no accessory load: P_track from eqs.
+    (1)-(2) and (7); eta from eqs. (5)-(6) (a product); omega from eq. (8) (corrected);
+    I = P_out / V_emf + V_emf / R_h from eqs. (9)-(10); P_bat = n V I from eq. (12)."""
+    m, mot, n = cfg.mass_kg, cfg.motor, cfg.robot.motor_count
+    p_track = m * (terrain.k_m_s2 * v + terrain.b_m2_s3) + 0.01268 * m * v**2.06
+    eta = 0.93 - 0.06 * abs(math.log(cfg.fixed_gear_ratio))
+    if cvt_ratio is None:  # direct drive: no CVT in the chain, and the motor turns at the gear's speed
+        cvt_ratio = 1.0
+    else:
+        eta *= 0.93 - 0.06 * abs(math.log(cvt_ratio))
+    p_out = p_track / eta / n
+    emf = mot.motor_constant_Nm_per_A * v * cvt_ratio * cfg.fixed_gear_ratio / cfg.robot.wheel_radius_m
+    rh = mot.motor_constant_Nm_per_A * mot.no_load_speed_rad_s / mot.no_load_current_A
+    current = p_out / emf + emf / rh
+    volt = emf + mot.armature_resistance_ohm * current
+    return p_track / (n * volt * current)
+
+
+@pytest.mark.parametrize("name", ["direct", "cvt"])
+@pytest.mark.parametrize("speed", [0.16, 1.0, 2.0])
+def test_powertrain_efficiency_is_track_over_battery_power(robots, name, speed):
+    """Against the paper's equations written out here, at the ratio the optimum chose (the
+    direct-drive robot has no CVT: no eta_CVT, and omega from the fixed gear alone)."""
+    cfg = robots[name]
+    st = Q.steady_state(cfg, TERRAINS["asphalt"], np.array([speed]))
+    ratio = float(st["cvt_ratio"][0]) if name == "cvt" else None
+    assert cfg.robot.accessory_power_W == 0 and cfg.motor.rotor_inertia_kg_m2 == 0
+    expected = hand_powertrain_efficiency(cfg, TERRAINS["asphalt"], speed, ratio)
+    assert 0.05 < expected < 0.93
+    assert float(st["powertrain_efficiency"][0]) == pytest.approx(expected, rel=1e-12)
 
 
 # ---- top speeds --------------------------------------------------------------------------
