@@ -5,6 +5,7 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from fractions import Fraction
 from importlib import resources
 from pathlib import Path
 
@@ -64,12 +65,67 @@ def test_site_inspection_duration_and_distance_by_hand():
     assert m.distance_m == pytest.approx(2390 + 1 + 0.04 + 0.01 + 0.09 + 0.0225 + 0.0625 + 4, abs=1e-9)
 
 
+# The patrol's duration by hand, segment by segment, at a = 0.4 m/s^2.  A distance segment
+# from v0 to v takes the ramp |v - v0| / a (covering (v0 + v)/2 of it) and then the rest of
+# its distance at v; a duration segment (the stops) takes its duration, ramp inside.
+#   seg  kind       v0 -> v    ramp s  ramp m   time s
+#    1   5 s        0   0      -       -          5
+#    2   60 m       0   0.6    1.5     0.45       1.5 + 59.55/0.6   = 100.75
+#    3   10 s       0.6 0      -       -         10
+#    4   200 m      0   1.5    3.75    2.8125     3.75 + 197.1875/1.5 = 135.208333...
+#    5   120 m      1.5 1.0    1.25    1.5625     1.25 + 118.4375/1.0 = 119.6875
+#    6   15 s       1.0 0      -       -         15
+#    7   150 m      0   0.8    2.0     0.8        2 + 149.2/0.8     = 188.5
+#    8   100 m      0.8 0.5    0.75    0.4875     0.75 + 99.5125/0.5 = 199.775
+#    9   20 s       0.5 0      -       -         20
+#   10   100 m      0   0.7    1.75    0.6125     1.75 + 99.3875/0.7 = 143.732142857...
+#   11   80 m       0.7 0.4    0.75    0.4125     0.75 + 79.5875/0.4 = 199.71875
+#   12   200 m      0.4 1.2    2.0     1.6        2 + 198.4/1.2     = 167.333333...
+#   13   15 s       1.2 0      -       -         15
+#   14   250 m      0   1.8    4.5     4.05       4.5 + 245.95/1.8  = 141.138888...
+#   15   60 m       1.8 0.6    3.0     3.6        3 + 56.4/0.6      = 97
+#   16   5 s        0.6 0      -       -          5
+# Sum: 1562.8439484126984 s (the exact fractions below).
+PATROL_HAND_DURATION_S = float(
+    Fraction(5) + Fraction(10075, 100) + 10 + Fraction(811250, 6000) + Fraction(1196875, 10000) + 15
+    + Fraction(1885, 10) + Fraction(199775, 1000) + 20 + (Fraction(175, 100) + Fraction(993875, 7000))
+    + Fraction(19971875, 100000) + (2 + Fraction(1984, 12)) + 15 + (Fraction(45, 10) + Fraction(24595, 180))
+    + 97 + 5)
+
+
+def _patrol_segments() -> list[dict]:
+    """The patrol's segments read straight from its TOML file (not through missions)."""
+    import tomllib
+    path = Path(__file__).resolve().parents[1] / "missions" / "data" / "patrol.toml"
+    return tomllib.loads(path.read_text(encoding="utf-8"))["segment"]
+
+
+def _segment_durations_s(segments, accel_m_s2=0.4) -> float:
+    """The rule of the comment above, applied to every segment."""
+    total, v0 = [], segments[0]["speed_m_s"]
+    for seg in segments:
+        v = seg["speed_m_s"]
+        if "duration_s" in seg:
+            total.append(seg["duration_s"])
+        else:
+            ramp_s = abs(v - v0) / accel_m_s2
+            total.append(ramp_s + (seg["distance_m"] - 0.5 * (v0 + v) * ramp_s) / v)
+        v0 = v
+    return math.fsum(total)
+
+
+def test_patrol_hand_timing_is_the_segment_rule():
+    assert PATROL_HAND_DURATION_S == pytest.approx(1562.8439484126984, rel=1e-15)
+    assert _segment_durations_s(_patrol_segments()) == pytest.approx(PATROL_HAND_DURATION_S, rel=1e-14)
+
+
 def test_patrol_duration_distance_and_closed_loop():
     m = load_mission("patrol")
     # At 0.4 m/s^2: distance segments 1320 m, plus the decelerations inside the five stops:
     # 0.6 -> 0 (0.45 m), 1.0 -> 0 (1.25), 0.5 -> 0 (0.3125), 1.2 -> 0 (1.8), 0.6 -> 0 (0.45).
     assert m.distance_m == pytest.approx(1320 + 0.45 + 1.25 + 0.3125 + 1.8 + 0.45, abs=1e-9)
-    assert m.duration_s == pytest.approx(1562.84395, abs=1e-4), "sum of the hand-timed segments"
+    assert m.duration_s == pytest.approx(PATROL_HAND_DURATION_S, rel=1e-12), "sum of the hand-timed segments"
+    assert m.duration_s == pytest.approx(_segment_durations_s(_patrol_segments()), rel=1e-12)
     assert set(m.terrains_used) == {"tile", "asphalt", "gravel", "grass", "dirt", "brush"}
     climb_m = np.sum(m.grade_percent[:-1] / 100 * 0.5 * (m.speed_m_s[1:] + m.speed_m_s[:-1]) * np.diff(m.time_s))
     # Grades are chosen to cancel over the loop; only the 1.25 m deceleration into the stop
@@ -154,7 +210,7 @@ def test_built_ins_load_from_a_zipped_package(tmp_path):
 @pytest.mark.slow
 def test_built_ins_load_from_a_non_editable_install(tmp_path):
     src = tmp_path / "src"
-    for package in ("missions", "models", "ocp"):
+    for package in ("cvtplan", "missions", "models", "ocp"):
         shutil.copytree(REPO / package, src / package, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(REPO / "pyproject.toml", src)
     if (REPO / "README.md").exists():
@@ -167,3 +223,9 @@ def test_built_ins_load_from_a_non_editable_install(tmp_path):
     r = _run(CHECK.format(root=str(target)), target, tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines()[0] == str(sorted(builtin_names()))
+    # one version source: the installed metadata carries cvtplan._version's value
+    r = _run("import cvtplan, importlib.metadata as md; print(cvtplan.__file__); "
+             "print(cvtplan.__version__ == md.version('cvtplan'), cvtplan.__version__)", target, tmp_path)
+    assert r.returncode == 0, r.stderr
+    where, same = r.stdout.splitlines()
+    assert where.startswith(str(target)) and same.startswith("True ")
