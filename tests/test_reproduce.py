@@ -1,4 +1,4 @@
-"""`cvtplan reproduce` through ocp.cli.main: reproduction.json against INTERFACE.md, the
+"""`cvtplan reproduce` through ocp.cli.main: reproduction.json against docs/outputs.md, the
 paper's numbers with stated tolerances, physical bounds computed by hand, the figures,
 and bad input (exit 2, one line, nothing written)."""
 from __future__ import annotations
@@ -51,18 +51,131 @@ def test_no_claim_is_pending(claims, cid):
     assert c["status"] in ("pass", "fail") and "pending" not in c["assumption"]
 
 
+def _independent_judge(c: dict) -> str:
+    """pass/fail from the claim's numbers alone, as the paper's tolerance states it."""
+    err = abs(c["computed"] - c["paper"])
+    if c["tolerance_kind"] == "relative":
+        err /= abs(c["paper"])
+    return "pass" if err <= c["tolerance"] else "fail"
+
+
+def _eta_gear(ratio: float) -> float:
+    """Eq. (5): eta = 0.93 - 0.06 |ln GR|."""
+    return 0.93 - 0.06 * abs(math.log(ratio))
+
+
+def _track_power_W(mass_kg: float, v: float, terrain) -> float:
+    """Eqs. (1)-(2) with eq. (7) corrected: P_move = m (k V + b) + 0.01268 m V^2.06."""
+    return mass_kg * (terrain.k_m_s2 * v + terrain.b_m2_s3) + 0.01268 * mass_kg * v**2.06
+
+
+@pytest.fixture(scope="module")
+def table3_root():
+    """The sizing fixed point of the paper preset by nested root finding (Brent's method), not
+    by iterating the loop: for a robot mass m, the fixed gear ratio r solves
+    r = omega_eff(P_req(m, r)) / (V_design / r_w); the mass solves m = m_base + n (m_motor +
+    m_GB).  The motor's maximum efficiency along V = V_max is found by a bounded search on
+    eq. (9)'s full-voltage efficiency, written out here.  Fits (17)-(21), (24) from models.sizing
+    (each checked against hand values in test_models_sizing.py)."""
+    from scipy.optimize import brentq, minimize_scalar
+
+    from models import sizing as S
+    from models.params import paper_preset
+    from models.terrain import terrain_by_name
+
+    p = paper_preset()
+    ter, n, vmax = terrain_by_name(p.robot.design_terrain), p.robot.motor_count, p.motor.max_voltage_V
+    wheel_speed = p.robot.design_speed_m_s / p.robot.wheel_radius_m
+
+    def motor(p_req):
+        k, i0, ra = S.motor_constant_Nm_per_A(p_req), S.no_load_current_A(p_req), S.armature_resistance_ohm(p_req)
+        return k, i0, ra, S.no_load_speed_rad_s(i0, ra, k, vmax)
+
+    def w_eff(p_req):
+        k, i0, ra, w0 = motor(p_req)
+        rh = k * w0 / i0
+
+        def neg_eta(w):
+            emf = k * w
+            i = (vmax - emf) / ra
+            return -(emf * i - emf**2 / rh) / (vmax * i)
+        return minimize_scalar(neg_eta, bounds=(1e-3 * w0, (1 - 1e-9) * w0), method="bounded",
+                               options={"xatol": 1e-11}).x
+
+    def p_req(m, r):  # sizing.power_basis = "motor_output"
+        return _track_power_W(m, p.robot.design_speed_m_s, ter) / (n * _eta_gear(r))
+
+    def ratio(m):
+        return brentq(lambda r: r - w_eff(p_req(m, r)) / wheel_speed, 5.0, 100.0, xtol=1e-13)
+
+    def new_mass(m):
+        r = ratio(m)
+        mm = S.motor_mass_kg(p_req(m, r))
+        return p.robot.base_mass_kg + n * (mm + S.gearbox_mass_fraction(r) * mm)
+
+    m = brentq(lambda m: m - new_mass(m), p.robot.base_mass_kg, 2 * p.robot.base_mass_kg, xtol=1e-12)
+    r = ratio(m)
+    k, i0, ra, w0 = motor(p_req(m, r))
+    return {"no_load_speed_rad_s": w0, "no_load_current_A": i0, "armature_resistance_ohm": ra,
+            "motor_constant_Nm_per_A": k, "fixed_gear_ratio": r}
+
+
 @pytest.mark.parametrize("key", list(TABLE3))
-def test_table3_within_5_percent(claims, key):
+def test_table3_within_5_percent(claims, table3_root, key):
     c = claims[f"table3.{key}"]
     assert c["paper"] == TABLE3[key]
-    assert abs(c["computed"] - TABLE3[key]) / TABLE3[key] <= 0.05
-    assert c["status"] == "pass"
+    assert c["computed"] == pytest.approx(table3_root[key], rel=1e-6)  # the loop's fixed point is the root
+    assert abs(table3_root[key] - TABLE3[key]) / TABLE3[key] <= 0.05   # and the root is Table III's
+    assert c["status"] == _independent_judge(c) == "pass"
+
+
+def _hand_efficiency(cfg, terrain, v, cvt_ratio=None):
+    """Fig. 2's P_track / P_bat from eqs. (1)-(12) written out (level, no inertia or
+    accessory load, v above the low-speed floor); ``cvt_ratio`` None for direct drive."""
+    m, mot, n = cfg.mass_kg, cfg.motor, cfg.robot.motor_count
+    p_track = _track_power_W(m, v, terrain)
+    eta = _eta_gear(cfg.fixed_gear_ratio) * (1.0 if cvt_ratio is None else _eta_gear(cvt_ratio))
+    emf = mot.motor_constant_Nm_per_A * v * (cvt_ratio or 1.0) * cfg.fixed_gear_ratio / cfg.robot.wheel_radius_m
+    current = p_track / eta / n / emf + emf * mot.no_load_current_A / (mot.motor_constant_Nm_per_A
+                                                                       * mot.no_load_speed_rad_s)
+    volt = emf + mot.armature_resistance_ohm * current
+    return p_track / (n * volt * current), volt
+
+
+def _best_cvt_efficiency(cfg, terrain, v):
+    """The CVT robot's best efficiency over its ratio range within V_max: a bounded search in
+    ln GR on each side of eq. (5)'s kink at 1, and the ends."""
+    from scipy.optimize import minimize_scalar
+
+    def neg(log_r):
+        eff, volt = _hand_efficiency(cfg, terrain, v, math.exp(log_r))
+        return -eff if volt <= cfg.motor.max_voltage_V else 1.0
+    lo, hi = (math.log(b) for b in cfg.ratio_bounds)
+    cands = [neg(lo), neg(hi), neg(0.0)]
+    for a, b in ((lo, 0.0), (0.0, hi)):
+        cands.append(minimize_scalar(neg, bounds=(a, b), method="bounded", options={"xatol": 1e-12}).fun)
+    return -min(cands)
 
 
 def test_fig2_crossover_near_half_a_metre_per_second(claims):
+    """The crossover by Brent's method on the hand-written efficiencies of both robots."""
+    from scipy.optimize import brentq
+
+    from models.design import resolve
+    from models.params import paper_preset
+    from models.terrain import terrain_by_name
+
+    robots, ter = resolve(paper_preset()), terrain_by_name("asphalt")
+
+    def advantage(v):
+        return _best_cvt_efficiency(robots["cvt"], ter, v) - _hand_efficiency(robots["direct"], ter, v)[0]
+
+    assert advantage(0.2) > 0 > advantage(1.5)  # the paper: CVT better below, direct above
+    root = brentq(advantage, 0.2, 1.5, xtol=1e-10)
     c = claims["fig2.crossover_speed_m_s"]
-    assert 0.4 <= c["computed"] <= 0.7  # the paper: CVT better below 0.5 m/s, direct above
-    assert c["status"] == "pass"
+    assert c["computed"] == pytest.approx(root, abs=1e-6)
+    assert abs(root - 0.5) <= c["tolerance"] == 0.2  # within the stated 0.2 m/s of the paper's 0.5
+    assert c["status"] == _independent_judge(c) == "pass"
 
 
 def test_fig4_ratios_exact(claims):
