@@ -182,3 +182,35 @@ def test_facade_studies_against_the_models(tmp_path):
     doc = cvtplan.check(cfg_file)
     assert [r["pass"] for r in doc["requirements"]] == [True, False] and doc["all_pass"] is False
     assert doc["requirements"][0]["value"] == pytest.approx(cfg.mass_kg, rel=1e-12)
+
+
+def test_outputs_md_names_every_key_of_plan_json(tmp_path):
+    m = tmp_path / "m.csv"
+    m.write_text("time_s,speed_m_s\n0,0\n5,0.5\n10,0.5\n15,0\n")
+    js = tmp_path / "plan.json"
+    subprocess.run([sys.executable, "-m", "ocp.cli", "plan", str(m), "--json", str(js), "--endurance", "-q"],
+                   cwd=ROOT, check=True, capture_output=True)
+    doc = json.loads(js.read_text())
+    section = _section("outputs.md", "## `plan --json` and `plan.json`")
+    keys = (set(doc) | set(doc["mission"]) | set(doc["solver"])
+            | {k for name in ("direct", "cvt") for k in doc[name]}
+            | {k for name in ("direct", "cvt") for k in doc["endurance"][name]})
+    missing = sorted(k for k in keys if f'"{k}"' not in section and f"`{k}`" not in section)
+    assert missing == []
+
+
+def test_facade_sensitivity_against_re_solved_plans(tmp_path):
+    """d E / d(accessory power) by the envelope theorem against a central difference of two
+    re-solved plans (an independent route: no Lagrangian)."""
+    import cvtplan
+    m = tmp_path / "m.csv"
+    m.write_text("time_s,speed_m_s\n0,0\n5,0.5\n10,0.5\n15,0\n")
+    mission = cvtplan.load_mission(m)
+    base = cvtplan.paper_preset().with_values({"robot.accessory_power_W": 5.0})
+    res = cvtplan.plan(mission, base)
+    d = cvtplan.sensitivity(res, names=["robot.accessory_power_W"])["robot.accessory_power_W"]
+    h = 0.5
+    e = [cvtplan.plan(mission, base.with_values({"robot.accessory_power_W": 5.0 + s})).battery_energy_J
+         for s in (-h, h)]
+    assert d == pytest.approx((e[1] - e[0]) / (2 * h), rel=1e-3)
+    assert d > mission.duration_s * 0.5  # at least half a joule per watt-second: the load is paid for
