@@ -236,3 +236,25 @@ def test_params_bad_usage_is_one_line_exit_2(tmp_path, capsys, monkeypatch, argv
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and named in err[0]
 
+
+
+def test_plan_figure_legends_sit_outside_the_data_and_units_are_in_parentheses(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import cvtplan
+    m = tmp_path / "m.csv"
+    m.write_text("time_s,speed_m_s\n0,0\n5,0.5\n10,0.5\n15,0\n")
+    fig = cvtplan.plan(cvtplan.load_mission(m), cvtplan.paper_preset()).plot()
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    legends = 0
+    for ax in fig.axes:
+        label = ax.get_ylabel()
+        assert label.endswith(")") and "[" not in label, label
+        leg = ax.get_legend()
+        if leg is not None:
+            legends += 1
+            assert leg.get_window_extent(renderer).x0 >= ax.get_window_extent(renderer).x1
+    assert legends == 3 and fig.axes[-1].get_xlabel() == "time (s)"
+    import matplotlib.pyplot as plt
+    plt.close(fig)
