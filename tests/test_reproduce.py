@@ -366,3 +366,14 @@ def test_top_speed_with_a_current_limit_at_crawl_speeds():
     top = Q.top_speed_m_s(cfg, t)
     assert top >= 1.0
     assert top == pytest.approx(Q.top_speed_m_s(base, t), rel=1e-9)  # voltage still binds on top
+
+
+def test_outputs_md_names_every_key_of_reproduction_json(doc):
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text(encoding="utf-8")
+    start = text.index("## `reproduce`: `reproduction.json`")
+    section = text[start:text.index("\n## ", start + 1)]
+    keys = set(doc) | {k for c in doc["claims"] for k in c} | set(doc["added_mass"])
+    assert sorted(k for k in keys if f'"{k}"' not in section) == []
+    for cid in REQUIRED_IDS:
+        assert f"`{cid}`" in section
