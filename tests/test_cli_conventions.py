@@ -100,11 +100,11 @@ def test_plan_without_out_imports_no_matplotlib(tmp_path):
     assert r.stdout.splitlines()[-1] == "RC 0 False"
 
 
-def test_plan_figures_leave_the_backend_alone():
+def test_plan_figures_leave_the_backend_alone(tmp_path):
     code = ("import matplotlib\nmatplotlib.use('svg')\nimport ocp.plan_figures, ocp.figures\n"
             "print(matplotlib.get_backend())")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True,
-                       env={"PATH": "/usr/bin:/bin", "HOME": str(ROOT)})
+                       env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "MPLCONFIGDIR": str(tmp_path)})
     assert r.stdout.strip() == "svg"
 
 
