@@ -627,6 +627,24 @@ def run_claims(study: Study, specs: list[ClaimSpec] | None = None) -> list[Claim
     return out
 
 
+def claims_outside_tolerance(doc: dict) -> list[dict]:
+    """The claims of a ``reproduction.json`` document that ``reproduce --strict`` rejects:
+    every claim whose status is not ``pass`` (outside its tolerance, or not computed)."""
+    return [c for c in doc["claims"] if c["status"] != "pass"]
+
+
+def strict_summary(claims: list[dict]) -> str:
+    """One line naming each rejected claim with its paper value, computed value and tolerance."""
+    def one(c):
+        computed = "not computed" if c["computed"] is None else f"{c['computed']:.5g}"
+        tol = (f"{100 * c['tolerance']:g} % relative" if c["tolerance_kind"] == "relative"
+               else f"+-{c['tolerance']:g} {c['unit']}")
+        return f"{c['id']} = {computed} (paper {c['paper']:g}, tolerance {tol})"
+    n = len(claims)
+    return (f"{n} claim{'s' if n != 1 else ''} outside {'their' if n != 1 else 'its'} tolerance: "
+            + "; ".join(one(c) for c in claims))
+
+
 def _table3_claim(key: str, symbol: str):
     def compute(study: Study):
         d = study.direct
@@ -848,7 +866,7 @@ def _added_mass_crossover(study: Study):
 
 # ----------------------------------------------------------------------------- alternatives
 def alternatives(params: Parameters) -> list[tuple[str, dict[str, object]]]:
-    """The paper's open choices (ERRATA.md), each as ``(label, {"section.key": value})``."""
+    """The paper's open choices (docs/errata.md), each as ``(label, {"section.key": value})``."""
     base_v = params.motor.max_voltage_V
     out: list[tuple[str, dict[str, object]]] = []
     for v in (2.5, 2.6):
@@ -1142,7 +1160,7 @@ def markdown_report(study: Study, claims: list[Claim], rows: list[dict], gain_fi
                  f"{gain_fix['gain_percent']:g} % (the gain runs from {g0:.1f} % to {g1:.1f} %).")
 
     L += ["", "## Alternative settings", "",
-          "Each row changes one of the paper's open choices (ERRATA.md) from the settings above "
+          "Each row changes one of the paper's open choices (cvtplan's docs/errata.md) from the settings above "
           "and re-runs the sizing loop. The row marked * is the setting used for the claims. "
           "Crossover and gain are on each row's design terrain.", "",
           "| setting | P_req (W) | ω0 (rad/s) | I0 (A) | Ra (ohm) | K (N m/A) | GR_F | "
