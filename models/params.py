@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -466,19 +465,12 @@ def from_dict(data: dict, where: str = "") -> Parameters:
 
 
 def read_toml(path: str | Path, what: str) -> dict:
-    """A TOML file as a dict; a missing, unreadable or malformed file is an InputError
-    naming it (TOML syntax errors keep tomllib's line and column)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{p}: {what} not found") from None
-    except (UnicodeDecodeError, IsADirectoryError, PermissionError) as e:
-        raise InputError(f"{p}: cannot read {what} ({e})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{p}: not valid TOML: {e}") from None
+    """A TOML file as a dict: :func:`models.files.read_toml` (a missing, unreadable, binary
+    or malformed file is an InputError naming it; TOML syntax errors keep tomllib's line and
+    column; a UTF-8 byte-order mark is accepted; a document nested too deeply is refused)."""
+    from .files import read_toml as _read
+
+    return _read(path, what)
 
 
 def load(path: str | Path | None) -> Parameters:

@@ -1,5 +1,5 @@
-"""Output helpers: output paths checked before any work, JSON encoding, and the atomic
-writes of :mod:`missions._files`.
+"""Output helpers of the ``ocp`` commands: JSON encoding, figures, and the checks and
+all-or-nothing writes of :mod:`models.files`.
 
 Every command checks its output paths first, so that a bad one is an InputError before any
 computation and before any other output is written:
@@ -7,35 +7,30 @@ computation and before any other output is written:
 * :func:`check_output_file` for a file (``--json F``),
 * :func:`check_output_dir` for a folder (``--out DIR``),
 * :func:`check_figure_path` for a figure file, whose extension matplotlib must know.
+
+A command with several outputs registers them in an :class:`OutputSet` (the checks above
+run then) and writes them in ``with outputs.writing() as w:`` with :func:`write_json` /
+:func:`write_figure` / ``w.text``: all are in place at the end of the block, or none is.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from missions import _files
-from missions._files import atomic_output, write_text_atomic  # noqa: F401  (re-exported)
 from models.errors import InputError
-
-
-def check_output_file(path, option) -> Path | None:
-    """``path`` as a Path if a file can be written there, else an InputError.
-
-    Not a folder (``--json out/: is a folder, not a file``), not a special file, and its
-    folder exists or can be created (``--json afile/x.json: afile is a file, not a
-    folder``), with write permission.  ``None`` (option not given) returns None.
-    """
-    return _files.check_output_file(path, option)
-
-
-def check_output_dir(path, option) -> Path | None:
-    """``path`` as a Path if it is a folder one can write in, or one that can be created;
-    else an InputError (``--out afile: is a file, not a folder``).  None returns None."""
-    return _files.check_output_dir(path, option)
+from models.files import (  # noqa: F401  (re-exported for the commands)
+    OutputSet,
+    atomic_output,
+    check_output_dir,
+    check_output_file,
+    write_text_atomic,
+)
 
 
 def figure_formats() -> tuple[str, ...]:
@@ -101,3 +96,76 @@ def save_figure_atomic(fig, path) -> None:
     path = Path(path)
     with atomic_output(path, suffix=path.suffix) as tmp:
         fig.savefig(tmp, dpi=120, bbox_inches="tight")
+
+
+def write_json(w, path, obj) -> None:
+    """``obj`` as JSON (:func:`to_json_text`) to ``path``, staged in ``w`` (``OutputSet.writing()``)."""
+    w.text(path, to_json_text(obj))
+
+
+def write_figure(w, fig, path) -> None:
+    """Save the matplotlib figure ``fig`` to ``path``, staged in ``w``; a pyplot figure is
+    closed afterwards."""
+    with w.path(path) as tmp:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+    _close(fig)
+
+
+def _close(fig) -> None:
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close(fig)
+
+
+class _DropInterruptWarnings:
+    """A text stream that passes everything on, except, once an interrupt was received,
+    CasADi's lines about it (``CasADi - <date> WARNING("KeyboardInterruptException") ...``),
+    which CasADi writes to Python's sys.stderr in pieces."""
+
+    _PREFIX = "CasADi - "
+
+    def __init__(self, stream):
+        self._stream, self._pending = stream, ""
+
+    def write(self, s):
+        from models import interrupts
+        if not self._pending and interrupts.received() is None:
+            return self._stream.write(s)
+        self._pending += s
+        *lines, self._pending = self._pending.split("\n")
+        for line in lines:
+            if not line.startswith(self._PREFIX):
+                self._stream.write(line + "\n")
+        if self._pending and not (self._pending.startswith(self._PREFIX)
+                                  or self._PREFIX.startswith(self._pending)):
+            self._stream.write(self._pending)
+            self._pending = ""
+        return len(s)
+
+    def flush(self):
+        self._stream.flush()
+
+    def close_filter(self):
+        if self._pending and not self._pending.startswith(self._PREFIX):
+            self._stream.write(self._pending)
+        self._pending = ""
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def interrupt_warnings_dropped():
+    """sys.stderr and sys.stdout without CasADi's warning about an interrupt it caught (the
+    CLI prints its own one line)."""
+    saved = sys.stdout, sys.stderr
+    out, err = _DropInterruptWarnings(sys.stdout), _DropInterruptWarnings(sys.stderr)
+    sys.stdout, sys.stderr = out, err
+    try:
+        yield
+    finally:
+        if sys.stdout is out:
+            sys.stdout = saved[0]
+        if sys.stderr is err:
+            sys.stderr = saved[1]
+        out.close_filter()
+        err.close_filter()

@@ -41,18 +41,6 @@ def _output_path(value: str | None, option: str) -> Path | None:
     return _io.check_output_file(value, option)
 
 
-def _distinct_outputs(*named) -> None:
-    """Two options must not name the same file (the second would overwrite the first)."""
-    seen = {}
-    for option, path in named:
-        if path is None:
-            continue
-        key = path.resolve()
-        if key in seen:
-            raise InputError(f"{option} {path}: the same file as {seen[key]}; give another name")
-        seen[key] = option
-
-
 def _parameters_and_configs(args):
     params = P.load(getattr(args, "params", None))
     return params, resolve(params)
@@ -151,9 +139,9 @@ def curves_table(configs, curves: Q.Curves) -> str:
 
 
 def curves_command(args) -> int:
-    json_path = _io.check_output_file(getattr(args, "json", None), "--json")
-    plot_path = _io.check_figure_path(getattr(args, "plot", None), "--plot")
-    _distinct_outputs(("--json", json_path), ("--plot", plot_path))
+    outputs = _io.OutputSet()                     # every output checked before any work
+    json_path = outputs.file(getattr(args, "json", None), "--json")
+    plot_path = outputs.file(getattr(args, "plot", None), "--plot", check=_io.check_figure_path)
     speeds = parse_speeds(args.speeds) if getattr(args, "speeds", None) is not None else None
     params = P.load(getattr(args, "params", None))
     terrain = terrain_by_name(args.terrain if getattr(args, "terrain", None) is not None
@@ -164,17 +152,16 @@ def curves_command(args) -> int:
         speeds = default_speeds(top, params.robot.design_speed_m_s)
     curves = Q.Curves(terrain.name, speeds, Q.steady_state(configs["direct"], terrain, speeds),
                       Q.steady_state(configs["cvt"], terrain, speeds), top[0], top[1])
-    print(curves_table(configs, curves))
-    doc = curves_json(params, configs, curves) if json_path is not None else None
-    fig = None
-    if plot_path is not None:  # drawn before anything is written
-        from . import figures
-        fig = figures.curves_figure(curves)
+    with outputs.writing() as w:                  # all in place at the end, or none
+        if json_path is not None:
+            _io.write_json(w, json_path, curves_json(params, configs, curves))
+        if plot_path is not None:
+            from . import figures
+            _io.write_figure(w, figures.curves_figure(curves), plot_path)
+    print(curves_table(configs, curves))          # only once the outputs are in place
     if json_path is not None:
-        _io.write_json_atomic(json_path, doc)
         print(f"\nwrote {json_path}")
     if plot_path is not None:
-        _io.save_figure_atomic(fig, plot_path)
         print(f"wrote {plot_path}")
     return 0
 
@@ -309,21 +296,33 @@ def design_report(params, configs) -> str:
 
 
 def design_command(args) -> int:
-    json_path = _io.check_output_file(getattr(args, "json", None), "--json")
+    outputs = _io.OutputSet()
+    json_path = outputs.file(getattr(args, "json", None), "--json")
     params, configs = _parameters_and_configs(args)
-    print(design_report(params, configs))
+    report = design_report(params, configs)
+    with outputs.writing() as w:
+        if json_path is not None:
+            _io.write_json(w, json_path, design_json(params, configs))
+    print(report)
     if json_path is not None:
-        _io.write_json_atomic(json_path, design_json(params, configs))
         print(f"\nwrote {json_path}")
     return 0
 
 
 # ------------------------------------------------------------------------------ reproduce
+#: Every file ``reproduce --out DIR`` may write (fig5 only when its discharge can be run).
+REPRODUCE_FILES = ("reproduction.json", "reproduction.md", "fig1_cvt_efficiency.png",
+                   "fig2_powertrain_efficiency.png", "fig3_motor_efficiency.png", "fig4_cvt_ratio.png",
+                   "fig5_constant_mass_discharge.png", "fig6_added_mass_move_power.png",
+                   "fig7_added_mass_motor_power.png", "fig8_speed_histogram.png")
+
+
 def reproduce_command(args) -> int:
     from . import figures as F
     from . import reproduce as R
 
-    out = _io.check_output_dir(args.out, "--out")
+    outputs = _io.OutputSet()
+    out = outputs.folder(args.out, "--out", REPRODUCE_FILES)
     params = P.load(getattr(args, "params", None))
 
     def log(msg):
@@ -360,9 +359,6 @@ def reproduce_command(args) -> int:
     rows = R.alternative_rows(params, log=log)
     gain_fix = R.ratio_min_for_gain(params, 20.0, log=log)
 
-    log(f"writing {out}/")
-    for name, fig in figs.items():
-        _io.save_figure_atomic(fig, out / name)
     doc = {
         "claims": [c.to_dict() for c in claims],
         "parameters": params.to_dict(),
@@ -377,9 +373,13 @@ def reproduce_command(args) -> int:
         "speed_histogram": R.histogram_summary(study),
         "figures": list(figs),
     }
-    _io.write_json_atomic(out / "reproduction.json", doc)
-    _io.write_text_atomic(out / "reproduction.md",
-                          R.markdown_report(study, claims, rows, gain_fix, list(figs), P.to_toml(params)))
+    report = R.markdown_report(study, claims, rows, gain_fix, list(figs), P.to_toml(params))
+    log(f"writing {out}/")
+    with outputs.writing() as w:        # all in place at the end, or none
+        for name, fig in figs.items():
+            _io.write_figure(w, fig, out / name)
+        _io.write_json(w, out / "reproduction.json", doc)
+        w.text(out / "reproduction.md", report)
 
     print(f"{'claim':<50s} {'paper':>9s} {'computed':>11s}  unit    status")
     for c in claims:

@@ -5,7 +5,7 @@ import sys
 
 from models.params import load as load_params
 
-from ._io import check_output_dir, check_output_file, write_json_atomic, write_text_atomic
+from ._io import OutputSet, write_figure, write_json
 from .plan import PlanOptions, plan
 from .solve import SolverOptions
 
@@ -73,11 +73,9 @@ def format_table(res, endurance_info=None) -> str:
 def plan_command(args) -> int:
     from missions import load_mission
 
-    out_dir = check_output_dir(args.out, "--out")      # every output checked before any work
-    json_path = check_output_file(args.json, "--json")
-    if out_dir is not None:
-        for name in ("plan.json", "schedule.csv", "plan.png"):
-            check_output_file(out_dir / name, "--out")
+    outputs = OutputSet()                               # every output checked before any work
+    out_dir = outputs.folder(args.out, "--out", ("plan.json", "schedule.csv", "plan.png"))
+    json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
     mission = load_mission(args.mission)
     opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
@@ -91,13 +89,14 @@ def plan_command(args) -> int:
     endu = endurance(res) if args.endurance else None
     if endu:
         data["endurance"] = endu
-    print(format_table(res, endu))
-    if out_dir is not None:
-        if not args.quiet:
-            print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
-        write_json_atomic(out_dir / "plan.json", data)
-        write_text_atomic(out_dir / "schedule.csv", res.to_csv())
-        res.plot(out_dir / "plan.png")
-    if json_path is not None:
-        write_json_atomic(json_path, data)
+    if out_dir is not None and not args.quiet:
+        print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
+    with outputs.writing() as w:                        # all in place at the end, or none
+        if out_dir is not None:
+            write_json(w, out_dir / "plan.json", data)
+            w.text(out_dir / "schedule.csv", res.to_csv())
+            write_figure(w, res.plot(), out_dir / "plan.png")
+        if json_path is not None:
+            write_json(w, json_path, data)
+    print(format_table(res, endu))                      # only once the outputs are in place
     return 0

@@ -5,7 +5,7 @@ import sys
 
 from models.params import load as load_params
 
-from ._io import check_output_file, write_json_atomic
+from ._io import OutputSet, write_json
 from .plan import PlanOptions, plan
 from .sensitivity import SKIPPED, sensitivities
 from .solve import SolverOptions
@@ -14,7 +14,8 @@ from .solve import SolverOptions
 def sensitivity_command(args) -> int:
     from missions import load_mission
 
-    json_path = check_output_file(args.json, "--json")  # checked before any work
+    outputs = OutputSet()
+    json_path = outputs.file(args.json, "--json")  # checked before any work
     params = load_params(args.params)
     mission = load_mission(args.mission)
     res = plan(mission, params, PlanOptions(solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet))
@@ -27,11 +28,6 @@ def sensitivity_command(args) -> int:
 
     sens = sensitivities(res, progress=progress)
     e = res.battery_energy_J
-    print(f"Mission {res.mission.name!r}: optimal CVT battery energy {e:,.0f} J ({e / 3600:.3f} Wh)")
-    print(f"{'parameter':34s} {'value':>12s} {'dE/dp [J per unit]':>20s} {'elasticity [%/%]':>17s}")
-    for s in sorted(sens, key=lambda s: -abs(s.elasticity) if s.elasticity == s.elasticity else 0):
-        el = s.elasticity / e if e > 0 and s.value not in (float("inf"),) else 0.0
-        print(f"{s.name:34s} {s.value:12.6g} {s.derivative_J_per_unit:20.6g} {el:17.4f}")
     if json_path is not None:
         data = {
             "parameters": params.to_dict(),
@@ -49,5 +45,12 @@ def sensitivity_command(args) -> int:
             "cvt": res.configs["cvt"].resolved(),
             "direct": res.configs["direct"].resolved(),
         }
-        write_json_atomic(json_path, data)
+        with outputs.writing() as w:
+            write_json(w, json_path, data)
+    # the table only once the output is in place
+    print(f"Mission {res.mission.name!r}: optimal CVT battery energy {e:,.0f} J ({e / 3600:.3f} Wh)")
+    print(f"{'parameter':34s} {'value':>12s} {'dE/dp [J per unit]':>20s} {'elasticity [%/%]':>17s}")
+    for s in sorted(sens, key=lambda s: -abs(s.elasticity) if s.elasticity == s.elasticity else 0):
+        el = s.elasticity / e if e > 0 and s.value not in (float("inf"),) else 0.0
+        print(f"{s.name:34s} {s.value:12.6g} {s.derivative_J_per_unit:20.6g} {el:17.4f}")
     return 0

@@ -1,0 +1,450 @@
+"""Reading input files and writing output files, with errors the user can act on.
+
+Used by every package (``missions`` reads mission files with it, ``ocp`` writes plans,
+figures and reports with it).
+
+Reading: :func:`read_bytes`, :func:`decode_utf8` (a UTF-8 byte-order mark is dropped) and
+:func:`read_toml` (a deeply nested document is an InputError, not a RecursionError).
+
+Output locations are checked before any work (:func:`check_output_file`,
+:func:`check_output_dir`): a bad one is an InputError, exit 2, before anything is computed.
+The check really creates (and removes) a folder there, so that a read-only file system or
+a place such as ``/proc`` fails up front, even for root.
+
+Writing is all or nothing:
+
+* one file: :func:`atomic_output` / :func:`write_text_atomic` write a temporary file beside
+  the target and ``os.replace`` it into place;
+* the set of files of one command: :class:`OutputSet`.  Every file is written into a
+  temporary folder beside its target; only when all are written are they renamed into place
+  (a new ``--out`` folder is renamed as a whole), with SIGINT/SIGTERM held off during the
+  renames and the renames undone if one fails.  After any error or interrupt the command's
+  outputs are all there, complete, or none of them is (a previous file of the same name is
+  then left as it was).  Only a ``kill -9`` or a power cut in the microseconds of the final
+  renames can leave a mixture.
+
+OS errors become InputError naming the file whose write failed
+(``out/plan.png: cannot write (No space left on device)``).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+import tomllib
+from pathlib import Path
+
+from . import interrupts
+from .errors import InputError
+
+
+# ------------------------------------------------------------------------------ reading
+def read_bytes(path: str | os.PathLike, what: str) -> bytes:
+    """The bytes of ``path``; a missing or unreadable file is an InputError naming it."""
+    p = Path(path)
+    try:
+        return p.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{p}: {what} not found") from None
+    except IsADirectoryError:
+        raise InputError(f"{p}: is a folder, not a {what}") from None
+    except OSError as e:
+        raise InputError(f"{p}: cannot read the {what} ({e.strerror or e})") from None
+
+
+def decode_utf8(data: bytes, source: str) -> str:
+    """UTF-8 text (a leading byte-order mark is dropped); anything else is an InputError."""
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise InputError(f"{source}:{line}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
+                         f"{e.start}); is this a binary file?") from None
+    if "\x00" in text:
+        line = text.count("\n", 0, text.index("\x00")) + 1
+        raise InputError(f"{source}:{line}: contains a NUL byte; is this a binary file?")
+    return text
+
+
+def parse_toml(text: str, source: str) -> dict:
+    """A TOML document as a dict; syntax errors keep tomllib's line and column, and a
+    document nested too deeply for the parser is refused the same way (not a RecursionError)."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{source}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise InputError(f"{source}: not valid TOML: nested too deeply (arrays or tables "
+                         "inside one another, hundreds of levels)") from None
+
+
+def read_toml(path: str | os.PathLike, what: str) -> dict:
+    """A TOML file as a dict (a UTF-8 byte-order mark is accepted); a missing, unreadable,
+    binary or malformed file is an InputError naming it."""
+    p = Path(path)
+    return parse_toml(decode_utf8(read_bytes(p, what), str(p)), str(p))
+
+
+# ------------------------------------------------------------------------------ checking
+def _not_a_folder(path: Path) -> Path | None:
+    """The first of ``path`` and its ancestors that exists and is not a folder, or None."""
+    for a in (path, *path.parents):
+        if os.path.lexists(a):
+            return None if a.is_dir() else a
+    return None
+
+
+def _not_folder_text(path: Path) -> str:
+    return f"{path} is a file, not a folder" if path.is_file() else f"{path} is not a folder"
+
+
+def _check_creatable_in(folder: Path, option: str, text: str) -> None:
+    """``folder`` can be made (or exists) and files can be created in it, else InputError.
+
+    The nearest existing ancestor is tried for real (a folder made there and removed):
+    permission bits say nothing of a read-only file system or of ``/proc``.
+    """
+    for a in (folder, *folder.parents):
+        if os.path.lexists(a):
+            if not a.is_dir():
+                raise InputError(f"{option} {text}: {_not_folder_text(a)}")
+            if not os.access(a, os.W_OK | os.X_OK):
+                raise InputError(f"{option} {text}: cannot create files in {a} (permission denied)")
+            try:
+                probe = tempfile.mkdtemp(prefix=".cvtplan-probe-", dir=a)
+            except OSError as e:
+                raise InputError(f"{option} {text}: cannot create files in {a} ({e.strerror or e})") from None
+            os.rmdir(probe)
+            return
+
+
+def _given(path, option: str, kind: str) -> str:
+    text = os.fspath(path)
+    if not text.strip():
+        raise InputError(f"{option} {text!r}: empty; give a {kind} name")
+    if "\x00" in text:
+        raise InputError(f"{option} {text!r}: contains a NUL character")
+    return text
+
+
+def check_output_file(path, option: str) -> Path | None:
+    """Check an output file path before any work, so that a bad one fails first.
+
+    The path must not be a folder (nor end in a separator) or anything but a regular file,
+    and its folder must exist or be creatable, with permission to write.  ``option``
+    (e.g. ``"--json"``) starts the message: ``--json out/: is a folder, not a file``.
+    ``None`` (the option not given) gives None.
+    """
+    if path is None:
+        return None
+    text = _given(path, option, "file")
+    p = Path(text)
+    if p.is_dir() or text.endswith(("/", os.sep)):
+        raise InputError(f"{option} {text}: is a folder, not a file")
+    if os.path.lexists(p) and not p.is_file():
+        raise InputError(f"{option} {text}: exists and is not a regular file")
+    _check_creatable_in(p.parent, option, text)
+    return p
+
+
+def check_output_dir(path, option: str) -> Path | None:
+    """Check an output folder path before any work: an existing folder one may write in, or
+    one that can be created (``--out afile: is a file, not a folder``).  None gives None."""
+    if path is None:
+        return None
+    text = _given(path, option, "folder")
+    p = Path(text)
+    if os.path.lexists(p) and not p.is_dir():
+        raise InputError(f"{option} {text}: is a file, not a folder" if p.is_file()
+                         else f"{option} {text}: is not a folder")
+    _check_creatable_in(p, option, text)
+    return p
+
+
+# ------------------------------------------------------------------------------ one file
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _cannot_write(path, e: OSError) -> InputError:
+    return InputError(f"{path}: cannot write ({e.strerror or e})")
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike, suffix: str = ".tmp"):
+    """Yield a temporary path beside ``path``; on success it replaces ``path``.
+
+    On any error the temporary file is removed, so no half-written file exists under the
+    target name; OS errors become InputError naming the file.  The file gets the
+    permissions ``open()`` would give (mkstemp makes 0600).
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{p}: is a folder, not a file")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
+        os.close(fd)
+    except OSError as e:
+        blocker = _not_a_folder(p.parent)
+        if blocker is not None:  # mkdir says only "File exists" / "Not a directory"
+            raise InputError(f"{p}: {_not_folder_text(blocker)}") from None
+        raise InputError(f"{p}: cannot write here ({e.strerror or e})") from None
+    try:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, p)
+    except BaseException as e:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise _cannot_write(p, e) from None
+        raise
+
+
+def _encoded(path, text: str) -> bytes:
+    try:
+        return text.encode("utf-8")
+    except UnicodeEncodeError as e:
+        raise InputError(f"{path}: cannot write {text[e.start:e.end]!r}: not encodable as UTF-8") from None
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically; parents are created."""
+    p = Path(path)
+    data = _encoded(p, text)
+    with atomic_output(p) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+
+
+# ------------------------------------------------------------------------------ a set of files
+def _key(path: Path) -> str:
+    return os.path.normcase(os.path.abspath(path))
+
+
+def _inside(path: Path, folder: Path) -> Path | None:
+    """``path`` relative to ``folder`` if it lies inside it, else None."""
+    rel = os.path.relpath(os.path.abspath(path), os.path.abspath(folder))
+    if rel == os.curdir or rel == os.pardir or rel.startswith(os.pardir + os.sep):
+        return None
+    return Path(rel)
+
+
+class OutputSet:
+    """The output files of one command, checked before any work and written all or nothing.
+
+    ::
+
+        outputs = OutputSet()
+        out = outputs.folder(args.out, "--out", ("plan.json", "plan.png"))  # checked now
+        json_path = outputs.file(args.json, "--json")                       # checked now
+        ...                                   # the work; nothing is written yet
+        with outputs.writing() as w:          # staged beside the targets ...
+            w.text(out / "plan.json", text)
+            with w.path(out / "plan.png") as tmp:
+                fig.savefig(tmp)
+        print(table)                          # ... and in place here, all of them
+
+    ``folder``/``file`` return the checked Path (None when the option was not given, so
+    ``None`` targets are simply not written).  A target is a registered file or any path
+    inside a registered folder; two options naming the same file are refused.
+    """
+
+    def __init__(self):
+        self._folders: list[tuple[Path, str]] = []
+        self._files: list[tuple[Path, str]] = []
+        self._seen: dict[str, str] = {}
+
+    def _claim(self, path: Path, option: str) -> None:
+        k = _key(path)
+        if k in self._seen:
+            raise InputError(f"{option} {path}: the same file as {self._seen[k]}; give another name")
+        self._seen[k] = option
+
+    def folder(self, path, option: str, names=(), check=check_output_dir) -> Path | None:
+        """Register an output folder (``--out DIR``); the files it will hold, ``names``,
+        are checked too (none may be a folder)."""
+        p = check(path, option)
+        if p is None:
+            return None
+        for name in names:
+            check_output_file(p / name, option)
+        self._claim(p, option)
+        for name in names:
+            self._claim(p / name, option)
+        self._folders.append((p, option))
+        return p
+
+    def file(self, path, option: str, check=check_output_file) -> Path | None:
+        """Register an output file (``--json F``); ``check`` (default :func:`check_output_file`)
+        may be a stricter check, e.g. ``ocp._io.check_figure_path``."""
+        p = check(path, option)
+        if p is None:
+            return None
+        self._claim(p, option)
+        self._files.append((p, option))
+        return p
+
+    @contextlib.contextmanager
+    def writing(self):
+        """Stage the outputs written in the block; put them all in place at its end.
+
+        On an error or an interrupt in the block nothing is put in place and every staged
+        file is removed; a signal received earlier but swallowed by a library (see
+        :mod:`models.interrupts`) also stops the commit.
+        """
+        stage = _Staging(self)
+        try:
+            yield stage
+            interrupts.raise_if_received()
+            with interrupts.held():
+                stage.commit()
+        except BaseException:
+            with interrupts.held():
+                stage.discard()
+            raise
+
+
+class _Group:
+    """The staged files of one folder: a new ``--out`` folder (renamed as a whole) or files
+    moved one by one into an existing folder."""
+
+    def __init__(self, folder: Path, whole: bool, stage: Path):
+        self.folder, self.whole, self.stage = folder, whole, stage
+        self.files: list[tuple[Path, Path]] = []   # (target as given, path relative to folder)
+
+    def staged(self, rel: Path) -> Path:
+        return self.stage / rel if self.whole else self.stage / "new" / rel
+
+
+class _Staging:
+    """What :meth:`OutputSet.writing` yields: writers of staged files."""
+
+    def __init__(self, outputs: OutputSet):
+        self._outputs = outputs
+        self._groups: dict[str, _Group] = {}
+        self._created: list[Path] = []      # folders made on the way, removed on failure
+        self._targets: set[str] = set()
+        self.committed = False
+
+    # -- where a target is staged
+    def _make_dirs(self, folder: Path, target: Path) -> None:
+        missing = []
+        for a in (folder, *folder.parents):
+            if os.path.lexists(a):
+                break
+            missing.append(a)
+        for a in reversed(missing):
+            try:
+                os.mkdir(a)
+            except FileExistsError:
+                continue
+            except OSError as e:
+                blocker = _not_a_folder(a)
+                if blocker is not None:
+                    raise InputError(f"{target}: {_not_folder_text(blocker)}") from None
+                raise _cannot_write(target, e) from None
+            self._created.append(a)
+
+    def _group(self, target: Path) -> tuple[_Group, Path]:
+        for folder, _ in self._outputs._folders:
+            rel = _inside(target, folder)
+            if rel is not None:
+                return self._open_group(folder, True, target), rel
+        if any(_key(f) == _key(target) for f, _ in self._outputs._files):
+            return self._open_group(target.parent, False, target), Path(target.name)
+        raise ValueError(f"{target} is not one of the outputs registered in this OutputSet")
+
+    def _open_group(self, folder: Path, may_be_whole: bool, target: Path) -> _Group:
+        k = _key(folder)
+        if k in self._groups:
+            return self._groups[k]
+        whole = may_be_whole and not os.path.lexists(folder)
+        where = folder.parent if whole else folder
+        self._make_dirs(where, target)
+        try:
+            stage = Path(tempfile.mkdtemp(prefix=f".{folder.name or 'out'}.", suffix=".partial", dir=where))
+        except OSError as e:
+            raise _cannot_write(target, e) from None
+        g = self._groups[k] = _Group(folder, whole, stage)
+        return g
+
+    # -- writers
+    @contextlib.contextmanager
+    def path(self, target) -> Path:
+        """A staged path for ``target`` (same file name, so same extension) to write to;
+        an OSError inside becomes an InputError naming ``target``."""
+        target = Path(target)
+        k = _key(target)
+        if k in self._targets:
+            raise ValueError(f"{target} written twice")
+        group, rel = self._group(target)
+        staged = group.staged(rel)
+        try:
+            staged.parent.mkdir(parents=True, exist_ok=True)
+            yield staged
+        except OSError as e:
+            raise _cannot_write(target, e) from None
+        self._targets.add(k)
+        group.files.append((target, rel))
+
+    def bytes(self, target, data: bytes) -> None:
+        with self.path(target) as tmp:
+            with open(tmp, "wb") as f:
+                f.write(data)
+
+    def text(self, target, text: str) -> None:
+        """``text`` as UTF-8 (``\\n`` line ends)."""
+        self.bytes(target, _encoded(target, text))
+
+    # -- the end
+    def commit(self) -> None:
+        undo: list[tuple[Path, Path]] = []
+        made: list[Path] = []
+        target = None
+        try:
+            for g in self._groups.values():
+                if g.whole:
+                    target = g.folder
+                    os.chmod(g.stage, 0o777 & ~_umask())
+                    os.rename(g.stage, g.folder)
+                    undo.append((g.folder, g.stage))
+                    continue
+                for target, rel in g.files:
+                    dst = g.folder / rel
+                    for a in reversed([p for p in dst.parents if _inside(p, g.folder) is not None]):
+                        if not os.path.lexists(a):
+                            os.mkdir(a)
+                            made.append(a)
+                    if os.path.lexists(dst):
+                        old = g.stage / "old" / rel
+                        old.parent.mkdir(parents=True, exist_ok=True)
+                        os.rename(dst, old)
+                        undo.append((old, dst))
+                    os.rename(g.staged(rel), dst)
+                    undo.append((dst, g.staged(rel)))
+        except OSError as e:
+            for a, b in reversed(undo):
+                with contextlib.suppress(OSError):
+                    os.rename(a, b)
+            for a in reversed(made):
+                with contextlib.suppress(OSError):
+                    os.rmdir(a)
+            raise _cannot_write(target, e) from None
+        self.committed = True
+        for g in self._groups.values():
+            if not g.whole:
+                shutil.rmtree(g.stage, ignore_errors=True)
+
+    def discard(self) -> None:
+        if self.committed:
+            return
+        for g in self._groups.values():
+            shutil.rmtree(g.stage, ignore_errors=True)
+        for a in reversed(self._created):
+            with contextlib.suppress(OSError):
+                os.rmdir(a)
