@@ -109,12 +109,13 @@ def _check_creatable_in(folder: Path, option: str, text: str) -> None:
         if os.path.lexists(a):
             if not a.is_dir():
                 raise InputError(f"{option} {text}: {_not_folder_text(a)}")
+            where = Path.cwd() if str(a) == os.curdir else a
             if not os.access(a, os.W_OK | os.X_OK):
-                raise InputError(f"{option} {text}: cannot create files in {a} (permission denied)")
+                raise InputError(f"{option} {text}: cannot create files in {where} (permission denied)")
             try:
                 probe = tempfile.mkdtemp(prefix=".cvtplan-probe-", dir=a)
             except OSError as e:
-                raise InputError(f"{option} {text}: cannot create files in {a} ({e.strerror or e})") from None
+                raise InputError(f"{option} {text}: cannot create files in {where} ({e.strerror or e})") from None
             os.rmdir(probe)
             return
 
@@ -173,35 +174,62 @@ def _cannot_write(path, e: OSError) -> InputError:
     return InputError(f"{path}: cannot write ({e.strerror or e})")
 
 
+def _make_dirs(folder: Path, created: list) -> None:
+    """Make ``folder`` and its missing parents, appending each one made to ``created``."""
+    missing = []
+    for a in (folder, *folder.parents):
+        if os.path.lexists(a):
+            break
+        missing.append(a)
+    for a in reversed(missing):
+        try:
+            os.mkdir(a)
+        except FileExistsError:
+            continue
+        created.append(a)
+
+
+def _remove_dirs(created: list) -> None:
+    """Remove the folders of :func:`_make_dirs` again (those still empty), deepest first."""
+    for a in reversed(created):
+        with contextlib.suppress(OSError):
+            os.rmdir(a)
+    created.clear()
+
+
+def _folder_error(target: Path, folder: Path, e: OSError) -> InputError:
+    blocker = _not_a_folder(folder)
+    if blocker is not None:  # mkdir says only "File exists" / "Not a directory"
+        return InputError(f"{target}: {_not_folder_text(blocker)}")
+    return _cannot_write(target, e)
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike, suffix: str = ".tmp"):
     """Yield a temporary path beside ``path``; on success it replaces ``path``.
 
-    On any error the temporary file is removed, so no half-written file exists under the
-    target name; OS errors become InputError naming the file.  The file gets the
-    permissions ``open()`` would give (mkstemp makes 0600).
+    On any error or interrupt the temporary file, and any folder made for it, is removed, so
+    no half-written file exists under the target name; OS errors become InputError naming
+    the file.  The file gets the permissions ``open()`` would give (mkstemp makes 0600).
     """
     p = Path(path)
     if p.is_dir():
         raise InputError(f"{p}: is a folder, not a file")
+    created, tmp = [], None
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
+        _make_dirs(p.parent, created)
         fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
         os.close(fd)
-    except OSError as e:
-        blocker = _not_a_folder(p.parent)
-        if blocker is not None:  # mkdir says only "File exists" / "Not a directory"
-            raise InputError(f"{p}: {_not_folder_text(blocker)}") from None
-        raise InputError(f"{p}: cannot write here ({e.strerror or e})") from None
-    try:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, p)
     except BaseException as e:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        with interrupts.held():
+            if tmp is not None and os.path.exists(tmp):
+                os.unlink(tmp)
+            _remove_dirs(created)
         if isinstance(e, OSError):
-            raise _cannot_write(p, e) from None
+            raise (_folder_error(p, p.parent, e) if tmp is None else _cannot_write(p, e)) from None
         raise
 
 
@@ -333,22 +361,10 @@ class _Staging:
 
     # -- where a target is staged
     def _make_dirs(self, folder: Path, target: Path) -> None:
-        missing = []
-        for a in (folder, *folder.parents):
-            if os.path.lexists(a):
-                break
-            missing.append(a)
-        for a in reversed(missing):
-            try:
-                os.mkdir(a)
-            except FileExistsError:
-                continue
-            except OSError as e:
-                blocker = _not_a_folder(a)
-                if blocker is not None:
-                    raise InputError(f"{target}: {_not_folder_text(blocker)}") from None
-                raise _cannot_write(target, e) from None
-            self._created.append(a)
+        try:
+            _make_dirs(folder, self._created)
+        except OSError as e:
+            raise _folder_error(target, folder, e) from None
 
     def _group(self, target: Path) -> tuple[_Group, Path]:
         for folder, _ in self._outputs._folders:
@@ -371,6 +387,12 @@ class _Staging:
         except OSError as e:
             raise _cannot_write(target, e) from None
         g = self._groups[k] = _Group(folder, whole, stage)
+        if not whole:
+            try:
+                os.mkdir(stage / "new")
+            except OSError as e:
+                shutil.rmtree(stage, ignore_errors=True)
+                raise _cannot_write(target, e) from None
         return g
 
     # -- writers
@@ -385,7 +407,8 @@ class _Staging:
         group, rel = self._group(target)
         staged = group.staged(rel)
         try:
-            staged.parent.mkdir(parents=True, exist_ok=True)
+            if rel.parent != Path("."):
+                staged.parent.mkdir(parents=True, exist_ok=True)
             yield staged
         except OSError as e:
             raise _cannot_write(target, e) from None
@@ -422,7 +445,8 @@ class _Staging:
                             made.append(a)
                     if os.path.lexists(dst):
                         old = g.stage / "old" / rel
-                        old.parent.mkdir(parents=True, exist_ok=True)
+                        if not old.parent.is_dir():
+                            old.parent.mkdir(parents=True)
                         os.rename(dst, old)
                         undo.append((old, dst))
                     os.rename(g.staged(rel), dst)
@@ -445,6 +469,4 @@ class _Staging:
             return
         for g in self._groups.values():
             shutil.rmtree(g.stage, ignore_errors=True)
-        for a in reversed(self._created):
-            with contextlib.suppress(OSError):
-                os.rmdir(a)
+        _remove_dirs(self._created)

@@ -116,48 +116,58 @@ def _one_line(message) -> str:
     return " ".join(part.strip() for part in str(message).splitlines() if part.strip())
 
 
+def _interrupted() -> int:
+    from models import interrupts
+
+    word, code = interrupts.outcome()
+    print(f"cvtplan: {word}", file=sys.stderr)
+    return code
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    # No np.errstate here: bad input is rejected where it is read (models.params ranges,
-    # missions caps, ocp._io path checks) before any arithmetic, and tests calling main()
-    # must still see any numpy warning (filterwarnings = error).
     from models import interrupts
 
     from ._io import interrupt_warnings_dropped
-
-    def interrupted() -> int:
-        word, code = interrupts.outcome()
-        print(f"cvtplan: {word}", file=sys.stderr)
-        return code
 
     # SIGINT exits 130, SIGTERM 143, with one line and no output file (models.interrupts);
     # an interrupt that CasADi turned into a failed solve is still an interrupt.
     with interrupts.handling(), interrupt_warnings_dropped():
         try:
-            code = int(_dispatch(args) or 0)
-            return interrupted() if interrupts.received() else code
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            code = _run(args)
+            return _interrupted() if interrupts.received() else code
         except KeyboardInterrupt:
-            return interrupted()
-        except (InputError, InfeasibleError, ConvergenceError) as e:
-            if interrupts.received():
-                return interrupted()
-            print(f"cvtplan {args.command}: error: {_one_line(e)}", file=sys.stderr)
-            return 2
-        except BrokenPipeError:  # e.g. `cvtplan curves | head`: the reader left, nothing is wrong
-            try:
-                sys.stdout = open(os.devnull, "w")
-            except OSError:
-                pass
-            return 0
-        except Exception as e:  # an internal failure: one line, exit 1
-            if interrupts.received():
-                return interrupted()
-            if os.environ.get("CVTPLAN_DEBUG"):
-                raise
-            print(f"cvtplan {args.command}: internal error: {type(e).__name__}: {_one_line(e)} "
-                  "(set CVTPLAN_DEBUG=1 for a traceback)", file=sys.stderr)
-            return 1
+            return _interrupted()
+
+
+def _run(args) -> int:
+    from models import interrupts
+
+    # No np.errstate here: bad input is rejected where it is read (models.params ranges,
+    # missions caps, ocp._io path checks) before any arithmetic, and tests calling main()
+    # must still see any numpy warning (filterwarnings = error).
+    try:
+        return int(_dispatch(args) or 0)
+    except (InputError, InfeasibleError, ConvergenceError) as e:
+        if interrupts.received():
+            raise KeyboardInterrupt from None
+        print(f"cvtplan {args.command}: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. `cvtplan curves | head`: the reader left, nothing is wrong
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
+    except Exception as e:  # an internal failure: one line, exit 1
+        if interrupts.received():
+            raise KeyboardInterrupt from None
+        if os.environ.get("CVTPLAN_DEBUG"):
+            raise
+        print(f"cvtplan {args.command}: internal error: {type(e).__name__}: {_one_line(e)} "
+              "(set CVTPLAN_DEBUG=1 for a traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -318,15 +318,34 @@ REPRODUCE_FILES = ("reproduction.json", "reproduction.md", "fig1_cvt_efficiency.
 
 
 def reproduce_command(args) -> int:
-    from . import figures as F
-    from . import reproduce as R
-
     outputs = _io.OutputSet()
     out = outputs.folder(args.out, "--out", REPRODUCE_FILES)
     params = P.load(getattr(args, "params", None))
 
     def log(msg):
         _progress(f"reproduce: {msg}")
+
+    claims, figs, doc, report = reproduction(params, log)
+    log(f"writing {out}/")
+    with outputs.writing() as w:        # all in place at the end, or none
+        for name, fig in figs.items():
+            _io.write_figure(w, fig, out / name)
+        _io.write_json(w, out / "reproduction.json", doc)
+        w.text(out / "reproduction.md", report)
+
+    print(f"{'claim':<50s} {'paper':>9s} {'computed':>11s}  unit    status")
+    for c in claims:
+        comp = "—" if c.computed is None else f"{c.computed:.5g}"
+        print(f"{c.id:<50s} {c.paper:>9g} {comp:>11s}  {c.unit:<7s} {c.status}")
+    print(f"\nwrote {out}/reproduction.json, {out}/reproduction.md and {len(figs)} figures")
+    return 0
+
+
+def reproduction(params, log):
+    """Everything ``reproduce`` writes, computed and nothing written: the claims, the
+    figures by file name, the ``reproduction.json`` document and the markdown report."""
+    from . import figures as F
+    from . import reproduce as R
 
     study = R.Study(params, log=log)
     claims = R.run_claims(study)
@@ -374,16 +393,4 @@ def reproduce_command(args) -> int:
         "figures": list(figs),
     }
     report = R.markdown_report(study, claims, rows, gain_fix, list(figs), P.to_toml(params))
-    log(f"writing {out}/")
-    with outputs.writing() as w:        # all in place at the end, or none
-        for name, fig in figs.items():
-            _io.write_figure(w, fig, out / name)
-        _io.write_json(w, out / "reproduction.json", doc)
-        w.text(out / "reproduction.md", report)
-
-    print(f"{'claim':<50s} {'paper':>9s} {'computed':>11s}  unit    status")
-    for c in claims:
-        comp = "—" if c.computed is None else f"{c.computed:.5g}"
-        print(f"{c.id:<50s} {c.paper:>9g} {comp:>11s}  {c.unit:<7s} {c.status}")
-    print(f"\nwrote {out}/reproduction.json, {out}/reproduction.md and {len(figs)} figures")
-    return 0
+    return claims, figs, doc, report
