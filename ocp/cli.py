@@ -141,8 +141,21 @@ def main(argv=None) -> int:
             return _interrupted()
 
 
-def _run(args) -> int:
+def _stopped_by_interrupt(e: BaseException) -> bool:
+    """An interrupt was received, or IPOPT stopped because its iteration callback raised
+    KeyboardInterrupt ("User_Requested_Stop", also through a wrapping error's cause)."""
     from models import interrupts
+
+    seen = set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if getattr(getattr(e, "outcome", None), "status", None) == "User_Requested_Stop":
+            return True
+        e = e.__cause__ or e.__context__
+    return interrupts.received() is not None
+
+
+def _run(args) -> int:
 
     # No np.errstate here: bad input is rejected where it is read (models.params ranges,
     # missions caps, ocp._io path checks) before any arithmetic, and tests calling main()
@@ -150,7 +163,7 @@ def _run(args) -> int:
     try:
         return int(_dispatch(args) or 0)
     except (InputError, InfeasibleError, ConvergenceError) as e:
-        if interrupts.received():
+        if _stopped_by_interrupt(e):
             raise KeyboardInterrupt from None
         print(f"cvtplan {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
@@ -161,7 +174,7 @@ def _run(args) -> int:
             pass
         return 0
     except Exception as e:  # an internal failure: one line, exit 1
-        if interrupts.received():
+        if _stopped_by_interrupt(e):
             raise KeyboardInterrupt from None
         if os.environ.get("CVTPLAN_DEBUG"):
             raise
