@@ -1,13 +1,15 @@
 """Output paths are checked before any work (ocp._io.check_output_file, check_output_dir,
-check_figure_path): a bad one is one line, exit 2, and no output file at all."""
+check_figure_path): a bad one is one line, exit 2, and no output file at all.  Outputs are
+written all or nothing (models.files.OutputSet; every fault at every point:
+test_faults_outputs.py)."""
 from __future__ import annotations
 
 import os
 
 import pytest
 
-from missions._files import write_text_atomic
 from models.errors import InputError
+from models.files import OutputSet, write_text_atomic
 from ocp import _io
 from ocp.cli import main
 from ocp.core_commands import _output_path
@@ -165,3 +167,74 @@ def test_curves_writes_both_outputs_when_both_are_good(place, capsys):
     rc, out, err = run(["curves", "--speeds", "0.5,1", "--json", "o/c.json", "--plot", "o/c.png"], capsys)
     assert rc == 0, err
     assert files(place) == ["afile", "o", "o/c.json", "o/c.png", "out"]
+
+
+# ---------------------------------------------------------------------------- OutputSet
+def test_output_set_refuses_two_options_naming_one_file(place):
+    outputs = OutputSet()
+    outputs.folder("res", "--out", ("plan.json",))
+    with pytest.raises(InputError, match=r"^--json res/plan.json: the same file as --out; give another name$"):
+        outputs.file("res/plan.json", "--json")
+    with pytest.raises(InputError, match=r"^--json res: the same file as --out"):
+        outputs.file("res", "--json")
+
+
+def test_output_set_writes_only_what_was_registered(place):
+    outputs = OutputSet()
+    outputs.file("a.json", "--json")
+    with pytest.raises(ValueError, match="not one of the outputs"):
+        with outputs.writing() as w:
+            w.text("b.json", "{}")
+    assert files(place) == ["afile", "out"]
+
+
+def test_output_set_puts_everything_in_place_at_the_end(place):
+    outputs = OutputSet()
+    out = outputs.folder("a/b/res", "--out", ("x.txt",))
+    single = outputs.file("c/y.txt", "--json")
+    seen = []
+    with outputs.writing() as w:
+        w.text(out / "x.txt", "x\n")
+        w.text(out / "sub" / "z.txt", "z\n")
+        w.text(single, "y\n")
+        seen.append(files(place))
+    assert [f for f in seen[0] if not f.startswith(".") and "/." not in f and ".partial" not in f] == [
+        "a", "a/b", "afile", "c", "out"], "nothing in place before the end of the block"
+    assert files(place) == ["a", "a/b", "a/b/res", "a/b/res/sub", "a/b/res/sub/z.txt", "a/b/res/x.txt", "afile",
+                            "c", "c/y.txt", "out"]
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (place / "a/b/res/x.txt").stat().st_mode & 0o777 == 0o666 & ~mask, "as open() makes it"
+    assert (place / "a/b/res").stat().st_mode & 0o777 == 0o777 & ~mask, "as mkdir makes it"
+
+
+def test_output_set_after_an_error_leaves_no_trace(place):
+    outputs = OutputSet()
+    out = outputs.folder("a/b/res", "--out", ("x.txt",))
+    single = outputs.file("out/y.txt", "--json")
+    with pytest.raises(RuntimeError, match="boom"):
+        with outputs.writing() as w:
+            w.text(single, "y\n")
+            w.text(out / "x.txt", "x\n")
+            raise RuntimeError("boom")
+    assert files(place) == ["afile", "out"], "no file, no staging folder, no folder made on the way"
+
+
+def test_output_set_replaces_a_previous_set_and_keeps_other_files(place):
+    (place / "out" / "x.txt").write_text("old\n")
+    (place / "out" / "mine.txt").write_text("the user's\n")
+    outputs = OutputSet()
+    out = outputs.folder("out", "--out", ("x.txt",))
+    with outputs.writing() as w:
+        w.text(out / "x.txt", "new\n")
+    assert (place / "out" / "x.txt").read_text() == "new\n"
+    assert (place / "out" / "mine.txt").read_text() == "the user's\n"
+    assert files(place) == ["afile", "out", "out/mine.txt", "out/x.txt"]
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="no /proc")
+@pytest.mark.parametrize("check, path", [(_io.check_output_dir, "/proc/cvtplan/out"),
+                                         (_io.check_output_file, "/proc/cvtplan.json")])
+def test_a_place_where_nothing_can_be_created_is_refused(check, path):
+    with pytest.raises(InputError, match=r"cannot create files in /proc \("):
+        check(path, "--out")
