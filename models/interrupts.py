@@ -116,8 +116,11 @@ def held():
     Under :func:`handling` it is raised as usual; otherwise the previous handler gets it
     (``signal.raise_signal``), e.g. Python's default KeyboardInterrupt.
     """
+    if not _main_thread():  # Python raises signals in the main thread only: nothing to hold
+        yield
+        return
     swapped = {}
-    if _main_thread() and not _state.installed:
+    if not _state.installed:
         for s in SIGNALS:
             h = signal.getsignal(s)
             if h is not signal.SIG_IGN and h is not None:
