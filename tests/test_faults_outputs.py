@@ -390,6 +390,7 @@ def test_a_failed_last_write_exits_2_naming_the_file_and_leaves_nothing(command,
     assert tree(place) == before, "no output, no temporary file, no folder made on the way"
 
 
+@pytest.mark.slow
 def test_reproduce_on_a_full_disk_exits_2_and_leaves_no_folder(place, capsys, monkeypatch):
     """The real reproduction (no cache): the disk fills up at the last figure."""
     target = "res/r/fig8_speed_histogram.png"
