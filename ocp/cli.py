@@ -94,7 +94,7 @@ def _leaf_parsers(parser):
 #: need not import :mod:`missions` and numpy; a test holds them equal to missions.cli's.
 MISSION_COMMANDS = {
     "missions": "list the built-in missions",
-    "mission": "make mission files: synthesise one or import a robot log",
+    "mission": "make mission files: synthesise one or import a robot log (CSV or ROS bag)",
 }
 
 
@@ -283,17 +283,56 @@ def _one_line(message) -> str:
     return " ".join(part.strip() for part in str(message).splitlines() if part.strip())
 
 
+def _interrupted() -> int:
+    from models import interrupts
+
+    word, code = interrupts.outcome()
+    print(f"cvtplan: {word}", file=sys.stderr)
+    return code
+
+
 def main(argv=None) -> int:
+    from models import interrupts
+
+    from ._io import interrupt_warnings_dropped
+
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(argv)
-    args = parser.parse_args(argv)
-    _choose_backend()
+    # SIGINT exits 130, SIGTERM 143, with one line and no output file (models.interrupts);
+    # an interrupt that CasADi turned into a failed solve is still an interrupt.
+    with interrupts.handling(), interrupt_warnings_dropped():
+        try:
+            parser = build_parser(argv)
+            args = parser.parse_args(argv)
+            _choose_backend()
+            code = _run(args)
+            return _interrupted() if interrupts.received() else code
+        except KeyboardInterrupt:
+            return _interrupted()
+
+
+def _stopped_by_interrupt(e: BaseException) -> bool:
+    """An interrupt was received, or IPOPT stopped because its iteration callback raised
+    KeyboardInterrupt ("User_Requested_Stop", also through a wrapping error's cause)."""
+    from models import interrupts
+
+    seen = set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if getattr(getattr(e, "outcome", None), "status", None) == "User_Requested_Stop":
+            return True
+        e = e.__cause__ or e.__context__
+    return interrupts.received() is not None
+
+
+def _run(args) -> int:
     # No np.errstate here: bad input is rejected where it is read (models.params ranges,
     # missions caps, ocp._io path checks) before any arithmetic, and tests calling main()
     # must still see any numpy warning (filterwarnings = error).
     try:
         return int(_dispatch(args) or 0)
     except (InputError, InfeasibleError, ConvergenceError) as e:
+        if _stopped_by_interrupt(e):
+            raise KeyboardInterrupt from None
         print(f"cvtplan {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `cvtplan curves | head`: the reader left, nothing is wrong
@@ -302,10 +341,9 @@ def main(argv=None) -> int:
         except OSError:
             pass
         return 0
-    except KeyboardInterrupt:
-        print("cvtplan: interrupted", file=sys.stderr)
-        return 130
     except Exception as e:  # an internal failure: one line, exit 1
+        if _stopped_by_interrupt(e):
+            raise KeyboardInterrupt from None
         if os.environ.get("CVTPLAN_DEBUG") or getattr(args, "verbose", False):
             raise
         print(f"cvtplan {args.command}: internal error: {type(e).__name__}: {_one_line(e)} "
