@@ -91,6 +91,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import csv
+import dataclasses
 import datetime as _dt
 import hashlib
 import importlib
@@ -102,16 +103,15 @@ import os
 import socket
 import sys
 import time
-import tomllib
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
-from models.params import SECTIONS, Parameters, from_dict, paper_preset
+from models.params import SECTIONS, Parameters, from_dict, paper_preset, read_toml
 from models.params import load as load_params
 
 from ._io import _clean, save_figure_atomic, write_json_atomic, write_text_atomic
@@ -125,6 +125,8 @@ FINAL_STATUSES = ("ok", "failed")
 PARAMETER_KEYS = tuple(f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls))
 MISSION_FILE_SUFFIXES = (".csv", ".toml")
 DASK_HINT = 'pip install "dask[distributed]"'
+#: The most cases one sweep runs; a bigger grid is an error, counted before anything is built.
+MAX_CASES = 100_000
 
 
 # ---- the config ---------------------------------------------------------------------------
@@ -155,7 +157,7 @@ class Sweep:
     mission_digests: dict         # label -> SHA-256 of the samples
     grid: dict                    # {"section.key": [values...]} (coerced), file order
     options: dict                 # scheme, degree, refine, max_iter
-    cases: tuple                  # of Case, in run order
+    cases: Sequence               # of Case, in run order (built lazily: _Cases)
     varied: tuple                 # every key set by the grid or a case, in first-seen order
     raw: dict = field(repr=False, default_factory=dict)  # the config as read (for the echo)
 
@@ -319,19 +321,13 @@ def load_sweep(config, base_dir: str | os.PathLike | None = None) -> Sweep:
     """Read and validate a sweep config: a TOML file path, or the same content as a dict.
 
     Relative paths are relative to the file's folder (for a dict: ``base_dir``, default the
-    current folder).  Raises InputError naming the file and key.
+    current folder).  Raises InputError naming the file and key.  The cases are counted
+    before any is built (at most :data:`MAX_CASES`), and they are built lazily.
     """
     if isinstance(config, (str, os.PathLike)):
         path = Path(config)
         src = str(path)
-        try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise InputError(f"{path}: sweep config not found") from None
-        except (UnicodeDecodeError, IsADirectoryError, PermissionError) as e:
-            raise InputError(f"{path}: cannot read the sweep config ({e})") from None
-        except tomllib.TOMLDecodeError as e:
-            raise InputError(f"{path}: not valid TOML: {e}") from None
+        raw = read_toml(path, "sweep config")
         base = path.parent if base_dir is None else Path(base_dir)
         stem = path.stem
     elif isinstance(config, dict):
@@ -369,50 +365,61 @@ def load_sweep(config, base_dir: str | os.PathLike | None = None) -> Sweep:
         raise InputError(f"{w}params = {pv!r}: must be a parameter file path or a table in the parameter schema")
     base_dict = base_params.to_dict()
 
-    # grid
+    # the grid's axes (values checked below, after the cases are counted)
     grid_raw = raw.get("grid", {})
     if not isinstance(grid_raw, dict):
         raise InputError(f"{w}grid must be a table ([grid]) of \"section.key\" = [values]")
-    grid: dict = {}
+    axes: dict = {}
     for key, values in _flatten(grid_raw, f"{w}[grid] ").items():
-        gw = f"{w}[grid] {key}: "
         _check_param_key(key, f"{w}[grid] ")
         if not isinstance(values, list) or not values:
-            raise InputError(f"{gw}must be a non-empty list of values, e.g. [2.0, 3.8]; a value "
+            raise InputError(f"{w}[grid] {key}: must be a non-empty list of values, e.g. [2.0, 3.8]; a value "
                              "every case shares belongs in params")
-        coerced = []
-        for i, v in enumerate(values):
-            p = _build(base_dict, {key: v}, f"{w}[grid] value {i + 1} of {len(values)}: ")
-            c = _coerced(p, key)
-            if c in coerced:
-                raise InputError(f"{gw}value {v!r} is listed twice")
-            coerced.append(c)
-        grid[key] = coerced
+        axes[key] = values
 
-    # explicit cases
     case_raw = raw.get("case", [])
     if not isinstance(case_raw, list) or not all(isinstance(c, dict) for c in case_raw):
         raise InputError(f"{w}case must be an array of tables ([[case]])")
+    case_missions = []
+    for n, table in enumerate(case_raw, start=1):
+        m = table.get("mission")
+        if m is not None and (not isinstance(m, str) or not m.strip()):
+            raise InputError(f"{w}[[case]] {n}: mission = {m!r}: must be a built-in mission name or a file path")
+        case_missions.append(m)
+
+    labels = None
+    if "missions" in raw:
+        labels = _mission_labels(raw["missions"], f"{w}missions: ")
+    needs_all = bool(axes) or not case_raw or any(m is None for m in case_missions)
+    if labels is None and needs_all:
+        raise InputError(f"{w}missions: missing; give missions = [\"eod-paper\", ...] (built-in names "
+                         "or .csv/.toml files), or a mission in every [[case]]")
+    _check_case_count(w, axes, labels or [], case_missions)
+
+    # every grid value (each builds its section of the parameter set)
+    grid: dict = {}
+    for key, values in axes.items():
+        coerced = []
+        for i, v in enumerate(values):
+            c = _coerced_value(base_params, key, v, f"{w}[grid] value {i + 1} of {len(values)}: ")
+            if c in coerced:
+                raise InputError(f"{w}[grid] {key}: value {v!r} is listed twice")
+            coerced.append(c)
+        grid[key] = coerced
+    sections = _section_combinations(base_params, grid, w)
+
+    # explicit cases
     explicit = []
     for n, table in enumerate(case_raw, start=1):
         cw = f"{w}[[case]] {n}: "
         flat = _flatten(table, cw, extra=("mission",))
         mission = flat.pop("mission", None)
-        if mission is not None and (not isinstance(mission, str) or not mission.strip()):
-            raise InputError(f"{cw}mission = {mission!r}: must be a built-in mission name or a file path")
         for key in flat:
             _check_param_key(key, cw)
         p = _build(base_dict, flat, cw)
         explicit.append((n, mission, {k: _coerced(p, k) for k in flat}, p))
 
     # missions
-    labels = None
-    if "missions" in raw:
-        labels = _mission_labels(raw["missions"], f"{w}missions: ")
-    needs_all = bool(grid) or not explicit or any(m is None for _, m, _, _ in explicit)
-    if labels is None and needs_all:
-        raise InputError(f"{w}missions: missing; give missions = [\"eod-paper\", ...] (built-in names "
-                         "or .csv/.toml files), or a mission in every [[case]]")
     all_labels = list(labels or [])
     for _, m, _, _ in explicit:
         if m is not None and m not in all_labels:
@@ -421,33 +428,164 @@ def load_sweep(config, base_dir: str | os.PathLike | None = None) -> Sweep:
 
     options = _options(raw.get("options", {}), w)
 
-    # the cases: missions x grid, then the explicit ones
-    cases: list[Case] = []
-    seen: set = set()
-
-    def add(label, values, params, origin):
-        cid = case_id(label, digests[label], params, options)
-        if cid not in seen:
-            seen.add(cid)
-            cases.append(Case(cid, label, dict(values), params, origin))
-
-    combos = list(itertools.product(*grid.values())) if grid else []
-    for label in labels or []:
-        for combo in combos:
-            values = dict(zip(grid, combo))
-            p = _build(base_dict, values, f"{w}[grid] combination "
-                       + ", ".join(f"{k} = {_show(v)}" for k, v in values.items()) + ": ")
-            add(label, values, p, "grid")
-        if not grid and not explicit:
-            add(label, {}, base_params, "base")
-    for n, mission, values, p in explicit:
-        for label in ([mission] if mission is not None else labels):
-            add(label, values, p, f"case {n}")
-
+    cases = _Cases(base_params, labels or [], digests, grid, sections, options, explicit)
     varied = tuple(dict.fromkeys([*grid, *(k for _, _, v, _ in explicit for k in v)]))
     return Sweep(name=name, source=src, out_dir=out_dir, base_params=base_params, missions=missions,
-                 mission_digests=digests, grid=grid, options=options, cases=tuple(cases),
+                 mission_digests=digests, grid=grid, options=options, cases=cases,
                  varied=varied, raw=raw)
+
+
+def _check_case_count(w: str, axes: dict, labels: list, case_missions: list) -> int:
+    """The number of cases, from the sizes alone (nothing is built); over MAX_CASES: InputError."""
+    n_grid = math.prod(len(v) for v in axes.values()) if axes else (0 if case_missions else 1)
+    n_explicit = sum(1 if m is not None else len(labels) for m in case_missions)
+    total = n_grid * len(labels) + n_explicit
+    if total > MAX_CASES:
+        parts = [f"{k}: {len(v):,} values" for k, v in axes.items()]
+        parts.append(f"missions: {len(labels):,}")
+        if case_missions:
+            parts.append(f"[[case]]: {len(case_missions):,} tables ({n_explicit:,} cases)")
+        raise InputError(f"{w}{total:,} cases ({'; '.join(parts)}); a sweep runs at most {MAX_CASES:,}: "
+                         "use fewer values, or split it into several sweep files")
+    return total
+
+
+def _coerced_value(base: Parameters, key: str, value, where: str):
+    """``value`` for ``key`` as the TOML reader coerces it, checked against its section with the
+    base's other values (sections are validated one at a time: models.params)."""
+    section, name = key.split(".")
+    d = {"preset": base.preset, section: {**base.to_dict()[section], name: value}}
+    return _coerced(from_dict(d, where=where), key)
+
+
+def _section_combinations(base: Parameters, grid: dict, w: str) -> dict:
+    """Every combination of the grid values within each parameter section, validated:
+    ``{section: (keys, {values tuple: section object})}``.
+
+    A parameter section validates its own keys only (models.params: each section's
+    ``__post_init__``; Parameters itself has no check across sections), so a grid of
+    1000 x 1000 values in two sections is checked with 2000 builds, not 10^6.
+    """
+    if "__post_init__" in vars(Parameters):  # pragma: no cover - a cross-section check: every combination
+        for combo in itertools.product(*grid.values()):
+            values = dict(zip(grid, combo))
+            _build(base.to_dict(), values, f"{w}[grid] combination "
+                   + ", ".join(f"{k} = {_show(v)}" for k, v in values.items()) + ": ")
+    by_section: dict = {}
+    for key in grid:
+        by_section.setdefault(key.split(".")[0], []).append(key)
+    out = {}
+    for section, keys in by_section.items():
+        names = [k.split(".")[1] for k in keys]
+        obj0 = getattr(base, section)
+        table = {}
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            try:
+                table[combo] = dataclasses.replace(obj0, **dict(zip(names, combo)))
+            except InputError as e:
+                values = ", ".join(f"{k} = {_show(v)}" for k, v in zip(keys, combo))
+                raise InputError(f"{w}[grid] combination {values}: {e}") from None
+        out[section] = (tuple(keys), table)
+    return out
+
+
+class _Cases(Sequence):
+    """The cases of a sweep in run order, built when asked for (a grid is never expanded as a
+    whole): every mission times every grid combination (the first grid key varying slowest),
+    then the explicit cases, each once (a case equal to an earlier one is left out)."""
+
+    def __init__(self, base: Parameters, labels: list, digests: dict, grid: dict, sections: dict,
+                 options: dict, explicit: list):
+        self._base, self._labels, self._digests, self._grid = base, list(labels), digests, grid
+        self._sections, self._options = sections, options
+        self._keys = list(grid)
+        self._sizes = [len(v) for v in grid.values()]
+        self._n_grid = math.prod(self._sizes) if grid else (0 if explicit else 1)
+        self._origin = "grid" if grid else "base"
+        base_d = _clean(base.to_dict())
+        self._opt_json = _canonical(options)
+        self._fixed = {s: _canonical(v) for s, v in base_d.items() if s not in sections}
+        self._frag: dict = {s: {} for s in sections}
+        self._mission_json = {m: _canonical({"label": m, "sha256": digests[m]}) for m in digests}
+        # the explicit cases that are not a grid case (nor an earlier explicit one)
+        self._explicit, seen = [], set()
+        for n, mission, values, p in explicit:
+            for label in ([mission] if mission is not None else labels):
+                if label in self._labels and self._in_grid(p):
+                    continue
+                cid = case_id(label, digests[label], p, options)
+                if cid not in seen:
+                    seen.add(cid)
+                    self._explicit.append(Case(cid, label, dict(values), p, f"case {n}"))
+
+    def _in_grid(self, params: Parameters) -> bool:
+        """True if ``params`` is the base with some grid combination set (then the grid has it)."""
+        if self._n_grid == 0:
+            return False
+        d, b = params.to_dict(), self._base.to_dict()
+        for section in set(d) | set(b):
+            if section == "preset":
+                if d[section] != b[section]:
+                    return False
+                continue
+            for name in set(d[section]) | set(b[section]):
+                key, v = f"{section}.{name}", d[section].get(name)
+                if key in self._grid:
+                    if v not in self._grid[key]:
+                        return False
+                elif v != b[section].get(name):
+                    return False
+        return True
+
+    def __len__(self) -> int:
+        return self._n_grid * len(self._labels) + len(self._explicit)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        n = len(self)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(i)
+        n_grid_cases = self._n_grid * len(self._labels)
+        if i >= n_grid_cases:
+            return self._explicit[i - n_grid_cases]
+        label = self._labels[i // self._n_grid]
+        j, idx = i % self._n_grid, []
+        for size in reversed(self._sizes):
+            j, r = divmod(j, size)
+            idx.append(r)
+        values = {k: self._grid[k][r] for k, r in zip(self._keys, reversed(idx))}
+        return self._grid_case(label, values)
+
+    def __iter__(self):
+        for label in self._labels:
+            if self._n_grid == 0:
+                break
+            for combo in itertools.product(*self._grid.values()):
+                yield self._grid_case(label, dict(zip(self._keys, combo)))
+        yield from self._explicit
+
+    def _grid_case(self, label: str, values: dict) -> Case:
+        changes, parts = {}, dict(self._fixed)
+        for section, (keys, table) in self._sections.items():
+            combo = tuple(values[k] for k in keys)
+            changes[section] = table[combo]
+            frag = self._frag[section].get(combo)
+            if frag is None:
+                frag = self._frag[section][combo] = _canonical(_section_dict(changes[section]))
+            parts[section] = frag
+        params = dataclasses.replace(self._base, **changes) if changes else self._base
+        canon = ('{"mission":' + self._mission_json[label] + ',"options":' + self._opt_json
+                 + ',"parameters":{' + ",".join(f'"{s}":{parts[s]}' for s in sorted(parts)) + "}}")
+        cid = hashlib.sha256(canon.encode()).hexdigest()[:16]
+        return Case(cid, label, values, params, self._origin)
+
+
+def _section_dict(obj) -> dict:
+    """One section as Parameters.to_dict() writes it (None, i.e. 'sized', left out)."""
+    return {f.name: getattr(obj, f.name) for f in fields(obj) if getattr(obj, f.name) is not None}
 
 
 # ---- running one case (in this process, a worker process or a Dask worker) --------------
