@@ -23,6 +23,7 @@ A TOML file; relative paths in it are relative to the file itself::
     degree = 3                        # collocation degree, 1-9
     refine = 1                        # split each mission interval into this many
     max_iter = 3000                   # IPOPT iteration cap
+    max_interval_s = 2.0              # split mission intervals longer than this (sparse missions)
 
 The cases are every mission times every grid combination (missions outermost, then the
 grid keys in file order, the first one varying slowest), followed by the explicit cases.
@@ -100,8 +101,12 @@ import itertools
 import json
 import math
 import os
+import re
+import signal
 import socket
 import sys
+import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -114,12 +119,14 @@ from models.errors import ConvergenceError, InfeasibleError, InputError, reject_
 from models.params import SECTIONS, Parameters, from_dict, paper_preset, read_toml
 from models.params import load as load_params
 
-from ._io import _clean, save_figure_atomic, write_json_atomic, write_text_atomic
+from ._io import _clean, to_json_text
 
 CONFIG_KEYS = ("name", "out", "params", "missions", "grid", "case", "options")
-OPTION_KEYS = ("scheme", "degree", "refine", "max_iter")
-DEFAULT_OPTIONS = {"scheme": "radau", "degree": 3, "refine": 1, "max_iter": 3000}
+OPTION_KEYS = ("scheme", "degree", "refine", "max_iter", "max_interval_s")
+DEFAULT_OPTIONS = {"scheme": "radau", "degree": 3, "refine": 1, "max_iter": 3000, "max_interval_s": 2.0}
 RESULTS, SUMMARY, SWEEP_JSON, FIGURE = "results.jsonl", "summary.csv", "sweep.json", "saving.png"
+#: The files written together at the end of a run (all or none), and the lock file.
+OUTPUT_SET, LOCK = (SUMMARY, FIGURE, SWEEP_JSON), "sweep.lock"
 #: Statuses that --resume keeps; an "error" (internal failure) is run again.
 FINAL_STATUSES = ("ok", "failed")
 PARAMETER_KEYS = tuple(f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls))
@@ -156,7 +163,7 @@ class Sweep:
     missions: dict                # label -> missions.Mission, in config order
     mission_digests: dict         # label -> SHA-256 of the samples
     grid: dict                    # {"section.key": [values...]} (coerced), file order
-    options: dict                 # scheme, degree, refine, max_iter
+    options: dict                 # scheme, degree, refine, max_iter, max_interval_s
     cases: Sequence               # of Case, in run order (built lazily: _Cases)
     varied: tuple                 # every key set by the grid or a case, in first-seen order
     raw: dict = field(repr=False, default_factory=dict)  # the config as read (for the echo)
@@ -166,6 +173,7 @@ class Sweep:
         from .solve import SolverOptions
         o = self.options
         return PlanOptions(scheme=o["scheme"], degree=o["degree"], refine=o["refine"],
+                           max_interval_s=o["max_interval_s"],
                            solver=SolverOptions(max_iter=o["max_iter"]), progress=False)
 
 
@@ -307,6 +315,10 @@ def _options(table, where: str) -> dict:
         if k == "scheme":
             if not isinstance(v, str):
                 raise InputError(f"{where}options.scheme = {v!r}: must be \"radau\" or \"legendre\"")
+        elif k == "max_interval_s":
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise InputError(f"{where}options.max_interval_s = {v!r}: must be a number of seconds > 0")
+            v = float(v)
         elif isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise InputError(f"{where}options.{k} = {v!r}: must be an integer >= 1")
         out[k] = v
@@ -622,11 +634,32 @@ def run_case(task: dict) -> dict:
     except Exception as e:  # noqa: BLE001 - an internal failure: recorded, the sweep goes on, exit 1
         rec.update(status="error", error=str(e), error_type=type(e).__name__,
                    traceback=traceback.format_exc())
+    # A signal that landed while IPOPT ran comes back as a failed solve ("nonipopt exception
+    # thrown"): the case was interrupted, not failed, and nothing is recorded for it.
+    _raise_if_stopped()
+    if rec["error"] is not None:
+        rec["error"] = sweep_hints(rec["error"])
     rec["run_s"] = time.perf_counter() - t0
     rec["finished_at"] = _utc_now()
     rec["pid"] = os.getpid()
     rec["host"] = socket.gethostname()
     return _clean(rec)
+
+
+#: The ``plan`` options a library message may suggest, and the sweep's [options] key that does
+#: the same (a sweep has no such command-line options).
+_HINT_KEYS = {"max-iter": "max_iter", "degree": "degree", "scheme": "scheme", "refine": "refine",
+              "max-interval": "max_interval_s"}
+_HINT_RE = re.compile(r"--(" + "|".join(map(re.escape, _HINT_KEYS)) + r")\b(?:[ =]([\w.]+))?")
+
+
+def sweep_hints(message: str) -> str:
+    """A planner message with its command-line hints (``raise --max-iter``, ``try --degree 2``)
+    turned into the sweep file's keys (``raise [options] max_iter``, ``[options] degree = 2``)."""
+    def repl(m):
+        key = _HINT_KEYS[m.group(1)]
+        return f"[options] {key}" + (f" = {m.group(2)}" if m.group(2) else "")
+    return _HINT_RE.sub(repl, message)
 
 
 def _task(sweep: Sweep, case: Case, options) -> dict:
@@ -656,35 +689,61 @@ def read_results(path: Path) -> tuple[dict, int]:
     return records, bad
 
 
+def _os_reason(e: OSError) -> str:
+    return e.strerror or str(e)
+
+
 def _cut_partial_line(path: Path) -> bool:
     """Truncate a last line without its newline (a write cut short); True if one was cut."""
-    if not path.exists():
-        return False
-    data = path.read_bytes()
-    if not data or data.endswith(b"\n"):
-        return False
-    with open(path, "r+b") as f:
-        f.truncate(data.rfind(b"\n") + 1)
-        f.flush()
-        os.fsync(f.fileno())
+    try:
+        if not path.exists():
+            return False
+        data = path.read_bytes()
+        if not data or data.endswith(b"\n"):
+            return False
+        with open(path, "r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        raise InputError(f"{path}: cannot cut its unfinished last line ({_os_reason(e)})") from None
     return True
 
 
 class _LineWriter:
-    """Appends complete lines: one write of the whole line, then fsync."""
+    """Appends complete lines to results.jsonl: one write of the whole line, then fsync.  A write
+    that fails (a full disk, a read-only file system) is an InputError naming the file; what it
+    wrote of the line is cut off again, so the journal stays whole lines."""
 
     def __init__(self, path: Path):
-        self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        self.path = path
+        try:
+            self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        except OSError as e:
+            raise InputError(f"{path}: cannot write ({_os_reason(e)})") from None
+        self.written = 0
 
     def write(self, record: dict) -> None:
         data = (json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n").encode()
-        view = memoryview(data)
-        while view:
-            view = view[os.write(self.fd, view):]
-        os.fsync(self.fd)
+        start = None
+        try:
+            start = os.lseek(self.fd, 0, os.SEEK_END)
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self.fd, view):]
+            os.fsync(self.fd)
+        except OSError as e:
+            with contextlib.suppress(OSError):
+                if start is not None:
+                    os.ftruncate(self.fd, start)
+            raise InputError(f"{self.path}: cannot write ({_os_reason(e)}); the {self.written} cases "
+                             "finished before are kept in it: free space or choose another --out, then "
+                             "run again with --resume") from None
+        self.written += 1
 
     def close(self) -> None:
-        os.close(self.fd)
+        with contextlib.suppress(OSError):
+            os.close(self.fd)
 
 
 # ---- the result ---------------------------------------------------------------------------
@@ -870,10 +929,176 @@ def _dask_client(address: str):
         raise InputError(f"--scheduler {address}: cannot connect to the Dask scheduler ({e})") from None
 
 
+# ---- signals ------------------------------------------------------------------------------
+
+class Interrupted(KeyboardInterrupt):
+    """The sweep was stopped by SIGINT (exit code 130) or SIGTERM (143); nothing was recorded
+    for the cases that were running, and ``--resume`` runs them."""
+
+    def __init__(self, signum: int):
+        self.signum = int(signum)
+        super().__init__(signal.Signals(self.signum).name)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread, except inside
+    :meth:`deferred` (a results line being written, the output set being renamed into place),
+    where they are held until the block ends.  A signal that lands while IPOPT runs is caught
+    by CasADi and turned into a failed solve; :func:`run_case` checks :data:`_STOP` afterwards."""
+
+    SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None)) if s)
+
+    def __init__(self):
+        self.signum, self.depth, self.saved = None, 0, {}
+
+    def __enter__(self):
+        global _STOP
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self.saved[s] = signal.signal(s, self._handler)
+            _STOP = self
+        return self
+
+    def __exit__(self, *exc):
+        global _STOP
+        for s, h in self.saved.items():
+            signal.signal(s, h)
+        if _STOP is self:
+            _STOP = None
+        return False
+
+    def _handler(self, signum, frame):
+        if self.signum is None:
+            self.signum = signum
+        if self.depth == 0:
+            raise Interrupted(self.signum)
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise Interrupted(self.signum)
+
+    @contextlib.contextmanager
+    def deferred(self):
+        self.depth += 1
+        try:
+            yield
+        finally:
+            self.depth -= 1
+        if self.depth == 0:
+            self.check()
+
+
+#: The active _StopSignals of this process (None in worker processes and outside a sweep).
+_STOP: _StopSignals | None = None
+
+
+def _raise_if_stopped() -> None:
+    if _STOP is not None:
+        _STOP.check()
+
+
+# ---- the lock on the output folder ----------------------------------------------------------
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: the pid in the lock file decides
+    fcntl = None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+class _FolderLock:
+    """An exclusive lock on OUT: the file OUT/sweep.lock, locked with ``flock`` (released by the
+    kernel when its owner dies, even by SIGKILL) and holding the owner's pid, host and start
+    time.  A second sweep into OUT is an InputError naming the running one; a lock file left
+    by a dead sweep is taken over (``stale`` is what it held).  Removed when the sweep ends."""
+
+    def __init__(self, out: Path):
+        self.path, self.fd, self.stale = out / LOCK, None, None
+
+    def _fail(self, e: OSError):
+        raise InputError(f"{self.path}: cannot create the lock file of the output folder "
+                         f"({_os_reason(e)}); --out must be a folder this user can write in") from None
+
+    def _held_by(self) -> str:
+        with contextlib.suppress(OSError):
+            return self.path.read_text().strip()
+        return ""
+
+    def acquire(self) -> _FolderLock:
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            except OSError as e:
+                self._fail(e)
+            if fcntl is None:  # pragma: no cover
+                self.fd = fd
+                break
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                held = self._held_by().split()
+                who = f"pid {held[0]} on {held[1]}" if len(held) >= 2 else "another process"
+                raise InputError(f"{self.path.parent}: another sweep is writing there ({who}, since "
+                                 f"{held[2] if len(held) >= 3 else '?'}; lock file {self.path}): wait for "
+                                 "it to finish or choose another --out") from None
+            try:  # the file may have been removed by its last owner meanwhile: lock the new one
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self.fd = fd
+                break
+            os.close(fd)
+        old = os.read(self.fd, 4096).decode(errors="replace").strip()
+        if old:
+            self.stale = old
+            if fcntl is None:  # pragma: no cover
+                pid = old.split()[0]
+                if pid.isdigit() and int(pid) != os.getpid() and _pid_alive(int(pid)):
+                    os.close(self.fd)
+                    raise InputError(f"{self.path.parent}: another sweep is writing there (pid {pid})")
+        try:
+            os.ftruncate(self.fd, 0)
+            os.lseek(self.fd, 0, os.SEEK_SET)
+            os.write(self.fd, f"{os.getpid()} {socket.gethostname()} {_utc_now()}\n".encode())
+            os.fsync(self.fd)
+        except OSError as e:
+            self.release()
+            self._fail(e)
+        return self
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        with contextlib.suppress(OSError):
+            os.close(self.fd)
+        self.fd = None
+
+
+# ---- worker processes -----------------------------------------------------------------------
+
 #: Thread pools of the numerical libraries (OpenBLAS, OpenMP, MKL).  Left to themselves each
 #: worker starts one spinning thread per core, and N workers on N cores then steal each
 #: other's time; like joblib's loky, each worker gets cores // workers threads.
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+PR_SET_PDEATHSIG = 1
+PARENT_POLL_S = 0.5
 
 
 @contextlib.contextmanager
@@ -893,38 +1118,161 @@ def _thread_limits(threads: int):
                 os.environ[k] = v
 
 
-def _iterate(tasks: list, workers: int, client):
-    """Yield records as the cases finish, in this process, a process pool or on Dask."""
+def _watch_parent(parent_pid: int) -> None:
+    while True:
+        time.sleep(PARENT_POLL_S)
+        if os.getppid() != parent_pid:
+            os._exit(1)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Run in each worker process as it starts: it dies with the sweep (SIGKILL included).
+
+    On Linux the kernel kills it when its parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``);
+    everywhere a watchdog thread exits when it is re-parented.  SIGINT is ignored: the sweep
+    process handles Ctrl-C, stops and kills its workers.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent_pid:  # the parent died before prctl
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True, name="cvtplan-parent-watch").start()
+
+
+def _kill_workers(pool) -> None:
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.kill()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(5)
+
+
+def _iterate(tasks, workers: int, client):
+    """Yield records as the cases finish, in this process, a process pool or on Dask.
+
+    ``tasks`` is consumed lazily; a pool holds at most 2 tasks per worker at a time.  When the
+    consumer stops early (an interrupt, a write that failed) the workers are killed."""
     if client is not None:
         from distributed import as_completed
-        futures = client.map(run_case, tasks, pure=False)
+        futures = client.map(run_case, list(tasks), pure=False)
         try:
             for fut in as_completed(futures, loop=client.loop):
                 yield fut.result()
         finally:
             client.cancel(futures)
         return
-    if workers <= 1 or len(tasks) <= 1:
+    tasks = iter(tasks)
+    if workers <= 1:
         for t in tasks:
             yield run_case(t)
         return
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    n = min(workers, len(tasks))
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"))
+    first = list(itertools.islice(tasks, 2 * workers))
+    if len(first) <= 1:
+        for t in first:
+            yield run_case(t)
+        return
+    n = min(workers, len(first))
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
+                               initializer=_worker_init, initargs=(os.getpid(),))
+    finished = False
     try:
         with _thread_limits(max(1, (os.cpu_count() or 1) // n)):
-            futures = [pool.submit(run_case, t) for t in tasks]  # the first n submits spawn the workers
-        for fut in as_completed(futures):
-            try:
-                yield fut.result()
-            except BrokenProcessPool as e:
-                raise RuntimeError(f"a worker process died ({e}); finished cases are kept: "
-                                   "run again with --resume") from None
+            running = {pool.submit(run_case, t) for t in first}  # the first n submits spawn the workers
+        while running:
+            done, running = wait(running, return_when=FIRST_COMPLETED)
+            for t in itertools.islice(tasks, len(done)):
+                running.add(pool.submit(run_case, t))
+            for fut in done:
+                try:
+                    rec = fut.result()
+                except BrokenProcessPool as e:
+                    _raise_if_stopped()
+                    raise RuntimeError(f"a worker process died ({e}); finished cases are kept: "
+                                       "run again with --resume") from None
+                yield rec
+        finished = True
     finally:
+        if not finished:
+            _kill_workers(pool)
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+# ---- the output set -------------------------------------------------------------------------
+
+def _remove_outputs(out: Path) -> None:
+    """Remove an earlier run's summary.csv, sweep.json and saving.png (results.jsonl stays), so
+    that a run that fails leaves none rather than a set that disagrees with the journal."""
+    for name in OUTPUT_SET:
+        try:
+            (out / name).unlink()
+        except FileNotFoundError:
+            pass
+        except OSError as e:
+            raise InputError(f"{out / name}: cannot remove the previous run's file ({_os_reason(e)})") from None
+
+
+def _write_set(out: Path, files: dict, stop: _StopSignals | None) -> None:
+    """Write ``{name: bytes or writer(path)}`` into OUT as a set: every file to a temporary
+    file beside its target first, then all renamed into place with signals held (sweep.json,
+    the last, marks a complete set).  A failure removes the temporary files: no file of the
+    set is written."""
+    tmps: dict = {}
+    current = None
+    try:
+        for name, content in files.items():
+            current = name
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=Path(name).suffix, dir=out)
+            tmps[name] = tmp
+            with os.fdopen(fd, "wb") as f:
+                if isinstance(content, bytes):
+                    f.write(content)
+                else:
+                    content(tmp)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, _umask_mode())
+        with stop.deferred() if stop is not None else contextlib.nullcontext():
+            for name in sorted(tmps, key=lambda n: n == SWEEP_JSON):
+                current = name
+                os.replace(tmps[name], out / name)
+                del tmps[name]
+    except OSError as e:
+        for name in OUTPUT_SET:  # a rename that failed half-way: none of the set stays
+            if name not in tmps:
+                with contextlib.suppress(OSError):
+                    (out / name).unlink()
+        raise InputError(f"{out / current}: cannot write ({_os_reason(e)}); results.jsonl is complete: "
+                         "run again with --resume to write the summary") from None
+    finally:
+        for tmp in tmps.values():
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def _prepare_out(out: Path) -> bool:
+    """Create OUT (and its parents); True if this call created it."""
+    if out.is_dir():
+        return False
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--out {out}: cannot create the folder ({_os_reason(e)})") from None
+    return True
 
 
 def run_sweep(config, out_dir=None, workers: int = 1, resume: bool = False,
@@ -935,51 +1283,80 @@ def run_sweep(config, out_dir=None, workers: int = 1, resume: bool = False,
     ``out_dir`` defaults to the config's ``out``.  ``progress(record, done, total)`` is called
     in this process after each case run now has been written (``done`` counts resumed cases
     too).  ``scheduler`` is a Dask scheduler address.  Everything is validated before
-    anything is written or run.
+    anything is written or run.  Raises :class:`Interrupted` (a KeyboardInterrupt) on SIGINT
+    or SIGTERM, when called from the main thread; InputError when OUT cannot be written.
     """
     sweep = config if isinstance(config, Sweep) else load_sweep(config)
     out = check_run(sweep, out_dir, workers, resume, scheduler)
-    client = _dask_client(scheduler) if scheduler is not None else None
+    with _StopSignals() as stop:
+        created = _prepare_out(out)
+        lock = _FolderLock(out)
+        try:
+            lock.acquire()
+        except BaseException:
+            if created:
+                with contextlib.suppress(OSError):
+                    out.rmdir()
+            raise
+        try:
+            _check_out_dir(out, resume)  # again, under the lock
+            return _run_locked(sweep, out, workers, resume, progress, scheduler, stop, lock.stale)
+        finally:
+            lock.release()
 
+
+def _run_locked(sweep, out, workers, resume, progress, scheduler, stop, stale_lock) -> SweepResult:
     t_start, started_at = time.perf_counter(), _utc_now()
     results_path = out / RESULTS
-    out.mkdir(parents=True, exist_ok=True)
     cut = _cut_partial_line(results_path) if resume else False
-    previous, unreadable = read_results(results_path) if resume else ({}, 0)
-    done_before = {cid: r for cid, r in previous.items() if r.get("status") in FINAL_STATUSES}
-    ids = {c.id for c in sweep.cases}
-    records = {c.id: done_before[c.id] for c in sweep.cases if c.id in done_before}
-    resumed = len(records)
-    pending = [c for c in sweep.cases if c.id not in records]
-    options = sweep.plan_options()
-    total, ran, complete = len(sweep.cases), 0, False
-    writer = _LineWriter(results_path)
     try:
-        for rec in _iterate([_task(sweep, c, options) for c in pending], workers, client):
-            writer.write(rec)
-            records[rec["id"]] = rec
-            ran += 1
-            if progress is not None:
-                progress(rec, resumed + ran, total)
-        complete = True
-    finally:
-        writer.close()
-        if client is not None:
-            client.close()
-        result = SweepResult(sweep, out, tuple(records.get(c.id) for c in sweep.cases), ran, resumed,
+        previous, unreadable = read_results(results_path) if resume else ({}, 0)
+    except OSError as e:
+        raise InputError(f"{results_path}: cannot read ({_os_reason(e)})") from None
+    _remove_outputs(out)
+    done_before = {cid: r for cid, r in previous.items() if r.get("status") in FINAL_STATUSES}
+    ids = [c.id for c in sweep.cases]
+    records = {cid: done_before[cid] for cid in ids if cid in done_before}
+    resumed = len(records)
+    options = sweep.plan_options()
+    total, ran, complete = len(ids), 0, False
+    client = _dask_client(scheduler) if scheduler is not None else None
+    writer = _LineWriter(results_path)
+    pending = (_task(sweep, c, options) for c in sweep.cases if c.id not in records)
+    resume_info = {"partial_line_cut": cut, "unreadable_lines": unreadable,
+                   "other_cases_in_results": len(set(previous) - set(ids)), "stale_lock": stale_lock}
+    try:
+        try:
+            for rec in _iterate(pending, workers, client):
+                with stop.deferred():
+                    writer.write(rec)
+                    records[rec["id"]] = rec
+                    ran += 1
+                if progress is not None:
+                    progress(rec, resumed + ran, total)
+            complete = True
+        finally:
+            writer.close()
+            if client is not None:
+                client.close()
+        result = SweepResult(sweep, out, tuple(records.get(cid) for cid in ids), ran, resumed,
                              time.perf_counter() - t_start, complete)
-        _write_outputs(result, started_at, workers, scheduler,
-                       {"partial_line_cut": cut, "unreadable_lines": unreadable,
-                        "other_cases_in_results": len(set(previous) - ids)})
+    except RuntimeError:  # a worker died: the finished cases get their summary; exit 1
+        result = SweepResult(sweep, out, tuple(records.get(cid) for cid in ids), ran, resumed,
+                             time.perf_counter() - t_start, False)
+        _write_outputs(result, started_at, workers, scheduler, resume_info, stop)
+        raise
+    _write_outputs(result, started_at, workers, scheduler, resume_info, stop)
     return result
 
 
-def _write_outputs(result: SweepResult, started_at: str, workers: int, scheduler, resume_info: dict) -> None:
+def _write_outputs(result: SweepResult, started_at: str, workers: int, scheduler, resume_info: dict,
+                   stop: _StopSignals | None = None) -> None:
     sw, out = result.sweep, result.out_dir
-    write_text_atomic(out / SUMMARY, summary_csv(result))
+    files: dict = {SUMMARY: summary_csv(result).encode()}
     fig = saving_figure(result)
     if fig is not None:
-        save_figure_atomic(fig, out / FIGURE)
+        files[FIGURE] = lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight")
     run_s = [r["run_s"] for r in result.records if r and r.get("run_s") is not None]
     data = {
         "name": sw.name,
@@ -1001,7 +1378,8 @@ def _write_outputs(result: SweepResult, started_at: str, workers: int, scheduler
                           "error_type": r["error_type"], "error": r["error"]} for r in result.failed],
         "outputs": {"results": RESULTS, "summary": SUMMARY, "figure": FIGURE if fig is not None else None},
     }
-    write_json_atomic(out / SWEEP_JSON, data)
+    files[SWEEP_JSON] = to_json_text(data).encode()
+    _write_set(out, files, stop)
 
 
 # ---- the command --------------------------------------------------------------------------
@@ -1044,7 +1422,12 @@ def sweep_command(args) -> int:
             f"{args.workers} worker process{'es' if args.workers > 1 else ''}" if args.workers > 1 else "this process"
         print(f"cvtplan sweep {sweep.name!r}: {len(sweep.cases)} cases ({len(sweep.missions)} missions); "
               f"running on {where}; writing {out}", file=sys.stderr, flush=True)
-    result = run_sweep(sweep, out, workers=args.workers, resume=args.resume,
-                       progress=None if args.quiet else progress, scheduler=args.scheduler)
+    try:
+        result = run_sweep(sweep, out, workers=args.workers, resume=args.resume,
+                           progress=None if args.quiet else progress, scheduler=args.scheduler)
+    except Interrupted as e:
+        print(f"cvtplan sweep: interrupted ({signal.Signals(e.signum).name}); the finished cases are in "
+              f"{out / RESULTS}: run again with --resume to finish", file=sys.stderr)
+        return e.exit_code
     print(_report(result))
     return 1 if result.counts["error"] else 0
