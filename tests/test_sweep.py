@@ -13,12 +13,10 @@ import numpy as np
 import pytest
 
 import ocp.plan
-from missions import load_mission
 from models.errors import InputError
 from models.params import paper_preset
 from ocp import sweep as S
 from ocp.cli import main
-from ocp.plan import PlanOptions, plan
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -89,31 +87,74 @@ def serial(tmp_path_factory):
 
 # ---- results -----------------------------------------------------------------------------
 
+CONSTANT_SPEED_M_S, CONSTANT_DURATION_S = 0.8, 60.0
+
+
+def steady_state_energy_J(params, kind: str) -> float:
+    """The battery energy of ``kind`` ("cvt" or "direct") at a constant 0.8 m/s on flat asphalt
+    for 60 s, in closed form: the quasi-static battery power P (the best ratio for the CVT,
+    the fixed gear for direct drive) through Peukert's rate form, E = T P_R (P / P_R)^n,
+    P_R = count V C / R.  At constant speed, starting in motion and with no rate limit, the
+    optimal schedule holds the steady-state optimum, so no collocation is involved here."""
+    from models.design import resolve
+    from models.terrain import TERRAINS
+    from ocp.quasi_static import steady_state
+
+    cfg = resolve(params)[kind]
+    p_w = float(steady_state(cfg, TERRAINS["asphalt"], np.array([CONSTANT_SPEED_M_S]))["battery_power_W"][0])
+    b = params.battery
+    p_rated = b.count * b.voltage_V * b.capacity_Ah / b.rating_time_h
+    return CONSTANT_DURATION_S * p_rated * (p_w / p_rated) ** b.peukert_exponent
+
+
+@pytest.fixture(scope="module")
+def constant(tmp_path_factory):
+    """The 2x2 grid on a constant-speed mission: (config path, SweepResult)."""
+    folder = tmp_path_factory.mktemp("constant")
+    cfg = make_project(folder, CONFIG.replace('"m.csv"', '"c.csv"'))
+    t = np.arange(0.0, CONSTANT_DURATION_S + 1.0)
+    (folder / "c.csv").write_text("time_s,speed_m_s\n" + "".join(f"{float(a)!r},{CONSTANT_SPEED_M_S!r}\n" for a in t))
+    return cfg, S.run_sweep(cfg)
+
+
 @pytest.mark.parametrize("i", range(len(GRID)))
-def test_each_case_equals_a_direct_plan(serial, i):
-    cfg, result, _ = serial
-    rec = lines_of(cfg.parent / "out" / "results.jsonl")
-    rec = {r["id"]: r for r in rec}[result.sweep.cases[i].id]
+def test_each_case_matches_the_steady_state_closed_form(constant, i):
+    """Each case's energies against the closed form above (an independent route: quasi-static
+    operating point and Peukert's law, no OCP), so a sweep that passed the wrong parameters to
+    a case, or mixed up two cases' results, fails; the summary row says the same."""
+    cfg, result = constant
+    rec = {r["id"]: r for r in lines_of(cfg.parent / "out" / "results.jsonl")}[result.sweep.cases[i].id]
     mass, base = GRID[i]
     assert rec["values"] == {"cvt.mass_kg": mass, "robot.base_mass_kg": base}
     assert rec["status"] == "ok" and rec["error"] is None
-    # the independent route: the parameters by with_values, the mission read afresh
     params = paper_preset().with_values({"cvt.mass_kg": mass, "robot.base_mass_kg": base})
-    res = plan(load_mission(cfg.parent / "m.csv"), params, PlanOptions(degree=2))
-    want = (res.cvt.battery_energy_J, res.direct.evaluation.battery_energy_J, res.saving_percent)
-    np.testing.assert_allclose(energies(rec), want, rtol=1e-9, atol=0)
-    assert rec["plan"]["solver"]["degree"] == 2
     assert rec["parameters"] == json.loads(json.dumps(S._clean(params.to_dict())))
+    cvt_J, direct_J = steady_state_energy_J(params, "cvt"), steady_state_energy_J(params, "direct")
+    got_cvt, got_direct, saving = energies(rec)
+    assert got_direct == pytest.approx(direct_J, rel=1e-6)
+    assert got_cvt == pytest.approx(cvt_J, rel=1e-5)
+    assert saving == pytest.approx(100.0 * (1.0 - got_cvt / got_direct), rel=1e-9)
+    assert rec["plan"]["solver"]["degree"] == 2
     # the summary row says the same, in config order
     rows = rows_of(cfg.parent / "out" / "summary.csv")
     row = rows[i]
-    assert (row["case_id"], row["mission"], row["status"]) == (rec["id"], "m.csv", "ok")
+    assert (row["case_id"], row["mission"], row["status"]) == (rec["id"], "c.csv", "ok")
     assert (float(row["cvt.mass_kg"]), float(row["robot.base_mass_kg"])) == (mass, base)
-    assert float(row["cvt_battery_energy_J"]) == rec["plan"]["cvt"]["battery_energy_J"]
-    assert float(row["direct_battery_energy_J"]) == rec["plan"]["direct"]["battery_energy_J"]
-    assert float(row["saving_percent"]) == rec["plan"]["saving_percent"]
+    assert float(row["cvt_battery_energy_J"]) == got_cvt
+    assert float(row["direct_battery_energy_J"]) == got_direct
+    assert float(row["saving_percent"]) == saving
     assert row["direct_feasible"] == "true" and row["error"] == ""
-    assert row["solver_status"] == "Solve_Succeeded" and int(row["iterations"]) == res.solver.iterations
+    assert row["solver_status"] == "Solve_Succeeded" and int(row["iterations"]) == rec["solver"]["iterations"]
+
+
+def test_heavier_cases_cost_more(constant):
+    """A relation between the cases: more mass, more energy, for both drives."""
+    _, result = constant
+    e = {tuple(r["values"].values()): energies(r) for r in result.records}
+    for mass in (2.0, 3.8):
+        assert e[(mass, 100.0)][0] > e[(mass, 80.0)][0] and e[(mass, 100.0)][1] > e[(mass, 80.0)][1]
+    for base in (80.0, 100.0):
+        assert e[(3.8, base)][0] > e[(2.0, base)][0]  # the CVT's own mass
 
 
 def test_outputs_and_counts(serial):
@@ -213,13 +254,18 @@ def test_two_workers_give_the_same_results(serial, tmp_path):
     assert (tmp_path / "par" / "summary.csv").read_text().splitlines()[1:] != []
 
 
+@pytest.mark.slow
 def test_dask_scheduler_gives_the_same_results(serial, tmp_path):
     distributed = pytest.importorskip("distributed")
     cfg, result, _ = serial
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+    # a real scheduler with two worker processes (each its own interpreter, one thread)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, protocol="tcp",
                                   host="127.0.0.1", scheduler_port=0, dashboard_address=None) as cluster:
+        worker_pids = set(distributed.Client(cluster).run(os.getpid).values())
         res = S.run_sweep(cfg, tmp_path / "dask", scheduler=cluster.scheduler_address)
-    assert res.counts["ok"] == 4
+    assert len(worker_pids) == 2 and os.getpid() not in worker_pids
+    assert res.counts["ok"] == 4 and {r["pid"] for r in res.records} <= worker_pids
+    assert [r["id"] for r in res.records] == [r["id"] for r in result.records]
     np.testing.assert_allclose([energies(r) for r in res.records], [energies(r) for r in result.records],
                                rtol=1e-9, atol=0)
 
