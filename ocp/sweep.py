@@ -650,7 +650,7 @@ def run_case(task: dict) -> dict:
 #: the same (a sweep has no such command-line options).
 _HINT_KEYS = {"max-iter": "max_iter", "degree": "degree", "scheme": "scheme", "refine": "refine",
               "max-interval": "max_interval_s"}
-_HINT_RE = re.compile(r"--(" + "|".join(map(re.escape, _HINT_KEYS)) + r")\b(?:[ =]([\w.]+))?")
+_HINT_RE = re.compile(r"--(" + "|".join(map(re.escape, _HINT_KEYS)) + r")\b(?:[ =]([0-9][0-9.]*))?")
 
 
 def sweep_hints(message: str) -> str:
