@@ -996,6 +996,10 @@ class _StopSignals:
 _STOP: _StopSignals | None = None
 
 
+def _held_signals():
+    return _STOP.deferred() if _STOP is not None else contextlib.nullcontext()
+
+
 def _raise_if_stopped() -> None:
     if _STOP is not None:
         _STOP.check()
@@ -1185,12 +1189,15 @@ def _iterate(tasks, workers: int, client):
                                initializer=_worker_init, initargs=(os.getpid(),))
     finished = False
     try:
-        with _thread_limits(max(1, (os.cpu_count() or 1) // n)):
-            running = {pool.submit(run_case, t) for t in first}  # the first n submits spawn the workers
+        # the first n submits spawn the workers: a signal then waits until they are started
+        # (a worker whose parent stopped half-way through starting it prints a traceback)
+        with _thread_limits(max(1, (os.cpu_count() or 1) // n)), _held_signals():
+            running = {pool.submit(run_case, t) for t in first}
         while running:
             done, running = wait(running, return_when=FIRST_COMPLETED)
-            for t in itertools.islice(tasks, len(done)):
-                running.add(pool.submit(run_case, t))
+            with _held_signals():
+                for t in itertools.islice(tasks, len(done)):
+                    running.add(pool.submit(run_case, t))
             for fut in done:
                 try:
                     rec = fut.result()
