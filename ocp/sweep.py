@@ -29,10 +29,17 @@ The cases are every mission times every grid combination (missions outermost, th
 grid keys in file order, the first one varying slowest), followed by the explicit cases.
 A ``[[case]]`` with no parameter keys is the base parameter set itself (a reference).
 Everything is checked before anything runs: unknown keys (with the nearest known ones
-suggested), every grid value and every combination (each builds its
-:class:`~models.params.Parameters`), the missions (loaded), the options and the output
-folder.  A problem raises :class:`~models.errors.InputError` naming the file and the key;
-the command line turns it into one line and exit code 2, and nothing is written.
+suggested), every grid value, every combination, the missions (loaded), the options and
+the output folder.  A problem raises :class:`~models.errors.InputError` naming the file
+and the key; the command line turns it into one line and exit code 2, and nothing is
+written.
+
+Size: the cases are counted from the list sizes before any value is read, and a sweep of
+more than :data:`MAX_CASES` (100,000) cases is an error naming each axis and its size.
+The grid is never expanded as a whole: the case list is built lazily, case by case.  A
+parameter section validates its own keys only (no check in :mod:`models.params` spans two
+sections), so the combinations are checked per section: a 1000 x 100 grid over two
+sections is 1,100 checks, not 100,000 (loading such a sweep takes about 0.25 s here).
 
 Case ids
 --------
@@ -57,35 +64,62 @@ Outputs (in OUT)
   parameters (the value in effect), ``status``, ``cvt_battery_energy_J``,
   ``direct_battery_energy_J``, ``saving_percent``, ``direct_feasible``, ``cvt_mass_kg``,
   ``direct_mass_kg``, ``solver_status``, ``iterations``, ``solve_s``, ``run_s``, ``error``.
-  Written atomically at the end (also after an interruption, with what has finished).
+- ``summary.csv``, ``sweep.json`` and ``saving.png`` (below) are written together when the
+  run ends, all or none: each to a temporary file beside it, then renamed into place with
+  signals held, ``sweep.json`` last.  A run first removes the previous run's set, so after
+  any failure the set is either complete and agrees with results.jsonl, or absent (then
+  ``--resume`` writes it without running anything again).  After SIGINT/SIGTERM, a full
+  disk or a read-only folder none is written; after a worker process died it is written
+  with the unfinished cases as ``pending`` (``"complete": false``).
 - ``sweep.json``: the config echo (as read, and as resolved: base parameters, missions with
   their digests, options), the case list, counts, timing and the failed cases.
 - ``saving.png``: saving_percent against the first varied parameter, one line per mission
   (and per combination of the other varied parameters), when that parameter is numeric.
+- ``sweep.lock`` while a sweep runs: an exclusive lock on OUT (``flock``, which the kernel
+  releases when its owner dies, even by SIGKILL) holding the owner's pid, host and start
+  time.  A second sweep into the same OUT exits 2 naming that pid; a lock file left by a
+  killed sweep is taken over (``sweep.json`` ``resume.stale_lock`` says what it held).
+
+Messages: a case's failure message names what to change in the sweep file: the planner's
+command-line hints (``raise --max-iter``, ``try --degree 2``, ``raise --max-interval``)
+become the ``[options]`` keys (``max_iter``, ``degree = 2``, ``max_interval_s``).
 
 Exit codes: 0 when every case ran, even if some failed as physics (the counts and the
 failed cases are printed); 1 when a case hit an internal error (recorded with its
-traceback; the other cases still run) or a worker process died; 2 for a bad config.
+traceback; the other cases still run) or a worker process died; 2 for a bad config, an
+output folder that cannot be written (read-only, missing parent, ``/proc``, a full disk:
+the message names the file whose write failed and the reason) or a folder in use by
+another sweep; 130 on SIGINT (Ctrl-C) and 143 on SIGTERM.  A signal stops the sweep at
+once, also while IPOPT runs (CasADi then reports "nonipopt exception thrown", which is not
+recorded as a failure): nothing is recorded for the cases that were running, the worker
+processes are killed, and ``--resume`` runs those cases.  A signal that arrives while a
+results line is written is held until the line is whole.
 
 ``--resume`` reads ``results.jsonl`` and skips the cases already recorded as ``ok`` or
 ``failed`` (``error`` cases are run again); a truncated last line (a crash mid-write) is
 cut off and its case re-run; lines of cases no longer in the config are kept in the file
 but left out of the summary.  Without ``--resume`` an existing ``results.jsonl`` is an
-error, so that hours of results are never overwritten by accident.
+error, so that hours of results are never overwritten by accident.  A write that fails
+cuts off what it wrote of its line, so the journal holds whole lines only.
 
 Parallel runs: ``--workers N`` runs the cases in N processes of a
 :class:`concurrent.futures.ProcessPoolExecutor` started with the ``spawn`` method (a fresh
 interpreter per worker; CasADi is not fork-safe in every build, and spawn behaves the same
 on every platform; a script calling :func:`run_sweep` with workers needs the usual
-``if __name__ == "__main__":`` guard).  Each worker's numerical libraries get
-cores // workers threads (THREAD_ENV), so that idle BLAS threads do not steal the other
-workers' cores.  ``--scheduler ADDRESS`` maps the cases onto a Dask distributed cluster
+``if __name__ == "__main__":`` guard), at most two cases per worker queued at a time.
+Each worker's numerical libraries get cores // workers threads (THREAD_ENV), so that idle
+BLAS threads do not steal the other workers' cores.  Workers die with the sweep: on Linux
+the kernel kills them when their parent dies (``PR_SET_PDEATHSIG``), and everywhere a
+watchdog thread exits when the parent is gone, so ``kill -9`` of the sweep leaves no
+worker behind; they ignore SIGINT (the sweep process handles Ctrl-C and kills them).
+``--scheduler ADDRESS`` maps the cases onto a Dask distributed cluster
 (``pip install "dask[distributed]"``; cvtplan must be installed on its workers; start
 them with one thread each, ``dask worker ADDRESS --nthreads 1 --nworkers N``, as cvtplan
 does not rely on CasADi being thread-safe).  Results are written by this process only, as
 they arrive, whatever runs the cases.
 
-Python API: :func:`run_sweep` (returns a :class:`SweepResult`) and :func:`load_sweep`.
+Python API: :func:`run_sweep` (returns a :class:`SweepResult`; raises :class:`Interrupted`, a
+KeyboardInterrupt, on SIGINT/SIGTERM) and :func:`load_sweep`.
 """
 from __future__ import annotations
 

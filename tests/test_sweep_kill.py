@@ -116,7 +116,10 @@ def assert_gone(pids: set, timeout_s: float = 15.0) -> None:
     t0 = time.monotonic()
     while any(alive(p) for p in pids) and time.monotonic() - t0 < timeout_s:
         time.sleep(0.05)
-    assert not [p for p in pids if alive(p)], "processes of the killed sweep are still alive"
+    left = [p for p in pids if alive(p)]
+    for p in left:  # do not leave them behind when the test fails (these are this test's processes)
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"processes of the killed sweep are still alive: {left}"
 
 
 def assert_resumes_to_clean(cfg: Path, clean: dict) -> None:
