@@ -128,6 +128,7 @@ import copy
 import csv
 import dataclasses
 import datetime as _dt
+import errno
 import hashlib
 import importlib
 import io
@@ -987,7 +988,7 @@ class _StopSignals:
     SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None)) if s)
 
     def __init__(self):
-        self.signum, self.depth, self.saved = None, 0, {}
+        self.signum, self.depth, self.saved, self.raised = None, 0, {}, False
 
     def __enter__(self):
         global _STOP
@@ -1009,10 +1010,13 @@ class _StopSignals:
         if self.signum is None:
             self.signum = signum
         if self.depth == 0:
-            raise Interrupted(self.signum)
+            self.check()
 
     def check(self) -> None:
-        if self.signum is not None:
+        """Raise Interrupted once, if a signal came; a second signal then does not cut short
+        the clean-up (killing the workers, releasing the lock), which is bounded."""
+        if self.signum is not None and not self.raised:
+            self.raised = True
             raise Interrupted(self.signum)
 
     @contextlib.contextmanager
@@ -1047,6 +1051,10 @@ except ImportError:  # pragma: no cover - Windows: the pid in the lock file deci
     fcntl = None
 
 
+#: flock errors of file systems without locks (some network file systems).
+_NO_FLOCK = {errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL}
+
+
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -1064,7 +1072,7 @@ class _FolderLock:
     by a dead sweep is taken over (``stale`` is what it held).  Removed when the sweep ends."""
 
     def __init__(self, out: Path):
-        self.path, self.fd, self.stale = out / LOCK, None, None
+        self.path, self.fd, self.stale, self.flock = out / LOCK, None, None, fcntl is not None
 
     def _fail(self, e: OSError):
         raise InputError(f"{self.path}: cannot create the lock file of the output folder "
@@ -1081,12 +1089,19 @@ class _FolderLock:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
             except OSError as e:
                 self._fail(e)
-            if fcntl is None:  # pragma: no cover
+            if not self.flock:  # pragma: no cover
                 self.fd = fd
                 break
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
+            except OSError as e:
+                if not isinstance(e, BlockingIOError) and e.errno in _NO_FLOCK:  # pragma: no cover
+                    self.flock = False  # a file system without locks: the pid in the file decides
+                    self.fd = fd
+                    break
+                if not isinstance(e, BlockingIOError):
+                    os.close(fd)
+                    self._fail(e)
                 os.close(fd)
                 held = self._held_by().split()
                 who = f"pid {held[0]} on {held[1]}" if len(held) >= 2 else "another process"
@@ -1104,7 +1119,7 @@ class _FolderLock:
         old = os.read(self.fd, 4096).decode(errors="replace").strip()
         if old:
             self.stale = old
-            if fcntl is None:  # pragma: no cover
+            if not self.flock:  # pragma: no cover
                 pid = old.split()[0]
                 if pid.isdigit() and int(pid) != os.getpid() and _pid_alive(int(pid)):
                     os.close(self.fd)
@@ -1312,7 +1327,7 @@ def _prepare_out(out: Path) -> bool:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise InputError(f"--out {out}: cannot create the folder ({_os_reason(e)})") from None
+        raise InputError(f"output folder {out}: cannot create it ({_os_reason(e)})") from None
     return True
 
 

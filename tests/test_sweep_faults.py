@@ -237,7 +237,7 @@ def test_a_read_only_file_system_for_a_new_folder(tmp_path, monkeypatch, capsys)
     monkeypatch.setattr(os, "mkdir", mkdir)
     assert main(["sweep", str(cfg), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
-    assert f"--out {tmp_path / 'out'}: cannot create the folder (Read-only file system)" in err
+    assert f"output folder {tmp_path / 'out'}: cannot create it (Read-only file system)" in err
     assert not (tmp_path / "out").exists()
 
 
@@ -264,7 +264,7 @@ def test_an_output_folder_under_proc(tmp_path, capsys):
     cfg = make_project(tmp_path, CONFIG.replace('out = "out"', 'out = "/proc/nope"'))
     assert main(["sweep", str(cfg), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("cvtplan sweep: error: --out /proc/nope: cannot create the folder (") and "\n" not in err
+    assert err.startswith("cvtplan sweep: error: output folder /proc/nope: cannot create it (") and "\n" not in err
     assert not os.path.exists("/proc/nope")
 
 
