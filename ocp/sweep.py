@@ -1012,10 +1012,11 @@ class _StopSignals:
         if self.depth == 0:
             self.check()
 
-    def check(self) -> None:
-        """Raise Interrupted once, if a signal came; a second signal then does not cut short
-        the clean-up (killing the workers, releasing the lock), which is bounded."""
-        if self.signum is not None and not self.raised:
+    def check(self, again: bool = False) -> None:
+        """Raise Interrupted if a signal came, once: a second signal then does not cut short
+        the clean-up (killing the workers, releasing the lock), which is bounded.  ``again``
+        raises it also when it was raised before and swallowed (by CasADi, inside IPOPT)."""
+        if self.signum is not None and (again or not self.raised):
             self.raised = True
             raise Interrupted(self.signum)
 
@@ -1040,7 +1041,7 @@ def _held_signals():
 
 def _raise_if_stopped() -> None:
     if _STOP is not None:
-        _STOP.check()
+        _STOP.check(again=True)
 
 
 # ---- the lock on the output folder ----------------------------------------------------------

@@ -383,3 +383,18 @@ def test_max_interval_option_is_checked(tmp_path, bad):
     make_project(tmp_path)
     with pytest.raises(InputError, match="options.max_interval_s"):
         S.load_sweep({"out": "o", "missions": ["m.csv"], "options": {"max_interval_s": bad}}, base_dir=tmp_path)
+
+
+def test_a_second_signal_does_not_cut_the_clean_up_short(tmp_path, monkeypatch):
+    cfg = make_project(tmp_path)
+    real_release = S._FolderLock.release
+
+    def release(self):
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C again while the sweep cleans up
+        real_release(self)
+
+    monkeypatch.setattr(S._FolderLock, "release", release)
+    with pytest.raises(S.Interrupted):
+        S.run_sweep(cfg, progress=lambda rec, done, total: os.kill(os.getpid(), signal.SIGINT))
+    assert not (tmp_path / "out" / "sweep.lock").exists()
+    assert len(lines_of(tmp_path / "out" / "results.jsonl")) == 1
