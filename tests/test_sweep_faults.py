@@ -17,6 +17,7 @@ import pytest
 import ocp.solve
 from models.errors import InputError
 from ocp import sweep as S
+from ocp import sweep_config
 from ocp.cli import main
 from test_sweep import CONFIG, energies, lines_of, make_project
 
@@ -275,7 +276,7 @@ def test_a_grid_over_the_cap_exits_2_naming_the_axes_before_building_anything(tm
     cfg = make_project(tmp_path, f'out = "out"\nmissions = ["m.csv"]\n[grid]\n"cvt.mass_kg" = [{values}]\n'
                                  f'"robot.base_mass_kg" = [{values}]\n"battery.voltage_V" = [{values}]\n')
     built = []
-    monkeypatch.setattr(S, "_coerced_value", lambda *a: built.append(a))
+    monkeypatch.setattr(sweep_config, "_coerced_value", lambda *a: built.append(a))
     assert main(["sweep", str(cfg)]) == 2
     err = capsys.readouterr().err.strip()
     assert "1,000,000,000 cases" in err and "at most 100,000" in err and "\n" not in err
@@ -286,7 +287,7 @@ def test_a_grid_over_the_cap_exits_2_naming_the_axes_before_building_anything(tm
 
 
 def test_explicit_cases_count_towards_the_cap(monkeypatch, tmp_path):
-    monkeypatch.setattr(S, "MAX_CASES", 5)
+    monkeypatch.setattr(sweep_config, "MAX_CASES", 5)
     cfg = {"out": "o", "missions": ["eod-paper", "patrol"], "grid": {"cvt.mass_kg": [1.0, 2.0]},
            "case": [{"cvt.mass_kg": 0.0}, {"cvt.mass_kg": 0.5, "mission": "patrol"}]}
     with pytest.raises(InputError, match=r"7 cases .*\[\[case\]\]: 2 tables \(3 cases\).*at most 5"):
@@ -303,8 +304,8 @@ def test_a_grid_at_the_cap_is_checked_without_expanding_it(tmp_path, monkeypatch
            "grid": {"cvt.mass_kg": values, "robot.base_mass_kg": [50.0 + i for i in range(100)]}}
     write = make_project(tmp_path)
     built, cases = [], []
-    real_value, real_case = S._coerced_value, S._Cases._grid_case
-    monkeypatch.setattr(S, "_coerced_value", lambda *a: built.append(a[1]) or real_value(*a))
+    real_value, real_case = sweep_config._coerced_value, S._Cases._grid_case
+    monkeypatch.setattr(sweep_config, "_coerced_value", lambda *a: built.append(a[1]) or real_value(*a))
     monkeypatch.setattr(S._Cases, "_grid_case", lambda self, *a: cases.append(a) or real_case(self, *a))
     sw = S.load_sweep(cfg, base_dir=write.parent)
     assert len(sw.cases) == 100_000 and len(built) == 1100 and cases == []
