@@ -399,3 +399,66 @@ def test_a_second_signal_does_not_cut_the_clean_up_short(tmp_path, monkeypatch):
         S.run_sweep(cfg, progress=lambda rec, done, total: os.kill(os.getpid(), signal.SIGINT))
     assert not (tmp_path / "out" / "sweep.lock").exists()
     assert len(lines_of(tmp_path / "out" / "results.jsonl")) == 1
+
+
+# ---- any I/O failure: the output set is complete or absent ---------------------------------
+
+TWO = CONFIG.replace('robot.base_mass_kg = [80.0, 100.0]', 'robot.base_mass_kg = [80.0]')
+
+
+class FailAt:
+    """os.write, os.fsync and os.replace on files under ``root``, counted; the ``k``-th raises
+    OSError(ENOSPC) (k = None: none, only count)."""
+
+    def __init__(self, monkeypatch, root: Path, k: int | None):
+        self.root, self.k, self.n = os.fspath(root), k, 0
+        for name in ("write", "fsync", "replace"):
+            monkeypatch.setattr(os, name, self._wrap(getattr(os, name)))
+
+    def _path(self, x) -> str:
+        return os.readlink(f"/proc/self/fd/{x}") if isinstance(x, int) else os.fspath(x)
+
+    def _wrap(self, real):
+        def f(x, *a):
+            if self._path(x).startswith(self.root):
+                self.n += 1
+                if self.n == self.k:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            return real(x, *a)
+        return f
+
+
+@pytest.mark.slow
+def test_every_io_failure_leaves_the_set_complete_or_absent(tmp_path, monkeypatch, capsys):
+    """Fail each file-system call of a 2-case sweep in turn: exit 2 naming a file, the summary
+    set all there (and right) or none of it, whole lines in results.jsonl, no temporary file,
+    no lock; then --resume finishes it."""
+    cfg = make_project(tmp_path / "count", TWO)
+    with monkeypatch.context() as m:
+        counter = FailAt(m, tmp_path / "count" / "out", None)
+        assert main(["sweep", str(cfg), "--quiet"]) == 0
+    n = counter.n  # 15 here: the lock, 2 lines (write + fsync), 3 files (fsync + rename), ...
+    assert n >= 10
+    for k in range(1, n + 1):
+        cfg = make_project(tmp_path / str(k), TWO)
+        out = tmp_path / str(k) / "out"
+        with monkeypatch.context() as m:
+            FailAt(m, out, k)
+            code = main(["sweep", str(cfg), "--quiet"])
+        err = capsys.readouterr().err
+        assert code == 2 and "No space left on device" in err and str(out) in err, (k, err)
+        names = {p.name for p in out.iterdir()} if out.exists() else set()
+        assert not {x for x in names if x.startswith(".")}, (k, names)  # no temporary file
+        assert "sweep.lock" not in names, k
+        present = [x for x in OUTPUT_SET if x in names]
+        assert present in ([], list(OUTPUT_SET)), (k, present)
+        if "results.jsonl" in names:
+            data = (out / "results.jsonl").read_bytes()
+            assert data == b"" or data.endswith(b"\n"), k
+            assert all(json.loads(x)["status"] == "ok" for x in data.splitlines())
+        if present:  # complete: sweep.json agrees with results.jsonl
+            meta = json.loads((out / "sweep.json").read_text())
+            assert meta["counts"]["ok"] == 2 == len(lines_of(out / "results.jsonl")), k
+        res = S.run_sweep(cfg, resume=True)
+        assert res.counts["ok"] == 2 and all((out / x).exists() for x in OUTPUT_SET), k
+        assert len(lines_of(out / "results.jsonl")) == 2, k
