@@ -437,8 +437,8 @@ def test_every_io_failure_leaves_the_set_complete_or_absent(tmp_path, monkeypatc
     with monkeypatch.context() as m:
         counter = FailAt(m, tmp_path / "count" / "out", None)
         assert main(["sweep", str(cfg), "--quiet"]) == 0
-    n = counter.n  # 15 here: the lock, 2 lines (write + fsync), 3 files (fsync + rename), ...
-    assert n >= 10
+    n = counter.n  # the lock (write, fsync), 2 lines (write, fsync each), 3 files (fsync, rename each)
+    assert n == 2 + 2 * 2 + 3 * 2, n
     for k in range(1, n + 1):
         cfg = make_project(tmp_path / str(k), TWO)
         out = tmp_path / str(k) / "out"
