@@ -39,7 +39,8 @@ more than :data:`MAX_CASES` (100,000) cases is an error naming each axis and its
 The grid is never expanded as a whole: the case list is built lazily, case by case.  A
 parameter section validates its own keys only (no check in :mod:`models.params` spans two
 sections), so the combinations are checked per section: a 1000 x 100 grid over two
-sections is 1,100 checks, not 100,000 (loading such a sweep takes about 0.25 s here).
+sections is about 2,000 checks, not 100,000 (it loads in about 0.3 s here); the
+combinations of keys within one section are each checked (10^5 of them take about 1.5 s).
 
 Case ids
 --------
