@@ -10,11 +10,6 @@ from .plan import PlanOptions, plan
 from .solve import SolverOptions
 
 
-def endurance(res) -> dict:
-    """:meth:`ocp.result.PlanResult.endurance` (kept here for callers of the former function)."""
-    return res.endurance()
-
-
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
@@ -107,7 +102,7 @@ def plan_command(args) -> int:
         raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
     res = plan(mission, params, opts)
     data = res.to_dict()
-    endu = endurance(res) if args.endurance else None
+    endu = res.endurance() if args.endurance else None
     if endu:
         data["endurance"] = endu
     if out_dir is not None and not args.quiet:

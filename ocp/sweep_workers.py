@@ -28,7 +28,6 @@ def run_case(task: dict) -> dict:
     ``params`` a Parameters, ``mission_data`` a Mission and ``options`` a PlanOptions.
     """
     from .plan import plan
-    from .plan_command import endurance
     from .solve import SolverFailure
 
     rec = {"id": task["id"], "mission": task["mission"], "values": task["values"], "status": "ok",
@@ -38,7 +37,7 @@ def run_case(task: dict) -> dict:
     try:
         res = plan(task["mission_data"], task["params"], task["options"])
         rec["plan"] = res.to_dict()
-        rec["endurance"] = endurance(res)
+        rec["endurance"] = res.endurance()
         rec["solver"] = {"status": res.solver.status, "iterations": res.solver.iterations,
                          "solve_s": res.solver.solve_s}
     except (InfeasibleError, ConvergenceError, InputError) as e:

@@ -105,3 +105,26 @@ def test_a_binary_parameter_file_is_named_as_such(place, data, message):
     with pytest.raises(InputError) as e:
         load_params("f.toml")
     assert str(e.value) == message
+
+
+SWEEP = 'missions = ["constant-0.16"]\n\n[grid]\n"cvt.mass_kg" = [2.0, 3.8]\n'
+
+
+def test_a_sweep_file_with_a_bom_loads_as_without(place):
+    from ocp.sweep_config import load_sweep
+
+    (place / "plain.toml").write_text(SWEEP, encoding="utf-8")
+    (place / "bom.toml").write_bytes((BOM + SWEEP).encode("utf-8"))
+    a, b = load_sweep(place / "bom.toml"), load_sweep(place / "plain.toml")
+    assert len(a.cases) == len(b.cases) == 2
+    assert [c.id for c in a.cases] == [c.id for c in b.cases]
+    assert [c.values for c in a.cases] == [{"cvt.mass_kg": 2.0}, {"cvt.mass_kg": 3.8}]
+
+
+@pytest.mark.parametrize("kind", list(NESTED))
+def test_a_deeply_nested_sweep_file_is_one_line_exit_2(place, capsys, kind):
+    (place / "f.toml").write_text(NESTED[kind] + SWEEP)
+    rc, out, err = run(["sweep", "f.toml", "--out", "o"], capsys)
+    assert rc == 2, err
+    assert err.count("\n") == 1 and "f.toml: not valid TOML: nested too deeply" in err, err
+    assert out == "" and not (place / "o").exists()
