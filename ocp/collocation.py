@@ -37,21 +37,31 @@ def collocation_scheme(scheme: str = "radau", degree: int = 3) -> CollocationSch
     tau = np.asarray(ca.collocation_points(degree, scheme), dtype=float)
     nodes = np.concatenate([[0.0], tau])
     d = degree
-    C = np.zeros((d + 1, d))
-    D = np.zeros(d + 1)
-    B = np.zeros(d)
+    # Lagrange basis l_m through the d+1 nodes {0, tau}, by products (no power-basis
+    # coefficients, which lose digits at degree 9): l_m'(z_i) = (w_m / w_i) / (z_i - z_m)
+    # for i != m and l_m'(z_m) = sum_{r != m} 1 / (z_m - z_r), w the barycentric weights.
+    diff = nodes[:, None] - nodes[None, :]
+    np.fill_diagonal(diff, 1.0)
+    w = 1.0 / np.prod(diff, axis=1)
+    deriv = np.empty((d + 1, d + 1))  # deriv[m, i] = l_m'(z_i)
     for m in range(d + 1):
-        coeffs = np.poly1d([1.0])
-        for r in range(d + 1):
-            if r != m:
-                coeffs *= np.poly1d([1.0, -nodes[r]]) / (nodes[m] - nodes[r])
-        D[m] = coeffs(1.0)
-        deriv = np.polyder(coeffs)
-        for j in range(d):
-            C[m, j] = deriv(tau[j])
-        if m > 0:
-            integral = np.polyint(coeffs)
-            B[m - 1] = integral(1.0) - integral(0.0)
+        for i in range(d + 1):
+            deriv[m, i] = (np.sum(1.0 / diff[m, np.arange(d + 1) != m]) if i == m
+                           else (w[m] / w[i]) / (nodes[i] - nodes[m]))
+    C = deriv[:, 1:]
+    D = np.array([np.prod([(1.0 - nodes[r]) / (nodes[m] - nodes[r]) for r in range(d + 1) if r != m])
+                  for m in range(d + 1)])
+    # The quadrature is interpolatory on the d collocation points alone (the start value is
+    # not a point of the integrand): B_j = integral over [0, 1] of the Lagrange polynomial
+    # through tau_1..tau_d that is 1 at tau_j, integrated exactly by d-point Gauss-Legendre.
+    # Exact for polynomials of degree 2d-2 (Radau IIA) or 2d-1 (Gauss-Legendre).  (The basis
+    # through {0, tau} gives the same weights for d >= 2, its weight at 0 vanishing, but 1/2
+    # instead of 1 for Radau degree 1: that halved every energy.)
+    xg, wg = np.polynomial.legendre.leggauss(d)
+    xq, wq = 0.5 * (xg + 1.0), 0.5 * wg
+    B = np.array([np.sum(wq * np.prod([(xq - tau[r]) / (tau[j] - tau[r]) for r in range(d) if r != j]
+                                      + [np.ones_like(xq)], axis=0))
+                  for j in range(d)])
     D[np.abs(D) < 1e-12] = 0.0  # Radau: exactly the last point
     return CollocationScheme(scheme, d, tau, C, D, B)
 
