@@ -24,12 +24,11 @@ from models import powertrain as PT
 from models.design import Configuration, resolve
 from models.errors import InfeasibleError, InputError
 from models.params import Parameters
-from models.terrain import TERRAINS
 
 from . import quasi_static as QS
 from .collocation import collocation_scheme
 from .evaluate import evaluate, spans
-from .problem import MissionData, RatioProblem, point_data
+from .problem import MissionData, RatioProblem, point_data, terrain_arrays
 from .result import DirectResult, NlpSolution, PlanResult, SolverInfo
 from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
 from .transcription import transcribe
@@ -71,61 +70,150 @@ def _binding_limit(cfg: Configuration, v, f, a, ratio) -> str:
     return f"motor current {float(op['motor_current_A']):.1f} A > max_current_A {cfg.motor.max_current_A:g} A"
 
 
-def _best_speed(cfg: Configuration, terrain: str, accel: float, grade: float, asked_m_s: float) -> float:
-    """The drivable speed nearest to the one asked, with this terrain, grade and acceleration.
+#: Spans whose drivable speed is searched (the slow part of a report); spans beyond these
+#: are listed with their times, speeds and binding limit, and ``best_speed_m_s`` None.
+MAX_ANALYSED_SPANS = 20
 
-    Too fast: the top speed.  Too slow (a current limit against the large low-speed force of
-    eq. 1): the slowest drivable speed, found by a scan and an edge search.
+#: Highest speed searched for the drivable speed of a span (m/s).
+_SEARCH_TOP_M_S = 20.0
+
+
+def _edge(pred, inside: np.ndarray, outside: np.ndarray, tol: float, points: int = 65) -> np.ndarray:
+    """Per row, the last point where ``pred`` holds between ``inside`` (true) and ``outside``
+    (false), within ``tol``: :func:`ocp.quasi_static.last_true` for many brackets at once.
+    ``pred`` takes an (S, P) array of speeds and returns (S, P) booleans."""
+    inside, outside = inside.astype(float).copy(), outside.astype(float).copy()
+    frac = np.linspace(0.0, 1.0, points)[None, :]
+    for _ in range(40):
+        live = np.abs(outside - inside) > tol
+        if not live.any():
+            break
+        x = inside[:, None] + (outside - inside)[:, None] * frac
+        ok = np.asarray(pred(x), dtype=bool)
+        ok[:, 0] = True
+        all_ok = ok.all(axis=1)
+        k = np.argmin(ok, axis=1)
+        rows = np.arange(x.shape[0])
+        new_in = np.where(all_ok, outside, x[rows, np.maximum(k - 1, 0)])
+        new_out = np.where(all_ok, outside, x[rows, k])
+        inside = np.where(live, new_in, inside)
+        outside = np.where(live, new_out, outside)
+    return inside
+
+
+def best_speeds(cfg: Configuration, terrains, accels, grades, asked_m_s) -> np.ndarray:
+    """The drivable speed nearest to the one asked, per span (all spans in one search).
+
+    Too fast: the top speed (highest speed at which that acceleration is possible on that
+    terrain and grade, as :func:`ocp.quasi_static.top_speed_m_s`).  Too slow (a current
+    limit against the large low-speed force of eq. 1): the slowest drivable speed, found
+    by a scan and an edge search.  Every step is one vectorised quasi-static call over
+    all spans and speeds together.
     """
-    ter = TERRAINS[terrain]
-    top = QS.top_speed_m_s(cfg, ter, grade, upper_m_s=20.0, accel_m_s2=accel)
-    if top <= 0.0 or asked_m_s >= top:
-        return top
+    accels = np.asarray(accels, float)
+    grades = np.asarray(grades, float)
+    asked = np.asarray(asked_m_s, float)
+    ter = terrain_arrays(list(terrains))
+    S = accels.size
+    if S == 0:
+        return np.zeros(0)
 
-    def feasible(v):
-        return QS.optimal_ratio(cfg, ter, np.asarray(v, dtype=float), accel, grade)[1]
+    def feasible(v, rows=slice(None)):
+        v = np.asarray(v, float)
+        a = np.broadcast_to(accels[rows, None], v.shape)
+        g = np.broadcast_to(grades[rows, None], v.shape)
+        t = _TerrainRows(ter.k_m_s2[rows, None], ter.b_m2_s3[rows, None])
+        f = np.broadcast_to(PT.traction_force_N(cfg, t, v, a, g), v.shape)
+        ok = QS.optimal_ratio_for_force(cfg, v.ravel(), f.ravel(), a.ravel())[1]
+        return ok.reshape(v.shape)
 
-    grid = np.linspace(cfg.robot.standstill_speed_m_s, top, 257)
-    ok = np.asarray(feasible(grid), dtype=bool)
-    first = int(np.argmax(ok))
-    if first == 0:
-        return top
-    return QS.last_true(feasible, float(grid[first]), float(grid[first - 1]), tol=1e-9)
+    n = QS.TOP_SPEED_SCAN_POINTS
+    grid = np.broadcast_to(np.linspace(cfg.robot.low_speed_floor_m_s, _SEARCH_TOP_M_S, n), (S, n))
+    ok = feasible(grid)
+    anyok = ok.any(axis=1)
+    last = n - 1 - np.argmax(ok[:, ::-1], axis=1)
+    top = np.where(last == n - 1, _SEARCH_TOP_M_S, 0.0)
+    inner = anyok & (last < n - 1)
+    if inner.any():
+        idx = np.flatnonzero(inner)
+        top[idx] = _edge(lambda x: feasible(x, idx), grid[idx, last[idx]], grid[idx, last[idx] + 1], 1e-12)
+    top = np.where(anyok, top, 0.0)
+    out = top.copy()
+    slow = (top > 0.0) & (asked < top)
+    if slow.any():
+        idx = np.flatnonzero(slow)
+        g2 = cfg.robot.standstill_speed_m_s + (top[idx, None] - cfg.robot.standstill_speed_m_s) * \
+            np.linspace(0.0, 1.0, n)[None, :]
+        ok2 = feasible(g2, idx)
+        first = np.argmax(ok2, axis=1)
+        edge = first > 0
+        if edge.any():
+            j = idx[edge]
+            fj = first[edge]
+            rows = np.flatnonzero(edge)
+            out[j] = _edge(lambda x: feasible(x, j), g2[rows, fj], g2[rows, fj - 1], 1e-9)
+    return out
 
 
-def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.ndarray, ratio) -> list[dict]:
-    """Spans of infeasible points: times, speed asked, best reachable, binding limit."""
+@dataclass(frozen=True)
+class _TerrainRows:
+    """Table I constants as (S, 1) columns, broadcast against (S, P) speeds."""
+
+    k_m_s2: np.ndarray
+    b_m2_s3: np.ndarray
+
+
+def _best_speed(cfg: Configuration, terrain: str, accel: float, grade: float, asked_m_s: float) -> float:
+    """:func:`best_speeds` for one span."""
+    return float(best_speeds(cfg, [terrain], [accel], [grade], [asked_m_s])[0])
+
+
+def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.ndarray, ratio,
+                      analyse: int = MAX_ANALYSED_SPANS) -> list[dict]:
+    """Spans of infeasible points: times, speed asked, binding limit, and for the first
+    ``analyse`` spans the best reachable speed (None beyond them: the search is the costly
+    part, and a message shows only the first few)."""
     t = _flat(pts.time_s)
     bad = ~_flat(feasible)
     out = []
     k_of_point = np.repeat(np.arange(pts.interval_s.size), pts.time_s.shape[0])
+    speed = _flat(pts.speed_m_s)
+    accel = _flat(pts.accel_m_s2)
+    force = _flat(pts.traction_force_N)
+    ratio_flat = _flat(np.broadcast_to(np.asarray(ratio, float), pts.speed_m_s.shape))
+    standstill = cfg.robot.standstill_speed_m_s
     for i0, i1 in spans(t, bad):
         sl = slice(i0, i1 + 1)
-        v = _flat(pts.speed_m_s)[sl]
-        acc = np.abs(_flat(pts.accel_m_s2)[sl])
+        v = speed[sl]
+        acc = np.abs(accel[sl])
         # the representative point: the fastest, and among near-fastest the steadiest
         near = v >= v.max() * 0.99
         j = i0 + int(np.flatnonzero(near)[np.argmin(acc[near])])
         k = int(k_of_point[j])
-        a = float(_flat(pts.accel_m_s2)[j])
-        grade = float(md.grade_percent[k])
-        terrain = md.terrain[k]
+        a = float(accel[j])
+        k0, k1 = int(k_of_point[i0]), int(k_of_point[i1])
         out.append({
-            "start_s": float(md.time_s[int(k_of_point[i0])]),
-            "end_s": float(md.time_s[int(k_of_point[i1]) + 1]),
+            "start_s": float(md.time_s[k0]),
+            "end_s": float(md.time_s[k1 + 1]),
             "speed_m_s": float(v.max()),
-            "touches_standstill": bool(np.min(md.speed_m_s[int(k_of_point[i0]):int(k_of_point[i1]) + 2])
-                                       < cfg.robot.standstill_speed_m_s),
-            "best_speed_m_s": _best_speed(cfg, terrain, a, grade, float(v.max())),
-            "terrain": terrain, "grade_percent": grade, "accel_m_s2": a,
-            "limit": _binding_limit(cfg, float(_flat(pts.speed_m_s)[j]), float(_flat(pts.traction_force_N)[j]),
-                                    a, float(_flat(np.asarray(ratio))[j]) if np.ndim(ratio) else float(ratio)),
+            "touches_standstill": bool(np.min(md.speed_m_s[k0:k1 + 2]) < standstill),
+            "best_speed_m_s": None,
+            "terrain": md.terrain[k], "grade_percent": float(md.grade_percent[k]), "accel_m_s2": a,
+            "limit": _binding_limit(cfg, float(speed[j]), float(force[j]), a, float(ratio_flat[j])),
         })
+    head = out[:analyse]
+    if head:
+        best = best_speeds(cfg, [s["terrain"] for s in head], [s["accel_m_s2"] for s in head],
+                           [s["grade_percent"] for s in head], [s["speed_m_s"] for s in head])
+        for s, b in zip(head, best, strict=True):
+            s["best_speed_m_s"] = float(b)
     return out
 
 
 def _span_advice(s: dict) -> str:
     """What the user can change for one infeasible span."""
+    if s["best_speed_m_s"] is None:
+        return "slow the mission down there or relax a limit"
     if s["best_speed_m_s"] <= 0.0:
         if s["accel_m_s2"] > 0:
             return f"no speed allows accelerating at {s['accel_m_s2']:.2g} m/s^2 here: accelerate more gently"
@@ -196,6 +284,32 @@ def initial_ratio(cvt: Configuration, md: MissionData, given: float | None = Non
     return float(QS.optimal_ratio_for_force(cvt, np.array([md.speed_m_s[0]]), np.array([f0]), 0.0)[0][0])
 
 
+def _intervals_needed(h: np.ndarray, refine: int, max_interval_s: float) -> int:
+    return int(np.sum(np.maximum(refine, np.ceil(h / max_interval_s - 1e-9))))
+
+
+def _too_many_intervals_hint(h: np.ndarray, options: PlanOptions) -> str:
+    """What would bring the interval count under MAX_INTERVALS; only options that would help.
+
+    The mission's own samples are always kept, so a longer maximum interval helps only
+    while the count with no splitting at all (``refine`` per sample) is within the cap.
+    """
+    if _intervals_needed(h, options.refine, np.inf) > MAX_INTERVALS:
+        if options.refine > 1 and h.size <= MAX_INTERVALS:
+            return (f"lower refine (plan --refine) to at most {MAX_INTERVALS // h.size}, or plan a "
+                    "shorter mission")
+        return (f"the mission has {h.size} intervals between its own samples: split it into shorter "
+                f"missions or resample it at a coarser time step (mission import --dt)")
+    lo, hi = float(options.max_interval_s), float(np.max(h))  # hi always fits (count = refine * N)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if _intervals_needed(h, options.refine, mid) > MAX_INTERVALS:
+            lo = mid
+        else:
+            hi = mid
+    return f"raise max_interval_s (plan --max-interval) to at least {hi * (1 + 1e-9):.4g} s, or plan a shorter mission"
+
+
 def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> PlanResult:
     """Optimal CVT schedule over ``mission`` and direct drive on the same mission."""
     if params.robot.regenerative_braking:
@@ -210,11 +324,11 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
         raise InputError(f"max interval {options.max_interval_s!r} s: must be > 0")
     n_given = md.time_s.size - 1
     h = np.diff(md.time_s)
-    n_split = int(np.sum(np.maximum(options.refine, np.ceil(h / options.max_interval_s - 1e-9))))
+    n_split = _intervals_needed(h, options.refine, options.max_interval_s)
     if n_split > MAX_INTERVALS:
         raise InputError(f"the mission would need {n_split} collocation intervals ({md.duration_s:g} s at "
                          f"most {options.max_interval_s:g} s each, refine {options.refine}); at most "
-                         f"{MAX_INTERVALS} are planned: raise --max-interval or plan a shorter mission")
+                         f"{MAX_INTERVALS} are planned: {_too_many_intervals_hint(h, options)}")
     md = md.refined(options.refine, options.max_interval_s)
     if md.time_s.size - 1 != n_given:
         _log(options, f"cvtplan: {n_given} mission intervals split into {md.time_s.size - 1} "
