@@ -66,50 +66,67 @@ def collocation_scheme(scheme: str = "radau", degree: int = 3) -> CollocationSch
     return CollocationScheme(scheme, d, tau, C, D, B)
 
 
-class Layout:
-    """Named blocks of a decision vector; the vector is their concatenation.
-
-    Each block is an MX symbol of a fixed shape; ``vector`` stacks them (column-major),
-    ``split`` turns a numeric vector back into named arrays.  No caller ever indexes the
-    vector by position.
-    """
+class _Blocks:
+    """Named blocks of a vector (column-major each, concatenated in order of addition)."""
 
     def __init__(self):
-        self._blocks: dict[str, ca.MX] = {}
+        self._shapes: dict[str, tuple[int, int]] = {}
 
-    def add(self, name: str, rows: int, cols: int) -> ca.MX:
-        sym = ca.MX.sym(name, rows, cols)
-        self._blocks[name] = sym
-        return sym
+    def _add_shape(self, name: str, rows: int, cols: int) -> None:
+        if name in self._shapes:
+            raise ValueError(f"block {name!r} added twice")
+        self._shapes[name] = (rows, cols)
 
     @property
     def names(self):
-        return list(self._blocks)
+        return list(self._shapes)
 
     def shape(self, name):
-        return self._blocks[name].shape
-
-    @property
-    def vector(self) -> ca.MX:
-        return ca.vertcat(*[ca.vec(b) for b in self._blocks.values()])
+        return self._shapes[name]
 
     @property
     def size(self) -> int:
-        return sum(b.numel() for b in self._blocks.values())
+        return sum(r * c for r, c in self._shapes.values())
+
+    def indices(self, name: str) -> np.ndarray:
+        """Positions of the block's entries in the vector, in the block's shape."""
+        start = 0
+        for nm, (r, c) in self._shapes.items():
+            if nm == name:
+                return start + np.arange(r * c).reshape((r, c), order="F")
+            start += r * c
+        raise KeyError(name)
 
     def stack(self, values: dict[str, np.ndarray]) -> np.ndarray:
         """Concatenate per-block numeric arrays (broadcast to each block's shape)."""
         parts = []
-        for name, b in self._blocks.items():
-            arr = np.broadcast_to(np.asarray(values[name], dtype=float), b.shape)
+        for name, shape in self._shapes.items():
+            arr = np.broadcast_to(np.asarray(values[name], dtype=float), shape)
             parts.append(np.asarray(arr).reshape(-1, order="F"))
         return np.concatenate(parts)
 
     def split(self, vector) -> dict[str, np.ndarray]:
         out, start = {}, 0
         v = np.asarray(vector, dtype=float).ravel()
-        for name, b in self._blocks.items():
-            n = b.numel()
-            out[name] = v[start:start + n].reshape(b.shape, order="F")
-            start += n
+        for name, (r, c) in self._shapes.items():
+            out[name] = v[start:start + r * c].reshape((r, c), order="F")
+            start += r * c
         return out
+
+
+class Layout(_Blocks):
+    """Named blocks of a decision vector; the vector is their concatenation.
+
+    ``split`` turns a numeric vector back into named arrays, ``indices`` gives a block's
+    positions (for building index maps).  No caller ever indexes the vector by position.
+    """
+
+    def add(self, name: str, rows: int, cols: int) -> None:
+        self._add_shape(name, rows, cols)
+
+
+class RowLayout(_Blocks):
+    """Named blocks of constraint rows (e.g. ``voltage`` at every point), read by name."""
+
+    def add(self, name: str, rows: int, cols: int) -> None:
+        self._add_shape(name, rows, cols)

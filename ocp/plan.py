@@ -373,8 +373,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     problem = RatioProblem(cvt)
     ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :], initial_ratio=float(x_knots[0]))
     i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
-    guess = {"ratio_start": x_knots[None, :], "ratio": xc0, "ratio_rate_per_s": u0[None, :],
-             "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
+    guess = {"ratio": x_knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
 
     # 6. transcribe and solve
     _log(options, f"cvtplan: building the collocation NLP ({options.scheme} degree {options.degree})")
@@ -397,10 +396,10 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     if not out.success:
         raise SolverFailure(describe_status(out.status, options.solver.max_iter)
                             + _violation_summary(tr, out, md, pts), out)
-    sol = tr.layout.split(out.x)
-    knots = sol["ratio_start"].ravel()
-    rate = sol["ratio_rate_per_s"].ravel()
-    ev = evaluate(cvt, scheme, pts, sol["ratio"], rate[None, :], initial_ratio=float(knots[0]))
+    knots = tr.layout.split(out.x)["ratio"].ravel()
+    rate = np.diff(knots) / pts.interval_s
+    xc = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
+    ev = evaluate(cvt, scheme, pts, xc, rate[None, :], initial_ratio=float(knots[0]))
     _log(options, f"cvtplan: IPOPT {out.status} in {out.iterations} iterations, {out.solve_s:.2f} s")
     return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
                       knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
@@ -428,10 +427,7 @@ def plan_profile(time_s, speed_m_s, terrain="asphalt", grade_percent=0.0, params
 
 def _violation_summary(tr, out, md: MissionData, pts) -> str:
     """Where the last iterate breaks a limit, in time spans (for an infeasible solve)."""
-    a, b = tr.constraint_groups["path"]
-    d = tr.scheme.degree
-    g = out.g[a:b].reshape(4, d, tr.n_intervals, order="F")  # rows: current, voltage, +log, -log
-    viol_v = g[1] > 1e-6
+    viol_v = tr.rows.split(out.g)["voltage"] > 1e-6
     if not viol_v.any():
         return ""
     t = _flat(pts.time_s)

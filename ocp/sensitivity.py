@@ -96,7 +96,10 @@ def _lagrangian(params: Parameters, res, x, lam_x, lam_g, sign_bounds):
     fg = ca.Function("fg", [tr.nlp["x"]], [tr.nlp["f"], tr.nlp["g"]])
     f, g = fg(x)
     active = np.where(sign_bounds > 0, tr.ubx, tr.lbx)
-    return float(f) + float(np.dot(lam_g, np.asarray(g).ravel())), active
+    # constraint rows whose bounds are parameters (the ratio-rate row): lam_g' g - lam_g' bound
+    g_bound = np.where(lam_g > 0, tr.ubg, tr.lbg)
+    g_bound = np.where(np.isfinite(g_bound) & (lam_g != 0), g_bound, 0.0)
+    return float(f) + float(np.dot(lam_g, np.asarray(g).ravel() - g_bound)), active
 
 
 def sensitivities(res, names=None, rel_step: float = 1e-4, progress=None) -> list[Sensitivity]:

@@ -37,6 +37,10 @@ class SolverOptions:
     mu_strategy: str = "adaptive"
     expand: bool = False
     progress: bool = False
+    #: "blocks": IPOPT gets the per-interval derivative blocks built by
+    #: :func:`ocp.transcription.build_nlp` (the default, fastest); "casadi": CasADi
+    #: differentiates the mapped graph itself (the reference path, same optimum).
+    derivatives: str = "blocks"
 
 
 @dataclass(frozen=True)
@@ -103,9 +107,9 @@ def describe_status(status: str, max_iter: int) -> str:
     return f"IPOPT returned {status.replace('_', ' ').lower()}: {advice.format(max_iter=max_iter)}"
 
 
-def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
-    t0 = time.perf_counter()
-    ipopt = {
+def ipopt_options(options: SolverOptions) -> dict:
+    """IPOPT's options for this problem (the defaults are kept where they measured best)."""
+    return {
         "max_iter": options.max_iter,
         "tol": options.tol,
         "linear_solver": options.linear_solver,
@@ -116,24 +120,47 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOut
         # an "acceptable" stop must still meet the limits: constraints are scaled to order 1
         "acceptable_constr_viol_tol": 1e-6,
     }
-    opts = {"ipopt": ipopt, "print_time": False, "expand": options.expand, "error_on_fail": False}
+
+
+def _solver(tr: Transcription, options: SolverOptions):
+    """The IPOPT solver object for this NLP structure and these options, created once and
+    kept with the structure (its numbers are parameters and bounds, passed per call)."""
+    st = tr.structure
+    key = (options.max_iter, options.tol, options.linear_solver, options.mu_strategy, options.expand,
+           options.progress, options.derivatives)
+    if key in st.solvers:
+        return st.solvers[key]
+    if options.derivatives not in ("blocks", "casadi"):
+        raise ValueError(f"derivatives {options.derivatives!r}: must be 'blocks' or 'casadi'")
+    opts = {"ipopt": ipopt_options(options), "print_time": False, "expand": options.expand,
+            "error_on_fail": False, **(st.functions if options.derivatives == "blocks" else {})}
+    cb = None
     if options.progress:
         cb = _Progress(tr.layout.size, int(tr.lbg.size), tr.objective_scale_J)
         opts["iteration_callback"] = cb
-    solver = ca.nlpsol("ocp", "ipopt", tr.nlp, opts)
+    st.solvers[key] = (ca.nlpsol("ocp", "ipopt", st.nlp, opts), cb)
+    return st.solvers[key]
+
+
+def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
+    t0 = time.perf_counter()
+    solver, cb = _solver(tr, options)
+    if cb is not None:  # a reused solver: this mission's scale, counting from zero
+        cb.scale_J, cb.count = tr.objective_scale_J, 0
     setup = time.perf_counter() - t0
     t1 = time.perf_counter()
     if options.progress:
         print(f"  IPOPT: {tr.layout.size} variables, {tr.lbg.size} constraints", file=sys.stderr)
         sys.stderr.flush()
-    sol = solver(x0=x0, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
+    sol = solver(x0=x0, p=tr.p, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
     solve_s = time.perf_counter() - t1
     st = solver.stats()
     status = st.get("return_status", "unknown")
     return SolveOutcome(
         x=np.asarray(sol["x"]).ravel(), g=np.asarray(sol["g"]).ravel(),
         lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(),
-        objective=float(sol["f"]) * tr.objective_scale_J, status=status,
+        objective=float(sol["f"]) * tr.objective_scale_J,
+        status=status,
         success=bool(st.get("success", False)) and status in SUCCESS,
         iterations=int(st.get("iter_count", -1)), solve_s=solve_s, setup_s=setup,
         variables=tr.layout.size, constraints=int(tr.lbg.size))

@@ -1,12 +1,27 @@
 """Direct-collocation transcription of :class:`ocp.problem.RatioProblem` into an NLP.
 
-The mission's own time grid gives the N intervals.  Per interval k the decision
-variables are the ratio at its start x_k, the ratio at the d collocation points X_kj, one
-piecewise-constant rate u_k (so the rate bound holds everywhere, not only at points),
-and the epigraph variables S_kj, I+_kj.  One interval's equations are a single SX
-function, mapped over all N intervals (``casadi.Function.map``) and called once on the
-matrices of decision variables, so building the NLP costs O(1) Python work and the graph
-has one node per block instead of one per interval (../shared/PERFORMANCE.md).
+The mission's own time grid gives the N intervals.  The ratio is continuous and piecewise
+linear: with one constant rate u_k per interval (so the rate bound holds everywhere, not
+only at points), x' = u makes the ratio exactly linear on each interval, so the condensed
+formulation keeps only what is not an explicit function of something else:
+
+  * the knot ratios x_k (N+1); the rate u_k = (x_{k+1} - x_k) / h_k and the ratio at the
+    collocation points x_k + tau_j (x_{k+1} - x_k) are expressions, not variables (the
+    collocation equations of x' = u are then satisfied exactly, for every scheme);
+  * the epigraph variables S_kj (>= |ln GR|) and I+_kj (>= I, >= 0) at the d points.
+
+Interval k sees only its local variables w_k = (x_k, x_{k+1}, S_k, I+_k) and its data
+(h_k and the speed, acceleration, traction force and moving flag at its points), which
+are NLP *parameters*, not numbers baked into the graph: one NLP serves every mission of
+the same length and scheme for one robot (:func:`cached_nlp`).  One interval is one SX
+function; its constraint Jacobian, objective gradient and Lagrangian Hessian are built
+once, symbolically, on that small block, mapped over the N intervals
+(``casadi.Function.map``) and scattered into the global sparse matrices by constant
+index maps.  IPOPT gets these as ``grad_f``/``jac_g``/``hess_lag``, so CasADi never
+differentiates the mapped graph (SX speed per evaluation without ``expand``'s setup).
+
+Constraint rows are named (:class:`RowLayout`: ``current``, ``voltage``, ``log_upper``,
+``log_lower`` per point, ``rate`` per interval) and read by name.
 """
 from __future__ import annotations
 
@@ -16,109 +31,261 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .collocation import CollocationScheme, Layout
+from .collocation import CollocationScheme, Layout, RowLayout
 from .problem import PointData, RatioProblem
-
-
-@dataclass
-class Transcription:
-    """An NLP ready for ``nlpsol`` plus what is needed to read its solution back."""
-
-    nlp: dict
-    layout: Layout
-    lbx: np.ndarray
-    ubx: np.ndarray
-    lbg: np.ndarray
-    ubg: np.ndarray
-    objective_scale_J: float
-    n_intervals: int
-    scheme: CollocationScheme
-    build_s: float
-    constraint_groups: dict  # name -> (start, stop) rows in g, for diagnosing infeasibility
-
-
-def interval_function(problem: RatioProblem, scheme: CollocationScheme) -> ca.Function:
-    """One interval's collocation residuals, continuity end value, path constraints, energy."""
-    d = scheme.degree
-    x0 = ca.SX.sym("x0")
-    xc = ca.SX.sym("xc", d)
-    u = ca.SX.sym("u")
-    s = ca.SX.sym("s", d)
-    ip = ca.SX.sym("ip", d)
-    data = ca.SX.sym("data", 4, d)
-    h = ca.SX.sym("h")
-    point = problem.point_function()
-    xs = ca.vertcat(x0, xc)
-    col, g, energy = [], [], 0
-    for j in range(d):
-        # x' = u: sum_m C[m, j] x_m = h u
-        col.append(ca.dot(ca.DM(scheme.C[:, j]), xs) - h * u)
-        gj, rate = point(xc[j], u, s[j], ip[j], data[:, j])
-        g.append(gj)
-        energy += scheme.B[j] * h * rate
-    x_end = ca.dot(ca.DM(scheme.D), xs)
-    return ca.Function(
-        "interval", [x0, xc, u, s, ip, data, h],
-        [ca.vertcat(*col), x_end, ca.vertcat(*g), energy],
-        ["x0", "xc", "u", "s", "ip", "data", "h"], ["col", "x_end", "g", "energy"])
-
 
 #: Weight of the ratio-rate regularisation, relative to the energy scale, per (1/s)^2 s
 #: over the mission duration.  It only decides where the energy is indifferent to the
 #: ratio (standstill, coasting); its effect on the energy is tested to stay < 0.01 %.
 RATE_REGULARISATION = 1e-2
 
+#: Path-constraint rows per collocation point, in the order of ``RatioProblem.point_function``.
+POINT_ROWS = ("current", "voltage", "log_upper", "log_lower")
+#: Data per collocation point, in the order of ``RatioProblem.point_function``'s ``data``.
+POINT_DATA = ("speed_m_s", "accel_m_s2", "traction_force_N", "moving")
+
+#: How many NLPs (graphs and IPOPT solver objects) have been built in this process: a
+#: sweep of cases of one mission and robot builds one (tests count it).
+BUILD_COUNT = 0
+
+
+@dataclass
+class Nlp:
+    """The structure of one NLP: everything that does not depend on the numbers.
+
+    ``functions`` are the CasADi functions IPOPT needs (nlp, grad_f, jac_g, hess_lag),
+    all functions of (x, p); ``solvers`` caches IPOPT solver objects per option set.
+    """
+
+    layout: Layout
+    rows: RowLayout
+    n_intervals: int
+    scheme: CollocationScheme
+    n_params: int
+    nlp: dict
+    functions: dict
+    build_s: float
+    solvers: dict
+
+
+@dataclass
+class Transcription:
+    """An NLP ready for ``nlpsol`` plus its numbers: parameter values and bounds."""
+
+    structure: Nlp
+    p: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    objective_scale_J: float
+    build_s: float
+
+    @property
+    def layout(self) -> Layout:
+        return self.structure.layout
+
+    @property
+    def rows(self) -> RowLayout:
+        return self.structure.rows
+
+    @property
+    def n_intervals(self) -> int:
+        return self.structure.n_intervals
+
+    @property
+    def scheme(self) -> CollocationScheme:
+        return self.structure.scheme
+
+    @property
+    def nlp(self) -> dict:
+        """{x, f, g} with this transcription's parameter values substituted (MX)."""
+        s = self.structure.nlp
+        f, g = ca.substitute([s["f"], s["g"]], [s["p"]], [ca.DM(self.p)])
+        return {"x": s["x"], "f": f, "g": g}
+
+
+def _local_function(problem: RatioProblem, scheme: CollocationScheme) -> ca.Function:
+    """One interval: local variables w = (x_a, x_b, S, I+), data q = (h, point data), and the
+    two weights (1/energy scale, regularisation / duration) -> (rows, objective)."""
+    d = scheme.degree
+    xa, xb = ca.SX.sym("xa"), ca.SX.sym("xb")
+    s = ca.SX.sym("s", d)
+    ip = ca.SX.sym("ip", d)
+    h = ca.SX.sym("h")
+    data = ca.SX.sym("data", len(POINT_DATA), d)
+    weights = ca.SX.sym("weights", 2)
+    point = problem.point_function()
+    u = (xb - xa) / h
+    rows = {name: [] for name in POINT_ROWS}
+    energy = 0
+    for j in range(d):
+        xj = xa + float(scheme.tau[j]) * (xb - xa)
+        gj, rate = point(xj, u, s[j], ip[j], data[:, j])
+        for i, name in enumerate(POINT_ROWS):
+            rows[name].append(gj[i])
+        energy += float(scheme.B[j]) * h * rate
+    g = ca.vertcat(*[r for name in POINT_ROWS for r in rows[name]], u)
+    f = weights[0] * energy + weights[1] * h * u**2
+    w = ca.vertcat(xa, xb, s, ip)
+    q = ca.vertcat(h, ca.vec(data))
+    return ca.Function("interval", [w, q, weights], [g, f], ["w", "q", "weights"], ["g", "f"])
+
+
+def _scatter(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
+    """Sparsity of the entries (rows, cols) (duplicates summed) and the constant matrix
+    that sums the entries' values into that sparsity's nonzeros."""
+    key = cols.astype(np.int64) * nrow + rows
+    uniq, inv = np.unique(key, return_inverse=True)
+    r, c = (uniq % nrow).astype(int), (uniq // nrow).astype(int)
+    colind = np.searchsorted(c, np.arange(ncol + 1)).astype(int)
+    sp = ca.Sparsity(nrow, ncol, colind.tolist(), r.tolist())
+    summing = ca.DM(ca.Sparsity.triplet(uniq.size, key.size, inv.astype(int).tolist(),
+                                        list(range(key.size))), 1.0)
+    return sp, summing
+
+
+def build_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> Nlp:
+    """The NLP structure for ``n`` intervals (no mission numbers in it)."""
+    global BUILD_COUNT
+    t0 = time.perf_counter()
+    d = scheme.degree
+    lay = Layout()
+    lay.add("ratio", 1, n + 1)
+    lay.add("log_ratio_magnitude", d, n)
+    lay.add("current_scaled", d, n)
+    rows = RowLayout()
+    for name in POINT_ROWS:
+        rows.add(name, d, n)
+    rows.add("rate", 1, n)
+    nx, ng = lay.size, rows.size
+
+    # local -> global index maps (named blocks; no offsets computed by hand)
+    knot = lay.indices("ratio")[0]
+    iw = np.vstack([knot[:-1], knot[1:], lay.indices("log_ratio_magnitude"),
+                    lay.indices("current_scaled")])                       # (nw, n)
+    ig = np.vstack([rows.indices(name) for name in POINT_ROWS] + [rows.indices("rate")])  # (ngl, n)
+    nw, ngl = iw.shape[0], ig.shape[0]
+    nq = 1 + len(POINT_DATA) * d
+
+    loc = _local_function(problem, scheme)
+    w, q, wt = loc.sx_in()
+    g_loc, f_loc = loc(w, q, wt)
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", ngl)
+    jac = ca.jacobian(g_loc, w)
+    grad = ca.gradient(f_loc, w)
+    hess = ca.triu(ca.hessian(lam_f * f_loc + ca.dot(lam_g, g_loc), w)[0])
+    jsp, hsp = jac.sparsity(), hess.sparsity()
+    # one block function per derivative, each mapped on its own (a g evaluation does not
+    # compute Hessians)
+    loc_jac = ca.Function("interval_jac", [w, q, wt], [g_loc, ca.vertcat(*jac.nonzeros())])
+    loc_grad = ca.Function("interval_grad", [w, q, wt], [f_loc, grad])
+    loc_hess = ca.Function("interval_hess", [w, q, wt, lam_f, lam_g], [ca.vertcat(*hess.nonzeros())])
+
+    x = ca.MX.sym("x", nx)
+    p = ca.MX.sym("p", nq * n + 2)
+    lf = ca.MX.sym("lam_f")
+    lg = ca.MX.sym("lam_g", ng)
+    W = ca.reshape(x[iw.ravel(order="F").tolist()], nw, n)
+    Q = ca.reshape(p[:nq * n], nq, n)
+    WT = p[nq * n:]
+    LG = ca.reshape(lg[ig.ravel(order="F").tolist()], ngl, n)
+    G, F = loc.map(n, "serial")(W, Q, WT)
+    G2, JNZ = loc_jac.map(n, "serial")(W, Q, WT)
+    F2, GR = loc_grad.map(n, "serial")(W, Q, WT)
+    HNZ = loc_hess.map(n, "serial")(W, Q, WT, lf, LG)
+    # global row r of g is local row ig^-1(r)
+    order = np.empty(ng, dtype=int)
+    order[ig.ravel(order="F")] = np.arange(ng)
+    g = ca.vec(G)[order.tolist()]
+    f = ca.sum2(F)
+    g2 = ca.vec(G2)[order.tolist()]
+    f2 = ca.sum2(F2)
+
+    # gradient: knots are shared by two intervals, so entries sum
+    gsp, gsum = _scatter(nx, 1, iw.ravel(order="F"), np.zeros(nw * n, dtype=int))
+    grad_f = ca.MX(gsp, ca.mtimes(gsum, ca.vec(GR)))
+    # Jacobian: each local nonzero (r, c) of interval k is global (ig[r, k], iw[c, k])
+    jr, jc = (np.array(a) for a in jsp.get_triplet())
+    jrows = ig[jr[:, None], np.arange(n)[None, :]].ravel(order="F")
+    jcols = iw[jc[:, None], np.arange(n)[None, :]].ravel(order="F")
+    jsp_g, jsum = _scatter(ng, nx, jrows, jcols)
+    jac_g = ca.MX(jsp_g, ca.mtimes(jsum, ca.vec(JNZ)))
+    # Hessian (upper triangle): local (a, b) -> global (min, max); shared knots sum
+    hr, hc = (np.array(a) for a in hsp.get_triplet())
+    ga = iw[hr[:, None], np.arange(n)[None, :]].ravel(order="F")
+    gb = iw[hc[:, None], np.arange(n)[None, :]].ravel(order="F")
+    hsp_g, hsum = _scatter(nx, nx, np.minimum(ga, gb), np.maximum(ga, gb))
+    hess_l = ca.MX(hsp_g, ca.mtimes(hsum, ca.vec(HNZ)))
+
+    functions = {
+        "grad_f": ca.Function("cvt_grad_f", [x, p], [f2, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("cvt_jac_g", [x, p], [g2, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("cvt_hess_lag", [x, p, lf, lg], [hess_l],
+                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
+    }
+    nlp = {"x": x, "p": p, "f": f, "g": g}
+    BUILD_COUNT += 1
+    return Nlp(lay, rows, n, scheme, nq * n + 2, nlp, functions, time.perf_counter() - t0, {})
+
+
+_CACHE: dict = {}
+#: NLP structures kept for reuse (each holds its IPOPT solvers; ~10 kB per interval).
+CACHE_SIZE = 4
+
+
+def cached_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> tuple[Nlp, bool]:
+    """The NLP for this robot, scheme and interval count, built once (least recently used
+    of :data:`CACHE_SIZE` kept).  Returns (nlp, built now)."""
+    key = (repr(problem.cfg), problem.current_scale_A, scheme.scheme, scheme.degree, n)
+    hit = _CACHE.pop(key, None)
+    built = hit is None
+    if built:
+        hit = build_nlp(problem, scheme, n)
+    _CACHE[key] = hit
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    return hit, built
+
+
+def clear_cache() -> None:
+    _CACHE.clear()
+
 
 def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
                energy_scale_J: float, rate_regularisation: float = RATE_REGULARISATION,
-               initial_ratio: float | None = None) -> Transcription:
-    """Build the NLP for the collocation points ``pts`` (from :func:`ocp.problem.point_data`).
+               initial_ratio: float | None = None, reuse: bool = True) -> Transcription:
+    """The NLP for the collocation points ``pts`` (from :func:`ocp.problem.point_data`).
 
     Objective: energy / energy_scale_J + w * sum_k h_k u_k^2 / T, with T the duration.
     """
     t0 = time.perf_counter()
     d = scheme.degree
     n = pts.interval_s.size
-    lay = Layout()
-    X0 = lay.add("ratio_start", 1, n + 1)
-    XC = lay.add("ratio", d, n)
-    U = lay.add("ratio_rate_per_s", 1, n)
-    S = lay.add("log_ratio_magnitude", d, n)
-    IP = lay.add("current_scaled", d, n)
-
-    data = np.stack([pts.speed_m_s, pts.accel_m_s2, pts.traction_force_N, pts.moving], axis=0)
-    # the mapped function takes (4, d) per interval; map stacks intervals horizontally
-    data_h = ca.DM(data.transpose(0, 2, 1).reshape(4, n * d))
-    fmap = interval_function(problem, scheme).map(n, "serial")
-    col, x_end, g_path, energy = fmap(X0[:, :n], XC, U, S, IP, data_h, ca.DM(pts.interval_s).T)
-
-    cont = X0[:, 1:] - x_end
-    g = ca.vertcat(ca.vec(col), ca.vec(cont), ca.vec(g_path))
-    groups = {}
-    r = 0
-    for name, size in (("collocation", d * n), ("continuity", n), ("path", 4 * d * n)):
-        groups[name] = (r, r + size)
-        r += size
-    lbg = np.concatenate([np.zeros(d * n), np.zeros(n), np.full(4 * d * n, -np.inf)])
-    ubg = np.zeros(g.shape[0])
+    if reuse:
+        st, built = cached_nlp(problem, scheme, n)
+    else:
+        st, built = build_nlp(problem, scheme, n), True
+    data = np.stack([getattr(pts, name) for name in POINT_DATA], axis=0)   # (4, d, n)
+    q = np.vstack([pts.interval_s[None, :], data.reshape(len(POINT_DATA) * d, n, order="F")])
+    duration = float(np.sum(pts.interval_s))
+    p = np.concatenate([q.ravel(order="F"), [1.0 / energy_scale_J, rate_regularisation / duration]])
 
     rmin, rmax = problem.ratio_bounds
     rate = problem.max_rate if np.isfinite(problem.max_rate) else np.inf
     imax = problem.cfg.motor.max_current_A / problem.current_scale_A
     # the initial ratio is given (see ocp.problem); None leaves it free
-    start_lb, start_ub = np.full((1, n + 1), rmin), np.full((1, n + 1), rmax)
+    knot_lb, knot_ub = np.full((1, n + 1), rmin), np.full((1, n + 1), rmax)
     if initial_ratio is not None:
-        start_lb[0, 0] = start_ub[0, 0] = initial_ratio
-    lb = {"ratio_start": start_lb, "ratio": rmin, "ratio_rate_per_s": -rate,
-          "log_ratio_magnitude": 0.0, "current_scaled": 0.0}
-    ub = {"ratio_start": start_ub, "ratio": rmax, "ratio_rate_per_s": rate,
-          "log_ratio_magnitude": problem.log_bound, "current_scaled": imax}
+        knot_lb[0, 0] = knot_ub[0, 0] = initial_ratio
     # Standstill points: motors off, current fixed at zero.
-    ub_i = np.where(pts.moving > 0, imax, 0.0)
-    ub["current_scaled"] = ub_i
-    duration = float(np.sum(pts.interval_s))
-    h_row = ca.DM(pts.interval_s).T
-    f = ca.sum2(energy) / energy_scale_J + rate_regularisation * ca.sum2(h_row * U**2) / duration
-    nlp = {"x": lay.vector, "f": f, "g": g}
-    return Transcription(nlp, lay, lay.stack(lb), lay.stack(ub), lbg, ubg, energy_scale_J, n,
-                         scheme, time.perf_counter() - t0, groups)
+    lb = {"ratio": knot_lb, "log_ratio_magnitude": 0.0, "current_scaled": 0.0}
+    ub = {"ratio": knot_ub, "log_ratio_magnitude": problem.log_bound,
+          "current_scaled": np.where(pts.moving > 0, imax, 0.0)}
+    lg = {name: -np.inf for name in POINT_ROWS} | {"rate": -rate}
+    ug = {name: 0.0 for name in POINT_ROWS} | {"rate": rate}
+    lay, rows = st.layout, st.rows
+    build_s = (st.build_s if built else 0.0) + time.perf_counter() - t0
+    return Transcription(st, p, lay.stack(lb), lay.stack(ub), rows.stack(lg), rows.stack(ug),
+                         energy_scale_J, build_s)
