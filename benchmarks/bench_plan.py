@@ -1,12 +1,14 @@
 """Benchmark the planner: build and solve times, IPOPT iterations, against a baseline.
 
-    python benchmarks/bench_plan.py [--repeats 3] [--skip-6h]
+    python benchmarks/bench_plan.py [--repeats 3] [--hours 0.1667,1,6,24]
 
 Missions of 10 min, 1 h and 6 h at 1 s samples (a deterministic stop-and-go profile on
 asphalt, max ratio rate 0.05 /s, rotor inertia 1e-4 kg m^2).  The baseline builds the same
 1-h problem the straightforward way, in the same process: a Python loop creating one SX
 expression per collocation point, the battery energy as a collocated state, one flat
-SX NLP.  Prints medians and ratios (machines are shared and noisy: compare ratios).
+SX NLP.  Every measurement runs in a fresh process (cold build, its own peak RSS); the
+total is the whole ``plan`` call (pre-check, bound, guess, build, solve, evaluation), not
+imports.  Prints medians and ratios (machines are shared and noisy: compare ratios).
 """
 from __future__ import annotations
 
@@ -111,39 +113,86 @@ def run_baseline(md: MissionData):
     return build, solve, int(solver.stats()["iter_count"]), float(sol["f"]) * scale
 
 
-def median_runs(fn, md, repeats):
-    runs = [fn(md) for _ in range(repeats)]
-    return [statistics.median(r[i] for r in runs) for i in range(4)]
+def run_reference(md: MissionData):
+    """The same transcription with CasADi differentiating the mapped graph (no blocks)."""
+    from ocp.solve import SolverOptions
+    res = plan(md, PARAMS, PlanOptions(solver=SolverOptions(derivatives="casadi")))
+    return res.solver.build_s, res.solver.solve_s, res.solver.iterations, res.cvt.battery_energy_J
+
+
+RUNNERS = {"ours": run_ours, "baseline": run_baseline, "reference": run_reference}
+
+
+def child(which: str, duration_s: float) -> None:
+    """One measurement in a fresh process: prints a JSON line (peak RSS of this process)."""
+    import json
+    import resource
+    md = mission(duration_s)
+    t0 = time.perf_counter()
+    b, s, it, e = RUNNERS[which](md)
+    total = time.perf_counter() - t0
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(json.dumps({"build": b, "solve": s, "total": total, "iters": it, "energy": e, "rss_mb": rss_mb,
+                      "n": int(md.time_s.size - 1)}))
+
+
+def measure(which: str, duration_s: float, repeats: int) -> dict:
+    import json
+    import subprocess
+    runs = []
+    for _ in range(repeats):
+        out = subprocess.run([sys.executable, __file__, "--child", which, str(duration_s)], check=True,
+                             capture_output=True, text=True).stdout
+        runs.append(json.loads(out.strip().splitlines()[-1]))
+    return {k: statistics.median(r[k] for r in runs) for k in runs[0]}
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--skip-6h", action="store_true")
+    ap.add_argument("--hours", default="0.1667,1,6,24", help="mission durations in hours (comma-separated)")
+    ap.add_argument("--child", nargs=2, metavar=("WHICH", "DURATION_S"), help=argparse.SUPPRESS)
+    ap.add_argument("--no-reference", action="store_true", help="skip the CasADi-AD reference path")
     args = ap.parse_args()
-    rows = []
-    durations = [600.0, 3600.0] + ([] if args.skip_6h else [21600.0])
-    for dur in durations:
-        md = mission(dur)
-        reps = args.repeats if dur <= 3600 else 1
-        b, s, it, e = median_runs(run_ours, md, reps)
-        rows.append((f"mapped blocks, {dur / 60:g} min", md.time_s.size - 1, b, s, it, e))
-        print(f"{rows[-1][0]:28s} N={rows[-1][1]:6d} build {b:7.3f} s  solve {s:7.3f} s  iters {it:4.0f}  "
-              f"E {e:,.1f} J", flush=True)
-    md = mission(3600.0)
-    b, s, it, e = median_runs(run_baseline, md, max(1, args.repeats // 2))
-    rows.append(("baseline loop SX, 60 min", md.time_s.size - 1, b, s, it, e))
-    print(f"{rows[-1][0]:28s} N={rows[-1][1]:6d} build {b:7.3f} s  solve {s:7.3f} s  iters {it:4.0f}  "
-          f"E {e:,.1f} J", flush=True)
-    ours_1h = rows[1]
-    base = rows[-1]
+    if args.child:
+        child(args.child[0], float(args.child[1]))
+        return
+    import platform
+    print(f"machine: {platform.node()}, {platform.processor() or platform.machine()}, "
+          f"{__import__('os').cpu_count()} cores; each run in a fresh process; medians of {args.repeats} "
+          "(1 run beyond 1 h)")
+    head = (f"{'case':34s} {'N':>6s} {'build s':>8s} {'solve s':>8s} {'total s':>8s} {'iters':>5s} "
+            f"{'peak RSS MB':>11s} {'kB/int':>7s} {'energy J':>14s}")
+    print(head)
+    rows = {}
+
+    def show(name, r):
+        print(f"{name:34s} {r['n']:6d} {r['build']:8.3f} {r['solve']:8.3f} {r['total']:8.3f} {r['iters']:5.0f} "
+              f"{r['rss_mb']:11.0f} {r['rss_mb'] * 1024 / r['n']:7.1f} {r['energy']:14.4f}", flush=True)
+
+    hours = [float(h) for h in args.hours.split(",")]
+    for hr in hours:
+        dur = round(hr * 3600.0)
+        rows[hr] = measure("ours", dur, args.repeats if hr <= 1 else 1)
+        show(f"planner (blocks), {hr:g} h", rows[hr])
+    base = measure("baseline", 3600.0, max(1, args.repeats // 2))
+    show("baseline loop SX, 1 h", base)
+    ref = None if args.no_reference else measure("reference", 3600.0, max(1, args.repeats // 2))
+    if ref:
+        show("reference (CasADi AD), 1 h", ref)
     print()
-    print(f"1-h build ratio (baseline / ours): {base[2] / ours_1h[2]:.1f}x")
-    print(f"1-h build+solve ratio (baseline / ours): {(base[2] + base[3]) / (ours_1h[2] + ours_1h[3]):.1f}x")
-    print(f"1-h energy difference ours vs baseline: {abs(ours_1h[5] / base[5] - 1):.2e} (relative)")
-    for r in rows[:len(durations)]:
-        per = (r[2] + r[3]) / r[1] * 1e3
-        print(f"cost per interval, {r[0]}: {per:.3f} ms (build+solve), {r[3] / max(r[4], 1) * 1e3:.1f} ms per iteration")
+    if 1.0 in rows:
+        ours = rows[1.0]
+        print(f"1-h total ratio (baseline / planner): {base['total'] / ours['total']:.1f}x "
+              f"(build {base['build'] / max(ours['build'], 1e-9):.1f}x, solve {base['solve'] / ours['solve']:.1f}x)")
+        print(f"1-h energy, planner vs baseline: {abs(ours['energy'] / base['energy'] - 1):.2e} relative")
+        if ref:
+            print(f"1-h total ratio (reference / planner): {ref['total'] / ours['total']:.1f}x; energy "
+                  f"{abs(ours['energy'] / ref['energy'] - 1):.2e} relative")
+    if len(hours) >= 2:
+        lo, hi = rows[hours[0]], rows[hours[-1]]
+        expo = np.log(hi["total"] / lo["total"]) / np.log(hi["n"] / lo["n"])
+        print(f"cost exponent {hours[0]:g} h -> {hours[-1]:g} h: {expo:.2f}")
 
 
 if __name__ == "__main__":

@@ -236,9 +236,14 @@ CACHE_SIZE = 4
 
 
 def cached_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> tuple[Nlp, bool]:
-    """The NLP for this robot, scheme and interval count, built once (least recently used
-    of :data:`CACHE_SIZE` kept).  Returns (nlp, built now)."""
-    key = (repr(problem.cfg), problem.current_scale_A, scheme.scheme, scheme.degree, n)
+    """The NLP for this interval count and this interval function, built once (least
+    recently used of :data:`CACHE_SIZE` kept).  Returns (nlp, built now).
+
+    The key is the serialised SX interval function itself (a few ms to build), so two
+    robots that differ only in numbers the NLP takes as parameters or bounds (mass, rate
+    and current limits, the mission's speeds) share one NLP and one IPOPT solver.
+    """
+    key = (_local_function(problem, scheme).serialize(), n)
     hit = _CACHE.pop(key, None)
     built = hit is None
     if built:
