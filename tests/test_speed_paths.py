@@ -39,3 +39,62 @@ def test_a_sweep_of_20_cases_of_one_mission_builds_its_nlp_once(tmp_path):
     assert res.counts["ok"] == 20
     energies = [r["plan"]["cvt"]["battery_energy_J"] for r in res.records]
     assert len(set(np.round(energies, 3))) >= 5  # the cases really differ
+
+
+SHARED = __import__("pathlib").Path(__file__).resolve().parents[1].parent / "shared"
+BOREAL = SHARED / "data" / "borealtc"
+
+
+def _builtin(name):
+    from missions import load_mission
+    return load_mission(name)
+
+
+def _boreal(name, tmp_path):
+    from ocp.cli import main
+    out = tmp_path / "m.csv"
+    assert main(["mission", "import", str(BOREAL / name), "--time-col", "time", "--speed-cols", "velL,velR",
+                 "--terrain", "asphalt", "--out", str(out)]) == 0
+    from missions import load_mission
+    return load_mission(out)
+
+
+def _energies_on_every_path(mission, params):
+    """CVT battery energy on each solver path: the derivative blocks (default) and CasADi's
+    own AD of the same NLP (the reference); with and without a fresh NLP build."""
+    out = {}
+    T.clear_cache()
+    out["blocks"] = plan(mission, params).cvt.battery_energy_J
+    out["blocks, reused NLP"] = plan(mission, params).cvt.battery_energy_J
+    out["casadi AD"] = plan(mission, params, PlanOptions(solver=SolverOptions(derivatives="casadi"))
+                            ).cvt.battery_energy_J
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["eod-paper", "patrol", "site-inspection", "constant-0.16"])
+def test_every_solver_path_gives_the_same_energy_on_the_builtin_missions(name):
+    e = _energies_on_every_path(_builtin(name), paper_preset())
+    ref = e["casadi AD"]
+    for path, v in e.items():
+        assert abs(v / ref - 1) < 1e-6, (path, v, ref)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not BOREAL.is_dir(), reason="../shared/data/borealtc absent")
+@pytest.mark.parametrize("log", ["asphalt-pro_01.csv", "snow-pro_11.csv"])
+def test_every_solver_path_gives_the_same_energy_on_borealtc_logs(log, tmp_path):
+    p = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.05),
+                               motor=MotorSection(rotor_inertia_kg_m2=1e-4))
+    e = _energies_on_every_path(_boreal(log, tmp_path), p)
+    ref = e["casadi AD"]
+    for path, v in e.items():
+        assert abs(v / ref - 1) < 1e-6, (path, v, ref)
+
+
+def test_rate_limited_plan_with_inertia_same_on_both_derivative_paths():
+    p = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.03),
+                               motor=MotorSection(rotor_inertia_kg_m2=1e-4))
+    e = _energies_on_every_path(_mission(), p)
+    assert max(e.values()) / min(e.values()) - 1 < 1e-6
+    assert math.isfinite(e["blocks"])
