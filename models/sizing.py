@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from . import motor as M
 from . import params as P
@@ -100,6 +99,8 @@ def max_efficiency_speed_rad_s(motor, max_voltage_V, point, output_power_W=None)
         vals = np.array([neg_eta(w) for w in grid])
         k = int(np.argmin(vals))
         lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+        from scipy.optimize import minimize_scalar  # imported here: 0.4 s that most commands never need
+
         res = minimize_scalar(neg_eta, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
     if -res.fun <= 0.0:
         raise InfeasibleError(

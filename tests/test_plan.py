@@ -232,18 +232,29 @@ def test_in_motion_start_fixes_the_initial_ratio_and_bounds_the_gain():
     """Starting in motion, the initial ratio is the quasi-static optimum there, so the only
     energy the planner can take from the rotors is what they held at the start (J = 1e-2 is
     a deliberately large rotor, to make the effect visible)."""
+    from scipy.optimize import minimize_scalar
+
+    from models import powertrain as PT
     from models.terrain import TERRAINS
-    from ocp.quasi_static import optimal_ratio
     t = np.arange(0.0, 11.0)
     v = np.ones(t.size)
     res = plan(MissionData("cruise", t, v, ("asphalt",) * t.size, np.zeros(t.size)), params(inertia=1e-2))
-    expected_r0, _ = optimal_ratio(res.configs["cvt"], TERRAINS["asphalt"], np.array([1.0]))
-    assert res.knot_ratio[0] == pytest.approx(expected_r0[0], abs=1e-9)
-    # n J omega^2 / 2 with omega = v GR GR_F / r_w, by hand
+    # independent reference: scipy's bounded scalar minimiser of the battery power at 1 m/s
+    # (steady, no rate) on each smooth branch of eq. 5 (the |ln GR| kink at 1), and GR = 1
     cfg = res.configs["cvt"]
+
+    def power(r):
+        return float(np.asarray(PT.operating_point(cfg, TERRAINS["asphalt"], np.array([1.0]), r, 0.0, 0.0)
+                                ["battery_power_W"]).ravel()[0])
+
+    cands = [1.0] + [minimize_scalar(power, bounds=b, method="bounded", options={"xatol": 1e-12}).x
+                     for b in ((cfg.cvt.ratio_min, 1.0), (1.0, cfg.cvt.ratio_max))]
+    expected_r0 = [min(cands, key=power)]
+    assert res.knot_ratio[0] == pytest.approx(expected_r0[0], abs=1e-6)
+    # n J omega^2 / 2 with omega = v GR GR_F / r_w, by hand
     w0 = 1.0 * expected_r0[0] * cfg.fixed_gear_ratio / 0.1
     rotor0 = 0.5 * 2 * 1e-2 * w0**2
-    assert res.cvt.initial_rotor_energy_J == pytest.approx(rotor0)
+    assert res.cvt.initial_rotor_energy_J == pytest.approx(rotor0, rel=1e-5)
     # released to the track, that energy replaces at most what the battery would have paid for
     # it through the powertrain (battery energy per joule of track work at the bound)
     worth = rotor0 * res.bound.battery_energy_J / res.bound.track_energy_J
