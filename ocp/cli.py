@@ -55,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine", type=int, default=1, help="split each mission interval into N (default 1)")
     p.add_argument("--max-interval", type=float, default=2.0, metavar="S",
                    help="split intervals longer than S seconds (default 2; sparse missions)")
+    p.add_argument("--method", default="collocation", choices=("collocation", "dp"),
+                   help="collocation NLP (default) or dp: dynamic programming on --dp-levels ratio levels, "
+                        "a quick feasible schedule above the optimum by its grid error")
+    p.add_argument("--dp-levels", type=int, default=81, metavar="N", help="ratio levels of --method dp (default 81)")
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
     p.add_argument("--quiet", action="store_true", help="no progress output")

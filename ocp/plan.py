@@ -51,6 +51,11 @@ class PlanOptions:
     initial_ratio: float | None = None  # None: the quasi-static optimum at the start (ocp.problem)
     solver: SolverOptions = field(default_factory=SolverOptions)
     progress: bool = False
+    #: "collocation" (the NLP, default) or "dp": dynamic programming on a grid of
+    #: ``dp_levels`` ratio levels (ocp.dp), for quick studies; its schedule is feasible and
+    #: its energy above the collocation optimum by the grid error (ocp.dp.GRID_ERROR_NOTE).
+    method: str = "collocation"
+    dp_levels: int = 81
 
 
 def _log(opts: PlanOptions, msg: str) -> None:
@@ -375,6 +380,11 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
     guess = {"ratio": x_knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
 
+    if options.method == "dp":
+        return _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start)
+    if options.method != "collocation":
+        raise InputError(f"method {options.method!r}: must be 'collocation' or 'dp'")
+
     # 6. transcribe and solve
     _log(options, f"cvtplan: building the collocation NLP ({options.scheme} degree {options.degree})")
     tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0),
@@ -406,6 +416,31 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
                       bound=ev_bound, solver=info, nlp_objective_J=out.objective,
                       nlp_solution=NlpSolution(out.x, out.lam_x, out.lam_g, tr.objective_scale_J,
                                                options.rate_regularisation, options.initial_ratio))
+
+
+def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start) -> PlanResult:
+    """Step 6 by dynamic programming on a ratio grid instead of the NLP (``--method dp``)."""
+    import time
+
+    from .dp import GRID_ERROR_NOTE, solve_dp
+    if not (isinstance(options.dp_levels, int) and 3 <= options.dp_levels <= 2001):
+        raise InputError(f"dp levels {options.dp_levels!r}: must be an integer from 3 to 2001")
+    cvt = configs["cvt"]
+    t0 = time.perf_counter()
+    try:
+        dp = solve_dp(cvt, md, n_ratios=options.dp_levels, initial_ratio=x_start)
+    except ValueError as e:
+        raise InfeasibleError(f"{e}: raise the number of levels or use the collocation method") from None
+    solve_s = time.perf_counter() - t0
+    knots = dp.knot_ratio
+    rate = np.diff(knots) / pts.interval_s
+    xc = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
+    ev = evaluate(cvt, scheme, pts, xc, rate[None, :], initial_ratio=float(knots[0]))
+    info = SolverInfo(f"DP optimum on {dp.ratio_grid.size} ratio levels ({GRID_ERROR_NOTE})", True, 0, 0.0,
+                      solve_s, int(knots.size), 0, options.scheme, options.degree, int(rate.size))
+    return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
+                      knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
+                      bound=ev_bound, solver=info, nlp_objective_J=dp.battery_energy_J, nlp_solution=None)
 
 
 def plan_profile(time_s, speed_m_s, terrain="asphalt", grade_percent=0.0, params: Parameters | None = None,

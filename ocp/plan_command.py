@@ -82,7 +82,8 @@ def plan_command(args) -> int:
     mission = load_mission(args.mission)
     opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
                        max_interval_s=args.max_interval,
-                       solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet)
+                       solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet,
+                       method=getattr(args, "method", "collocation"), dp_levels=getattr(args, "dp_levels", 81))
     if args.max_iter < 1:
         from models.errors import InputError
         raise InputError(f"--max-iter {args.max_iter}: must be >= 1")

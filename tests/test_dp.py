@@ -1,0 +1,78 @@
+"""ocp.dp: the vectorised windowed DP equals a brute-force enumeration; plan --method dp."""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from models import battery as BAT
+from models import powertrain as PT
+from models.design import resolve
+from models.params import CvtParams, MotorSection, paper_preset
+from models.terrain import TERRAINS
+from ocp.dp import ratio_grid, solve_dp
+from ocp.plan import PlanOptions, plan
+from ocp.problem import MissionData
+
+
+def _params(rate=math.inf, inertia=0.0):
+    return paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=rate),
+                                  motor=MotorSection(rotor_inertia_kg_m2=inertia))
+
+
+def _brute(cfg, md, grid, start):
+    """Every knot schedule on the grid, its energy by a plain loop with the DP's documented
+    rule (4-point Gauss-Legendre per interval: the enumeration tests the recursion and the
+    rate window, not the quadrature)."""
+    best = math.inf
+    t, v = md.time_s, md.speed_m_s
+    xg, wg = np.polynomial.legendre.leggauss(4)
+    s, wts = 0.5 * (xg + 1.0), 0.5 * wg
+    for rest in itertools.product(range(grid.size), repeat=t.size - 1):
+        path = grid[[start, *rest]]
+        e = 0.0
+        for k in range(t.size - 1):
+            h = t[k + 1] - t[k]
+            a = (v[k + 1] - v[k]) / h
+            u = (path[k + 1] - path[k]) / h
+            if abs(u) > cfg.cvt.max_ratio_rate_per_s * (1 + 1e-12):
+                e = math.inf
+                break
+            vv = v[k] + s * (v[k + 1] - v[k])
+            r = path[k] + s * (path[k + 1] - path[k])
+            f = PT.traction_force_N(cfg, TERRAINS[md.terrain[k]], vv, a, md.grade_percent[k])
+            op = PT.operating_point_from_force(cfg, vv, f, r, a, u)
+            if np.any(op["motor_voltage_V"] > cfg.motor.max_voltage_V):
+                e = math.inf
+                break
+            e += h * float(np.sum(wts * BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W,
+                                                       cfg.battery.peukert_exponent)))
+        best = min(best, e)
+    return best
+
+
+@pytest.mark.parametrize("rate", [math.inf, 0.1])
+def test_dp_equals_brute_force_enumeration(rate):
+    cfg = resolve(_params(rate, inertia=1e-3))["cvt"]
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    md = MissionData("short", t, np.array([0.5, 1.2, 2.2, 1.0]), ("asphalt",) * 4, np.zeros(4))
+    grid = ratio_grid(cfg, 7)
+    dp = solve_dp(cfg, md, n_ratios=7, initial_ratio=float(grid[3]))
+    ref = _brute(cfg, md, grid, 3)
+    assert abs(dp.battery_energy_J / ref - 1) < 1e-12
+
+
+def test_plan_method_dp_is_feasible_and_above_the_collocation_optimum():
+    t = np.arange(0.0, 121.0)
+    v = np.clip(0.8 + 0.7 * np.sin(2 * np.pi * t / 60.0), 0.0, None)
+    md = MissionData("sine", t, v, ("asphalt",) * t.size, np.zeros(t.size))
+    p = _params(rate=0.05, inertia=1e-4)
+    ocp = plan(md, p)
+    dp = plan(md, p, PlanOptions(method="dp", dp_levels=161))
+    assert dp.cvt.feasible.all()
+    assert np.max(np.abs(np.diff(dp.knot_ratio))) <= 0.05 * (1 + 1e-9)
+    e_ocp, e_dp = ocp.cvt.battery_energy_J, dp.cvt.battery_energy_J
+    assert e_ocp <= e_dp * (1 + 2e-5) and e_dp / e_ocp - 1 < 2e-3  # the stated grid error
+    assert "ratio levels" in dp.solver.status
