@@ -364,7 +364,10 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     direct_result = DirectResult(ev_d, d_report, direct)
 
     # 4. quasi-static bound: pointwise optimum without rotor inertia or rate limit
-    b_ratio, _ = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(), 0.0)
+    if cvt.motor.rotor_inertia_kg_m2 == 0.0:  # the pre-check's pass is already inertia-free
+        b_ratio = qs_ratio.ravel()
+    else:
+        b_ratio, _ = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(), 0.0)
     ev_bound = evaluate(cvt, scheme, pts, b_ratio.reshape(shape), 0.0, inertia=False)
 
     # 5. initial guess

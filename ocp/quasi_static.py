@@ -93,10 +93,11 @@ def _branch_optimum(cfg, v, f, a, lo_log, hi_log):
         c_new = np.where(left, hi - _GOLDEN * (hi - lo), d)
         fd_new = np.where(left, fc, np.nan)
         fc_new = np.where(left, np.nan, fd)
-        need_c = left
         c, d = c_new, d_new
-        fc = np.where(need_c, _objective(cfg, v, np.exp(c), f, a)[0], fc_new)
-        fd = np.where(~need_c, _objective(cfg, v, np.exp(d), f, a)[0], fd_new)
+        # one evaluation per step: the new point is c where the bracket moved left, else d
+        f_new = _objective(cfg, v, np.exp(np.where(left, c, d)), f, a)[0]
+        fc = np.where(left, f_new, fc_new)
+        fd = np.where(left, fd_new, f_new)
     x = 0.5 * (lo + hi)
     px = _objective(cfg, v, np.exp(x), f, a)[0]
     # keep the grid point if refinement did not improve (e.g. flat or boundary cases)
@@ -127,6 +128,18 @@ def optimal_ratio_for_force(cfg: Configuration, speed_m_s, force_N, accel_m_s2=0
     v = np.asarray(speed_m_s, dtype=float).ravel()
     f = np.broadcast_to(np.asarray(force_N, dtype=float), v.shape).astype(float).ravel()
     a = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), v.shape).astype(float).ravel()
+    if v.size > _CHUNK:  # in chunks: the (points x grid) temporaries stay in cache (1.5x faster)
+        parts = [_optimal_ratio_1d(cfg, v[i:i + _CHUNK], f[i:i + _CHUNK], a[i:i + _CHUNK])
+                 for i in range(0, v.size, _CHUNK)]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+    return _optimal_ratio_1d(cfg, v, f, a)
+
+
+#: Points per vectorised call of the optimum (measured best between 2k and 60k).
+_CHUNK = 8192
+
+
+def _optimal_ratio_1d(cfg: Configuration, v, f, a):
     rmin, rmax = cfg.ratio_bounds
     if not cfg.has_cvt:
         _, viol = _evaluate(cfg, v, 1.0, f, a)
