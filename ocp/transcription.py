@@ -231,8 +231,10 @@ def build_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> Nlp:
 
 
 _CACHE: dict = {}
-#: NLP structures kept for reuse (each holds its IPOPT solvers; ~10 kB per interval).
+#: NLP structures kept for reuse (each holds its IPOPT solvers), and the most intervals
+#: they may hold together besides the newest one (memory stays bounded in long sweeps).
 CACHE_SIZE = 4
+CACHE_INTERVALS = 100_000
 
 
 def cached_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> tuple[Nlp, bool]:
@@ -249,7 +251,8 @@ def cached_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> tupl
     if built:
         hit = build_nlp(problem, scheme, n)
     _CACHE[key] = hit
-    while len(_CACHE) > CACHE_SIZE:
+    while len(_CACHE) > 1 and (len(_CACHE) > CACHE_SIZE
+                               or sum(v.n_intervals for v in _CACHE.values()) > CACHE_INTERVALS):
         _CACHE.pop(next(iter(_CACHE)))
     return hit, built
 

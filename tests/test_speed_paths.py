@@ -98,3 +98,27 @@ def test_rate_limited_plan_with_inertia_same_on_both_derivative_paths():
     e = _energies_on_every_path(_mission(), p)
     assert max(e.values()) / min(e.values()) - 1 < 1e-6
     assert math.isfinite(e["blocks"])
+
+
+def test_the_nlp_is_rebuilt_exactly_when_its_graph_differs():
+    """Same length and robot: reused; a number inside the graph (the voltage limit) or
+    another length: rebuilt.  A reused NLP gives the energy of a fresh build."""
+    md = _mission(60.0)
+    p = _params_rate(0.05)
+    T.clear_cache()
+    n0 = T.BUILD_COUNT
+    e1 = plan(md, p).cvt.battery_energy_J
+    e2 = plan(md, _params_rate(0.03)).cvt.battery_energy_J   # a bound only: reused
+    assert T.BUILD_COUNT - n0 == 1
+    plan(md, p.replace(motor=MotorSection(rotor_inertia_kg_m2=1e-4, max_voltage_V=30.0)))
+    assert T.BUILD_COUNT - n0 == 2
+    plan(_mission(50.0), p)
+    assert T.BUILD_COUNT - n0 == 3
+    T.clear_cache()
+    assert plan(md, _params_rate(0.03)).cvt.battery_energy_J == pytest.approx(e2, rel=1e-9)
+    assert e1 < e2  # the looser rate limit is cheaper: the bound really changed
+
+
+def _params_rate(rate):
+    return paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=rate),
+                                  motor=MotorSection(rotor_inertia_kg_m2=1e-4))
