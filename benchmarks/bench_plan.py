@@ -171,13 +171,23 @@ def main():
               f"{r['rss_mb']:11.0f} {r['rss_mb'] * 1024 / r['n']:7.1f} {r['energy']:14.4f}", flush=True)
 
     hours = [float(h) for h in args.hours.split(",")]
+    # the 1-h comparison interleaved (planner, baseline, reference per repeat), so that the
+    # load of a shared machine weighs on all three alike
+    which = ["ours", "baseline"] + ([] if args.no_reference else ["reference"])
+    one_h = {w: [] for w in which}
+    for _ in range(args.repeats):
+        for w in which:
+            one_h[w].append(measure(w, 3600.0, 1))
+    med = {w: {k: statistics.median(r[k] for r in one_h[w]) for k in one_h[w][0]} for w in which}
     for hr in hours:
-        dur = round(hr * 3600.0)
-        rows[hr] = measure("ours", dur, args.repeats if hr <= 1 else 1)
+        if hr == 1.0:
+            rows[hr] = med["ours"]
+        else:
+            rows[hr] = measure("ours", round(hr * 3600.0), args.repeats if hr <= 1 else 1)
         show(f"planner (blocks), {hr:g} h", rows[hr])
-    base = measure("baseline", 3600.0, max(1, args.repeats // 2))
+    base = med["baseline"]
     show("baseline loop SX, 1 h", base)
-    ref = None if args.no_reference else measure("reference", 3600.0, max(1, args.repeats // 2))
+    ref = med.get("reference")
     if ref:
         show("reference (CasADi AD), 1 h", ref)
     print()
