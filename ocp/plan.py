@@ -8,8 +8,12 @@
   3. direct drive on the same collocation points (its energy covers the drivable part);
   4. the quasi-static bound (pointwise optimum, no rate limit, no rotor inertia);
   5. the initial guess: the quasi-static ratio made rate-feasible;
-  6. the direct-collocation NLP solved with IPOPT; a failure raises
-     :class:`~ocp.solve.SolverFailure` with the status in words;
+  6. the direct-collocation NLP solved with IPOPT (the default and reference path: the
+     condensed transcription of :mod:`ocp.transcription`, its derivative blocks given to
+     IPOPT, the NLP and solver reused across plans of the same structure); a failure
+     raises :class:`~ocp.solve.SolverFailure` with the status in words.  With
+     ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`ocp.dp`): a
+     quick feasible schedule, above the optimum by the grid error;
   7. the optimal schedule re-evaluated with the exact physics.
 """
 from __future__ import annotations
