@@ -316,7 +316,7 @@ def _too_many_intervals_hint(h: np.ndarray, options: PlanOptions) -> str:
             lo = mid
         else:
             hi = mid
-    return f"raise max_interval_s (plan --max-interval) to at least {hi * (1 + 1e-9):.4g} s, or plan a shorter mission"
+    return f"raise --max-interval to at least {hi * (1 + 1e-9):.4g} s, or plan a shorter mission"
 
 
 def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> PlanResult:

@@ -16,17 +16,16 @@ from .transcription import Transcription
 SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 
 _ADVICE = {
-    "Maximum_Iterations_Exceeded": "IPOPT stopped at its iteration cap ({max_iter}); raise it "
-                                   "(plan --max-iter, max_iter in a sweep's [options] or a check's [planner])",
-    "Maximum_CpuTime_Exceeded": "IPOPT ran out of time; raise the time limit or shorten the mission",
+    # Hints use plan's option names; sweep and check rewrite them into their file keys
+    # (ocp.sweep_workers, ocp.check), so every hint names an option of the command at hand.
+    "Maximum_Iterations_Exceeded": "IPOPT stopped at its iteration cap ({max_iter}); raise --max-iter",
+    "Maximum_CpuTime_Exceeded": "IPOPT ran out of time; shorten the mission",
     "Infeasible_Problem_Detected": "no schedule satisfies every limit: relax cvt.max_ratio_rate_per_s, "
                                    "motor.max_voltage_V or motor.max_current_A, or slow the mission down",
     "Restoration_Failed": "IPOPT could not recover feasibility; the mission is probably at the edge of what "
                           "the limits allow: relax a limit or slow the mission down",
-    "Search_Direction_Becomes_Too_Small": "IPOPT stalled; try collocation degree 2 (plan --degree 2, degree in a "
-                                          "sweep's [options] or a check's [planner])",
-    "Error_In_Step_Computation": "the linear algebra failed; try collocation degree 2 (plan --degree 2, "
-                                  "degree in a sweep's [options] or a check's [planner])",
+    "Search_Direction_Becomes_Too_Small": "IPOPT stalled; try --degree 2",
+    "Error_In_Step_Computation": "the linear algebra failed; try --degree 2",
     "Invalid_Number_Detected": "a NaN or inf appeared in the model; report this mission as a bug",
     "User_Requested_Stop": "the solve was interrupted",
 }
