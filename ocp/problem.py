@@ -161,7 +161,6 @@ class RatioProblem:
         self.ratio_bounds = cfg.ratio_bounds
         self.max_rate = cfg.cvt.max_ratio_rate_per_s
         self.log_bound = max(abs(np.log(cfg.cvt.ratio_min)), abs(np.log(cfg.cvt.ratio_max)))
-        self.n_constraints = 4
 
     def physics(self, ratio, rate, log_mag, current_pos, speed, accel, force, moving):
         """The chain of models.powertrain with the epigraph variables (any backend)."""
@@ -177,7 +176,12 @@ class RatioProblem:
                 "voltage_V": volt, "battery_power_W": p_bat}
 
     def point_function(self) -> ca.Function:
-        """SX function (x, u, s, i+ scaled, data[4]) -> (constraints[4] <= 0, objective rate)."""
+        """SX function (x, u, s, i+ scaled, data[4]) -> (constraints <= 0, objective rate).
+
+        The constraint rows are, in this order, those named by
+        :data:`ocp.transcription.POINT_ROWS` (current, voltage, log_upper, log_lower); the
+        data those of :data:`ocp.transcription.POINT_DATA`.
+        """
         x, u, s, ip_s = (ca.SX.sym(n) for n in ("ratio", "rate", "log_mag", "current_scaled"))
         data = ca.SX.sym("data", 4)
         speed, accel, force, moving = (data[i] for i in range(4))
