@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--policy", action="store_true",
+                   help="also drive the causal ratio policy (cvtplan policy) over the mission and compare")
+    p.add_argument("--policy-file", metavar="F", help="the policy.json to drive (implies --policy)")
 
     p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)")
     p.add_argument("mission", help="mission file (CSV or TOML) or built-in name")
@@ -79,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("config", help="requirements TOML file")
     p.add_argument("--json", metavar="F")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+
+    from . import policy_command
+    policy_command.add_subcommand(sub)
 
     try:
         from missions import cli as mcli

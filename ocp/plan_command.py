@@ -7,6 +7,7 @@ from models.params import load as load_params
 
 from ._io import check_output_dir, check_output_file, write_json_atomic, write_text_atomic
 from .plan import PlanOptions, plan
+from .policy_command import add_plan_policy, plan_policy
 from .solve import SolverOptions
 
 
@@ -101,6 +102,7 @@ def plan_command(args) -> int:
             check_output_file(out_dir / name, "--out")
     params = load_params(args.params)
     mission = load_mission(args.mission)
+    policy = plan_policy(args, params)  # a --policy-file from other parameters fails before planning
     opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
                        max_interval_s=args.max_interval,
                        solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet)
@@ -113,6 +115,8 @@ def plan_command(args) -> int:
     if endu:
         data["endurance"] = endu
     print(format_table(res, endu))
+    if policy is not None:
+        add_plan_policy(res, policy, data, args.quiet)
     if out_dir is not None:
         if not args.quiet:
             print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
