@@ -21,7 +21,7 @@ def add_subcommand(sub) -> None:
     p.add_argument("--out", default="policy", metavar="DIR",
                    help="write policy.csv, policy.json and policy.h here (default: policy)")
     grid = (f"a node count N ({MIN_POINTS_PER_AXIS} to {MAX_POINTS_PER_AXIS}, the default spacing) or the "
-            f"nodes themselves, comma-separated and increasing; at most {MAX_POINTS:,} points in all")
+            f"nodes themselves, comma-separated and increasing (--forces=-200,... when the first is negative); at most {MAX_POINTS:,} points in all")
     p.add_argument("--speeds", default=None, metavar="N|V1,V2,...",
                    help=f"speed nodes in m/s (default {DEFAULT_SPEED_POINTS}): {grid}")
     p.add_argument("--forces", default=None, metavar="N|F1,F2,...",

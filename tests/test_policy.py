@@ -1,0 +1,325 @@
+"""The ratio policy table: values against a brute-force optimum, interpolation, slew, files, CLI."""
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from missions import load_mission
+from models import paper_preset
+from models import powertrain as PT
+from models.design import resolve
+from models.errors import InputError
+from ocp import quasi_static as QS
+from ocp.cli import main
+from ocp.policy import MAX_POINTS, MAX_POINTS_PER_AXIS, MIN_POINTS_PER_AXIS, Policy, parameter_hash
+from ocp.policy_eval import interpolation_check
+
+PARAMS = paper_preset()
+
+
+def with_cvt(params, **kw):
+    return params.replace(cvt=dataclasses.replace(params.cvt, **kw))
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return Policy.build(PARAMS)
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return resolve(PARAMS)["cvt"]
+
+
+# ---- the table at its nodes -----------------------------------------------------------------
+
+def _power(cfg, v, f, ratio):
+    """Battery power and feasibility straight from the chain of models.powertrain."""
+    op = PT.operating_point_from_force(cfg, v, f, ratio, 0.0)
+    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V
+    if math.isfinite(cfg.motor.max_current_A):
+        ok = ok & (op["motor_current_A"] <= cfg.motor.max_current_A)
+    return np.asarray(op["battery_power_W"], float), np.asarray(ok, bool)
+
+
+def brute_force_min_power(cfg, v, f):
+    """min over GR of P_bat, within the limits: a dense log grid (20,001 ratios and GR = 1),
+    then scipy's bounded Brent on the bracket of the best grid ratio, on each side of GR = 1."""
+    rmin, rmax = cfg.ratio_bounds
+    x = np.linspace(math.log(rmin), math.log(rmax), 20001)
+    p, ok = _power(cfg, v, f, np.exp(x))
+    p = np.where(ok, p, np.inf)
+    best = float(np.min(p))
+    p1, ok1 = _power(cfg, v, f, 1.0)
+    if ok1:
+        best = min(best, float(p1))
+    k = int(np.argmin(p))
+    if np.isfinite(p[k]):
+        for lo, hi in ((x[max(k - 1, 0)], min(x[min(k + 1, x.size - 1)], 0.0)),
+                       (max(x[max(k - 1, 0)], 0.0), x[min(k + 1, x.size - 1)])):
+            if hi <= lo:
+                continue
+
+            def obj(s):
+                pp, oo = _power(cfg, v, f, math.exp(s))
+                return float(pp) if oo else 1e30
+            r = minimize_scalar(obj, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12})
+            best = min(best, float(r.fun))
+    return best, bool(np.isfinite(best) and best < 1e29)
+
+
+def test_table_equals_the_quasi_static_optimum_at_every_moving_node(policy, cfg):
+    vv, ff = np.meshgrid(policy.speeds_m_s, policy.forces_N, indexing="ij")
+    r, ok = QS.optimal_ratio_for_force(cfg, vv.ravel(), ff.ravel(), 0.0)
+    r, ok = r.reshape(vv.shape), ok.reshape(vv.shape)
+    moving = policy.speeds_m_s >= cfg.robot.standstill_speed_m_s
+    assert np.array_equal(policy.ratio[moving], r[moving])       # exactly
+    assert np.array_equal(policy.drivable, ok)
+    first = int(np.argmax(moving))
+    assert np.array_equal(policy.ratio[~moving], np.broadcast_to(policy.ratio[first], policy.ratio[~moving].shape))
+
+
+def test_standstill_nodes_are_optimal_too(policy, cfg):
+    """At standstill every ratio draws only the accessory load: the held ratio is optimal."""
+    v = policy.speeds_m_s[policy.speeds_m_s < cfg.robot.standstill_speed_m_s]
+    assert v.size >= 1
+    p, _ = _power(cfg, v[0], policy.forces_N, policy.ratio[0])
+    assert np.all(p == cfg.robot.accessory_power_W)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_table_power_equals_a_brute_force_minimum(policy, cfg, seed):
+    """At 60 random drivable nodes (and every node on the GR = 1 plateau among them) the table's
+    battery power equals a brute-force + scipy minimum over the ratio."""
+    rng = np.random.default_rng(seed)
+    idx = np.argwhere(policy.drivable)
+    for i, j in idx[rng.choice(len(idx), 60, replace=False)]:
+        v, f = policy.speeds_m_s[i], policy.forces_N[j]
+        p_ref, ok_ref = brute_force_min_power(cfg, v, f)
+        p_tab, ok_tab = _power(cfg, v, f, policy.ratio[i, j])
+        assert ok_ref and bool(ok_tab), (v, f)
+        assert float(p_tab) <= p_ref * (1 + 1e-9) + 1e-9, (v, f, float(p_tab), p_ref)
+        # the other way only to the brute force's reach where a limit binds (Brent stops near it)
+        assert p_ref <= float(p_tab) * (1 + 1e-7) + 1e-9, (v, f, float(p_tab), p_ref)
+        if float(_power(cfg, v, f, 1.0)[0]) <= p_ref and _power(cfg, v, f, 1.0)[1]:
+            assert policy.ratio[i, j] == 1.0 or float(p_tab) <= p_ref
+
+
+def test_plateau_holds_exactly_one(policy):
+    assert np.sum(policy.ratio == 1.0) > 50
+
+
+def test_undrivable_nodes_hold_the_least_violating_ratio(policy, cfg):
+    """Where no ratio is drivable the table holds the ratio of least relative limit violation."""
+    bad = np.argwhere(~policy.drivable)
+    assert len(bad) > 0
+    rmin, rmax = cfg.ratio_bounds
+    grid = np.exp(np.linspace(math.log(rmin), math.log(rmax), 4001))
+    for i, j in bad[:: max(1, len(bad) // 25)]:
+        v, f = policy.speeds_m_s[i], policy.forces_N[j]
+        op = PT.operating_point_from_force(cfg, v, f, grid, 0.0)
+        viol = np.fmax(op["motor_voltage_V"] - cfg.motor.max_voltage_V, 0) / cfg.motor.max_voltage_V
+        op_t = PT.operating_point_from_force(cfg, v, f, policy.ratio[i, j], 0.0)
+        viol_t = max(float(op_t["motor_voltage_V"]) - cfg.motor.max_voltage_V, 0) / cfg.motor.max_voltage_V
+        assert viol.min() > 0 and viol_t <= viol.min() * (1 + 1e-3) + 1e-9
+
+
+def test_grid_covers_every_drivable_speed_and_the_braking_floor_is_exact(policy, cfg):
+    """Nothing is drivable beyond the top node; below the lowest force node every ratio draws nothing."""
+    v_top = policy.speeds_m_s[-1]
+    assert not QS.optimal_ratio_for_force(cfg, np.array([v_top * 1.001]), np.array([policy.forces_N[0]]), 0.0)[1][0]
+    ratios = np.linspace(*cfg.ratio_bounds, 50)
+    for v in policy.speeds_m_s[1:]:
+        op = PT.operating_point_from_force(cfg, v, policy.forces_N[0], ratios, 0.0)
+        assert np.all(op["motor_current_A"] == 0.0)
+    # and the top force node is drivable at the lowest moving speed, a little more is not
+    v0 = np.array([cfg.robot.standstill_speed_m_s])
+    assert QS.optimal_ratio_for_force(cfg, v0, np.array([policy.forces_N[-1]]), 0.0)[1][0]
+    assert not QS.optimal_ratio_for_force(cfg, v0, np.array([policy.forces_N[-1] * 1.001]), 0.0)[1][0]
+
+
+# ---- interpolation --------------------------------------------------------------------------
+
+def test_interpolation_hand_values():
+    v = np.arange(16.0)
+    f = np.arange(16.0) * 10.0
+    r = 1.0 + 0.01 * v[:, None] + 0.001 * f[None, :] + 0.0001 * v[:, None] * f[None, :]
+    pol = Policy(v, f, r, np.ones_like(r, bool), 0.5, 2.5, math.inf, "x", {})
+    assert pol.ratio_at(3.0, 40.0) == r[3, 4]
+    # bilinear reproduces a bilinear function exactly
+    assert pol.ratio_at(3.25, 47.5) == pytest.approx(1 + 0.0325 + 0.0475 + 0.0001 * 3.25 * 47.5, rel=1e-14)
+    assert pol.ratio_at(-5.0, -99.0) == r[0, 0]          # clamped to the grid
+    assert pol.ratio_at(99.0, 1e9) == r[-1, -1]
+    assert pol.ratio_at(float("nan"), 40.0) == r[0, 4]   # NaN to the lowest node, as in C
+
+
+@pytest.mark.parametrize("name", ["eod-paper", "site-inspection", "patrol", "constant-0.16"])
+def test_interpolated_policy_energy_within_0_05_percent_of_the_pointwise_bound(policy, name):
+    c = interpolation_check(policy, load_mission(name), PARAMS)
+    assert c["policy_feasible"] and c["bound_feasible"]
+    assert 0.0 <= c["relative_change"] < 5e-4, c
+    assert c["relative_change"] < 5e-5  # the default grid has a tenfold margin (docs/policy.md)
+
+
+def test_a_coarse_grid_is_measurably_worse(policy):
+    """The check can fail: a uniform 16 x 16 grid misses the low-speed shape of eod-paper."""
+    cfg = resolve(PARAMS)["cvt"]
+    coarse = Policy.build(PARAMS, np.linspace(0, policy.speeds_m_s[-1], 16), np.linspace(0, 4000, 16))
+    assert interpolation_check(coarse, load_mission("eod-paper"), PARAMS)["relative_change"] > 5e-4
+    del cfg
+
+
+# ---- slew -----------------------------------------------------------------------------------
+
+def test_slew_hand_values():
+    pol = Policy.build(with_cvt(PARAMS, max_ratio_rate_per_s=0.5), np.linspace(0, 4, 16), np.linspace(0, 900, 16))
+    assert pol.slew(1.0, 2.0, 0.1) == pytest.approx(1.05)          # rate-limited: 0.5/s x 0.1 s
+    assert pol.slew(1.0, 1.02, 0.1) == pytest.approx(1.02)         # within reach: the target
+    assert pol.slew(1.0, 0.5, 0.1) == pytest.approx(0.95)
+    assert pol.slew(1.0, 2.0, 0.0) == 1.0 and pol.slew(1.0, 2.0, -1.0) == 1.0
+    assert pol.slew(1.0, 1.2, 0.1, time_constant_s=0.9) == pytest.approx(1.02)   # 0.2 x 0.1 / 1.0
+    free = Policy.build(PARAMS, np.linspace(0, 4, 16), np.linspace(0, 900, 16))
+    assert free.slew(1.0, 2.0, 0.1) == 2.0
+    assert free.slew(1.0, 2.0, 0.1, time_constant_s=0.9) == pytest.approx(1.1)
+    assert free.slew(1.0, 5.0, 0.1) == 2.0   # held to ratio_max
+
+
+def test_slew_never_exceeds_the_rate_nor_passes_the_target():
+    pol = Policy.build(with_cvt(PARAMS, max_ratio_rate_per_s=0.3), np.linspace(0, 4, 16), np.linspace(0, 900, 16))
+    rng = np.random.default_rng(0)
+    r = rng.uniform(0.57, 2.0, 5000)
+    tgt = rng.uniform(0.57, 2.0, 5000)
+    dt = rng.uniform(1e-4, 1.0, 5000)
+    tau = rng.choice([0.0, 0.2], 5000)
+    out = np.array([pol.slew(a, b, c, t) for a, b, c, t in zip(r, tgt, dt, tau)])
+    assert np.all(np.abs(out - r) <= 0.3 * dt * (1 + 1e-12))
+    assert np.all((out - r) * (tgt - out) >= -1e-15)  # moves toward the target, never past it
+
+
+# ---- files and hash -------------------------------------------------------------------------
+
+def test_parameter_hash_changes_with_any_key():
+    h = parameter_hash(PARAMS)
+    assert h == parameter_hash(paper_preset()) and len(h) == 64
+    assert parameter_hash(with_cvt(PARAMS, mass_kg=3.9)) != h
+    assert parameter_hash(PARAMS.replace(battery=dataclasses.replace(PARAMS.battery, count=9))) != h
+
+
+def test_write_and_load_round_trip(tmp_path, policy):
+    paths = policy.write(tmp_path / "p")
+    assert [p.name for p in paths] == ["policy.csv", "policy.json", "policy.h"]
+    back = Policy.load(tmp_path / "p" / "policy.json", PARAMS)
+    assert np.array_equal(back.ratio, policy.ratio) and np.array_equal(back.drivable, policy.drivable)
+    assert np.array_equal(back.speeds_m_s, policy.speeds_m_s) and np.array_equal(back.forces_N, policy.forces_N)
+    assert back.max_ratio_rate_per_s == math.inf
+    csv_text = (tmp_path / "p" / "policy.csv").read_text().splitlines()
+    assert csv_text[0].endswith(f"parameters_sha256={policy.parameters_sha256}")
+    assert len(csv_text) == 2 + policy.ratio.size
+    assert policy.parameters_sha256 in (tmp_path / "p" / "policy.h").read_text()
+    assert json.loads((tmp_path / "p" / "policy.json").read_text())["parameters_sha256"] == policy.parameters_sha256
+
+
+def test_loading_with_other_parameters_is_rejected(tmp_path, policy):
+    policy.write(tmp_path)
+    with pytest.raises(InputError, match=r"different parameter set.*cvt\.mass_kg"):
+        Policy.load(tmp_path / "policy.json", with_cvt(PARAMS, mass_kg=4.0))
+
+
+def test_cli_policy_file_from_other_parameters_exit_2_before_planning(tmp_path, policy, capsys):
+    policy.write(tmp_path)
+    (tmp_path / "p.toml").write_text("[cvt]\nmass_kg = 4.0\n")
+    rc = main(["plan", "constant-0.16", "--params", str(tmp_path / "p.toml"), "--policy-file",
+               str(tmp_path / "policy.json"), "--quiet", "--json", str(tmp_path / "out.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "different parameter set" in err and "cvt.mass_kg" in err and "IPOPT" not in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out.json").exists()
+
+
+@pytest.mark.parametrize("content, fragment", [
+    ("{", "not valid JSON"),
+    ('{"format": "other"}', "not a cvtplan policy file"),
+    ('{"format": "cvtplan-policy", "version": 99}', "version 99"),
+    ('{"format": "cvtplan-policy", "version": 1}', "'speeds_m_s' missing"),
+])
+def test_malformed_policy_files_rejected(tmp_path, content, fragment):
+    (tmp_path / "policy.json").write_text(content)
+    with pytest.raises(InputError, match=fragment):
+        Policy.load(tmp_path / "policy.json", PARAMS)
+
+
+# ---- the command ----------------------------------------------------------------------------
+
+def test_cli_policy_writes_the_three_files(tmp_path, capsys):
+    assert main(["policy", "--out", str(tmp_path / "o"), "--speeds", "20", "--forces", "24", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "20 speeds" in out and "24 forces" in out
+    pol = Policy.load(tmp_path / "o" / "policy.json", PARAMS)
+    assert pol.shape == (20, 24)
+
+
+def test_cli_policy_explicit_nodes(tmp_path):
+    speeds = ",".join(str(x) for x in np.linspace(0, 3, 16))
+    forces = ",".join(str(x) for x in np.linspace(-100, 900, 17))
+    assert main(["policy", "--out", str(tmp_path), "--speeds", speeds, f"--forces={forces}", "-q"]) == 0
+    pol = Policy.load(tmp_path / "policy.json", PARAMS)
+    assert np.allclose(pol.speeds_m_s, np.linspace(0, 3, 16)) and pol.shape == (16, 17)
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--speeds", str(MIN_POINTS_PER_AXIS - 1)], f"from {MIN_POINTS_PER_AXIS}"),
+    (["--forces", str(MAX_POINTS_PER_AXIS + 1)], f"to {MAX_POINTS_PER_AXIS}"),
+    (["--speeds", "300", "--forces", "300"], f"at most {MAX_POINTS:,}"),
+    (["--speeds", "0,1,2"], "3 values"),
+    (["--speeds", ",".join(["0", "2", "1"] + [str(3 + k) for k in range(14)])], "strictly increasing"),
+    (["--speeds=" + ",".join(["-1"] + [str(k) for k in range(16)])], "must be >= 0"),
+    (["--forces", "a,b"], "node count N"),
+    (["--forces", ",".join(["nan"] + [str(k) for k in range(16)])], "finite number"),
+])
+def test_bad_grids_exit_2_with_what_is_allowed(tmp_path, capsys, argv, fragment):
+    rc = main(["policy", "--out", str(tmp_path / "o"), "-q", *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and fragment in err, err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_full_disk_on_the_last_file_leaves_the_previous_set_intact(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "o"
+    assert main(["policy", "--out", str(out), "--speeds", "16", "--forces", "16", "-q"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    import builtins
+
+    import ocp.policy as P
+    calls = {"n": 0}
+    real_open = builtins.open
+
+    def failing_open(path, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise OSError(28, "No space left on device")
+        return real_open(path, *a, **k)
+
+    monkeypatch.setattr(P, "open", failing_open, raising=False)
+    rc = main(["policy", "--out", str(out), "--speeds", "20", "--forces", "16", "-q"])
+    assert rc == 2 and "No space left" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before   # no temporary files either
+
+
+def test_interrupt_while_writing_exits_130_and_writes_nothing(tmp_path, monkeypatch):
+    import ocp.policy as P
+
+    def interrupted(path, *a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(P, "open", interrupted, raising=False)
+    assert main(["policy", "--out", str(tmp_path / "o"), "--speeds", "16", "--forces", "16", "-q"]) == 130
+    assert not any((tmp_path / "o").iterdir())
+
+
+def test_regeneration_rejected():
+    p = PARAMS.replace(robot=dataclasses.replace(PARAMS.robot, regenerative_braking=True))
+    with pytest.raises(InputError, match="regenerative_braking"):
+        Policy.build(p)
