@@ -81,8 +81,6 @@ MAX_POINTS = 65_536
 #: The default grid: 64 speeds x 64 forces (16 kB of ratios).
 DEFAULT_SPEED_POINTS = 64
 DEFAULT_FORCE_POINTS = 64
-#: Default controller period of :func:`ocp.policy_eval.simulate`, s (a 20 Hz loop).
-DEFAULT_CONTROL_PERIOD_S = 0.05
 
 FORMAT_NAME = "cvtplan-policy"
 FORMAT_VERSION = 1

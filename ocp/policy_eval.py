@@ -1,9 +1,10 @@
 """The causal policy driven over a mission with the planner's physics, against the optimum.
 
-:func:`simulate` runs the controller of :mod:`ocp.policy` as it would run on the robot, at
-a fixed control period (default :data:`ocp.policy.DEFAULT_CONTROL_PERIOD_S`, 20 Hz): the
-mission's intervals are split so that none is longer than the period (the mission's own
-samples kept), and at the start t_k of each interval the controller
+:func:`simulate` runs the controller of :mod:`ocp.policy` as it would run on the robot.  By
+default it acts at the mission's own samples (for :func:`compare_with_plan`, the planner's
+knots: the samples, split so none is longer than ``--max-interval``); with
+``control_period_s`` the intervals are split further so that none is longer than that
+period (a 20 Hz controller: 0.05).  At the start t_k of each interval the controller
 
   1. measures the wheel speed V_k and the traction force demanded for the next interval,
      F_k = F_res(V_k; terrain) + m a_k + m g sin(theta_k)
@@ -19,6 +20,13 @@ evaluated exactly as the planner evaluates its own (:func:`ocp.evaluate.evaluate
 Radau collocation points, degree 3): rotor inertia J d(omega_m)/dt including the ratio
 rate, the voltage and current limits (to :data:`ocp.evaluate.LIMIT_REL_TOL`), the Peukert
 state-of-charge energy (eqs. 14-16).
+
+On the planner's own knots the policy's schedule is a candidate of the planner's own
+problem, on the same points and the same quadrature, so it can use no less energy than the
+optimum (to the planner's tolerance) unless it breaks a limit; the difference is only the
+causality and the table.  On a finer control period the optimum is re-evaluated on the
+policy's points for the comparison; it then carries the planner's discretisation error
+(about 1e-4: a fine-grid policy may come out that little below it).
 
 :func:`interpolation_check` is the table's accuracy test: the mission energy with the
 interpolated ratio at every point (no rate limit, no inertia) against the pointwise
@@ -38,7 +46,7 @@ from models.params import Parameters
 from . import quasi_static as QS
 from .collocation import collocation_scheme
 from .evaluate import evaluate, spans, within_limit
-from .policy import DEFAULT_CONTROL_PERIOD_S, Policy
+from .policy import Policy
 from .problem import MissionData, point_data, terrain_arrays
 
 
@@ -53,7 +61,7 @@ class PolicyRun:
     rate_per_s: np.ndarray        # (N,)
     evaluation: object            # ocp.evaluate.Evaluation
     violations: list              # [{"start_s", "end_s", "limit", "peak", "max"}]
-    control_period_s: float
+    control_period_s: float       # the longest controller step
 
     @property
     def battery_energy_J(self) -> float:
@@ -96,12 +104,13 @@ def _violations(cfg, pts, ev) -> list[dict]:
     return sorted(out, key=lambda s: s["start_s"])
 
 
-def simulate(policy: Policy, mission, params: Parameters, control_period_s: float = DEFAULT_CONTROL_PERIOD_S,
+def simulate(policy: Policy, mission, params: Parameters, control_period_s: float | None = None,
              time_constant_s: float = 0.0, rate_limit: bool = True) -> PolicyRun:
     """The causal policy on ``mission`` (module docstring).  ``rate_limit=False`` drops the
     ratio-rate limit (the table applied at each step as fast as it changes)."""
     policy.check_parameters(params)
-    if not (isinstance(control_period_s, (int, float)) and np.isfinite(control_period_s) and control_period_s > 0):
+    if control_period_s is not None and not (isinstance(control_period_s, (int, float))
+                                             and np.isfinite(control_period_s) and control_period_s > 0):
         raise InputError(f"control period {control_period_s!r} s: must be a finite number > 0")
     if not (np.isfinite(time_constant_s) and time_constant_s >= 0):
         raise InputError(f"time constant {time_constant_s!r} s: must be a finite number >= 0")
@@ -109,7 +118,8 @@ def simulate(policy: Policy, mission, params: Parameters, control_period_s: floa
     md = _mission_data(mission)
     if md.time_s.size < 2:
         raise InputError("the mission has one sample: a policy run needs at least two (a duration)")
-    md = md.refined(1, control_period_s)
+    if control_period_s is not None:
+        md = md.refined(1, control_period_s)
     h = np.diff(md.time_s)
     target = policy.ratio_at(md.speed_m_s[:-1], measured_force_N(cfg, md))
     stepper = policy if rate_limit else Policy(policy.speeds_m_s, policy.forces_N, policy.ratio, policy.drivable,
@@ -124,7 +134,8 @@ def simulate(policy: Policy, mission, params: Parameters, control_period_s: floa
     pts = point_data(cfg, md, scheme.tau)
     ratio_pts = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
     ev = evaluate(cfg, scheme, pts, ratio_pts, rate[None, :], inertia=True, initial_ratio=float(knots[0]))
-    return PolicyRun(md, md.time_s, knots, target, rate, ev, _violations(cfg, pts, ev), float(control_period_s))
+    period = float(np.max(h)) if control_period_s is None else float(control_period_s)
+    return PolicyRun(md, md.time_s, knots, target, rate, ev, _violations(cfg, pts, ev), period)
 
 
 def interpolation_check(policy: Policy, mission, params: Parameters, max_interval_s: float = 2.0) -> dict:
@@ -151,9 +162,10 @@ class PolicyComparison:
     """The policy's run beside the optimal plan and direct drive on the same mission."""
 
     run: PolicyRun
-    optimal_battery_energy_J: float
+    optimal_battery_energy_J: float   # the optimal schedule on the policy's points (default: the plan's)
     direct_battery_energy_J: float | None
     new_violations: list          # spans where the policy breaks a limit the optimum respects
+    plan_battery_energy_J: float | None = None   # the optimal schedule on the plan's own points
 
     @property
     def kept_saving_percent(self) -> float | None:
@@ -182,13 +194,14 @@ class PolicyComparison:
         return {"battery_energy_J": r.battery_energy_J, "feasible": r.feasible,
                 "kept_saving_percent": self.kept_saving_percent, "kept_saving_note": self.kept_saving_note,
                 "above_optimal_percent": self.above_optimal_percent,
+                "optimal_battery_energy_J": self.optimal_battery_energy_J,
                 "electrical_energy_J": r.evaluation.electrical_energy_J,
                 "control_period_s": r.control_period_s, "max_abs_ratio_rate_per_s": r.max_abs_rate_per_s,
                 "limit_violations": self.new_violations}
 
     def format(self) -> str:
         r = self.run
-        lines = [f"policy (causal, {1 / r.control_period_s:g} Hz): battery energy {r.battery_energy_J:,.0f} J, "
+        lines = [f"policy (causal, steps up to {r.control_period_s:.3g} s): battery energy {r.battery_energy_J:,.0f} J, "
                  f"{self.above_optimal_percent:+.3f} % against the optimal schedule"
                  if self.above_optimal_percent is not None else
                  f"policy (causal): battery energy {r.battery_energy_J:,.0f} J"]
@@ -203,18 +216,31 @@ class PolicyComparison:
         return "\n".join(lines)
 
 
-def compare_with_plan(policy: Policy, res, control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> PolicyComparison:
-    """:func:`simulate` on the plan's mission, beside the plan (an :class:`ocp.result.PlanResult`)."""
+def compare_with_plan(policy: Policy, res, control_period_s: float | None = None) -> PolicyComparison:
+    """:func:`simulate` on the plan's mission, beside the plan (an :class:`ocp.result.PlanResult`).
+
+    By default the controller acts at the plan's knots and the optimum's energy is the plan's.
+    With ``control_period_s`` the optimum's energy is its schedule (piecewise linear between
+    its knots) re-evaluated on the policy's finer points.  Direct drive's is the plan's (None
+    when it cannot drive the whole mission)."""
     run = simulate(policy, res.mission, res.params, control_period_s)
     new = []
     cfg = res.configs["cvt"]
+    e_opt = res.battery_energy_J
+    if control_period_s is not None:
+        scheme = collocation_scheme("radau", 3)
+        pts = point_data(cfg, run.mission, scheme.tau)
+        k = np.clip(np.searchsorted(res.mission.time_s, run.mission.time_s[:-1], side="right") - 1, 0,
+                    res.mission.time_s.size - 2)
+        e_opt = evaluate(cfg, scheme, pts, res.ratio_at(pts.time_s), res.knot_rate_per_s[k][None, :],
+                         inertia=True, initial_ratio=float(res.knot_ratio[0])).battery_energy_J
     for s in run.violations:
         tt = np.linspace(s["start_s"], s["end_s"], 9)
         q = res.sample(tt)["cvt"][s["quantity"]]
         lim = cfg.motor.max_voltage_V if s["quantity"] == "motor_voltage_V" else cfg.motor.max_current_A
         if np.all(within_limit(q, lim)):
             new.append(s)
-    return PolicyComparison(run, res.battery_energy_J, res.direct_battery_energy_J, new)
+    return PolicyComparison(run, e_opt, res.direct_battery_energy_J, new, res.battery_energy_J)
 
 
 def policy_for_args(args, params: Parameters) -> Policy | None:
