@@ -67,10 +67,9 @@ def accuracy_report(pol, params) -> str:
 
     parts, worst = [], 0.0
     for name in builtin_names():
-        try:
-            c = interpolation_check(pol, load_mission(name), params)
-        except Exception as e:  # a parameter set whose robot cannot drive a built-in mission
-            parts.append(f"{name} not evaluated ({type(e).__name__})")
+        c = interpolation_check(pol, load_mission(name), params)
+        if not c["bound_feasible"]:  # this robot cannot drive the mission: no optimum to compare with
+            parts.append(f"{name} not drivable")
             continue
         worst = max(worst, abs(c["relative_change"]))
         parts.append(f"{name} {100 * c['relative_change']:+.4f} %")

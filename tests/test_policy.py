@@ -90,10 +90,19 @@ def test_standstill_nodes_are_optimal_too(policy, cfg):
     assert np.all(p == cfg.robot.accessory_power_W)
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_table_power_equals_a_brute_force_minimum(policy, cfg, seed):
+CURRENT_LIMITED = PARAMS.replace(motor=dataclasses.replace(PARAMS.motor, max_current_A=20.0))
+
+
+@pytest.mark.parametrize("seed, limited", [(0, False), (1, False), (2, False), (3, True)],
+                         ids=["preset-0", "preset-1", "preset-2", "current-20A"])
+def test_table_power_equals_a_brute_force_minimum(policy, cfg, seed, limited):
     """At 60 random drivable nodes (and every node on the GR = 1 plateau among them) the table's
-    battery power equals a brute-force + scipy minimum over the ratio."""
+    battery power equals a brute-force + scipy minimum over the ratio (also with a 20 A
+    current limit, which binds at low speed and high force)."""
+    if limited:
+        policy = Policy.build(CURRENT_LIMITED)
+        cfg = resolve(CURRENT_LIMITED)["cvt"]
+        assert policy.forces_N[-1] < Policy.build(PARAMS).forces_N[-1]   # the limit shrinks the grid
     rng = np.random.default_rng(seed)
     idx = np.argwhere(policy.drivable)
     for i, j in idx[rng.choice(len(idx), 60, replace=False)]:
@@ -323,3 +332,14 @@ def test_regeneration_rejected():
     p = PARAMS.replace(robot=dataclasses.replace(PARAMS.robot, regenerative_braking=True))
     with pytest.raises(InputError, match="regenerative_braking"):
         Policy.build(p)
+
+
+def test_plan_with_a_matching_policy_file(tmp_path, policy, capsys):
+    policy.write(tmp_path / "pol")
+    out = tmp_path / "out"
+    assert main(["plan", "constant-0.16", "--policy-file", str(tmp_path / "pol" / "policy.json"), "--quiet",
+                 "--out", str(out)]) == 0
+    assert "the policy keeps" in capsys.readouterr().out
+    data = json.loads((out / "plan.json").read_text())
+    assert data["policy"]["feasible"] is True
+    assert data["policy"]["battery_energy_J"] >= data["cvt"]["battery_energy_J"] * (1 - 1e-5)
