@@ -23,7 +23,7 @@ changes fast, at low speed and low force: speeds 0, the standstill speed, then n
 spaced quadratically (s^2 on [0, 1]) up to the top speed; forces a few uniform nodes below
 zero, then quadratic from 0 to the largest drivable force.  With the default 64 x 64 the
 interpolation changes the mission energy by at most 0.002 % on the built-in missions
-(:func:`interpolation_check`, docs/policy.md), well inside the 0.05 % aimed at.
+(:func:`ocp.policy_eval.interpolation_check`, docs/policy.md), well inside the 0.05 % aimed at.
 
 Range.  Speeds from 0 to :func:`top_speed_any_force_m_s` (the back-EMF alone reaches
 max_voltage_V at ratio_min beyond it: nothing is drivable faster); forces from
@@ -226,7 +226,7 @@ def parse_axis(text: str | None, option: str, unit: str, default, nonnegative: b
         except ValueError:
             n = None
         if n is not None:
-            _check_count(n, f"{option} {s}")
+            _check_count(n, option)
             return default(n)
     try:
         values = [float(p) for p in s.split(",")]
