@@ -131,6 +131,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--dp-levels", type=int, default=81, metavar="N", help="ratio levels of --method dp (default 81)")
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
+    p.add_argument("--policy", action="store_true",
+                   help="also drive the causal ratio policy (cvtplan policy) over the mission and compare")
+    p.add_argument("--policy-file", metavar="F", help="the policy.json to drive (implies --policy)")
     p.set_defaults(handler=_Lazy("ocp.plan_command", "plan_command"))
 
     p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)",
@@ -197,6 +200,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help=f"exit {EXIT_FAILED_CHECK} when a claim is outside its tolerance "
                         "(default: exit 0 and report it)")
     p.set_defaults(handler=reproduce_handler)
+
+    from . import policy_command  # light: its handler imports the numerical modules when run
+    policy_command.add_subcommand(sub)
 
     if argv is None or _command_word(argv) in MISSION_COMMANDS:
         from missions import cli as mcli

@@ -7,6 +7,7 @@ from models.params import load as load_params
 
 from ._io import OutputSet, write_figure, write_json
 from .plan import PlanOptions, plan
+from .policy_command import add_plan_policy, plan_policy
 from .solve import SolverOptions
 
 
@@ -94,6 +95,7 @@ def plan_command(args) -> int:
     json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
     mission = load_mission(args.mission)
+    policy = plan_policy(args, params)  # a --policy-file from other parameters fails before planning
     opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
                        max_interval_s=args.max_interval,
                        solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet,
@@ -106,6 +108,7 @@ def plan_command(args) -> int:
     endu = res.endurance() if args.endurance else None
     if endu:
         data["endurance"] = endu
+    policy_report = add_plan_policy(res, policy, data, args.quiet) if policy is not None else None
     if out_dir is not None and not args.quiet:
         print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
     with outputs.writing() as w:                        # all in place at the end, or none
@@ -116,4 +119,6 @@ def plan_command(args) -> int:
         if json_path is not None:
             write_json(w, json_path, data)
     print(format_table(res, endu))                      # only once the outputs are in place
+    if policy_report is not None:
+        print(policy_report)
     return 0
