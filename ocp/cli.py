@@ -232,7 +232,7 @@ def reproduce_handler(args) -> int:
     """``cvtplan reproduce``; with ``-q`` nothing is printed, with ``--strict`` a claim
     outside its tolerance exits 3 (the files are written either way)."""
     from . import core_commands
-    from . import reproduce as R
+    from .studies import reproduce as R
     with contextlib.ExitStack() as stack:
         if args.quiet:
             devnull = stack.enter_context(open(os.devnull, "w"))

@@ -345,7 +345,7 @@ def reproduction(params, log):
     """Everything ``reproduce`` writes, computed and nothing written: the claims, the
     figures by file name, the ``reproduction.json`` document and the markdown report."""
     from . import figures as F
-    from . import reproduce as R
+    from .studies import reproduce as R
 
     study = R.Study(params, log=log)
     claims = R.run_claims(study)

@@ -183,7 +183,7 @@ def test_reproduce_strict_summary_names_value_paper_and_tolerance():
                "unit": "1", "status": "pending"},
               {"id": "e.f", "computed": 1.0, "paper": 1.0, "tolerance": 0.05, "tolerance_kind": "relative",
                "unit": "1", "status": "pass"}]
-    from ocp import reproduce as R
+    from ocp.studies import reproduce as R
     bad = R.claims_outside_tolerance({"claims": claims})
     assert [c["id"] for c in bad] == ["a.b", "c.d"]
     assert R.strict_summary(bad) == ("2 claims outside their tolerance: a.b = 64.7 (paper 20, tolerance +-5 %); "

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ocp import quasi_static as Q
-from ocp import reproduce as R
+from ocp.studies import reproduce as R
 from ocp.cli import main
 
 REQUIRED_IDS = [

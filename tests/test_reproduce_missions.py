@@ -18,8 +18,8 @@ from models.design import resolve
 from models.errors import InputError
 from models.params import paper_preset
 from models.terrain import terrain_by_name
-from ocp import effective as E
-from ocp import reproduce as R
+from ocp.studies import effective as E
+from ocp.studies import reproduce as R
 
 from test_reproduce import REQUIRED_IDS  # noqa: E402  (the INTERFACE.md claim ids, listed once)
 EXTRA_IDS = ["sec5.effective_efficiency_gain_percent", "fig7.crossover_speed_m_s"]

@@ -35,7 +35,7 @@ from models.design import Configuration
 from models.errors import InputError
 from models.terrain import Terrain
 
-from . import quasi_static as Q
+from .. import quasi_static as Q
 
 #: Midpoint-rule sub-intervals per bin for the bin average.
 POINTS_PER_BIN = 400

@@ -39,7 +39,7 @@ from models.params import EFFICIENCY_POINTS, POWER_BASES, Parameters
 from models.terrain import TERRAINS, Terrain, terrain_by_name
 
 from . import effective as EF
-from . import quasi_static as Q
+from .. import quasi_static as Q
 
 #: Speed at which the paper's low-speed behaviour is read (its own reference speed, Fig. 5).
 LOW_SPEED_REFERENCE_M_S = 0.16
