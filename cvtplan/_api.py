@@ -62,17 +62,17 @@ def curves(params: Parameters | str | os.PathLike | None = None, terrain: str | 
 def sensitivity(result: PlanResult, names: list[str] | None = None) -> dict[str, float]:
     """d(optimal CVT battery energy)/d(parameter) at a plan's optimum, J per unit.
 
-    By the envelope theorem, with the sizing loop included (:func:`ocp.sensitivity.sensitivities`);
+    By the envelope theorem, with the sizing loop included (:func:`ocp.studies.sensitivity.sensitivities`);
     keyed ``"section.key"``.  ``names`` restricts it to some parameters (default: all).
     """
-    from ocp.sensitivity import sensitivities
+    from ocp.studies.sensitivity import sensitivities
     return {s.name: s.derivative_J_per_unit for s in sensitivities(result, names=names)}
 
 
 def run_sweep(config, out_dir: str | os.PathLike | None = None, workers: int = 1, resume: bool = False,
               progress=None, scheduler: str | None = None):
-    """Plan every case of a sweep file (docs/sweep.md); see :func:`ocp.sweep.run_sweep`."""
-    from ocp.sweep import run_sweep as _run
+    """Plan every case of a sweep file (docs/sweep.md); see :func:`ocp.studies.sweep.run_sweep`."""
+    from ocp.studies.sweep import run_sweep as _run
     return _run(config, out_dir, workers=workers, resume=resume, progress=progress, scheduler=scheduler)
 
 
@@ -82,5 +82,5 @@ def check(config: str | os.PathLike) -> dict:
     ``result["all_pass"]`` says whether every requirement holds; each entry of
     ``result["requirements"]`` has its value, margin and ``pass``.
     """
-    from ocp.check import load_config, run_check
+    from ocp.studies.check import load_config, run_check
     return run_check(load_config(Path(config)))

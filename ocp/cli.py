@@ -147,14 +147,14 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="a Dask distributed scheduler address (needs the 'dask[distributed]' extra)")
     p.add_argument("--resume", action="store_true", help="skip cases already in the output folder")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: from the config)")
-    p.set_defaults(handler=_Lazy("ocp.sweep", "sweep_command"))
+    p.set_defaults(handler=_Lazy("ocp.sweep_command", "sweep_command"))
 
     p = sub.add_parser("check", help="design requirements, each pass/fail with its margin (exit 3 on a fail)",
                        description="Check a design against the requirements of a TOML file "
                                    "(docs/check.md); exit 3 when any fails.")
     p.add_argument("config", help="requirements TOML file")
     _add_json(p, "every requirement's verdict")
-    p.set_defaults(handler=_Lazy("ocp.check", "check_command"))
+    p.set_defaults(handler=_Lazy("ocp.check_command", "check_command"))
 
     p = sub.add_parser("curves", help="quasi-static efficiency against speed",
                        description="Quasi-static efficiency, voltage and battery power against "
@@ -232,7 +232,7 @@ def reproduce_handler(args) -> int:
     """``cvtplan reproduce``; with ``-q`` nothing is printed, with ``--strict`` a claim
     outside its tolerance exits 3 (the files are written either way)."""
     from . import core_commands
-    from .studies import reproduce as R
+    from .studies import claims as R
     with contextlib.ExitStack() as stack:
         if args.quiet:
             devnull = stack.enter_context(open(os.devnull, "w"))

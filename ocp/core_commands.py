@@ -17,7 +17,7 @@ from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
 from models import params as P
 from models import sizing as S
 from models.design import Configuration, resolve
-from models.errors import InfeasibleError, InputError
+from models.errors import InputError
 from models.terrain import terrain_by_name
 
 from . import _io
@@ -34,7 +34,7 @@ def _progress(msg: str) -> None:
 
 def _output_path(value: str | None, option: str) -> Path | None:
     """Check an output file path up front: :func:`ocp._io.check_output_file`, kept for
-    ocp/check.py with its former wording for a folder ("is a directory"); new code calls
+    the check command with its former wording for a folder ("is a directory"); new code calls
     ``_io.check_output_file`` directly."""
     if value is not None and Path(value).is_dir():
         raise InputError(f"{option} {value!r}: is a directory; give a file name")
@@ -325,7 +325,9 @@ def reproduce_command(args) -> int:
     def log(msg):
         _progress(f"reproduce: {msg}")
 
-    claims, figs, doc, report = reproduction(params, log)
+    from .studies import reproduction_report
+
+    claims, figs, doc, report = reproduction_report.reproduction(params, log)
     log(f"writing {out}/")
     with outputs.writing() as w:        # all in place at the end, or none
         for name, fig in figs.items():
@@ -339,58 +341,3 @@ def reproduce_command(args) -> int:
         print(f"{c.id:<50s} {c.paper:>9g} {comp:>11s}  {c.unit:<7s} {c.status}")
     print(f"\nwrote {out}/reproduction.json, {out}/reproduction.md and {len(figs)} figures")
     return 0
-
-
-def reproduction(params, log):
-    """Everything ``reproduce`` writes, computed and nothing written: the claims, the
-    figures by file name, the ``reproduction.json`` document and the markdown report."""
-    from . import figures as F
-    from .studies import reproduce as R
-
-    study = R.Study(params, log=log)
-    claims = R.run_claims(study)
-    curves = study.curves
-
-    log("figures")
-    share = study.peak_share("cvt")
-    limits = {name: study.binding_limit(name) for name in ("direct", "cvt")}
-    figs = {
-        "fig1_cvt_efficiency.png": F.cvt_efficiency_figure(params.cvt.ratio_min, params.cvt.ratio_max),
-        "fig2_powertrain_efficiency.png": F.powertrain_efficiency_figure(curves, study.crossover_m_s, limits),
-        "fig3_motor_efficiency.png": F.motor_efficiency_figure(
-            curves, share["peak_efficiency"], R.PEAK_BAND_EFFICIENCY, share["share_percent"], limits),
-        "fig4_cvt_ratio.png": F.cvt_ratio_figure(curves, params.cvt.ratio_min, params.cvt.ratio_max,
-                                                 study.plateau, study.voltage_band),
-    }
-    try:
-        run = study.constant_mass(R.REMOVAL_RULE)
-    except InfeasibleError:  # the claim says why; no discharge to draw
-        run = None
-    if run is not None:
-        figs["fig5_constant_mass_discharge.png"] = F.constant_mass_figure(
-            run, R.LOW_SPEED_REFERENCE_M_S, study.terrain.name, R.REMOVAL_TEXT[R.REMOVAL_RULE])
-    added = study.added_mass
-    figs["fig6_added_mass_move_power.png"] = F.added_mass_move_power_figure(added)
-    figs["fig7_added_mass_motor_power.png"] = F.added_mass_motor_power_figure(added, added.power_crossover_m_s)
-    stand, moving = study.eod_measured
-    figs["fig8_speed_histogram.png"] = F.speed_histogram_figure(study.eod_histogram, stand, moving,
-                                                                R.EOD_MISSION)
-    rows = R.alternative_rows(params, log=log)
-    gain_fix = R.ratio_min_for_gain(params, 20.0, log=log)
-
-    doc = {
-        "claims": [c.to_dict() for c in claims],
-        "parameters": params.to_dict(),
-        "terrain": study.terrain.name,
-        "direct": resolved_entry(study.direct),
-        "cvt": resolved_entry(study.cvt),
-        "alternatives": rows,
-        "ratio_min_for_20_percent_gain": gain_fix,
-        "added_mass": {"direct": resolved_entry(added.direct), "cvt": resolved_entry(added.cvt),
-                       "required_power_W": {"direct": added.direct.sizing.required_power_W,
-                                            "cvt": added.cvt.sizing.required_power_W}},
-        "speed_histogram": R.histogram_summary(study),
-        "figures": list(figs),
-    }
-    report = R.markdown_report(study, claims, rows, gain_fix, list(figs), P.to_toml(params))
-    return claims, figs, doc, report

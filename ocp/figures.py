@@ -189,7 +189,7 @@ def constant_mass_figure(recovery, speed_m_s: float, terrain: str, rule_text: st
     """Fig. 5: remaining state-of-charge energy of both packs at constant speed, the initial
     offset (the removed batteries) and the part of it recovered when the CVT pack is empty.
 
-    ``recovery`` is a :class:`ocp.reproduce.OffsetRecovery`.
+    ``recovery`` is a :class:`ocp.studies.reproduce.OffsetRecovery`.
     """
     fig, ax = _new((7.6, 4.8))
     d, c = recovery.direct, recovery.cvt
@@ -256,7 +256,7 @@ def _added_mass_curves(ax, study, key_fn, with_crossover, top_speed_text=True):
 def added_mass_move_power_figure(study) -> Figure:
     """Fig. 6: power to move the robot (track power, eqs. 1-2) against speed, added mass.
 
-    ``study`` is the added-mass :class:`ocp.reproduce.Study` (CVT robot re-sized)."""
+    ``study`` is the added-mass :class:`ocp.studies.reproduce.Study` (CVT robot re-sized)."""
     fig, ax = _new()
     _added_mass_curves(ax, study, lambda cfg, st: np.asarray(st["track_power_W"], dtype=float), None)
     ax.set_ylabel("power to move the robot,\ntrack power (W)")

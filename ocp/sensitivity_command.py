@@ -7,7 +7,7 @@ from models.params import load as load_params
 
 from ._io import OutputSet, write_json
 from .plan import PlanOptions, plan
-from .sensitivity import SKIPPED, sensitivities
+from .studies.sensitivity import SKIPPED, sensitivities
 from .solve import SolverOptions
 
 

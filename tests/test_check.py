@@ -17,7 +17,7 @@ from models import sizing as S
 from models import terrain as T
 from models.params import from_dict
 from models.terrain import TERRAINS
-from ocp import check as C
+from ocp.studies import check as C
 from ocp._io import to_json_text
 from ocp.cli import main
 from ocp.plan import PlanOptions, plan

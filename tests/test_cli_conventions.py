@@ -183,12 +183,12 @@ def test_reproduce_strict_summary_names_value_paper_and_tolerance():
                "unit": "1", "status": "pending"},
               {"id": "e.f", "computed": 1.0, "paper": 1.0, "tolerance": 0.05, "tolerance_kind": "relative",
                "unit": "1", "status": "pass"}]
-    from ocp.studies import reproduce as R
-    bad = R.claims_outside_tolerance({"claims": claims})
+    from ocp.studies import claims as RC
+    bad = RC.claims_outside_tolerance({"claims": claims})
     assert [c["id"] for c in bad] == ["a.b", "c.d"]
-    assert R.strict_summary(bad) == ("2 claims outside their tolerance: a.b = 64.7 (paper 20, tolerance +-5 %); "
+    assert RC.strict_summary(bad) == ("2 claims outside their tolerance: a.b = 64.7 (paper 20, tolerance +-5 %); "
                                      "c.d = not computed (paper 1, tolerance 5 % relative)")
-    assert R.strict_summary(bad[:1]).startswith("1 claim outside its tolerance: ")
+    assert RC.strict_summary(bad[:1]).startswith("1 claim outside its tolerance: ")
 
 
 def test_reproduce_without_strict_exits_0_even_with_a_failing_claim(tmp_path, monkeypatch):

@@ -23,7 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from ocp import check as check_module
+from ocp.studies import check as check_module
+from ocp.studies import reproduction_report
 from ocp import core_commands, plan_command, sensitivity_command
 from ocp.cli import main
 
@@ -103,7 +104,7 @@ def _tiny_figure(*args, **kwargs):
     return fig
 
 
-_REPRODUCTION = core_commands.reproduction
+_REPRODUCTION = reproduction_report.reproduction
 
 
 def _reproduction_with_tiny_figures(params, log):
@@ -122,7 +123,7 @@ def cached_work(monkeypatch):
     monkeypatch.setattr(sensitivity_command, "plan", _memo("sens-plan", sensitivity_command.plan))
     monkeypatch.setattr(sensitivity_command, "sensitivities",
                         _memo("sensitivities", sensitivity_command.sensitivities))
-    monkeypatch.setattr(core_commands, "reproduction", _reproduction_with_tiny_figures)
+    monkeypatch.setattr(reproduction_report, "reproduction", _reproduction_with_tiny_figures)
     monkeypatch.setattr(check_module, "run_check", _memo("check", check_module.run_check))
     monkeypatch.setattr(core_commands, "resolve", _memo_by_arg("resolve", core_commands.resolve))
     monkeypatch.setattr(core_commands.Q, "steady_state", _memo_by_arg("steady", core_commands.Q.steady_state))
@@ -422,7 +423,7 @@ def test_an_unwritable_place_fails_before_any_work(argv, place, capsys, monkeypa
     called = []
     monkeypatch.setattr(plan_command, "plan", lambda *a, **k: called.append(1))
     monkeypatch.setattr(sensitivity_command, "plan", lambda *a, **k: called.append(1))
-    monkeypatch.setattr(core_commands, "reproduction", lambda *a, **k: called.append(1))
+    monkeypatch.setattr(reproduction_report, "reproduction", lambda *a, **k: called.append(1))
     rc, out, err = run(argv, capsys)
     assert rc == 2 and called == [], err
     assert re.search(r": cannot create files in /proc \(.+\)$", err.strip()), err

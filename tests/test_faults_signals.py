@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 from models import interrupts
-from ocp import check as check_module
+from ocp.studies import check as check_module
+from ocp.studies import reproduction_report
 from ocp import core_commands, plan_command, sensitivity_command, solve
 from ocp.cli import main
 
@@ -116,7 +117,7 @@ LOG = "time,velL,velR\n" + "".join(f"{0.1 * k:.1f},{0.05 * k:.2f},{0.05 * k:.2f}
 #: command -> (argv, the module and function of its computation the signal is sent from)
 COMMANDS = {
     "plan": (["plan", "tiny.toml", "--out", "res", "--json", "p.json"], (plan_command, "plan")),
-    "reproduce": (["reproduce", "--out", "res"], (core_commands, "reproduction")),
+    "reproduce": (["reproduce", "--out", "res"], (reproduction_report, "reproduction")),
     "curves": (["curves", "--json", "c.json", "--plot", "c.png"], (core_commands, "resolve")),
     "design": (["design", "--json", "d.json"], (core_commands, "resolve")),
     "sensitivity": (["sensitivity", "tiny.toml", "--json", "s.json"], (sensitivity_command, "sensitivities")),

@@ -111,7 +111,7 @@ SWEEP = 'missions = ["constant-0.16"]\n\n[grid]\n"cvt.mass_kg" = [2.0, 3.8]\n'
 
 
 def test_a_sweep_file_with_a_bom_loads_as_without(place):
-    from ocp.sweep_config import load_sweep
+    from ocp.studies.sweep_config import load_sweep
 
     (place / "plain.toml").write_text(SWEEP, encoding="utf-8")
     (place / "bom.toml").write_bytes((BOM + SWEEP).encode("utf-8"))

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from ocp import quasi_static as Q
+from ocp.studies import claims as RC
 from ocp.studies import reproduce as R
 from ocp.cli import main
 
@@ -265,17 +266,17 @@ def test_figures_non_trivial(out, name):
 
 # ---------------------------------------------------------------------------- units
 def test_claim_registry_is_extensible():
-    specs = list(R.CLAIMS)
-    spec = R.ClaimSpec("test.answer", 42.0, "1", 0.01, "relative", lambda st: (42.2, "a test claim"))
+    specs = list(RC.CLAIMS)
+    spec = RC.ClaimSpec("test.answer", 42.0, "1", 0.01, "relative", lambda st: (42.2, "a test claim"))
     from models.params import paper_preset
 
-    (c,) = R.run_claims(R.Study(paper_preset()), [spec])  # lazy: the study computes nothing here
+    (c,) = RC.run_claims(R.Study(paper_preset()), [spec])  # lazy: the study computes nothing here
     assert (c.id, c.computed, c.status, c.tolerance_kind) == ("test.answer", 42.2, "pass", "relative")
-    assert R.judge(spec, 42.2) == "pass" and R.judge(spec, 43.0) == "fail"
-    assert R.judge(spec, None) == "pending" and R.judge(spec, math.nan) == "fail"
+    assert RC.judge(spec, 42.2) == "pass" and RC.judge(spec, 43.0) == "fail"
+    assert RC.judge(spec, None) == "pending" and RC.judge(spec, math.nan) == "fail"
     with pytest.raises(ValueError):
-        R.claim("table3.fixed_gear_ratio", 27.0, "1", 0.05)(lambda st: (27.0, ""))
-    assert R.CLAIMS == specs
+        RC.claim("table3.fixed_gear_ratio", 27.0, "1", 0.05)(lambda st: (27.0, ""))
+    assert RC.CLAIMS == specs
 
 
 def test_vectorised_edge_search_finds_a_known_edge():

@@ -19,6 +19,7 @@ from models.errors import InputError
 from models.params import paper_preset
 from models.terrain import terrain_by_name
 from ocp.studies import effective as E
+from ocp.studies import claims as RC
 from ocp.studies import reproduce as R
 
 from test_reproduce import REQUIRED_IDS  # noqa: E402  (the INTERFACE.md claim ids, listed once)
@@ -330,6 +331,6 @@ def test_fig8_histogram_in_the_json(doc):
 @pytest.mark.parametrize("values,reason", [({"battery.count": 4}, "no pack left"),
                                            ({"motor.max_current_A": 3.0}, "cannot drive 0.16 m/s")])
 def test_fig5_claim_when_it_cannot_be_formed(values, reason):
-    (spec,) = [s for s in R.CLAIMS if s.id == "fig5.offset_recovered_percent"]
-    (c,) = R.run_claims(R.Study(paper_preset().with_values(values)), [spec])
+    (spec,) = [s for s in RC.CLAIMS if s.id == "fig5.offset_recovered_percent"]
+    (c,) = RC.run_claims(R.Study(paper_preset().with_values(values)), [spec])
     assert math.isnan(c.computed) and c.status == "fail" and reason in c.assumption

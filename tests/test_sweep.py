@@ -15,7 +15,7 @@ import pytest
 import ocp.plan
 from models.errors import InputError
 from models.params import paper_preset
-from ocp import sweep as S
+from ocp.studies import sweep as S
 from ocp.cli import main
 
 REPO = Path(__file__).resolve().parents[1]

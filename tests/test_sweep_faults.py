@@ -16,8 +16,9 @@ import pytest
 
 import ocp.solve
 from models.errors import InputError
-from ocp import sweep as S
-from ocp import sweep_config
+from ocp.studies import sweep as S
+from ocp import sweep_command
+from ocp.studies import sweep_config
 from ocp.cli import main
 from test_sweep import CONFIG, energies, lines_of, make_project
 
@@ -77,7 +78,7 @@ def test_a_signal_while_ipopt_runs_stops_the_sweep_and_resume_redoes_the_case(tm
                                                                                clean, signum, code):
     cfg = make_project(tmp_path)
     state, progress = signal_in_ipopt(monkeypatch, signum, after_records=1)
-    monkeypatch.setattr(S, "format_progress", lambda rec, done, total: "")
+    monkeypatch.setattr(sweep_command, "format_progress", lambda rec, done, total: "")
     real_run = S.run_sweep
     monkeypatch.setattr(S, "run_sweep", lambda *a, **k: real_run(*a, **{**k, "progress": progress}))
     assert main(["sweep", str(cfg), "--quiet"]) == code
@@ -318,7 +319,7 @@ def test_a_grid_at_the_cap_is_checked_without_expanding_it(tmp_path, monkeypatch
 
 def test_fast_case_ids_equal_the_canonical_hash(tmp_path):
     """The ids of lazily built cases (assembled from cached section fragments) are the SHA-256 of
-    the whole canonical JSON, as :func:`ocp.sweep.case_id` computes it from the full set."""
+    the whole canonical JSON, as :func:`ocp.studies.sweep.case_id` computes it from the full set."""
     make_project(tmp_path)
     cfg = {"out": "o", "missions": ["m.csv", "constant-0.16"],
            "params": {"motor": {"max_current_A": "inf"}},

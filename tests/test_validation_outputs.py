@@ -122,7 +122,7 @@ def test_figure_formats_are_matplotlibs():
 def test_output_path_of_check_py_is_the_file_check(place):
     assert _output_path(None, "--json") is None
     with pytest.raises(InputError, match=r"^--json 'out': is a directory; give a file name$"):
-        _output_path("out", "--json")  # ocp/check.py's wording, until it calls check_output_file
+        _output_path("out", "--json")  # the check command's wording, until it calls check_output_file
     with pytest.raises(InputError, match=r"^--json afile/x.json: afile is a file, not a folder$"):
         _output_path("afile/x.json", "--json")
 

@@ -1,4 +1,4 @@
-"""A sweep's outputs (:mod:`ocp.sweep`): the results.jsonl journal (whole lines, appended),
+"""A sweep's outputs (:mod:`ocp.studies.sweep`): the results.jsonl journal (whole lines, appended),
 the :class:`SweepResult`, and summary.csv, sweep.json and saving.png written as one set,
 all or none."""
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 
 from models.errors import InputError
 
-from ._io import to_json_text
+from .._io import to_json_text
 from .sweep_config import Sweep, _coerced, _show
 from .sweep_guard import _StopSignals, _os_reason, _utc_now
 

@@ -1,6 +1,6 @@
-"""The sweep config of :mod:`ocp.sweep`: reading and checking it (every key, value and
+"""The sweep config of :mod:`ocp.studies.sweep`: reading and checking it (every key, value and
 combination, the case count against :data:`MAX_CASES`), the case ids, and the lazily built
-case list (:class:`_Cases`).  The format is documented in :mod:`ocp.sweep`."""
+case list (:class:`_Cases`).  The format is documented in :mod:`ocp.studies.sweep`."""
 from __future__ import annotations
 
 import copy
@@ -20,7 +20,7 @@ from models.errors import InputError, reject_unknown_keys, suggest
 from models.params import SECTIONS, Parameters, from_dict, paper_preset, read_toml
 from models.params import load as load_params
 
-from ._io import _clean
+from .._io import _clean
 
 
 CONFIG_KEYS = ("name", "out", "params", "missions", "grid", "case", "options")
@@ -73,8 +73,8 @@ class Sweep:
     raw: dict = field(repr=False, default_factory=dict)  # the config as read (for the echo)
 
     def plan_options(self):
-        from .plan import PlanOptions
-        from .solve import SolverOptions
+        from ..plan import PlanOptions
+        from ..solve import SolverOptions
         o = self.options
         return PlanOptions(scheme=o["scheme"], degree=o["degree"], refine=o["refine"],
                            max_interval_s=o["max_interval_s"],
@@ -209,7 +209,7 @@ def _mission_labels(value, where: str) -> list:
 
 
 def _options(table, where: str) -> dict:
-    from .collocation import collocation_scheme
+    from ..collocation import collocation_scheme
 
     if not isinstance(table, dict):
         raise InputError(f"{where}options must be a table ([options])")

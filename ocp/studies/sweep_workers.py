@@ -1,4 +1,4 @@
-"""Running a sweep's cases (:mod:`ocp.sweep`): one case (:func:`run_case`, with the
+"""Running a sweep's cases (:mod:`ocp.studies.sweep`): one case (:func:`run_case`, with the
 planner's hints turned into the sweep file's keys), and the cases in this process, in
 worker processes that die with the sweep, or on a Dask cluster (:func:`_iterate`)."""
 from __future__ import annotations
@@ -16,7 +16,7 @@ import traceback
 
 from models.errors import ConvergenceError, InfeasibleError, InputError
 
-from ._io import _clean
+from .._io import _clean
 from .sweep_config import Case, Sweep
 from .sweep_guard import _held_signals, _raise_if_stopped, _utc_now
 
@@ -27,8 +27,8 @@ def run_case(task: dict) -> dict:
     ``task`` = ``{"id", "mission", "values", "params", "mission_data", "options"}`` with
     ``params`` a Parameters, ``mission_data`` a Mission and ``options`` a PlanOptions.
     """
-    from .plan import plan
-    from .solve import SolverFailure
+    from ..plan import plan
+    from ..solve import SolverFailure
 
     rec = {"id": task["id"], "mission": task["mission"], "values": task["values"], "status": "ok",
            "error": None, "error_type": None, "parameters": task["params"].to_dict(), "plan": None,

@@ -31,9 +31,9 @@ from models.design import resolve
 from models.errors import InputError
 from models.params import MOTOR_CONSTANT_KEYS, SECTIONS, FixedGearParams, MotorSection, Parameters
 
-from .plan import initial_ratio
-from .problem import RatioProblem, point_data
-from .transcription import transcribe
+from ..plan import initial_ratio
+from ..problem import RatioProblem, point_data
+from ..transcription import transcribe
 
 #: Parameters not differentiated, and why (reported as null in the JSON).
 SKIPPED = {

@@ -1,4 +1,4 @@
-"""``cvtplan sweep CONFIG``: plan many (mission, parameter set) cases and tabulate them.
+"""Sweeps (``cvtplan sweep CONFIG``, the command in :mod:`ocp.sweep_command`): plan many (mission, parameter set) cases and tabulate them.
 
 The config file
 ---------------
@@ -126,8 +126,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib
-import signal
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -138,7 +136,7 @@ from models.errors import InputError
 # them), sweep_outputs (results.jsonl, the summary set), sweep_guard (signals, the lock).
 # Their public names are this module's.
 from models.params import Parameters  # noqa: F401
-from ._io import _clean  # noqa: F401
+from .._io import _clean  # noqa: F401
 from .sweep_config import (  # noqa: F401
     CONFIG_KEYS, DEFAULT_OPTIONS, MAX_CASES, OPTION_KEYS, PARAMETER_KEYS, Case, Sweep, _Cases,
     _label, _show, case_id, load_sweep, mission_digest,
@@ -152,20 +150,6 @@ from .sweep_workers import THREAD_ENV, _iterate, _task, run_case, sweep_hints  #
 
 
 DASK_HINT = 'pip install "dask[distributed]"'
-
-
-def format_progress(record: dict, done: int, total: int) -> str:
-    """``[3/18] eod-paper cvt.mass_kg=2.0: saving 21.3 % (2.1 s)``."""
-    label = _label(record["mission"], record["values"])
-    st = record["status"]
-    if st == "ok":
-        sv = record["plan"]["saving_percent"]
-        what = "saving n/a: direct drive cannot drive all of it" if sv is None else f"saving {sv:.1f} %"
-    else:
-        msg = record["error"] or ""
-        what = ("FAILED" if st == "failed" else "INTERNAL ERROR") + f" {record['error_type']}: " + \
-            (msg if len(msg) <= 100 else msg[:97] + "...")
-    return f"[{done}/{total}] {label}: {what} ({record['run_s']:.1f} s)"
 
 
 def _check_out_dir(out: Path, resume: bool) -> None:
@@ -291,52 +275,3 @@ def _run_locked(sweep, out, workers, resume, progress, scheduler, stop, stale_lo
         raise
     _write_outputs(result, started_at, workers, scheduler, resume_info, stop)
     return result
-
-
-def _report(result: SweepResult) -> str:
-    c, sw = result.counts, result.sweep
-    lines = [f"Sweep {sw.name!r}: {c['total']} cases: {c['ok']} ok, {c['failed']} failed"
-             + (f", {c['error']} internal errors" if c["error"] else "")
-             + (f", {c['pending']} not run" if c["pending"] else "")
-             + f"; {c['ran']} run now, {c['resumed']} from an earlier run; {result.wall_s:.1f} s"]
-    rows = result.rows()
-    if len(rows) <= 40:
-        head = ["mission", *sw.varied, "saving %", "status"]
-        table = [[r["mission"], *(_show(r[k]) if r[k] is not None else "sized" for k in sw.varied),
-                  "-" if r["saving_percent"] is None else f"{r['saving_percent']:.2f}", r["status"]]
-                 for r in rows]
-        widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(head)]
-        lines.append("  ".join(h.ljust(wd) for h, wd in zip(head, widths)).rstrip())
-        lines += ["  ".join(v.ljust(wd) for v, wd in zip(t, widths)).rstrip() for t in table]
-    if result.failed:
-        lines.append("Failed cases:")
-        for r in result.failed:
-            lines.append(f"  {r['id']} {_label(r['mission'], r['values'])}: {r['status']}: "
-                         f"{r['error_type']}: {r['error']}")
-    out = result.out_dir
-    lines.append(f"Wrote {out / RESULTS}, {out / SUMMARY}, {out / SWEEP_JSON}"
-                 + (f", {out / FIGURE}" if (out / FIGURE).exists() else ""))
-    return "\n".join(lines)
-
-
-def sweep_command(args) -> int:
-    sweep = load_sweep(args.config)
-    out = check_run(sweep, args.out, args.workers, args.resume, args.scheduler)
-
-    def progress(rec, done, total):
-        print(format_progress(rec, done, total), file=sys.stderr, flush=True)
-
-    if not args.quiet:
-        where = f"Dask scheduler {args.scheduler}" if args.scheduler else \
-            f"{args.workers} worker process{'es' if args.workers > 1 else ''}" if args.workers > 1 else "this process"
-        print(f"cvtplan sweep {sweep.name!r}: {len(sweep.cases)} cases ({len(sweep.missions)} missions); "
-              f"running on {where}; writing {out}", file=sys.stderr, flush=True)
-    try:
-        result = run_sweep(sweep, out, workers=args.workers, resume=args.resume,
-                           progress=None if args.quiet else progress, scheduler=args.scheduler)
-    except Interrupted as e:
-        print(f"cvtplan sweep: interrupted ({signal.Signals(e.signum).name}); the finished cases are in "
-              f"{out / RESULTS}: run again with --resume to finish", file=sys.stderr)
-        return e.exit_code
-    print(_report(result))
-    return 1 if result.counts["error"] else 0

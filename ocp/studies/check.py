@@ -94,10 +94,8 @@ value cannot be had (a speed beyond reach, an undrivable mission) fails with a
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,13 +108,12 @@ from models.design import Configuration, resolve
 from models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
 from models.terrain import Terrain, terrain_by_name
 
-from . import _io
-from . import quasi_static as QS
-from .collocation import collocation_scheme
-from .evaluate import LIMIT_REL_TOL, evaluate
-from .plan import PlanOptions, plan
-from .problem import MissionData, point_data
-from .solve import SolverOptions
+from .. import quasi_static as QS
+from ..collocation import collocation_scheme
+from ..evaluate import LIMIT_REL_TOL, evaluate
+from ..plan import PlanOptions, plan
+from ..problem import MissionData, point_data
+from ..solve import SolverOptions
 
 ROBOTS = ("cvt", "direct")
 #: Requirement keys every quantity accepts.
@@ -485,6 +482,10 @@ class _MissionCase:
         return self._feasible
 
 
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 def _direct_spans(res) -> str:
     spans = res.direct.infeasible_spans
     parts = [f"t = {s['start_s']:g}-{s['end_s']:g} s ({s['speed_m_s']:.3g} m/s asked, best "
@@ -577,79 +578,3 @@ def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
     return {"config": str(config.path), "parameters": config.params.to_dict(),
             "direct": configs["direct"].resolved(), "cvt": configs["cvt"].resolved(),
             "requirements": results, "all_pass": all(r["pass"] for r in results)}
-
-
-# ---------------------------------------------------------------------------- report
-def _plural(n: int, word: str) -> str:
-    return f"{n} {word}{'' if n == 1 else 's'}"
-
-
-def _fmt(x, unit: str = "") -> str:
-    if x is None:
-        return "-"
-    if isinstance(x, (bool, np.bool_)):
-        return "yes" if x else "no"
-    return f"{x:.5g}" + (f" {unit}" if unit else "")
-
-
-def _limit_text(r: dict) -> str:
-    u = r["unit"]
-    if r.get("equals") is not None:
-        return "= " + _fmt(r["equals"])
-    if r["min"] is not None and r["max"] is not None:
-        return f"{r['min']:g} to {r['max']:g}" + (f" {u}" if u else "")
-    if r["min"] is not None:
-        return ">= " + _fmt(r["min"], u)
-    return "<= " + _fmt(r["max"], u)
-
-
-def _margin_text(r: dict) -> str:
-    if r["margin"] is None:
-        return "-"
-    text = f"{r['margin']:+.4g}" + (f" {r['unit']}" if r["unit"] else "")
-    if r["relative_margin"] is not None:
-        text += f" ({100 * r['relative_margin']:+.3g} %)"
-    return text
-
-
-def format_table(doc: dict) -> str:
-    rows = [("#", "requirement", "value", "limit", "margin", "result")]
-    for r in doc["requirements"]:
-        rows.append((str(r["index"]), r["label"], _fmt(r["value"], r["unit"]), _limit_text(r),
-                     _margin_text(r), "pass" if r["pass"] else "FAIL"))
-    widths = [max(len(row[c]) for row in rows) for c in range(len(rows[0]))]
-    lines = ["  ".join(cell.ljust(w) if c in (1, 3) else cell.rjust(w) if c in (0, 2, 4) else cell
-                       for c, (cell, w) in enumerate(zip(row, widths))).rstrip() for row in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    reqs = doc["requirements"]
-    failed = [r for r in reqs if not r["pass"]]
-    for r in reqs:
-        for text in (r["reason"], r["note"]):
-            if text:
-                lines.append(f"#{r['index']}: {text}")
-    if len(reqs) == 1:
-        lines.append("The requirement FAILS." if failed else "The requirement holds.")
-    elif failed:
-        lines.append(f"{len(failed)} of {len(reqs)} requirements FAIL: " + ", ".join(f"#{r['index']}" for r in failed))
-    else:
-        lines.append(f"All {len(reqs)} requirements hold.")
-    return "\n".join(lines)
-
-
-def check_command(args) -> int:
-    """``cvtplan check CONFIG [--json F] [--quiet]``: 0 all hold, 3 any fails."""
-    json_path = _io.check_output_file(args.json, "--json")
-    config = load_config(args.config)
-
-    def progress(msg):
-        if not args.quiet:
-            print(msg, file=sys.stderr, flush=True)
-
-    if not args.quiet:
-        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=True))
-    doc = run_check(config, progress)
-    print(f"Design check {config.path}: {_plural(len(config.requirements), 'requirement')}")
-    print(format_table(doc))
-    if json_path is not None:
-        _io.write_json_atomic(json_path, doc)
-    return 0 if doc["all_pass"] else 3
