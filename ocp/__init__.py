@@ -12,6 +12,7 @@ The planner, ``ocp/``
     ``evaluate.py``       a schedule evaluated on the mission (limits, energy)
     ``quasi_static.py``   the pointwise optimum (Figs. 2-4), ``dp.py`` dynamic programming,
     ``resimulate.py``     scipy re-simulation of a schedule
+    ``options.py``        the planner options users set: one loader/validator (CLI, sweep, check)
 
 The studies, ``ocp/studies/`` (library code: they never import the CLI modules)
     ``reproduce.py``      the paper's study: the two robots and everything the claims read

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import importlib
 import os
 import sys
@@ -26,6 +27,8 @@ from pathlib import Path
 
 from cvtplan._version import __version__
 from models.errors import ConvergenceError, InfeasibleError, InputError
+
+from .options import CLI_DESTS, CLI_FLAGS, SCHEMES
 
 DESCRIPTION = ("Optimal CVT shift schedules for battery-powered ground robots, and whether a "
                "CVT is worth its mass against a fixed-ratio direct drive.")
@@ -38,7 +41,44 @@ EPILOG = ("Run 'cvtplan COMMAND --help' for a command's options. Exit codes: 0 s
 EXIT_FAILED_CHECK = 3
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Shows a planner option's default, read from PlanOptions/SolverOptions (ocp.options)
+    only when that help is printed, so that building the parser imports no CasADi."""
+
+    def _expand_help(self, action):
+        key = getattr(action, "planner_key", None)
+        if key is not None:
+            from .options import planner_defaults
+            action = copy.copy(action)
+            action.default = planner_defaults()[key]
+        return super()._expand_help(action)
+
+
+#: The planner options on the command line: help text and argparse arguments per key of
+#: ocp.options.KEYS (the defaults are the dataclasses', filled in by ocp.options).
+_PLANNER_OPTIONS = {
+    "degree": ({"type": int}, "collocation degree, 1-9 (default %(default)s)"),
+    "scheme": ({"choices": SCHEMES}, "collocation points: Radau IIA or Gauss-Legendre (default %(default)s)"),
+    "max_iter": ({"type": int}, "IPOPT iteration cap (default %(default)s)"),
+    "refine": ({"type": int}, "split each mission interval into N (default %(default)s)"),
+    "max_interval_s": ({"type": float, "metavar": "S"},
+                       "split intervals longer than S seconds (default %(default)s; sparse missions)"),
+}
+
+
+def _add_planner_options(p: argparse.ArgumentParser, keys: tuple[str, ...]) -> None:
+    """The planner options ``keys`` on ``p``; left out, an option is None (its default)."""
+    for key in keys:
+        kwargs, text = _PLANNER_OPTIONS[key]
+        action = p.add_argument(CLI_FLAGS[key], dest=CLI_DESTS[key], default=None, help=text, **kwargs)
+        action.planner_key = key
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, exit 2, as argparse does, but with the hint
         self.print_usage(sys.stderr)
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -118,13 +158,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     _add_params(p)
     p.add_argument("--out", default=None, metavar="DIR", help="write plan.json, schedule.csv and plan.png here")
     _add_json(p, "plan.json")
-    p.add_argument("--degree", type=int, default=3, help="collocation degree, 1-9 (default 3)")
-    p.add_argument("--scheme", default="radau", choices=("radau", "legendre"),
-                   help="collocation points: Radau IIA or Gauss-Legendre (default radau)")
-    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap (default 3000)")
-    p.add_argument("--refine", type=int, default=1, help="split each mission interval into N (default 1)")
-    p.add_argument("--max-interval", type=float, default=2.0, metavar="S",
-                   help="split intervals longer than S seconds (default 2; sparse missions)")
+    _add_planner_options(p, ("degree", "scheme", "max_iter", "refine", "max_interval_s"))
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
     p.set_defaults(handler=_Lazy("ocp.plan_command", "plan_command"))
@@ -135,7 +169,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("mission", help="mission file (CSV or TOML) or built-in name")
     _add_params(p)
     _add_json(p, "the sensitivities")
-    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap (default 3000)")
+    _add_planner_options(p, ("max_iter",))
     p.set_defaults(handler=_Lazy("ocp.sensitivity_command", "sensitivity_command"))
 
     p = sub.add_parser("sweep", help="parameter/mission sweeps (grid of plans)",

@@ -6,8 +6,8 @@ import sys
 from models.params import load as load_params
 
 from ._io import OutputSet, write_figure, write_json
-from .plan import PlanOptions, plan
-from .solve import SolverOptions
+from .options import cli_plan_options
+from .plan import plan
 
 
 def _plural(n: int, word: str) -> str:
@@ -94,12 +94,7 @@ def plan_command(args) -> int:
     json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
     mission = load_mission(args.mission)
-    opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
-                       max_interval_s=args.max_interval,
-                       solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet)
-    if args.max_iter < 1:
-        from models.errors import InputError
-        raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
+    opts = cli_plan_options(args, progress=not args.quiet)
     res = plan(mission, params, opts)
     data = res.to_dict()
     endu = res.endurance() if args.endurance else None

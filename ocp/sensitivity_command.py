@@ -6,9 +6,9 @@ import sys
 from models.params import load as load_params
 
 from ._io import OutputSet, write_json
-from .plan import PlanOptions, plan
+from .options import cli_plan_options
+from .plan import plan
 from .studies.sensitivity import SKIPPED, sensitivities
-from .solve import SolverOptions
 
 
 def sensitivity_command(args) -> int:
@@ -18,7 +18,7 @@ def sensitivity_command(args) -> int:
     json_path = outputs.file(args.json, "--json")  # checked before any work
     params = load_params(args.params)
     mission = load_mission(args.mission)
-    res = plan(mission, params, PlanOptions(solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet))
+    res = plan(mission, params, cli_plan_options(args, ("max_iter",), progress=not args.quiet))
     if not args.quiet:
         print("cvtplan: sensitivities by the envelope theorem (two NLP builds per parameter)", file=sys.stderr)
 

@@ -482,7 +482,7 @@ ERRORS = {
                        "c.toml: [parameters]: unknown key robot.bse_mass_kg (did you mean 'base_mass_kg'?)"),
     "bad inline value": ('[parameters]\ncvt = { ratio_min = 3.0 }\n' + REQ, "cvt.ratio_min = 3.0"),
     "bad planner key": ('[planner]\ndegre = 2\n' + REQ, "unknown key planner.degre (did you mean 'degree'?)"),
-    "bad planner degree": ('[planner]\ndegree = 12\n' + REQ, "collocation degree 12"),
+    "bad planner degree": ('[planner]\ndegree = 12\n' + REQ, "c.toml: planner.degree = 12: must be an integer from 1 to 9"),
     "not TOML": ('[[requirement]\n', "not valid TOML"),
 }
 

@@ -13,7 +13,8 @@ The config file (TOML)
     robot = { base_mass_kg = 110.0 }   # (same sections and keys), applied on top of
     cvt = { mass_kg = 3.0 }            # `params`; a `preset` here replaces the file's
 
-    [planner]                    # optional: how missions are planned (as `cvtplan plan`)
+    [planner]                    # optional: how missions are planned (as `cvtplan plan`;
+                                 # ocp.options; the values shown are the defaults)
     scheme = "radau"             # or "legendre"
     degree = 3                   # collocation degree, 1 to 9
     max_iter = 3000              # IPOPT iteration cap
@@ -111,19 +112,18 @@ from models.terrain import Terrain, terrain_by_name
 from .. import quasi_static as QS
 from ..collocation import collocation_scheme
 from ..evaluate import LIMIT_REL_TOL, evaluate
+from ..options import CLI_FLAGS, KEYS, plan_options
 from ..plan import PlanOptions, plan
 from ..problem import MissionData, point_data
-from ..solve import SolverOptions
 
 ROBOTS = ("cvt", "direct")
 #: Requirement keys every quantity accepts.
 COMMON_KEYS = ("name", "quantity", "min", "max")
 TOP_KEYS = ("params", "parameters", "planner", "requirement")
-PLANNER_KEYS = ("scheme", "degree", "max_iter", "max_interval_s", "refine")
+#: The [planner] keys (:data:`ocp.options.KEYS`).
+PLANNER_KEYS = KEYS
 #: ``cvtplan plan`` options named in the planner's hints, and the [planner] keys that do the same here.
-PLAN_OPTION_KEYS = {"--max-iter": "[planner] max_iter", "--degree": "[planner] degree",
-                    "--scheme": "[planner] scheme", "--max-interval": "[planner] max_interval_s",
-                    "--refine": "[planner] refine"}
+PLAN_OPTION_KEYS = {flag: f"[planner] {key}" for key, flag in CLI_FLAGS.items()}
 #: The steepest slope angle :func:`max_grade_percent` searches (degrees either way): the
 #: mission grade cap, +-100 %.
 MAX_GRADE_ANGLE_DEG = math.degrees(math.atan(MAX_ABS_GRADE_PERCENT / 100.0))
@@ -243,34 +243,8 @@ def _parameters(path: Path, data: dict) -> P.Parameters:
 
 
 def _planner(path: Path, data) -> PlanOptions:
-    if data is None:
-        return PlanOptions()
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: planner = {data!r}: must be a table ([planner])")
-    reject_unknown_keys(data, PLANNER_KEYS, f"{path}: ", prefix="planner.", label="known")
-    scheme = data.get("scheme", "radau")
-    degree = data.get("degree", 3)
-    max_iter = data.get("max_iter", 3000)
-    if not isinstance(scheme, str):
-        raise InputError(f"{path}: planner.scheme = {scheme!r}: must be \"radau\" or \"legendre\"")
-    if isinstance(degree, bool):
-        raise InputError(f"{path}: planner.degree = {degree!r}: must be an integer from 1 to 9")
-    try:
-        collocation_scheme(scheme, degree)
-    except InputError as e:
-        raise InputError(f"{path}: planner: {e}") from None
-    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
-        raise InputError(f"{path}: planner.max_iter = {max_iter!r}: must be an integer >= 1")
-    defaults = PlanOptions()
-    max_interval = data.get("max_interval_s", defaults.max_interval_s)
-    max_interval = _number(f"{path}: planner.max_interval_s", max_interval, "a finite number > 0 (s)")
-    if max_interval <= 0:
-        raise InputError(f"{path}: planner.max_interval_s = {max_interval!r}: must be a finite number > 0 (s)")
-    refine = data.get("refine", defaults.refine)
-    if isinstance(refine, bool) or not isinstance(refine, int) or refine < 1:
-        raise InputError(f"{path}: planner.refine = {refine!r}: must be an integer >= 1")
-    return PlanOptions(scheme=scheme, degree=degree, refine=refine, max_interval_s=max_interval,
-                       solver=SolverOptions(max_iter=max_iter))
+    """The [planner] table (:func:`ocp.options.plan_options`; absent: the defaults)."""
+    return plan_options(data, f"{path}: ", "planner")
 
 
 def in_check_terms(message: str) -> str:

@@ -18,7 +18,8 @@ A TOML file; relative paths in it are relative to the file itself::
     "cvt.mass_kg" = 0.0               # the parameters this case sets on top of the base
     mission = "patrol"                # optional: one mission; default: every one in `missions`
 
-    [options]                         # optional planner options
+    [options]                         # optional planner options (ocp.options; the
+                                      # values shown are the defaults)
     scheme = "radau"                  # "radau" or "legendre"
     degree = 3                        # collocation degree, 1-9
     refine = 1                        # split each mission interval into this many
@@ -138,7 +139,7 @@ from models.errors import InputError
 from models.params import Parameters  # noqa: F401
 from .._io import _clean  # noqa: F401
 from .sweep_config import (  # noqa: F401
-    CONFIG_KEYS, DEFAULT_OPTIONS, MAX_CASES, OPTION_KEYS, PARAMETER_KEYS, Case, Sweep, _Cases,
+    CONFIG_KEYS, MAX_CASES, OPTION_KEYS, PARAMETER_KEYS, Case, Sweep, _Cases,
     _label, _show, case_id, load_sweep, mission_digest,
 )
 from .sweep_guard import LOCK, Interrupted, _FolderLock, _StopSignals, _os_reason, _utc_now  # noqa: F401

@@ -13,6 +13,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,15 +22,17 @@ from models.params import SECTIONS, Parameters, from_dict, paper_preset, read_to
 from models.params import load as load_params
 
 from .._io import _clean
+from ..options import KEYS, option_values, to_plan_options
+
+if TYPE_CHECKING:
+    from ..plan import PlanOptions
 
 
 CONFIG_KEYS = ("name", "out", "params", "missions", "grid", "case", "options")
 
 
-OPTION_KEYS = ("scheme", "degree", "refine", "max_iter", "max_interval_s")
-
-
-DEFAULT_OPTIONS = {"scheme": "radau", "degree": 3, "refine": 1, "max_iter": 3000, "max_interval_s": 2.0}
+#: The [options] keys (ocp.options.KEYS; defaults from PlanOptions/SolverOptions).
+OPTION_KEYS = KEYS
 
 
 PARAMETER_KEYS = tuple(f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in fields(cls))
@@ -72,13 +75,9 @@ class Sweep:
     varied: tuple                 # every key set by the grid or a case, in first-seen order
     raw: dict = field(repr=False, default_factory=dict)  # the config as read (for the echo)
 
-    def plan_options(self):
-        from ..plan import PlanOptions
-        from ..solve import SolverOptions
-        o = self.options
-        return PlanOptions(scheme=o["scheme"], degree=o["degree"], refine=o["refine"],
-                           max_interval_s=o["max_interval_s"],
-                           solver=SolverOptions(max_iter=o["max_iter"]), progress=False)
+    def plan_options(self) -> PlanOptions:
+        """The planner options of every case (:func:`ocp.options.to_plan_options`)."""
+        return to_plan_options(self.options)
 
 
 def _show(v) -> str:
@@ -209,28 +208,8 @@ def _mission_labels(value, where: str) -> list:
 
 
 def _options(table, where: str) -> dict:
-    from ..collocation import collocation_scheme
-
-    if not isinstance(table, dict):
-        raise InputError(f"{where}options must be a table ([options])")
-    out = dict(DEFAULT_OPTIONS)
-    reject_unknown_keys(table, OPTION_KEYS, where, prefix="options.", label="known")
-    for k, v in table.items():
-        if k == "scheme":
-            if not isinstance(v, str):
-                raise InputError(f"{where}options.scheme = {v!r}: must be \"radau\" or \"legendre\"")
-        elif k == "max_interval_s":
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise InputError(f"{where}options.max_interval_s = {v!r}: must be a number of seconds > 0")
-            v = float(v)
-        elif isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise InputError(f"{where}options.{k} = {v!r}: must be an integer >= 1")
-        out[k] = v
-    try:
-        collocation_scheme(out["scheme"], out["degree"])
-    except InputError as e:
-        raise InputError(f"{where}options: {e}") from None
-    return out
+    """The validated [options] table, every key present (:func:`ocp.options.option_values`)."""
+    return option_values(table, where, "options")
 
 
 def load_sweep(config, base_dir: str | os.PathLike | None = None) -> Sweep:
