@@ -16,7 +16,7 @@ from models.errors import InputError
 _NUMBER_TYPES = (int, float, np.integer, np.floating)
 
 
-def number(key: str, value, allowed: str, ok: Callable[[float], bool]) -> float:
+def number(key: str, value: object, allowed: str, ok: Callable[[float], bool]) -> float:
     """``value`` as a float when it is a finite number passing ``ok``, else an InputError."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, _NUMBER_TYPES):
         raise InputError(f"{key} = {show_value(value)}: must be a number, {allowed}")
@@ -29,27 +29,27 @@ def number(key: str, value, allowed: str, ok: Callable[[float], bool]) -> float:
     return f
 
 
-def positive(key: str, value) -> float:
+def positive(key: str, value: object) -> float:
     return number(key, value, "a finite number > 0", lambda f: f > 0)
 
 
-def nonnegative(key: str, value) -> float:
+def nonnegative(key: str, value: object) -> float:
     return number(key, value, "a finite number >= 0", lambda f: f >= 0)
 
 
-def integer(key: str, value, minimum: int) -> int:
+def integer(key: str, value: object, minimum: int) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise InputError(f"{key} = {show_value(value)}: must be an integer >= {minimum}")
     return int(value)
 
 
-def text(key: str, value) -> str:
+def text(key: str, value: object) -> str:
     if not isinstance(value, str):
         raise InputError(f"{key} = {show_value(value)}: must be a string")
     return value
 
 
-def show_value(value) -> str:
+def show_value(value: object) -> str:
     """A short repr for messages (fuzzed input can be huge); booleans as TOML spells them."""
     s = ("true" if value else "false") if isinstance(value, (bool, np.bool_)) else repr(value)
     return s if len(s) <= 60 else s[:57] + "..."

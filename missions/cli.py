@@ -8,6 +8,7 @@ TOML needs a segment description, so an imported log is written as CSV).
 """
 from __future__ import annotations
 
+import argparse
 import contextlib
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from .toml_format import save_toml
 _SAVERS = {".csv": save_csv, ".toml": save_toml}
 
 
-def add_subcommands(subparsers) -> None:
+def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("missions", help="list the built-in missions",
                               description="List the built-in missions (usable wherever a mission path is).")
     p.set_defaults(handler=list_command)
@@ -146,7 +147,7 @@ def _names(option: str, text: str) -> list[str]:
     return names
 
 
-def list_command(args) -> int:
+def list_command(args: argparse.Namespace) -> int:
     rows = [(s.name, f"{s.duration_s / 60:.1f} min", f"{s.distance_m:.0f} m", ", ".join(s.terrains),
              s.summary) for s in builtin_summaries()]
     header = ("name", "duration", "distance", "terrains", "description")
@@ -162,7 +163,7 @@ def _summary(mission: Mission, out: str) -> str:
             f"{mission.max_speed_m_s:.3f} m/s, terrains {', '.join(mission.terrains_used)}")
 
 
-def synth_command(args) -> int:
+def synth_command(args: argparse.Namespace) -> int:
     save = _saver(args.out)
     edges = _speeds("--bins", args.bins)
     mission = synthesize(
@@ -189,7 +190,7 @@ def _refuse(args, options, what: str) -> None:
             raise InputError(f"{option}: {args.log} is {what}")
 
 
-def import_command(args) -> int:
+def import_command(args: argparse.Namespace) -> int:
     save = _saver(args.out, allowed=(".csv",))
     name = args.name or Path(args.out).stem
     if is_bag(args.log):
@@ -245,7 +246,7 @@ def _write_pieces(pieces, out: str) -> int:
     return 0
 
 
-def topics_command(args) -> int:
+def topics_command(args: argparse.Namespace) -> int:
     rows = [(s.topic, s.msgtype, str(s.count), f"{s.duration_s:.1f} s", "yes" if s.importable else "no", s.how)
             for s in bag_topics(args.bag)]
     header = ("topic", "type", "messages", "duration", "importable", "how")

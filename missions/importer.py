@@ -197,12 +197,12 @@ def _terrain_key(label) -> str:
     return str(label).strip().lower().replace(" ", "_").replace("-", "_")
 
 
-def log_terrain(label) -> str | None:
+def log_terrain(label: object) -> str | None:
     """The Table I terrain of a log label through :data:`LOG_TERRAIN_MAP`, or None."""
     return LOG_TERRAIN_MAP.get(_terrain_key(label))
 
 
-def checked_log_terrain(key: str, label) -> str:
+def checked_log_terrain(key: str, label: object) -> str:
     """:func:`log_terrain`, or an InputError ``key = 'label': must be ...`` with near names."""
     mapped = log_terrain(label)
     if mapped is None:
@@ -211,7 +211,7 @@ def checked_log_terrain(key: str, label) -> str:
     return mapped
 
 
-def given_terrain_text(given, terrain: str) -> str:
+def given_terrain_text(given: object, terrain: str) -> str:
     """How a terrain given for the whole log reads in the report ("snow->brush (given)")."""
     shown = str(given).strip()
     return f"{terrain} (given)" if shown == terrain else f"{shown}->{terrain} (given)"
@@ -346,14 +346,14 @@ def log_to_missions(table: Table, time_col: str, speed_cols: Sequence[str], terr
     return missions_from_samples(samples, sample_period_s, name, max_gap_s, gap)
 
 
-def check_gap_rule(gap) -> str:
+def check_gap_rule(gap: object) -> str:
     if gap not in GAP_RULES:
         raise InputError(f"gap = {_values.show_value(gap)}: must be one of {', '.join(GAP_RULES)}"
                          f"{suggest(str(gap), GAP_RULES)}")
     return gap
 
 
-def check_max_gap(max_gap_s) -> float:
+def check_max_gap(max_gap_s: object) -> float:
     return _values.number("largest interval that is not a gap (--max-gap-s)", max_gap_s,
                           "a finite number > 0 s", lambda f: f > 0)
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
@@ -104,7 +105,7 @@ def first_short_step(time_s: np.ndarray) -> int | None:
     return int(np.argmax(bad)) + 1 if bad.any() else None
 
 
-def terrain_problem(name) -> str | None:
+def terrain_problem(name: object) -> str | None:
     """None for a Table I name (any case, surrounding blanks ignored), else what is wrong."""
     key = str(name).strip().lower()
     if key in TERRAINS:
@@ -113,12 +114,12 @@ def terrain_problem(name) -> str | None:
             f"known terrains: {', '.join(TERRAINS)}")
 
 
-def canonical_terrain(name) -> str:
+def canonical_terrain(name: object) -> str:
     """The Table I spelling of a valid terrain name (see :func:`terrain_problem`)."""
     return str(name).strip().lower()
 
 
-def checked_terrain(key: str, name) -> str:
+def checked_terrain(key: str, name: object) -> str:
     """The Table I spelling of ``name``, or an InputError ``key = 'name': must be ...``."""
     problem = terrain_problem(name)
     if problem is not None:
@@ -126,7 +127,7 @@ def checked_terrain(key: str, name) -> str:
     return canonical_terrain(name)
 
 
-def check_terrains(names) -> tuple[np.ndarray, int | None, str | None]:
+def check_terrains(names: Iterable[object]) -> tuple[np.ndarray, int | None, str | None]:
     """(Table I spellings, index of the first unknown name or None, what is wrong with it).
 
     Each distinct name is looked up once, so long missions validate quickly.
@@ -255,7 +256,7 @@ class Mission:
         v, dt = self.speed_m_s, np.diff(self.time_s)
         return float(np.sum(dt[(v[1:] == 0) & (v[:-1] == 0)]) / self.duration_s)
 
-    def speed_histogram(self, bin_edges_m_s) -> np.ndarray:
+    def speed_histogram(self, bin_edges_m_s: Sequence[float] | np.ndarray) -> np.ndarray:
         """Share of the duration (0..1) with the speed in each bin, time-weighted.
 
         Bins are ``[e_k, e_k+1)``, the last one closed, like ``numpy.histogram``.  The speed
@@ -344,7 +345,7 @@ class Mission:
             description=self.description,
         )
 
-    def hold_index(self, time_s) -> np.ndarray:
+    def hold_index(self, time_s: float | np.ndarray) -> np.ndarray:
         """Index of the sample whose forward-held terrain and grade apply at each time."""
         i = np.searchsorted(self.time_s, np.asarray(time_s, dtype=float), side="right") - 1
         return np.clip(i, 0, self.sample_count - 1)

@@ -50,7 +50,7 @@ TIME_SPAN_ALLOWED = f"a finite number > 0 and <= {MAX_ABS_TIME_S:g} s"
 _REL_TOL = 1e-9
 
 
-def accel_limit(key: str, value) -> float:
+def accel_limit(key: str, value: object) -> float:
     """An acceleration limit: a finite number > 0 and <= :data:`MAX_ACCEL_M_S2`."""
     return _values.number(key, value, f"a finite number > 0 and <= {MAX_ACCEL_M_S2:g} m/s^2 (100 g)",
                           lambda f: 0 < f <= MAX_ACCEL_M_S2)

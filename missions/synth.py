@@ -48,12 +48,12 @@ _PER_DURATION_QUANTUM = 100  # segment durations in whole 10 ms
 _PER_SPEED_QUANTUM = 1000  # dwell speeds in whole mm/s
 
 
-def speed_edge(key: str, value) -> float:
+def speed_edge(key: str, value: object) -> float:
     """A bin edge: a speed from 0 to :data:`missions.mission.MAX_SPEED_M_S`."""
     return _values.number(key, value, SPEED_ALLOWED, lambda f: 0 <= f <= MAX_SPEED_M_S)
 
 
-def time_span(key: str, value) -> float:
+def time_span(key: str, value: object) -> float:
     """A duration: > 0 and at most :data:`missions.mission.MAX_ABS_TIME_S`."""
     return _values.number(key, value, TIME_SPAN_ALLOWED, lambda f: 0 < f <= MAX_ABS_TIME_S)
 
@@ -253,7 +253,7 @@ def _build(hist, classes, speeds, holds, accel, dt, T, terrains, rng, name, desc
     return plan.to_mission(name, description)
 
 
-def measured_percents(mission: Mission, bin_edges_m_s) -> tuple[float, np.ndarray]:
+def measured_percents(mission: Mission, bin_edges_m_s: Sequence[float] | np.ndarray) -> tuple[float, np.ndarray]:
     """(standstill percent, percent per bin) of a mission, in :class:`SpeedHistogram` terms.
 
     The moving percent of the first bin excludes the standstill time.

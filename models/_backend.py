@@ -12,8 +12,18 @@ the quasi-static curves, the command line's parser) then never pay for importing
 from __future__ import annotations
 
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from typing import TypeAlias
+
+    import casadi
+
+    #: A quantity the physics accepts and returns: a float, a numpy array, or a CasADi
+    #: SX/MX/DM expression (the functions of :mod:`models` serve all three).
+    Value: TypeAlias = float | np.ndarray | casadi.SX | casadi.MX | casadi.DM
 
 
 def _casadi():
@@ -21,7 +31,7 @@ def _casadi():
     return sys.modules.get("casadi")
 
 
-def is_symbolic(*args) -> bool:
+def is_symbolic(*args: object) -> bool:
     """True when any argument is a CasADi matrix (SX, MX or DM)."""
     ca = _casadi()
     if ca is None:
@@ -37,23 +47,23 @@ def _unwrap(x):
     return x
 
 
-def log(x):
+def log(x: Value) -> Value:
     return _casadi().log(x) if is_symbolic(x) else _unwrap(np.log(x))
 
 
-def fabs(x):
+def fabs(x: Value) -> Value:
     return _casadi().fabs(x) if is_symbolic(x) else _unwrap(np.abs(x))
 
 
-def fmax(a, b):
+def fmax(a: Value, b: Value) -> Value:
     return _casadi().fmax(a, b) if is_symbolic(a, b) else _unwrap(np.fmax(a, b))
 
 
-def fmin(a, b):
+def fmin(a: Value, b: Value) -> Value:
     return _casadi().fmin(a, b) if is_symbolic(a, b) else _unwrap(np.fmin(a, b))
 
 
-def where(cond, a, b):
+def where(cond: Value, a: Value, b: Value) -> Value:
     """Elementwise ``a if cond else b``.
 
     CasADi's ``if_else`` evaluates both branches, so a NaN in the unused branch still
@@ -64,6 +74,6 @@ def where(cond, a, b):
     return _unwrap(np.where(cond, a, b))
 
 
-def power(x, p):
+def power(x: Value, p: Value) -> Value:
     """``x ** p`` for a non-negative base (callers guarantee it)."""
     return x**p

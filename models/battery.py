@@ -25,22 +25,27 @@ Section II-D) plus any accessory load; discharge only (P >= 0).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from . import _backend as B
+
+if TYPE_CHECKING:
+    from ._backend import Value
 
 SECONDS_PER_HOUR = 3600.0
 
 
-def rated_power_W(voltage_V, capacity_Ah, rating_time_h, count=1):
+def rated_power_W(voltage_V: Value, capacity_Ah: Value, rating_time_h: Value, count: Value = 1) -> Value:
     """P_R = count V C / R, the power at which a full pack lasts the rating time."""
     return count * voltage_V * capacity_Ah / rating_time_h
 
 
-def nominal_energy_J(voltage_V, capacity_Ah, count=1):
+def nominal_energy_J(voltage_V: Value, capacity_Ah: Value, count: Value = 1) -> Value:
     """E_nom = count V C 3600: the energy of a full pack in joules (used in eq. 14)."""
     return count * voltage_V * capacity_Ah * SECONDS_PER_HOUR
 
 
-def peukert_step_constant(voltage_V, capacity_Ah, rating_time_h, peukert_exponent, dt_s):
+def peukert_step_constant(voltage_V: Value, capacity_Ah: Value, rating_time_h: Value, peukert_exponent: Value, dt_s: Value) -> Value:
     """Eq. (14) for one battery: k_b."""
     dt_h = dt_s / SECONDS_PER_HOUR
     e_nom = nominal_energy_J(voltage_V, capacity_Ah)
@@ -51,13 +56,13 @@ def peukert_step_constant(voltage_V, capacity_Ah, rating_time_h, peukert_exponen
     )
 
 
-def peukert_step_energy_J(power_W, voltage_V, capacity_Ah, rating_time_h, peukert_exponent, dt_s):
+def peukert_step_energy_J(power_W: Value, voltage_V: Value, capacity_Ah: Value, rating_time_h: Value, peukert_exponent: Value, dt_s: Value) -> Value:
     """Eqs. (15)-(16) for one battery: dE_soc = (P dt / k_b)^N over one step of dt_s."""
     k_b = peukert_step_constant(voltage_V, capacity_Ah, rating_time_h, peukert_exponent, dt_s)
     return B.power(B.fmax(power_W, 0.0) * dt_s / k_b, peukert_exponent)
 
 
-def soc_rate_W(power_W, rated_power_W, peukert_exponent):
+def soc_rate_W(power_W: Value, rated_power_W: Value, peukert_exponent: Value) -> Value:
     """Rate form dE_soc/dt = P_R (P/P_R)^N (derived in the module docstring).
 
     Negative powers are clipped to zero (no charging in this law) so that a symbolic

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import difflib
+from collections.abc import Collection, Iterable
 
 
 class InputError(ValueError):
@@ -16,7 +17,7 @@ class InfeasibleError(ValueError):
     """A mission or design that cannot be driven within the limits."""
 
 
-def suggest(name: str, known) -> str:
+def suggest(name: str, known: Iterable[str]) -> str:
     """' (did you mean 'x' or 'y'?)' for near-misses of ``name`` in ``known``, else ''."""
     close = difflib.get_close_matches(str(name), list(known), n=3, cutoff=0.5)
     if not close:
@@ -24,7 +25,7 @@ def suggest(name: str, known) -> str:
     return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
 
 
-def reject_unknown_keys(table, known, where: str, prefix: str = "", label: str = "known keys") -> None:
+def reject_unknown_keys(table: Iterable, known: Collection[str], where: str, prefix: str = "", label: str = "known keys") -> None:
     """InputError naming the first key of ``table`` not in ``known``, with near-misses.
 
     ``where`` prefixes the message (e.g. ``"file.toml: "``); a ``prefix`` such as

@@ -33,6 +33,7 @@ import os
 import shutil
 import tempfile
 import tomllib
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from . import interrupts
@@ -129,7 +130,7 @@ def _given(path, option: str, kind: str) -> str:
     return text
 
 
-def check_output_file(path, option: str) -> Path | None:
+def check_output_file(path: str | os.PathLike | None, option: str) -> Path | None:
     """Check an output file path before any work, so that a bad one fails first.
 
     The path must not be a folder (nor end in a separator) or anything but a regular file,
@@ -149,7 +150,7 @@ def check_output_file(path, option: str) -> Path | None:
     return p
 
 
-def check_output_dir(path, option: str) -> Path | None:
+def check_output_dir(path: str | os.PathLike | None, option: str) -> Path | None:
     """Check an output folder path before any work: an existing folder one may write in, or
     one that can be created (``--out afile: is a file, not a folder``).  None gives None."""
     if path is None:
@@ -205,7 +206,7 @@ def _folder_error(target: Path, folder: Path, e: OSError) -> InputError:
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | os.PathLike, suffix: str = ".tmp"):
+def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``.
 
     On any error or interrupt the temporary file, and any folder made for it, is removed, so
@@ -293,7 +294,7 @@ class OutputSet:
             raise InputError(f"{option} {path}: the same file as {self._seen[k]}; give another name")
         self._seen[k] = option
 
-    def folder(self, path, option: str, names=(), check=check_output_dir) -> Path | None:
+    def folder(self, path: str | os.PathLike | None, option: str, names: Iterable[str] = (), check: Callable[[str | os.PathLike | None, str], Path | None] = check_output_dir) -> Path | None:
         """Register an output folder (``--out DIR``); the files it will hold, ``names``,
         are checked too (none may be a folder)."""
         p = check(path, option)
@@ -307,7 +308,7 @@ class OutputSet:
         self._folders.append((p, option))
         return p
 
-    def file(self, path, option: str, check=check_output_file) -> Path | None:
+    def file(self, path: str | os.PathLike | None, option: str, check: Callable[[str | os.PathLike | None, str], Path | None] = check_output_file) -> Path | None:
         """Register an output file (``--json F``); ``check`` (default :func:`check_output_file`)
         may be a stricter check, e.g. ``ocp._io.check_figure_path``."""
         p = check(path, option)
@@ -318,7 +319,7 @@ class OutputSet:
         return p
 
     @contextlib.contextmanager
-    def writing(self):
+    def writing(self) -> Iterator[_Staging]:
         """Stage the outputs written in the block; put them all in place at its end.
 
         On an error or an interrupt in the block nothing is put in place and every staged

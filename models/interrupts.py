@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import signal
 import threading
+from collections.abc import Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -67,7 +68,7 @@ def _main_thread() -> bool:
 
 
 @contextlib.contextmanager
-def handling():
+def handling() -> Iterator[None]:
     """Install the CLI's SIGINT/SIGTERM handlers for the duration (restored afterwards).
 
     A signal the parent process ignores (``nohup``, a background job) stays ignored.
@@ -110,7 +111,7 @@ def raise_if_received() -> None:
 
 
 @contextlib.contextmanager
-def held():
+def held() -> Iterator[None]:
     """Hold SIGINT and SIGTERM off inside the block; one that arrived is delivered at its end.
 
     Under :func:`handling` it is raised as usual; otherwise the previous handler gets it

@@ -12,37 +12,52 @@ speed (P / omega is never formed).  ``motor`` is any object with the attributes 
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Protocol
+
 from . import _backend as B
 
+if TYPE_CHECKING:
+    from ._backend import Value
 
-def shunt_resistance_ohm(motor):
+
+class MotorConstants(Protocol):
+    """What eqs. 9-13 read of a motor: its four constants (models.params.MotorParams, or the
+    sizing loop's motor while it iterates)."""
+
+    motor_constant_Nm_per_A: float
+    no_load_current_A: float
+    armature_resistance_ohm: float
+    no_load_speed_rad_s: float
+
+
+def shunt_resistance_ohm(motor: MotorConstants) -> float:
     """Eq. (10): R_h = K omega_0 / I_0."""
     return motor.motor_constant_Nm_per_A * motor.no_load_speed_rad_s / motor.no_load_current_A
 
 
-def back_emf_V(speed_rad_s, motor):
+def back_emf_V(speed_rad_s: Value, motor: MotorConstants) -> Value:
     """Eq. (11): V_emf = K omega."""
     return motor.motor_constant_Nm_per_A * speed_rad_s
 
 
-def current_A(torque_Nm, speed_rad_s, motor):
+def current_A(torque_Nm: Value, speed_rad_s: Value, motor: MotorConstants) -> Value:
     """Eq. (9) solved for the current: I = T/K + V_emf/R_h (T = P_m,out / omega)."""
     return torque_Nm / motor.motor_constant_Nm_per_A + back_emf_V(speed_rad_s, motor) / (
         shunt_resistance_ohm(motor)
     )
 
 
-def voltage_V(current_A_, speed_rad_s, motor):
+def voltage_V(current_A_: Value, speed_rad_s: Value, motor: MotorConstants) -> Value:
     """Eq. (9): V = V_emf + R_a I."""
     return back_emf_V(speed_rad_s, motor) + motor.armature_resistance_ohm * current_A_
 
 
-def input_power_W(current_A_, speed_rad_s, motor):
+def input_power_W(current_A_: Value, speed_rad_s: Value, motor: MotorConstants) -> Value:
     """Eq. (12): P_m,in = V (V - V_emf) / R_a = V I."""
     return voltage_V(current_A_, speed_rad_s, motor) * current_A_
 
 
-def operating_point(torque_Nm, speed_rad_s, motor):
+def operating_point(torque_Nm: Value, speed_rad_s: Value, motor: MotorConstants) -> dict[str, Value]:
     """Current, voltage, input power and efficiency (eq. 13) for a torque and a speed.
 
     Efficiency is P_out / P_in where P_in > 0, else 0 (standstill or braking).
@@ -63,7 +78,7 @@ def operating_point(torque_Nm, speed_rad_s, motor):
     }
 
 
-def full_voltage_efficiency(speed_rad_s, motor, voltage_V_):
+def full_voltage_efficiency(speed_rad_s: Value, motor: MotorConstants, voltage_V_: Value) -> Value:
     """Efficiency along the motor's curve at a fixed applied voltage (e.g. V_max).
 
     At voltage V the current is I = (V - K omega)/R_a; the output power is what eq. (9)

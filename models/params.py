@@ -72,7 +72,7 @@ class Range:
     why: str = ""
     unlimited: bool = False
 
-    def allows(self, v) -> bool:
+    def allows(self, v: object) -> bool:
         if not _is_number(v) or math.isnan(v):
             return False
         if self.unlimited and v == math.inf:
@@ -149,7 +149,7 @@ def _integer(obj, section, name):
            f"an integer >= {lo} and <= {hi}")
 
 
-def range_problem(key: str, value) -> str | None:
+def range_problem(key: str, value: object) -> str | None:
     """None when ``value`` is in the accepted range of parameter ``key``, else what is allowed.
 
     Used by the sizing loop to hold what it computes to the ranges a given value must meet.
@@ -338,7 +338,7 @@ class Parameters:
     battery: BatteryParams = field(default_factory=BatteryParams)
     sizing: SizingParams = field(default_factory=SizingParams)
 
-    def replace(self, **sections) -> "Parameters":
+    def replace(self, **sections: object) -> "Parameters":
         return dataclasses.replace(self, **sections)
 
     def with_values(self, values: dict[str, float]) -> "Parameters":

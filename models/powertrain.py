@@ -31,21 +31,28 @@ Every function here works on floats, numpy arrays and CasADi symbols.  ``cfg`` i
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from . import _backend as B
 from . import motor as M
 from . import terrain as T
 from . import transmission as TR
 
+if TYPE_CHECKING:
+    from ._backend import Value
+    from .design import Configuration
+    from .terrain import Terrain
+
 GRAVITY_M_S2 = 9.80665
 
 
-def grade_force_N(mass_kg, grade_percent):
+def grade_force_N(mass_kg: Value, grade_percent: Value) -> Value:
     """m g sin(theta) for a grade given in percent (rise over run x 100)."""
     g = grade_percent / 100.0
     return mass_kg * GRAVITY_M_S2 * g / (1.0 + g * g) ** 0.5
 
 
-def traction_force_N(cfg, terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0):
+def traction_force_N(cfg: Configuration, terrain: Terrain, speed_m_s: Value, accel_m_s2: Value = 0.0, grade_percent: Value = 0.0) -> Value:
     """Total force the tracks must deliver: resistance (eqs. 1-2) + inertia + climbing."""
     m = cfg.mass_kg
     f = T.resistance_force_N(m, speed_m_s, terrain.k_m_s2, terrain.b_m2_s3,
@@ -53,7 +60,7 @@ def traction_force_N(cfg, terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0)
     return f + m * accel_m_s2 + grade_force_N(m, grade_percent)
 
 
-def drivetrain_efficiency(cfg, cvt_ratio=1.0, cvt_log_magnitude=None):
+def drivetrain_efficiency(cfg: Configuration, cvt_ratio: Value = 1.0, cvt_log_magnitude: Value | None = None) -> Value:
     """Eq. (6), corrected: eta_F * eta_CVT (eta_CVT = 1 on the direct-drive robot).
 
     ``cvt_log_magnitude`` replaces |ln GR_CVT| by an epigraph variable s >= |ln GR_CVT|
@@ -67,12 +74,12 @@ def drivetrain_efficiency(cfg, cvt_ratio=1.0, cvt_log_magnitude=None):
     return eta_f * TR.efficiency_from_log_magnitude(cvt_log_magnitude)
 
 
-def motor_speed_rad_s(cfg, speed_m_s, cvt_ratio=1.0):
+def motor_speed_rad_s(cfg: Configuration, speed_m_s: Value, cvt_ratio: Value = 1.0) -> Value:
     """Eq. (8), corrected: omega_m = V GR_CVT GR_F / r_w."""
     return speed_m_s * cvt_ratio * cfg.fixed_gear_ratio / cfg.robot.wheel_radius_m
 
 
-def motor_torque_Nm(cfg, force_N, cvt_ratio=1.0, eta=None, motor_accel_rad_s2=0.0):
+def motor_torque_Nm(cfg: Configuration, force_N: Value, cvt_ratio: Value = 1.0, eta: Value | None = None, motor_accel_rad_s2: Value = 0.0) -> Value:
     """Torque per motor: the load through the gears (eqs. 6-7) plus the rotor's J dw/dt.
 
     Driving (F >= 0) the motor supplies F r_w / (n GR_CVT GR_F eta); braking (F < 0) the
@@ -90,19 +97,19 @@ def motor_torque_Nm(cfg, force_N, cvt_ratio=1.0, eta=None, motor_accel_rad_s2=0.
     return driving + braking + cfg.motor.rotor_inertia_kg_m2 * motor_accel_rad_s2
 
 
-def motor_accel_rad_s2(cfg, speed_m_s, accel_m_s2, cvt_ratio=1.0, cvt_ratio_rate_per_s=0.0):
+def motor_accel_rad_s2(cfg: Configuration, speed_m_s: Value, accel_m_s2: Value, cvt_ratio: Value = 1.0, cvt_ratio_rate_per_s: Value = 0.0) -> Value:
     """d(omega_m)/dt = (GR_F / r_w) (a GR_CVT + V dGR_CVT/dt), from eq. (8)."""
     return cfg.fixed_gear_ratio / cfg.robot.wheel_radius_m * (
         accel_m_s2 * cvt_ratio + speed_m_s * cvt_ratio_rate_per_s)
 
 
-def rotor_kinetic_energy_J(cfg, speed_m_s, cvt_ratio=1.0):
+def rotor_kinetic_energy_J(cfg: Configuration, speed_m_s: Value, cvt_ratio: Value = 1.0) -> Value:
     """n J omega_m^2 / 2: the kinetic energy of the motor rotors (omega_m from eq. 8)."""
     w = motor_speed_rad_s(cfg, speed_m_s, cvt_ratio)
     return 0.5 * cfg.robot.motor_count * cfg.motor.rotor_inertia_kg_m2 * w * w
 
 
-def battery_power_from_current_W(cfg, current_A, speed_rad_s, moving=1.0):
+def battery_power_from_current_W(cfg: Configuration, current_A: Value, speed_rad_s: Value, moving: Value = 1.0) -> Value:
     """P_bat = n V I + P_acc (eq. 12 per motor; Section II-D), ``moving`` 0 at standstill.
 
     The one definition of the battery power: :func:`operating_point_from_force` and the
@@ -113,8 +120,8 @@ def battery_power_from_current_W(cfg, current_A, speed_rad_s, moving=1.0):
     return cfg.robot.motor_count * p_motor * moving + cfg.robot.accessory_power_W
 
 
-def operating_point_from_force(cfg, speed_m_s, force_N, cvt_ratio=1.0, accel_m_s2=0.0,
-                               cvt_ratio_rate_per_s=0.0):
+def operating_point_from_force(cfg: Configuration, speed_m_s: Value, force_N: Value, cvt_ratio: Value = 1.0, accel_m_s2: Value = 0.0,
+                               cvt_ratio_rate_per_s: Value = 0.0) -> dict[str, Value]:
     """Every quantity of the chain for a given traction force (see :func:`operating_point`).
 
     ``accel_m_s2`` here enters only the rotor inertia term (the robot's own m a is part of
@@ -153,8 +160,8 @@ def operating_point_from_force(cfg, speed_m_s, force_N, cvt_ratio=1.0, accel_m_s
     }
 
 
-def operating_point(cfg, terrain, speed_m_s, cvt_ratio=1.0, accel_m_s2=0.0, grade_percent=0.0,
-                    cvt_ratio_rate_per_s=0.0):
+def operating_point(cfg: Configuration, terrain: Terrain, speed_m_s: Value, cvt_ratio: Value = 1.0, accel_m_s2: Value = 0.0, grade_percent: Value = 0.0,
+                    cvt_ratio_rate_per_s: Value = 0.0) -> dict[str, Value]:
     """Every quantity of the chain for given speed(s) and ratio(s); a dict keyed with units.
 
     Adds to :func:`operating_point_from_force` the track power of eqs. (1)-(2) (resistance

@@ -135,7 +135,7 @@ def allowed(dotted: str) -> str:
     raise KeyError(f"{dotted}: no rule known to models.schema; add it")
 
 
-def default_text(dotted: str, default) -> str:
+def default_text(dotted: str, default: object) -> str:
     if default is None:
         return "sized (eqs. 18-21)" if dotted.startswith("motor.") else "sized (eqs. 22-23)"
     if isinstance(default, str):
@@ -215,7 +215,7 @@ def template_toml() -> str:
     return "\n".join(L) + "\n"
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     """``python -m models.schema PARAMETERS_MD TEMPLATE_TOML``: (re)write both documents."""
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -27,38 +28,41 @@ from . import terrain as T
 from . import transmission as TR
 from .errors import ConvergenceError, InfeasibleError
 
+if TYPE_CHECKING:
+    from ._backend import Value
 
-def motor_mass_kg(required_power_W):
+
+def motor_mass_kg(required_power_W: Value) -> Value:
     """Eq. (17): m_motor = 0.0386 P_req^0.7098."""
     return 0.0386 * required_power_W**0.7098
 
 
-def motor_constant_Nm_per_A(required_power_W):
+def motor_constant_Nm_per_A(required_power_W: Value) -> Value:
     """Eq. (18): K = -1e-9 P^2 + 3e-5 P + 0.0323."""
     return -1e-9 * required_power_W**2 + 3e-5 * required_power_W + 0.0323
 
 
-def no_load_current_A(required_power_W):
+def no_load_current_A(required_power_W: Value) -> Value:
     """Eq. (19): I_0 = 5e-6 P^2 + 0.0028 P + 0.1589."""
     return 5e-6 * required_power_W**2 + 0.0028 * required_power_W + 0.1589
 
 
-def armature_resistance_ohm(required_power_W):
+def armature_resistance_ohm(required_power_W: Value) -> Value:
     """Eq. (20): R_a = 41.245 P^-1.005."""
     return 41.245 * required_power_W**-1.005
 
 
-def no_load_speed_rad_s(no_load_current, armature_resistance, motor_constant, max_voltage_V):
+def no_load_speed_rad_s(no_load_current: Value, armature_resistance: Value, motor_constant: Value, max_voltage_V: Value) -> Value:
     """Eq. (21): omega_0 = (I_0 R_a - V_max) / (-K)."""
     return (no_load_current * armature_resistance - max_voltage_V) / (-motor_constant)
 
 
-def gearbox_mass_fraction(ratio):
+def gearbox_mass_fraction(ratio: Value) -> Value:
     """Eq. (24): GB_mf = 0.004 GR + 0.560."""
     return 0.004 * ratio + 0.560
 
 
-def gearbox_mass_kg(ratio, motor_mass):
+def gearbox_mass_kg(ratio: Value, motor_mass: Value) -> Value:
     """Eq. (25): m_GB = GB_mf m_motor."""
     return gearbox_mass_fraction(ratio) * motor_mass
 
@@ -71,7 +75,7 @@ class _Motor:
     no_load_speed_rad_s: float
 
 
-def max_efficiency_speed_rad_s(motor, max_voltage_V, point, output_power_W=None):
+def max_efficiency_speed_rad_s(motor: M.MotorConstants, max_voltage_V: float, point: str, output_power_W: float | None = None) -> float:
     """The motor speed of maximum efficiency, searched over (0, omega_0] (Section III).
 
     ``point = "max_voltage"``: along the full-voltage curve V = V_max (the catalogue
@@ -202,7 +206,7 @@ class SizingResult:
         return len(self.iterations)
 
 
-def required_power_W(track_power_W, basis, motor_count, fixed_gear_efficiency):
+def required_power_W(track_power_W: float, basis: str, motor_count: int, fixed_gear_efficiency: float) -> float:
     """P_req on the chosen basis (the paper's ambiguity; see :class:`SizingParams`)."""
     if basis == "track_total":
         return track_power_W
@@ -214,20 +218,20 @@ def required_power_W(track_power_W, basis, motor_count, fixed_gear_efficiency):
 
 
 def size_drive(
-    base_mass_kg,
-    extra_mass_kg,
-    wheel_radius_m,
-    motor_count,
-    design_speed_m_s,
-    design_terrain,
-    max_voltage_V,
-    power_basis,
-    efficiency_point,
-    max_iterations=50,
-    tolerance_kg=1e-9,
-    motor=None,
-    fixed_gear_ratio=None,
-):
+    base_mass_kg: float,
+    extra_mass_kg: float,
+    wheel_radius_m: float,
+    motor_count: int,
+    design_speed_m_s: float,
+    design_terrain: str,
+    max_voltage_V: float,
+    power_basis: str,
+    efficiency_point: str,
+    max_iterations: int = 50,
+    tolerance_kg: float = 1e-9,
+    motor: M.MotorConstants | None = None,
+    fixed_gear_ratio: float | None = None,
+) -> SizingResult:
     """Iterate eqs. (17)-(26) to a fixed point of the robot mass.
 
     ``extra_mass_kg`` is mass carried besides base, motors and gearboxes (CVTs in the

@@ -10,9 +10,13 @@ printed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from . import _backend as B
 from .errors import InputError, suggest
+
+if TYPE_CHECKING:
+    from ._backend import Value
 
 #: Eq. (2) coefficient, W / (kg (m/s)^2.06).
 TRACK_RESISTANCE_COEFF = 0.01268
@@ -54,18 +58,18 @@ def terrain_by_name(name: str, where: str = "terrain") -> Terrain:
     return TERRAINS[key]
 
 
-def ground_loss_W(mass_kg, speed_m_s, k_m_s2, b_m2_s3):
+def ground_loss_W(mass_kg: Value, speed_m_s: Value, k_m_s2: Value, b_m2_s3: Value) -> Value:
     """Eq. (1) as printed: P_loss,g-t = m (k V + b)."""
     return mass_kg * (k_m_s2 * speed_m_s + b_m2_s3)
 
 
-def track_loss_W(mass_kg, speed_m_s):
+def track_loss_W(mass_kg: Value, speed_m_s: Value) -> Value:
     """Eq. (2) as printed: P_loss,r-t = 0.01268 m V^2.06 (speed clipped at 0 against NaN)."""
     v = B.fmax(speed_m_s, 0.0)
     return TRACK_RESISTANCE_COEFF * mass_kg * B.power(v, TRACK_RESISTANCE_EXPONENT)
 
 
-def move_power_W(mass_kg, speed_m_s, k_m_s2, b_m2_s3):
+def move_power_W(mass_kg: Value, speed_m_s: Value, k_m_s2: Value, b_m2_s3: Value) -> Value:
     """Eq. (7), corrected (docs/errata.md): P_move = P_loss,g-t + P_loss,r-t, the power at the track.
 
     The paper prints the left side as P_m,out; it is the track power, and P_m,out follows
@@ -74,7 +78,7 @@ def move_power_W(mass_kg, speed_m_s, k_m_s2, b_m2_s3):
     return ground_loss_W(mass_kg, speed_m_s, k_m_s2, b_m2_s3) + track_loss_W(mass_kg, speed_m_s)
 
 
-def resistance_force_N(mass_kg, speed_m_s, k_m_s2, b_m2_s3, low_speed_floor_m_s):
+def resistance_force_N(mass_kg: Value, speed_m_s: Value, k_m_s2: Value, b_m2_s3: Value, low_speed_floor_m_s: Value) -> Value:
     """Resisting force P_move / V from eqs. (1)-(2), held constant below the floor speed.
 
     ``low_speed_floor_m_s`` must be > 0; the result is finite for every speed >= 0.
@@ -83,7 +87,7 @@ def resistance_force_N(mass_kg, speed_m_s, k_m_s2, b_m2_s3, low_speed_floor_m_s)
     return move_power_W(mass_kg, v, k_m_s2, b_m2_s3) / v
 
 
-def track_power_W(mass_kg, speed_m_s, k_m_s2, b_m2_s3, low_speed_floor_m_s):
+def track_power_W(mass_kg: Value, speed_m_s: Value, k_m_s2: Value, b_m2_s3: Value, low_speed_floor_m_s: Value) -> Value:
     """Steady track power: eq. (7) at and above the floor speed, force x speed below it."""
     return resistance_force_N(mass_kg, speed_m_s, k_m_s2, b_m2_s3, low_speed_floor_m_s) * B.fmax(
         speed_m_s, 0.0

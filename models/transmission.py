@@ -11,7 +11,12 @@ s >= |ln GR| and :func:`efficiency_from_log_magnitude`.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from . import _backend as B
+
+if TYPE_CHECKING:
+    from ._backend import Value
 
 #: Eq. (5) intercept: efficiency at GR = 1.
 EFFICIENCY_AT_UNITY = 0.93
@@ -19,12 +24,12 @@ EFFICIENCY_AT_UNITY = 0.93
 EFFICIENCY_LOG_SLOPE = 0.06
 
 
-def efficiency_from_log_magnitude(log_magnitude):
+def efficiency_from_log_magnitude(log_magnitude: Value) -> Value:
     """Eq. (5) written in s = |ln GR|: eta = 0.93 - 0.06 s (affine, for the epigraph form)."""
     return EFFICIENCY_AT_UNITY - EFFICIENCY_LOG_SLOPE * log_magnitude
 
 
-def efficiency(ratio):
+def efficiency(ratio: Value) -> Value:
     """Eq. (5) with the inverse rule below ratio 1: eta = 0.93 - 0.06 |ln GR|.
 
     Positive ratios only (a ratio is a speed quotient).  Efficiency is positive for
@@ -33,6 +38,6 @@ def efficiency(ratio):
     return efficiency_from_log_magnitude(B.fabs(B.log(ratio)))
 
 
-def output_speed_rad_s(input_speed_rad_s, ratio):
+def output_speed_rad_s(input_speed_rad_s: Value, ratio: Value) -> Value:
     """Eq. (3) solved for the output: omega_out = omega_in / GR."""
     return input_speed_rad_s / ratio

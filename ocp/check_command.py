@@ -5,6 +5,7 @@ The requirements, their loading and their evaluation are the library module
 """
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import sys
 
@@ -65,7 +66,7 @@ def format_table(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def check_command(args) -> int:
+def check_command(args: argparse.Namespace) -> int:
     """``cvtplan check CONFIG [--json F] [--quiet]``: 0 all hold, 3 any fails."""
     json_path = _io.check_output_file(args.json, "--json")
     config = C.load_config(args.config)

@@ -23,6 +23,7 @@ import importlib
 import os
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from cvtplan._version import __version__
@@ -240,7 +241,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 
 
 # ------------------------------------------------------------------------------ handlers
-def params_command(args) -> int:
+def params_command(args: argparse.Namespace) -> int:
     """``cvtplan params [--params F] [--template] [--out F]``."""
     if args.template:
         if args.params is not None:
@@ -262,7 +263,7 @@ def params_command(args) -> int:
     return 0
 
 
-def reproduce_handler(args) -> int:
+def reproduce_handler(args: argparse.Namespace) -> int:
     """``cvtplan reproduce``; with ``-q`` nothing is printed, with ``--strict`` a claim
     outside its tolerance exits 3 (the files are written either way)."""
     from . import core_commands
@@ -325,7 +326,7 @@ def _interrupted() -> int:
     return code
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     from models import interrupts
 
     from ._io import interrupt_warnings_dropped

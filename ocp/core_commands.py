@@ -7,8 +7,10 @@ turns into one line and exit code 2.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -73,7 +75,7 @@ def parse_speeds(text: str) -> np.ndarray:
     return np.array(speeds, dtype=float)
 
 
-def default_speeds(top_speeds_m_s, design_speed_m_s: float) -> np.ndarray:
+def default_speeds(top_speeds_m_s: Sequence[float], design_speed_m_s: float) -> np.ndarray:
     """From standstill to 10 % beyond the faster top speed, on a round step (<= 60 steps)."""
     upper = 1.1 * max(max(top_speeds_m_s), design_speed_m_s)
     for step in _NICE_STEPS_M_S:
@@ -88,7 +90,7 @@ def _nulled(values, feasible) -> list:
     return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible)]
 
 
-def curves_json(params, configs, curves: Q.Curves) -> dict:
+def curves_json(params: P.Parameters, configs: dict[str, Configuration], curves: Q.Curves) -> dict:
     out = {"parameters": params.to_dict(), "terrain": curves.terrain,
            "speeds_m_s": curves.speeds_m_s}
     keys = {"direct": ("powertrain_efficiency", "motor_efficiency", "battery_power_W", "motor_voltage_V"),
@@ -111,7 +113,7 @@ def _cell(x, fmt, ok=True, width=8):
     return format(x, fmt).rjust(width)
 
 
-def curves_table(configs, curves: Q.Curves) -> str:
+def curves_table(configs: dict[str, Configuration], curves: Q.Curves) -> str:
     d, c = curves.direct, curves.cvt
     L = [f"Quasi-static curves on {curves.terrain}: direct drive (fixed gear "
          f"{configs['direct'].fixed_gear_ratio:.2f}, {configs['direct'].mass_kg:.2f} kg) and CVT "
@@ -138,7 +140,7 @@ def curves_table(configs, curves: Q.Curves) -> str:
     return "\n".join(L)
 
 
-def curves_command(args) -> int:
+def curves_command(args: argparse.Namespace) -> int:
     outputs = _io.OutputSet()                     # every output checked before any work
     json_path = outputs.file(getattr(args, "json", None), "--json")
     plot_path = outputs.file(getattr(args, "plot", None), "--plot", check=_io.check_figure_path)
@@ -203,7 +205,7 @@ def _settings(params) -> dict:
             "fixed_gear_given": params.fixed_gear.ratio is not None}
 
 
-def design_json(params, configs) -> dict:
+def design_json(params: P.Parameters, configs: dict[str, Configuration]) -> dict:
     out = {"parameters": params.to_dict(), "settings": _settings(params)}
     shared = params.sizing.cvt_motor == "shared"
     for name, cfg in configs.items():
@@ -275,7 +277,7 @@ def _sizing_report(name: str, cfg: Configuration, params) -> list[str]:
     return L
 
 
-def design_report(params, configs) -> str:
+def design_report(params: P.Parameters, configs: dict[str, Configuration]) -> str:
     p = params
     L = [f"Sizing loop (eqs. 17-26), preset {p.preset}: design speed {p.robot.design_speed_m_s:g} m/s "
          f"on {p.robot.design_terrain}, P_req basis {p.sizing.power_basis}, max-efficiency point "
@@ -295,7 +297,7 @@ def design_report(params, configs) -> str:
     return "\n".join(L)
 
 
-def design_command(args) -> int:
+def design_command(args: argparse.Namespace) -> int:
     outputs = _io.OutputSet()
     json_path = outputs.file(getattr(args, "json", None), "--json")
     params, configs = _parameters_and_configs(args)
@@ -317,7 +319,7 @@ REPRODUCE_FILES = ("reproduction.json", "reproduction.md", "fig1_cvt_efficiency.
                    "fig7_added_mass_motor_power.png", "fig8_speed_histogram.png")
 
 
-def reproduce_command(args) -> int:
+def reproduce_command(args: argparse.Namespace) -> int:
     outputs = _io.OutputSet()
     out = outputs.folder(args.out, "--out", REPRODUCE_FILES)
     params = P.load(getattr(args, "params", None))

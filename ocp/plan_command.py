@@ -1,7 +1,9 @@
 """``cvtplan plan MISSION``: the optimal CVT schedule against direct drive, as a user sees it."""
 from __future__ import annotations
 
+import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from models.params import load as load_params
 
@@ -9,12 +11,15 @@ from ._io import OutputSet, write_figure, write_json
 from .options import cli_plan_options
 from .plan import plan
 
+if TYPE_CHECKING:
+    from .result import PlanResult
+
 
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
 
-def format_table(res, endurance_info=None) -> str:
+def format_table(res: PlanResult, endurance_info: dict | None = None) -> str:
     """The result table and verdict ``cvtplan plan`` prints.
 
     Numbers are right-aligned in their columns.  A value that is undefined (direct drive's
@@ -86,7 +91,7 @@ def format_table(res, endurance_info=None) -> str:
     return "\n".join([head, *lines, *notes, verdict, tail])
 
 
-def plan_command(args) -> int:
+def plan_command(args: argparse.Namespace) -> int:
     from missions import load_mission
 
     outputs = OutputSet()                               # every output checked before any work

@@ -1,6 +1,7 @@
 """``cvtplan sensitivity MISSION``: d(optimal CVT battery energy)/d(parameter)."""
 from __future__ import annotations
 
+import argparse
 import sys
 
 from models.params import load as load_params
@@ -11,7 +12,7 @@ from .plan import plan
 from .studies.sensitivity import SKIPPED, sensitivities
 
 
-def sensitivity_command(args) -> int:
+def sensitivity_command(args: argparse.Namespace) -> int:
     from missions import load_mission
 
     outputs = OutputSet()

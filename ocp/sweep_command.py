@@ -5,6 +5,7 @@ The sweep itself (the config, the runners, the outputs, the lock) is the library
 """
 from __future__ import annotations
 
+import argparse
 import signal
 import sys
 
@@ -51,7 +52,7 @@ def _report(result: S.SweepResult) -> str:
     return "\n".join(lines)
 
 
-def sweep_command(args) -> int:
+def sweep_command(args: argparse.Namespace) -> int:
     """``cvtplan sweep CONFIG [--workers N | --scheduler ADDRESS] [--resume] [--out DIR]``."""
     sweep = S.load_sweep(args.config)
     out = S.check_run(sweep, args.out, args.workers, args.resume, args.scheduler)

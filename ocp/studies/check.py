@@ -97,7 +97,9 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -348,7 +350,7 @@ def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict
     return Requirement(i, name, q, min=lo, max=hi, equals=eq, **kw)
 
 
-def load_config(path) -> CheckConfig:
+def load_config(path: str | os.PathLike) -> CheckConfig:
     """Read and validate a check config; every error is an InputError naming its place."""
     path = Path(path)
     data = read_toml(path, "check config")
@@ -499,7 +501,7 @@ def _mission_value(req: Requirement, case: _MissionCase) -> tuple[object, str | 
     raise AssertionError(q)  # pragma: no cover - QUANTITIES and this function agree
 
 
-def judge(req: Requirement, value, reason: str | None = None, note: str | None = None) -> dict:
+def judge(req: Requirement, value: object, reason: str | None = None, note: str | None = None) -> dict:
     """The requirement's verdict: value, limits, margin (absolute and relative), pass."""
     out = {"index": req.index, "name": req.name, "label": req.label, "quantity": req.quantity.name,
            "unit": req.quantity.unit}
@@ -534,7 +536,7 @@ def judge(req: Requirement, value, reason: str | None = None, note: str | None =
     return out
 
 
-def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
+def run_check(config: CheckConfig, progress: Callable[[str], None] = lambda msg: None) -> dict:
     """Evaluate every requirement; the JSON document of ``--json``."""
     configs = resolve(config.params)
     cases = {key: _MissionCase(m, config.params, configs, config.planner, progress)

@@ -73,7 +73,7 @@ class Claim:
 CLAIMS: list[ClaimSpec] = []
 
 
-def claim(id: str, paper: float, unit: str, tolerance: float, tolerance_kind: str = "relative"):
+def claim(id: str, paper: float, unit: str, tolerance: float, tolerance_kind: str = "relative") -> Callable[[Callable[[Study], tuple]], Callable[[Study], tuple]]:
     """Register ``fn(study) -> (computed, assumption[, details])`` as the claim ``id``."""
     if tolerance_kind not in ("relative", "absolute"):
         raise ValueError(tolerance_kind)

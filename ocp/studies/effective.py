@@ -27,7 +27,9 @@ add up to less than 1 (time outside the edges is then simply not counted).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +38,9 @@ from models.errors import InputError
 from models.terrain import Terrain
 
 from .. import quasi_static as Q
+
+if TYPE_CHECKING:
+    from missions.synth import SpeedHistogram
 
 #: Midpoint-rule sub-intervals per bin for the bin average.
 POINTS_PER_BIN = 400
@@ -115,7 +120,7 @@ def bin_mean_efficiency(cfg: Configuration, terrain: Terrain, lo_m_s: float, hi_
     return float(np.mean(eta)), float(np.mean(ok))
 
 
-def effective_efficiency(cfg: Configuration, terrain: Terrain, bin_edges_m_s, time_shares,
+def effective_efficiency(cfg: Configuration, terrain: Terrain, bin_edges_m_s: Sequence[float] | np.ndarray, time_shares: Sequence[float] | np.ndarray,
                          standstill_share: float = 0.0,
                          points_per_bin: int = POINTS_PER_BIN) -> EffectiveEfficiency:
     """Eq. (27) for one robot on one terrain (steady, level driving in every bin)."""
@@ -129,7 +134,7 @@ def effective_efficiency(cfg: Configuration, terrain: Terrain, bin_edges_m_s, ti
     return EffectiveEfficiency(eta_o, tuple(bins), s0, undrivable)
 
 
-def from_percent_histogram(cfg: Configuration, terrain: Terrain, histogram,
+def from_percent_histogram(cfg: Configuration, terrain: Terrain, histogram: SpeedHistogram,
                            points_per_bin: int = POINTS_PER_BIN) -> EffectiveEfficiency:
     """Eq. (27) for a :class:`missions.SpeedHistogram` (percents, standstill on its own)."""
     return effective_efficiency(cfg, terrain, histogram.bin_edges_m_s,
@@ -137,7 +142,7 @@ def from_percent_histogram(cfg: Configuration, terrain: Terrain, histogram,
                                 histogram.standstill_percent / 100.0, points_per_bin)
 
 
-def time_weighted_efficiency(cfg: Configuration, terrain: Terrain, time_s, speed_m_s,
+def time_weighted_efficiency(cfg: Configuration, terrain: Terrain, time_s: Sequence[float] | np.ndarray, speed_m_s: Sequence[float] | np.ndarray,
                              points_per_interval: int = 8) -> float:
     """The time average of the steady efficiency along a sampled speed profile.
 

@@ -25,7 +25,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from scipy.optimize import brentq
@@ -33,11 +33,15 @@ from scipy.optimize import brentq
 from models import battery as BAT
 from models.design import Configuration, resolve
 from models.errors import ConvergenceError, InfeasibleError, InputError
-from models.params import EFFICIENCY_POINTS, POWER_BASES, Parameters
+from models.params import EFFICIENCY_POINTS, POWER_BASES, BatteryParams, Parameters
 from models.terrain import TERRAINS, Terrain, terrain_by_name
 
 from . import effective as EF
 from .. import quasi_static as Q
+
+if TYPE_CHECKING:
+    from missions.mission import Mission
+    from missions.synth import SpeedHistogram
 
 #: Speed at which the paper's low-speed behaviour is read (its own reference speed, Fig. 5).
 LOW_SPEED_REFERENCE_M_S = 0.16
@@ -108,11 +112,11 @@ class Discharge:
     def empty_time_s(self) -> float:
         return self.nominal_energy_J / self.soc_rate_W
 
-    def remaining_J(self, time_s):
+    def remaining_J(self, time_s: float | np.ndarray) -> float | np.ndarray:
         return np.fmax(self.nominal_energy_J - self.soc_rate_W * np.asarray(time_s, dtype=float), 0.0)
 
 
-def discharge(power_W: float, battery, count: float) -> Discharge:
+def discharge(power_W: float, battery: BatteryParams, count: float) -> Discharge:
     """:class:`Discharge` of ``count`` batteries (a fractional count is a pro-rata pack)."""
     p_r = BAT.rated_power_W(battery.voltage_V, battery.capacity_Ah, battery.rating_time_h, count)
     e = BAT.nominal_energy_J(battery.voltage_V, battery.capacity_Ah, count)
@@ -170,7 +174,7 @@ class OffsetRecovery:
                 "recovered_electrical_percent": self.recovered_electrical_percent}
 
 
-def offset_recovery(p_direct_W: float, p_cvt_W: float, battery, count: float, removed: float,
+def offset_recovery(p_direct_W: float, p_cvt_W: float, battery: BatteryParams, count: float, removed: float,
                     rule: str = REMOVAL_RULE, mass_difference_kg: float = 0.0) -> OffsetRecovery | None:
     """:class:`OffsetRecovery` for a pack of ``count``; None if the CVT robot would have
     no battery left (``count <= removed``: the paper's "impossible on small robots")."""
@@ -180,7 +184,7 @@ def offset_recovery(p_direct_W: float, p_cvt_W: float, battery, count: float, re
                           discharge(p_cvt_W, battery, count - removed))
 
 
-def count_for_recovery(p_direct_W: float, p_cvt_W: float, battery, removed: float,
+def count_for_recovery(p_direct_W: float, p_cvt_W: float, battery: BatteryParams, removed: float,
                        target_percent: float, upper_count: float = 1000.0) -> float | None:
     """The (real) battery count at which the recovered share equals ``target_percent``.
 
@@ -429,13 +433,13 @@ class Study:
 
     # -- Section V: effective efficiency (eq. 27) -------------------------------
     @cached_property
-    def eod_histogram(self):
+    def eod_histogram(self) -> SpeedHistogram:
         """The assumed Fig. 8 histogram (missions.EOD_PAPER_HISTOGRAM)."""
         import missions
         return missions.EOD_PAPER_HISTOGRAM
 
     @cached_property
-    def eod_mission(self):
+    def eod_mission(self) -> Mission:
         import missions
         self.log("loading the built-in mission eod-paper")
         return missions.load_mission(EOD_MISSION)

@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -34,6 +36,9 @@ from models.params import MOTOR_CONSTANT_KEYS, SECTIONS, FixedGearParams, MotorS
 from ..plan import initial_ratio
 from ..problem import RatioProblem, point_data
 from ..transcription import transcribe
+
+if TYPE_CHECKING:
+    from ..result import PlanResult
 
 #: Parameters not differentiated, and why (reported as null in the JSON).
 SKIPPED = {
@@ -99,7 +104,7 @@ def _lagrangian(params: Parameters, res, x, lam_x, lam_g, sign_bounds):
     return float(f) + float(np.dot(lam_g, np.asarray(g).ravel())), active
 
 
-def sensitivities(res, names=None, rel_step: float = 1e-4, progress=None) -> list[Sensitivity]:
+def sensitivities(res: PlanResult, names: Sequence[str] | None = None, rel_step: float = 1e-4, progress: Callable[[str], None] | None = None) -> list[Sensitivity]:
     """d(optimal CVT battery energy)/d(parameter) for a solved plan ``res``."""
     if res.nlp_solution is None:
         raise ValueError("the plan result carries no NLP solution")

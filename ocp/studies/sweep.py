@@ -127,6 +127,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -161,7 +162,7 @@ def _check_out_dir(out: Path, resume: bool) -> None:
                          "are skipped), or choose another --out")
 
 
-def check_run(sweep: Sweep, out_dir, workers: int, resume: bool, scheduler: str | None) -> Path:
+def check_run(sweep: Sweep, out_dir: str | os.PathLike | None, workers: int, resume: bool, scheduler: str | None) -> Path:
     """Validate how a sweep is to run (nothing is written); returns the output folder."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"--workers {workers!r}: must be an integer >= 1")
@@ -203,7 +204,7 @@ def _prepare_out(out: Path) -> bool:
     return True
 
 
-def run_sweep(config, out_dir=None, workers: int = 1, resume: bool = False,
+def run_sweep(config: str | os.PathLike | dict | Sweep, out_dir: str | os.PathLike | None = None, workers: int = 1, resume: bool = False,
               progress: Callable[[dict, int, int], None] | None = None,
               scheduler: str | None = None) -> SweepResult:
     """Run a sweep: ``config`` a TOML path, a dict (see the module docstring) or a :class:`Sweep`.

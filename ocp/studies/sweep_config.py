@@ -25,6 +25,8 @@ from .._io import _clean
 from ..options import KEYS, option_values, to_plan_options
 
 if TYPE_CHECKING:
+    from missions.mission import Mission
+
     from ..plan import PlanOptions
 
 
@@ -97,7 +99,7 @@ def _canonical(obj) -> str:
     return json.dumps(_clean(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
-def mission_digest(mission) -> str:
+def mission_digest(mission: Mission) -> str:
     """SHA-256 of a mission's samples (times, speeds, grades as little-endian float64; terrains)."""
     h = hashlib.sha256()
     for a in (mission.time_s, mission.speed_m_s, mission.grade_percent):
@@ -212,7 +214,7 @@ def _options(table, where: str) -> dict:
     return option_values(table, where, "options")
 
 
-def load_sweep(config, base_dir: str | os.PathLike | None = None) -> Sweep:
+def load_sweep(config: str | os.PathLike | dict, base_dir: str | os.PathLike | None = None) -> Sweep:
     """Read and validate a sweep config: a TOML file path, or the same content as a dict.
 
     Relative paths are relative to the file's folder (for a dict: ``base_dir``, default the

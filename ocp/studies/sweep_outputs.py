@@ -12,6 +12,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from models.errors import InputError
 from .._io import to_json_text
 from .sweep_config import Sweep, _coerced, _show
 from .sweep_guard import _StopSignals, _os_reason, _utc_now
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 RESULTS, SUMMARY, SWEEP_JSON, FIGURE = "results.jsonl", "summary.csv", "sweep.json", "saving.png"
@@ -186,7 +190,7 @@ def _numeric(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def saving_figure(result: SweepResult):
+def saving_figure(result: SweepResult) -> Figure | None:
     """saving_percent against the first varied parameter, one line per mission and combination
     of the other varied parameters; None when there is nothing numeric to plot."""
     from matplotlib.figure import Figure
