@@ -7,8 +7,10 @@ turns into one line and exit code 2.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +19,7 @@ from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
 from models import params as P
 from models import sizing as S
 from models.design import Configuration, resolve
-from models.errors import InfeasibleError, InputError
+from models.errors import InputError
 from models.terrain import terrain_by_name
 
 from . import _io
@@ -34,7 +36,7 @@ def _progress(msg: str) -> None:
 
 def _output_path(value: str | None, option: str) -> Path | None:
     """Check an output file path up front: :func:`ocp._io.check_output_file`, kept for
-    ocp/check.py with its former wording for a folder ("is a directory"); new code calls
+    the check command with its former wording for a folder ("is a directory"); new code calls
     ``_io.check_output_file`` directly."""
     if value is not None and Path(value).is_dir():
         raise InputError(f"{option} {value!r}: is a directory; give a file name")
@@ -73,7 +75,7 @@ def parse_speeds(text: str) -> np.ndarray:
     return np.array(speeds, dtype=float)
 
 
-def default_speeds(top_speeds_m_s, design_speed_m_s: float) -> np.ndarray:
+def default_speeds(top_speeds_m_s: Sequence[float], design_speed_m_s: float) -> np.ndarray:
     """From standstill to 10 % beyond the faster top speed, on a round step (<= 60 steps)."""
     upper = 1.1 * max(max(top_speeds_m_s), design_speed_m_s)
     for step in _NICE_STEPS_M_S:
@@ -88,7 +90,7 @@ def _nulled(values, feasible) -> list:
     return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible)]
 
 
-def curves_json(params, configs, curves: Q.Curves) -> dict:
+def curves_json(params: P.Parameters, configs: dict[str, Configuration], curves: Q.Curves) -> dict:
     out = {"parameters": params.to_dict(), "terrain": curves.terrain,
            "speeds_m_s": curves.speeds_m_s}
     keys = {"direct": ("powertrain_efficiency", "motor_efficiency", "battery_power_W", "motor_voltage_V"),
@@ -111,7 +113,7 @@ def _cell(x, fmt, ok=True, width=8):
     return format(x, fmt).rjust(width)
 
 
-def curves_table(configs, curves: Q.Curves) -> str:
+def curves_table(configs: dict[str, Configuration], curves: Q.Curves) -> str:
     d, c = curves.direct, curves.cvt
     L = [f"Quasi-static curves on {curves.terrain}: direct drive (fixed gear "
          f"{configs['direct'].fixed_gear_ratio:.2f}, {configs['direct'].mass_kg:.2f} kg) and CVT "
@@ -138,7 +140,7 @@ def curves_table(configs, curves: Q.Curves) -> str:
     return "\n".join(L)
 
 
-def curves_command(args) -> int:
+def curves_command(args: argparse.Namespace) -> int:
     outputs = _io.OutputSet()                     # every output checked before any work
     json_path = outputs.file(getattr(args, "json", None), "--json")
     plot_path = outputs.file(getattr(args, "plot", None), "--plot", check=_io.check_figure_path)
@@ -203,7 +205,7 @@ def _settings(params) -> dict:
             "fixed_gear_given": params.fixed_gear.ratio is not None}
 
 
-def design_json(params, configs) -> dict:
+def design_json(params: P.Parameters, configs: dict[str, Configuration]) -> dict:
     out = {"parameters": params.to_dict(), "settings": _settings(params)}
     shared = params.sizing.cvt_motor == "shared"
     for name, cfg in configs.items():
@@ -275,7 +277,7 @@ def _sizing_report(name: str, cfg: Configuration, params) -> list[str]:
     return L
 
 
-def design_report(params, configs) -> str:
+def design_report(params: P.Parameters, configs: dict[str, Configuration]) -> str:
     p = params
     L = [f"Sizing loop (eqs. 17-26), preset {p.preset}: design speed {p.robot.design_speed_m_s:g} m/s "
          f"on {p.robot.design_terrain}, P_req basis {p.sizing.power_basis}, max-efficiency point "
@@ -295,7 +297,7 @@ def design_report(params, configs) -> str:
     return "\n".join(L)
 
 
-def design_command(args) -> int:
+def design_command(args: argparse.Namespace) -> int:
     outputs = _io.OutputSet()
     json_path = outputs.file(getattr(args, "json", None), "--json")
     params, configs = _parameters_and_configs(args)
@@ -317,7 +319,7 @@ REPRODUCE_FILES = ("reproduction.json", "reproduction.md", "fig1_cvt_efficiency.
                    "fig7_added_mass_motor_power.png", "fig8_speed_histogram.png")
 
 
-def reproduce_command(args) -> int:
+def reproduce_command(args: argparse.Namespace) -> int:
     outputs = _io.OutputSet()
     out = outputs.folder(args.out, "--out", REPRODUCE_FILES)
     params = P.load(getattr(args, "params", None))
@@ -325,7 +327,9 @@ def reproduce_command(args) -> int:
     def log(msg):
         _progress(f"reproduce: {msg}")
 
-    claims, figs, doc, report = reproduction(params, log)
+    from .studies import reproduction_report
+
+    claims, figs, doc, report = reproduction_report.reproduction(params, log)
     log(f"writing {out}/")
     with outputs.writing() as w:        # all in place at the end, or none
         for name, fig in figs.items():
@@ -339,58 +343,3 @@ def reproduce_command(args) -> int:
         print(f"{c.id:<50s} {c.paper:>9g} {comp:>11s}  {c.unit:<7s} {c.status}")
     print(f"\nwrote {out}/reproduction.json, {out}/reproduction.md and {len(figs)} figures")
     return 0
-
-
-def reproduction(params, log):
-    """Everything ``reproduce`` writes, computed and nothing written: the claims, the
-    figures by file name, the ``reproduction.json`` document and the markdown report."""
-    from . import figures as F
-    from . import reproduce as R
-
-    study = R.Study(params, log=log)
-    claims = R.run_claims(study)
-    curves = study.curves
-
-    log("figures")
-    share = study.peak_share("cvt")
-    limits = {name: study.binding_limit(name) for name in ("direct", "cvt")}
-    figs = {
-        "fig1_cvt_efficiency.png": F.cvt_efficiency_figure(params.cvt.ratio_min, params.cvt.ratio_max),
-        "fig2_powertrain_efficiency.png": F.powertrain_efficiency_figure(curves, study.crossover_m_s, limits),
-        "fig3_motor_efficiency.png": F.motor_efficiency_figure(
-            curves, share["peak_efficiency"], R.PEAK_BAND_EFFICIENCY, share["share_percent"], limits),
-        "fig4_cvt_ratio.png": F.cvt_ratio_figure(curves, params.cvt.ratio_min, params.cvt.ratio_max,
-                                                 study.plateau, study.voltage_band),
-    }
-    try:
-        run = study.constant_mass(R.REMOVAL_RULE)
-    except InfeasibleError:  # the claim says why; no discharge to draw
-        run = None
-    if run is not None:
-        figs["fig5_constant_mass_discharge.png"] = F.constant_mass_figure(
-            run, R.LOW_SPEED_REFERENCE_M_S, study.terrain.name, R.REMOVAL_TEXT[R.REMOVAL_RULE])
-    added = study.added_mass
-    figs["fig6_added_mass_move_power.png"] = F.added_mass_move_power_figure(added)
-    figs["fig7_added_mass_motor_power.png"] = F.added_mass_motor_power_figure(added, added.power_crossover_m_s)
-    stand, moving = study.eod_measured
-    figs["fig8_speed_histogram.png"] = F.speed_histogram_figure(study.eod_histogram, stand, moving,
-                                                                R.EOD_MISSION)
-    rows = R.alternative_rows(params, log=log)
-    gain_fix = R.ratio_min_for_gain(params, 20.0, log=log)
-
-    doc = {
-        "claims": [c.to_dict() for c in claims],
-        "parameters": params.to_dict(),
-        "terrain": study.terrain.name,
-        "direct": resolved_entry(study.direct),
-        "cvt": resolved_entry(study.cvt),
-        "alternatives": rows,
-        "ratio_min_for_20_percent_gain": gain_fix,
-        "added_mass": {"direct": resolved_entry(added.direct), "cvt": resolved_entry(added.cvt),
-                       "required_power_W": {"direct": added.direct.sizing.required_power_W,
-                                            "cvt": added.cvt.sizing.required_power_W}},
-        "speed_histogram": R.histogram_summary(study),
-        "figures": list(figs),
-    }
-    report = R.markdown_report(study, claims, rows, gain_fix, list(figs), P.to_toml(params))
-    return claims, figs, doc, report

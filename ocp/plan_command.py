@@ -1,21 +1,28 @@
 """``cvtplan plan MISSION``: the optimal CVT schedule against direct drive, as a user sees it."""
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import sys
+from typing import TYPE_CHECKING
 
+from models.errors import InputError
 from models.params import load as load_params
 
 from ._io import OutputSet, write_figure, write_json
-from .plan import PlanOptions, plan
+from .options import cli_plan_options
+from .plan import plan
 from .policy_command import add_plan_policy, plan_policy
-from .solve import SolverOptions
+
+if TYPE_CHECKING:
+    from .result import PlanResult
 
 
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
 
-def format_table(res, endurance_info=None) -> str:
+def format_table(res: PlanResult, endurance_info: dict | None = None) -> str:
     """The result table and verdict ``cvtplan plan`` prints.
 
     Numbers are right-aligned in their columns.  A value that is undefined (direct drive's
@@ -87,7 +94,7 @@ def format_table(res, endurance_info=None) -> str:
     return "\n".join([head, *lines, *notes, verdict, tail])
 
 
-def plan_command(args) -> int:
+def plan_command(args: argparse.Namespace) -> int:
     from missions import load_mission
 
     outputs = OutputSet()                               # every output checked before any work
@@ -96,13 +103,13 @@ def plan_command(args) -> int:
     params = load_params(args.params)
     mission = load_mission(args.mission)
     policy = plan_policy(args, params)  # a --policy-file from other parameters fails before planning
-    opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
-                       max_interval_s=args.max_interval,
-                       solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet,
-                       method=getattr(args, "method", "collocation"), dp_levels=getattr(args, "dp_levels", 81))
-    if args.max_iter < 1:
-        from models.errors import InputError
-        raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
+    opts = cli_plan_options(args, progress=not args.quiet)
+    if args.method is not None:
+        opts = dataclasses.replace(opts, method=args.method)
+    if args.dp_levels is not None:
+        if args.dp_levels < 2:
+            raise InputError(f"--dp-levels {args.dp_levels}: must be an integer >= 2")
+        opts = dataclasses.replace(opts, dp_levels=args.dp_levels)
     res = plan(mission, params, opts)
     data = res.to_dict()
     endu = res.endurance() if args.endurance else None

@@ -13,7 +13,8 @@ The config file (TOML)
     robot = { base_mass_kg = 110.0 }   # (same sections and keys), applied on top of
     cvt = { mass_kg = 3.0 }            # `params`; a `preset` here replaces the file's
 
-    [planner]                    # optional: how missions are planned (as `cvtplan plan`)
+    [planner]                    # optional: how missions are planned (as `cvtplan plan`;
+                                 # ocp.options; the values shown are the defaults)
     scheme = "radau"             # or "legendre"
     degree = 3                   # collocation degree, 1 to 9
     max_iter = 3000              # IPOPT iteration cap
@@ -94,10 +95,11 @@ value cannot be had (a speed beyond reach, an undrivable mission) fails with a
 """
 from __future__ import annotations
 
-import dataclasses
+import inspect
 import math
+import os
 import re
-import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,28 +112,27 @@ from models.design import Configuration, resolve
 from models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
 from models.terrain import Terrain, terrain_by_name
 
-from . import _io
-from . import quasi_static as QS
-from .collocation import collocation_scheme
-from .evaluate import LIMIT_REL_TOL, evaluate
-from .plan import PlanOptions, plan
-from .problem import MissionData, point_data
-from .solve import SolverOptions
+from .. import quasi_static as QS
+from ..collocation import collocation_scheme
+from ..evaluate import LIMIT_REL_TOL, evaluate
+from ..options import CLI_FLAGS, KEYS, plan_options
+from ..plan import PlanOptions, plan
+from ..problem import MissionData, point_data
 
 ROBOTS = ("cvt", "direct")
 #: Requirement keys every quantity accepts.
 COMMON_KEYS = ("name", "quantity", "min", "max")
 TOP_KEYS = ("params", "parameters", "planner", "requirement")
-PLANNER_KEYS = ("scheme", "degree", "max_iter", "max_interval_s", "refine")
+#: The [planner] keys (:data:`ocp.options.KEYS`).
+PLANNER_KEYS = KEYS
 #: ``cvtplan plan`` options named in the planner's hints, and the [planner] keys that do the same here.
-PLAN_OPTION_KEYS = {"--max-iter": "[planner] max_iter", "--degree": "[planner] degree",
-                    "--scheme": "[planner] scheme", "--max-interval": "[planner] max_interval_s",
-                    "--refine": "[planner] refine"}
+PLAN_OPTION_KEYS = {flag: f"[planner] {key}" for key, flag in CLI_FLAGS.items()}
 #: The steepest slope angle :func:`max_grade_percent` searches (degrees either way): the
 #: mission grade cap, +-100 %.
 MAX_GRADE_ANGLE_DEG = math.degrees(math.atan(MAX_ABS_GRADE_PERCENT / 100.0))
-#: The highest speed :func:`ocp.quasi_static.top_speed_m_s` is asked to search.
-TOP_SPEED_CAP_M_S = 50.0
+#: The highest speed :func:`ocp.quasi_static.top_speed_m_s` searches: its own ``upper_m_s``
+#: default, read from its signature (one definition; a check reports when it is reached).
+TOP_SPEED_CAP_M_S = float(inspect.signature(QS.top_speed_m_s).parameters["upper_m_s"].default)
 
 
 @dataclass(frozen=True)
@@ -246,34 +247,8 @@ def _parameters(path: Path, data: dict) -> P.Parameters:
 
 
 def _planner(path: Path, data) -> PlanOptions:
-    if data is None:
-        return PlanOptions()
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: planner = {data!r}: must be a table ([planner])")
-    reject_unknown_keys(data, PLANNER_KEYS, f"{path}: ", prefix="planner.", label="known")
-    scheme = data.get("scheme", "radau")
-    degree = data.get("degree", 3)
-    max_iter = data.get("max_iter", 3000)
-    if not isinstance(scheme, str):
-        raise InputError(f"{path}: planner.scheme = {scheme!r}: must be \"radau\" or \"legendre\"")
-    if isinstance(degree, bool):
-        raise InputError(f"{path}: planner.degree = {degree!r}: must be an integer from 1 to 9")
-    try:
-        collocation_scheme(scheme, degree)
-    except InputError as e:
-        raise InputError(f"{path}: planner: {e}") from None
-    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
-        raise InputError(f"{path}: planner.max_iter = {max_iter!r}: must be an integer >= 1")
-    defaults = PlanOptions()
-    max_interval = data.get("max_interval_s", defaults.max_interval_s)
-    max_interval = _number(f"{path}: planner.max_interval_s", max_interval, "a finite number > 0 (s)")
-    if max_interval <= 0:
-        raise InputError(f"{path}: planner.max_interval_s = {max_interval!r}: must be a finite number > 0 (s)")
-    refine = data.get("refine", defaults.refine)
-    if isinstance(refine, bool) or not isinstance(refine, int) or refine < 1:
-        raise InputError(f"{path}: planner.refine = {refine!r}: must be an integer >= 1")
-    return PlanOptions(scheme=scheme, degree=degree, refine=refine, max_interval_s=max_interval,
-                       solver=SolverOptions(max_iter=max_iter))
+    """The [planner] table (:func:`ocp.options.plan_options`; absent: the defaults)."""
+    return plan_options(data, f"{path}: ", "planner")
 
 
 def in_check_terms(message: str) -> str:
@@ -375,7 +350,7 @@ def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict
     return Requirement(i, name, q, min=lo, max=hi, equals=eq, **kw)
 
 
-def load_config(path) -> CheckConfig:
+def load_config(path: str | os.PathLike) -> CheckConfig:
     """Read and validate a check config; every error is an InputError naming its place."""
     path = Path(path)
     data = read_toml(path, "check config")
@@ -485,6 +460,10 @@ class _MissionCase:
         return self._feasible
 
 
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 def _direct_spans(res) -> str:
     spans = res.direct.infeasible_spans
     parts = [f"t = {s['start_s']:g}-{s['end_s']:g} s ({s['speed_m_s']:.3g} m/s asked, best "
@@ -522,7 +501,7 @@ def _mission_value(req: Requirement, case: _MissionCase) -> tuple[object, str | 
     raise AssertionError(q)  # pragma: no cover - QUANTITIES and this function agree
 
 
-def judge(req: Requirement, value, reason: str | None = None, note: str | None = None) -> dict:
+def judge(req: Requirement, value: object, reason: str | None = None, note: str | None = None) -> dict:
     """The requirement's verdict: value, limits, margin (absolute and relative), pass."""
     out = {"index": req.index, "name": req.name, "label": req.label, "quantity": req.quantity.name,
            "unit": req.quantity.unit}
@@ -557,7 +536,7 @@ def judge(req: Requirement, value, reason: str | None = None, note: str | None =
     return out
 
 
-def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
+def run_check(config: CheckConfig, progress: Callable[[str], None] = lambda msg: None) -> dict:
     """Evaluate every requirement; the JSON document of ``--json``."""
     configs = resolve(config.params)
     cases = {key: _MissionCase(m, config.params, configs, config.planner, progress)
@@ -577,79 +556,3 @@ def run_check(config: CheckConfig, progress=lambda msg: None) -> dict:
     return {"config": str(config.path), "parameters": config.params.to_dict(),
             "direct": configs["direct"].resolved(), "cvt": configs["cvt"].resolved(),
             "requirements": results, "all_pass": all(r["pass"] for r in results)}
-
-
-# ---------------------------------------------------------------------------- report
-def _plural(n: int, word: str) -> str:
-    return f"{n} {word}{'' if n == 1 else 's'}"
-
-
-def _fmt(x, unit: str = "") -> str:
-    if x is None:
-        return "-"
-    if isinstance(x, (bool, np.bool_)):
-        return "yes" if x else "no"
-    return f"{x:.5g}" + (f" {unit}" if unit else "")
-
-
-def _limit_text(r: dict) -> str:
-    u = r["unit"]
-    if r.get("equals") is not None:
-        return "= " + _fmt(r["equals"])
-    if r["min"] is not None and r["max"] is not None:
-        return f"{r['min']:g} to {r['max']:g}" + (f" {u}" if u else "")
-    if r["min"] is not None:
-        return ">= " + _fmt(r["min"], u)
-    return "<= " + _fmt(r["max"], u)
-
-
-def _margin_text(r: dict) -> str:
-    if r["margin"] is None:
-        return "-"
-    text = f"{r['margin']:+.4g}" + (f" {r['unit']}" if r["unit"] else "")
-    if r["relative_margin"] is not None:
-        text += f" ({100 * r['relative_margin']:+.3g} %)"
-    return text
-
-
-def format_table(doc: dict) -> str:
-    rows = [("#", "requirement", "value", "limit", "margin", "result")]
-    for r in doc["requirements"]:
-        rows.append((str(r["index"]), r["label"], _fmt(r["value"], r["unit"]), _limit_text(r),
-                     _margin_text(r), "pass" if r["pass"] else "FAIL"))
-    widths = [max(len(row[c]) for row in rows) for c in range(len(rows[0]))]
-    lines = ["  ".join(cell.ljust(w) if c in (1, 3) else cell.rjust(w) if c in (0, 2, 4) else cell
-                       for c, (cell, w) in enumerate(zip(row, widths))).rstrip() for row in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    reqs = doc["requirements"]
-    failed = [r for r in reqs if not r["pass"]]
-    for r in reqs:
-        for text in (r["reason"], r["note"]):
-            if text:
-                lines.append(f"#{r['index']}: {text}")
-    if len(reqs) == 1:
-        lines.append("The requirement FAILS." if failed else "The requirement holds.")
-    elif failed:
-        lines.append(f"{len(failed)} of {len(reqs)} requirements FAIL: " + ", ".join(f"#{r['index']}" for r in failed))
-    else:
-        lines.append(f"All {len(reqs)} requirements hold.")
-    return "\n".join(lines)
-
-
-def check_command(args) -> int:
-    """``cvtplan check CONFIG [--json F] [--quiet]``: 0 all hold, 3 any fails."""
-    json_path = _io.check_output_file(args.json, "--json")
-    config = load_config(args.config)
-
-    def progress(msg):
-        if not args.quiet:
-            print(msg, file=sys.stderr, flush=True)
-
-    if not args.quiet:
-        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=True))
-    doc = run_check(config, progress)
-    print(f"Design check {config.path}: {_plural(len(config.requirements), 'requirement')}")
-    print(format_table(doc))
-    if json_path is not None:
-        _io.write_json_atomic(json_path, doc)
-    return 0 if doc["all_pass"] else 3
