@@ -444,7 +444,7 @@ def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound,
     xc = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
     ev = evaluate(cvt, scheme, pts, xc, rate[None, :], initial_ratio=float(knots[0]))
     info = SolverInfo(f"DP optimum on {dp.ratio_grid.size} ratio levels ({GRID_ERROR_NOTE})", True, 0, 0.0,
-                      solve_s, int(knots.size), 0, options.scheme, options.degree, int(rate.size))
+                      solve_s, int(knots.size), 0, options.scheme, options.degree, int(rate.size), method="dp")
     return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
                       knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
                       bound=ev_bound, solver=info, nlp_objective_J=dp.battery_energy_J, nlp_solution=None)

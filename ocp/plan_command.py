@@ -88,9 +88,15 @@ def format_table(res: PlanResult, endurance_info: dict | None = None) -> str:
     else:
         verdict = f"Verdict: the CVT costs {-sv:.2f} % more battery energy than direct drive on this mission"
     s = res.solver
-    tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: IPOPT {s.status}, "
-            f"{_plural(s.iterations, 'iteration')}, build {s.build_s:.2f} s, solve {s.solve_s:.2f} s, "
-            f"{_plural(s.variables, 'variable')} ({s.scheme} degree {s.degree}, {_plural(s.intervals, 'interval')})")
+    if s.method == "dp":
+        tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: {s.status}, "
+                f"solve {s.solve_s:.2f} s ({_plural(s.intervals, 'interval')}, evaluated on {s.scheme} degree "
+                f"{s.degree} points)")
+    else:
+        tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: IPOPT {s.status}, "
+                f"{_plural(s.iterations, 'iteration')}, build {s.build_s:.2f} s, solve {s.solve_s:.2f} s, "
+                f"{_plural(s.variables, 'variable')} ({s.scheme} degree {s.degree}, "
+                f"{_plural(s.intervals, 'interval')})")
     return "\n".join([head, *lines, *notes, verdict, tail])
 
 

@@ -33,6 +33,7 @@ class SolverInfo:
     scheme: str
     degree: int
     intervals: int
+    method: str = "collocation"   # or "dp" (PlanOptions.method): which solver produced the schedule
 
 
 @dataclass(frozen=True)
@@ -260,7 +261,8 @@ class PlanResult:
                        "build_s": self.solver.build_s, "solve_s": self.solver.solve_s,
                        "variables": self.solver.variables, "constraints": self.solver.constraints,
                        "scheme": self.solver.scheme, "degree": self.solver.degree,
-                       "intervals": self.solver.intervals, "nlp_objective_J": self.nlp_objective_J},
+                       "intervals": self.solver.intervals, "method": self.solver.method,
+                       "nlp_objective_J": self.nlp_objective_J},
         }
 
     def to_json(self) -> str:
