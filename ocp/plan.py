@@ -83,8 +83,8 @@ def _binding_limit(cfg: Configuration, v, f, a, ratio) -> str:
 #: are listed with their times, speeds and binding limit, and ``best_speed_m_s`` None.
 MAX_ANALYSED_SPANS = 20
 
-#: Highest speed searched for the drivable speed of a span (m/s).
-_SEARCH_TOP_M_S = 20.0
+#: Highest speed searched for the drivable speed of a span (m/s): the one search cap.
+_SEARCH_TOP_M_S = QS.TOP_SPEED_CAP_M_S
 
 
 def _edge(pred, inside: np.ndarray, outside: np.ndarray, tol: float, points: int = 65) -> np.ndarray:

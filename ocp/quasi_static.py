@@ -211,9 +211,13 @@ def last_true(pred, inside: float, outside: float, points: int = 129, tol: float
 
 #: Speeds scanned between the low-speed floor and ``upper_m_s`` by :func:`top_speed_m_s`.
 TOP_SPEED_SCAN_POINTS = 257
+#: The highest speed any top-speed or drivable-speed search looks at (m/s): half the
+#: missions' 100 m/s cap, far beyond any ground robot this model describes.
+TOP_SPEED_CAP_M_S = 50.0
 
 
-def top_speed_m_s(cfg: Configuration, terrain: Terrain, grade_percent=0.0, upper_m_s=50.0, accel_m_s2=0.0):
+def top_speed_m_s(cfg: Configuration, terrain: Terrain, grade_percent=0.0, upper_m_s=TOP_SPEED_CAP_M_S,
+                  accel_m_s2=0.0):
     """The highest steady speed drivable within the voltage and current limits (0 if none).
 
     ``accel_m_s2`` asks instead for the highest speed at which that acceleration is

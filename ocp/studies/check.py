@@ -95,7 +95,6 @@ value cannot be had (a speed beyond reach, an undrivable mission) fails with a
 """
 from __future__ import annotations
 
-import inspect
 import math
 import os
 import re
@@ -130,9 +129,8 @@ PLAN_OPTION_KEYS = {flag: f"[planner] {key}" for key, flag in CLI_FLAGS.items()}
 #: The steepest slope angle :func:`max_grade_percent` searches (degrees either way): the
 #: mission grade cap, +-100 %.
 MAX_GRADE_ANGLE_DEG = math.degrees(math.atan(MAX_ABS_GRADE_PERCENT / 100.0))
-#: The highest speed :func:`ocp.quasi_static.top_speed_m_s` searches: its own ``upper_m_s``
-#: default, read from its signature (one definition; a check reports when it is reached).
-TOP_SPEED_CAP_M_S = float(inspect.signature(QS.top_speed_m_s).parameters["upper_m_s"].default)
+#: The highest speed a top-speed search looks at (:data:`ocp.quasi_static.TOP_SPEED_CAP_M_S`).
+TOP_SPEED_CAP_M_S = QS.TOP_SPEED_CAP_M_S
 
 
 @dataclass(frozen=True)
