@@ -117,6 +117,7 @@ RANGES: dict[str, Range] = {
     "cvt.ratio_min": GEAR_RATIO_RANGE,
     "cvt.ratio_max": GEAR_RATIO_RANGE,
     "cvt.mass_kg": Range(0.0, 1e4, "kg", low_closed=True),
+    "cvt.efficiency": Range(0.0, 1.0, "", why="a fraction of the power passed on"),
     "cvt.max_ratio_rate_per_s": Range(1e-6, 1e6, "1/s", low_closed=True, unlimited=True),
     "battery.voltage_V": Range(0.01, 1e4, "V", low_closed=True),
     "battery.capacity_Ah": Range(1e-3, 1e5, "Ah", low_closed=True),
@@ -260,19 +261,50 @@ class FixedGearParams:
             _ranged(self, "fixed_gear", "ratio")
 
 
+#: Efficiency used by ``cvt.efficiency_model = "constant"`` unless given: a belt or
+#: toroidal CVT passes on about 90 % of its input power.
+DEFAULT_CVT_EFFICIENCY = 0.9
+
+
 @dataclass(frozen=True)
 class CvtParams:
-    """The CVT (Table II): ratio range, mass per CVT (one per motor), ratio-rate limit."""
+    """The CVT (Table II): ratio range, mass per CVT (one per motor), ratio-rate limit, and
+    its own efficiency (``efficiency_model``, see models.transmission.cvt_efficiency).
+
+    ``efficiency_table`` is a CSV file path; :func:`from_dict` resolves a relative path
+    against the folder of the parameter file naming it, so the stored path is absolute.
+    """
 
     ratio_min: float = 0.57
     ratio_max: float = 2.0
     mass_kg: float = 3.8
     max_ratio_rate_per_s: float = math.inf
+    efficiency_model: str = "paper"
+    efficiency: float = DEFAULT_CVT_EFFICIENCY
+    efficiency_table: str | None = None
 
     def __post_init__(self):
-        _ranged(self, "cvt", "ratio_min", "ratio_max", "mass_kg", "max_ratio_rate_per_s")
+        from .transmission import EFFICIENCY_MODELS
+
+        _ranged(self, "cvt", "ratio_min", "ratio_max", "mass_kg", "max_ratio_rate_per_s", "efficiency")
         _check(self.ratio_min < self.ratio_max, "cvt.ratio_min", self.ratio_min,
                f"below cvt.ratio_max = {self.ratio_max}")
+        _check(self.efficiency_model in EFFICIENCY_MODELS, "cvt.efficiency_model", self.efficiency_model,
+               "one of " + ", ".join(repr(a) for a in EFFICIENCY_MODELS)
+               + suggest(str(self.efficiency_model), EFFICIENCY_MODELS))
+        _check(self.efficiency_table is None or isinstance(self.efficiency_table, str),
+               "cvt.efficiency_table", self.efficiency_table, "a CSV file path")
+        if self.efficiency_model == "table":
+            _check(self.efficiency_table is not None, "cvt.efficiency_table", self.efficiency_table,
+                   'a CSV file path (columns ratio,efficiency) when cvt.efficiency_model = "table"')
+            self.table  # read and validated now (errors name file:line:column)
+
+    @property
+    def table(self):
+        """The efficiency table (models.transmission.EfficiencyTable), read once per file."""
+        from .transmission import efficiency_table
+
+        return efficiency_table(self.efficiency_table, self.ratio_min, self.ratio_max)
 
 
 @dataclass(frozen=True)
@@ -427,8 +459,11 @@ def _coerce(section: str, key: str, value, cls, where: str):
     return float(value)
 
 
-def from_dict(data: dict, where: str = "") -> Parameters:
+def from_dict(data: dict, where: str = "", base_dir: str | Path | None = None) -> Parameters:
     """Build parameters from a TOML-schema dict; ``where`` (e.g. 'file.toml: ') prefixes errors.
+
+    A relative ``cvt.efficiency_table`` path is resolved against ``base_dir`` (the folder
+    of the file the dict was read from; default the working folder) and stored absolute.
 
     The ``"parameters"`` echo of every JSON output reads back to an equal object: float keys
     also take the strings "inf", "+inf", "-inf" and "infinity" (any case) that JSON uses
@@ -457,6 +492,8 @@ def from_dict(data: dict, where: str = "") -> Parameters:
             if key not in names:
                 raise InputError(f"{where}unknown key {section}.{key}{suggest(key, names)}")
             values[key] = _coerce(section, key, value, cls, where)
+            if (section, key) == ("cvt", "efficiency_table"):
+                values[key] = str((Path(base_dir or ".") / Path(values[key]).expanduser()).absolute())
         try:
             changes[section] = dataclasses.replace(getattr(base, section), **values)
         except InputError as e:
@@ -477,7 +514,8 @@ def load(path: str | Path | None) -> Parameters:
     """Read a parameter TOML file (None: the paper preset)."""
     if path is None:
         return paper_preset()
-    return from_dict(read_toml(path, "parameter file"), where=f"{Path(path)}: ")
+    return from_dict(read_toml(path, "parameter file"), where=f"{Path(path)}: ",
+                     base_dir=Path(path).parent)
 
 
 def _toml_value(v) -> str:

@@ -56,12 +56,16 @@ def traction_force_N(cfg, terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0)
 def drivetrain_efficiency(cfg, cvt_ratio=1.0, cvt_log_magnitude=None):
     """Eq. (6), corrected: eta_F * eta_CVT (eta_CVT = 1 on the direct-drive robot).
 
-    ``cvt_log_magnitude`` replaces |ln GR_CVT| by an epigraph variable s >= |ln GR_CVT|
-    (exact at the optimum; see models.transmission).
+    eta_CVT follows ``cvt.efficiency_model`` (:func:`models.transmission.cvt_efficiency`):
+    eq. (5) ("paper"), a constant, or a table against the ratio.  ``cvt_log_magnitude``
+    replaces |ln GR_CVT| by an epigraph variable s >= |ln GR_CVT| (exact at the optimum;
+    see models.transmission); it is meaningful for "paper" only and ignored otherwise.
     """
     eta_f = TR.efficiency(cfg.fixed_gear_ratio)
     if not cfg.has_cvt:
         return eta_f
+    if cfg.cvt.efficiency_model != "paper":
+        return eta_f * TR.cvt_efficiency(cfg.cvt, cvt_ratio)
     if cvt_log_magnitude is None:
         return eta_f * TR.efficiency(cvt_ratio)
     return eta_f * TR.efficiency_from_log_magnitude(cvt_log_magnitude)

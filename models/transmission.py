@@ -36,3 +36,173 @@ def efficiency(ratio):
 def output_speed_rad_s(input_speed_rad_s, ratio):
     """Eq. (3) solved for the output: omega_out = omega_in / GR."""
     return input_speed_rad_s / ratio
+
+
+# ------------------------------------------------------------------ the CVT's own efficiency
+#: ``cvt.efficiency_model`` choices: "paper" (eq. 5's law for the CVT too, the paper's best
+#: case), "constant" (``cvt.efficiency``, e.g. 0.90 for a belt CVT) and "table" (efficiency
+#: against ratio from a CSV file, interpolated by a cubic B-spline).
+EFFICIENCY_MODELS = ("paper", "constant", "table")
+
+#: Rows a table needs: the cubic B-spline interpolant needs at least four points.
+TABLE_MIN_ROWS = 4
+
+
+class EfficiencyTable:
+    """The CVT efficiency against ratio, read from a CSV file (``cvt.efficiency_table``).
+
+    Columns ``ratio,efficiency`` (a header line, then one row per ratio, ratio strictly
+    increasing).  Interpolated by CasADi's cubic B-spline interpolant through the rows
+    (twice continuously differentiable, so the planner's NLP stays smooth); the same
+    CasADi function is evaluated for CasADi symbols and, element by element, for floats
+    and numpy arrays, so every caller sees one definition.  Assumption: the efficiency
+    depends on the ratio only (not on the torque or speed carried).
+    """
+
+    def __init__(self, path: str, ratios, efficiencies, lines):
+        import numpy as np
+
+        self.path = path
+        self.ratios = np.asarray(ratios, dtype=float)
+        self.efficiencies = np.asarray(efficiencies, dtype=float)
+        self.lines = tuple(lines)  # the file line of each row (for error messages)
+        self._function = None
+        self._maps: dict[int, object] = {}
+
+    @property
+    def function(self):
+        """The CasADi B-spline interpolant (built on first use)."""
+        if self._function is None:
+            import casadi as ca
+
+            self._function = ca.interpolant("cvt_efficiency", "bspline", [list(self.ratios)],
+                                            list(self.efficiencies))
+        return self._function
+
+    def __call__(self, ratio):
+        import numpy as np
+
+        if B.is_symbolic(ratio):
+            import casadi as ca
+
+            r, c = ratio.shape
+            if r * c == 1:
+                return self.function(ratio)
+            return ca.reshape(self.function(ca.reshape(ratio, 1, r * c)), r, c)
+        arr = np.asarray(ratio, dtype=float)
+        flat = arr.ravel()
+        n = flat.size
+        if n == 0:
+            return arr.copy()
+        fm = self._maps.get(n)
+        if fm is None:
+            if len(self._maps) > 8:
+                self._maps.clear()
+            fm = self._maps[n] = self.function.map(n)
+        vals = np.asarray(fm(flat)).ravel().reshape(arr.shape)
+        return B._unwrap(vals)
+
+
+def _table_error(path, line: int, column: int, text: str) -> "InputError":
+    from .errors import InputError
+
+    return InputError(f"{path}:{line}:{column}: {text}")
+
+
+def read_efficiency_table(path, ratio_min: float, ratio_max: float) -> EfficiencyTable:
+    """Read and validate a CVT efficiency table (see :class:`EfficiencyTable`).
+
+    Every error names ``file:line:column``: a missing column, a bad number, a ratio not
+    strictly increasing or not > 0, an efficiency outside (0, 1], fewer than
+    :data:`TABLE_MIN_ROWS` rows, a ratio range that does not cover [ratio_min, ratio_max].
+    """
+    import math
+
+    from .files import decode_utf8, read_bytes
+
+    text = decode_utf8(read_bytes(path, "CVT efficiency table"), str(path))
+    rows = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
+            if line.strip() and not line.lstrip().startswith("#")]
+    if not rows:
+        raise _table_error(path, 1, 1, "empty CVT efficiency table: expected a header 'ratio,efficiency'")
+    head_line, head = rows[0]
+    names = [c.strip().lower() for c in head.split(",")]
+    if "input_torque_nm" in names:
+        raise _table_error(path, head_line, head.lower().index("input_torque_nm") + 1,
+                           "column input_torque_Nm: a torque-dependent table is not supported; "
+                           "give the columns ratio,efficiency")
+    if names != ["ratio", "efficiency"]:
+        raise _table_error(path, head_line, 1, f"header {head.strip()!r}: expected 'ratio,efficiency'")
+    ratios, etas, lines = [], [], []
+    for n, line in rows[1:]:
+        cells = line.split(",")
+        if len(cells) != 2:
+            raise _table_error(path, n, 1, f"{len(cells)} columns: expected 2 (ratio,efficiency)")
+        col = 1
+        values = []
+        for name, cell in zip(("ratio", "efficiency"), cells):
+            try:
+                x = float(cell)
+            except ValueError:
+                x = math.nan
+            if not math.isfinite(x):
+                raise _table_error(path, n, col + len(cell) - len(cell.lstrip()),
+                                   f"{name} {cell.strip()!r}: must be a finite number")
+            values.append((x, col + len(cell) - len(cell.lstrip())))
+            col += len(cell) + 1
+        (r, rc), (e, ec) = values
+        if r <= 0:
+            raise _table_error(path, n, rc, f"ratio {r:g}: must be > 0")
+        if ratios and r <= ratios[-1]:
+            raise _table_error(path, n, rc, f"ratio {r:g}: must be above the previous row's "
+                                            f"{ratios[-1]:g} (ratios strictly increasing)")
+        if not 0 < e <= 1:
+            raise _table_error(path, n, ec, f"efficiency {e:g}: must be > 0 and <= 1")
+        ratios.append(r), etas.append(e), lines.append(n)
+    if len(ratios) < TABLE_MIN_ROWS:
+        raise _table_error(path, rows[-1][0], 1, f"{len(ratios)} rows: the smooth (cubic B-spline) "
+                                                 f"interpolation needs at least {TABLE_MIN_ROWS}")
+    if ratios[0] > ratio_min * (1 + 1e-12):
+        raise _table_error(path, lines[0], 1, f"ratio {ratios[0]:g}: the table must cover "
+                                              f"cvt.ratio_min = {ratio_min:g} (start at or below it)")
+    if ratios[-1] < ratio_max * (1 - 1e-12):
+        raise _table_error(path, lines[-1], 1, f"ratio {ratios[-1]:g}: the table must cover "
+                                               f"cvt.ratio_max = {ratio_max:g} (end at or above it)")
+    return EfficiencyTable(str(path), ratios, etas, lines)
+
+
+_TABLES: dict = {}
+
+
+def efficiency_table(path, ratio_min: float, ratio_max: float) -> EfficiencyTable:
+    """:func:`read_efficiency_table`, cached by path, file size and modification time."""
+    import os
+
+    try:
+        st = os.stat(path)
+    except OSError:  # read_efficiency_table names the file and the reason
+        return read_efficiency_table(path, ratio_min, ratio_max)
+    key = (str(path), st.st_size, st.st_mtime_ns, ratio_min, ratio_max)
+    table = _TABLES.get(key)
+    if table is None:
+        if len(_TABLES) > 32:
+            _TABLES.clear()
+        table = _TABLES[key] = read_efficiency_table(path, ratio_min, ratio_max)
+    return table
+
+
+def cvt_efficiency(cvt, ratio, log_magnitude=None):
+    """eta_CVT at ``ratio`` for the model ``cvt.efficiency_model`` (``cvt``: CvtParams).
+
+    "paper": eq. (5), 0.93 - 0.06 |ln GR| (with ``log_magnitude`` the epigraph variable
+    s >= |ln GR| in place of |ln GR|); "constant": ``cvt.efficiency`` at every ratio;
+    "table": the B-spline through ``cvt.efficiency_table``'s rows at the ratio.
+    """
+    model = cvt.efficiency_model
+    if model == "paper":
+        if log_magnitude is None:
+            return efficiency(ratio)
+        return efficiency_from_log_magnitude(log_magnitude)
+    if model == "constant":
+        return cvt.efficiency + 0.0 * ratio
+    return cvt.table(ratio)

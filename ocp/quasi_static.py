@@ -7,6 +7,8 @@ is found exactly: eq. (5) has a kink at GR = 1 (|ln GR|), so each smooth branch
 golden-section refinement to 1e-13 in ln GR, with the constraint boundary located by
 bisection when it binds), and GR = 1 itself is a candidate.  A ratio reported as 1.0 on
 the plateau of Fig. 4 is exactly 1.0.  Everything is vectorised over the speeds.
+With another CVT efficiency model (``cvt.efficiency_model`` "constant" or "table") no kink
+is assumed: one bounded search over the whole ratio range (:func:`_any_model_optimum`).
 
 The pointwise optimum is also the lower bound the optimal control problem is checked
 against (``quasi_static_bound_J`` in plan.json).
@@ -47,8 +49,13 @@ def _branch_optimum(cfg, v, f, a, lo_log, hi_log):
 
     Returns (log_ratio, power) with power = inf where the branch has no feasible ratio.
     """
+    return _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, _GRID_PER_BRANCH)
+
+
+def _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, points):
+    """:func:`_branch_optimum` with ``points`` grid points."""
     n = v.size
-    grid = np.linspace(lo_log, hi_log, _GRID_PER_BRANCH)
+    grid = np.linspace(lo_log, hi_log, points)
     vv, ff, aa = (np.broadcast_to(x[:, None], (n, grid.size)) for x in (v, f, a))
     pw, _ = _objective(cfg, vv, np.exp(grid)[None, :], ff, aa)
     k = np.argmin(pw, axis=1)
@@ -146,6 +153,8 @@ def _optimal_ratio_1d(cfg: Configuration, v, f, a):
         return np.ones_like(v), viol <= 0
     cands_x, cands_p = [], []
     lo, hi = np.log(rmin), np.log(rmax)
+    if cfg.cvt.efficiency_model != "paper":
+        return _any_model_optimum(cfg, v, f, a, lo, hi)
     if lo < 0:
         x, p = _branch_optimum(cfg, v, f, a, lo, min(hi, 0.0))
         cands_x.append(x), cands_p.append(p)
@@ -172,6 +181,28 @@ def _optimal_ratio_1d(cfg: Configuration, v, f, a):
     ratio = np.exp(best_x)
     ratio[best_x == 0.0] = 1.0
     return ratio, feasible
+
+
+#: Grid points over the whole ratio range for a CVT efficiency other than eq. (5)'s.
+_GRID_ANY_MODEL = 2 * _GRID_PER_BRANCH
+
+
+def _any_model_optimum(cfg: Configuration, v, f, a, lo, hi):
+    """The optimum for any CVT efficiency model (a constant, a table): no kink is assumed.
+
+    A bounded search over ln(ratio) in [lo, hi]: a grid of :data:`_GRID_ANY_MODEL` points,
+    then the golden-section refinement of :func:`_branch_optimum` around the best grid
+    point (the objective is assumed unimodal between the best point's grid neighbours).
+    """
+    x, p = _branch_optimum_grid(cfg, v, f, a, lo, hi, _GRID_ANY_MODEL)
+    feasible = np.isfinite(p)
+    if (~feasible).any():
+        grid = np.linspace(lo, hi, 400)
+        idx = np.where(~feasible)[0]
+        _, viol = _evaluate(cfg, v[idx, None], np.exp(grid)[None, :], f[idx, None], a[idx, None])
+        x = x.copy()
+        x[idx] = grid[np.argmin(viol, axis=1)]
+    return np.exp(x), feasible
 
 
 def steady_state(cfg: Configuration, terrain: Terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0):
