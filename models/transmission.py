@@ -103,7 +103,7 @@ class EfficiencyTable:
         return B._unwrap(vals)
 
 
-def _table_error(path, line: int, column: int, text: str) -> "InputError":
+def _table_error(path, line: int, column: int, text: str) -> Exception:
     from .errors import InputError
 
     return InputError(f"{path}:{line}:{column}: {text}")

@@ -131,6 +131,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--dp-levels", type=int, default=81, metavar="N", help="ratio levels of --method dp (default 81)")
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
+    p.add_argument("--break-even", action="store_true",
+                   help="also find the CVT mass and the constant CVT efficiency at which the CVT "
+                        "robot's battery energy equals direct drive's (re-plans the mission ~20 times)")
     p.set_defaults(handler=_Lazy("ocp.plan_command", "plan_command"))
 
     p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)",

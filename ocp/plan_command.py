@@ -106,6 +106,10 @@ def plan_command(args) -> int:
     endu = res.endurance() if args.endurance else None
     if endu:
         data["endurance"] = endu
+    breaks = _break_even(mission, params, opts, res, args) if getattr(args, "break_even", False) else None
+    if breaks:
+        from .break_even import break_even_dict
+        data["break_even"] = break_even_dict(*breaks)
     if out_dir is not None and not args.quiet:
         print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
     with outputs.writing() as w:                        # all in place at the end, or none
@@ -116,4 +120,28 @@ def plan_command(args) -> int:
         if json_path is not None:
             write_json(w, json_path, data)
     print(format_table(res, endu))                      # only once the outputs are in place
+    if breaks:
+        print("\n".join(format_break_even(*breaks)))
     return 0
+
+
+def _break_even(mission, params, opts, res, args):
+    """The break-even CVT mass and constant CVT efficiency (ocp.break_even), with progress."""
+    from .break_even import break_even_cvt_efficiency, break_even_cvt_mass_kg
+
+    if not args.quiet:
+        print("cvtplan: break-even CVT mass (one plan per trial mass)", file=sys.stderr, flush=True)
+    mass = break_even_cvt_mass_kg(mission, params, opts, base=res)
+    if not args.quiet:
+        print("cvtplan: break-even constant CVT efficiency (one plan per trial efficiency)",
+              file=sys.stderr, flush=True)
+    eff = break_even_cvt_efficiency(mission, params, opts, base=res)
+    return mass, eff
+
+
+def format_break_even(mass, eff) -> list[str]:
+    """The break-even lines under the plan table: value (or '-') and the verdict of each."""
+    def value(b, fmt):
+        return "-" if b.value is None else format(b.value, fmt)
+    return [f"break-even CVT mass [kg per CVT]: {value(mass, '.4g')}. {mass.verdict}",
+            f"break-even constant CVT efficiency: {value(eff, '.4f')}. {eff.verdict}"]
