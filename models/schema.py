@@ -22,6 +22,7 @@ from pathlib import Path
 
 from . import params as P
 from .terrain import TERRAINS
+from .transmission import EFFICIENCY_MODELS
 
 #: One line per key: what it means, with the paper's equation or table where it has one.
 DESCRIPTIONS: dict[str, str] = {
@@ -47,6 +48,15 @@ DESCRIPTIONS: dict[str, str] = {
     "cvt.ratio_max": "highest CVT ratio (Table II)",
     "cvt.mass_kg": "mass of one CVT; one CVT per motor",
     "cvt.max_ratio_rate_per_s": "how fast the CVT ratio may change",
+    "cvt.efficiency_model": "the CVT's own efficiency: eq. (5)'s law as the fixed gear's (\"paper\"), "
+                            "`efficiency` (\"constant\"), or `efficiency_table` (\"table\"); "
+                            "it multiplies the fixed gear's",
+    "cvt.efficiency": "the CVT's efficiency at every ratio when `efficiency_model` is \"constant\" "
+                      "(0.9: a typical belt CVT)",
+    "cvt.efficiency_table": "CSV file (relative to this parameter file) with a header `ratio,efficiency` "
+                            "and at least 4 rows, ratio strictly increasing and covering "
+                            "[ratio_min, ratio_max], efficiency in (0, 1]; interpolated by a cubic "
+                            "B-spline; used when `efficiency_model` is \"table\"",
     "battery.voltage_V": "voltage of one battery (Table II)",
     "battery.capacity_Ah": "rated capacity C of one battery (eqs. 14-16)",
     "battery.rating_time_h": "discharge time R at which the capacity is rated (eqs. 14-16)",
@@ -78,18 +88,25 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "sizing.power_basis": P.POWER_BASES,
     "sizing.efficiency_point": P.EFFICIENCY_POINTS,
     "sizing.cvt_motor": P.CVT_MOTORS,
+    "cvt.efficiency_model": EFFICIENCY_MODELS,
 }
 
 #: Keys checked in ``__post_init__`` rather than through RANGES (what they accept, and unit).
 _OTHER_RULES: dict[str, tuple[str, str]] = {
     "robot.regenerative_braking": ("true or false", ""),
     "sizing.tolerance_kg": ("a finite number > 0", "kg"),
+    "cvt.efficiency_table": ("a CSV file path", ""),
 }
+
+#: Default text of keys whose default None means "not given" rather than "sized".
+_NONE_DEFAULTS = {"cvt.efficiency_table": "none"}
 
 #: Rules between keys, stated once for both documents.
 CROSS_RULES = (
     "`cvt.ratio_min` must be below `cvt.ratio_max`.",
     "`robot.standstill_speed_m_s` must be below `robot.low_speed_floor_m_s`.",
+    "`cvt.efficiency_table` is required when `cvt.efficiency_model` is \"table\"; its\n"
+    "errors name the CSV file's line and column.",
     "The four motor constants (`motor_constant_Nm_per_A`, `no_load_current_A`,\n"
     "`armature_resistance_ohm`, `no_load_speed_rad_s`) are given together or not at all.",
 )
@@ -136,6 +153,8 @@ def allowed(dotted: str) -> str:
 
 
 def default_text(dotted: str, default) -> str:
+    if default is None and dotted in _NONE_DEFAULTS:
+        return _NONE_DEFAULTS[dotted]
     if default is None:
         return "sized (eqs. 18-21)" if dotted.startswith("motor.") else "sized (eqs. 22-23)"
     if isinstance(default, str):
@@ -207,7 +226,9 @@ def template_toml() -> str:
             u = unit(dotted)
             L.append(f"# {DESCRIPTIONS[dotted]}")
             L.append(f"#   unit: {u or '-'}; accepted: {allowed(dotted)}; default: {default_text(dotted, default)}")
-            if default is None:
+            if default is None and dotted in _NONE_DEFAULTS:
+                L.append(f'# {name} = "cvt-efficiency.csv"')
+            elif default is None:
                 table3 = getattr(getattr(P.table3_preset(), sec), name)
                 L.append(f"# {name} = {P._toml_value(table3)}")
             else:

@@ -47,6 +47,8 @@ SKIPPED = {
     "sizing.max_iterations": "a numerical setting of the sizing loop, not of the robot",
     "sizing.tolerance_kg": "a numerical setting of the sizing loop, not of the robot",
     "battery.unit_mass_kg": "does not enter the plan (both robots carry the same pack)",
+    "cvt.efficiency_model": "not a number (a choice)",
+    "cvt.efficiency_table": "not a number (a file)",
 }
 
 
@@ -130,10 +132,15 @@ def sensitivities(res, names=None, rel_step: float = 1e-4, progress=None) -> lis
         step = 1 if isinstance(value, int) else rel_step * max(abs(value), 1e-3)
         if progress:
             progress(name)
-        lp, bp = _lagrangian(use.with_values({name: value + step}), res, x, lam_x, lam_g, sign)
+        try:  # at the upper edge of the allowed range (cvt.efficiency = 1): backward difference
+            lp, bp = _lagrangian(use.with_values({name: value + step}), res, x, lam_x, lam_g, sign)
+            upper = True
+        except InputError:
+            lp, bp = _lagrangian(use.with_values({name: value}), res, x, lam_x, lam_g, sign)
+            upper = False
         try:  # central difference, or forward at the edge of the allowed range (e.g. 0 W)
             lm, bm = _lagrangian(use.with_values({name: value - step}), res, x, lam_x, lam_g, sign)
-            width = 2 * step
+            width = (2 if upper else 1) * step
         except InputError:
             lm, bm = _lagrangian(use.with_values({name: value}), res, x, lam_x, lam_g, sign)
             width = step
