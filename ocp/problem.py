@@ -164,7 +164,12 @@ class RatioProblem:
         self.n_constraints = 4
 
     def physics(self, ratio, rate, log_mag, current_pos, speed, accel, force, moving):
-        """The chain of models.powertrain with the epigraph variables (any backend)."""
+        """The chain of models.powertrain with the epigraph variables (any backend).
+
+        The epigraph ``log_mag`` (s >= |ln GR|) gives eta_CVT only for eq. (5)'s model
+        (``cvt.efficiency_model = "paper"``); with another model eta_CVT follows from the
+        ratio at the point and s is left without effect on the objective.
+        """
         cfg = self.cfg
         eta = PT.drivetrain_efficiency(cfg, ratio, cvt_log_magnitude=log_mag)
         w = PT.motor_speed_rad_s(cfg, speed, ratio)
