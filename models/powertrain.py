@@ -53,19 +53,32 @@ def traction_force_N(cfg, terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0)
     return f + m * accel_m_s2 + grade_force_N(m, grade_percent)
 
 
-def drivetrain_efficiency(cfg, cvt_ratio=1.0, cvt_log_magnitude=None):
+def cvt_input_torque_Nm(cfg, force_N, cvt_ratio=1.0):
+    """Torque at one CVT's input for a 2-D efficiency table: that of a lossless CVT,
+    |F| r_w / (n GR_CVT GR_F) through the fixed gear's eta_F (divided driving, multiplied
+    braking).  Assumption: the table is read at this torque, not at the torque the CVT's
+    own losses add (that would make eta_CVT depend on itself); rotor inertia excluded."""
+    eta_f = TR.efficiency(cfg.fixed_gear_ratio)
+    lever = cfg.robot.wheel_radius_m / (cfg.robot.motor_count * cvt_ratio * cfg.fixed_gear_ratio)
+    return (B.fmax(force_N, 0.0) / eta_f - B.fmin(force_N, 0.0) * eta_f) * lever
+
+
+def drivetrain_efficiency(cfg, cvt_ratio=1.0, cvt_log_magnitude=None, force_N=None):
     """Eq. (6), corrected: eta_F * eta_CVT (eta_CVT = 1 on the direct-drive robot).
 
     eta_CVT follows ``cvt.efficiency_model`` (:func:`models.transmission.cvt_efficiency`):
     eq. (5) ("paper"), a constant, or a table against the ratio.  ``cvt_log_magnitude``
     replaces |ln GR_CVT| by an epigraph variable s >= |ln GR_CVT| (exact at the optimum;
     see models.transmission); it is meaningful for "paper" only and ignored otherwise.
+    ``force_N`` (the traction force) is needed by a table against ratio and input torque
+    (:func:`cvt_input_torque_Nm`).
     """
     eta_f = TR.efficiency(cfg.fixed_gear_ratio)
     if not cfg.has_cvt:
         return eta_f
     if cfg.cvt.efficiency_model != "paper":
-        return eta_f * TR.cvt_efficiency(cfg.cvt, cvt_ratio)
+        torque = None if force_N is None else cvt_input_torque_Nm(cfg, force_N, cvt_ratio)
+        return eta_f * TR.cvt_efficiency(cfg.cvt, cvt_ratio, input_torque_Nm=torque)
     if cvt_log_magnitude is None:
         return eta_f * TR.efficiency(cvt_ratio)
     return eta_f * TR.efficiency_from_log_magnitude(cvt_log_magnitude)
@@ -86,7 +99,7 @@ def motor_torque_Nm(cfg, force_N, cvt_ratio=1.0, eta=None, motor_accel_rad_s2=0.
     force, not P/omega, so it is finite at zero speed.
     """
     if eta is None:
-        eta = drivetrain_efficiency(cfg, cvt_ratio)
+        eta = drivetrain_efficiency(cfg, cvt_ratio, force_N=force_N)
     n = cfg.robot.motor_count
     lever = cfg.robot.wheel_radius_m / (n * cvt_ratio * cfg.fixed_gear_ratio)
     driving = B.fmax(force_N, 0.0) * lever / eta
@@ -130,7 +143,7 @@ def operating_point_from_force(cfg, speed_m_s, force_N, cvt_ratio=1.0, accel_m_s
     if not cfg.has_cvt:  # the direct-drive robot has no CVT: its ratio is 1
         cvt_ratio, cvt_ratio_rate_per_s = 1.0, 0.0
     moving = B.where(v >= cfg.robot.standstill_speed_m_s, 1.0 + 0.0 * v, 0.0 * v)
-    eta = drivetrain_efficiency(cfg, cvt_ratio)
+    eta = drivetrain_efficiency(cfg, cvt_ratio, force_N=force_N * moving)
     w = motor_speed_rad_s(cfg, v, cvt_ratio)
     dw = motor_accel_rad_s2(cfg, v, accel_m_s2, cvt_ratio, cvt_ratio_rate_per_s)
     torque = motor_torque_Nm(cfg, force_N * moving, cvt_ratio, eta, dw * moving)

@@ -171,7 +171,7 @@ class RatioProblem:
         ratio at the point and s is left without effect on the objective.
         """
         cfg = self.cfg
-        eta = PT.drivetrain_efficiency(cfg, ratio, cvt_log_magnitude=log_mag)
+        eta = PT.drivetrain_efficiency(cfg, ratio, cvt_log_magnitude=log_mag, force_N=force * moving)
         w = PT.motor_speed_rad_s(cfg, speed, ratio)
         dw = PT.motor_accel_rad_s2(cfg, speed, accel, ratio, rate)
         torque = PT.motor_torque_Nm(cfg, force * moving, ratio, eta, dw * moving)

@@ -245,3 +245,61 @@ def test_sensitivity_skips_the_model_choice_and_the_table_with_reasons():
     assert "cvt.efficiency" in parameter_names(paper_preset())
     assert "not a number" in SKIPPED["cvt.efficiency_model"]
     assert "not a number" in SKIPPED["cvt.efficiency_table"]
+
+
+# ------------------------------------------------------------------ 2-D table: ratio x input torque
+RATIOS_2D = (0.5, 0.9, 1.3, 1.7, 2.1)
+TORQUES_2D = (0.0, 0.2, 0.5, 1.0, 3.0)
+
+
+def _table_2d(tmp_path, eta, name="eta2.csv"):
+    rows = [f"{r},{t},{eta(r, t)}" for r in RATIOS_2D for t in TORQUES_2D]
+    return table_file(tmp_path, rows, name=name, header="ratio,input_torque_Nm,efficiency")
+
+
+def test_2d_table_flat_in_torque_equals_the_1d_table(tmp_path):
+    def eta(r, t):
+        return 0.95 - 0.05 * (math.log(r)) ** 2
+    one = table_file(tmp_path, [f"{r},{eta(r, 0)}" for r in RATIOS_2D])
+    two = _table_2d(tmp_path, eta)
+    a = plan_profile(T, V, params=with_cvt(paper_preset(), efficiency_model="table", efficiency_table=str(one)))
+    b = plan_profile(T, V, params=with_cvt(paper_preset(), efficiency_model="table", efficiency_table=str(two)))
+    assert b.cvt.battery_energy_J == pytest.approx(a.cvt.battery_energy_J, rel=1e-9)
+
+
+def test_2d_table_quasi_static_optimum_against_brute_force_grid(tmp_path):
+    from models import powertrain as PT
+    from models.design import resolve
+
+    def eta(r, t):  # a CVT that is poor at light load
+        return 0.93 - 0.04 * abs(math.log(r)) - 0.25 * math.exp(-3.0 * t)
+    csv = _table_2d(tmp_path, eta)
+    params = with_cvt(table3_preset(), efficiency_model="table", efficiency_table=str(csv))
+    cfg = resolve(params)["cvt"]
+    tab = cfg.cvt.table
+    for r in RATIOS_2D:  # passes through the grid
+        for t in TORQUES_2D:
+            assert tab(r, t) == pytest.approx(eta(r, t), abs=1e-12)
+    assert tab(1.3, 10.0) == pytest.approx(eta(1.3, 3.0), abs=1e-12)  # held at the last torque
+    speeds = np.array([0.3, 0.8, 1.4, 2.0])
+    op = QS.steady_state(cfg, TERRAINS["asphalt"], speeds)
+    grid = np.exp(np.linspace(np.log(0.57), np.log(2.0), 20001))
+    for v, p_qs in zip(speeds, op["battery_power_W"]):
+        g = PT.operating_point(cfg, TERRAINS["asphalt"], np.full(grid.size, v), grid)
+        ok = g["motor_voltage_V"] <= cfg.motor.max_voltage_V
+        p_grid = np.min(np.where(ok, g["battery_power_W"], np.inf))
+        assert p_qs <= p_grid * (1 + 1e-12) and p_qs == pytest.approx(p_grid, rel=1e-6)
+    # and the plan stays above its quasi-static bound, close to it on this smooth profile
+    res = plan_profile(T, V, params=params)
+    assert res.cvt.battery_energy_J >= res.bound.battery_energy_J * (1 - 1e-6)
+
+
+@pytest.mark.parametrize("rows, where, words", [
+    (["0.5,0,0.9", "0.5,0.5,0.9", "0.5,0.3,0.9"], "4:5", "strictly increasing"),
+    (["0.5,-1,0.9"], "2:5", ">= 0"),
+    ([f"{r},{t},0.9" for r in RATIOS_2D for t in TORQUES_2D if (r, t) != (1.3, 1.0)], "", "a full grid"),
+    ([f"{r},{t},0.9" for r in RATIOS_2D for t in TORQUES_2D[:3]], "2:1", "at least 4"),
+])
+def test_2d_table_errors_exit_2_with_file_line_column(tmp_path, capsys, rows, where, words):
+    err, csv = _table_error(tmp_path, capsys, rows, header="ratio,input_torque_Nm,efficiency")
+    assert f"{csv.absolute()}:{where}" in err and words in err
