@@ -75,7 +75,7 @@ def _fmt(x: float) -> str:
 
 def find_break_even(gap: Callable[[float], float], lo: float, hi: float, *, start: float | None = None,
                     increasing: bool | None = None, rtol: float = 1e-4, what: str = "x", unit: str = "",
-                    first_step: float | None = None, max_evaluations: int = 60) -> BreakEven:
+                    first_step: float | None = None, max_evaluations: int = 100) -> BreakEven:
     """The x in [lo, hi] where ``gap(x)`` (CVT minus direct drive) changes sign.
 
     ``gap`` may return +inf (the CVT loses without a number, e.g. it cannot drive the
