@@ -170,6 +170,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--policy", action="store_true",
                    help="also drive the causal ratio policy (cvtplan policy) over the mission and compare")
     p.add_argument("--policy-file", metavar="F", help="the policy.json to drive (implies --policy)")
+    p.add_argument("--break-even", action="store_true",
+                   help="also find the CVT mass and the constant CVT efficiency at which the CVT "
+                        "robot's battery energy equals direct drive's (re-plans the mission ~20 times)")
     p.set_defaults(handler=_Lazy("ocp.plan_command", "plan_command"))
 
     p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)",

@@ -163,9 +163,14 @@ class RatioProblem:
         self.log_bound = max(abs(np.log(cfg.cvt.ratio_min)), abs(np.log(cfg.cvt.ratio_max)))
 
     def physics(self, ratio, rate, log_mag, current_pos, speed, accel, force, moving):
-        """The chain of models.powertrain with the epigraph variables (any backend)."""
+        """The chain of models.powertrain with the epigraph variables (any backend).
+
+        The epigraph ``log_mag`` (s >= |ln GR|) gives eta_CVT only for eq. (5)'s model
+        (``cvt.efficiency_model = "paper"``); with another model eta_CVT follows from the
+        ratio at the point and s is left without effect on the objective.
+        """
         cfg = self.cfg
-        eta = PT.drivetrain_efficiency(cfg, ratio, cvt_log_magnitude=log_mag)
+        eta = PT.drivetrain_efficiency(cfg, ratio, cvt_log_magnitude=log_mag, force_N=force * moving)
         w = PT.motor_speed_rad_s(cfg, speed, ratio)
         dw = PT.motor_accel_rad_s2(cfg, speed, accel, ratio, rate)
         torque = PT.motor_torque_Nm(cfg, force * moving, ratio, eta, dw * moving)

@@ -2,11 +2,18 @@ import contextlib
 import io
 import json
 import os
+import signal
 from pathlib import Path
 
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# A test runner started in the background (`cmd &` in a non-interactive shell) inherits
+# SIGINT ignored, and so would every process it starts; the CLI then keeps it ignored, as
+# it must for `nohup`. The interrupt tests need SIGINT delivered as to a user's shell.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 #: Test data outside the project: the BorealTC robot logs, next to the repository.  Only
 #: tests read it; without it the tests that need it are skipped with SKIP_NO_BOREALTC.

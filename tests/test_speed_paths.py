@@ -23,7 +23,7 @@ def _mission(seconds=180.0):
 def test_a_sweep_of_20_cases_of_one_mission_builds_its_nlp_once(tmp_path):
     """Rate and current limits are bounds, not graph numbers: one NLP for all 20 cases."""
     from missions import Mission, save_csv
-    from ocp.sweep import load_sweep, run_sweep
+    from ocp.studies.sweep import load_sweep, run_sweep
     md = _mission(120.0)
     save_csv(Mission("wave", md.time_s, md.speed_m_s, list(md.terrain), md.grade_percent), tmp_path / "m.csv")
     T.clear_cache()

@@ -232,6 +232,8 @@ def _parameters(path: Path, data: dict) -> P.Parameters:
         except InputError as e:
             raise InputError(f"{path}: params = {src!r}: {e}") from None
         raw = read_toml(file, "parameter file")
+        if isinstance(raw.get("cvt"), dict) and "efficiency_table" in raw["cvt"]:
+            raw["cvt"]["efficiency_table"] = base.cvt.efficiency_table  # resolved against the file's folder
     if not inline:
         return base
     merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
@@ -241,7 +243,7 @@ def _parameters(path: Path, data: dict) -> P.Parameters:
         else:
             merged[section] = table
     where = f"{path}: [parameters]" + (f" on top of {src}" if src else "") + ": "
-    return P.from_dict(merged, where=where)
+    return P.from_dict(merged, where=where, base_dir=path.parent)  # inline paths: the config's folder
 
 
 def _planner(path: Path, data) -> PlanOptions:

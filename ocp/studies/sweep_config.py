@@ -156,13 +156,13 @@ def _flatten(table: dict, where: str, extra: tuple = ()) -> dict:
     return out
 
 
-def _build(base: dict, values: dict, where: str) -> Parameters:
+def _build(base: dict, values: dict, where: str, base_dir: Path | None = None) -> Parameters:
     """The base parameter dict with ``values`` set, read as a parameter file would be."""
     d = copy.deepcopy(base)
     for key, value in values.items():
         section, name = key.split(".")
         d.setdefault(section, {})[name] = value
-    return from_dict(d, where=where)
+    return from_dict(d, where=where, base_dir=base_dir)
 
 
 def _coerced(params: Parameters, key: str):
@@ -257,7 +257,7 @@ def load_sweep(config: str | os.PathLike | dict, base_dir: str | os.PathLike | N
         except InputError as e:
             raise InputError(f"{w}params: {e}") from None
     elif isinstance(pv, dict):
-        base_params = from_dict(pv, where=f"{w}[params] ")
+        base_params = from_dict(pv, where=f"{w}[params] ", base_dir=base)
     else:
         raise InputError(f"{w}params = {pv!r}: must be a parameter file path or a table in the parameter schema")
     base_dict = base_params.to_dict()
@@ -298,7 +298,7 @@ def load_sweep(config: str | os.PathLike | dict, base_dir: str | os.PathLike | N
     for key, values in axes.items():
         coerced = []
         for i, v in enumerate(values):
-            c = _coerced_value(base_params, key, v, f"{w}[grid] value {i + 1} of {len(values)}: ")
+            c = _coerced_value(base_params, key, v, f"{w}[grid] value {i + 1} of {len(values)}: ", base)
             if c in coerced:
                 raise InputError(f"{w}[grid] {key}: value {v!r} is listed twice")
             coerced.append(c)
@@ -313,7 +313,7 @@ def load_sweep(config: str | os.PathLike | dict, base_dir: str | os.PathLike | N
         mission = flat.pop("mission", None)
         for key in flat:
             _check_param_key(key, cw)
-        p = _build(base_dict, flat, cw)
+        p = _build(base_dict, flat, cw, base)
         explicit.append((n, mission, {k: _coerced(p, k) for k in flat}, p))
 
     # missions
@@ -347,12 +347,12 @@ def _check_case_count(w: str, axes: dict, labels: list, case_missions: list) -> 
     return total
 
 
-def _coerced_value(base: Parameters, key: str, value, where: str):
+def _coerced_value(base: Parameters, key: str, value, where: str, base_dir: Path | None = None):
     """``value`` for ``key`` as the TOML reader coerces it, checked against its section with the
     base's other values (sections are validated one at a time: models.params)."""
     section, name = key.split(".")
     d = {"preset": base.preset, section: {**base.to_dict()[section], name: value}}
-    return _coerced(from_dict(d, where=where), key)
+    return _coerced(from_dict(d, where=where, base_dir=base_dir), key)
 
 
 def _section_combinations(base: Parameters, grid: dict, w: str) -> dict:
