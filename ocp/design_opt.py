@@ -1,0 +1,945 @@
+"""``cvtplan optimize CONFIG``: each powertrain designed at its best for the user's missions.
+
+Formulation (simultaneous co-design)
+------------------------------------
+The smooth design variables (``fixed_gear.ratio``, ``cvt.ratio_min``, ``cvt.ratio_max``)
+are decision variables of ONE direct-collocation NLP spanning every mission of the mix, as
+a static parameter of dymos or rockit: the interval function of the planner (the physics
+of :meth:`ocp.problem.RatioProblem.physics`, eqs. 1-16) is built with the fixed gear ratio
+and the robot mass as symbolic inputs and mapped over each mission's intervals.  The mass
+depends on the gear through the gearbox mass: it is an NLP variable m with the sizing
+fixed point of eqs. (17), (24)-(26) as an equality constraint,
+
+    m = m_base + m_extra + n m_motor(P_req(m, eta_F(GR_F))) (1 + 0.004 GR_F + 0.560),
+
+with the motor constants held (the motor is sized by the outer loop below), so that every
+trial gear is judged with the mass a plan of that gear would carry.  The CVT's ratio range
+enters as the bounds of its knot ratios, written as constraints rmin <= x_k <= rmax (the
+ratio is linear between knots, so knots suffice).
+
+Requirements are constraints of the same NLP:
+  * ``top_speed_m_s`` (min v): one extra steady point at speed v on the requirement's
+    terrain and grade, with its own ratio variable for the CVT (the best admissible
+    ratio), under the voltage and current limits;
+  * ``max_grade_percent_at`` (min g): the same point at the given speed and grade g;
+  * ``mass_kg`` (max): m <= max;
+  * ``endurance_h`` (min) and ``battery_energy_Wh`` (max) on a mission of the mix: a
+    bound on that mission's energy.
+Mission feasibility is the planner's own path constraints.  Every other requirement is
+judged after the solve by :func:`ocp.check.run_check` on the written parameter file.
+The requirement values are NLP parameters, so IPOPT's ``lam_p`` is the objective's
+sensitivity to each: the multiplier reported (what one unit of relaxation buys).
+
+Integer and non-smooth variables are an outer loop: ``battery.count`` by enumeration,
+``robot.design_speed_m_s`` (which re-runs the motor sizing loop of eqs. 17-26, so the
+motor itself is designed) by scipy's bounded scalar search; each inner NLP is warm-started
+from the last solution.
+
+Objectives: ``energy`` (least time-weighted mean battery state-of-charge power over the
+missions, eqs. 14-16), ``mass`` (lightest robot meeting every requirement; the energy as
+a small tie-break), ``endurance`` (longest endurance on the mix, the pack count a design
+variable; the pack's mass beyond the parameter file's count is added to the robot mass
+as ``battery.unit_mass_kg`` each, since the base mass carries the file's pack).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+import types
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from models import motor as M
+from models import params as P
+from models import powertrain as PT
+from models import sizing as SZ
+from models import terrain as TER
+from models import transmission as TR
+from models.design import resolve
+from models.errors import InfeasibleError, InputError, reject_unknown_keys, suggest
+from models.params import read_toml
+
+from . import check as CK
+from .collocation import Layout, RowLayout, collocation_scheme
+from .plan import PlanOptions
+from .problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W
+
+ROBOTS = ("direct", "cvt")
+OBJECTIVES = ("energy", "mass", "endurance")
+#: Design variables, robots they apply to, and whether they are integers.
+DESIGN_KEYS = {
+    "fixed_gear.ratio": (("direct", "cvt"), False),
+    "cvt.ratio_min": (("cvt",), False),
+    "cvt.ratio_max": (("cvt",), False),
+    "battery.count": (("direct", "cvt"), True),
+    "robot.design_speed_m_s": (("direct", "cvt"), False),
+}
+SMOOTH_KEYS = ("fixed_gear.ratio", "cvt.ratio_min", "cvt.ratio_max")
+TOP_KEYS = CK.TOP_KEYS + ("mission", "objective", "design")
+#: Requirements written as constraints of the co-design NLP.
+NLP_QUANTITIES = ("top_speed_m_s", "max_grade_percent_at", "mass_kg", "endurance_h", "battery_energy_Wh")
+#: A requirement or bound is reported binding when its multiplier is above this share of
+#: the objective per unit of relaxation, or its margin is below BINDING_MARGIN relative.
+BINDING_MARGIN = 1e-6
+RATE_REGULARISATION = 1e-2
+#: The NLP holds each requirement this much (relative) inside its limit, so that the
+#: quasi-static searches of ``check`` (bisection to 1e-12) find it met on the written file.
+REQUIREMENT_BACKOFF = 1e-7
+
+
+# ------------------------------------------------------------------------------ config
+@dataclass(frozen=True)
+class DesignVariable:
+    key: str
+    min: float
+    max: float
+    integer: bool = False
+
+
+@dataclass(frozen=True)
+class MissionEntry:
+    name: str
+    key: tuple
+    mission: object
+    weight: float          # normalised: the weights sum to 1
+
+
+@dataclass(frozen=True)
+class DesignConfig:
+    path: Path
+    check: CK.CheckConfig
+    missions: tuple[MissionEntry, ...]
+    objective: str
+    design: dict            # robot -> tuple[DesignVariable]
+
+    @property
+    def params(self) -> P.Parameters:
+        return self.check.params
+
+
+def _bounds(path, robot: str, key: str, spec, params: P.Parameters) -> DesignVariable:
+    at = f"{path}: design.{robot}.{key}"
+    if key not in DESIGN_KEYS:
+        raise InputError(f"{at}: unknown design variable{suggest(key, DESIGN_KEYS)}; "
+                         f"known: {', '.join(DESIGN_KEYS)}")
+    robots, integer = DESIGN_KEYS[key]
+    if robot not in robots:
+        raise InputError(f"{at}: {key} is a variable of the {' and '.join(robots)} robot only, "
+                         f"not of the {robot} robot")
+    if not isinstance(spec, dict) or set(spec) != {"min", "max"}:
+        raise InputError(f"{at} = {spec!r}: must be a table {{ min = .., max = .. }}")
+    lo, hi = spec["min"], spec["max"]
+    for name, v in (("min", lo), ("max", hi)):
+        if integer:
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise InputError(f"{at}.{name} = {v!r}: {key} is an integer; give an integer bound")
+        else:
+            CK._number(f"{at}.{name}", v)
+    if not lo < hi:
+        raise InputError(f"{at}: min = {lo!r} >= max = {hi!r}: min must be below max")
+    for name, v in (("min", lo), ("max", hi)):
+        if integer:
+            ilo, ihi = P.INT_RANGES[key]
+            if not ilo <= v <= ihi:
+                raise InputError(f"{at}.{name} = {v!r}: outside {key}'s range: an integer >= {ilo} "
+                                 f"and <= {ihi}")
+        else:
+            problem = P.range_problem(key, float(v))
+            if problem is not None:
+                raise InputError(f"{at}.{name} = {v!r}: outside {key}'s range: must be {problem}")
+    if key == "robot.design_speed_m_s" and params.motor.is_given:
+        raise InputError(f"{at}: the design speed sizes the motor, but the [motor] constants are given; "
+                         "leave them out to have the sizing loop design the motor")
+    return DesignVariable(key, float(lo) if not integer else lo, float(hi) if not integer else hi, integer)
+
+
+def load_config(path) -> DesignConfig:
+    """Read and validate an optimize config; every error is an InputError naming its key."""
+    path = Path(path)
+    data = read_toml(path, "optimize config")
+    reject_unknown_keys(data, TOP_KEYS, f"{path}: ", label="known")
+    params = CK._parameters(path, data)
+    planner = CK._planner(path, data.get("planner"))
+    cache: dict = {}
+    reqs = data.get("requirement", [])
+    if not isinstance(reqs, list):
+        raise InputError(f"{path}: requirement must be an array of tables: write [[requirement]]")
+    parsed = tuple(CK._requirement(path, i, t, params, cache) for i, t in enumerate(reqs, start=1))
+    mlist = data.get("mission")
+    if mlist is None or (isinstance(mlist, list) and not mlist):
+        raise InputError(f"{path}: mission: no [[mission]] tables: give at least one, "
+                         "with mission = a built-in name or a file and weight > 0")
+    if not isinstance(mlist, list):
+        raise InputError(f"{path}: mission must be an array of tables: write [[mission]]")
+    entries, total = [], 0.0
+    for i, t in enumerate(mlist, start=1):
+        at = f"{path}: mission[{i}]"
+        if not isinstance(t, dict):
+            raise InputError(f"{at}: must be a table ([[mission]])")
+        reject_unknown_keys(t, ("mission", "weight"), f"{at}: ", prefix="", label="known")
+        if "mission" not in t:
+            raise InputError(f"{at}: no mission; give mission = a built-in name or a .csv/.toml file")
+        key = CK._mission(path, f"{at}.mission", t["mission"], cache)
+        w = CK._number(f"{at}.weight", t.get("weight", 1.0), "a finite number > 0 (share of operating time)")
+        if w <= 0:
+            raise InputError(f"{at}.weight = {t.get('weight')!r}: must be a finite number > 0 "
+                             "(share of operating time)")
+        entries.append((str(t["mission"]), key, w))
+        total += w
+    missions = tuple(MissionEntry(n, k, cache[k], w / total) for n, k, w in entries)
+    obj = data.get("objective", {})
+    if not isinstance(obj, dict):
+        raise InputError(f"{path}: objective = {obj!r}: must be a table ([objective])")
+    reject_unknown_keys(obj, ("kind",), f"{path}: ", prefix="objective.", label="known")
+    kind = obj.get("kind", "energy")
+    if kind not in OBJECTIVES:
+        raise InputError(f"{path}: objective.kind = {kind!r}: must be one of {', '.join(OBJECTIVES)}"
+                         f"{suggest(str(kind), OBJECTIVES)}")
+    design = data.get("design", {})
+    if not isinstance(design, dict):
+        raise InputError(f"{path}: design = {design!r}: must be tables [design.direct] and [design.cvt]")
+    reject_unknown_keys(design, ROBOTS, f"{path}: ", prefix="design.", label="known")
+    dv = {}
+    for robot in ROBOTS:
+        table = design.get(robot, {})
+        if not isinstance(table, dict):
+            raise InputError(f"{path}: design.{robot} = {table!r}: must be a table of key = {{ min, max }}")
+        dv[robot] = tuple(_bounds(path, robot, k, v, params) for k, v in table.items())
+        if kind == "endurance" and "battery.count" not in [v.key for v in dv[robot]]:
+            raise InputError(f"{path}: objective.kind = \"endurance\" makes the pack a design variable: "
+                             f"give design.{robot}.battery.count = {{ min = .., max = .. }}")
+    cfg = CK.CheckConfig(path, params, parsed, cache, planner)
+    return DesignConfig(path, cfg, missions, kind, dv)
+
+
+# ----------------------------------------------------------------------- the inner NLP
+def frozen_params(params: P.Parameters, robot: str, outer: dict) -> P.Parameters:
+    """The parameter set with the outer variables set and the robot's motor sized and then
+    held as given constants (the NLP varies the gear at fixed motor)."""
+    p = params.with_values({k: v for k, v in outer.items()})
+    if p.motor.is_given:
+        if p.fixed_gear.ratio is None:
+            cfg = resolve(p)[robot]
+            p = p.with_values({"fixed_gear.ratio": float(cfg.fixed_gear_ratio)})
+        return p
+    cfg = resolve(p)[robot]
+    m = cfg.motor
+    motor = dataclasses.replace(p.motor, motor_constant_Nm_per_A=m.motor_constant_Nm_per_A,
+                                no_load_current_A=m.no_load_current_A,
+                                armature_resistance_ohm=m.armature_resistance_ohm,
+                                no_load_speed_rad_s=m.no_load_speed_rad_s)
+    return p.replace(motor=motor).with_values({"fixed_gear.ratio": float(cfg.fixed_gear_ratio)})
+
+
+def mass_residual(params: P.Parameters, robot: str, mass, gear, battery_extra_kg=0.0):
+    """Eq. (26) with (17), (24)-(25) at fixed motor: the fixed point m - m(m, GR_F) (any backend).
+
+    On the CVT robot the CVTs are added mass (``sizing.cvt_motor = "resized"`` carries them
+    inside the fixed point, ``"shared"`` on top of direct drive's), as :func:`models.design.resolve`.
+    """
+    r, s = params.robot, params.sizing
+    ter = TER.terrain_by_name(r.design_terrain)
+    cvt_mass = r.motor_count * params.cvt.mass_kg if robot == "cvt" else 0.0
+    inside = cvt_mass if s.cvt_motor == "resized" else 0.0
+    on_top = cvt_mass - inside
+    m_fp = mass - on_top - battery_extra_kg
+    p_track = TER.move_power_W(m_fp, r.design_speed_m_s, ter.k_m_s2, ter.b_m2_s3)
+    p_req = SZ.required_power_W(p_track, s.power_basis, r.motor_count, TR.efficiency(gear))
+    m_motor = SZ.motor_mass_kg(p_req)
+    new = r.base_mass_kg + inside + r.motor_count * (m_motor + SZ.gearbox_mass_kg(gear, m_motor))
+    return (m_fp - new) / max(r.base_mass_kg, 1.0)
+
+
+@dataclass
+class Inner:
+    """One solved co-design NLP."""
+
+    design: dict            # key -> value (smooth variables)
+    mass_kg: float
+    objective: float        # in user units (W, kg or h)
+    energies_J: list
+    status: str
+    success: bool
+    iterations: int
+    solve_s: float
+    multipliers: dict       # requirement index -> objective change per unit relaxation
+    bound_multipliers: dict  # key -> (side, per unit)
+    x: np.ndarray
+    margins: dict
+
+
+def _steady_point(cfg_sym, terrain, speed, grade, ratio, log_mag, has_cvt):
+    """Current and voltage rows (<= 0) at a steady point (top speed or grade requirement)."""
+    ns = types.SimpleNamespace(cfg=cfg_sym)
+    force = PT.traction_force_N(cfg_sym, terrain, speed, 0.0, grade)
+    ph = RatioProblem.physics(ns, ratio if has_cvt else 1.0, 0.0, log_mag if has_cvt else 0.0,
+                              0.0, speed, 0.0, force, 1.0)
+    i = ph["current_raw_A"]
+    volt = M.voltage_V(i, ph["motor_speed_rad_s"], cfg_sym.motor)
+    rows = [(volt - cfg_sym.motor.max_voltage_V) / cfg_sym.motor.max_voltage_V]
+    if math.isfinite(cfg_sym.motor.max_current_A):
+        rows.append((i - cfg_sym.motor.max_current_A) / cfg_sym.motor.max_current_A)
+    return rows
+
+
+class CoDesign:
+    """The co-design NLP of one robot over the mission mix, for one frozen parameter set."""
+
+    def __init__(self, cfgd: DesignConfig, robot: str, params: P.Parameters, smooth: dict,
+                 battery_extra_kg: float = 0.0):
+        self.cfgd, self.robot, self.params, self.smooth = cfgd, robot, params, smooth
+        self.battery_extra_kg = battery_extra_kg
+        opts = cfgd.check.planner
+        self.scheme = collocation_scheme(opts.scheme, opts.degree)
+        confs = resolve(params)
+        self.cfg = confs[robot]
+        self.has_cvt = robot == "cvt"
+        self.cur_scale = 10.0
+        self._build(opts)
+
+    def _build(self, opts: PlanOptions):
+        sch, d, cfg, cvt = self.scheme, self.scheme.degree, self.cfg, self.has_cvt
+        G, m = ca.SX.sym("gear"), ca.SX.sym("mass")
+        cs = dataclasses.replace(cfg, fixed_gear_ratio=G, mass_kg=m)
+        ns = types.SimpleNamespace(cfg=cs)
+        # one interval: w local variables, q data, z = (gear, mass)
+        xa, xb, h = ca.SX.sym("xa"), ca.SX.sym("xb"), ca.SX.sym("h")
+        s, ip = ca.SX.sym("s", d), ca.SX.sym("ip", d)
+        data = ca.SX.sym("data", 4, d)   # speed, accel, force per kg, moving
+        u = (xb - xa) / h if cvt else 0.0
+        rows, energy = [[], [], [], []], 0
+        for j in range(d):
+            xj = xa + float(sch.tau[j]) * (xb - xa) if cvt else 1.0
+            v, a, fpk, mv = (data[i, j] for i in range(4))
+            ipj = ip[j] * self.cur_scale
+            ph = RatioProblem.physics(ns, xj, u, s[j] if cvt else 0.0, ipj, v, a, fpk * m, mv)
+            rows[0].append((ph["current_raw_A"] - ipj) / self.cur_scale)
+            rows[1].append((ph["voltage_V"] - cfg.motor.max_voltage_V) / cfg.motor.max_voltage_V)
+            if cvt:
+                rows[2].append(ca.log(xj) - s[j])
+                rows[3].append(-ca.log(xj) - s[j])
+            rate = smooth_soc_rate_W(ph["battery_power_W"], cfg.battery.rated_power_W,
+                                     cfg.battery.peukert_exponent)
+            energy += float(sch.B[j]) * h * rate
+        g = ca.vertcat(*[r for rr in rows for r in rr], *( [u] if cvt else []))
+        w = ca.vertcat(xa, xb, s, ip) if cvt else ip
+        q = ca.vertcat(h, ca.vec(data))
+        z = ca.vertcat(G, m)
+        interval = ca.Function("codesign_interval", [w, q, z], [g, energy, h * u**2 if cvt else 0 * h])
+        nrow = g.numel()
+
+        lay = Layout()
+        lay.add("design", 3, 1)          # gear, ratio_min, ratio_max
+        lay.add("mass", 1, 1)
+        self.missions = []
+        for k, e in enumerate(self.cfgd.missions):
+            md = MissionData.from_mission(e.mission).refined(opts.refine, opts.max_interval_s)
+            pts = point_data(cfg, md, sch.tau)
+            n = pts.interval_s.size
+            if cvt:
+                lay.add(f"ratio{k}", 1, n + 1)
+                lay.add(f"logmag{k}", d, n)
+            lay.add(f"current{k}", d, n)
+            self.missions.append((e, md, pts, n))
+        reqs = [r for r in self.cfgd.check.requirements
+                if r.quantity.name in NLP_QUANTITIES and r.robot == self.robot
+                and (r.mission_key is None or any(r.mission_key == e.key for e in self.cfgd.missions))]
+        # keep only the directions the NLP can write
+        self.reqs = [r for r in reqs if _nlp_direction(r) is not None]
+        for r in self.reqs:
+            if r.quantity.name in ("top_speed_m_s", "max_grade_percent_at") and cvt:
+                lay.add(f"req_ratio{r.index}", 1, 1)
+                lay.add(f"req_logmag{r.index}", 1, 1)
+        self.lay = lay
+        x = ca.MX.sym("x", lay.size)
+        pidx = {}
+        plist = []
+
+        def blk(name):
+            return x[lay.indices(name).ravel(order="F").tolist()]
+
+        def param(name, size):
+            sym = ca.MX.sym(name, size)
+            pidx[name] = (sum(int(pp.numel()) for pp in plist), size)
+            plist.append(sym)
+            return sym
+
+        dz = blk("design")
+        gear, rmin, rmax = dz[0], dz[1], dz[2]
+        mass = blk("mass")
+        z = ca.vertcat(gear, mass)
+        weights = param("weights", 2)                # 1/power scale, regularisation
+        gl = RowLayout()
+        gparts, lbg, ubg = [], [], []
+
+        def add_rows(name, expr, lo, hi):
+            gl.add(name, int(expr.numel()), 1)
+            gparts.append(expr)
+            lbg.append(np.broadcast_to(lo, (int(expr.numel()),)))
+            ubg.append(np.broadcast_to(hi, (int(expr.numel()),)))
+
+        # mass fixed point (eq. 26 with 17, 24-25)
+        add_rows("mass", mass_residual(self.params, self.robot, mass, gear, self.battery_extra_kg), 0.0, 0.0)
+        f = 0
+        self.energy_exprs = []
+        rate_lim = cfg.cvt.max_ratio_rate_per_s
+        for k, (e, md, pts, n) in enumerate(self.missions):
+            Q = param(f"q{k}", (1 + 4 * d) * n)
+            Qm = ca.reshape(Q, 1 + 4 * d, n)
+            ipk = ca.reshape(blk(f"current{k}"), d, n)
+            if cvt:
+                xr = blk(f"ratio{k}")
+                W = ca.vertcat(xr[:-1].T, xr[1:].T, ca.reshape(blk(f"logmag{k}"), d, n), ipk)
+            else:
+                W = ipk
+            Gm, Em, Rm = interval.map(n, "serial")(W, Qm, z)
+            add_rows(f"path{k}", ca.vec(Gm[: 4 * d if cvt else 2 * d, :]), -np.inf, 0.0)
+            if cvt:
+                rl = rate_lim if np.isfinite(rate_lim) else np.inf
+                add_rows(f"rate{k}", Gm[nrow - 1, :].T, -rl, rl)
+                add_rows(f"rmax{k}", xr - rmax, -np.inf, 0.0)
+                add_rows(f"rmin{k}", rmin - xr, -np.inf, 0.0)
+            E = ca.sum2(Em)
+            self.energy_exprs.append(E)
+            T = md.duration_s
+            f += e.weight * (E / T * weights[0] + (weights[1] * ca.sum2(Rm) / T if cvt else 0))
+        # requirements
+        self.req_param = {}
+        for r in self.reqs:
+            qn = r.quantity.name
+            pr = param(f"req{r.index}", 1)
+            self.req_param[r.index] = pr
+            if qn in ("top_speed_m_s", "max_grade_percent_at"):
+                speed = pr if qn == "top_speed_m_s" else r.speed_m_s
+                grade = r.grade_percent if qn == "top_speed_m_s" else pr
+                rr = blk(f"req_ratio{r.index}") if cvt else 1.0
+                rs = blk(f"req_logmag{r.index}") if cvt else 0.0
+                cmx = dataclasses.replace(cfg, fixed_gear_ratio=gear, mass_kg=mass)
+                rows = _steady_point(cmx, r.terrain, speed, grade, rr, rs, cvt)
+                add_rows(f"req{r.index}", ca.vertcat(*rows), -np.inf, 0.0)
+                if cvt:
+                    add_rows(f"req{r.index}_range", ca.vertcat(rr - rmax, rmin - rr, ca.log(rr) - rs,
+                                                               -ca.log(rr) - rs), -np.inf, 0.0)
+            elif qn == "mass_kg":
+                add_rows(f"req{r.index}", (mass - pr) / max(r.max, 1.0), -np.inf, 0.0)
+            else:
+                k = next(i for i, (e, *_rest) in enumerate(self.missions) if e.key == r.mission_key)
+                e, md, pts, n = self.missions[k]
+                E = self.energy_exprs[k]
+                if qn == "battery_energy_Wh":       # E <= max
+                    add_rows(f"req{r.index}", (E / 3600.0 - pr) / max(abs(r.max), 1.0), -np.inf, 0.0)
+                else:                               # endurance: E_nom T / E >= L h  <=> E L 3600 <= E_nom T
+                    enom = cfg.battery.nominal_energy_J
+                    add_rows(f"req{r.index}", (E * pr * 3600.0 - enom * md.duration_s) / enom, -np.inf, 0.0)
+        kind = self.cfgd.objective
+        if kind == "mass":
+            f = mass / max(cfg.mass_kg, 1.0) + 1e-3 * f
+        self.f_expr = f
+        self.g = ca.vertcat(*gparts)
+        self.rows = gl
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        p = ca.vertcat(*[ca.vec(pp) for pp in plist])
+        self.pidx = pidx
+        self.x = x
+        self.nlp = {"x": x, "p": p, "f": f, "g": self.g}
+        self.energy_fn = ca.Function("energies", [x, p], self.energy_exprs)
+        self.solver = ca.nlpsol("codesign", "ipopt", self.nlp, {
+            "ipopt": {"max_iter": opts.solver.max_iter, "tol": 1e-9, "print_level": 0, "sb": "yes",
+                      "mu_strategy": "adaptive", "fixed_variable_treatment": "make_parameter",
+                      "acceptable_constr_viol_tol": 1e-6, "linear_solver": opts.solver.linear_solver},
+            "print_time": False, "error_on_fail": False})
+        self.nparam = int(p.numel())
+
+    # -- numbers --------------------------------------------------------------------
+    def _pvec(self, power_scale_W: float) -> np.ndarray:
+        p = np.zeros(self.nparam)
+
+        def put(name, values):
+            o, n = self.pidx[name]
+            p[o:o + (n if isinstance(n, int) else int(np.prod(n)))] = np.ravel(values)
+
+        put("weights", [1.0 / power_scale_W, RATE_REGULARISATION])
+        for k, (e, md, pts, n) in enumerate(self.missions):
+            fpk = pts.traction_force_N / self.cfg.mass_kg     # eqs. 1-2, m a, m g sin: linear in m
+            data = np.stack([pts.speed_m_s, pts.accel_m_s2, fpk, pts.moving], axis=0)  # (4, d, n)
+            q = np.vstack([pts.interval_s[None, :], data.reshape(4 * self.scheme.degree, n, order="F")])
+            put(f"q{k}", q.ravel(order="F"))
+        for r in self.reqs:   # held a hair inside the limit, so check's own search passes too
+            v = _req_value(r)
+            put(f"req{r.index}", [v + (1.0 if _nlp_direction(r) == "min" else -1.0) * REQUIREMENT_BACKOFF
+                                  * max(abs(v), 1.0)])
+        return p
+
+    def bounds_and_guess(self, x_prev=None):
+        lay, d = self.lay, self.scheme.degree
+        dv = {v.key: v for v in self.cfgd.design[self.robot] if v.key in SMOOTH_KEYS}
+        cur = [self.cfg.fixed_gear_ratio, self.cfg.cvt.ratio_min, self.cfg.cvt.ratio_max]
+        keys = list(SMOOTH_KEYS)
+        dlo = np.array([dv[k].min if k in dv else c for k, c in zip(keys, cur)])
+        dhi = np.array([dv[k].max if k in dv else c for k, c in zip(keys, cur)])
+        g0 = np.clip(cur, dlo, dhi)
+        for k in keys:
+            if k in self.smooth:
+                g0[keys.index(k)] = np.clip(self.smooth[k], dlo[keys.index(k)], dhi[keys.index(k)])
+        rmin_all, rmax_all = dlo[1], dhi[2]
+        logb = max(abs(np.log(rmin_all)), abs(np.log(rmax_all)), abs(np.log(dhi[1])), abs(np.log(dlo[2])))
+        imax = self.cfg.motor.max_current_A / self.cur_scale
+        lb = {"design": dlo[:, None], "mass": 0.0}
+        ub = {"design": dhi[:, None], "mass": np.inf}
+        x0 = {"design": g0[:, None], "mass": self.cfg.mass_kg}
+        for k, (e, md, pts, n) in enumerate(self.missions):
+            if self.has_cvt:
+                lb[f"ratio{k}"], ub[f"ratio{k}"] = rmin_all, rmax_all
+                lb[f"logmag{k}"], ub[f"logmag{k}"] = 0.0, logb
+                x0[f"ratio{k}"] = np.clip(1.0, g0[1], g0[2])
+                x0[f"logmag{k}"] = abs(np.log(np.clip(1.0, g0[1], g0[2])))
+            lb[f"current{k}"] = 0.0
+            ub[f"current{k}"] = np.where(pts.moving > 0, imax, 0.0)
+            x0[f"current{k}"] = np.minimum(1.0, ub[f"current{k}"])
+        for r in self.reqs:
+            if self.has_cvt and r.quantity.name in ("top_speed_m_s", "max_grade_percent_at"):
+                lb[f"req_ratio{r.index}"], ub[f"req_ratio{r.index}"] = rmin_all, rmax_all
+                lb[f"req_logmag{r.index}"], ub[f"req_logmag{r.index}"] = 0.0, logb
+                x0[f"req_ratio{r.index}"] = 1.0
+                x0[f"req_logmag{r.index}"] = 0.0
+        lbx, ubx = lay.stack(lb), lay.stack(ub)
+        x0v = lay.stack(x0) if x_prev is None else np.asarray(x_prev, float)
+        if x_prev is not None:   # warm start: the previous solution with this trial's design
+            sp = lay.split(x0v)
+            sp["design"] = g0[:, None]
+            x0v = lay.stack(sp)
+        return lbx, ubx, np.clip(x0v, lbx, ubx), keys
+
+    def solve(self, x_prev=None, power_scale_W=None) -> Inner:
+        if power_scale_W is None:
+            power_scale_W = max(self.cfg.battery.rated_power_W * 0.1, 1.0)
+        lbx, ubx, x0, keys = self.bounds_and_guess(x_prev)
+        p = self._pvec(power_scale_W)
+        t0 = time.perf_counter()
+        sol = self.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        solve_s = time.perf_counter() - t0
+        st = self.solver.stats()
+        status = st.get("return_status", "unknown")
+        success = bool(st.get("success", False))
+        xs = np.asarray(sol["x"]).ravel()
+        sp = self.lay.split(xs)
+        Es = [float(e) for e in self.energy_fn.call([xs, p])]
+        mass = float(sp["mass"][0, 0])
+        mean_power = sum(e.weight * E / md.duration_s for (e, md, pts, n), E in zip(self.missions, Es))
+        kind = self.cfgd.objective
+        scale = {"energy": power_scale_W, "mass": max(self.cfg.mass_kg, 1.0)}.get(kind, power_scale_W)
+        if kind == "mass":
+            obj = mass
+        elif kind == "endurance":
+            obj = self.cfg.battery.nominal_energy_J / mean_power / 3600.0
+        else:
+            obj = mean_power
+        lam_p = np.asarray(sol["lam_p"]).ravel()
+        lam_x = np.asarray(sol["lam_x"]).ravel()
+        mult = {}
+        for r in self.reqs:
+            o, _n = self.pidx[f"req{r.index}"]
+            # lam_p = d f / d p (CasADi's sign), f scaled: back to user units
+            mult[r.index] = float(lam_p[o]) * scale * _relax_sign(r)
+        bmult = {}
+        dl = self.lay.split(lam_x)["design"].ravel()
+        for i, k in enumerate(keys):
+            bmult[k] = float(dl[i]) * scale
+        # IPOPT may end a hair outside a bound (bound_relax_factor): the design is within them
+        design = {k: float(np.clip(sp["design"][i, 0], lbx[self.lay.indices("design")[i, 0]],
+                                   ubx[self.lay.indices("design")[i, 0]])) for i, k in enumerate(keys)}
+        return Inner(design, mass, obj, Es, status, success, int(st.get("iter_count", -1)), solve_s,
+                     mult, bmult, xs, {})
+
+
+def _req_value(r) -> float:
+    qn = r.quantity.name
+    if qn in ("top_speed_m_s", "max_grade_percent_at", "endurance_h"):
+        return float(r.min)
+    return float(r.max)
+
+
+def _nlp_direction(r):
+    qn = r.quantity.name
+    if qn in ("top_speed_m_s", "max_grade_percent_at", "endurance_h"):
+        return "min" if r.min is not None and r.max is None else None
+    if qn in ("mass_kg", "battery_energy_Wh"):
+        return "max" if r.max is not None and r.min is None else None
+    return None
+
+
+def _relax_sign(r) -> float:
+    """Relaxing a min requirement lowers its value, a max one raises it: the change of the
+    objective per unit of relaxation is -df/dp for a min, +df/dp for a max."""
+    return -1.0 if _nlp_direction(r) == "min" else 1.0
+
+
+# ----------------------------------------------------------------------- outer loop
+def _outer_points(cfgd: DesignConfig, robot: str):
+    dv = {v.key: v for v in cfgd.design[robot]}
+    counts = (list(range(dv["battery.count"].min, dv["battery.count"].max + 1))
+              if "battery.count" in dv else [None])
+    speed = dv.get("robot.design_speed_m_s")
+    return counts, speed
+
+
+def _with_outer(params: P.Parameters, count, speed) -> dict:
+    out = {}
+    if count is not None:
+        out["battery.count"] = int(count)
+        # the base mass carries the parameter file's pack: the other batteries add their mass
+        out["robot.base_mass_kg"] = params.robot.base_mass_kg + (count - params.battery.count) * \
+            params.battery.unit_mass_kg
+    if speed is not None:
+        out["robot.design_speed_m_s"] = float(speed)
+    return out
+
+
+def _better(kind: str, a: float, b: float) -> bool:
+    return a > b if kind == "endurance" else a < b
+
+
+@dataclass
+class RobotDesign:
+    robot: str
+    params: P.Parameters            # the written parameter file's content
+    inner: Inner
+    outer: dict
+    trials: int
+
+
+class NoFeasibleDesign(InputError):
+    """No design within the bounds meets the requirements (exit 2, naming them)."""
+
+
+def _infeasible_message(cfgd: DesignConfig, robot: str, params: P.Parameters, inner: Inner, reqs) -> str:
+    """Which requirement cannot be met, with the best margin reached over a grid of the
+    smooth design variables within their bounds (quasi-static quantities of ocp.check)."""
+    dv = [v for v in cfgd.design[robot] if v.key in SMOOTH_KEYS]
+    grids = [np.linspace(v.min, v.max, 9 if len(dv) > 1 else 41) for v in dv]
+    best: dict = {}
+    static = [r for r in reqs if not r.quantity.mission]
+    for combo in (np.array(np.meshgrid(*grids)).reshape(len(dv), -1).T if dv else [()]):
+        vals = {v.key: float(c) for v, c in zip(dv, combo)}
+        try:
+            p = params.with_values(vals)
+            confs = resolve(p)
+        except (InputError, InfeasibleError, ValueError):
+            continue
+        for r in static:
+            value, reason, _ = CK._static_value(r, confs)
+            if value is None:
+                continue
+            margin = CK.judge(r, value)["margin"]
+            if margin is not None and (r.index not in best or margin > best[r.index][0]):
+                best[r.index] = (margin, vals)
+    bad = [(r, best.get(r.index)) for r in static if r.index not in best or best[r.index][0] < 0]
+    if bad:
+        parts = []
+        for r, b in bad:
+            if b is None:
+                parts.append(f"requirement[{r.index}] ({r.label}): no design within the bounds gives a value")
+            else:
+                at = ", ".join(f"{k} = {v:.4g}" for k, v in b[1].items())
+                parts.append(f"requirement[{r.index}] ({r.label}): best margin {b[0]:.4g} "
+                             f"{r.quantity.unit} reached (at {at})")
+        return (f"{cfgd.path}: no {robot} design within the design.{robot} bounds meets "
+                + "; ".join(parts) + ": widen the bounds or relax the requirement")
+    return (f"{cfgd.path}: no {robot} design within the design.{robot} bounds meets the requirements "
+            f"and drives every mission together (IPOPT: {inner.status.replace('_', ' ').lower()}): "
+            "widen the bounds, relax a requirement or a motor limit")
+
+
+def optimize_robot(cfgd: DesignConfig, robot: str, progress=lambda msg: None,
+                   params: P.Parameters | None = None) -> RobotDesign:
+    """The best design of one robot: enumeration of battery.count, bounded scalar search of
+    the design speed, and the co-design NLP inside (warm-started from the last solve)."""
+    from scipy.optimize import minimize_scalar
+
+    params = params or cfgd.params
+    counts, speed = _outer_points(cfgd, robot)
+    kind = cfgd.objective
+    state = {"x": None, "smooth": {}, "best": None, "trials": 0, "last_fail": None}
+
+    def run(count, v):
+        outer = _with_outer(params, count, v)
+        try:
+            fp = frozen_params(params, robot, outer)
+        except (InfeasibleError, InputError) as e:
+            state["last_fail"] = str(e)
+            return None
+        cd = CoDesign(cfgd, robot, fp, state["smooth"])
+        inner = cd.solve(state["x"] if state["x"] is not None and state["x"].size == cd.lay.size else None)
+        if not inner.success:   # a cold start before giving up
+            inner = cd.solve(None)
+        state["trials"] += 1
+        progress(f"cvtplan optimize: {robot}: trial {state['trials']} "
+                 + ", ".join(f"{k} = {v:g}" for k, v in {**outer, **inner.design}.items()
+                             if k != "robot.base_mass_kg")
+                 + f": {inner.status}, objective {inner.objective:.6g}")
+        if not inner.success:
+            state["last_fail"] = (cd, inner, fp)
+            return None
+        state["x"], state["smooth"] = inner.x, inner.design
+        design_params = fp.with_values(inner.design)
+        rd = RobotDesign(robot, design_params, inner, outer, state["trials"])
+        if state["best"] is None or _better(kind, inner.objective, state["best"].inner.objective):
+            state["best"] = rd
+        return inner.objective
+
+    for count in counts:
+        if speed is None:
+            run(count, None)
+            continue
+        sign = -1.0 if kind == "endurance" else 1.0
+
+        def f(v, count=count):
+            o = run(count, v)
+            return np.inf if o is None else sign * o
+        minimize_scalar(f, bounds=(speed.min, speed.max), method="bounded",
+                        options={"xatol": 1e-4 * (speed.max - speed.min)})
+    if state["best"] is None:
+        fail = state["last_fail"]
+        if isinstance(fail, tuple):
+            cd, inner, fp = fail
+            raise NoFeasibleDesign(_infeasible_message(cfgd, robot, fp, inner, cd.reqs
+                                                       + [r for r in cfgd.check.requirements
+                                                          if r.robot == robot and r not in cd.reqs]))
+        raise NoFeasibleDesign(f"{cfgd.path}: no {robot} design within the bounds could be sized: {fail}")
+    best = state["best"]
+    best.trials = state["trials"]
+    return best
+
+
+# ------------------------------------------------------------------- the whole study
+def _robot_check(cfgd: DesignConfig, robot: str, params: P.Parameters, progress) -> dict:
+    """``cvtplan check`` of this robot's requirements on its written parameter set."""
+    reqs = tuple(r for r in cfgd.check.requirements
+                 if r.quantity.name != "saving_percent" and r.robot in (None, robot))
+    keys = {r.mission_key for r in reqs if r.mission_key is not None}
+    cc = CK.CheckConfig(cfgd.path, params, reqs, {k: cfgd.check.missions[k] for k in keys},
+                        cfgd.check.planner)
+    if not reqs:
+        return {"requirements": [], "all_pass": True}
+    return CK.run_check(cc, progress)
+
+
+def _robot_missions(cfgd: DesignConfig, robot: str, params: P.Parameters) -> list[dict]:
+    """Each mission planned with ``plan`` on the design (the numbers a user's plan shows)."""
+    from .plan import plan
+
+    out = []
+    for e in cfgd.missions:
+        res = plan(e.mission, params, cfgd.check.planner)
+        energy = res.cvt.battery_energy_J if robot == "cvt" else res.direct_battery_energy_J
+        endu = res.endurance()[robot]
+        out.append({"name": e.name, "weight": e.weight, "duration_s": res.mission.duration_s,
+                    "battery_energy_J": energy, "endurance_h": endu["endurance_h"],
+                    "reason": endu["reason"]})
+    return out
+
+
+def _mix(missions: list[dict], battery: P.BatteryParams) -> tuple[float | None, float | None]:
+    """Time-weighted mean state-of-charge power (W) and the endurance on the mix (h)."""
+    if any(m["battery_energy_J"] is None for m in missions):
+        return None, None
+    power = sum(m["weight"] * m["battery_energy_J"] / m["duration_s"] for m in missions)
+    return power, (battery.nominal_energy_J / power / 3600.0 if power > 0 else None)
+
+
+def _objective_value(kind, power, endurance_h, mass):
+    return {"energy": power, "endurance": endurance_h, "mass": mass}[kind]
+
+
+UNITS = {"energy": "W", "endurance": "h", "mass": "kg"}
+
+
+def robot_report(cfgd: DesignConfig, rd: RobotDesign, progress=lambda msg: None) -> dict:
+    """The design.json entry of one robot, checked with plan and check on its parameters."""
+    params = rd.params
+    confs = resolve(params)
+    cfg = confs[rd.robot]
+    missions = _robot_missions(cfgd, rd.robot, params)
+    power, endu = _mix(missions, params.battery)
+    chk = _robot_check(cfgd, rd.robot, params, progress)
+    inner = rd.inner
+    design = {}
+    for v in cfgd.design[rd.robot]:
+        value = {"fixed_gear.ratio": params.fixed_gear.ratio, "cvt.ratio_min": params.cvt.ratio_min,
+                 "cvt.ratio_max": params.cvt.ratio_max, "battery.count": params.battery.count,
+                 "robot.design_speed_m_s": params.robot.design_speed_m_s}[v.key]
+        at = ("min" if abs(value - v.min) <= 1e-7 * max(abs(v.min), 1.0)
+              else "max" if abs(value - v.max) <= 1e-7 * max(abs(v.max), 1.0) else None)
+        entry = {"value": value, "min": v.min, "max": v.max, "binding": at}
+        if v.key in inner.bound_multipliers and at is not None:
+            # lam_x: d f / d bound; relaxing a max bound raises it, a min bound lowers it
+            lam = inner.bound_multipliers[v.key]
+            entry["multiplier"] = -lam if at == "max" else lam
+        else:
+            entry["multiplier"] = 0.0 if v.key in SMOOTH_KEYS else None
+        design[v.key] = entry
+    reqs = []
+    for r in chk["requirements"]:
+        mult = inner.multipliers.get(r["index"])
+        rel = r.get("relative_margin")
+        binding = (mult is not None and abs(mult) > 1e-6 * max(abs(inner.objective), 1e-12)) or \
+            (rel is not None and abs(rel) < 1e-5)
+        reqs.append({"name": r["label"], "index": r["index"], "quantity": r["quantity"], "value": r["value"],
+                     "min": r["min"], "max": r["max"], "margin": r["margin"], "pass": r["pass"],
+                     "binding": bool(binding), "multiplier": mult,
+                     "multiplier_unit": f"{UNITS[cfgd.objective]} per {r['unit'] or 'unit'}"})
+    return {
+        "design": design,
+        "objective": _objective_value(cfgd.objective, power, endu, cfg.mass_kg),
+        "mean_power_W": power, "endurance_h": endu,
+        "nlp_objective": inner.objective,
+        "mass_kg": cfg.mass_kg,
+        "fixed_gear_ratio": cfg.fixed_gear_ratio,
+        "ratio_range": list(cfg.ratio_bounds) if rd.robot == "cvt" else None,
+        "motor": cfg.resolved()["motor"],
+        "battery_count": params.battery.count,
+        "design_speed_m_s": params.robot.design_speed_m_s,
+        "missions": missions,
+        "requirements": reqs,
+        "all_pass": chk["all_pass"],
+        "solver": {"status": inner.status, "iterations": inner.iterations, "solve_s": inner.solve_s,
+                   "trials": rd.trials},
+    }
+
+
+def saving_percent(kind: str, direct: float, cvt: float) -> float:
+    """The CVT's gain over direct drive on the objective, percent (positive: CVT better)."""
+    if kind == "endurance":
+        return 100.0 * (cvt - direct) / direct
+    return 100.0 * (direct - cvt) / direct
+
+
+def find_break_even(gap, lo: float, hi: float, *, rtol: float = 1e-6, what: str = "value",
+                    grow: float = 2.0, max_expansions: int = 12):
+    """A root of ``gap`` in [lo, ...]: the bracket's upper end grows (times ``grow``) until
+    ``gap`` changes sign, then scipy's brentq.  Returns (root, None) or (None, reason).
+
+    A small stand-in for the shared ``ocp.break_even.find_break_even`` (same signature).
+    """
+    from scipy.optimize import brentq
+
+    memo: dict = {}
+    raw = gap
+
+    def gap(x):
+        if x not in memo:
+            memo[x] = raw(x)
+        return memo[x]
+
+    g_lo = gap(lo)
+    g_hi = gap(hi)
+    n = 0
+    while np.sign(g_lo) == np.sign(g_hi):
+        if n >= max_expansions:
+            return None, f"no {what} up to {hi:.4g} changes the verdict"
+        lo, g_lo = hi, g_hi
+        hi = hi * grow if hi > 0 else 1.0
+        g_hi = gap(hi)
+        n += 1
+    return brentq(gap, lo, hi, rtol=rtol, xtol=rtol * max(abs(hi), 1e-12)), None
+
+
+def break_even_mass(cfgd: DesignConfig, direct_objective: float, progress=lambda msg: None):
+    """The CVT mass (kg per CVT) at which the optimised CVT robot's objective equals the
+    optimised direct drive's (the CVT robot re-optimised at each trial mass)."""
+    kind = cfgd.objective
+    if kind == "mass":
+        return None, "the mass objective compares masses directly: no break-even mass"
+    base = cfgd.params
+
+    def gap(m_cvt):
+        p = base.with_values({"cvt.mass_kg": float(m_cvt)})
+        try:
+            rd = optimize_robot(cfgd, "cvt", lambda msg: None, params=p)
+        except NoFeasibleDesign:
+            return -np.inf if kind == "endurance" else np.inf
+        o = rd.inner.objective
+        progress(f"cvtplan optimize: break-even: CVT mass {m_cvt:.6g} kg: objective {o:.6g}")
+        return (direct_objective - o) if kind == "endurance" else (o - direct_objective)
+
+    m0 = base.cvt.mass_kg
+    return find_break_even(gap, 0.0, max(m0, 0.5), rtol=1e-6, what="CVT mass")
+
+
+@dataclass
+class DesignResult:
+    config: DesignConfig
+    robots: dict
+    paper: dict
+    saving_percent: float | None
+    break_even: dict
+    solve_s: float
+    designs: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        c = self.config
+        st = [self.robots[r]["solver"] for r in ROBOTS]
+        return {
+            "parameters": c.params.to_dict(),
+            "objective": {"kind": c.objective, "unit": UNITS[c.objective]},
+            "missions": [{"name": e.name, "weight": e.weight} for e in c.missions],
+            "direct": self.robots["direct"], "cvt": self.robots["cvt"],
+            "paper_design": self.paper,
+            "saving_percent": self.saving_percent,
+            "break_even": self.break_even,
+            "solver": {"status": " / ".join(s["status"] for s in st),
+                       "iterations": sum(s["iterations"] for s in st), "solve_s": self.solve_s},
+        }
+
+
+def paper_design(cfgd: DesignConfig) -> dict:
+    """The parameter file's own design (the sized motor and gear) on the same missions."""
+    out = {}
+    for robot in ROBOTS:
+        cfg = resolve(cfgd.params)[robot]
+        try:
+            ms = _robot_missions(cfgd, robot, cfgd.params)
+            power, endu = _mix(ms, cfgd.params.battery)
+        except (InfeasibleError, InputError) as e:
+            ms, power, endu = [], None, None
+            out[robot] = {"reason": str(e)}
+        obj = _objective_value(cfgd.objective, power, endu, cfg.mass_kg)
+        out[robot] = {**out.get(robot, {}), "objective": obj, "mean_power_W": power, "endurance_h": endu,
+                      "mass_kg": cfg.mass_kg, "fixed_gear_ratio": cfg.fixed_gear_ratio,
+                      "ratio_range": list(cfg.ratio_bounds) if robot == "cvt" else None,
+                      "missions": ms}
+    return out
+
+
+def optimize(config, progress=lambda msg: None, break_even: bool = True) -> DesignResult:
+    """Both robots at their best for the config's missions and requirements (module docstring)."""
+    cfgd = config if isinstance(config, DesignConfig) else load_config(config)
+    t0 = time.perf_counter()
+    designs = {r: optimize_robot(cfgd, r, progress) for r in ROBOTS}
+    solve_s = time.perf_counter() - t0
+    progress("cvtplan optimize: checking the optimised designs with plan and check")
+    robots = {r: robot_report(cfgd, designs[r], progress) for r in ROBOTS}
+    for r in ROBOTS:
+        if not robots[r]["all_pass"]:
+            bad = [q["name"] for q in robots[r]["requirements"] if not q["pass"]]
+            raise NoFeasibleDesign(f"{cfgd.path}: the optimised {r} design fails check on "
+                                   + ", ".join(bad) + " (a requirement the NLP does not model within "
+                                   "the bounds): widen the bounds or relax it")
+    od, oc = robots["direct"]["objective"], robots["cvt"]["objective"]
+    saving = saving_percent(cfgd.objective, od, oc) if od and oc else None
+    be = {"cvt_mass_kg": None, "cvt_mass_reason": None, "cvt_efficiency": None,
+          "cvt_efficiency_reason": "needs cvt.efficiency_model (a constant CVT efficiency), not in this build"}
+    if break_even:
+        m, why = break_even_mass(cfgd, designs["direct"].inner.objective, progress)
+        be["cvt_mass_kg"], be["cvt_mass_reason"] = m, why
+        if m is not None:
+            be["verdict"] = ("the CVT pays off" if cfgd.params.cvt.mass_kg < m else
+                             "direct drive wins") + f" at cvt.mass_kg = {cfgd.params.cvt.mass_kg:g} kg " \
+                                                    f"(break-even {m:.4g} kg per CVT)"
+    paper = paper_design(cfgd)
+    return DesignResult(cfgd, robots, paper, saving, be, solve_s, designs)
