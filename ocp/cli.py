@@ -160,6 +160,16 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     _add_json(p, "every requirement's verdict")
     p.set_defaults(handler=_Lazy("ocp.check", "check_command"))
 
+    p = sub.add_parser("optimize", help="each powertrain designed at its best for missions and requirements",
+                       description="Optimise the direct-drive and the CVT robot (gear ratios, CVT ratio "
+                                   "range, battery count, design speed) for a mission mix under design "
+                                   "requirements (docs/optimize.md); the fair CVT saving and break-even.")
+    p.add_argument("config", help="optimize TOML file (a check file plus [[mission]], [objective], [design.*])")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="write design.json, optimized-direct.toml, optimized-cvt.toml, design.md and figures")
+    _add_json(p, "the design document")
+    p.set_defaults(handler=_Lazy("ocp.optimize_command", "optimize_command"))
+
     p = sub.add_parser("curves", help="quasi-static efficiency against speed",
                        description="Quasi-static efficiency, voltage and battery power against "
                                    "speed, for direct drive and the CVT (the paper's Figs. 2-4).")

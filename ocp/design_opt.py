@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import time
 import types
 from dataclasses import dataclass, field
@@ -476,7 +475,7 @@ class CoDesign:
         return p
 
     def bounds_and_guess(self, x_prev=None):
-        lay, d = self.lay, self.scheme.degree
+        lay = self.lay
         dv = {v.key: v for v in self.cfgd.design[self.robot] if v.key in SMOOTH_KEYS}
         cur = [self.cfg.fixed_gear_ratio, self.cfg.cvt.ratio_min, self.cfg.cvt.ratio_max]
         keys = list(SMOOTH_KEYS)
@@ -881,6 +880,11 @@ class DesignResult:
     solve_s: float
     designs: dict = field(default_factory=dict)
 
+    @property
+    def robots_params(self) -> dict:
+        """The parameter set of each optimised robot (the optimized-*.toml files)."""
+        return {r: self.designs[r].params for r in ROBOTS}
+
     def to_dict(self) -> dict:
         c = self.config
         st = [self.robots[r]["solver"] for r in ROBOTS]
@@ -943,3 +947,34 @@ def optimize(config, progress=lambda msg: None, break_even: bool = True) -> Desi
                                                     f"(break-even {m:.4g} kg per CVT)"
     paper = paper_design(cfgd)
     return DesignResult(cfgd, robots, paper, saving, be, solve_s, designs)
+
+
+def profile(cfgd: DesignConfig, rd: RobotDesign, key: str, n: int = 21) -> dict:
+    """The objective with one smooth design variable pinned at ``n`` values across its
+    bounds and the others re-optimised (None where no design meets the requirements)."""
+    v = next(x for x in cfgd.design[rd.robot] if x.key == key)
+    opt = rd.inner.design[key]
+    near = np.linspace(max(v.min, opt * 0.8), min(v.max, opt * 1.2), n // 2)  # detail at the optimum
+    values = np.unique(np.concatenate([np.linspace(v.min, v.max, n), near, [opt]]))
+    objective, x_prev = [], rd.inner.x
+    for val in values:
+        pinned = tuple(DesignVariable(x.key, val, val) if x.key == key else x for x in cfgd.design[rd.robot])
+        c2 = dataclasses.replace(cfgd, design={**cfgd.design, rd.robot: pinned})
+        cd = CoDesign(c2, rd.robot, rd.params, {**rd.inner.design, key: float(val)})
+        inner = cd.solve(x_prev)
+        if inner.success:
+            x_prev = inner.x
+        objective.append(inner.objective if inner.success else None)
+    return {"key": key, "values": values.tolist(), "objective": objective,
+            "optimum": rd.inner.design[key], "optimum_objective": rd.inner.objective}
+
+
+def profiles(result: DesignResult, n: int = 21, progress=lambda msg: None) -> dict:
+    """:func:`profile` for every smooth design variable of both robots."""
+    out: dict = {}
+    for robot in ROBOTS:
+        for v in result.config.design[robot]:
+            if v.key in SMOOTH_KEYS:
+                progress(f"cvtplan optimize: objective profile of {robot} {v.key}")
+                out.setdefault(v.key, {})[robot] = profile(result.config, result.designs[robot], v.key, n)
+    return out

@@ -1,0 +1,150 @@
+"""``cvtplan optimize CONFIG [--out DIR] [--json F]``: the outputs of :mod:`ocp.design_opt`.
+
+Every output is checked before any work and written all-or-nothing (:class:`ocp._io.OutputSet`):
+``design.json``, ``optimized-direct.toml``, ``optimized-cvt.toml`` (parameter files every
+command loads), ``design.md`` (the file's own design, each optimised design and the fair
+saving side by side) and ``design.png`` (the objective against each design variable
+through the optimum, both robots, where no design meets the requirements shaded).
+Before anything is written, each parameter file's text is read back and checked with
+``cvtplan check``'s own evaluation: every requirement must hold on it.
+"""
+from __future__ import annotations
+
+import sys
+import tomllib
+
+from models import params as P
+
+from . import design_opt as D
+from ._io import OutputSet, write_figure, write_json
+
+OUT_FILES = ("design.json", "optimized-direct.toml", "optimized-cvt.toml", "design.md", "design.png")
+
+
+def _fmt(x, spec=".4g", unit=""):
+    if x is None:
+        return "-"
+    return f"{x:{spec}}{(' ' + unit) if unit else ''}"
+
+
+def design_markdown(doc: dict) -> str:
+    """design.md: the parameter file's design and both optimised designs side by side."""
+    kind, unit = doc["objective"]["kind"], doc["objective"]["unit"]
+    pd, d, c = doc["paper_design"], doc["direct"], doc["cvt"]
+    lines = [f"# Design study: objective {kind} ({unit})", "",
+             "Missions: " + ", ".join(f"{m['name']} (weight {m['weight']:.3g})" for m in doc["missions"]), "",
+             "| | file's direct | file's CVT | optimised direct | optimised CVT |", "|---|---|---|---|---|"]
+
+    def row(label, a, b, e, f):
+        lines.append(f"| {label} | {a} | {b} | {e} | {f} |")
+
+    row(f"objective ({unit})", _fmt(pd["direct"]["objective"]), _fmt(pd["cvt"]["objective"]),
+        _fmt(d["objective"]), _fmt(c["objective"]))
+    row("mean battery power (W)", _fmt(pd["direct"]["mean_power_W"]), _fmt(pd["cvt"]["mean_power_W"]),
+        _fmt(d["mean_power_W"]), _fmt(c["mean_power_W"]))
+    row("endurance on the mix (h)", _fmt(pd["direct"]["endurance_h"]), _fmt(pd["cvt"]["endurance_h"]),
+        _fmt(d["endurance_h"]), _fmt(c["endurance_h"]))
+    row("mass (kg)", _fmt(pd["direct"]["mass_kg"]), _fmt(pd["cvt"]["mass_kg"]), _fmt(d["mass_kg"]),
+        _fmt(c["mass_kg"]))
+    row("fixed gear ratio", _fmt(pd["direct"]["fixed_gear_ratio"]), _fmt(pd["cvt"]["fixed_gear_ratio"]),
+        _fmt(d["fixed_gear_ratio"]), _fmt(c["fixed_gear_ratio"]))
+    rr = pd["cvt"]["ratio_range"]
+    row("CVT ratio range", "-", f"{rr[0]:.4g}-{rr[1]:.4g}", "-",
+        f"{c['ratio_range'][0]:.4g}-{c['ratio_range'][1]:.4g}")
+    row("battery count", "", "", str(d["battery_count"]), str(c["battery_count"]))
+    row("design speed (m/s)", "", "", _fmt(d["design_speed_m_s"]), _fmt(c["design_speed_m_s"]))
+    lines += ["", f"**Fair saving of the CVT** (each robot optimised): {_fmt(doc['saving_percent'], '.2f')} %", ""]
+    be = doc["break_even"]
+    lines.append(f"Break-even CVT mass: {_fmt(be['cvt_mass_kg'])} kg per CVT"
+                 + (f" ({be['cvt_mass_reason']})" if be.get("cvt_mass_reason") else "")
+                 + (f"; {be['verdict']}" if be.get("verdict") else "") + ".")
+    lines.append(f"Break-even CVT efficiency: {_fmt(be['cvt_efficiency'])}"
+                 + (f" ({be['cvt_efficiency_reason']})" if be.get("cvt_efficiency_reason") else "") + ".")
+    for robot in ("direct", "cvt"):
+        r = doc[robot]
+        lines += ["", f"## {robot}: requirements", "",
+                  "| requirement | value | margin | binding | multiplier |", "|---|---|---|---|---|"]
+        for q in r["requirements"]:
+            lines.append(f"| {q['name']} | {_fmt(q['value'])} | {_fmt(q['margin'])} | "
+                         f"{'yes' if q['binding'] else 'no'} | "
+                         f"{_fmt(q['multiplier'])} {q['multiplier_unit'] if q['multiplier'] is not None else ''} |")
+        for k, v in r["design"].items():
+            lines.append(f"| bound of {k} ({v['min']:g}-{v['max']:g}) | {_fmt(v['value'])} | | "
+                         f"{v['binding'] or 'no'} | {_fmt(v['multiplier'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def design_figure(doc: dict, prof: dict):
+    """The objective against each design variable through the optimum, both robots; the
+    values where no design meets the requirements shaded."""
+    import matplotlib.pyplot as plt
+
+    keys = list(prof) or ["(no smooth design variable)"]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), squeeze=False)
+    colors = {"direct": "tab:blue", "cvt": "tab:orange"}
+    for ax, key in zip(axes[0], keys):
+        for robot, pr in prof.get(key, {}).items():
+            xs, ys = pr["values"], pr["objective"]
+            ax.plot(xs, [float("nan") if y is None else y for y in ys], "-", color=colors[robot], label=robot)
+            ax.plot([pr["optimum"]], [pr["optimum_objective"]], "o", color=colors[robot])
+            for i, (x, y) in enumerate(zip(xs, ys)):
+                if y is None:   # shaded halfway to each neighbour
+                    a = 0.5 * (xs[i - 1] + x) if i > 0 else x
+                    b = 0.5 * (xs[i + 1] + x) if i + 1 < len(xs) else x
+                    ax.axvspan(a, b, color=colors[robot], alpha=0.12, lw=0)
+        ax.ticklabel_format(axis="y", useOffset=False)
+        ax.set_xlabel(key)
+        ax.set_ylabel(f"{doc['objective']['kind']} objective ({doc['objective']['unit']})")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, title="shaded: infeasible", title_fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def optimize_command(args) -> int:
+    outputs = OutputSet()
+    out_dir = outputs.folder(args.out, "--out", OUT_FILES)
+    json_path = outputs.file(args.json, "--json")
+    config = D.load_config(args.config)
+
+    def progress(msg):
+        if not args.quiet:
+            print(msg, file=sys.stderr, flush=True)
+
+    result = D.optimize(config, progress)
+    doc = result.to_dict()
+    texts = {r: P.to_toml(result.robots_params[r]) for r in D.ROBOTS}
+    for r, text in texts.items():   # what a user's `cvtplan check` on the written file computes
+        params = P.from_dict(tomllib.loads(text), where=f"optimized-{r}.toml: ")
+        chk = D._robot_check(config, r, params, progress)
+        if not chk["all_pass"]:
+            bad = ", ".join(q["label"] for q in chk["requirements"] if not q["pass"])
+            raise D.NoFeasibleDesign(f"{config.path}: the optimised {r} design fails check on {bad}")
+    prof = D.profiles(result, progress=progress) if out_dir is not None else {}
+    if prof:
+        doc["profiles"] = prof
+    with outputs.writing() as w:
+        if out_dir is not None:
+            write_json(w, out_dir / "design.json", doc)
+            for r in D.ROBOTS:
+                w.text(out_dir / f"optimized-{r}.toml", texts[r])
+            w.text(out_dir / "design.md", design_markdown(doc))
+            write_figure(w, design_figure(doc, prof), out_dir / "design.png")
+        if json_path is not None:
+            write_json(w, json_path, doc)
+    unit = doc["objective"]["unit"]
+    print(f"Design study {config.path}: objective {doc['objective']['kind']} ({unit})")
+    for r in D.ROBOTS:
+        x = doc[r]
+        print(f"  {r:6s}: objective {x['objective']:.6g} {unit}, mass {x['mass_kg']:.4g} kg, "
+              f"fixed gear {x['fixed_gear_ratio']:.4g}"
+              + (f", CVT range {x['ratio_range'][0]:.4g}-{x['ratio_range'][1]:.4g}" if x["ratio_range"] else "")
+              + ", binding: " + (", ".join([q["name"] for q in x["requirements"] if q["binding"]]
+                                          + [f"{k} {v['binding']}" for k, v in x["design"].items() if v["binding"]])
+                                 or "none"))
+    sv = doc["saving_percent"]
+    print(f"  fair CVT saving: {sv:.2f} %" if sv is not None else "  fair CVT saving: undefined")
+    be = doc["break_even"]
+    print(f"  break-even CVT mass: {be['cvt_mass_kg']:.4g} kg per CVT" if be["cvt_mass_kg"] is not None
+          else f"  break-even CVT mass: none ({be['cvt_mass_reason']})")
+    return 0
