@@ -451,7 +451,7 @@ class CoDesign:
             "ipopt": {"max_iter": opts.solver.max_iter, "tol": 1e-9, "print_level": 0, "sb": "yes",
                       "mu_strategy": "adaptive", "fixed_variable_treatment": "make_parameter",
                       "acceptable_constr_viol_tol": 1e-6, "linear_solver": opts.solver.linear_solver},
-            "print_time": False, "error_on_fail": False})
+            "print_time": False, "error_on_fail": False, "show_eval_warnings": False})
         self.nparam = int(p.numel())
 
     # -- numbers --------------------------------------------------------------------
@@ -488,7 +488,9 @@ class CoDesign:
         rmin_all, rmax_all = dlo[1], dhi[2]
         logb = max(abs(np.log(rmin_all)), abs(np.log(rmax_all)), abs(np.log(dhi[1])), abs(np.log(dlo[2])))
         imax = self.cfg.motor.max_current_A / self.cur_scale
-        lb = {"design": dlo[:, None], "mass": 0.0}
+        # the mass is at least the base and the CVTs (P_req of eq. 17 stays positive)
+        cvt_total = self.params.robot.motor_count * self.params.cvt.mass_kg if self.has_cvt else 0.0
+        lb = {"design": dlo[:, None], "mass": self.params.robot.base_mass_kg + cvt_total}
         ub = {"design": dhi[:, None], "mass": np.inf}
         x0 = {"design": g0[:, None], "mass": self.cfg.mass_kg}
         for k, (e, md, pts, n) in enumerate(self.missions):
@@ -819,7 +821,7 @@ def saving_percent(kind: str, direct: float, cvt: float) -> float:
 
 
 def find_break_even(gap, lo: float, hi: float, *, rtol: float = 1e-6, what: str = "value",
-                    grow: float = 2.0, max_expansions: int = 12):
+                    grow: float = 2.0, max_expansions: int = 12, upper: float = math.inf):
     """A root of ``gap`` in [lo, ...]: the bracket's upper end grows (times ``grow``) until
     ``gap`` changes sign, then scipy's brentq.  Returns (root, None) or (None, reason).
 
@@ -839,10 +841,10 @@ def find_break_even(gap, lo: float, hi: float, *, rtol: float = 1e-6, what: str 
     g_hi = gap(hi)
     n = 0
     while np.sign(g_lo) == np.sign(g_hi):
-        if n >= max_expansions:
+        if n >= max_expansions or hi >= upper:
             return None, f"no {what} up to {hi:.4g} changes the verdict"
         lo, g_lo = hi, g_hi
-        hi = hi * grow if hi > 0 else 1.0
+        hi = min(hi * grow if hi > 0 else 1.0, upper)
         g_hi = gap(hi)
         n += 1
     return brentq(gap, lo, hi, rtol=rtol, xtol=rtol * max(abs(hi), 1e-12)), None
@@ -867,7 +869,10 @@ def break_even_mass(cfgd: DesignConfig, direct_objective: float, progress=lambda
         return (direct_objective - o) if kind == "endurance" else (o - direct_objective)
 
     m0 = base.cvt.mass_kg
-    return find_break_even(gap, 0.0, max(m0, 0.5), rtol=1e-6, what="CVT mass")
+    if gap(0.0) > 0:
+        return None, "the CVT robot loses even with weightless CVTs: no mass makes it break even"
+    return find_break_even(gap, 0.0, max(m0, 0.5), rtol=1e-6, what="CVT mass",
+                           upper=P.RANGES["cvt.mass_kg"].high)
 
 
 @dataclass

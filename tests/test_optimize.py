@@ -1,0 +1,261 @@
+"""cvtplan optimize: the co-design NLP against independent references (grids of the
+planner's own evaluations and plans, bisection on plans), and its bad-input errors."""
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from models.design import resolve
+from models.terrain import TERRAINS
+from ocp import design_opt as D
+from ocp import quasi_static as QS
+from ocp.cli import main
+from ocp.collocation import collocation_scheme
+from ocp.evaluate import evaluate
+from ocp.plan import plan
+from ocp.problem import MissionData, point_data
+
+MISSION = """time_s,speed_m_s,terrain,grade_percent
+0,0.0,asphalt,0
+5,1.0,asphalt,0
+30,1.0,grass,0
+35,0.4,grass,0
+60,0.4,dirt,0
+65,0.0,dirt,0
+80,0.0,dirt,0
+"""
+
+BASE = """
+[parameters]
+motor = {{ max_current_A = 60.0 }}
+[[mission]]
+mission = "short.csv"
+weight = 1.0
+{extra}
+"""
+
+
+def _write(tmp_path, extra, name="opt.toml"):
+    (tmp_path / "short.csv").write_text(MISSION)
+    p = tmp_path / name
+    p.write_text(BASE.format(extra=extra))
+    return p
+
+
+def _run(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(argv)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _skip_efficiency_search(monkeypatch):
+    """With the motor and the gear given (every parameter set of the grids below), the
+    sizing loop's search for the motor's speed of best efficiency (eqs. 22-23) decides
+    nothing (the gear is not computed from it) and is the slow part of a 200-point grid:
+    skipped from here on in the test (masses and motor unchanged)."""
+    from models import sizing
+
+    monkeypatch.setattr(sizing, "max_efficiency_speed_rad_s", lambda *a, **k: 0.0)
+
+
+def _direct_power(params, mission) -> float | None:
+    """Plan's direct-drive path (ocp.plan step 3): the mission's mean SOC power, or None
+    where direct drive cannot drive a span."""
+    md = MissionData.from_mission(mission).refined(1, 2.0)
+    direct = resolve(params)["direct"]
+    sch = collocation_scheme("radau", 3)
+    ev = evaluate(direct, sch, point_data(direct, md, sch.tau), 1.0, 0.0)
+    return ev.battery_energy_J / md.duration_s if ev.feasible.all() else None
+
+
+TOP = """
+[[requirement]]
+quantity = "top_speed_m_s"
+robot = "direct"
+terrain = "asphalt"
+min = 2.0
+[design.direct]
+"fixed_gear.ratio" = { min = 20.0, max = 50.0 }
+"""
+
+
+def test_one_variable_agrees_with_a_grid_of_plans(tmp_path, monkeypatch):
+    cfgd = D.load_config(_write(tmp_path, TOP))
+    best = D.optimize_robot(cfgd, "direct")
+    fp = D.frozen_params(cfgd.params, "direct", {})
+    mission = cfgd.missions[0].mission
+    asphalt = TERRAINS["asphalt"]
+    _skip_efficiency_search(monkeypatch)
+
+    def top(g):
+        return QS.top_speed_m_s(resolve(fp.with_values({"fixed_gear.ratio": g}))["direct"], asphalt)
+
+    # the top speed falls with the gear (more voltage per m/s): its edge splits the grid
+    g_edge = brentq(lambda g: top(g) - 2.0, 25.0, 45.0, xtol=1e-12)
+    assert np.all(np.diff([top(g) for g in np.linspace(20.0, 50.0, 7)]) < 0)
+    grid = np.linspace(20.0, 50.0, 201)
+    vals = []
+    for g in grid[grid <= g_edge]:
+        e = _direct_power(fp.with_values({"fixed_gear.ratio": float(g)}), mission)
+        if e is not None:
+            vals.append(e)
+    assert len(vals) >= 50
+    grid_best = min(vals)
+    # the true constrained optimum is the top-speed edge (the energy falls with the gear here)
+    true = _direct_power(fp.with_values({"fixed_gear.ratio": g_edge}), mission)
+    got = best.inner.objective
+    assert got <= grid_best * (1 + 1e-3)
+    assert got >= true * (1 - 1e-5)          # the NLP's smoothed Peukert law: < 1e-5 relative
+    assert best.inner.design["fixed_gear.ratio"] == pytest.approx(g_edge, rel=1e-5)
+    # a full plan of the optimum gives the same energy as the planner's direct path
+    res = plan(mission, best.params)
+    assert res.direct_battery_energy_J / 80.0 == pytest.approx(got, rel=1e-5)
+    # the top-speed requirement is binding; its multiplier matches a finite difference
+    mult = best.inner.multipliers[1]
+    h = 1e-3
+    e2 = _direct_power(fp.with_values({"fixed_gear.ratio": brentq(lambda g: top(g) - (2.0 - h), 25, 45,
+                                                                   xtol=1e-12)}), mission)
+    assert mult == pytest.approx((true - e2) / h, rel=2e-2)
+
+
+TWO = """
+[design.direct]
+"fixed_gear.ratio" = { min = 20.0, max = 60.0 }
+"robot.design_speed_m_s" = { min = 1.0, max = 3.0 }
+"""
+
+
+def test_two_variables_grid_and_multistart(tmp_path, monkeypatch):
+    cfgd = D.load_config(_write(tmp_path, TOP.split("[design.direct]")[0] + TWO))
+    best = D.optimize_robot(cfgd, "direct")
+    mission = cfgd.missions[0].mission
+    asphalt = TERRAINS["asphalt"]
+    vals = []
+    fps = [D.frozen_params(cfgd.params, "direct", {"robot.design_speed_m_s": float(v)})
+           for v in np.linspace(1.0, 3.0, 15)]
+    fp_best = D.frozen_params(cfgd.params, "direct", best.outer)
+    _skip_efficiency_search(monkeypatch)
+    for fp in fps:
+        for g in np.linspace(20.0, 60.0, 41):
+            p = fp.with_values({"fixed_gear.ratio": float(g)})
+            e = _direct_power(p, mission)
+            if e is not None and QS.top_speed_m_s(resolve(p)["direct"], asphalt) >= 2.0:
+                vals.append(e)
+    got = best.inner.objective
+    assert got <= min(vals) * (1 + 2e-3)
+    assert got >= min(vals) * (1 - 2e-2)
+    # multi-start: five starting gears reach the same inner optimum
+    fp = fp_best
+    ends = []
+    for g0 in (20.0, 28.0, 35.0, 47.0, 60.0):
+        cd = D.CoDesign(cfgd, "direct", fp.with_values({"fixed_gear.ratio": g0}), {"fixed_gear.ratio": g0})
+        inner = cd.solve()
+        assert inner.success
+        ends.append(inner.objective)
+    assert np.ptp(ends) <= 1e-6 * got
+    assert min(ends) == pytest.approx(got, rel=1e-6)
+
+
+def test_break_even_mass_agrees_with_bisection_on_plans(tmp_path):
+    # the CVT robot keeps the file's design, direct drive is optimised: the gap in plans
+    # direct drive must reach 3 m/s: geared low, it pays on the mission's slow parts
+    cfgd = D.load_config(_write(tmp_path, TOP.replace("min = 2.0", "min = 3.0")))
+    direct = D.optimize_robot(cfgd, "direct")
+    m, why = D.break_even_mass(cfgd, direct.inner.objective)
+    assert why is None
+    mission = cfgd.missions[0].mission
+
+    def gap(mass):
+        p = D.frozen_params(cfgd.params.with_values({"cvt.mass_kg": mass}), "cvt", {})
+        return plan(mission, p).cvt.battery_energy_J / 80.0 - direct.inner.objective
+
+    assert gap(0.0) < 0 < gap(2 * m)   # the CVT wins weightless and loses at twice the root
+    ref = brentq(gap, 0.0, 2 * m, xtol=1e-9)
+    assert m == pytest.approx(ref, rel=1e-3)
+
+
+def test_cli_outputs_load_in_plan_and_check(tmp_path):
+    cfg = _write(tmp_path, TOP + """
+[[requirement]]
+quantity = "mass_kg"
+robot = "cvt"
+max = 120.0
+[design.cvt]
+"fixed_gear.ratio" = { min = 10.0, max = 40.0 }
+"cvt.ratio_max" = { min = 1.5, max = 3.0 }
+""")
+    out = tmp_path / "out"
+    rc, stdout, err = _run(["optimize", str(cfg), "--out", str(out), "-q"])
+    assert rc == 0, err
+    assert err == ""
+    doc = json.loads((out / "design.json").read_text())
+    for key in ("parameters", "objective", "missions", "direct", "cvt", "saving_percent", "break_even", "solver"):
+        assert key in doc
+    for r in ("direct", "cvt"):
+        for key in ("design", "objective", "mass_kg", "fixed_gear_ratio", "motor", "missions", "requirements"):
+            assert key in doc[r]
+    assert doc["break_even"]["cvt_efficiency"] is None
+    assert "cvt.efficiency_model" in doc["break_even"]["cvt_efficiency_reason"]
+    assert (out / "design.md").read_text().startswith("# Design study")
+    assert (out / "design.png").stat().st_size > 1000
+    d = doc["saving_percent"]
+    assert d == pytest.approx(100 * (doc["direct"]["objective"] - doc["cvt"]["objective"])
+                              / doc["direct"]["objective"])
+    # the written parameter files: plan and check take them (check exit 0)
+    for r in ("direct", "cvt"):
+        rc, _, err = _run(["plan", str(tmp_path / "short.csv"), "--params", str(out / f"optimized-{r}.toml"), "-q"])
+        assert rc == 0, err
+    chk = tmp_path / "chk.toml"
+    chk.write_text(f'params = "out/optimized-direct.toml"\n' + TOP.split("[design.direct]")[0])
+    rc, _, err = _run(["check", str(chk), "-q"])
+    assert rc == 0, err
+    chk.write_text('params = "out/optimized-cvt.toml"\n[[requirement]]\nquantity = "mass_kg"\nrobot = "cvt"\n'
+                   'max = 120.0\n')
+    rc, _, err = _run(["check", str(chk), "-q"])
+    assert rc == 0, err
+
+
+def test_unmeetable_requirement_exits_2_naming_it(tmp_path):
+    cfg = _write(tmp_path, """
+[[requirement]]
+quantity = "top_speed_m_s"
+robot = "direct"
+terrain = "asphalt"
+min = 9.0
+[design.direct]
+"fixed_gear.ratio" = { min = 20.0, max = 50.0 }
+""")
+    rc, _, err = _run(["optimize", str(cfg), "--out", str(tmp_path / "o"), "-q"])
+    assert rc == 2
+    assert "requirement[1]" in err and "best margin" in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("extra, needle", [
+    ('[design.direct]\n"fixed_gear.rato" = { min = 1.0, max = 2.0 }', "unknown design variable"),
+    ('[design.direct]\n"fixed_gear.ratio" = { min = 3.0, max = 2.0 }', "min must be below max"),
+    ('[design.direct]\n"fixed_gear.ratio" = { min = 1.0, max = 1e9 }', "outside fixed_gear.ratio's range"),
+    ('[design.direct]\n"battery.count" = { min = 4.5, max = 9 }', "integer"),
+    ('[design.direct]\n"cvt.ratio_max" = { min = 1.5, max = 3.0 }', "cvt robot only"),
+])
+def test_bad_design_keys_exit_2(tmp_path, extra, needle):
+    rc, _, err = _run(["optimize", str(_write(tmp_path, extra)), "-q"])
+    assert rc == 2
+    assert needle in err and "design.direct" in err
+    assert "Traceback" not in err
+
+
+def test_bad_missions_exit_2(tmp_path):
+    (tmp_path / "short.csv").write_text(MISSION)
+    p = tmp_path / "a.toml"
+    p.write_text('mission = []\n')
+    rc, _, err = _run(["optimize", str(p), "-q"])
+    assert rc == 2 and "mission" in err and "at least one" in err
+    p.write_text('[[mission]]\nmission = "short.csv"\nweight = 0.0\n')
+    rc, _, err = _run(["optimize", str(p), "-q"])
+    assert rc == 2 and "mission[1].weight" in err and "> 0" in err
