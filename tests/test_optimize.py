@@ -3,7 +3,6 @@ planner's own evaluations and plans, bisection on plans), and its bad-input erro
 import contextlib
 import io
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -211,7 +210,7 @@ max = 120.0
         rc, _, err = _run(["plan", str(tmp_path / "short.csv"), "--params", str(out / f"optimized-{r}.toml"), "-q"])
         assert rc == 0, err
     chk = tmp_path / "chk.toml"
-    chk.write_text(f'params = "out/optimized-direct.toml"\n' + TOP.split("[design.direct]")[0])
+    chk.write_text('params = "out/optimized-direct.toml"\n' + TOP.split("[design.direct]")[0])
     rc, _, err = _run(["check", str(chk), "-q"])
     assert rc == 0, err
     chk.write_text('params = "out/optimized-cvt.toml"\n[[requirement]]\nquantity = "mass_kg"\nrobot = "cvt"\n'
