@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 import types
 from dataclasses import dataclass, field
@@ -89,6 +90,9 @@ RATE_REGULARISATION = 1e-2
 #: The NLP holds each requirement this much (relative) inside its limit, so that the
 #: quasi-static searches of ``check`` (bisection to 1e-12) find it met on the written file.
 REQUIREMENT_BACKOFF = 1e-7
+#: Expand the mapped MX graph into one SX graph before IPOPT (measured slower on the 1-h
+#: benchmark, 82 s against 40 s: off unless CVTPLAN_CODESIGN_EXPAND=1).
+EXPAND = os.environ.get("CVTPLAN_CODESIGN_EXPAND", "0") == "1"
 
 
 # ------------------------------------------------------------------------------ config
@@ -451,7 +455,8 @@ class CoDesign:
             "ipopt": {"max_iter": opts.solver.max_iter, "tol": 1e-9, "print_level": 0, "sb": "yes",
                       "mu_strategy": "adaptive", "fixed_variable_treatment": "make_parameter",
                       "acceptable_constr_viol_tol": 1e-6, "linear_solver": opts.solver.linear_solver},
-            "print_time": False, "error_on_fail": False, "show_eval_warnings": False})
+            "print_time": False, "error_on_fail": False, "show_eval_warnings": False,
+            "expand": EXPAND})
         self.nparam = int(p.numel())
 
     # -- numbers --------------------------------------------------------------------

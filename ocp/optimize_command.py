@@ -93,6 +93,10 @@ def design_figure(doc: dict, prof: dict):
                     b = 0.5 * (xs[i + 1] + x) if i + 1 < len(xs) else x
                     ax.axvspan(a, b, color=colors[robot], alpha=0.12, lw=0)
         ax.ticklabel_format(axis="y", useOffset=False)
+        ys = [y for pr in prof.get(key, {}).values() for y in pr["objective"] if y is not None]
+        if ys and max(ys) - min(ys) < 1e-4 * abs(max(ys)):   # flat: no solver-noise zoom
+            mid = 0.5 * (max(ys) + min(ys))
+            ax.set_ylim(mid * 0.99, mid * 1.01)
         ax.set_xlabel(key)
         ax.set_ylabel(f"{doc['objective']['kind']} objective ({doc['objective']['unit']})")
         ax.grid(alpha=0.3)
