@@ -68,6 +68,7 @@ from . import check as CK
 from .collocation import Layout, RowLayout, collocation_scheme
 from .plan import PlanOptions
 from .problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W
+from .transcription import _scatter
 
 ROBOTS = ("direct", "cvt")
 OBJECTIVES = ("energy", "mass", "endurance")
@@ -93,6 +94,9 @@ REQUIREMENT_BACKOFF = 1e-7
 #: Expand the mapped MX graph into one SX graph before IPOPT (measured slower on the 1-h
 #: benchmark, 82 s against 40 s: off unless CVTPLAN_CODESIGN_EXPAND=1).
 EXPAND = os.environ.get("CVTPLAN_CODESIGN_EXPAND", "0") == "1"
+#: IPOPT gets the intervals' mapped derivative blocks (default); CVTPLAN_CODESIGN_BLOCKS=0:
+#: CasADi differentiates the whole graph itself (the reference path, same optimum).
+DERIVATIVE_BLOCKS = os.environ.get("CVTPLAN_CODESIGN_BLOCKS", "1") == "1"
 
 
 # ------------------------------------------------------------------------------ config
@@ -335,6 +339,20 @@ class CoDesign:
         z = ca.vertcat(G, m)
         interval = ca.Function("codesign_interval", [w, q, z], [g, energy, h * u**2 if cvt else 0 * h])
         nrow = g.numel()
+        # the same interval as one local block (w, z) for the mapped derivative blocks
+        c = ca.SX.sym("c", 2)
+        wz = ca.vertcat(w, z)
+        f_loc = c[0] * energy + (c[1] * h * u**2 if cvt else 0)
+        loc = ca.Function("codesign_local", [wz, q, c], [g, f_loc])
+        lam_f_s, lam_g_s = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nrow)
+        jac = ca.jacobian(g, wz)
+        hess = ca.triu(ca.hessian(lam_f_s * f_loc + ca.dot(lam_g_s, g), wz)[0])
+        self._blocks = {
+            "jsp": jac.sparsity(), "hsp": hess.sparsity(), "nw": int(wz.numel()),
+            "jac": ca.Function("cd_jac", [wz, q, c], [ca.vertcat(*jac.nonzeros())]),
+            "grad": ca.Function("cd_grad", [wz, q, c], [ca.gradient(f_loc, wz)]),
+            "hess": ca.Function("cd_hess", [wz, q, c, lam_f_s, lam_g_s], [ca.vertcat(*hess.nonzeros())]),
+            "loc": loc}
 
         lay = Layout()
         lay.add("design", 3, 1)          # gear, ratio_min, ratio_max
@@ -376,7 +394,7 @@ class CoDesign:
         gear, rmin, rmax = dz[0], dz[1], dz[2]
         mass = blk("mass")
         z = ca.vertcat(gear, mass)
-        weights = param("weights", 2)                # 1/power scale, regularisation
+        block_maps = []   # per mission: (W, Q, C, iw, ig)
         gl = RowLayout()
         gparts, lbg, ubg = [], [], []
 
@@ -401,16 +419,26 @@ class CoDesign:
             else:
                 W = ipk
             Gm, Em, Rm = interval.map(n, "serial")(W, Qm, z)
-            add_rows(f"path{k}", ca.vec(Gm[: 4 * d if cvt else 2 * d, :]), -np.inf, 0.0)
+            Ck = param(f"c{k}", 2)   # weight / (T power scale), weight x regularisation / T
+            npath = 4 * d if cvt else 2 * d
+            add_rows(f"path{k}", ca.vec(Gm[:npath, :]), -np.inf, 0.0)
+            ig = [gl.indices(f"path{k}").reshape(npath, n, order="F")]
             if cvt:
                 rl = rate_lim if np.isfinite(rate_lim) else np.inf
                 add_rows(f"rate{k}", Gm[nrow - 1, :].T, -rl, rl)
+                ig.append(gl.indices(f"rate{k}").reshape(1, n, order="F"))
                 add_rows(f"rmax{k}", xr - rmax, -np.inf, 0.0)
                 add_rows(f"rmin{k}", rmin - xr, -np.inf, 0.0)
+                knot = lay.indices(f"ratio{k}")[0]
+                iw = [knot[None, :-1], knot[None, 1:], lay.indices(f"logmag{k}"), lay.indices(f"current{k}")]
+            else:
+                iw = [lay.indices(f"current{k}")]
+            iw += [np.full((1, n), lay.indices("design")[0, 0]), np.full((1, n), lay.indices("mass")[0, 0])]
+            WZ = ca.vertcat(W, ca.repmat(z, 1, n))
+            block_maps.append((WZ, Qm, Ck, np.vstack(iw), np.vstack(ig)))
             E = ca.sum2(Em)
             self.energy_exprs.append(E)
-            T = md.duration_s
-            f += e.weight * (E / T * weights[0] + (weights[1] * ca.sum2(Rm) / T if cvt else 0))
+            f += Ck[0] * E + (Ck[1] * ca.sum2(Rm) if cvt else 0)
         # requirements
         self.req_param = {}
         for r in self.reqs:
@@ -440,8 +468,8 @@ class CoDesign:
                     enom = cfg.battery.nominal_energy_J
                     add_rows(f"req{r.index}", (E * pr * 3600.0 - enom * md.duration_s) / enom, -np.inf, 0.0)
         kind = self.cfgd.objective
-        if kind == "mass":
-            f = mass / max(cfg.mass_kg, 1.0) + 1e-3 * f
+        f_rest = mass / max(cfg.mass_kg, 1.0) if kind == "mass" else ca.MX(0)
+        f = f + f_rest
         self.f_expr = f
         self.g = ca.vertcat(*gparts)
         self.rows = gl
@@ -450,14 +478,57 @@ class CoDesign:
         self.pidx = pidx
         self.x = x
         self.nlp = {"x": x, "p": p, "f": f, "g": self.g}
+        block_rows = {nm for nm in gl.names if nm.startswith(("path", "rate"))}
+        g_rest = ca.vertcat(*[ca.MX(int(gp.numel()), 1) if nm in block_rows else gp
+                              for nm, gp in zip(gl.names, gparts)])
+        functions = self._derivative_functions(x, p, f, f_rest, self.g, g_rest, block_maps)
         self.energy_fn = ca.Function("energies", [x, p], self.energy_exprs)
         self.solver = ca.nlpsol("codesign", "ipopt", self.nlp, {
             "ipopt": {"max_iter": opts.solver.max_iter, "tol": 1e-9, "print_level": 0, "sb": "yes",
                       "mu_strategy": "adaptive", "fixed_variable_treatment": "make_parameter",
                       "acceptable_constr_viol_tol": 1e-6, "linear_solver": opts.solver.linear_solver},
             "print_time": False, "error_on_fail": False, "show_eval_warnings": False,
-            "expand": EXPAND})
+            "expand": EXPAND, **(functions if DERIVATIVE_BLOCKS else {})})
         self.nparam = int(p.numel())
+
+    def _derivative_functions(self, x, p, f, f_rest, g, g_rest, block_maps) -> dict:
+        """grad_f, jac_g and hess_lag for IPOPT: the intervals' derivative blocks (built once
+        on one interval, mapped over each mission's intervals and scattered by constant index
+        maps, as :func:`ocp.transcription.build_nlp`) plus CasADi's derivatives of the few
+        other rows (mass fixed point, ratio range, requirements)."""
+        b = self._blocks
+        nx, ng = int(x.numel()), int(g.numel())
+        lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
+        jr0, jc0 = (np.array(a) for a in b["jsp"].get_triplet())
+        hr0, hc0 = (np.array(a) for a in b["hsp"].get_triplet())
+        grad_i, grad_v, jac_r, jac_c, jac_v, hes_r, hes_c, hes_v = ([] for _ in range(8))
+        for WZ, Qm, Ck, iw, ig in block_maps:
+            n = iw.shape[1]
+            cols = np.arange(n)[None, :]
+            grad_i.append(iw.ravel(order="F"))
+            grad_v.append(ca.vec(b["grad"].map(n, "serial")(WZ, Qm, Ck)))
+            jac_r.append(ig[jr0[:, None], cols].ravel(order="F"))
+            jac_c.append(iw[jc0[:, None], cols].ravel(order="F"))
+            jac_v.append(ca.vec(b["jac"].map(n, "serial")(WZ, Qm, Ck)))
+            LG = ca.reshape(lg[ig.ravel(order="F").tolist()], ig.shape[0], n)
+            a = iw[hr0[:, None], cols].ravel(order="F")
+            c = iw[hc0[:, None], cols].ravel(order="F")
+            hes_r.append(np.minimum(a, c))
+            hes_c.append(np.maximum(a, c))
+            hes_v.append(ca.vec(b["hess"].map(n, "serial")(WZ, Qm, Ck, lf, LG)))
+        gsp, gsum = _scatter(nx, 1, np.concatenate(grad_i), np.zeros(sum(a.size for a in grad_i), dtype=int))
+        grad = ca.MX(gsp, ca.mtimes(gsum, ca.vertcat(*grad_v))) + ca.gradient(f_rest, x)
+        jsp, jsum = _scatter(ng, nx, np.concatenate(jac_r), np.concatenate(jac_c))
+        jac = ca.MX(jsp, ca.mtimes(jsum, ca.vertcat(*jac_v))) + ca.jacobian(g_rest, x)
+        hsp, hsum = _scatter(nx, nx, np.concatenate(hes_r), np.concatenate(hes_c))
+        hess = ca.MX(hsp, ca.mtimes(hsum, ca.vertcat(*hes_v))) + \
+            ca.triu(ca.hessian(lf * f_rest + ca.dot(lg, g_rest), x)[0])
+        return {
+            "grad_f": ca.Function("cd_grad_f", [x, p], [f, grad], ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": ca.Function("cd_jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("cd_hess_lag", [x, p, lf, lg], [hess],
+                                    ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
+        }
 
     # -- numbers --------------------------------------------------------------------
     def _pvec(self, power_scale_W: float) -> np.ndarray:
@@ -467,8 +538,10 @@ class CoDesign:
             o, n = self.pidx[name]
             p[o:o + (n if isinstance(n, int) else int(np.prod(n)))] = np.ravel(values)
 
-        put("weights", [1.0 / power_scale_W, RATE_REGULARISATION])
+        tie = 1e-3 if self.cfgd.objective == "mass" else 1.0   # energy: the mass objective's tie-break
         for k, (e, md, pts, n) in enumerate(self.missions):
+            put(f"c{k}", [tie * e.weight / (md.duration_s * power_scale_W),
+                          tie * e.weight * RATE_REGULARISATION / md.duration_s])
             fpk = pts.traction_force_N / self.cfg.mass_kg     # eqs. 1-2, m a, m g sin: linear in m
             data = np.stack([pts.speed_m_s, pts.accel_m_s2, fpk, pts.moving], axis=0)  # (4, d, n)
             q = np.vstack([pts.interval_s[None, :], data.reshape(4 * self.scheme.degree, n, order="F")])

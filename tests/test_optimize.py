@@ -258,3 +258,37 @@ def test_bad_missions_exit_2(tmp_path):
     p.write_text('[[mission]]\nmission = "short.csv"\nweight = 0.0\n')
     rc, _, err = _run(["optimize", str(p), "-q"])
     assert rc == 2 and "mission[1].weight" in err and "> 0" in err
+
+
+@pytest.mark.parametrize("kind", ["energy", "mass"])
+def test_derivative_blocks_match_casadi_derivatives(tmp_path, monkeypatch, kind):
+    cfg = _write(tmp_path, f"""
+[objective]
+kind = "{kind}"
+[[requirement]]
+quantity = "top_speed_m_s"
+robot = "cvt"
+terrain = "grass"
+grade_percent = 5.0
+min = 1.5
+[[requirement]]
+quantity = "endurance_h"
+robot = "cvt"
+mission = "short.csv"
+min = 8.0
+[design.cvt]
+"fixed_gear.ratio" = {{ min = 10.0, max = 40.0 }}
+"cvt.ratio_min" = {{ min = 0.3, max = 1.0 }}
+"cvt.ratio_max" = {{ min = 1.2, max = 3.0 }}
+""")
+    cfgd = D.load_config(cfg)
+    fp = D.frozen_params(cfgd.params, "cvt", {})
+    blocks = D.CoDesign(cfgd, "cvt", fp, {}).solve()
+    monkeypatch.setattr(D, "DERIVATIVE_BLOCKS", False)
+    ref = D.CoDesign(cfgd, "cvt", fp, {}).solve()
+    assert blocks.success and ref.success
+    # the same optimum to IPOPT's tolerance (cvt.ratio_min may be flat: not compared)
+    assert blocks.objective == pytest.approx(ref.objective, rel=1e-7)
+    assert blocks.design["fixed_gear.ratio"] == pytest.approx(ref.design["fixed_gear.ratio"], rel=1e-4)
+    for i in ref.multipliers:
+        assert blocks.multipliers[i] == pytest.approx(ref.multipliers[i], rel=1e-3, abs=1e-6)
