@@ -612,6 +612,8 @@ class CoDesign:
         mean_power = sum(e.weight * E / md.duration_s for (e, md, pts, n), E in zip(self.missions, Es))
         kind = self.cfgd.objective
         scale = {"energy": power_scale_W, "mass": max(self.cfg.mass_kg, 1.0)}.get(kind, power_scale_W)
+        if kind == "endurance":   # W less -> h more: d(E_nom / P) = E_nom dP / P^2
+            scale *= self.cfg.battery.nominal_energy_J / (3600.0 * mean_power**2)
         if kind == "mass":
             obj = mass
         elif kind == "endurance":
@@ -623,7 +625,8 @@ class CoDesign:
         mult = {}
         for r in self.reqs:
             o, _n = self.pidx[f"req{r.index}"]
-            # lam_p = d f / d p (CasADi's sign), f scaled: back to user units
+            # lam_p = -d f / d p (CasADi's sign; a finite difference in the tests agrees), f
+            # scaled: the objective's improvement per unit of relaxation, in user units
             mult[r.index] = float(lam_p[o]) * scale * _relax_sign(r)
         bmult = {}
         dl = self.lay.split(lam_x)["design"].ravel()
@@ -856,9 +859,10 @@ def robot_report(cfgd: DesignConfig, rd: RobotDesign, progress=lambda msg: None)
               else "max" if abs(value - v.max) <= 1e-7 * max(abs(v.max), 1.0) else None)
         entry = {"value": value, "min": v.min, "max": v.max, "binding": at}
         if v.key in inner.bound_multipliers and at is not None:
-            # lam_x: d f / d bound; relaxing a max bound raises it, a min bound lowers it
+            # KKT: grad f = -lam_x, so relaxing an active max bound (lam_x > 0) improves the
+            # objective by lam_x per unit, an active min bound (lam_x < 0) by -lam_x
             lam = inner.bound_multipliers[v.key]
-            entry["multiplier"] = -lam if at == "max" else lam
+            entry["multiplier"] = lam if at == "max" else -lam
         else:
             entry["multiplier"] = 0.0 if v.key in SMOOTH_KEYS else None
         design[v.key] = entry

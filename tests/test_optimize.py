@@ -292,3 +292,46 @@ min = 8.0
     assert blocks.design["fixed_gear.ratio"] == pytest.approx(ref.design["fixed_gear.ratio"], rel=1e-4)
     for i in ref.multipliers:
         assert blocks.multipliers[i] == pytest.approx(ref.multipliers[i], rel=1e-3, abs=1e-6)
+
+
+def test_bound_multiplier_is_what_relaxing_the_bound_buys(tmp_path, monkeypatch):
+    cfgd = D.load_config(_write(tmp_path, TOP.replace("max = 50.0", "max = 33.0")))
+    rd = D.optimize_robot(cfgd, "direct")
+    entry = D.robot_report(cfgd, rd)["design"]["fixed_gear.ratio"]
+    assert entry["binding"] == "max" and entry["value"] == 33.0
+    fp = D.frozen_params(cfgd.params, "direct", {})
+    _skip_efficiency_search(monkeypatch)
+    mission = cfgd.missions[0].mission
+    h = 1e-3
+    p0 = _direct_power(fp.with_values({"fixed_gear.ratio": 33.0}), mission)
+    p1 = _direct_power(fp.with_values({"fixed_gear.ratio": 33.0 + h}), mission)
+    assert entry["multiplier"] == pytest.approx((p0 - p1) / h, rel=1e-2)
+    assert entry["multiplier"] > 0
+
+
+def test_endurance_objective_picks_the_pack_by_enumeration(tmp_path):
+    cfg = _write(tmp_path, """
+[objective]
+kind = "endurance"
+[[requirement]]
+quantity = "mass_kg"
+robot = "direct"
+max = 110.0
+[design.direct]
+"battery.count" = { min = 6, max = 12 }
+[design.cvt]
+"battery.count" = { min = 6, max = 12 }
+""")
+    cfgd = D.load_config(cfg)
+    rd = D.optimize_robot(cfgd, "direct")
+    mission = cfgd.missions[0].mission
+    best = None
+    for n in range(6, 13):      # reference: each pack planned, the heavier packs added to the base
+        p = cfgd.params.with_values({"battery.count": n, "robot.base_mass_kg": 100.0 + (n - 8) * 1.4})
+        res = plan(mission, p)
+        if res.configs["direct"].mass_kg <= 110.0:
+            h = res.endurance()["direct"]["endurance_h"]
+            if best is None or h > best[1]:
+                best = (n, h)
+    assert rd.params.battery.count == best[0]
+    assert rd.inner.objective == pytest.approx(best[1], rel=1e-5)
