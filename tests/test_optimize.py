@@ -3,6 +3,7 @@ planner's own evaluations and plans, bisection on plans), and its bad-input erro
 import contextlib
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -335,3 +336,9 @@ max = 110.0
                 best = (n, h)
     assert rd.params.battery.count == best[0]
     assert rd.inner.objective == pytest.approx(best[1], rel=1e-5)
+
+
+def test_the_example_config_loads():
+    cfgd = D.load_config(Path(__file__).resolve().parents[1] / "examples" / "optimize.toml")
+    assert [round(e.weight, 6) for e in cfgd.missions] == [0.7, 0.3]
+    assert {v.key for v in cfgd.design["cvt"]} == {"fixed_gear.ratio", "cvt.ratio_min", "cvt.ratio_max"}
