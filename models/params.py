@@ -38,9 +38,13 @@ import dataclasses
 import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import InputError, suggest
 from .terrain import TERRAINS
+
+if TYPE_CHECKING:
+    from .transmission import EfficiencyTable
 
 
 def _check(cond: bool, key: str, value, allowed: str) -> None:
@@ -300,7 +304,7 @@ class CvtParams:
             self.table  # read and validated now (errors name file:line:column)
 
     @property
-    def table(self):
+    def table(self) -> "EfficiencyTable | None":
         """The efficiency table (models.transmission.EfficiencyTable), read once per file."""
         from .transmission import efficiency_table
 

@@ -16,7 +16,14 @@ from typing import TYPE_CHECKING
 from . import _backend as B
 
 if TYPE_CHECKING:
+    import os
+    from collections.abc import Sequence
+
+    import casadi as ca
+    import numpy as np
+
     from ._backend import Value
+    from .params import CvtParams
 
 #: Eq. (5) intercept: efficiency at GR = 1.
 EFFICIENCY_AT_UNITY = 0.93
@@ -67,7 +74,8 @@ class EfficiencyTable:
     torque outside the table's torques is held at the nearest one (no extrapolation).
     """
 
-    def __init__(self, path: str, ratios, efficiencies, lines, torques=None):
+    def __init__(self, path: str, ratios: np.ndarray, efficiencies: np.ndarray, lines: Sequence[int],
+                 torques: np.ndarray | None = None):
         import numpy as np
 
         self.path = path
@@ -83,7 +91,7 @@ class EfficiencyTable:
         return self.torques is not None
 
     @property
-    def function(self):
+    def function(self) -> "ca.Function":
         """The CasADi B-spline interpolant (built on first use)."""
         if self._function is None:
             import casadi as ca
@@ -97,7 +105,7 @@ class EfficiencyTable:
                                                 list(self.efficiencies))
         return self._function
 
-    def __call__(self, ratio, input_torque_Nm=None):
+    def __call__(self, ratio: Value, input_torque_Nm: Value | None = None) -> Value:
         import numpy as np
 
         if self.has_torque:
@@ -141,7 +149,7 @@ def _table_error(path, line: int, column: int, text: str) -> Exception:
     return InputError(f"{path}:{line}:{column}: {text}")
 
 
-def read_efficiency_table(path, ratio_min: float, ratio_max: float) -> EfficiencyTable:
+def read_efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: float) -> EfficiencyTable:
     """Read and validate a CVT efficiency table (see :class:`EfficiencyTable`).
 
     Every error names ``file:line:column``: a missing column, a bad number, a ratio not
@@ -250,7 +258,7 @@ def read_efficiency_table(path, ratio_min: float, ratio_max: float) -> Efficienc
 _TABLES: dict = {}
 
 
-def efficiency_table(path, ratio_min: float, ratio_max: float) -> EfficiencyTable:
+def efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: float) -> EfficiencyTable:
     """:func:`read_efficiency_table`, cached by path, file size and modification time."""
     import os
 
@@ -267,7 +275,8 @@ def efficiency_table(path, ratio_min: float, ratio_max: float) -> EfficiencyTabl
     return table
 
 
-def cvt_efficiency(cvt, ratio, log_magnitude=None, input_torque_Nm=None):
+def cvt_efficiency(cvt: "CvtParams", ratio: Value, log_magnitude: Value | None = None,
+                   input_torque_Nm: Value | None = None) -> Value:
     """eta_CVT at ``ratio`` for the model ``cvt.efficiency_model`` (``cvt``: CvtParams).
 
     "paper": eq. (5), 0.93 - 0.06 |ln GR| (with ``log_magnitude`` the epigraph variable

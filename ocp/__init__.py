@@ -24,6 +24,8 @@ The studies, ``ocp/studies/`` (library code: they never import the CLI modules)
     ``sweep_outputs.py``  (results.jsonl and the summary set), ``sweep_guard.py`` (signals, lock)
     ``check.py``          design requirements: their definitions, loading and evaluation
     ``sensitivity.py``    d(energy)/d(parameter) by the envelope theorem
+    ``break_even.py``     the CVT mass and constant CVT efficiency at which the verdict flips
+    ``optimize.py``       co-design: each powertrain optimised for the user's missions (``cvtplan optimize``)
 
 The controllers a robot runs, ``ocp/``
     ``policy.py``         ``Policy``: the optimal ratio tabulated against speed and force, slewed
@@ -34,7 +36,7 @@ The controllers a robot runs, ``ocp/``
 The command line, ``ocp/`` (each ``*_command`` takes the parsed arguments, returns the exit code)
     ``cli.py``            the parser, the conventions and the dispatch
     ``plan_command.py``, ``sweep_command.py``, ``check_command.py``, ``sensitivity_command.py``,
-    ``policy_command.py``,
+    ``policy_command.py``, ``optimize_command.py``,
     ``core_commands.py`` (``curves``, ``design``, ``reproduce``)
     ``figures.py``, ``plan_figures.py``  the figures; ``_io.py`` all-or-nothing output files
 """

@@ -16,6 +16,7 @@ from .policy_command import add_plan_policy, plan_policy
 
 if TYPE_CHECKING:
     from .result import PlanResult
+    from .studies.break_even import BreakEven
 
 
 def _plural(n: int, word: str) -> str:
@@ -124,7 +125,7 @@ def plan_command(args: argparse.Namespace) -> int:
     policy_report = add_plan_policy(res, policy, data, args.quiet) if policy is not None else None
     breaks = _break_even(mission, params, opts, res, args) if getattr(args, "break_even", False) else None
     if breaks:
-        from .break_even import break_even_dict
+        from .studies.break_even import break_even_dict
         data["break_even"] = break_even_dict(*breaks)
     if out_dir is not None and not args.quiet:
         print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
@@ -144,8 +145,8 @@ def plan_command(args: argparse.Namespace) -> int:
 
 
 def _break_even(mission, params, opts, res, args):
-    """The break-even CVT mass and constant CVT efficiency (ocp.break_even), with progress."""
-    from .break_even import break_even_cvt_efficiency, break_even_cvt_mass_kg
+    """The break-even CVT mass and constant CVT efficiency (ocp.studies.break_even), with progress."""
+    from .studies.break_even import break_even_cvt_efficiency, break_even_cvt_mass_kg
 
     if not args.quiet:
         print("cvtplan: break-even CVT mass (one plan per trial mass)", file=sys.stderr, flush=True)
@@ -157,7 +158,7 @@ def _break_even(mission, params, opts, res, args):
     return mass, eff
 
 
-def format_break_even(mass, eff) -> list[str]:
+def format_break_even(mass: "BreakEven", eff: "BreakEven") -> list[str]:
     """The break-even lines under the plan table: value (or '-') and the verdict of each."""
     def value(b, fmt):
         return "-" if b.value is None else format(b.value, fmt)

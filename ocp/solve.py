@@ -17,7 +17,7 @@ SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 
 _ADVICE = {
     # Hints use plan's option names; sweep and check rewrite them into their file keys
-    # (ocp.sweep_workers, ocp.check), so every hint names an option of the command at hand.
+    # (ocp.studies.sweep_workers, ocp.studies.check), so every hint names an option of the command at hand.
     "Maximum_Iterations_Exceeded": "IPOPT stopped at its iteration cap ({max_iter}); raise --max-iter",
     "Maximum_CpuTime_Exceeded": "IPOPT ran out of time; shorten the mission",
     "Infeasible_Problem_Detected": "no schedule satisfies every limit: relax cvt.max_ratio_rate_per_s, "

@@ -1,4 +1,4 @@
-"""Break-even CVT mass and constant CVT efficiency (ocp.break_even, plan --break-even).
+"""Break-even CVT mass and constant CVT efficiency (ocp.studies.break_even, plan --break-even).
 
 References: closed-form roots for the generic search, and plain bisection on re-solved
 plans (an independent, slower algorithm) for the two uses.
@@ -16,7 +16,7 @@ import pytest
 from missions import Mission
 from models.errors import InfeasibleError
 from models.params import paper_preset
-from ocp.break_even import (BreakEven, break_even_cvt_efficiency, break_even_cvt_mass_kg,
+from ocp.studies.break_even import (BreakEven, break_even_cvt_efficiency, break_even_cvt_mass_kg,
                             find_break_even)
 from ocp.cli import main
 from ocp.plan import PlanOptions, plan

@@ -24,10 +24,16 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from models.errors import InfeasibleError
 from models.params import Parameters
+
+if TYPE_CHECKING:
+    from missions import Mission
+
+    from ..plan import PlanOptions
+    from ..result import PlanResult
 
 
 @dataclass(frozen=True)
@@ -176,7 +182,7 @@ EFFICIENCY_RANGE = (0.01, 1.0)
 
 
 def _gap_of(mission, options, direct_J: float):
-    from .plan import plan
+    from ..plan import plan
 
     opts = dataclasses.replace(options, progress=False)
 
@@ -192,7 +198,7 @@ def _gap_of(mission, options, direct_J: float):
 
 
 def _direct_energy(mission, params, options, base):
-    from .plan import plan
+    from ..plan import plan
 
     res = base if base is not None else plan(mission, params, dataclasses.replace(options, progress=False))
     return res, res.direct_battery_energy_J
@@ -205,7 +211,8 @@ def _no_direct(what: str, unit: str, start: float, lo: float, hi: float, res) ->
                      reason)
 
 
-def break_even_cvt_mass_kg(mission, params: Parameters, options=None, *, base=None, rtol: float = 1e-4,
+def break_even_cvt_mass_kg(mission: "Mission", params: Parameters, options: "PlanOptions | None" = None, *,
+                           base: "PlanResult | None" = None, rtol: float = 1e-4,
                            hi_kg: float = MASS_RANGE_KG[1]) -> BreakEven:
     """The mass of one CVT (``cvt.mass_kg``) at which the CVT robot's optimal battery energy
     equals direct drive's on ``mission``; the CVT robot re-planned at each trial mass.
@@ -215,7 +222,7 @@ def break_even_cvt_mass_kg(mission, params: Parameters, options=None, *, base=No
     increases with the mass; a mass the CVT robot cannot drive the mission with counts as
     the CVT losing.
     """
-    from .plan import PlanOptions
+    from ..plan import PlanOptions
 
     options = options or PlanOptions()
     res, direct_J = _direct_energy(mission, params, options, base)
@@ -228,7 +235,8 @@ def break_even_cvt_mass_kg(mission, params: Parameters, options=None, *, base=No
                            first_step=max(0.5 * x0, 1.0))
 
 
-def break_even_cvt_efficiency(mission, params: Parameters, options=None, *, base=None,
+def break_even_cvt_efficiency(mission: "Mission", params: Parameters, options: "PlanOptions | None" = None, *,
+                              base: "PlanResult | None" = None,
                               rtol: float = 1e-4) -> BreakEven:
     """The constant CVT efficiency (``cvt.efficiency_model = "constant"``, ``cvt.efficiency``)
     at which the CVT robot's optimal battery energy equals direct drive's on ``mission``.
@@ -237,7 +245,7 @@ def break_even_cvt_efficiency(mission, params: Parameters, options=None, *, base
     when the user's model is another); the gap decreases as the efficiency rises; an
     efficiency at which the CVT robot cannot drive the mission counts as the CVT losing.
     """
-    from .plan import PlanOptions
+    from ..plan import PlanOptions
 
     options = options or PlanOptions()
     res, direct_J = _direct_energy(mission, params, options, base)
