@@ -25,8 +25,8 @@ import numpy as np  # noqa: E402
 
 from missions import load_mission  # noqa: E402
 from models.params import paper_preset  # noqa: E402
-from ocp.studies import optimize as D  # noqa: E402
 from ocp.plan import PlanOptions, plan  # noqa: E402
+from ocp.studies import optimize as D  # noqa: E402
 
 CONFIG = """
 [[mission]]
@@ -52,7 +52,7 @@ def write_mission(folder: Path, hours: float) -> Path:
     for _ in range(3):
         v[1:-1] = 0.25 * v[:-2] + 0.5 * v[1:-1] + 0.25 * v[2:]
     path = folder / "bench.csv"
-    path.write_text("time_s,speed_m_s\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, v)))
+    path.write_text("time_s,speed_m_s\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, v, strict=True)))
     return path
 
 

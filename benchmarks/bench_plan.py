@@ -106,7 +106,7 @@ def run_baseline(md: MissionData):
                                                   "print_time": False})
     build = time.perf_counter() - t0
     x0 = np.clip(np.where(np.isfinite(lbw), lbw, 0.0), lbw, ubw)
-    x0 = np.array([1.0 if (lo > 0.5 and hi <= 2.0) else v for v, lo, hi in zip(x0, lbw, ubw)])
+    x0 = np.array([1.0 if (lo > 0.5 and hi <= 2.0) else v for v, lo, hi in zip(x0, lbw, ubw, strict=True)])
     t1 = time.perf_counter()
     sol = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
     solve = time.perf_counter() - t1

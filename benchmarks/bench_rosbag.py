@@ -115,8 +115,9 @@ def main() -> int:
                                                                        wheel_radius_m=RADIUS_M))):
                 mission, report = import_bag(bag, topic, "asphalt", **extra)
                 assert report.samples_read == n and mission.sample_count == n
-                t_import = timed(lambda: import_bag(bag, topic, "asphalt", **extra), a.repeats)
-                t_read = timed(lambda: bare_read(bag, topic), a.repeats)
+                t_import = timed(lambda bag=bag, topic=topic, extra=extra: import_bag(bag, topic, "asphalt", **extra),
+                                 a.repeats)
+                t_read = timed(lambda bag=bag, topic=topic: bare_read(bag, topic), a.repeats)
                 worst = max(worst, t_import)
                 print(f"{kind:8} {topic:14} {t_import:9.2f} {n / t_import:9.0f} {t_read:7.2f} "
                       f"{t_import / t_read:11.2f} {budget / t_import:13.1f}")

@@ -2,8 +2,15 @@
 :mod:`missions.mission` (samples), :mod:`missions.segments` (TOML segments and their
 acceleration shaping), :mod:`missions.synth` (histogram synthesis) and
 :mod:`missions.importer` (robot logs)."""
-from .catalog import (EOD_PAPER_HISTOGRAM, EOD_PAPER_SYNTHESIS, builtin_names, builtin_summaries,
-                      eod_paper_mission, load_builtin, load_mission)
+from .catalog import (
+                      EOD_PAPER_HISTOGRAM,
+                      EOD_PAPER_SYNTHESIS,
+                      builtin_names,
+                      builtin_summaries,
+                      eod_paper_mission,
+                      load_builtin,
+                      load_mission,
+)
 from .csv_format import DEFAULT_TERRAIN, load_csv, parse_csv, save_csv, to_csv_text
 from .importer import LOG_TERRAIN_MAP, ImportReport, import_log
 from .mission import MAX_SAMPLES, Mission

@@ -7,7 +7,7 @@ allowed, in the form ``key = value: must be ...``.  Booleans are not numbers her
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -15,14 +15,12 @@ from pathlib import Path
 from models.errors import InputError
 from models.terrain import TERRAINS
 
-from ._files import check_output_file
+from ._files import atomic_output, check_output_file
 from .catalog import builtin_summaries
-from .csv_format import save_csv
-from ._files import atomic_output
-from .csv_format import to_csv_text
+from .csv_format import save_csv, to_csv_text
 from .importer import DEFAULT_MAX_GAP_S, GAP_RULES, TERRAIN_MAP_TEXT, import_log_pieces
-from .rosbag import SUPPORTED_TYPES, bag_topics, import_bag_pieces, is_bag
 from .mission import SPEED_ALLOWED, Mission
+from .rosbag import SUPPORTED_TYPES, bag_topics, import_bag_pieces, is_bag
 from .synth import measured_percents, speed_edge, synthesize
 from .toml_format import save_toml
 
@@ -132,7 +130,7 @@ def _floats(option: str, text: str) -> list[float]:
 def _speeds(option: str, text: str) -> list[float]:
     """Comma-separated speeds, each within the mission speed range (missions.mission)."""
     values = _floats(option, text)
-    for k, (item, v) in enumerate(zip(text.split(","), values), start=1):
+    for k, (item, v) in enumerate(zip(text.split(","), values, strict=True), start=1):
         try:
             speed_edge(option, v)
         except InputError:
@@ -153,7 +151,7 @@ def list_command(args: argparse.Namespace) -> int:
     header = ("name", "duration", "distance", "terrains", "description")
     widths = [max(len(r[k]) for r in rows + [header]) for k in range(4)]
     for r in [header, *rows]:
-        print("  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4])
+        print("  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + "  " + r[4])
     return 0
 
 
@@ -175,7 +173,7 @@ def synth_command(args: argparse.Namespace) -> int:
     print(_summary(mission, args.out))
     stand, moving = measured_percents(mission, edges)
     print(f"  histogram achieved: standstill {stand:.2f} %; "
-          + ", ".join(f"{a:g}-{b:g} m/s {p:.2f} %" for a, b, p in zip(edges, edges[1:], moving)))
+          + ", ".join(f"{a:g}-{b:g} m/s {p:.2f} %" for a, b, p in zip(edges, edges[1:], moving, strict=False)))
     return 0
 
 
@@ -236,11 +234,11 @@ def _write_pieces(pieces, out: str) -> int:
         check_output_file(p, "--out")
     texts = [to_csv_text(m) for m, _ in pieces]
     with contextlib.ExitStack() as stack:
-        for p, text in zip(paths, texts):
+        for p, text in zip(paths, texts, strict=True):
             tmp = stack.enter_context(atomic_output(p))
             with open(tmp, "w", encoding="utf-8", newline="\n") as f:
                 f.write(text)
-    for (mission, report), p in zip(pieces, paths):
+    for (mission, report), p in zip(pieces, paths, strict=True):
         print(report)
         print(_summary(mission, str(p)))
     return 0
@@ -252,6 +250,6 @@ def topics_command(args: argparse.Namespace) -> int:
     header = ("topic", "type", "messages", "duration", "importable", "how")
     widths = [max(len(r[k]) for r in rows + [header]) for k in range(5)]
     for r in [header, *rows]:
-        print("  ".join(c.rjust(w) if k in (2, 3) else c.ljust(w) for k, (c, w) in enumerate(zip(r[:5], widths)))
+        print("  ".join(c.rjust(w) if k in (2, 3) else c.ljust(w) for k, (c, w) in enumerate(zip(r[:5], widths, strict=True)))
               + "  " + r[5])
     return 0

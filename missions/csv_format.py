@@ -21,8 +21,17 @@ from models.errors import InputError, suggest
 
 from ._files import read_bytes, write_text_atomic
 from ._table import Table, table_from_bytes
-from .mission import (INCREASING, NEED_TWO_SAMPLES, RULES, STEP_ALLOWED, Mission, check_terrains, first_bad,
-                      first_not_increasing, first_short_step)
+from .mission import (
+    INCREASING,
+    NEED_TWO_SAMPLES,
+    RULES,
+    STEP_ALLOWED,
+    Mission,
+    check_terrains,
+    first_bad,
+    first_not_increasing,
+    first_short_step,
+)
 
 #: Terrain of every sample when a CSV has no ``terrain`` column: the paper's design terrain.
 DEFAULT_TERRAIN = "asphalt"
@@ -112,7 +121,7 @@ def to_csv_text(mission: Mission) -> str:
             mission.terrain.tolist()]
     if with_grade:
         cols.append(map(repr, g.tolist()))
-    lines = [",".join(columns)] + [",".join(row) for row in zip(*cols)]
+    lines = [",".join(columns)] + [",".join(row) for row in zip(*cols, strict=True)]
     return "\n".join(lines) + "\n"
 
 

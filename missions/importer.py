@@ -47,9 +47,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -385,7 +385,7 @@ def missions_from_samples(s: LogSamples, sample_period_s: float | None, name: st
     gaps = tuple((float(t[k] - t[0]), float(periods[k])) for k in big)
     if gap == "split":
         bounds = [0, *(int(k) + 1 for k in big), t.size]
-        parts = [(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+        parts = [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         usable = [(a, b) for a, b in parts if float(t[b - 1] - t[a]) * (1 + 1e-12) >= dt]
         dropped = tuple(s.where(a) for a, b in parts if (a, b) not in usable)
         if not usable:
@@ -444,7 +444,7 @@ def _resample(s: LogSamples, a: int, b: int, dt: float, name: str, standstill_ga
     mission = Mission(name=name, time_s=grid, speed_m_s=speed, terrain=terrain_grid,
                       description=description)
     seconds: dict[str, float] = {}
-    for lab, w in zip(terrain_grid[:-1].tolist(), np.diff(grid).tolist()):
+    for lab, w in zip(terrain_grid[:-1].tolist(), np.diff(grid).tolist(), strict=True):
         seconds[lab] = seconds.get(lab, 0.0) + w
     rev_dist = float(np.sum(np.abs(0.5 * (signed[1:] + signed[:-1])) * dt * (signed[1:] + signed[:-1] < 0)))
     fields = dict(
@@ -493,7 +493,7 @@ def _terrain_labels(table: Table, rows: np.ndarray, terrain: str | None, terrain
     cells = [table.rows[r][col].strip() for r in rows]
     mapped: list[str | None] = []
     used: dict[str, str] = {}
-    for r, cell in zip(rows, cells):
+    for r, cell in zip(rows, cells, strict=True):
         if not cell:
             mapped.append(None)
             continue

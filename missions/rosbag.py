@@ -38,21 +38,32 @@ with ``--field``) is deserialised by rosbags.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import sqlite3
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from models.errors import InputError, suggest
 
 from . import _values
-from .importer import (DEFAULT_MAX_GAP_S, TERRAIN_MAP_TEXT, ImportReport, LogSamples, _not_split, _single,
-                       check_gap_rule, check_max_gap, checked_log_terrain, given_terrain_text,
-                       missions_from_samples)
+from .importer import (
+    DEFAULT_MAX_GAP_S,
+    TERRAIN_MAP_TEXT,
+    ImportReport,
+    LogSamples,
+    _not_split,
+    _single,
+    check_gap_rule,
+    check_max_gap,
+    checked_log_terrain,
+    given_terrain_text,
+    missions_from_samples,
+)
 from .mission import MAX_SPEED_M_S, NEED_TWO_SAMPLES, Mission
 
 #: Message type -> (default speed field, has a header).
@@ -122,10 +133,8 @@ class _Bag:
         return _Guard(self)
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # closing a broken bag must not hide the first error
             self.reader.close()
-        except Exception:  # closing a broken bag must not hide the first error
-            pass
 
     def __enter__(self):
         return self
@@ -268,9 +277,9 @@ def read_bag_samples(path: str | os.PathLike, topic: str, terrain: str, field: s
         values: list = []
         for k, (receive_ns, raw, deserialize) in enumerate(bag.raw_messages(topic)):
             quick = fast(raw) if fast is not None else None
-            if quick is not None and k == 0:  # the fast path must read the first message as rosbags does
-                if quick != _slow_fields(bag.decode(deserialize), msgtype, header):
-                    fast, quick = None, None
+            # the fast path must read the first message as rosbags does
+            if quick is not None and k == 0 and quick != _slow_fields(bag.decode(deserialize), msgtype, header):
+                fast, quick = None, None
             if quick is None:
                 quick = _slow_fields(bag.decode(deserialize), msgtype, header, whole=field is not None)
             stamp_ns, payload = quick

@@ -33,8 +33,16 @@ import numpy as np
 from models.errors import InputError
 
 from . import _values
-from .mission import (MAX_ABS_GRADE_PERCENT, MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S,
-                      MIN_TIME_STEP_S, SPEED_ALLOWED, Mission, checked_terrain)
+from .mission import (
+    MAX_ABS_GRADE_PERCENT,
+    MAX_ABS_TIME_S,
+    MAX_SAMPLES,
+    MAX_SPEED_M_S,
+    MIN_TIME_STEP_S,
+    SPEED_ALLOWED,
+    Mission,
+    checked_terrain,
+)
 
 DEFAULT_SAMPLE_PERIOD_S = 1.0
 
@@ -196,7 +204,7 @@ class SegmentPlan:
         """The expansion: breakpoints exactly, plus the uniform grid (module docstring)."""
         starts = np.array([t.start_s for t in self.timings])
         bp_t, bp_v = [0.0], [self.segments[0].speed_m_s]
-        for seg, tm in zip(self.segments, self.timings):
+        for seg, tm in zip(self.segments, self.timings, strict=True):
             end = tm.start_s + tm.duration_s
             ramp_end = tm.start_s + tm.ramp_s
             # A hold too short for the float grid merges into its ramp (the speed reaches the

@@ -25,8 +25,8 @@ stop keeps the terrain it stopped on).  Grade is level.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -74,7 +74,7 @@ class SpeedHistogram:
 
     def __post_init__(self):
         edges = tuple(speed_edge(f"bin_edges_m_s[{i}]", e) for i, e in enumerate(self.bin_edges_m_s))
-        if len(edges) < 2 or edges[0] != 0 or any(b <= a for a, b in zip(edges, edges[1:])):
+        if len(edges) < 2 or edges[0] != 0 or any(b <= a for a, b in zip(edges, edges[1:], strict=False)):
             raise InputError(f"bin_edges_m_s = {list(edges)}: must start at 0 and increase strictly "
                              "(at least 2 edges)")
         pct = tuple(_values.nonnegative(f"percents[{i}]", p) for i, p in enumerate(self.percents))
@@ -93,13 +93,13 @@ class SpeedHistogram:
     @property
     def bin_centers_m_s(self) -> tuple[float, ...]:
         e = self.bin_edges_m_s
-        return tuple(0.5 * (a + b) for a, b in zip(e, e[1:]))
+        return tuple(0.5 * (a + b) for a, b in zip(e, e[1:], strict=False))
 
     def table(self) -> str:
         """The histogram as text lines, for descriptions and reports."""
         e = self.bin_edges_m_s
         rows = [f"  standstill (0 m/s): {self.standstill_percent:g} %"]
-        rows += [f"  {a:g}-{b:g} m/s: {p:g} %" for a, b, p in zip(e, e[1:], self.percents)]
+        rows += [f"  {a:g}-{b:g} m/s: {p:g} %" for a, b, p in zip(e, e[1:], self.percents, strict=False)]
         return "\n".join(rows)
 
 
@@ -239,7 +239,7 @@ def _build(hist, classes, speeds, holds, accel, dt, T, terrains, rng, name, desc
         moving_choice = terrains[int(rng.integers(len(terrains)))]
         terrain_of.append(terrain_of[-1] if (c == 0 and terrain_of) else moving_choice)
     segments = tuple(Segment(speed_m_s=float(v), terrain=ter, duration_s=float(d))
-                     for v, ter, d in zip(speeds, terrain_of, durations))
+                     for v, ter, d in zip(speeds, terrain_of, durations, strict=True))
     plan = SegmentPlan(segments, accel, dt)
     mission = plan.to_mission(name)
     if description is None:

@@ -245,9 +245,8 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically; parents are created."""
     p = Path(path)
     data = _encoded(p, text)
-    with atomic_output(p) as tmp:
-        with open(tmp, "wb") as f:
-            f.write(data)
+    with atomic_output(p) as tmp, open(tmp, "wb") as f:
+        f.write(data)
 
 
 # ------------------------------------------------------------------------------ a set of files
@@ -417,9 +416,8 @@ class _Staging:
         group.files.append((target, rel))
 
     def bytes(self, target, data: bytes) -> None:
-        with self.path(target) as tmp:
-            with open(tmp, "wb") as f:
-                f.write(data)
+        with self.path(target) as tmp, open(tmp, "wb") as f:
+            f.write(data)
 
     def text(self, target, text: str) -> None:
         """``text`` as UTF-8 (``\\n`` line ends)."""
@@ -438,7 +436,7 @@ class _Staging:
                     os.rename(g.stage, g.folder)
                     undo.append((g.folder, g.stage))
                     continue
-                for target, rel in g.files:
+                for target, rel in g.files:  # noqa: B007  (named in the error below)
                     dst = g.folder / rel
                     for a in reversed([p for p in dst.parents if _inside(p, g.folder) is not None]):
                         if not os.path.lexists(a):

@@ -301,10 +301,10 @@ class CvtParams:
         if self.efficiency_model == "table":
             _check(self.efficiency_table is not None, "cvt.efficiency_table", self.efficiency_table,
                    'a CSV file path (columns ratio,efficiency) when cvt.efficiency_model = "table"')
-            self.table  # read and validated now (errors name file:line:column)
+            _ = self.table  # read and validated now (errors name file:line:column)
 
     @property
-    def table(self) -> "EfficiencyTable | None":
+    def table(self) -> EfficiencyTable | None:
         """The efficiency table (models.transmission.EfficiencyTable), read once per file."""
         from .transmission import efficiency_table
 
@@ -374,10 +374,10 @@ class Parameters:
     battery: BatteryParams = field(default_factory=BatteryParams)
     sizing: SizingParams = field(default_factory=SizingParams)
 
-    def replace(self, **sections: object) -> "Parameters":
+    def replace(self, **sections: object) -> Parameters:
         return dataclasses.replace(self, **sections)
 
-    def with_values(self, values: dict[str, float]) -> "Parameters":
+    def with_values(self, values: dict[str, float]) -> Parameters:
         """A copy with ``{"section.key": value}`` replaced (used by sweeps and sensitivities)."""
         out = self
         for dotted, value in values.items():

@@ -91,7 +91,7 @@ class EfficiencyTable:
         return self.torques is not None
 
     @property
-    def function(self) -> "ca.Function":
+    def function(self) -> ca.Function:
         """The CasADi B-spline interpolant (built on first use)."""
         if self._function is None:
             import casadi as ca
@@ -185,7 +185,7 @@ def read_efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: 
         if len(cells) != len(columns):
             raise _table_error(path, n, 1, f"{len(cells)} columns: expected {len(columns)} ({','.join(columns)})")
         col, values = 1, {}
-        for name, cell in zip(columns, cells):
+        for name, cell in zip(columns, cells, strict=True):
             at = col + len(cell) - len(cell.lstrip())
             try:
                 x = float(cell)
@@ -207,7 +207,7 @@ def read_efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: 
         parsed.append((n, values))
     ratios, etas, lines, torques = [], [], [], None
     block: list = []  # the torques of the current ratio's rows
-    for i, (n, values) in enumerate(parsed):
+    for n, values in parsed:
         r, rc = values["ratio"]
         new_ratio = not ratios or r != ratios[-1] or not two_d
         if new_ratio and ratios and r <= ratios[-1]:
@@ -275,7 +275,7 @@ def efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: float
     return table
 
 
-def cvt_efficiency(cvt: "CvtParams", ratio: Value, log_magnitude: Value | None = None,
+def cvt_efficiency(cvt: CvtParams, ratio: Value, log_magnitude: Value | None = None,
                    input_torque_Nm: Value | None = None) -> Value:
     """eta_CVT at ``ratio`` for the model ``cvt.efficiency_model`` (``cvt``: CvtParams).
 

@@ -21,7 +21,6 @@ import shutil
 import sys
 from pathlib import Path
 
-
 from models.errors import InputError
 from models.files import (  # noqa: F401  (re-exported for the commands)
     OutputSet,

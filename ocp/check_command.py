@@ -14,6 +14,7 @@ import numpy as np
 from . import _io
 from .studies import check as C
 
+
 def _fmt(x, unit: str = "") -> str:
     if x is None:
         return "-"
@@ -49,7 +50,7 @@ def format_table(doc: dict) -> str:
                      _margin_text(r), "pass" if r["pass"] else "FAIL"))
     widths = [max(len(row[c]) for row in rows) for c in range(len(rows[0]))]
     lines = ["  ".join(cell.ljust(w) if c in (1, 3) else cell.rjust(w) if c in (0, 2, 4) else cell
-                       for c, (cell, w) in enumerate(zip(row, widths))).rstrip() for row in rows]
+                       for c, (cell, w) in enumerate(zip(row, widths, strict=True))).rstrip() for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     reqs = doc["requirements"]
     failed = [r for r in reqs if not r["pass"]]

@@ -395,10 +395,8 @@ def _run(args) -> int:
         print(f"cvtplan {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `cvtplan curves | head`: the reader left, nothing is wrong
-        try:
-            sys.stdout = open(os.devnull, "w")
-        except OSError:
-            pass
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (replaces stdout until exit)
         return 0
     except Exception as e:  # an internal failure: one line, exit 1
         if _stopped_by_interrupt(e):

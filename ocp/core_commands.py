@@ -87,7 +87,7 @@ def default_speeds(top_speeds_m_s: Sequence[float], design_speed_m_s: float) -> 
 
 def _nulled(values, feasible) -> list:
     """Values as floats, infeasible ones as None (docs/outputs.md: infeasible values are null)."""
-    return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible)]
+    return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible, strict=True)]
 
 
 def curves_json(params: P.Parameters, configs: dict[str, Configuration], curves: Q.Curves) -> dict:

@@ -27,7 +27,6 @@ from models.design import Configuration
 
 from .problem import MissionData, terrain_arrays
 
-
 #: The grid error the tests hold the DP to (relative, above the collocation optimum).
 GRID_ERROR_NOTE = "DP on a ratio grid: above the continuous optimum by < 1e-4 (161 levels, no rate limit), " \
                   "< 2e-3 (rate-limited)"

@@ -161,7 +161,7 @@ def curves_figure(curves) -> Figure:
               ("motor_efficiency", 100, "motor efficiency (%)"),
               ("cvt_ratio", 1, r"CVT ratio $GR_{CVT}$ (–)"),
               ("battery_power_W", 1, "battery power (W)"))
-    for ax, (key, scale, label) in zip(axes.flat, panels):
+    for ax, (key, scale, label) in zip(axes.flat, panels, strict=True):
         for st, style in ((curves.direct, DIRECT_STYLE), (curves.cvt, CVT_STYLE)):
             if key == "cvt_ratio" and st is curves.direct:
                 continue
@@ -299,7 +299,7 @@ def speed_histogram_figure(histogram, measured_standstill_percent: float, measur
     measured from the synthesised mission."""
     fig, ax = _new((7.6, 4.4))
     e = histogram.bin_edges_m_s
-    labels = ["standstill\n(0 m/s)"] + [f"{a:g}–{b:g}" for a, b in zip(e, e[1:])]
+    labels = ["standstill\n(0 m/s)"] + [f"{a:g}–{b:g}" for a, b in zip(e, e[1:], strict=False)]
     assumed = np.concatenate([[histogram.standstill_percent], histogram.percents])
     measured = np.concatenate([[measured_standstill_percent], np.asarray(measured_percents, dtype=float)])
     x = np.arange(len(labels))

@@ -15,8 +15,8 @@ import tomllib
 
 from models import params as P
 
-from .studies import optimize as D
 from ._io import OutputSet, write_figure, write_json
+from .studies import optimize as D
 
 OUT_FILES = ("design.json", "optimized-direct.toml", "optimized-cvt.toml", "design.md", "design.png")
 
@@ -82,12 +82,12 @@ def design_figure(doc: dict, prof: dict):
     keys = list(prof) or ["(no smooth design variable)"]
     fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.4), squeeze=False)
     colors = {"direct": "tab:blue", "cvt": "tab:orange"}
-    for ax, key in zip(axes[0], keys):
+    for ax, key in zip(axes[0], keys, strict=True):
         for robot, pr in prof.get(key, {}).items():
             xs, ys = pr["values"], pr["objective"]
             ax.plot(xs, [float("nan") if y is None else y for y in ys], "-", color=colors[robot], label=robot)
             ax.plot([pr["optimum"]], [pr["optimum_objective"]], "o", color=colors[robot])
-            for i, (x, y) in enumerate(zip(xs, ys)):
+            for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
                 if y is None:   # shaded halfway to each neighbour
                     a = 0.5 * (xs[i - 1] + x) if i > 0 else x
                     b = 0.5 * (xs[i + 1] + x) if i + 1 < len(xs) else x

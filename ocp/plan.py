@@ -37,7 +37,6 @@ from .result import DirectResult, NlpSolution, PlanResult, SolverInfo
 from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
 from .transcription import transcribe
 
-
 #: The most collocation intervals one plan builds (a 24-h mission at 1 s is 86,400; peak
 #: memory measured 31 kB per interval at 24 h with IPOPT and MUMPS, benchmarks/README.md).
 MAX_INTERVALS = 200_000

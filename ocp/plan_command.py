@@ -158,7 +158,7 @@ def _break_even(mission, params, opts, res, args):
     return mass, eff
 
 
-def format_break_even(mass: "BreakEven", eff: "BreakEven") -> list[str]:
+def format_break_even(mass: BreakEven, eff: BreakEven) -> list[str]:
     """The break-even lines under the plan table: value (or '-') and the verdict of each."""
     def value(b, fmt):
         return "-" if b.value is None else format(b.value, fmt)

@@ -11,7 +11,6 @@ import numpy as np
 
 from ._io import save_figure_atomic
 
-
 #: Legends to the right of their panel, outside the axes, so that none sits on a curve or
 #: on a limit line (ratio bounds at the panel's edges, V_max near its top).
 _OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0, "fontsize": 8}

@@ -67,9 +67,13 @@ from models.errors import InputError
 from models.params import Parameters
 
 from . import quasi_static as QS
-
 from .policy_limits import (  # noqa: F401  (the grid limits, re-exported)
-    DEFAULT_FORCE_POINTS, DEFAULT_SPEED_POINTS, MAX_POINTS, MAX_POINTS_PER_AXIS, MIN_POINTS_PER_AXIS)
+    DEFAULT_FORCE_POINTS,
+    DEFAULT_SPEED_POINTS,
+    MAX_POINTS,
+    MAX_POINTS_PER_AXIS,
+    MIN_POINTS_PER_AXIS,
+)
 
 FORMAT_NAME = "cvtplan-policy"
 FORMAT_VERSION = 1
@@ -257,7 +261,7 @@ class Policy:
 
     # -- construction --
     @classmethod
-    def build(cls, params: Parameters, speeds_m_s=None, forces_N=None) -> "Policy":
+    def build(cls, params: Parameters, speeds_m_s=None, forces_N=None) -> Policy:
         """The table on the given nodes (default: :func:`default_speeds`, :func:`default_forces`).
 
         Each value is :func:`ocp.quasi_static.optimal_ratio_for_force` at its node with no
@@ -384,7 +388,7 @@ class Policy:
         return paths
 
     @classmethod
-    def from_dict(cls, data, source: str = "policy.json") -> "Policy":
+    def from_dict(cls, data, source: str = "policy.json") -> Policy:
         """A table from :meth:`to_dict` (policy.json); malformed content is an InputError naming the key."""
         if not isinstance(data, dict) or data.get("format") != FORMAT_NAME:
             raise InputError(f"{source}: not a cvtplan policy file (no \"format\": \"{FORMAT_NAME}\")")
@@ -423,7 +427,7 @@ class Policy:
         return cls(v, f, r, ok, num("ratio_min"), num("ratio_max"), num("max_ratio_rate_per_s"), sha, params)
 
     @classmethod
-    def load(cls, path, params: Parameters | None = None) -> "Policy":
+    def load(cls, path, params: Parameters | None = None) -> Policy:
         """Read policy.json; with ``params``, an InputError unless it was made from them."""
         from missions._files import decode_utf8, read_bytes
 

@@ -7,7 +7,13 @@ from __future__ import annotations
 
 import sys
 
-from .policy_limits import DEFAULT_FORCE_POINTS, DEFAULT_SPEED_POINTS, MAX_POINTS, MAX_POINTS_PER_AXIS, MIN_POINTS_PER_AXIS
+from .policy_limits import (
+    DEFAULT_FORCE_POINTS,
+    DEFAULT_SPEED_POINTS,
+    MAX_POINTS,
+    MAX_POINTS_PER_AXIS,
+    MIN_POINTS_PER_AXIS,
+)
 
 #: The aim for the table: interpolation moves a mission's energy by less than this (relative).
 INTERPOLATION_TOLERANCE = 5e-4
@@ -32,9 +38,8 @@ def add_subcommand(sub) -> None:
 
 
 def policy_command(args) -> int:
-    from models.params import load as load_params
-
     from models.files import OutputSet
+    from models.params import load as load_params
 
     from .policy import FILES, Policy, _cvt, default_forces, default_speeds, parse_axis
 

@@ -66,7 +66,7 @@ class MissionData:
     grade_percent: np.ndarray
 
     @classmethod
-    def from_mission(cls, mission) -> "MissionData":
+    def from_mission(cls, mission) -> MissionData:
         return cls(mission.name, np.asarray(mission.time_s, float), np.asarray(mission.speed_m_s, float),
                    tuple(mission.terrain), np.asarray(mission.grade_percent, float))
 
@@ -78,7 +78,7 @@ class MissionData:
     def distance_m(self) -> float:
         return float(np.trapezoid(self.speed_m_s, self.time_s))
 
-    def refined(self, factor: int = 1, max_interval_s: float = np.inf) -> "MissionData":
+    def refined(self, factor: int = 1, max_interval_s: float = np.inf) -> MissionData:
         """Each interval split into ``factor`` equal parts, and further so that none is longer
         than ``max_interval_s`` (same piecewise-linear speed; the mission's samples kept)."""
         t, v = self.time_s, self.speed_m_s

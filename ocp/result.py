@@ -290,7 +290,7 @@ class PlanResult:
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(cols)
-        for row in zip(*rows):
+        for row in zip(*rows, strict=True):
             w.writerow(["" if x is None else repr(float(x)) for x in row])
         return buf.getvalue()
 

@@ -39,8 +39,8 @@ def _report(result: S.SweepResult) -> str:
                   "-" if r["saving_percent"] is None else f"{r['saving_percent']:.2f}", r["status"]]
                  for r in rows]
         widths = [max(len(h), *(len(t[i]) for t in table)) for i, h in enumerate(head)]
-        lines.append("  ".join(h.ljust(wd) for h, wd in zip(head, widths)).rstrip())
-        lines += ["  ".join(v.ljust(wd) for v, wd in zip(t, widths)).rstrip() for t in table]
+        lines.append("  ".join(h.ljust(wd) for h, wd in zip(head, widths, strict=True)).rstrip())
+        lines += ["  ".join(v.ljust(wd) for v, wd in zip(t, widths, strict=True)).rstrip() for t in table]
     if result.failed:
         lines.append("Failed cases:")
         for r in result.failed:

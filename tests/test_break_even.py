@@ -16,10 +16,9 @@ import pytest
 from missions import Mission
 from models.errors import InfeasibleError
 from models.params import paper_preset
-from ocp.studies.break_even import (BreakEven, break_even_cvt_efficiency, break_even_cvt_mass_kg,
-                            find_break_even)
 from ocp.cli import main
 from ocp.plan import PlanOptions, plan
+from ocp.studies.break_even import BreakEven, break_even_cvt_efficiency, break_even_cvt_mass_kg, find_break_even
 
 T = np.arange(0.0, 121.0)
 V = np.clip(0.3 + 0.25 * np.sin(2 * np.pi * T / 60), 0.0, None)  # creeping: the CVT wins
@@ -141,7 +140,7 @@ def test_no_break_even_when_direct_drive_cannot_drive_the_mission():
 # ------------------------------------------------------------------ plan --break-even
 def test_plan_break_even_table_json_and_outputs_md(tmp_path, capsys):
     m = tmp_path / "m.csv"
-    m.write_text("time_s,speed_m_s\n" + "".join(f"{t:g},{v:.6f}\n" for t, v in zip(T, V)))
+    m.write_text("time_s,speed_m_s\n" + "".join(f"{t:g},{v:.6f}\n" for t, v in zip(T, V, strict=True)))
     js = tmp_path / "plan.json"
     rc = main(["plan", str(m), "--json", str(js), "--break-even"])
     cap = capsys.readouterr()

@@ -17,16 +17,16 @@ from models import sizing as S
 from models import terrain as T
 from models.params import from_dict
 from models.terrain import TERRAINS
-from ocp.studies import check as C
 from ocp._io import to_json_text
 from ocp.cli import main
 from ocp.plan import PlanOptions, plan
+from ocp.studies import check as C
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "check.toml"
 
 
 def write_csv(path: Path, t, v) -> Path:
-    rows = ["time_s,speed_m_s"] + [f"{float(a)!r},{float(b)!r}" for a, b in zip(t, v)]
+    rows = ["time_s,speed_m_s"] + [f"{float(a)!r},{float(b)!r}" for a, b in zip(t, v, strict=True)]
     path.write_text("\n".join(rows) + "\n")
     return path
 

@@ -64,7 +64,7 @@ def test_curves_json_structure(curves_doc):
     assert {"parameters", "terrain", "speeds_m_s", "direct", "cvt"} <= set(d)
     assert d["terrain"] == "asphalt"
     assert d["speeds_m_s"] == [0.0, 0.16, 1.0, 2.0, 3.0]
-    assert SECTIONS <= set(d["parameters"]) and d["parameters"]["preset"] == "paper"
+    assert set(d["parameters"]) >= SECTIONS and d["parameters"]["preset"] == "paper"
     common = {"powertrain_efficiency", "motor_efficiency", "battery_power_W", "motor_voltage_V",
               "feasible", "mass_kg", "motor", "fixed_gear_ratio"}
     assert common <= set(d["direct"])

@@ -7,15 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import BOREALTC, borealtc_logs, needs_borealtc
 
 from ocp.cli import main
-
-from conftest import BOREALTC, borealtc_logs, needs_borealtc
 
 
 def write_csv(path: Path, t, v, terrain=None):
     lines = ["time_s,speed_m_s" + (",terrain" if terrain else "")]
-    for i, (a, b) in enumerate(zip(t, v)):
+    for i, (a, b) in enumerate(zip(t, v, strict=True)):
         lines.append(f"{float(a)!r},{float(b)!r}" + (f",{terrain[i]}" if terrain else ""))
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -66,7 +65,7 @@ def test_plan_writes_outputs_and_contract(tmp_path, small_mission, capsys):
     rows = (out / "schedule.csv").read_text().splitlines()
     header = rows[0].split(",")
     assert header[:3] == ["time_s", "speed_m_s", "cvt_cvt_ratio"]
-    last = dict(zip(header, (float(x) for x in rows[-1].split(","))))
+    last = dict(zip(header, (float(x) for x in rows[-1].split(",")), strict=True))
     # the schedule's running energy ends at plan.json's totals
     assert last["cvt_battery_energy_J"] == pytest.approx(e_c, rel=1e-12)
     assert last["direct_battery_energy_J"] == pytest.approx(e_d, rel=1e-12)

@@ -7,8 +7,8 @@ grid, and the identity constant == flat table.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -140,14 +140,14 @@ def test_table_quasi_static_optimum_against_brute_force_grid(tmp_path):
     rows = [(0.5, 0.70), (0.8, 0.80), (1.1, 0.93), (1.5, 0.78), (2.1, 0.72)]
     csv = table_file(tmp_path, [f"{r},{e}" for r, e in rows])
     params = with_cvt(table3_preset(), efficiency_model="table", efficiency_table=str(csv))
-    from models.design import resolve
     from models import powertrain as PT
+    from models.design import resolve
 
     cfg = resolve(params)["cvt"]
     speeds = np.array([0.3, 0.8, 1.4, 2.0])
     op = QS.steady_state(cfg, TERRAINS["asphalt"], speeds)
     grid = np.exp(np.linspace(np.log(0.57), np.log(2.0), 20001))
-    for v, p_qs in zip(speeds, op["battery_power_W"]):
+    for v, p_qs in zip(speeds, op["battery_power_W"], strict=True):
         g = PT.operating_point(cfg, TERRAINS["asphalt"], np.full(grid.size, v), grid)
         ok = g["motor_voltage_V"] <= cfg.motor.max_voltage_V
         p_grid = np.min(np.where(ok, g["battery_power_W"], np.inf))
@@ -285,7 +285,7 @@ def test_2d_table_quasi_static_optimum_against_brute_force_grid(tmp_path):
     speeds = np.array([0.3, 0.8, 1.4, 2.0])
     op = QS.steady_state(cfg, TERRAINS["asphalt"], speeds)
     grid = np.exp(np.linspace(np.log(0.57), np.log(2.0), 20001))
-    for v, p_qs in zip(speeds, op["battery_power_W"]):
+    for v, p_qs in zip(speeds, op["battery_power_W"], strict=True):
         g = PT.operating_point(cfg, TERRAINS["asphalt"], np.full(grid.size, v), grid)
         ok = g["motor_voltage_V"] <= cfg.motor.max_voltage_V
         p_grid = np.min(np.where(ok, g["battery_power_W"], np.inf))

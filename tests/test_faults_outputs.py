@@ -23,10 +23,10 @@ from pathlib import Path
 
 import pytest
 
-from ocp.studies import check as check_module
-from ocp.studies import reproduction_report
 from ocp import core_commands, plan_command, sensitivity_command
 from ocp.cli import main
+from ocp.studies import check as check_module
+from ocp.studies import reproduction_report
 
 # ---------------------------------------------------------------------------- the commands
 TINY_MISSION = """name = "tiny"

@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 
 from models import interrupts
-from ocp.studies import check as check_module
-from ocp.studies import reproduction_report
 from ocp import core_commands, plan_command, sensitivity_command, solve
 from ocp.cli import main
+from ocp.studies import check as check_module
+from ocp.studies import reproduction_report
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -168,9 +168,8 @@ def test_handlers_are_restored_after_main(tiny, capsys):
 def test_held_delivers_a_signal_at_the_end_of_the_block():
     """Outside the CLI too: Python's own KeyboardInterrupt, after the block has finished."""
     done = []
-    with pytest.raises(KeyboardInterrupt):
-        with interrupts.held():
-            os.kill(os.getpid(), signal.SIGINT)
-            done.append("the rest of the block ran")
+    with pytest.raises(KeyboardInterrupt), interrupts.held():
+        os.kill(os.getpid(), signal.SIGINT)
+        done.append("the rest of the block ran")
     assert done == ["the rest of the block ran"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -115,7 +115,7 @@ def _segment_durations_s(segments, accel_m_s2=0.4) -> float:
 
 
 def test_patrol_hand_timing_is_the_segment_rule():
-    assert PATROL_HAND_DURATION_S == pytest.approx(1562.8439484126984, rel=1e-15)
+    assert pytest.approx(1562.8439484126984, rel=1e-15) == PATROL_HAND_DURATION_S
     assert _segment_durations_s(_patrol_segments()) == pytest.approx(PATROL_HAND_DURATION_S, rel=1e-14)
 
 
@@ -136,7 +136,7 @@ def test_patrol_duration_distance_and_closed_loop():
 def test_eod_histogram_is_stated_and_mostly_slow():
     h = EOD_PAPER_HISTOGRAM
     assert math.fsum(h.percents) + h.standstill_percent == pytest.approx(100.0)
-    slow = h.standstill_percent + sum(p for p, hi in zip(h.percents, h.bin_edges_m_s[1:]) if hi <= 0.5)
+    slow = h.standstill_percent + sum(p for p, hi in zip(h.percents, h.bin_edges_m_s[1:], strict=False) if hi <= 0.5)
     assert slow > 50, "the majority of the mission at rest or moving slowly"
     assert h.bin_edges_m_s[0] == 0 and h.bin_edges_m_s[-1] <= 2.5
     assert "Assumed" in h.note

@@ -14,7 +14,7 @@ from conftest import SKIP_NO_BOREALTC  # noqa: E402  (one skip wording for absen
 def with_options(args, change):
     """``args`` with each option of ``change`` (pairs) replaced, or appended when absent."""
     args = list(args)
-    for option, value in zip(change[::2], change[1::2]):
+    for option, value in zip(change[::2], change[1::2], strict=False):
         if option in args:
             args[args.index(option) + 1] = value
         else:

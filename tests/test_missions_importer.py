@@ -16,6 +16,7 @@ from models.terrain import TERRAINS
 
 BOREALTC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "borealtc"
 from conftest import SKIP_NO_BOREALTC  # noqa: E402  (one skip wording for absent test data)
+
 LOGS = sorted(BOREALTC.glob("*.csv")) if BOREALTC.is_dir() else []
 
 
@@ -142,7 +143,7 @@ def test_reversing_by_magnitude_passes_through_zero(tmp_path):
 def test_turning_on_the_spot_is_detected_and_reported(tmp_path):
     left = [0.3, 0.3, 0.3, 0.3, 0.5, 0.3]
     right = [0.3, -0.3, -0.3, -0.3, -0.1, 0.3]  # the 5th: mean 0.2 > 0.25 * 0.5, a wide turn
-    p = write_log(tmp_path, ["time", "velL", "velR"], [(k * 0.5, a, b) for k, (a, b) in enumerate(zip(left, right))])
+    p = write_log(tmp_path, ["time", "velL", "velR"], [(k * 0.5, a, b) for k, (a, b) in enumerate(zip(left, right, strict=True))])
     m, r = import_log(p, "time", ["velL", "velR"], terrain="asphalt")
     assert (r.turn_episodes, r.turn_samples, r.turn_s) == (1, 3, 1.5)
     assert m.speed_m_s.tolist() == pytest.approx([0.3, 0, 0, 0, 0.2, 0.3]), "mean of the sides"

@@ -119,15 +119,15 @@ def log_topics(path):
     Odometry, TwistStamped and Twist; the wheel rates velL/R, velR/R as JointState."""
     t, left, right = read_log(path)
     stamps = [EPOCH_NS + round(x * 1e9) for x in t]
-    mean = [(a + b) / 2 for a, b in zip(left, right)]
+    mean = [(a + b) / 2 for a, b in zip(left, right, strict=True)]
     late = [s + LATENCY_NS for s in stamps]
     return {
-        "/odom": ("nav_msgs/msg/Odometry", list(zip(late, stamps, mean))),
-        "/vel": ("geometry_msgs/msg/TwistStamped", list(zip(late, stamps, mean))),
-        "/cmd_vel": ("geometry_msgs/msg/Twist", list(zip(stamps, stamps, mean))),  # receive time only
+        "/odom": ("nav_msgs/msg/Odometry", list(zip(late, stamps, mean, strict=True))),
+        "/vel": ("geometry_msgs/msg/TwistStamped", list(zip(late, stamps, mean, strict=True))),
+        "/cmd_vel": ("geometry_msgs/msg/Twist", list(zip(stamps, stamps, mean, strict=True))),  # receive time only
         "/joint_states": ("sensor_msgs/msg/JointState",
                           [(r, s, (JOINTS, (a / WHEEL_RADIUS_M, b / WHEEL_RADIUS_M, 99.0)))
-                           for r, s, a, b in zip(late, stamps, left, right)]),
+                           for r, s, a, b in zip(late, stamps, left, right, strict=True)]),
         "/chatter": ("std_msgs/msg/String", [(late[0], 0, "hello")]),
     }
 
@@ -225,7 +225,7 @@ def test_topics_lists_types_counts_durations_and_importable(bags, capsys):
 # ------------------------------------------------------------------- small hand-made bags
 def simple_topic(times_s, speeds, msgtype="nav_msgs/msg/Odometry"):
     stamps = [EPOCH_NS + round(x * 1e9) for x in times_s]
-    return {"/odom": (msgtype, [(k, s, v) for k, (s, v) in enumerate(zip(stamps, speeds))])}
+    return {"/odom": (msgtype, [(k, s, v) for k, (s, v) in enumerate(zip(stamps, speeds, strict=True))])}
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -234,7 +234,7 @@ def test_hand_made_bag_speeds_and_gap_rules(tmp_path, kind):
     times = [0, 1, 2, 102, 103, 104]
     speeds = [1, 1, 1, -2, -2, -2]
     bag = write_bag(tmp_path / "run", kind, {"/odom": ("nav_msgs/msg/Odometry", [
-        (EPOCH_NS + k, EPOCH_NS + round(t * 1e9), v) for k, (t, v) in enumerate(zip(times, speeds))])})
+        (EPOCH_NS + k, EPOCH_NS + round(t * 1e9), v) for k, (t, v) in enumerate(zip(times, speeds, strict=True))])})
     with pytest.raises(InputError, match=r"topic /odom, message 3 \(from 0\): a gap of 100 s since the previous "
                                          r"sample, longer than --max-gap-s 5 s"):
         import_bag(bag, "/odom", "asphalt")
@@ -331,7 +331,7 @@ def test_bad_bags_exit_2_with_one_line_and_write_nothing(bad_bags, tmp_path, cap
     outdir = tmp_path / "out"
     outdir.mkdir()
     args = ["mission", "import", str(bag), "--topic", topic, "--terrain", "asphalt", "--out", str(outdir / "m.csv")]
-    for option, value in zip(extra[::2], extra[1::2]):
+    for option, value in zip(extra[::2], extra[1::2], strict=False):
         if option in args:
             args[args.index(option) + 1] = value
         else:

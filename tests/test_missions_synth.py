@@ -60,7 +60,7 @@ def test_several_terrains_are_drawn_per_dwell_and_stops_keep_theirs():
                    terrain=["asphalt", "grass", "Dirt"])
     assert set(m.terrains_used) == {"asphalt", "grass", "dirt"}
     segs = m.segment_plan.segments
-    for before, seg in zip(segs, segs[1:]):
+    for before, seg in zip(segs, segs[1:], strict=False):
         if seg.speed_m_s == 0:
             assert seg.terrain == before.terrain, "a stop keeps the terrain it stopped on"
 

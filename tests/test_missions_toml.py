@@ -238,7 +238,7 @@ def plans(draw):
     n = draw(st.integers(1, 6))
     speeds = draw(st.lists(st.floats(0, 3, allow_nan=False), min_size=n, max_size=n))
     segments, prev = [], speeds[0]
-    for i, v in enumerate(speeds):
+    for v in speeds:
         ramp = 0.0 if v == prev else (abs(v - prev) / accel if accel else dt)
         terrain = draw(st.sampled_from(sorted(TERRAINS)))
         grade = draw(st.floats(-10, 10, allow_nan=False))
@@ -282,7 +282,7 @@ def test_segment_distances_and_durations_add_up(plan):
     m = plan.to_mission("a")
     assert m.duration_s == pytest.approx(sum(t.duration_s for t in plan.timings), rel=1e-12)
     assert m.distance_m == pytest.approx(plan.distance_m, rel=1e-9, abs=1e-9)
-    for seg, tm in zip(plan.segments, plan.timings):
+    for seg, tm in zip(plan.segments, plan.timings, strict=True):
         if seg.distance_m is not None:
             assert tm.distance_m == seg.distance_m, "a distance segment covers exactly its distance"
     assert np.diff(m.time_s).max() <= 1.5 * plan.sample_period_s * (1 + 1e-12), "documented interval bound"

@@ -118,7 +118,7 @@ def test_sizing_reports_its_iterations(paper_direct):
 
 def test_each_iteration_feeds_the_next(paper_direct):
     it = paper_direct.sizing.iterations
-    for prev, nxt in zip(it[:-1], it[1:]):
+    for prev, nxt in zip(it[:-1], it[1:], strict=True):
         m = prev.robot_mass_kg
         p_move = m * (1.18 * 2.5 + 0.15) + 0.01268 * m * 2.5**2.06
         expected = p_move / (2 * (0.93 - 0.06 * math.log(prev.fixed_gear_ratio)))

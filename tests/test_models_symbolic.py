@@ -82,7 +82,7 @@ MOTOR_BOUNDS = [(0.02, 0.06), (0.5, 2.0), (0.05, 0.5), (500, 900)]
 MOTOR_CASES = {
     # symbolic torque, speed and motor constants
     **{f"operating_point.{key}": (
-        (lambda key: lambda t, w, k, i0, ra, w0: M.operating_point(t, w, _motor(k, i0, ra, w0))[key])(key),
+        (lambda key: lambda t, w, k, i0, ra, w0: M.operating_point(t, w, _motor(k, i0, ra, w0))[key])(key),  # noqa: B023  (bound by the outer lambda)
         [(0.0, 3.0), (0.0, 800.0), *MOTOR_BOUNDS])
        for key in ("current_A", "voltage_V", "input_power_W", "output_power_W", "efficiency")},
     "shunt_resistance_ohm": (lambda k, i0, ra, w0: M.shunt_resistance_ohm(_motor(k, i0, ra, w0)), MOTOR_BOUNDS),
@@ -138,7 +138,7 @@ def test_powertrain_operating_point_sx_equals_numeric(paper_robots, which, terra
                 float(rng.uniform(-15, 15)), float(rng.uniform(-0.5, 0.5)))
         sym = f(*args)
         num = PT.operating_point(cfg, TERRAINS[terrain], *args)
-        bad += [(k, args) for k, s in zip(OP_KEYS, sym) if not close(s, num[k])]
+        bad += [(k, args) for k, s in zip(OP_KEYS, sym, strict=True) if not close(s, num[k])]
     assert bad == [], f"powertrain.operating_point: SX and float differ at {bad[:3]}"
 
 
@@ -152,5 +152,5 @@ def test_powertrain_sx_at_standstill_and_the_thresholds(paper_robots, which):
     bad = []
     for s in speeds:
         num = PT.operating_point(cfg, TERRAINS["asphalt"], s, 1.0)
-        bad += [(k, s) for k, val in zip(OP_KEYS, f(s)) if not close(val, num[k])]
+        bad += [(k, s) for k, val in zip(OP_KEYS, f(s), strict=True) if not close(val, num[k])]
     assert bad == [], f"SX and float differ at the special speeds: {bad}"

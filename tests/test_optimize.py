@@ -11,13 +11,13 @@ from scipy.optimize import brentq
 
 from models.design import resolve
 from models.terrain import TERRAINS
-from ocp.studies import optimize as D
 from ocp import quasi_static as QS
 from ocp.cli import main
 from ocp.collocation import collocation_scheme
 from ocp.evaluate import evaluate
 from ocp.plan import plan
 from ocp.problem import MissionData, point_data
+from ocp.studies import optimize as D
 
 MISSION = """time_s,speed_m_s,terrain,grade_percent
 0,0.0,asphalt,0

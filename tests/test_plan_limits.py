@@ -22,7 +22,7 @@ V_MAX = 28.8   # the paper's motor voltage limit (Table III), V
 
 
 def write_csv(path: Path, t, v) -> Path:
-    path.write_text("time_s,speed_m_s\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(t, v)))
+    path.write_text("time_s,speed_m_s\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(t, v, strict=True)))
     return path
 
 

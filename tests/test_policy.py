@@ -203,7 +203,7 @@ def test_slew_never_exceeds_the_rate_nor_passes_the_target():
     tgt = rng.uniform(0.57, 2.0, 5000)
     dt = rng.uniform(1e-4, 1.0, 5000)
     tau = rng.choice([0.0, 0.2], 5000)
-    out = np.array([pol.slew(a, b, c, t) for a, b, c, t in zip(r, tgt, dt, tau)])
+    out = np.array([pol.slew(a, b, c, t) for a, b, c, t in zip(r, tgt, dt, tau, strict=True)])
     assert np.all(np.abs(out - r) <= 0.3 * dt * (1 + 1e-12))
     assert np.all((out - r) * (tgt - out) >= -1e-15)  # moves toward the target, never past it
 

@@ -56,7 +56,7 @@ def test_interpolation_agrees_at_10000_random_points(built):
     rng = np.random.default_rng(7)
     v = _f32(rng.uniform(-0.5, pol.speeds_m_s[-1] * 1.1, 10_000))   # some outside the grid
     f = _f32(rng.uniform(pol.forces_N[0] * 1.5, pol.forces_N[-1] * 1.1, 10_000))
-    rows = _run(d / "h", [f"r {float(a)!r} {float(b)!r} 0\n" for a, b in zip(v, f)])
+    rows = _run(d / "h", [f"r {float(a)!r} {float(b)!r} 0\n" for a, b in zip(v, f, strict=True)])
     rc = np.array([float(r[0]) for r in rows])
     dc = np.array([r[1] == "1" for r in rows])
     rp = pol.ratio_at(v, f)
@@ -73,10 +73,10 @@ def test_slew_agrees_over_a_10000_step_sequence(built):
     t = np.cumsum(dt)
     v = _f32(np.clip(2.0 + 1.8 * np.sin(t / 7.0), 0.0, None))
     f = _f32(300.0 + 500.0 * np.sin(t / 3.0) + rng.normal(0, 30, t.size))
-    rows = _run(d / "h", [f"s {float(a)!r} {float(b)!r} {float(c)!r}\n" for a, b, c in zip(v, f, dt)])
+    rows = _run(d / "h", [f"s {float(a)!r} {float(b)!r} {float(c)!r}\n" for a, b, c in zip(v, f, dt, strict=True)])
     rc = np.array([float(r[0]) for r in rows])
     r, rp = 1.0, []
-    for a, b, c in zip(v, f, dt):
+    for a, b, c in zip(v, f, dt, strict=True):
         r = float(pol.slew(r, pol.ratio_at(a, b), c))
         rp.append(r)
     rp = np.array(rp)

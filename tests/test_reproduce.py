@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from ocp import quasi_static as Q
+from ocp.cli import main
 from ocp.studies import claims as RC
 from ocp.studies import reproduce as R
-from ocp.cli import main
 
 REQUIRED_IDS = [
     "table3.no_load_speed_rad_s", "table3.no_load_current_A", "table3.armature_resistance_ohm",
@@ -276,7 +276,7 @@ def test_claim_registry_is_extensible():
     assert RC.judge(spec, None) == "pending" and RC.judge(spec, math.nan) == "fail"
     with pytest.raises(ValueError):
         RC.claim("table3.fixed_gear_ratio", 27.0, "1", 0.05)(lambda st: (27.0, ""))
-    assert RC.CLAIMS == specs
+    assert specs == RC.CLAIMS
 
 
 def test_vectorised_edge_search_finds_a_known_edge():

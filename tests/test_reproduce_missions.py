@@ -13,16 +13,16 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq, minimize_scalar
+from test_reproduce import REQUIRED_IDS  # noqa: E402  (the INTERFACE.md claim ids, listed once)
 
 from models.design import resolve
 from models.errors import InputError
 from models.params import paper_preset
 from models.terrain import terrain_by_name
-from ocp.studies import effective as E
 from ocp.studies import claims as RC
+from ocp.studies import effective as E
 from ocp.studies import reproduce as R
 
-from test_reproduce import REQUIRED_IDS  # noqa: E402  (the INTERFACE.md claim ids, listed once)
 EXTRA_IDS = ["sec5.effective_efficiency_gain_percent", "fig7.crossover_speed_m_s"]
 
 # Paper inputs, written out for the hand computations.
@@ -208,7 +208,7 @@ def test_section5_direct_by_hand_over_the_assumed_histogram(claims, configs):
     h = missions.EOD_PAPER_HISTOGRAM
     robot = robot_of(configs["direct"])
     e = h.bin_edges_m_s
-    expected = sum(p / 100.0 * bin_mean(robot, a, b, False) for a, b, p in zip(e, e[1:], h.percents))
+    expected = sum(p / 100.0 * bin_mean(robot, a, b, False) for a, b, p in zip(e, e[1:], h.percents, strict=False))
     assert claims["sec5.effective_efficiency_direct"]["computed"] == pytest.approx(expected, rel=1e-5)
 
 
@@ -221,7 +221,7 @@ def test_section5_assumption_states_the_histogram(claims):
         assert "eod-paper" in text and "by construction" in text
         assert f"standstill {h.standstill_percent:g} %" in text
         e = h.bin_edges_m_s
-        for a, b, p in zip(e, e[1:], h.percents):
+        for a, b, p in zip(e, e[1:], h.percents, strict=False):
             assert f"{a:g}-{b:g} m/s {p:g} %" in text
     d, c = (claims[f"sec5.effective_efficiency_{k}"]["computed"] for k in ("direct", "cvt"))
     assert c > d  # the CVT wins where the mission spends its time, at low speed

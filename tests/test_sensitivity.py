@@ -64,7 +64,7 @@ def test_accessory_sensitivity_by_hand(solved):
 
 def test_cli_sensitivity_json(tmp_path):
     m = tmp_path / "m.csv"
-    m.write_text("time_s,speed_m_s\n" + "".join(f"{t!r},{v!r}\n" for t, v in zip(T.tolist(), V.tolist())))
+    m.write_text("time_s,speed_m_s\n" + "".join(f"{t!r},{v!r}\n" for t, v in zip(T.tolist(), V.tolist(), strict=True)))
     js = tmp_path / "s.json"
     assert main(["sensitivity", str(m), "--json", str(js), "--quiet"]) == 0
     data = json.loads(js.read_text())
@@ -73,6 +73,7 @@ def test_cli_sensitivity_json(tmp_path):
     assert all("." in k for k in data["sensitivities"])
     # every parameter of the schema is listed; those that cannot be differentiated are null
     from dataclasses import fields
+
     from models.params import SECTIONS
     names = {f"{sec}.{f.name}" for sec, cls in SECTIONS.items() for f in fields(cls)}
     assert set(data["sensitivities"]) == names

@@ -15,8 +15,8 @@ import pytest
 import ocp.plan
 from models.errors import InputError
 from models.params import paper_preset
-from ocp.studies import sweep as S
 from ocp.cli import main
+from ocp.studies import sweep as S
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -40,7 +40,7 @@ def write_mission(path: Path) -> Path:
     """90 s at 1 s: a ramp to 1.2 m/s, a cruise, a slow-down to a crawl."""
     t = np.arange(0.0, 91.0)
     v = np.interp(t, [0, 10, 40, 50, 90], [0, 1.2, 1.2, 0.2, 0.2])
-    path.write_text("time_s,speed_m_s\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, v)))
+    path.write_text("time_s,speed_m_s\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, v, strict=True)))
     return path
 
 
@@ -177,7 +177,7 @@ def test_outputs_and_counts(serial):
     assert meta["timing"]["wall_s"] >= meta["timing"]["sum_case_run_s"] > 0
     assert (out / "saving.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the mass the CVTs add is what the case set: two CVTs of cvt.mass_kg each
-    for rec, (mass, _) in zip(result.records, GRID):
+    for rec, (mass, _) in zip(result.records, GRID, strict=True):
         assert rec["plan"]["cvt"]["mass_kg"] - rec["plan"]["direct"]["mass_kg"] == pytest.approx(2 * mass)
 
 

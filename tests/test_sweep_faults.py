@@ -13,14 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_sweep import CONFIG, energies, lines_of, make_project
 
 import ocp.solve
 from models.errors import InputError
-from ocp.studies import sweep as S
 from ocp import sweep_command
-from ocp.studies import sweep_config
 from ocp.cli import main
-from test_sweep import CONFIG, energies, lines_of, make_project
+from ocp.studies import sweep as S
+from ocp.studies import sweep_config
 
 OUTPUT_SET = ("summary.csv", "sweep.json", "saving.png")
 

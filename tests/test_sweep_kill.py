@@ -31,7 +31,7 @@ def project(folder: Path, duration_s: int, masses: list, bases: list) -> Path:
     v = 1.0 + 0.8 * np.sin(t / 7.0) * np.sin(t / 31.0)
     v[0] = 0.0
     (folder / "m.csv").write_text("time_s,speed_m_s\n" + "".join(f"{float(a)!r},{float(b)!r}\n"
-                                                               for a, b in zip(t, v)))
+                                                               for a, b in zip(t, v, strict=True)))
     (folder / "sweep.toml").write_text(f'out = "out"\nmissions = ["m.csv"]\n[grid]\n"cvt.mass_kg" = {masses}\n'
                                        f'"robot.base_mass_kg" = {bases}\n[options]\ndegree = 2\n')
     return folder / "sweep.toml"
@@ -41,8 +41,8 @@ def short(folder: Path) -> Path:  # 6 cases of about 0.6 s
     return project(folder, 600, [2.0, 3.8, 5.0], [80.0, 100.0])
 
 
-def long(folder: Path) -> Path:   # 2 cases of about 2.5 s, half of it in IPOPT
-    return project(folder, 3000, [2.0, 3.8], [100.0])
+def long(folder: Path) -> Path:   # 2 cases of a few seconds each, half of it in IPOPT
+    return project(folder, 6000, [2.0, 3.8], [100.0])
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,9 @@ def clean(tmp_path_factory):
     out = {}
     for name, make in (("short", short), ("long", long)):
         cfg = make(tmp_path_factory.mktemp(f"clean-{name}"))
+        t0 = time.monotonic()
         out[name] = {r["id"]: r for r in S.run_sweep(cfg).records}
+        out[f"{name} case s"] = (time.monotonic() - t0) / len(out[name])  # this machine's pace, now
     return out
 
 
@@ -182,7 +184,7 @@ def test_killed_during_a_solve(tmp_path, clean, sig, code):
     results = tmp_path / "out" / "results.jsonl"
     proc = start(cfg)
     wait_for(lambda: whole_lines(results) >= 1, proc)
-    time.sleep(1.5)
+    time.sleep(0.5 * clean["long case s"])  # the middle of the second case, at this machine's pace
     family = descendants(proc.pid)
     os.kill(proc.pid, sig)
     err = proc.communicate(timeout=60)[1].decode()

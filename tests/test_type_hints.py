@@ -20,9 +20,9 @@ def _public_functions(tree: ast.Module):
         for node in body:
             if isinstance(node, ast.ClassDef):
                 yield from walk(node.body, f"{prefix}{node.name}.", public and not node.name.startswith("_"))
-            elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and public:
-                if not node.name.startswith("_") or node.name in ("__init__", "__call__"):
-                    yield f"{prefix}{node.name}", node
+            elif (isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and public
+                  and (not node.name.startswith("_") or node.name in ("__init__", "__call__"))):
+                yield f"{prefix}{node.name}", node
     yield from walk(tree.body, "", True)
 
 

@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from missions import Mission, load_mission, parse_csv, parse_toml, synthesize
-from missions.importer import log_to_mission
 from missions._table import read_table
+from missions.importer import log_to_mission
 from missions.mission import MAX_ABS_TIME_S, MAX_SPEED_M_S
 from models.errors import InputError
 from ocp.cli import main
@@ -168,7 +168,7 @@ cell_numbers = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
 @settings(max_examples=300, deadline=None)
 def test_any_csv_numbers_give_a_mission_or_an_input_error(times, speeds):
     n = min(len(times), len(speeds))
-    text = "time_s,speed_m_s\n" + "".join(f"{t!r},{v!r}\n" for t, v in zip(times[:n], speeds[:n]))
+    text = "time_s,speed_m_s\n" + "".join(f"{t!r},{v!r}\n" for t, v in zip(times[:n], speeds[:n], strict=True))
     try:
         m = parse_csv(text, "f.csv")
     except InputError as e:

@@ -182,9 +182,8 @@ def test_output_set_refuses_two_options_naming_one_file(place):
 def test_output_set_writes_only_what_was_registered(place):
     outputs = OutputSet()
     outputs.file("a.json", "--json")
-    with pytest.raises(ValueError, match="not one of the outputs"):
-        with outputs.writing() as w:
-            w.text("b.json", "{}")
+    with pytest.raises(ValueError, match="not one of the outputs"), outputs.writing() as w:
+        w.text("b.json", "{}")
     assert files(place) == ["afile", "out"]
 
 
@@ -212,11 +211,10 @@ def test_output_set_after_an_error_leaves_no_trace(place):
     outputs = OutputSet()
     out = outputs.folder("a/b/res", "--out", ("x.txt",))
     single = outputs.file("out/y.txt", "--json")
-    with pytest.raises(RuntimeError, match="boom"):
-        with outputs.writing() as w:
-            w.text(single, "y\n")
-            w.text(out / "x.txt", "x\n")
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError, match="boom"), outputs.writing() as w:
+        w.text(single, "y\n")
+        w.text(out / "x.txt", "x\n")
+        raise RuntimeError("boom")
     assert files(place) == ["afile", "out"], "no file, no staging folder, no folder made on the way"
 
 

@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 from models.errors import InfeasibleError
 from models.params import Parameters
@@ -211,8 +212,8 @@ def _no_direct(what: str, unit: str, start: float, lo: float, hi: float, res) ->
                      reason)
 
 
-def break_even_cvt_mass_kg(mission: "Mission", params: Parameters, options: "PlanOptions | None" = None, *,
-                           base: "PlanResult | None" = None, rtol: float = 1e-4,
+def break_even_cvt_mass_kg(mission: Mission, params: Parameters, options: PlanOptions | None = None, *,
+                           base: PlanResult | None = None, rtol: float = 1e-4,
                            hi_kg: float = MASS_RANGE_KG[1]) -> BreakEven:
     """The mass of one CVT (``cvt.mass_kg``) at which the CVT robot's optimal battery energy
     equals direct drive's on ``mission``; the CVT robot re-planned at each trial mass.
@@ -235,8 +236,8 @@ def break_even_cvt_mass_kg(mission: "Mission", params: Parameters, options: "Pla
                            first_step=max(0.5 * x0, 1.0))
 
 
-def break_even_cvt_efficiency(mission: "Mission", params: Parameters, options: "PlanOptions | None" = None, *,
-                              base: "PlanResult | None" = None,
+def break_even_cvt_efficiency(mission: Mission, params: Parameters, options: PlanOptions | None = None, *,
+                              base: PlanResult | None = None,
                               rtol: float = 1e-4) -> BreakEven:
     """The constant CVT efficiency (``cvt.efficiency_model = "constant"``, ``cvt.efficiency``)
     at which the CVT robot's optimal battery energy equals direct drive's on ``mission``.

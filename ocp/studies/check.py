@@ -105,10 +105,10 @@ from pathlib import Path
 import numpy as np
 
 from missions.mission import GRADE_ALLOWED, MAX_ABS_GRADE_PERCENT, MAX_SPEED_M_S, SPEED_ALLOWED
-from models.params import read_toml
 from models import params as P
 from models.design import Configuration, resolve
 from models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
+from models.params import read_toml
 from models.terrain import Terrain, terrain_by_name
 
 from .. import quasi_static as QS

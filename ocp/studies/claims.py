@@ -19,8 +19,19 @@ import numpy as np
 from models.errors import InfeasibleError
 
 from . import effective as EF
-from .reproduce import (batteries_removed, EOD_MISSION, FIG5_PAPER_PERCENT, LOW_SPEED_REFERENCE_M_S, PEAK_BAND_EFFICIENCY,
-                        RATIO_EXACT_TOL, REMOVAL_RULE, REMOVAL_RULES, REMOVAL_TEXT, SHARE_GRID_POINTS, Study)
+from .reproduce import (
+    EOD_MISSION,
+    FIG5_PAPER_PERCENT,
+    LOW_SPEED_REFERENCE_M_S,
+    PEAK_BAND_EFFICIENCY,
+    RATIO_EXACT_TOL,
+    REMOVAL_RULE,
+    REMOVAL_RULES,
+    REMOVAL_TEXT,
+    SHARE_GRID_POINTS,
+    Study,
+    batteries_removed,
+)
 
 
 def _fmt(x, digits: int = 4, fixed: bool = False) -> str:
@@ -231,7 +242,7 @@ def _plateau(study: Study):
 
 def _histogram_text(h) -> str:
     e = h.bin_edges_m_s
-    bins = ", ".join(f"{a:g}-{b:g} m/s {p:g} %" for a, b, p in zip(e, e[1:], h.percents))
+    bins = ", ".join(f"{a:g}-{b:g} m/s {p:g} %" for a, b, p in zip(e, e[1:], h.percents, strict=False))
     return f"standstill {h.standstill_percent:g} %, {bins}"
 
 
@@ -344,5 +355,5 @@ def _added_mass_crossover(study: Study):
             {"crossovers_m_s": a.power_crossovers_m_s, "efficiency_crossover_m_s": a.crossover_m_s,
              "mass_kg": {"direct": d.mass_kg, "cvt": c.mass_kg},
              "required_power_W": {"direct": d.sizing.required_power_W, "cvt": c.sizing.required_power_W},
-             "top_speed_m_s": dict(zip(("direct", "cvt"), a.top_speeds_m_s))})
+             "top_speed_m_s": dict(zip(("direct", "cvt"), a.top_speeds_m_s, strict=True))})
 

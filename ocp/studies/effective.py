@@ -126,7 +126,7 @@ def effective_efficiency(cfg: Configuration, terrain: Terrain, bin_edges_m_s: Se
     """Eq. (27) for one robot on one terrain (steady, level driving in every bin)."""
     edges, shares, s0 = _check(bin_edges_m_s, time_shares, standstill_share)
     bins = []
-    for lo, hi, share in zip(edges[:-1], edges[1:], shares):
+    for lo, hi, share in zip(edges[:-1], edges[1:], shares, strict=True):
         mean, drivable = bin_mean_efficiency(cfg, terrain, float(lo), float(hi), points_per_bin)
         bins.append(BinEfficiency(float(lo), float(hi), float(share), mean, drivable))
     eta_o = math.fsum(b.contribution for b in bins)  # standstill adds s0 * 0

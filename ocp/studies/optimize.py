@@ -48,8 +48,8 @@ import math
 import os
 import time
 import types
-from dataclasses import dataclass, field
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -66,11 +66,11 @@ from models.design import resolve
 from models.errors import InfeasibleError, InputError, reject_unknown_keys, suggest
 from models.params import read_toml
 
-from . import check as CK
 from ..collocation import Layout, RowLayout, collocation_scheme
 from ..plan import PlanOptions
 from ..problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W
 from ..transcription import _scatter
+from . import check as CK
 
 if TYPE_CHECKING:
     from models._backend import Value
@@ -421,7 +421,7 @@ class CoDesign:
         f = 0
         self.energy_exprs = []
         rate_lim = cfg.cvt.max_ratio_rate_per_s
-        for k, (e, md, pts, n) in enumerate(self.missions):
+        for k, (_e, _md, _pts, n) in enumerate(self.missions):
             Q = param(f"q{k}", (1 + 4 * d) * n)
             Qm = ca.reshape(Q, 1 + 4 * d, n)
             ipk = ca.reshape(blk(f"current{k}"), d, n)
@@ -492,7 +492,7 @@ class CoDesign:
         self.nlp = {"x": x, "p": p, "f": f, "g": self.g}
         block_rows = {nm for nm in gl.names if nm.startswith(("path", "rate"))}
         g_rest = ca.vertcat(*[ca.MX(int(gp.numel()), 1) if nm in block_rows else gp
-                              for nm, gp in zip(gl.names, gparts)])
+                              for nm, gp in zip(gl.names, gparts, strict=True)])
         functions = self._derivative_functions(x, p, f, f_rest, self.g, g_rest, block_maps)
         self.energy_fn = ca.Function("energies", [x, p], self.energy_exprs)
         self.solver = ca.nlpsol("codesign", "ipopt", self.nlp, {
@@ -569,8 +569,8 @@ class CoDesign:
         dv = {v.key: v for v in self.cfgd.design[self.robot] if v.key in SMOOTH_KEYS}
         cur = [self.cfg.fixed_gear_ratio, self.cfg.cvt.ratio_min, self.cfg.cvt.ratio_max]
         keys = list(SMOOTH_KEYS)
-        dlo = np.array([dv[k].min if k in dv else c for k, c in zip(keys, cur)])
-        dhi = np.array([dv[k].max if k in dv else c for k, c in zip(keys, cur)])
+        dlo = np.array([dv[k].min if k in dv else c for k, c in zip(keys, cur, strict=True)])
+        dhi = np.array([dv[k].max if k in dv else c for k, c in zip(keys, cur, strict=True)])
         g0 = np.clip(cur, dlo, dhi)
         for k in keys:
             if k in self.smooth:
@@ -583,7 +583,7 @@ class CoDesign:
         lb = {"design": dlo[:, None], "mass": self.params.robot.base_mass_kg + cvt_total}
         ub = {"design": dhi[:, None], "mass": np.inf}
         x0 = {"design": g0[:, None], "mass": self.cfg.mass_kg}
-        for k, (e, md, pts, n) in enumerate(self.missions):
+        for k, (_e, _md, pts, _n) in enumerate(self.missions):
             if self.has_cvt:
                 lb[f"ratio{k}"], ub[f"ratio{k}"] = rmin_all, rmax_all
                 lb[f"logmag{k}"], ub[f"logmag{k}"] = 0.0, logb
@@ -621,7 +621,7 @@ class CoDesign:
         sp = self.lay.split(xs)
         Es = [float(e) for e in self.energy_fn.call([xs, p])]
         mass = float(sp["mass"][0, 0])
-        mean_power = sum(e.weight * E / md.duration_s for (e, md, pts, n), E in zip(self.missions, Es))
+        mean_power = sum(e.weight * E / md.duration_s for (e, md, pts, n), E in zip(self.missions, Es, strict=True))
         kind = self.cfgd.objective
         scale = {"energy": power_scale_W, "mass": max(self.cfg.mass_kg, 1.0)}.get(kind, power_scale_W)
         if kind == "endurance":   # W less -> h more: d(E_nom / P) = E_nom dP / P^2
@@ -719,7 +719,7 @@ def _infeasible_message(cfgd: DesignConfig, robot: str, params: P.Parameters, in
     best: dict = {}
     static = [r for r in reqs if not r.quantity.mission]
     for combo in (np.array(np.meshgrid(*grids)).reshape(len(dv), -1).T if dv else [()]):
-        vals = {v.key: float(c) for v, c in zip(dv, combo)}
+        vals = {v.key: float(c) for v, c in zip(dv, combo, strict=True)}
         try:
             p = params.with_values(vals)
             confs = resolve(p)
@@ -792,7 +792,7 @@ def optimize_robot(cfgd: DesignConfig, robot: str, progress: Progress = _quiet,
             continue
         sign = -1.0 if kind == "endurance" else 1.0
 
-        def f(v, count=count):
+        def f(v, count=count, sign=sign):
             o = run(count, v)
             return np.inf if o is None else sign * o
         minimize_scalar(f, bounds=(speed.min, speed.max), method="bounded",

@@ -23,9 +23,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import brentq
@@ -36,8 +37,8 @@ from models.errors import ConvergenceError, InfeasibleError, InputError
 from models.params import EFFICIENCY_POINTS, POWER_BASES, BatteryParams, Parameters
 from models.terrain import TERRAINS, Terrain, terrain_by_name
 
-from . import effective as EF
 from .. import quasi_static as Q
+from . import effective as EF
 
 if TYPE_CHECKING:
     from missions.mission import Mission
@@ -526,7 +527,7 @@ class Study:
 
     # -- Figs. 6-7: added mass ---------------------------------------------------
     @cached_property
-    def added_mass(self) -> "Study":
+    def added_mass(self) -> Study:
         """The same parameters with the CVT robot re-sized with its CVT mass (eqs. 17-26)."""
         self.log("added mass: re-sizing the CVT robot with its CVT mass (sizing.cvt_motor = resized)")
         return Study(self.params.with_values({"sizing.cvt_motor": "resized"}),

@@ -9,13 +9,22 @@ from collections.abc import Callable
 
 import numpy as np
 
+from models import params as P
 from models.errors import InfeasibleError
 from models.params import Parameters
 
 from . import effective as EF
-from models import params as P
-from .reproduce import (batteries_removed, EOD_MISSION, FIG5_PAPER_PERCENT, LOW_SPEED_REFERENCE_M_S, REMOVAL_RULE, REMOVAL_RULES, REMOVAL_TEXT, Study)
 from .claims import Claim, _fmt, run_claims
+from .reproduce import (
+    EOD_MISSION,
+    FIG5_PAPER_PERCENT,
+    LOW_SPEED_REFERENCE_M_S,
+    REMOVAL_RULE,
+    REMOVAL_RULES,
+    REMOVAL_TEXT,
+    Study,
+    batteries_removed,
+)
 
 
 def _unit(c: Claim) -> str:
@@ -59,7 +68,7 @@ def _mission_sections(study: Study) -> list[str]:
          "| speed bin (m/s) | assumed share (%) | measured in the mission (%) | eta_k direct | eta_k CVT |",
          "|---|---|---|---|---|",
          f"| standstill | {h.standstill_percent:g} | {stand:.2f} | 0 | 0 |"]
-    for k, (bd, bc) in enumerate(zip(eff["direct"].bins, eff["cvt"].bins)):
+    for k, (bd, bc) in enumerate(zip(eff["direct"].bins, eff["cvt"].bins, strict=True)):
         L.append(f"| {bd.lo_m_s:g}–{bd.hi_m_s:g} | {h.percents[k]:g} | {moving[k]:.2f} | "
                  f"{bd.mean_efficiency:.4f} | {bc.mean_efficiency:.4f} |")
     d, c = eff["direct"].effective_efficiency, eff["cvt"].effective_efficiency

@@ -138,18 +138,40 @@ from models.errors import InputError
 # them), sweep_outputs (results.jsonl, the summary set), sweep_guard (signals, the lock).
 # Their public names are this module's.
 from models.params import Parameters  # noqa: F401
+
 from .._io import _clean  # noqa: F401
 from .sweep_config import (  # noqa: F401
-    CONFIG_KEYS, MAX_CASES, OPTION_KEYS, PARAMETER_KEYS, Case, Sweep, _Cases,
-    _label, _show, case_id, load_sweep, mission_digest,
+    CONFIG_KEYS,
+    MAX_CASES,
+    OPTION_KEYS,
+    PARAMETER_KEYS,
+    Case,
+    Sweep,
+    _Cases,
+    _label,
+    _show,
+    case_id,
+    load_sweep,
+    mission_digest,
 )
-from .sweep_guard import LOCK, Interrupted, _FolderLock, _StopSignals, _os_reason, _utc_now  # noqa: F401
+from .sweep_guard import LOCK, Interrupted, _FolderLock, _os_reason, _StopSignals, _utc_now  # noqa: F401
 from .sweep_outputs import (  # noqa: F401
-    FIGURE, FINAL_STATUSES, OUTPUT_SET, RESULTS, SUMMARY, SWEEP_JSON, SweepResult, _LineWriter,
-    _cut_partial_line, _remove_outputs, _write_outputs, read_results, saving_figure, summary_csv,
+    FIGURE,
+    FINAL_STATUSES,
+    OUTPUT_SET,
+    RESULTS,
+    SUMMARY,
+    SWEEP_JSON,
+    SweepResult,
+    _cut_partial_line,
+    _LineWriter,
+    _remove_outputs,
+    _write_outputs,
+    read_results,
+    saving_figure,
+    summary_csv,
 )
 from .sweep_workers import THREAD_ENV, _iterate, _task, run_case, sweep_hints  # noqa: F401
-
 
 DASK_HINT = 'pip install "dask[distributed]"'
 

@@ -174,7 +174,7 @@ def _load_missions(labels: list, base_dir: Path, where: str) -> tuple[dict, dict
     from missions import builtin_names, load_mission
 
     missions, digests = {}, {}
-    for i, label in enumerate(labels):
+    for label in labels:
         if label in missions:
             continue
         path = Path(label)
@@ -365,7 +365,7 @@ def _section_combinations(base: Parameters, grid: dict, w: str) -> dict:
     """
     if "__post_init__" in vars(Parameters):  # pragma: no cover - a cross-section check: every combination
         for combo in itertools.product(*grid.values()):
-            values = dict(zip(grid, combo))
+            values = dict(zip(grid, combo, strict=True))
             _build(base.to_dict(), values, f"{w}[grid] combination "
                    + ", ".join(f"{k} = {_show(v)}" for k, v in values.items()) + ": ")
     by_section: dict = {}
@@ -378,9 +378,9 @@ def _section_combinations(base: Parameters, grid: dict, w: str) -> dict:
         table = {}
         for combo in itertools.product(*(grid[k] for k in keys)):
             try:
-                table[combo] = dataclasses.replace(obj0, **dict(zip(names, combo)))
+                table[combo] = dataclasses.replace(obj0, **dict(zip(names, combo, strict=True)))
             except InputError as e:
-                values = ", ".join(f"{k} = {_show(v)}" for k, v in zip(keys, combo))
+                values = ", ".join(f"{k} = {_show(v)}" for k, v in zip(keys, combo, strict=True))
                 raise InputError(f"{w}[grid] combination {values}: {e}") from None
         out[section] = (tuple(keys), table)
     return out
@@ -453,7 +453,7 @@ class _Cases(Sequence):
         for size in reversed(self._sizes):
             j, r = divmod(j, size)
             idx.append(r)
-        values = {k: self._grid[k][r] for k, r in zip(self._keys, reversed(idx))}
+        values = {k: self._grid[k][r] for k, r in zip(self._keys, reversed(idx), strict=True)}
         return self._grid_case(label, values)
 
     def __iter__(self):
@@ -461,7 +461,7 @@ class _Cases(Sequence):
             if self._n_grid == 0:
                 break
             for combo in itertools.product(*self._grid.values()):
-                yield self._grid_case(label, dict(zip(self._keys, combo)))
+                yield self._grid_case(label, dict(zip(self._keys, combo, strict=True)))
         yield from self._explicit
 
     def _grid_case(self, label: str, values: dict) -> Case:

@@ -20,7 +20,7 @@ from models.errors import InputError
 
 from .._io import to_json_text
 from .sweep_config import Sweep, _coerced, _show
-from .sweep_guard import _StopSignals, _os_reason, _utc_now
+from .sweep_guard import _os_reason, _StopSignals, _utc_now
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -123,7 +123,7 @@ class SweepResult:
     complete: bool
 
     def record(self, cid: str) -> dict | None:
-        return dict(zip((c.id for c in self.sweep.cases), self.records)).get(cid)
+        return dict(zip((c.id for c in self.sweep.cases), self.records, strict=True)).get(cid)
 
     @property
     def counts(self) -> dict:
@@ -139,7 +139,7 @@ class SweepResult:
     def rows(self) -> list[dict]:
         """The summary.csv rows."""
         out = []
-        for case, rec in zip(self.sweep.cases, self.records):
+        for case, rec in zip(self.sweep.cases, self.records, strict=True):
             row = {"case_id": case.id, "mission": case.mission}
             for k in self.sweep.varied:
                 row[k] = _coerced(case.params, k)
@@ -218,7 +218,7 @@ def saving_figure(result: SweepResult) -> Figure | None:
         x = np.array([r[xkey] for r in rs], dtype=float)
         y = np.array([np.nan if r["saving_percent"] is None else r["saving_percent"] for r in rs], dtype=float)
         j = other_combos.index(combo)
-        label = mission + ("" if not others else ", " + ", ".join(f"{k}={_show(v)}" for k, v in zip(others, combo)))
+        label = mission + ("" if not others else ", " + ", ".join(f"{k}={_show(v)}" for k, v in zip(others, combo, strict=True)))
         n_missing = int(np.isnan(y).sum())
         if n_missing:
             label += f" ({n_missing} without a saving)"

@@ -1,0 +1,7 @@
+# pre-commit install   (then ruff runs on every commit, with the rules in pyproject.toml)
+repos:
+  - repo: https://github.com/astral-sh/ruff-pre-commit
+    rev: v0.6.9
+    hooks:
+      - id: ruff
+        args: [--fix]
