@@ -66,6 +66,12 @@ def _add_json(p, what="the results"):
     p.add_argument("--json", metavar="F", help=f"also write {what} as JSON to F ('-': to stdout only)")
 
 
+def _add_mpc(p):
+    p.add_argument("--dt", type=float, default=0.5, metavar="S",
+                   help="the controller's sample grid (s, default 0.5); steps and horizons are multiples of it")
+    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap per solve (default 3000)")
+
+
 def _add_common(p) -> None:
     """--version, -q, -v on a (sub)command parser, unless it has them already."""
     have = p._option_string_actions
@@ -132,6 +138,35 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
     p.set_defaults(handler=_Lazy("ocp.plan_command", "plan_command"))
+
+    p = sub.add_parser("mpc", help="receding-horizon (MPC) ratio control with a speed preview",
+                       description="Run the planner as a receding-horizon controller: every --step-s, "
+                                   "plan the next --horizon-s of the mission from the current ratio and "
+                                   "apply the first step; report its energy against the optimum and the "
+                                   "solve time per step (docs/mpc.md).")
+    p.add_argument("mission", help="mission file (CSV or TOML) or built-in name")
+    _add_params(p)
+    _add_mpc(p)
+    p.add_argument("--horizon-s", type=float, required=True, metavar="H", help="preview horizon (s)")
+    p.add_argument("--step-s", type=float, default=0.5, metavar="S",
+                   help="control step: the part of each plan applied (s, default 0.5)")
+    p.add_argument("--out", default=None, metavar="DIR", help="write mpc.json, schedule.csv and mpc.png here")
+    _add_json(p, "mpc.json")
+    p.set_defaults(handler=_Lazy("ocp.mpc_command", "mpc_command"))
+
+    p = sub.add_parser("preview", help="value of preview: energy against the MPC horizon",
+                       description="Battery energy against the preview horizon (the causal policy, "
+                                   "receding horizons, the full-mission optimum) on missions (docs/mpc.md).")
+    p.add_argument("missions", nargs="+", metavar="MISSION", help="mission files or built-in names")
+    _add_params(p)
+    _add_mpc(p)
+    p.add_argument("--horizons", default="2,5,10,30", metavar="H1,H2,...",
+                   help="horizons in s (default 2,5,10,30)")
+    p.add_argument("--step-s", type=float, default=0.5, metavar="S", help="control step (s, default 0.5)")
+    p.add_argument("--out", default=None, metavar="DIR", help="write preview.json, preview.csv, preview.png here")
+    p.add_argument("--plot", default=None, metavar="PNG", help="also draw the figure to this file")
+    _add_json(p, "the table")
+    p.set_defaults(handler=_Lazy("ocp.mpc_command", "preview_command"))
 
     p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)",
                        description="Sensitivity of the optimal CVT battery energy to every "

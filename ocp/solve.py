@@ -43,6 +43,10 @@ class SolverOptions:
     #: :func:`ocp.transcription.build_nlp` (the default, fastest); "casadi": CasADi
     #: differentiates the mapped graph itself (the reference path, same optimum).
     derivatives: str = "blocks"
+    #: IPOPT starts from the given primal-dual point (``solve``'s ``lam_x0``/``lam_g0``) with
+    #: small bound pushes and a small initial barrier: a re-solve near a known solution
+    #: (the receding horizon of :mod:`ocp.mpc`).
+    warm_start: bool = False
 
 
 @dataclass(frozen=True)
@@ -121,7 +125,13 @@ def ipopt_options(options: SolverOptions) -> dict:
         "fixed_variable_treatment": "make_parameter",
         # an "acceptable" stop must still meet the limits: constraints are scaled to order 1
         "acceptable_constr_viol_tol": 1e-6,
-    }
+    } | (WARM_START_OPTIONS if options.warm_start else {})
+
+
+#: IPOPT options of a warm start (SolverOptions.warm_start).
+WARM_START_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
+                      "warm_start_slack_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
+                      "mu_init": 1e-6}
 
 
 def _solver(tr: Transcription, options: SolverOptions):
@@ -129,7 +139,7 @@ def _solver(tr: Transcription, options: SolverOptions):
     kept with the structure (its numbers are parameters and bounds, passed per call)."""
     st = tr.structure
     key = (options.max_iter, options.tol, options.linear_solver, options.mu_strategy, options.expand,
-           options.progress, options.derivatives)
+           options.progress, options.derivatives, options.warm_start)
     if key in st.solvers:
         return st.solvers[key]
     if options.derivatives not in ("blocks", "casadi"):
@@ -144,7 +154,9 @@ def _solver(tr: Transcription, options: SolverOptions):
     return st.solvers[key]
 
 
-def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
+def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.ndarray | None = None,
+          lam_g0: np.ndarray | None = None) -> SolveOutcome:
+    """Solve ``tr`` from ``x0`` (and, for a warm start, the multipliers ``lam_x0``, ``lam_g0``)."""
     t0 = time.perf_counter()
     solver, cb = _solver(tr, options)
     if cb is not None:  # a reused solver: this mission's scale, counting from zero
@@ -154,7 +166,8 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOut
     if options.progress:
         print(f"  IPOPT: {tr.layout.size} variables, {tr.lbg.size} constraints", file=sys.stderr)
         sys.stderr.flush()
-    sol = solver(x0=x0, p=tr.p, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
+    duals = {k: v for k, v in (("lam_x0", lam_x0), ("lam_g0", lam_g0)) if v is not None}
+    sol = solver(x0=x0, p=tr.p, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg, **duals)
     solve_s = time.perf_counter() - t1
     st = solver.stats()
     status = st.get("return_status", "unknown")

@@ -263,15 +263,20 @@ def clear_cache() -> None:
 
 def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
                energy_scale_J: float, rate_regularisation: float = RATE_REGULARISATION,
-               initial_ratio: float | None = None, reuse: bool = True) -> Transcription:
+               initial_ratio: float | None = None, reuse: bool = True,
+               structure: Nlp | None = None) -> Transcription:
     """The NLP for the collocation points ``pts`` (from :func:`ocp.problem.point_data`).
 
     Objective: energy / energy_scale_J + w * sum_k h_k u_k^2 / T, with T the duration.
+    ``structure``: an NLP already built for this problem and interval count (a receding
+    horizon re-solves one NLP with new numbers, :mod:`ocp.mpc`); not looked up again.
     """
     t0 = time.perf_counter()
     d = scheme.degree
     n = pts.interval_s.size
-    if reuse:
+    if structure is not None:
+        st, built = structure, False
+    elif reuse:
         st, built = cached_nlp(problem, scheme, n)
     else:
         st, built = build_nlp(problem, scheme, n), True

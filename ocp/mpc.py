@@ -1,0 +1,341 @@
+"""Receding-horizon (model-predictive) ratio control with a known speed preview.
+
+A controller on the robot knows the commanded speed only ``horizon_s`` seconds ahead.
+:class:`RecedingHorizon` runs the planner's own problem (:mod:`ocp.problem`, the
+condensed collocation of :mod:`ocp.transcription`) as a controller would:
+
+1. **Grid.**  The mission is resampled on the uniform grid ``k dt_s``
+   (:meth:`missions.Mission.resampled`: speed linear, terrain and grade held; a tail
+   shorter than ``dt_s`` is dropped).  Steps and horizons are whole numbers of grid
+   intervals (``step_s`` and ``horizon_s`` must be multiples of ``dt_s``).  The reference
+   optimum is the planner's full-mission plan on this same grid, so the two are compared
+   on one mission.
+2. **One NLP.**  The horizon's NLP (``horizon_s / dt_s`` intervals, at most the mission's)
+   is built once (:func:`ocp.transcription.cached_nlp`) and its IPOPT solver object
+   created once; every step re-solves it with new parameters (the window's speeds,
+   accelerations, forces, interval lengths) and bounds (the measured ratio fixed through
+   lbx = ubx on the first knot).
+3. **End of the mission.**  Past the mission's end the preview is padded with standstill
+   (speed 0, motors off, ``dt_s`` intervals).  Standstill costs no energy at any ratio and
+   the padded knots are free, so the padding is the same problem as a horizon shrinking to
+   the mission's end, with the same free final ratio as the full-mission plan, and the
+   NLP keeps its size.
+4. **Objective.**  The window's energy plus the planner's rate regularisation with the
+   same weight per second as the full plan (energy scale: the quasi-static bound's mean
+   power times the window's duration).  A horizon covering the whole mission is then the
+   planner's problem itself (tested: same energy within 1e-4).
+5. **Warm start.**  Each step starts from the previous solution shifted by one step
+   (primal and multipliers); the newly previewed tail starts from the planner's own
+   initial guess (the quasi-static ratio made rate-feasible).
+6. **Apply.**  The first ``step_s`` of the window's schedule is applied; the ratio it
+   ends at is the next step's measured ratio (the model is the plant: no disturbance).
+
+The applied schedule (knots of every step's first ``step_s``) is re-evaluated with the
+planner's exact physics (:func:`ocp.evaluate.evaluate`, exact Peukert law), and its
+limits checked: voltage and current (to :data:`ocp.evaluate.LIMIT_REL_TOL`) and the rate
+limit.  The time of every step (parameters, bounds, warm start and IPOPT) is recorded.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from models.errors import InputError
+from models.params import Parameters
+
+from .collocation import collocation_scheme
+from .evaluate import Evaluation, evaluate
+from .plan import PlanOptions, initial_ratio, plan, rate_feasible
+from .problem import MissionData, PointData, RatioProblem
+from .result import PlanResult
+from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
+from .transcription import RATE_REGULARISATION, Transcription, build_nlp, cached_nlp, transcribe
+
+#: Default sample grid of the controller (s).
+DEFAULT_DT_S = 0.5
+#: Most intervals in one horizon (the NLP is re-solved every step).
+MAX_HORIZON_INTERVALS = 20_000
+#: Relative slack of "a multiple of dt" (floating-point input such as 0.3 / 0.1).
+_MULTIPLE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class MpcOptions:
+    """How the receding horizon is transcribed and solved (see the module docstring)."""
+
+    dt_s: float = DEFAULT_DT_S
+    scheme: str = "radau"
+    degree: int = 3
+    rate_regularisation: float = RATE_REGULARISATION
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    #: Warm-start the multipliers as well as the primal point (IPOPT warm_start_init_point).
+    warm_duals: bool = True
+    #: False: build a new NLP and IPOPT solver every step (the benchmark's reference).
+    reuse_nlp: bool = True
+    progress: bool = False
+
+
+def _multiple(value: float, dt: float) -> int | None:
+    """value / dt when it is a whole number (to _MULTIPLE_TOL), else None."""
+    k = round(value / dt)
+    return k if k >= 1 and abs(value - k * dt) <= _MULTIPLE_TOL * max(value, dt) else None
+
+
+def check_horizon(horizon_s, step_s, dt_s) -> tuple[int, int]:
+    """(horizon, step) in grid intervals; InputError naming the value and what is allowed."""
+    for name, v in (("--dt", dt_s), ("--step-s", step_s), ("--horizon-s", horizon_s)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise InputError(f"{name} {v!r}: must be a finite number of seconds > 0")
+    if horizon_s < step_s:
+        raise InputError(f"--horizon-s {horizon_s:g}: must be at least the step (--step-s {step_s:g} s): "
+                         "the applied part of a plan must lie inside its preview")
+    m = _multiple(step_s, dt_s)
+    if m is None:
+        raise InputError(f"--step-s {step_s:g}: must be a whole multiple of the sample grid --dt {dt_s:g} s")
+    nh = _multiple(horizon_s, dt_s)
+    if nh is None:
+        raise InputError(f"--horizon-s {horizon_s:g}: must be a whole multiple of the sample grid "
+                         f"--dt {dt_s:g} s")
+    if nh > MAX_HORIZON_INTERVALS:
+        raise InputError(f"--horizon-s {horizon_s:g}: {nh} intervals of {dt_s:g} s; at most "
+                         f"{MAX_HORIZON_INTERVALS} per horizon (raise --dt or shorten the horizon)")
+    return nh, m
+
+
+@dataclass(frozen=True)
+class MpcResult:
+    """The applied schedule, its exact energy and limits, the optimum and the step times."""
+
+    mission: MissionData            # the mission on the controller's grid
+    params: Parameters
+    horizon_s: float
+    step_s: float
+    dt_s: float
+    knot_ratio: np.ndarray          # applied ratio at the grid knots (N+1)
+    knot_rate_per_s: np.ndarray     # applied rate per interval (N)
+    cvt: Evaluation                 # the applied schedule, exact physics
+    optimum: PlanResult             # the planner's full-mission optimum on the same grid
+    step_solve_s: np.ndarray        # wall time of every step (parameters + warm start + IPOPT)
+    step_iterations: np.ndarray
+    horizon_intervals: int
+
+    @property
+    def battery_energy_J(self) -> float:
+        return self.cvt.battery_energy_J
+
+    @property
+    def rate_ok(self) -> bool:
+        r = self.optimum.configs["cvt"].cvt.max_ratio_rate_per_s
+        return bool(np.all(np.abs(self.knot_rate_per_s) <= r * (1 + 1e-6) + 1e-12))
+
+    @property
+    def feasible(self) -> bool:
+        """Within the voltage, current and rate limits everywhere."""
+        return bool(self.cvt.feasible.all()) and self.rate_ok
+
+    @property
+    def excess_percent(self) -> float:
+        """Energy above the optimum, in % of the optimum."""
+        e = self.optimum.battery_energy_J
+        return 100.0 * (self.battery_energy_J - e) / e if e > 0 else 0.0
+
+    def solve_time_stats(self) -> dict:
+        t = self.step_solve_s
+        return {"median": float(np.median(t)), "p95": float(np.percentile(t, 95)), "max": float(np.max(t)),
+                "steps": int(t.size)}
+
+    def to_dict(self) -> dict:
+        """mpc.json (docs/mpc.md)."""
+        d = self.optimum.direct
+        return {
+            "parameters": self.params.to_dict(),
+            "mission": {"name": self.mission.name, "duration_s": self.mission.duration_s,
+                        "distance_m": self.mission.distance_m, "grid_dt_s": self.dt_s},
+            "horizon_s": self.horizon_s, "step_s": self.step_s,
+            "cvt": {"battery_energy_J": self.battery_energy_J, "feasible": self.feasible,
+                    "excess_over_optimum_percent": self.excess_percent},
+            "optimal_battery_energy_J": self.optimum.battery_energy_J,
+            "direct": {"battery_energy_J": d.evaluation.battery_energy_J if d.feasible else None},
+            "step_solve_s": {**self.solve_time_stats(), "step_period_s": self.step_s,
+                             "median_fraction_of_step": float(np.median(self.step_solve_s)) / self.step_s},
+        }
+
+    def to_csv(self) -> str:
+        opt = self.optimum.knot_ratio
+        lines = ["time_s,speed_m_s,mpc_ratio,optimal_ratio"]
+        for t, v, r, o in zip(self.mission.time_s, self.mission.speed_m_s, self.knot_ratio, opt, strict=True):
+            lines.append(f"{t:.6g},{v:.6g},{r:.9g},{o:.9g}")
+        return "\n".join(lines) + "\n"
+
+    def plot(self):
+        from matplotlib.figure import Figure
+        fig = Figure(figsize=(8, 4))
+        ax = fig.add_subplot(111)
+        t = self.mission.time_s
+        ax.plot(t, self.optimum.knot_ratio, lw=1.2, label="optimal (whole mission known)")
+        ax.plot(t, self.knot_ratio, lw=1.0, ls="--", label=f"MPC, {self.horizon_s:g} s preview")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("CVT ratio")
+        ax.set_title(f"{self.mission.name}: MPC {self.battery_energy_J:,.0f} J, optimum "
+                     f"{self.optimum.battery_energy_J:,.0f} J")
+        ax.legend()
+        return fig
+
+
+def _shift(a: np.ndarray, m: int, tail: np.ndarray) -> np.ndarray:
+    """Columns of ``a`` moved left by ``m``, the last ``m`` taken from ``tail``."""
+    return np.concatenate([a[:, m:], tail], axis=1)
+
+
+def controller_mission(mission, dt_s: float) -> MissionData:
+    """The mission on the controller's grid ``k dt_s`` (module docstring, 1)."""
+    if isinstance(mission, MissionData):
+        from missions import Mission
+        mission = Mission(mission.name, mission.time_s, mission.speed_m_s, list(mission.terrain),
+                          mission.grade_percent)
+    if mission.duration_s < dt_s:
+        raise InputError(f"--dt {dt_s:g}: longer than the mission ({mission.duration_s:g} s)")
+    return MissionData.from_mission(mission.resampled(dt_s))
+
+
+class RecedingHorizon:
+    """Receding-horizon control of the CVT ratio (module docstring).
+
+    ``RecedingHorizon(params, horizon_s, step_s, options).run(mission) -> MpcResult``.
+    """
+
+    def __init__(self, params: Parameters, horizon_s: float, step_s: float, options: MpcOptions = MpcOptions()):
+        self.params = params
+        self.horizon_s, self.step_s = float(horizon_s), float(step_s)
+        self.options = options
+        self.horizon_intervals, self.step_intervals = check_horizon(horizon_s, step_s, options.dt_s)
+
+    def _log(self, msg: str) -> None:
+        if self.options.progress:
+            print(msg, file=sys.stderr, flush=True)
+
+    def optimum(self, md: MissionData) -> PlanResult:
+        """The planner's full-mission optimum on the controller's grid (no further splitting)."""
+        o = self.options
+        return plan(md, self.params, PlanOptions(scheme=o.scheme, degree=o.degree, max_interval_s=np.inf,
+                                                 rate_regularisation=o.rate_regularisation, solver=o.solver))
+
+    def run(self, mission, optimum: PlanResult | None = None) -> MpcResult:
+        o = self.options
+        md = controller_mission(mission, o.dt_s)
+        self._log(f"cvtplan mpc: mission {md.name!r} on a {o.dt_s:g} s grid: {md.duration_s:g} s, "
+                  f"{md.time_s.size - 1} intervals; planning the full-mission optimum")
+        ref = optimum if optimum is not None else self.optimum(md)
+        cvt = ref.configs["cvt"]
+        scheme = collocation_scheme(o.scheme, o.degree)
+        problem = RatioProblem(cvt)
+        pts: PointData = ref.points
+        n = pts.interval_s.size
+        nh = min(self.horizon_intervals, n)
+        m = self.step_intervals
+        d = scheme.degree
+        rmin, rmax = cvt.ratio_bounds
+        max_rate = cvt.cvt.max_ratio_rate_per_s
+
+        # mission data padded past the end with standstill (module docstring, 3)
+        pad = np.zeros((d, nh))
+        ext = {name: np.concatenate([getattr(pts, name), pad], axis=1)
+               for name in ("time_s", "speed_m_s", "accel_m_s2", "traction_force_N", "moving")}
+        ext_h = np.concatenate([pts.interval_s, np.full(nh, o.dt_s)])
+        knot_v = np.concatenate([md.speed_m_s, np.zeros(nh)])
+        # energy scale: the bound's mean power (the full plan's objective per second)
+        mean_power_W = max(ref.bound.battery_energy_J, 1.0) / md.duration_s
+
+        # the planner's initial guess over the padded mission (quasi-static, rate-feasible)
+        from . import quasi_static as QS
+        qs, _ = QS.optimal_ratio_for_force(cvt, ext["speed_m_s"].ravel(), ext["traction_force_N"].ravel(),
+                                           ext["accel_m_s2"].ravel())
+        qs = qs.reshape(ext["speed_m_s"].shape)
+        t_knots = np.concatenate([[0.0], np.cumsum(ext_h)])
+        target = np.interp(t_knots, np.concatenate([t_knots[:-1, None] + scheme.tau[None, :] * ext_h[:, None]]).ravel(),
+                           qs.T.ravel())
+        x_start = initial_ratio(cvt, md, None)
+        g_knots = rate_feasible(t_knots, target, max_rate, rmin, rmax, start=x_start)
+        g_xc = g_knots[None, :-1] + scheme.tau[:, None] * np.diff(g_knots)[None, :]
+        g_ptsx = PointData(ext["time_s"], ext["speed_m_s"], ext["accel_m_s2"], ext["traction_force_N"],
+                           ext["moving"], ext_h, float(md.speed_m_s[0]))
+        ev0 = evaluate(cvt, scheme, g_ptsx, g_xc, (np.diff(g_knots) / ext_h)[None, :])
+        g_cur = np.where(ext["moving"] > 0, ev0.quantities["motor_current_A"], 0.0) / problem.current_scale_A
+        g_cur = np.clip(g_cur, 0.0, cvt.motor.max_current_A / problem.current_scale_A)
+        guess = {"ratio": g_knots[None, :], "log_ratio_magnitude": np.abs(np.log(g_xc)), "current_scaled": g_cur}
+
+        structure = cached_nlp(problem, scheme, nh)[0] if o.reuse_nlp else None
+        sopts = dataclasses.replace(o.solver, warm_start=o.warm_duals, progress=False)
+        applied = np.empty(n + 1)
+        applied[0] = np.nan
+        times, iters = [], []
+        x_now = x_start
+        prev = None  # (x, lam_x, lam_g) of the previous step, split by block
+        steps = -(-n // m)
+        report_every = max(1, steps // 10)
+        for j in range(steps):
+            k0 = j * m
+            t0 = time.perf_counter()
+            sl = slice(k0, k0 + nh)
+            pw = PointData(ext["time_s"][:, sl], ext["speed_m_s"][:, sl], ext["accel_m_s2"][:, sl],
+                           ext["traction_force_N"][:, sl], ext["moving"][:, sl], ext_h[sl], float(knot_v[k0]))
+            dur = float(np.sum(ext_h[sl]))
+            st = structure if structure is not None else build_nlp(problem, scheme, nh)
+            tr = transcribe(problem, scheme, pw, energy_scale_J=mean_power_W * dur,
+                            rate_regularisation=o.rate_regularisation, initial_ratio=x_now, structure=st)
+            lay, rows = tr.layout, tr.rows
+            tail = slice(k0 + nh - m + 1, k0 + nh + 1)
+            if prev is None:
+                x0 = lay.stack({k: v[:, k0:k0 + nh + (k == "ratio")] for k, v in guess.items()})
+                lx0 = lg0 = None
+            else:
+                px, plx, plg = prev
+                gtail = {k: (v[:, tail] if k == "ratio" else v[:, tail.start - 1:tail.stop - 1])
+                         for k, v in guess.items()}
+                x0 = lay.stack({k: _shift(px[k], m, gtail[k]) for k in px})
+                lx0 = lay.stack({k: _shift(plx[k], m, np.zeros_like(gtail[k])) for k in plx})
+                lg0 = rows.stack({k: _shift(v, m, np.zeros((v.shape[0], m))) for k, v in plg.items()})
+            x0 = np.clip(x0, tr.lbx, tr.ubx)
+            out = solve(tr, x0, sopts, lx0 if o.warm_duals else None, lg0 if o.warm_duals else None)
+            if not out.success:
+                out = self._retry(tr, x0, out, md, k0)
+            times.append(time.perf_counter() - t0)
+            iters.append(out.iterations)
+            parts = lay.split(out.x)
+            knots = parts["ratio"].ravel()
+            k1 = min(k0 + m, n)
+            applied[k0:k1 + 1] = knots[:k1 - k0 + 1]
+            x_now = float(knots[min(m, k1 - k0)])
+            prev = (parts, lay.split(out.lam_x), rows.split(out.lam_g))
+            if (j + 1) % report_every == 0 or j + 1 == steps:
+                self._log(f"cvtplan mpc: step {j + 1}/{steps} (t = {md.time_s[k1]:g} s), median step "
+                          f"{1e3 * float(np.median(times)):.1f} ms")
+        rate = np.diff(applied) / pts.interval_s
+        xc = applied[None, :-1] + scheme.tau[:, None] * np.diff(applied)[None, :]
+        ev = evaluate(cvt, scheme, pts, xc, rate[None, :], initial_ratio=float(applied[0]))
+        return MpcResult(md, self.params, self.horizon_s, self.step_s, o.dt_s, applied, rate, ev, ref,
+                         np.array(times), np.array(iters), nh)
+
+    def _retry(self, tr: Transcription, x0, out, md: MissionData, k0: int):
+        """A failed step: once more from the cold guess with the monotone barrier; then the
+        failure in the user's terms (where, and what to change)."""
+        first = out.status
+        if first in RETRYABLE or first == "Maximum_Iterations_Exceeded":
+            out = solve(tr, x0, dataclasses.replace(self.options.solver, mu_strategy="monotone"))
+            if out.success:
+                return out
+        where = f"the MPC step at t = {md.time_s[k0]:g} s ({self.horizon_s:g} s horizon)"
+        raise SolverFailure(f"{where}: {describe_status(out.status, self.options.solver.max_iter)} "
+                            f"(first attempt: {first.replace('_', ' ').lower()}); a longer --horizon-s lets the "
+                            "controller see a needed shift in time", out)
+
+
+def run_mpc(mission, params: Parameters, horizon_s: float, step_s: float,
+            options: MpcOptions = MpcOptions()) -> MpcResult:
+    """``RecedingHorizon(params, horizon_s, step_s, options).run(mission)``."""
+    return RecedingHorizon(params, horizon_s, step_s, options).run(mission)

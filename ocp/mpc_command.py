@@ -1,0 +1,102 @@
+"""``cvtplan mpc MISSION`` and ``cvtplan preview MISSION...`` (docs/mpc.md)."""
+from __future__ import annotations
+
+import sys
+
+from models.errors import InputError
+from models.params import load as load_params
+
+from ._io import OutputSet, check_figure_path, write_figure, write_json
+from .mpc import MpcOptions, RecedingHorizon, check_horizon
+from .solve import SolverOptions
+
+
+def _options(args) -> MpcOptions:
+    if args.max_iter < 1:
+        raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
+    return MpcOptions(dt_s=args.dt, solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet)
+
+
+def format_mpc(res) -> str:
+    s = res.solve_time_stats()
+    d = res.to_dict()["direct"]["battery_energy_J"]
+    lines = [
+        f"Mission {res.mission.name!r} on a {res.dt_s:g} s grid: {res.mission.duration_s:g} s, "
+        f"{res.mission.distance_m:.1f} m",
+        f"MPC, {res.horizon_s:g} s preview, {res.step_s:g} s step: {res.battery_energy_J:,.0f} J "
+        f"({res.excess_percent:+.4f} % against the optimum)",
+        f"optimum (whole mission known):   {res.optimum.battery_energy_J:,.0f} J",
+        "direct drive:                    " + ("cannot drive the whole mission" if d is None else f"{d:,.0f} J"),
+        "limits (voltage, current, rate): " + ("respected" if res.feasible else "BROKEN on the applied schedule"),
+        f"step solve time: median {1e3 * s['median']:.1f} ms, p95 {1e3 * s['p95']:.1f} ms, max "
+        f"{1e3 * s['max']:.1f} ms over {s['steps']} steps = {100 * s['median'] / res.step_s:.1f} % / "
+        f"{100 * s['p95'] / res.step_s:.1f} % / {100 * s['max'] / res.step_s:.1f} % of the {res.step_s:g} s step",
+    ]
+    return "\n".join(lines)
+
+
+def mpc_command(args) -> int:
+    from missions import load_mission
+
+    outputs = OutputSet()
+    out_dir = outputs.folder(args.out, "--out", ("mpc.json", "schedule.csv", "mpc.png"))
+    json_path = outputs.file(args.json, "--json")
+    opts = _options(args)
+    check_horizon(args.horizon_s, args.step_s, args.dt)
+    params = load_params(args.params)
+    mission = load_mission(args.mission)
+    res = RecedingHorizon(params, args.horizon_s, args.step_s, opts).run(mission)
+    data = res.to_dict()
+    with outputs.writing() as w:
+        if out_dir is not None:
+            write_json(w, out_dir / "mpc.json", data)
+            w.text(out_dir / "schedule.csv", res.to_csv())
+            write_figure(w, res.plot(), out_dir / "mpc.png")
+        if json_path is not None:
+            write_json(w, json_path, data)
+    print(format_mpc(res))
+    return 0
+
+
+def _horizons(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise InputError(f"--horizons {text!r}: must be comma-separated seconds, e.g. 2,5,10,30") from None
+    if not vals:
+        raise InputError(f"--horizons {text!r}: give at least one horizon in seconds")
+    return vals
+
+
+def preview_command(args) -> int:
+    from missions import load_mission
+
+    from . import preview as PV
+
+    outputs = OutputSet()
+    out_dir = outputs.folder(args.out, "--out", ("preview.json", "preview.csv", "preview.png"))
+    json_path = outputs.file(args.json, "--json")
+    plot_path = outputs.file(args.plot, "--plot", check=check_figure_path)
+    opts = _options(args)
+    horizons = _horizons(args.horizons)
+    for h in horizons:
+        check_horizon(h, args.step_s, args.dt)
+    params = load_params(args.params)
+    missions = [load_mission(m) for m in args.missions]
+    rows = PV.preview_study(missions, params, horizons, args.step_s,
+                            MpcOptions(dt_s=opts.dt_s, solver=opts.solver), progress=not args.quiet)
+    data = {"parameters": params.to_dict(), "step_s": args.step_s, "grid_dt_s": args.dt,
+            "horizons_s": list(horizons), "rows": [r.to_dict() for r in rows]}
+    if not args.quiet:
+        print("cvtplan preview: writing the outputs", file=sys.stderr)
+    with outputs.writing() as w:
+        if out_dir is not None:
+            write_json(w, out_dir / "preview.json", data)
+            w.text(out_dir / "preview.csv", PV.to_csv(rows))
+            write_figure(w, PV.plot(rows), out_dir / "preview.png")
+        if plot_path is not None:
+            write_figure(w, PV.plot(rows), plot_path)
+        if json_path is not None:
+            write_json(w, json_path, data)
+    print(PV.format_table(rows))
+    return 0

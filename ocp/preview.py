@@ -1,0 +1,142 @@
+"""Value of preview: battery energy against the controller's horizon (docs/mpc.md).
+
+For each mission, on the controller's grid (:func:`ocp.mpc.controller_mission`): the
+receding horizon (:class:`ocp.mpc.RecedingHorizon`) at each horizon, and the planner's
+full-mission optimum (a horizon of the whole mission) as the yardstick.  Horizon 0 is
+the causal policy (no preview, :mod:`ocp.policy`) when that module is available.  Each
+row gives the energy, its excess over the optimum and the share of the optimal saving
+against direct drive that it keeps.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.params import Parameters
+
+from .mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
+
+DEFAULT_HORIZONS_S = (2.0, 5.0, 10.0, 30.0)
+
+
+@dataclass(frozen=True)
+class PreviewRow:
+    mission: str
+    horizon: str            # "policy", "<H> s" or "full mission"
+    horizon_s: float | None  # 0 for the policy, None for the full mission
+    battery_energy_J: float
+    optimal_battery_energy_J: float
+    direct_battery_energy_J: float | None
+    feasible: bool
+    median_step_solve_s: float | None
+
+    @property
+    def excess_percent(self) -> float:
+        e = self.optimal_battery_energy_J
+        return 100.0 * (self.battery_energy_J - e) / e if e > 0 else 0.0
+
+    @property
+    def saving_kept_percent(self) -> float | None:
+        """Share of the optimum's saving against direct drive that this controller keeps."""
+        d = self.direct_battery_energy_J
+        if d is None or d <= self.optimal_battery_energy_J:
+            return None
+        return 100.0 * (d - self.battery_energy_J) / (d - self.optimal_battery_energy_J)
+
+    def to_dict(self) -> dict:
+        return {"mission": self.mission, "horizon": self.horizon, "horizon_s": self.horizon_s,
+                "battery_energy_J": self.battery_energy_J,
+                "optimal_battery_energy_J": self.optimal_battery_energy_J,
+                "direct_battery_energy_J": self.direct_battery_energy_J,
+                "excess_over_optimum_percent": self.excess_percent,
+                "saving_kept_percent": self.saving_kept_percent, "feasible": self.feasible,
+                "median_step_solve_s": self.median_step_solve_s}
+
+
+def _policy_row(md, params, ref) -> PreviewRow | None:
+    """Horizon 0: the causal policy simulated on the same grid, if :mod:`ocp.policy` exists."""
+    try:
+        from . import policy as P
+    except ImportError:
+        return None
+    e, ok = P.preview_energy(md, params, ref)
+    return PreviewRow(md.name, "policy", 0.0, e, ref.battery_energy_J, _direct(ref), ok, None)
+
+
+def _direct(ref) -> float | None:
+    return ref.direct.evaluation.battery_energy_J if ref.direct.feasible else None
+
+
+def preview_study(missions, params: Parameters, horizons_s=DEFAULT_HORIZONS_S, step_s: float = 0.5,
+                  options: MpcOptions | None = None, progress: bool = False) -> list[PreviewRow]:
+    """Rows for every mission: the policy (horizon 0, when available), every horizon, and
+    the full-mission optimum.  A horizon longer than a mission is run as given (the
+    preview then covers the rest of the mission at every step)."""
+    options = options if options is not None else MpcOptions()
+    for h in horizons_s:
+        check_horizon(h, step_s, options.dt_s)
+    rows = []
+    for mission in missions:
+        md = controller_mission(mission, options.dt_s)
+        if progress:
+            print(f"cvtplan preview: {md.name!r}: the full-mission optimum", file=sys.stderr, flush=True)
+        ref = RecedingHorizon(params, max(horizons_s), step_s, options).optimum(md)
+        pol = _policy_row(md, params, ref)
+        if pol is not None:
+            rows.append(pol)
+        for h in sorted(horizons_s):
+            if progress:
+                print(f"cvtplan preview: {md.name!r}: {h:g} s horizon", file=sys.stderr, flush=True)
+            r = RecedingHorizon(params, h, step_s, options).run(md, optimum=ref)
+            rows.append(PreviewRow(md.name, f"{h:g} s", float(h), r.battery_energy_J, ref.battery_energy_J,
+                                   _direct(ref), r.feasible, float(np.median(r.step_solve_s))))
+        rows.append(PreviewRow(md.name, "full mission", None, ref.battery_energy_J, ref.battery_energy_J,
+                               _direct(ref), ref.cvt_feasible, None))
+    return rows
+
+
+def format_table(rows: list[PreviewRow]) -> str:
+    head = ("mission", "horizon", "battery energy [J]", "above optimum [%]", "saving kept [%]", "limits")
+    body = [(r.mission, r.horizon, f"{r.battery_energy_J:,.0f}", f"{r.excess_percent:.4f}",
+             "-" if r.saving_kept_percent is None else f"{r.saving_kept_percent:.2f}",
+             "ok" if r.feasible else "BROKEN") for r in rows]
+    table = [head, *body]
+    w = [max(len(r[i]) for r in table) for i in range(len(head))]
+    lines = ["  ".join(f"{c:<{w[i]}}" if i < 2 else f"{c:>{w[i]}}" for i, c in enumerate(r)).rstrip()
+             for r in table]
+    if any(r.saving_kept_percent is None for r in rows):
+        lines.append("saving kept '-': direct drive cannot drive the mission or saves nothing to keep")
+    return "\n".join(lines)
+
+
+def to_csv(rows: list[PreviewRow]) -> str:
+    keys = list(rows[0].to_dict()) if rows else []
+    out = [",".join(keys)]
+    for r in rows:
+        out.append(",".join("" if v is None else (f"{v:.9g}" if isinstance(v, float) else str(v))
+                            for v in r.to_dict().values()))
+    return "\n".join(out) + "\n"
+
+
+def plot(rows: list[PreviewRow]):
+    """Energy above the optimum against the horizon, one line per mission."""
+    from matplotlib.figure import Figure
+    labels = list(dict.fromkeys(r.horizon for r in sorted(
+        rows, key=lambda r: (np.inf if r.horizon_s is None else r.horizon_s))))
+    pos = {h: i for i, h in enumerate(labels)}
+    fig = Figure(figsize=(7.5, 4.2))
+    ax = fig.add_subplot(111)
+    for name in dict.fromkeys(r.mission for r in rows):
+        rs = [r for r in rows if r.mission == name]
+        rs.sort(key=lambda r: pos[r.horizon])
+        ax.plot([pos[r.horizon] for r in rs], [max(r.excess_percent, 0.0) for r in rs], marker="o", label=name)
+    ax.set_xticks(range(len(labels)), labels)
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_xlabel("preview horizon")
+    ax.set_ylabel("battery energy above the optimum [%]")
+    ax.set_title("Value of preview: receding-horizon CVT control against the full-mission optimum")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
