@@ -126,7 +126,7 @@ def test_rebuilding_every_step_gives_the_same_schedule():
 def _csv(path, mission: Mission):
     lines = ["time_s,speed_m_s,terrain,grade_percent"]
     for t, v, ter, g in zip(mission.time_s, mission.speed_m_s, mission.terrain, mission.grade_percent):
-        lines.append(f"{t!r},{v!r},{ter},{g!r}")
+        lines.append(f"{float(t)!r},{float(v)!r},{ter},{float(g)!r}")
     path.write_text("\n".join(lines) + "\n")
     return path
 
