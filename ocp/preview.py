@@ -17,6 +17,7 @@ import numpy as np
 from models.params import Parameters
 
 from .mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
+from .solve import SolverFailure
 
 DEFAULT_HORIZONS_S = (2.0, 5.0, 10.0, 30.0)
 
@@ -26,14 +27,17 @@ class PreviewRow:
     mission: str
     horizon: str            # "policy", "<H> s" or "full mission"
     horizon_s: float | None  # 0 for the policy, None for the full mission
-    battery_energy_J: float
+    battery_energy_J: float | None   # None: the controller cannot keep the limits (note)
     optimal_battery_energy_J: float
     direct_battery_energy_J: float | None
     feasible: bool
     median_step_solve_s: float | None
+    note: str = ""
 
     @property
-    def excess_percent(self) -> float:
+    def excess_percent(self) -> float | None:
+        if self.battery_energy_J is None:
+            return None
         e = self.optimal_battery_energy_J
         return 100.0 * (self.battery_energy_J - e) / e if e > 0 else 0.0
 
@@ -41,7 +45,7 @@ class PreviewRow:
     def saving_kept_percent(self) -> float | None:
         """Share of the optimum's saving against direct drive that this controller keeps."""
         d = self.direct_battery_energy_J
-        if d is None or d <= self.optimal_battery_energy_J:
+        if d is None or d <= self.optimal_battery_energy_J or self.battery_energy_J is None:
             return None
         return 100.0 * (d - self.battery_energy_J) / (d - self.optimal_battery_energy_J)
 
@@ -52,7 +56,7 @@ class PreviewRow:
                 "direct_battery_energy_J": self.direct_battery_energy_J,
                 "excess_over_optimum_percent": self.excess_percent,
                 "saving_kept_percent": self.saving_kept_percent, "feasible": self.feasible,
-                "median_step_solve_s": self.median_step_solve_s}
+                "median_step_solve_s": self.median_step_solve_s, "note": self.note}
 
 
 def _policy_row(md, params, ref) -> PreviewRow | None:
@@ -89,7 +93,12 @@ def preview_study(missions, params: Parameters, horizons_s=DEFAULT_HORIZONS_S, s
         for h in sorted(horizons_s):
             if progress:
                 print(f"cvtplan preview: {md.name!r}: {h:g} s horizon", file=sys.stderr, flush=True)
-            r = RecedingHorizon(params, h, step_s, options).run(md, optimum=ref)
+            try:
+                r = RecedingHorizon(params, h, step_s, options).run(md, optimum=ref)
+            except SolverFailure as e:  # a step with no schedule within the limits
+                rows.append(PreviewRow(md.name, f"{h:g} s", float(h), None, ref.battery_energy_J, _direct(ref),
+                                       False, None, str(e).split(":")[0]))
+                continue
             rows.append(PreviewRow(md.name, f"{h:g} s", float(h), r.battery_energy_J, ref.battery_energy_J,
                                    _direct(ref), r.feasible, float(np.median(r.step_solve_s))))
         rows.append(PreviewRow(md.name, "full mission", None, ref.battery_energy_J, ref.battery_energy_J,
@@ -99,15 +108,20 @@ def preview_study(missions, params: Parameters, horizons_s=DEFAULT_HORIZONS_S, s
 
 def format_table(rows: list[PreviewRow]) -> str:
     head = ("mission", "horizon", "battery energy [J]", "above optimum [%]", "saving kept [%]", "limits")
-    body = [(r.mission, r.horizon, f"{r.battery_energy_J:,.0f}", f"{r.excess_percent:.4f}",
+    body = [(r.mission, r.horizon, "-" if r.battery_energy_J is None else f"{r.battery_energy_J:,.0f}",
+             "-" if r.excess_percent is None else f"{r.excess_percent:.4f}",
              "-" if r.saving_kept_percent is None else f"{r.saving_kept_percent:.2f}",
-             "ok" if r.feasible else "BROKEN") for r in rows]
+             "ok" if r.feasible else ("no schedule" if r.battery_energy_J is None else "BROKEN")) for r in rows]
     table = [head, *body]
     w = [max(len(r[i]) for r in table) for i in range(len(head))]
     lines = ["  ".join(f"{c:<{w[i]}}" if i < 2 else f"{c:>{w[i]}}" for i, c in enumerate(r)).rstrip()
              for r in table]
-    if any(r.saving_kept_percent is None for r in rows):
-        lines.append("saving kept '-': direct drive cannot drive the mission or saves nothing to keep")
+    if any(r.saving_kept_percent is None and r.battery_energy_J is not None for r in rows):
+        lines.append("saving kept '-': direct drive cannot drive the mission, or the CVT saves nothing against it")
+    for r in rows:
+        if r.battery_energy_J is None:
+            lines.append(f"no schedule: {r.mission}, {r.horizon}: {r.note}: no ratio path within the rate limit "
+                         "keeps the motor limits once the preview shows the need")
     return "\n".join(lines)
 
 
@@ -131,12 +145,18 @@ def plot(rows: list[PreviewRow]):
     for name in dict.fromkeys(r.mission for r in rows):
         rs = [r for r in rows if r.mission == name]
         rs.sort(key=lambda r: pos[r.horizon])
-        ax.plot([pos[r.horizon] for r in rs], [max(r.excess_percent, 0.0) for r in rs], marker="o", label=name)
+        ok = [r for r in rs if r.excess_percent is not None]
+        line, = ax.plot([pos[r.horizon] for r in ok], [max(r.excess_percent, 0.0) for r in ok], marker="o",
+                        label=name)
+        bad = [pos[r.horizon] for r in rs if r.excess_percent is None]
+        if bad:
+            ax.plot(bad, [0.0] * len(bad), ls="none", marker="x", ms=9, color=line.get_color())
     ax.set_xticks(range(len(labels)), labels)
     ax.set_yscale("symlog", linthresh=1e-3)
     ax.set_xlabel("preview horizon")
     ax.set_ylabel("battery energy above the optimum [%]")
-    ax.set_title("Value of preview: receding-horizon CVT control against the full-mission optimum")
+    ax.set_title("Value of preview: receding-horizon CVT control against the full-mission optimum\n"
+                 "(x: no schedule within the limits at that horizon)", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     return fig

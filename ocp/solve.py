@@ -129,9 +129,11 @@ def ipopt_options(options: SolverOptions) -> dict:
 
 
 #: IPOPT options of a warm start (SolverOptions.warm_start).
-WARM_START_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
-                      "warm_start_slack_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
-                      "mu_init": 1e-6}
+#: (mu_init 1e-3 and pushes 1e-6 gave the lowest 95th-percentile step time of
+#: benchmarks/bench_mpc.py among 1e-6..1e-3.)
+WARM_START_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                      "warm_start_slack_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
+                      "mu_init": 1e-3}
 
 
 def _solver(tr: Transcription, options: SolverOptions):

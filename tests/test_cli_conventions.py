@@ -41,7 +41,8 @@ COMMANDS = [" ".join(w) for w, _ in LEAVES]
 
 def test_the_walk_finds_every_command():
     assert set(COMMANDS) == {"plan", "sensitivity", "sweep", "check", "curves", "design", "params",
-                             "reproduce", "missions", "mission synth", "mission import", "mission topics"}
+                             "reproduce", "missions", "mission synth", "mission import", "mission topics",
+                             "mpc", "preview"}
     assert len(list(_leaf_parsers(build_parser()))) == len(COMMANDS)
 
 

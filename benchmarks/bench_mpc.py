@@ -1,0 +1,83 @@
+"""Benchmark the receding horizon: is a 10-s-horizon step real time on a 0.5-s period?
+
+    python benchmarks/bench_mpc.py [--horizon-s 10] [--step-s 0.5] [--head-s 120]
+
+The eod-paper mission (30 min) on the controller's 0.5 s grid, a robot with a ratio-rate
+limit of 0.1 /s and rotor inertia 1e-4 kg m^2 (the paper preset's unlimited rate makes
+the preview worthless;
+0.05 /s is too slow for a 10-s preview there: at t = 766 s no ratio path within the rate
+limit keeps the voltage limit once the need is seen).  Every step's wall time (parameters, bounds, warm start, IPOPT)
+is measured over the whole mission; its median, 95th percentile and maximum are printed
+as a fraction of the step period (goal: median and p95 below 10 %).
+
+In the same run, on the first ``--head-s`` seconds of the mission: the NLP reused
+(built once, re-solved with new parameters and bounds, warm-started) against a new NLP
+and IPOPT solver built every step from the cold guess, and against reuse with a
+primal-only warm start; the ratios of the median step times are printed (machines are
+shared and noisy: compare ratios).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from missions import Mission, load_mission  # noqa: E402
+from models.params import CvtParams, MotorSection, paper_preset  # noqa: E402
+from ocp.mpc import MpcOptions, RecedingHorizon  # noqa: E402
+
+PARAMS = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.1),
+                                motor=MotorSection(rotor_inertia_kg_m2=1e-4))
+
+
+def head(m: Mission, seconds: float) -> Mission:
+    k = int(np.searchsorted(m.time_s, m.time_s[0] + seconds)) + 1
+    return Mission(m.name, m.time_s[:k], m.speed_m_s[:k], list(m.terrain[:k]), m.grade_percent[:k])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--horizon-s", type=float, default=10.0)
+    ap.add_argument("--step-s", type=float, default=0.5)
+    ap.add_argument("--head-s", type=float, default=120.0)
+    a = ap.parse_args()
+    m = load_mission("eod-paper")
+    t0 = time.perf_counter()
+    r = RecedingHorizon(PARAMS, a.horizon_s, a.step_s).run(m)
+    s = r.solve_time_stats()
+    print(f"eod-paper, {a.horizon_s:g} s horizon ({r.horizon_intervals} intervals), {a.step_s:g} s step: "
+          f"{s['steps']} steps in {time.perf_counter() - t0:.1f} s (with the full-mission optimum)")
+    print(f"  energy {r.battery_energy_J:,.0f} J, optimum {r.optimum.battery_energy_J:,.0f} J "
+          f"({r.excess_percent:+.3f} %), limits {'respected' if r.feasible else 'BROKEN'}")
+    print(f"  step solve time: median {1e3 * s['median']:.2f} ms ({100 * s['median'] / a.step_s:.2f} % of the "
+          f"step), p95 {1e3 * s['p95']:.2f} ms ({100 * s['p95'] / a.step_s:.2f} %), max {1e3 * s['max']:.2f} ms "
+          f"({100 * s['max'] / a.step_s:.2f} %); IPOPT iterations median {np.median(r.step_iterations):.0f}")
+    goal = s["median"] < 0.1 * a.step_s and s["p95"] < 0.1 * a.step_s
+    print(f"  goal (median and p95 below 10 % of the step): {'met' if goal else 'NOT met'}")
+
+    short = head(m, a.head_s)
+    variants = {
+        "reused NLP, primal-dual warm start": MpcOptions(),
+        "reused NLP, primal warm start only": MpcOptions(warm_duals=False),
+        "new NLP and solver every step, cold guess": MpcOptions(reuse_nlp=False, warm_duals=False),
+    }
+    med, ref = {}, None
+    for name, opts in variants.items():
+        rr = RecedingHorizon(PARAMS, a.horizon_s, a.step_s, opts).run(short, optimum=ref)
+        ref = rr.optimum
+        med[name] = float(np.median(rr.step_solve_s))
+        print(f"  first {a.head_s:g} s, {name}: median step {1e3 * med[name]:.2f} ms, "
+              f"IPOPT iterations median {np.median(rr.step_iterations):.0f}, energy {rr.battery_energy_J:,.1f} J")
+    base = med["reused NLP, primal-dual warm start"]
+    print(f"  rebuilding every step / reuse: {med['new NLP and solver every step, cold guess'] / base:.1f}x; "
+          f"primal-only / primal-dual warm start: {med['reused NLP, primal warm start only'] / base:.2f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

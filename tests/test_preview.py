@@ -1,0 +1,80 @@
+"""Value of preview (ocp.preview, cvtplan preview): energy against the horizon."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from missions.importer import import_log
+from models.params import load
+from ocp.cli import main
+from ocp.preview import preview_study
+
+from conftest import BOREALTC, needs_borealtc
+from test_mpc import PARAMS, _csv, stop_and_go
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def _check_ladder(rows, horizons):
+    """Energies of one mission's rows: never below the optimum, non-increasing in the
+    horizon, the full mission equal to the optimum."""
+    mpc = [r for r in rows if r.horizon_s not in (None, 0.0)]
+    assert [r.horizon_s for r in mpc] == sorted(horizons)
+    e = [r.battery_energy_J for r in mpc]
+    opt = rows[-1].optimal_battery_energy_J
+    assert rows[-1].horizon == "full mission" and rows[-1].battery_energy_J == opt
+    for a, b in zip(e, e[1:]):
+        assert b <= a * (1 + 1e-4), e
+    assert all(x >= opt * (1 - 1e-4) for x in e)
+    assert all(r.feasible for r in mpc)
+
+
+def test_study_rows_on_a_short_mission():
+    rows = preview_study([stop_and_go()], PARAMS, (1.0, 5.0), step_s=0.5)
+    _check_ladder(rows, (1.0, 5.0))
+    r1 = next(r for r in rows if r.horizon_s == 1.0)
+    assert r1.excess_percent > 0.1          # one second of preview loses measurably
+    # the share of the saving kept, by its definition, from the row's own numbers
+    d = r1.direct_battery_energy_J
+    if d is not None and d > r1.optimal_battery_energy_J:
+        assert np.isclose(r1.saving_kept_percent,
+                          100 * (d - r1.battery_energy_J) / (d - r1.optimal_battery_energy_J))
+
+
+def test_cli_writes_table_json_csv_and_figure(tmp_path, capsys):
+    m = _csv(tmp_path / "m.csv", stop_and_go())
+    out, png = tmp_path / "out", tmp_path / "fig.png"
+    assert main(["preview", str(m), "--horizons", "2,5", "--params", str(ROOT / "examples" / "cvt-rate-limited.toml"),
+                 "--out", str(out), "--plot", str(png), "-q"]) == 0
+    cap = capsys.readouterr()
+    assert cap.err == "" and "full mission" in cap.out and "above optimum [%]" in cap.out
+    doc = json.loads((out / "preview.json").read_text())
+    assert doc["horizons_s"] == [2.0, 5.0] and doc["parameters"]["cvt"]["max_ratio_rate_per_s"] == 0.1
+    assert {r["horizon"] for r in doc["rows"]} >= {"2 s", "5 s", "full mission"}
+    assert (out / "preview.csv").read_text().startswith("mission,horizon,horizon_s,battery_energy_J")
+    assert png.stat().st_size > 1000 and (out / "preview.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--horizons", "2,x"], "--horizons '2,x'"),
+    (["--horizons", "0.3"], "--horizon-s 0.3"),
+    (["--horizons", "2", "--step-s", "3"], "at least the step"),
+    (["--plot", "f.txt"], ".txt is not a figure format"),
+])
+def test_bad_input_exits_2(tmp_path, capsys, argv, fragment):
+    m = _csv(tmp_path / "m.csv", stop_and_go())
+    rc = main(["preview", str(m), "--out", str(tmp_path / "out"), *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and fragment in err, err
+    assert not (tmp_path / "out").exists()
+
+
+@needs_borealtc
+@pytest.mark.slow
+def test_study_on_a_borealtc_log():
+    mission, _ = import_log(BOREALTC / "sandy_loam-pro_08.csv", "time", ["velL", "velR"], terrain="dirt")
+    params = load(ROOT / "examples" / "cvt-rate-limited.toml")
+    rows = preview_study([mission], params, (2.0, 5.0, 10.0), step_s=0.5)
+    _check_ladder(rows, (2.0, 5.0, 10.0))
