@@ -189,3 +189,29 @@ def test_steps_must_divide_into_the_grid_api():
     with pytest.raises(InputError, match="multiple"):
         RecedingHorizon(PARAMS, 5.0, 0.3)
     assert math.isclose(RecedingHorizon(PARAMS, 0.9, 0.3, MpcOptions(dt_s=0.1)).step_intervals, 3)
+
+
+@pytest.mark.parametrize("command", ["mpc", "preview"])
+def test_sigint_during_the_steps_exits_130_and_writes_nothing(tmp_path, files, capsys, monkeypatch, command):
+    """SIGINT sent to this process from inside the fifth step's solve."""
+    import os
+    import signal
+
+    import ocp.mpc as MPC
+    m, p = files
+    real, calls = MPC.solve, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 5:
+            os.kill(os.getpid(), signal.SIGINT)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(MPC, "solve", interrupted)
+    argv = ["mpc", str(m), "--horizon-s", "5"] if command == "mpc" else ["preview", str(m), "--horizons", "5"]
+    rc = main([*argv, "--params", str(p), "--out", str(tmp_path / "out"), "--json", str(tmp_path / "x.json")])
+    err = capsys.readouterr().err
+    assert len(calls) == 5
+    assert rc == 130 and err.strip().splitlines()[-1] == "cvtplan: interrupted", err
+    assert "Traceback" not in err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "x.json").exists()
