@@ -59,14 +59,21 @@ class PreviewRow:
                 "median_step_solve_s": self.median_step_solve_s, "note": self.note}
 
 
-def _policy_row(md, params, ref) -> PreviewRow | None:
-    """Horizon 0: the causal policy simulated on the same grid, if :mod:`ocp.policy` exists."""
+def _policy_row(md, params, ref, cache: dict) -> PreviewRow | None:
+    """Horizon 0: the causal policy (:mod:`ocp.policy`, its table built once per study)
+    simulated on the same grid, acting at every grid knot (:func:`ocp.policy_eval.simulate`);
+    None where that module is not installed."""
     try:
-        from . import policy as P
+        from .policy import Policy
+        from .policy_eval import simulate
     except ImportError:
         return None
-    e, ok = P.preview_energy(md, params, ref)
-    return PreviewRow(md.name, "policy", 0.0, e, ref.battery_energy_J, _direct(ref), ok, None)
+    if "policy" not in cache:
+        cache["policy"] = Policy.build(params)
+    run = simulate(cache["policy"], md, params)
+    note = "" if run.feasible else "breaks " + ", ".join(sorted({v["limit"] for v in run.violations}))
+    return PreviewRow(md.name, "policy", 0.0, run.battery_energy_J, ref.battery_energy_J, _direct(ref),
+                      run.feasible, None, note)
 
 
 def _direct(ref) -> float | None:
@@ -81,13 +88,13 @@ def preview_study(missions, params: Parameters, horizons_s=DEFAULT_HORIZONS_S, s
     options = options if options is not None else MpcOptions()
     for h in horizons_s:
         check_horizon(h, step_s, options.dt_s)
-    rows = []
+    rows, cache = [], {}
     for mission in missions:
         md = controller_mission(mission, options.dt_s)
         if progress:
             print(f"cvtplan preview: {md.name!r}: the full-mission optimum", file=sys.stderr, flush=True)
         ref = RecedingHorizon(params, max(horizons_s), step_s, options).optimum(md)
-        pol = _policy_row(md, params, ref)
+        pol = _policy_row(md, params, ref, cache)
         if pol is not None:
             rows.append(pol)
         for h in sorted(horizons_s):
