@@ -18,14 +18,18 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import importlib
 import os
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from cvtplan._version import __version__
 from models.errors import ConvergenceError, InfeasibleError, InputError
+
+from .options import CLI_DESTS, CLI_FLAGS, SCHEMES
 
 DESCRIPTION = ("Optimal CVT shift schedules for battery-powered ground robots, and whether a "
                "CVT is worth its mass against a fixed-ratio direct drive.")
@@ -38,7 +42,44 @@ EPILOG = ("Run 'cvtplan COMMAND --help' for a command's options. Exit codes: 0 s
 EXIT_FAILED_CHECK = 3
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Shows a planner option's default, read from PlanOptions/SolverOptions (ocp.options)
+    only when that help is printed, so that building the parser imports no CasADi."""
+
+    def _expand_help(self, action):
+        key = getattr(action, "planner_key", None)
+        if key is not None:
+            from .options import planner_defaults
+            action = copy.copy(action)
+            action.default = planner_defaults()[key]
+        return super()._expand_help(action)
+
+
+#: The planner options on the command line: help text and argparse arguments per key of
+#: ocp.options.KEYS (the defaults are the dataclasses', filled in by ocp.options).
+_PLANNER_OPTIONS = {
+    "degree": ({"type": int}, "collocation degree, 1-9 (default %(default)s)"),
+    "scheme": ({"choices": SCHEMES}, "collocation points: Radau IIA or Gauss-Legendre (default %(default)s)"),
+    "max_iter": ({"type": int}, "IPOPT iteration cap (default %(default)s)"),
+    "refine": ({"type": int}, "split each mission interval into N (default %(default)s)"),
+    "max_interval_s": ({"type": float, "metavar": "S"},
+                       "split intervals longer than S seconds (default %(default)s; sparse missions)"),
+}
+
+
+def _add_planner_options(p: argparse.ArgumentParser, keys: tuple[str, ...]) -> None:
+    """The planner options ``keys`` on ``p``; left out, an option is None (its default)."""
+    for key in keys:
+        kwargs, text = _PLANNER_OPTIONS[key]
+        action = p.add_argument(CLI_FLAGS[key], dest=CLI_DESTS[key], default=None, help=text, **kwargs)
+        action.planner_key = key
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, exit 2, as argparse does, but with the hint
         self.print_usage(sys.stderr)
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -124,19 +165,17 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     _add_params(p)
     p.add_argument("--out", default=None, metavar="DIR", help="write plan.json, schedule.csv and plan.png here")
     _add_json(p, "plan.json")
-    p.add_argument("--degree", type=int, default=3, help="collocation degree, 1-9 (default 3)")
-    p.add_argument("--scheme", default="radau", choices=("radau", "legendre"),
-                   help="collocation points: Radau IIA or Gauss-Legendre (default radau)")
-    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap (default 3000)")
-    p.add_argument("--refine", type=int, default=1, help="split each mission interval into N (default 1)")
-    p.add_argument("--max-interval", type=float, default=2.0, metavar="S",
-                   help="split intervals longer than S seconds (default 2; sparse missions)")
-    p.add_argument("--method", default="collocation", choices=("collocation", "dp"),
-                   help="collocation NLP (default) or dp: dynamic programming on --dp-levels ratio levels, "
+    _add_planner_options(p, ("degree", "scheme", "max_iter", "refine", "max_interval_s"))
+    p.add_argument("--method", default=None, choices=("collocation", "dp"),
+                   help="collocation NLP (the default) or dp: dynamic programming on --dp-levels ratio levels, "
                         "a quick feasible schedule above the optimum by its grid error")
-    p.add_argument("--dp-levels", type=int, default=81, metavar="N", help="ratio levels of --method dp (default 81)")
+    p.add_argument("--dp-levels", type=int, default=None, metavar="N",
+                   help="ratio levels of --method dp (default: PlanOptions.dp_levels, 81)")
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
+    p.add_argument("--policy", action="store_true",
+                   help="also drive the causal ratio policy (cvtplan policy) over the mission and compare")
+    p.add_argument("--policy-file", metavar="F", help="the policy.json to drive (implies --policy)")
     p.set_defaults(handler=_Lazy("ocp.plan_command", "plan_command"))
 
     p = sub.add_parser("mpc", help="receding-horizon (MPC) ratio control with a speed preview",
@@ -174,7 +213,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("mission", help="mission file (CSV or TOML) or built-in name")
     _add_params(p)
     _add_json(p, "the sensitivities")
-    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap (default 3000)")
+    _add_planner_options(p, ("max_iter",))
     p.set_defaults(handler=_Lazy("ocp.sensitivity_command", "sensitivity_command"))
 
     p = sub.add_parser("sweep", help="parameter/mission sweeps (grid of plans)",
@@ -186,14 +225,14 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="a Dask distributed scheduler address (needs the 'dask[distributed]' extra)")
     p.add_argument("--resume", action="store_true", help="skip cases already in the output folder")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: from the config)")
-    p.set_defaults(handler=_Lazy("ocp.sweep", "sweep_command"))
+    p.set_defaults(handler=_Lazy("ocp.sweep_command", "sweep_command"))
 
     p = sub.add_parser("check", help="design requirements, each pass/fail with its margin (exit 3 on a fail)",
                        description="Check a design against the requirements of a TOML file "
                                    "(docs/check.md); exit 3 when any fails.")
     p.add_argument("config", help="requirements TOML file")
     _add_json(p, "every requirement's verdict")
-    p.set_defaults(handler=_Lazy("ocp.check", "check_command"))
+    p.set_defaults(handler=_Lazy("ocp.check_command", "check_command"))
 
     p = sub.add_parser("curves", help="quasi-static efficiency against speed",
                        description="Quasi-static efficiency, voltage and battery power against "
@@ -233,6 +272,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                         "(default: exit 0 and report it)")
     p.set_defaults(handler=reproduce_handler)
 
+    from . import policy_command  # light: its handler imports the numerical modules when run
+    policy_command.add_subcommand(sub)
+
     if argv is None or _command_word(argv) in MISSION_COMMANDS:
         from missions import cli as mcli
         mcli.add_subcommands(sub)
@@ -245,7 +287,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 
 
 # ------------------------------------------------------------------------------ handlers
-def params_command(args) -> int:
+def params_command(args: argparse.Namespace) -> int:
     """``cvtplan params [--params F] [--template] [--out F]``."""
     if args.template:
         if args.params is not None:
@@ -267,11 +309,11 @@ def params_command(args) -> int:
     return 0
 
 
-def reproduce_handler(args) -> int:
+def reproduce_handler(args: argparse.Namespace) -> int:
     """``cvtplan reproduce``; with ``-q`` nothing is printed, with ``--strict`` a claim
     outside its tolerance exits 3 (the files are written either way)."""
     from . import core_commands
-    from . import reproduce as R
+    from .studies import claims as R
     with contextlib.ExitStack() as stack:
         if args.quiet:
             devnull = stack.enter_context(open(os.devnull, "w"))
@@ -330,7 +372,7 @@ def _interrupted() -> int:
     return code
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     from models import interrupts
 
     from ._io import interrupt_warnings_dropped

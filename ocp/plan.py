@@ -38,8 +38,8 @@ from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, sol
 from .transcription import transcribe
 
 
-#: The most collocation intervals one plan builds (a 24-h mission at 1 s is 86,400; memory
-#: grows about 20 kB per interval with IPOPT and MUMPS).
+#: The most collocation intervals one plan builds (a 24-h mission at 1 s is 86,400; peak
+#: memory measured 31 kB per interval at 24 h with IPOPT and MUMPS, benchmarks/README.md).
 MAX_INTERVALS = 200_000
 
 
@@ -83,8 +83,8 @@ def _binding_limit(cfg: Configuration, v, f, a, ratio) -> str:
 #: are listed with their times, speeds and binding limit, and ``best_speed_m_s`` None.
 MAX_ANALYSED_SPANS = 20
 
-#: Highest speed searched for the drivable speed of a span (m/s).
-_SEARCH_TOP_M_S = 20.0
+#: Highest speed searched for the drivable speed of a span (m/s): the one search cap.
+_SEARCH_TOP_M_S = QS.TOP_SPEED_CAP_M_S
 
 
 def _edge(pred, inside: np.ndarray, outside: np.ndarray, tol: float, points: int = 65) -> np.ndarray:
@@ -444,7 +444,7 @@ def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound,
     xc = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
     ev = evaluate(cvt, scheme, pts, xc, rate[None, :], initial_ratio=float(knots[0]))
     info = SolverInfo(f"DP optimum on {dp.ratio_grid.size} ratio levels ({GRID_ERROR_NOTE})", True, 0, 0.0,
-                      solve_s, int(knots.size), 0, options.scheme, options.degree, int(rate.size))
+                      solve_s, int(knots.size), 0, options.scheme, options.degree, int(rate.size), method="dp")
     return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
                       knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
                       bound=ev_bound, solver=info, nlp_objective_J=dp.battery_energy_J, nlp_solution=None)

@@ -1,20 +1,28 @@
 """``cvtplan plan MISSION``: the optimal CVT schedule against direct drive, as a user sees it."""
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import sys
+from typing import TYPE_CHECKING
 
+from models.errors import InputError
 from models.params import load as load_params
 
 from ._io import OutputSet, write_figure, write_json
-from .plan import PlanOptions, plan
-from .solve import SolverOptions
+from .options import cli_plan_options
+from .plan import plan
+from .policy_command import add_plan_policy, plan_policy
+
+if TYPE_CHECKING:
+    from .result import PlanResult
 
 
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
 
-def format_table(res, endurance_info=None) -> str:
+def format_table(res: PlanResult, endurance_info: dict | None = None) -> str:
     """The result table and verdict ``cvtplan plan`` prints.
 
     Numbers are right-aligned in their columns.  A value that is undefined (direct drive's
@@ -80,13 +88,19 @@ def format_table(res, endurance_info=None) -> str:
     else:
         verdict = f"Verdict: the CVT costs {-sv:.2f} % more battery energy than direct drive on this mission"
     s = res.solver
-    tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: IPOPT {s.status}, "
-            f"{_plural(s.iterations, 'iteration')}, build {s.build_s:.2f} s, solve {s.solve_s:.2f} s, "
-            f"{_plural(s.variables, 'variable')} ({s.scheme} degree {s.degree}, {_plural(s.intervals, 'interval')})")
+    if s.method == "dp":
+        tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: {s.status}, "
+                f"solve {s.solve_s:.2f} s ({_plural(s.intervals, 'interval')}, evaluated on {s.scheme} degree "
+                f"{s.degree} points)")
+    else:
+        tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: IPOPT {s.status}, "
+                f"{_plural(s.iterations, 'iteration')}, build {s.build_s:.2f} s, solve {s.solve_s:.2f} s, "
+                f"{_plural(s.variables, 'variable')} ({s.scheme} degree {s.degree}, "
+                f"{_plural(s.intervals, 'interval')})")
     return "\n".join([head, *lines, *notes, verdict, tail])
 
 
-def plan_command(args) -> int:
+def plan_command(args: argparse.Namespace) -> int:
     from missions import load_mission
 
     outputs = OutputSet()                               # every output checked before any work
@@ -94,18 +108,20 @@ def plan_command(args) -> int:
     json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
     mission = load_mission(args.mission)
-    opts = PlanOptions(scheme=args.scheme, degree=args.degree, refine=args.refine,
-                       max_interval_s=args.max_interval,
-                       solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet,
-                       method=getattr(args, "method", "collocation"), dp_levels=getattr(args, "dp_levels", 81))
-    if args.max_iter < 1:
-        from models.errors import InputError
-        raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
+    policy = plan_policy(args, params)  # a --policy-file from other parameters fails before planning
+    opts = cli_plan_options(args, progress=not args.quiet)
+    if args.method is not None:
+        opts = dataclasses.replace(opts, method=args.method)
+    if args.dp_levels is not None:
+        if args.dp_levels < 2:
+            raise InputError(f"--dp-levels {args.dp_levels}: must be an integer >= 2")
+        opts = dataclasses.replace(opts, dp_levels=args.dp_levels)
     res = plan(mission, params, opts)
     data = res.to_dict()
     endu = res.endurance() if args.endurance else None
     if endu:
         data["endurance"] = endu
+    policy_report = add_plan_policy(res, policy, data, args.quiet) if policy is not None else None
     if out_dir is not None and not args.quiet:
         print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
     with outputs.writing() as w:                        # all in place at the end, or none
@@ -116,4 +132,6 @@ def plan_command(args) -> int:
         if json_path is not None:
             write_json(w, json_path, data)
     print(format_table(res, endu))                      # only once the outputs are in place
+    if policy_report is not None:
+        print(policy_report)
     return 0

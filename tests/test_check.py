@@ -17,7 +17,7 @@ from models import sizing as S
 from models import terrain as T
 from models.params import from_dict
 from models.terrain import TERRAINS
-from ocp import check as C
+from ocp.studies import check as C
 from ocp._io import to_json_text
 from ocp.cli import main
 from ocp.plan import PlanOptions, plan
@@ -482,7 +482,7 @@ ERRORS = {
                        "c.toml: [parameters]: unknown key robot.bse_mass_kg (did you mean 'base_mass_kg'?)"),
     "bad inline value": ('[parameters]\ncvt = { ratio_min = 3.0 }\n' + REQ, "cvt.ratio_min = 3.0"),
     "bad planner key": ('[planner]\ndegre = 2\n' + REQ, "unknown key planner.degre (did you mean 'degree'?)"),
-    "bad planner degree": ('[planner]\ndegree = 12\n' + REQ, "collocation degree 12"),
+    "bad planner degree": ('[planner]\ndegree = 12\n' + REQ, "c.toml: planner.degree = 12: must be an integer from 1 to 9"),
     "not TOML": ('[[requirement]\n', "not valid TOML"),
 }
 
