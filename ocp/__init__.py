@@ -24,17 +24,19 @@ The studies, ``ocp/studies/`` (library code: they never import the CLI modules)
     ``sweep_outputs.py``  (results.jsonl and the summary set), ``sweep_guard.py`` (signals, lock)
     ``check.py``          design requirements: their definitions, loading and evaluation
     ``sensitivity.py``    d(energy)/d(parameter) by the envelope theorem
+    ``preview.py``        the value of preview: energy against the controller's horizon
 
 The controllers a robot runs, ``ocp/``
     ``policy.py``         ``Policy``: the optimal ratio tabulated against speed and force, slewed
     ``policy_limits.py``  the table's grid limits (light: the CLI's help reads them)
     ``policy_c.py``       the table as a self-contained C99 header (policy.h)
     ``policy_eval.py``    the policy driven causally over a mission, against the optimum
+    ``mpc.py``            ``RecedingHorizon``: the planner re-solved every step over a preview
 
 The command line, ``ocp/`` (each ``*_command`` takes the parsed arguments, returns the exit code)
     ``cli.py``            the parser, the conventions and the dispatch
     ``plan_command.py``, ``sweep_command.py``, ``check_command.py``, ``sensitivity_command.py``,
-    ``policy_command.py``,
+    ``policy_command.py``, ``mpc_command.py`` (``mpc``, ``preview``),
     ``core_commands.py`` (``curves``, ``design``, ``reproduce``)
     ``figures.py``, ``plan_figures.py``  the figures; ``_io.py`` all-or-nothing output files
 """

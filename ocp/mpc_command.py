@@ -71,7 +71,7 @@ def _horizons(text: str) -> tuple[float, ...]:
 def preview_command(args) -> int:
     from missions import load_mission
 
-    from . import preview as PV
+    from .studies import preview as PV
 
     outputs = OutputSet()
     out_dir = outputs.folder(args.out, "--out", ("preview.json", "preview.csv", "preview.png"))

@@ -9,7 +9,7 @@ import pytest
 from missions.importer import import_log
 from models.params import load
 from ocp.cli import main
-from ocp.preview import preview_study
+from ocp.studies.preview import preview_study
 
 from conftest import BOREALTC, needs_borealtc
 from test_mpc import PARAMS, _csv, stop_and_go

@@ -16,8 +16,8 @@ import numpy as np
 
 from models.params import Parameters
 
-from .mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
-from .solve import SolverFailure
+from ..mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
+from ..solve import SolverFailure
 
 DEFAULT_HORIZONS_S = (2.0, 5.0, 10.0, 30.0)
 
@@ -64,8 +64,8 @@ def _policy_row(md, params, ref, cache: dict) -> PreviewRow | None:
     simulated on the same grid, acting at every grid knot (:func:`ocp.policy_eval.simulate`);
     None where that module is not installed."""
     try:
-        from .policy import Policy
-        from .policy_eval import simulate
+        from ..policy import Policy
+        from ..policy_eval import simulate
     except ImportError:
         return None
     if "policy" not in cache:
