@@ -59,8 +59,10 @@ def test_whole_mission_horizon_equals_the_planners_optimum(ladder):
     assert full.solve_time_stats()["steps"] == 1
     e, opt = full.battery_energy_J, full.optimum.battery_energy_J
     assert abs(e - opt) <= 1e-4 * opt
-    # the same schedule, not only the same energy
-    assert np.max(np.abs(full.knot_ratio - full.optimum.knot_ratio)) < 1e-3
+    # the same schedule, not only the same energy, wherever the robot moves (at standstill
+    # the ratio costs nothing and only the tiny rate regularisation decides it)
+    moving = full.mission.speed_m_s > 0.05
+    assert np.max(np.abs(full.knot_ratio - full.optimum.knot_ratio)[moving]) < 1e-3
 
 
 def test_energy_does_not_increase_as_the_horizon_grows(ladder):
