@@ -34,6 +34,10 @@ def _check_ladder(rows, horizons):
 def test_study_rows_on_a_short_mission():
     rows = preview_study([stop_and_go()], PARAMS, (1.0, 5.0), step_s=0.5)
     _check_ladder(rows, (1.0, 5.0))
+    # horizon 0: the causal policy, simulated independently of the MPC (ocp.policy_eval)
+    pol = rows[0]
+    assert pol.horizon == "policy" and pol.horizon_s == 0.0
+    assert pol.battery_energy_J >= pol.optimal_battery_energy_J * (1 - 1e-4)
     r1 = next(r for r in rows if r.horizon_s == 1.0)
     assert r1.excess_percent > 0.1          # one second of preview loses measurably
     # the share of the saving kept, by its definition, from the row's own numbers
