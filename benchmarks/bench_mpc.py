@@ -63,8 +63,8 @@ def main() -> int:
     short = head(m, a.head_s)
     variants = {
         "reused NLP, primal-dual warm start": MpcOptions(),
-        "reused NLP, primal warm start only": MpcOptions(warm_duals=False),
-        "new NLP and solver every step, cold guess": MpcOptions(reuse_nlp=False, warm_duals=False),
+        "reused NLP, primal warm start": MpcOptions(warm_duals=False),
+        "new NLP and IPOPT solver every step, primal warm start": MpcOptions(reuse_nlp=False, warm_duals=False),
     }
     med, ref = {}, None
     for name, opts in variants.items():
@@ -73,9 +73,10 @@ def main() -> int:
         med[name] = float(np.median(rr.step_solve_s))
         print(f"  first {a.head_s:g} s, {name}: median step {1e3 * med[name]:.2f} ms, "
               f"IPOPT iterations median {np.median(rr.step_iterations):.0f}, energy {rr.battery_energy_J:,.1f} J")
-    base = med["reused NLP, primal-dual warm start"]
-    print(f"  rebuilding every step / reuse: {med['new NLP and solver every step, cold guess'] / base:.1f}x; "
-          f"primal-only / primal-dual warm start: {med['reused NLP, primal warm start only'] / base:.2f}x")
+    rebuild = med["new NLP and IPOPT solver every step, primal warm start"]
+    primal = med["reused NLP, primal warm start"]
+    print(f"  NLP reuse: rebuilding every step / reusing = {rebuild / primal:.2f}x (same warm start); "
+          f"primal-only / primal-dual warm start = {primal / med['reused NLP, primal-dual warm start']:.2f}x")
     return 0
 
 

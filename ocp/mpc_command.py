@@ -7,14 +7,14 @@ from models.errors import InputError
 from models.params import load as load_params
 
 from ._io import OutputSet, check_figure_path, write_figure, write_json
-from .mpc import MpcOptions, RecedingHorizon, check_horizon
+from .mpc import STEP_TOL, MpcOptions, RecedingHorizon, check_horizon
 from .solve import SolverOptions
 
 
 def _options(args) -> MpcOptions:
     if args.max_iter < 1:
         raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
-    return MpcOptions(dt_s=args.dt, solver=SolverOptions(max_iter=args.max_iter), progress=not args.quiet)
+    return MpcOptions(dt_s=args.dt, solver=SolverOptions(max_iter=args.max_iter, tol=STEP_TOL), progress=not args.quiet)
 
 
 def format_mpc(res) -> str:

@@ -121,7 +121,7 @@ def test_rebuilding_every_step_gives_the_same_schedule():
     m = stop_and_go()
     a = RecedingHorizon(PARAMS, 5.0, 1.0).run(m)
     b = RecedingHorizon(PARAMS, 5.0, 1.0, MpcOptions(reuse_nlp=False, warm_duals=False)).run(m, optimum=a.optimum)
-    assert abs(a.battery_energy_J - b.battery_energy_J) <= 1e-6 * a.battery_energy_J
+    assert abs(a.battery_energy_J - b.battery_energy_J) <= 1e-5 * a.battery_energy_J  # (STEP_TOL 1e-6)
     assert np.max(np.abs(a.knot_ratio - b.knot_ratio)) < 1e-3  # (the ratio is free at standstill)
 
 
