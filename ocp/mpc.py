@@ -224,10 +224,12 @@ class RecedingHorizon:
             print(msg, file=sys.stderr, flush=True)
 
     def optimum(self, md: MissionData) -> PlanResult:
-        """The planner's full-mission optimum on the controller's grid (no further splitting)."""
+        """The planner's full-mission optimum on the controller's grid (no further splitting),
+        solved to the planner's own tolerance (not :data:`STEP_TOL`)."""
         o = self.options
+        solver = dataclasses.replace(o.solver, tol=SolverOptions().tol, warm_start=False)
         return plan(md, self.params, PlanOptions(scheme=o.scheme, degree=o.degree, max_interval_s=np.inf,
-                                                 rate_regularisation=o.rate_regularisation, solver=o.solver))
+                                                 rate_regularisation=o.rate_regularisation, solver=solver))
 
     def run(self, mission, optimum: PlanResult | None = None) -> MpcResult:
         o = self.options

@@ -217,3 +217,14 @@ def test_sigint_during_the_steps_exits_130_and_writes_nothing(tmp_path, files, c
     assert rc == 130 and err.strip().splitlines()[-1] == "cvtplan: interrupted", err
     assert "Traceback" not in err
     assert not (tmp_path / "out").exists() and not (tmp_path / "x.json").exists()
+
+
+def test_the_reference_optimum_is_the_planners_own_solve():
+    """Solved to the planner's tolerance, not the steps' looser one: plan() on the grid."""
+    from ocp.mpc import controller_mission
+    from ocp.plan import PlanOptions, plan
+    md = controller_mission(stop_and_go(), 0.5)
+    ours = RecedingHorizon(PARAMS, 5.0, 0.5).optimum(md)
+    theirs = plan(md, PARAMS, PlanOptions(max_interval_s=np.inf))
+    assert ours.solver.iterations == theirs.solver.iterations
+    assert math.isclose(ours.battery_energy_J, theirs.battery_energy_J, rel_tol=1e-12)
