@@ -16,6 +16,7 @@ from ocp.cli import main
 from ocp.collocation import collocation_scheme
 from ocp.mpc import MpcOptions, RecedingHorizon
 from ocp.problem import terrain_arrays
+from ocp.solve import SolverOptions
 
 RATE = 0.05
 PARAMS = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=RATE),
@@ -60,9 +61,14 @@ def test_whole_mission_horizon_equals_the_planners_optimum(ladder):
     e, opt = full.battery_energy_J, full.optimum.battery_energy_J
     assert abs(e - opt) <= 1e-4 * opt
     # the same schedule, not only the same energy, wherever the robot moves (at standstill
-    # the ratio costs nothing and only the tiny rate regularisation decides it)
+    # the ratio costs nothing and only the tiny rate regularisation decides it), when the
+    # step is solved to the planner's tolerance (the energy is flat in the ratio there: the
+    # steps' 1e-6 leaves the ratio within about 1e-2)
+    whole = full.mission.duration_s
+    tight = RecedingHorizon(PARAMS, whole, whole, MpcOptions(solver=SolverOptions())).run(
+        ladder[0], optimum=full.optimum)
     moving = full.mission.speed_m_s > 0.05
-    assert np.max(np.abs(full.knot_ratio - full.optimum.knot_ratio)[moving]) < 1e-3
+    assert np.max(np.abs(tight.knot_ratio - full.optimum.knot_ratio)[moving]) < 1e-3
 
 
 def test_energy_does_not_increase_as_the_horizon_grows(ladder):
