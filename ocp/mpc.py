@@ -43,6 +43,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -56,6 +57,11 @@ from .problem import MissionData, PointData, RatioProblem
 from .result import PlanResult
 from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
 from .transcription import RATE_REGULARISATION, Transcription, build_nlp, cached_nlp, transcribe
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from missions import Mission
 
 #: Default sample grid of the controller (s).
 DEFAULT_DT_S = 0.5
@@ -90,7 +96,7 @@ def _multiple(value: float, dt: float) -> int | None:
     return k if k >= 1 and abs(value - k * dt) <= _MULTIPLE_TOL * max(value, dt) else None
 
 
-def check_horizon(horizon_s, step_s, dt_s) -> tuple[int, int]:
+def check_horizon(horizon_s: float, step_s: float, dt_s: float) -> tuple[int, int]:
     """(horizon, step) in grid intervals; InputError naming the value and what is allowed."""
     for name, v in (("--dt", dt_s), ("--step-s", step_s), ("--horizon-s", horizon_s)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -176,7 +182,7 @@ class MpcResult:
             lines.append(f"{t:.6g},{v:.6g},{r:.9g},{o:.9g}")
         return "\n".join(lines) + "\n"
 
-    def plot(self):
+    def plot(self) -> Figure:
         from matplotlib.figure import Figure
         fig = Figure(figsize=(8, 4))
         ax = fig.add_subplot(111)
@@ -196,11 +202,11 @@ def _shift(a: np.ndarray, m: int, tail: np.ndarray) -> np.ndarray:
     return np.concatenate([a[:, m:], tail], axis=1)
 
 
-def controller_mission(mission, dt_s: float) -> MissionData:
+def controller_mission(mission: Mission | MissionData, dt_s: float) -> MissionData:
     """The mission on the controller's grid ``k dt_s`` (module docstring, 1)."""
     if isinstance(mission, MissionData):
-        from missions import Mission
-        mission = Mission(mission.name, mission.time_s, mission.speed_m_s, list(mission.terrain),
+        from missions import Mission as _Mission
+        mission = _Mission(mission.name, mission.time_s, mission.speed_m_s, list(mission.terrain),
                           mission.grade_percent)
     if mission.duration_s < dt_s:
         raise InputError(f"--dt {dt_s:g}: longer than the mission ({mission.duration_s:g} s)")
@@ -231,7 +237,7 @@ class RecedingHorizon:
         return plan(md, self.params, PlanOptions(scheme=o.scheme, degree=o.degree, max_interval_s=np.inf,
                                                  rate_regularisation=o.rate_regularisation, solver=solver))
 
-    def run(self, mission, optimum: PlanResult | None = None) -> MpcResult:
+    def run(self, mission: Mission | MissionData, optimum: PlanResult | None = None) -> MpcResult:
         o = self.options
         md = controller_mission(mission, o.dt_s)
         self._log(f"cvtplan mpc: mission {md.name!r} on a {o.dt_s:g} s grid: {md.duration_s:g} s, "
@@ -341,7 +347,7 @@ class RecedingHorizon:
                             "controller see a needed shift in time", out)
 
 
-def run_mpc(mission, params: Parameters, horizon_s: float, step_s: float,
+def run_mpc(mission: Mission | MissionData, params: Parameters, horizon_s: float, step_s: float,
             options: MpcOptions = MpcOptions()) -> MpcResult:
     """``RecedingHorizon(params, horizon_s, step_s, options).run(mission)``."""
     return RecedingHorizon(params, horizon_s, step_s, options).run(mission)

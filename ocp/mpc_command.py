@@ -1,23 +1,24 @@
 """``cvtplan mpc MISSION`` and ``cvtplan preview MISSION...`` (docs/mpc.md)."""
 from __future__ import annotations
 
+import argparse
 import sys
 
 from models.errors import InputError
 from models.params import load as load_params
 
 from ._io import OutputSet, check_figure_path, write_figure, write_json
-from .mpc import STEP_TOL, MpcOptions, RecedingHorizon, check_horizon
+from .mpc import STEP_TOL, MpcOptions, MpcResult, RecedingHorizon, check_horizon
 from .solve import SolverOptions
 
 
-def _options(args) -> MpcOptions:
+def _options(args: argparse.Namespace) -> MpcOptions:
     if args.max_iter < 1:
         raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
     return MpcOptions(dt_s=args.dt, solver=SolverOptions(max_iter=args.max_iter, tol=STEP_TOL), progress=not args.quiet)
 
 
-def format_mpc(res) -> str:
+def format_mpc(res: MpcResult) -> str:
     s = res.solve_time_stats()
     d = res.to_dict()["direct"]["battery_energy_J"]
     lines = [
@@ -35,7 +36,7 @@ def format_mpc(res) -> str:
     return "\n".join(lines)
 
 
-def mpc_command(args) -> int:
+def mpc_command(args: argparse.Namespace) -> int:
     from missions import load_mission
 
     outputs = OutputSet()
@@ -68,7 +69,7 @@ def _horizons(text: str) -> tuple[float, ...]:
     return vals
 
 
-def preview_command(args) -> int:
+def preview_command(args: argparse.Namespace) -> int:
     from missions import load_mission
 
     from .studies import preview as PV

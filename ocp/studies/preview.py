@@ -10,7 +10,9 @@ against direct drive that it keeps.
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +20,9 @@ from models.params import Parameters
 
 from ..mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
 from ..solve import SolverFailure
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DEFAULT_HORIZONS_S = (2.0, 5.0, 10.0, 30.0)
 
@@ -80,7 +85,8 @@ def _direct(ref) -> float | None:
     return ref.direct.evaluation.battery_energy_J if ref.direct.feasible else None
 
 
-def preview_study(missions, params: Parameters, horizons_s=DEFAULT_HORIZONS_S, step_s: float = 0.5,
+def preview_study(missions: Sequence, params: Parameters, horizons_s: Sequence[float] = DEFAULT_HORIZONS_S,
+                  step_s: float = 0.5,
                   options: MpcOptions | None = None, progress: bool = False) -> list[PreviewRow]:
     """Rows for every mission: the policy (horizon 0, when available), every horizon, and
     the full-mission optimum.  A horizon longer than a mission is run as given (the
@@ -141,9 +147,10 @@ def to_csv(rows: list[PreviewRow]) -> str:
     return "\n".join(out) + "\n"
 
 
-def plot(rows: list[PreviewRow]):
+def plot(rows: list[PreviewRow]) -> Figure:
     """Energy above the optimum against the horizon, one line per mission."""
     from matplotlib.figure import Figure
+
     labels = list(dict.fromkeys(r.horizon for r in sorted(
         rows, key=lambda r: (np.inf if r.horizon_s is None else r.horizon_s))))
     pos = {h: i for i, h in enumerate(labels)}
