@@ -157,20 +157,26 @@ def plot(rows: list[PreviewRow]) -> Figure:
     fig = Figure(figsize=(7.5, 4.2))
     ax = fig.add_subplot(111)
     for name in dict.fromkeys(r.mission for r in rows):
-        rs = [r for r in rows if r.mission == name]
-        rs.sort(key=lambda r: pos[r.horizon])
-        ok = [r for r in rs if r.excess_percent is not None]
-        line, = ax.plot([pos[r.horizon] for r in ok], [max(r.excess_percent, 0.0) for r in ok], marker="o",
-                        label=name)
+        rs = sorted((r for r in rows if r.mission == name), key=lambda r: pos[r.horizon])
+        # a horizon with no schedule breaks the line (NaN) and is marked x on the axis
+        y = [np.nan if r.excess_percent is None else max(r.excess_percent, 0.0) for r in rs]
+        x = [pos[r.horizon] for r in rs]
+        line, = ax.plot(x, y, marker="o", label=name)
+        c = line.get_color()
         bad = [pos[r.horizon] for r in rs if r.excess_percent is None]
         if bad:
-            ax.plot(bad, [0.0] * len(bad), ls="none", marker="x", ms=9, color=line.get_color())
+            ax.plot(bad, [0.0] * len(bad), ls="none", marker="x", ms=9, color=c)
+        broken = [(pos[r.horizon], max(r.excess_percent, 0.0)) for r in rs
+                  if r.excess_percent is not None and not r.feasible]
+        if broken:  # breaks a limit: drawn hollow
+            ax.plot(*zip(*broken), ls="none", marker="o", ms=10, mfc="white", color=c)
     ax.set_xticks(range(len(labels)), labels)
     ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_ylim(bottom=0.0)
     ax.set_xlabel("preview horizon")
     ax.set_ylabel("battery energy above the optimum [%]")
     ax.set_title("Value of preview: receding-horizon CVT control against the full-mission optimum\n"
-                 "(x: no schedule within the limits at that horizon)", fontsize=10)
+                 "(x: no schedule within the limits at that horizon; hollow: breaks a limit)", fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
     return fig
