@@ -26,17 +26,19 @@ The studies, ``ocp/studies/`` (library code: they never import the CLI modules)
     ``sensitivity.py``    d(energy)/d(parameter) by the envelope theorem
     ``break_even.py``     the CVT mass and constant CVT efficiency at which the verdict flips
     ``optimize.py``       co-design: each powertrain optimised for the user's missions (``cvtplan optimize``)
+    ``preview.py``        the value of preview: energy against the controller's horizon
 
 The controllers a robot runs, ``ocp/``
     ``policy.py``         ``Policy``: the optimal ratio tabulated against speed and force, slewed
     ``policy_limits.py``  the table's grid limits (light: the CLI's help reads them)
     ``policy_c.py``       the table as a self-contained C99 header (policy.h)
     ``policy_eval.py``    the policy driven causally over a mission, against the optimum
+    ``mpc.py``            ``RecedingHorizon``: the planner re-solved every step over a preview
 
 The command line, ``ocp/`` (each ``*_command`` takes the parsed arguments, returns the exit code)
     ``cli.py``            the parser, the conventions and the dispatch
     ``plan_command.py``, ``sweep_command.py``, ``check_command.py``, ``sensitivity_command.py``,
-    ``policy_command.py``, ``optimize_command.py``,
+    ``policy_command.py``, ``optimize_command.py``, ``mpc_command.py`` (``mpc``, ``preview``),
     ``core_commands.py`` (``curves``, ``design``, ``reproduce``)
     ``figures.py``, ``plan_figures.py``  the figures; ``_io.py`` all-or-nothing output files
 """
