@@ -74,7 +74,7 @@ def test_whole_mission_horizon_equals_the_planners_optimum(ladder):
 def test_energy_does_not_increase_as_the_horizon_grows(ladder):
     _, runs = ladder
     e = [r.battery_energy_J for r in runs]
-    for a, b in zip(e, e[1:]):
+    for a, b in zip(e, e[1:], strict=False):
         assert b <= a * (1 + 1e-4), e
     # preview is worth something here: the shortest horizon is measurably above the optimum
     assert e[0] > runs[0].optimum.battery_energy_J * (1 + 1e-3)
@@ -133,7 +133,7 @@ def test_rebuilding_every_step_gives_the_same_schedule():
 
 def _csv(path, mission: Mission):
     lines = ["time_s,speed_m_s,terrain,grade_percent"]
-    for t, v, ter, g in zip(mission.time_s, mission.speed_m_s, mission.terrain, mission.grade_percent):
+    for t, v, ter, g in zip(mission.time_s, mission.speed_m_s, mission.terrain, mission.grade_percent, strict=True):
         lines.append(f"{float(t)!r},{float(v)!r},{ter},{float(g)!r}")
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -5,14 +5,13 @@ import json
 
 import numpy as np
 import pytest
+from conftest import BOREALTC, needs_borealtc
+from test_mpc import PARAMS, _csv, stop_and_go
 
 from missions.importer import import_log
 from models.params import load
 from ocp.cli import main
 from ocp.studies.preview import preview_study
-
-from conftest import BOREALTC, needs_borealtc
-from test_mpc import PARAMS, _csv, stop_and_go
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -25,7 +24,7 @@ def _check_ladder(rows, horizons):
     e = [r.battery_energy_J for r in mpc]
     opt = rows[-1].optimal_battery_energy_J
     assert rows[-1].horizon == "full mission" and rows[-1].battery_energy_J == opt
-    for a, b in zip(e, e[1:]):
+    for a, b in zip(e, e[1:], strict=False):
         assert b <= a * (1 + 1e-4), e
     assert all(x >= opt * (1 - 1e-4) for x in e)
     assert all(r.feasible for r in mpc)

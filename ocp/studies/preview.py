@@ -169,7 +169,7 @@ def plot(rows: list[PreviewRow]) -> Figure:
         broken = [(pos[r.horizon], max(r.excess_percent, 0.0)) for r in rs
                   if r.excess_percent is not None and not r.feasible]
         if broken:  # breaks a limit: drawn hollow
-            ax.plot(*zip(*broken), ls="none", marker="o", ms=10, mfc="white", color=c)
+            ax.plot(*zip(*broken, strict=True), ls="none", marker="o", ms=10, mfc="white", color=c)
     ax.set_xticks(range(len(labels)), labels)
     ax.set_yscale("symlog", linthresh=1e-3)
     ax.set_ylim(bottom=0.0)
