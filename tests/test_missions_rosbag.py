@@ -14,6 +14,7 @@ from models.errors import InputError
 from ocp.cli import main
 
 rosbags = pytest.importorskip("rosbags", reason="the optional extra 'rosbag' (rosbags) is not installed")
+from conftest import BOREALTC, SKIP_NO_BOREALTC  # noqa: E402  (one skip wording for absent test data)
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin  # noqa: E402
 from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
@@ -21,8 +22,7 @@ from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from missions.rosbag import SUPPORTED_TYPES, bag_topics, import_bag, import_bag_pieces  # noqa: E402
 
-BOREALTC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "borealtc"
-needs_logs = pytest.mark.skipif(not BOREALTC.is_dir(), reason=f"{BOREALTC} is absent")
+needs_logs = pytest.mark.skipif(not BOREALTC.is_dir(), reason=SKIP_NO_BOREALTC)
 
 TS2 = get_typestore(Stores.ROS2_HUMBLE)
 TS1 = get_typestore(Stores.ROS1_NOETIC)
@@ -140,7 +140,7 @@ LOG_TERRAIN = {"snow-pro_11.csv": "snow", "asphalt-pro_01.csv": "asphalt"}
 def bags(tmp_path_factory):
     """{(log, kind): bag path} for both logs and every kind; skipped without the logs."""
     if not BOREALTC.is_dir():
-        pytest.skip(f"{BOREALTC} is absent")
+        pytest.skip(SKIP_NO_BOREALTC)
     root = tmp_path_factory.mktemp("bags")
     return {(log, kind): write_bag(root / f"{Path(log).stem}-{kind}", kind, log_topics(BOREALTC / log))
             for log in LOGS for kind in KINDS}

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import BOREALTC, SKIP_NO_BOREALTC  # one skip wording for absent test data
 
 from models.params import CvtParams, MotorSection, paper_preset
 from ocp import transcription as T
@@ -41,8 +42,7 @@ def test_a_sweep_of_20_cases_of_one_mission_builds_its_nlp_once(tmp_path):
     assert len(set(np.round(energies, 3))) >= 5  # the cases really differ
 
 
-SHARED = __import__("pathlib").Path(__file__).resolve().parents[1].parent / "shared"
-BOREAL = SHARED / "data" / "borealtc"
+BOREAL = BOREALTC
 
 
 def _builtin(name):
@@ -81,7 +81,7 @@ def test_every_solver_path_gives_the_same_energy_on_the_builtin_missions(name):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not BOREAL.is_dir(), reason="../shared/data/borealtc absent")
+@pytest.mark.skipif(not BOREAL.is_dir(), reason=SKIP_NO_BOREALTC)
 @pytest.mark.parametrize("log", ["asphalt-pro_01.csv", "snow-pro_11.csv"])
 def test_every_solver_path_gives_the_same_energy_on_borealtc_logs(log, tmp_path):
     p = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.05),
