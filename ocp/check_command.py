@@ -69,7 +69,8 @@ def format_table(doc: dict) -> str:
 
 def check_command(args: argparse.Namespace) -> int:
     """``cvtplan check CONFIG [--json F] [--quiet]``: 0 all hold, 3 any fails."""
-    json_path = _io.check_output_file(args.json, "--json")
+    outputs = _io.OutputSet()                           # checked before any work
+    json_path = outputs.file(args.json, "--json")
     config = C.load_config(args.config)
 
     def progress(msg):
@@ -79,8 +80,9 @@ def check_command(args: argparse.Namespace) -> int:
     if not args.quiet:
         config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=True))
     doc = C.run_check(config, progress)
+    with outputs.writing() as w:                        # in place before the report, or not at all
+        if json_path is not None:
+            _io.write_json(w, json_path, doc)
     print(f"Design check {config.path}: {C._plural(len(config.requirements), 'requirement')}")
     print(format_table(doc))
-    if json_path is not None:
-        _io.write_json_atomic(json_path, doc)
     return 0 if doc["all_pass"] else 3
