@@ -51,16 +51,22 @@ static inline float cvt_policy_clamp_(float q, float lo, float hi)
     return q;
 }
 
+/* The query clamped to the grid (*v, *f) and the cell holding it (*i, *j). */
+static inline void cvt_policy_locate_(float speed_m_s, float force_N, float *v, float *f, int *i, int *j)
+{
+    *v = cvt_policy_clamp_(speed_m_s, cvt_policy_speeds_m_s[0], cvt_policy_speeds_m_s[CVT_POLICY_N_SPEEDS - 1]);
+    *f = cvt_policy_clamp_(force_N, cvt_policy_forces_N[0], cvt_policy_forces_N[CVT_POLICY_N_FORCES - 1]);
+    *i = cvt_policy_cell_(cvt_policy_speeds_m_s, CVT_POLICY_N_SPEEDS, *v);
+    *j = cvt_policy_cell_(cvt_policy_forces_N, CVT_POLICY_N_FORCES, *f);
+}
+
 /* The optimal CVT ratio at this wheel speed [m/s] and traction force demand [N]:
    bilinear in the table, queries outside the grid clamped to its edge. */
 static inline float cvt_policy_ratio(float speed_m_s, float force_N)
 {
-    const float v = cvt_policy_clamp_(speed_m_s, cvt_policy_speeds_m_s[0],
-                                      cvt_policy_speeds_m_s[CVT_POLICY_N_SPEEDS - 1]);
-    const float f = cvt_policy_clamp_(force_N, cvt_policy_forces_N[0],
-                                      cvt_policy_forces_N[CVT_POLICY_N_FORCES - 1]);
-    const int i = cvt_policy_cell_(cvt_policy_speeds_m_s, CVT_POLICY_N_SPEEDS, v);
-    const int j = cvt_policy_cell_(cvt_policy_forces_N, CVT_POLICY_N_FORCES, f);
+    float v, f;
+    int i, j;
+    cvt_policy_locate_(speed_m_s, force_N, &v, &f, &i, &j);
     const float tv = (v - cvt_policy_speeds_m_s[i]) / (cvt_policy_speeds_m_s[i + 1] - cvt_policy_speeds_m_s[i]);
     const float tf = (f - cvt_policy_forces_N[j]) / (cvt_policy_forces_N[j + 1] - cvt_policy_forces_N[j]);
     const float *r0 = &cvt_policy_ratio_table[i * CVT_POLICY_N_FORCES + j];
@@ -73,12 +79,9 @@ static inline float cvt_policy_ratio(float speed_m_s, float force_N)
 /* 1 where all four nodes of the query's cell are drivable within the motor limits. */
 static inline int cvt_policy_drivable(float speed_m_s, float force_N)
 {
-    const float v = cvt_policy_clamp_(speed_m_s, cvt_policy_speeds_m_s[0],
-                                      cvt_policy_speeds_m_s[CVT_POLICY_N_SPEEDS - 1]);
-    const float f = cvt_policy_clamp_(force_N, cvt_policy_forces_N[0],
-                                      cvt_policy_forces_N[CVT_POLICY_N_FORCES - 1]);
-    const int i = cvt_policy_cell_(cvt_policy_speeds_m_s, CVT_POLICY_N_SPEEDS, v);
-    const int j = cvt_policy_cell_(cvt_policy_forces_N, CVT_POLICY_N_FORCES, f);
+    float v, f;
+    int i, j;
+    cvt_policy_locate_(speed_m_s, force_N, &v, &f, &i, &j);
     const unsigned char *d0 = &cvt_policy_drivable_table[i * CVT_POLICY_N_FORCES + j];
     const unsigned char *d1 = d0 + CVT_POLICY_N_FORCES;
     return d0[0] && d0[1] && d1[0] && d1[1];
