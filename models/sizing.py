@@ -87,31 +87,48 @@ def max_efficiency_speed_rad_s(motor: M.MotorConstants, max_voltage_V: float, po
     w0 = motor.no_load_speed_rad_s
     if point == "max_voltage":
         def neg_eta(w):
-            return -float(M.full_voltage_efficiency(w, motor, max_voltage_V))
+            return -np.asarray(M.full_voltage_efficiency(w, motor, max_voltage_V), dtype=float)
     elif point == "required_power":
         def neg_eta(w):
             op = M.operating_point(output_power_W / w, w, motor)
-            if op["voltage_V"] > max_voltage_V:
-                return 1.0 + (op["voltage_V"] - max_voltage_V)
-            return -float(op["efficiency"])
+            v = np.asarray(op["voltage_V"], dtype=float)
+            return np.where(v > max_voltage_V, 1.0 + (v - max_voltage_V), -np.asarray(op["efficiency"], dtype=float))
     else:  # validated in SizingParams
         raise ValueError(point)
     grid = np.linspace(w0 * 1e-3, w0, 2001)
     # The efficiency is a where(): its unused branch (P_out / 1e-300 where P_in <= 0) may
     # overflow for a strong motor; that value is discarded, so numpy need not warn of it.
-    with np.errstate(over="ignore"):
-        vals = np.array([neg_eta(w) for w in grid])
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        vals = neg_eta(grid)                       # the whole grid in one vectorised call
         k = int(np.argmin(vals))
         lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-        from scipy.optimize import minimize_scalar  # imported here: 0.4 s that most commands never need
-
-        res = minimize_scalar(neg_eta, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
-    if -res.fun <= 0.0:
+        res_x, res_fun = _golden_minimum(lambda w: float(neg_eta(np.float64(w))), lo, hi, 1e-10)
+        if vals[k] < res_fun:                      # the refinement never does worse than the grid
+            res_x, res_fun = float(grid[k]), float(vals[k])
+    if -res_fun <= 0.0:
         raise InfeasibleError(
             "sizing: the motor reaches no positive efficiency at any speed up to its "
             f"no-load speed {w0:.1f} rad/s"
         )
-    return float(res.x)
+    return float(res_x)
+
+
+def _golden_minimum(fun, lo: float, hi: float, xatol: float) -> tuple[float, float]:
+    """Golden-section search for the minimum of a unimodal ``fun`` on [lo, hi], to ``xatol``."""
+    r = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = hi - r * (hi - lo), lo + r * (hi - lo)
+    fc, fd = fun(c), fun(d)
+    while hi - lo > xatol:
+        if fc < fd:
+            hi, d, fd = d, c, fc
+            c = hi - r * (hi - lo)
+            fc = fun(c)
+        else:
+            lo, c, fc = c, d, fd
+            d = lo + r * (hi - lo)
+            fd = fun(d)
+    x = 0.5 * (lo + hi)
+    return x, fun(x)
 
 
 #: Eq. (18) turns negative above this required power (its positive root), W.

@@ -6,7 +6,8 @@ The planner, ``ocp/``
     ``problem.py``        the formulation: decision variables, constraints, objective
     ``collocation.py``    collocation points and weights (Radau IIA, Gauss-Legendre)
     ``transcription.py``  the NLP on the collocation grid
-    ``solve.py``          IPOPT: ``SolverOptions``, the solve and its failures
+    ``solve.py``          ``SolverOptions``, the solve (which solver runs) and its failures
+    ``interior.py``       the banded primal-dual interior-point method (the default NLP solver)
     ``result.py``         ``PlanResult``: the schedule, energies, ``endurance()``
     ``plan.py``           ``plan()`` and ``PlanOptions``: the orchestration
     ``evaluate.py``       a schedule evaluated on the mission (limits, energy)

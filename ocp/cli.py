@@ -171,6 +171,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                         "a quick feasible schedule above the optimum by its grid error")
     p.add_argument("--dp-levels", type=int, default=None, metavar="N",
                    help="ratio levels of --method dp (default: PlanOptions.dp_levels, 81)")
+    p.add_argument("--nlp-solver", default=None, choices=("auto", "interior", "ipopt"),
+                   help="what solves the collocation NLP: auto (the default: the banded interior-point "
+                        "method, IPOPT if it does not converge), interior (that method only) or ipopt "
+                        "(IPOPT with MUMPS, the reference); plan.json's solver.nlp_solver says which ran")
     p.add_argument("--endurance", action="store_true",
                    help="also report how long each robot runs the mission repeated on a full pack")
     p.add_argument("--policy", action="store_true",

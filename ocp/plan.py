@@ -8,10 +8,11 @@
   3. direct drive on the same collocation points (its energy covers the drivable part);
   4. the quasi-static bound (pointwise optimum, no rate limit, no rotor inertia);
   5. the initial guess: the quasi-static ratio made rate-feasible;
-  6. the direct-collocation NLP solved with IPOPT (the default and reference path: the
-     condensed transcription of :mod:`ocp.transcription`, its derivative blocks given to
-     IPOPT, the NLP and solver reused across plans of the same structure); a failure
-     raises :class:`~ocp.solve.SolverFailure` with the status in words.  With
+  6. the direct-collocation NLP (the condensed transcription of :mod:`ocp.transcription`,
+     reused across plans of the same structure) solved by the banded interior-point
+     method of :mod:`ocp.interior`, with IPOPT as the fallback and the reference
+     (``SolverOptions.nlp_solver``, :mod:`ocp.solve`); a failure raises
+     :class:`~ocp.solve.SolverFailure` with the status in words.  With
      ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`ocp.dp`): a
      quick feasible schedule, above the optimum by the grid error;
   7. the optimal schedule re-evaluated with the exact physics.
@@ -38,7 +39,7 @@ from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, sol
 from .transcription import transcribe
 
 #: The most collocation intervals one plan builds (a 24-h mission at 1 s is 86,400; peak
-#: memory measured 31 kB per interval at 24 h with IPOPT and MUMPS, benchmarks/README.md).
+#: memory per interval at 24 h is in benchmarks/README.md).
 MAX_INTERVALS = 200_000
 
 
@@ -396,19 +397,24 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0),
                     rate_regularisation=options.rate_regularisation, initial_ratio=x_start)
     x0 = np.clip(tr.layout.stack(guess), tr.lbx, tr.ubx)
-    _log(options, f"cvtplan: NLP graph built in {tr.build_s:.2f} s; creating the IPOPT solver")
+    _log(options, f"cvtplan: NLP graph built in {tr.build_s:.2f} s; solving "
+                  f"(--nlp-solver {options.solver.nlp_solver})")
     sopts = dataclasses.replace(options.solver, progress=options.progress)
     out = solve(tr, x0, sopts)
+    if not out.solver.startswith("ipopt") and not out.success:
+        raise SolverFailure(describe_status(out.status, options.solver.max_iter, "interior")
+                            + _violation_summary(tr, out, md, pts), out)
     if not out.success and out.status in RETRYABLE and sopts.mu_strategy != "monotone":
         _log(options, f"cvtplan: IPOPT {out.status}; retrying with the monotone barrier strategy")
         first = out.status
-        out = solve(tr, x0, dataclasses.replace(sopts, mu_strategy="monotone"))
+        out = solve(tr, x0, dataclasses.replace(sopts, mu_strategy="monotone", nlp_solver="ipopt"))
         if not out.success:
             raise SolverFailure(describe_status(out.status, options.solver.max_iter)
                                 + f" (first attempt: {first.replace('_', ' ').lower()})"
                                 + _violation_summary(tr, out, md, pts), out)
     info = SolverInfo(out.status, out.success, out.iterations, tr.build_s + out.setup_s, out.solve_s,
-                      out.variables, out.constraints, options.scheme, options.degree, tr.n_intervals)
+                      out.variables, out.constraints, options.scheme, options.degree, tr.n_intervals,
+                      nlp_solver=out.solver)
     if not out.success:
         raise SolverFailure(describe_status(out.status, options.solver.max_iter)
                             + _violation_summary(tr, out, md, pts), out)
@@ -416,7 +422,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     rate = np.diff(knots) / pts.interval_s
     xc = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
     ev = evaluate(cvt, scheme, pts, xc, rate[None, :], initial_ratio=float(knots[0]))
-    _log(options, f"cvtplan: IPOPT {out.status} in {out.iterations} iterations, {out.solve_s:.2f} s")
+    _log(options, f"cvtplan: {out.solver} {out.status} in {out.iterations} iterations, {out.solve_s:.2f} s")
     return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
                       knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
                       bound=ev_bound, solver=info, nlp_objective_J=out.objective,

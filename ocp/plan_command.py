@@ -94,7 +94,8 @@ def format_table(res: PlanResult, endurance_info: dict | None = None) -> str:
                 f"solve {s.solve_s:.2f} s ({_plural(s.intervals, 'interval')}, evaluated on {s.scheme} degree "
                 f"{s.degree} points)")
     else:
-        tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: IPOPT {s.status}, "
+        name = {"interior": "interior point", "ipopt": "IPOPT"}.get(s.nlp_solver, s.nlp_solver or "IPOPT")
+        tail = (f"quasi-static bound {res.bound.battery_energy_J:,.0f} J; solver: {name} {s.status}, "
                 f"{_plural(s.iterations, 'iteration')}, build {s.build_s:.2f} s, solve {s.solve_s:.2f} s, "
                 f"{_plural(s.variables, 'variable')} ({s.scheme} degree {s.degree}, "
                 f"{_plural(s.intervals, 'interval')})")
@@ -117,6 +118,8 @@ def plan_command(args: argparse.Namespace) -> int:
         if args.dp_levels < 2:
             raise InputError(f"--dp-levels {args.dp_levels}: must be an integer >= 2")
         opts = dataclasses.replace(opts, dp_levels=args.dp_levels)
+    if args.nlp_solver is not None:
+        opts = dataclasses.replace(opts, solver=dataclasses.replace(opts.solver, nlp_solver=args.nlp_solver))
     res = plan(mission, params, opts)
     data = res.to_dict()
     endu = res.endurance() if args.endurance else None

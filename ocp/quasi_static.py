@@ -64,22 +64,24 @@ def _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, points):
     lo = grid[np.clip(k - 1, 0, grid.size - 1)]
     hi = grid[np.clip(k + 1, 0, grid.size - 1)]
 
-    def feasible(x):
-        return np.isfinite(_objective(cfg, v, np.exp(x), f, a)[0])
+    def feasible(x, i=slice(None)):
+        return np.isfinite(_objective(cfg, v[i], np.exp(x), f[i], a[i])[0])
 
-    # Where a neighbour is infeasible, move that end of the bracket to the limit boundary.
+    # Where a neighbour is infeasible, move that end of the bracket to the limit boundary
+    # (bisection on just those points).
     x_best = grid[k]
     for end in ("lo", "hi"):
         e = lo if end == "lo" else hi
-        bad = ok & ~feasible(e)
-        if bad.any():
-            inner, outer = x_best.copy(), e.copy()
+        bad = np.flatnonzero(ok & ~feasible(e))
+        if bad.size:
+            inner, outer = x_best[bad], e[bad]
             for _ in range(60):
                 mid = 0.5 * (inner + outer)
-                ok_mid = feasible(mid)
+                ok_mid = feasible(mid, bad)
                 inner = np.where(ok_mid, mid, inner)
                 outer = np.where(ok_mid, outer, mid)
-            e = np.where(bad, inner, e)
+            e = e.copy()
+            e[bad] = inner
         if end == "lo":
             lo = e
         else:

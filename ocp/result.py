@@ -34,6 +34,8 @@ class SolverInfo:
     degree: int
     intervals: int
     method: str = "collocation"   # or "dp" (PlanOptions.method): which solver produced the schedule
+    #: for the collocation method, which NLP solver produced it (ocp.solve.SolveOutcome.solver)
+    nlp_solver: str = ""
 
 
 @dataclass(frozen=True)
@@ -262,6 +264,7 @@ class PlanResult:
                        "variables": self.solver.variables, "constraints": self.solver.constraints,
                        "scheme": self.solver.scheme, "degree": self.solver.degree,
                        "intervals": self.solver.intervals, "method": self.solver.method,
+                       "nlp_solver": self.solver.nlp_solver,
                        "nlp_objective_J": self.nlp_objective_J},
         }
 

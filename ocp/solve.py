@@ -1,6 +1,24 @@
-"""IPOPT through CasADi: options, status in words, and what to try when it fails."""
+"""Solving the transcribed NLP: the banded interior-point method of :mod:`ocp.interior`
+(the default) or IPOPT through CasADi (the reference); options, status in words, and what
+to try when a solve fails.
+
+Which solver runs (``SolverOptions.nlp_solver``):
+
+* ``"auto"`` (default): the banded interior-point method; if it does not converge, IPOPT
+  from the same start, and the outcome says so (``SolveOutcome.solver``).  A warm start
+  (:mod:`ocp.mpc`) and ``derivatives="casadi"`` always use IPOPT.
+* ``"interior"``: the banded interior-point method only.
+* ``"ipopt"``: IPOPT only (MUMPS), the reference path.
+
+Why the default: on the planner's NLP both are the same algorithm family (primal-dual
+barrier, filter line search), the banded method solves each Newton system by a banded
+Cholesky factorisation instead of a general sparse LDL^T, 2-3x faster in total at 1-6 h
+(benchmarks/bench_plan.py) and with a fraction of the memory; tests require both to give
+the same energy within 1e-6 on the built-in missions and the BorealTC logs.
+"""
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass
@@ -47,6 +65,8 @@ class SolverOptions:
     #: small bound pushes and a small initial barrier: a re-solve near a known solution
     #: (the receding horizon of :mod:`ocp.mpc`).
     warm_start: bool = False
+    #: "auto", "interior" or "ipopt" (the module docstring says which runs when).
+    nlp_solver: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -63,6 +83,19 @@ class SolveOutcome:
     setup_s: float
     variables: int
     constraints: int
+    #: which solver produced this outcome: "interior", "ipopt", or "ipopt (interior: STATUS)"
+    #: when IPOPT ran after the interior-point method had not converged
+    solver: str = "ipopt"
+
+
+#: The interior-point method's tolerance relative to SolverOptions.tol.  At IPOPT's own
+#: tolerance the two stop up to 2e-6 apart in energy where the optimum is flat (the ratio
+#: during standstills is set only by the rate regularisation); a hundred times tighter,
+#: their energies agree within 1e-10 there (tests/test_interior.py), for about 20 % more
+#: iterations.
+INTERIOR_TOL_FACTOR = 1e-2
+
+NLP_SOLVERS = ("auto", "interior", "ipopt")
 
 
 class _Progress(ca.Callback):
@@ -108,9 +141,25 @@ RETRYABLE = {"Restoration_Failed", "Search_Direction_Becomes_Too_Small", "Error_
              "Infeasible_Problem_Detected"}
 
 
-def describe_status(status: str, max_iter: int) -> str:
+def describe_status(status: str, max_iter: int, solver: str = "ipopt") -> str:
+    """The status in words with what to try; ``solver`` as in SolveOutcome.solver."""
+    if solver == "interior":
+        advice = _ADVICE_INTERIOR.get(status) or _ADVICE.get(status, "try --nlp-solver ipopt")
+        advice = advice.replace("IPOPT", "the interior-point method")
+        return f"the interior-point method returned {status.replace('_', ' ').lower()}: " \
+               f"{advice.format(max_iter=max_iter)}"
     advice = _ADVICE.get(status, "see IPOPT's documentation of this status")
     return f"IPOPT returned {status.replace('_', ' ').lower()}: {advice.format(max_iter=max_iter)}"
+
+
+#: What to try when the interior-point method alone (--nlp-solver interior) fails.
+_ADVICE_INTERIOR = {
+    "Search_Direction_Becomes_Too_Small": "its line search found no acceptable step; try --nlp-solver ipopt "
+                                          "(IPOPT has a feasibility restoration phase) or --degree 2",
+    "Error_In_Step_Computation": "the Newton system could not be made positive definite; try --nlp-solver ipopt",
+    "Not_Supported_Equality_Rows": "it takes no equality rows (cvt.max_ratio_rate_per_s = 0 makes the rate "
+                                   "rows equalities); use --nlp-solver ipopt",
+}
 
 
 def ipopt_options(options: SolverOptions) -> dict:
@@ -158,7 +207,48 @@ def _solver(tr: Transcription, options: SolverOptions):
 
 def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.ndarray | None = None,
           lam_g0: np.ndarray | None = None) -> SolveOutcome:
-    """Solve ``tr`` from ``x0`` (and, for a warm start, the multipliers ``lam_x0``, ``lam_g0``)."""
+    """Solve ``tr`` from ``x0`` (and, for a warm start, the multipliers ``lam_x0``, ``lam_g0``)
+    with the solver ``options.nlp_solver`` names (module docstring)."""
+    if options.nlp_solver not in NLP_SOLVERS:
+        raise ValueError(f"nlp_solver {options.nlp_solver!r}: must be one of {', '.join(NLP_SOLVERS)}")
+    use_ipopt = (options.nlp_solver == "ipopt" or options.warm_start or options.derivatives != "blocks"
+                 or tr.structure.blocks is None)
+    if use_ipopt and options.nlp_solver == "interior":
+        raise ValueError("nlp_solver 'interior' solves from a cold start with the interval blocks only")
+    if use_ipopt:
+        return _solve_ipopt(tr, x0, options, lam_x0, lam_g0)
+    out = solve_banded(tr, x0, options)
+    if out.success or options.nlp_solver == "interior":
+        return out
+    first = out.status
+    out = _solve_ipopt(tr, x0, options, lam_x0, lam_g0)
+    return dataclasses.replace(out, solver=f"ipopt (interior: {first})", solve_s=out.solve_s)
+
+
+def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
+    """The banded interior-point method of :mod:`ocp.interior` on ``tr`` from ``x0``."""
+    from .interior import SUCCESS as IP_SUCCESS
+    from .interior import solve_interior
+
+    callback = None
+    if options.progress:
+        print(f"  interior point: {tr.layout.size} variables, {tr.lbg.size} constraints", file=sys.stderr)
+
+        def callback(it: int, f: float) -> None:
+            if it % 5 == 0:
+                print(f"  interior-point iteration {it:4d}: objective {f * tr.objective_scale_J:14.1f} J",
+                      file=sys.stderr, flush=True)
+    r = solve_interior(tr, x0, tol=options.tol * INTERIOR_TOL_FACTOR, max_iter=options.max_iter,
+                       callback=callback)
+    return SolveOutcome(x=r.x, g=r.g, lam_x=r.lam_x, lam_g=r.lam_g, objective=r.objective * tr.objective_scale_J,
+                        status=r.status, success=r.status == IP_SUCCESS, iterations=r.iterations,
+                        solve_s=r.solve_s, setup_s=0.0, variables=tr.layout.size, constraints=int(tr.lbg.size),
+                        solver="interior")
+
+
+def _solve_ipopt(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.ndarray | None = None,
+                 lam_g0: np.ndarray | None = None) -> SolveOutcome:
+    """IPOPT on ``tr`` from ``x0``."""
     t0 = time.perf_counter()
     solver, cb = _solver(tr, options)
     if cb is not None:  # a reused solver: this mission's scale, counting from zero

@@ -66,6 +66,12 @@ class Nlp:
     functions: dict
     build_s: float
     solvers: dict
+    #: The per-interval pieces themselves, for solvers that work on the block structure
+    #: (:mod:`ocp.interior`): the SX functions ``interval`` (g, f), ``interval_jac``,
+    #: ``interval_grad``, ``interval_hess`` of (w, q, weights[, lam_f, lam_g]), the
+    #: local -> global maps ``iw`` (variables, nw x N) and ``ig`` (rows, ngl x N), and the
+    #: local Jacobian / upper-Hessian nonzero positions ``jac_rc``, ``hess_rc``.
+    blocks: dict | None = None
 
 
 @dataclass
@@ -226,8 +232,10 @@ def build_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> Nlp:
                                 ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
     }
     nlp = {"x": x, "p": p, "f": f, "g": g}
+    blocks = {"interval": loc, "interval_jac": loc_jac, "interval_grad": loc_grad, "interval_hess": loc_hess,
+              "iw": iw, "ig": ig, "jac_rc": (jr, jc), "hess_rc": (hr, hc), "nq": nq}
     BUILD_COUNT += 1
-    return Nlp(lay, rows, n, scheme, nq * n + 2, nlp, functions, time.perf_counter() - t0, {})
+    return Nlp(lay, rows, n, scheme, nq * n + 2, nlp, functions, time.perf_counter() - t0, {}, blocks)
 
 
 _CACHE: dict = {}

@@ -1,6 +1,6 @@
 """SIGINT and SIGTERM: exit 130 ("cvtplan: interrupted") and 143 ("cvtplan: terminated"),
 one line, no CasADi warning text, no output file, whatever the command and wherever the
-signal lands (while IPOPT iterates, during the computation, or while writing: see
+signal lands (while the NLP solver iterates, during the computation, or while writing: see
 test_faults_outputs.py for every point of the writing)."""
 from __future__ import annotations
 
@@ -29,21 +29,27 @@ def files(folder: Path) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- a real process
+#: --nlp-solver -> the progress line it prints while iterating
+ITERATING = {"auto": "interior-point iteration", "ipopt": "IPOPT iteration"}
+
+
+@pytest.mark.parametrize("nlp_solver", list(ITERATING))
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_a_signal_while_ipopt_iterates_stops_plan_cleanly(tmp_path, signum):
-    """``cvtplan plan`` in its own process; the signal is sent once IPOPT reports iterating."""
+def test_a_signal_while_the_solver_iterates_stops_plan_cleanly(tmp_path, signum, nlp_solver):
+    """``cvtplan plan`` in its own process; the signal is sent once the solver reports iterating."""
     out = tmp_path / "res" / "plan"
-    p = subprocess.Popen([sys.executable, "-m", "ocp.cli", "plan", "eod-paper", "--out", str(out)],
+    p = subprocess.Popen([sys.executable, "-m", "ocp.cli", "plan", "eod-paper", "--out", str(out),
+                          "--nlp-solver", nlp_solver],
                          cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen = []
     for line in p.stderr:
         seen.append(line)
-        if "IPOPT iteration" in line:
+        if ITERATING[nlp_solver] in line:
             p.send_signal(signum)
             break
     rest, err = p.communicate(timeout=120)
     err = "".join(seen) + err
-    assert any("IPOPT iteration" in s for s in seen), err
+    assert any(ITERATING[nlp_solver] in s for s in seen), err
     assert "Solve_Succeeded" not in err and "writing" not in err, f"the solve was cut short: {err}"
     assert p.returncode == CODE[signum], err
     assert err.rstrip("\n").splitlines()[-1] == LINE[signum]
@@ -77,12 +83,39 @@ def test_an_interrupt_from_the_iteration_callback_exits_130(tiny, capsys, monkey
         return real(self, arg)
 
     monkeypatch.setattr(solve._Progress, "eval", interrupting)
-    rc = main(["plan", "tiny.toml", "--out", "res", "--json", "plan.json"])
+    rc = main(["plan", "tiny.toml", "--out", "res", "--json", "plan.json", "--nlp-solver", "ipopt"])
     cap = capsys.readouterr()
     assert calls[-1] == 2, "IPOPT was iterating"
     assert rc == 130, cap.err
     assert cap.err.rstrip("\n").splitlines()[-1] == "cvtplan: interrupted"
     assert "CasADi" not in cap.err and "error" not in cap.err, cap.err
+    assert cap.out == ""
+    assert files(tiny) == ["tiny.toml"]
+
+
+@pytest.mark.parametrize("how", ["signal", "KeyboardInterrupt"])
+def test_an_interrupt_during_the_interior_point_iterations_exits_130(tiny, capsys, monkeypatch, how):
+    """Injected at the interior-point method's third iteration (the default solver)."""
+    from ocp import interior
+    real = interior.solve_interior
+    calls = []
+
+    def interrupted(tr, x0, callback=None, **kw):
+        def cb(it, f):
+            calls.append(it)
+            if it == 2:
+                if how == "signal":
+                    os.kill(os.getpid(), signal.SIGINT)
+                raise KeyboardInterrupt
+        return real(tr, x0, callback=cb, **kw)
+
+    monkeypatch.setattr(interior, "solve_interior", interrupted)
+    rc = main(["plan", "tiny.toml", "--out", "res", "--json", "plan.json"])
+    cap = capsys.readouterr()
+    assert calls[-1] == 2, "the interior-point method was iterating"
+    assert rc == 130, cap.err
+    assert cap.err.rstrip("\n").splitlines()[-1] == "cvtplan: interrupted"
+    assert "error" not in cap.err and "Traceback" not in cap.err, cap.err
     assert cap.out == ""
     assert files(tiny) == ["tiny.toml"]
 

@@ -54,11 +54,29 @@ def test_the_tolerance_is_ipopts_acceptable_constraint_violation(monkeypatch):
         raise Stop
 
     monkeypatch.setattr(SOLVE.ca, "nlpsol", fake_nlpsol)
-    from ocp.plan import plan_profile
+    from ocp.plan import PlanOptions, plan_profile
     with pytest.raises(Stop):
-        plan_profile([0.0, 10.0], [0.5, 0.5])
+        plan_profile([0.0, 10.0], [0.5, 0.5], options=PlanOptions(solver=SOLVE.SolverOptions(nlp_solver="ipopt")))
     assert seen["acceptable_constr_viol_tol"] == EV.LIMIT_REL_TOL
     assert seen["tol"] <= EV.LIMIT_REL_TOL
+
+
+def test_the_interior_point_tolerance_is_within_the_limit_tolerance(monkeypatch):
+    """The interior-point method stops with every scaled row within its tolerance (and
+    IPOPT's 1e-8 bound relaxation): both below LIMIT_REL_TOL."""
+    from ocp import interior as IP
+    seen = {}
+    real = IP.solve_interior
+
+    def spy(tr, x0, tol, **kw):
+        seen["tol"] = tol
+        return real(tr, x0, tol=tol, **kw)
+
+    monkeypatch.setattr(IP, "solve_interior", spy)
+    from ocp.plan import plan_profile
+    res = plan_profile([0.0, 10.0], [0.5, 0.5])
+    assert res.solver.nlp_solver == "interior"
+    assert seen["tol"] + IP.BOUND_RELAX <= EV.LIMIT_REL_TOL
 
 
 # ---------------------------------------------------- item 2: a plan that rides 28.8 V

@@ -60,14 +60,23 @@ def _boreal(name, tmp_path):
 
 
 def _energies_on_every_path(mission, params):
-    """CVT battery energy on each solver path: the derivative blocks (default) and CasADi's
-    own AD of the same NLP (the reference); with and without a fresh NLP build."""
+    """CVT battery energy on each solver path: the banded interior-point method (the
+    default), IPOPT with the derivative blocks, and IPOPT with CasADi's own AD of the same
+    NLP (the reference); with and without a fresh NLP build."""
     out = {}
     T.clear_cache()
-    out["blocks"] = plan(mission, params).cvt.battery_energy_J
-    out["blocks, reused NLP"] = plan(mission, params).cvt.battery_energy_J
-    out["casadi AD"] = plan(mission, params, PlanOptions(solver=SolverOptions(derivatives="casadi"))
-                            ).cvt.battery_energy_J
+
+    def energy(**solver):
+        res = plan(mission, params, PlanOptions(solver=SolverOptions(**solver)))
+        want = "ipopt" if solver else "interior"
+        assert res.solver.nlp_solver == want, (res.solver.nlp_solver, solver)  # no silent fallback
+        return res.cvt.battery_energy_J
+
+    out["interior"] = energy()
+    out["interior, reused NLP"] = energy()
+    out["ipopt, blocks"] = energy(nlp_solver="ipopt")
+    out["ipopt, blocks, reused NLP"] = energy(nlp_solver="ipopt")
+    out["ipopt, casadi AD"] = energy(nlp_solver="ipopt", derivatives="casadi")
     return out
 
 
@@ -75,7 +84,7 @@ def _energies_on_every_path(mission, params):
 @pytest.mark.parametrize("name", ["eod-paper", "patrol", "site-inspection", "constant-0.16"])
 def test_every_solver_path_gives_the_same_energy_on_the_builtin_missions(name):
     e = _energies_on_every_path(_builtin(name), paper_preset())
-    ref = e["casadi AD"]
+    ref = e["ipopt, casadi AD"]
     for path, v in e.items():
         assert abs(v / ref - 1) < 1e-6, (path, v, ref)
 
@@ -87,7 +96,7 @@ def test_every_solver_path_gives_the_same_energy_on_borealtc_logs(log, tmp_path)
     p = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.05),
                                motor=MotorSection(rotor_inertia_kg_m2=1e-4))
     e = _energies_on_every_path(_boreal(log, tmp_path), p)
-    ref = e["casadi AD"]
+    ref = e["ipopt, casadi AD"]
     for path, v in e.items():
         assert abs(v / ref - 1) < 1e-6, (path, v, ref)
 
@@ -97,7 +106,7 @@ def test_rate_limited_plan_with_inertia_same_on_both_derivative_paths():
                                motor=MotorSection(rotor_inertia_kg_m2=1e-4))
     e = _energies_on_every_path(_mission(), p)
     assert max(e.values()) / min(e.values()) - 1 < 1e-6
-    assert math.isfinite(e["blocks"])
+    assert math.isfinite(e["interior"])
 
 
 def test_the_nlp_is_rebuilt_exactly_when_its_graph_differs():

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from test_sweep import CONFIG, energies, lines_of, make_project
 
+import ocp.interior
 import ocp.solve
 from models.errors import InputError
 from ocp import sweep_command
@@ -32,37 +33,52 @@ def clean(tmp_path_factory):
     return {r["id"]: r for r in S.run_sweep(cfg).records}
 
 
-def assert_equal_to_clean(out: Path, clean: dict) -> None:
-    """Every case once in results.jsonl (no duplicate, no failed line), numbers as the clean run."""
+def assert_equal_to_clean(out: Path, clean: dict, rtol: float = 1e-9) -> None:
+    """Every case once in results.jsonl (no duplicate, no failed line), numbers as the clean run
+    (``rtol``: 1e-6 where a record came from the other NLP solver, their stated agreement)."""
     recs = lines_of(out / "results.jsonl")
     ids = [r["id"] for r in recs]
     assert sorted(ids) == sorted(clean) and len(set(ids)) == len(ids)
     for r in recs:
         assert r["status"] == "ok"
-        np.testing.assert_allclose(energies(r), energies(clean[r["id"]]), rtol=1e-9, atol=0)
+        np.testing.assert_allclose(energies(r), energies(clean[r["id"]]), rtol=rtol, atol=0)
     assert all((out / n).exists() for n in OUTPUT_SET)
     assert not (out / "sweep.lock").exists()
 
 
-def signal_in_ipopt(monkeypatch, signum: int, after_records: int):
-    """Send ``signum`` to this process from inside IPOPT's iteration callback (C++ calling
-    Python mid-solve: CasADi turns the exception into "nonipopt exception thrown") during the
-    case after ``after_records`` were written.  Returns the progress callback to pass."""
+def signal_in_solver(monkeypatch, signum: int, after_records: int, nlp_solver: str = "ipopt"):
+    """Send ``signum`` to this process from inside the NLP solver's iteration callback during
+    the case after ``after_records`` were written.  With IPOPT the callback is C++ calling
+    Python mid-solve (CasADi turns the exception into "nonipopt exception thrown"); with the
+    interior-point method ("auto") it is its per-iteration callback.  Returns the progress
+    callback to pass."""
     state = {"written": 0, "sent": 0}
+
+    def maybe_send(count):
+        if state["written"] == after_records and not state["sent"] and count == 1:
+            state["sent"] += 1
+            os.kill(os.getpid(), signum)
+
     real_eval = ocp.solve._Progress.eval
 
     def eval_(self, arg):
-        if state["written"] == after_records and not state["sent"] and self.count == 1:
-            state["sent"] += 1
-            os.kill(os.getpid(), signum)
+        maybe_send(self.count)
         return real_eval(self, arg)
+
+    real_interior = ocp.interior.solve_interior
+
+    def interior(tr, x0, callback=None, **kw):
+        return real_interior(tr, x0, callback=lambda it, f: maybe_send(it), **kw)
 
     real_options = S.Sweep.plan_options
 
-    def plan_options(self):  # the iteration callback exists only with solver progress on
-        return dataclasses.replace(real_options(self), progress=True)
+    def plan_options(self):  # IPOPT's iteration callback exists only with solver progress on
+        opts = real_options(self)
+        return dataclasses.replace(opts, progress=True,
+                                   solver=dataclasses.replace(opts.solver, nlp_solver=nlp_solver))
 
     monkeypatch.setattr(ocp.solve._Progress, "eval", eval_)
+    monkeypatch.setattr(ocp.interior, "solve_interior", interior)
     monkeypatch.setattr(S.Sweep, "plan_options", plan_options)
 
     def progress(rec, done, total):
@@ -73,11 +89,13 @@ def signal_in_ipopt(monkeypatch, signum: int, after_records: int):
 
 # ---- signals -------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("nlp_solver", ["auto", "ipopt"])
 @pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_signal_while_ipopt_runs_stops_the_sweep_and_resume_redoes_the_case(tmp_path, monkeypatch, capsys,
-                                                                               clean, signum, code):
+def test_a_signal_while_the_solver_runs_stops_the_sweep_and_resume_redoes_the_case(tmp_path, monkeypatch, capsys,
+                                                                                    clean, signum, code,
+                                                                                    nlp_solver):
     cfg = make_project(tmp_path)
-    state, progress = signal_in_ipopt(monkeypatch, signum, after_records=1)
+    state, progress = signal_in_solver(monkeypatch, signum, after_records=1, nlp_solver=nlp_solver)
     monkeypatch.setattr(sweep_command, "format_progress", lambda rec, done, total: "")
     real_run = S.run_sweep
     monkeypatch.setattr(S, "run_sweep", lambda *a, **k: real_run(*a, **{**k, "progress": progress}))
@@ -93,12 +111,14 @@ def test_a_signal_while_ipopt_runs_stops_the_sweep_and_resume_redoes_the_case(tm
     monkeypatch.undo()
     again = S.run_sweep(cfg, resume=True)
     assert again.resumed == 1 and again.ran == 3
-    assert_equal_to_clean(out, clean)
+    # the kept case was solved with IPOPT in the ipopt variant, the clean run's with the default
+    assert_equal_to_clean(out, clean, rtol=1e-9 if nlp_solver == "auto" else 1e-6)
 
 
-def test_run_sweep_raises_interrupted_a_keyboard_interrupt(tmp_path, monkeypatch):
+@pytest.mark.parametrize("nlp_solver", ["auto", "ipopt"])
+def test_run_sweep_raises_interrupted_a_keyboard_interrupt(tmp_path, monkeypatch, nlp_solver):
     cfg = make_project(tmp_path)
-    _, progress = signal_in_ipopt(monkeypatch, signal.SIGINT, after_records=0)
+    _, progress = signal_in_solver(monkeypatch, signal.SIGINT, after_records=0, nlp_solver=nlp_solver)
     with pytest.raises(KeyboardInterrupt) as info:
         S.run_sweep(cfg, progress=progress)
     assert isinstance(info.value, S.Interrupted) and info.value.exit_code == 130
