@@ -2,7 +2,9 @@
 
     python benchmarks/bench_plan.py [--repeats 3] [--hours 0.1667,1,6,24]
 
-Missions of 10 min, 1 h and 6 h at 1 s samples (a deterministic stop-and-go profile on
+The planner runs as users run it (the banded interior-point method, ocp.interior); the
+same transcription solved by IPOPT (--nlp-solver ipopt) is measured beside it.
+Missions of 10 min, 1 h, 6 h and 24 h at 1 s samples (a deterministic stop-and-go profile on
 asphalt, max ratio rate 0.05 /s, rotor inertia 1e-4 kg m^2).  The baseline builds the same
 1-h problem the straightforward way, in the same process: a Python loop creating one SX
 expression per collocation point, the battery energy as a collocated state, one flat
@@ -46,7 +48,16 @@ PARAMS = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.05),
 
 
 def run_ours(md: MissionData):
+    """The planner as users run it: the banded interior-point method (the default)."""
     res = plan(md, PARAMS, PlanOptions())
+    assert res.solver.nlp_solver == "interior", res.solver.nlp_solver
+    return res.solver.build_s, res.solver.solve_s, res.solver.iterations, res.cvt.battery_energy_J
+
+
+def run_ipopt(md: MissionData):
+    """The same transcription solved by IPOPT with the derivative blocks (--nlp-solver ipopt)."""
+    from ocp.solve import SolverOptions
+    res = plan(md, PARAMS, PlanOptions(solver=SolverOptions(nlp_solver="ipopt")))
     return res.solver.build_s, res.solver.solve_s, res.solver.iterations, res.cvt.battery_energy_J
 
 
@@ -116,11 +127,11 @@ def run_baseline(md: MissionData):
 def run_reference(md: MissionData):
     """The same transcription with CasADi differentiating the mapped graph (no blocks)."""
     from ocp.solve import SolverOptions
-    res = plan(md, PARAMS, PlanOptions(solver=SolverOptions(derivatives="casadi")))
+    res = plan(md, PARAMS, PlanOptions(solver=SolverOptions(derivatives="casadi", nlp_solver="ipopt")))
     return res.solver.build_s, res.solver.solve_s, res.solver.iterations, res.cvt.battery_energy_J
 
 
-RUNNERS = {"ours": run_ours, "baseline": run_baseline, "reference": run_reference}
+RUNNERS = {"ours": run_ours, "ipopt": run_ipopt, "baseline": run_baseline, "reference": run_reference}
 
 
 def child(which: str, duration_s: float) -> None:
@@ -153,6 +164,7 @@ def main():
     ap.add_argument("--hours", default="0.1667,1,6,24", help="mission durations in hours (comma-separated)")
     ap.add_argument("--child", nargs=2, metavar=("WHICH", "DURATION_S"), help=argparse.SUPPRESS)
     ap.add_argument("--no-reference", action="store_true", help="skip the CasADi-AD reference path")
+    ap.add_argument("--ipopt-hours", default="1", help="durations (h) also planned with --nlp-solver ipopt")
     args = ap.parse_args()
     if args.child:
         child(args.child[0], float(args.child[1]))
@@ -173,7 +185,7 @@ def main():
     hours = [float(h) for h in args.hours.split(",")]
     # the 1-h comparison interleaved (planner, baseline, reference per repeat), so that the
     # load of a shared machine weighs on all three alike
-    which = ["ours", "baseline"] + ([] if args.no_reference else ["reference"])
+    which = ["ours", "ipopt", "baseline"] + ([] if args.no_reference else ["reference"])
     one_h = {w: [] for w in which}
     for _ in range(args.repeats):
         for w in which:
@@ -184,7 +196,11 @@ def main():
             rows[hr] = med["ours"]
         else:
             rows[hr] = measure("ours", round(hr * 3600.0), args.repeats if hr <= 1 else 1)
-        show(f"planner (blocks), {hr:g} h", rows[hr])
+        show(f"planner (interior point), {hr:g} h", rows[hr])
+    ipopt_rows = {}
+    for hr in [float(h) for h in args.ipopt_hours.split(",") if h]:
+        ipopt_rows[hr] = med["ipopt"] if hr == 1.0 else measure("ipopt", round(hr * 3600.0), 1)
+        show(f"planner (--nlp-solver ipopt), {hr:g} h", ipopt_rows[hr])
     base = med["baseline"]
     show("baseline loop SX, 1 h", base)
     ref = med.get("reference")
@@ -196,9 +212,16 @@ def main():
         print(f"1-h total ratio (baseline / planner): {base['total'] / ours['total']:.1f}x "
               f"(build {base['build'] / max(ours['build'], 1e-9):.1f}x, solve {base['solve'] / ours['solve']:.1f}x)")
         print(f"1-h energy, planner vs baseline: {abs(ours['energy'] / base['energy'] - 1):.2e} relative")
+        ip = med["ipopt"]
+        print(f"1-h total ratio (--nlp-solver ipopt / planner): {ip['total'] / ours['total']:.1f}x "
+              f"(solve {ip['solve'] / ours['solve']:.1f}x); energy {ours['energy'] / ip['energy'] - 1:+.2e} relative")
         if ref:
             print(f"1-h total ratio (reference / planner): {ref['total'] / ours['total']:.1f}x; energy "
-                  f"{abs(ours['energy'] / ref['energy'] - 1):.2e} relative")
+                  f"{ours['energy'] / ref['energy'] - 1:+.2e} relative")
+    for hr, ip in ipopt_rows.items():
+        if hr != 1.0 and hr in rows:
+            print(f"{hr:g}-h: --nlp-solver ipopt / planner {ip['total'] / rows[hr]['total']:.1f}x; "
+                  f"energy {rows[hr]['energy'] / ip['energy'] - 1:+.2e} relative")
     if len(hours) >= 2:
         lo, hi = rows[hours[0]], rows[hours[-1]]
         expo = np.log(hi["total"] / lo["total"]) / np.log(hi["n"] / lo["n"])

@@ -81,8 +81,10 @@ def max_efficiency_speed_rad_s(motor: M.MotorConstants, max_voltage_V: float, po
     reading of "the speed at which the motor achieved maximum efficiency").
     ``point = "required_power"``: at the fixed output power ``output_power_W``, over the
     speeds whose voltage stays within V_max.
-    The paper increments the speed on a grid; a bounded scalar search gives the same
-    maximiser to 1e-9 rad/s.
+    The paper increments the speed on a grid; here the grid (2001 speeds, one vectorised
+    evaluation) brackets the maximum and a golden-section search refines it: within 2e-9
+    relative of the analytic maximiser of the full-voltage curve (the efficiency is flat
+    there, so function values cannot place it closer).
     """
     w0 = motor.no_load_speed_rad_s
     if point == "max_voltage":

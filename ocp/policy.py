@@ -125,7 +125,8 @@ def braking_force_floor_N(cfg: Configuration, top_speed_m_s: float) -> float:
     Braking (F < 0), the motor sees F r_w eta / (n GR GR_F) (models.powertrain) and the
     current I = T / K + I_0 omega / omega_0 (eqs. 9-10); it is <= 0, and clipped to 0,
     when F <= -(I_0 omega / omega_0) K n GR GR_F / (r_w eta).  The most negative of these
-    over the ratio range at the top speed (omega grows with speed).
+    over the ratio range at the top speed (omega grows with speed), made 1e-9 more negative
+    so that the current there is zero also after rounding (not 1e-15 A).
     """
     m, r = cfg.motor, cfg.robot
     gr = np.exp(np.linspace(np.log(cfg.cvt.ratio_min), np.log(cfg.cvt.ratio_max), 401))
@@ -133,7 +134,7 @@ def braking_force_floor_N(cfg: Configuration, top_speed_m_s: float) -> float:
     eta = TR.efficiency(cfg.fixed_gear_ratio) * TR.efficiency(gr)
     f = -(m.no_load_current_A * omega / m.no_load_speed_rad_s) * m.motor_constant_Nm_per_A \
         * r.motor_count * gr * cfg.fixed_gear_ratio / (r.wheel_radius_m * eta)
-    return float(np.min(f))
+    return float(np.min(f)) * (1.0 + 1e-9)
 
 
 def max_drivable_force_N(cfg: Configuration) -> float:

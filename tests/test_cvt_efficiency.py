@@ -53,7 +53,9 @@ def test_paper_model_reproduces_main_on_eod_paper(tmp_path, capsys):
     doc = json.loads(js.read_text())
     assert doc["parameters"]["cvt"]["efficiency_model"] == "paper"
     assert doc["cvt"]["battery_energy_J"] == pytest.approx(MAIN_EOD_PAPER["cvt"], rel=1e-9)
-    assert doc["direct"]["battery_energy_J"] == pytest.approx(MAIN_EOD_PAPER["direct"], rel=1e-12)
+    # 1e-9: the sizing loop's maximum-efficiency speed is now a golden-section search (was
+    # scipy's bounded Brent), the same maximiser within 1e-9 rad/s (models.sizing)
+    assert doc["direct"]["battery_energy_J"] == pytest.approx(MAIN_EOD_PAPER["direct"], rel=1e-9)
     assert doc["quasi_static_bound_J"] == pytest.approx(MAIN_EOD_PAPER["bound"], rel=1e-9)
 
 

@@ -69,7 +69,7 @@ def test_max_efficiency_speed_on_the_full_voltage_curve():
     w0 = (i0 * ra - 28.8) / (-k)
     mot = S._Motor(k, i0, ra, w0)
     got = S.max_efficiency_speed_rad_s(mot, 28.8, "max_voltage")
-    assert got == pytest.approx(analytic_max_efficiency_speed(k, i0, ra, w0, 28.8), rel=1e-7), \
+    assert got == pytest.approx(analytic_max_efficiency_speed(k, i0, ra, w0, 28.8), rel=1e-8), \
         "omega_eff,max equals the analytic maximiser"
 
 
