@@ -77,8 +77,9 @@ class InteriorOutcome:
     objective: float          # the NLP's objective value (scaled, as IPOPT reports it)
     status: str
     iterations: int
-    solve_s: float
+    solve_s: float           # the iterations
     factorisations: int
+    setup_s: float = 0.0     # the block evaluator (and, once per NLP structure, its mapped functions)
 
 
 class BlockNlp:
@@ -100,25 +101,7 @@ class BlockNlp:
         self.nw, self.ngl = self.iw.shape[0], self.ig.shape[0]
         self.nx, self.ng = st.layout.size, st.rows.size
         nq = b["nq"]
-        mapped = b.get("mapped")
-        if mapped is None:
-            mapped = b["mapped"] = _mapped(b, n)
-        # evaluation buffers: CasADi reads and writes these arrays in place (column-major
-        # (rows, N) matrices are C-order (N, rows) arrays: interval-major, as used here)
-        self.iwT, self.igT = np.ascontiguousarray(self.iw.T), np.ascontiguousarray(self.ig.T)
-        self.W = np.zeros((n, self.nw))
-        self.Q = np.ascontiguousarray(np.asarray(tr.p[:nq * n], float).reshape(n, nq))
-        self.WT = np.ascontiguousarray(np.tile(np.asarray(tr.p[nq * n:], float), (n, 1)))
-        self.LG = np.zeros((n, self.ngl))
-        self.G = np.zeros((n, self.ngl))
-        self.F = np.zeros(n)
-        nj, nh = len(b["jac_rc"][0]), len(b["hess_rc"][0])
-        self.JNZ, self.GR, self.HNZ = np.zeros((n, nj)), np.zeros((n, self.nw)), np.zeros((n, nh))
-        self._values = _buffer(mapped[0], [self.W, self.Q, self.WT], [self.G, self.F])
-        self._newton = _buffer(mapped[1], [self.W, self.Q, self.WT, self.LG],
-                               [self.G, self.F, self.JNZ, self.GR, self.HNZ])
-        self.jr, self.jc = b["jac_rc"]
-        self.hr, self.hc = b["hess_rc"]
+        self.jr, self.jc = np.asarray(b["jac_rc"][0]), np.asarray(b["jac_rc"][1])
         # banded order: interval by interval, (x_k, S_k, I+_k), then the last knot
         d = (self.nw - 2) // 2
         m = 2 * d + 1
@@ -128,32 +111,33 @@ class BlockNlp:
         self.pos[self.iw] = offs[:, None] + m * np.arange(n)[None, :]
         a, bb = np.meshgrid(np.arange(self.nw), np.arange(self.nw), indexing="ij")
         keep = offs[a] <= offs[bb]
-        pair_a, pair_b = a[keep], bb[keep]
-        pair_of = np.full((self.nw, self.nw), -1)
-        pair_of[pair_a, pair_b] = np.arange(pair_a.size)
-        self.pair_a, self.pair_b = pair_a, pair_b
+        self.pair_a, self.pair_b = a[keep], bb[keep]                 # the local pairs in the band
         # pair p of interval k lands in row m + offs[a] - offs[b], column k m + offs[b] of
         # the banded storage: for one pair, a strided slice over the intervals
-        self.pair_row = m + offs[pair_a] - offs[pair_b]
-        self.pair_col0 = offs[pair_b]
+        self.pair_row = m + offs[self.pair_a] - offs[self.pair_b]
+        self.pair_col0 = offs[self.pair_b]
         self.diag_flat = m * self.nx + self.pos                      # diagonal entries, global order
-        jr, jc = np.asarray(self.jr), np.asarray(self.jc)
-        hr, hc = np.asarray(self.hr), np.asarray(self.hc)
-        # Hessian entry -> pair (each local upper entry is one unordered pair)
-        swap = offs[hr] > offs[hc]
-        self.hess_pair = pair_of[np.where(swap, hc, hr), np.where(swap, hr, hc)]
-        # J^T Sigma J: products of two Jacobian entries of one row, summed per pair
-        e1, e2 = np.meshgrid(np.arange(jr.size), np.arange(jr.size), indexing="ij")
-        same = (jr[e1] == jr[e2]) & (offs[jc[e1]] <= offs[jc[e2]])
-        e1, e2 = e1[same], e2[same]
-        tp = pair_of[jc[e1], jc[e2]]
-        order = np.argsort(tp, kind="stable")
-        self.tri_e1, self.tri_e2, self.tri_row = e1[order], e2[order], jr[e1[order]]
-        tp = tp[order]
-        self.tri_pairs, self.tri_starts = np.unique(tp, return_index=True)
+        mapped = b.get("mapped")
+        if mapped is None:
+            mapped = b["mapped"] = _mapped(b, n, self.pair_a, self.pair_b)
+        # evaluation buffers: CasADi reads and writes these arrays in place (column-major
+        # (rows, N) matrices are C-order (N, rows) arrays: interval-major, as used here)
+        self.iwT, self.igT = np.ascontiguousarray(self.iw.T), np.ascontiguousarray(self.ig.T)
+        self.W = np.zeros((n, self.nw))
+        self.Q = np.ascontiguousarray(np.asarray(tr.p[:nq * n], float).reshape(n, nq))
+        self.WT = np.ascontiguousarray(np.tile(np.asarray(tr.p[nq * n:], float), (n, 1)))
+        self.LG = np.zeros((n, self.ngl))
+        self.SG = np.zeros((n, self.ngl))
+        self.G = np.zeros((n, self.ngl))
+        self.F = np.zeros(n)
+        self.JNZ, self.GR = np.zeros((n, self.jr.size)), np.zeros((n, self.nw))
+        self.PAIRS = np.zeros((n, self.pair_a.size))
+        self._values = _buffer(mapped[0], [self.W, self.Q, self.WT], [self.G, self.F])
+        self._newton = _buffer(mapped[1], [self.W, self.Q, self.WT, self.LG, self.SG],
+                               [self.G, self.F, self.JNZ, self.GR, self.PAIRS])
         # the global Jacobian as CSR: entry (k, e) is row ig[jr_e, k], column iw[jc_e, k]
-        grow = self.igT[:, jr].ravel()
-        gcol = self.iwT[:, jc].ravel()
+        grow = self.igT[:, self.jr].ravel()
+        gcol = self.iwT[:, self.jc].ravel()
         perm = np.lexsort((gcol, grow))
         self.csr_perm = perm
         self.csr_indices = gcol[perm].astype(np.int32)
@@ -168,28 +152,24 @@ class BlockNlp:
         g[self.igT] = self.G
         return float(np.sum(self.F)), g
 
-    def derivatives(self, x: np.ndarray, y: np.ndarray):
-        """f, g, grad f, the global Jacobian (CSR) and the local nonzeros (JNZ, HNZ, copies)."""
+    def evaluate(self, x: np.ndarray, y: np.ndarray, sigma_g: np.ndarray) -> _Evaluation:
+        """Everything a Newton step needs at x, in one call: f, g, grad f, the Jacobian (CSR)
+        and, per interval, the band entries of H(y) + J^T diag(sigma_g) J."""
         np.take(x, self.iwT, out=self.W)
         np.take(y, self.igT, out=self.LG)
+        np.take(sigma_g, self.igT, out=self.SG)
         self._newton()
         g = np.empty(self.ng)
         g[self.igT] = self.G
         grad = np.bincount(self.iwT.ravel(), weights=self.GR.ravel(), minlength=self.nx)
         J = sparse.csr_matrix((self.JNZ.ravel()[self.csr_perm], self.csr_indices, self.csr_indptr),
                               shape=(self.ng, self.nx))
-        jnz, hnz = np.ascontiguousarray(self.JNZ.T), np.ascontiguousarray(self.HNZ.T)
-        return float(np.sum(self.F)), g, grad, J, (jnz, hnz)
+        return _Evaluation(float(np.sum(self.F)), g, grad, J, self.PAIRS.T.copy())
 
-    def band(self, local, sigma_g: np.ndarray, pair_mask: np.ndarray) -> np.ndarray:
-        """H + J^T diag(sigma_g) J in LAPACK upper banded storage (flat; no diagonal terms)."""
-        jnz, hnz = local                                   # (entries, N): rows are contiguous
-        sig = sigma_g[self.ig]                             # (ngl, N)
-        contrib = jnz[self.tri_e1] * jnz[self.tri_e2] * sig[self.tri_row]
-        vals = np.zeros((self.pair_a.size, self.n))
-        vals[self.tri_pairs] = np.add.reduceat(contrib, self.tri_starts, axis=0)
-        vals[self.hess_pair] += hnz
-        vals *= pair_mask
+    def band(self, pairs: np.ndarray, pair_mask: np.ndarray) -> np.ndarray:
+        """The per-interval band entries (pairs, N) summed into LAPACK upper banded storage
+        (flat; without the diagonal terms of the bounds)."""
+        vals = pairs * pair_mask
         m, n = self.bandwidth, self.n
         ab = np.zeros((m + 1, self.nx))
         for p in range(self.pair_a.size):
@@ -198,20 +178,40 @@ class BlockNlp:
         return ab.ravel()
 
 
-def _mapped(b: dict, n: int):
+@dataclass(frozen=True)
+class _Evaluation:
+    f: float
+    g: np.ndarray
+    grad: np.ndarray
+    J: sparse.csr_matrix
+    pairs: np.ndarray        # (pairs, N): H + J^T Sigma J entries of each interval's block
+
+
+def _mapped(b: dict, n: int, pair_a: np.ndarray, pair_b: np.ndarray):
     """The interval functions mapped over n intervals: (g, f), and everything one Newton
-    step needs in one call (g, f, Jacobian and gradient, Lagrangian Hessian)."""
+    step needs in one call: g, f, the Jacobian and gradient, and the entries (pair_a,
+    pair_b) of the interval's block H(lam_g) + J^T diag(sigma) J."""
     loc, jac, grad, hess = b["interval"], b["interval_jac"], b["interval_grad"], b["interval_hess"]
     w, q, wt = loc.sx_in()
-    lam_g = ca.SX.sym("lam_g", b["ig"].shape[0])
+    ngl, nw = b["ig"].shape[0], w.numel()
+    lam_g = ca.SX.sym("lam_g", ngl)
+    sigma = ca.SX.sym("sigma", ngl)
     g, jnz = jac(w, q, wt)
     f, gr = grad(w, q, wt)
     hnz = hess(w, q, wt, 1.0, lam_g)
-    # common subexpressions of the five outputs computed once (11 % fewer instructions)
-    both = ca.Function("interval_newton", [w, q, wt, lam_g], ca.cse([g, f, jnz, gr, hnz]))
+    jr, jc = (list(map(int, v)) for v in b["jac_rc"])
+    hr, hc = (list(map(int, v)) for v in b["hess_rc"])
+    J = ca.SX(ca.Sparsity.triplet(ngl, nw, jr, jc), jnz)
+    Hu = ca.SX(ca.Sparsity.triplet(nw, nw, hr, hc), hnz)
+    M = Hu + Hu.T - ca.diag(ca.diag(Hu)) + ca.mtimes([J.T, ca.diag(sigma), J])
+    pairs = ca.vertcat(*[M[int(i), int(j)] for i, j in zip(pair_a, pair_b, strict=True)])
+    # common subexpressions of the outputs computed once
+    # (dense outputs: the evaluation buffers are full arrays; a pair may be structurally zero)
+    newton = ca.Function("interval_newton", [w, q, wt, lam_g, sigma],
+                         [ca.densify(e) for e in ca.cse([g, f, jnz, gr, pairs])])
     # two threads (the machines this runs on have two cores or more: 7.2 -> 4.3 ms per
     # 1-h evaluation); every input is per interval (the weights repeated)
-    return loc.map(n, "thread", MAP_THREADS), both.map(n, "thread", MAP_THREADS)
+    return loc.map(n, "thread", MAP_THREADS), newton.map(n, "thread", MAP_THREADS)
 
 
 def _buffer(fn: ca.Function, args: list, results: list):
@@ -288,6 +288,8 @@ class _InteriorPoint:
         self.filter = np.empty((0, 2))
         self.delta_last = 0.0
         self.factorisations = 0
+        self.setup_s = time.perf_counter() - self.t0
+        self.t0 = time.perf_counter()
 
     # -- the iteration -----------------------------------------------------------------
     def run(self, x0: np.ndarray, max_iter: int, callback) -> InteriorOutcome:
@@ -299,6 +301,7 @@ class _InteriorPoint:
         _, g = nlp.values(x)
         self.x, self.s = x, _push(g, self.gL, self.gU, SLACK_PUSH)
         self.y, self.Z = np.zeros(nlp.ng), np.ones(b.size)       # bound duals start at 1 (IPOPT)
+        self.ev = nlp.evaluate(self.x, self.y, b.to_s_abs(self.Z / b.distances(self.x, self.s)))
         theta0 = float(np.sum(np.abs(g - self.s)))
         self.theta_max, self.theta_min = 1e4 * max(1.0, theta0), 1e-4 * max(1.0, theta0)
         status = "Maximum_Iterations_Exceeded"
@@ -313,9 +316,9 @@ class _InteriorPoint:
 
     def step(self, it: int, callback, last: bool) -> str | None:
         """One Newton step with line search; a status when the solve ends here, else None."""
-        nlp, b = self.nlp, self.bounds
-        x, s, y, Z = self.x, self.s, self.y, self.Z
-        f, g, grad, J, local = nlp.derivatives(x, y)
+        b = self.bounds
+        x, s, y, Z, ev = self.x, self.s, self.y, self.Z, self.ev
+        f, g, grad, J = ev.f, ev.g, ev.grad, ev.J
         if not (np.isfinite(f) and np.all(np.isfinite(g)) and np.all(np.isfinite(grad))):
             return "Invalid_Number_Detected"
         d = b.distances(x, s)
@@ -331,7 +334,7 @@ class _InteriorPoint:
 
         sig = Z / d
         sig_s = b.to_s_abs(sig)
-        chol = self._factorise(local, sig, sig_s)
+        chol = self._factorise(ev.pairs, sig)
         if chol is None:
             return "Error_In_Step_Computation"
         newton = _Newton(self, chol, J, grad, jty, d, sig, sig_s)
@@ -348,7 +351,7 @@ class _InteriorPoint:
                 self._monotone_from(d, Z)
                 return None
             return "Search_Direction_Becomes_Too_Small"
-        xt, st, used, alpha, f_type = accepted
+        trial, used, alpha, f_type = accepted
         if not f_type:
             theta, phi = search.theta, search.phi
             self.filter = np.vstack([self.filter, [(1.0 - GAMMA_THETA) * theta, phi - GAMMA_PHI * theta]])
@@ -356,12 +359,7 @@ class _InteriorPoint:
             print(f"{it:3d} f {f:.10g} err {err0:.2e} mu {mu:.1e} a {alpha:.2e} apri {step.a_pri:.2e} "
                   f"adual {step.a_dual:.2e} delta {self.delta_last:.1e} theta {search.theta:.2e} "
                   f"{'f' if f_type else 'h'}{' soc' if used is not step else ''}{' free' if self.free_mode else ''}")
-        self.x, self.s = xt, st
-        self.y = y + alpha * used.dy
-        Zn = Z + used.a_dual * used.dZ
-        # keep the bound duals within kappa_sigma of mu / distance (IPOPT eq. 16)
-        dn = b.distances(xt, st)
-        self.Z = np.clip(Zn, mu / (KAPPA_SIGMA * dn), KAPPA_SIGMA * mu / dn)
+        self.x, self.s, self.y, self.Z, self.ev = trial.x, trial.s, trial.y, trial.Z, trial.ev
         return None
 
     # -- pieces ------------------------------------------------------------------------
@@ -377,10 +375,10 @@ class _InteriorPoint:
         compl = float(np.max(np.abs(d * Z - mu), initial=0.0))
         return max(dual / s_d, float(np.max(np.abs(prim), initial=0.0)), compl / s_c)
 
-    def _factorise(self, local, sig, sig_s):
+    def _factorise(self, pairs, sig):
         """Cholesky factor of the condensed matrix, with IPOPT's inertia correction rule."""
         nlp = self.nlp
-        ab0 = nlp.band(local, sig_s, self.pair_mask)
+        ab0 = nlp.band(pairs, self.pair_mask)
         diag = np.where(self.free, self.bounds.to_x_abs(sig), 1.0)
         delta = 0.0
         while True:
@@ -435,12 +433,12 @@ class _InteriorPoint:
         nlp = self.nlp
         f, g = nlp.values(x)
         lam_fixed = np.zeros(nlp.nx)
-        if self.fixed.any():
-            _, _, grad, J, _ = nlp.derivatives(x, y)
-            lam_fixed = -(grad + J.T @ y)
+        if self.fixed.any() and getattr(self, "ev", None) is not None:
+            lam_fixed = -(self.ev.grad + self.ev.J.T @ y)
         lam_x = np.where(self.fixed, lam_fixed, self.bounds.to_x(Z))  # CasADi's sign: > 0 at an upper bound
         return InteriorOutcome(x=x, g=g, lam_x=lam_x, lam_g=y, objective=f, status=status, iterations=it,
-                               solve_s=time.perf_counter() - self.t0, factorisations=self.factorisations)
+                               solve_s=time.perf_counter() - self.t0, factorisations=self.factorisations,
+                               setup_s=self.setup_s)
 
 
 @dataclass(frozen=True)
@@ -514,33 +512,41 @@ class _LineSearch:
         return (theta_t <= (1.0 - GAMMA_THETA) * self.theta or phi_t <= self.phi - GAMMA_PHI * self.theta + slack,
                 False)
 
-    def trial(self, step: _Step, alpha: float):
-        """(x, s, g, theta, phi) at the trial point."""
-        ip = self.ip
+    def trial(self, step: _Step, alpha: float) -> _Trial | None:
+        """The trial point at step length alpha, with its duals and its evaluation (kept:
+        an accepted trial's evaluation serves the next iteration), or None where it is
+        not finite or not interior."""
+        ip, b = self.ip, self.ip.bounds
         xt, st = ip.x + alpha * step.dx, ip.s + alpha * step.ds
-        ft, gt = ip.nlp.values(xt)
-        dt = ip.bounds.distances(xt, st)
-        if not (np.isfinite(ft) and np.all(np.isfinite(gt))) or np.any(dt <= 0.0):
-            return xt, st, gt, np.inf, np.inf
-        return xt, st, gt, float(np.sum(np.abs(gt - st))), self._barrier(ft, dt)
+        dt = b.distances(xt, st)
+        if np.any(dt <= 0.0):
+            return None
+        yt = ip.y + alpha * step.dy
+        # the bound duals' step, kept within kappa_sigma of mu / distance (IPOPT eq. 16)
+        Zt = np.clip(ip.Z + step.a_dual * step.dZ, ip.mu / (KAPPA_SIGMA * dt), KAPPA_SIGMA * ip.mu / dt)
+        ev = ip.nlp.evaluate(xt, yt, b.to_s_abs(Zt / dt))
+        if not (np.isfinite(ev.f) and np.all(np.isfinite(ev.g))):
+            return None
+        return _Trial(xt, st, yt, Zt, ev, float(np.sum(np.abs(ev.g - st))), self._barrier(ev.f, dt))
 
     def run(self):
-        """(x, s, the step used, alpha, f-type) of the accepted trial point, or None."""
+        """(the accepted trial, the step used, alpha, f-type), or None."""
         step = self.step
         alpha = step.a_pri
         if float(np.max(np.abs(step.dx) / (1.0 + np.abs(self.ip.x)))) < TINY_STEP:
-            xt, st, _, _, _ = self.trial(step, alpha)         # a tiny step: taken as it is
-            return xt, st, step, alpha, True
+            t = self.trial(step, alpha)                      # a tiny step: taken as it is
+            return (t, step, alpha, True) if t is not None else None
         first = True
         while alpha >= self.a_min:
-            xt, st, gt, theta_t, phi_t = self.trial(step, alpha)
-            ok, f_type = self.acceptable(theta_t, phi_t, alpha)
-            if ok:
-                return xt, st, step, alpha, f_type
-            if first and np.isfinite(theta_t) and theta_t >= self.theta:
-                soc = self._second_order_corrections(alpha, gt - st)
-                if soc is not None:
-                    return soc
+            t = self.trial(step, alpha)
+            if t is not None:
+                ok, f_type = self.acceptable(t.theta, t.phi, alpha)
+                if ok:
+                    return t, step, alpha, f_type
+                if first and t.theta >= self.theta:
+                    soc = self._second_order_corrections(alpha, t.ev.g - t.s)
+                    if soc is not None:
+                        return soc
             first = False
             alpha *= 0.5
         return None
@@ -550,15 +556,28 @@ class _LineSearch:
         c_soc, theta_old = alpha * self.prim + c_trial, self.theta
         for _ in range(MAX_SOC):
             soc = self.newton.direction(c_soc, self.ip.mu, self.tau)
-            xs, ss, gs, theta_s, phi_s = self.trial(soc, soc.a_pri)
-            ok, f_type = self.acceptable(theta_s, phi_s, alpha)
-            if ok:
-                return xs, ss, soc, soc.a_pri, f_type
-            if not theta_s <= KAPPA_SOC * theta_old:
+            t = self.trial(soc, soc.a_pri)
+            if t is None:
                 return None
-            theta_old = theta_s
-            c_soc = soc.a_pri * c_soc + (gs - ss)
+            ok, f_type = self.acceptable(t.theta, t.phi, alpha)
+            if ok:
+                return t, soc, soc.a_pri, f_type
+            if not t.theta <= KAPPA_SOC * theta_old:
+                return None
+            theta_old = t.theta
+            c_soc = soc.a_pri * c_soc + (t.ev.g - t.s)
         return None
+
+
+@dataclass(frozen=True)
+class _Trial:
+    x: np.ndarray
+    s: np.ndarray
+    y: np.ndarray
+    Z: np.ndarray
+    ev: _Evaluation
+    theta: float
+    phi: float
 
 
 class _Bounds:

@@ -4,7 +4,7 @@ For the direct-drive robot the ratio is fixed; for the CVT robot the ratio in
 [ratio_min, ratio_max] that minimises battery power under the voltage and current limits
 is found exactly: eq. (5) has a kink at GR = 1 (|ln GR|), so each smooth branch
 [ratio_min, 1] and [1, ratio_max] is searched on its own (a log-spaced grid, then a
-golden-section refinement to 1e-13 in ln GR, with the constraint boundary located by
+golden-section refinement to 1e-10 in ln GR, with the constraint boundary located by
 bisection when it binds), and GR = 1 itself is a candidate.  A ratio reported as 1.0 on
 the plateau of Fig. 4 is exactly 1.0.  Everything is vectorised over the speeds.
 With another CVT efficiency model (``cvt.efficiency_model`` "constant" or "table") no kink
@@ -24,8 +24,8 @@ from models.design import Configuration
 from models.terrain import Terrain
 
 _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
-_GRID_PER_BRANCH = 96
-_TOL_LOG = 1e-13
+_GRID_PER_BRANCH = 48
+_TOL_LOG = 1e-10
 
 
 def _evaluate(cfg, speed, ratio, force, accel):

@@ -242,7 +242,7 @@ def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> S
                        callback=callback)
     return SolveOutcome(x=r.x, g=r.g, lam_x=r.lam_x, lam_g=r.lam_g, objective=r.objective * tr.objective_scale_J,
                         status=r.status, success=r.status == IP_SUCCESS, iterations=r.iterations,
-                        solve_s=r.solve_s, setup_s=0.0, variables=tr.layout.size, constraints=int(tr.lbg.size),
+                        solve_s=r.solve_s, setup_s=r.setup_s, variables=tr.layout.size, constraints=int(tr.lbg.size),
                         solver="interior")
 
 

@@ -53,8 +53,15 @@ BUILD_COUNT = 0
 class Nlp:
     """The structure of one NLP: everything that does not depend on the numbers.
 
-    ``functions`` are the CasADi functions IPOPT needs (nlp, grad_f, jac_g, hess_lag),
-    all functions of (x, p); ``solvers`` caches IPOPT solver objects per option set.
+    ``blocks`` are the per-interval pieces, for solvers that work on the block structure
+    (:mod:`ocp.interior`): the SX functions ``interval`` (g, f), ``interval_jac``,
+    ``interval_grad``, ``interval_hess`` of (w, q, weights[, lam_f, lam_g]), the local ->
+    global maps ``iw`` (variables, nw x N) and ``ig`` (rows, ngl x N), and the local
+    Jacobian / upper-Hessian nonzero positions ``jac_rc``, ``hess_rc``.
+    ``nlp`` and ``functions`` are the global MX graph IPOPT needs ({x, p, f, g}; grad_f,
+    jac_g, hess_lag, all functions of (x, p)), built from the blocks on first use (the
+    interior-point path never needs them); ``solvers`` caches IPOPT solver objects per
+    option set.
     """
 
     layout: Layout
@@ -62,16 +69,23 @@ class Nlp:
     n_intervals: int
     scheme: CollocationScheme
     n_params: int
-    nlp: dict
-    functions: dict
     build_s: float
     solvers: dict
-    #: The per-interval pieces themselves, for solvers that work on the block structure
-    #: (:mod:`ocp.interior`): the SX functions ``interval`` (g, f), ``interval_jac``,
-    #: ``interval_grad``, ``interval_hess`` of (w, q, weights[, lam_f, lam_g]), the
-    #: local -> global maps ``iw`` (variables, nw x N) and ``ig`` (rows, ngl x N), and the
-    #: local Jacobian / upper-Hessian nonzero positions ``jac_rc``, ``hess_rc``.
-    blocks: dict | None = None
+    blocks: dict
+    _graph: tuple | None = None
+
+    @property
+    def nlp(self) -> dict:
+        return self._mx()[0]
+
+    @property
+    def functions(self) -> dict:
+        return self._mx()[1]
+
+    def _mx(self) -> tuple:
+        if self._graph is None:
+            self._graph = _global_graph(self)
+        return self._graph
 
 
 @dataclass
@@ -164,14 +178,13 @@ def build_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> Nlp:
     for name in POINT_ROWS:
         rows.add(name, d, n)
     rows.add("rate", 1, n)
-    nx, ng = lay.size, rows.size
 
     # local -> global index maps (named blocks; no offsets computed by hand)
     knot = lay.indices("ratio")[0]
     iw = np.vstack([knot[:-1], knot[1:], lay.indices("log_ratio_magnitude"),
                     lay.indices("current_scaled")])                       # (nw, n)
     ig = np.vstack([rows.indices(name) for name in POINT_ROWS] + [rows.indices("rate")])  # (ngl, n)
-    nw, ngl = iw.shape[0], ig.shape[0]
+    ngl = ig.shape[0]
     nq = 1 + len(POINT_DATA) * d
 
     loc = _local_function(problem, scheme)
@@ -188,7 +201,25 @@ def build_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> Nlp:
     loc_jac = ca.Function("interval_jac", [w, q, wt], [g_loc, ca.vertcat(*jac.nonzeros())])
     loc_grad = ca.Function("interval_grad", [w, q, wt], [f_loc, grad])
     loc_hess = ca.Function("interval_hess", [w, q, wt, lam_f, lam_g], [ca.vertcat(*hess.nonzeros())])
+    jr, jc = (np.array(a) for a in jsp.get_triplet())
+    hr, hc = (np.array(a) for a in hsp.get_triplet())
+    blocks = {"interval": loc, "interval_jac": loc_jac, "interval_grad": loc_grad, "interval_hess": loc_hess,
+              "iw": iw, "ig": ig, "jac_rc": (jr, jc), "hess_rc": (hr, hc), "nq": nq}
+    BUILD_COUNT += 1
+    return Nlp(lay, rows, n, scheme, nq * n + 2, time.perf_counter() - t0, {}, blocks)
 
+
+def _global_graph(st: Nlp) -> tuple[dict, dict]:
+    """The global MX NLP {x, p, f, g} and IPOPT's derivative functions, from the blocks:
+    each mapped over the intervals and scattered into the global sparse matrices by
+    constant index maps."""
+    b, n, lay, rows = st.blocks, st.n_intervals, st.layout, st.rows
+    loc, loc_jac, loc_grad, loc_hess = b["interval"], b["interval_jac"], b["interval_grad"], b["interval_hess"]
+    iw, ig, nq = b["iw"], b["ig"], b["nq"]
+    nw, ngl = iw.shape[0], ig.shape[0]
+    nx, ng = lay.size, rows.size
+    jr, jc = b["jac_rc"]
+    hr, hc = b["hess_rc"]
     x = ca.MX.sym("x", nx)
     p = ca.MX.sym("p", nq * n + 2)
     lf = ca.MX.sym("lam_f")
@@ -213,13 +244,11 @@ def build_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> Nlp:
     gsp, gsum = _scatter(nx, 1, iw.ravel(order="F"), np.zeros(nw * n, dtype=int))
     grad_f = ca.MX(gsp, ca.mtimes(gsum, ca.vec(GR)))
     # Jacobian: each local nonzero (r, c) of interval k is global (ig[r, k], iw[c, k])
-    jr, jc = (np.array(a) for a in jsp.get_triplet())
     jrows = ig[jr[:, None], np.arange(n)[None, :]].ravel(order="F")
     jcols = iw[jc[:, None], np.arange(n)[None, :]].ravel(order="F")
     jsp_g, jsum = _scatter(ng, nx, jrows, jcols)
     jac_g = ca.MX(jsp_g, ca.mtimes(jsum, ca.vec(JNZ)))
     # Hessian (upper triangle): local (a, b) -> global (min, max); shared knots sum
-    hr, hc = (np.array(a) for a in hsp.get_triplet())
     ga = iw[hr[:, None], np.arange(n)[None, :]].ravel(order="F")
     gb = iw[hc[:, None], np.arange(n)[None, :]].ravel(order="F")
     hsp_g, hsum = _scatter(nx, nx, np.minimum(ga, gb), np.maximum(ga, gb))
@@ -231,11 +260,9 @@ def build_nlp(problem: RatioProblem, scheme: CollocationScheme, n: int) -> Nlp:
         "hess_lag": ca.Function("cvt_hess_lag", [x, p, lf, lg], [hess_l],
                                 ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
     }
-    nlp = {"x": x, "p": p, "f": f, "g": g}
-    blocks = {"interval": loc, "interval_jac": loc_jac, "interval_grad": loc_grad, "interval_hess": loc_hess,
-              "iw": iw, "ig": ig, "jac_rc": (jr, jc), "hess_rc": (hr, hc), "nq": nq}
-    BUILD_COUNT += 1
-    return Nlp(lay, rows, n, scheme, nq * n + 2, nlp, functions, time.perf_counter() - t0, {}, blocks)
+    return {"x": x, "p": p, "f": f, "g": g}, functions
+
+
 
 
 _CACHE: dict = {}
@@ -283,11 +310,11 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
     d = scheme.degree
     n = pts.interval_s.size
     if structure is not None:
-        st, built = structure, False
+        st = structure
     elif reuse:
-        st, built = cached_nlp(problem, scheme, n)
+        st, _ = cached_nlp(problem, scheme, n)
     else:
-        st, built = build_nlp(problem, scheme, n), True
+        st = build_nlp(problem, scheme, n)
     data = np.stack([getattr(pts, name) for name in POINT_DATA], axis=0)   # (4, d, n)
     q = np.vstack([pts.interval_s[None, :], data.reshape(len(POINT_DATA) * d, n, order="F")])
     duration = float(np.sum(pts.interval_s))
@@ -307,6 +334,6 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
     lg = {name: -np.inf for name in POINT_ROWS} | {"rate": -rate}
     ug = {name: 0.0 for name in POINT_ROWS} | {"rate": rate}
     lay, rows = st.layout, st.rows
-    build_s = (st.build_s if built else 0.0) + time.perf_counter() - t0
+    build_s = time.perf_counter() - t0   # includes building the structure when built now
     return Transcription(st, p, lay.stack(lb), lay.stack(ub), rows.stack(lg), rows.stack(ug),
                          energy_scale_J, build_s)

@@ -56,7 +56,8 @@ def test_the_block_evaluations_equal_casadis_derivatives_of_the_global_nlp(captu
     rng = np.random.default_rng(1)
     x = np.clip(x0 + 0.01 * rng.standard_normal(x0.size), tr.lbx, tr.ubx)
     y = rng.standard_normal(nlp.ng)
-    f, g, grad, J, _ = nlp.derivatives(x, y)
+    ev = nlp.evaluate(x, y, np.ones(nlp.ng))
+    f, g, grad, J = ev.f, ev.g, ev.grad, ev.J
     fn = tr.structure.functions
     g_ref, jac_ref = fn["jac_g"](x, tr.p)
     f_ref, grad_ref = fn["grad_f"](x, tr.p)
@@ -75,8 +76,9 @@ def test_the_banded_matrix_is_h_plus_jt_sigma_j_in_the_interval_order(captured):
     x = np.clip(x0 + 0.01 * rng.standard_normal(x0.size), tr.lbx, tr.ubx)
     y = rng.standard_normal(nlp.ng)
     sigma = rng.random(nlp.ng)
-    _, _, _, J, local = nlp.derivatives(x, y)
-    ab = nlp.band(local, sigma, np.ones((nlp.pair_a.size, nlp.n), dtype=bool)).reshape(nlp.bandwidth + 1, nlp.nx)
+    ev = nlp.evaluate(x, y, sigma)
+    J = ev.J
+    ab = nlp.band(ev.pairs, np.ones((nlp.pair_a.size, nlp.n), dtype=bool)).reshape(nlp.bandwidth + 1, nlp.nx)
     H = _dense(tr.structure.functions["hess_lag"](x, tr.p, 1.0, y))
     H = np.triu(H) + np.triu(H, 1).T
     Jd = J.toarray()
