@@ -1,13 +1,30 @@
 """Dynamic programming over a ratio grid: an independent check of the collocation optimum.
 
 The schedule is piecewise linear between the mission's time knots with knot ratios on a
-grid of ``n_ratios`` values (1.0 always among them, the kink of eq. 5).  The cost of a
-transition r_i -> r_j over interval k is the Peukert energy of that linear segment,
-integrated with ``quadrature_points`` Gauss-Legendre points (independent of the
-collocation scheme), +inf if it breaks the rate, voltage or current limit at any of them.
-Backward recursion over the intervals, vectorised over (from, to) pairs.  The DP optimum
-is the best schedule on the grid, so it is an upper bound on the continuous optimum that
-tightens as the grid is refined.
+grid of ``n_ratios`` values (1.0 always among them, the kink of eq. 5), each step within
+the ratio-rate limit.  Two recursions (``method``):
+
+* ``"nodes"`` (the default): the cost of interval k's segment r_i -> r_j is the
+  trapezoid h_k (c_k^+(r_i) + c_k^-(r_j)) / 2 of the Peukert power at its two ends
+  (the interval's speeds there, its acceleration, no ratio change), +inf where a limit
+  breaks at an end; with rotor inertia plus the first-order cost of the ratio change,
+  h_k (c_u^+(r_i) + c_u^-(r_j)) / 2 * u with c_u the power's slope in the ratio rate
+  (a finite difference) and u = (r_j - r_i) / h_k.  So 2 N G physics evaluations (4 with
+  inertia) and one windowed minimum per step.  Intervals into or out of standstill,
+  where the motors switch on inside the segment, take the exact segment cost below.
+  Where the end costs do not depend on the ratio (standstill), a 1e-9 J tie-breaker
+  per level changed keeps the ratio still.  The chosen schedule's energy is then
+  integrated exactly (``quadrature_points`` Gauss-Legendre points per segment, with the
+  ratio rate and rotor inertia): that is the reported energy, the true energy of a
+  feasible schedule.  Against the exact recursion on the same grid: within 5e-5 on the
+  test missions (tests/test_dp.py);
+* ``"segments"``: the exact segment energy of every transition (that quadrature, +inf if
+  a limit breaks at any of its points) in the recursion itself, vectorised over
+  (from, to) pairs: the best schedule on the grid by the exact energy, G W q physics
+  evaluations per interval (W the reachable levels).
+
+Either way the DP optimum is an upper bound on the continuous optimum that tightens as
+the grid is refined.
 
 Grid error.  With levels spaced dlog = ln(ratio_max / ratio_min) / (n_ratios - 1) in ln GR,
 the DP optimum exceeds the continuous one by O(dlog^2) relative where the optimum is
@@ -51,9 +68,11 @@ _CHUNK_POINTS = 2_000_000
 
 
 def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
-             quadrature_points: int = 4, initial_ratio: float | None = None) -> DPResult:
-    """The best knot schedule on the ratio grid (exact segment energies, see module doc).
+             quadrature_points: int = 4, initial_ratio: float | None = None,
+             method: str = "nodes") -> DPResult:
+    """The best knot schedule on the ratio grid (see the module docstring for ``method``).
 
+    ``method="nodes"``: :func:`_solve_nodes`.  ``method="segments"``, below:
     Vectorised: the ratio-rate limit allows from level i only the levels within a window
     of +-w levels (w from the smallest level spacing and the longest interval), so the
     transition costs of a chunk of intervals are one (intervals, levels, window, points)
@@ -63,6 +82,10 @@ def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
     grid = ratio_grid(cfg, n_ratios)
     if initial_ratio is not None:
         grid = np.unique(np.concatenate([grid, [initial_ratio]]))
+    if method == "nodes":
+        return _solve_nodes(cfg, mission, grid, quadrature_points, initial_ratio)
+    if method != "segments":
+        raise ValueError(f"method {method!r}: must be 'nodes' or 'segments'")
     G = grid.size
     xg, wg = np.polynomial.legendre.leggauss(quadrature_points)
     tau, wq = 0.5 * (xg + 1.0), 0.5 * wg
@@ -111,6 +134,174 @@ def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
     for k in range(n):
         path[k + 1] = choice[k, path[k]]
     return DPResult(float(cost_to_go[start]), grid[path], grid)
+
+
+#: Knots x levels evaluated in one numpy call by the node recursion.
+_CHUNK_NODES = 400_000
+
+#: The node recursion's tie-breaker, J per level changed in one step: where the end costs
+#: do not depend on the ratio (standstill) every level ties, and without it the schedule
+#: would wander there and then ramp from an arbitrary ratio into motion.  Far above the
+#: rounding of the cost-to-go (1e-16 of it) and far below the energies the grid resolves.
+TIE_J_PER_LEVEL = 1e-9
+
+#: The ratio-rate step (1/s) of the finite difference d(power)/d(rate) (rotor inertia).
+_DU = 1e-4
+
+
+def _nearest_min(V: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """For every level i: the j minimising V[j] + lam |i - j|, and that minimum (O(G):
+    prefix and suffix minima of V[j] -+ lam j)."""
+    G = V.size
+    j = np.arange(G)
+    a = V - lam * j                                     # j <= i: a[j] + lam i
+    ca_ = np.minimum.accumulate(a)
+    arg_a = np.maximum.accumulate(np.where(a <= ca_, j, 0))
+    b = (V + lam * j)[::-1]                             # j >= i: b[j] - lam i
+    cb = np.minimum.accumulate(b)[::-1]
+    rj = j[::-1]
+    arg_b = np.minimum.accumulate(np.where(b <= np.minimum.accumulate(b), rj, G - 1))[::-1]
+    left, right = ca_ + lam * j, cb - lam * j
+    use_left = left <= right
+    return np.where(use_left, arg_a, arg_b), np.where(use_left, left, right)
+
+
+def _node_costs(cfg, ter, mission, v, acc, ks, speed_at, grid, rate_per_s):
+    """Peukert power (W) at the level ratios, for intervals ``ks`` with the speed at one end
+    (``speed_at`` = 0: start, 1: end) and the ratio rate ``rate_per_s``; +inf where a limit
+    breaks: (K, G)."""
+    vk = (v[ks] if speed_at == 0 else v[ks + 1])[:, None]
+    ak = acc[ks][:, None]
+    tk = _Rows(ter.k_m_s2[ks][:, None], ter.b_m2_s3[ks][:, None])
+    force = PT.traction_force_N(cfg, tk, vk, ak, mission.grade_percent[ks][:, None])
+    op = PT.operating_point_from_force(cfg, vk, force, grid[None, :], ak, rate_per_s)
+    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V
+    if np.isfinite(cfg.motor.max_current_A):
+        ok = ok & (op["motor_current_A"] <= cfg.motor.max_current_A)
+    soc = BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
+    return np.where(ok, np.broadcast_to(soc, ok.shape), np.inf)
+
+
+def _solve_nodes(cfg, mission, grid, quadrature_points, initial_ratio) -> DPResult:
+    """The node recursion of the module docstring, then the chosen schedule's exact energy."""
+    G = grid.size
+    t, v = mission.time_s, mission.speed_m_s
+    n = t.size - 1
+    h = np.diff(t)
+    acc = np.diff(v) / h
+    ter = terrain_arrays(mission.terrain[:-1])
+    rate_max = cfg.cvt.max_ratio_rate_per_s
+    limited = np.isfinite(rate_max)
+    inertia = cfg.motor.rotor_inertia_kg_m2 > 0.0
+    # the reachable levels of each level: a window of offsets -w..w, masked per step length
+    if limited:
+        reach_max = rate_max * float(np.max(h)) * (1 + 1e-12)
+        w = int(max(np.max(np.searchsorted(grid, grid + reach_max, side="right") - 1 - np.arange(G)),
+                    np.max(np.arange(G) - np.searchsorted(grid, grid - reach_max, side="left"))))
+        w = min(w, G - 1)
+    else:
+        w = G - 1
+    to = np.arange(G)[:, None] + np.arange(-w, w + 1)[None, :]                # (G, W)
+    to_c = np.clip(to, 0, G - 1)
+    inside = (to >= 0) & (to < G)
+    bias = TIE_J_PER_LEVEL * np.abs(np.arange(-w, w + 1))[None, :]         # see TIE_J_PER_LEVEL
+    dgrid = grid[to_c] - grid[:, None]                                      # (G, W) ratio change
+    step_masks: dict = {}
+    # intervals where two end values do not describe the segment, into or out of standstill
+    # (the motors switch on inside): exact segment costs there
+    vs = cfg.robot.standstill_speed_m_s
+    exact = (np.minimum(v[:-1], v[1:]) < vs) & (np.maximum(v[:-1], v[1:]) >= vs)
+    xg, wg = np.polynomial.legendre.leggauss(quadrature_points)
+    tau, wq = 0.5 * (xg + 1.0), 0.5 * wg
+    choice = np.zeros((n, G), dtype=np.int16 if G < 32000 else np.int32)
+    cost_to_go = np.zeros(G)
+    rows = np.arange(G)
+    chunk = max(1, _CHUNK_NODES // G)
+    for c1 in range(n, 0, -chunk):
+        ks = np.arange(max(0, c1 - chunk), c1)
+        c_start = _node_costs(cfg, ter, mission, v, acc, ks, 0, grid, 0.0)
+        c_end = _node_costs(cfg, ter, mission, v, acc, ks, 1, grid, 0.0)
+        if inertia:  # d(power)/d(ratio rate) at the ends: the rotor inertia of a ratio change
+            d_start = _slope(_node_costs(cfg, ter, mission, v, acc, ks, 0, grid, _DU), c_start)
+            d_end = _slope(_node_costs(cfg, ter, mission, v, acc, ks, 1, grid, _DU), c_end)
+        ex = ks[exact[ks]]                      # this chunk's exact intervals, in one evaluation
+        stages = dict(zip(ex.tolist(), _stage_costs(cfg, ter, mission, v, h, acc, ex, tau, wq, grid[:, None],
+                                                     grid[to_c], rate_max), strict=True)) if ex.size else {}
+        for i in range(ks.size - 1, -1, -1):
+            k = ks[i]
+            base = step_masks.get(h[k])
+            if base is None:                     # the tie-breaker, +inf where out of reach
+                reach = rate_max * h[k] * (1 + 1e-12) if limited else np.inf
+                base = step_masks[h[k]] = np.where(inside & (np.abs(dgrid) <= reach), bias, np.inf)
+            if k in stages:
+                tot = stages[k] + base
+                tot += cost_to_go[to_c]
+                offset = 0.0
+            elif not limited and not inertia:
+                half = 0.5 * h[k]
+                best, value = _nearest_min(half * c_end[i] + cost_to_go, TIE_J_PER_LEVEL)
+                choice[k] = best
+                cost_to_go = half * c_start[i] + value
+                continue
+            else:
+                half = 0.5 * h[k]
+                tot = np.take(half * c_end[i] + cost_to_go, to_c)
+                tot += base
+                if inertia:  # h/2 (dP/du(start) + dP/du(end)) u, with u = dgrid / h
+                    slope = np.take(0.5 * d_end[i], to_c)
+                    slope += 0.5 * d_start[i][:, None]
+                    slope *= dgrid
+                    tot += slope
+                offset = half * c_start[i]       # the same for every destination
+            best = np.argmin(tot, axis=1)
+            choice[k] = to_c[rows, best]
+            cost_to_go = tot[rows, best] + offset
+    if initial_ratio is None:
+        start = int(np.argmin(cost_to_go))
+    else:  # the planner's given initial ratio (ocp.problem), on the grid
+        start = int(np.argmin(np.abs(grid - initial_ratio)))
+    if not np.isfinite(cost_to_go[start]):
+        raise ValueError("dynamic programming found no feasible schedule on this ratio grid")
+    path = np.empty(n + 1, dtype=np.int64)
+    path[0] = start
+    for k in range(n):
+        path[k + 1] = choice[k, path[k]]
+    knots = grid[path]
+    energy = path_energy_J(cfg, mission, knots, quadrature_points)
+    if not np.isfinite(energy):  # a limit breaks inside a chosen segment: the exact recursion
+        return solve_dp(cfg, mission, G, quadrature_points, initial_ratio, method="segments")
+    return DPResult(energy, knots, grid)
+
+
+def _slope(c_du: np.ndarray, c0: np.ndarray) -> np.ndarray:
+    """(c_du - c0) / _DU where both are finite (an infeasible end keeps its +inf cost), else 0."""
+    ok = np.isfinite(c_du) & np.isfinite(c0)
+    return np.where(ok, (np.where(ok, c_du, 0.0) - np.where(ok, c0, 0.0)) / _DU, 0.0)
+
+
+def path_energy_J(cfg: Configuration, mission: MissionData, knots: np.ndarray, quadrature_points: int = 4) -> float:
+    """The exact energy of the piecewise-linear schedule ``knots`` (the segment rule of the
+    module docstring); +inf if it breaks a limit at any quadrature point."""
+    xg, wg = np.polynomial.legendre.leggauss(quadrature_points)
+    tau, wq = 0.5 * (xg + 1.0), 0.5 * wg
+    t, v = mission.time_s, mission.speed_m_s
+    h = np.diff(t)
+    acc = np.diff(v) / h
+    ter = terrain_arrays(mission.terrain[:-1])
+    vp = v[:-1, None] + tau[None, :] * np.diff(v)[:, None]                  # (N, q)
+    tk = _Rows(ter.k_m_s2[:, None], ter.b_m2_s3[:, None])
+    force = PT.traction_force_N(cfg, tk, vp, acc[:, None], mission.grade_percent[:-1, None])
+    u = (np.diff(knots) / h)[:, None]
+    r = knots[:-1, None] + tau[None, :] * np.diff(knots)[:, None]
+    op = PT.operating_point_from_force(cfg, vp, force, r, acc[:, None], u)
+    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V
+    if np.isfinite(cfg.motor.max_current_A):
+        ok = ok & (op["motor_current_A"] <= cfg.motor.max_current_A)
+    rate_max = cfg.cvt.max_ratio_rate_per_s
+    if not ok.all() or (np.isfinite(rate_max) and np.any(np.abs(u) > rate_max * (1 + 1e-12))):
+        return float("inf")
+    soc = BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
+    return float(np.sum(h * np.sum(wq * np.broadcast_to(soc, r.shape), axis=1)))
 
 
 def _stage_costs(cfg, ter, mission, v, h, acc, ks, tau, wq, r_from, r_to, rate_max):

@@ -12,7 +12,7 @@ from models import powertrain as PT
 from models.design import resolve
 from models.params import CvtParams, MotorSection, paper_preset
 from models.terrain import TERRAINS
-from ocp.dp import ratio_grid, solve_dp
+from ocp.dp import path_energy_J, ratio_grid, solve_dp
 from ocp.plan import PlanOptions, plan
 from ocp.problem import MissionData
 
@@ -59,9 +59,33 @@ def test_dp_equals_brute_force_enumeration(rate):
     t = np.array([0.0, 1.0, 2.0, 3.0])
     md = MissionData("short", t, np.array([0.5, 1.2, 2.2, 1.0]), ("asphalt",) * 4, np.zeros(4))
     grid = ratio_grid(cfg, 7)
-    dp = solve_dp(cfg, md, n_ratios=7, initial_ratio=float(grid[3]))
+    dp = solve_dp(cfg, md, n_ratios=7, initial_ratio=float(grid[3]), method="segments")
     ref = _brute(cfg, md, grid, 3)
     assert abs(dp.battery_energy_J / ref - 1) < 1e-12
+    # the node recursion's schedule is one of the enumerated ones: never below the best
+    nodes = solve_dp(cfg, md, n_ratios=7, initial_ratio=float(grid[3]))
+    assert nodes.battery_energy_J >= ref * (1 - 1e-12)
+    assert nodes.battery_energy_J == pytest.approx(path_energy_J(cfg, md, nodes.knot_ratio), rel=1e-14)
+
+
+def _wave(seconds=600.0):
+    t = np.arange(0.0, seconds + 0.5)
+    v = np.clip(0.9 + 0.6 * np.sin(2 * np.pi * t / 90.0) + 0.3 * np.sin(2 * np.pi * t / 17.0), 0.0, None)
+    v[(t % 200) < 20] = 0.0
+    return MissionData("wave", t, v, ("asphalt",) * t.size, np.zeros(t.size))
+
+
+@pytest.mark.parametrize("rate, inertia", [(math.inf, 0.0), (0.05, 1e-4)])
+def test_the_node_recursion_is_within_the_grid_error_of_the_exact_one(rate, inertia):
+    """Same grid: the node recursion's schedule (exact energy) against the exact recursion's
+    optimum on that grid, which is the lowest any grid schedule can reach."""
+    cfg = resolve(_params(rate, inertia))["cvt"]
+    md = _wave(300.0)
+    exact = solve_dp(cfg, md, n_ratios=41, method="segments")
+    nodes = solve_dp(cfg, md, n_ratios=41)
+    assert exact.battery_energy_J <= nodes.battery_energy_J * (1 + 1e-12)
+    assert nodes.battery_energy_J / exact.battery_energy_J - 1 < 2e-4
+    assert np.all(np.abs(np.diff(nodes.knot_ratio)) <= rate * (1 + 1e-9))
 
 
 def test_plan_method_dp_is_feasible_and_above_the_collocation_optimum():
