@@ -4,8 +4,8 @@ For the direct-drive robot the ratio is fixed; for the CVT robot the ratio in
 [ratio_min, ratio_max] that minimises battery power under the voltage and current limits
 is found exactly: eq. (5) has a kink at GR = 1 (|ln GR|), so each smooth branch
 [ratio_min, 1] and [1, ratio_max] is searched on its own (a log-spaced grid, then a
-golden-section refinement to 1e-10 in ln GR, with the constraint boundary located by
-bisection when it binds), and GR = 1 itself is a candidate.  A ratio reported as 1.0 on
+Brent-style refinement, parabolic steps safeguarded by golden-section ones, to 1e-10 in
+ln GR, with the constraint boundary located by bisection when it binds), and GR = 1 itself is a candidate.  A ratio reported as 1.0 on
 the plateau of Fig. 4 is exactly 1.0.  Everything is vectorised over the speeds.
 With another CVT efficiency model (``cvt.efficiency_model`` "constant" or "table") no kink
 is assumed: one bounded search over the whole ratio range (:func:`_any_model_optimum`).
@@ -24,6 +24,8 @@ from models.design import Configuration
 from models.terrain import Terrain
 
 _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+_GOLDEN_STEP = 1.0 - _GOLDEN      # a golden-section step: this fraction of the larger side
+_MAX_REFINE = 40
 _GRID_PER_BRANCH = 48
 _TOL_LOG = 1e-10
 
@@ -87,26 +89,64 @@ def _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, points):
         else:
             hi = e
 
-    # Golden-section search on each bracket (objective unimodal there).
-    c = hi - _GOLDEN * (hi - lo)
-    d = lo + _GOLDEN * (hi - lo)
-    fc = _objective(cfg, v, np.exp(c), f, a)[0]
-    fd = _objective(cfg, v, np.exp(d), f, a)[0]
-    for _ in range(80):
-        if np.all(hi - lo < _TOL_LOG):
+    # Brent-style refinement on each bracket (objective unimodal there): successive
+    # parabolic interpolation through the three best points, a golden-section step where
+    # the parabola is unusable, on the points not yet converged (step or bracket below
+    # _TOL_LOG, or the bracket's values equal to rounding).
+    # Where a bracket end is already the best of the three (the optimum on a limit
+    # boundary found by the bisection, or a branch end), that end is the answer.
+    f1 = _objective(cfg, v, np.exp(lo), f, a)[0]
+    f3 = _objective(cfg, v, np.exp(hi), f, a)[0]
+    f2 = np.where(ok, best, np.inf)
+    x2 = x_best.copy()
+    # a bracket end as good as the middle: probe _TOL_LOG inside that end; no better there
+    # means the minimum is within the tolerance of the end (unimodal), else that probe is
+    # the bracket's new middle
+    end_lo, end_hi = ok & (f1 <= f2) & (f1 <= f3), ok & (f3 <= f2) & (f3 < f1)
+    for end, flag in (("lo", end_lo), ("hi", end_hi)):
+        idx = np.flatnonzero(flag)
+        if idx.size:
+            e = (lo if end == "lo" else hi)[idx]
+            probe = e + (_TOL_LOG if end == "lo" else -_TOL_LOG)
+            fp = _objective(cfg, v[idx], np.exp(probe), f[idx], a[idx])[0]
+            fe = (f1 if end == "lo" else f3)[idx]
+            inner = fp < fe
+            x2[idx] = np.where(inner, probe, e)
+            f2[idx] = np.where(inner, fp, fe)
+            flag[idx] = ~inner                       # done at the end
+    with np.errstate(invalid="ignore"):          # inf - inf where a point has no feasible ratio
+        flat0 = np.maximum(f1, f3) - f2 <= 8 * np.finfo(float).eps * np.abs(f2)
+    act = np.flatnonzero(ok & ~end_lo & ~end_hi & (hi - lo > _TOL_LOG) & ~flat0)
+    x1, x3, y1, y2, y3, xm = lo[act], hi[act], f1[act], f2[act], f3[act], x2[act]
+    for _ in range(_MAX_REFINE):
+        if act.size == 0:
             break
-        left = fc < fd
-        hi = np.where(left, d, hi)
-        lo = np.where(left, lo, c)
-        d_new = np.where(left, c, lo + _GOLDEN * (hi - lo))
-        c_new = np.where(left, hi - _GOLDEN * (hi - lo), d)
-        fd_new = np.where(left, fc, np.nan)
-        fc_new = np.where(left, np.nan, fd)
-        c, d = c_new, d_new
-        # one evaluation per step: the new point is c where the bracket moved left, else d
-        f_new = _objective(cfg, v, np.exp(np.where(left, c, d)), f, a)[0]
-        fc = np.where(left, f_new, fc_new)
-        fd = np.where(left, fd_new, f_new)
+        d1, d3 = xm - x1, xm - x3
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # unusable: golden below
+            num = d1 * d1 * (y2 - y3) - d3 * d3 * (y2 - y1)
+            den = d1 * (y2 - y3) - d3 * (y2 - y1)
+            xp = xm - 0.5 * num / den
+        wide_right = x3 - xm > xm - x1
+        golden = xm + _GOLDEN_STEP * np.where(wide_right, x3 - xm, x1 - xm)
+        xn = np.where(np.isfinite(xp) & (xp > x1) & (xp < x3), xp, golden)
+        small = np.abs(xn - xm) < 0.5 * _TOL_LOG
+        xn = np.where(small, xm + np.where(wide_right, 0.5, -0.5) * _TOL_LOG, xn)
+        fn = _objective(cfg, v[act], np.exp(xn), f[act], a[act])[0]
+        better, left = fn < y2, xn < xm
+        # the new bracket: (x1, xn, xm) or (xn, xm, x3) left of xm; (xm, xn, x3) or (x1, xm, xn) right
+        x1, y1 = (np.where(left & ~better, xn, np.where(~left & better, xm, x1)),
+                  np.where(left & ~better, fn, np.where(~left & better, y2, y1)))
+        x3, y3 = (np.where(left & better, xm, np.where(~left & ~better, xn, x3)),
+                  np.where(left & better, y2, np.where(~left & ~better, fn, y3)))
+        xm, y2 = np.where(better, xn, xm), np.where(better, fn, y2)
+        x2[act], f2[act] = xm, y2
+        # done: a tiny step, a tiny bracket, or a bracket flat to rounding (no parabola or
+        # golden step can then place the minimum better: standstill, or converged)
+        with np.errstate(invalid="ignore"):
+            flat = np.maximum(y1, y3) - y2 <= 8 * np.finfo(float).eps * np.abs(y2)
+        keep = ~(small | (x3 - x1 < _TOL_LOG) | flat)
+        act, x1, x3, y1, y2, y3, xm = act[keep], x1[keep], x3[keep], y1[keep], y2[keep], y3[keep], xm[keep]
+    lo, hi = x2, x2
     x = 0.5 * (lo + hi)
     px = _objective(cfg, v, np.exp(x), f, a)[0]
     # keep the grid point if refinement did not improve (e.g. flat or boundary cases)
