@@ -301,7 +301,9 @@ class _InteriorPoint:
         _, g = nlp.values(x)
         self.x, self.s = x, _push(g, self.gL, self.gU, SLACK_PUSH)
         self.y, self.Z = np.zeros(nlp.ng), np.ones(b.size)       # bound duals start at 1 (IPOPT)
-        self.ev = nlp.evaluate(self.x, self.y, b.to_s_abs(self.Z / b.distances(self.x, self.s)))
+        self.d = b.distances(self.x, self.s)
+        self.sum_log_d = float(np.sum(np.log(self.d)))
+        self.ev = nlp.evaluate(self.x, self.y, b.to_s_abs(self.Z / self.d))
         theta0 = float(np.sum(np.abs(g - self.s)))
         self.theta_max, self.theta_min = 1e4 * max(1.0, theta0), 1e-4 * max(1.0, theta0)
         status = "Maximum_Iterations_Exceeded"
@@ -317,14 +319,15 @@ class _InteriorPoint:
     def step(self, it: int, callback, last: bool) -> str | None:
         """One Newton step with line search; a status when the solve ends here, else None."""
         b = self.bounds
-        x, s, y, Z, ev = self.x, self.s, self.y, self.Z, self.ev
+        s, y, Z, ev = self.s, self.y, self.Z, self.ev
         f, g, grad, J = ev.f, ev.g, ev.grad, ev.J
         if not (np.isfinite(f) and np.all(np.isfinite(g)) and np.all(np.isfinite(grad))):
             return "Invalid_Number_Detected"
-        d = b.distances(x, s)
+        d = self.d
         jty = J.T @ y
         prim = g - s
-        err0 = self._error(grad + jty, y, Z, d, prim, 0.0)
+        opt = _Optimality(self, grad + jty, y, Z, d, prim)
+        err0 = opt.error(0.0)
         if callback is not None:
             callback(it, f)
         if err0 <= self.tol:
@@ -338,13 +341,13 @@ class _InteriorPoint:
         if chol is None:
             return "Error_In_Step_Computation"
         newton = _Newton(self, chol, J, grad, jty, d, sig, sig_s)
-        self._update_mu(newton, f, prim, d, Z, grad + jty, y)
+        self._update_mu(newton, f, prim, d, Z, opt)
         mu = self.mu
         tau = max(TAU_MIN, 1.0 - mu)
         step = newton.direction(prim, mu, tau)
         if not np.all(np.isfinite(step.dx)):
             return "Error_In_Step_Computation"
-        search = _LineSearch(self, newton, f, prim, d, grad, step, tau)
+        search = _LineSearch(self, newton, f, prim, d, grad, step, tau, self.sum_log_d)
         accepted = search.run()
         if accepted is None:
             if self.free_mode:                 # IPOPT too leaves the free mode here
@@ -360,21 +363,10 @@ class _InteriorPoint:
                   f"adual {step.a_dual:.2e} delta {self.delta_last:.1e} theta {search.theta:.2e} "
                   f"{'f' if f_type else 'h'}{' soc' if used is not step else ''}{' free' if self.free_mode else ''}")
         self.x, self.s, self.y, self.Z, self.ev = trial.x, trial.s, trial.y, trial.Z, trial.ev
+        self.d, self.sum_log_d = trial.d, trial.sum_log_d
         return None
 
     # -- pieces ------------------------------------------------------------------------
-    def _error(self, grad_jty, y, Z, d, prim, mu) -> float:
-        """IPOPT's scaled optimality error of the barrier problem with weight mu."""
-        b = self.bounds
-        lag_x = np.where(self.free, grad_jty + b.to_x(Z), 0.0)
-        lag_s = -y + b.to_s(Z)
-        z_sum = float(np.sum(Z))
-        s_d = max(S_MAX, (np.abs(y).sum() + z_sum) / max(self.nlp.ng + b.size, 1)) / S_MAX
-        s_c = max(S_MAX, z_sum / max(b.size, 1)) / S_MAX
-        dual = max(float(np.max(np.abs(lag_x))), float(np.max(np.abs(lag_s), initial=0.0)))
-        compl = float(np.max(np.abs(d * Z - mu), initial=0.0))
-        return max(dual / s_d, float(np.max(np.abs(prim), initial=0.0)), compl / s_c)
-
     def _factorise(self, pairs, sig):
         """Cholesky factor of the condensed matrix, with IPOPT's inertia correction rule."""
         nlp = self.nlp
@@ -405,7 +397,7 @@ class _InteriorPoint:
         self.mu = max(self.mu_min, MONOTONE_INIT_FACTOR * float(np.mean(d * Z)))
         self.filter = np.empty((0, 2))
 
-    def _update_mu(self, newton, f, prim, d, Z, grad_jty, y) -> None:
+    def _update_mu(self, newton, f, prim, d, Z, opt: _Optimality) -> None:
         mu_old = self.mu
         if self.free_mode:
             theta = float(np.sum(np.abs(prim)))
@@ -424,7 +416,7 @@ class _InteriorPoint:
                 sigma = min(1.0, (compl_aff / mu_avg) ** 3) if mu_avg > 0 else 0.0
                 self.mu = min(max(self.mu_min, sigma * mu_avg), self.mu_max)
         if not self.free_mode:
-            while self.mu > self.mu_min and self._error(grad_jty, y, Z, d, prim, self.mu) <= KAPPA_EPS * self.mu:
+            while self.mu > self.mu_min and opt.error(self.mu) <= KAPPA_EPS * self.mu:
                 self.mu = max(self.mu_min, min(KAPPA_MU * self.mu, self.mu ** THETA_MU))
         if self.mu != mu_old:
             self.filter = np.empty((0, 2))
@@ -439,6 +431,24 @@ class _InteriorPoint:
         return InteriorOutcome(x=x, g=g, lam_x=lam_x, lam_g=y, objective=f, status=status, iterations=it,
                                solve_s=time.perf_counter() - self.t0, factorisations=self.factorisations,
                                setup_s=self.setup_s)
+
+
+class _Optimality:
+    """IPOPT's scaled optimality error at one iterate, for any barrier weight mu."""
+
+    def __init__(self, ip: _InteriorPoint, grad_jty, y, Z, d, prim):
+        b = ip.bounds
+        lag_x = np.where(ip.free, grad_jty + b.to_x(Z), 0.0)
+        lag_s = -y + b.to_s(Z)
+        z_sum = float(np.sum(Z))
+        s_d = max(S_MAX, (np.abs(y).sum() + z_sum) / max(ip.nlp.ng + b.size, 1)) / S_MAX
+        self.s_c = max(S_MAX, z_sum / max(b.size, 1)) / S_MAX
+        dual = max(float(np.max(np.abs(lag_x))), float(np.max(np.abs(lag_s), initial=0.0)))
+        self.base = max(dual / s_d, float(np.max(np.abs(prim), initial=0.0)))
+        self.dz = d * Z
+
+    def error(self, mu: float) -> float:
+        return max(self.base, float(np.max(np.abs(self.dz - mu), initial=0.0)) / self.s_c)
 
 
 @dataclass(frozen=True)
@@ -458,16 +468,21 @@ class _Newton:
     def __init__(self, ip: _InteriorPoint, chol, J, grad, jty, d, sig, sig_s):
         self.ip, self.chol, self.J, self.grad, self.jty = ip, chol, J, grad, jty
         self.d, self.sig, self.sig_s = d, sig, sig_s
+        self.inv_d = 1.0 / d
+        b = ip.bounds
+        self.gj = np.where(ip.free, grad + jty, 0.0)
+        self.bx, self.bs = np.where(ip.free, b.to_x(self.inv_d), 0.0), b.to_s(self.inv_d)
 
     def direction(self, r3: np.ndarray, mu: float, tau: float) -> _Step:
         """The Newton step of the barrier problem with weight mu and constraint residual r3."""
         ip, nlp, b = self.ip, self.ip.nlp, self.ip.bounds
-        mu_d = mu / self.d
-        r1 = np.where(ip.free, self.grad + self.jty + b.to_x(mu_d), 0.0)
-        r2 = -ip.y + b.to_s(mu_d)
+        mu_d = mu * self.inv_d
+        r1 = self.gj + mu * self.bx
+        r2 = mu * self.bs - ip.y
         rhs = -(r1 + self.J.T @ (self.sig_s * r3 + r2))
         rhs_b = np.zeros(nlp.nx)
-        rhs_b[nlp.pos] = np.where(ip.free, rhs, 0.0)
+        rhs[ip.fixed] = 0.0
+        rhs_b[nlp.pos] = rhs
         dx = sla.cho_solve_banded((self.chol, False), rhs_b, check_finite=False)[nlp.pos]
         dx[ip.fixed] = 0.0
         ds = self.J @ dx + r3
@@ -481,11 +496,12 @@ class _LineSearch:
     """IPOPT's filter line search with second-order corrections (Wächter & Biegler 2006,
     section 2.3, with IPOPT's constants), for one step."""
 
-    def __init__(self, ip: _InteriorPoint, newton: _Newton, f, prim, d, grad, step: _Step, tau: float):
+    def __init__(self, ip: _InteriorPoint, newton: _Newton, f, prim, d, grad, step: _Step, tau: float,
+                 sum_log_d: float):
         self.ip, self.newton, self.prim, self.step, self.tau = ip, newton, prim, step, tau
         mu = ip.mu
         self.theta = float(np.sum(np.abs(prim)))
-        self.phi = self._barrier(f, d)
+        self.phi = f - mu * sum_log_d
         self.d_phi = float(grad @ step.dx - mu * np.sum(step.dd / d))
         if self.d_phi < 0.0:
             sw = (DELTA_SW * self.theta ** S_THETA / (-self.d_phi) ** S_PHI) if self.theta <= ip.theta_min else np.inf
@@ -493,9 +509,6 @@ class _LineSearch:
         else:
             self.a_min = GAMMA_ALPHA * GAMMA_THETA
 
-    def _barrier(self, f, d) -> float:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return f - self.ip.mu * float(np.sum(np.log(d)))
 
     def acceptable(self, theta_t: float, phi_t: float, alpha: float) -> tuple[bool, bool]:
         """(accepted, f-type step) for a trial point at step length alpha."""
@@ -527,7 +540,8 @@ class _LineSearch:
         ev = ip.nlp.evaluate(xt, yt, b.to_s_abs(Zt / dt))
         if not (np.isfinite(ev.f) and np.all(np.isfinite(ev.g))):
             return None
-        return _Trial(xt, st, yt, Zt, ev, float(np.sum(np.abs(ev.g - st))), self._barrier(ev.f, dt))
+        sum_log = float(np.sum(np.log(dt)))
+        return _Trial(xt, st, yt, Zt, ev, float(np.sum(np.abs(ev.g - st))), ev.f - ip.mu * sum_log, dt, sum_log)
 
     def run(self):
         """(the accepted trial, the step used, alpha, f-type), or None."""
@@ -578,6 +592,8 @@ class _Trial:
     ev: _Evaluation
     theta: float
     phi: float
+    d: np.ndarray            # the bound distances there
+    sum_log_d: float
 
 
 class _Bounds:
@@ -594,6 +610,7 @@ class _Bounds:
         self.parts = [slice(c[i], c[i + 1]) for i in range(4)]
         self.size = int(c[-1])
         self.nx, self.ng = xL.size, gL.size
+        self._sums(c)
 
     def distances(self, x, s):
         return np.concatenate([x[self.ixL] - self.xL[self.ixL], self.xU[self.ixU] - x[self.ixU],
@@ -603,21 +620,28 @@ class _Bounds:
         """How the distances change along (dx, ds)."""
         return np.concatenate([dx[self.ixL], -dx[self.ixU], ds[self.isL], -ds[self.isU]])
 
-    def _to(self, v, n, lo, up, i_lo, i_up, sign):
-        out = np.zeros(n)
-        out[i_lo] += sign * v[self.parts[lo]]
-        out[i_up] += v[self.parts[up]]
-        return out
+    def _sums(self, c) -> None:
+        """The sums into x and s as sparse matrices (one matrix-vector product each)."""
+        def gather(n, i_lo, i_up, lo, up, sign_lo):
+            rows = np.concatenate([i_lo, i_up])
+            cols = np.concatenate([np.arange(c[lo], c[lo + 1]), np.arange(c[up], c[up + 1])])
+            vals = np.concatenate([np.full(i_lo.size, sign_lo), np.ones(i_up.size)])
+            return sparse.csr_matrix((vals, (rows, cols)), shape=(n, self.size))
+
+        self._x = gather(self.nx, self.ixL, self.ixU, 0, 1, -1.0)
+        self._x_abs = gather(self.nx, self.ixL, self.ixU, 0, 1, 1.0)
+        self._s = gather(self.ng, self.isL, self.isU, 2, 3, -1.0)
+        self._s_abs = gather(self.ng, self.isL, self.isU, 2, 3, 1.0)
 
     def to_x(self, v):
         """Upper-bound entries minus lower-bound entries, in x (a dual's force on x)."""
-        return self._to(v, self.nx, 0, 1, self.ixL, self.ixU, -1.0)
+        return self._x @ v
 
     def to_s(self, v):
-        return self._to(v, self.ng, 2, 3, self.isL, self.isU, -1.0)
+        return self._s @ v
 
     def to_x_abs(self, v):
-        return self._to(v, self.nx, 0, 1, self.ixL, self.ixU, 1.0)
+        return self._x_abs @ v
 
     def to_s_abs(self, v):
-        return self._to(v, self.ng, 2, 3, self.isL, self.isU, 1.0)
+        return self._s_abs @ v

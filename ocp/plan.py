@@ -351,8 +351,11 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     # 2. feasibility pre-check (quasi-static, with the rotor inertia of the speed profile)
     pts = point_data(cvt, md, scheme.tau)
     shape = pts.speed_m_s.shape
+    inertia_free = cvt.motor.rotor_inertia_kg_m2 == 0.0
+    # with rotor inertia this pass is a feasibility check and a starting point only (the
+    # bound below is its own pass), so the grid's best point is enough
     qs_ratio, qs_ok = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
-                                                 pts.accel_m_s2.ravel())
+                                                 pts.accel_m_s2.ravel(), refine=inertia_free)
     qs_ratio, qs_ok = qs_ratio.reshape(shape), qs_ok.reshape(shape)
     if not qs_ok.all():
         rep = infeasible_report(cvt, md, pts, qs_ok, qs_ratio)
@@ -368,7 +371,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     direct_result = DirectResult(ev_d, d_report, direct)
 
     # 4. quasi-static bound: pointwise optimum without rotor inertia or rate limit
-    if cvt.motor.rotor_inertia_kg_m2 == 0.0:  # the pre-check's pass is already inertia-free
+    if inertia_free:  # the pre-check's pass is already inertia-free (and refined)
         b_ratio = qs_ratio.ravel()
     else:
         b_ratio, _ = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(), 0.0)

@@ -26,7 +26,8 @@ from models.terrain import Terrain
 _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 _GOLDEN_STEP = 1.0 - _GOLDEN      # a golden-section step: this fraction of the larger side
 _MAX_REFINE = 40
-_GRID_PER_BRANCH = 48
+_FINE_POINTS = 65     # the fine grid across two grid steps where no grid point is feasible
+_GRID_PER_BRANCH = 24
 _TOL_LOG = 1e-10
 
 
@@ -46,32 +47,59 @@ def _objective(cfg, speed, ratio, force, accel):
     return np.where(viol > 0, np.inf, p), viol
 
 
-def _branch_optimum(cfg, v, f, a, lo_log, hi_log):
+def _branch_optimum(cfg, v, f, a, lo_log, hi_log, refine=True):
     """Best feasible ln(ratio) on [lo_log, hi_log] for each speed (vectorised).
 
     Returns (log_ratio, power) with power = inf where the branch has no feasible ratio.
     """
-    return _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, _GRID_PER_BRANCH)
+    return _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, _GRID_PER_BRANCH, refine)
 
 
-def _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, points):
-    """:func:`_branch_optimum` with ``points`` grid points."""
+def _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, points, refine=True):
+    """:func:`_branch_optimum` with ``points`` grid points (``refine`` False: the best grid
+    point, which decides feasibility the same way)."""
     n = v.size
     grid = np.linspace(lo_log, hi_log, points)
     vv, ff, aa = (np.broadcast_to(x[:, None], (n, grid.size)) for x in (v, f, a))
-    pw, _ = _objective(cfg, vv, np.exp(grid)[None, :], ff, aa)
+    pw, viol = _objective(cfg, vv, np.exp(grid)[None, :], ff, aa)
     k = np.argmin(pw, axis=1)
     best = pw[np.arange(n), k]
-    ok = np.isfinite(best)
+    x_best = grid[k]
     lo = grid[np.clip(k - 1, 0, grid.size - 1)]
     hi = grid[np.clip(k + 1, 0, grid.size - 1)]
+    # A feasible window narrower than the grid step lies next to the grid point of least
+    # violation: where no grid point is feasible, fine grids zoom in around the least
+    # violation (each across two steps of the previous one) until a feasible point shows
+    # or the step is below _TOL_LOG, so feasibility does not depend on the grid's spacing.
+    none = np.flatnonzero(~np.isfinite(best))
+    if none.size:
+        kv = np.argmin(viol[none], axis=1)
+        a0, a1 = grid[np.clip(kv - 1, 0, grid.size - 1)], grid[np.clip(kv + 1, 0, grid.size - 1)]
+        span = np.linspace(0.0, 1.0, _FINE_POINTS)[None, :]
+        while none.size and np.max(a1 - a0) > _TOL_LOG:
+            fine = a0[:, None] + (a1 - a0)[:, None] * span
+            pf, vf = _objective(cfg, v[none, None], np.exp(fine), f[none, None], a[none, None])
+            rows = np.arange(none.size)
+            kf = np.argmin(pf, axis=1)
+            found = np.isfinite(pf[rows, kf])
+            idx, kk = none[found], kf[found]
+            best[idx] = pf[found, kk]
+            x_best[idx] = fine[found, kk]
+            lo[idx] = fine[found, np.clip(kk - 1, 0, _FINE_POINTS - 1)]
+            hi[idx] = fine[found, np.clip(kk + 1, 0, _FINE_POINTS - 1)]
+            kv = np.argmin(vf[~found], axis=1)
+            fine, keep = fine[~found], np.arange((~found).sum())
+            a0, a1 = fine[keep, np.clip(kv - 1, 0, _FINE_POINTS - 1)], fine[keep, np.clip(kv + 1, 0, _FINE_POINTS - 1)]
+            none = none[~found]
+    ok = np.isfinite(best)
+    if not refine:
+        return np.where(ok, x_best, np.nan), np.where(ok, best, np.inf)
 
     def feasible(x, i=slice(None)):
         return np.isfinite(_objective(cfg, v[i], np.exp(x), f[i], a[i])[0])
 
     # Where a neighbour is infeasible, move that end of the bracket to the limit boundary
     # (bisection on just those points).
-    x_best = grid[k]
     for end in ("lo", "hi"):
         e = lo if end == "lo" else hi
         bad = np.flatnonzero(ok & ~feasible(e))
@@ -169,26 +197,28 @@ def optimal_ratio(cfg: Configuration, terrain: Terrain, speed_m_s, accel_m_s2=0.
     return optimal_ratio_for_force(cfg, v, force, a)
 
 
-def optimal_ratio_for_force(cfg: Configuration, speed_m_s, force_N, accel_m_s2=0.0):
+def optimal_ratio_for_force(cfg: Configuration, speed_m_s, force_N, accel_m_s2=0.0, refine: bool = True):
     """:func:`optimal_ratio` for given traction forces (1-D arrays of equal length).
 
     ``accel_m_s2`` enters only the rotor-inertia term (pass 0 for the inertia-free bound).
+    ``refine`` False: the best point of the log-spaced grid only (the same feasibility,
+    the ratio within one grid step; for a feasibility check or a starting point).
     """
     v = np.asarray(speed_m_s, dtype=float).ravel()
     f = np.broadcast_to(np.asarray(force_N, dtype=float), v.shape).astype(float).ravel()
     a = np.broadcast_to(np.asarray(accel_m_s2, dtype=float), v.shape).astype(float).ravel()
     if v.size > _CHUNK:  # in chunks: the (points x grid) temporaries stay in cache (1.5x faster)
-        parts = [_optimal_ratio_1d(cfg, v[i:i + _CHUNK], f[i:i + _CHUNK], a[i:i + _CHUNK])
+        parts = [_optimal_ratio_1d(cfg, v[i:i + _CHUNK], f[i:i + _CHUNK], a[i:i + _CHUNK], refine)
                  for i in range(0, v.size, _CHUNK)]
         return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
-    return _optimal_ratio_1d(cfg, v, f, a)
+    return _optimal_ratio_1d(cfg, v, f, a, refine)
 
 
 #: Points per vectorised call of the optimum (measured best between 2k and 60k).
 _CHUNK = 8192
 
 
-def _optimal_ratio_1d(cfg: Configuration, v, f, a):
+def _optimal_ratio_1d(cfg: Configuration, v, f, a, refine=True):
     rmin, rmax = cfg.ratio_bounds
     if not cfg.has_cvt:
         _, viol = _evaluate(cfg, v, 1.0, f, a)
@@ -196,12 +226,12 @@ def _optimal_ratio_1d(cfg: Configuration, v, f, a):
     cands_x, cands_p = [], []
     lo, hi = np.log(rmin), np.log(rmax)
     if cfg.cvt.efficiency_model != "paper":
-        return _any_model_optimum(cfg, v, f, a, lo, hi)
+        return _any_model_optimum(cfg, v, f, a, lo, hi, refine)
     if lo < 0:
-        x, p = _branch_optimum(cfg, v, f, a, lo, min(hi, 0.0))
+        x, p = _branch_optimum(cfg, v, f, a, lo, min(hi, 0.0), refine)
         cands_x.append(x), cands_p.append(p)
     if hi > 0:
-        x, p = _branch_optimum(cfg, v, f, a, max(lo, 0.0), hi)
+        x, p = _branch_optimum(cfg, v, f, a, max(lo, 0.0), hi, refine)
         cands_x.append(x), cands_p.append(p)
     if lo <= 0 <= hi:
         p1, _ = _objective(cfg, v, 1.0, f, a)
@@ -229,14 +259,14 @@ def _optimal_ratio_1d(cfg: Configuration, v, f, a):
 _GRID_ANY_MODEL = 2 * _GRID_PER_BRANCH
 
 
-def _any_model_optimum(cfg: Configuration, v, f, a, lo, hi):
+def _any_model_optimum(cfg: Configuration, v, f, a, lo, hi, refine=True):
     """The optimum for any CVT efficiency model (a constant, a table): no kink is assumed.
 
     A bounded search over ln(ratio) in [lo, hi]: a grid of :data:`_GRID_ANY_MODEL` points,
     then the golden-section refinement of :func:`_branch_optimum` around the best grid
     point (the objective is assumed unimodal between the best point's grid neighbours).
     """
-    x, p = _branch_optimum_grid(cfg, v, f, a, lo, hi, _GRID_ANY_MODEL)
+    x, p = _branch_optimum_grid(cfg, v, f, a, lo, hi, _GRID_ANY_MODEL, refine)
     feasible = np.isfinite(p)
     if (~feasible).any():
         grid = np.linspace(lo, hi, 400)

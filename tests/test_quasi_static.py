@@ -67,6 +67,28 @@ def test_cvt_optimum_under_a_current_limit(robots, speed):
     assert st["battery_power_W"][0] <= p_scan * (1 + 1e-12), "true minimum under the current limit"
 
 
+@pytest.mark.parametrize("window", [1e-2, 1e-3, 1e-4])
+def test_a_feasible_window_narrower_than_the_search_grid_is_found(robots, window):
+    """Voltage and current limits that leave only a sliver of ratios (``window`` wide in ln
+    GR, below the search grid's step): the optimum is found inside it, as a dense scan finds."""
+    base, ter, speed = robots["cvt"], TERRAINS["brush"], 1.5
+    op = PT.operating_point(base, ter, np.full(SCAN_RATIOS.shape, speed), SCAN_RATIOS)
+    r0 = 1.4                                             # the window: [r0, r0 e^window]
+    i_lim = float(np.interp(r0, SCAN_RATIOS, op["motor_current_A"]))
+    v_lim = float(np.interp(r0 * math.exp(window), SCAN_RATIOS, op["motor_voltage_V"]))
+    cur, volt = op["motor_current_A"], op["motor_voltage_V"]
+    assert np.all(np.diff(cur[SCAN_RATIOS > 1.2]) < 0) and np.all(np.diff(volt[SCAN_RATIOS > 1.2]) > 0)
+    cfg = dataclasses.replace(base, motor=dataclasses.replace(base.motor, max_current_A=i_lim, max_voltage_V=v_lim))
+    st = Q.steady_state(cfg, ter, speed)
+    assert st["feasible"][0], "the sliver of feasible ratios is found"
+    r = float(st["cvt_ratio"][0])
+    assert r0 * (1 - 1e-9) <= r <= r0 * math.exp(window) * (1 + 1e-9)
+    assert st["motor_current_A"][0] <= i_lim * (1 + 1e-12) and st["motor_voltage_V"][0] <= v_lim * (1 + 1e-12)
+    _, p_scan = scan(cfg, ter, speed)
+    if math.isfinite(p_scan):
+        assert st["battery_power_W"][0] <= p_scan * (1 + 1e-12)
+
+
 def test_direct_drive_reports_ratio_one_and_voltage_feasibility(robots):
     cfg = robots["direct"]
     v = np.linspace(0.0, 3.0, 61)
