@@ -18,13 +18,25 @@ Program. 106, 2006), written for the case at hand:
     distance ratios; it is positive definite exactly when the full KKT matrix has the
     inertia of a descent step, so the Cholesky factorisation is the inertia test and
     delta (IPOPT's Hessian regularisation rule) is raised until it succeeds;
-  * the barrier parameter follows IPOPT's monotone (Fiacco-McCormick) rule: mu is cut
+  * bounds are relaxed by 1e-8 (IPOPT's ``bound_relax_factor``) and the start pushed
+    inside them (``bound_push``, ``bound_frac``); bound duals start at 1, y at 0;
+  * the barrier parameter: Mehrotra's probing rule (an affine-scaling step through the
+    same factorisation, sigma = (mu_aff / mu)^3) while every iterate improves on all
+    earlier ones in objective or constraint violation (IPOPT's ``mu_strategy adaptive``
+    with its obj-constr-filter test), then IPOPT's monotone rule: mu is cut
     (mu <- min(0.2 mu, mu^1.5)) once the barrier problem is solved to 10 mu;
   * the fraction-to-the-boundary rule keeps iterates interior (tau = max(0.99, 1 - mu));
-  * globalisation is a backtracking line search on the exact l1 merit function
-    phi = f - mu sum(ln distances) + nu ||g(x) - s||_1, with the slack reset (slacks of
-    one-sided rows moved to the merit's minimiser for the trial x, which only lowers phi);
+    bound duals are kept within 1e10 of mu / distance;
+  * globalisation is IPOPT's filter line search on (constraint violation, barrier
+    objective), with the switching rule, the Armijo test for f-type steps and up to four
+    second-order corrections; a trial point is evaluated with its derivatives at once
+    (an accepted trial, the usual case, needs no further evaluation);
   * convergence is IPOPT's test: the scaled optimality error below ``tol``.
+
+Assumptions: the objective and constraints are twice differentiable (the epigraph
+variables of :mod:`ocp.problem` remove the kinks), the rows are scaled to order one
+(the limits are relative), and there is no feasibility restoration phase (IPOPT's
+answer to a line search that finds no acceptable step: here that is a failure status).
 
 It supports what the planner's NLPs contain: inequality rows and bounds, variables fixed
 by equal bounds (the given initial ratio, the current at standstill).  An NLP with an
