@@ -164,3 +164,22 @@ def test_an_unknown_nlp_solver_is_refused(tmp_path, capsys):
         main(["plan", "eod-paper", "--nlp-solver", "fatrop"])
     assert e.value.code == 2
     assert "--nlp-solver" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["eod-paper", "site-inspection"])
+def test_where_the_solvers_part_the_default_is_not_the_worse(name):
+    """With a 0.05/s rate limit and rotor inertia, IPOPT stops at another local optimum of
+    this non-convex problem on the built-in missions (measured 6e-6 to 1.3e-5 higher).  The
+    default's schedule is feasible and at least as good, and the DP schedule (a feasible
+    grid schedule, exact energy) stays above it."""
+    from missions import load_mission
+    from ocp.dp import solve_dp
+    md = load_mission(name)
+    params = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.05),
+                                    motor=MotorSection(rotor_inertia_kg_m2=1e-4))
+    ours = plan(md, params)
+    ref = plan(md, params, PlanOptions(solver=SOLVE.SolverOptions(nlp_solver="ipopt")))
+    assert ours.solver.nlp_solver == "interior" and ours.cvt.feasible.all()
+    assert ours.cvt.battery_energy_J <= ref.cvt.battery_energy_J * (1 + 1e-9)
+    dp = solve_dp(ours.configs["cvt"], ours.mission, n_ratios=161, initial_ratio=float(ours.knot_ratio[0]))
+    assert ours.cvt.battery_energy_J <= dp.battery_energy_J * (1 + 2e-5)
