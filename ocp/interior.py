@@ -77,7 +77,7 @@ MONOTONE_INIT_FACTOR = 0.8
 MAP_THREADS = 2
 
 SUCCESS = "Solve_Succeeded"
-DEBUG = False
+DEBUG = False    # True: one line per iteration on stdout (a development aid)
 
 
 @dataclass(frozen=True)
