@@ -95,13 +95,7 @@ def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
     acc = np.diff(v) / h
     ter = terrain_arrays(mission.terrain[:-1])
     rate_max = cfg.cvt.max_ratio_rate_per_s
-    if np.isfinite(rate_max):  # the most levels any level can reach within one interval
-        reach = rate_max * float(np.max(h)) * (1 + 1e-12)
-        up = np.searchsorted(grid, grid + reach, side="right") - 1 - np.arange(G)
-        down = np.arange(G) - np.searchsorted(grid, grid - reach, side="left")
-        w = int(max(up.max(), down.max()))
-    else:
-        w = G - 1
+    w = _window(grid, rate_max, h)
     if 2 * w + 1 >= G:  # the window covers every level: all pairs
         to = np.broadcast_to(np.arange(G)[None, :], (G, G))
     else:
@@ -123,17 +117,50 @@ def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
             best = np.argmin(total, axis=1)
             choice[ks[i]] = to_c[np.arange(G), best]
             cost_to_go = total[np.arange(G), best]
+    cost, knots = _backtrack(cost_to_go, choice, grid, initial_ratio)
+    return DPResult(cost, knots, grid)
+
+
+def _window(grid: np.ndarray, rate_max: float, h: np.ndarray) -> int:
+    """The most levels any level can reach within one interval under the rate limit (all
+    of them without one)."""
+    G = grid.size
+    if not np.isfinite(rate_max):
+        return G - 1
+    reach = rate_max * float(np.max(h)) * (1 + 1e-12)
+    up = np.searchsorted(grid, grid + reach, side="right") - 1 - np.arange(G)
+    down = np.arange(G) - np.searchsorted(grid, grid - reach, side="left")
+    return min(int(max(up.max(), down.max())), G - 1)
+
+
+def _backtrack(cost_to_go: np.ndarray, choice: np.ndarray, grid: np.ndarray,
+               initial_ratio: float | None) -> tuple[float, np.ndarray]:
+    """The optimal start (the given initial ratio put on the grid, else the best level),
+    its cost and the knot ratios of the recursion's choices from there."""
     if initial_ratio is None:
         start = int(np.argmin(cost_to_go))
-    else:  # the planner's given initial ratio (ocp.problem), put on the grid
+    else:  # the planner's given initial ratio (ocp.problem), on the grid
         start = int(np.argmin(np.abs(grid - initial_ratio)))
     if not np.isfinite(cost_to_go[start]):
         raise ValueError("dynamic programming found no feasible schedule on this ratio grid")
-    path = np.empty(n + 1, dtype=np.int64)
+    path = np.empty(choice.shape[0] + 1, dtype=np.int64)
     path[0] = start
-    for k in range(n):
+    for k in range(choice.shape[0]):
         path[k + 1] = choice[k, path[k]]
-    return DPResult(float(cost_to_go[start]), grid[path], grid)
+    return float(cost_to_go[start]), grid[path]
+
+
+def _within_limits(cfg: Configuration, op: dict) -> np.ndarray:
+    """Voltage (and, when set, current) within the motor's limits at each operating point."""
+    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V
+    if np.isfinite(cfg.motor.max_current_A):
+        ok = ok & (op["motor_current_A"] <= cfg.motor.max_current_A)
+    return ok
+
+
+def _soc_rate_W(cfg: Configuration, op: dict):
+    """The Peukert state-of-charge power of each operating point (eqs. 14-16)."""
+    return BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
 
 
 #: Knots x levels evaluated in one numpy call by the node recursion.
@@ -175,11 +202,8 @@ def _node_costs(cfg, ter, mission, v, acc, ks, speed_at, grid, rate_per_s):
     tk = _Rows(ter.k_m_s2[ks][:, None], ter.b_m2_s3[ks][:, None])
     force = PT.traction_force_N(cfg, tk, vk, ak, mission.grade_percent[ks][:, None])
     op = PT.operating_point_from_force(cfg, vk, force, grid[None, :], ak, rate_per_s)
-    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V
-    if np.isfinite(cfg.motor.max_current_A):
-        ok = ok & (op["motor_current_A"] <= cfg.motor.max_current_A)
-    soc = BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
-    return np.where(ok, np.broadcast_to(soc, ok.shape), np.inf)
+    ok = _within_limits(cfg, op)
+    return np.where(ok, np.broadcast_to(_soc_rate_W(cfg, op), ok.shape), np.inf)
 
 
 def _solve_nodes(cfg, mission, grid, quadrature_points, initial_ratio) -> DPResult:
@@ -194,13 +218,7 @@ def _solve_nodes(cfg, mission, grid, quadrature_points, initial_ratio) -> DPResu
     limited = np.isfinite(rate_max)
     inertia = cfg.motor.rotor_inertia_kg_m2 > 0.0
     # the reachable levels of each level: a window of offsets -w..w, masked per step length
-    if limited:
-        reach_max = rate_max * float(np.max(h)) * (1 + 1e-12)
-        w = int(max(np.max(np.searchsorted(grid, grid + reach_max, side="right") - 1 - np.arange(G)),
-                    np.max(np.arange(G) - np.searchsorted(grid, grid - reach_max, side="left"))))
-        w = min(w, G - 1)
-    else:
-        w = G - 1
+    w = _window(grid, rate_max, h)
     to = np.arange(G)[:, None] + np.arange(-w, w + 1)[None, :]                # (G, W)
     to_c = np.clip(to, 0, G - 1)
     inside = (to >= 0) & (to < G)
@@ -256,17 +274,7 @@ def _solve_nodes(cfg, mission, grid, quadrature_points, initial_ratio) -> DPResu
             best = np.argmin(tot, axis=1)
             choice[k] = to_c[rows, best]
             cost_to_go = tot[rows, best] + offset
-    if initial_ratio is None:
-        start = int(np.argmin(cost_to_go))
-    else:  # the planner's given initial ratio (ocp.problem), on the grid
-        start = int(np.argmin(np.abs(grid - initial_ratio)))
-    if not np.isfinite(cost_to_go[start]):
-        raise ValueError("dynamic programming found no feasible schedule on this ratio grid")
-    path = np.empty(n + 1, dtype=np.int64)
-    path[0] = start
-    for k in range(n):
-        path[k + 1] = choice[k, path[k]]
-    knots = grid[path]
+    _, knots = _backtrack(cost_to_go, choice, grid, initial_ratio)
     energy = path_energy_J(cfg, mission, knots, quadrature_points)
     if not np.isfinite(energy):  # a limit breaks inside a chosen segment: the exact recursion
         return solve_dp(cfg, mission, G, quadrature_points, initial_ratio, method="segments")
@@ -294,14 +302,11 @@ def path_energy_J(cfg: Configuration, mission: MissionData, knots: np.ndarray, q
     u = (np.diff(knots) / h)[:, None]
     r = knots[:-1, None] + tau[None, :] * np.diff(knots)[:, None]
     op = PT.operating_point_from_force(cfg, vp, force, r, acc[:, None], u)
-    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V
-    if np.isfinite(cfg.motor.max_current_A):
-        ok = ok & (op["motor_current_A"] <= cfg.motor.max_current_A)
+    ok = _within_limits(cfg, op)
     rate_max = cfg.cvt.max_ratio_rate_per_s
     if not ok.all() or (np.isfinite(rate_max) and np.any(np.abs(u) > rate_max * (1 + 1e-12))):
         return float("inf")
-    soc = BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
-    return float(np.sum(h * np.sum(wq * np.broadcast_to(soc, r.shape), axis=1)))
+    return float(np.sum(h * np.sum(wq * np.broadcast_to(_soc_rate_W(cfg, op), r.shape), axis=1)))
 
 
 def _stage_costs(cfg, ter, mission, v, h, acc, ks, tau, wq, r_from, r_to, rate_max):
@@ -318,11 +323,8 @@ def _stage_costs(cfg, ter, mission, v, h, acc, ks, tau, wq, r_from, r_to, rate_m
     r = rf + tau[None, None, None, :] * (rt - rf)                     # (1,G,W,q)
     u = (rt - rf) / hk                                                # (K,G,W,1)
     op = PT.operating_point_from_force(cfg, vp, force, r, ak, u)
-    ok = op["motor_voltage_V"] <= cfg.motor.max_voltage_V
-    if np.isfinite(cfg.motor.max_current_A):
-        ok = ok & (op["motor_current_A"] <= cfg.motor.max_current_A)
-    soc = BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
-    soc = np.broadcast_to(soc, (K,) + r.shape[1:3] + (tau.size,))
+    ok = _within_limits(cfg, op)
+    soc = np.broadcast_to(_soc_rate_W(cfg, op), (K,) + r.shape[1:3] + (tau.size,))
     stage = hk[..., 0] * np.sum(wq * soc, axis=-1)
     stage = np.where(np.broadcast_to(ok, soc.shape).all(axis=-1), stage, np.inf)
     if np.isfinite(rate_max):
