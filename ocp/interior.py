@@ -318,15 +318,11 @@ class _InteriorPoint:
         self.ev = nlp.evaluate(self.x, self.y, b.to_s_abs(self.Z / self.d))
         theta0 = float(np.sum(np.abs(g - self.s)))
         self.theta_max, self.theta_min = 1e4 * max(1.0, theta0), 1e-4 * max(1.0, theta0)
-        status = "Maximum_Iterations_Exceeded"
-        it = 0
-        for it in range(max_iter + 1):
+        it, status = 0, None
+        while status is None:        # step() ends the solve at the latest at it == max_iter
             status = self.step(it, callback, last=it == max_iter)
-            if status is not None:
-                break
-        else:
-            status = "Maximum_Iterations_Exceeded"
-        return self._outcome(self.x, self.y, self.Z, status or "Maximum_Iterations_Exceeded", it)
+            it += 1
+        return self._outcome(self.x, self.y, self.Z, status, it - 1)
 
     def step(self, it: int, callback, last: bool) -> str | None:
         """One Newton step with line search; a status when the solve ends here, else None."""
@@ -478,7 +474,7 @@ class _Newton:
     """The factorised Newton system at one iterate: steps for any mu and residual."""
 
     def __init__(self, ip: _InteriorPoint, chol, J, grad, jty, d, sig, sig_s):
-        self.ip, self.chol, self.J, self.grad, self.jty = ip, chol, J, grad, jty
+        self.ip, self.chol, self.J = ip, chol, J
         self.d, self.sig, self.sig_s = d, sig, sig_s
         self.inv_d = 1.0 / d
         b = ip.bounds

@@ -174,9 +174,7 @@ def _branch_optimum_grid(cfg, v, f, a, lo_log, hi_log, points, refine=True):
             flat = np.maximum(y1, y3) - y2 <= 8 * np.finfo(float).eps * np.abs(y2)
         keep = ~(small | (x3 - x1 < _TOL_LOG) | flat)
         act, x1, x3, y1, y2, y3, xm = act[keep], x1[keep], x3[keep], y1[keep], y2[keep], y3[keep], xm[keep]
-    lo, hi = x2, x2
-    x = 0.5 * (lo + hi)
-    px = _objective(cfg, v, np.exp(x), f, a)[0]
+    x, px = x2, f2                  # the refinement's best point and its value (tracked)
     # keep the grid point if refinement did not improve (e.g. flat or boundary cases)
     use_grid = ~(px <= best)
     x = np.where(use_grid, x_best, x)

@@ -222,7 +222,7 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.
         return out
     first = out.status
     out = _solve_ipopt(tr, x0, options, lam_x0, lam_g0)
-    return dataclasses.replace(out, solver=f"ipopt (interior: {first})", solve_s=out.solve_s)
+    return dataclasses.replace(out, solver=f"ipopt (interior: {first})")
 
 
 def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
