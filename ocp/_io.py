@@ -111,6 +111,19 @@ def write_figure(w, fig, path) -> None:
     _close(fig)
 
 
+def write_schedule_outputs(outputs, out_dir, stem: str, data: dict, res, json_path) -> None:
+    """The output set of a schedule-producing command, all in place at the end or none:
+    ``OUT/STEM.json``, ``OUT/schedule.csv`` and ``OUT/STEM.png`` when ``out_dir`` is given
+    (``res.to_csv()``, ``res.plot()``), and ``data`` to ``json_path`` when given."""
+    with outputs.writing() as w:
+        if out_dir is not None:
+            write_json(w, out_dir / f"{stem}.json", data)
+            w.text(out_dir / "schedule.csv", res.to_csv())
+            write_figure(w, res.plot(), out_dir / f"{stem}.png")
+        if json_path is not None:
+            write_json(w, json_path, data)
+
+
 def _close(fig) -> None:
     if "matplotlib.pyplot" in sys.modules:
         sys.modules["matplotlib.pyplot"].close(fig)

@@ -7,7 +7,7 @@ import sys
 from models.errors import InputError
 from models.params import load as load_params
 
-from ._io import OutputSet, check_figure_path, write_figure, write_json
+from ._io import OutputSet, check_figure_path, write_figure, write_json, write_schedule_outputs
 from .mpc import STEP_TOL, MpcOptions, MpcResult, RecedingHorizon, check_horizon
 from .solve import SolverOptions
 
@@ -48,13 +48,7 @@ def mpc_command(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     res = RecedingHorizon(params, args.horizon_s, args.step_s, opts).run(mission)
     data = res.to_dict()
-    with outputs.writing() as w:
-        if out_dir is not None:
-            write_json(w, out_dir / "mpc.json", data)
-            w.text(out_dir / "schedule.csv", res.to_csv())
-            write_figure(w, res.plot(), out_dir / "mpc.png")
-        if json_path is not None:
-            write_json(w, json_path, data)
+    write_schedule_outputs(outputs, out_dir, "mpc", data, res, json_path)
     print(format_mpc(res))
     return 0
 

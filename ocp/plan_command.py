@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 from models.errors import InputError
 from models.params import load as load_params
 
-from ._io import OutputSet, write_figure, write_json
+from ._io import OutputSet, write_schedule_outputs
 from .options import cli_plan_options
 from .plan import plan
 from .policy_command import add_plan_policy, plan_policy
@@ -132,13 +132,7 @@ def plan_command(args: argparse.Namespace) -> int:
         data["break_even"] = break_even_dict(*breaks)
     if out_dir is not None and not args.quiet:
         print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
-    with outputs.writing() as w:                        # all in place at the end, or none
-        if out_dir is not None:
-            write_json(w, out_dir / "plan.json", data)
-            w.text(out_dir / "schedule.csv", res.to_csv())
-            write_figure(w, res.plot(), out_dir / "plan.png")
-        if json_path is not None:
-            write_json(w, json_path, data)
+    write_schedule_outputs(outputs, out_dir, "plan", data, res, json_path)  # all in place at the end, or none
     print(format_table(res, endu))                      # only once the outputs are in place
     if policy_report is not None:
         print(policy_report)
