@@ -1,10 +1,10 @@
 """The causal policy on missions: never better than the optimum, never past the rate limit."""
 import dataclasses
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import BOREALTC, SKIP_NO_BOREALTC, borealtc_logs  # one skip wording for absent test data
 
 from missions import load_mission
 from models import paper_preset
@@ -13,9 +13,6 @@ from ocp.cli import main
 from ocp.plan import PlanOptions, plan
 from ocp.policy import Policy
 from ocp.policy_eval import compare_with_plan, simulate
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-BOREALTC = SHARED / "data" / "borealtc"
 
 PRESET = paper_preset()
 LIMITED = PRESET.replace(cvt=dataclasses.replace(PRESET.cvt, max_ratio_rate_per_s=0.05),
@@ -140,8 +137,8 @@ def test_finer_control_period_is_closer_to_the_optimum(policies, plans):
     assert fine.optimal_battery_energy_J != res.battery_energy_J   # re-evaluated on the 0.05-s points
 
 
-@pytest.mark.skipif(not BOREALTC.is_dir(), reason="../shared/data/borealtc absent")
-@pytest.mark.parametrize("log", sorted(p.name for p in BOREALTC.glob("*.csv")) if BOREALTC.is_dir() else [])
+@pytest.mark.skipif(not BOREALTC.is_dir(), reason=SKIP_NO_BOREALTC)
+@pytest.mark.parametrize("log", [p.name for p in borealtc_logs()])
 def test_borealtc_logs_policy_never_beats_the_optimum(tmp_path, policies, log):
     mission = tmp_path / "m.csv"
     assert main(["mission", "import", str(BOREALTC / log), "--time-col", "time", "--speed-cols", "velL,velR",
