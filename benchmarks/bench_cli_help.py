@@ -30,7 +30,7 @@ def median_s(argv: list[str], runs: int) -> float:
 def main() -> None:
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 15
     bare = median_s([sys.executable, "-c", "pass"], runs)
-    helps = median_s([sys.executable, "-m", "ocp.cli", "--help"], runs)
+    helps = median_s([sys.executable, "-m", "cvtplan.ocp.cli", "--help"], runs)
     print(f"python -c pass:       {bare:.3f} s (median of {runs})")
     print(f"cvtplan --help:       {helps:.3f} s")
     print(f"imports of the CLI:   {helps - bare:.3f} s")

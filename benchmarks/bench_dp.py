@@ -21,9 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_plan import PARAMS, mission  # noqa: E402
 
-from models.design import resolve  # noqa: E402
-from models.params import MotorSection  # noqa: E402
-from ocp.dp import solve_dp  # noqa: E402
+from cvtplan.models.design import resolve  # noqa: E402
+from cvtplan.models.params import MotorSection  # noqa: E402
+from cvtplan.ocp.dp import solve_dp  # noqa: E402
 
 
 def timed(repeats, *args, **kwargs):

@@ -27,9 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from missions import Mission, load_mission  # noqa: E402
-from models.params import CvtParams, MotorSection, paper_preset  # noqa: E402
-from ocp.mpc import MpcOptions, RecedingHorizon  # noqa: E402
+from cvtplan.missions import Mission, load_mission  # noqa: E402
+from cvtplan.models.params import CvtParams, MotorSection, paper_preset  # noqa: E402
+from cvtplan.ocp.mpc import MpcOptions, RecedingHorizon  # noqa: E402
 
 PARAMS = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.1),
                                 motor=MotorSection(rotor_inertia_kg_m2=1e-4))

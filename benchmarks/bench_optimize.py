@@ -6,7 +6,7 @@ The 1-h stop-and-go mission of bench_plan.py (1 s samples, asphalt).  ``plan`` i
 whole call (pre-check, bound, guess, build, solve, evaluation); the co-design is the CVT
 robot with three continuous design variables (``fixed_gear.ratio``, ``cvt.ratio_min``,
 ``cvt.ratio_max``) and a top-speed requirement, one NLP over the mission
-(:class:`ocp.studies.optimize.CoDesign`: build and solve), in the same process.  Goal: the
+(:class:`cvtplan.ocp.studies.optimize.CoDesign`: build and solve), in the same process.  Goal: the
 co-design takes at most 3x the plan.  Prints both times and the ratio (measured: 18.7 s against
 11.4 s, 1.6x, on the shared 2-core machine).
 """
@@ -23,10 +23,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from missions import load_mission  # noqa: E402
-from models.params import paper_preset  # noqa: E402
-from ocp.plan import PlanOptions, plan  # noqa: E402
-from ocp.studies import optimize as D  # noqa: E402
+from cvtplan.missions import load_mission  # noqa: E402
+from cvtplan.models.params import paper_preset  # noqa: E402
+from cvtplan.ocp.plan import PlanOptions, plan  # noqa: E402
+from cvtplan.ocp.studies import optimize as D  # noqa: E402
 
 CONFIG = """
 [[mission]]

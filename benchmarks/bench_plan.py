@@ -25,11 +25,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 
-from models.design import resolve  # noqa: E402
-from models.params import CvtParams, MotorSection, paper_preset  # noqa: E402
-from ocp.collocation import collocation_scheme  # noqa: E402
-from ocp.plan import PlanOptions, plan  # noqa: E402
-from ocp.problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W  # noqa: E402
+from cvtplan.models.design import resolve  # noqa: E402
+from cvtplan.models.params import CvtParams, MotorSection, paper_preset  # noqa: E402
+from cvtplan.ocp.collocation import collocation_scheme  # noqa: E402
+from cvtplan.ocp.plan import PlanOptions, plan  # noqa: E402
+from cvtplan.ocp.problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W  # noqa: E402
 
 
 def mission(duration_s: float) -> MissionData:
@@ -56,7 +56,7 @@ def run_ours(md: MissionData):
 
 def run_ipopt(md: MissionData):
     """The same transcription solved by IPOPT with the derivative blocks (--nlp-solver ipopt)."""
-    from ocp.solve import SolverOptions
+    from cvtplan.ocp.solve import SolverOptions
     res = plan(md, PARAMS, PlanOptions(solver=SolverOptions(nlp_solver="ipopt")))
     return res.solver.build_s, res.solver.solve_s, res.solver.iterations, res.cvt.battery_energy_J
 
@@ -126,7 +126,7 @@ def run_baseline(md: MissionData):
 
 def run_reference(md: MissionData):
     """The same transcription with CasADi differentiating the mapped graph (no blocks)."""
-    from ocp.solve import SolverOptions
+    from cvtplan.ocp.solve import SolverOptions
     res = plan(md, PARAMS, PlanOptions(solver=SolverOptions(derivatives="casadi", nlp_solver="ipopt")))
     return res.solver.build_s, res.solver.solve_s, res.solver.iterations, res.cvt.battery_energy_J
 

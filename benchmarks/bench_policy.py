@@ -23,11 +23,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from missions import builtin_names, import_log, load_mission  # noqa: E402
-from models import paper_preset  # noqa: E402
-from ocp.plan import PlanOptions, plan  # noqa: E402
-from ocp.policy import Policy, _cvt, default_forces, default_speeds  # noqa: E402
-from ocp.policy_eval import compare_with_plan, interpolation_check  # noqa: E402
+from cvtplan.missions import builtin_names, import_log, load_mission  # noqa: E402
+from cvtplan.models import paper_preset  # noqa: E402
+from cvtplan.ocp.plan import PlanOptions, plan  # noqa: E402
+from cvtplan.ocp.policy import Policy, _cvt, default_forces, default_speeds  # noqa: E402
+from cvtplan.ocp.policy_eval import compare_with_plan, interpolation_check  # noqa: E402
 
 
 def grid_study(params) -> list[str]:

@@ -19,13 +19,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from models.design import resolve  # noqa: E402
-from models.errors import InfeasibleError  # noqa: E402
-from models.params import paper_preset  # noqa: E402
-from ocp import quasi_static as QS  # noqa: E402
-from ocp.collocation import collocation_scheme  # noqa: E402
-from ocp.plan import PlanOptions, infeasible_report, plan  # noqa: E402
-from ocp.problem import MissionData, point_data  # noqa: E402
+from cvtplan.models.design import resolve  # noqa: E402
+from cvtplan.models.errors import InfeasibleError  # noqa: E402
+from cvtplan.models.params import paper_preset  # noqa: E402
+from cvtplan.ocp import quasi_static as QS  # noqa: E402
+from cvtplan.ocp.collocation import collocation_scheme  # noqa: E402
+from cvtplan.ocp.plan import PlanOptions, infeasible_report, plan  # noqa: E402
+from cvtplan.ocp.problem import MissionData, point_data  # noqa: E402
 
 
 def noisy_log(minutes: float = 10.0, rate_hz: float = 100.0, seed: int = 1) -> MissionData:

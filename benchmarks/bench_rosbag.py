@@ -28,7 +28,7 @@ from rosbags.rosbag2 import StoragePlugin  # noqa: E402
 from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from missions.rosbag import import_bag  # noqa: E402
+from cvtplan.missions.rosbag import import_bag  # noqa: E402
 
 BUDGET_S = 10.0
 RATE_HZ = 50

@@ -13,8 +13,8 @@ efficiency against speed, Figs. 2-4), :func:`sensitivity` (d energy / d paramete
 :func:`run_sweep` (many plans), :func:`check` (design requirements).  Errors the user can
 act on: :class:`InputError`, :class:`InfeasibleError`, :class:`ConvergenceError`.
 
-The implementation lives in the top-level packages ``models`` (physics), ``ocp`` (the
-planner and the studies) and ``missions``, installed alongside this one.  Names are
+The implementation lives in the subpackages ``cvtplan.models`` (physics), ``cvtplan.ocp`` (the
+planner and the studies) and ``cvtplan.missions``.  Names are
 loaded on first use, so ``import cvtplan`` stays light.
 """
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """``python -m cvtplan``: the ``cvtplan`` command line."""
 import sys
 
-from ocp.cli import main
+from cvtplan.ocp.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

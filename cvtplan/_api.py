@@ -4,16 +4,16 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from missions import Mission, load_mission
-from models.design import Configuration, resolve
-from models.errors import ConvergenceError, InfeasibleError, InputError
-from models.params import Parameters, paper_preset
-from models.params import load as _load_params
-from models.terrain import terrain_by_name
-from ocp import quasi_static as _Q
-from ocp.plan import PlanOptions, plan
-from ocp.result import PlanResult
-from ocp.solve import SolverOptions
+from cvtplan.missions import Mission, load_mission
+from cvtplan.models.design import Configuration, resolve
+from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
+from cvtplan.models.params import Parameters, paper_preset
+from cvtplan.models.params import load as _load_params
+from cvtplan.models.terrain import terrain_by_name
+from cvtplan.ocp import quasi_static as _Q
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.result import PlanResult
+from cvtplan.ocp.solve import SolverOptions
 
 __all__ = ["plan", "PlanOptions", "PlanResult", "SolverOptions", "load_mission", "Mission",
            "load_params", "paper_preset", "Parameters", "design", "curves", "sensitivity",
@@ -45,7 +45,7 @@ def curves(params: Parameters | str | os.PathLike | None = None, terrain: str | 
     ``terrain``: a Table I name (default: ``robot.design_terrain``).  ``speeds_m_s``
     (default: 0 to 10 % past the faster top speed) gives the speeds; infeasible speeds are
     marked in each robot's ``"feasible"`` array.  The CVT ratio at each speed is the
-    pointwise optimum (:func:`ocp.quasi_static.optimal_ratio`).
+    pointwise optimum (:func:`cvtplan.ocp.quasi_static.optimal_ratio`).
     """
     import numpy as np
 
@@ -53,7 +53,7 @@ def curves(params: Parameters | str | os.PathLike | None = None, terrain: str | 
     configs = resolve(p)
     ter = terrain_by_name(terrain if terrain is not None else p.robot.design_terrain, "terrain")
     if speeds_m_s is None:
-        from ocp.core_commands import default_speeds
+        from cvtplan.ocp.core_commands import default_speeds
         top = (_Q.top_speed_m_s(configs["direct"], ter), _Q.top_speed_m_s(configs["cvt"], ter))
         speeds_m_s = default_speeds(top, p.robot.design_speed_m_s)
     return _Q.curves(configs, ter, np.asarray(speeds_m_s, dtype=float))
@@ -62,17 +62,17 @@ def curves(params: Parameters | str | os.PathLike | None = None, terrain: str | 
 def sensitivity(result: PlanResult, names: list[str] | None = None) -> dict[str, float]:
     """d(optimal CVT battery energy)/d(parameter) at a plan's optimum, J per unit.
 
-    By the envelope theorem, with the sizing loop included (:func:`ocp.studies.sensitivity.sensitivities`);
+    By the envelope theorem, with the sizing loop included (:func:`cvtplan.ocp.studies.sensitivity.sensitivities`);
     keyed ``"section.key"``.  ``names`` restricts it to some parameters (default: all).
     """
-    from ocp.studies.sensitivity import sensitivities
+    from cvtplan.ocp.studies.sensitivity import sensitivities
     return {s.name: s.derivative_J_per_unit for s in sensitivities(result, names=names)}
 
 
 def run_sweep(config, out_dir: str | os.PathLike | None = None, workers: int = 1, resume: bool = False,
               progress=None, scheduler: str | None = None):
-    """Plan every case of a sweep file (docs/sweep.md); see :func:`ocp.studies.sweep.run_sweep`."""
-    from ocp.studies.sweep import run_sweep as _run
+    """Plan every case of a sweep file (docs/sweep.md); see :func:`cvtplan.ocp.studies.sweep.run_sweep`."""
+    from cvtplan.ocp.studies.sweep import run_sweep as _run
     return _run(config, out_dir, workers=workers, resume=resume, progress=progress, scheduler=scheduler)
 
 
@@ -82,5 +82,5 @@ def check(config: str | os.PathLike) -> dict:
     ``result["all_pass"]`` says whether every requirement holds; each entry of
     ``result["requirements"]`` has its value, margin and ``pass``.
     """
-    from ocp.studies.check import load_config, run_check
+    from cvtplan.ocp.studies.check import load_config, run_check
     return run_check(load_config(Path(config)))

@@ -1,7 +1,7 @@
 """Missions: what the robot drives.  Formats in docs/missions.md; conventions in
-:mod:`missions.mission` (samples), :mod:`missions.segments` (TOML segments and their
-acceleration shaping), :mod:`missions.synth` (histogram synthesis) and
-:mod:`missions.importer` (robot logs)."""
+:mod:`cvtplan.missions.mission` (samples), :mod:`cvtplan.missions.segments` (TOML segments and their
+acceleration shaping), :mod:`cvtplan.missions.synth` (histogram synthesis) and
+:mod:`cvtplan.missions.importer` (robot logs)."""
 from .catalog import (
                       EOD_PAPER_HISTOGRAM,
                       EOD_PAPER_SYNTHESIS,

@@ -1,8 +1,8 @@
-"""Reading and writing files for the mission modules: the public :mod:`models.files`
+"""Reading and writing files for the mission modules: the public :mod:`cvtplan.models.files`
 (one implementation for every package), under the names these modules import."""
 from __future__ import annotations
 
-from models.files import (  # noqa: F401  (re-exported)
+from cvtplan.models.files import (  # noqa: F401  (re-exported)
     atomic_output,
     check_output_dir,
     check_output_file,

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.errors import InputError, suggest
+from cvtplan.models.errors import InputError, suggest
 
 from ._files import decode_utf8
 from ._values import show_value

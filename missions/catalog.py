@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from models.errors import InputError, suggest
+from cvtplan.models.errors import InputError, suggest
 
 from .csv_format import load_csv, parse_csv
 from .mission import Mission
@@ -75,7 +75,7 @@ def eod_paper_mission() -> Mission:
 
 
 def _data_dir():
-    return resources.files("missions").joinpath("data")
+    return resources.files(__package__).joinpath("data")
 
 
 def builtin_names() -> tuple[str, ...]:

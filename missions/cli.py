@@ -12,8 +12,8 @@ import argparse
 import contextlib
 from pathlib import Path
 
-from models.errors import InputError
-from models.terrain import TERRAINS
+from cvtplan.models.errors import InputError
+from cvtplan.models.terrain import TERRAINS
 
 from ._files import atomic_output, check_output_file
 from .catalog import builtin_summaries

@@ -4,7 +4,7 @@ Columns, in any order: ``time_s`` and ``speed_m_s`` (required), ``terrain`` (a T
 name, any case; default :data:`DEFAULT_TERRAIN` for every sample when the column is absent)
 and ``grade_percent`` (default 0).  Any other column is an error, so that a misspelt
 ``grade_percnt`` cannot silently become level ground.  Times strictly increasing, at
-least :data:`missions.mission.MIN_TIME_STEP_S` (1e-6 s) apart; the conventions of :mod:`missions.mission` apply (terrain and grade hold forward).
+least :data:`cvtplan.missions.mission.MIN_TIME_STEP_S` (1e-6 s) apart; the conventions of :mod:`cvtplan.missions.mission` apply (terrain and grade hold forward).
 The mission's name is the file name without its extension; CSV carries no description.
 
 Errors name ``file:line:column`` (column = field number from 1) and the value.
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import InputError, suggest
+from cvtplan.models.errors import InputError, suggest
 
 from ._files import read_bytes, write_text_atomic
 from ._table import Table, table_from_bytes
@@ -126,5 +126,5 @@ def to_csv_text(mission: Mission) -> str:
 
 
 def save_csv(mission: Mission, path: str | os.PathLike) -> None:
-    """Write the mission as CSV, atomically (see :mod:`missions._files`)."""
+    """Write the mission as CSV, atomically (see :mod:`cvtplan.missions._files`)."""
     write_text_atomic(path, to_csv_text(mission))

@@ -5,7 +5,7 @@ What the importer assumes and does, in order:
 * **Columns** are chosen by name: one time column (s) and one or more wheel/side speed
   columns (m/s); other columns are ignored.  Cells of the chosen columns must be plain
   finite numbers, times within +-1e10 s and speeds within +-100 m/s (the mission limits of
-  :mod:`missions.mission`); errors name ``file:line:column``.
+  :mod:`cvtplan.missions.mission`); errors name ``file:line:column``.
 * **Time stamps** that do not increase (duplicates, jumps back) are dropped, keeping the
   first sample at each time, and counted in the report.
 * **Speed** is the mean of the speed columns, and the mission speed is its magnitude:
@@ -53,8 +53,8 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import InputError, suggest
-from models.terrain import TERRAINS
+from cvtplan.models.errors import InputError, suggest
+from cvtplan.models.terrain import TERRAINS
 
 from . import _values
 from ._files import read_bytes

@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from models.errors import InputError, suggest
-from models.terrain import TERRAINS
+from cvtplan.models.errors import InputError, suggest
+from cvtplan.models.terrain import TERRAINS
 
 from . import _values
 

@@ -4,7 +4,7 @@ library (the optional extra ``rosbag``: ``pip install 'cvtplan[rosbag]'``; no RO
 
 One topic of the bag is the log.  Its messages, and what the importer takes as the
 signed forward speed (its magnitude becomes the mission speed, reversing counted by
-magnitude, as for a CSV log; :mod:`missions.importer`):
+magnitude, as for a CSV log; :mod:`cvtplan.missions.importer`):
 
 * ``nav_msgs/msg/Odometry``: ``twist.twist.linear.x`` (m/s, in the child frame);
 * ``geometry_msgs/msg/TwistStamped``: ``twist.linear.x``;
@@ -34,7 +34,7 @@ own deserialiser, and any message the byte reader cannot read for certain (or ev
 with ``--field``) is deserialised by rosbags.
 
 **Terrain**: a bag has no terrain column, so ``terrain`` is required, mapped with
-:data:`missions.importer.LOG_TERRAIN_MAP` as ``--terrain`` is for CSV logs.
+:data:`cvtplan.missions.importer.LOG_TERRAIN_MAP` as ``--terrain`` is for CSV logs.
 """
 from __future__ import annotations
 
@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import InputError, suggest
+from cvtplan.models.errors import InputError, suggest
 
 from . import _values
 from .importer import (

@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from models.errors import InputError
+from cvtplan.models.errors import InputError
 
 from . import _values
 from .mission import (

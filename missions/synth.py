@@ -1,7 +1,7 @@
 """Speed profiles synthesised to follow a speed histogram, with bounded acceleration.
 
 The profile is a sequence of dwells, each holding one speed, joined by ramps at exactly
-``accel_limit_m_s2`` (the segment shaping of :mod:`missions.segments`, so the result is a
+``accel_limit_m_s2`` (the segment shaping of :mod:`cvtplan.missions.segments`, so the result is a
 segment mission that saves to TOML).  How it is built, reproducibly from ``seed``:
 
 1. Each histogram class (the standstill share, then every bin with a share) gets
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.errors import InputError
+from cvtplan.models.errors import InputError
 
 from . import _values
 from .mission import MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S, SPEED_ALLOWED, Mission, checked_terrain
@@ -49,12 +49,12 @@ _PER_SPEED_QUANTUM = 1000  # dwell speeds in whole mm/s
 
 
 def speed_edge(key: str, value: object) -> float:
-    """A bin edge: a speed from 0 to :data:`missions.mission.MAX_SPEED_M_S`."""
+    """A bin edge: a speed from 0 to :data:`cvtplan.missions.mission.MAX_SPEED_M_S`."""
     return _values.number(key, value, SPEED_ALLOWED, lambda f: 0 <= f <= MAX_SPEED_M_S)
 
 
 def time_span(key: str, value: object) -> float:
-    """A duration: > 0 and at most :data:`missions.mission.MAX_ABS_TIME_S`."""
+    """A duration: > 0 and at most :data:`cvtplan.missions.mission.MAX_ABS_TIME_S`."""
     return _values.number(key, value, TIME_SPAN_ALLOWED, lambda f: 0 < f <= MAX_ABS_TIME_S)
 
 

@@ -1,4 +1,4 @@
-"""Mission TOML files (docs/missions.md): segments, shaped as :mod:`missions.segments` says.
+"""Mission TOML files (docs/missions.md): segments, shaped as :mod:`cvtplan.missions.segments` says.
 
 ```toml
 name = "site-inspection"          # optional; default: the file name without extension
@@ -15,7 +15,7 @@ grade_percent = 0.0               # optional, default 0; positive uphill
 
 Errors name the file and the key, ``plan.toml: segment[3].speed_m_s = -1: must be ...``
 (segments numbered from 1 in file order); TOML syntax errors keep tomllib's line and
-column.  Samples must lie at least 1e-6 s apart (:data:`missions.mission.MIN_TIME_STEP_S`):
+column.  Samples must lie at least 1e-6 s apart (:data:`cvtplan.missions.mission.MIN_TIME_STEP_S`):
 a ``sample_period_s`` or a segment's length that would give a shorter step is an error
 naming that key (speed changes quicker than that are shaped as a 2e-6 s near-step).  Unknown keys are errors that suggest the nearest known key.
 The writer reproduces the segment description (floats as ``repr``), so a mission built
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.errors import InputError, reject_unknown_keys
+from cvtplan.models.errors import InputError, reject_unknown_keys
 
 from . import _values
 from ._files import decode_utf8, read_bytes, write_text_atomic

@@ -2,7 +2,7 @@
 arrays and CasADi symbols.  See each module's docstring for the equations it implements.
 
 The names below are loaded on first use, so that importing one light module (such as
-``models.errors`` for the command line) does not import CasADi and SciPy.
+``cvtplan.models.errors`` for the command line) does not import CasADi and SciPy.
 """
 from __future__ import annotations
 

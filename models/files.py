@@ -309,7 +309,7 @@ class OutputSet:
 
     def file(self, path: str | os.PathLike | None, option: str, check: Callable[[str | os.PathLike | None, str], Path | None] = check_output_file) -> Path | None:
         """Register an output file (``--json F``); ``check`` (default :func:`check_output_file`)
-        may be a stricter check, e.g. ``ocp._io.check_figure_path``."""
+        may be a stricter check, e.g. ``cvtplan.ocp._io.check_figure_path``."""
         p = check(path, option)
         if p is None:
             return None
@@ -323,7 +323,7 @@ class OutputSet:
 
         On an error or an interrupt in the block nothing is put in place and every staged
         file is removed; a signal received earlier but swallowed by a library (see
-        :mod:`models.interrupts`) also stops the commit.
+        :mod:`cvtplan.models.interrupts`) also stops the commit.
         """
         stage = _Staging(self)
         try:

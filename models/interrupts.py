@@ -1,6 +1,6 @@
 """Interrupts (SIGINT, SIGTERM) reported as such, and never cutting a commit of outputs.
 
-The CLI (``ocp.cli.main``) runs every command inside :func:`handling`:
+The CLI (``cvtplan.ocp.cli.main``) runs every command inside :func:`handling`:
 
 * SIGINT raises :class:`KeyboardInterrupt` and SIGTERM raises :class:`Terminated` (a
   KeyboardInterrupt, so every ``except KeyboardInterrupt`` and ``finally`` cleanup runs);
@@ -11,7 +11,7 @@ The CLI (``ocp.cli.main``) runs every command inside :func:`handling`:
   warning), and lets :func:`raise_if_received` stop a commit of results that the interrupt
   made meaningless.
 * Inside :func:`held` a signal is delivered only at the end, so that the renames that put a
-  set of outputs in place (:class:`models.files.OutputSet`) are never cut in the middle.
+  set of outputs in place (:class:`cvtplan.models.files.OutputSet`) are never cut in the middle.
 
 Handlers are only installed from the main thread (Python's rule); elsewhere these are no-ops.
 """

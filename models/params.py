@@ -506,7 +506,7 @@ def from_dict(data: dict, where: str = "", base_dir: str | Path | None = None) -
 
 
 def read_toml(path: str | Path, what: str) -> dict:
-    """A TOML file as a dict: :func:`models.files.read_toml` (a missing, unreadable, binary
+    """A TOML file as a dict: :func:`cvtplan.models.files.read_toml` (a missing, unreadable, binary
     or malformed file is an InputError naming it; TOML syntax errors keep tomllib's line and
     column; a UTF-8 byte-order mark is accepted; a document nested too deeply is refused)."""
     from .files import read_toml as _read

@@ -27,7 +27,7 @@ positive current (0 < I < K omega / R_h), which the battery supplies.  At stands
 (V < robot.standstill_speed_m_s) the motors are off and only the accessory load draws.
 
 Every function here works on floats, numpy arrays and CasADi symbols.  ``cfg`` is a
-:class:`models.design.Configuration` (or an object with the same attributes).
+:class:`cvtplan.models.design.Configuration` (or an object with the same attributes).
 """
 from __future__ import annotations
 
@@ -74,7 +74,7 @@ def drivetrain_efficiency(cfg: Configuration, cvt_ratio: Value = 1.0, cvt_log_ma
                           force_N: Value | None = None) -> Value:
     """Eq. (6), corrected: eta_F * eta_CVT (eta_CVT = 1 on the direct-drive robot).
 
-    eta_CVT follows ``cvt.efficiency_model`` (:func:`models.transmission.cvt_efficiency`):
+    eta_CVT follows ``cvt.efficiency_model`` (:func:`cvtplan.models.transmission.cvt_efficiency`):
     eq. (5) ("paper"), a constant, or a table against the ratio.  ``cvt_log_magnitude``
     replaces |ln GR_CVT| by an epigraph variable s >= |ln GR_CVT| (exact at the optimum;
     see models.transmission); it is meaningful for "paper" only and ignored otherwise.
@@ -131,7 +131,7 @@ def battery_power_from_current_W(cfg: Configuration, current_A: Value, speed_rad
     """P_bat = n V I + P_acc (eq. 12 per motor; Section II-D), ``moving`` 0 at standstill.
 
     The one definition of the battery power: :func:`operating_point_from_force` and the
-    planner (:mod:`ocp.problem`) both call it.  Assumption (Section II-D): the battery
+    planner (:mod:`cvtplan.ocp.problem`) both call it.  Assumption (Section II-D): the battery
     supplies exactly the motors' input power plus the accessory load (no converter loss).
     """
     p_motor = M.input_power_W(current_A, speed_rad_s, cfg.motor)

@@ -1,5 +1,5 @@
 """Output helpers of the ``ocp`` commands: JSON encoding, figures, and the checks and
-all-or-nothing writes of :mod:`models.files`.
+all-or-nothing writes of :mod:`cvtplan.models.files`.
 
 Every command checks its output paths first, so that a bad one is an InputError before any
 computation and before any other output is written:
@@ -21,8 +21,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from models.errors import InputError
-from models.files import (  # noqa: F401  (re-exported for the commands)
+from cvtplan.models.errors import InputError
+from cvtplan.models.files import (  # noqa: F401  (re-exported for the commands)
     OutputSet,
     atomic_output,
     check_output_dir,
@@ -140,7 +140,7 @@ class _DropInterruptWarnings:
         self._stream, self._pending = stream, ""
 
     def write(self, s):
-        from models import interrupts
+        from cvtplan.models import interrupts
         if not self._pending and interrupts.received() is None:
             return self._stream.write(s)
         self._pending += s

@@ -1,7 +1,7 @@
 """``cvtplan check CONFIG``: the command and its report table (docs/check.md).
 
 The requirements, their loading and their evaluation are the library module
-:mod:`ocp.studies.check`; this module prints the verdicts and writes the JSON.
+:mod:`cvtplan.ocp.studies.check`; this module prints the verdicts and writes the JSON.
 """
 from __future__ import annotations
 

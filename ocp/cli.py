@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from cvtplan._version import __version__
-from models.errors import ConvergenceError, InfeasibleError, InputError
+from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
 
 from .options import CLI_DESTS, CLI_FLAGS, SCHEMES
 
@@ -183,7 +183,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--break-even", action="store_true",
                    help="also find the CVT mass and the constant CVT efficiency at which the CVT "
                         "robot's battery energy equals direct drive's (re-plans the mission ~20 times)")
-    p.set_defaults(handler=_Lazy("ocp.plan_command", "plan_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.plan_command", "plan_command"))
 
     p = sub.add_parser("mpc", help="receding-horizon (MPC) ratio control with a speed preview",
                        description="Run the planner as a receding-horizon controller: every --step-s, "
@@ -198,7 +198,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="control step: the part of each plan applied (s, default 0.5)")
     p.add_argument("--out", default=None, metavar="DIR", help="write mpc.json, schedule.csv and mpc.png here")
     _add_json(p, "mpc.json")
-    p.set_defaults(handler=_Lazy("ocp.mpc_command", "mpc_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.mpc_command", "mpc_command"))
 
     p = sub.add_parser("preview", help="value of preview: energy against the MPC horizon",
                        description="Battery energy against the preview horizon (the causal policy, "
@@ -212,7 +212,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="DIR", help="write preview.json, preview.csv, preview.png here")
     p.add_argument("--plot", default=None, metavar="PNG", help="also draw the figure to this file")
     _add_json(p, "the table")
-    p.set_defaults(handler=_Lazy("ocp.mpc_command", "preview_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.mpc_command", "preview_command"))
 
     p = sub.add_parser("sensitivity", help="d(optimal CVT battery energy)/d(parameter)",
                        description="Sensitivity of the optimal CVT battery energy to every "
@@ -221,7 +221,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     _add_params(p)
     _add_json(p, "the sensitivities")
     _add_planner_options(p, ("max_iter",))
-    p.set_defaults(handler=_Lazy("ocp.sensitivity_command", "sensitivity_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.sensitivity_command", "sensitivity_command"))
 
     p = sub.add_parser("sweep", help="parameter/mission sweeps (grid of plans)",
                        description="Plan every mission and parameter combination of a sweep file "
@@ -232,14 +232,14 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="a Dask distributed scheduler address (needs the 'dask[distributed]' extra)")
     p.add_argument("--resume", action="store_true", help="skip cases already in the output folder")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: from the config)")
-    p.set_defaults(handler=_Lazy("ocp.sweep_command", "sweep_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.sweep_command", "sweep_command"))
 
     p = sub.add_parser("check", help="design requirements, each pass/fail with its margin (exit 3 on a fail)",
                        description="Check a design against the requirements of a TOML file "
                                    "(docs/check.md); exit 3 when any fails.")
     p.add_argument("config", help="requirements TOML file")
     _add_json(p, "every requirement's verdict")
-    p.set_defaults(handler=_Lazy("ocp.check_command", "check_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.check_command", "check_command"))
 
     p = sub.add_parser("optimize", help="each powertrain designed at its best for missions and requirements",
                        description="Optimise the direct-drive and the CVT robot (gear ratios, CVT ratio "
@@ -249,7 +249,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="write design.json, optimized-direct.toml, optimized-cvt.toml, design.md and figures")
     _add_json(p, "the design document")
-    p.set_defaults(handler=_Lazy("ocp.optimize_command", "optimize_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.optimize_command", "optimize_command"))
 
     p = sub.add_parser("curves", help="quasi-static efficiency against speed",
                        description="Quasi-static efficiency, voltage and battery power against "
@@ -260,13 +260,13 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="speeds in m/s (default: 0 to 10 %% past the faster top speed)")
     _add_json(p, "the curves")
     p.add_argument("--plot", metavar="PNG", help="also draw the curves to this file")
-    p.set_defaults(handler=_Lazy("ocp.core_commands", "curves_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.core_commands", "curves_command"))
 
     p = sub.add_parser("design", help="the sizing loop (eqs. 17-26) and its iterations",
                        description="Size the motor and gearbox (eqs. 17-26) and print every iteration.")
     _add_params(p)
     _add_json(p, "the design")
-    p.set_defaults(handler=_Lazy("ocp.core_commands", "design_command"))
+    p.set_defaults(handler=_Lazy("cvtplan.ocp.core_commands", "design_command"))
 
     p = sub.add_parser("params", help="a parameter file: the one in use, or a commented template",
                        description="Print the full parameter set in use as TOML, or, with "
@@ -293,7 +293,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     policy_command.add_subcommand(sub)
 
     if argv is None or _command_word(argv) in MISSION_COMMANDS:
-        from missions import cli as mcli
+        from cvtplan.missions import cli as mcli
         mcli.add_subcommands(sub)
     else:  # listed in the top-level help only; never parsed (argv names another command)
         for name, text in MISSION_COMMANDS.items():
@@ -310,10 +310,10 @@ def params_command(args: argparse.Namespace) -> int:
         if args.params is not None:
             raise InputError("--template and --params: the template is always the paper preset; "
                              "give one of them")
-        from models.schema import template_toml
+        from cvtplan.models.schema import template_toml
         text = template_toml()
     else:
-        from models.params import load, to_toml
+        from cvtplan.models.params import load, to_toml
         text = to_toml(load(args.params))
     if args.out is None:
         sys.stdout.write(text)
@@ -382,7 +382,7 @@ def _one_line(message) -> str:
 
 
 def _interrupted() -> int:
-    from models import interrupts
+    from cvtplan.models import interrupts
 
     word, code = interrupts.outcome()
     print(f"cvtplan: {word}", file=sys.stderr)
@@ -390,7 +390,7 @@ def _interrupted() -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from models import interrupts
+    from cvtplan.models import interrupts
 
     from ._io import interrupt_warnings_dropped
 
@@ -411,7 +411,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _stopped_by_interrupt(e: BaseException) -> bool:
     """An interrupt was received, or IPOPT stopped because its iteration callback raised
     KeyboardInterrupt ("User_Requested_Stop", also through a wrapping error's cause)."""
-    from models import interrupts
+    from cvtplan.models import interrupts
 
     seen = set()
     while e is not None and id(e) not in seen:

@@ -2,7 +2,7 @@
 
 Each ``<name>_command(args)`` validates all of its input before it writes anything (a bad
 value leaves no output file), prints a readable report on stdout, progress on stderr, and
-returns the exit code.  Bad input raises :class:`models.errors.InputError`, which the CLI
+returns the exit code.  Bad input raises :class:`cvtplan.models.errors.InputError`, which the CLI
 turns into one line and exit code 2.
 """
 from __future__ import annotations
@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
-from models import params as P
-from models import sizing as S
-from models.design import Configuration, resolve
-from models.errors import InputError
-from models.terrain import terrain_by_name
+from cvtplan.missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
+from cvtplan.models import params as P
+from cvtplan.models import sizing as S
+from cvtplan.models.design import Configuration, resolve
+from cvtplan.models.errors import InputError
+from cvtplan.models.terrain import terrain_by_name
 
 from . import _io
 from . import quasi_static as Q
@@ -35,7 +35,7 @@ def _progress(msg: str) -> None:
 
 
 def _output_path(value: str | None, option: str) -> Path | None:
-    """Check an output file path up front: :func:`ocp._io.check_output_file`, kept for
+    """Check an output file path up front: :func:`cvtplan.ocp._io.check_output_file`, kept for
     the check command with its former wording for a folder ("is a directory"); new code calls
     ``_io.check_output_file`` directly."""
     if value is not None and Path(value).is_dir():
@@ -56,7 +56,7 @@ def resolved_entry(cfg: Configuration) -> dict:
 # ------------------------------------------------------------------------------ curves
 def parse_speeds(text: str) -> np.ndarray:
     """``"0.1,0.5,1"`` -> speeds in m/s; each a finite number from 0 to the mission speed cap
-    (:data:`missions.mission.MAX_SPEED_M_S`, 100 m/s)."""
+    (:data:`cvtplan.missions.mission.MAX_SPEED_M_S`, 100 m/s)."""
     items = text.split(",")
     speeds = []
     for item in items:

@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import battery as BAT
-from models import powertrain as PT
-from models.design import Configuration
+from cvtplan.models import battery as BAT
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import Configuration
 
 from .problem import MissionData, terrain_arrays
 

@@ -2,7 +2,7 @@
 
 Plain functions of the data that return a :class:`matplotlib.figure.Figure`; no pyplot
 state, so they are safe in tests and in parallel runs.  Saving is left to
-:func:`ocp._io.save_figure_atomic`.  Infeasible points (beyond a top speed) are not
+:func:`cvtplan.ocp._io.save_figure_atomic`.  Infeasible points (beyond a top speed) are not
 drawn: each curve ends at its robot's top speed, which is marked.
 """
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from models import transmission as TR
+from cvtplan.models import transmission as TR
 
 DIRECT_STYLE = {"color": "tab:blue", "label": "direct drive"}
 CVT_STYLE = {"color": "tab:orange", "label": "CVT"}
@@ -189,7 +189,7 @@ def constant_mass_figure(recovery, speed_m_s: float, terrain: str, rule_text: st
     """Fig. 5: remaining state-of-charge energy of both packs at constant speed, the initial
     offset (the removed batteries) and the part of it recovered when the CVT pack is empty.
 
-    ``recovery`` is a :class:`ocp.studies.reproduce.OffsetRecovery`.
+    ``recovery`` is a :class:`cvtplan.ocp.studies.reproduce.OffsetRecovery`.
     """
     fig, ax = _new((7.6, 4.8))
     d, c = recovery.direct, recovery.cvt
@@ -256,7 +256,7 @@ def _added_mass_curves(ax, study, key_fn, with_crossover, top_speed_text=True):
 def added_mass_move_power_figure(study) -> Figure:
     """Fig. 6: power to move the robot (track power, eqs. 1-2) against speed, added mass.
 
-    ``study`` is the added-mass :class:`ocp.studies.reproduce.Study` (CVT robot re-sized)."""
+    ``study`` is the added-mass :class:`cvtplan.ocp.studies.reproduce.Study` (CVT robot re-sized)."""
     fig, ax = _new()
     _added_mass_curves(ax, study, lambda cfg, st: np.asarray(st["track_power_W"], dtype=float), None)
     ax.set_ylabel("power to move the robot,\ntrack power (W)")

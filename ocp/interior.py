@@ -1,6 +1,6 @@
 """A primal-dual interior-point method that exploits the NLP's banded block structure.
 
-The condensed transcription (:mod:`ocp.transcription`) has, per interval k, the local
+The condensed transcription (:mod:`cvtplan.ocp.transcription`) has, per interval k, the local
 variables w_k = (x_k, x_{k+1}, S_k, I+_k) and local constraint rows; neighbouring
 intervals share only the knot ratio.  Ordered interval by interval
 (x_0, S_0, I+_0, x_1, S_1, ...), every matrix the Newton step needs is *banded* with
@@ -34,14 +34,14 @@ Program. 106, 2006), written for the case at hand:
   * convergence is IPOPT's test: the scaled optimality error below ``tol``.
 
 Assumptions: the objective and constraints are twice differentiable (the epigraph
-variables of :mod:`ocp.problem` remove the kinks), the rows are scaled to order one
+variables of :mod:`cvtplan.ocp.problem` remove the kinks), the rows are scaled to order one
 (the limits are relative), and there is no feasibility restoration phase (IPOPT's
 answer to a line search that finds no acceptable step: here that is a failure status).
 
 It supports what the planner's NLPs contain: inequality rows and bounds, variables fixed
 by equal bounds (the given initial ratio, the current at standstill).  An NLP with an
 equality row, or a step the line search cannot make, returns a failure status; the
-planner then solves the same NLP with IPOPT (:mod:`ocp.solve`).
+planner then solves the same NLP with IPOPT (:mod:`cvtplan.ocp.solve`).
 """
 from __future__ import annotations
 
@@ -95,7 +95,7 @@ class InteriorOutcome:
 
 
 class BlockNlp:
-    """The NLP of one :class:`ocp.transcription.Transcription`, evaluated block by block.
+    """The NLP of one :class:`cvtplan.ocp.transcription.Transcription`, evaluated block by block.
 
     Holds the mapped interval functions (made once per NLP structure and kept with it),
     this transcription's parameter values, and the index maps from local block entries

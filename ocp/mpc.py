@@ -1,8 +1,8 @@
 """Receding-horizon (model-predictive) ratio control with a known speed preview.
 
 A controller on the robot knows the commanded speed only ``horizon_s`` seconds ahead.
-:class:`RecedingHorizon` runs the planner's own problem (:mod:`ocp.problem`, the
-condensed collocation of :mod:`ocp.transcription`) as a controller would:
+:class:`RecedingHorizon` runs the planner's own problem (:mod:`cvtplan.ocp.problem`, the
+condensed collocation of :mod:`cvtplan.ocp.transcription`) as a controller would:
 
 1. **Grid.**  The mission is resampled on the uniform grid ``k dt_s``
    (:meth:`missions.Mission.resampled`: speed linear, terrain and grade held; a tail
@@ -11,7 +11,7 @@ condensed collocation of :mod:`ocp.transcription`) as a controller would:
    optimum is the planner's full-mission plan on this same grid, so the two are compared
    on one mission.
 2. **One NLP.**  The horizon's NLP (``horizon_s / dt_s`` intervals, at most the mission's)
-   is built once (:func:`ocp.transcription.cached_nlp`) and its IPOPT solver object
+   is built once (:func:`cvtplan.ocp.transcription.cached_nlp`) and its IPOPT solver object
    created once; every step re-solves it with new parameters (the window's speeds,
    accelerations, forces, interval lengths) and bounds (the measured ratio fixed through
    lbx = ubx on the first knot).
@@ -32,8 +32,8 @@ condensed collocation of :mod:`ocp.transcription`) as a controller would:
    ends at is the next step's measured ratio (the model is the plant: no disturbance).
 
 The applied schedule (knots of every step's first ``step_s``) is re-evaluated with the
-planner's exact physics (:func:`ocp.evaluate.evaluate`, exact Peukert law), and its
-limits checked: voltage and current (to :data:`ocp.evaluate.LIMIT_REL_TOL`) and the rate
+planner's exact physics (:func:`cvtplan.ocp.evaluate.evaluate`, exact Peukert law), and its
+limits checked: voltage and current (to :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`) and the rate
 limit.  The time of every step (parameters, bounds, warm start and IPOPT) is recorded.
 """
 from __future__ import annotations
@@ -47,8 +47,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from models.errors import InputError
-from models.params import Parameters
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import Parameters
 
 from .collocation import collocation_scheme
 from .evaluate import Evaluation, evaluate
@@ -61,7 +61,7 @@ from .transcription import RATE_REGULARISATION, Transcription, build_nlp, cached
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from missions import Mission
+    from cvtplan.missions import Mission
 
 #: Default sample grid of the controller (s).
 DEFAULT_DT_S = 0.5
@@ -205,7 +205,7 @@ def _shift(a: np.ndarray, m: int, tail: np.ndarray) -> np.ndarray:
 def controller_mission(mission: Mission | MissionData, dt_s: float) -> MissionData:
     """The mission on the controller's grid ``k dt_s`` (module docstring, 1)."""
     if isinstance(mission, MissionData):
-        from missions import Mission as _Mission
+        from cvtplan.missions import Mission as _Mission
         mission = _Mission(mission.name, mission.time_s, mission.speed_m_s, list(mission.terrain),
                           mission.grade_percent)
     if mission.duration_s < dt_s:

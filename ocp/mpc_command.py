@@ -4,8 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from models.errors import InputError
-from models.params import load as load_params
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import load as load_params
 
 from ._io import OutputSet, check_figure_path, write_figure, write_json, write_schedule_outputs
 from .mpc import STEP_TOL, MpcOptions, MpcResult, RecedingHorizon, check_horizon
@@ -37,7 +37,7 @@ def format_mpc(res: MpcResult) -> str:
 
 
 def mpc_command(args: argparse.Namespace) -> int:
-    from missions import load_mission
+    from cvtplan.missions import load_mission
 
     outputs = OutputSet()
     out_dir = outputs.folder(args.out, "--out", ("mpc.json", "schedule.csv", "mpc.png"))
@@ -64,7 +64,7 @@ def _horizons(text: str) -> tuple[float, ...]:
 
 
 def preview_command(args: argparse.Namespace) -> int:
-    from missions import load_mission
+    from cvtplan.missions import load_mission
 
     from .studies import preview as PV
 

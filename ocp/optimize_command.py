@@ -1,6 +1,6 @@
-"""``cvtplan optimize CONFIG [--out DIR] [--json F]``: the outputs of :mod:`ocp.studies.optimize`.
+"""``cvtplan optimize CONFIG [--out DIR] [--json F]``: the outputs of :mod:`cvtplan.ocp.studies.optimize`.
 
-Every output is checked before any work and written all-or-nothing (:class:`ocp._io.OutputSet`):
+Every output is checked before any work and written all-or-nothing (:class:`cvtplan.ocp._io.OutputSet`):
 ``design.json``, ``optimized-direct.toml``, ``optimized-cvt.toml`` (parameter files every
 command loads), ``design.md`` (the file's own design, each optimised design and the fair
 saving side by side) and ``design.png`` (the objective against each design variable
@@ -13,11 +13,13 @@ from __future__ import annotations
 import sys
 import tomllib
 
-from models import params as P
+from cvtplan.models import params as P
 
 from ._io import OutputSet, write_figure, write_json
 from .studies import optimize as D
 
+#: The robots as the figure's legend names them.
+ROBOT_NAMES = {"direct": "direct drive", "cvt": "CVT"}
 OUT_FILES = ("design.json", "optimized-direct.toml", "optimized-cvt.toml", "design.md", "design.png")
 
 
@@ -25,6 +27,22 @@ def _fmt(x, spec=".4g", unit=""):
     if x is None:
         return "-"
     return f"{x:{spec}}{(' ' + unit) if unit else ''}"
+
+
+def _count(n):
+    return "-" if n is None else str(n)
+
+
+def break_even_text(label: str, value, unit: str, reason, verdict) -> str:
+    """``label: value unit.`` then the verdict sentence (or the reason there is no value);
+    one full stop at the end whatever the reason and the verdict end with."""
+    text = f"{label}: " + (_fmt(value, unit=unit) if value is not None else "none")
+    if reason and not (value is None and verdict):
+        text += f" ({reason.rstrip('.')})"
+    text += "."
+    if verdict:
+        text += " " + verdict.rstrip(".") + "."
+    return text
 
 
 def design_markdown(doc: dict) -> str:
@@ -51,15 +69,17 @@ def design_markdown(doc: dict) -> str:
     rr = pd["cvt"]["ratio_range"]
     row("CVT ratio range", "-", f"{rr[0]:.4g}-{rr[1]:.4g}", "-",
         f"{c['ratio_range'][0]:.4g}-{c['ratio_range'][1]:.4g}")
-    row("battery count", "", "", str(d["battery_count"]), str(c["battery_count"]))
-    row("design speed (m/s)", "", "", _fmt(d["design_speed_m_s"]), _fmt(c["design_speed_m_s"]))
+    row("battery count", _count(pd["direct"].get("battery_count")), _count(pd["cvt"].get("battery_count")),
+        _count(d["battery_count"]), _count(c["battery_count"]))
+    row("design speed (m/s)", _fmt(pd["direct"].get("design_speed_m_s")), _fmt(pd["cvt"].get("design_speed_m_s")),
+        _fmt(d["design_speed_m_s"]), _fmt(c["design_speed_m_s"]))
     lines += ["", f"**Fair saving of the CVT** (each robot optimised): {_fmt(doc['saving_percent'], '.2f')} %", ""]
     be = doc["break_even"]
-    lines.append(f"Break-even CVT mass: {_fmt(be['cvt_mass_kg'])} kg per CVT"
-                 + (f" ({be['cvt_mass_reason']})" if be.get("cvt_mass_reason") else "")
-                 + (f"; {be['verdict']}" if be.get("verdict") else "") + ".")
-    lines.append(f"Break-even CVT efficiency: {_fmt(be['cvt_efficiency'])}"
-                 + (f" ({be['cvt_efficiency_reason']})" if be.get("cvt_efficiency_reason") else "") + ".")
+    lines.append(break_even_text("Break-even CVT mass", be["cvt_mass_kg"], "kg per CVT",
+                                 be.get("cvt_mass_reason"), be.get("verdict")))
+    lines.append("")
+    lines.append(break_even_text("Break-even CVT efficiency (constant model)", be["cvt_efficiency"], "",
+                                 be.get("cvt_efficiency_reason"), be.get("efficiency_verdict")))
     for robot in ("direct", "cvt"):
         r = doc[robot]
         lines += ["", f"## {robot}: requirements", "",
@@ -85,13 +105,17 @@ def design_figure(doc: dict, prof: dict):
     for ax, key in zip(axes[0], keys, strict=True):
         for robot, pr in prof.get(key, {}).items():
             xs, ys = pr["values"], pr["objective"]
-            ax.plot(xs, [float("nan") if y is None else y for y in ys], "-", color=colors[robot], label=robot)
+            ax.plot(xs, [float("nan") if y is None else y for y in ys], "-", color=colors[robot],
+                    label=ROBOT_NAMES[robot])
             ax.plot([pr["optimum"]], [pr["optimum_objective"]], "o", color=colors[robot])
+            labelled = False
             for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
-                if y is None:   # shaded halfway to each neighbour
+                if y is None:   # shaded halfway to each neighbour; one legend entry per robot
                     a = 0.5 * (xs[i - 1] + x) if i > 0 else x
                     b = 0.5 * (xs[i + 1] + x) if i + 1 < len(xs) else x
-                    ax.axvspan(a, b, color=colors[robot], alpha=0.12, lw=0)
+                    ax.axvspan(a, b, color=colors[robot], alpha=0.12, lw=0,
+                               label="_nolegend_" if labelled else f"{ROBOT_NAMES[robot]}: infeasible")
+                    labelled = True
         ax.ticklabel_format(axis="y", useOffset=False)
         ys = [y for pr in prof.get(key, {}).values() for y in pr["objective"] if y is not None]
         if ys and max(ys) - min(ys) < 1e-4 * abs(max(ys)):   # flat: no solver-noise zoom
@@ -100,7 +124,7 @@ def design_figure(doc: dict, prof: dict):
         ax.set_xlabel(key)
         ax.set_ylabel(f"{doc['objective']['kind']} objective ({doc['objective']['unit']})")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, title="shaded: infeasible", title_fontsize=7)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -149,6 +173,13 @@ def optimize_command(args) -> int:
     sv = doc["saving_percent"]
     print(f"  fair CVT saving: {sv:.2f} %" if sv is not None else "  fair CVT saving: undefined")
     be = doc["break_even"]
-    print(f"  break-even CVT mass: {be['cvt_mass_kg']:.4g} kg per CVT" if be["cvt_mass_kg"] is not None
-          else f"  break-even CVT mass: none ({be['cvt_mass_reason']})")
+    for label, key, unit, reason, verdict in (
+            ("CVT mass", "cvt_mass_kg", "kg per CVT", "cvt_mass_reason", "verdict"),
+            ("CVT efficiency (constant model)", "cvt_efficiency", "", "cvt_efficiency_reason",
+             "efficiency_verdict")):
+        value = be.get(key)
+        print(f"  break-even {label}: "
+              + (_fmt(value, unit=unit) if value is not None else f"none ({be.get(reason) or 'no reason given'})"))
+        if be.get(verdict):
+            print(f"    {be[verdict]}")
     return 0

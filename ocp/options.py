@@ -2,8 +2,8 @@
 (``cvtplan plan --degree 2``), a sweep's ``[options]`` and a check's ``[planner]``.
 
 The five options a user sets are :data:`KEYS`; their defaults are the field defaults of
-:class:`ocp.plan.PlanOptions` (``scheme``, ``degree``, ``refine``, ``max_interval_s``) and
-:class:`ocp.solve.SolverOptions` (``max_iter``), read from the dataclasses
+:class:`cvtplan.ocp.plan.PlanOptions` (``scheme``, ``degree``, ``refine``, ``max_interval_s``) and
+:class:`cvtplan.ocp.solve.SolverOptions` (``max_iter``), read from the dataclasses
 (:func:`planner_defaults`), never repeated.  Allowed values:
 
 =================  ===========================================  ==============
@@ -28,7 +28,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
-from models.errors import InputError, reject_unknown_keys
+from cvtplan.models.errors import InputError, reject_unknown_keys
 
 if TYPE_CHECKING:
     from .plan import PlanOptions

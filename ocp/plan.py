@@ -8,12 +8,12 @@
   3. direct drive on the same collocation points (its energy covers the drivable part);
   4. the quasi-static bound (pointwise optimum, no rate limit, no rotor inertia);
   5. the initial guess: the quasi-static ratio made rate-feasible;
-  6. the direct-collocation NLP (the condensed transcription of :mod:`ocp.transcription`,
+  6. the direct-collocation NLP (the condensed transcription of :mod:`cvtplan.ocp.transcription`,
      reused across plans of the same structure) solved by the banded interior-point
-     method of :mod:`ocp.interior`, with IPOPT as the fallback and the reference
-     (``SolverOptions.nlp_solver``, :mod:`ocp.solve`); a failure raises
+     method of :mod:`cvtplan.ocp.interior`, with IPOPT as the fallback and the reference
+     (``SolverOptions.nlp_solver``, :mod:`cvtplan.ocp.solve`); a failure raises
      :class:`~ocp.solve.SolverFailure` with the status in words.  With
-     ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`ocp.dp`): a
+     ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`cvtplan.ocp.dp`): a
      quick feasible schedule, above the optimum by the grid error;
   7. the optimal schedule re-evaluated with the exact physics.
 """
@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models import powertrain as PT
-from models.design import Configuration, resolve
-from models.errors import InfeasibleError, InputError
-from models.params import Parameters
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import Configuration, resolve
+from cvtplan.models.errors import InfeasibleError, InputError
+from cvtplan.models.params import Parameters
 
 from . import quasi_static as QS
 from .collocation import collocation_scheme
@@ -89,7 +89,7 @@ _SEARCH_TOP_M_S = QS.TOP_SPEED_CAP_M_S
 
 def _edge(pred, inside: np.ndarray, outside: np.ndarray, tol: float, points: int = 65) -> np.ndarray:
     """Per row, the last point where ``pred`` holds between ``inside`` (true) and ``outside``
-    (false), within ``tol``: :func:`ocp.quasi_static.last_true` for many brackets at once.
+    (false), within ``tol``: :func:`cvtplan.ocp.quasi_static.last_true` for many brackets at once.
     ``pred`` takes an (S, P) array of speeds and returns (S, P) booleans."""
     inside, outside = inside.astype(float).copy(), outside.astype(float).copy()
     frac = np.linspace(0.0, 1.0, points)[None, :]
@@ -114,7 +114,7 @@ def best_speeds(cfg: Configuration, terrains, accels, grades, asked_m_s) -> np.n
     """The drivable speed nearest to the one asked, per span (all spans in one search).
 
     Too fast: the top speed (highest speed at which that acceleration is possible on that
-    terrain and grade, as :func:`ocp.quasi_static.top_speed_m_s`).  Too slow (a current
+    terrain and grade, as :func:`cvtplan.ocp.quasi_static.top_speed_m_s`).  Too slow (a current
     limit against the large low-speed force of eq. 1): the slowest drivable speed, found
     by a scan and an edge search.  Every step is one vectorised quasi-static call over
     all spans and speeds together.
@@ -276,7 +276,7 @@ def rate_feasible(times: np.ndarray, target: np.ndarray, max_rate: float, lo: fl
 
 
 def initial_ratio(cvt: Configuration, md: MissionData, given: float | None = None) -> float | None:
-    """The ratio the schedule must start at (see :mod:`ocp.problem`), None if free.
+    """The ratio the schedule must start at (see :mod:`cvtplan.ocp.problem`), None if free.
 
     ``given`` if set; from rest None (free); in motion the quasi-static optimum at the first
     sample (steady, no rotor inertia).
@@ -465,8 +465,8 @@ def plan_profile(time_s, speed_m_s, terrain="asphalt", grade_percent=0.0, params
     The arrays are validated as a mission file would be (finite, strictly increasing
     times, non-negative speeds, Table I terrains); bad values raise InputError.
     """
-    from missions import Mission
-    from models.params import paper_preset
+    from cvtplan.missions import Mission
+    from cvtplan.models.params import paper_preset
 
     t = np.asarray(time_s, dtype=float)
     ter = [terrain] * t.size if isinstance(terrain, str) else list(terrain)

@@ -6,8 +6,8 @@ import dataclasses
 import sys
 from typing import TYPE_CHECKING
 
-from models.errors import InputError
-from models.params import load as load_params
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import load as load_params
 
 from ._io import OutputSet, write_schedule_outputs
 from .options import cli_plan_options
@@ -103,7 +103,7 @@ def format_table(res: PlanResult, endurance_info: dict | None = None) -> str:
 
 
 def plan_command(args: argparse.Namespace) -> int:
-    from missions import load_mission
+    from cvtplan.missions import load_mission
 
     outputs = OutputSet()                               # every output checked before any work
     out_dir = outputs.folder(args.out, "--out", ("plan.json", "schedule.csv", "plan.png"))

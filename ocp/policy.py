@@ -7,9 +7,9 @@ resistance estimated on board).  The policy is the battery-power-minimising rati
     GR*(V, F) = argmin over GR in [ratio_min, ratio_max] of P_bat(V, F, GR)
                 subject to motor voltage <= max_voltage_V and current <= max_current_A,
 
-with the chain of :mod:`models.powertrain` (eqs. 1-13, the typo fixes; steady state: no
+with the chain of :mod:`cvtplan.models.powertrain` (eqs. 1-13, the typo fixes; steady state: no
 rotor inertia, no ratio rate), computed exactly by
-:func:`ocp.quasi_static.optimal_ratio_for_force` at every grid point.  Eq. (5) makes the
+:func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force` at every grid point.  Eq. (5) makes the
 optimum sit exactly on GR = 1 over a plateau; the table holds exactly 1.0 there.
 
 Terrain-agnostic.  The optimum depends on the terrain, the grade and the acceleration only
@@ -23,7 +23,7 @@ changes fast, at low speed and low force: speeds 0, the standstill speed, then n
 spaced quadratically (s^2 on [0, 1]) up to the top speed; forces a few uniform nodes below
 zero, then quadratic from 0 to the largest drivable force.  With the default 64 x 64 the
 interpolation changes the mission energy by at most 0.002 % on the built-in missions
-(:func:`ocp.policy_eval.interpolation_check`, docs/policy.md), well inside the 0.05 % aimed at.
+(:func:`cvtplan.ocp.policy_eval.interpolation_check`, docs/policy.md), well inside the 0.05 % aimed at.
 
 Range.  Speeds from 0 to :func:`top_speed_any_force_m_s` (the back-EMF alone reaches
 max_voltage_V at ratio_min beyond it: nothing is drivable faster); forces from
@@ -37,7 +37,7 @@ off in), which is still an optimum at those nodes.
 
 Undrivable cells.  A grid point where no ratio keeps within the limits is marked
 ``drivable = False``; its table value is the ratio of least limit violation (what
-:func:`ocp.quasi_static.optimal_ratio_for_force` returns there), so the policy applies the
+:func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force` returns there), so the policy applies the
 ratio nearest to drivable rather than failing.
 
 Rate limit.  Applied causally by :meth:`Policy.slew`: a first-order lag toward the table
@@ -61,10 +61,10 @@ from pathlib import Path
 
 import numpy as np
 
-from models import transmission as TR
-from models.design import Configuration, resolve
-from models.errors import InputError
-from models.params import Parameters
+from cvtplan.models import transmission as TR
+from cvtplan.models.design import Configuration, resolve
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import Parameters
 
 from . import quasi_static as QS
 from .policy_limits import (  # noqa: F401  (the grid limits, re-exported)
@@ -265,7 +265,7 @@ class Policy:
     def build(cls, params: Parameters, speeds_m_s=None, forces_N=None) -> Policy:
         """The table on the given nodes (default: :func:`default_speeds`, :func:`default_forces`).
 
-        Each value is :func:`ocp.quasi_static.optimal_ratio_for_force` at its node with no
+        Each value is :func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force` at its node with no
         rotor inertia (accel 0): the steady optimum.  At standstill (speed nodes below
         ``robot.standstill_speed_m_s``) the motors are off and every ratio draws the same
         (the accessory load), so those nodes hold the optimum of the lowest moving speed:
@@ -376,9 +376,9 @@ class Policy:
 
     def write(self, out_dir) -> list[Path]:
         """policy.csv, policy.json and policy.h into ``out_dir``, all or none
-        (:class:`models.files.OutputSet`: staged beside the target, renamed into place
+        (:class:`cvtplan.models.files.OutputSet`: staged beside the target, renamed into place
         once all are written; a new folder appears only then)."""
-        from models.files import OutputSet
+        from cvtplan.models.files import OutputSet
 
         outputs = OutputSet()
         d = outputs.folder(out_dir, "--out", FILES)
@@ -430,7 +430,7 @@ class Policy:
     @classmethod
     def load(cls, path, params: Parameters | None = None) -> Policy:
         """Read policy.json; with ``params``, an InputError unless it was made from them."""
-        from missions._files import decode_utf8, read_bytes
+        from cvtplan.missions._files import decode_utf8, read_bytes
 
         p = Path(path)
         text = decode_utf8(read_bytes(p, "policy file"), str(p))

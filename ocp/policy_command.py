@@ -1,7 +1,7 @@
 """``cvtplan policy``: build the ratio table, report its accuracy, write policy.csv/.json/.h.
 
 The plan command's ``--policy`` (:func:`plan_policy`) drives the table causally over the
-planned mission and reports it beside the optimum (:mod:`ocp.policy_eval`).
+planned mission and reports it beside the optimum (:mod:`cvtplan.ocp.policy_eval`).
 """
 from __future__ import annotations
 
@@ -38,8 +38,8 @@ def add_subcommand(sub) -> None:
 
 
 def policy_command(args) -> int:
-    from models.files import OutputSet
-    from models.params import load as load_params
+    from cvtplan.models.files import OutputSet
+    from cvtplan.models.params import load as load_params
 
     from .policy import FILES, Policy, _cvt, default_forces, default_speeds, parse_axis
 
@@ -67,7 +67,7 @@ def policy_command(args) -> int:
 def accuracy_report(pol, params) -> str:
     """The interpolation's effect on each built-in mission's energy (no rate limit), against
     the pointwise optimum."""
-    from missions import builtin_names, load_mission
+    from cvtplan.missions import builtin_names, load_mission
 
     from .policy_eval import interpolation_check
 

@@ -1,6 +1,6 @@
 """The causal policy driven over a mission with the planner's physics, against the optimum.
 
-:func:`simulate` runs the controller of :mod:`ocp.policy` as it would run on the robot.  By
+:func:`simulate` runs the controller of :mod:`cvtplan.ocp.policy` as it would run on the robot.  By
 default it acts at the mission's own samples (for :func:`compare_with_plan`, the planner's
 knots: the samples, split so none is longer than ``--max-interval``); with
 ``control_period_s`` the intervals are split further so that none is longer than that
@@ -8,7 +8,7 @@ period (a 20 Hz controller: 0.05).  At the start t_k of each interval the contro
 
   1. measures the wheel speed V_k and the traction force demanded for the next interval,
      F_k = F_res(V_k; terrain) + m a_k + m g sin(theta_k)
-     (:func:`models.powertrain.traction_force_N`, a_k the interval's acceleration: what the
+     (:func:`cvtplan.models.powertrain.traction_force_N`, a_k the interval's acceleration: what the
      speed controller asks for now, nothing of the future);
   2. reads the table, GR*_k = policy.ratio_at(V_k, F_k);
   3. commands the slew GR_{k+1} = policy.slew(GR_k, GR*_k, h_k), which the CVT follows at
@@ -16,9 +16,9 @@ period (a 20 Hz controller: 0.05).  At the start t_k of each interval the contro
      parameterisation: a piecewise-linear ratio, piecewise-constant rate, within the limit).
 
 The first ratio is the table's value at the first measurement.  The schedule is then
-evaluated exactly as the planner evaluates its own (:func:`ocp.evaluate.evaluate` on
+evaluated exactly as the planner evaluates its own (:func:`cvtplan.ocp.evaluate.evaluate` on
 Radau collocation points, degree 3): rotor inertia J d(omega_m)/dt including the ratio
-rate, the voltage and current limits (to :data:`ocp.evaluate.LIMIT_REL_TOL`), the Peukert
+rate, the voltage and current limits (to :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`), the Peukert
 state-of-charge energy (eqs. 14-16).
 
 On the planner's own knots the policy's schedule is a candidate of the planner's own
@@ -38,10 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import powertrain as PT
-from models.design import resolve
-from models.errors import InputError
-from models.params import Parameters
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import resolve
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import Parameters
 
 from . import quasi_static as QS
 from .collocation import collocation_scheme
@@ -217,7 +217,7 @@ class PolicyComparison:
 
 
 def compare_with_plan(policy: Policy, res, control_period_s: float | None = None) -> PolicyComparison:
-    """:func:`simulate` on the plan's mission, beside the plan (an :class:`ocp.result.PlanResult`).
+    """:func:`simulate` on the plan's mission, beside the plan (an :class:`cvtplan.ocp.result.PlanResult`).
 
     By default the controller acts at the plan's knots and the optimum's energy is the plan's.
     With ``control_period_s`` the optimum's energy is its schedule (piecewise linear between

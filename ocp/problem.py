@@ -7,7 +7,7 @@ find the CVT ratio trajectory GR(t) minimising the battery's state-of-charge ene
 
 subject to   dGR/dt = u,  |u| <= max_ratio_rate_per_s,  ratio_min <= GR <= ratio_max,
              V_motor <= max_voltage_V,  I_motor <= max_current_A,
-with the physics of :mod:`models.powertrain` (track resistance, the m a v power to follow
+with the physics of :mod:`cvtplan.models.powertrain` (track resistance, the m a v power to follow
 the speed profile, climbing, the rotor inertia J d(omega_m)/dt reflected through the
 ratio, no regeneration).
 
@@ -42,11 +42,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from models import battery as BAT
-from models import motor as M
-from models import powertrain as PT
-from models.design import Configuration
-from models.terrain import TERRAINS
+from cvtplan.models import battery as BAT
+from cvtplan.models import motor as M
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import Configuration
+from cvtplan.models.terrain import TERRAINS
 
 PEUKERT_EPS_FRACTION = 1e-6
 
@@ -184,8 +184,8 @@ class RatioProblem:
         """SX function (x, u, s, i+ scaled, data[4]) -> (constraints <= 0, objective rate).
 
         The constraint rows are, in this order, those named by
-        :data:`ocp.transcription.POINT_ROWS` (current, voltage, log_upper, log_lower); the
-        data those of :data:`ocp.transcription.POINT_DATA`.
+        :data:`cvtplan.ocp.transcription.POINT_ROWS` (current, voltage, log_upper, log_lower); the
+        data those of :data:`cvtplan.ocp.transcription.POINT_DATA`.
         """
         x, u, s, ip_s = (ca.SX.sym(n) for n in ("ratio", "rate", "log_mag", "current_scaled"))
         data = ca.SX.sym("data", 4)

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import powertrain as PT
-from models.design import Configuration
-from models.terrain import Terrain
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import Configuration
+from cvtplan.models.terrain import Terrain
 
 _GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 _GOLDEN_STEP = 1.0 - _GOLDEN      # a golden-section step: this fraction of the larger side
@@ -278,7 +278,7 @@ def _any_model_optimum(cfg: Configuration, v, f, a, lo, hi, refine=True):
 def steady_state(cfg: Configuration, terrain: Terrain, speed_m_s, accel_m_s2=0.0, grade_percent=0.0):
     """The operating point with the best ratio (direct drive: its only ratio) at each speed.
 
-    Adds ``cvt_ratio`` and ``feasible`` to the dict of :func:`models.powertrain.operating_point`.
+    Adds ``cvt_ratio`` and ``feasible`` to the dict of :func:`cvtplan.models.powertrain.operating_point`.
     """
     v = np.atleast_1d(np.asarray(speed_m_s, dtype=float))
     ratio, feasible = optimal_ratio(cfg, terrain, v, accel_m_s2, grade_percent)

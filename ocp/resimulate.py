@@ -3,16 +3,16 @@
 The knot ratios are interpolated linearly (the schedule the planner returns), the speed
 linearly between mission samples; dE_soc/dt = P_R (P_bat / P_R)^N is integrated with
 ``scipy.integrate.solve_ivp`` (DOP853) over each mission interval, with the exact physics
-of :mod:`models.powertrain` evaluated at whatever times the integrator chooses.
+of :mod:`cvtplan.models.powertrain` evaluated at whatever times the integrator chooses.
 """
 from __future__ import annotations
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from models import battery as BAT
-from models import powertrain as PT
-from models.terrain import TERRAINS
+from cvtplan.models import battery as BAT
+from cvtplan.models import powertrain as PT
+from cvtplan.models.terrain import TERRAINS
 
 
 def resimulate_energy_J(cfg, mission, knot_ratio, rtol=1e-9, atol=1e-6) -> dict:

@@ -3,7 +3,7 @@
 The result knows nothing of IPOPT beyond the :class:`SolverInfo` summary.  The ratio is
 piecewise linear between the mission's knots (the collocated x' = u with u constant per
 interval), so :meth:`PlanResult.sample` gives it, and every physical quantity derived from
-it with :mod:`models.powertrain`, on any time grid.
+it with :mod:`cvtplan.models.powertrain`, on any time grid.
 """
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import powertrain as PT
-from models.design import Configuration
-from models.params import Parameters
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import Configuration
+from cvtplan.models.params import Parameters
 
 from .evaluate import Evaluation, at_limit
 from .problem import MissionData, terrain_arrays
@@ -127,7 +127,7 @@ class PlanResult:
     @property
     def cvt_feasible(self) -> bool:
         """The optimal schedule within every limit at every point (to
-        :data:`ocp.evaluate.LIMIT_REL_TOL` relative)."""
+        :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL` relative)."""
         return bool(self.cvt.feasible.all())
 
     @property
@@ -147,7 +147,7 @@ class PlanResult:
         """The largest ``motor_voltage_V`` or ``motor_current_A`` of ``robot`` ("cvt" or
         "direct") over the collocation points; None for direct drive on a mission it cannot
         drive.  A peak above the motor's limit by no more than LIMIT_REL_TOL is reported as
-        the limit (:func:`ocp.evaluate.at_limit`): the schedule rides it."""
+        the limit (:func:`cvtplan.ocp.evaluate.at_limit`): the schedule rides it."""
         if robot == "direct" and not self.direct.feasible:
             return None
         ev = self.cvt if robot == "cvt" else self.direct.evaluation

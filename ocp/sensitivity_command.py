@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from models.params import load as load_params
+from cvtplan.models.params import load as load_params
 
 from ._io import OutputSet, write_json
 from .options import cli_plan_options
@@ -13,7 +13,7 @@ from .studies.sensitivity import SKIPPED, sensitivities
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
-    from missions import load_mission
+    from cvtplan.missions import load_mission
 
     outputs = OutputSet()
     json_path = outputs.file(args.json, "--json")  # checked before any work

@@ -1,4 +1,4 @@
-"""Solving the transcribed NLP: the banded interior-point method of :mod:`ocp.interior`
+"""Solving the transcribed NLP: the banded interior-point method of :mod:`cvtplan.ocp.interior`
 (the default) or IPOPT through CasADi (the reference); options, status in words, and what
 to try when a solve fails.
 
@@ -6,7 +6,7 @@ Which solver runs (``SolverOptions.nlp_solver``):
 
 * ``"auto"`` (default): the banded interior-point method; if it does not converge, IPOPT
   from the same start, and the outcome says so (``SolveOutcome.solver``).  A warm start
-  (:mod:`ocp.mpc`) and ``derivatives="casadi"`` always use IPOPT.
+  (:mod:`cvtplan.ocp.mpc`) and ``derivatives="casadi"`` always use IPOPT.
 * ``"interior"``: the banded interior-point method only.
 * ``"ipopt"``: IPOPT only (MUMPS), the reference path.
 
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from models.errors import ConvergenceError
+from cvtplan.models.errors import ConvergenceError
 
 from .transcription import Transcription
 
@@ -58,12 +58,12 @@ class SolverOptions:
     expand: bool = False
     progress: bool = False
     #: "blocks": IPOPT gets the per-interval derivative blocks built by
-    #: :func:`ocp.transcription.build_nlp` (the default, fastest); "casadi": CasADi
+    #: :func:`cvtplan.ocp.transcription.build_nlp` (the default, fastest); "casadi": CasADi
     #: differentiates the mapped graph itself (the reference path, same optimum).
     derivatives: str = "blocks"
     #: IPOPT starts from the given primal-dual point (``solve``'s ``lam_x0``/``lam_g0``) with
     #: small bound pushes and a small initial barrier: a re-solve near a known solution
-    #: (the receding horizon of :mod:`ocp.mpc`).
+    #: (the receding horizon of :mod:`cvtplan.ocp.mpc`).
     warm_start: bool = False
     #: "auto", "interior" or "ipopt" (the module docstring says which runs when).
     nlp_solver: str = "auto"
@@ -226,7 +226,7 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.
 
 
 def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
-    """The banded interior-point method of :mod:`ocp.interior` on ``tr`` from ``x0``."""
+    """The banded interior-point method of :mod:`cvtplan.ocp.interior` on ``tr`` from ``x0``."""
     from .interior import SUCCESS as IP_SUCCESS
     from .interior import solve_interior
 

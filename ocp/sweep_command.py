@@ -1,7 +1,7 @@
 """``cvtplan sweep CONFIG``: the command, its progress lines and its report (docs/sweep.md).
 
 The sweep itself (the config, the runners, the outputs, the lock) is the library package
-:mod:`ocp.studies.sweep`; this module only prints.
+:mod:`cvtplan.ocp.studies.sweep`; this module only prints.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Direct-collocation transcription of :class:`ocp.problem.RatioProblem` into an NLP.
+"""Direct-collocation transcription of :class:`cvtplan.ocp.problem.RatioProblem` into an NLP.
 
 The mission's own time grid gives the N intervals.  The ratio is continuous and piecewise
 linear: with one constant rate u_k per interval (so the rate bound holds everywhere, not
@@ -54,7 +54,7 @@ class Nlp:
     """The structure of one NLP: everything that does not depend on the numbers.
 
     ``blocks`` are the per-interval pieces, for solvers that work on the block structure
-    (:mod:`ocp.interior`): the SX functions ``interval`` (g, f), ``interval_jac``,
+    (:mod:`cvtplan.ocp.interior`): the SX functions ``interval`` (g, f), ``interval_jac``,
     ``interval_grad``, ``interval_hess`` of (w, q, weights[, lam_f, lam_g]), the local ->
     global maps ``iw`` (variables, nw x N) and ``ig`` (rows, ngl x N), and the local
     Jacobian / upper-Hessian nonzero positions ``jac_rc``, ``hess_rc``.
@@ -300,11 +300,11 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
                energy_scale_J: float, rate_regularisation: float = RATE_REGULARISATION,
                initial_ratio: float | None = None, reuse: bool = True,
                structure: Nlp | None = None) -> Transcription:
-    """The NLP for the collocation points ``pts`` (from :func:`ocp.problem.point_data`).
+    """The NLP for the collocation points ``pts`` (from :func:`cvtplan.ocp.problem.point_data`).
 
     Objective: energy / energy_scale_J + w * sum_k h_k u_k^2 / T, with T the duration.
     ``structure``: an NLP already built for this problem and interval count (a receding
-    horizon re-solves one NLP with new numbers, :mod:`ocp.mpc`); not looked up again.
+    horizon re-solves one NLP with new numbers, :mod:`cvtplan.ocp.mpc`); not looked up again.
     """
     t0 = time.perf_counter()
     d = scheme.degree

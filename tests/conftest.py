@@ -3,6 +3,7 @@ import io
 import json
 import os
 import signal
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -15,11 +16,49 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
-#: Test data outside the project: the BorealTC robot logs, next to the repository.  Only
-#: tests read it; without it the tests that need it are skipped with SKIP_NO_BOREALTC.
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-BOREALTC = SHARED / "data" / "borealtc"
-SKIP_NO_BOREALTC = f"BorealTC logs absent (expected at {BOREALTC})"
+#: A working directory for subprocesses that holds no source tree, so that ``python -c`` and
+#: ``python -m`` import the installed package, as a user's would.
+OUTSIDE_CWD = Path(tempfile.gettempdir())
+
+#: The checkout these tests belong to.  The suite tests the *installed* package: the imports
+#: must resolve to site-packages, not to this tree (see pytest_configure below).
+CHECKOUT = Path(__file__).resolve().parents[1]
+
+#: Test data outside the project: the BorealTC robot logs (MIT licence, from the BorealTC
+#: repository, norlab-ulaval/BorealTC, folder data/borealtc), by default in
+#: ``../shared/data/borealtc`` beside the checkout, or wherever ``CVTPLAN_BOREALTC_DIR`` points.
+#: Only tests read it; without it the tests that need it are skipped with SKIP_NO_BOREALTC.
+BOREALTC_ENV = "CVTPLAN_BOREALTC_DIR"
+BOREALTC = Path(os.environ.get(BOREALTC_ENV) or CHECKOUT.parent / "shared" / "data" / "borealtc")
+SKIP_NO_BOREALTC = f"BorealTC logs absent (expected at {BOREALTC}; set {BOREALTC_ENV} to point elsewhere)"
+
+#: Set to 1 to run the suite against the checkout (an editable install), not an installed wheel.
+CHECKOUT_ENV = "CVTPLAN_TEST_CHECKOUT"
+
+
+def imported_from_checkout() -> list[str]:
+    """The cvtplan packages that were imported from this checkout instead of site-packages."""
+    import cvtplan
+    import cvtplan.missions
+    import cvtplan.models
+    import cvtplan.ocp
+    return [m.__name__ for m in (cvtplan, cvtplan.models, cvtplan.ocp, cvtplan.missions)
+            if Path(m.__file__).resolve().is_relative_to(CHECKOUT)]
+
+
+def pytest_configure(config):
+    """Refuse to run against the source tree: the installed package is the product."""
+    if os.environ.get(CHECKOUT_ENV) == "1":
+        return
+    try:
+        wrong = imported_from_checkout()
+    except ImportError as exc:  # the checkout's cvtplan/ shadows the installed one, and has no models/
+        wrong = [f"cvtplan ({exc})"]
+    if wrong:
+        raise pytest.UsageError(
+            f"{', '.join(wrong)} imported from the checkout {CHECKOUT}, not from the installed package: "
+            f"run `pip install '.[test]'` and then `pytest` (not `python -m pytest`, which puts the "
+            f"current folder first on sys.path), or set {CHECKOUT_ENV}=1 to test an editable install")
 
 
 def borealtc_logs() -> list[Path]:
@@ -35,7 +74,7 @@ needs_borealtc = pytest.mark.skipif(not BOREALTC.is_dir(), reason=SKIP_NO_BOREAL
 def reproduce_run(tmp_path_factory):
     """One `cvtplan reproduce --strict -q` run shared by the reproduction tests:
     ``(out_dir, exit_code, stdout, stderr)``."""
-    from ocp.cli import main
+    from cvtplan.ocp.cli import main
     d = tmp_path_factory.mktemp("repro") / "out"
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from missions import Mission
-from models.errors import InfeasibleError
-from models.params import paper_preset
-from ocp.cli import main
-from ocp.plan import PlanOptions, plan
-from ocp.studies.break_even import BreakEven, break_even_cvt_efficiency, break_even_cvt_mass_kg, find_break_even
+from cvtplan.missions import Mission
+from cvtplan.models.errors import InfeasibleError
+from cvtplan.models.params import paper_preset
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.studies.break_even import BreakEven, break_even_cvt_efficiency, break_even_cvt_mass_kg, find_break_even
 
 T = np.arange(0.0, 121.0)
 V = np.clip(0.3 + 0.25 * np.sin(2 * np.pi * T / 60), 0.0, None)  # creeping: the CVT wins

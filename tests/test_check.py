@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from missions import load_mission
-from models import paper_preset, resolve
-from models import powertrain as PT
-from models import sizing as S
-from models import terrain as T
-from models.params import from_dict
-from models.terrain import TERRAINS
-from ocp._io import to_json_text
-from ocp.cli import main
-from ocp.plan import PlanOptions, plan
-from ocp.studies import check as C
+from cvtplan.missions import load_mission
+from cvtplan.models import paper_preset, resolve
+from cvtplan.models import powertrain as PT
+from cvtplan.models import sizing as S
+from cvtplan.models import terrain as T
+from cvtplan.models.params import from_dict
+from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp._io import to_json_text
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.studies import check as C
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "check.toml"
 
@@ -551,7 +551,7 @@ def test_identical_requirements_are_computed_once(tmp_path, capsys, monkeypatch)
 # ------------------------------------------------------------------- the grade cap
 @pytest.mark.parametrize("grade, ok", [(1e6, False), (100.5, False), (-100.5, False), (100.0, True), (-100.0, True)])
 def test_grade_cap_is_the_mission_cap(tmp_path, capsys, grade, ok):
-    from missions.mission import MAX_ABS_GRADE_PERCENT, RULES
+    from cvtplan.missions.mission import MAX_ABS_GRADE_PERCENT, RULES
     assert MAX_ABS_GRADE_PERCENT == 100.0
     cfg = tmp_path / "c.toml"
     cfg.write_text(f'[[requirement]]\nquantity = "top_speed_m_s"\ngrade_percent = {grade!r}\nmin = 0.0\n')

@@ -10,12 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
 import cvtplan
-from models import params as P
-from models import schema
-from ocp import cli
-from ocp.cli import _leaf_parsers, build_parser, main
+from cvtplan.models import params as P
+from cvtplan.models import schema
+from cvtplan.ocp import cli
+from cvtplan.ocp.cli import _leaf_parsers, build_parser, main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,10 +82,10 @@ def test_the_top_level_listing_of_mission_commands_matches_missions_cli():
 
 
 def test_help_stands_alone_and_imports_nothing_heavy():
-    code = ("import sys\nfrom ocp.cli import main\n"
+    code = ("import sys\nfrom cvtplan.ocp.cli import main\n"
             "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
             "print('HEAVY', sorted(m for m in ('casadi', 'matplotlib', 'scipy', 'numpy') if m in sys.modules))")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    r = subprocess.run([sys.executable, "-c", code], cwd=OUTSIDE_CWD, capture_output=True, text=True, check=True)
     help_text, heavy = r.stdout.rsplit("HEAVY", 1)
     assert heavy.strip() == "[]"
     assert "usage: cvtplan" in help_text
@@ -95,16 +96,16 @@ def test_help_stands_alone_and_imports_nothing_heavy():
 def test_plan_without_out_imports_no_matplotlib(tmp_path):
     m = tmp_path / "m.csv"
     m.write_text("time_s,speed_m_s\n0,0\n5,0.5\n10,0.5\n15,0\n")
-    code = (f"import sys\nfrom ocp.cli import main\nrc = main(['plan', {str(m)!r}, '-q'])\n"
+    code = (f"import sys\nfrom cvtplan.ocp.cli import main\nrc = main(['plan', {str(m)!r}, '-q'])\n"
             "print('RC', rc, 'matplotlib' in sys.modules)")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    r = subprocess.run([sys.executable, "-c", code], cwd=OUTSIDE_CWD, capture_output=True, text=True, check=True)
     assert r.stdout.splitlines()[-1] == "RC 0 False"
 
 
 def test_plan_figures_leave_the_backend_alone(tmp_path):
-    code = ("import matplotlib\nmatplotlib.use('svg')\nimport ocp.plan_figures, ocp.figures\n"
+    code = ("import matplotlib\nmatplotlib.use('svg')\nimport cvtplan.ocp.plan_figures, cvtplan.ocp.figures\n"
             "print(matplotlib.get_backend())")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True,
+    r = subprocess.run([sys.executable, "-c", code], cwd=OUTSIDE_CWD, capture_output=True, text=True, check=True,
                        env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "MPLCONFIGDIR": str(tmp_path)})
     assert r.stdout.strip() == "svg"
 
@@ -139,8 +140,7 @@ def test_json_dash_with_bad_input_prints_nothing_on_stdout(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------ -q, -v
 def test_verbose_shows_the_traceback_of_an_internal_failure(monkeypatch, capsys):
-    import ocp.core_commands
-
+    from cvtplan import ocp
     def broken(args):
         raise ZeroDivisionError("a bug")
 
@@ -184,7 +184,7 @@ def test_reproduce_strict_summary_names_value_paper_and_tolerance():
                "unit": "1", "status": "pending"},
               {"id": "e.f", "computed": 1.0, "paper": 1.0, "tolerance": 0.05, "tolerance_kind": "relative",
                "unit": "1", "status": "pass"}]
-    from ocp.studies import claims as RC
+    from cvtplan.ocp.studies import claims as RC
     bad = RC.claims_outside_tolerance({"claims": claims})
     assert [c["id"] for c in bad] == ["a.b", "c.d"]
     assert RC.strict_summary(bad) == ("2 claims outside their tolerance: a.b = 64.7 (paper 20, tolerance +-5 %); "
@@ -194,8 +194,7 @@ def test_reproduce_strict_summary_names_value_paper_and_tolerance():
 
 def test_reproduce_without_strict_exits_0_even_with_a_failing_claim(tmp_path, monkeypatch):
     """The default stays 0: the handler reads --strict only."""
-    import ocp.core_commands
-
+    from cvtplan import ocp
     def fake(args):
         Path(args.out).mkdir(parents=True)
         (Path(args.out) / "reproduction.json").write_text(json.dumps({"claims": [

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from ocp.cli import main
+from cvtplan.ocp.cli import main
 
 ASPHALT_K, ASPHALT_B = 1.18, 0.15  # Table I
 TRACK_COEFF, TRACK_EXP = 0.01268, 2.06  # eq. (2)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import BOREALTC, borealtc_logs, needs_borealtc
 
-from ocp.cli import main
+from cvtplan.ocp.cli import main
 
 
 def write_csv(path: Path, t, v, terrain=None):
@@ -70,7 +70,7 @@ def test_plan_writes_outputs_and_contract(tmp_path, small_mission, capsys):
     assert last["cvt_battery_energy_J"] == pytest.approx(e_c, rel=1e-12)
     assert last["direct_battery_energy_J"] == pytest.approx(e_d, rel=1e-12)
     # the parameter echo loads back as the same parameter set
-    from models.params import from_dict, paper_preset
+    from cvtplan.models.params import from_dict, paper_preset
     assert from_dict(data["parameters"]) == paper_preset()
 
 
@@ -171,7 +171,17 @@ def test_every_borealtc_log_imports_and_plans(tmp_path, log, capsys):
     assert main(["plan", str(mission), "--json", str(js), "--quiet"]) == 0
     data = json.loads(js.read_text())
     assert data["solver"]["status"] == "Solve_Succeeded"
-    assert data["cvt"]["battery_energy_J"] > 0
+    # The distance the robot covers, straight from the log: |mean of the two sides| integrated.
+    raw = np.genfromtxt(src, delimiter=",", names=True)
+    distance_m = np.trapezoid(np.abs((raw["velL"] + raw["velR"]) / 2), raw["time"])
+    if distance_m > 1.0:
+        assert data["cvt"]["battery_energy_J"] > 0 and data["direct"]["battery_energy_J"] > 0
+    else:
+        # Pure turning on the spot (ice-pro_04, sandy_loam-pro_02, snow-pro_02): the paper's
+        # model has no turning load, so nothing moves and nothing is drawn; the importer says
+        # that turning is not modelled.  (A skid-steer turning model is a separate feature.)
+        assert data["cvt"]["battery_energy_J"] == 0 and data["direct"]["battery_energy_J"] == 0
+        assert "turning energy not modelled" in capsys.readouterr().out
 
 
 @needs_borealtc
@@ -223,7 +233,7 @@ def test_tiny_time_step_is_a_clean_input_error(tmp_path, capfd, step):
 
 
 def test_plan_profile_names_the_array_index():
-    from models.errors import InputError
-    from ocp.plan import plan_profile
+    from cvtplan.models.errors import InputError
+    from cvtplan.ocp.plan import plan_profile
     with pytest.raises(InputError, match=r"time_s\[1\] = 1e-300: must be at least 1e-06 s"):
         plan_profile([0.0, 1e-300, 10.0], [0.0, 1.0, 1.0])

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from models import battery as BAT
-from models import powertrain as PT
-from models.params import CvtParams, MotorSection, paper_preset
-from models.terrain import TERRAINS
-from ocp.collocation import collocation_scheme
-from ocp.plan import PlanOptions, plan
-from ocp.problem import MissionData
+from cvtplan.models import battery as BAT
+from cvtplan.models import powertrain as PT
+from cvtplan.models.params import CvtParams, MotorSection, paper_preset
+from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp.collocation import collocation_scheme
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.problem import MissionData
 
 ALL = [(s, d) for s in ("radau", "legendre") for d in range(1, 10)]
 
@@ -99,7 +99,7 @@ def test_planned_energies_agree_across_schemes(mission, tol_low, tol_high):
 
 
 def test_eod_paper_radau_1_is_not_halved():
-    from missions import load_mission
+    from cvtplan.missions import load_mission
     m = load_mission("eod-paper")
     ref = plan(m, paper_preset())
     low = plan(m, paper_preset(), PlanOptions(scheme="radau", degree=1))

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from models.params import CvtParams, from_dict, load, paper_preset, table3_preset, to_toml
-from models.terrain import TERRAINS
-from ocp import quasi_static as QS
-from ocp.cli import main
-from ocp.plan import plan_profile
-from ocp.studies.sensitivity import sensitivities
+from cvtplan.models.params import CvtParams, from_dict, load, paper_preset, table3_preset, to_toml
+from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp import quasi_static as QS
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.plan import plan_profile
+from cvtplan.ocp.studies.sensitivity import sensitivities
 
 T = np.arange(0.0, 121.0)
 V = np.clip(0.8 + 0.7 * np.sin(2 * np.pi * T / 60), 0.0, None)
@@ -142,8 +142,8 @@ def test_table_quasi_static_optimum_against_brute_force_grid(tmp_path):
     rows = [(0.5, 0.70), (0.8, 0.80), (1.1, 0.93), (1.5, 0.78), (2.1, 0.72)]
     csv = table_file(tmp_path, [f"{r},{e}" for r, e in rows])
     params = with_cvt(table3_preset(), efficiency_model="table", efficiency_table=str(csv))
-    from models import powertrain as PT
-    from models.design import resolve
+    from cvtplan.models import powertrain as PT
+    from cvtplan.models.design import resolve
 
     cfg = resolve(params)["cvt"]
     speeds = np.array([0.3, 0.8, 1.4, 2.0])
@@ -243,7 +243,7 @@ def test_sensitivity_to_constant_efficiency_against_re_solved_plans(eta):
 
 
 def test_sensitivity_skips_the_model_choice_and_the_table_with_reasons():
-    from ocp.studies.sensitivity import SKIPPED, parameter_names
+    from cvtplan.ocp.studies.sensitivity import SKIPPED, parameter_names
 
     assert "cvt.efficiency" in parameter_names(paper_preset())
     assert "not a number" in SKIPPED["cvt.efficiency_model"]
@@ -271,8 +271,8 @@ def test_2d_table_flat_in_torque_equals_the_1d_table(tmp_path):
 
 
 def test_2d_table_quasi_static_optimum_against_brute_force_grid(tmp_path):
-    from models import powertrain as PT
-    from models.design import resolve
+    from cvtplan.models import powertrain as PT
+    from cvtplan.models.design import resolve
 
     def eta(r, t):  # a CVT that is poor at light load
         return 0.93 - 0.04 * abs(math.log(r)) - 0.25 * math.exp(-3.0 * t)
@@ -311,8 +311,8 @@ def test_2d_table_errors_exit_2_with_file_line_column(tmp_path, capsys, rows, wh
 def test_table_paths_in_sweep_and_check_files_are_relative_to_those_files(tmp_path, monkeypatch):
     """Inline [params]/[parameters] and grid values resolve a table against the config's
     folder, and a table named in a params file against that file's folder."""
-    from ocp.studies.check import load_config as load_check
-    from ocp.studies.sweep_config import load_sweep
+    from cvtplan.ocp.studies.check import load_config as load_check
+    from cvtplan.ocp.studies.sweep_config import load_sweep
 
     cfgdir, robotdir = tmp_path / "cfg", tmp_path / "robot"
     cfgdir.mkdir()

@@ -8,12 +8,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
-from models import params as P
-from models import schema
+from cvtplan.models import params as P
+from cvtplan.models import schema
 
 ROOT = Path(__file__).resolve().parents[1]
-REGENERATE = "python -m models.schema docs/parameters.md examples/robot.toml"
+REGENERATE = "python -m cvtplan.models.schema docs/parameters.md examples/robot.toml"
 
 
 def test_parameters_md_is_generated_from_the_code():
@@ -103,8 +104,8 @@ def _section(doc: str, heading: str) -> str:
 def test_outputs_md_names_every_key_of_the_json(tmp_path, command, heading):
     js = tmp_path / "out.json"
     extra = ["--speeds", "0.1,1"] if command == "curves" else []
-    subprocess.run([sys.executable, "-m", "ocp.cli", command, "--json", str(js), *extra],
-                   cwd=ROOT, check=True, capture_output=True)
+    subprocess.run([sys.executable, "-m", "cvtplan.ocp.cli", command, "--json", str(js), *extra],
+                   cwd=OUTSIDE_CWD, check=True, capture_output=True)
     doc = json.loads(js.read_text())
     section = _section("outputs.md", heading)
     keys = set(doc) | {k for name in ("direct", "cvt") for k in doc[name]}
@@ -137,7 +138,7 @@ def test_readme_python_example_runs_verbatim(tmp_path, monkeypatch, capsys):
 def test_import_cvtplan_is_light_and_versioned():
     code = ("import sys, cvtplan; print(cvtplan.__version__); "
             "print(sorted(m for m in ('casadi', 'matplotlib', 'numpy', 'ocp') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, capture_output=True,
+    out = subprocess.run([sys.executable, "-c", code], cwd=OUTSIDE_CWD, check=True, capture_output=True,
                          text=True).stdout.splitlines()
     import tomllib
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
@@ -148,14 +149,14 @@ def test_import_cvtplan_is_light_and_versioned():
 
 
 def test_python_m_cvtplan_runs_the_cli():
-    r = subprocess.run([sys.executable, "-m", "cvtplan", "missions"], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "cvtplan", "missions"], cwd=OUTSIDE_CWD, capture_output=True, text=True)
     assert r.returncode == 0 and "eod-paper" in r.stdout
 
 
 def test_facade_names_are_the_implementation():
     import cvtplan
-    import missions
-    import ocp.plan
+    import cvtplan.ocp.plan
+    from cvtplan import missions, ocp
     assert cvtplan.plan is ocp.plan.plan and cvtplan.PlanOptions is ocp.plan.PlanOptions
     assert cvtplan.load_mission is missions.load_mission and cvtplan.Mission is missions.Mission
     assert cvtplan.paper_preset() == P.paper_preset()
@@ -188,8 +189,8 @@ def test_outputs_md_names_every_key_of_plan_json(tmp_path):
     m = tmp_path / "m.csv"
     m.write_text("time_s,speed_m_s\n0,0\n5,0.5\n10,0.5\n15,0\n")
     js = tmp_path / "plan.json"
-    subprocess.run([sys.executable, "-m", "ocp.cli", "plan", str(m), "--json", str(js), "--endurance", "-q"],
-                   cwd=ROOT, check=True, capture_output=True)
+    subprocess.run([sys.executable, "-m", "cvtplan.ocp.cli", "plan", str(m), "--json", str(js), "--endurance", "-q"],
+                   cwd=OUTSIDE_CWD, check=True, capture_output=True)
     doc = json.loads(js.read_text())
     section = _section("outputs.md", "## `plan --json` and `plan.json`")
     keys = (set(doc) | set(doc["mission"]) | set(doc["solver"])

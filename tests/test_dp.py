@@ -1,4 +1,4 @@
-"""ocp.dp: the vectorised windowed DP equals a brute-force enumeration; plan --method dp."""
+"""cvtplan.ocp.dp: the vectorised windowed DP equals a brute-force enumeration; plan --method dp."""
 from __future__ import annotations
 
 import itertools
@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from models import battery as BAT
-from models import powertrain as PT
-from models.design import resolve
-from models.params import CvtParams, MotorSection, paper_preset
-from models.terrain import TERRAINS
-from ocp.dp import path_energy_J, ratio_grid, solve_dp
-from ocp.plan import PlanOptions, plan
-from ocp.problem import MissionData
+from cvtplan.models import battery as BAT
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import resolve
+from cvtplan.models.params import CvtParams, MotorSection, paper_preset
+from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp.dp import path_energy_J, ratio_grid, solve_dp
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.problem import MissionData
 
 
 def _params(rate=math.inf, inertia=0.0):

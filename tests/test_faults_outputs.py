@@ -23,10 +23,10 @@ from pathlib import Path
 
 import pytest
 
-from ocp import core_commands, plan_command, sensitivity_command
-from ocp.cli import main
-from ocp.studies import check as check_module
-from ocp.studies import reproduction_report
+from cvtplan.ocp import core_commands, plan_command, sensitivity_command
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.studies import check as check_module
+from cvtplan.ocp.studies import reproduction_report
 
 # ---------------------------------------------------------------------------- the commands
 TINY_MISSION = """name = "tiny"
@@ -118,7 +118,7 @@ def _reproduction_with_tiny_figures(params, log):
 def cached_work(monkeypatch):
     """The commands' computations run once per session, and small figures: what is tested
     here is the writing (the real figures are written in the end-to-end tests below)."""
-    from ocp import figures, result
+    from cvtplan.ocp import figures, result
     monkeypatch.setattr(plan_command, "plan", _memo("plan", plan_command.plan))
     monkeypatch.setattr(sensitivity_command, "plan", _memo("sens-plan", sensitivity_command.plan))
     monkeypatch.setattr(sensitivity_command, "sensitivities",

@@ -11,12 +11,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
-from models import interrupts
-from ocp import core_commands, plan_command, sensitivity_command, solve
-from ocp.cli import main
-from ocp.studies import check as check_module
-from ocp.studies import reproduction_report
+from cvtplan.models import interrupts
+from cvtplan.ocp import core_commands, plan_command, sensitivity_command, solve
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.studies import check as check_module
+from cvtplan.ocp.studies import reproduction_report
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,9 +39,9 @@ ITERATING = {"auto": "interior-point iteration", "ipopt": "IPOPT iteration"}
 def test_a_signal_while_the_solver_iterates_stops_plan_cleanly(tmp_path, signum, nlp_solver):
     """``cvtplan plan`` in its own process; the signal is sent once the solver reports iterating."""
     out = tmp_path / "res" / "plan"
-    p = subprocess.Popen([sys.executable, "-m", "ocp.cli", "plan", "eod-paper", "--out", str(out),
+    p = subprocess.Popen([sys.executable, "-m", "cvtplan.ocp.cli", "plan", "eod-paper", "--out", str(out),
                           "--nlp-solver", nlp_solver],
-                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         cwd=OUTSIDE_CWD, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen = []
     for line in p.stderr:
         seen.append(line)
@@ -96,7 +97,7 @@ def test_an_interrupt_from_the_iteration_callback_exits_130(tiny, capsys, monkey
 @pytest.mark.parametrize("how", ["signal", "KeyboardInterrupt"])
 def test_an_interrupt_during_the_interior_point_iterations_exits_130(tiny, capsys, monkeypatch, how):
     """Injected at the interior-point method's third iteration (the default solver)."""
-    from ocp import interior
+    from cvtplan.ocp import interior
     real = interior.solve_interior
     calls = []
 
@@ -124,7 +125,7 @@ def test_casadi_s_warning_about_the_interrupt_is_dropped(tiny, capsys, monkeypat
     """A SIGINT that CasADi catches itself (outside the callback) makes the solve fail with
     "nonipopt exception thrown" after a WARNING written to sys.stderr in pieces (as observed
     with casadi 3.8): still reported as the interrupt it is, without the warning."""
-    from models.errors import ConvergenceError
+    from cvtplan.models.errors import ConvergenceError
 
     def plan_as_casadi_does(*args, **kwargs):
         try:
@@ -156,9 +157,9 @@ COMMANDS = {
     "sensitivity": (["sensitivity", "tiny.toml", "--json", "s.json"], (sensitivity_command, "sensitivities")),
     "check": (["check", "check.toml", "--json", "c.json"], (check_module, "run_check")),
     "mission synth": (["mission", "synth", "--bins", "0,1", "--percents", "100", "--duration-s", "60",
-                       "--accel-limit", "0.5", "--out", "m.toml"], ("missions.cli", "synthesize")),
+                       "--accel-limit", "0.5", "--out", "m.toml"], ("cvtplan.missions.cli", "synthesize")),
     "mission import": (["mission", "import", "log.csv", "--time-col", "time", "--speed-cols", "velL,velR",
-                        "--terrain", "asphalt", "--out", "m.csv"], ("missions.cli", "import_log_pieces")),
+                        "--terrain", "asphalt", "--out", "m.csv"], ("cvtplan.missions.cli", "import_log_pieces")),
 }
 
 

@@ -7,10 +7,10 @@ import json
 
 import pytest
 
-from models import load as load_params
-from models.errors import InputError
-from models.files import read_toml
-from ocp.cli import main
+from cvtplan.models import load as load_params
+from cvtplan.models.errors import InputError
+from cvtplan.models.files import read_toml
+from cvtplan.ocp.cli import main
 
 BOM = "\ufeff"
 
@@ -111,7 +111,7 @@ SWEEP = 'missions = ["constant-0.16"]\n\n[grid]\n"cvt.mass_kg" = [2.0, 3.8]\n'
 
 
 def test_a_sweep_file_with_a_bom_loads_as_without(place):
-    from ocp.studies.sweep_config import load_sweep
+    from cvtplan.ocp.studies.sweep_config import load_sweep
 
     (place / "plain.toml").write_text(SWEEP, encoding="utf-8")
     (place / "bom.toml").write_bytes((BOM + SWEEP).encode("utf-8"))

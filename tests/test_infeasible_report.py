@@ -4,13 +4,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models.design import resolve
-from models.errors import InfeasibleError, InputError
-from models.params import MotorSection, paper_preset
-from models.terrain import TERRAINS
-from ocp import plan as P
-from ocp import quasi_static as QS
-from ocp.problem import MissionData
+from cvtplan.models.design import resolve
+from cvtplan.models.errors import InfeasibleError, InputError
+from cvtplan.models.params import MotorSection, paper_preset
+from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp import plan as P
+from cvtplan.ocp import quasi_static as QS
+from cvtplan.ocp.problem import MissionData
 
 
 def _brute_best_speed(cfg, terrain, accel, grade, asked):
@@ -61,8 +61,8 @@ def test_a_noisy_log_reports_many_spans_with_bounded_analysis(monkeypatch):
 def test_spans_beyond_the_analysed_ones_have_no_best_speed():
     md = _noisy(10.0)
     cfg = resolve(paper_preset())["cvt"]
-    from ocp.collocation import collocation_scheme
-    from ocp.problem import point_data
+    from cvtplan.ocp.collocation import collocation_scheme
+    from cvtplan.ocp.problem import point_data
     pts = point_data(cfg, md, collocation_scheme().tau)
     shape = pts.speed_m_s.shape
     r, ok = QS.optimal_ratio_for_force(cfg, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),

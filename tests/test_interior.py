@@ -8,12 +8,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from models.params import CvtParams, MotorSection, paper_preset
-from ocp import interior as IP
-from ocp import solve as SOLVE
-from ocp.cli import main
-from ocp.plan import PlanOptions, plan
-from ocp.problem import MissionData
+from cvtplan.models.params import CvtParams, MotorSection, paper_preset
+from cvtplan.ocp import interior as IP
+from cvtplan.ocp import solve as SOLVE
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.problem import MissionData
 
 
 def _mission(seconds=40.0, stop=True):
@@ -39,7 +39,7 @@ def captured():
         return real(tr, x0, options, **kw)
 
     mp = pytest.MonkeyPatch()
-    import ocp.plan as P
+    import cvtplan.ocp.plan as P
     mp.setattr(P, "solve", spy)
     res = plan(_mission(), PARAMS, PlanOptions(solver=SOLVE.SolverOptions(nlp_solver="ipopt")))
     mp.undo()
@@ -172,8 +172,8 @@ def test_where_the_solvers_part_the_default_is_not_the_worse(name):
     this non-convex problem on the built-in missions (measured 6e-6 to 1.3e-5 higher).  The
     default's schedule is feasible and at least as good, and the DP schedule (a feasible
     grid schedule, exact energy) stays above it."""
-    from missions import load_mission
-    from ocp.dp import solve_dp
+    from cvtplan.missions import load_mission
+    from cvtplan.ocp.dp import solve_dp
     md = load_mission(name)
     params = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.05),
                                     motor=MotorSection(rotor_inertia_kg_m2=1e-4))

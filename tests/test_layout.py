@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-import ocp
+from cvtplan import ocp
 
 ROOT = Path(__file__).resolve().parents[1]
 OCP = ROOT / "ocp"
@@ -15,20 +15,20 @@ CLI_MODULES = {"cli", "core_commands", *(p.stem for p in OCP.glob("*_command.py"
 
 
 def _imported(path: Path) -> set[str]:
-    """The ocp modules a file imports (absolute ``ocp.x`` or relative ``..x`` / ``.x``)."""
+    """The ocp modules a file imports (absolute ``cvtplan.ocp.x`` or relative ``..x`` / ``.x``)."""
     names = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.ImportFrom):
             base = (node.module or "").split(".")
-            if node.level == 0 and base[0] != "ocp":
+            if node.level == 0 and base[:2] != ["cvtplan", "ocp"]:
                 continue
-            parts = base[1:] if node.level == 0 else base
+            parts = base[2:] if node.level == 0 else base
             names.update(p for p in parts if p)
             names.update(a.name for a in node.names)
         elif isinstance(node, ast.Import):
             for a in node.names:
-                if a.name.startswith("ocp."):
-                    names.update(a.name.split(".")[1:])
+                if a.name.startswith("cvtplan.ocp."):
+                    names.update(a.name.split(".")[2:])
     return names
 
 
@@ -47,5 +47,5 @@ def test_the_layout_map_names_every_module():
 
 def test_the_check_sees_a_cli_import(tmp_path):
     f = tmp_path / "x.py"
-    f.write_text("from ..sweep_command import format_progress\nfrom .. import _io\nimport ocp.cli\n")
+    f.write_text("from ..sweep_command import format_progress\nfrom .. import _io\nimport cvtplan.ocp.cli\n")
     assert _imported(f) & CLI_MODULES == {"sweep_command", "cli"}

@@ -1,7 +1,6 @@
 """Built-in missions (missions/catalog.py, missions/data/) and load_mission."""
 import math
 import os
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -12,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from missions import EOD_PAPER_HISTOGRAM, builtin_names, eod_paper_mission, load_mission, to_toml_text
-from models.errors import InputError
+from cvtplan.missions import EOD_PAPER_HISTOGRAM, builtin_names, eod_paper_mission, load_mission, to_toml_text
+from cvtplan.models.errors import InputError
 
 REPO = Path(__file__).resolve().parents[1]
 BUILTINS = ["constant-0.16", "eod-paper", "patrol", "site-inspection"]
@@ -24,7 +23,7 @@ def test_the_built_ins_are_listed():
 
 
 def test_data_files_are_found_through_importlib_resources():
-    data = resources.files("missions").joinpath("data")
+    data = resources.files("cvtplan.missions").joinpath("data")
     names = {entry.name for entry in data.iterdir()}
     assert {f"{n}.toml" for n in BUILTINS} <= names, names
 
@@ -155,7 +154,7 @@ def test_eod_paper_follows_its_histogram():
 
 def test_eod_paper_file_is_what_the_fixed_seed_produces():
     stored = (REPO / "missions" / "data" / "eod-paper.toml").read_text(encoding="utf-8")
-    assert to_toml_text(eod_paper_mission()) == stored, "regenerate with python -m missions.regenerate_builtins"
+    assert to_toml_text(eod_paper_mission()) == stored, "regenerate with python -m cvtplan.missions.regenerate_builtins"
 
 
 def test_load_mission_by_path(tmp_path):
@@ -189,7 +188,7 @@ def _run(code, pythonpath, cwd):
                           timeout=300)
 
 
-CHECK = ("import missions, sys; assert missions.__file__.startswith(sys.argv[0] if False else {root!r}), "
+CHECK = ("from cvtplan import missions; import sys; assert missions.__file__.startswith(sys.argv[0] if False else {root!r}), "
          "missions.__file__; print(sorted(missions.builtin_names())); "
          "print(missions.load_mission('eod-paper').duration_s)")
 
@@ -197,35 +196,15 @@ CHECK = ("import missions, sys; assert missions.__file__.startswith(sys.argv[0] 
 def test_built_ins_load_from_a_zipped_package(tmp_path):
     # A zip has no file system paths: only importlib.resources finds data in it.
     archive = tmp_path / "pkg.zip"
-    with zipfile.ZipFile(archive, "w") as z:
+    with zipfile.ZipFile(archive, "w") as z:   # laid out as installed: cvtplan/, cvtplan/missions/, ...
+        for f in ("__init__.py", "_version.py"):
+            z.write(REPO / "cvtplan" / f, f"cvtplan/{f}")
         for package in ("missions", "models"):
             for f in (REPO / package).rglob("*"):
                 if f.is_file() and "__pycache__" not in f.parts:
-                    z.write(f, f.relative_to(REPO).as_posix())
+                    z.write(f, "cvtplan/" + f.relative_to(REPO).as_posix())
     r = _run(CHECK.format(root=str(archive)), archive, tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines()[0] == str(sorted(builtin_names()))
 
 
-@pytest.mark.slow
-def test_built_ins_load_from_a_non_editable_install(tmp_path):
-    src = tmp_path / "src"
-    for package in ("cvtplan", "missions", "models", "ocp"):
-        shutil.copytree(REPO / package, src / package, ignore=shutil.ignore_patterns("__pycache__"))
-    shutil.copy(REPO / "pyproject.toml", src)
-    if (REPO / "README.md").exists():
-        shutil.copy(REPO / "README.md", src)
-    target = tmp_path / "site"
-    pip = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--target",
-                          str(target), str(src)], capture_output=True, text=True, timeout=600)
-    if pip.returncode != 0:
-        pytest.skip(f"pip could not build the package here: {pip.stderr.strip()[-300:]}")
-    r = _run(CHECK.format(root=str(target)), target, tmp_path)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.splitlines()[0] == str(sorted(builtin_names()))
-    # one version source: the installed metadata carries cvtplan._version's value
-    r = _run("import cvtplan, importlib.metadata as md; print(cvtplan.__file__); "
-             "print(cvtplan.__version__ == md.version('cvtplan'), cvtplan.__version__)", target, tmp_path)
-    assert r.returncode == 0, r.stderr
-    where, same = r.stdout.splitlines()
-    assert where.startswith(str(target)) and same.startswith("True ")

@@ -1,21 +1,18 @@
 """Robot-log import (missions/importer.py): every shared BorealTC log, and small logs whose
 answers are worked out by hand."""
 import csv
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import BOREALTC, SKIP_NO_BOREALTC  # noqa: E402  (one location and skip wording for the data)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from missions import LOG_TERRAIN_MAP, import_log
-from missions._table import table_from_bytes
-from missions.importer import TURN_MAX_MEAN_SHARE, TURN_MIN_SIDE_M_S, log_to_mission, nice_period_s
-from models.errors import InputError
-from models.terrain import TERRAINS
-
-BOREALTC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "borealtc"
-from conftest import SKIP_NO_BOREALTC  # noqa: E402  (one skip wording for absent test data)
+from cvtplan.missions import LOG_TERRAIN_MAP, import_log
+from cvtplan.missions._table import table_from_bytes
+from cvtplan.missions.importer import TURN_MAX_MEAN_SHARE, TURN_MIN_SIDE_M_S, log_to_mission, nice_period_s
+from cvtplan.models.errors import InputError
+from cvtplan.models.terrain import TERRAINS
 
 LOGS = sorted(BOREALTC.glob("*.csv")) if BOREALTC.is_dir() else []
 
@@ -80,10 +77,27 @@ def test_every_log_reports_turning_on_the_spot(log):
     turning = opposite & (np.abs(mean) <= TURN_MAX_MEAN_SHARE * np.maximum(np.abs(left), np.abs(right)))
     assert report.turn_samples == int(turning.sum())
     assert f"turning on the spot: {report.turn_episodes} episodes" in str(report)
-    if path.name.startswith("sandy_loam"):
-        assert report.turn_samples == 0, "velL == velR throughout that log"
-    if path.name.startswith(("mixed", "flooring")):
-        assert report.turn_episodes > 0, "the README lists turns"
+    # The data set's own README tabulates each log's share of time turning (in general, not
+    # only on the spot): a log it says never turns has no turn on the spot, and the runs it
+    # names as pure turning on the spot are found turning most of the time.
+    share = _readme_turning_percent().get(path.name)
+    if share == 0:
+        assert report.turn_samples == 0, "the data set's README: 0 % of the time turning"
+    if path.name in ("sandy_loam-pro_02.csv", "snow-pro_02.csv"):
+        assert report.turn_samples >= 0.9 * len(t), "the data set's README: pure turning on the spot"
+
+
+def _readme_turning_percent() -> dict[str, float]:
+    """file -> "time turning" in percent, from the table of the data set's README."""
+    readme = BOREALTC / "README.md"
+    if not readme.exists():
+        return {}
+    out = {}
+    for line in readme.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[0].endswith(".csv") and cells[4].endswith("%"):
+            out[cells[0]] = float(cells[4].rstrip(" %"))
+    return out
 
 
 def test_every_log_has_table_i_terrain(log):
@@ -236,7 +250,7 @@ def test_one_terrain_mapping_for_terrain_and_terrain_col(tmp_path, label, expect
 
 
 def test_the_mapping_text_lists_every_label():
-    from missions.importer import TERRAIN_MAP_TEXT
+    from cvtplan.missions.importer import TERRAIN_MAP_TEXT
     for label, terrain in LOG_TERRAIN_MAP.items():
         assert (label in TERRAIN_MAP_TEXT) and (terrain in TERRAIN_MAP_TEXT)
     assert "ice->tile" in TERRAIN_MAP_TEXT and "snow->brush" in TERRAIN_MAP_TEXT
@@ -280,7 +294,7 @@ def test_a_gap_interpolated(tmp_path):
 
 
 def test_a_gap_split_into_missions(tmp_path):
-    from missions.importer import import_log_pieces
+    from cvtplan.missions.importer import import_log_pieces
     rows = GAP_ROWS + [(200, 3), (300, 1), (300.5, 1), (301, 1)]  # a lone sample at 200 s
     p = write_log(tmp_path, ["time", "v"], rows)
     pieces = import_log_pieces(p, "time", ["v"], terrain="asphalt", gap="split", name="run")

@@ -5,8 +5,8 @@ Expected values are worked out by hand in the comments from the piecewise-linear
 import numpy as np
 import pytest
 
-from missions import Mission
-from models.errors import InputError
+from cvtplan.missions import Mission
+from cvtplan.models.errors import InputError
 
 
 def mission(t, v, terrain=None, grade=None, name="m"):
@@ -149,7 +149,7 @@ def test_time_steps_below_the_minimum_are_rejected_by_index(step):
 
 
 def test_the_minimum_time_step_itself_is_accepted():
-    from missions.mission import MIN_TIME_STEP_S
+    from cvtplan.missions.mission import MIN_TIME_STEP_S
     assert MIN_TIME_STEP_S == 1e-6
     assert mission([0.0, 1e-6, 1.0], [0, 0, 1]).sample_count == 3
 

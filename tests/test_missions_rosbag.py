@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from missions import load_mission
-from missions.importer import import_log
-from models.errors import InputError
-from ocp.cli import main
+from cvtplan.missions import load_mission
+from cvtplan.missions.importer import import_log
+from cvtplan.models.errors import InputError
+from cvtplan.ocp.cli import main
 
 rosbags = pytest.importorskip("rosbags", reason="the optional extra 'rosbag' (rosbags) is not installed")
 from conftest import BOREALTC, SKIP_NO_BOREALTC  # noqa: E402  (one skip wording for absent test data)
@@ -20,7 +20,7 @@ from rosbags.rosbag2 import StoragePlugin  # noqa: E402
 from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from missions.rosbag import SUPPORTED_TYPES, bag_topics, import_bag, import_bag_pieces  # noqa: E402
+from cvtplan.missions.rosbag import SUPPORTED_TYPES, bag_topics, import_bag, import_bag_pieces  # noqa: E402
 
 needs_logs = pytest.mark.skipif(not BOREALTC.is_dir(), reason=SKIP_NO_BOREALTC)
 
@@ -185,8 +185,8 @@ def test_a_single_mcap_or_db3_file_reads_as_its_folder(bags):
 @needs_logs
 @pytest.mark.parametrize("kind", KINDS)
 def test_bag_import_cli_writes_a_mission_that_plans(bags, tmp_path, capsys, kind):
-    from models import paper_preset
-    from ocp.plan import PlanOptions, plan
+    from cvtplan.models import paper_preset
+    from cvtplan.ocp.plan import PlanOptions, plan
     out = tmp_path / "snow.csv"
     code = main(["mission", "import", str(bags[LOGS[0], kind]), "--topic", "/joint_states", "--joints",
                  "left_wheel,right_wheel", "--wheel-radius-m", str(WHEEL_RADIUS_M), "--terrain", "snow",
@@ -197,7 +197,7 @@ def test_bag_import_cli_writes_a_mission_that_plans(bags, tmp_path, capsys, kind
     m = load_mission(out)
     assert m.terrains_used == ("brush",)
     # A short slice keeps the suite fast: the first 15 s (100 intervals).
-    from missions import Mission
+    from cvtplan.missions import Mission
     k = 101
     part = Mission(name="slice", time_s=m.time_s[:k], speed_m_s=m.speed_m_s[:k], terrain=m.terrain[:k])
     res = plan(part, paper_preset(), PlanOptions())
@@ -377,7 +377,7 @@ class _Frames:
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_the_fast_byte_reader_agrees_with_rosbags_on_every_message(tmp_path, kind, monkeypatch):
-    import missions.rosbag as rb
+    import cvtplan.missions.rosbag as rb
     rng = np.random.default_rng(7)
     n = 60
     times = np.cumsum(rng.uniform(0.05, 0.3, n))
@@ -441,7 +441,7 @@ def test_the_fast_byte_reader_agrees_with_rosbags_on_every_message(tmp_path, kin
 
 
 def test_the_fast_path_is_used(tmp_path, monkeypatch):
-    import missions.rosbag as rb
+    import cvtplan.missions.rosbag as rb
     bag = write_bag(tmp_path / "run", "mcap", simple_topic([0, 1, 2, 3], [1, 1, 1, 1]))
     count = []
     real = rb._slow_fields
@@ -462,7 +462,7 @@ def test_bag_gap_split_through_the_cli(tmp_path, capsys):
 
 
 def test_an_interrupt_while_reading_a_bag_exits_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
-    import missions.rosbag as rb
+    import cvtplan.missions.rosbag as rb
     bag = write_bag(tmp_path / "run", "ros1", simple_topic([0, 1, 2], [1, 1, 1]))
 
     def interrupted(*args):

@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models import motor as M
-from models.params import MotorParams
+from cvtplan.models import motor as M
+from cvtplan.models.params import MotorParams
 
 # Table III.
 K, I0, RA, W0 = 0.039, 1.04, 0.17, 714.0

@@ -4,8 +4,8 @@ import tomllib
 
 import pytest
 
-from models import InputError, Parameters, load, paper_preset, to_toml
-from models.params import MotorSection, SizingParams, table3_preset
+from cvtplan.models import InputError, Parameters, load, paper_preset, to_toml
+from cvtplan.models.params import MotorSection, SizingParams, table3_preset
 
 
 def write(tmp_path, text, name="params.toml"):

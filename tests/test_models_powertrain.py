@@ -13,11 +13,11 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from models import paper_preset, resolve
-from models import powertrain as PT
-from models.design import Configuration
-from models.params import BatteryParams, CvtParams, MotorParams, RobotParams
-from models.terrain import TERRAINS
+from cvtplan.models import paper_preset, resolve
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import Configuration
+from cvtplan.models.params import BatteryParams, CvtParams, MotorParams, RobotParams
+from cvtplan.models.terrain import TERRAINS
 
 K, I0, RA, W0 = 0.039, 1.04, 0.17, 714.0
 GR_F = 27.0

@@ -7,10 +7,10 @@ sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
 from test_models_powertrain import (DIRECT, GR_F, I0, K, MASS_DIRECT, N_MOTORS, RA, R_W, TABLE_I, W0,  # noqa
                                     eta5, make_cfg, paper_chain)
 
-from models import ConvergenceError, InputError, paper_preset, resolve
-from models import powertrain as PT
-from models.params import SizingParams, from_dict
-from models.terrain import TERRAINS
+from cvtplan.models import ConvergenceError, InputError, paper_preset, resolve
+from cvtplan.models import powertrain as PT
+from cvtplan.models.params import SizingParams, from_dict
+from cvtplan.models.terrain import TERRAINS
 
 
 def test_convergence_error_reports_the_real_last_change():

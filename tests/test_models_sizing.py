@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from models import ConvergenceError, InfeasibleError, InputError, paper_preset, resolve
-from models import sizing as S
-from models.params import MotorSection, SizingParams, table3_preset
+from cvtplan.models import ConvergenceError, InfeasibleError, InputError, paper_preset, resolve
+from cvtplan.models import sizing as S
+from cvtplan.models.params import MotorSection, SizingParams, table3_preset
 
 P = 230.0  # a required power near Table III's (ERRATA: 225-236 W)
 

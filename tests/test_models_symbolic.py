@@ -10,13 +10,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from models import battery as BAT
-from models import motor as M
-from models import paper_preset, resolve
-from models import powertrain as PT
-from models import terrain as T
-from models import transmission as TR
-from models.terrain import TERRAINS
+from cvtplan.models import battery as BAT
+from cvtplan.models import motor as M
+from cvtplan.models import paper_preset, resolve
+from cvtplan.models import powertrain as PT
+from cvtplan.models import terrain as T
+from cvtplan.models import transmission as TR
+from cvtplan.models.terrain import TERRAINS
 
 RNG_SEED = 20240611
 POINTS = 40

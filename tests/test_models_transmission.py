@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models import transmission as TR
+from cvtplan.models import transmission as TR
 
 
 @pytest.mark.parametrize("ratio, expected", [

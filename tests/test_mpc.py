@@ -8,15 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from missions import Mission, load_mission
-from models import powertrain as PT
-from models.params import CvtParams, MotorSection, paper_preset
-from ocp import transcription as TR
-from ocp.cli import main
-from ocp.collocation import collocation_scheme
-from ocp.mpc import MpcOptions, RecedingHorizon
-from ocp.problem import terrain_arrays
-from ocp.solve import SolverOptions
+from cvtplan.missions import Mission, load_mission
+from cvtplan.models import powertrain as PT
+from cvtplan.models.params import CvtParams, MotorSection, paper_preset
+from cvtplan.ocp import transcription as TR
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.collocation import collocation_scheme
+from cvtplan.ocp.mpc import MpcOptions, RecedingHorizon
+from cvtplan.ocp.problem import terrain_arrays
+from cvtplan.ocp.solve import SolverOptions
 
 RATE = 0.05
 PARAMS = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=RATE),
@@ -193,7 +193,7 @@ def test_bad_input_exits_2_with_what_is_allowed(tmp_path, files, capsys, argv, f
 
 
 def test_steps_must_divide_into_the_grid_api():
-    from models.errors import InputError
+    from cvtplan.models.errors import InputError
     with pytest.raises(InputError, match="multiple"):
         RecedingHorizon(PARAMS, 5.0, 0.3)
     assert math.isclose(RecedingHorizon(PARAMS, 0.9, 0.3, MpcOptions(dt_s=0.1)).step_intervals, 3)
@@ -205,7 +205,7 @@ def test_sigint_during_the_steps_exits_130_and_writes_nothing(tmp_path, files, c
     import os
     import signal
 
-    import ocp.mpc as MPC
+    import cvtplan.ocp.mpc as MPC
     m, p = files
     real, calls = MPC.solve, []
 
@@ -227,8 +227,8 @@ def test_sigint_during_the_steps_exits_130_and_writes_nothing(tmp_path, files, c
 
 def test_the_reference_optimum_is_the_planners_own_solve():
     """Solved to the planner's tolerance, not the steps' looser one: plan() on the grid."""
-    from ocp.mpc import controller_mission
-    from ocp.plan import PlanOptions, plan
+    from cvtplan.ocp.mpc import controller_mission
+    from cvtplan.ocp.plan import PlanOptions, plan
     md = controller_mission(stop_and_go(), 0.5)
     ours = RecedingHorizon(PARAMS, 5.0, 0.5).optimum(md)
     theirs = plan(md, PARAMS, PlanOptions(max_interval_s=np.inf))

@@ -3,21 +3,22 @@ planner's own evaluations and plans, bisection on plans), and its bad-input erro
 import contextlib
 import io
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from models.design import resolve
-from models.terrain import TERRAINS
-from ocp import quasi_static as QS
-from ocp.cli import main
-from ocp.collocation import collocation_scheme
-from ocp.evaluate import evaluate
-from ocp.plan import plan
-from ocp.problem import MissionData, point_data
-from ocp.studies import optimize as D
+from cvtplan.models.design import resolve
+from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp import quasi_static as QS
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.collocation import collocation_scheme
+from cvtplan.ocp.evaluate import evaluate
+from cvtplan.ocp.plan import plan
+from cvtplan.ocp.problem import MissionData, point_data
+from cvtplan.ocp.studies import optimize as D
 
 MISSION = """time_s,speed_m_s,terrain,grade_percent
 0,0.0,asphalt,0
@@ -58,7 +59,7 @@ def _skip_efficiency_search(monkeypatch):
     sizing loop's search for the motor's speed of best efficiency (eqs. 22-23) decides
     nothing (the gear is not computed from it) and is the slow part of a 200-point grid:
     skipped from here on in the test (masses and motor unchanged)."""
-    from models import sizing
+    from cvtplan.models import sizing
 
     monkeypatch.setattr(sizing, "max_efficiency_speed_rad_s", lambda *a, **k: 0.0)
 
@@ -199,8 +200,7 @@ def test_break_even_efficiency_agrees_with_bisection_on_plans(tmp_path):
     assert e == pytest.approx(ref, rel=1e-3)
 
 
-def test_cli_outputs_load_in_plan_and_check(tmp_path):
-    cfg = _write(tmp_path, TOP + """
+CLI_EXTRA = TOP + """
 [[requirement]]
 quantity = "mass_kg"
 robot = "cvt"
@@ -208,9 +208,22 @@ max = 120.0
 [design.cvt]
 "fixed_gear.ratio" = { min = 10.0, max = 40.0 }
 "cvt.ratio_max" = { min = 1.5, max = 3.0 }
-""")
+"""
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    """One ``cvtplan optimize CONFIG --out DIR -q`` (about 20 s), shared by the tests of its
+    outputs: (folder of the config, its path, the output folder, exit code, stdout, stderr)."""
+    tmp_path = tmp_path_factory.mktemp("optimize-cli")
+    cfg = _write(tmp_path, CLI_EXTRA)
     out = tmp_path / "out"
     rc, stdout, err = _run(["optimize", str(cfg), "--out", str(out), "-q"])
+    return tmp_path, cfg, out, rc, stdout, err
+
+
+def test_cli_outputs_load_in_plan_and_check(cli_run):
+    tmp_path, cfg, out, rc, stdout, err = cli_run
     assert rc == 0, err
     assert err == ""
     doc = json.loads((out / "design.json").read_text())
@@ -240,6 +253,126 @@ max = 120.0
                    'max = 120.0\n')
     rc, _, err = _run(["check", str(chk), "-q"])
     assert rc == 0, err
+
+
+def _gap_in_verdict(verdict: str, unit: str, what: str) -> float:
+    """The number of "it wins/loses by X UNIT of WHAT" in a break-even verdict."""
+    m = re.search(rf"it (?:wins|loses) by ([0-9][0-9,]*(?:\.[0-9]+)?(?:e[-+]?[0-9]+)?) {unit} of {what}\.$",
+                  verdict)
+    assert m, verdict
+    return float(m.group(1).replace(",", ""))
+
+
+def test_break_even_verdicts_give_the_gap_in_the_objectives_unit(cli_run):
+    """The energy objective is a mean battery power: the verdict's gap at the file's CVT
+    mass is the CVT robot's objective less direct drive's, in W, to three digits (not
+    joules rounded to a whole number); design.md ends each sentence with one full stop."""
+    tmp_path, cfg, out, rc, stdout, err = cli_run
+    assert rc == 0, err
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["objective"] == {"kind": "energy", "unit": "W"}
+    be = doc["break_even"]
+    assert be["cvt_mass_kg"] is not None, be
+    file_mass = D.load_config(cfg).params.cvt.mass_kg      # the start of the search
+    verdict = be["verdict"]
+    assert f"at {file_mass:g} kg per CVT it" in verdict
+    assert " J" not in verdict and " J" not in be["efficiency_verdict"]
+    # at the file's CVT mass the re-optimised CVT robot is the optimised one: its gap to
+    # direct drive is the difference of the two NLP objectives of design.json
+    gap = abs(doc["cvt"]["nlp_objective"] - doc["direct"]["nlp_objective"])
+    assert gap > 0.05
+    assert _gap_in_verdict(verdict, "W", "mean battery power") == pytest.approx(gap, rel=5e-3, abs=1e-3)
+    assert ("loses" in verdict.split("; at ")[1]) == (doc["cvt"]["nlp_objective"] > doc["direct"]["nlp_objective"])
+    _gap_in_verdict(be["efficiency_verdict"], "W", "mean battery power")
+    md = (out / "design.md").read_text()
+    assert ".." not in md and " J" not in md
+    mass_line = next(ln for ln in md.splitlines() if ln.startswith("Break-even CVT mass"))
+    assert mass_line.endswith(" W of mean battery power.")
+    assert f"{be['cvt_mass_kg']:.4g} kg per CVT." in mass_line
+    eff_line = next(ln for ln in md.splitlines() if ln.startswith("Break-even CVT efficiency"))
+    assert f"{be['cvt_efficiency']:.4g}." in eff_line and eff_line.endswith(" W of mean battery power.")
+
+
+@pytest.mark.parametrize("kind, gap, text", [
+    ("energy", 194.516 - 186.818, "it loses by 7.7 W of mean battery power."),
+    ("energy", -0.01234, "it wins by 0.0123 W of mean battery power."),
+    ("endurance", 0.3521, "it loses by 0.352 h of endurance on the mix."),
+    ("endurance", 1234.4, "it loses by 1,234 h of endurance on the mix."),
+])
+def test_break_even_verdict_units_per_objective(kind, gap, text):
+    from cvtplan.ocp.studies.break_even import BreakEven
+
+    be = BreakEven("CVT mass", "kg per CVT", 1.84075, (1.8, 1.9), 9, 3.8, gap, (0.0, 1e4),
+                   "The CVT breaks ... 8 J.")
+    v = D.break_even_verdict(be, kind, wins_below=True)
+    assert v == ("The CVT breaks even at CVT mass 1.84075 kg per CVT: it wins below and loses above; "
+                 f"at 3.8 kg per CVT {text}")
+
+
+def test_stdout_prints_both_break_even_values(cli_run):
+    tmp_path, cfg, out, rc, stdout, err = cli_run
+    assert rc == 0, err
+    be = json.loads((out / "design.json").read_text())["break_even"]
+    assert be["cvt_efficiency"] is not None and 0.01 < be["cvt_efficiency"] < 1.0, be
+    lines = stdout.splitlines()
+    assert f"  break-even CVT mass: {be['cvt_mass_kg']:.4g} kg per CVT" in lines
+    assert f"  break-even CVT efficiency (constant model): {be['cvt_efficiency']:.4g}" in lines
+    assert f"    {be['verdict']}" in lines and f"    {be['efficiency_verdict']}" in lines
+
+
+def test_design_md_gives_the_files_battery_count_and_design_speed(cli_run):
+    """The file's own designs have the parameter file's pack and design speed (no outer
+    loop variable here: the optimised designs keep them too)."""
+    tmp_path, cfg, out, rc, stdout, err = cli_run
+    assert rc == 0, err
+    params = D.load_config(cfg).params
+    rows = {}
+    for ln in (out / "design.md").read_text().splitlines():
+        cells = [c.strip() for c in ln.strip().strip("|").split("|")]
+        rows.setdefault(cells[0], cells[1:])
+    assert rows["battery count"] == [str(params.battery.count)] * 4
+    assert rows["design speed (m/s)"] == [f"{params.robot.design_speed_m_s:.4g}"] * 4
+
+
+def test_design_figure_names_the_robot_of_each_infeasible_region():
+    import matplotlib
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon, Rectangle
+
+    from cvtplan.ocp.optimize_command import design_figure
+
+    doc = {"objective": {"kind": "energy", "unit": "W"}}
+    xs = [10.0, 20.0, 30.0, 40.0, 50.0]
+    prof = {
+        "fixed_gear.ratio": {
+            "direct": {"values": xs, "objective": [None, 190.0, 188.0, 189.0, None],
+                       "optimum": 30.0, "optimum_objective": 188.0},
+            "cvt": {"values": xs, "objective": [200.0, 195.0, 194.0, None, None],
+                    "optimum": 30.0, "optimum_objective": 194.0}},
+        "cvt.ratio_max": {
+            "cvt": {"values": [1.5, 2.0, 2.5, 3.0], "objective": [None, 196.0, 195.0, 194.5],
+                    "optimum": 3.0, "optimum_objective": 194.5}},
+    }
+    fig = design_figure(doc, prof)
+    try:
+        ax_gear, ax_range = fig.axes[:2]
+        for ax, robots in ((ax_gear, {"direct drive", "CVT"}), (ax_range, {"CVT"})):
+            legend = ax.get_legend()
+            assert legend is not None
+            texts = [t.get_text() for t in legend.get_texts()]
+            shaded = [t for t in texts if "infeasible" in t]
+            assert sorted(shaded) == sorted(f"{r}: infeasible" for r in robots), texts
+            # each labelled region has its robot's colour (the colour of its curve)
+            line_color = {ln.get_label(): ln.get_color() for ln in ax.get_lines()
+                          if not ln.get_label().startswith("_")}
+            labelled = [p for p in ax.patches if (p.get_label() or "").endswith(": infeasible")]
+            assert len(labelled) == len(robots)
+            for patch in labelled:
+                assert isinstance(patch, (Polygon, Rectangle))
+                robot = patch.get_label().split(":")[0]
+                assert matplotlib.colors.same_color(patch.get_facecolor()[:3], line_color[robot])
+    finally:
+        plt.close(fig)
 
 
 def test_unmeetable_requirement_exits_2_naming_it(tmp_path):

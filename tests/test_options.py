@@ -7,11 +7,11 @@ import re
 
 import pytest
 
-from models.errors import InputError
-from ocp import collocation, options, plan_command, sensitivity_command
-from ocp.cli import main
-from ocp.plan import PlanOptions
-from ocp.solve import SolverOptions
+from cvtplan.models.errors import InputError
+from cvtplan.ocp import collocation, options, plan_command, sensitivity_command
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.plan import PlanOptions
+from cvtplan.ocp.solve import SolverOptions
 
 MISSION = "time_s,speed_m_s\n0,0\n5,0.5\n10,0.5\n15,0\n"
 
@@ -122,7 +122,7 @@ def test_plan_options_from_the_command_line_reach_the_planner(mission, monkeypat
 
 
 def _namespace(_main, argv):
-    from ocp.cli import build_parser
+    from cvtplan.ocp.cli import build_parser
     return build_parser(argv).parse_args(argv)
 
 

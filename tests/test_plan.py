@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from models.errors import InfeasibleError, InputError
-from models.params import CvtParams, MotorSection, paper_preset
-from ocp.dp import solve_dp
-from ocp.plan import PlanOptions, plan, rate_feasible
-from ocp.problem import MissionData
-from ocp.resimulate import resimulate_energy_J
-from ocp.solve import SolverFailure, SolverOptions
+from cvtplan.models.errors import InfeasibleError, InputError
+from cvtplan.models.params import CvtParams, MotorSection, paper_preset
+from cvtplan.ocp.dp import solve_dp
+from cvtplan.ocp.plan import PlanOptions, plan, rate_feasible
+from cvtplan.ocp.problem import MissionData
+from cvtplan.ocp.resimulate import resimulate_energy_J
+from cvtplan.ocp.solve import SolverFailure, SolverOptions
 
 
 def sine_mission(duration_s=300.0, period_s=100.0, mean=0.8, amp=0.7, dt=1.0, terrain="asphalt"):
@@ -156,7 +156,7 @@ def test_one_sample_mission_rejected():
 
 
 def test_regeneration_rejected_clearly():
-    from models.params import RobotParams
+    from cvtplan.models.params import RobotParams
     p = paper_preset().replace(robot=RobotParams(regenerative_braking=True))
     with pytest.raises(InputError, match="regenerative_braking"):
         plan(sine_mission(), p)
@@ -190,7 +190,7 @@ def test_rate_regularisation_moves_energy_less_than_0_01_percent(rate):
 
 
 def test_plan_profile_api_takes_arrays_and_validates():
-    from ocp.plan import plan_profile
+    from cvtplan.ocp.plan import plan_profile
     t = np.arange(0.0, 61.0)
     res = plan_profile(t, np.full(t.size, 0.5), terrain="grass")
     grid = res.on_collocation_grid()
@@ -213,9 +213,9 @@ def test_too_slow_for_a_current_limit_is_reported_as_such():
     assert "max_current_A 12 A" in msg and "slowest drivable" in msg and "drive at least that fast" in msg
     slowest = float(msg.split("slowest drivable ")[1].split(" m/s")[0])
     # independently: at the reported speed some ratio keeps the current within 12 A, just below it none
-    from models.design import resolve
-    from models.terrain import TERRAINS
-    from ocp.quasi_static import optimal_ratio
+    from cvtplan.models.design import resolve
+    from cvtplan.models.terrain import TERRAINS
+    from cvtplan.ocp.quasi_static import optimal_ratio
     cfg = resolve(p)["cvt"]
     _, ok = optimal_ratio(cfg, TERRAINS["asphalt"], np.array([slowest * 1.002, slowest * 0.99]))
     assert ok.tolist() == [True, False]
@@ -234,8 +234,8 @@ def test_in_motion_start_fixes_the_initial_ratio_and_bounds_the_gain():
     a deliberately large rotor, to make the effect visible)."""
     from scipy.optimize import minimize_scalar
 
-    from models import powertrain as PT
-    from models.terrain import TERRAINS
+    from cvtplan.models import powertrain as PT
+    from cvtplan.models.terrain import TERRAINS
     t = np.arange(0.0, 11.0)
     v = np.ones(t.size)
     res = plan(MissionData("cruise", t, v, ("asphalt",) * t.size, np.zeros(t.size)), params(inertia=1e-2))

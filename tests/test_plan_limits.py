@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from models import paper_preset, resolve
-from models.terrain import TERRAINS
-from ocp import evaluate as EV
-from ocp import quasi_static as QS
-from ocp import solve as SOLVE
-from ocp.cli import main
+from cvtplan.models import paper_preset, resolve
+from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp import evaluate as EV
+from cvtplan.ocp import quasi_static as QS
+from cvtplan.ocp import solve as SOLVE
+from cvtplan.ocp.cli import main
 
 V_MAX = 28.8   # the paper's motor voltage limit (Table III), V
 
@@ -54,7 +54,7 @@ def test_the_tolerance_is_ipopts_acceptable_constraint_violation(monkeypatch):
         raise Stop
 
     monkeypatch.setattr(SOLVE.ca, "nlpsol", fake_nlpsol)
-    from ocp.plan import PlanOptions, plan_profile
+    from cvtplan.ocp.plan import PlanOptions, plan_profile
     with pytest.raises(Stop):
         plan_profile([0.0, 10.0], [0.5, 0.5], options=PlanOptions(solver=SOLVE.SolverOptions(nlp_solver="ipopt")))
     assert seen["acceptable_constr_viol_tol"] == EV.LIMIT_REL_TOL
@@ -64,7 +64,7 @@ def test_the_tolerance_is_ipopts_acceptable_constraint_violation(monkeypatch):
 def test_the_interior_point_tolerance_is_within_the_limit_tolerance(monkeypatch):
     """The interior-point method stops with every scaled row within its tolerance (and
     IPOPT's 1e-8 bound relaxation): both below LIMIT_REL_TOL."""
-    from ocp import interior as IP
+    from cvtplan.ocp import interior as IP
     seen = {}
     real = IP.solve_interior
 
@@ -73,7 +73,7 @@ def test_the_interior_point_tolerance_is_within_the_limit_tolerance(monkeypatch)
         return real(tr, x0, tol=tol, **kw)
 
     monkeypatch.setattr(IP, "solve_interior", spy)
-    from ocp.plan import plan_profile
+    from cvtplan.ocp.plan import plan_profile
     res = plan_profile([0.0, 10.0], [0.5, 0.5])
     assert res.solver.nlp_solver == "interior"
     assert seen["tol"] + IP.BOUND_RELAX <= EV.LIMIT_REL_TOL
@@ -91,7 +91,7 @@ def ramp(tmp_path_factory):
         '[[requirement]]\nquantity = "battery_energy_Wh"\nrobot = "direct"\nmission = "ramp.csv"\nmax = 1e6\n'
         '[[requirement]]\nquantity = "endurance_h"\nrobot = "direct"\nmission = "ramp.csv"\nmin = 0.0\n'
         '[[requirement]]\nquantity = "peak_motor_current_A"\nrobot = "direct"\nmission = "ramp.csv"\nmax = 1e6\n')
-    from ocp.plan import plan_profile
+    from cvtplan.ocp.plan import plan_profile
     res = plan_profile([0.0, 10.0], [0.0, 3.0])
     return d, res
 

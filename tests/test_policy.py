@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from missions import load_mission
-from models import paper_preset
-from models import powertrain as PT
-from models.design import resolve
-from models.errors import InputError
-from ocp import quasi_static as QS
-from ocp.cli import main
-from ocp.policy import MAX_POINTS, MAX_POINTS_PER_AXIS, MIN_POINTS_PER_AXIS, Policy, parameter_hash
-from ocp.policy_eval import interpolation_check
+from cvtplan.missions import load_mission
+from cvtplan.models import paper_preset
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import resolve
+from cvtplan.models.errors import InputError
+from cvtplan.ocp import quasi_static as QS
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.policy import MAX_POINTS, MAX_POINTS_PER_AXIS, MIN_POINTS_PER_AXIS, Policy, parameter_hash
+from cvtplan.ocp.policy_eval import interpolation_check
 
 PARAMS = paper_preset()
 
@@ -301,7 +301,7 @@ def test_full_disk_on_the_last_file_leaves_the_previous_set_intact(tmp_path, mon
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     import builtins
 
-    import models.files as F  # every command's writer (OutputSet)
+    import cvtplan.models.files as F  # every command's writer (OutputSet)
     calls = {"n": 0}
     real_open = builtins.open
 
@@ -318,7 +318,7 @@ def test_full_disk_on_the_last_file_leaves_the_previous_set_intact(tmp_path, mon
 
 
 def test_interrupt_while_writing_exits_130_and_writes_nothing(tmp_path, monkeypatch):
-    import ocp.policy as P
+    import cvtplan.ocp.policy as P
 
     def interrupted(path, *a, **k):
         raise KeyboardInterrupt

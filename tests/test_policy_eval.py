@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from conftest import BOREALTC, SKIP_NO_BOREALTC, borealtc_logs  # one skip wording for absent test data
 
-from missions import load_mission
-from models import paper_preset
-from models.errors import InputError
-from ocp.cli import main
-from ocp.plan import PlanOptions, plan
-from ocp.policy import Policy
-from ocp.policy_eval import compare_with_plan, simulate
+from cvtplan.missions import load_mission
+from cvtplan.models import paper_preset
+from cvtplan.models.errors import InputError
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.policy import Policy
+from cvtplan.ocp.policy_eval import compare_with_plan, simulate
 
 PRESET = paper_preset()
 LIMITED = PRESET.replace(cvt=dataclasses.replace(PRESET.cvt, max_ratio_rate_per_s=0.05),
@@ -89,7 +89,7 @@ def test_simulation_is_causal():
     v2 = np.asarray(m.speed_m_s).copy()
     cut = int(np.searchsorted(t, 900.0))
     v2[cut + 1:] = np.minimum(v2[cut + 1:] * 0.5 + 0.3, 2.0)
-    from missions import Mission
+    from cvtplan.missions import Mission
     m2 = Mission(m.name, t, v2, list(m.terrain), np.asarray(m.grade_percent))
     a, b = simulate(pol, m, LIMITED), simulate(pol, m2, LIMITED)
     keep = a.knot_time_s <= t[cut] + 1e-9

@@ -8,10 +8,10 @@ import pytest
 from conftest import BOREALTC, needs_borealtc
 from test_mpc import PARAMS, _csv, stop_and_go
 
-from missions.importer import import_log
-from models.params import load
-from ocp.cli import main
-from ocp.studies.preview import preview_study
+from cvtplan.missions.importer import import_log
+from cvtplan.models.params import load
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.studies.preview import preview_study
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 

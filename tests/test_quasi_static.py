@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from models import paper_preset, resolve
-from models import powertrain as PT
-from models.terrain import TERRAINS
-from ocp import quasi_static as Q
+from cvtplan.models import paper_preset, resolve
+from cvtplan.models import powertrain as PT
+from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp import quasi_static as Q
 
 # The brute-force candidates: a dense geometric grid of the CVT range plus exactly 1.0.
 SCAN_RATIOS = np.unique(np.concatenate([np.geomspace(0.57, 2.0, 20001), [1.0]]))

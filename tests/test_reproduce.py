@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from ocp import quasi_static as Q
-from ocp.cli import main
-from ocp.studies import claims as RC
-from ocp.studies import reproduce as R
+from cvtplan.ocp import quasi_static as Q
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.studies import claims as RC
+from cvtplan.ocp.studies import reproduce as R
 
 REQUIRED_IDS = [
     "table3.no_load_speed_rad_s", "table3.no_load_current_A", "table3.armature_resistance_ohm",
@@ -80,9 +80,9 @@ def table3_root():
     (each checked against hand values in test_models_sizing.py)."""
     from scipy.optimize import brentq, minimize_scalar
 
-    from models import sizing as S
-    from models.params import paper_preset
-    from models.terrain import terrain_by_name
+    from cvtplan.models import sizing as S
+    from cvtplan.models.params import paper_preset
+    from cvtplan.models.terrain import terrain_by_name
 
     p = paper_preset()
     ter, n, vmax = terrain_by_name(p.robot.design_terrain), p.robot.motor_count, p.motor.max_voltage_V
@@ -162,9 +162,9 @@ def test_fig2_crossover_near_half_a_metre_per_second(claims):
     """The crossover by Brent's method on the hand-written efficiencies of both robots."""
     from scipy.optimize import brentq
 
-    from models.design import resolve
-    from models.params import paper_preset
-    from models.terrain import terrain_by_name
+    from cvtplan.models.design import resolve
+    from cvtplan.models.params import paper_preset
+    from cvtplan.models.terrain import terrain_by_name
 
     robots, ter = resolve(paper_preset()), terrain_by_name("asphalt")
 
@@ -268,7 +268,7 @@ def test_figures_non_trivial(out, name):
 def test_claim_registry_is_extensible():
     specs = list(RC.CLAIMS)
     spec = RC.ClaimSpec("test.answer", 42.0, "1", 0.01, "relative", lambda st: (42.2, "a test claim"))
-    from models.params import paper_preset
+    from cvtplan.models.params import paper_preset
 
     (c,) = RC.run_claims(R.Study(paper_preset()), [spec])  # lazy: the study computes nothing here
     assert (c.id, c.computed, c.status, c.tolerance_kind) == ("test.answer", 42.2, "pass", "relative")
@@ -312,7 +312,7 @@ def _lowest_voltage_V(cfg, terrain, v):
     ln GR on each side of the kink at 1, and the ends), from models.powertrain directly."""
     from scipy.optimize import minimize_scalar
 
-    from models import powertrain as PT
+    from cvtplan.models import powertrain as PT
 
     def volt(log_r):
         return float(PT.operating_point(cfg, terrain, v, math.exp(log_r))["motor_voltage_V"])
@@ -332,10 +332,10 @@ def test_top_speed_agrees_with_an_independent_root(name):
     equals V_max: Brent's method on that, independent of ocp.quasi_static."""
     from scipy.optimize import brentq
 
-    from models.design import resolve
-    from models.params import paper_preset
-    from models.terrain import terrain_by_name
-    from ocp import quasi_static as Q
+    from cvtplan.models.design import resolve
+    from cvtplan.models.params import paper_preset
+    from cvtplan.models.terrain import terrain_by_name
+    from cvtplan.ocp import quasi_static as Q
 
     cfg = resolve(paper_preset())[name]
     t = terrain_by_name("asphalt")
@@ -349,10 +349,10 @@ def test_top_speed_with_a_current_limit_at_crawl_speeds():
     above what a faster speed needs: the robot cannot crawl, yet has a top speed."""
     import dataclasses
 
-    from models.design import resolve
-    from models.params import paper_preset
-    from models.terrain import terrain_by_name
-    from ocp import quasi_static as Q
+    from cvtplan.models.design import resolve
+    from cvtplan.models.params import paper_preset
+    from cvtplan.models.terrain import terrain_by_name
+    from cvtplan.ocp import quasi_static as Q
 
     p = paper_preset()
     base = resolve(p)["direct"]

@@ -15,13 +15,13 @@ from scipy.integrate import quad
 from scipy.optimize import brentq, minimize_scalar
 from test_reproduce import REQUIRED_IDS  # noqa: E402  (the INTERFACE.md claim ids, listed once)
 
-from models.design import resolve
-from models.errors import InputError
-from models.params import paper_preset
-from models.terrain import terrain_by_name
-from ocp.studies import claims as RC
-from ocp.studies import effective as E
-from ocp.studies import reproduce as R
+from cvtplan.models.design import resolve
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import paper_preset
+from cvtplan.models.terrain import terrain_by_name
+from cvtplan.ocp.studies import claims as RC
+from cvtplan.ocp.studies import effective as E
+from cvtplan.ocp.studies import reproduce as R
 
 EXTRA_IDS = ["sec5.effective_efficiency_gain_percent", "fig7.crossover_speed_m_s"]
 
@@ -168,8 +168,7 @@ def test_effective_efficiency_two_bins_by_hand(configs, asphalt, name):
 
 
 def test_effective_efficiency_zero_for_standstill(configs, asphalt):
-    import missions
-
+    from cvtplan import missions
     h = missions.SpeedHistogram((0.0, 1.0), (0.0,), standstill_percent=100.0)
     assert E.from_percent_histogram(configs["cvt"], asphalt, h).effective_efficiency == 0.0
     # a bin of speeds below the standstill threshold: the motors are off, no motion
@@ -203,8 +202,7 @@ def test_effective_efficiency_bad_input(configs, asphalt, edges, shares, stand, 
 
 def test_section5_direct_by_hand_over_the_assumed_histogram(claims, configs):
     """The direct-drive claim recomputed with quad over every bin of the stated histogram."""
-    import missions
-
+    from cvtplan import missions
     h = missions.EOD_PAPER_HISTOGRAM
     robot = robot_of(configs["direct"])
     e = h.bin_edges_m_s
@@ -213,8 +211,7 @@ def test_section5_direct_by_hand_over_the_assumed_histogram(claims, configs):
 
 
 def test_section5_assumption_states_the_histogram(claims):
-    import missions
-
+    from cvtplan import missions
     h = missions.EOD_PAPER_HISTOGRAM
     for cid in ("sec5.effective_efficiency_direct", "sec5.effective_efficiency_cvt"):
         text = claims[cid]["assumption"]
@@ -317,8 +314,7 @@ def test_fig7_crossover_by_hand(doc, claims):
 
 
 def test_fig8_histogram_in_the_json(doc):
-    import missions
-
+    from cvtplan import missions
     h = doc["speed_histogram"]
     ref = missions.EOD_PAPER_HISTOGRAM
     assert h["bin_edges_m_s"] == list(ref.bin_edges_m_s)

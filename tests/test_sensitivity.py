@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from models.params import CvtParams, paper_preset
-from ocp.cli import main
-from ocp.plan import plan_profile
-from ocp.studies.sensitivity import _pinned, sensitivities
+from cvtplan.models.params import CvtParams, paper_preset
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.plan import plan_profile
+from cvtplan.ocp.studies.sensitivity import _pinned, sensitivities
 
 T = np.arange(0.0, 121.0)
 V = np.clip(0.8 + 0.7 * np.sin(2 * np.pi * T / 60), 0.0, None)
@@ -74,7 +74,7 @@ def test_cli_sensitivity_json(tmp_path):
     # every parameter of the schema is listed; those that cannot be differentiated are null
     from dataclasses import fields
 
-    from models.params import SECTIONS
+    from cvtplan.models.params import SECTIONS
     names = {f"{sec}.{f.name}" for sec, cls in SECTIONS.items() for f in fields(cls)}
     assert set(data["sensitivities"]) == names
     assert data["sensitivities"]["robot.design_terrain"] is None

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from conftest import BOREALTC, SKIP_NO_BOREALTC  # one skip wording for absent test data
 
-from models.params import CvtParams, MotorSection, paper_preset
-from ocp import transcription as T
-from ocp.plan import PlanOptions, plan
-from ocp.problem import MissionData
-from ocp.solve import SolverOptions
+from cvtplan.models.params import CvtParams, MotorSection, paper_preset
+from cvtplan.ocp import transcription as T
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.problem import MissionData
+from cvtplan.ocp.solve import SolverOptions
 
 
 def _mission(seconds=180.0):
@@ -23,8 +23,8 @@ def _mission(seconds=180.0):
 
 def test_a_sweep_of_20_cases_of_one_mission_builds_its_nlp_once(tmp_path):
     """Rate and current limits are bounds, not graph numbers: one NLP for all 20 cases."""
-    from missions import Mission, save_csv
-    from ocp.studies.sweep import load_sweep, run_sweep
+    from cvtplan.missions import Mission, save_csv
+    from cvtplan.ocp.studies.sweep import load_sweep, run_sweep
     md = _mission(120.0)
     save_csv(Mission("wave", md.time_s, md.speed_m_s, list(md.terrain), md.grade_percent), tmp_path / "m.csv")
     T.clear_cache()
@@ -46,16 +46,16 @@ BOREAL = BOREALTC
 
 
 def _builtin(name):
-    from missions import load_mission
+    from cvtplan.missions import load_mission
     return load_mission(name)
 
 
 def _boreal(name, tmp_path):
-    from ocp.cli import main
+    from cvtplan.ocp.cli import main
     out = tmp_path / "m.csv"
     assert main(["mission", "import", str(BOREAL / name), "--time-col", "time", "--speed-cols", "velL,velR",
                  "--terrain", "asphalt", "--out", str(out)]) == 0
-    from missions import load_mission
+    from cvtplan.missions import load_mission
     return load_mission(out)
 
 

@@ -6,17 +6,18 @@ import json
 import os
 import re
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-import ocp.plan
-from models.errors import InputError
-from models.params import paper_preset
-from ocp.cli import main
-from ocp.studies import sweep as S
+from cvtplan import ocp
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import paper_preset
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.studies import sweep as S
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -96,9 +97,9 @@ def steady_state_energy_J(params, kind: str) -> float:
     the fixed gear for direct drive) through Peukert's rate form, E = T P_R (P / P_R)^n,
     P_R = count V C / R.  At constant speed, starting in motion and with no rate limit, the
     optimal schedule holds the steady-state optimum, so no collocation is involved here."""
-    from models.design import resolve
-    from models.terrain import TERRAINS
-    from ocp.quasi_static import steady_state
+    from cvtplan.models.design import resolve
+    from cvtplan.models.terrain import TERRAINS
+    from cvtplan.ocp.quasi_static import steady_state
 
     cfg = resolve(params)[kind]
     p_w = float(steady_state(cfg, TERRAINS["asphalt"], np.array([CONSTANT_SPEED_M_S]))["battery_power_W"][0])
@@ -252,6 +253,20 @@ def test_two_workers_give_the_same_results(serial, tmp_path):
     pids = {r["pid"] for r in par.records}
     assert os.getpid() not in pids and 1 <= len(pids) <= 2  # spawned worker processes did the work
     assert (tmp_path / "par" / "summary.csv").read_text().splitlines()[1:] != []
+
+
+def test_a_plain_script_runs_a_parallel_sweep_without_a_main_guard(tmp_path):
+    """The README's ``cvtplan.run_sweep("sweep.toml", "out", workers=2)`` as the whole of a
+    script: the spawned workers must not run the script (and so the sweep) again."""
+    cfg = make_project(tmp_path / "proj", CONFIG.replace("[2.0, 3.8]", "[3.8]"))
+    script = tmp_path / "run.py"
+    script.write_text("import cvtplan\n"
+                      f"res = cvtplan.run_sweep({str(cfg)!r}, {str(tmp_path / 'out')!r}, workers=2)\n"
+                      "print('ROWS', len(res.rows()))\n")
+    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.split()[-1] == "2" and "ROWS" in r.stdout
+    assert len(lines_of(tmp_path / "out" / "results.jsonl")) == 2
 
 
 @pytest.mark.slow

@@ -15,13 +15,12 @@ import numpy as np
 import pytest
 from test_sweep import CONFIG, energies, lines_of, make_project
 
-import ocp.interior
-import ocp.solve
-from models.errors import InputError
-from ocp import sweep_command
-from ocp.cli import main
-from ocp.studies import sweep as S
-from ocp.studies import sweep_config
+from cvtplan import ocp
+from cvtplan.models.errors import InputError
+from cvtplan.ocp import sweep_command
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.studies import sweep as S
+from cvtplan.ocp.studies import sweep_config
 
 OUTPUT_SET = ("summary.csv", "sweep.json", "saving.png")
 
@@ -339,7 +338,7 @@ def test_a_grid_at_the_cap_is_checked_without_expanding_it(tmp_path, monkeypatch
 
 def test_fast_case_ids_equal_the_canonical_hash(tmp_path):
     """The ids of lazily built cases (assembled from cached section fragments) are the SHA-256 of
-    the whole canonical JSON, as :func:`ocp.studies.sweep.case_id` computes it from the full set."""
+    the whole canonical JSON, as :func:`cvtplan.ocp.studies.sweep.case_id` computes it from the full set."""
     make_project(tmp_path)
     cfg = {"out": "o", "missions": ["m.csv", "constant-0.16"],
            "params": {"motor": {"max_current_A": "inf"}},

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
-from ocp.studies import sweep as S
+from cvtplan.ocp.studies import sweep as S
 
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")]
@@ -96,9 +97,9 @@ def whole_lines(path: Path) -> int:
 
 
 def start(cfg: Path, *args) -> subprocess.Popen:
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    return subprocess.Popen([sys.executable, "-m", "ocp.cli", "sweep", str(cfg), "--quiet", *args],
-                            cwd=REPO, env=env, start_new_session=True,
+    env = dict(os.environ)
+    return subprocess.Popen([sys.executable, "-m", "cvtplan.ocp.cli", "sweep", str(cfg), "--quiet", *args],
+                            cwd=OUTSIDE_CWD, env=env, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 

@@ -11,9 +11,10 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
-from models.errors import InputError
-from ocp.cli import _one_line, main
+from cvtplan.models.errors import InputError
+from cvtplan.ocp.cli import _one_line, main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,7 +53,7 @@ CASES = {
 
 RUNNER = textwrap.dedent("""
     import contextlib, io, json, os, sys
-    from ocp.cli import main
+    from cvtplan.ocp.cli import main
     root, files, cases = sys.argv[1], json.loads(sys.argv[2]), json.loads(sys.argv[3])
     results = {}
     for name, argv in cases.items():
@@ -73,8 +74,8 @@ RUNNER = textwrap.dedent("""
 def results(tmp_path_factory):
     folder = tmp_path_factory.mktemp("rejected")
     proc = subprocess.run([sys.executable, "-c", RUNNER, str(folder), json.dumps(FILES), json.dumps(CASES)],
-                          capture_output=True, text=True, cwd=ROOT, timeout=600,
-                          env={"PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT)})
+                          capture_output=True, text=True, cwd=OUTSIDE_CWD, timeout=600,
+                          env={"PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg"})
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == "", "nothing on stderr outside the commands: " + proc.stderr
     return json.loads(proc.stdout)
@@ -96,7 +97,7 @@ def test_one_line_joins_a_multi_line_message():
 
 
 def test_a_multi_line_error_is_printed_on_one_line(monkeypatch, capsys):
-    from ocp import core_commands
+    from cvtplan.ocp import core_commands
 
     def boom(args):
         raise InputError("a library said:\nline two")

@@ -8,11 +8,11 @@ import os
 
 import pytest
 
-from models.errors import InputError
-from models.files import OutputSet, write_text_atomic
-from ocp import _io
-from ocp.cli import main
-from ocp.core_commands import _output_path
+from cvtplan.models.errors import InputError
+from cvtplan.models.files import OutputSet, write_text_atomic
+from cvtplan.ocp import _io
+from cvtplan.ocp.cli import main
+from cvtplan.ocp.core_commands import _output_path
 
 
 def run(argv, capsys):

@@ -9,12 +9,12 @@ import math
 
 import pytest
 
-from models import ConvergenceError, InfeasibleError, InputError, load, paper_preset, resolve
-from models import params as P
-from models import sizing as S
-from models.params import CvtParams, MotorSection, from_dict, table3_preset
-from ocp._io import to_json_text
-from ocp.cli import main
+from cvtplan.models import ConvergenceError, InfeasibleError, InputError, load, paper_preset, resolve
+from cvtplan.models import params as P
+from cvtplan.models import sizing as S
+from cvtplan.models.params import CvtParams, MotorSection, from_dict, table3_preset
+from cvtplan.ocp._io import to_json_text
+from cvtplan.ocp.cli import main
 
 
 def write(tmp_path, text, name="params.toml"):

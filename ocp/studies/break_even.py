@@ -27,11 +27,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from models.errors import InfeasibleError
-from models.params import Parameters
+from cvtplan.models.errors import InfeasibleError
+from cvtplan.models.params import Parameters
 
 if TYPE_CHECKING:
-    from missions import Mission
+    from cvtplan.missions import Mission
 
     from ..plan import PlanOptions
     from ..result import PlanResult

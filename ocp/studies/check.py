@@ -41,7 +41,7 @@ silently ignored.
 
 Quantities
 ----------
-Quasi-static (steady driving, :mod:`ocp.quasi_static`; keys ``robot``, ``terrain``,
+Quasi-static (steady driving, :mod:`cvtplan.ocp.quasi_static`; keys ``robot``, ``terrain``,
 ``grade_percent``, and ``speed_m_s`` for the ``_at`` ones):
 
 - ``top_speed_m_s``: the highest steady speed within the voltage and current limits.
@@ -52,23 +52,23 @@ Quasi-static (steady driving, :mod:`ocp.quasi_static`; keys ``robot``, ``terrain
 - ``max_grade_percent_at``: the steepest steady grade drivable at ``speed_m_s`` (no
   ``grade_percent`` key).  Feasibility falls monotonically with the climbing force, so
   the edge is found by bisection on the slope angle within the mission grade cap
-  (+-100 %, 45 degrees, :data:`missions.mission.MAX_ABS_GRADE_PERCENT`); a value of 100
+  (+-100 %, 45 degrees, :data:`cvtplan.missions.mission.MAX_ABS_GRADE_PERCENT`); a value of 100
   (with a note) means "at least as steep as any mission may be".
 
 ``grade_percent`` keys obey the same cap as mission files (within +-100 %).
 
 Mission-level (key ``mission``, required; ``robot`` except for ``saving_percent``).  Each
-distinct mission is planned once (:func:`ocp.plan.plan`; one plan gives both robots, and a
+distinct mission is planned once (:func:`cvtplan.ocp.plan.plan`; one plan gives both robots, and a
 config has one parameter set) and the plan serves every requirement on it; likewise each
 distinct quasi-static question (quantity, robot, terrain, grade, speed) is computed once:
 
 - ``battery_energy_Wh``: the Peukert-weighted battery energy of the mission.
 - ``saving_percent``: the CVT's saving against direct drive (no ``robot``).
 - ``endurance_h``: how long the robot runs the mission repeated on a full pack
-  (:meth:`ocp.result.PlanResult.endurance`).
+  (:meth:`cvtplan.ocp.result.PlanResult.endurance`).
 - ``peak_motor_voltage_V``, ``peak_motor_current_A``: the largest value over the
   collocation points.  A plan that rides a motor limit may compute a peak a hair above
-  it; a peak within the planner's tolerance (:data:`ocp.evaluate.LIMIT_REL_TOL`, 1e-6
+  it; a peak within the planner's tolerance (:data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`, 1e-6
   relative, the same test that makes the plan feasible) is reported as the limit itself,
   with a note giving the computed value, so ``max = 28.8`` on a 28.8 V motor passes
   exactly when the plan is feasible.
@@ -104,12 +104,12 @@ from pathlib import Path
 
 import numpy as np
 
-from missions.mission import GRADE_ALLOWED, MAX_ABS_GRADE_PERCENT, MAX_SPEED_M_S, SPEED_ALLOWED
-from models import params as P
-from models.design import Configuration, resolve
-from models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
-from models.params import read_toml
-from models.terrain import Terrain, terrain_by_name
+from cvtplan.missions.mission import GRADE_ALLOWED, MAX_ABS_GRADE_PERCENT, MAX_SPEED_M_S, SPEED_ALLOWED
+from cvtplan.models import params as P
+from cvtplan.models.design import Configuration, resolve
+from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
+from cvtplan.models.params import read_toml
+from cvtplan.models.terrain import Terrain, terrain_by_name
 
 from .. import quasi_static as QS
 from ..collocation import collocation_scheme
@@ -122,14 +122,14 @@ ROBOTS = ("cvt", "direct")
 #: Requirement keys every quantity accepts.
 COMMON_KEYS = ("name", "quantity", "min", "max")
 TOP_KEYS = ("params", "parameters", "planner", "requirement")
-#: The [planner] keys (:data:`ocp.options.KEYS`).
+#: The [planner] keys (:data:`cvtplan.ocp.options.KEYS`).
 PLANNER_KEYS = KEYS
 #: ``cvtplan plan`` options named in the planner's hints, and the [planner] keys that do the same here.
 PLAN_OPTION_KEYS = {flag: f"[planner] {key}" for key, flag in CLI_FLAGS.items()}
 #: The steepest slope angle :func:`max_grade_percent` searches (degrees either way): the
 #: mission grade cap, +-100 %.
 MAX_GRADE_ANGLE_DEG = math.degrees(math.atan(MAX_ABS_GRADE_PERCENT / 100.0))
-#: The highest speed a top-speed search looks at (:data:`ocp.quasi_static.TOP_SPEED_CAP_M_S`).
+#: The highest speed a top-speed search looks at (:data:`cvtplan.ocp.quasi_static.TOP_SPEED_CAP_M_S`).
 TOP_SPEED_CAP_M_S = QS.TOP_SPEED_CAP_M_S
 
 
@@ -247,7 +247,7 @@ def _parameters(path: Path, data: dict) -> P.Parameters:
 
 
 def _planner(path: Path, data) -> PlanOptions:
-    """The [planner] table (:func:`ocp.options.plan_options`; absent: the defaults)."""
+    """The [planner] table (:func:`cvtplan.ocp.options.plan_options`; absent: the defaults)."""
     return plan_options(data, f"{path}: ", "planner")
 
 
@@ -259,8 +259,8 @@ def in_check_terms(message: str) -> str:
 
 def _mission(path: Path, where: str, value, cache: dict):
     """The key of a built-in mission or a file relative to the config; loads it into ``cache``."""
-    from missions import builtin_names, load_mission
-    from missions.catalog import MISSION_SUFFIXES
+    from cvtplan.missions import builtin_names, load_mission
+    from cvtplan.missions.catalog import MISSION_SUFFIXES
 
     if not isinstance(value, str) or not value.strip():
         raise InputError(f"{where} = {value!r}: must be a built-in mission name or a .csv/.toml path")
@@ -373,7 +373,7 @@ def load_config(path: str | os.PathLike) -> CheckConfig:
 def max_grade_percent(cfg: Configuration, terrain: Terrain, speed_m_s: float) -> float | None:
     """The steepest steady grade (percent) drivable at ``speed_m_s``; None if none is.
 
-    Bisection (:func:`ocp.quasi_static.last_true`) on the slope angle: a steeper slope
+    Bisection (:func:`cvtplan.ocp.quasi_static.last_true`) on the slope angle: a steeper slope
     only adds climbing force, so feasibility is monotone in the angle.
     """
     edge = math.radians(MAX_GRADE_ANGLE_DEG)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models.errors import InfeasibleError
+from cvtplan.models.errors import InfeasibleError
 
 from . import effective as EF
 from .reproduce import (

@@ -33,14 +33,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from models.design import Configuration
-from models.errors import InputError
-from models.terrain import Terrain
+from cvtplan.models.design import Configuration
+from cvtplan.models.errors import InputError
+from cvtplan.models.terrain import Terrain
 
 from .. import quasi_static as Q
 
 if TYPE_CHECKING:
-    from missions.synth import SpeedHistogram
+    from cvtplan.missions.synth import SpeedHistogram
 
 #: Midpoint-rule sub-intervals per bin for the bin average.
 POINTS_PER_BIN = 400

@@ -5,7 +5,7 @@ Formulation (simultaneous co-design)
 The smooth design variables (``fixed_gear.ratio``, ``cvt.ratio_min``, ``cvt.ratio_max``)
 are decision variables of ONE direct-collocation NLP spanning every mission of the mix, as
 a static parameter of dymos or rockit: the interval function of the planner (the physics
-of :meth:`ocp.problem.RatioProblem.physics`, eqs. 1-16) is built with the fixed gear ratio
+of :meth:`cvtplan.ocp.problem.RatioProblem.physics`, eqs. 1-16) is built with the fixed gear ratio
 and the robot mass as symbolic inputs and mapped over each mission's intervals.  The mass
 depends on the gear through the gearbox mass: it is an NLP variable m with the sizing
 fixed point of eqs. (17), (24)-(26) as an equality constraint,
@@ -26,7 +26,7 @@ Requirements are constraints of the same NLP:
   * ``endurance_h`` (min) and ``battery_energy_Wh`` (max) on a mission of the mix: a
     bound on that mission's energy.
 Mission feasibility is the planner's own path constraints.  Every other requirement is
-judged after the solve by :func:`ocp.studies.check.run_check` on the written parameter file.
+judged after the solve by :func:`cvtplan.ocp.studies.check.run_check` on the written parameter file.
 The requirement values are NLP parameters, so IPOPT's ``lam_p`` is the objective's
 sensitivity to each: the multiplier reported (what one unit of relaxation buys).
 
@@ -56,15 +56,15 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from models import motor as M
-from models import params as P
-from models import powertrain as PT
-from models import sizing as SZ
-from models import terrain as TER
-from models import transmission as TR
-from models.design import resolve
-from models.errors import InfeasibleError, InputError, reject_unknown_keys, suggest
-from models.params import read_toml
+from cvtplan.models import motor as M
+from cvtplan.models import params as P
+from cvtplan.models import powertrain as PT
+from cvtplan.models import sizing as SZ
+from cvtplan.models import terrain as TER
+from cvtplan.models import transmission as TR
+from cvtplan.models.design import resolve
+from cvtplan.models.errors import InfeasibleError, InputError, reject_unknown_keys, suggest
+from cvtplan.models.params import read_toml
 
 from ..collocation import Layout, RowLayout, collocation_scheme
 from ..plan import PlanOptions
@@ -73,7 +73,7 @@ from ..transcription import _scatter
 from . import check as CK
 
 if TYPE_CHECKING:
-    from models._backend import Value
+    from cvtplan.models._backend import Value
 
 #: A progress callback: takes one message (stderr lines of the command).
 Progress = Callable[[str], None]
@@ -259,7 +259,7 @@ def mass_residual(params: P.Parameters, robot: str, mass: Value, gear: Value, ba
     """Eq. (26) with (17), (24)-(25) at fixed motor: the fixed point m - m(m, GR_F) (any backend).
 
     On the CVT robot the CVTs are added mass (``sizing.cvt_motor = "resized"`` carries them
-    inside the fixed point, ``"shared"`` on top of direct drive's), as :func:`models.design.resolve`.
+    inside the fixed point, ``"shared"`` on top of direct drive's), as :func:`cvtplan.models.design.resolve`.
     """
     r, s = params.robot, params.sizing
     ter = TER.terrain_by_name(r.design_terrain)
@@ -506,7 +506,7 @@ class CoDesign:
     def _derivative_functions(self, x, p, f, f_rest, g, g_rest, block_maps) -> dict:
         """grad_f, jac_g and hess_lag for IPOPT: the intervals' derivative blocks (built once
         on one interval, mapped over each mission's intervals and scattered by constant index
-        maps, as :func:`ocp.transcription.build_nlp`) plus CasADi's derivatives of the few
+        maps, as :func:`cvtplan.ocp.transcription.build_nlp`) plus CasADi's derivatives of the few
         other rows (mass fixed point, ratio range, requirements)."""
         b = self._blocks
         nx, ng = int(x.numel()), int(g.numel())
@@ -931,11 +931,39 @@ def _robot_gap(cfgd: DesignConfig, direct_objective: float, label: str, progress
     return gap
 
 
+#: What the gap between the two robots' objectives is, per objective (for the verdicts).
+GAP_WHAT = {"energy": "mean battery power", "endurance": "endurance on the mix", "mass": "mass"}
+
+
+def _amount(x: float) -> str:
+    """A gap for a sentence: three significant digits (7.7, 0.0123, 123), whole from 1000 (1,234)."""
+    return f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.3g}"
+
+
+def break_even_verdict(be, kind: str, wins_below: bool) -> str:
+    """One sentence for a break-even of the co-design, the gap at the file's value given in
+    the objective's own unit (W of mean battery power for ``energy``, h of endurance for
+    ``endurance``): :func:`cvtplan.ocp.studies.break_even.find_break_even`'s own verdict
+    counts the gap in joules, which is the unit of ``plan``'s gap, not of this one."""
+    unit_s = f" {be.unit}" if be.unit else ""
+    g0 = be.gap_at_start
+    side0 = "ties" if g0 == 0 else "wins" if g0 < 0 else "loses"
+    at = (f"; at {be.start:.6g}{unit_s} it {side0}"
+          + (f" by {_amount(abs(g0))} {UNITS[kind]} of {GAP_WHAT[kind]}" if math.isfinite(g0) and g0 != 0 else ""))
+    if be.value is None:
+        if not math.isfinite(g0) or g0 == 0:
+            return be.verdict
+        return be.verdict.rstrip(".") + at + "."
+    below, above = ("wins", "loses") if wins_below else ("loses", "wins")
+    return (f"The CVT breaks even at {be.what} {be.value:.6g}{unit_s}: it {below} below and {above} above"
+            + (" (there the losing robot can no longer drive the missions)" if be.edge else "") + at + ".")
+
+
 def break_even_mass(cfgd: DesignConfig, direct_objective: float,
                     progress: Progress = _quiet) -> tuple[float | None, str | None, str | None]:
     """The CVT mass (kg per CVT) at which the optimised CVT robot's objective equals the
     optimised direct drive's (the CVT robot re-optimised at each trial mass;
-    :func:`ocp.studies.break_even.find_break_even`).  Returns (mass or None, reason or None, verdict)."""
+    :func:`cvtplan.ocp.studies.break_even.find_break_even`).  Returns (mass or None, reason or None, verdict)."""
     from .break_even import MASS_RANGE_KG, find_break_even
 
     if cfgd.objective == "mass":
@@ -947,7 +975,7 @@ def break_even_mass(cfgd: DesignConfig, direct_objective: float,
                          MASS_RANGE_KG[0], min(MASS_RANGE_KG[1], P.RANGES["cvt.mass_kg"].high), start=x0,
                          increasing=True, rtol=1e-6, what="CVT mass", unit="kg per CVT",
                          first_step=max(0.5 * x0, 1.0))
-    return be.value, be.reason, be.verdict
+    return be.value, be.reason, break_even_verdict(be, cfgd.objective, wins_below=True)
 
 
 def break_even_efficiency(cfgd: DesignConfig, direct_objective: float,
@@ -965,7 +993,7 @@ def break_even_efficiency(cfgd: DesignConfig, direct_objective: float,
         lambda e: gap(base.with_values({"cvt.efficiency_model": "constant", "cvt.efficiency": float(e)}), e),
         *EFFICIENCY_RANGE, start=base.cvt.efficiency, increasing=False, rtol=1e-6,
         what="constant CVT efficiency", unit="", first_step=0.05)
-    return be.value, be.reason, be.verdict
+    return be.value, be.reason, break_even_verdict(be, cfgd.objective, wins_below=False)
 
 
 @dataclass
@@ -1014,6 +1042,8 @@ def paper_design(cfgd: DesignConfig) -> dict:
         out[robot] = {**out.get(robot, {}), "objective": obj, "mean_power_W": power, "endurance_h": endu,
                       "mass_kg": cfg.mass_kg, "fixed_gear_ratio": cfg.fixed_gear_ratio,
                       "ratio_range": list(cfg.ratio_bounds) if robot == "cvt" else None,
+                      "battery_count": cfgd.params.battery.count,
+                      "design_speed_m_s": cfgd.params.robot.design_speed_m_s,
                       "missions": ms}
     return out
 

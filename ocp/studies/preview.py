@@ -1,9 +1,9 @@
 """Value of preview: battery energy against the controller's horizon (docs/mpc.md).
 
-For each mission, on the controller's grid (:func:`ocp.mpc.controller_mission`): the
-receding horizon (:class:`ocp.mpc.RecedingHorizon`) at each horizon, and the planner's
+For each mission, on the controller's grid (:func:`cvtplan.ocp.mpc.controller_mission`): the
+receding horizon (:class:`cvtplan.ocp.mpc.RecedingHorizon`) at each horizon, and the planner's
 full-mission optimum (a horizon of the whole mission) as the yardstick.  Horizon 0 is
-the causal policy (no preview, :mod:`ocp.policy`) when that module is available.  Each
+the causal policy (no preview, :mod:`cvtplan.ocp.policy`) when that module is available.  Each
 row gives the energy, its excess over the optimum and the share of the optimal saving
 against direct drive that it keeps.
 """
@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from models.params import Parameters
+from cvtplan.models.params import Parameters
 
 from ..mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
 from ..solve import SolverFailure
@@ -65,8 +65,8 @@ class PreviewRow:
 
 
 def _policy_row(md, params, ref, cache: dict) -> PreviewRow | None:
-    """Horizon 0: the causal policy (:mod:`ocp.policy`, its table built once per study)
-    simulated on the same grid, acting at every grid knot (:func:`ocp.policy_eval.simulate`);
+    """Horizon 0: the causal policy (:mod:`cvtplan.ocp.policy`, its table built once per study)
+    simulated on the same grid, acting at every grid knot (:func:`cvtplan.ocp.policy_eval.simulate`);
     None where that module is not installed."""
     try:
         from ..policy import Policy

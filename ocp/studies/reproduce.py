@@ -6,8 +6,8 @@ on demand, everything the claims and the figures read: top speeds, the curves on
 speed grid, the Fig. 2 crossover, the Fig. 4 ratio bands, the effective efficiencies, the
 constant-mass discharge and (as a second study, ``Study.added_mass``) the re-sized CVT robot.
 
-The claims that read a study, with their tolerances, are :mod:`ocp.studies.claims`; the
-figures, the JSON document and the markdown report are :mod:`ocp.studies.reproduction_report`.
+The claims that read a study, with their tolerances, are :mod:`cvtplan.ocp.studies.claims`; the
+figures, the JSON document and the markdown report are :mod:`cvtplan.ocp.studies.reproduction_report`.
 
 Which terrain: the paper does not say which terrain Figs. 2-7 are drawn on; we evaluate
 them on the design terrain (``robot.design_terrain``, asphalt in the ``paper`` preset),
@@ -31,18 +31,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import brentq
 
-from models import battery as BAT
-from models.design import Configuration, resolve
-from models.errors import ConvergenceError, InfeasibleError, InputError
-from models.params import EFFICIENCY_POINTS, POWER_BASES, BatteryParams, Parameters
-from models.terrain import TERRAINS, Terrain, terrain_by_name
+from cvtplan.models import battery as BAT
+from cvtplan.models.design import Configuration, resolve
+from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
+from cvtplan.models.params import EFFICIENCY_POINTS, POWER_BASES, BatteryParams, Parameters
+from cvtplan.models.terrain import TERRAINS, Terrain, terrain_by_name
 
 from .. import quasi_static as Q
 from . import effective as EF
 
 if TYPE_CHECKING:
-    from missions.mission import Mission
-    from missions.synth import SpeedHistogram
+    from cvtplan.missions.mission import Mission
+    from cvtplan.missions.synth import SpeedHistogram
 
 #: Speed at which the paper's low-speed behaviour is read (its own reference speed, Fig. 5).
 LOW_SPEED_REFERENCE_M_S = 0.16
@@ -436,19 +436,19 @@ class Study:
     @cached_property
     def eod_histogram(self) -> SpeedHistogram:
         """The assumed Fig. 8 histogram (missions.EOD_PAPER_HISTOGRAM)."""
-        import missions
+        from cvtplan import missions
         return missions.EOD_PAPER_HISTOGRAM
 
     @cached_property
     def eod_mission(self) -> Mission:
-        import missions
+        from cvtplan import missions
         self.log("loading the built-in mission eod-paper")
         return missions.load_mission(EOD_MISSION)
 
     @cached_property
     def eod_measured(self) -> tuple[float, np.ndarray]:
         """(standstill percent, percent per bin) measured from the synthesised mission."""
-        import missions
+        from cvtplan import missions
         return missions.measured_percents(self.eod_mission, self.eod_histogram.bin_edges_m_s)
 
     @cached_property

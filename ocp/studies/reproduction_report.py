@@ -1,6 +1,6 @@
 """The ``reproduce`` outputs composed: the figures by file name, the ``reproduction.json``
 document and the ``reproduction.md`` report (:func:`reproduction`); nothing is written here
-(the command, :func:`ocp.core_commands.reproduce_command`, writes them all or none).
+(the command, :func:`cvtplan.ocp.core_commands.reproduce_command`, writes them all or none).
 """
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from models import params as P
-from models.errors import InfeasibleError
-from models.params import Parameters
+from cvtplan.models import params as P
+from cvtplan.models.errors import InfeasibleError
+from cvtplan.models.params import Parameters
 
 from . import effective as EF
 from .claims import Claim, _fmt, run_claims
@@ -98,7 +98,7 @@ INDEPENDENT_MISSIONS = ("site-inspection", "patrol", "constant-0.16")
 
 def _other_missions_section(study: Study) -> list[str]:
     """Eq. (27) on missions not tuned to Section V: how much the answer depends on the mission."""
-    from missions import load_mission
+    from cvtplan.missions import load_mission
     L = ["", "Because the eod-paper histogram was chosen with Section V in mind, here is eq. (27) "
          "(its narrow-bin limit: the time average of the Fig. 2 efficiency along the mission's own "
          f"speeds, on {study.terrain.name}) for built-in missions whose profiles were not:", "",

@@ -29,9 +29,9 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from models.design import resolve
-from models.errors import InputError
-from models.params import MOTOR_CONSTANT_KEYS, SECTIONS, FixedGearParams, MotorSection, Parameters
+from cvtplan.models.design import resolve
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import MOTOR_CONSTANT_KEYS, SECTIONS, FixedGearParams, MotorSection, Parameters
 
 from ..plan import initial_ratio
 from ..problem import RatioProblem, point_data

@@ -1,4 +1,4 @@
-"""Sweeps (``cvtplan sweep CONFIG``, the command in :mod:`ocp.sweep_command`): plan many (mission, parameter set) cases and tabulate them.
+"""Sweeps (``cvtplan sweep CONFIG``, the command in :mod:`cvtplan.ocp.sweep_command`): plan many (mission, parameter set) cases and tabulate them.
 
 The config file
 ---------------
@@ -38,7 +38,7 @@ written.
 Size: the cases are counted from the list sizes before any value is read, and a sweep of
 more than :data:`MAX_CASES` (100,000) cases is an error naming each axis and its size.
 The grid is never expanded as a whole: the case list is built lazily, case by case.  A
-parameter section validates its own keys only (no check in :mod:`models.params` spans two
+parameter section validates its own keys only (no check in :mod:`cvtplan.models.params` spans two
 sections), so the combinations are checked per section: a 1000 x 100 grid over two
 sections is about 2,000 checks, not 100,000 (it loads in about 0.3 s here); the
 combinations of keys within one section are each checked (10^5 of them take about 1.5 s).
@@ -107,7 +107,8 @@ cuts off what it wrote of its line, so the journal holds whole lines only.
 Parallel runs: ``--workers N`` runs the cases in N processes of a
 :class:`concurrent.futures.ProcessPoolExecutor` started with the ``spawn`` method (a fresh
 interpreter per worker; CasADi is not fork-safe in every build, and spawn behaves the same
-on every platform; a script calling :func:`run_sweep` with workers needs the usual
+on every platform; the workers are started without re-running the caller's ``__main__``,
+so a plain script calling :func:`run_sweep` with workers needs no
 ``if __name__ == "__main__":`` guard), at most two cases per worker queued at a time.
 Each worker's numerical libraries get cores // workers threads (THREAD_ENV), so that idle
 BLAS threads do not steal the other workers' cores.  Workers die with the sweep: on Linux
@@ -132,12 +133,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from models.errors import InputError
+from cvtplan.models.errors import InputError
 
 # The sweep is split by concern: sweep_config (the file, the cases), sweep_workers (running
 # them), sweep_outputs (results.jsonl, the summary set), sweep_guard (signals, the lock).
 # Their public names are this module's.
-from models.params import Parameters  # noqa: F401
+from cvtplan.models.params import Parameters  # noqa: F401
 
 from .._io import _clean  # noqa: F401
 from .sweep_config import (  # noqa: F401

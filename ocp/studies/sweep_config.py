@@ -1,6 +1,6 @@
-"""The sweep config of :mod:`ocp.studies.sweep`: reading and checking it (every key, value and
+"""The sweep config of :mod:`cvtplan.ocp.studies.sweep`: reading and checking it (every key, value and
 combination, the case count against :data:`MAX_CASES`), the case ids, and the lazily built
-case list (:class:`_Cases`).  The format is documented in :mod:`ocp.studies.sweep`."""
+case list (:class:`_Cases`).  The format is documented in :mod:`cvtplan.ocp.studies.sweep`."""
 from __future__ import annotations
 
 import copy
@@ -17,15 +17,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from models.errors import InputError, reject_unknown_keys, suggest
-from models.params import SECTIONS, Parameters, from_dict, paper_preset, read_toml
-from models.params import load as load_params
+from cvtplan.models.errors import InputError, reject_unknown_keys, suggest
+from cvtplan.models.params import SECTIONS, Parameters, from_dict, paper_preset, read_toml
+from cvtplan.models.params import load as load_params
 
 from .._io import _clean
 from ..options import KEYS, option_values, to_plan_options
 
 if TYPE_CHECKING:
-    from missions.mission import Mission
+    from cvtplan.missions.mission import Mission
 
     from ..plan import PlanOptions
 
@@ -78,7 +78,7 @@ class Sweep:
     raw: dict = field(repr=False, default_factory=dict)  # the config as read (for the echo)
 
     def plan_options(self) -> PlanOptions:
-        """The planner options of every case (:func:`ocp.options.to_plan_options`)."""
+        """The planner options of every case (:func:`cvtplan.ocp.options.to_plan_options`)."""
         return to_plan_options(self.options)
 
 
@@ -171,7 +171,7 @@ def _coerced(params: Parameters, key: str):
 
 
 def _load_missions(labels: list, base_dir: Path, where: str) -> tuple[dict, dict]:
-    from missions import builtin_names, load_mission
+    from cvtplan.missions import builtin_names, load_mission
 
     missions, digests = {}, {}
     for label in labels:
@@ -210,7 +210,7 @@ def _mission_labels(value, where: str) -> list:
 
 
 def _options(table, where: str) -> dict:
-    """The validated [options] table, every key present (:func:`ocp.options.option_values`)."""
+    """The validated [options] table, every key present (:func:`cvtplan.ocp.options.option_values`)."""
     return option_values(table, where, "options")
 
 

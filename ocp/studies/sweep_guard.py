@@ -1,4 +1,4 @@
-"""What keeps a sweep's output folder safe (:mod:`ocp.studies.sweep`): SIGINT/SIGTERM handling
+"""What keeps a sweep's output folder safe (:mod:`cvtplan.ocp.studies.sweep`): SIGINT/SIGTERM handling
 (:class:`Interrupted`, exit 130/143; signals held while a line or the output set is
 written) and the exclusive lock on the output folder (:class:`_FolderLock`)."""
 from __future__ import annotations
@@ -12,7 +12,7 @@ import socket
 import threading
 from pathlib import Path
 
-from models.errors import InputError
+from cvtplan.models.errors import InputError
 
 #: The lock file of the output folder while a sweep runs.
 LOCK = "sweep.lock"

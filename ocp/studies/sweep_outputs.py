@@ -1,4 +1,4 @@
-"""A sweep's outputs (:mod:`ocp.studies.sweep`): the results.jsonl journal (whole lines, appended),
+"""A sweep's outputs (:mod:`cvtplan.ocp.studies.sweep`): the results.jsonl journal (whole lines, appended),
 the :class:`SweepResult`, and summary.csv, sweep.json and saving.png written as one set,
 all or none."""
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from models.errors import InputError
+from cvtplan.models.errors import InputError
 
 from .._io import to_json_text
 from .sweep_config import Sweep, _coerced, _show

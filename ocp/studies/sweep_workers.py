@@ -1,4 +1,4 @@
-"""Running a sweep's cases (:mod:`ocp.studies.sweep`): one case (:func:`run_case`, with the
+"""Running a sweep's cases (:mod:`cvtplan.ocp.studies.sweep`): one case (:func:`run_case`, with the
 planner's hints turned into the sweep file's keys), and the cases in this process, in
 worker processes that die with the sweep, or on a Dask cluster (:func:`_iterate`)."""
 from __future__ import annotations
@@ -14,7 +14,7 @@ import threading
 import time
 import traceback
 
-from models.errors import ConvergenceError, InfeasibleError, InputError
+from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
 
 from .._io import _clean
 from .sweep_config import Case, Sweep
@@ -136,6 +136,29 @@ def _worker_init(parent_pid: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True, name="cvtplan-parent-watch").start()
 
 
+@contextlib.contextmanager
+def _main_module_hidden():
+    """Start worker processes without re-running the caller's script in them.
+
+    The ``spawn`` method re-imports the parent's ``__main__`` in every new worker (as
+    ``__mp_main__``) so that functions defined there can be unpickled.  The workers run only
+    :func:`run_case`, which lives here, so they need nothing of ``__main__``; but a plain
+    script that calls :func:`cvtplan.run_sweep` at its top level, without an
+    ``if __name__ == "__main__":`` guard, would run the whole sweep again inside each worker
+    (which then finds ``results.jsonl`` and dies, and the pool breaks).  While processes are
+    being started, ``__main__`` is therefore swapped for an empty module of that name, which
+    the workers import as nothing.
+    """
+    import types
+    real = sys.modules.get("__main__")
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        if real is not None:
+            sys.modules["__main__"] = real
+
+
 def _kill_workers(pool) -> None:
     procs = list((getattr(pool, "_processes", None) or {}).values())
     for p in procs:
@@ -181,11 +204,11 @@ def _iterate(tasks, workers: int, client):
     try:
         # the first n submits spawn the workers: a signal then waits until they are started
         # (a worker whose parent stopped half-way through starting it prints a traceback)
-        with _thread_limits(max(1, (os.cpu_count() or 1) // n)), _held_signals():
+        with _thread_limits(max(1, (os.cpu_count() or 1) // n)), _held_signals(), _main_module_hidden():
             running = {pool.submit(run_case, t) for t in first}
         while running:
             done, running = wait(running, return_when=FIRST_COMPLETED)
-            with _held_signals():
+            with _held_signals(), _main_module_hidden():   # a submit may start a process
                 for t in itertools.islice(tasks, len(done)):
                     running.add(pool.submit(run_case, t))
             for fut in done:
