@@ -2,7 +2,7 @@
 
     python benchmarks/bench_cli_help.py [runs]
 
-Prints the median wall time of ``python -m ocp.cli --help`` and of ``python -c pass`` over
+Prints the median wall time of ``python -m cvtplan.ocp.cli --help`` and of ``python -c pass`` over
 ``runs`` runs (default 15), and their difference: the cost of the command line's own
 imports.  The target is under 0.3 s in total on an idle machine; the parser imports neither
 CasADi, SciPy nor matplotlib (tests/test_cli_conventions.py checks that, not the time).

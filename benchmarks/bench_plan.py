@@ -18,9 +18,6 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402

@@ -21,8 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 from cvtplan.missions import builtin_names, import_log, load_mission  # noqa: E402
 from cvtplan.models import paper_preset  # noqa: E402
 from cvtplan.ocp.plan import PlanOptions, plan  # noqa: E402

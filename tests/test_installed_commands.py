@@ -91,3 +91,25 @@ def test_the_installed_command_runs_from_an_empty_folder(workdir, case):
             json.loads((workdir / f).read_text())
     made = set(os.listdir(workdir)) - before
     assert made <= {f.split("/")[0] for f in files}, f"{case} wrote unexpected files: {sorted(made)}"
+
+
+@pytest.mark.slow
+def test_the_python_interface_runs_the_studies_from_an_empty_folder(workdir):
+    """`import cvtplan` in a fresh interpreter, in the user's folder: check, sensitivity and a
+    parallel sweep (each failed with ModuleNotFoundError when ocp/studies was not shipped)."""
+    (workdir / "sweep.toml").write_text('missions = ["examples/yard-creep.csv"]\n[grid]\n"cvt.mass_kg" = [2.0, 3.8]\n')
+    code = "\n".join([
+        "import cvtplan",
+        "doc = cvtplan.check('examples/check.toml')",
+        "print('CHECK', doc['all_pass'], len(doc['requirements']))",
+        "res = cvtplan.plan(cvtplan.load_mission('examples/yard-creep.csv'), cvtplan.paper_preset())",
+        "s = cvtplan.sensitivity(res, names=['robot.base_mass_kg'])",
+        "print('SENS', s['robot.base_mass_kg'] > 0)",
+        "sw = cvtplan.run_sweep('sweep.toml', 'sweep-out', workers=2)",
+        "print('SWEEP', len(sw.rows()))",
+    ])
+    r = subprocess.run([sys.executable, "-c", code], cwd=workdir, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = dict(line.split(" ", 1) for line in r.stdout.splitlines() if line.split(" ", 1)[0] in
+                 ("CHECK", "SENS", "SWEEP"))
+    assert lines == {"CHECK": "True 9", "SENS": "True", "SWEEP": "2"}, r.stdout

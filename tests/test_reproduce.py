@@ -378,3 +378,22 @@ def test_outputs_md_names_every_key_of_reproduction_json(doc):
     assert sorted(k for k in keys if f'"{k}"' not in section) == []
     for cid in REQUIRED_IDS:
         assert f"`{cid}`" in section
+
+
+def test_readme_names_the_claims_that_are_not_reproduced(doc):
+    """The README's table of unreproduced claims is the set that misses its tolerance, and
+    its count of reproduced claims is right."""
+    import re
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("### What `cvtplan reproduce` matches, and what it does not", 1)[1].split("\n### ", 1)[0]
+    named = set(re.findall(r"^\| `([a-z0-9_.]+)` \|", section, flags=re.M))
+    failing = {c["id"] for c in doc["claims"] if c["status"] == "fail"}
+    assert named == failing
+    passing = len(doc["claims"]) - len(failing)
+    assert f"recomputes {len(doc['claims'])} claims" in section
+    assert f"**{passing} are reproduced and {len(failing)} are not**" in section
+    for cid in failing:   # the computed value the README quotes is the one computed
+        computed = next(c["computed"] for c in doc["claims"] if c["id"] == cid)
+        row = next(line for line in section.splitlines() if line.startswith(f"| `{cid}` |"))
+        assert f"{computed:.1f} %" in row, (cid, computed, row)
