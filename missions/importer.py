@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from cvtplan.models.errors import InputError, suggest
+from cvtplan.models.shown import distinct
 from cvtplan.models.terrain import TERRAINS
 
 from . import _values
@@ -419,7 +420,8 @@ def _resample(s: LogSamples, a: int, b: int, dt: float, name: str, standstill_ga
                          f"{span:g} s of the log")
     steps = math.floor(ratio)
     if steps < 1:
-        raise InputError(f"{s.source}: the log lasts {span:g} s, less than one sample period {dt:g} s")
+        lasts, period = distinct(span, dt, 6)
+        raise InputError(f"{s.source}: the log lasts {lasts} s, less than one sample period {period} s")
     periods = np.diff(t)
     weight_s = np.append(periods, 0.0)
     local_gaps = standstill_gaps[(standstill_gaps >= a) & (standstill_gaps < b - 1)] - a

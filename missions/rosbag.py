@@ -300,8 +300,8 @@ def read_bag_samples(path: str | os.PathLike, topic: str, terrain: str, field: s
     time_name = "header stamp" if header else "receive time (Twist has no header)"
     if back.size:
         k = int(back[0]) + 1
-        raise InputError(f"{where_msg}, message {k} (from 0): {time_name} {ns[k] * 1e-9:.9f} s is earlier "
-                         f"than the one before ({ns[k - 1] * 1e-9:.9f} s): stamps must not go back "
+        raise InputError(f"{where_msg}, message {k} (from 0): {time_name} {stamp_text(ns[k])} s is earlier "
+                         f"than the one before ({stamp_text(ns[k - 1])} s): stamps must not go back "
                          "(a repeated stamp is dropped; out-of-order stamps mean mixed publishers or clocks)")
     keep = np.concatenate([[True], step > 0])
     index = np.flatnonzero(keep)
@@ -318,6 +318,15 @@ def read_bag_samples(path: str | os.PathLike, topic: str, terrain: str, field: s
         where=lambda j: f"{where_msg}, message {int(index[j])} (from 0)",
         speed_rule=(f"|{speed_names[0]}|" if len(speed_names) == 1 and joints is None
                     else f"|{wheel_radius_m:g} m wheel radius x mean rate of {', '.join(speed_names)}|"))
+
+
+def stamp_text(stamp_ns: int) -> str:
+    """A ROS time stamp (integer nanoseconds, sec * 10^9 + nanosec) in seconds, exactly: the
+    decimal of sec.nanosec at the stamp's own resolution, e.g. ``1700000029.900000000``
+    (a float of that many seconds would print as ``1700000029.900000095``)."""
+    ns = int(stamp_ns)
+    sec, nsec = divmod(abs(ns), 1_000_000_000)
+    return f"{'-' if ns < 0 else ''}{sec}.{nsec:09d}"
 
 
 def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_radius_m):

@@ -26,6 +26,7 @@ from . import params as P
 from . import terrain as T
 from . import transmission as TR
 from .errors import ConvergenceError, InfeasibleError
+from .shown import distinct
 
 if TYPE_CHECKING:
     from ._backend import Value
@@ -161,7 +162,8 @@ def _sized_motor(p_req: float, max_voltage_V: float) -> _Motor:
                     "robot.design_speed_m_s or robot.base_mass_kg, raise robot.motor_count, or give "
                     "the [motor] constants")
         else:
-            hint = (f"eq. (21): I0 Ra = {_show(i0 * ra)} V is not below V_max = {max_voltage_V:g} V: "
+            i0ra, vmax = distinct(i0 * ra, max_voltage_V, 6)
+            hint = (f"eq. (21): I0 Ra = {i0ra} V is not below V_max = {vmax} V: "
                     "raise motor.max_voltage_V or give the [motor] constants")
         raise InfeasibleError(
             f"sizing: at P_req = {p_req:.6g} W the vendor fits (18)-(21) give a motor "

@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from . import _backend as B
+from .shown import distinct
 
 if TYPE_CHECKING:
     import os
@@ -211,8 +212,9 @@ def read_efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: 
         r, rc = values["ratio"]
         new_ratio = not ratios or r != ratios[-1] or not two_d
         if new_ratio and ratios and r <= ratios[-1]:
-            raise _table_error(path, n, rc, f"ratio {r:g}: must be above the previous row's "
-                                            f"{ratios[-1]:g} (ratios strictly increasing)")
+            shown, previous = distinct(r, ratios[-1], 6)
+            raise _table_error(path, n, rc, f"ratio {shown}: must be above the previous row's "
+                                            f"{previous} (ratios strictly increasing)")
         if two_d:
             t, tc = values["input_torque_Nm"]
             if new_ratio:
@@ -224,8 +226,9 @@ def read_efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: 
                 block = []
                 etas.append([])
             elif t <= block[-1]:
-                raise _table_error(path, n, tc, f"input_torque_Nm {t:g}: must be above the previous "
-                                                f"row's {block[-1]:g} for ratio {r:g} (strictly increasing)")
+                shown, previous = distinct(t, block[-1], 6)
+                raise _table_error(path, n, tc, f"input_torque_Nm {shown}: must be above the previous "
+                                                f"row's {previous} for ratio {r:g} (strictly increasing)")
             block.append(t)
             etas[-1].append(values["efficiency"][0])
         else:

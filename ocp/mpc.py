@@ -49,6 +49,7 @@ import numpy as np
 
 from cvtplan.models.errors import InputError
 from cvtplan.models.params import Parameters
+from cvtplan.models.shown import distinct
 
 from .collocation import collocation_scheme
 from .evaluate import Evaluation, evaluate
@@ -102,7 +103,8 @@ def check_horizon(horizon_s: float, step_s: float, dt_s: float) -> tuple[int, in
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise InputError(f"{name} {v!r}: must be a finite number of seconds > 0")
     if horizon_s < step_s:
-        raise InputError(f"--horizon-s {horizon_s:g}: must be at least the step (--step-s {step_s:g} s): "
+        h, s = distinct(horizon_s, step_s, 6)
+        raise InputError(f"--horizon-s {h}: must be at least the step (--step-s {s} s): "
                          "the applied part of a plan must lie inside its preview")
     m = _multiple(step_s, dt_s)
     if m is None:
@@ -209,7 +211,8 @@ def controller_mission(mission: Mission | MissionData, dt_s: float) -> MissionDa
         mission = _Mission(mission.name, mission.time_s, mission.speed_m_s, list(mission.terrain),
                           mission.grade_percent)
     if mission.duration_s < dt_s:
-        raise InputError(f"--dt {dt_s:g}: longer than the mission ({mission.duration_s:g} s)")
+        dt, duration = distinct(dt_s, mission.duration_s, 6)
+        raise InputError(f"--dt {dt}: longer than the mission ({duration} s)")
     return MissionData.from_mission(mission.resampled(dt_s))
 
 

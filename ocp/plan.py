@@ -29,6 +29,7 @@ from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration, resolve
 from cvtplan.models.errors import InfeasibleError, InputError
 from cvtplan.models.params import Parameters
+from cvtplan.models.shown import compared, distinct
 
 from . import quasi_static as QS
 from .collocation import collocation_scheme
@@ -75,8 +76,10 @@ def _flat(a: np.ndarray) -> np.ndarray:
 def _binding_limit(cfg: Configuration, v, f, a, ratio) -> str:
     op = PT.operating_point_from_force(cfg, v, f, ratio, a)
     if op["motor_voltage_V"] > cfg.motor.max_voltage_V:
-        return f"motor voltage {float(op['motor_voltage_V']):.1f} V > max_voltage_V {cfg.motor.max_voltage_V:g} V"
-    return f"motor current {float(op['motor_current_A']):.1f} A > max_current_A {cfg.motor.max_current_A:g} A"
+        return compared(float(op["motor_voltage_V"]), ">", cfg.motor.max_voltage_V, "V",
+                        left="motor voltage ", right="max_voltage_V ")
+    return compared(float(op["motor_current_A"]), ">", cfg.motor.max_current_A, "A",
+                    left="motor current ", right="max_current_A ")
 
 
 #: Spans whose drivable speed is searched (the slow part of a report); spans beyond these
@@ -220,33 +223,51 @@ def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.nda
 
 
 def _span_advice(s: dict) -> str:
-    """What the user can change for one infeasible span."""
+    """What the user can change for one infeasible span (the drivable speed shown with the
+    digits that tell it from the speed asked, :func:`cvtplan.models.shown.distinct`)."""
     if s["best_speed_m_s"] is None:
         return "slow the mission down there or relax a limit"
     if s["best_speed_m_s"] <= 0.0:
         if s["accel_m_s2"] > 0:
             return f"no speed allows accelerating at {s['accel_m_s2']:.2g} m/s^2 here: accelerate more gently"
         return "no speed is drivable here: lower the grade or raise the limit"
+    best = distinct(s["speed_m_s"], s["best_speed_m_s"])[1]
     if s["speed_m_s"] < s["best_speed_m_s"]:
-        msg = (f"slowest drivable {s['best_speed_m_s']:.4g} m/s (creeping needs more torque than the limit "
+        msg = (f"slowest drivable {best} m/s (creeping needs more torque than the limit "
                "allows, eq. 1's low-speed force)")
         if s.get("touches_standstill"):
             return msg + (": a start or stop must pass through these speeds, so raise motor.max_current_A "
                           "(or robot.low_speed_floor_m_s, the speed below which the force is held)")
         return msg + ": drive at least that fast there"
-    return f"best reachable {s['best_speed_m_s']:.4g} m/s: slow the mission down there"
+    return f"best reachable {best} m/s: slow the mission down there"
 
 
-def _format_spans(report: list[dict], what: str, limit_n: int = 5) -> str:
-    lines = []
-    for s in report[:limit_n]:
-        lines.append(
-            f"t = {s['start_s']:g}-{s['end_s']:g} s: {s['speed_m_s']:.4g} m/s asked on {s['terrain']}"
+def span_text(s: dict) -> str:
+    """One span of :func:`infeasible_report` as plan reports it: its times, the speed asked
+    and where, the binding limit, and what to change."""
+    start, end = distinct(s["start_s"], s["end_s"], 6)
+    asked = distinct(s["speed_m_s"], s["best_speed_m_s"])[0] if s["best_speed_m_s"] else f"{s['speed_m_s']:.4g}"
+    return (f"t = {start}-{end} s: {asked} m/s asked on {s['terrain']}"
             + (f" at {s['grade_percent']:g} % grade" if s["grade_percent"] else "")
             + (f" accelerating {s['accel_m_s2']:.2g} m/s^2" if abs(s["accel_m_s2"]) > 1e-9 else "")
             + f" ({s['limit']}); {_span_advice(s)}")
+
+
+def format_spans(report: list[dict], what: str, limit_n: int = 5) -> str:
+    """``what: span; span; ...`` for the first ``limit_n`` spans of :func:`infeasible_report`
+    (:func:`span_text`), and how many more there are."""
+    lines = [span_text(s) for s in report[:limit_n]]
     more = f"; and {len(report) - limit_n} more spans" if len(report) > limit_n else ""
     return f"{what}: " + "; ".join(lines) + more
+
+
+def infeasible_text(cfg: Configuration, report: list[dict]) -> str:
+    """Why ``cfg`` cannot drive the mission, from its :func:`infeasible_report`: the message
+    of plan's InfeasibleError for the CVT robot, and the same words for direct drive."""
+    if cfg.has_cvt:
+        return (format_spans(report, "the CVT robot cannot drive the mission within its limits")
+                + ". Or raise motor.max_voltage_V / motor.max_current_A, or widen the CVT ratio range")
+    return format_spans(report, "direct drive cannot drive the mission within its limits")
 
 
 def rate_feasible(times: np.ndarray, target: np.ndarray, max_rate: float, lo: float, hi: float,
@@ -358,10 +379,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
                                                  pts.accel_m_s2.ravel(), refine=inertia_free)
     qs_ratio, qs_ok = qs_ratio.reshape(shape), qs_ok.reshape(shape)
     if not qs_ok.all():
-        rep = infeasible_report(cvt, md, pts, qs_ok, qs_ratio)
-        raise InfeasibleError(_format_spans(rep, "the CVT robot cannot drive the mission within its limits")
-                              + ". Or raise motor.max_voltage_V / motor.max_current_A, or widen the CVT "
-                                "ratio range")
+        raise InfeasibleError(infeasible_text(cvt, infeasible_report(cvt, md, pts, qs_ok, qs_ratio)))
 
     # 3. direct drive on the same points
     pts_d = point_data(direct, md, scheme.tau)

@@ -400,6 +400,78 @@ def test_direct_infeasible_mission(tmp_path, capsys):
     assert feasible["value"] is res.direct.feasible is False and feasible["pass"] is True
 
 
+def test_an_undrivable_mission_feasible_says_why_as_plan_does(tmp_path, capsys):
+    """A false mission_feasible carries a note: the spans, the limit each breaks and the
+    drivable speed there, in plan's words (for the CVT robot, plan's very message)."""
+    from cvtplan.models.errors import InfeasibleError
+    path = short_mission(tmp_path / "fast.csv", 6.0)          # beyond the CVT's 4.2 and direct's 2.56 m/s
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[requirement]]\nquantity = "mission_feasible"\nmission = "fast.csv"\nequals = true\n'
+                   '[[requirement]]\nquantity = "mission_feasible"\nrobot = "direct"\nmission = "fast.csv"\n'
+                   'equals = true\n')
+    rc, out, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 3
+    cvt, direct = json.loads((tmp_path / "o.json").read_text())["requirements"]
+    assert cvt["pass"] is False and direct["pass"] is False
+    with pytest.raises(InfeasibleError) as e:
+        plan(load_mission(path), paper_preset(), PlanOptions())
+    assert cvt["note"] == str(e.value)
+    assert f"#1: {e.value}" in out.splitlines()
+    note = direct["note"]
+    assert note.startswith("direct drive cannot drive the mission within its limits: t = ")
+    assert "6 m/s asked on asphalt (motor voltage " in note and " V > max_voltage_V 28.8 V); best reachable " in note
+    best = float(note.split("best reachable ")[1].split(" m/s")[0])
+    assert best == pytest.approx(2.56, abs=0.005), "direct drive's top speed on level asphalt"
+    assert f"#2: {note}" in out.splitlines()
+
+
+def test_direct_drive_too_slow_for_its_current_limit_reads_as_plan_says(tmp_path, capsys):
+    """0.08 m/s under a 16 A limit: the CVT robot can creep that slowly,
+    direct drive cannot.  Check says 'slowest drivable', as plan does, in the note of
+    mission_feasible and in the reason the saving is undefined."""
+    t = np.arange(0.0, 61.0)
+    write_csv(tmp_path / "crawl.csv", t, np.full(t.size, 0.08))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[parameters]\nmotor = { max_current_A = 16.0 }\n'
+                   '[[requirement]]\nquantity = "mission_feasible"\nrobot = "direct"\nmission = "crawl.csv"\n'
+                   'equals = true\n'
+                   '[[requirement]]\nquantity = "saving_percent"\nmission = "crawl.csv"\nmin = 0.0\n'
+                   '[[requirement]]\nquantity = "mission_feasible"\nmission = "crawl.csv"\nequals = true\n')
+    rc, out, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 3
+    feasible, saving, cvt = json.loads((tmp_path / "o.json").read_text())["requirements"]
+    assert cvt["value"] is True and cvt["pass"] is True and cvt["note"] is None
+    note = feasible["note"]
+    head = "direct drive cannot drive the mission within its limits: "
+    assert note.startswith(head + "t = 0-60 s: 0.08 m/s asked on asphalt (motor current "), note
+    assert " A > max_current_A 16 A); slowest drivable " in note and "drive at least that fast there" in note
+    # one wording for one fact: the saving's reason names the same span in the same words
+    assert saving["reason"] == "undefined: direct drive cannot drive " + note[len(head):]
+    assert "best " not in saving["reason"]
+    # independently: direct drive holds the speed reported, and not a little below it
+    slowest = float(note.split("slowest drivable ")[1].split(" m/s")[0])
+    direct = resolve(from_dict({"motor": {"max_current_A": 16.0}}))["direct"]
+    f = PT.traction_force_N(direct, TERRAINS["asphalt"], np.array([slowest * 1.002, slowest * 0.99]), 0.0, 0.0)
+    op = PT.operating_point_from_force(direct, np.array([slowest * 1.002, slowest * 0.99]), f, 1.0, 0.0)
+    assert op["motor_current_A"][0] <= 16.0 < op["motor_current_A"][1]
+    assert f"#1: {note}" in out.splitlines()
+
+
+def test_a_speed_a_hair_over_the_top_speed_reads_over_it(tmp_path, capsys, robots):
+    """The reason a quasi-static value cannot be had shows the speed asked above the top speed."""
+    from cvtplan.ocp.quasi_static import top_speed_m_s
+    top = top_speed_m_s(robots["direct"], TERRAINS["asphalt"], 0.0, 10.0)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[requirement]]\nquantity = "powertrain_efficiency_at"\nrobot = "direct"\n'
+                   f'speed_m_s = {top * (1 + 1e-6)!r}\nmin = 0.0\n')
+    rc, _, _ = run(cfg, capsys, "--json", str(tmp_path / "o.json"))
+    assert rc == 3
+    (r,) = json.loads((tmp_path / "o.json").read_text())["requirements"]
+    asked = float(r["reason"].split("cannot drive ")[1].split(" m/s")[0])
+    shown_top = float(r["reason"].split("(top speed ")[1].split(" m/s")[0])
+    assert asked > shown_top, r["reason"]
+
+
 # ------------------------------------------------------------------------ parameters
 def test_params_file_and_inline_overrides(tmp_path, capsys):
     (tmp_path / "sub").mkdir()
@@ -458,6 +530,8 @@ ERRORS = {
     "no limit, boolean": ('[[requirement]]\nquantity = "mission_feasible"\nmission = "m.csv"\n',
                           "give equals = true, or min = 1"),
     "min above max": ('[[requirement]]\nquantity = "mass_kg"\nmin = 3.0\nmax = 2.0\n', "no value can pass"),
+    "min a hair above max": ('[[requirement]]\nquantity = "mass_kg"\nmin = 2.0000001\nmax = 2.0\n',
+                             "requirement[1]: min = 2.0000001 > max = 2: no value can pass"),
     "limit not a number": ('[[requirement]]\nquantity = "mass_kg"\nmax = "100"\n',
                            "requirement[1].max = '100': must be a finite number (kg)"),
     "equals on a number": ('[[requirement]]\nquantity = "mass_kg"\nequals = true\n',

@@ -342,6 +342,20 @@ def test_bad_bags_exit_2_with_one_line_and_write_nothing(bad_bags, tmp_path, cap
     assert list(outdir.iterdir()) == [], "no output and no temporary file"
 
 
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_stamp_going_back_is_printed_exactly(tmp_path, kind):
+    """Stamps are integer nanoseconds, printed as sec.nanosec exactly rather than through a
+    float (1700000029.9 s as a float prints 1700000029.900000095): one nanosecond back reads
+    one nanosecond back."""
+    stamps = [0, 29_900_000_001, 29_900_000_000]
+    bag = write_bag(tmp_path / "back", kind, {"/odom": ("nav_msgs/msg/Odometry", [
+        (k, EPOCH_NS + s, 1.0) for k, s in enumerate(stamps)])})
+    with pytest.raises(InputError) as e:
+        import_bag(bag, "/odom", "asphalt")
+    assert ("/odom, message 2 (from 0): header stamp 1700000029.900000000 s is earlier than the one "
+            "before (1700000029.900000001 s)") in str(e.value)
+
+
 def test_bag_without_terrain_or_topic(tmp_path, capsys):
     bag = write_bag(tmp_path / "run", "ros1", simple_topic([0, 1, 2], [1, 1, 1]))
     assert main(["mission", "import", str(bag), "--topic", "/odom", "--out", str(tmp_path / "m.csv")]) == 2

@@ -194,3 +194,66 @@ def test_table_columns_align(tmp_path, capsys):
     cvt_end = table[0].index("CVT (optimal)") + len("CVT (optimal)")
     for ln in table[1:]:
         assert ln[cvt_end - 1] != " " and ln[cvt_end] == " ", ln
+
+
+# ------------------------------- messages at a limit: the numbers read as far apart as they are
+def _shown(msg: str, before: str, after: str) -> float:
+    """The number printed between ``before`` and ``after`` in ``msg``."""
+    return float(msg.split(before, 1)[1].split(after, 1)[0])
+
+
+def _bisect_edge(ok, lo: float, hi: float) -> float:
+    """The speed between ``lo`` (ok(lo) != ok(hi)) and ``hi`` where ``ok`` changes, by bisection."""
+    first = ok(lo)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if ok(mid) == first:
+            lo = mid
+        else:
+            hi = mid
+    return hi if not first else lo
+
+
+@pytest.mark.parametrize("excess", [1e-5, 1e-7])
+def test_a_speed_a_hair_beyond_reach_reads_beyond_it(excess):
+    """The CVT top speed on level asphalt asked (1 + excess) times over: the message must not
+    print the speed asked and the best reachable alike, nor a voltage over 28.8 V as 28.8 V."""
+    from cvtplan.models.errors import InfeasibleError
+    from cvtplan.ocp.plan import plan_profile
+    from cvtplan.ocp.quasi_static import optimal_ratio
+    cfg = resolve(paper_preset())["cvt"]
+    top = _bisect_edge(lambda v: bool(optimal_ratio(cfg, TERRAINS["asphalt"], np.array([v]))[1][0]), 1.0, 10.0)
+    asked = top * (1 + excess)
+    t = np.arange(0.0, 11.0)
+    with pytest.raises(InfeasibleError) as e:
+        plan_profile(t, np.full(t.size, asked))
+    msg = str(e.value)
+    shown_asked = _shown(msg, "t = 0-10 s: ", " m/s asked")
+    shown_best = _shown(msg, "best reachable ", " m/s")
+    assert shown_asked > shown_best, msg
+    # and each number shown is right to the scale of that difference
+    assert abs(shown_asked - asked) < 10 * top * excess and abs(shown_best - top) < 10 * top * excess, msg
+    assert _shown(msg, "motor voltage ", " V > max_voltage_V 28.8 V") > V_MAX, msg
+
+
+@pytest.mark.parametrize("short", [1e-5, 1e-7])
+def test_a_crawl_a_hair_too_slow_reads_too_slow(short):
+    """Under a 12 A limit, the slowest speed the CVT robot can hold on asphalt asked
+    (1 - short) times: slowest drivable above the speed asked, the current above 12 A."""
+    from cvtplan.models.errors import InfeasibleError
+    from cvtplan.models.params import MotorSection
+    from cvtplan.ocp.plan import plan_profile
+    from cvtplan.ocp.quasi_static import optimal_ratio
+    p = paper_preset().replace(motor=MotorSection(max_current_A=12.0))
+    cfg = resolve(p)["cvt"]
+    slowest = _bisect_edge(lambda v: bool(optimal_ratio(cfg, TERRAINS["asphalt"], np.array([v]))[1][0]), 0.01, 1.0)
+    asked = slowest * (1 - short)
+    t = np.arange(0.0, 11.0)
+    with pytest.raises(InfeasibleError) as e:
+        plan_profile(t, np.full(t.size, asked), params=p)
+    msg = str(e.value)
+    shown_asked = _shown(msg, "t = 0-10 s: ", " m/s asked")
+    shown_slowest = _shown(msg, "slowest drivable ", " m/s")
+    assert shown_asked < shown_slowest, msg
+    assert abs(shown_slowest - slowest) < 10 * slowest * short, msg
+    assert _shown(msg, "motor current ", " A > max_current_A 12 A") > 12.0, msg

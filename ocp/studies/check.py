@@ -78,8 +78,11 @@ distinct quasi-static question (quantity, robot, terrain, grade, speed) is compu
 
 A mission the CVT robot cannot drive (the planner's InfeasibleError) makes every
 mission-level requirement on it fail with that reason, except ``mission_feasible``, which
-is then simply false.  On a mission that direct drive cannot drive in full, its energy,
-endurance and peaks, and the saving, are undefined: those requirements fail and say why.
+is then simply false.  A false ``mission_feasible`` carries a ``note`` saying why as
+``cvtplan plan`` does: the time spans out of reach, the limit each breaks, and the
+drivable speed there ("best reachable" or "slowest drivable").  On a mission that direct
+drive cannot drive in full, its energy, endurance and peaks, and the saving, are
+undefined: those requirements fail and say why, in the same words.
 
 Margins
 -------
@@ -109,13 +112,14 @@ from cvtplan.models import params as P
 from cvtplan.models.design import Configuration, resolve
 from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
 from cvtplan.models.params import read_toml
+from cvtplan.models.shown import compared, distinct
 from cvtplan.models.terrain import Terrain, terrain_by_name
 
 from .. import quasi_static as QS
 from ..collocation import collocation_scheme
 from ..evaluate import LIMIT_REL_TOL, evaluate
 from ..options import CLI_FLAGS, KEYS, plan_options
-from ..plan import PlanOptions, plan
+from ..plan import PlanOptions, infeasible_report, infeasible_text, plan, span_text
 from ..problem import MissionData, point_data
 
 ROBOTS = ("cvt", "direct")
@@ -346,7 +350,7 @@ def _requirement(path: Path, i: int, table, params: P.Parameters, missions: dict
         what = "equals = true, or min = 1" if q.boolean else f"min = ... and/or max = ...{unit}"
         raise InputError(f"{at} ({qn}): no limit; give {what}")
     if lo is not None and hi is not None and lo > hi:
-        raise InputError(f"{at}: min = {lo:g} > max = {hi:g}: no value can pass")
+        raise InputError(f"{at}: {compared(lo, '>', hi, left='min = ', right='max = ')}: no value can pass")
     return Requirement(i, name, q, min=lo, max=hi, equals=eq, **kw)
 
 
@@ -413,8 +417,9 @@ def _static_value(req: Requirement, configs: dict) -> tuple[object, str | None, 
     op = QS.steady_state(cfg, req.terrain, req.speed_m_s, 0.0, req.grade_percent)
     if not bool(op["feasible"][0]):
         top = QS.top_speed_m_s(cfg, req.terrain, req.grade_percent, TOP_SPEED_CAP_M_S)
-        return None, (f"cannot drive {req.speed_m_s:g} m/s steadily on {req.terrain.name} at "
-                      f"{req.grade_percent:g} % grade (top speed {top:.3g} m/s)"), None
+        asked, shown_top = distinct(req.speed_m_s, top)
+        return None, (f"cannot drive {asked} m/s steadily on {req.terrain.name} at "
+                      f"{req.grade_percent:g} % grade (top speed {shown_top} m/s)"), None
     key = {"powertrain_efficiency_at": "powertrain_efficiency", "battery_power_W_at": "battery_power_W"}[q]
     return float(op[key][0]), None, None
 
@@ -442,8 +447,9 @@ class _MissionCase:
                 raise InputError(f"mission {self.mission.name!r}: {in_check_terms(str(e))}") from e
         return self._plan
 
-    def feasible(self) -> dict[str, bool]:
-        """Per robot: every collocation point within the limits (the planner's own test)."""
+    def feasible(self) -> dict[str, tuple[bool, str | None]]:
+        """Per robot: (every collocation point within the limits, the planner's own test;
+        None, or why not: the spans, their binding limits and what to change, as plan says)."""
         if self._feasible is None:
             md = MissionData.from_mission(self.mission).refined(self.options.refine, self.options.max_interval_s)
             scheme = collocation_scheme(self.options.scheme, self.options.degree)
@@ -451,11 +457,13 @@ class _MissionCase:
             for name, cfg in self.configs.items():
                 pts = point_data(cfg, md, scheme.tau)
                 if cfg.has_cvt:  # the pre-check of ocp.plan.plan: any ratio will do
-                    ok = QS.optimal_ratio_for_force(cfg, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
-                                                    pts.accel_m_s2.ravel())[1]
+                    ratio, ok = QS.optimal_ratio_for_force(cfg, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
+                                                           pts.accel_m_s2.ravel())
+                    ratio, ok = ratio.reshape(pts.speed_m_s.shape), ok.reshape(pts.speed_m_s.shape)
                 else:            # direct drive as ocp.plan.plan evaluates it
-                    ok = evaluate(cfg, scheme, pts, 1.0, 0.0).feasible
-                out[name] = bool(np.all(ok))
+                    ratio, ok = 1.0, evaluate(cfg, scheme, pts, 1.0, 0.0).feasible
+                why = None if np.all(ok) else infeasible_text(cfg, infeasible_report(cfg, md, pts, ok, ratio))
+                out[name] = (why is None, why)
             self._feasible = out
         return self._feasible
 
@@ -465,17 +473,17 @@ def _plural(n: int, word: str) -> str:
 
 
 def _direct_spans(res) -> str:
+    """The spans direct drive cannot drive, in plan's words (:func:`cvtplan.ocp.plan.span_text`)."""
     spans = res.direct.infeasible_spans
-    parts = [f"t = {s['start_s']:g}-{s['end_s']:g} s ({s['speed_m_s']:.3g} m/s asked, best "
-             f"{s['best_speed_m_s']:.3g} m/s)" for s in spans[:3]]
-    more = f" and {_plural(len(spans) - 3, 'more span')}" if len(spans) > 3 else ""
-    return "direct drive cannot drive " + ", ".join(parts) + more
+    more = f"; and {_plural(len(spans) - 3, 'more span')}" if len(spans) > 3 else ""
+    return "direct drive cannot drive " + "; ".join(span_text(s) for s in spans[:3]) + more
 
 
 def _mission_value(req: Requirement, case: _MissionCase) -> tuple[object, str | None, str | None]:
     q = req.quantity.name
     if q == "mission_feasible":
-        return case.feasible()[req.robot], None, None
+        feasible, why = case.feasible()[req.robot]
+        return feasible, None, why
     res, reason = case.result()
     if res is None:
         return None, reason, None

@@ -35,6 +35,7 @@ import numpy as np
 
 from cvtplan.models.design import Configuration
 from cvtplan.models.errors import InputError
+from cvtplan.models.shown import distinct
 from cvtplan.models.terrain import Terrain
 
 from .. import quasi_static as Q
@@ -98,7 +99,8 @@ def _check(bin_edges_m_s, time_shares, standstill_share) -> tuple[np.ndarray, np
     total = math.fsum(shares.tolist()) + s0
     if total > 1.0 + _SHARE_SUM_TOLERANCE:
         raise InputError(f"time_shares {shares.tolist()} and standstill_share {s0:g} add up to "
-                         f"{total:g}: shares are fractions of mission time and add up to at most 1")
+                         f"{distinct(total, 1.0, 6)[0]}: shares are fractions of mission time and add up "
+                         "to at most 1")
     return edges, shares, s0
 
 

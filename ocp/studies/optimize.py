@@ -75,6 +75,8 @@ from . import check as CK
 if TYPE_CHECKING:
     from cvtplan.models._backend import Value
 
+    from .break_even import BreakEven
+
 #: A progress callback: takes one message (stderr lines of the command).
 Progress = Callable[[str], None]
 
@@ -940,7 +942,7 @@ def _amount(x: float) -> str:
     return f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.3g}"
 
 
-def break_even_verdict(be, kind: str, wins_below: bool) -> str:
+def break_even_verdict(be: BreakEven, kind: str, wins_below: bool) -> str:
     """One sentence for a break-even of the co-design, the gap at the file's value given in
     the objective's own unit (W of mean battery power for ``energy``, h of endurance for
     ``endurance``): :func:`cvtplan.ocp.studies.break_even.find_break_even`'s own verdict
