@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 from cvtplan.models.files import (  # noqa: F401  (re-exported)
+    MAX_CONFIG_BYTES,
+    MAX_LOG_BYTES,
+    MAX_MISSION_CSV_BYTES,
+    MAX_MISSION_TOML_BYTES,
     atomic_output,
+    check_input_file,
     check_output_dir,
     check_output_file,
     decode_utf8,
+    open_input,
     read_bytes,
+    toml_loads,
     write_text_atomic,
 )

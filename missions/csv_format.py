@@ -19,7 +19,7 @@ import numpy as np
 
 from cvtplan.models.errors import InputError, suggest
 
-from ._files import read_bytes, write_text_atomic
+from ._files import MAX_MISSION_CSV_BYTES, read_bytes, write_text_atomic
 from ._table import Table, table_from_bytes
 from .mission import (
     INCREASING,
@@ -103,7 +103,7 @@ def _stem(source: str) -> str:
 
 def load_csv(path: str | os.PathLike) -> Mission:
     """Read a mission CSV file (see the module docstring)."""
-    return parse_csv(read_bytes(path, "mission file"), str(path))
+    return parse_csv(read_bytes(path, "mission file", MAX_MISSION_CSV_BYTES), str(path))
 
 
 def to_csv_text(mission: Mission) -> str:

@@ -58,7 +58,7 @@ from cvtplan.models.shown import distinct
 from cvtplan.models.terrain import TERRAINS
 
 from . import _values
-from ._files import read_bytes
+from ._files import MAX_LOG_BYTES, read_bytes
 from ._table import Table, table_from_bytes
 from .mission import MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S, NEED_TWO_SAMPLES, TIME_ALLOWED, Mission
 
@@ -145,7 +145,7 @@ class ImportReport:
             f"largest interval {self.max_log_gap_s:.4g} s",
             self._gap_line(),
             f"  resampled: every {self.sample_period_s:g} s, {self.samples_written} samples "
-            f"({self.tail_dropped_s:.3g} s tail dropped)",
+            + (f"({self.tail_dropped_s:.3g} s tail dropped)" if self.tail_dropped_s > 0 else "(no tail dropped)"),
             f"  speed: {self.speed_rule or '|mean of ' + ', '.join(self.speed_columns) + '|'}, max {self.max_speed_m_s:.3f} m/s, "
             f"distance {self.distance_m:.1f} m",
             f"  reversing (counted by magnitude): {self.reversing_episodes} episodes, "
@@ -276,7 +276,7 @@ def import_log_pieces(
     """:func:`import_log` for any ``gap`` rule: one (mission, report) per piece of the log
     (one unless ``gap = "split"``; then the missions are named ``name-1``, ``name-2``, ...)."""
     source = str(path)
-    table = table_from_bytes(read_bytes(path, "log file"), source)
+    table = table_from_bytes(read_bytes(path, "log file", MAX_LOG_BYTES), source)
     return log_to_missions(table, time_col, speed_cols, terrain, terrain_col, sample_period_s,
                            name or Path(source).stem, max_gap_s, gap)
 
@@ -455,7 +455,9 @@ def _resample(s: LogSamples, a: int, b: int, dt: float, name: str, standstill_ga
         max_log_gap_s=float(periods.max()),
         sample_period_s=dt,
         samples_written=mission.sample_count,
-        tail_dropped_s=span - float(grid[-1]),
+        # what the grid leaves of the log's end; a difference of rounding (the grid's last
+        # point a hair past the end) is no tail
+        tail_dropped_s=_tail_s(span, float(grid[-1]), dt),
         reversing_episodes=_runs(reversing),
         reversing_s=float(weight_s[reversing].sum()),
         reversing_distance_m=rev_dist,
@@ -522,3 +524,10 @@ def _terrain_labels(table: Table, rows: np.ndarray, terrain: str | None, terrain
             filled.append(last)
         how = f"column {terrain_col!r} ({mapping}), unlabelled cells take the previous label"
     return np.array(filled, dtype=np.str_), how, unlabelled
+
+
+def _tail_s(span_s: float, last_grid_s: float, period_s: float) -> float:
+    """The log time after the resampling grid's last point, 0 when that is rounding only
+    (within 1e-9 of the period)."""
+    tail = span_s - last_grid_s
+    return 0.0 if tail <= 1e-9 * period_s else tail

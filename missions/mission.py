@@ -319,22 +319,30 @@ class Mission:
             description=description,
         )
 
-    def resampled(self, dt_s: float) -> Mission:
+    def resampled(self, dt_s: float, option: str | None = None) -> Mission:
         """The mission on the uniform grid ``time_s[0] + k dt_s``.
 
         Speed is interpolated linearly; terrain and grade keep their forward hold.  The grid
         stops at the last point within the mission, so a tail shorter than ``dt_s`` is
         dropped (the duration becomes a multiple of ``dt_s``).  The segment plan is not
-        kept: the samples are no longer its expansion.
+        kept: the samples are no longer its expansion.  ``option`` (e.g. ``"--dt"``) names
+        the value in the messages as the command's option, instead of ``dt_s = ...``.
         """
-        dt = _values.number("dt_s", dt_s, f"a finite number >= {MIN_TIME_STEP_S:g} s (the shortest time step)",
-                            lambda f: f >= MIN_TIME_STEP_S)
+        try:
+            dt = _values.number("dt_s", dt_s, f"a finite number >= {MIN_TIME_STEP_S:g} s (the shortest time step)",
+                                lambda f: f >= MIN_TIME_STEP_S)
+        except InputError as e:
+            if option is None:
+                raise
+            raise InputError(f"{option} {str(e).removeprefix('dt_s = ')}") from None
+        what = f"dt_s = {dt!r}" if option is None else f"{option} {dt:g}"
         ratio = self.duration_s / dt * (1 + 1e-12)
         if not ratio < MAX_SAMPLES:  # floor(ratio) + 1 samples; also catches ratio = inf
-            raise InputError(f"dt_s = {dt!r}: would give more than {MAX_SAMPLES} samples")
+            raise InputError(f"{what}: would give more than {MAX_SAMPLES} samples of the "
+                             f"{self.duration_s:g}-s mission" + ("" if option is None else f"; raise {option}"))
         steps = math.floor(ratio)
         if steps < 1:
-            raise InputError(f"dt_s = {dt!r}: longer than the mission ({self.duration_s!r} s)")
+            raise InputError(f"{what}: longer than the mission ({self.duration_s!r} s)")
         t_new = np.arange(steps + 1) * dt
         return Mission(
             name=self.name,

@@ -51,6 +51,7 @@ import numpy as np
 from cvtplan.models.errors import InputError, suggest
 
 from . import _values
+from ._files import MAX_CONFIG_BYTES, check_input_file, read_bytes
 from .importer import (
     DEFAULT_MAX_GAP_S,
     TERRAIN_MAP_TEXT,
@@ -97,9 +98,18 @@ def _rosbags():
         from rosbags.typesys import Stores, TypesysError, get_typestore
     except ImportError:
         raise InputError(f"reading ROS bags needs the rosbags library: {EXTRA_HINT}") from None
+    # what a corrupt bag makes the reader raise: a length field of 2^63 (OverflowError) or
+    # of terabytes (MemoryError), metadata nested 100,000 deep (RecursionError), a damaged
+    # sqlite3 file read through apsw (apsw.CorruptError) ...
     errors = (AnyReaderError, ReaderError1, ReaderError2, SerdeError, TypesysError, sqlite3.Error,
               struct.error, EOFError, ValueError, IndexError, KeyError, UnicodeDecodeError, OSError,
-              AssertionError, AttributeError, TypeError)
+              AssertionError, AttributeError, TypeError, OverflowError, MemoryError, RecursionError)
+    try:
+        import apsw  # rosbags reads sqlite3 storage through apsw when it is installed
+    except ImportError:
+        pass
+    else:
+        errors += (apsw.Error,)
     return AnyReader, errors, get_typestore(Stores.LATEST)
 
 
@@ -119,12 +129,13 @@ class _Bag:
         any_reader, self.errors, default_types = _rosbags()
         if not os.path.lexists(self.path):
             raise InputError(f"{self.path}: bag not found")
-        if self.path.is_dir() and not (self.path / "metadata.yaml").is_file():
+        if self.path.is_dir() and not os.path.lexists(self.path / "metadata.yaml"):
             raise InputError(f"{self.path}: not a ROS 2 bag folder (no metadata.yaml); give a ROS 2 bag "
                              f"folder, or a {', '.join(BAG_SUFFIXES)} file")
         if not self.path.is_dir() and self.path.suffix.lower() not in BAG_SUFFIXES:
             raise InputError(f"{self.path}: not a bag: give a ROS 2 bag folder or a "
                              f"{', '.join(BAG_SUFFIXES)} file")
+        check_bag_files(self.path)
         with self.guard():
             self.reader = any_reader([self.path], default_typestore=default_types)
             self.reader.open()
@@ -175,6 +186,39 @@ class _Bag:
             return [ns for _, ns, _ in self.reader.messages(connections=self.connections(topic))]
 
 
+def check_bag_files(path: Path) -> None:
+    """The files rosbags will open, checked before it opens them (models.files.check_input_file):
+    a bag file, or every file of a ROS 2 bag folder, must be a regular file (a named pipe would
+    block, ``/dev/zero`` never ends), and a folder's metadata.yaml at most
+    :data:`~cvtplan.models.files.MAX_CONFIG_BYTES` (it is read whole).  Storage files may be
+    of any size: they are read by their index, message by message."""
+    if not path.is_dir():
+        check_input_file(path, _kind(path), None)
+        return
+    metadata = path / "metadata.yaml"
+    _check_yaml_depth(read_bytes(metadata, "ROS 2 bag metadata file", MAX_CONFIG_BYTES), metadata)
+    for entry in sorted(path.iterdir()):
+        if entry.name != "metadata.yaml" and not entry.is_dir():
+            check_input_file(entry, f"file of the {_kind(path)}", None)
+
+
+#: The deepest nesting of YAML flow collections (``[`` and ``{``) read from a bag's
+#: metadata.yaml; rosbag2 writes a few levels.  The YAML parser takes seconds to fail on
+#: 10,000 (then a RecursionError), so deeper is refused before it runs.
+MAX_YAML_FLOW_DEPTH = 100
+
+
+def _check_yaml_depth(data: bytes, path: Path) -> None:
+    """An InputError if ``data`` nests ``[``/``{`` deeper than :data:`MAX_YAML_FLOW_DEPTH`
+    (counted over the whole text, quotes included: a real metadata.yaml has no such runs)."""
+    b = np.frombuffer(data, dtype=np.uint8)
+    step = (np.isin(b, (0x5B, 0x7B)).astype(np.int64) - np.isin(b, (0x5D, 0x7D)))
+    depth = int(np.cumsum(step).max()) if b.size else 0
+    if depth > MAX_YAML_FLOW_DEPTH:
+        raise InputError(f"{path}: not a readable ROS 2 bag metadata file: lists or maps nested {depth} deep "
+                         f"(nested too deeply; at most {MAX_YAML_FLOW_DEPTH} levels are read)")
+
+
 class _Guard:
     def __init__(self, bag: _Bag):
         self.bag = bag
@@ -186,6 +230,12 @@ class _Guard:
         if exc is None or isinstance(exc, InputError) or not isinstance(exc, self.bag.errors):
             return False
         reason = " ".join(str(exc).split()) or type(exc).__name__
+        if isinstance(exc, MemoryError):
+            reason = "a record claims more bytes than memory holds (a corrupt length field)"
+        elif isinstance(exc, OverflowError):
+            reason = f"a length or count field too large ({reason})"
+        elif isinstance(exc, RecursionError):
+            reason = "nested too deeply (lists or maps inside one another, thousands of levels)"
         raise InputError(f"{self.bag.path}: not a readable {self.bag.kind} (truncated or not a bag?): "
                          f"{reason[:200]}") from None
 

@@ -24,7 +24,6 @@ from segments reads back equal, samples bit for bit.
 from __future__ import annotations
 
 import os
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +31,7 @@ import numpy as np
 from cvtplan.models.errors import InputError, reject_unknown_keys
 
 from . import _values
-from ._files import decode_utf8, read_bytes, write_text_atomic
+from ._files import MAX_MISSION_TOML_BYTES, decode_utf8, read_bytes, toml_loads, write_text_atomic
 from .mission import MIN_TIME_STEP_S, Mission, first_short_step
 from .segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan
 
@@ -45,13 +44,7 @@ def parse_toml(data: bytes | str, source: str = "<toml>") -> Mission:
     """A mission from TOML bytes or text; ``source`` is the file name used in errors."""
     raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else bytes(data)
     text = decode_utf8(raw, source)
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{source}: not valid TOML: {e}") from None
-    except RecursionError:
-        raise InputError(f"{source}: not valid TOML: nested too deeply") from None
-    return mission_from_dict(doc, source)
+    return mission_from_dict(toml_loads(text, source), source)
 
 
 def mission_from_dict(doc: dict, source: str) -> Mission:
@@ -108,7 +101,7 @@ def _segment(table: dict, where: str) -> Segment:
 
 def load_toml(path: str | os.PathLike) -> Mission:
     """Read a mission TOML file (see the module docstring)."""
-    return parse_toml(read_bytes(path, "mission file"), str(path))
+    return parse_toml(read_bytes(path, "mission file", MAX_MISSION_TOML_BYTES), str(path))
 
 
 def to_toml_text(mission: Mission) -> str:

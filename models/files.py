@@ -4,7 +4,12 @@ Used by every package (``missions`` reads mission files with it, ``ocp`` writes 
 figures and reports with it).
 
 Reading: :func:`read_bytes`, :func:`decode_utf8` (a UTF-8 byte-order mark is dropped) and
-:func:`read_toml` (a deeply nested document is an InputError, not a RecursionError).
+:func:`read_toml` (a deeply nested document, or an integer of thousands of digits, is an
+InputError, not a RecursionError or ValueError).  Every input file is opened through
+:func:`open_input` (or stat-checked by :func:`check_input_file` where a library opens it,
+ROS bags): only a regular file, no larger than its kind's limit, is read, and the check
+comes before the first byte is read, so ``/dev/zero``, a named pipe, a folder or a 2 GB
+file fail at once, exit 2 (:data:`MAX_INPUT_BYTES`).
 
 Output locations are checked before any work (:func:`check_output_file`,
 :func:`check_output_dir`): a bad one is an InputError, exit 2, before anything is computed.
@@ -30,28 +35,136 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
+import stat
+import sys
 import tempfile
 import tomllib
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 from . import interrupts
 from .errors import InputError
 
-
 # ------------------------------------------------------------------------------ reading
-def read_bytes(path: str | os.PathLike, what: str) -> bytes:
-    """The bytes of ``path``; a missing or unreadable file is an InputError naming it."""
-    p = Path(path)
+_MIB = 1024 ** 2
+#: The largest file of each kind that is read (bytes).  Each is far above what real use
+#: needs and far below what would exhaust memory; a larger file is refused before reading.
+#: TOML files (parameter files, sweep, check and optimize configs, a ROS 2 bag's
+#: metadata.yaml, CVT efficiency tables): a real one is a few kB.
+MAX_CONFIG_BYTES = 4 * _MIB
+#: A mission TOML (segments, about 70 bytes each): room for 200,000 segments.
+MAX_MISSION_TOML_BYTES = 16 * _MIB
+#: A mission CSV: its at most 2,000,000 samples (missions.mission.MAX_SAMPLES) at up to about
+#: 100 bytes a row, with room to spare.
+MAX_MISSION_CSV_BYTES = 256 * _MIB
+#: A robot log CSV (``mission import``): a 24-h log at 100 Hz (8.6 million rows) of time,
+#: two wheel speeds and a terrain label is about 600 MB.
+MAX_LOG_BYTES = 1024 * _MIB
+#: A policy.json: its at most 65,536 table points (ocp.policy_limits.MAX_POINTS) and the
+#: parameters are about 2 MB.
+MAX_POLICY_BYTES = 16 * _MIB
+#: The limits above by kind (for the documentation).
+MAX_INPUT_BYTES = {"config": MAX_CONFIG_BYTES, "mission TOML": MAX_MISSION_TOML_BYTES,
+                   "mission CSV": MAX_MISSION_CSV_BYTES, "log CSV": MAX_LOG_BYTES,
+                   "policy": MAX_POLICY_BYTES}
+
+_FILE_TYPES = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
+
+
+def size_text(n: int) -> str:
+    """A byte count for messages: ``4 MB`` (binary megabytes), ``2.15 GB``, ``512 bytes``."""
+    for unit, size in (("GB", 1024 ** 3), ("MB", _MIB), ("kB", 1024)):
+        if n >= size:
+            v = n / size
+            return f"{v:.0f} {unit}" if v == int(v) else f"{v:.3g} {unit}"
+    return f"{n} bytes"
+
+
+def _file_type(mode: int) -> str:
+    for test, name in _FILE_TYPES:
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _check_stat(p: Path, st: os.stat_result, what: str, max_bytes: int | None) -> None:
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{p}: is a folder, not a {what}")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{p}: is {_file_type(st.st_mode)}, not a regular file: give the {what} as "
+                         "a regular file")
+    if max_bytes is not None and st.st_size > max_bytes:
+        size = size_text(st.st_size)
+        exact = "" if size.endswith(" bytes") else f" ({st.st_size} bytes)"
+        raise InputError(f"{p}: the {what} is {size}{exact}, over the {size_text(max_bytes)} limit for a "
+                         f"{what}: give a smaller file")
+
+
+def _stat(p: Path, what: str) -> os.stat_result:
     try:
-        return p.read_bytes()
+        return os.stat(p)
     except FileNotFoundError:
         raise InputError(f"{p}: {what} not found") from None
-    except IsADirectoryError:
-        raise InputError(f"{p}: is a folder, not a {what}") from None
     except OSError as e:
         raise InputError(f"{p}: cannot read the {what} ({e.strerror or e})") from None
+
+
+def check_input_file(path: str | os.PathLike, what: str, max_bytes: int | None = MAX_CONFIG_BYTES) -> Path:
+    """``path`` if it names a regular file (a symbolic link is followed) of at most
+    ``max_bytes`` (None: any size), else an InputError naming it, what it is and the limit.
+    Nothing is opened: for files a library opens itself (ROS bags)."""
+    p = Path(path)
+    _check_stat(p, _stat(p, what), what, max_bytes)
+    return p
+
+
+@contextlib.contextmanager
+def open_input(path: str | os.PathLike, what: str, max_bytes: int | None = MAX_CONFIG_BYTES) -> Iterator[BinaryIO]:
+    """The binary file object of ``path``, open for reading, after :func:`check_input_file`.
+
+    Every reader of an input file opens it here: a folder, ``/dev/zero``, a named pipe (which
+    would block) or a file over ``max_bytes`` is an InputError before a byte is read; the
+    file is stat-checked before it is opened (opening a device can have effects) and again
+    once open (it may have been swapped), and opened non-blocking.  Read at most
+    ``max_bytes + 1`` bytes from it (a file may grow, or report size 0 as /proc files do):
+    :func:`read_bytes` does.
+    """
+    p = check_input_file(path, what, max_bytes)
+    try:
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+                     | getattr(os, "O_BINARY", 0))
+    except FileNotFoundError:
+        raise InputError(f"{p}: {what} not found") from None
+    except OSError as e:
+        raise InputError(f"{p}: cannot read the {what} ({e.strerror or e})") from None
+    try:
+        _check_stat(p, os.fstat(fd), what, max_bytes)
+        f = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with f:
+        yield f
+
+
+def read_bytes(path: str | os.PathLike, what: str, max_bytes: int | None = MAX_CONFIG_BYTES) -> bytes:
+    """The bytes of ``path`` (:func:`open_input`: a regular file of at most ``max_bytes``); a
+    missing, unreadable, non-regular or too large file is an InputError naming it."""
+    p = Path(path)
+    with open_input(p, what, max_bytes) as f:
+        try:
+            data = f.read() if max_bytes is None else f.read(max_bytes + 1)
+        except OSError as e:
+            raise InputError(f"{p}: cannot read the {what} ({e.strerror or e})") from None
+    if max_bytes is not None and len(data) > max_bytes:
+        raise InputError(f"{p}: the {what} is over the {size_text(max_bytes)} limit for a {what} (it grew "
+                         "while read, or does not report its size): give a smaller file")
+    return data
 
 
 def decode_utf8(data: bytes, source: str) -> str:
@@ -68,23 +181,63 @@ def decode_utf8(data: bytes, source: str) -> str:
     return text
 
 
-def parse_toml(text: str, source: str) -> dict:
-    """A TOML document as a dict; syntax errors keep tomllib's line and column, and a
-    document nested too deeply for the parser is refused the same way (not a RecursionError)."""
+_LONG_DIGITS = re.compile(r"[0-9_]{4000,}")
+_FLOAT_MAX = sys.float_info.max
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def toml_loads(text: str, source: str) -> dict:
+    """``tomllib.loads(text)``, every failure an InputError naming ``source``: syntax errors
+    keep tomllib's line and column; a document nested too deeply for the parser (a
+    RecursionError) and an integer of thousands of digits (Python refuses to convert more
+    than 4300: a ValueError) are refused the same way."""
     try:
-        return tomllib.loads(text)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{source}: not valid TOML: {e}") from None
     except RecursionError:
         raise InputError(f"{source}: not valid TOML: nested too deeply (arrays or tables "
                          "inside one another, hundreds of levels)") from None
+    except ValueError:  # int() of more than sys.get_int_max_str_digits() digits
+        m = _LONG_DIGITS.search(text)
+        at = f":{text.count(chr(10), 0, m.start()) + 1}" if m else ""
+        raise InputError(f"{source}{at}: an integer of thousands of digits: not a value any key takes "
+                         "(Python reads at most 4300)") from None
+    return doc
 
 
-def read_toml(path: str | os.PathLike, what: str) -> dict:
+def _key_text(k: str) -> str:
+    return k if _BARE_KEY.fullmatch(k) else '"' + k.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _check_toml_integers(doc: dict, source: str) -> dict:
+    """``doc``, or an InputError naming the first integer too large for a float (a
+    400-digit ``mass_kg`` would be an OverflowError wherever it is used as a number)."""
+    stack: list[tuple[str, object]] = [("", doc)]
+    while stack:
+        key, value = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((f"{key}.{_key_text(k)}" if key else _key_text(k), v) for k, v in reversed(value.items()))
+        elif isinstance(value, list):  # numbered from 1, as [[requirement]] and [[mission]] are
+            stack.extend((f"{key}[{n}]", v) for n, v in reversed(list(enumerate(value, start=1))))
+        elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > _FLOAT_MAX:
+            digits = str(abs(value))
+            raise InputError(f"{source}: {key} = {'-' if value < 0 else ''}{digits[:12]}... ({len(digits)} "
+                             "digits): too large for any key (a number is at most about 1.8e308)")
+    return doc
+
+
+def parse_toml(text: str, source: str) -> dict:
+    """A TOML configuration (parameter file, sweep, check or optimize config) as a dict
+    (:func:`toml_loads`); an integer too large for a float is refused, naming its key."""
+    return _check_toml_integers(toml_loads(text, source), source)
+
+
+def read_toml(path: str | os.PathLike, what: str, max_bytes: int | None = MAX_CONFIG_BYTES) -> dict:
     """A TOML file as a dict (a UTF-8 byte-order mark is accepted); a missing, unreadable,
-    binary or malformed file is an InputError naming it."""
+    non-regular, too large (``max_bytes``), binary or malformed file is an InputError naming it."""
     p = Path(path)
-    return parse_toml(decode_utf8(read_bytes(p, what), str(p)), str(p))
+    return parse_toml(decode_utf8(read_bytes(p, what, max_bytes), str(p)), str(p))
 
 
 # ------------------------------------------------------------------------------ checking
@@ -100,6 +253,14 @@ def _not_folder_text(path: Path) -> str:
     return f"{path} is a file, not a folder" if path.is_file() else f"{path} is not a folder"
 
 
+def _read_only(folder: Path) -> bool:
+    """``folder`` is on a file system mounted read-only (``statvfs``'s ST_RDONLY flag)."""
+    try:
+        return bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):
+        return False
+
+
 def _check_creatable_in(folder: Path, option: str, text: str) -> None:
     """``folder`` can be made (or exists) and files can be created in it, else InputError.
 
@@ -111,8 +272,9 @@ def _check_creatable_in(folder: Path, option: str, text: str) -> None:
             if not a.is_dir():
                 raise InputError(f"{option} {text}: {_not_folder_text(a)}")
             where = Path.cwd() if str(a) == os.curdir else a
-            if not os.access(a, os.W_OK | os.X_OK):
-                raise InputError(f"{option} {text}: cannot create files in {where} (permission denied)")
+            if not os.access(a, os.W_OK | os.X_OK):   # access(2) fails with EROFS there too
+                why = "read-only file system" if _read_only(a) else "permission denied"
+                raise InputError(f"{option} {text}: cannot create files in {where} ({why})")
             try:
                 probe = tempfile.mkdtemp(prefix=".cvtplan-probe-", dir=a)
             except OSError as e:
@@ -222,8 +384,11 @@ def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
         fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
         os.close(fd)
         yield tmp
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, p)
+        interrupts.raise_if_received()
+        with interrupts.held():   # once replaced, the output is in place: a signal is late
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, p)
+            interrupts.outputs_complete()
     except BaseException as e:
         with interrupts.held():
             if tmp is not None and os.path.exists(tmp):
@@ -331,6 +496,8 @@ class OutputSet:
             interrupts.raise_if_received()
             with interrupts.held():
                 stage.commit()
+                if stage._groups:   # something was written: a signal from here on is late
+                    interrupts.outputs_complete()
         except BaseException:
             with interrupts.held():
                 stage.discard()

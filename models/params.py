@@ -100,6 +100,12 @@ GEAR_RATIO_RANGE = Range(1e-4, 1e4, "", low_closed=True,
                          why="eq. (5) efficiency 0.93 - 0.06 |ln GR| stays >= 0.377 there; it "
                              "reaches 0 at exp(+-15.5)")
 
+#: The lowest CVT efficiency accepted (``cvt.efficiency`` and a table's values): a CVT that
+#: passes on less than 1 % of its power leaves the robot unable to move (the motor would need
+#: a hundred times its torque), and values like 1e-300 overflow the motor equations.  The
+#: break-even search of the CVT efficiency starts here too (ocp.studies.break_even).
+MIN_CVT_EFFICIENCY = 0.01
+
 #: Accepted ranges, by "section.key".  Generous physical bounds, not design advice: they
 #: turn a typo (1e300 kg, a 1e9:1 gear) into a clear error before any arithmetic, and they
 #: keep every equation finite (no overflow, no complex powers of negative numbers).
@@ -121,7 +127,9 @@ RANGES: dict[str, Range] = {
     "cvt.ratio_min": GEAR_RATIO_RANGE,
     "cvt.ratio_max": GEAR_RATIO_RANGE,
     "cvt.mass_kg": Range(0.0, 1e4, "kg", low_closed=True),
-    "cvt.efficiency": Range(0.0, 1.0, "", why="a fraction of the power passed on"),
+    "cvt.efficiency": Range(MIN_CVT_EFFICIENCY, 1.0, "", low_closed=True,
+                            why="a fraction of the power passed on; below 1 % no motor moves the robot "
+                                "and the arithmetic overflows"),
     "cvt.max_ratio_rate_per_s": Range(1e-6, 1e6, "1/s", low_closed=True, unlimited=True),
     "battery.voltage_V": Range(0.01, 1e4, "V", low_closed=True),
     "battery.capacity_Ah": Range(1e-3, 1e5, "Ah", low_closed=True),
@@ -150,8 +158,15 @@ def _integer(obj, section, name):
     key = f"{section}.{name}"
     lo, hi = INT_RANGES[key]
     v = getattr(obj, name)
+    if isinstance(v, int) and not isinstance(v, bool) and not lo <= v <= hi and abs(v) >= 10 ** 15:
+        raise InputError(f"{key} = {'-' if v < 0 else ''}{_digits(v)}: must be an integer >= {lo} and <= {hi}")
     _check(isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi, key, v,
            f"an integer >= {lo} and <= {hi}")
+
+
+def _digits(v: int) -> str:
+    """A huge integer for a message: its size, not its hundreds of digits."""
+    return f"(an integer of {len(str(abs(v)))} digits)"
 
 
 def range_problem(key: str, value: object) -> str | None:
@@ -442,6 +457,10 @@ def _coerce(section: str, key: str, value, cls, where: str):
     if (section, key) in _INT_KEYS:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
+                lo, hi = INT_RANGES[f"{section}.{key}"]
+                if not lo <= value <= hi:   # echoed as given (1e+300), not as its 301 digits
+                    raise InputError(f"{where}{section}.{key} = {value!r}: must be an integer >= {lo} "
+                                     f"and <= {hi}")
                 return int(value)
             raise InputError(f"{where}{section}.{key} = {value!r}: must be an integer")
         return value

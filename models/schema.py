@@ -55,7 +55,7 @@ DESCRIPTIONS: dict[str, str] = {
                       "(0.9: a typical belt CVT)",
     "cvt.efficiency_table": "CSV file (relative to this parameter file) with a header `ratio,efficiency` "
                             "and at least 4 rows, ratio strictly increasing and covering "
-                            "[ratio_min, ratio_max], efficiency in (0, 1]; or `ratio,input_torque_Nm,"
+                            "[ratio_min, ratio_max], efficiency in [0.01, 1]; or `ratio,input_torque_Nm,"
                             "efficiency`, a full grid (each ratio's rows together, the same >= 4 "
                             "torques >= 0 for every ratio; the torque is a lossless CVT's input torque, "
                             "held at the table's ends); interpolated by a cubic B-spline; used when "

@@ -43,3 +43,11 @@ def compared(a: float, op: str, b: float, unit: str = "", digits: int = DIGITS,
     sa, sb = distinct(a, b, digits)
     u = f" {unit}" if unit else ""
     return f"{left}{sa}{u} {op} {right}{sb}{u}"
+
+
+def short(x: float) -> str:
+    """A number as a message echoes it: as given, in its shortest form (``0``, ``2.5``,
+    ``1e+300``, ``0.1``), never hundreds of digits."""
+    x = float(x)
+    g = f"{x:g}"
+    return g if not math.isfinite(x) or float(g) == x else repr(x)

@@ -154,7 +154,7 @@ def read_efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: 
     """Read and validate a CVT efficiency table (see :class:`EfficiencyTable`).
 
     Every error names ``file:line:column``: a missing column, a bad number, a ratio not
-    strictly increasing or not > 0, an efficiency outside (0, 1], fewer than
+    strictly increasing or not > 0, an efficiency outside [0.01, 1], fewer than
     :data:`TABLE_MIN_ROWS` rows, a ratio range that does not cover [ratio_min, ratio_max];
     in a 2-D table a torque < 0, torques not strictly increasing within a ratio's rows, or
     a ratio whose torques differ from the first ratio's.
@@ -164,6 +164,7 @@ def read_efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: 
     import numpy as np
 
     from .files import decode_utf8, read_bytes
+    from .params import MIN_CVT_EFFICIENCY
 
     text = decode_utf8(read_bytes(path, "CVT efficiency table"), str(path))
     rows = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
@@ -200,8 +201,9 @@ def read_efficiency_table(path: str | os.PathLike, ratio_min: float, ratio_max: 
         e, ec = values["efficiency"]
         if r <= 0:
             raise _table_error(path, n, rc, f"ratio {r:g}: must be > 0")
-        if not 0 < e <= 1:
-            raise _table_error(path, n, ec, f"efficiency {e:g}: must be > 0 and <= 1")
+        if not MIN_CVT_EFFICIENCY <= e <= 1:   # the floor of cvt.efficiency (models.params)
+            raise _table_error(path, n, ec, f"efficiency {e:g}: must be >= {MIN_CVT_EFFICIENCY:g} and <= 1 "
+                                            "(below 1 % no motor moves the robot)")
         if two_d and values["input_torque_Nm"][0] < 0:
             t, tc = values["input_torque_Nm"]
             raise _table_error(path, n, tc, f"input_torque_Nm {t:g}: must be >= 0")

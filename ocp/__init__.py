@@ -11,6 +11,7 @@ The planner, ``ocp/``
     ``result.py``         ``PlanResult``: the schedule, energies, ``endurance()``
     ``plan.py``           ``plan()`` and ``PlanOptions``: the orchestration
     ``evaluate.py``       a schedule evaluated on the mission (limits, energy)
+    ``verify.py``         the schedule checked between the collocation points, its energy error
     ``quasi_static.py``   the pointwise optimum (Figs. 2-4), ``dp.py`` dynamic programming,
     ``resimulate.py``     scipy re-simulation of a schedule
     ``options.py``        the planner options users set: one loader/validator (CLI, sweep, check)

@@ -130,8 +130,8 @@ def _close(fig) -> None:
 
 
 class _DropInterruptWarnings:
-    """A text stream that passes everything on, except, once an interrupt was received,
-    CasADi's lines about it (``CasADi - <date> WARNING("KeyboardInterruptException") ...``),
+    """A text stream that passes everything on, except, once an interrupt was received (by
+    the CLI's handler or another one, the sweep's: ``interrupts.seen``), CasADi's lines about it (``CasADi - <date> WARNING("KeyboardInterruptException") ...``),
     which CasADi writes to Python's sys.stderr in pieces."""
 
     _PREFIX = "CasADi - "
@@ -141,7 +141,7 @@ class _DropInterruptWarnings:
 
     def write(self, s):
         from cvtplan.models import interrupts
-        if not self._pending and interrupts.received() is None:
+        if not self._pending and interrupts.received() is None and interrupts.seen() is None:
             return self._stream.write(s)
         self._pending += s
         *lines, self._pending = self._pending.split("\n")

@@ -64,6 +64,10 @@ _PLANNER_OPTIONS = {
     "refine": ({"type": int}, "split each mission interval into N (default %(default)s)"),
     "max_interval_s": ({"type": float, "metavar": "S"},
                        "split intervals longer than S seconds (default %(default)s; sparse missions)"),
+    "tol": ({"type": float, "metavar": "REL"},
+            "mesh refinement: split intervals where a limit breaks between collocation points or the "
+            "energy error estimate is large, and re-solve, until both robots' estimated energy error "
+            "is at most REL relative (default 1e-4; 0: no refinement, the error is still reported)"),
 }
 
 
@@ -165,7 +169,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     _add_params(p)
     p.add_argument("--out", default=None, metavar="DIR", help="write plan.json, schedule.csv and plan.png here")
     _add_json(p, "plan.json")
-    _add_planner_options(p, ("degree", "scheme", "max_iter", "refine", "max_interval_s"))
+    _add_planner_options(p, ("degree", "scheme", "max_iter", "refine", "max_interval_s", "tol"))
     p.add_argument("--method", default=None, choices=("collocation", "dp"),
                    help="collocation NLP (the default) or dp: dynamic programming on --dp-levels ratio levels, "
                         "a quick feasible schedule above the optimum by its grid error")
@@ -220,7 +224,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("mission", help="mission file (CSV or TOML) or built-in name")
     _add_params(p)
     _add_json(p, "the sensitivities")
-    _add_planner_options(p, ("max_iter",))
+    _add_planner_options(p, ("max_iter", "max_interval_s"))
     p.set_defaults(handler=_Lazy("cvtplan.ocp.sensitivity_command", "sensitivity_command"))
 
     p = sub.add_parser("sweep", help="parameter/mission sweeps (grid of plans)",
@@ -384,9 +388,42 @@ def _one_line(message) -> str:
 def _interrupted() -> int:
     from cvtplan.models import interrupts
 
+    interrupts.finishing()   # a second signal no longer cuts the report short
     word, code = interrupts.outcome()
-    print(f"cvtplan: {word}", file=sys.stderr)
+    interrupts.final_line(f"cvtplan: {word}")
     return code
+
+
+def _late_note(signum: int) -> str:
+    import signal
+
+    return (f"cvtplan: {signal.Signals(signum).name} came after the outputs were complete; they are "
+            "in place and the command finished")
+
+
+def _main(argv: list[str]) -> int:
+    from cvtplan.models import interrupts
+
+    try:
+        parser = build_parser(argv)
+        args = parser.parse_args(argv)
+        _choose_backend()
+        code = _run(args)
+        late = interrupts.late()
+        if late is not None:        # the outputs were in place: the command succeeded
+            interrupts.finishing()
+            interrupts.final_line(_late_note(late))
+        elif interrupts.received():
+            raise KeyboardInterrupt
+        interrupts.finishing()
+        return code
+    except KeyboardInterrupt:
+        pass
+    while True:
+        try:
+            return _interrupted()
+        except KeyboardInterrupt:   # a second signal while the first is reported
+            continue
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -394,18 +431,20 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from ._io import interrupt_warnings_dropped
 
+    final = argv is None   # the console command: the process ends when this returns
     argv = sys.argv[1:] if argv is None else list(argv)
     # SIGINT exits 130, SIGTERM 143, with one line and no output file (models.interrupts);
-    # an interrupt that CasADi turned into a failed solve is still an interrupt.
-    with interrupts.handling(), interrupt_warnings_dropped():
-        try:
-            parser = build_parser(argv)
-            args = parser.parse_args(argv)
-            _choose_backend()
-            code = _run(args)
-            return _interrupted() if interrupts.received() else code
-        except KeyboardInterrupt:
-            return _interrupted()
+    # an interrupt that CasADi turned into a failed solve is still an interrupt.  After the
+    # exit code is known, a signal exits with it at once (``final``).
+    with interrupts.handling(final=final), interrupt_warnings_dropped():
+        code = _main(argv)
+        interrupts.set_exit_code(code)
+    if final and interrupts.abandoned():   # a computation left inside a C++ call: do not wait
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    return code
 
 
 def _stopped_by_interrupt(e: BaseException) -> bool:

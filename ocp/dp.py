@@ -41,6 +41,7 @@ import numpy as np
 from cvtplan.models import battery as BAT
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration
+from cvtplan.models.errors import InputError
 
 from .problem import MissionData, terrain_arrays
 
@@ -62,9 +63,67 @@ def ratio_grid(cfg: Configuration, n_ratios: int) -> np.ndarray:
     return np.unique(np.concatenate([g, [1.0]]) if lo < 0 < hi else g)
 
 
-#: Intervals whose transition costs are evaluated in one numpy call (memory ~ chunk x
-#: levels x window x quadrature points x 8 bytes x the temporaries of the physics).
-_CHUNK_POINTS = 2_000_000
+#: Physics points (intervals x levels x window x quadrature points) evaluated in one numpy
+#: call by the exact segment costs; memory ~ this x 8 bytes x the temporaries of the physics
+#: (about 25).  One interval with more points than this is evaluated in blocks of levels.
+_CHUNK_POINTS = 1_000_000
+
+#: Memory the DP may use, in bytes: a larger problem is refused before any work
+#: (:func:`check_dp_size`), naming its estimate, this cap and the option to lower.
+MAX_DP_BYTES = 2 * 1024 ** 3
+#: What one (levels x window) cell of the recursion holds at once (its index, mask, bias,
+#: ratio-change, total and slope arrays and their temporaries), bytes; with
+#: :data:`_FIXED_BYTES` (the chunked physics evaluations) and the choice table (levels x
+#: intervals, 2 bytes each) it is :func:`dp_memory_bytes`.  Measured peaks (ru_maxrss
+#: above the process before the DP) are below this estimate (tests/test_hardening_inputs.py).
+_CELL_BYTES = 96
+_FIXED_BYTES = 400 * 1024 ** 2
+
+
+def _levels_window(cfg: Configuration, mission: MissionData, n_ratios: int,
+                   initial_ratio: float | None) -> tuple[int, int]:
+    """(levels G, window W) of :func:`solve_dp` on this problem, without building anything."""
+    grid = ratio_grid(cfg, n_ratios)
+    if initial_ratio is not None:
+        grid = np.unique(np.concatenate([grid, [initial_ratio]]))
+    w = _window(grid, cfg.cvt.max_ratio_rate_per_s, np.diff(mission.time_s))
+    return int(grid.size), 2 * w + 1
+
+
+def dp_memory_bytes(levels: int, window: int, intervals: int) -> int:
+    """The DP's memory estimate for ``levels`` ratio levels (G), a reachable window of
+    ``window`` levels (W, at most 2 G - 1) and ``intervals`` intervals (N), in bytes:
+    G W x :data:`_CELL_BYTES` + N (G + 1) x 2 (the choice table and the backtracked path)
+    + N x 4 quadrature points x 8 bytes x 30 (the exact energy of the chosen schedule)
+    + :data:`_FIXED_BYTES`."""
+    return int(levels * window * _CELL_BYTES + intervals * (levels + 1) * 2 + intervals * 4 * 8 * 30
+               + _FIXED_BYTES)
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1024 ** 3:.2f} GB" if n < 1024 ** 4 else f"{n / 1024 ** 4:.3g} TB"
+
+
+def check_dp_size(cfg: Configuration, mission: MissionData, n_ratios: int,
+                  initial_ratio: float | None = None) -> int:
+    """The memory estimate (bytes) of :func:`solve_dp` on this problem; an InputError naming
+    it, the cap :data:`MAX_DP_BYTES` and the largest ``--dp-levels`` that fits when it is
+    over the cap.  Cheap: nothing of the size of the problem is built."""
+    n = int(mission.time_s.size - 1)
+    G, W = _levels_window(cfg, mission, n_ratios, initial_ratio)
+    need = dp_memory_bytes(G, W, n)
+    if need <= MAX_DP_BYTES:
+        return need
+    lo, hi = 2, int(n_ratios)  # the largest level count within the cap (the window grows with it)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        g, w = _levels_window(cfg, mission, mid, initial_ratio)
+        lo, hi = (mid, hi) if dp_memory_bytes(g, w, n) <= MAX_DP_BYTES else (lo, mid)
+    fits = (f"lower --dp-levels (PlanOptions.dp_levels) to at most {lo}" if lo >= 3 else
+            "no level count fits: plan fewer intervals (a shorter mission, or a larger --max-interval)")
+    raise InputError(f"--method dp: {int(n_ratios)} ratio levels on {n} intervals need about {_gb(need)} of "
+                     f"memory, more than the DP's cap of {_gb(MAX_DP_BYTES)}: {fits}, or use the "
+                     "collocation method (the default)")
 
 
 def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
@@ -79,6 +138,7 @@ def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
     evaluation of the physics, and the backward recursion is a sliding-window minimum
     over the levels per interval.  Without a rate limit the window is every level.
     """
+    check_dp_size(cfg, mission, n_ratios, initial_ratio)
     grid = ratio_grid(cfg, n_ratios)
     if initial_ratio is not None:
         grid = np.unique(np.concatenate([grid, [initial_ratio]]))
@@ -107,11 +167,11 @@ def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
     r_to = grid[to_c]
     chunk = max(1, _CHUNK_POINTS // (G * W * tau.size))
     cost_to_go = np.zeros(G)
-    choice = np.zeros((n, G), dtype=np.int32)
+    choice = np.zeros((n, G), dtype=np.int16 if G < 32000 else np.int32)
     for c1 in range(n, 0, -chunk):
         ks = np.arange(max(0, c1 - chunk), c1)
-        stage = _stage_costs(cfg, ter, mission, v, h, acc, ks, tau, wq, r_from, r_to, rate_max)
-        stage = np.where(valid[None], stage, np.inf)
+        stage = _exact_stages(cfg, ter, mission, v, h, acc, ks, tau, wq, r_from, r_to, rate_max)
+        stage[:, ~valid] = np.inf
         for i in range(ks.size - 1, -1, -1):
             total = stage[i] + cost_to_go[to_c]                       # (G, W)
             best = np.argmin(total, axis=1)
@@ -165,6 +225,9 @@ def _soc_rate_W(cfg: Configuration, op: dict):
 
 #: Knots x levels evaluated in one numpy call by the node recursion.
 _CHUNK_NODES = 400_000
+#: Bytes of the per-step-length reach masks the node recursion keeps (at least one); a
+#: mission with more distinct interval lengths recomputes the others at each step.
+_MASK_CACHE_BYTES = 64 * 1024 ** 2
 
 #: The node recursion's tie-breaker, J per level changed in one step: where the end costs
 #: do not depend on the ratio (standstill) every level ties, and without it the schedule
@@ -235,6 +298,17 @@ def _solve_nodes(cfg, mission, grid, quadrature_points, initial_ratio) -> DPResu
     cost_to_go = np.zeros(G)
     rows = np.arange(G)
     chunk = max(1, _CHUNK_NODES // G)
+    per_call = max(1, _CHUNK_POINTS // (G * min(G, to.shape[1]) * tau.size))  # exact intervals per call
+
+    def exact_stages(group):
+        """The exact segment costs of intervals ``group`` on the window, (len, G, W); a window
+        wider than the grid (no rate limit) evaluates each (from, to) pair once."""
+        if to.shape[1] <= G:
+            return _exact_stages(cfg, ter, mission, v, h, acc, group, tau, wq, grid[:, None], grid[to_c], rate_max)
+        pairs = _exact_stages(cfg, ter, mission, v, h, acc, group, tau, wq, grid[:, None],
+                              np.broadcast_to(grid[None, :], (G, G)), rate_max)
+        return pairs[:, rows[:, None], to_c]
+    max_masks = max(1, _MASK_CACHE_BYTES // (8 * G * to.shape[1]))
     for c1 in range(n, 0, -chunk):
         ks = np.arange(max(0, c1 - chunk), c1)
         c_start = _node_costs(cfg, ter, mission, v, acc, ks, 0, grid, 0.0)
@@ -242,17 +316,24 @@ def _solve_nodes(cfg, mission, grid, quadrature_points, initial_ratio) -> DPResu
         if inertia:  # d(power)/d(ratio rate) at the ends: the rotor inertia of a ratio change
             d_start = _slope(_node_costs(cfg, ter, mission, v, acc, ks, 0, grid, _DU), c_start)
             d_end = _slope(_node_costs(cfg, ter, mission, v, acc, ks, 1, grid, _DU), c_end)
-        ex = ks[exact[ks]]                      # this chunk's exact intervals, in one evaluation
-        stages = dict(zip(ex.tolist(), _stage_costs(cfg, ter, mission, v, h, acc, ex, tau, wq, grid[:, None],
-                                                     grid[to_c], rate_max), strict=True)) if ex.size else {}
+        # this chunk's exact intervals, latest first, evaluated a few at a time as the
+        # recursion reaches them (all at once they could take gigabytes)
+        pending = ks[exact[ks]][::-1].tolist()
+        stages: dict = {}
         for i in range(ks.size - 1, -1, -1):
             k = ks[i]
             base = step_masks.get(h[k])
             if base is None:                     # the tie-breaker, +inf where out of reach
                 reach = rate_max * h[k] * (1 + 1e-12) if limited else np.inf
-                base = step_masks[h[k]] = np.where(inside & (np.abs(dgrid) <= reach), bias, np.inf)
-            if k in stages:
-                tot = stages[k] + base
+                base = np.where(inside & (np.abs(dgrid) <= reach), bias, np.inf)
+                if len(step_masks) < max_masks:  # kept for the next step of this length
+                    step_masks[h[k]] = base
+            if exact[k]:
+                if k not in stages:
+                    group = np.array(pending[:per_call])
+                    del pending[:per_call]
+                    stages = dict(zip(group.tolist(), exact_stages(group), strict=True))
+                tot = stages.pop(k) + base
                 tot += cost_to_go[to_c]
                 offset = 0.0
             elif not limited and not inertia:
@@ -307,6 +388,28 @@ def path_energy_J(cfg: Configuration, mission: MissionData, knots: np.ndarray, q
     if not ok.all() or (np.isfinite(rate_max) and np.any(np.abs(u) > rate_max * (1 + 1e-12))):
         return float("inf")
     return float(np.sum(h * np.sum(wq * np.broadcast_to(_soc_rate_W(cfg, op), r.shape), axis=1)))
+
+
+def _exact_stages(cfg, ter, mission, v, h, acc, ks, tau, wq, r_from, r_to, rate_max):
+    """:func:`_stage_costs` of intervals ``ks``, (len(ks), G, W), evaluated in pieces of at
+    most :data:`_CHUNK_POINTS` physics points: several intervals per call, or one interval
+    in blocks of levels when it alone has more."""
+    G, W = r_to.shape
+    q = tau.size
+    out = np.empty((ks.size, G, W))
+    per_interval = G * W * q
+    if per_interval <= _CHUNK_POINTS:
+        step = _CHUNK_POINTS // per_interval
+        for a in range(0, ks.size, step):
+            out[a:a + step] = _stage_costs(cfg, ter, mission, v, h, acc, ks[a:a + step], tau, wq, r_from, r_to,
+                                           rate_max)
+        return out
+    rows = max(1, _CHUNK_POINTS // (W * q))
+    for i in range(ks.size):
+        for a in range(0, G, rows):
+            out[i, a:a + rows] = _stage_costs(cfg, ter, mission, v, h, acc, ks[i:i + 1], tau, wq,
+                                              r_from[a:a + rows], r_to[a:a + rows], rate_max)[0]
+    return out
 
 
 def _stage_costs(cfg, ter, mission, v, h, acc, ks, tau, wq, r_from, r_to, rate_max):

@@ -49,7 +49,7 @@ import numpy as np
 
 from cvtplan.models.errors import InputError
 from cvtplan.models.params import Parameters
-from cvtplan.models.shown import distinct
+from cvtplan.models.shown import distinct, short
 
 from .collocation import collocation_scheme
 from .evaluate import Evaluation, evaluate
@@ -97,25 +97,41 @@ def _multiple(value: float, dt: float) -> int | None:
     return k if k >= 1 and abs(value - k * dt) <= _MULTIPLE_TOL * max(value, dt) else None
 
 
-def check_horizon(horizon_s: float, step_s: float, dt_s: float) -> tuple[int, int]:
-    """(horizon, step) in grid intervals; InputError naming the value and what is allowed."""
-    for name, v in (("--dt", dt_s), ("--step-s", step_s), ("--horizon-s", horizon_s)):
+def _seconds(v) -> str:
+    """An option's value as given, short (``0``, ``1e+300``), never hundreds of digits."""
+    return short(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else repr(v)
+
+
+def check_horizon(horizon_s: float, step_s: float, dt_s: float,
+                  horizon_option: str = "--horizon-s") -> tuple[int, int]:
+    """(horizon, step) in grid intervals; InputError naming the value and what is allowed.
+
+    ``horizon_option`` names the horizon in the messages: ``--horizon-s`` (mpc) or
+    ``--horizons`` (preview)."""
+    from cvtplan.missions.mission import MIN_TIME_STEP_S
+
+    for name, v in (("--dt", dt_s), ("--step-s", step_s), (horizon_option, horizon_s)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise InputError(f"{name} {v!r}: must be a finite number of seconds > 0")
+            raise InputError(f"{name} {_seconds(v)}: must be a finite number of seconds > 0")
+    if dt_s < MIN_TIME_STEP_S:
+        raise InputError(f"--dt {_seconds(dt_s)}: must be at least {MIN_TIME_STEP_S:g} s (the shortest time "
+                         "step of a mission)")
     if horizon_s < step_s:
         h, s = distinct(horizon_s, step_s, 6)
-        raise InputError(f"--horizon-s {h}: must be at least the step (--step-s {s} s): "
+        raise InputError(f"{horizon_option} {h}: must be at least the step (--step-s {s} s): "
                          "the applied part of a plan must lie inside its preview")
+    if horizon_s / dt_s > MAX_HORIZON_INTERVALS * (1 + _MULTIPLE_TOL):
+        raise InputError(f"{horizon_option} {_seconds(horizon_s)}: {horizon_s / dt_s:.4g} intervals of "
+                         f"{_seconds(dt_s)} s; at most {MAX_HORIZON_INTERVALS} per horizon (raise --dt or "
+                         "shorten the horizon)")
     m = _multiple(step_s, dt_s)
     if m is None:
-        raise InputError(f"--step-s {step_s:g}: must be a whole multiple of the sample grid --dt {dt_s:g} s")
+        raise InputError(f"--step-s {_seconds(step_s)}: must be a whole multiple of the sample grid "
+                         f"--dt {_seconds(dt_s)} s")
     nh = _multiple(horizon_s, dt_s)
     if nh is None:
-        raise InputError(f"--horizon-s {horizon_s:g}: must be a whole multiple of the sample grid "
-                         f"--dt {dt_s:g} s")
-    if nh > MAX_HORIZON_INTERVALS:
-        raise InputError(f"--horizon-s {horizon_s:g}: {nh} intervals of {dt_s:g} s; at most "
-                         f"{MAX_HORIZON_INTERVALS} per horizon (raise --dt or shorten the horizon)")
+        raise InputError(f"{horizon_option} {_seconds(horizon_s)}: must be a whole multiple of the sample grid "
+                         f"--dt {_seconds(dt_s)} s")
     return nh, m
 
 
@@ -213,7 +229,7 @@ def controller_mission(mission: Mission | MissionData, dt_s: float) -> MissionDa
     if mission.duration_s < dt_s:
         dt, duration = distinct(dt_s, mission.duration_s, 6)
         raise InputError(f"--dt {dt}: longer than the mission ({duration} s)")
-    return MissionData.from_mission(mission.resampled(dt_s))
+    return MissionData.from_mission(mission.resampled(dt_s, option="--dt"))
 
 
 class RecedingHorizon:
@@ -233,12 +249,14 @@ class RecedingHorizon:
             print(msg, file=sys.stderr, flush=True)
 
     def optimum(self, md: MissionData) -> PlanResult:
-        """The planner's full-mission optimum on the controller's grid (no further splitting),
-        solved to the planner's own tolerance (not :data:`STEP_TOL`)."""
+        """The planner's full-mission optimum on the controller's grid (no further splitting, no
+        mesh refinement: ``tol=None``; its dense check is still made), solved to the planner's
+        own tolerance (not :data:`STEP_TOL`)."""
         o = self.options
         solver = dataclasses.replace(o.solver, tol=SolverOptions().tol, warm_start=False)
         return plan(md, self.params, PlanOptions(scheme=o.scheme, degree=o.degree, max_interval_s=np.inf,
-                                                 rate_regularisation=o.rate_regularisation, solver=solver))
+                                                 rate_regularisation=o.rate_regularisation, solver=solver,
+                                                 tol=None))   # the controller's grid, not refined
 
     def run(self, mission: Mission | MissionData, optimum: PlanResult | None = None) -> MpcResult:
         o = self.options

@@ -75,7 +75,7 @@ def preview_command(args: argparse.Namespace) -> int:
     opts = _options(args)
     horizons = _horizons(args.horizons)
     for h in horizons:
-        check_horizon(h, args.step_s, args.dt)
+        check_horizon(h, args.step_s, args.dt, "--horizons")
     params = load_params(args.params)
     missions = [load_mission(m) for m in args.missions]
     rows = PV.preview_study(missions, params, horizons, args.step_s,

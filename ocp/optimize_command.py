@@ -10,9 +10,9 @@ Before anything is written, each parameter file's text is read back and checked 
 """
 from __future__ import annotations
 
-import sys
 import tomllib
 
+from cvtplan.models import interrupts
 from cvtplan.models import params as P
 
 from ._io import OutputSet, write_figure, write_json
@@ -124,9 +124,28 @@ def design_figure(doc: dict, prof: dict):
         ax.set_xlabel(key)
         ax.set_ylabel(f"{doc['objective']['kind']} objective ({doc['objective']['unit']})")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:   # nothing to name when no variable was profiled
+            ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def _study(config: D.DesignConfig, progress, profiled: bool):
+    """The computation of the command (no output written): the design document, the
+    parameter file texts (each checked as ``cvtplan check`` would), the profiles."""
+    result = D.optimize(config, progress)
+    doc = result.to_dict()
+    texts = {r: P.to_toml(result.robots_params[r]) for r in D.ROBOTS}
+    for r, text in texts.items():   # what a user's `cvtplan check` on the written file computes
+        params = P.from_dict(tomllib.loads(text), where=f"optimized-{r}.toml: ")
+        chk = D._robot_check(config, r, params, progress)
+        if not chk["all_pass"]:
+            bad = ", ".join(q["label"] for q in chk["requirements"] if not q["pass"])
+            raise D.NoFeasibleDesign(f"{config.path}: the optimised {r} design fails check on {bad}")
+    prof = D.profiles(result, progress=progress) if profiled else {}
+    if prof:
+        doc["profiles"] = prof
+    return doc, texts, prof
 
 
 def optimize_command(args) -> int:
@@ -137,20 +156,11 @@ def optimize_command(args) -> int:
 
     def progress(msg):
         if not args.quiet:
-            print(msg, file=sys.stderr, flush=True)
+            interrupts.say(msg)   # from the worker thread: nothing after an interrupt
 
-    result = D.optimize(config, progress)
-    doc = result.to_dict()
-    texts = {r: P.to_toml(result.robots_params[r]) for r in D.ROBOTS}
-    for r, text in texts.items():   # what a user's `cvtplan check` on the written file computes
-        params = P.from_dict(tomllib.loads(text), where=f"optimized-{r}.toml: ")
-        chk = D._robot_check(config, r, params, progress)
-        if not chk["all_pass"]:
-            bad = ", ".join(q["label"] for q in chk["requirements"] if not q["pass"])
-            raise D.NoFeasibleDesign(f"{config.path}: the optimised {r} design fails check on {bad}")
-    prof = D.profiles(result, progress=progress) if out_dir is not None else {}
-    if prof:
-        doc["profiles"] = prof
+    # The study spends minutes inside CasADi and IPOPT (C++), where Python runs no signal
+    # handler: it runs in a worker thread, and SIGINT/SIGTERM are answered at once.
+    doc, texts, prof = interrupts.responsive(_study, config, progress, out_dir is not None)
     with outputs.writing() as w:
         if out_dir is not None:
             write_json(w, out_dir / "design.json", doc)

@@ -1,7 +1,7 @@
 """The planner options as users give them: one loader and validator for the command line
 (``cvtplan plan --degree 2``), a sweep's ``[options]`` and a check's ``[planner]``.
 
-The five options a user sets are :data:`KEYS`; their defaults are the field defaults of
+The options a user sets are :data:`KEYS`; their defaults are the field defaults of
 :class:`cvtplan.ocp.plan.PlanOptions` (``scheme``, ``degree``, ``refine``, ``max_interval_s``) and
 :class:`cvtplan.ocp.solve.SolverOptions` (``max_iter``), read from the dataclasses
 (:func:`planner_defaults`), never repeated.  Allowed values:
@@ -13,7 +13,9 @@ key                allowed                                      CLI option
 ``degree``         collocation degree, an integer from 1 to 9   ``--degree``
 ``refine``         split each mission interval into N, N >= 1   ``--refine``
 ``max_iter``       IPOPT iteration cap, an integer >= 1         ``--max-iter``
-``max_interval_s`` split intervals longer than this, > 0 s      ``--max-interval``
+``max_interval_s`` split intervals longer than this, >= 1e-6 s  ``--max-interval``
+``tol``            mesh refinement's relative energy error,     ``--tol``
+                   0 < tol < 1 (``0`` or ``"off"``: no refinement)
 =================  ===========================================  ==============
 
 A bad value raises :class:`~models.errors.InputError` naming where it came from and the
@@ -34,17 +36,24 @@ if TYPE_CHECKING:
     from .plan import PlanOptions
 
 #: The options a user sets, in the order they are reported (sweep.json, the case ids).
-KEYS = ("scheme", "degree", "refine", "max_iter", "max_interval_s")
+KEYS = ("scheme", "degree", "refine", "max_iter", "max_interval_s", "tol")
 #: Collocation schemes (ocp.collocation).
 SCHEMES = ("radau", "legendre")
 #: Collocation degrees, lowest and highest (ocp.collocation.collocation_scheme).
 DEGREE_RANGE = (1, 9)
+#: The shortest ``max_interval_s`` (s): the shortest time step of a mission
+#: (:data:`cvtplan.missions.mission.MIN_TIME_STEP_S`); shorter pieces mean nothing, and
+#: 5e-324 would overflow the interval count.
+MIN_INTERVAL_S = 1e-6
+#: Ratio levels of ``--method dp`` (``plan --dp-levels``, PlanOptions.dp_levels), lowest and
+#: highest: 3 is the fewest that have a level between the bounds (and 1.0 among them).
+DP_LEVELS_RANGE = (3, 2001)
 #: The ``cvtplan plan`` option of each key (also what the planner's hints name).
 CLI_FLAGS = {"scheme": "--scheme", "degree": "--degree", "refine": "--refine", "max_iter": "--max-iter",
-             "max_interval_s": "--max-interval"}
+             "max_interval_s": "--max-interval", "tol": "--tol"}
 #: The argparse ``dest`` of each CLI option.
 CLI_DESTS = {"scheme": "scheme", "degree": "degree", "refine": "refine", "max_iter": "max_iter",
-             "max_interval_s": "max_interval"}
+             "max_interval_s": "max_interval", "tol": "tol"}
 
 
 def planner_defaults() -> dict[str, object]:
@@ -77,12 +86,32 @@ def check_value(key: str, value: object, label: str) -> object:
         if not _integer(value) or value < 1:
             raise InputError(f"{label}: must be an integer >= 1")
         return value
+    if key == "tol":
+        if value == 0 or value == "off":
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
+            raise InputError(f"{label}: must be a number between 0 and 1 (the relative energy error of "
+                             "the mesh refinement), or 0 for none")
+        return float(value)
     if key == "max_interval_s":
         if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
                 or value <= 0):
             raise InputError(f"{label}: must be a finite number > 0 (s)")
+        if value < MIN_INTERVAL_S:
+            raise InputError(f"{label}: must be at least {MIN_INTERVAL_S:g} s (the shortest time step of a "
+                             "mission)")
         return float(value)
     raise KeyError(key)
+
+
+def check_dp_levels(value: object, label: str) -> int:
+    """``value`` if it is an allowed number of DP ratio levels (:data:`DP_LEVELS_RANGE`), else
+    an InputError ``"<label>: must be an integer from 3 to 2001"``: the one check of the
+    command line (``--dp-levels 2``) and of PlanOptions.dp_levels."""
+    lo, hi = DP_LEVELS_RANGE
+    if not _integer(value) or not lo <= value <= hi:
+        raise InputError(f"{label}: must be an integer from {lo} to {hi} (ratio levels of --method dp)")
+    return value
 
 
 def option_values(raw: Mapping | None, where: str, section: str) -> dict[str, object]:

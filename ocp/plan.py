@@ -35,9 +35,16 @@ from . import quasi_static as QS
 from .collocation import collocation_scheme
 from .evaluate import evaluate, spans
 from .problem import MissionData, RatioProblem, point_data, terrain_arrays
-from .result import DirectResult, NlpSolution, PlanResult, SolverInfo
+from .result import DirectResult, MeshInfo, NlpSolution, PlanResult, SolverInfo
 from .solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
 from .transcription import transcribe
+
+#: The mesh refinement stops (not converged, with a warning) rather than let the mesh grow
+#: beyond this many times the first mesh's intervals (plus MESH_GROWTH_FREE): a low-degree scheme (Radau 1) may
+#: need far more intervals than the error is worth.
+MESH_GROWTH_CAP = 4
+#: ... plus this many intervals, which a short mission may always add.
+MESH_GROWTH_FREE = 500
 
 #: The most collocation intervals one plan builds (a 24-h mission at 1 s is 86,400; peak
 #: memory per interval at 24 h is in benchmarks/README.md).
@@ -61,6 +68,14 @@ class PlanOptions:
     #: its energy above the collocation optimum by the grid error (ocp.dp.GRID_ERROR_NOTE).
     method: str = "collocation"
     dp_levels: int = 81
+    #: Mesh refinement (``plan --tol``): after each solve the schedule is checked between the
+    #: collocation points (:mod:`cvtplan.ocp.verify`); intervals where a limit is broken there,
+    #: or whose energy error estimate is large, are split and the plan re-solved, warm
+    #: started, until the limits hold on the dense check and the estimated energy error of
+    #: both robots is at most ``tol`` relative, or ``max_mesh_passes`` re-solves were made.
+    #: None: no refinement (the dense check and the error estimate are still reported).
+    tol: float | None = 1e-4
+    max_mesh_passes: int = 8
 
 
 def _log(opts: PlanOptions, msg: str) -> None:
@@ -340,25 +355,100 @@ def _too_many_intervals_hint(h: np.ndarray, options: PlanOptions) -> str:
     return f"raise --max-interval to at least {hi * (1 + 1e-9):.4g} s, or plan a shorter mission"
 
 
-def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> PlanResult:
-    """Optimal CVT schedule over ``mission`` and direct drive on the same mission."""
-    if params.robot.regenerative_braking:
-        raise InputError("robot.regenerative_braking = true: the planner does not model charging the "
-                         "battery; set it to false")
-    md = mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)
-    if md.time_s.size < 2:
-        raise InputError("the mission has one sample: a plan needs at least two (a duration)")
+def check_interval_cap(md: MissionData, options: PlanOptions) -> int:
+    """The planner's size pre-check, before anything is built: the collocation intervals
+    ``md`` needs under ``options`` (``refine``, ``max_interval_s``), or an InputError saying
+    what would bring them under :data:`MAX_INTERVALS`.  Every command that builds a
+    collocation NLP applies it (plan, sensitivity, check, sweep, optimize)."""
     if not (isinstance(options.refine, int) and options.refine >= 1):
         raise InputError(f"refine {options.refine!r}: must be an integer >= 1")
     if not options.max_interval_s > 0:
         raise InputError(f"max interval {options.max_interval_s!r} s: must be > 0")
-    n_given = md.time_s.size - 1
     h = np.diff(md.time_s)
     n_split = _intervals_needed(h, options.refine, options.max_interval_s)
     if n_split > MAX_INTERVALS:
         raise InputError(f"the mission would need {n_split} collocation intervals ({md.duration_s:g} s at "
                          f"most {options.max_interval_s:g} s each, refine {options.refine}); at most "
                          f"{MAX_INTERVALS} are planned: {_too_many_intervals_hint(h, options)}")
+    return n_split
+
+
+def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> PlanResult:
+    """Optimal CVT schedule over ``mission`` and direct drive on the same mission, on a mesh
+    refined until its limits hold between the collocation points and its energy error
+    estimate is within ``options.tol`` (:class:`PlanOptions`, :mod:`cvtplan.ocp.verify`)."""
+    if options.tol is not None and not (isinstance(options.tol, float | int) and not isinstance(options.tol, bool)
+                                        and 0 < options.tol < 1):
+        raise InputError(f"tol {options.tol!r}: must be a number between 0 and 1 (relative energy error)")
+    if not (isinstance(options.max_mesh_passes, int) and 0 <= options.max_mesh_passes <= 50):
+        raise InputError(f"max mesh passes {options.max_mesh_passes!r}: must be an integer from 0 to 50")
+    if options.tol is not None and options.method == "collocation":
+        # knots where the speed crosses the low-speed floor or standstill: the two kinks
+        # the mission alone tells (the CVT ratio crossing 1 is found after a solve)
+        from .verify import speed_kink_times, with_knots
+        md0 = mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)
+        valid = (md0.time_s.size >= 2 and isinstance(options.refine, int) and options.refine >= 1
+                 and options.max_interval_s > 0 and not params.robot.regenerative_braking)
+        if valid and _intervals_needed(np.diff(md0.time_s), options.refine, options.max_interval_s) <= MAX_INTERVALS:
+            md0 = md0.refined(options.refine, options.max_interval_s)
+            kinks = speed_kink_times(md0, resolve(params)["cvt"])
+            if kinks.size and md0.time_s.size - 1 + kinks.size <= MAX_INTERVALS:
+                mission = with_knots(md0, kinks)
+                options = dataclasses.replace(options, refine=1, max_interval_s=np.inf)
+    res = _plan_on_mesh(mission, params, options, None)
+    passes, start_n = 0, res.solver.intervals
+    while options.method == "collocation" and options.tol is not None:
+        flagged = _intervals_to_split(res, float(options.tol))
+        if not flagged.any() or passes >= options.max_mesh_passes:
+            break
+        passes += 1
+        from .verify import split_points, with_knots
+        md2 = with_knots(res.mission, split_points(res.mission, res.configs["cvt"], res.knot_ratio, flagged,
+                                                   res.cvt_check.violating_intervals))
+        if md2.time_s.size - 1 > min(MAX_INTERVALS, MESH_GROWTH_CAP * start_n + MESH_GROWTH_FREE):
+            passes -= 1
+            break
+        _log(options, f"cvtplan: mesh pass {passes}: {int(flagged.sum())} intervals split "
+                      f"({res.solver.intervals} -> {md2.time_s.size - 1}); re-solving, warm started")
+        res = _plan_on_mesh(md2, params, dataclasses.replace(options, refine=1, max_interval_s=np.inf),
+                            (res.mission.time_s, res.knot_ratio))
+    converged = options.tol is None or not _intervals_to_split(res, float(options.tol)).any()
+    return dataclasses.replace(res, mesh=MeshInfo(passes=passes, start_intervals=start_n,
+                                                  intervals=res.solver.intervals, tol=options.tol,
+                                                  converged=converged, max_passes=options.max_mesh_passes))
+
+
+def _relative_error(check, energy_J: float) -> float:
+    return abs(check.energy_error_J) / energy_J if energy_J > 0 else 0.0
+
+
+def _intervals_to_split(res: PlanResult, tol: float) -> np.ndarray:
+    """Intervals to split: every one where the CVT schedule breaks a limit between its points,
+    and, while a robot's estimated energy error is above ``tol``, the intervals with the
+    largest errors until what is left of the error is within a quarter of it."""
+    c, d = res.cvt_check, res.direct_check
+    flagged = c.violating_intervals.copy()
+    err = np.abs(c.interval_error_J) + np.abs(d.interval_error_J)
+    for check, energy in ((c, res.cvt.battery_energy_J), (d, res.direct.evaluation.battery_energy_J)):
+        if _relative_error(check, energy) > tol:
+            order = np.argsort(-err)
+            remaining = np.sum(err) - np.cumsum(err[order])
+            count = int(np.searchsorted(-remaining, -0.25 * tol * energy)) + 1
+            flagged[order[:count]] = True
+    return flagged
+
+
+def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> PlanResult:
+    """:func:`plan` on one mesh; ``warm`` (times, knot ratios) of a previous mesh's optimum
+    starts the solve there."""
+    if params.robot.regenerative_braking:
+        raise InputError("robot.regenerative_braking = true: the planner does not model charging the "
+                         "battery; set it to false")
+    md = mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)
+    if md.time_s.size < 2:
+        raise InputError("the mission has one sample: a plan needs at least two (a duration)")
+    check_interval_cap(md, options)
+    n_given = md.time_s.size - 1
     md = md.refined(options.refine, options.max_interval_s)
     if md.time_s.size - 1 != n_given:
         _log(options, f"cvtplan: {n_given} mission intervals split into {md.time_s.size - 1} "
@@ -401,6 +491,10 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     target = np.interp(knots_t, _flat(pts.time_s), _flat(qs_ratio))
     x_start = initial_ratio(cvt, md, options.initial_ratio)
     x_knots = rate_feasible(knots_t, target, cvt.cvt.max_ratio_rate_per_s, rmin, rmax, start=x_start)
+    if warm is not None:   # the previous mesh's optimum, on the new knots (same rates, same bounds)
+        x_knots = np.clip(np.interp(knots_t, warm[0], warm[1]), rmin, rmax)
+        if x_start is not None:
+            x_knots[0] = x_start
     u0 = np.diff(x_knots) / pts.interval_s
     xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
     problem = RatioProblem(cvt)
@@ -444,21 +538,37 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
     xc = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
     ev = evaluate(cvt, scheme, pts, xc, rate[None, :], initial_ratio=float(knots[0]))
     _log(options, f"cvtplan: {out.solver} {out.status} in {out.iterations} iterations, {out.solve_s:.2f} s")
-    return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
-                      knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
-                      bound=ev_bound, solver=info, nlp_objective_J=out.objective,
-                      nlp_solution=NlpSolution(out.x, out.lam_x, out.lam_g, tr.objective_scale_J,
-                                               options.rate_regularisation, options.initial_ratio))
+    return _verified(PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
+                                knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
+                                bound=ev_bound, solver=info, nlp_objective_J=out.objective,
+                                nlp_solution=NlpSolution(out.x, out.lam_x, out.lam_g, tr.objective_scale_J,
+                                                         options.rate_regularisation, options.initial_ratio)))
+
+
+def _verified(res: PlanResult) -> PlanResult:
+    """``res`` with both robots checked between the collocation points (:mod:`cvtplan.ocp.verify`).
+    Direct drive's undrivable spans are those of the dense check: a start from rest can
+    break a limit between two points that both keep it."""
+    from .verify import verify
+    md, direct = res.mission, res.direct
+    c = verify(res.configs["cvt"], md, res.knot_ratio, res.cvt.interval_battery_J)
+    drivable = direct.evaluation.feasible.all(axis=0)
+    d = verify(res.configs["direct"], md, None, direct.evaluation.interval_battery_J, mask_intervals=drivable)
+    if not d.feasible:
+        report = infeasible_report(res.configs["direct"], md, d.points, d.within, 1.0)
+        direct = DirectResult(direct.evaluation, report, direct.config)
+    return dataclasses.replace(res, direct=direct, cvt_check=c, direct_check=d)
 
 
 def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start) -> PlanResult:
     """Step 6 by dynamic programming on a ratio grid instead of the NLP (``--method dp``)."""
     import time
 
-    from .dp import GRID_ERROR_NOTE, solve_dp
-    if not (isinstance(options.dp_levels, int) and 3 <= options.dp_levels <= 2001):
-        raise InputError(f"dp levels {options.dp_levels!r}: must be an integer from 3 to 2001")
+    from .dp import GRID_ERROR_NOTE, check_dp_size, solve_dp
+    from .options import check_dp_levels
+    check_dp_levels(options.dp_levels, f"dp levels {options.dp_levels!r}")
     cvt = configs["cvt"]
+    check_dp_size(cvt, md, options.dp_levels, x_start)  # too big: an InputError (not infeasible)
     t0 = time.perf_counter()
     try:
         dp = solve_dp(cvt, md, n_ratios=options.dp_levels, initial_ratio=x_start)
@@ -471,9 +581,10 @@ def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound,
     ev = evaluate(cvt, scheme, pts, xc, rate[None, :], initial_ratio=float(knots[0]))
     info = SolverInfo(f"DP optimum on {dp.ratio_grid.size} ratio levels ({GRID_ERROR_NOTE})", True, 0, 0.0,
                       solve_s, int(knots.size), 0, options.scheme, options.degree, int(rate.size), method="dp")
-    return PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
-                      knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
-                      bound=ev_bound, solver=info, nlp_objective_J=dp.battery_energy_J, nlp_solution=None)
+    return _verified(PlanResult(mission=md, params=params, configs=configs, scheme=scheme, points=pts,
+                                knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
+                                bound=ev_bound, solver=info, nlp_objective_J=dp.battery_energy_J,
+                                nlp_solution=None))
 
 
 def plan_profile(time_s, speed_m_s, terrain="asphalt", grade_percent=0.0, params: Parameters | None = None,

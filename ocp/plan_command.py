@@ -6,11 +6,10 @@ import dataclasses
 import sys
 from typing import TYPE_CHECKING
 
-from cvtplan.models.errors import InputError
 from cvtplan.models.params import load as load_params
 
 from ._io import OutputSet, write_schedule_outputs
-from .options import cli_plan_options
+from .options import check_dp_levels, cli_plan_options
 from .plan import plan
 from .policy_command import add_plan_policy, plan_policy
 
@@ -74,8 +73,11 @@ def format_table(res: PlanResult, endurance_info: dict | None = None) -> str:
     head = f"Mission {md.name!r}: {md.duration_s:g} s, {md.distance_m:.1f} m"
     sv = res.saving_percent
     if not res.cvt_feasible:
-        verdict = ("Verdict: the CVT schedule exceeds a motor limit by more than the planner's tolerance; "
-                   "no comparison (try --degree 2 or a larger --max-iter)")
+        where = res.cvt_violation_spans()
+        at = ("" if not where else " at t = " + ", ".join(f"{a:.6g}-{b:.6g} s" for a, b in where[:5])
+              + (f" and {len(where) - 5} more" if len(where) > 5 else ""))
+        verdict = (f"Verdict: the CVT schedule exceeds a motor limit{at} by more than the planner's tolerance; "
+                   "no comparison (try a smaller --max-interval, more --refine, --degree 2 or a larger --max-iter)")
     elif sv is None and ok:
         verdict = f"Verdict: no comparison: {res.saving_note}"
     elif sv is None:
@@ -99,7 +101,38 @@ def format_table(res: PlanResult, endurance_info: dict | None = None) -> str:
                 f"{_plural(s.iterations, 'iteration')}, build {s.build_s:.2f} s, solve {s.solve_s:.2f} s, "
                 f"{_plural(s.variables, 'variable')} ({s.scheme} degree {s.degree}, "
                 f"{_plural(s.intervals, 'interval')})")
-    return "\n".join([head, *lines, *notes, verdict, tail])
+    return "\n".join([head, *lines, *notes, verdict, tail, *_accuracy_lines(res)])
+
+
+def _passes(n: int) -> str:
+    return f"{n} pass{'' if n == 1 else 'es'}"
+
+
+def _accuracy_lines(res: PlanResult) -> list[str]:
+    """The energy error estimate of each robot and what the mesh refinement did."""
+    parts = []
+    for robot, label in (("cvt", "CVT"), ("direct", "direct drive")):
+        err = res.energy_error_J(robot)
+        if err is None:
+            continue
+        e = res.cvt.battery_energy_J if robot == "cvt" else res.direct.evaluation.battery_energy_J
+        rel = f" ({abs(err) / e:.1e} relative)" if e > 0 else ""
+        parts.append(f"{label} {abs(err):,.3g} J{rel}")
+    if not parts:
+        return []
+    line = "energy error estimate (dense check between the collocation points): " + ", ".join(parts)
+    m = res.mesh
+    if m is None or m.tol is None:
+        return [line + "; no mesh refinement (--tol 0)"]
+    line += (f"; mesh refined in {_passes(m.passes)} ({m.start_intervals} -> {m.intervals} intervals, "
+             f"--tol {m.tol:g})")
+    if m.converged:
+        return [line]
+    from .plan import MESH_GROWTH_CAP, MESH_GROWTH_FREE
+    return [line, f"warning: the mesh refinement stopped after {_passes(m.passes)} (the caps are {m.max_passes} "
+                  f"passes and {MESH_GROWTH_CAP}x the first mesh's intervals plus {MESH_GROWTH_FREE}) before the error estimate was "
+                  f"within --tol {m.tol:g} and every limit held between the points: the figures above carry "
+                  "the error shown (a higher --degree or a smaller --max-interval helps)"]
 
 
 def plan_command(args: argparse.Namespace) -> int:
@@ -115,9 +148,7 @@ def plan_command(args: argparse.Namespace) -> int:
     if args.method is not None:
         opts = dataclasses.replace(opts, method=args.method)
     if args.dp_levels is not None:
-        if args.dp_levels < 2:
-            raise InputError(f"--dp-levels {args.dp_levels}: must be an integer >= 2")
-        opts = dataclasses.replace(opts, dp_levels=args.dp_levels)
+        opts = dataclasses.replace(opts, dp_levels=check_dp_levels(args.dp_levels, f"--dp-levels {args.dp_levels}"))
     if args.nlp_solver is not None:
         opts = dataclasses.replace(opts, solver=dataclasses.replace(opts.solver, nlp_solver=args.nlp_solver))
     res = plan(mission, params, opts)

@@ -46,6 +46,10 @@ value, discretised with a backward-Euler step, then clamped to the ratio-rate li
 so |dGR/dt| never exceeds ``cvt.max_ratio_rate_per_s`` and the target is never overshot
 (tau = 0, the default, is a pure rate limiter).
 
+Limits.  The controller clamps the table's value into the ratios that keep the voltage and
+current limits at its measurement, and without a rate limit also the ratio it holds between
+its steps, at every instant (:func:`cvtplan.ocp.policy_eval.feasible_ratio`, docs/policy.md).
+
 Every export (policy.csv, policy.json, policy.h) carries the SHA-256 of the parameter set
 (:func:`parameter_hash`); :meth:`Policy.load` refuses a file made from another set.
 """
@@ -97,6 +101,15 @@ def parameter_hash(params: Parameters) -> str:
     any key (even one the policy does not depend on) changes it.
     """
     text = json.dumps(_canonical(params.to_dict()), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def content_hash(document: dict) -> str:
+    """SHA-256 (hex) of a policy.json document as JSON reads it back, without its own
+    ``content_sha256`` key, as sorted compact JSON: any edit of any key (the table, the
+    ratio limits, the rate limit, the embedded parameters) changes it."""
+    body = {k: v for k, v in document.items() if k != "content_sha256"}
+    text = json.dumps(_canonical(body), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
@@ -342,6 +355,13 @@ class Policy:
                              "rebuild it with `cvtplan policy --params F` or give the parameters it was made from")
 
     def to_dict(self) -> dict:
+        """policy.json's document, with ``content_sha256`` (:func:`content_hash`) over all of it."""
+        from ._io import to_json_text
+        doc = self._document()
+        doc["content_sha256"] = content_hash(json.loads(to_json_text(doc)))
+        return doc
+
+    def _document(self) -> dict:
         return {
             "format": FORMAT_NAME, "version": FORMAT_VERSION,
             "parameters_sha256": self.parameters_sha256,
@@ -425,7 +445,29 @@ class Policy:
         params = need("parameters")
         if not isinstance(sha, str) or not isinstance(params, dict):
             raise InputError(f"{source}: parameters_sha256 must be a string and parameters a table")
-        return cls(v, f, r, ok, num("ratio_min"), num("ratio_max"), num("max_ratio_rate_per_s"), sha, params)
+        content = data.get("content_sha256")
+        if not isinstance(content, str) or content != content_hash(data):
+            what = "has no content_sha256" if content is None else "does not match its content_sha256"
+            raise InputError(f"{source}: {what}: the file was edited or damaged after `cvtplan policy` wrote it "
+                             "(or an older cvtplan wrote it); write it again with `cvtplan policy`")
+        lo, hi, rate = num("ratio_min"), num("ratio_max"), num("max_ratio_rate_per_s")
+        cvt = params.get("cvt", {}) if isinstance(params.get("cvt"), dict) else {}
+        for key, value in (("ratio_min", lo), ("ratio_max", hi), ("max_ratio_rate_per_s", rate)):
+            given = cvt.get(key)
+            given = math.inf if isinstance(given, str) and given.lower() == "inf" else given
+            if given is not None and (not isinstance(given, (int, float)) or float(given) != value):
+                raise InputError(f"{source}: {key} = {value!r} but the parameters it embeds have cvt.{key} = "
+                                 f"{given!r}: write it again with `cvtplan policy`")
+        if not (0 < lo <= hi):
+            raise InputError(f"{source}: ratio_min = {lo!r}, ratio_max = {hi!r}: must be 0 < ratio_min <= ratio_max")
+        bad = ok & ((r < lo * (1 - 1e-12)) | (r > hi * (1 + 1e-12)))
+        if bad.any():
+            i, j = (int(x) for x in np.argwhere(bad)[0])
+            raise InputError(f"{source}: cvt_ratio[{i}][{j}] = {float(r[i, j])!r} (speed {float(v[i])!r} m/s, "
+                             f"force {float(f[j])!r} N) "
+                             f"is outside the robot's ratio range [{lo!r}, {hi!r}] ({int(bad.sum())} drivable "
+                             "points are): write it again with `cvtplan policy`")
+        return cls(v, f, r, ok, lo, hi, rate, sha, params)
 
     @classmethod
     def load(cls, path, params: Parameters | None = None) -> Policy:
@@ -433,11 +475,18 @@ class Policy:
         from cvtplan.missions._files import decode_utf8, read_bytes
 
         p = Path(path)
-        text = decode_utf8(read_bytes(p, "policy file"), str(p))
+        from cvtplan.models.files import MAX_POLICY_BYTES
+        text = decode_utf8(read_bytes(p, "policy file", MAX_POLICY_BYTES), str(p))
         try:
             data = json.loads(text)
         except json.JSONDecodeError as e:
             raise InputError(f"{p}:{e.lineno}:{e.colno}: not valid JSON ({e.msg}); give the policy.json "
+                             "that `cvtplan policy` writes") from None
+        except RecursionError:
+            raise InputError(f"{p}: nested too deeply to be a policy.json; give the policy.json that "
+                             "`cvtplan policy` writes") from None
+        except ValueError as e:   # e.g. an integer of more digits than Python converts
+            raise InputError(f"{p}: not a readable policy.json ({str(e).split(';')[0]}); give the policy.json "
                              "that `cvtplan policy` writes") from None
         pol = cls.from_dict(data, str(p))
         if params is not None:

@@ -10,10 +10,27 @@ period (a 20 Hz controller: 0.05).  At the start t_k of each interval the contro
      F_k = F_res(V_k; terrain) + m a_k + m g sin(theta_k)
      (:func:`cvtplan.models.powertrain.traction_force_N`, a_k the interval's acceleration: what the
      speed controller asks for now, nothing of the future);
-  2. reads the table, GR*_k = policy.ratio_at(V_k, F_k);
+  2. reads the table and clamps its value into the window of ratios that keep the motor
+     voltage and current within their limits at that measurement,
+     GR*_k = feasible_ratio(policy.ratio_at(V_k, F_k)) (:func:`feasible_ratio`, the chain of
+     :mod:`cvtplan.models.powertrain`; next to the drivable boundary a bilinear value mixes a
+     drivable node with one holding the ratio of least violation, and can land just outside);
   3. commands the slew GR_{k+1} = policy.slew(GR_k, GR*_k, h_k), which the CVT follows at
      the constant rate (GR_{k+1} - GR_k) / h_k over the interval (the planner's own control
      parameterisation: a piecewise-linear ratio, piecewise-constant rate, within the limit).
+
+Without a ratio-rate limit (``cvt.max_ratio_rate_per_s = inf``) the CVT can follow any
+ratio, so the controller also limits the ratio between its steps: at every instant the
+applied ratio is the slew's ratio clamped into that instant's window, from the speed and
+force demanded then (a voltage and current limiter; causal, it uses nothing of the future).
+The slew alone lags one step behind: while the robot speeds up near its top speed, or
+where the grade, terrain or acceleration changes at a sample, the ratio chosen for the
+previous measurement is too high or too low for the present one.  So the unlimited-rate
+policy keeps both limits wherever some ratio keeps them at that instant; where none does,
+it applies the ratio of least violation (:meth:`PolicyRun.ratio_at` gives the ratio at any
+time).  With a rate limit the controller cannot follow a window that moves faster than the
+rate, and the slew's ratio is applied as it is: it then may break a limit, and the run
+lists the spans.
 
 The first ratio is the table's value at the first measurement.  The schedule is then
 evaluated exactly as the planner evaluates its own (:func:`cvtplan.ocp.evaluate.evaluate` on
@@ -24,9 +41,12 @@ state-of-charge energy (eqs. 14-16).
 On the planner's own knots the policy's schedule is a candidate of the planner's own
 problem, on the same points and the same quadrature, so it can use no less energy than the
 optimum (to the planner's tolerance) unless it breaks a limit; the difference is only the
-causality and the table.  On a finer control period the optimum is re-evaluated on the
-policy's points for the comparison; it then carries the planner's discretisation error
-(about 1e-4: a fine-grid policy may come out that little below it).
+causality and the table.  Where the limiter acts the ratio is no longer linear between the
+knots, as the planner's is: riding a limit at every instant, it may then come out a little
+below the optimum, which must keep the limit with one straight line per interval.  On a
+finer control period the optimum is re-evaluated on the policy's points for the
+comparison; it then carries the planner's discretisation error (about 1e-4: a fine-grid
+policy may come out that little below it).
 
 :func:`interpolation_check` is the table's accuracy test: the mission energy with the
 interpolated ratio at every point (no rate limit, no inertia) against the pointwise
@@ -47,7 +67,13 @@ from . import quasi_static as QS
 from .collocation import collocation_scheme
 from .evaluate import evaluate, spans, within_limit
 from .policy import Policy
-from .problem import MissionData, point_data, terrain_arrays
+from .problem import MissionData, PointData, point_data, terrain_arrays
+
+#: Log-spaced ratios over [ratio_min, ratio_max] on which :func:`feasible_ratio` looks for the
+#: nearest feasible ratio before bisecting to the window's edge.
+WINDOW_GRID_POINTS = 257
+#: Bisection steps to a window's edge (in ln ratio: 2^-60 of a grid step).
+WINDOW_BISECTIONS = 60
 
 
 @dataclass(frozen=True)
@@ -62,6 +88,8 @@ class PolicyRun:
     evaluation: object            # ocp.evaluate.Evaluation
     violations: list              # [{"start_s", "end_s", "limit", "peak", "max"}]
     control_period_s: float       # the longest controller step
+    limiter: bool = False         # True without a rate limit: the ratio is clamped into each instant's window
+    config: object = None         # the resolved CVT robot (models.design.Configuration)
 
     @property
     def battery_energy_J(self) -> float:
@@ -75,6 +103,19 @@ class PolicyRun:
     def max_abs_rate_per_s(self) -> float:
         return float(np.max(np.abs(self.rate_per_s))) if self.rate_per_s.size else 0.0
 
+    def ratio_at(self, time_s) -> np.ndarray:
+        """The ratio the CVT holds at any time(s) of the mission: the slew's straight line
+        between the controller's steps, clamped into that instant's window when the rate is
+        unlimited (:attr:`limiter`).  A step's own time belongs to the interval it starts
+        (its conditions: its acceleration, terrain and grade); the mission's end to the last.
+        With rotor inertia the window is the one at the slew's rate (the evaluation clamps the
+        points where the limiter acts once more, at the clamped ratio's own rate)."""
+        t = np.asarray(time_s, float)
+        md = self.mission
+        k = np.clip(np.searchsorted(md.time_s, t, side="right") - 1, 0, md.time_s.size - 2)
+        tau = np.clip((t - md.time_s[k]) / np.diff(md.time_s)[k], 0.0, 1.0)
+        return _applied_ratio(self.config, md, self.knot_ratio, k, tau, self.limiter)
+
 
 def _mission_data(mission) -> MissionData:
     return mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)
@@ -87,6 +128,98 @@ def measured_force_N(cfg, md: MissionData) -> np.ndarray:
     a = np.diff(md.speed_m_s) / h
     ter = terrain_arrays(md.terrain[:-1])
     return np.asarray(PT.traction_force_N(cfg, ter, md.speed_m_s[:-1], a, md.grade_percent[:-1]), float)
+
+
+def _strictly_within(cfg, v, f, a, r, u) -> np.ndarray:
+    """Voltage and current within their limits, with no tolerance (models.powertrain)."""
+    op = PT.operating_point_from_force(cfg, v, f, r, a, u)
+    ok = np.asarray(op["motor_voltage_V"] <= cfg.motor.max_voltage_V)
+    if np.isfinite(cfg.motor.max_current_A):
+        ok = ok & np.asarray(op["motor_current_A"] <= cfg.motor.max_current_A)
+    return np.broadcast_to(ok, np.broadcast(v, f, a, r, u).shape)
+
+
+def feasible_ratio(cfg, speed_m_s, force_N, accel_m_s2, ratio, rate_per_s=0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``ratio`` clamped into the window of ratios that keep the limits at each instant.
+
+    At each (speed, force demanded, acceleration) the window is the set of ratios in
+    [ratio_min, ratio_max] at which the motor voltage and current are within
+    ``max_voltage_V`` and ``max_current_A`` (:func:`cvtplan.models.powertrain.operating_point_from_force`;
+    with rotor inertia, at the acceleration and the ratio rate ``rate_per_s`` given).  A ratio
+    already within the limits (to :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`) is kept; any other
+    becomes the window's ratio nearest to it (in ln ratio; the window's edge to
+    :data:`WINDOW_BISECTIONS` bisections, on the inside).  Where the window is empty, the
+    ratio of least limit violation (:func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force`).
+
+    Returns (ratio, window_exists), arrays of the broadcast shape.
+    """
+    v, f, a, r, u = (np.array(x, float) for x in np.broadcast_arrays(speed_m_s, force_N, accel_m_s2, ratio,
+                                                                     rate_per_s))
+    shape = v.shape
+    v, f, a, r, u = v.ravel(), f.ravel(), a.ravel(), r.ravel(), u.ravel()
+    rmin, rmax = cfg.ratio_bounds
+    r = np.clip(r, rmin, rmax)
+    out = r.copy()
+    exists = np.ones(r.size, bool)
+    op = PT.operating_point_from_force(cfg, v, f, r, a, u)
+    ok = within_limit(op["motor_voltage_V"], cfg.motor.max_voltage_V)
+    if np.isfinite(cfg.motor.max_current_A):
+        ok &= within_limit(op["motor_current_A"], cfg.motor.max_current_A)
+    bad = np.flatnonzero(~np.broadcast_to(ok, r.shape))
+    if bad.size == 0:
+        return out.reshape(shape), exists.reshape(shape)
+    vb, fb, ab, rb, ub = v[bad], f[bad], a[bad], r[bad], u[bad]
+    r_opt, has = QS.optimal_ratio_for_force(cfg, vb, fb, ab)   # feasible where ``has``, else least violation
+    if cfg.motor.rotor_inertia_kg_m2 > 0:  # QS's optimum is at rate 0: is it within the limits at this rate?
+        has = has & _strictly_within(cfg, vb, fb, ab, r_opt, ub)
+    # candidates in ln ratio: a grid over the range, and the optimum where it is within the limits
+    grid = np.linspace(np.log(rmin), np.log(rmax), WINDOW_GRID_POINTS)
+    if rmin <= 1.0 <= rmax:
+        grid = np.union1d(grid, [0.0])
+    cand = np.concatenate([np.broadcast_to(grid, (bad.size, grid.size)), np.log(r_opt)[:, None]], axis=1)
+    feas = _strictly_within(cfg, vb[:, None], fb[:, None], ab[:, None], np.exp(cand), ub[:, None]).copy()
+    feas[:, -1] = has
+    found = feas.any(axis=1)
+    exists[bad] = found
+    out[bad] = r_opt                              # where no ratio is found: the least violation
+    idx = np.flatnonzero(found)
+    if idx.size:
+        cand, feas, x = cand[idx], feas[idx], np.log(rb[idx])
+        vb, fb, ab, ub = vb[idx], fb[idx], ab[idx], ub[idx]
+        dist = np.where(feas, np.abs(cand - x[:, None]), np.inf)
+        near = cand[np.arange(idx.size), np.argmin(dist, axis=1)]   # the nearest feasible candidate
+        # between it and x: the next candidate toward x (infeasible, or it would be nearer) or x itself
+        right = np.min(np.where(cand > near[:, None], cand, np.inf), axis=1)
+        left = np.max(np.where(cand < near[:, None], cand, -np.inf), axis=1)
+        lo, hi = near, np.where(x > near, np.minimum(right, x), np.maximum(left, x))
+        for _ in range(WINDOW_BISECTIONS):      # lo feasible, hi not: to the edge between them
+            mid = 0.5 * (lo + hi)
+            m_ok = _strictly_within(cfg, vb, fb, ab, np.exp(mid), ub)
+            lo, hi = np.where(m_ok, mid, lo), np.where(m_ok, hi, mid)
+        out[bad[idx]] = np.clip(np.exp(lo), rmin, rmax)
+    return out.reshape(shape), exists.reshape(shape)
+
+
+def _conditions(cfg, md: MissionData, k: np.ndarray, tau: np.ndarray):
+    """Speed, acceleration and force demanded at t_k + tau h_k, interval ``k``'s terrain and grade."""
+    h = np.diff(md.time_s)[k]
+    dv = np.diff(md.speed_m_s)[k]
+    v = md.speed_m_s[k] + tau * dv
+    a = dv / h
+    ter = terrain_arrays([md.terrain[i] for i in np.ravel(k)])
+    ter = type(ter)(ter.k_m_s2.reshape(np.shape(k)), ter.b_m2_s3.reshape(np.shape(k)))
+    f = PT.traction_force_N(cfg, ter, v, a, md.grade_percent[k])
+    return v, a, np.broadcast_to(np.asarray(f, float), np.shape(v))
+
+
+def _applied_ratio(cfg, md: MissionData, knots: np.ndarray, k: np.ndarray, tau: np.ndarray, limiter: bool):
+    """The slew's straight line at t_k + tau h_k, clamped into the instant's window with ``limiter``."""
+    k, tau = np.broadcast_arrays(np.asarray(k, int), np.asarray(tau, float))
+    r = knots[k] + tau * (knots[k + 1] - knots[k])
+    if not limiter:
+        return r
+    v, a, f = _conditions(cfg, md, k, tau)
+    return feasible_ratio(cfg, v, f, a, r, (knots[k + 1] - knots[k]) / np.diff(md.time_s)[k])[0]
 
 
 def _violations(cfg, pts, ev) -> list[dict]:
@@ -121,7 +254,10 @@ def simulate(policy: Policy, mission, params: Parameters, control_period_s: floa
     if control_period_s is not None:
         md = md.refined(1, control_period_s)
     h = np.diff(md.time_s)
-    target = policy.ratio_at(md.speed_m_s[:-1], measured_force_N(cfg, md))
+    force = measured_force_N(cfg, md)
+    # the table's value, clamped into the window that keeps the limits at the measurement
+    target = feasible_ratio(cfg, md.speed_m_s[:-1], force, np.diff(md.speed_m_s) / h,
+                            policy.ratio_at(md.speed_m_s[:-1], force))[0]
     stepper = policy if rate_limit else Policy(policy.speeds_m_s, policy.forces_N, policy.ratio, policy.drivable,
                                                 policy.ratio_min, policy.ratio_max, np.inf,
                                                 policy.parameters_sha256, policy.parameters)
@@ -130,18 +266,48 @@ def simulate(policy: Policy, mission, params: Parameters, control_period_s: floa
     for k in range(h.size):   # causal: each step sees only its own measurement
         knots[k + 1] = stepper.slew(knots[k], target[k], h[k], time_constant_s)
     rate = np.diff(knots) / h
+    limiter = not np.isfinite(stepper.max_ratio_rate_per_s)
     scheme = collocation_scheme("radau", 3)
     pts = point_data(cfg, md, scheme.tau)
-    ratio_pts = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
-    ev = evaluate(cfg, scheme, pts, ratio_pts, rate[None, :], inertia=True, initial_ratio=float(knots[0]))
+    ratio_pts, rate_pts = _applied_on_points(cfg, md, pts, knots, rate, scheme.tau, limiter)
+    ev = evaluate(cfg, scheme, pts, ratio_pts, rate_pts, inertia=True, initial_ratio=float(knots[0]))
     period = float(np.max(h)) if control_period_s is None else float(control_period_s)
-    return PolicyRun(md, md.time_s, knots, target, rate, ev, _violations(cfg, pts, ev), period)
+    return PolicyRun(md, md.time_s, knots, target, rate, ev, _violations(cfg, pts, ev), period, limiter, cfg)
+
+
+def _applied_on_points(cfg, md: MissionData, pts: PointData, knots, rate, tau, limiter: bool):
+    """The applied ratio and its rate on the collocation points (shape (d, N)).
+
+    The slew's straight line and its constant rate; with the limiter, the ratio clamped into
+    each point's window.  Where the clamp acts on a robot with rotor inertia, the rate is the
+    clamped ratio's (a central difference in time, one-sided at the interval's end), and the
+    ratio is clamped once more at that rate, whose inertia torque moves the window a little."""
+    ramp = knots[None, :-1] + tau[:, None] * np.diff(knots)[None, :]
+    rate_pts = np.broadcast_to(rate[None, :], ramp.shape).copy()
+    if not limiter:
+        return ramp, rate_pts
+    ratio = feasible_ratio(cfg, pts.speed_m_s, pts.traction_force_N, pts.accel_m_s2, ramp, rate_pts)[0]
+    moved = np.argwhere(ratio != ramp)
+    if moved.size and cfg.motor.rotor_inertia_kg_m2 > 0:
+        j, k = moved[:, 0], moved[:, 1]
+        d = 1e-6
+        t_hi, t_lo = np.minimum(tau[j] + d, 1.0), tau[j] - d
+        r_hi = _applied_ratio(cfg, md, knots, k, t_hi, True)
+        r_lo = _applied_ratio(cfg, md, knots, k, t_lo, True)
+        rate_pts[j, k] = (r_hi - r_lo) / ((t_hi - t_lo) * np.diff(md.time_s)[k])
+        ratio[j, k] = feasible_ratio(cfg, pts.speed_m_s[j, k], pts.traction_force_N[j, k], pts.accel_m_s2[j, k],
+                                     ratio[j, k], rate_pts[j, k])[0]
+    return ratio, rate_pts
 
 
 def interpolation_check(policy: Policy, mission, params: Parameters, max_interval_s: float = 2.0) -> dict:
     """The table's interpolation error on a mission: energy with the interpolated ratio at
     every collocation point (Radau degree 3 on the planner's default grid; no rate limit, no
-    rotor inertia) against the pointwise quasi-static optimum there (the bound)."""
+    rotor inertia) against the pointwise quasi-static optimum there (the bound).
+
+    The interpolated ratio is applied as the controller applies it, clamped into the window
+    that keeps the limits (:func:`feasible_ratio`); ``clamped_points`` counts the points
+    where the interpolation fell outside it (next to the drivable boundary)."""
     policy.check_parameters(params)
     cfg = resolve(params)["cvt"]
     md = _mission_data(mission).refined(1, max_interval_s)
@@ -150,11 +316,27 @@ def interpolation_check(policy: Policy, mission, params: Parameters, max_interva
     shape = pts.speed_m_s.shape
     b, _ = QS.optimal_ratio_for_force(cfg, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(), 0.0)
     ev_b = evaluate(cfg, scheme, pts, b.reshape(shape), 0.0, inertia=False)
-    ev_p = evaluate(cfg, scheme, pts, policy.ratio_at(pts.speed_m_s, pts.traction_force_N), 0.0, inertia=False)
+    table = policy.ratio_at(pts.speed_m_s, pts.traction_force_N)
+    applied = feasible_ratio(cfg, pts.speed_m_s, pts.traction_force_N, 0.0, table)[0]
+    ev_p = evaluate(cfg, scheme, pts, applied, 0.0, inertia=False)
     e_b, e_p = ev_b.battery_energy_J, ev_p.battery_energy_J
     return {"bound_J": e_b, "policy_J": e_p,
             "relative_change": (e_p - e_b) / e_b if e_b > 0 else 0.0,
-            "policy_feasible": bool(ev_p.feasible.all()), "bound_feasible": bool(ev_b.feasible.all())}
+            "policy_feasible": bool(ev_p.feasible.all()), "bound_feasible": bool(ev_b.feasible.all()),
+            "clamped_points": int(np.sum(applied != table))}
+
+
+def span_text(start_s: float, end_s: float) -> str:
+    """``t = A-B s`` for a span, with as many digits as it takes (4 at least) for its two ends
+    to differ; ``t = A s`` for a span of one instant."""
+    a, b = float(start_s), float(end_s)
+    if a == b:
+        return f"t = {a:.4g} s"
+    for digits in range(4, 18):
+        sa, sb = f"{a:.{digits}g}", f"{b:.{digits}g}"
+        if sa != sb:
+            break
+    return f"t = {sa} to {sb} s" if a < 0 or b < 0 else f"t = {sa}-{sb} s"
 
 
 @dataclass(frozen=True)
@@ -209,7 +391,7 @@ class PolicyComparison:
         lines.append(f"Policy: the policy keeps {k:.2f} % of the optimal saving" if k is not None
                      else f"Policy: no kept saving: {self.kept_saving_note}")
         if self.new_violations:
-            shown = "; ".join(f"t = {s['start_s']:.4g}-{s['end_s']:.4g} s {s['quantity']} {s['peak']:.4g} > "
+            shown = "; ".join(f"{span_text(s['start_s'], s['end_s'])} {s['quantity']} {s['peak']:.4g} > "
                               f"{s['limit']}" for s in self.new_violations[:5])
             more = f"; and {len(self.new_violations) - 5} more" if len(self.new_violations) > 5 else ""
             lines.append(f"Policy breaks a limit the optimal schedule respects: {shown}{more}")

@@ -19,6 +19,7 @@ from cvtplan.models.params import Parameters
 
 from .evaluate import Evaluation, at_limit
 from .problem import MissionData, terrain_arrays
+from .verify import Verification
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,22 @@ class SolverInfo:
     method: str = "collocation"   # or "dp" (PlanOptions.method): which solver produced the schedule
     #: for the collocation method, which NLP solver produced it (ocp.solve.SolveOutcome.solver)
     nlp_solver: str = ""
+
+
+@dataclass(frozen=True)
+class MeshInfo:
+    """How the mesh was refined (:func:`cvtplan.ocp.plan.plan`, ``PlanOptions.tol``)."""
+
+    passes: int            # re-solves on a refined mesh
+    start_intervals: int   # intervals of the first mesh
+    intervals: int         # intervals of the final mesh
+    tol: float | None      # the relative energy error asked (None: no refinement)
+    converged: bool        # the limits hold on the dense check and both errors are within tol
+    max_passes: int
+
+    def to_dict(self) -> dict:
+        return {"passes": self.passes, "start_intervals": self.start_intervals, "intervals": self.intervals,
+                "tol": self.tol, "converged": self.converged, "max_passes": self.max_passes}
 
 
 @dataclass(frozen=True)
@@ -98,6 +115,10 @@ class PlanResult:
     solver: SolverInfo
     nlp_objective_J: float
     nlp_solution: NlpSolution | None = None
+    #: both robots checked between the collocation points (:mod:`cvtplan.ocp.verify`)
+    cvt_check: Verification | None = None
+    direct_check: Verification | None = None
+    mesh: MeshInfo | None = None
 
     # ---- headline numbers -------------------------------------------------------------
     @property
@@ -126,9 +147,27 @@ class PlanResult:
 
     @property
     def cvt_feasible(self) -> bool:
-        """The optimal schedule within every limit at every point (to
-        :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL` relative)."""
-        return bool(self.cvt.feasible.all())
+        """The optimal schedule within every limit at every collocation point and on the dense
+        check between them (to :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL` relative)."""
+        return bool(self.cvt.feasible.all()) and (self.cvt_check is None or self.cvt_check.feasible)
+
+    def energy_error_J(self, robot: str) -> float | None:
+        """The estimated error of ``robot``'s reported battery energy (dense Gauss-Legendre
+        integral of the schedule minus the collocation quadrature, :mod:`cvtplan.ocp.verify`);
+        None for direct drive on a mission it cannot drive, or without a check."""
+        check = self.cvt_check if robot == "cvt" else self.direct_check
+        if check is None or (robot == "direct" and not self.direct.feasible):
+            return None
+        return check.energy_error_J
+
+    def cvt_violation_spans(self) -> list[tuple[float, float]]:
+        """Time spans where the CVT schedule breaks a limit on the dense check."""
+        from .evaluate import spans
+        c = self.cvt_check
+        if c is None or c.feasible:
+            return []
+        t = c.points.time_s.T.ravel()
+        return [(float(t[i0]), float(t[i1])) for i0, i1 in spans(t, ~c.within.T.ravel())]
 
     @property
     def direct_battery_energy_J(self) -> float | None:
@@ -145,7 +184,7 @@ class PlanResult:
 
     def peak(self, robot: str, quantity: str) -> float | None:
         """The largest ``motor_voltage_V`` or ``motor_current_A`` of ``robot`` ("cvt" or
-        "direct") over the collocation points; None for direct drive on a mission it cannot
+        "direct") over the collocation points and the dense check between them; None for direct drive on a mission it cannot
         drive.  A peak above the motor's limit by no more than LIMIT_REL_TOL is reported as
         the limit (:func:`cvtplan.ocp.evaluate.at_limit`): the schedule rides it."""
         if robot == "direct" and not self.direct.feasible:
@@ -153,7 +192,11 @@ class PlanResult:
         ev = self.cvt if robot == "cvt" else self.direct.evaluation
         motor = self.configs[robot].motor
         limit = {"motor_voltage_V": motor.max_voltage_V, "motor_current_A": motor.max_current_A}[quantity]
-        return at_limit(float(np.max(ev.quantities[quantity])), limit)
+        value = float(np.max(ev.quantities[quantity]))
+        check = self.cvt_check if robot == "cvt" else self.direct_check
+        if check is not None:   # the peak between the points, not only at them
+            value = max(value, check.peak_voltage_V if quantity == "motor_voltage_V" else check.peak_current_A)
+        return at_limit(value, limit)
 
     def endurance(self) -> dict:
         """How long each robot runs the mission, repeated, on a full pack.
@@ -242,6 +285,8 @@ class PlanResult:
                     "mean_powertrain_efficiency": self.mean_powertrain_efficiency(c),
                     "peak_motor_voltage_V": self.peak("cvt", "motor_voltage_V"),
                     "peak_motor_current_A": self.peak("cvt", "motor_current_A"),
+                    "energy_error_J": self.energy_error_J("cvt"),
+                    "limit_violations_s": [list(sp) for sp in self.cvt_violation_spans()],
                     **self.configs["cvt"].resolved()},
             "direct": {"battery_energy_J": d.battery_energy_J if ok else None,
                        "electrical_energy_J": d.electrical_energy_J if ok else None,
@@ -255,6 +300,7 @@ class PlanResult:
                        "mean_powertrain_efficiency": self.mean_powertrain_efficiency(d) if ok else None,
                        "peak_motor_voltage_V": self.peak("direct", "motor_voltage_V"),
                        "peak_motor_current_A": self.peak("direct", "motor_current_A"),
+                       "energy_error_J": self.energy_error_J("direct"),
                        **self.configs["direct"].resolved()},
             "saving_percent": self.saving_percent,
             "saving_note": self.saving_note,
@@ -265,7 +311,8 @@ class PlanResult:
                        "scheme": self.solver.scheme, "degree": self.solver.degree,
                        "intervals": self.solver.intervals, "method": self.solver.method,
                        "nlp_solver": self.solver.nlp_solver,
-                       "nlp_objective_J": self.nlp_objective_J},
+                       "nlp_objective_J": self.nlp_objective_J,
+                       "mesh": self.mesh.to_dict() if self.mesh is not None else None},
         }
 
     def to_json(self) -> str:

@@ -19,7 +19,7 @@ def sensitivity_command(args: argparse.Namespace) -> int:
     json_path = outputs.file(args.json, "--json")  # checked before any work
     params = load_params(args.params)
     mission = load_mission(args.mission)
-    res = plan(mission, params, cli_plan_options(args, ("max_iter",), progress=not args.quiet))
+    res = plan(mission, params, cli_plan_options(args, ("max_iter", "max_interval_s"), progress=not args.quiet))
     if not args.quiet:
         print("cvtplan: sensitivities by the envelope theorem (two NLP builds per parameter)", file=sys.stderr)
 

@@ -144,8 +144,10 @@ RETRYABLE = {"Restoration_Failed", "Search_Direction_Becomes_Too_Small", "Error_
 def describe_status(status: str, max_iter: int, solver: str = "ipopt") -> str:
     """The status in words with what to try; ``solver`` as in SolveOutcome.solver."""
     if solver == "interior":
-        advice = _ADVICE_INTERIOR.get(status) or _ADVICE.get(status, "try --nlp-solver ipopt")
-        advice = advice.replace("IPOPT", "the interior-point method")
+        # IPOPT's advice is about IPOPT: reworded for the interior-point method; the method's
+        # own advice names IPOPT where it means IPOPT (its feasibility restoration phase)
+        advice = _ADVICE_INTERIOR.get(status) or \
+            _ADVICE.get(status, "try --nlp-solver ipopt").replace("IPOPT", "the interior-point method")
         return f"the interior-point method returned {status.replace('_', ' ').lower()}: " \
                f"{advice.format(max_iter=max_iter)}"
     advice = _ADVICE.get(status, "see IPOPT's documentation of this status")

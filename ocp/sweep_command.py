@@ -60,14 +60,17 @@ def sweep_command(args: argparse.Namespace) -> int:
     def progress(rec, done, total):
         print(format_progress(rec, done, total), file=sys.stderr, flush=True)
 
-    if not args.quiet:
-        where = f"Dask scheduler {args.scheduler}" if args.scheduler else \
-            f"{args.workers} worker process{'es' if args.workers > 1 else ''}" if args.workers > 1 else "this process"
-        print(f"cvtplan sweep {sweep.name!r}: {len(sweep.cases)} cases ({len(sweep.missions)} missions); "
-              f"running on {where}; writing {out}", file=sys.stderr, flush=True)
+    def started():   # once the sweep runs: a start-up error (the lock, the scheduler) is one line
+        if not args.quiet:
+            where = f"Dask scheduler {args.scheduler}" if args.scheduler else \
+                f"{args.workers} worker process{'es' if args.workers > 1 else ''}" if args.workers > 1 else "this process"
+            print(f"cvtplan sweep {sweep.name!r}: {len(sweep.cases)} cases ({len(sweep.missions)} missions); "
+                  f"running on {where}; writing {out}", file=sys.stderr, flush=True)
+
     try:
         result = S.run_sweep(sweep, out, workers=args.workers, resume=args.resume,
-                           progress=None if args.quiet else progress, scheduler=args.scheduler)
+                             progress=None if args.quiet else progress, scheduler=args.scheduler,
+                             started=started)
     except S.Interrupted as e:
         print(f"cvtplan sweep: interrupted ({signal.Signals(e.signum).name}); the finished cases are in "
               f"{out / S.RESULTS}: run again with --resume to finish", file=sys.stderr)

@@ -48,7 +48,8 @@ MAIN_EOD_PAPER = {"cvt": 214545.86081376695, "direct": 305942.6746697067, "bound
 
 def test_paper_model_reproduces_main_on_eod_paper(tmp_path, capsys):
     js = tmp_path / "plan.json"
-    rc, _, err = run(["plan", "eod-paper", "-q", "--json", str(js)], capsys)
+    # on the mission's own mesh (--tol 0): these are the figures of main before mesh refinement
+    rc, _, err = run(["plan", "eod-paper", "-q", "--tol", "0", "--json", str(js)], capsys)
     assert rc == 0, err
     doc = json.loads(js.read_text())
     assert doc["parameters"]["cvt"]["efficiency_model"] == "paper"
@@ -186,9 +187,9 @@ def _table_error(tmp_path, capsys, rows, header="ratio,efficiency", extra=""):
 @pytest.mark.parametrize("rows, where, words", [
     (["0.5,0.9", "1.0,0.9", "0.9,0.9", "2.5,0.9"], "4:1", "strictly increasing"),   # not monotonic
     (["0.5,0.9", "1.0,0.9", "1.0,0.9", "2.5,0.9"], "4:1", "strictly increasing"),   # repeated ratio
-    (["0.5,0.9", "1.0,1.2", "1.5,0.9", "2.5,0.9"], "3:5", "> 0 and <= 1"),          # efficiency > 1
-    (["0.5,0.9", "1.0,0", "1.5,0.9", "2.5,0.9"], "3:5", "> 0 and <= 1"),            # efficiency 0
-    (["0.5,0.9", "1.0,-0.3", "1.5,0.9", "2.5,0.9"], "3:5", "> 0 and <= 1"),         # negative
+    (["0.5,0.9", "1.0,1.2", "1.5,0.9", "2.5,0.9"], "3:5", ">= 0.01 and <= 1"),          # efficiency > 1
+    (["0.5,0.9", "1.0,0", "1.5,0.9", "2.5,0.9"], "3:5", ">= 0.01 and <= 1"),            # efficiency 0
+    (["0.5,0.9", "1.0,-0.3", "1.5,0.9", "2.5,0.9"], "3:5", ">= 0.01 and <= 1"),         # negative
     (["0.6,0.9", "1.0,0.9", "1.5,0.9", "2.5,0.9"], "2:1", "cvt.ratio_min"),          # starts above 0.57
     (["0.5,0.9", "1.0,0.9", "1.5,0.9", "1.9,0.9"], "5:1", "cvt.ratio_max"),          # ends below 2
     (["0.5,0.9", "1.0,abc", "1.5,0.9", "2.5,0.9"], "3:5", "must be a finite number"),  # bad number

@@ -215,3 +215,23 @@ def test_facade_sensitivity_against_re_solved_plans(tmp_path):
          for s in (-h, h)]
     assert d == pytest.approx((e[1] - e[0]) / (2 * h), rel=1e-3)
     assert d > mission.duration_s * 0.5  # at least half a joule per watt-second: the load is paid for
+
+
+def test_every_measured_figure_says_when_and_where_it_was_measured():
+    """A speed or timing figure in the README or docs either comes from a script that a test
+    or benchmark regenerates, or says the date and machine it was measured on: every paragraph
+    that quotes a benchmark's result (a ratio "N.Nx" / "N times", or milliseconds) names the
+    date (YYYY-MM-DD) and the machine."""
+    texts = {"README.md": (ROOT / "README.md").read_text(encoding="utf-8")}
+    texts |= {f"docs/{p.name}": p.read_text(encoding="utf-8") for p in sorted((ROOT / "docs").glob("*.md"))}
+    figure = re.compile(r"\b\d+(\.\d+)?( ?x\b| times (faster|slower)| ms\b)")
+    missing = []
+    for name, text in texts.items():
+        for para in re.split(r"\n\s*\n", text):
+            if para.lstrip().startswith(("|", "```", "    ")) or not figure.search(para):
+                continue
+            if "bench" not in para and "faster" not in para and "slower" not in para:
+                continue
+            if not (re.search(r"20\d\d-\d\d-\d\d", para) and re.search(r"machine|VM", para)):
+                missing.append(f"{name}: {para.strip()[:100]}")
+    assert missing == []

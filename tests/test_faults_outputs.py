@@ -1,7 +1,8 @@
 """Faults while a command writes its outputs: a full disk (ENOSPC), a read-only file system
 (EROFS), SIGINT and SIGTERM, injected at every file-system operation a command makes in its
 output folders.  Whatever the point, the command exits with its documented code (2 naming
-the file whose write failed, 130, 143), and its outputs are then either all there, byte for
+the file whose write failed, 130, 143; 0 and a line saying so when the signal came once the
+outputs were in place), and its outputs are then either all there, byte for
 byte those of a clean run, or none of them (a previous set of the same names untouched, no
 temporary file or folder left, no folder created on the way left behind).
 
@@ -331,6 +332,17 @@ def check_failed_run(command, kind, faults, rc, out, err, point=""):
         assert out == "", f"the table waits until the outputs are in place: {out!r}; {point}"
 
 
+def check_late_signal(command, kind, rc, out, err, point=""):
+    """A signal that lands once the outputs are in place (it was held during the renames)
+    does not make a finished command a failure: exit 0, its report, and one line saying so."""
+    assert rc == 0, (point, err)
+    assert "Traceback" not in err and "CasADi" not in err, (point, err)
+    assert err.rstrip("\n").splitlines()[-1] == (f"cvtplan: {kind} came after the outputs were complete; "
+                                                 "they are in place and the command finished"), (point, err)
+    if command in PRINTS_AFTER_WRITING:
+        assert out != "", f"the report is printed; {point}"
+
+
 @pytest.mark.parametrize("kind, existing", [
     ("ENOSPC", False), ("ENOSPC", True), ("EROFS", False), ("SIGINT", False), ("SIGINT", True), ("SIGTERM", False),
 ], ids=["ENOSPC", "ENOSPC-over-a-previous-run", "EROFS", "SIGINT", "SIGINT-over-a-previous-run", "SIGTERM"])
@@ -352,10 +364,12 @@ def test_any_failure_leaves_the_outputs_complete_or_absent(command, kind, existi
             rc, out, err = run(COMMANDS[command][0], capsys)
         point = f"failure at operation {at} of {len(events)}: {faults.fired}"
         assert faults.fired is not None, point
-        check_failed_run(command, kind, faults, rc, out, err, point)
         outcomes.append(assert_complete_or_absent(command, place, before, reference, point))
         if outcomes[-1] == "complete":
             assert kind.startswith("SIG"), f"an OS error means no output; {point}"
+            check_late_signal(command, kind, rc, out, err, point)
+        else:
+            check_failed_run(command, kind, faults, rc, out, err, point)
         restore(place, before)
     assert "absent" in outcomes
     if kind.startswith("SIG") and command in OUTPUT_SETS:

@@ -41,7 +41,7 @@ def captured():
     mp = pytest.MonkeyPatch()
     import cvtplan.ocp.plan as P
     mp.setattr(P, "solve", spy)
-    res = plan(_mission(), PARAMS, PlanOptions(solver=SOLVE.SolverOptions(nlp_solver="ipopt")))
+    res = plan(_mission(), PARAMS, PlanOptions(solver=SOLVE.SolverOptions(nlp_solver="ipopt"), tol=None))
     mp.undo()
     return seen["tr"], seen["x0"], res
 

@@ -309,3 +309,18 @@ def test_a_gap_split_into_missions(tmp_path):
     with pytest.raises(InputError, match="pieces between gaps is shorter than one sample period"):
         import_log_pieces(write_log(tmp_path, ["time", "v"], [(0, 1), (10, 1)], "two.csv"), "time", ["v"],
                           terrain="asphalt", gap="split", sample_period_s=1)
+
+
+def test_a_tail_of_rounding_is_no_tail(tmp_path):
+    """(-1.46e-11 s tail dropped) was printed where the grid's last point passed the log's
+    end by rounding: that is no tail."""
+    from cvtplan.missions.importer import _tail_s
+    assert _tail_s(10.0, 10.0 + 1.46e-11, 0.15) == 0.0
+    assert _tail_s(10.0, 10.0 - 1e-13, 0.15) == 0.0
+    assert _tail_s(10.0, 9.9, 0.15) == pytest.approx(0.1)
+    log = tmp_path / "log.csv"
+    log.write_text("time,velL,velR\n" + "".join(f"{0.1 * i!r},0.2,0.2\n" for i in range(31)))
+    _, report = import_log(log, "time", ["velL", "velR"], terrain="asphalt")
+    text = str(report)
+    assert "tail dropped" in text
+    assert "-" not in text.split("samples (")[1].split(")")[0]

@@ -231,6 +231,6 @@ def test_the_reference_optimum_is_the_planners_own_solve():
     from cvtplan.ocp.plan import PlanOptions, plan
     md = controller_mission(stop_and_go(), 0.5)
     ours = RecedingHorizon(PARAMS, 5.0, 0.5).optimum(md)
-    theirs = plan(md, PARAMS, PlanOptions(max_interval_s=np.inf))
+    theirs = plan(md, PARAMS, PlanOptions(max_interval_s=np.inf, tol=None))   # on the grid, unrefined
     assert ours.solver.iterations == theirs.solver.iterations
     assert math.isclose(ours.battery_energy_J, theirs.battery_energy_J, rel_tol=1e-12)

@@ -16,9 +16,13 @@ from cvtplan.ocp import quasi_static as QS
 from cvtplan.ocp.cli import main
 from cvtplan.ocp.collocation import collocation_scheme
 from cvtplan.ocp.evaluate import evaluate
-from cvtplan.ocp.plan import plan
+from cvtplan.ocp.plan import PlanOptions, plan
 from cvtplan.ocp.problem import MissionData, point_data
 from cvtplan.ocp.studies import optimize as D
+
+#: The co-design NLP works on the missions' own mesh (no mesh refinement yet): the
+#: reference plans it is compared with use that same mesh.
+ON_ITS_MESH = PlanOptions(tol=None)
 
 MISSION = """time_s,speed_m_s,terrain,grade_percent
 0,0.0,asphalt,0
@@ -114,7 +118,7 @@ def test_one_variable_agrees_with_a_grid_of_plans(tmp_path, monkeypatch):
     assert got >= true * (1 - 1e-5)          # the NLP's smoothed Peukert law: < 1e-5 relative
     assert best.inner.design["fixed_gear.ratio"] == pytest.approx(g_edge, rel=1e-5)
     # a full plan of the optimum gives the same energy as the planner's direct path
-    res = plan(mission, best.params)
+    res = plan(mission, best.params, ON_ITS_MESH)
     assert res.direct_battery_energy_J / 80.0 == pytest.approx(got, rel=1e-5)
     # the top-speed requirement is binding; its multiplier matches a finite difference
     mult = best.inner.multipliers[1]
@@ -173,7 +177,7 @@ def test_break_even_mass_agrees_with_bisection_on_plans(tmp_path):
 
     def gap(mass):
         p = D.frozen_params(cfgd.params.with_values({"cvt.mass_kg": mass}), "cvt", {})
-        return plan(mission, p).cvt.battery_energy_J / 80.0 - direct.inner.objective
+        return plan(mission, p, ON_ITS_MESH).cvt.battery_energy_J / 80.0 - direct.inner.objective
 
     assert gap(0.0) < 0 < gap(2 * m)   # the CVT wins weightless and loses at twice the root
     ref = brentq(gap, 0.0, 2 * m, xtol=1e-9)
@@ -192,7 +196,7 @@ def test_break_even_efficiency_agrees_with_bisection_on_plans(tmp_path):
     def gap(eta):
         p = D.frozen_params(cfgd.params.with_values({"cvt.efficiency_model": "constant", "cvt.efficiency": eta}),
                             "cvt", {})
-        return plan(mission, p).cvt.battery_energy_J / 80.0 - direct.inner.objective
+        return plan(mission, p, ON_ITS_MESH).cvt.battery_energy_J / 80.0 - direct.inner.objective
 
     lo, hi = max(0.01, e - 0.1), min(1.0, e + 0.1)
     assert gap(lo) > 0 > gap(hi)   # a less efficient CVT loses, a more efficient one wins
@@ -484,7 +488,7 @@ max = 110.0
     best = None
     for n in range(6, 13):      # reference: each pack planned, the heavier packs added to the base
         p = cfgd.params.with_values({"battery.count": n, "robot.base_mass_kg": 100.0 + (n - 8) * 1.4})
-        res = plan(mission, p)
+        res = plan(mission, p, ON_ITS_MESH)
         if res.configs["direct"].mass_kg <= 110.0:
             h = res.endurance()["direct"]["endurance_h"]
             if best is None or h > best[1]:

@@ -20,7 +20,7 @@ def test_defaults_are_the_dataclasses_instances():
     plan_opts, solver_opts = PlanOptions(), SolverOptions()   # built, not read from the fields
     assert options.planner_defaults() == {
         "scheme": plan_opts.scheme, "degree": plan_opts.degree, "refine": plan_opts.refine,
-        "max_iter": solver_opts.max_iter, "max_interval_s": plan_opts.max_interval_s}
+        "max_iter": solver_opts.max_iter, "max_interval_s": plan_opts.max_interval_s, "tol": plan_opts.tol}
     assert options.to_plan_options({}) == PlanOptions()
     assert options.plan_options(None, "f: ", "planner") == PlanOptions()
 

@@ -273,14 +273,16 @@ def test_a_mission_too_long_to_plan_is_an_input_error():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["eod-paper", "patrol"])
 def test_halving_the_grid_moves_the_energy_by_less_than_the_readme_says(name):
-    """The README's accuracy figure: every interval split in two (refine = 2) moves the
+    """The README's accuracy figure without mesh refinement (--tol 0): every interval split
+    in two (refine = 2) moves the
     battery energy of both robots by less than 0.05 % on these built-in missions (measured
     2026-12-18: eod-paper 0.011 % CVT and 0.033 % direct, patrol 0.006 % and 0.021 %)."""
     from cvtplan.missions import load_mission
     from cvtplan.models.params import paper_preset
     from cvtplan.ocp.plan import PlanOptions, plan
     m = load_mission(name)
-    coarse, fine = plan(m, paper_preset(), PlanOptions()), plan(m, paper_preset(), PlanOptions(refine=2))
+    coarse = plan(m, paper_preset(), PlanOptions(tol=None))      # the mission's own mesh, unrefined
+    fine = plan(m, paper_preset(), PlanOptions(refine=2, tol=None))
     for robot in ("cvt", "direct"):
         a, b = getattr(coarse, robot), getattr(fine, robot)
         ea = getattr(a, "battery_energy_J", None) or a.evaluation.battery_energy_J

@@ -127,8 +127,13 @@ def radau3_first_weight() -> float:
 
 
 def test_direct_drive_partly_out_of_reach(ramp, capsys):
-    d, res = ramp
-    data = json.loads((d / "plan.json").read_text())
+    """On the mission's own mesh (--tol 0: no refinement, so the collocation points below
+    are the mission's), direct drive's drivable part ends inside the last interval."""
+    d, _ = ramp
+    from cvtplan.ocp.plan import PlanOptions, plan_profile
+    res = plan_profile([0.0, 10.0], [0.0, 3.0], options=PlanOptions(tol=None))
+    assert main(["plan", str(d / "ramp.csv"), "--quiet", "--tol", "0", "--json", str(d / "plan0.json")]) == 0
+    data = json.loads((d / "plan0.json").read_text())
     direct = data["direct"]
     assert direct["feasible"] is False
     for key in ("battery_energy_J", "electrical_energy_J", "battery_energy_Wh", "mean_powertrain_efficiency",
@@ -147,7 +152,7 @@ def test_direct_drive_partly_out_of_reach(ramp, capsys):
     assert part["duration_s"] == pytest.approx(8 + 2 * radau3_first_weight(), rel=1e-12)
     assert part["battery_energy_J"] > 0 and part["electrical_energy_J"] > 0
     capsys.readouterr()
-    main(["plan", str(d / "ramp.csv"), "--quiet", "--endurance"])
+    main(["plan", str(d / "ramp.csv"), "--quiet", "--endurance", "--tol", "0"])
     table = capsys.readouterr().out.splitlines()
     for label in ("battery energy [J]", "battery energy [Wh]", "electrical energy [Wh]",
                   "mean powertrain efficiency", "endurance on a full pack"):

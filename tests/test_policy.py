@@ -1,7 +1,9 @@
 """The ratio policy table: values against a brute-force optimum, interpolation, slew, files, CLI."""
+import argparse
 import dataclasses
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -12,8 +14,9 @@ from cvtplan.models import paper_preset
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import resolve
 from cvtplan.models.errors import InputError
+from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp.cli import main
+from cvtplan.ocp.cli import build_parser, main
 from cvtplan.ocp.policy import MAX_POINTS, MAX_POINTS_PER_AXIS, MIN_POINTS_PER_AXIS, Policy, parameter_hash
 from cvtplan.ocp.policy_eval import interpolation_check
 
@@ -259,6 +262,54 @@ def test_malformed_policy_files_rejected(tmp_path, content, fragment):
         Policy.load(tmp_path / "policy.json", PARAMS)
 
 
+def _rehash(doc: dict) -> dict:
+    """What a careful forger does: recompute the content hash after an edit (written here
+    from the hash's definition in docs/policy.md: sorted compact JSON without the key)."""
+    import hashlib
+    body = {k: v for k, v in doc.items() if k != "content_sha256"}
+    doc["content_sha256"] = hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":"))
+                                           .encode()).hexdigest()
+    return doc
+
+
+@pytest.mark.parametrize("edit, rehash, fragment", [
+    (lambda d: d.update(cvt_ratio=[[-5.0] * len(r) for r in d["cvt_ratio"]]), False, "content_sha256"),
+    (lambda d: d.update(cvt_ratio=[[50.0] * len(r) for r in d["cvt_ratio"]]), False, "content_sha256"),
+    (lambda d: d.update(ratio_min=0.1), False, "content_sha256"),
+    (lambda d: d.update(max_ratio_rate_per_s=0.5), False, "content_sha256"),
+    (lambda d: d["parameters"]["cvt"].update(mass_kg=0.0), False, "content_sha256"),
+    (lambda d: d.pop("content_sha256"), False, "has no content_sha256"),
+    (lambda d: d.update(cvt_ratio=[[-5.0] * len(r) for r in d["cvt_ratio"]]), True,
+     r"cvt_ratio\[0\]\[\d+\] = -5.0 .* outside the robot's ratio range"),
+    (lambda d: d.update(cvt_ratio=[[50.0] * len(r) for r in d["cvt_ratio"]]), True, "outside the robot's ratio range"),
+    (lambda d: d.update(ratio_min=0.1), True, "ratio_min = 0.1 but the parameters it embeds have cvt.ratio_min"),
+    (lambda d: d.update(max_ratio_rate_per_s=0.5), True, "max_ratio_rate_per_s = 0.5 but the parameters"),
+])
+def test_an_edited_policy_file_is_refused(tmp_path, policy, capsys, edit, rehash, fragment):
+    policy.write(tmp_path)
+    f = tmp_path / "policy.json"
+    doc = json.loads(f.read_text())
+    edit(doc)
+    if rehash:
+        _rehash(doc)
+    f.write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=fragment):
+        Policy.load(f)
+    rc = main(["plan", "constant-0.16", "--policy-file", str(f), "-q", "--json", str(tmp_path / "o.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and not (tmp_path / "o.json").exists()
+
+
+@pytest.mark.parametrize("content, fragment", [("[" * 100_000, "nested too deeply"),
+                                               ('{"format": ' + "9" * 10_000 + "}", "not a readable policy.json")])
+def test_hostile_policy_json_exits_2(tmp_path, capsys, content, fragment):
+    f = tmp_path / "policy.json"
+    f.write_text(content)
+    rc = main(["plan", "constant-0.16", "--policy-file", str(f), "-q"])
+    err = capsys.readouterr().err
+    assert rc == 2 and fragment in err and len(err.strip().splitlines()) == 1
+
+
 # ---- the command ----------------------------------------------------------------------------
 
 def test_cli_policy_writes_the_three_files(tmp_path, capsys):
@@ -343,3 +394,92 @@ def test_plan_with_a_matching_policy_file(tmp_path, policy, capsys):
     data = json.loads((out / "plan.json").read_text())
     assert data["policy"]["feasible"] is True
     assert data["policy"]["battery_energy_J"] >= data["cvt"]["battery_energy_J"] * (1 - 1e-5)
+
+
+# ---- the command's help, its accuracy line and -q -------------------------------------------
+
+def _policy_parser():
+    sub = next(a for a in build_parser(["policy"])._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices["policy"]
+
+
+def test_policy_help_says_what_it_makes_and_for_whom(capsys):
+    p = _policy_parser()
+    assert p.description and all(w in p.description for w in ("policy.csv", "policy.json", "policy.h"))
+    assert "controller" in p.description and "robot" in p.description
+    helps = {a.dest: a.help for a in p._actions}
+    # the = form is what a negative first *force* needs; speeds are never negative
+    assert "--forces" not in helps["speeds"] and "0" in helps["speeds"]
+    assert "--forces=-" in helps["forces"] and "negative" in helps["forces"]
+    with pytest.raises(SystemExit) as e:
+        main(["policy", "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert p.description.split()[0] in out and "policy.h" in out.split("options:")[0]
+
+
+def _constant_mission_csv(path, speed, terrain="grass", grade=4.0, duration=60.0):
+    path.write_text(f"time_s,speed_m_s,terrain,grade_percent\n0.0,{speed!r},{terrain},{grade!r}\n"
+                    f"{duration!r},{speed!r},{terrain},{grade!r}\n")
+    return path
+
+
+def _bilinear(pol_json, v, f):
+    """The table of policy.json read at (v, f), bilinear, from its arrays (numpy only)."""
+    S, F, R = (np.asarray(pol_json[k], float) for k in ("speeds_m_s", "forces_N", "cvt_ratio"))
+    i = int(np.searchsorted(S, v, side="right") - 1)
+    j = int(np.searchsorted(F, f, side="right") - 1)
+    tv, tf = (v - S[i]) / (S[i + 1] - S[i]), (f - F[j]) / (F[j + 1] - F[j])
+    return ((1 - tv) * ((1 - tf) * R[i, j] + tf * R[i, j + 1]) + tv * ((1 - tf) * R[i + 1, j] + tf * R[i + 1, j + 1]))
+
+
+def test_accuracy_line_is_computed_on_the_missions_given(tmp_path, cfg, capsys):
+    """`cvtplan policy M...` reports the interpolation's effect on M, says so, and names no
+    built-in mission it was not given.  At constant speed and force the battery draws one power,
+    so the Peukert energy changes by (P_table / P_optimal)^N - 1: that is the reference, with
+    P from models.powertrain and P_optimal from the brute-force minimum."""
+    speed = 0.37
+    m = _constant_mission_csv(tmp_path / "slow-climb.csv", speed)
+    out_dir = tmp_path / "o"
+    assert main(["policy", "--out", str(out_dir), "--speeds", "16", "--forces", "16", "-q", str(m),
+                 "constant-0.16"]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("interpolation against the pointwise optimum"))
+    assert "on the given missions" in line and "built-in" not in line
+    for other in ("eod-paper", "patrol", "site-inspection"):
+        assert other not in line
+    f = float(PT.traction_force_N(cfg, terrain_by_name("grass"), speed, 0.0, 4.0))
+    table = json.loads((out_dir / "policy.json").read_text())
+    p_tab, ok = _power(cfg, speed, f, _bilinear(table, speed, f))
+    p_opt, ok_opt = brute_force_min_power(cfg, speed, f)
+    assert ok and ok_opt
+    expected = 100 * ((float(p_tab) / p_opt) ** PARAMS.battery.peukert_exponent - 1)
+    assert expected > 0.05   # a coarse grid at a speed between its nodes: far from 0
+    shown = float(re.search(rf"{re.escape(str(m))} ([+-][0-9.]+) %", line).group(1))
+    assert shown == pytest.approx(expected, abs=6e-5), (line, expected)
+    assert re.search(r"constant-0\.16 [+-][0-9.]+ %", line) and "NOT within 0.05 %" in line
+
+
+def test_quiet_hides_the_progress_not_the_accuracy_line(tmp_path, capsys):
+    argv = ["policy", "--out", str(tmp_path / "o"), "--speeds", "16", "--forces", "16", "constant-0.16"]
+    assert main([*argv, "-q"]) == 0
+    cap = capsys.readouterr()
+    assert "interpolation against the pointwise optimum (energy, on the given mission): constant-0.16 " in cap.out
+    assert cap.err == ""
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    assert "interpolation against the pointwise optimum" in cap.out and cap.err.startswith("cvtplan: ")
+
+
+def test_accuracy_line_defaults_to_the_built_in_missions_and_says_so(tmp_path, capsys):
+    assert main(["policy", "--out", str(tmp_path / "o"), "--speeds", "16", "--forces", "16", "-q"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("interpolation"))
+    assert "on the built-in missions" in line
+    assert all(n in line for n in ("eod-paper", "patrol", "site-inspection", "constant-0.16"))
+
+
+def test_a_bad_mission_for_the_accuracy_line_exits_2_before_any_file(tmp_path, capsys):
+    rc = main(["policy", "--out", str(tmp_path / "o"), "-q", str(tmp_path / "absent.csv")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "absent.csv" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()

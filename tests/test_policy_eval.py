@@ -6,13 +6,16 @@ import numpy as np
 import pytest
 from conftest import BOREALTC, SKIP_NO_BOREALTC, borealtc_logs  # one skip wording for absent test data
 
-from cvtplan.missions import load_mission
+from cvtplan.missions import Mission, load_mission
 from cvtplan.models import paper_preset
+from cvtplan.models import powertrain as PT
+from cvtplan.models.design import resolve
 from cvtplan.models.errors import InputError
+from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp.cli import main
 from cvtplan.ocp.plan import PlanOptions, plan
 from cvtplan.ocp.policy import Policy
-from cvtplan.ocp.policy_eval import compare_with_plan, simulate
+from cvtplan.ocp.policy_eval import PolicyComparison, compare_with_plan, simulate
 
 PRESET = paper_preset()
 LIMITED = PRESET.replace(cvt=dataclasses.replace(PRESET.cvt, max_ratio_rate_per_s=0.05),
@@ -145,8 +148,139 @@ def test_borealtc_logs_policy_never_beats_the_optimum(tmp_path, policies, log):
                  "--terrain", "asphalt", "--out", str(mission)]) == 0
     for key in ("preset", "limited"):
         params, pol = policies[key]
-        res = plan(load_mission(str(mission)), params, PlanOptions())
+        res = plan(load_mission(str(mission)), params, PlanOptions(tol=None))
         c = compare_with_plan(pol, res)
         assert c.run.battery_energy_J >= res.battery_energy_J * (1 - PLAN_ACCURACY)
         steps = np.abs(np.diff(c.run.knot_ratio)) / np.diff(c.run.knot_time_s)
         assert np.all(steps <= params.cvt.max_ratio_rate_per_s * (1 + 1e-12))
+
+
+# ---- the limits without a rate limit ----------------------------------------------------------
+
+CURRENT_20 = PRESET.replace(motor=dataclasses.replace(PRESET.motor, max_current_A=20.0))
+
+
+def near_top_speed():
+    """Accelerations to within 5-7 % of the top speed (4.1-4.4 m/s on these terrains), a 3 %
+    climb and terrain changes: the slew, one step behind, holds the ratio of the previous,
+    slower second, and the back-EMF passes max_voltage_V."""
+    segments = [(18, 3.9, "asphalt", 0.0), (8, 3.7, "asphalt", 3.0), (8, 4.0, "gravel", 0.0),
+                (8, 3.9, "grass", 0.0), (6, 0.0, "asphalt", 0.0)]
+    t, v, terrain, grade = [0.0], [0.0], [], []
+    for duration, target, name, g in segments:
+        for _ in range(duration):
+            terrain.append(name), grade.append(g)
+            v.append(round(v[-1] + float(np.clip(target - v[-1], -0.8, 0.6)), 9))
+            t.append(t[-1] + 1.0)
+    return Mission("near-top-speed", np.array(t), np.array(v), [*terrain, terrain[-1]], np.array([*grade, grade[-1]]))
+
+
+def grade_steps():
+    """2 m/s on asphalt, then 14 % and 12 % climbs from one second to the next: with a 20 A
+    current limit the ratio of the level road (1.0) is too low for the climb's force."""
+    t = np.arange(0.0, 31.0)
+    v = np.minimum(0.5 * t, 2.0)
+    v[-4:] = [1.5, 1.0, 0.5, 0.0]
+    g = np.where((t >= 10) & (t < 16), 14.0, np.where((t >= 20) & (t < 24), 12.0, 0.0))
+    return Mission("grade-steps", t, v, ["asphalt"] * t.size, g)
+
+
+def _instants(mission, cfg, t):
+    """Speed, acceleration and force demanded at times ``t``, straight from the mission's
+    samples (speed linear between them; terrain and grade of the interval's first sample;
+    a sample's own time belongs to the interval it starts) and models.powertrain."""
+    ts, vs = np.asarray(mission.time_s), np.asarray(mission.speed_m_s)
+    k = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, ts.size - 2)
+    a = (vs[k + 1] - vs[k]) / (ts[k + 1] - ts[k])
+    v = vs[k] + a * (t - ts[k])
+    f = np.array([PT.traction_force_N(cfg, terrain_by_name(mission.terrain[i]), vi, ai, mission.grade_percent[i])
+                  for i, vi, ai in zip(k, v, a, strict=True)])
+    return v, a, f
+
+
+def _over(cfg, v, f, a, ratio):
+    """How far over its limit each instant is, relative (> 1e-6: a violation), models.powertrain."""
+    op = PT.operating_point_from_force(cfg, v, f, ratio, a)
+    over = (op["motor_voltage_V"] - cfg.motor.max_voltage_V) / cfg.motor.max_voltage_V
+    if np.isfinite(cfg.motor.max_current_A):
+        over = np.fmax(over, (op["motor_current_A"] - cfg.motor.max_current_A) / cfg.motor.max_current_A)
+    return over
+
+
+def _some_ratio_keeps_the_limits(cfg, v, f, a):
+    """Brute force: is any of 2,001 log-spaced ratios (and 1) within both limits at each instant?"""
+    rmin, rmax = cfg.ratio_bounds
+    grid = np.union1d(np.exp(np.linspace(np.log(rmin), np.log(rmax), 2001)), [1.0])
+    return np.any(_over(cfg, v[:, None], f[:, None], a[:, None], grid[None, :]) <= 0.0, axis=1)
+
+
+@pytest.mark.parametrize("mission, params", [(near_top_speed, PRESET), (grade_steps, CURRENT_20)],
+                         ids=["voltage-near-top-speed", "current-20A-grade-steps"])
+def test_unlimited_rate_policy_keeps_the_limits_wherever_a_ratio_can(mission, params):
+    """Without a rate limit the policy keeps max_voltage_V and max_current_A at every instant at
+    which some ratio keeps them: re-checked with models.powertrain on the run's collocation
+    points and on a dense time grid (40 instants per second and the samples)."""
+    m = mission()
+    cfg = resolve(params)["cvt"]
+    assert cfg.motor.rotor_inertia_kg_m2 == 0.0 and not np.isfinite(cfg.cvt.max_ratio_rate_per_s)
+    run = simulate(Policy.build(params), m, params)
+    ts = np.asarray(m.time_s)
+    # 1. the points the run is evaluated on: t_k + tau h_k, Radau IIA degree 3
+    tau = np.array([(4 - np.sqrt(6)) / 10, (4 + np.sqrt(6)) / 10, 1.0])
+    h = np.diff(ts)
+    tp = (ts[None, :-1] + tau[:, None] * h[None, :]).T.ravel()
+    kp = np.repeat(np.arange(h.size), tau.size)
+    ap = np.diff(m.speed_m_s)[kp] / h[kp]
+    vp = np.asarray(m.speed_m_s)[kp] + ap * (tp - ts[kp])
+    fp = np.array([PT.traction_force_N(cfg, terrain_by_name(m.terrain[i]), vi, ai, m.grade_percent[i])
+                   for i, vi, ai in zip(kp, vp, ap, strict=True)])
+    rp = np.asarray(run.evaluation.ratio).T.ravel()
+    can = _some_ratio_keeps_the_limits(cfg, vp, fp, ap)
+    assert can.all()                                   # the mission is drivable at every point
+    over = _over(cfg, vp, fp, ap, rp)
+    assert np.all(over <= 1e-6), (tp[over > 1e-6], over[over > 1e-6])
+    assert run.feasible and run.violations == []
+    # 2. a dense time grid, with the ratio the CVT holds there
+    t = np.union1d(np.linspace(ts[0], ts[-1], 40 * (ts.size - 1) + 1), ts)
+    v, a, f = _instants(m, cfg, t)
+    r = run.ratio_at(t)
+    assert np.all((r >= params.cvt.ratio_min) & (r <= params.cvt.ratio_max))
+    can = _some_ratio_keeps_the_limits(cfg, v, f, a)
+    over = _over(cfg, v, f, a, r)
+    assert np.all(over[can] <= 1e-6), (t[can][over[can] > 1e-6], over[can][over[can] > 1e-6])
+    # the mission does test it: the slew's straight line between the steps breaks a limit
+    line = np.interp(t, run.knot_time_s, run.knot_ratio)
+    assert np.any(_over(cfg, v, f, a, line)[can] > 1e-3)
+
+
+def test_cli_plan_policy_on_a_user_mission_within_the_limits(tmp_path, capsys):
+    """`cvtplan plan M --policy` on a user mission: no span where the policy breaks a limit."""
+    m = grade_steps()
+    csv = tmp_path / "grade-steps.csv"
+    csv.write_text("time_s,speed_m_s,terrain,grade_percent\n" + "".join(
+        f"{t!r},{v!r},{ter},{g!r}\n" for t, v, ter, g in
+        zip(np.asarray(m.time_s).tolist(), np.asarray(m.speed_m_s).tolist(), m.terrain,
+            np.asarray(m.grade_percent).tolist(), strict=True)))
+    (tmp_path / "p.toml").write_text("[motor]\nmax_current_A = 20.0\n")
+    js = tmp_path / "p.json"
+    assert main(["plan", str(csv), "--params", str(tmp_path / "p.toml"), "--policy", "-q", "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    assert "policy (causal" in out and "breaks a limit" not in out, out
+    data = json.loads(js.read_text())
+    assert data["policy"]["feasible"] is True and data["policy"]["limit_violations"] == []
+
+
+def test_violation_spans_show_two_different_ends_or_one_instant(policies):
+    """A span of one instant prints as one time; a short span with as many digits as make its
+    two ends differ."""
+    params, pol = policies["preset"]
+    m = Mission("short", np.array([0.0, 1.0, 2.0]), np.array([0.0, 0.5, 0.5]), ["asphalt"] * 3, np.zeros(3))
+    run = simulate(pol, m, params)
+    span = {"limit": "motor.max_voltage_V 28.8", "quantity": "motor_voltage_V", "peak": 29.13}
+    spans = [dict(span, start_s=22.64, end_s=22.64), dict(span, start_s=34.15505, end_s=34.15507),
+             dict(span, start_s=3.0, end_s=7.644948974278318)]
+    text = PolicyComparison(run, run.battery_energy_J, None, spans).format()
+    assert "t = 22.64 s motor_voltage_V 29.13 > motor.max_voltage_V 28.8" in text, text
+    assert "22.64-22.64" not in text
+    assert "t = 34.15505-34.15507 s motor_voltage_V" in text, text
+    assert "t = 3-7.645 s motor_voltage_V" in text, text

@@ -62,7 +62,7 @@ def test_cli_writes_table_json_csv_and_figure(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, fragment", [
     (["--horizons", "2,x"], "--horizons '2,x'"),
-    (["--horizons", "0.3"], "--horizon-s 0.3"),
+    (["--horizons", "0.3"], "--horizons 0.3: must be at least the step"),   # its own option, not mpc's
     (["--horizons", "2", "--step-s", "3"], "at least the step"),
     (["--plot", "f.txt"], ".txt is not a figure format"),
 ])

@@ -32,7 +32,8 @@ def test_a_sweep_of_20_cases_of_one_mission_builds_its_nlp_once(tmp_path):
     config = {"name": "reuse", "out": str(tmp_path / "out"), "missions": ["m.csv"],
               "params": {"motor": {"rotor_inertia_kg_m2": 1e-4}},
               "grid": {"cvt.max_ratio_rate_per_s": [0.02, 0.04, 0.06, 0.08, 0.1],
-                       "motor.max_current_A": [20.0, 25.0, 30.0, 40.0]}}
+                       "motor.max_current_A": [20.0, 25.0, 30.0, 40.0]},
+              "options": {"tol": 0}}   # each case on the mission's own mesh (refined meshes differ)
     sweep = load_sweep(config, base_dir=tmp_path)
     assert len(sweep.cases) == 20
     res = run_sweep(sweep)
@@ -114,17 +115,18 @@ def test_the_nlp_is_rebuilt_exactly_when_its_graph_differs():
     another length: rebuilt.  A reused NLP gives the energy of a fresh build."""
     md = _mission(60.0)
     p = _params_rate(0.05)
+    fixed = PlanOptions(tol=None)   # the mission's own mesh (a refined mesh is another length)
     T.clear_cache()
     n0 = T.BUILD_COUNT
-    e1 = plan(md, p).cvt.battery_energy_J
-    e2 = plan(md, _params_rate(0.03)).cvt.battery_energy_J   # a bound only: reused
+    e1 = plan(md, p, fixed).cvt.battery_energy_J
+    e2 = plan(md, _params_rate(0.03), fixed).cvt.battery_energy_J   # a bound only: reused
     assert T.BUILD_COUNT - n0 == 1
-    plan(md, p.replace(motor=MotorSection(rotor_inertia_kg_m2=1e-4, max_voltage_V=30.0)))
+    plan(md, p.replace(motor=MotorSection(rotor_inertia_kg_m2=1e-4, max_voltage_V=30.0)), fixed)
     assert T.BUILD_COUNT - n0 == 2
-    plan(_mission(50.0), p)
+    plan(_mission(50.0), p, fixed)
     assert T.BUILD_COUNT - n0 == 3
     T.clear_cache()
-    assert plan(md, _params_rate(0.03)).cvt.battery_energy_J == pytest.approx(e2, rel=1e-9)
+    assert plan(md, _params_rate(0.03), fixed).cvt.battery_energy_J == pytest.approx(e2, rel=1e-9)
     assert e1 < e2  # the looser rate limit is cheaper: the bound really changed
 
 

@@ -172,7 +172,8 @@ def test_outputs_and_counts(serial):
     assert meta["name"] == "test-sweep" and meta["complete"] is True
     assert meta["counts"]["ok"] == 4 and meta["failed_cases"] == []
     assert meta["grid"] == {"cvt.mass_kg": [2.0, 3.8], "robot.base_mass_kg": [80.0, 100.0]}
-    assert meta["options"] == {"scheme": "radau", "degree": 2, "refine": 1, "max_iter": 3000, "max_interval_s": 2.0}
+    assert meta["options"] == {"scheme": "radau", "degree": 2, "refine": 1, "max_iter": 3000, "max_interval_s": 2.0,
+                               "tol": 1e-4}
     assert meta["config"]["missions"] == ["m.csv"]
     assert [c["id"] for c in meta["cases"]] == [c.id for c in result.sweep.cases]
     assert meta["timing"]["wall_s"] >= meta["timing"]["sum_case_run_s"] > 0

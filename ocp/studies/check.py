@@ -67,13 +67,15 @@ distinct quasi-static question (quantity, robot, terrain, grade, speed) is compu
 - ``endurance_h``: how long the robot runs the mission repeated on a full pack
   (:meth:`cvtplan.ocp.result.PlanResult.endurance`).
 - ``peak_motor_voltage_V``, ``peak_motor_current_A``: the largest value over the
-  collocation points.  A plan that rides a motor limit may compute a peak a hair above
+  collocation points and the dense check between them (:mod:`cvtplan.ocp.verify`; a start
+  from rest peaks between two points).  A plan that rides a motor limit may compute a peak a hair above
   it; a peak within the planner's tolerance (:data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`, 1e-6
   relative, the same test that makes the plan feasible) is reported as the limit itself,
   with a note giving the computed value, so ``max = 28.8`` on a 28.8 V motor passes
   exactly when the plan is feasible.
 - ``mission_feasible``: whether the robot drives every span of the mission within its
-  limits (the planner's own feasibility test; needs no solve).  A boolean: give
+  limits, judged on the dense check between the collocation points (the planner's own
+  feasibility test; needs no solve).  A boolean: give
   ``equals = true`` (or ``false``), or ``min = 1``.
 
 A mission the CVT robot cannot drive (the planner's InfeasibleError) makes every
@@ -116,11 +118,11 @@ from cvtplan.models.shown import compared, distinct
 from cvtplan.models.terrain import Terrain, terrain_by_name
 
 from .. import quasi_static as QS
-from ..collocation import collocation_scheme
-from ..evaluate import LIMIT_REL_TOL, evaluate
+from ..evaluate import LIMIT_REL_TOL
 from ..options import CLI_FLAGS, KEYS, plan_options
 from ..plan import PlanOptions, infeasible_report, infeasible_text, plan, span_text
-from ..problem import MissionData, point_data
+from ..problem import MissionData
+from ..verify import dense_points, verify
 
 ROBOTS = ("cvt", "direct")
 #: Requirement keys every quantity accepts.
@@ -448,20 +450,21 @@ class _MissionCase:
         return self._plan
 
     def feasible(self) -> dict[str, tuple[bool, str | None]]:
-        """Per robot: (every collocation point within the limits, the planner's own test;
-        None, or why not: the spans, their binding limits and what to change, as plan says)."""
+        """Per robot: (every instant within the limits, judged on the dense check between
+        the collocation points, :mod:`cvtplan.ocp.verify`; None, or why not: the spans, their
+        binding limits and what to change, as plan says)."""
         if self._feasible is None:
             md = MissionData.from_mission(self.mission).refined(self.options.refine, self.options.max_interval_s)
-            scheme = collocation_scheme(self.options.scheme, self.options.degree)
             out = {}
             for name, cfg in self.configs.items():
-                pts = point_data(cfg, md, scheme.tau)
-                if cfg.has_cvt:  # the pre-check of ocp.plan.plan: any ratio will do
+                if cfg.has_cvt:  # plan's pre-check, on the dense points: any ratio will do
+                    pts = dense_points(cfg, md)[0]
                     ratio, ok = QS.optimal_ratio_for_force(cfg, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
                                                            pts.accel_m_s2.ravel())
                     ratio, ok = ratio.reshape(pts.speed_m_s.shape), ok.reshape(pts.speed_m_s.shape)
-                else:            # direct drive as ocp.plan.plan evaluates it
-                    ratio, ok = 1.0, evaluate(cfg, scheme, pts, 1.0, 0.0).feasible
+                else:            # direct drive as plan judges it: its fixed ratio, densely
+                    check = verify(cfg, md, None, np.zeros(md.time_s.size - 1))
+                    pts, ratio, ok = check.points, 1.0, check.within
                 why = None if np.all(ok) else infeasible_text(cfg, infeasible_report(cfg, md, pts, ok, ratio))
                 out[name] = (why is None, why)
             self._feasible = out
@@ -503,6 +506,9 @@ def _mission_value(req: Requirement, case: _MissionCase) -> tuple[object, str | 
         quantity = q.removeprefix("peak_")
         value = res.peak(req.robot, quantity)
         raw = float(np.max(ev.quantities[quantity]))
+        check = res.cvt_check if req.robot == "cvt" else res.direct_check
+        if check is not None:   # the dense peak between the points (ocp.verify)
+            raw = max(raw, check.peak_voltage_V if quantity == "motor_voltage_V" else check.peak_current_A)
         note = (f"rides the motor's limit: {raw!r} {req.quantity.unit} computed, within the planner's "
                 f"relative tolerance {LIMIT_REL_TOL:g}" if raw != value else None)
         return value, None, note

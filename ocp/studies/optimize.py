@@ -65,9 +65,10 @@ from cvtplan.models import transmission as TR
 from cvtplan.models.design import resolve
 from cvtplan.models.errors import InfeasibleError, InputError, reject_unknown_keys, suggest
 from cvtplan.models.params import read_toml
+from cvtplan.models.shown import short
 
 from ..collocation import Layout, RowLayout, collocation_scheme
-from ..plan import PlanOptions
+from ..plan import MAX_INTERVALS, PlanOptions, check_interval_cap
 from ..problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W
 from ..transcription import _scatter
 from . import check as CK
@@ -234,8 +235,44 @@ def load_config(path: str | os.PathLike) -> DesignConfig:
         if kind == "endurance" and "battery.count" not in [v.key for v in dv[robot]]:
             raise InputError(f"{path}: objective.kind = \"endurance\" makes the pack a design variable: "
                              f"give design.{robot}.battery.count = {{ min = .., max = .. }}")
+    _check_ratio_range(path, dv["cvt"], params)
+    _check_size(path, missions, planner)
     cfg = CK.CheckConfig(path, params, parsed, cache, planner)
     return DesignConfig(path, cfg, missions, kind, dv)
+
+
+def _check_ratio_range(path, variables: tuple[DesignVariable, ...], params: P.Parameters) -> None:
+    """The CVT's ratio range must be able to hold ratio_min < ratio_max within the bounds (the
+    ratio knots are bounded below by ratio_min's lowest value and above by ratio_max's highest)."""
+    dv = {v.key: v for v in variables}
+    names = []
+    for key, side, given in (("cvt.ratio_min", "min", params.cvt.ratio_min),
+                             ("cvt.ratio_max", "max", params.cvt.ratio_max)):
+        if key in dv:
+            value = getattr(dv[key], side)
+            names.append((f"design.cvt.{key}.{side} = {short(value)}", value))
+        else:
+            names.append((f"{key} = {short(given)} (the parameters)", given))
+    (a, lo), (b, hi) = names
+    if not lo < hi:
+        raise InputError(f"{path}: {a} and {b} cannot both hold: the CVT's ratio_min must stay below its "
+                         "ratio_max; lower the first or raise the second")
+
+
+def _check_size(path, missions: tuple[MissionEntry, ...], planner: PlanOptions) -> None:
+    """The planner's size cap (:func:`cvtplan.ocp.plan.check_interval_cap`, as plan, check and
+    sweep apply it) on every mission, and on the one co-design NLP spanning them all, before
+    anything is built: a sparse 10^6-s mission is refused at once, not after gigabytes."""
+    total = 0
+    for i, e in enumerate(missions, start=1):
+        try:
+            total += check_interval_cap(MissionData.from_mission(e.mission), planner)
+        except InputError as err:
+            raise InputError(f"{path}: mission[{i}] ({e.name}): {CK.in_check_terms(str(err))}") from None
+    if total > MAX_INTERVALS:
+        raise InputError(f"{path}: the missions together would need {total} collocation intervals in the one "
+                         f"co-design NLP; at most {MAX_INTERVALS} are built: give fewer or shorter missions, "
+                         "or raise [planner] max_interval_s for sparse ones")
 
 
 # ----------------------------------------------------------------------- the inner NLP
@@ -769,7 +806,14 @@ def optimize_robot(cfgd: DesignConfig, robot: str, progress: Progress = _quiet,
         except (InfeasibleError, InputError) as e:
             state["last_fail"] = str(e)
             return None
+        first = state["trials"] == 0
+        if first:
+            progress(f"cvtplan optimize: {robot}: building the co-design NLP over "
+                     f"{len(cfgd.missions)} mission{'s' if len(cfgd.missions) > 1 else ''}")
         cd = CoDesign(cfgd, robot, fp, state["smooth"])
+        if first:
+            progress(f"cvtplan optimize: {robot}: solving it ({sum(m[3] for m in cd.missions)} intervals, "
+                     f"{cd.lay.size} variables)")
         inner = cd.solve(state["x"] if state["x"] is not None and state["x"].size == cd.lay.size else None)
         if not inner.success:   # a cold start before giving up
             inner = cd.solve(None)

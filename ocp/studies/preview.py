@@ -93,7 +93,7 @@ def preview_study(missions: Sequence, params: Parameters, horizons_s: Sequence[f
     preview then covers the rest of the mission at every step)."""
     options = options if options is not None else MpcOptions()
     for h in horizons_s:
-        check_horizon(h, step_s, options.dt_s)
+        check_horizon(h, step_s, options.dt_s, "--horizons")
     rows, cache = [], {}
     for mission in missions:
         md = controller_mission(mission, options.dt_s)

@@ -196,6 +196,7 @@ def check_run(sweep: Sweep, out_dir: str | os.PathLike | None, workers: int, res
             importlib.import_module("distributed")
         except ImportError:
             raise InputError(f"--scheduler {scheduler}: Dask distributed is not installed; {DASK_HINT}") from None
+        _scheduler_host_port(scheduler)
     if out_dir is None:
         if sweep.out_dir is None:
             raise InputError(f"{sweep.source}: no output folder: give out = \"...\" or --out")
@@ -205,13 +206,43 @@ def check_run(sweep: Sweep, out_dir: str | os.PathLike | None, workers: int, res
     return out
 
 
+#: How long connecting to a Dask scheduler may take (s).
+DASK_CONNECT_TIMEOUT_S = 10
+
+
+def _scheduler_host_port(address: str) -> tuple[str, int]:
+    """The host and port of a Dask scheduler address; InputError when it is not one.
+
+    Checked before a ``distributed.Client`` is made: a Client given a malformed address
+    fails, and its destructor then waits 20 s and prints a traceback."""
+    from distributed.comm import get_address_host_port
+
+    try:
+        host, port = get_address_host_port(address)
+    except (ValueError, TypeError) as e:
+        raise InputError(f"--scheduler {address}: not a Dask scheduler address ({e}); give HOST:PORT or "
+                         "tcp://HOST:PORT, as `dask scheduler` prints it") from None
+    if not 0 < int(port) < 65536:
+        raise InputError(f"--scheduler {address}: port {port} is not a TCP port (1 to 65535)")
+    return host, int(port)
+
+
 def _dask_client(address: str):
+    """A Client connected to the scheduler at ``address``; InputError naming why not."""
+    import socket
+
     try:
         from distributed import Client
     except ImportError:
         raise InputError(f"--scheduler {address}: Dask distributed is not installed; {DASK_HINT}") from None
+    host, port = _scheduler_host_port(address)
+    try:   # a refused or unknown host fails here at once, not after the Client's timeout
+        socket.create_connection((host or "localhost", port), timeout=DASK_CONNECT_TIMEOUT_S).close()
+    except OSError as e:
+        raise InputError(f"--scheduler {address}: cannot connect to the Dask scheduler "
+                         f"({e.strerror or e})") from None
     try:
-        return Client(address, timeout="10s", set_as_default=False)
+        return Client(address, timeout=f"{DASK_CONNECT_TIMEOUT_S}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as e:
         raise InputError(f"--scheduler {address}: cannot connect to the Dask scheduler ({e})") from None
 
@@ -229,35 +260,45 @@ def _prepare_out(out: Path) -> bool:
 
 def run_sweep(config: str | os.PathLike | dict | Sweep, out_dir: str | os.PathLike | None = None, workers: int = 1, resume: bool = False,
               progress: Callable[[dict, int, int], None] | None = None,
-              scheduler: str | None = None) -> SweepResult:
+              scheduler: str | None = None, started: Callable[[], None] | None = None) -> SweepResult:
     """Run a sweep: ``config`` a TOML path, a dict (see the module docstring) or a :class:`Sweep`.
 
     ``out_dir`` defaults to the config's ``out``.  ``progress(record, done, total)`` is called
     in this process after each case run now has been written (``done`` counts resumed cases
-    too).  ``scheduler`` is a Dask scheduler address.  Everything is validated before
-    anything is written or run.  Raises :class:`Interrupted` (a KeyboardInterrupt) on SIGINT
+    too).  ``scheduler`` is a Dask scheduler address (connected to before the output folder
+    is made).  ``started()`` is called once the sweep really starts (the scheduler
+    connected, the folder locked, results.jsonl open): a message saying it runs is then
+    never followed by a start-up error.  Everything is validated before anything is
+    written or run.  Raises :class:`Interrupted` (a KeyboardInterrupt) on SIGINT
     or SIGTERM, when called from the main thread; InputError when OUT cannot be written.
     """
     sweep = config if isinstance(config, Sweep) else load_sweep(config)
     out = check_run(sweep, out_dir, workers, resume, scheduler)
     with _StopSignals() as stop:
-        created = _prepare_out(out)
-        lock = _FolderLock(out)
+        client = _dask_client(scheduler) if scheduler is not None else None
         try:
-            lock.acquire()
-        except BaseException:
-            if created:
-                with contextlib.suppress(OSError):
-                    out.rmdir()
-            raise
-        try:
-            _check_out_dir(out, resume)  # again, under the lock
-            return _run_locked(sweep, out, workers, resume, progress, scheduler, stop, lock.stale)
+            created = _prepare_out(out)
+            lock = _FolderLock(out)
+            try:
+                lock.acquire()
+            except BaseException:
+                if created:
+                    with contextlib.suppress(OSError):
+                        out.rmdir()
+                raise
+            try:
+                _check_out_dir(out, resume)  # again, under the lock
+                return _run_locked(sweep, out, workers, resume, progress, scheduler, stop, lock.stale,
+                                   client, started)
+            finally:
+                lock.release()
         finally:
-            lock.release()
+            if client is not None:
+                client.close()
 
 
-def _run_locked(sweep, out, workers, resume, progress, scheduler, stop, stale_lock) -> SweepResult:
+def _run_locked(sweep, out, workers, resume, progress, scheduler, stop, stale_lock, client=None,
+                started=None) -> SweepResult:
     t_start, started_at = time.perf_counter(), _utc_now()
     results_path = out / RESULTS
     cut = _cut_partial_line(results_path) if resume else False
@@ -272,8 +313,9 @@ def _run_locked(sweep, out, workers, resume, progress, scheduler, stop, stale_lo
     resumed = len(records)
     options = sweep.plan_options()
     total, ran, complete = len(ids), 0, False
-    client = _dask_client(scheduler) if scheduler is not None else None
     writer = _LineWriter(results_path)
+    if started is not None:
+        started()
     pending = (_task(sweep, c, options) for c in sweep.cases if c.id not in records)
     resume_info = {"partial_line_cut": cut, "unreadable_lines": unreadable,
                    "other_cases_in_results": len(set(previous) - set(ids)), "stale_lock": stale_lock}
@@ -289,8 +331,6 @@ def _run_locked(sweep, out, workers, resume, progress, scheduler, stop, stale_lo
             complete = True
         finally:
             writer.close()
-            if client is not None:
-                client.close()
         result = SweepResult(sweep, out, tuple(records.get(cid) for cid in ids), ran, resumed,
                              time.perf_counter() - t_start, complete)
     except RuntimeError:  # a worker died: the finished cases get their summary; exit 1

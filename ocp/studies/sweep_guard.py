@@ -12,6 +12,7 @@ import socket
 import threading
 from pathlib import Path
 
+from cvtplan.models import interrupts
 from cvtplan.models.errors import InputError
 
 #: The lock file of the output folder while a sweep runs.
@@ -67,6 +68,7 @@ class _StopSignals:
         return False
 
     def _handler(self, signum, frame):
+        interrupts.note(signum)   # CasADi's warning about it is then dropped (ocp._io)
         if self.signum is None:
             self.signum = signum
         if self.depth == 0:
@@ -77,6 +79,9 @@ class _StopSignals:
         the clean-up (killing the workers, releasing the lock), which is bounded.  ``again``
         raises it also when it was raised before and swallowed (by CasADi, inside IPOPT)."""
         if self.signum is not None and (again or not self.raised):
+            if interrupts.completed():   # the output set is in place: the CLI reports it as late
+                interrupts.note_late(self.signum)
+                return
             self.raised = True
             raise Interrupted(self.signum)
 

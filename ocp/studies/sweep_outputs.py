@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cvtplan.models import interrupts
 from cvtplan.models.errors import InputError
 
 from .._io import to_json_text
@@ -273,6 +274,7 @@ def _write_set(out: Path, files: dict, stop: _StopSignals | None) -> None:
                 current = name
                 os.replace(tmps[name], out / name)
                 del tmps[name]
+            interrupts.outputs_complete()   # a signal from here on does not undo the sweep
     except OSError as e:
         for name in OUTPUT_SET:  # a rename that failed half-way: none of the set stays
             if name not in tmps:
