@@ -42,8 +42,9 @@ def imported_from_checkout() -> list[str]:
     import cvtplan.missions
     import cvtplan.models
     import cvtplan.ocp
+    sources = [CHECKOUT / name for name in ("cvtplan", "models", "ocp", "missions")]   # the source folders
     return [m.__name__ for m in (cvtplan, cvtplan.models, cvtplan.ocp, cvtplan.missions)
-            if Path(m.__file__).resolve().is_relative_to(CHECKOUT)]
+            if any(Path(m.__file__).resolve().is_relative_to(src.resolve()) for src in sources)]
 
 
 def pytest_configure(config):
