@@ -128,12 +128,10 @@ def test_whenever_plan_says_feasible_the_dense_schedule_keeps_every_limit(seed):
         res = plan(m, params)
     except (InfeasibleError, ConvergenceError):   # refused, with the reason: plan says nothing is feasible
         return
-    checked = 0
     for robot in ("cvt", "direct"):
         feasible = res.cvt_feasible if robot == "cvt" else res.direct.feasible
         if not feasible:
             continue
-        checked += 1
         vmax, imax = dense_peaks(res, robot)
         motor = res.configs[robot].motor
         assert imax <= motor.max_current_A * (1 + REL), (robot, imax, motor.max_current_A)
