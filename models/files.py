@@ -37,9 +37,12 @@ import contextlib
 import os
 import re
 import shutil
+import socket
 import stat
 import sys
 import tempfile
+import threading
+import time
 import tomllib
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -117,9 +120,14 @@ def _stat(p: Path, what: str) -> os.stat_result:
 def check_input_file(path: str | os.PathLike, what: str, max_bytes: int | None = MAX_CONFIG_BYTES) -> Path:
     """``path`` if it names a regular file (a symbolic link is followed) of at most
     ``max_bytes`` (None: any size), else an InputError naming it, what it is and the limit.
-    Nothing is opened: for files a library opens itself (ROS bags)."""
+    Nothing is opened: for files a library opens itself (ROS bags).
+
+    Under :func:`watching` (the command line) the file is noted as an input of the command
+    (:func:`note_input`): an output of the same command that is this file is refused."""
     p = Path(path)
-    _check_stat(p, _stat(p, what), what, max_bytes)
+    st = _stat(p, what)
+    _check_stat(p, st, what, max_bytes)
+    note_input(p, what, st)
     return p
 
 
@@ -240,6 +248,220 @@ def read_toml(path: str | os.PathLike, what: str, max_bytes: int | None = MAX_CO
     return parse_toml(decode_utf8(read_bytes(p, what, max_bytes), str(p)), str(p))
 
 
+# ------------------------------------------------------------------------------ inputs against outputs
+class _Watch:
+    """The inputs and outputs of the command that runs (:func:`watching`)."""
+
+    active = False
+    started: float | None = None                       # time.time() at the command's start
+    inputs: dict = {}      # (st_dev, st_ino) -> (path as given, what it is)
+    outputs: dict = {}     # _key(path) -> (path, option): output files checked, not yet in place
+    folders: dict = {}     # _key(path) -> (path, option): output folders
+
+
+_watch = _Watch()
+_watch_lock = threading.RLock()
+
+
+@contextlib.contextmanager
+def watching() -> Iterator[None]:
+    """Watch one command's inputs and outputs (the command line runs every command inside).
+
+    Every input file checked or read (:func:`check_input_file`, so :func:`open_input`,
+    :func:`read_bytes`, :func:`read_toml`) and every output path checked
+    (:func:`check_output_file`, :func:`check_output_dir`, :class:`OutputSet`) is noted, and
+    an output that is one of the inputs (the same file: ``os.stat``'s ``st_dev``/``st_ino``,
+    so also through a symbolic or hard link, or a file of an output folder) is an InputError
+    naming both, whichever of the two is noted first; every writer checks again just before
+    a file goes in place (:func:`check_not_input`).  Outside this block (the library) nothing
+    is noted.  The time the block starts is the run's start for :func:`remove_stale_staging`.
+    """
+    with _watch_lock:
+        saved = (_watch.active, _watch.started, _watch.inputs, _watch.outputs, _watch.folders)
+        _watch.active, _watch.started = True, time.time()
+        _watch.inputs, _watch.outputs, _watch.folders = {}, {}, {}
+    try:
+        yield
+    finally:
+        with _watch_lock:
+            _watch.active, _watch.started, _watch.inputs, _watch.outputs, _watch.folders = saved
+
+
+def run_started() -> float | None:
+    """When the command watched by :func:`watching` started (``time.time()``), or None."""
+    return _watch.started if _watch.active else None
+
+
+def _same_input(target: Path) -> tuple[str, str] | None:
+    """The (path, what) of the input that ``target`` is (the same file), or None."""
+    try:
+        st = os.stat(target)
+    except (OSError, ValueError):
+        return None
+    return _watch.inputs.get((st.st_dev, st.st_ino))
+
+
+def _clash(target: Path, option: str, source: str, what: str) -> InputError:
+    link = "" if _key(target) == _key(Path(source)) else " (the same file, through a link or another name)"
+    where = f"{option} {target}"
+    for folder, folder_option in _watch.folders.values():   # a file of an output folder
+        rel = _inside(target, folder)
+        if folder_option == option and rel is not None:
+            where = f"{option} {folder}: its {rel.as_posix()}"
+            break
+    return InputError(f"{where} would overwrite the input {what} {source}{link}; an output may not replace an "
+                      "input of the same command: give another output path")
+
+
+def note_input(path: str | os.PathLike, what: str, st: os.stat_result | None = None) -> None:
+    """Note ``path`` (a regular file) as an input of the command under :func:`watching`; an
+    output already checked that is this file is an InputError naming both."""
+    if not _watch.active:
+        return
+    if st is None:
+        try:
+            st = os.stat(path)
+        except (OSError, ValueError):
+            return
+    if not stat.S_ISREG(st.st_mode):
+        return
+    with _watch_lock:
+        _watch.inputs.setdefault((st.st_dev, st.st_ino), (os.fspath(path), what))
+        for target, option in list(_watch.outputs.values()):
+            hit = _same_input(target)
+            if hit is not None:
+                raise _clash(target, option, *hit)
+
+
+def note_output(path: str | os.PathLike, option: str, folder: bool = False) -> None:
+    """Note ``path`` as an output file (or folder) of the command under :func:`watching`, given
+    by ``option``; one that is an input already noted is an InputError naming both."""
+    if not _watch.active:
+        return
+    p = Path(path)
+    with _watch_lock:
+        if folder:
+            _watch.folders.setdefault(_key(p), (p, option))
+            return
+        _watch.outputs.setdefault(_key(p), (p, option))
+    check_not_input(p, option)
+
+
+def _option_of(target: Path) -> str:
+    hit = _watch.outputs.get(_key(target))
+    if hit is not None:
+        return hit[1]
+    for folder, option in _watch.folders.values():
+        if _inside(target, folder) is not None:
+            return option
+    return "output"
+
+
+def check_not_input(target: str | os.PathLike, option: str | None = None) -> None:
+    """An InputError if the file ``target`` (about to be written) is an input of the command
+    under :func:`watching`; ``option`` names it (default: the option it was checked under)."""
+    if not _watch.active:
+        return
+    t = Path(target)
+    with _watch_lock:
+        hit = _same_input(t)
+        if hit is not None:
+            raise _clash(t, option or _option_of(t), *hit)
+
+
+def output_in_place(target: str | os.PathLike) -> None:
+    """``target`` is written: from now on it is the command's own file, not an output to guard."""
+    if _watch.active:
+        with _watch_lock:
+            _watch.outputs.pop(_key(Path(target)), None)
+
+
+# ------------------------------------------------------------------------------ stale staging
+#: A staging folder or temporary file whose owner cannot be asked (another host, or a name of
+#: cvtplan 0.1's pattern, without the pid) is removed when its modification time is more
+#: than this before the run's start: a live run's staging lives for the seconds of its writing.
+STALE_UNOWNED_S = 3600.0
+_RANDOM = "[a-z0-9_]{8}"   # tempfile's random part
+
+
+def _host_tag() -> str:
+    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:24] or "host"
+
+
+def _owner_prefix(name: str) -> str:
+    """The start of a staging name of this process for ``name``: ``.NAME.PID@HOST.``."""
+    return f".{name}.{os.getpid()}@{_host_tag()}."
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True   # another user's process (or an odd pid): kept
+    return True
+
+
+def _stale(entry: os.DirEntry, name: str, is_dir: bool, before: float) -> bool:
+    """``entry`` is a staging folder (``is_dir``) or temporary file of cvtplan for ``name``
+    that no live run owns and that was last modified before ``before``."""
+    n = re.escape(name)
+    end = r"\.partial" if is_dir else r"\.[A-Za-z0-9]{1,8}"
+    owned = re.fullmatch(rf"\.{n}\.(\d{{1,10}})@([A-Za-z0-9-]{{1,24}})\.{_RANDOM}{end}", entry.name)
+    legacy = is_dir and re.fullmatch(rf"\.{n}\.{_RANDOM}\.partial", entry.name) is not None
+    if owned is None and not legacy:
+        return False
+    try:
+        st = entry.stat(follow_symlinks=False)
+    except OSError:
+        return False
+    if st.st_mtime >= before:
+        return False
+    if owned is not None and owned.group(2) == _host_tag():
+        return not _pid_alive(int(owned.group(1)))
+    return st.st_mtime < before - STALE_UNOWNED_S
+
+
+def remove_stale_staging(folder: str | os.PathLike, name: str, before: float | None = None) -> list[Path]:
+    """Remove, in ``folder``, what runs killed with ``kill -9`` (or a power cut) left of their
+    staging for the output ``name``: the folders ``.NAME.PID@HOST.XXXXXXXX.partial``
+    (:class:`OutputSet`) and the files ``.NAME.PID@HOST.XXXXXXXX.EXT`` (:func:`atomic_output`)
+    whose process PID is no longer alive on this host, last modified before ``before``
+    (default: the run's start, :func:`run_started`).  One of another host, or a folder of the
+    older pattern ``.NAME.XXXXXXXX.partial`` (no pid), is removed only when its modification
+    time is :data:`STALE_UNOWNED_S` before that.  Nothing else is touched (a symbolic link is
+    never followed) and errors are ignored.  Returns what was removed."""
+    if before is None:
+        before = run_started() or time.time()
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.name.startswith(f".{name}."):
+            continue
+        try:
+            if entry.is_symlink():
+                continue
+            is_dir = entry.is_dir(follow_symlinks=False)
+        except OSError:
+            continue
+        if not _stale(entry, name, is_dir, before):
+            continue
+        if is_dir:
+            shutil.rmtree(entry.path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+        if not os.path.lexists(entry.path):
+            removed.append(Path(entry.path))
+    return removed
+
+
 # ------------------------------------------------------------------------------ checking
 def _not_a_folder(path: Path) -> Path | None:
     """The first of ``path`` and its ancestors that exists and is not a folder, or None."""
@@ -309,6 +531,7 @@ def check_output_file(path: str | os.PathLike | None, option: str) -> Path | Non
     if os.path.lexists(p) and not p.is_file():
         raise InputError(f"{option} {text}: exists and is not a regular file")
     _check_creatable_in(p.parent, option, text)
+    note_output(p, option)
     return p
 
 
@@ -323,6 +546,7 @@ def check_output_dir(path: str | os.PathLike | None, option: str) -> Path | None
         raise InputError(f"{option} {text}: is a file, not a folder" if p.is_file()
                          else f"{option} {text}: is not a folder")
     _check_creatable_in(p, option, text)
+    note_output(p, option, folder=True)
     return p
 
 
@@ -381,13 +605,16 @@ def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
     created, tmp = [], None
     try:
         _make_dirs(p.parent, created)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
+        remove_stale_staging(p.parent, p.name)
+        fd, tmp = tempfile.mkstemp(prefix=_owner_prefix(p.name), suffix=suffix, dir=p.parent)
         os.close(fd)
         yield tmp
         interrupts.raise_if_received()
+        check_not_input(p)
         with interrupts.held():   # once replaced, the output is in place: a signal is late
             os.chmod(tmp, 0o666 & ~_umask())
             os.replace(tmp, p)
+            output_in_place(p)
             interrupts.outputs_complete()
     except BaseException as e:
         with interrupts.held():
@@ -451,6 +678,8 @@ class OutputSet:
         self._folders: list[tuple[Path, str]] = []
         self._files: list[tuple[Path, str]] = []
         self._seen: dict[str, str] = {}
+        #: the run's start: staging older than this whose process is dead is removed
+        self.started = run_started() or time.time()
 
     def _claim(self, path: Path, option: str) -> None:
         k = _key(path)
@@ -494,6 +723,7 @@ class OutputSet:
         try:
             yield stage
             interrupts.raise_if_received()
+            stage.check_inputs()   # no output may replace an input (read since the check)
             with interrupts.held():
                 stage.commit()
                 if stage._groups:   # something was written: a signal from here on is late
@@ -548,12 +778,16 @@ class _Staging:
             return self._groups[k]
         whole = may_be_whole and not os.path.lexists(folder)
         where = folder.parent if whole else folder
+        name = folder.name or "out"
+        # what killed runs left beside this output (both places a stage of it is made)
+        for place in dict.fromkeys((folder.parent, folder)):
+            remove_stale_staging(place, name, self._outputs.started)
         # a folder made here is registered (for discard) before a signal may land: a signal
         # between mkdir and the registration would leave it behind
         with interrupts.held():
             self._make_dirs(where, target)
             try:
-                stage = Path(tempfile.mkdtemp(prefix=f".{folder.name or 'out'}.", suffix=".partial", dir=where))
+                stage = Path(tempfile.mkdtemp(prefix=_owner_prefix(name), suffix=".partial", dir=where))
             except OSError as e:
                 raise _cannot_write(target, e) from None
             g = self._groups[k] = _Group(folder, whole, stage)
@@ -594,6 +828,14 @@ class _Staging:
         self.bytes(target, _encoded(target, text))
 
     # -- the end
+    def check_inputs(self) -> None:
+        """An InputError if a staged output would replace an input of the command (:func:`watching`)."""
+        for g in self._groups.values():
+            if g.whole:   # a new folder: it holds no file yet
+                continue
+            for target, _ in g.files:
+                check_not_input(target)
+
     def commit(self) -> None:
         undo: list[tuple[Path, Path]] = []
         made: list[Path] = []
@@ -630,6 +872,8 @@ class _Staging:
             raise _cannot_write(target, e) from None
         self.committed = True
         for g in self._groups.values():
+            for target, _ in g.files:
+                output_in_place(target)
             if not g.whole:
                 shutil.rmtree(g.stage, ignore_errors=True)
 

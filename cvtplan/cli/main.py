@@ -140,6 +140,11 @@ def _leaf_parsers(parser):
             yield from _leaf_parsers(child)
 
 
+def command_parsers() -> dict[str, argparse.ArgumentParser]:
+    """Every command's parser, by its words: ``{"plan": ..., "mission import": ...}``."""
+    return {leaf.prog.split(" ", 1)[1]: leaf for leaf in _leaf_parsers(build_parser())}
+
+
 #: The mission commands' one-line help, so that the top-level listing (``cvtplan --help``)
 #: need not import :mod:`missions` and numpy; a test holds them equal to cli.mission_commands's.
 MISSION_COMMANDS = {
@@ -406,7 +411,38 @@ def _json_to_stdout(args) -> int:
     return rc
 
 
+#: The command-line arguments (argparse dests) that name input files, and what each is.  Every
+#: file a command reads is an input (models.files.watching notes each as it is checked); these
+#: are noted before the command starts, so that an output naming one fails before any work.
+INPUT_DESTS = {"mission": "mission file", "missions": "mission file", "logs": "log", "log": "log",
+               "config": "config file", "params": "parameter file", "policy_file": "policy file",
+               "bag": "ROS bag"}
+#: The arguments that name output files or folders (checked against every input).
+OUTPUT_DESTS = ("out", "json", "plot")
+
+
+def _declared_inputs(args) -> list[tuple[str, str]]:
+    """``(path, what)`` of the input files named on the command line that exist (a built-in
+    mission name is not a file), with the calibration.json beside ``--params``."""
+    found = []
+    for dest, what in INPUT_DESTS.items():
+        value = getattr(args, dest, None)
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and v and "\x00" not in v and os.path.isfile(v):
+                found.append((v, what))
+    params = getattr(args, "params", None)
+    if isinstance(params, str) and params and "\x00" not in params:
+        beside = Path(params).parent / "calibration.json"
+        if beside.is_file():
+            found.append((str(beside), "calibration (beside --params)"))
+    return found
+
+
 def _dispatch(args) -> int:
+    from cvtplan.models import files
+
+    for path, what in _declared_inputs(args):
+        files.note_input(path, what)
     if getattr(args, "json", None) == "-":
         return _json_to_stdout(args)
     return args.handler(args)
@@ -466,7 +502,7 @@ def _main(argv: list[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from cvtplan.models import interrupts
+    from cvtplan.models import files, interrupts
     from cvtplan.ocp.output import interrupt_warnings_dropped
 
     final = argv is None   # the console command: the process ends when this returns
@@ -474,7 +510,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # SIGINT exits 130, SIGTERM 143, with one line and no output file (models.interrupts);
     # an interrupt that CasADi turned into a failed solve is still an interrupt.  After the
     # exit code is known, a signal exits with it at once (``final``).
-    with interrupts.handling(final=final), interrupt_warnings_dropped():
+    with interrupts.handling(final=final), interrupt_warnings_dropped(), files.watching():
         code = _main(argv)
         interrupts.set_exit_code(code)
     if final and interrupts.abandoned():   # a computation left inside a C++ call: do not wait

@@ -143,6 +143,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from cvtplan.models import files as _files
 from cvtplan.models.errors import InputError
 
 # The sweep is split by concern: sweep_config (the file, the cases), sweep_workers (running
@@ -212,6 +213,9 @@ def check_run(sweep: Sweep, out_dir: str | os.PathLike | None, workers: int, res
         out_dir = sweep.out_dir
     out = Path(out_dir)
     _check_out_dir(out, resume)
+    _files.note_output(out, "--out", folder=True)   # no file the sweep writes may be an input
+    for name in (RESULTS, SUMMARY, SWEEP_JSON, FIGURE, LOCK):
+        _files.note_output(out / name, "--out")
     return out
 
 

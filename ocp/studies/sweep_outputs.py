@@ -18,6 +18,7 @@ import numpy as np
 
 from cvtplan.models import interrupts
 from cvtplan.models.errors import InputError
+from cvtplan.models.files import check_not_input
 from cvtplan.ocp.output import to_json_text
 from cvtplan.ocp.studies.sweep_config import Sweep, case_value, show_value
 from cvtplan.ocp.studies.sweep_guard import StopSignals, os_reason, utc_now
@@ -278,6 +279,8 @@ def _write_set(out: Path, files: dict, stop: StopSignals | None) -> None:
                 f.flush()
                 os.fsync(f.fileno())
             os.chmod(tmp, _umask_mode())
+        for name in tmps:   # no file of the set may replace an input of the sweep
+            check_not_input(out / name)
         with stop.deferred() if stop is not None else contextlib.nullcontext():
             for name in sorted(tmps, key=lambda n: n == SWEEP_JSON):
                 current = name
