@@ -30,6 +30,16 @@ Writing is all or nothing:
 
 OS errors become InputError naming the file whose write failed
 (``out/plan.png: cannot write (No space left on device)``).
+
+No output may be an input (:func:`watching`, which the command line runs every command in):
+every input checked or read here and every output path checked here is noted, and an output
+that is the same file as an input (``st_dev``/``st_ino``: links and other spellings included)
+is an InputError naming the option and both files, before anything is written.
+
+Staging is named ``.NAME.PID@HOST.XXXXXXXX.partial`` (folders) and ``.NAME.PID@HOST.XXXXXXXX.EXT``
+(single files); what a run killed with ``kill -9`` left of it beside an output is removed by
+the next run that writes there (:func:`remove_stale_staging`: only that pattern, only entries
+older than the run whose process is dead).
 """
 from __future__ import annotations
 
@@ -384,13 +394,14 @@ STALE_UNOWNED_S = 3600.0
 _RANDOM = "[a-z0-9_]{8}"   # tempfile's random part
 
 
-def _host_tag() -> str:
+def host_tag() -> str:
+    """This host's name as it appears in staging names (letters, digits and '-', at most 24)."""
     return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:24] or "host"
 
 
 def _owner_prefix(name: str) -> str:
     """The start of a staging name of this process for ``name``: ``.NAME.PID@HOST.``."""
-    return f".{name}.{os.getpid()}@{_host_tag()}."
+    return f".{name}.{os.getpid()}@{host_tag()}."
 
 
 def _pid_alive(pid: int) -> bool:
@@ -409,7 +420,7 @@ def _stale(entry: os.DirEntry, name: str, is_dir: bool, before: float) -> bool:
     """``entry`` is a staging folder (``is_dir``) or temporary file of cvtplan for ``name``
     that no live run owns and that was last modified before ``before``."""
     n = re.escape(name)
-    end = r"\.partial" if is_dir else r"\.[A-Za-z0-9]{1,8}"
+    end = r"\.partial" if is_dir else r"\.(?!partial$)[A-Za-z0-9]{1,8}"   # a file: .tmp or a figure's suffix
     owned = re.fullmatch(rf"\.{n}\.(\d{{1,10}})@([A-Za-z0-9-]{{1,24}})\.{_RANDOM}{end}", entry.name)
     legacy = is_dir and re.fullmatch(rf"\.{n}\.{_RANDOM}\.partial", entry.name) is not None
     if owned is None and not legacy:
@@ -420,7 +431,7 @@ def _stale(entry: os.DirEntry, name: str, is_dir: bool, before: float) -> bool:
         return False
     if st.st_mtime >= before:
         return False
-    if owned is not None and owned.group(2) == _host_tag():
+    if owned is not None and owned.group(2) == host_tag():
         return not _pid_alive(int(owned.group(1)))
     return st.st_mtime < before - STALE_UNOWNED_S
 

@@ -24,6 +24,11 @@ The CLI (``cvtplan.cli.main.main``) runs every command inside :func:`handling`:
   Python bytecode; :func:`abandoned` says whether one is still inside a C++ call, and
   :func:`say` prints its progress lines only while no signal was received.
 
+Before :func:`handling` is entered, the console entry (``cvtplan.cli.entry``, which imports only
+``os``, ``signal`` and ``sys``) has installed handlers with the same exit codes and lines from
+its first instruction, so that a signal while the command line and CasADi are imported is
+answered the same way; :func:`handling` replaces them and, with ``final=False``, restores them.
+
 Handlers are only installed from the main thread (Python's rule); elsewhere these are no-ops.
 """
 from __future__ import annotations

@@ -110,7 +110,7 @@ def test_the_wheel_installs_nothing_top_level_but_cvtplan(wheel):
     tops = {n.split("/")[0] for n in wheel.namelist()}
     assert {t for t in tops if not t.endswith(".dist-info")} == {"cvtplan"}
     entry = next(n for n in wheel.namelist() if n.endswith("entry_points.txt"))
-    assert "cvtplan = cvtplan.cli.main:run" in wheel.read(entry).decode()
+    assert "cvtplan = cvtplan.cli.entry:run" in wheel.read(entry).decode()
 
 
 def test_the_suite_imports_the_installed_package():
