@@ -399,8 +399,9 @@ def host_tag() -> str:
     return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:24] or "host"
 
 
-def _owner_prefix(name: str) -> str:
-    """The start of a staging name of this process for ``name``: ``.NAME.PID@HOST.``."""
+def staging_prefix(name: str) -> str:
+    """The start of a staging name of this process for the output ``name``: ``.NAME.PID@HOST.``
+    (``tempfile`` adds 8 random characters and the suffix; :func:`remove_stale_staging` reads it)."""
     return f".{name}.{os.getpid()}@{host_tag()}."
 
 
@@ -617,7 +618,7 @@ def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
     try:
         _make_dirs(p.parent, created)
         remove_stale_staging(p.parent, p.name)
-        fd, tmp = tempfile.mkstemp(prefix=_owner_prefix(p.name), suffix=suffix, dir=p.parent)
+        fd, tmp = tempfile.mkstemp(prefix=staging_prefix(p.name), suffix=suffix, dir=p.parent)
         os.close(fd)
         yield tmp
         interrupts.raise_if_received()
@@ -798,7 +799,7 @@ class _Staging:
         with interrupts.held():
             self._make_dirs(where, target)
             try:
-                stage = Path(tempfile.mkdtemp(prefix=_owner_prefix(name), suffix=".partial", dir=where))
+                stage = Path(tempfile.mkdtemp(prefix=staging_prefix(name), suffix=".partial", dir=where))
             except OSError as e:
                 raise _cannot_write(target, e) from None
             g = self._groups[k] = _Group(folder, whole, stage)

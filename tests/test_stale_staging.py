@@ -150,3 +150,21 @@ def test_kill_9_while_calibrate_writes_then_a_rerun_leaves_no_staging(tmp_path):
     assert sorted(q.name for q in (tmp_path / "out").iterdir()) == sorted(
         ["calibrated.toml", "calibration.json", "calibration.md", "current.png", "parity.png", "charge.png"])
     assert [q.name for q in tmp_path.iterdir() if q.name.startswith(".")] == []
+
+
+def test_a_sweep_removes_a_killed_sweeps_temporary_summary(tmp_path, live_pid):
+    host, dead = host_tag(), _dead_pid()
+    (tmp_path / "m.csv").write_text(MISSION_TEXT)
+    (tmp_path / "s.toml").write_text('name = "s"\nmissions = ["m.csv"]\n[grid]\n"cvt.mass_kg" = [3.8]\n'
+                                     "[options]\nmax_interval_s = 0.5\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    stale = out / f".summary.csv.{dead}@{host}.abcdefgh.csv"
+    live = out / f".summary.csv.{live_pid}@{host}.abcdefgh.csv"
+    for f in (stale, live):
+        f.write_text("half")
+        t = time.time() - 5
+        os.utime(f, (t, t))
+    rc, err = _run(["sweep", str(tmp_path / "s.toml"), "--out", str(out)])
+    assert rc == 0, err
+    assert (out / "summary.csv").is_file() and not stale.exists() and live.exists()

@@ -18,7 +18,7 @@ import numpy as np
 
 from cvtplan.models import interrupts
 from cvtplan.models.errors import InputError
-from cvtplan.models.files import check_not_input
+from cvtplan.models.files import check_not_input, remove_stale_staging, staging_prefix
 from cvtplan.ocp.output import to_json_text
 from cvtplan.ocp.studies.sweep_config import Sweep, case_value, show_value
 from cvtplan.ocp.studies.sweep_guard import StopSignals, os_reason, utc_now
@@ -269,7 +269,8 @@ def _write_set(out: Path, files: dict, stop: StopSignals | None) -> None:
     try:
         for name, content in files.items():
             current = name
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=Path(name).suffix, dir=out)
+            remove_stale_staging(out, name)   # what a sweep killed while writing this file left
+            fd, tmp = tempfile.mkstemp(prefix=staging_prefix(name), suffix=Path(name).suffix, dir=out)
             tmps[name] = tmp
             with os.fdopen(fd, "wb") as f:
                 if isinstance(content, bytes):
