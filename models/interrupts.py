@@ -25,7 +25,7 @@ The CLI (``cvtplan.cli.main.main``) runs every command inside :func:`handling`:
   :func:`say` prints its progress lines only while no signal was received.
 
 Before :func:`handling` is entered, the console entry (``cvtplan.cli.entry``, which imports only
-``os``, ``signal`` and ``sys``) has installed handlers with the same exit codes and lines from
+``os``, ``sys`` and the built-in ``_signal``) has installed handlers with the same exit codes and lines from
 its first instruction, so that a signal while the command line and CasADi are imported is
 answered the same way; :func:`handling` replaces them and, with ``final=False``, restores them.
 

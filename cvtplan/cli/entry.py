@@ -1,7 +1,8 @@
 """The ``cvtplan`` console script and ``python -m cvtplan``: signal handlers before any import.
 
 pyproject's ``[project.scripts]`` names :func:`run`.  The console script imports this module
-first, and this module imports only ``os``, ``signal`` and ``sys``: importing it installs
+first, and this module imports only ``os``, ``sys`` and ``_signal`` (the built-in module behind
+``signal``, which itself imports ``enum``: milliseconds more before the handlers): importing it installs
 SIGINT and SIGTERM handlers at once, before the command line (``cvtplan.cli.main``) and the
 numerical packages it pulls in (CasADi, numpy, scipy, matplotlib: a tenth of a second or
 more) are imported.  A signal in that start-up phase, before any work is done or any file
@@ -17,12 +18,12 @@ the interpreter's own start-up, where Python's defaults apply.
 
 Only the console entry imports this module (importing it changes the process's handlers).
 """
+import _signal
 import os
-import signal
 import sys
 
 #: The exit code and the word of each signal in the start-up phase (as cvtplan.models.interrupts).
-_START_UP = {signal.SIGINT: (130, "interrupted"), signal.SIGTERM: (143, "terminated")}
+_START_UP = {_signal.SIGINT: (130, "interrupted"), _signal.SIGTERM: (143, "terminated")}
 
 
 def _start_up_handler(signum, frame):  # nothing is written yet: one line, and exit
@@ -38,8 +39,8 @@ def install() -> None:
     """SIGINT and SIGTERM exit 130/143 with one line (those the parent ignores stay ignored)."""
     for signum in _START_UP:
         try:
-            if signal.getsignal(signum) is not signal.SIG_IGN:
-                signal.signal(signum, _start_up_handler)
+            if _signal.getsignal(signum) is not _signal.SIG_IGN:
+                _signal.signal(signum, _start_up_handler)
         except ValueError:   # not the main thread: Python installs handlers only there
             return
 
