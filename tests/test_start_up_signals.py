@@ -9,6 +9,7 @@ The entry is read from the installed package's metadata (``console_scripts``), a
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -78,7 +79,7 @@ def test_a_signal_at_any_point_of_the_start_up_exits_with_its_code_and_one_line(
     argv = ["plan", str(mission), "--out", str(out), "-q"]
     code = HARNESS.format(module=module, function=function, argv=argv)
     with subprocess.Popen([sys.executable, "-c", code], cwd=OUTSIDE_CWD, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, env={"PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg"}) as p:
+                          stderr=subprocess.PIPE, env={**os.environ, "MPLBACKEND": "Agg"}) as p:
         try:
             first = p.stderr.readline()
             time.sleep(delay_ms / 1000)
