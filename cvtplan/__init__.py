@@ -3,14 +3,16 @@
 The public Python interface, in one name::
 
     import cvtplan
-    res = cvtplan.plan(cvtplan.load_mission("eod-paper"), cvtplan.paper_preset())
+    res = cvtplan.plan("eod-paper")          # the paper preset; params= a file or Parameters
+    text = res.to_json()                     # the plan.json of `cvtplan plan eod-paper --json`
 
-Planning: :func:`plan` (with :class:`PlanOptions`, :class:`SolverOptions`) returns a
-:class:`PlanResult`.  Inputs: :func:`load_mission` / :class:`Mission` (docs/missions.md),
+Every command is one call returning a result whose ``.to_json()`` is the document its
+``--json`` writes (docs/python.md): :func:`plan` (with :class:`PlanOptions`,
+:class:`SolverOptions`; the result has every attribute of a :class:`PlanResult`),
+:func:`mpc`, :func:`preview`, :func:`optimize`, :func:`check`, :func:`sweep`,
+:func:`calibrate`, :func:`validate`, :func:`curves`, :func:`design`, :func:`sensitivity`.  Inputs: :func:`load_mission` / :class:`Mission` (docs/missions.md),
 :func:`load_params` / :func:`paper_preset` / :class:`Parameters` (docs/parameters.md).
-Studies: :func:`design` (the sizing loop, eqs. 17-26), :func:`curves` (quasi-static
-efficiency against speed, Figs. 2-4), :func:`sensitivity` (d energy / d parameter),
-:func:`run_sweep` (many plans), :func:`check` (design requirements).  Errors the user can
+Errors the user can
 act on: :class:`InputError`, :class:`InfeasibleError`, :class:`ConvergenceError`.
 
 The implementation lives in the subpackages ``cvtplan.models`` (physics), ``cvtplan.ocp`` (the
@@ -28,7 +30,9 @@ _EXPORTS = {
     "load_mission": "cvtplan._api", "Mission": "cvtplan._api",
     "load_params": "cvtplan._api", "paper_preset": "cvtplan._api", "Parameters": "cvtplan._api",
     "design": "cvtplan._api", "curves": "cvtplan._api", "sensitivity": "cvtplan._api",
-    "run_sweep": "cvtplan._api", "check": "cvtplan._api",
+    "run_sweep": "cvtplan._api", "check": "cvtplan._api", "sweep": "cvtplan._api",
+    "optimize": "cvtplan._api", "mpc": "cvtplan._api", "preview": "cvtplan._api",
+    "calibrate": "cvtplan._api", "validate": "cvtplan._api",
     "InputError": "cvtplan._api", "InfeasibleError": "cvtplan._api", "ConvergenceError": "cvtplan._api",
 }
 

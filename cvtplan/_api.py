@@ -1,23 +1,28 @@
-"""The functions behind :mod:`cvtplan`: thin, documented hand-offs to models, ocp, missions."""
+"""The functions behind :mod:`cvtplan`: one call per command, each a thin, documented hand-off
+to the library (models, missions, ocp), returning a result whose ``.to_json()`` is the JSON
+document that the command's ``--json`` writes (docs/python.md).  The command line
+(``cvtplan/cli``) runs the same library calls."""
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 from cvtplan.missions import Mission, load_mission
-from cvtplan.models.design import Configuration, resolve
+from cvtplan.models.design import resolve
 from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
 from cvtplan.models.params import Parameters, paper_preset
 from cvtplan.models.params import load as _load_params
 from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp import quasi_static as _Q
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.plan import PlanOptions
 from cvtplan.ocp.result import PlanResult
 from cvtplan.ocp.solvers.solve import SolverOptions
 
 __all__ = ["plan", "PlanOptions", "PlanResult", "SolverOptions", "load_mission", "Mission",
            "load_params", "paper_preset", "Parameters", "design", "curves", "sensitivity",
-           "run_sweep", "check", "InputError", "InfeasibleError", "ConvergenceError"]
+           "run_sweep", "sweep", "check", "optimize", "mpc", "preview", "calibrate", "validate",
+           "InputError", "InfeasibleError", "ConvergenceError"]
 
 
 def load_params(path: str | os.PathLike | None = None) -> Parameters:
@@ -29,44 +34,93 @@ def _params(params: Parameters | str | os.PathLike | None) -> Parameters:
     return params if isinstance(params, Parameters) else _load_params(params)
 
 
-def design(params: Parameters | str | os.PathLike | None = None) -> dict[str, Configuration]:
-    """The two robots a parameter set resolves to, ``{"direct": ..., "cvt": ...}``.
+def design(params: Parameters | str | os.PathLike | None = None):
+    """``cvtplan design``: the two robots a parameter set resolves to, by the sizing loop (eqs. 17-26).
 
-    Each :class:`~models.design.Configuration` carries its mass, motor, fixed gear and,
-    when sized, the sizing loop's iterations (eqs. 17-26; ``cfg.sizing``).
+    Returns a report that reads as ``{"direct": ..., "cvt": ...}``: each
+    :class:`~models.design.Configuration` carries its mass, motor, fixed gear and, when
+    sized, the loop's iterations (``cfg.sizing``); ``.to_json()`` is ``design --json``'s document.
     """
-    return resolve(_params(params))
+    from cvtplan.cli.core_commands import design_json
+    from cvtplan.ocp.studies.commands import Report
+
+    p = _params(params)
+    configs = resolve(p)
+    return Report(configs, design_json(p, configs))
 
 
 def curves(params: Parameters | str | os.PathLike | None = None, terrain: str | None = None,
-           speeds_m_s=None) -> _Q.Curves:
-    """Quasi-static efficiency against speed for both robots (the paper's Figs. 2-4).
+           speeds_m_s=None):
+    """``cvtplan curves``: quasi-static efficiency against speed for both robots (Figs. 2-4).
 
     ``terrain``: a Table I name (default: ``robot.design_terrain``).  ``speeds_m_s``
     (default: 0 to 10 % past the faster top speed) gives the speeds; infeasible speeds are
     marked in each robot's ``"feasible"`` array.  The CVT ratio at each speed is the
-    pointwise optimum (:func:`cvtplan.ocp.quasi_static.optimal_ratio`).
+    pointwise optimum (:func:`cvtplan.ocp.quasi_static.optimal_ratio`).  Returns a report of
+    the :class:`~cvtplan.ocp.quasi_static.Curves` (``c.cvt["cvt_ratio"]``, ...); ``.to_json()``
+    is ``curves --json``'s document.
     """
     import numpy as np
+
+    from cvtplan.cli.core_commands import curves_json, default_speeds
+    from cvtplan.ocp.studies.commands import Report
 
     p = _params(params)
     configs = resolve(p)
     ter = terrain_by_name(terrain if terrain is not None else p.robot.design_terrain, "terrain")
     if speeds_m_s is None:
-        from cvtplan.cli.core_commands import default_speeds
         top = (_Q.top_speed_m_s(configs["direct"], ter), _Q.top_speed_m_s(configs["cvt"], ter))
         speeds_m_s = default_speeds(top, p.robot.design_speed_m_s)
-    return _Q.curves(configs, ter, np.asarray(speeds_m_s, dtype=float))
+    c = _Q.curves(configs, ter, np.asarray(speeds_m_s, dtype=float))
+    return Report(c, curves_json(p, configs, c))
 
 
-def sensitivity(result: PlanResult, names: list[str] | None = None) -> dict[str, float]:
-    """d(optimal CVT battery energy)/d(parameter) at a plan's optimum, J per unit.
+def plan(mission, params: Parameters | str | os.PathLike | None = None, options=None, *,
+         endurance: bool = False, policy=None, break_even: bool = False, time_budget_s: float | None = None,
+         pareto: int | None = None, calibration: bool = True, progress: bool = False):
+    """``cvtplan plan MISSION``: the optimal CVT schedule against direct drive.
 
-    By the envelope theorem, with the sizing loop included (:func:`cvtplan.ocp.studies.sensitivity.sensitivities`);
-    keyed ``"section.key"``.  ``names`` restricts it to some parameters (default: all).
+    ``mission``: a built-in name, a mission or route file, a :class:`Mission` or a route.
+    ``params``: a :class:`Parameters`, a parameter TOML path or None (the paper preset).
+    ``options``: :class:`PlanOptions` (a speed mission) or ``RouteOptions`` (a route).
+    ``endurance``, ``policy`` (True, a policy.json path or a ``Policy``) and ``break_even``
+    add what ``--endurance``, ``--policy [--policy-file F]`` and ``--break-even`` add;
+    ``time_budget_s`` and ``pareto`` are ``--time-budget`` and ``--pareto`` of a route.  When
+    ``params`` is a file with a calibration.json beside it (``calibration=True``), the
+    saving's interval is added as the command adds it.
+
+    Returns a :class:`~cvtplan.ocp.studies.plan_study.PlanReport`: every attribute of the
+    :class:`PlanResult` (or route result) is one of it (``res.battery_energy_J``,
+    ``res.sample(t)``, ``res.plot(path)``, ``res.to_csv()``); ``res.to_json()`` is the
+    plan.json document of ``cvtplan plan --json``.
     """
-    from cvtplan.ocp.studies.sensitivity import sensitivities
-    return {s.name: s.derivative_J_per_unit for s in sensitivities(result, names=names)}
+    from cvtplan.ocp.studies.plan_study import plan_study
+    return plan_study(mission, params, options, endurance=endurance, policy=policy, break_even=break_even,
+                      time_budget_s=time_budget_s, pareto=pareto, calibration=calibration, progress=progress)
+
+
+def sensitivity(mission, params: Parameters | str | os.PathLike | None = None, options=None, *,
+                names: list[str] | None = None, progress: bool = False):
+    """``cvtplan sensitivity MISSION``: d(optimal CVT battery energy)/d(parameter), J per unit.
+
+    By the envelope theorem at the plan's optimum, sizing loop included
+    (:func:`cvtplan.ocp.studies.sensitivity.sensitivities`).  ``mission``: what :func:`plan`
+    takes (then planned with ``params`` and ``options``) or a plan already made (its own
+    parameters are used).  ``names`` restricts it to some parameters (default: all).
+    Returns a report that reads as ``{"section.key": derivative}``; ``.to_json()`` is
+    ``sensitivity --json``'s document (with ``names``, only those keys are differentiated).
+    """
+    from cvtplan.ocp.studies.commands import sensitivity_study
+    from cvtplan.ocp.studies.plan_study import PlanReport
+
+    if isinstance(mission, PlanReport):
+        mission = mission.result
+    if isinstance(mission, PlanResult):
+        res = mission
+    else:
+        res = plan(mission, params, options if options is not None else PlanOptions(progress=progress)).result
+    say = (lambda name: print(f"  {name}", file=sys.stderr, flush=True)) if progress else None
+    return sensitivity_study(res, res.params, names, say)
 
 
 def run_sweep(config, out_dir: str | os.PathLike | None = None, workers: int = 1, resume: bool = False,
@@ -76,11 +130,119 @@ def run_sweep(config, out_dir: str | os.PathLike | None = None, workers: int = 1
     return _run(config, out_dir, workers=workers, resume=resume, progress=progress, scheduler=scheduler)
 
 
-def check(config: str | os.PathLike) -> dict:
-    """Evaluate a design-check file (docs/check.md): the document ``cvtplan check --json`` writes.
+def sweep(config, out_dir: str | os.PathLike | None = None, *, workers: int = 1, resume: bool = False,
+          progress=None, scheduler: str | None = None):
+    """``cvtplan sweep CONFIG``: :func:`run_sweep`; the result's ``.to_json()`` is the sweep.json
+    it wrote into the output folder (``.rows()`` the summary.csv rows)."""
+    return run_sweep(config, out_dir, workers=workers, resume=resume, progress=progress, scheduler=scheduler)
 
+
+def _say(progress: bool):
+    from cvtplan.models import interrupts
+    return (lambda msg: interrupts.say(msg)) if progress else None
+
+
+def check(config: str | os.PathLike, *, progress: bool = False) -> dict:
+    """``cvtplan check CONFIG``: evaluate a design-check file (docs/check.md).
+
+    Returns the document ``cvtplan check --json`` writes, a dict with ``.to_json()``:
     ``result["all_pass"]`` says whether every requirement holds; each entry of
     ``result["requirements"]`` has its value, margin and ``pass``.
     """
-    from cvtplan.ocp.studies.check import load_config, run_check
-    return run_check(load_config(Path(config)))
+    import dataclasses
+
+    from cvtplan.ocp.studies.check import load_config
+    from cvtplan.ocp.studies.commands import check_study
+    cfg = load_config(Path(config))
+    if progress:
+        cfg = dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, progress=True))
+    return check_study(cfg, (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else None)
+
+
+def optimize(config: str | os.PathLike, *, profiles: bool = False, progress: bool = False):
+    """``cvtplan optimize CONFIG``: each powertrain designed at its best for a mission mix
+    under design requirements (docs/optimize.md).
+
+    Returns a report of the design result: ``.to_json()`` is design.json (``optimize --json``;
+    with ``profiles=True`` it also holds the ``profiles`` that ``--out`` computes for
+    design.png), ``.texts`` the optimized-direct.toml and optimized-cvt.toml texts.
+    """
+    from cvtplan.ocp.studies.commands import optimize_study
+    return optimize_study(config, _say(progress), profiles)
+
+
+def mpc(mission, params: Parameters | str | os.PathLike | None = None, *, horizon_s: float | None = None,
+        horizon_m: float | None = None, step_s: float = 0.5, dt_s: float = 0.5, max_iter: int = 3000,
+        progress: bool = False):
+    """``cvtplan mpc MISSION``: the planner as a receding-horizon controller (docs/mpc.md).
+
+    A speed mission takes ``horizon_s`` (the preview, s), ``step_s`` (the part of each plan
+    applied) and ``dt_s`` (the controller's grid); a route takes ``horizon_m`` (the preview
+    distance, m).  ``max_iter``: the iteration cap per solve.  Returns a report of the MPC
+    result whose ``.to_json()`` is mpc.json (``mpc --json``).
+    """
+    from cvtplan.missions.route import Route
+    from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions, check_horizon
+    from cvtplan.ocp.studies.commands import mpc_study, route_mpc_study
+    from cvtplan.ocp.studies.plan_study import resolve_mission
+
+    m = resolve_mission(mission)
+    if max_iter < 1:
+        raise InputError(f"max_iter {max_iter}: must be >= 1")
+    if isinstance(m, Route):
+        from cvtplan.ocp.controllers.route_mpc import check_horizon_m
+        from cvtplan.ocp.route import RouteOptions
+        if horizon_s is not None:
+            raise InputError(f"horizon_s: not for a route ({m.source}): give the preview in metres, horizon_m")
+        if horizon_m is None:
+            raise InputError(f"horizon_m: required for a route ({m.source}): the preview distance in metres")
+        return route_mpc_study(m, _params(params), check_horizon_m(horizon_m),
+                               RouteOptions(progress=progress, solver=SolverOptions(max_iter=max_iter)))
+    if horizon_m is not None:
+        raise InputError(f"horizon_m: for a route; {m.name} is a speed mission: give horizon_s")
+    if horizon_s is None:
+        raise InputError("horizon_s: required for a speed mission: the preview horizon in seconds")
+    opts = MpcOptions(dt_s=dt_s, solver=SolverOptions(max_iter=max_iter, tol=STEP_TOL), progress=progress)
+    check_horizon(horizon_s, step_s, dt_s)
+    return mpc_study(m, _params(params), horizon_s, step_s, opts)
+
+
+def preview(missions, params: Parameters | str | os.PathLike | None = None, *, horizons_s=(2.0, 5.0, 10.0, 30.0),
+            step_s: float = 0.5, dt_s: float = 0.5, max_iter: int = 3000, progress: bool = False):
+    """``cvtplan preview MISSION...``: battery energy against the preview horizon (docs/mpc.md).
+
+    ``missions``: a list of what :func:`plan` takes (speed missions).  Returns a report whose
+    ``.rows`` are the table's rows and ``.to_json()`` is preview.json (``preview --json``).
+    """
+    from cvtplan.ocp.controllers.mpc import STEP_TOL, check_horizon
+    from cvtplan.ocp.studies.commands import preview_study
+
+    if max_iter < 1:
+        raise InputError(f"max_iter {max_iter}: must be >= 1")
+    horizons = tuple(float(h) for h in horizons_s)
+    if not horizons:
+        raise InputError("horizons_s: give at least one horizon in seconds")
+    for h in horizons:
+        check_horizon(h, step_s, dt_s, "horizons_s")
+    p = _params(params)
+    ms = [m if isinstance(m, Mission) else load_mission(m) for m in missions]
+    return preview_study(ms, p, horizons, step_s, dt_s, SolverOptions(max_iter=max_iter, tol=STEP_TOL),
+                         progress=progress)
+
+
+def calibrate(logs, fit: str, params: Parameters | str | os.PathLike | None = None, *, progress: bool = False):
+    """``cvtplan calibrate M.csv... --fit KEYS``: parameter keys fitted to logs' measured motor
+    current (docs/calibrate.md).  ``logs``: mission files with measured current; ``fit``: the
+    keys, comma-separated, or ``"terrain"``.  Returns a report of the calibration whose
+    ``.to_json()`` is calibration.json (``calibrate --json``)."""
+    from cvtplan.ocp.studies.commands import calibrate_study
+    return calibrate_study(list(logs), fit, _params(params), _say(progress))
+
+
+def validate(logs, params: str | os.PathLike):
+    """``cvtplan validate M.csv... --params DIR/calibrated.toml``: each log's measured charge
+    against its terrain's prediction interval (from the calibration.json beside ``params``).
+    Returns a report whose ``.to_json()`` is ``validate --json``'s document and
+    ``.all_inside`` says whether every log is inside."""
+    from cvtplan.ocp.studies.commands import validate_study
+    return validate_study(list(logs), params)

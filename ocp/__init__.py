@@ -51,6 +51,8 @@ The studies, ``ocp/studies/`` (library code: they never import the command line)
     ``preview.py``        the value of preview: energy against the controller's horizon
     ``calibrate.py``      the model fitted to measured motor current, cross-validated (``calibrate``, ``validate``)
     ``uncertainty.py``    the CVT saving's interval from a calibration's covariance (plan, optimize)
+    ``plan_study.py``     ``cvtplan plan`` as one call: the plan, endurance, policy, break-even, interval
+    ``commands.py``       the other commands as one call each, with the document their ``--json`` writes
 
 The command line, ``cvtplan/cli/`` (a package of its own, beside this one; each ``*_command``
 takes the parsed arguments and returns the exit code): ``main.py`` the parser, conventions and

@@ -192,3 +192,14 @@ def interrupt_warnings_dropped():
             sys.stderr = saved[1]
         out.close_filter()
         err.close_filter()
+
+
+class Document(dict):
+    """A command's JSON document as a dict (``cvtplan.check(...)["all_pass"]``), with
+    :meth:`to_json`: the text the command's ``--json`` writes (:func:`to_json_text`)."""
+
+    def to_dict(self) -> dict:
+        return dict(self)
+
+    def to_json(self) -> str:
+        return to_json_text(self)

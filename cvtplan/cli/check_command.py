@@ -13,6 +13,7 @@ import numpy as np
 
 from cvtplan.ocp import output as _io
 from cvtplan.ocp.studies import check as C
+from cvtplan.ocp.studies.commands import check_study
 
 
 def _fmt(x, unit: str = "") -> str:
@@ -79,7 +80,7 @@ def check_command(args: argparse.Namespace) -> int:
 
     if not args.quiet:
         config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=True))
-    doc = C.run_check(config, progress)
+    doc = check_study(config, progress)   # cvtplan.check
     with outputs.writing() as w:                        # in place before the report, or not at all
         if json_path is not None:
             _io.write_json(w, json_path, doc)

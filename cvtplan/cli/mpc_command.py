@@ -8,9 +8,10 @@ import sys
 from cvtplan.models import interrupts
 from cvtplan.models.errors import InputError
 from cvtplan.models.params import load as load_params
-from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions, MpcResult, RecedingHorizon, check_horizon
+from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions, MpcResult, check_horizon
 from cvtplan.ocp.output import OutputSet, check_figure_path, write_figure, write_json, write_schedule_outputs
 from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.ocp.studies.commands import mpc_study, preview_study, route_mpc_study
 
 
 def _options(args: argparse.Namespace) -> MpcOptions:
@@ -57,7 +58,7 @@ def format_route_mpc(res) -> str:
 
 
 def route_mpc_command(args: argparse.Namespace, route) -> int:
-    from cvtplan.ocp.controllers.route_mpc import check_horizon_m, run_route_mpc
+    from cvtplan.ocp.controllers.route_mpc import check_horizon_m
     from cvtplan.ocp.route import RouteOptions
 
     if args.horizon_s is not None:
@@ -72,8 +73,8 @@ def route_mpc_command(args: argparse.Namespace, route) -> int:
     json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
     opts = RouteOptions(progress=not args.quiet, solver=SolverOptions(max_iter=args.max_iter))
-    res = interrupts.responsive(run_route_mpc, route, params, horizon_m, opts)
-    data = res.to_dict()
+    report = interrupts.responsive(route_mpc_study, route, params, horizon_m, opts)   # cvtplan.mpc
+    res, data = report.result, report.data
     with outputs.writing() as w:
         if out_dir is not None:
             write_json(w, out_dir / "mpc.json", data)
@@ -102,8 +103,8 @@ def mpc_command(args: argparse.Namespace) -> int:
     params = load_params(args.params)
     mission = load_mission(args.mission)
     # long stretches inside CasADi, LAPACK and IPOPT (C/C++): in a worker thread, so signals are answered at once
-    res = interrupts.responsive(RecedingHorizon(params, args.horizon_s, args.step_s, opts).run, mission)
-    data = res.to_dict()
+    report = interrupts.responsive(mpc_study, mission, params, args.horizon_s, args.step_s, opts)   # cvtplan.mpc
+    res, data = report.result, report.data
     write_schedule_outputs(outputs, out_dir, "mpc", data, res, json_path)
     print(format_mpc(res))
     return 0
@@ -133,10 +134,9 @@ def preview_command(args: argparse.Namespace) -> int:
         check_horizon(h, args.step_s, args.dt, "--horizons")
     params = load_params(args.params)
     missions = [load_mission(m) for m in args.missions]
-    rows = interrupts.responsive(PV.preview_study, missions, params, horizons, args.step_s,
-                                 MpcOptions(dt_s=opts.dt_s, solver=opts.solver), progress=not args.quiet)
-    data = {"parameters": params.to_dict(), "step_s": args.step_s, "grid_dt_s": args.dt,
-            "horizons_s": list(horizons), "rows": [r.to_dict() for r in rows]}
+    report = interrupts.responsive(preview_study, missions, params, horizons, args.step_s, opts.dt_s, opts.solver,
+                                   progress=not args.quiet)   # cvtplan.preview
+    rows, data = report.rows, report.data
     if not args.quiet:
         print("cvtplan preview: writing the outputs", file=sys.stderr)
     with outputs.writing() as w:

@@ -10,12 +10,10 @@ Before anything is written, each parameter file's text is read back and checked 
 """
 from __future__ import annotations
 
-import tomllib
-
 from cvtplan.models import interrupts
-from cvtplan.models import params as P
 from cvtplan.ocp.output import OutputSet, write_figure, write_json
 from cvtplan.ocp.studies import optimize as D
+from cvtplan.ocp.studies.commands import optimize_study
 
 #: The robots as the figure's legend names them.
 ROBOT_NAMES = {"direct": "direct drive", "cvt": "CVT"}
@@ -134,24 +132,6 @@ def design_figure(doc: dict, prof: dict):
     return fig
 
 
-def _study(config: D.DesignConfig, progress, profiled: bool):
-    """The computation of the command (no output written): the design document, the
-    parameter file texts (each checked as ``cvtplan check`` would), the profiles."""
-    result = D.optimize(config, progress)
-    doc = result.to_dict()
-    texts = {r: P.to_toml(result.robots_params[r]) for r in D.ROBOTS}
-    for r, text in texts.items():   # what a user's `cvtplan check` on the written file computes
-        params = P.from_dict(tomllib.loads(text), where=f"optimized-{r}.toml: ")
-        chk = D.robot_check(config, r, params, progress)
-        if not chk["all_pass"]:
-            bad = ", ".join(q["label"] for q in chk["requirements"] if not q["pass"])
-            raise D.NoFeasibleDesign(f"{config.path}: the optimised {r} design fails check on {bad}")
-    prof = D.profiles(result, progress=progress) if profiled else {}
-    if prof:
-        doc["profiles"] = prof
-    return doc, texts, prof
-
-
 def optimize_command(args) -> int:
     outputs = OutputSet()
     out_dir = outputs.folder(args.out, "--out", OUT_FILES)
@@ -164,7 +144,8 @@ def optimize_command(args) -> int:
 
     # The study spends minutes inside CasADi and IPOPT (C++), where Python runs no signal
     # handler: it runs in a worker thread, and SIGINT/SIGTERM are answered at once.
-    doc, texts, prof = interrupts.responsive(_study, config, progress, out_dir is not None)
+    study = interrupts.responsive(optimize_study, config, progress, out_dir is not None)   # cvtplan.optimize
+    doc, texts, prof = study.data, study.texts, study.profiles
     with outputs.writing() as w:
         if out_dir is not None:
             write_json(w, out_dir / "design.json", doc)

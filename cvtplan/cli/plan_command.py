@@ -6,12 +6,11 @@ import dataclasses
 import sys
 from typing import TYPE_CHECKING
 
-from cvtplan.cli.policy_command import add_plan_policy, plan_policy
+from cvtplan.missions import load_mission
 from cvtplan.models import interrupts
 from cvtplan.models.params import load as load_params
 from cvtplan.ocp.options import check_dp_levels, cli_plan_options
 from cvtplan.ocp.output import OutputSet, write_schedule_outputs
-from cvtplan.ocp.plan import plan
 
 if TYPE_CHECKING:
     from cvtplan.ocp.result import PlanResult
@@ -136,8 +135,8 @@ def _accuracy_lines(res: PlanResult) -> list[str]:
 
 
 def plan_command(args: argparse.Namespace) -> int:
-    from cvtplan.missions import load_mission
     from cvtplan.missions.route import route_or_none
+    from cvtplan.ocp.studies.plan_study import prepare_plan, resolve_policy
 
     route = route_or_none(args.mission)
     if route is not None:
@@ -153,7 +152,8 @@ def plan_command(args: argparse.Namespace) -> int:
     json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
     mission = load_mission(args.mission)
-    policy = plan_policy(args, params)  # a --policy-file from other parameters fails before planning
+    # a --policy-file from other parameters fails before planning
+    policy = resolve_policy(args.policy_file if getattr(args, "policy_file", None) is not None else args.policy, params)
     opts = cli_plan_options(args, progress=not args.quiet)
     if args.method is not None:
         opts = dataclasses.replace(opts, method=args.method)
@@ -161,76 +161,26 @@ def plan_command(args: argparse.Namespace) -> int:
         opts = dataclasses.replace(opts, dp_levels=check_dp_levels(args.dp_levels, f"--dp-levels {args.dp_levels}"))
     if args.nlp_solver is not None:
         opts = dataclasses.replace(opts, solver=dataclasses.replace(opts.solver, nlp_solver=args.nlp_solver))
-
-    def compute():
-        res = plan(mission, params, opts)
-        data = res.to_dict()
-        endu = res.endurance() if args.endurance else None
-        if endu:
-            data["endurance"] = endu
-        policy_report = add_plan_policy(res, policy, data, args.quiet) if policy is not None else None
-        breaks = _break_even(mission, params, opts, res, args) if getattr(args, "break_even", False) else None
-        if breaks:
-            from cvtplan.ocp.studies.break_even import break_even_dict
-            data["break_even"] = break_even_dict(*breaks)
-        uncertainty = _saving_interval(args, res, params, opts, data)
-        return res, data, endu, policy_report, breaks, uncertainty
+    # the library call behind cvtplan.plan; the calibration.json beside --params gives the saving's interval
+    job = dataclasses.replace(prepare_plan(mission, params, opts, endurance=bool(args.endurance), policy=policy,
+                                           break_even=bool(getattr(args, "break_even", False)), progress=not args.quiet),
+                              params_path=args.params)
 
     # the planner spends seconds inside C++ calls on a long mission, where Python runs no
     # signal handler: it runs in a worker thread, and SIGINT/SIGTERM are answered at once
-    res, data, endu, policy_report, breaks, uncertainty = interrupts.responsive(compute)
+    report = interrupts.responsive(job.run)
+    res, data, endu = report.result, report.data, report.endurance
     if out_dir is not None and not args.quiet:
         print(f"cvtplan: writing {out_dir}/plan.json, schedule.csv, plan.png", file=sys.stderr)
     write_schedule_outputs(outputs, out_dir, "plan", data, res, json_path)  # all in place at the end, or none
     print(format_table(res, endu))                      # only once the outputs are in place
-    if policy_report is not None:
-        print(policy_report)
-    if breaks:
-        print("\n".join(format_break_even(*breaks)))
-    if uncertainty is not None:
-        print(uncertainty)
+    if report.policy_text is not None:
+        print(report.policy_text)
+    if report.break_even:
+        print("\n".join(format_break_even(*report.break_even)))
+    if report.uncertainty_text is not None:
+        print(report.uncertainty_text)
     return 0
-
-
-def _saving_interval(args, res, params, opts, data) -> str | None:
-    """With a calibrated parameter file (calibration.json beside it), the saving's interval
-    from the fit's covariance (:mod:`cvtplan.ocp.studies.uncertainty`): into plan.json's
-    ``saving_interval`` and a line under the table.  None without a calibration."""
-    from pathlib import Path
-
-    if not args.params:
-        return None
-    path = Path(args.params)
-    if not (path.parent / "calibration.json").is_file():
-        return None
-    from cvtplan.models.errors import InputError
-    from cvtplan.ocp.studies.calibrate import read_calibration_doc
-    from cvtplan.ocp.studies.uncertainty import saving_interval
-    try:
-        doc = read_calibration_doc(path, params)
-    except InputError:
-        return ("note: the calibration.json beside --params is for other parameters (this file was edited "
-                "since, or comes from elsewhere): no saving interval from it")
-    if res.saving_percent is None:
-        return f"note: no saving interval from the calibration: {res.saving_note}"
-    iv = saving_interval(res, params, doc, opts)
-    if iv is None:
-        return "note: the calibration.json beside --params has no covariance (an older calibration): no saving interval"
-    data["saving_interval"] = iv.to_dict()
-    return iv.text()
-
-
-def _break_even(mission, params, opts, res, args):
-    """The break-even CVT mass and constant CVT efficiency (ocp.studies.break_even), with progress."""
-    from cvtplan.ocp.studies.break_even import break_even_cvt_efficiency, break_even_cvt_mass_kg
-
-    if not args.quiet:
-        interrupts.say("cvtplan: break-even CVT mass (one plan per trial mass)")
-    mass = break_even_cvt_mass_kg(mission, params, opts, base=res)
-    if not args.quiet:
-        interrupts.say("cvtplan: break-even constant CVT efficiency (one plan per trial efficiency)")
-    eff = break_even_cvt_efficiency(mission, params, opts, base=res)
-    return mass, eff
 
 
 def format_break_even(mass: BreakEven, eff: BreakEven) -> list[str]:

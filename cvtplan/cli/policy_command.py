@@ -1,7 +1,7 @@
 """``cvtplan policy``: build the ratio table, report its accuracy, write policy.csv/.json/.h.
 
-The plan command's ``--policy`` (:func:`plan_policy`) drives the table causally over the
-planned mission and reports it beside the optimum (:mod:`cvtplan.ocp.controllers.policy_eval`).
+The plan command's ``--policy`` drives the table causally over the planned mission and reports
+it beside the optimum (:func:`cvtplan.ocp.studies.plan_study.add_plan_policy`).
 """
 from __future__ import annotations
 
@@ -122,21 +122,3 @@ def accuracy_report(pol, params, missions=None) -> str:
     return f"interpolation against the pointwise optimum (energy, on {which}): " + ", ".join(parts) + \
         f": {verdict}"
 
-
-def plan_policy(args, params):
-    """The policy ``cvtplan plan --policy [--policy-file F]`` evaluates (None without the
-    options); a policy file from another parameter set fails here, before any planning."""
-    from cvtplan.ocp.controllers.policy_eval import policy_for_args
-    return policy_for_args(args, params)
-
-
-def add_plan_policy(res, policy, data: dict, quiet: bool = False) -> str:
-    """Drive ``policy`` over the plan's mission; put plan.json's ``"policy"`` entry into
-    ``data`` and return the comparison's text (printed after the plan's table)."""
-    from cvtplan.ocp.controllers.policy_eval import compare_with_plan
-
-    if not quiet:
-        print("cvtplan: driving the causal policy over the mission", file=sys.stderr)
-    cmp_ = compare_with_plan(policy, res)
-    data["policy"] = cmp_.to_dict()
-    return cmp_.format()

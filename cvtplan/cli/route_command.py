@@ -18,9 +18,10 @@ _SPEED_ONLY = (("refine", "--refine"), ("max_interval", "--max-interval"), ("met
 def route_plan_command(args: argparse.Namespace, route) -> int:
     import dataclasses
 
-    from cvtplan.ocp.route import RouteOptions, plan_route
+    from cvtplan.ocp.route import RouteOptions
     from cvtplan.ocp.route_output import format_route_table, pareto_csv, pareto_figure, route_figure, route_schedule_csv
     from cvtplan.ocp.solvers.solve import SolverOptions
+    from cvtplan.ocp.studies.plan_study import prepare_plan
 
     for dest, flag in _SPEED_ONLY:
         if getattr(args, dest, None) not in (None, False):
@@ -37,9 +38,9 @@ def route_plan_command(args: argparse.Namespace, route) -> int:
         opts = dataclasses.replace(opts, scheme=args.scheme)
     if args.max_iter is not None:
         opts = dataclasses.replace(opts, solver=SolverOptions(max_iter=int(args.max_iter)))
-    res = interrupts.responsive(lambda: plan_route(route, params, opts, time_budget_s=args.time_budget,
-                                                   pareto_points=args.pareto or 0))
-    data = res.to_dict()
+    job = prepare_plan(route, params, opts, time_budget_s=args.time_budget, pareto=args.pareto)  # cvtplan.plan
+    report = interrupts.responsive(job.run)
+    res, data = report.result, report.data
     if out_dir is not None and not args.quiet:
         print(f"cvtplan: writing {out_dir}/" + ", ".join(names), file=sys.stderr)
     with outputs.writing() as w:

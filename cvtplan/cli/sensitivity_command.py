@@ -8,7 +8,8 @@ from cvtplan.models.params import load as load_params
 from cvtplan.ocp.options import cli_plan_options
 from cvtplan.ocp.output import OutputSet, write_json
 from cvtplan.ocp.plan import plan
-from cvtplan.ocp.studies.sensitivity import SKIPPED, sensitivities
+from cvtplan.ocp.studies.commands import sensitivity_document
+from cvtplan.ocp.studies.sensitivity import sensitivities
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
@@ -29,22 +30,7 @@ def sensitivity_command(args: argparse.Namespace) -> int:
     sens = sensitivities(res, progress=progress)
     e = res.battery_energy_J
     if json_path is not None:
-        data = {
-            "parameters": params.to_dict(),
-            "mission": {"name": res.mission.name, "duration_s": res.mission.duration_s,
-                        "distance_m": res.mission.distance_m},
-            "battery_energy_J": e,
-            "sensitivities": {**{s.name: s.derivative_J_per_unit for s in sens},
-                              **{name: None for name in SKIPPED}},
-            "not_differentiated": dict(SKIPPED),
-            "elasticities": {s.name: (s.elasticity / e if e > 0 and s.value != float("inf") else 0.0)
-                             for s in sens},
-            "values": {s.name: s.value for s in sens},
-            "method": "envelope theorem: Lagrangian partial derivatives at the optimum, central differences "
-                      "of the re-transcribed problem (sizing loop included)",
-            "cvt": res.configs["cvt"].resolved(),
-            "direct": res.configs["direct"].resolved(),
-        }
+        data = sensitivity_document(res, params, sens)
         with outputs.writing() as w:
             write_json(w, json_path, data)
     # the table only once the output is in place

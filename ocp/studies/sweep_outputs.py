@@ -137,6 +137,10 @@ class SweepResult:
     def failed(self) -> list:
         return [r for r in self.records if r and r["status"] != "ok"]
 
+    def to_json(self) -> str:
+        """The sweep.json document the sweep wrote into its output folder (docs/sweep.md)."""
+        return (self.out_dir / SWEEP_JSON).read_text(encoding="utf-8")
+
     def rows(self) -> list[dict]:
         """The summary.csv rows."""
         out = []
