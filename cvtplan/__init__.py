@@ -9,11 +9,12 @@ The public Python interface, in one name::
 Every command is one call returning a result whose ``.to_json()`` is the document its
 ``--json`` writes (docs/python.md): :func:`plan` (with :class:`PlanOptions`,
 :class:`SolverOptions`; the result has every attribute of a :class:`PlanResult`),
-:func:`mpc`, :func:`preview`, :func:`optimize`, :func:`check`, :func:`sweep`,
-:func:`calibrate`, :func:`validate`, :func:`curves`, :func:`design`, :func:`sensitivity`.  Inputs: :func:`load_mission` / :class:`Mission` (docs/missions.md),
+:func:`mpc`, :func:`preview`, :func:`optimize`, :func:`check`, :func:`sweep` (also
+:func:`run_sweep`), :func:`calibrate`, :func:`validate`, :func:`curves`, :func:`design`,
+:func:`sensitivity`.  Inputs: :func:`load_mission` / :class:`Mission` (docs/missions.md),
 :func:`load_params` / :func:`paper_preset` / :class:`Parameters` (docs/parameters.md).
-Errors the user can
-act on: :class:`InputError`, :class:`InfeasibleError`, :class:`ConvergenceError`.
+Errors the user can act on: :class:`InputError`, :class:`InfeasibleError`,
+:class:`ConvergenceError`.
 
 The implementation lives in the subpackages ``cvtplan.models`` (physics), ``cvtplan.ocp`` (the
 planner and the studies) and ``cvtplan.missions``.  Names are

@@ -156,8 +156,10 @@ def test_python_m_cvtplan_runs_the_cli():
 def test_facade_names_are_the_implementation():
     import cvtplan
     import cvtplan.ocp.plan
+    import cvtplan.ocp.result
     from cvtplan import missions, ocp
-    assert cvtplan.plan is ocp.plan.plan and cvtplan.PlanOptions is ocp.plan.PlanOptions
+    # cvtplan.plan is the command's call (a name, a path or a Mission; docs/python.md), over ocp.plan.plan
+    assert cvtplan.PlanOptions is ocp.plan.PlanOptions and cvtplan.PlanResult is ocp.result.PlanResult
     assert cvtplan.load_mission is missions.load_mission and cvtplan.Mission is missions.Mission
     assert cvtplan.paper_preset() == P.paper_preset()
     assert set(cvtplan.__all__) <= set(dir(cvtplan))
