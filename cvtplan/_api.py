@@ -9,12 +9,9 @@ import sys
 from pathlib import Path
 
 from cvtplan.missions import Mission, load_mission
-from cvtplan.models.design import resolve
 from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
 from cvtplan.models.params import Parameters, paper_preset
 from cvtplan.models.params import load as _load_params
-from cvtplan.models.terrain import terrain_by_name
-from cvtplan.ocp import quasi_static as _Q
 from cvtplan.ocp.plan import PlanOptions
 from cvtplan.ocp.result import PlanResult
 from cvtplan.ocp.solvers.solve import SolverOptions
@@ -41,12 +38,8 @@ def design(params: Parameters | str | os.PathLike | None = None):
     :class:`~models.design.Configuration` carries its mass, motor, fixed gear and, when
     sized, the loop's iterations (``cfg.sizing``); ``.to_json()`` is ``design --json``'s document.
     """
-    from cvtplan.cli.core_commands import design_json
-    from cvtplan.ocp.studies.commands import Report
-
-    p = _params(params)
-    configs = resolve(p)
-    return Report(configs, design_json(p, configs))
+    from cvtplan.ocp.studies.commands import design_study
+    return design_study(_params(params))
 
 
 def curves(params: Parameters | str | os.PathLike | None = None, terrain: str | None = None,
@@ -60,19 +53,8 @@ def curves(params: Parameters | str | os.PathLike | None = None, terrain: str | 
     the :class:`~cvtplan.ocp.quasi_static.Curves` (``c.cvt["cvt_ratio"]``, ...); ``.to_json()``
     is ``curves --json``'s document.
     """
-    import numpy as np
-
-    from cvtplan.cli.core_commands import curves_json, default_speeds
-    from cvtplan.ocp.studies.commands import Report
-
-    p = _params(params)
-    configs = resolve(p)
-    ter = terrain_by_name(terrain if terrain is not None else p.robot.design_terrain, "terrain")
-    if speeds_m_s is None:
-        top = (_Q.top_speed_m_s(configs["direct"], ter), _Q.top_speed_m_s(configs["cvt"], ter))
-        speeds_m_s = default_speeds(top, p.robot.design_speed_m_s)
-    c = _Q.curves(configs, ter, np.asarray(speeds_m_s, dtype=float))
-    return Report(c, curves_json(p, configs, c))
+    from cvtplan.ocp.studies.commands import curves_study
+    return curves_study(_params(params), terrain, speeds_m_s)
 
 
 def plan(mission, params: Parameters | str | os.PathLike | None = None, options=None, *,

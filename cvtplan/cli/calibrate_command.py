@@ -26,6 +26,7 @@ from cvtplan.models import params as P
 from cvtplan.models.errors import InputError
 from cvtplan.ocp.output import OutputSet, write_figure, write_json
 from cvtplan.ocp.studies import calibrate as C
+from cvtplan.ocp.studies.commands import validation_document
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -359,7 +360,7 @@ def validate_command(args: argparse.Namespace) -> int:
     intervals = _read_calibration(params_path, params)
     logs = _load_logs(args.logs)
     v = interrupts.responsive(C.validate, params, intervals, logs, str(params_path.parent / CALIBRATION_JSON))
-    doc = {"parameters": params.to_dict(), **v.to_dict()}
+    doc = validation_document(params, v)   # as cvtplan.validate
     with outputs.writing() as w:
         if json_path is not None:
             write_json(w, json_path, doc)

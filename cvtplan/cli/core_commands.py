@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -20,13 +19,9 @@ from cvtplan.models import params as P
 from cvtplan.models import sizing as S
 from cvtplan.models.design import Configuration, resolve
 from cvtplan.models.errors import InputError
-from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp import output as _io
 from cvtplan.ocp import quasi_static as Q
-
-#: Step sizes (m/s) tried for the default speed grid, finest first.
-_NICE_STEPS_M_S = (0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0)
-_DEFAULT_GRID_MAX_INTERVALS = 60
+from cvtplan.ocp.studies.commands import curves_study, design_json
 
 
 def _progress(msg: str) -> None:
@@ -45,11 +40,6 @@ def _output_path(value: str | None, option: str) -> Path | None:
 def _parameters_and_configs(args):
     params = P.load(getattr(args, "params", None))
     return params, resolve(params)
-
-
-def resolved_entry(cfg: Configuration) -> dict:
-    """``mass_kg``, ``motor`` and ``fixed_gear_ratio``, reported for every config (docs/outputs.md)."""
-    return cfg.resolved()
 
 
 # ------------------------------------------------------------------------------ curves
@@ -72,38 +62,6 @@ def parse_speeds(text: str) -> np.ndarray:
             raise InputError(f"--speeds: {s!r} is not allowed; each speed must be {SPEED_ALLOWED}")
         speeds.append(v)
     return np.array(speeds, dtype=float)
-
-
-def default_speeds(top_speeds_m_s: Sequence[float], design_speed_m_s: float) -> np.ndarray:
-    """From standstill to 10 % beyond the faster top speed, on a round step (<= 60 steps)."""
-    upper = 1.1 * max(max(top_speeds_m_s), design_speed_m_s)
-    for step in _NICE_STEPS_M_S:
-        if upper / step <= _DEFAULT_GRID_MAX_INTERVALS:
-            break
-    n = int(math.ceil(upper / step - 1e-9))
-    return np.round(np.arange(n + 1) * step, 10)
-
-
-def _nulled(values, feasible) -> list:
-    """Values as floats, infeasible ones as None (docs/outputs.md: infeasible values are null)."""
-    return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible, strict=True)]
-
-
-def curves_json(params: P.Parameters, configs: dict[str, Configuration], curves: Q.Curves) -> dict:
-    out = {"parameters": params.to_dict(), "terrain": curves.terrain,
-           "speeds_m_s": curves.speeds_m_s}
-    keys = {"direct": ("powertrain_efficiency", "motor_efficiency", "battery_power_W", "motor_voltage_V"),
-            "cvt": ("powertrain_efficiency", "motor_efficiency", "cvt_ratio", "battery_power_W",
-                    "motor_voltage_V")}
-    top = {"direct": curves.top_speed_direct_m_s, "cvt": curves.top_speed_cvt_m_s}
-    for name, state in (("direct", curves.direct), ("cvt", curves.cvt)):
-        feas = [bool(f) for f in state["feasible"]]
-        entry = {k: _nulled(state[k], feas) for k in keys[name]}
-        entry["feasible"] = feas
-        entry.update(resolved_entry(configs[name]))
-        entry["top_speed_m_s"] = top[name]
-        out[name] = entry
-    return out
 
 
 def _cell(x, fmt, ok=True, width=8):
@@ -145,17 +103,11 @@ def curves_command(args: argparse.Namespace) -> int:
     plot_path = outputs.file(getattr(args, "plot", None), "--plot", check=_io.check_figure_path)
     speeds = parse_speeds(args.speeds) if getattr(args, "speeds", None) is not None else None
     params = P.load(getattr(args, "params", None))
-    terrain = terrain_by_name(args.terrain if getattr(args, "terrain", None) is not None
-                              else params.robot.design_terrain, "--terrain")
-    configs = resolve(params)
-    top = (Q.top_speed_m_s(configs["direct"], terrain), Q.top_speed_m_s(configs["cvt"], terrain))
-    if speeds is None:
-        speeds = default_speeds(top, params.robot.design_speed_m_s)
-    curves = Q.Curves(terrain.name, speeds, Q.steady_state(configs["direct"], terrain, speeds),
-                      Q.steady_state(configs["cvt"], terrain, speeds), top[0], top[1])
+    study = curves_study(params, getattr(args, "terrain", None), speeds, "--terrain")   # cvtplan.curves
+    configs, curves = study.configs, study.result
     with outputs.writing() as w:                  # all in place at the end, or none
         if json_path is not None:
-            _io.write_json(w, json_path, curves_json(params, configs, curves))
+            _io.write_json(w, json_path, study.data)
         if plot_path is not None:
             from cvtplan.ocp import quasi_static_figures as figures
             _io.write_figure(w, figures.curves_figure(curves), plot_path)
@@ -168,59 +120,6 @@ def curves_command(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------ design
-def _sizing_dict(cfg: Configuration, params) -> dict:
-    s = cfg.sizing
-    return {
-        "required_power_W": s.required_power_W,
-        "motor_mass_kg": s.motor_mass_kg,
-        "gearbox_mass_kg": s.gearbox_mass_kg,
-        "motor_count": params.robot.motor_count,
-        "robot_mass_kg": s.robot_mass_kg,
-        "motor_constant_Nm_per_A": s.motor_constant_Nm_per_A,
-        "no_load_current_A": s.no_load_current_A,
-        "armature_resistance_ohm": s.armature_resistance_ohm,
-        "no_load_speed_rad_s": s.no_load_speed_rad_s,
-        "max_efficiency_speed_rad_s": s.max_efficiency_speed_rad_s,
-        "fixed_gear_ratio": s.fixed_gear_ratio,
-        "iteration_count": s.iteration_count,
-        "converged": True,
-        "tolerance_kg": params.sizing.tolerance_kg,
-        "iterations": [
-            {"iteration": k + 1, "required_power_W": it.required_power_W,
-             "motor_mass_kg": it.motor_mass_kg, "gearbox_mass_kg": it.gearbox_mass_kg,
-             "fixed_gear_ratio": it.fixed_gear_ratio, "robot_mass_kg": it.robot_mass_kg}
-            for k, it in enumerate(s.iterations)],
-    }
-
-
-def _settings(params) -> dict:
-    return {"design_speed_m_s": params.robot.design_speed_m_s,
-            "design_terrain": params.robot.design_terrain,
-            "power_basis": params.sizing.power_basis,
-            "efficiency_point": params.sizing.efficiency_point,
-            "max_voltage_V": params.motor.max_voltage_V,
-            "cvt_motor": params.sizing.cvt_motor,
-            "motor_given": params.motor.is_given,
-            "fixed_gear_given": params.fixed_gear.ratio is not None}
-
-
-def design_json(params: P.Parameters, configs: dict[str, Configuration]) -> dict:
-    out = {"parameters": params.to_dict(), "settings": _settings(params)}
-    shared = params.sizing.cvt_motor == "shared"
-    for name, cfg in configs.items():
-        entry = dict(resolved_entry(cfg))
-        if name == "cvt" and shared:
-            entry["sizing"] = None
-            entry["shares_direct_drive_motor"] = True
-            entry["cvt_mass_kg"] = params.robot.motor_count * params.cvt.mass_kg
-        else:
-            entry["sizing"] = _sizing_dict(cfg, params)
-            if name == "cvt":
-                entry["shares_direct_drive_motor"] = False
-        out[name] = entry
-    return out
-
-
 _TABLE3 = {"motor_constant_Nm_per_A": 0.039, "no_load_current_A": 1.04,
            "armature_resistance_ohm": 0.17, "no_load_speed_rad_s": 714.0, "fixed_gear_ratio": 27.0}
 

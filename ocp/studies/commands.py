@@ -8,11 +8,14 @@ writing; :mod:`cvtplan` exposes them as ``cvtplan.optimize``, ``cvtplan.check``,
 """
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from cvtplan.models import params as P
 from cvtplan.models.errors import InputError
@@ -222,4 +225,138 @@ def validate_study(logs, params_path: str | os.PathLike) -> Report:
     where = str(params_path.parent / C.CALIBRATION_JSON)
     intervals = C.intervals_from_dict(C.read_calibration_doc(params_path, params), where)
     v = C.validate(params, intervals, load_logs(logs), where)
-    return Report(v, {"parameters": params.to_dict(), **v.to_dict()})
+    return Report(v, validation_document(params, v))
+
+
+def validation_document(params: P.Parameters, v) -> dict:
+    """The document ``cvtplan validate --json`` writes: the parameters and each log's verdict."""
+    return {"parameters": params.to_dict(), **v.to_dict()}
+
+
+# ------------------------------------------------------------------------------ curves, design
+#: Step sizes (m/s) tried for the default speed grid, finest first.
+_NICE_STEPS_M_S = (0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0)
+_DEFAULT_GRID_MAX_INTERVALS = 60
+
+
+def resolved_entry(cfg) -> dict:
+    """``mass_kg``, ``motor`` and ``fixed_gear_ratio``, reported for every config (docs/outputs.md)."""
+    return cfg.resolved()
+
+
+def default_speeds(top_speeds_m_s: Sequence[float], design_speed_m_s: float) -> np.ndarray:
+    """From standstill to 10 % beyond the faster top speed, on a round step (<= 60 steps)."""
+    upper = 1.1 * max(max(top_speeds_m_s), design_speed_m_s)
+    for step in _NICE_STEPS_M_S:
+        if upper / step <= _DEFAULT_GRID_MAX_INTERVALS:
+            break
+    n = int(math.ceil(upper / step - 1e-9))
+    return np.round(np.arange(n + 1) * step, 10)
+
+
+def _nulled(values, feasible) -> list:
+    """Values as floats, infeasible ones as None (docs/outputs.md: infeasible values are null)."""
+    return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible, strict=True)]
+
+
+def curves_json(params: P.Parameters, configs: dict, curves) -> dict:
+    """The document ``cvtplan curves --json`` writes (docs/outputs.md)."""
+    out = {"parameters": params.to_dict(), "terrain": curves.terrain,
+           "speeds_m_s": curves.speeds_m_s}
+    keys = {"direct": ("powertrain_efficiency", "motor_efficiency", "battery_power_W", "motor_voltage_V"),
+            "cvt": ("powertrain_efficiency", "motor_efficiency", "cvt_ratio", "battery_power_W",
+                    "motor_voltage_V")}
+    top = {"direct": curves.top_speed_direct_m_s, "cvt": curves.top_speed_cvt_m_s}
+    for name, state in (("direct", curves.direct), ("cvt", curves.cvt)):
+        feas = [bool(f) for f in state["feasible"]]
+        entry = {k: _nulled(state[k], feas) for k in keys[name]}
+        entry["feasible"] = feas
+        entry.update(resolved_entry(configs[name]))
+        entry["top_speed_m_s"] = top[name]
+        out[name] = entry
+    return out
+
+
+def curves_study(params: P.Parameters, terrain: str | None = None, speeds_m_s=None, where: str = "terrain") -> Report:
+    """``cvtplan curves``: quasi-static efficiency against speed for both robots (Figs. 2-4).
+
+    ``terrain``: a Table I name (default ``robot.design_terrain``; ``where`` names it in an
+    error); ``speeds_m_s``: default :func:`default_speeds`.  Returns a :class:`Report` of the
+    :class:`~cvtplan.ocp.quasi_static.Curves` (``configs`` the two robots); ``data`` is
+    ``curves --json``'s document (:func:`curves_json`).
+    """
+    from cvtplan.models.design import resolve
+    from cvtplan.models.terrain import terrain_by_name
+    from cvtplan.ocp import quasi_static as Q
+
+    terrain = terrain_by_name(terrain if terrain is not None else params.robot.design_terrain, where)
+    configs = resolve(params)
+    top = (Q.top_speed_m_s(configs["direct"], terrain), Q.top_speed_m_s(configs["cvt"], terrain))
+    speeds = default_speeds(top, params.robot.design_speed_m_s) if speeds_m_s is None else \
+        np.asarray(speeds_m_s, dtype=float)
+    curves = Q.Curves(terrain.name, speeds, Q.steady_state(configs["direct"], terrain, speeds),
+                      Q.steady_state(configs["cvt"], terrain, speeds), top[0], top[1])
+    return Report(curves, curves_json(params, configs, curves), configs=configs)
+
+
+def _sizing_dict(cfg, params) -> dict:
+    s = cfg.sizing
+    return {
+        "required_power_W": s.required_power_W,
+        "motor_mass_kg": s.motor_mass_kg,
+        "gearbox_mass_kg": s.gearbox_mass_kg,
+        "motor_count": params.robot.motor_count,
+        "robot_mass_kg": s.robot_mass_kg,
+        "motor_constant_Nm_per_A": s.motor_constant_Nm_per_A,
+        "no_load_current_A": s.no_load_current_A,
+        "armature_resistance_ohm": s.armature_resistance_ohm,
+        "no_load_speed_rad_s": s.no_load_speed_rad_s,
+        "max_efficiency_speed_rad_s": s.max_efficiency_speed_rad_s,
+        "fixed_gear_ratio": s.fixed_gear_ratio,
+        "iteration_count": s.iteration_count,
+        "converged": True,
+        "tolerance_kg": params.sizing.tolerance_kg,
+        "iterations": [
+            {"iteration": k + 1, "required_power_W": it.required_power_W,
+             "motor_mass_kg": it.motor_mass_kg, "gearbox_mass_kg": it.gearbox_mass_kg,
+             "fixed_gear_ratio": it.fixed_gear_ratio, "robot_mass_kg": it.robot_mass_kg}
+            for k, it in enumerate(s.iterations)],
+    }
+
+
+def _settings(params) -> dict:
+    return {"design_speed_m_s": params.robot.design_speed_m_s,
+            "design_terrain": params.robot.design_terrain,
+            "power_basis": params.sizing.power_basis,
+            "efficiency_point": params.sizing.efficiency_point,
+            "max_voltage_V": params.motor.max_voltage_V,
+            "cvt_motor": params.sizing.cvt_motor,
+            "motor_given": params.motor.is_given,
+            "fixed_gear_given": params.fixed_gear.ratio is not None}
+
+
+def design_json(params: P.Parameters, configs: dict) -> dict:
+    """The document ``cvtplan design --json`` writes (docs/outputs.md)."""
+    out = {"parameters": params.to_dict(), "settings": _settings(params)}
+    shared = params.sizing.cvt_motor == "shared"
+    for name, cfg in configs.items():
+        entry = dict(resolved_entry(cfg))
+        if name == "cvt" and shared:
+            entry["sizing"] = None
+            entry["shares_direct_drive_motor"] = True
+            entry["cvt_mass_kg"] = params.robot.motor_count * params.cvt.mass_kg
+        else:
+            entry["sizing"] = _sizing_dict(cfg, params)
+            if name == "cvt":
+                entry["shares_direct_drive_motor"] = False
+        out[name] = entry
+    return out
+
+
+def design_study(params: P.Parameters) -> Report:
+    """``cvtplan design``: the two robots by the sizing loop (eqs. 17-26); a :class:`Report`
+    that reads as ``{"direct": cfg, "cvt": cfg}``, ``data`` ``design --json``'s document."""
+    from cvtplan.models.design import resolve
+
+    configs = resolve(params)
+    return Report(configs, design_json(params, configs))
