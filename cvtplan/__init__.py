@@ -11,10 +11,10 @@ Every command is one call returning a result whose ``.to_json()`` is the documen
 :class:`SolverOptions`; the result has every attribute of a :class:`PlanResult`),
 :func:`mpc`, :func:`preview`, :func:`optimize`, :func:`check`, :func:`sweep` (also
 :func:`run_sweep`), :func:`calibrate`, :func:`validate`, :func:`curves`, :func:`design`,
-:func:`sensitivity`.  Inputs: :func:`load_mission` / :class:`Mission` (docs/missions.md),
-:func:`load_params` / :func:`paper_preset` / :class:`Parameters` (docs/parameters.md).
-Errors the user can act on: :class:`InputError`, :class:`InfeasibleError`,
-:class:`ConvergenceError`.
+:func:`sensitivity`, :func:`policy`, :func:`reproduce`.  Inputs: :func:`load_mission` /
+:class:`Mission` (docs/missions.md), :func:`load_params` / :func:`paper_preset` /
+:class:`Parameters` (docs/parameters.md).  Errors the user can act on:
+:class:`InputError`, :class:`InfeasibleError`, :class:`ConvergenceError`.
 
 The implementation lives in the subpackages ``cvtplan.models`` (physics), ``cvtplan.ocp`` (the
 planner and the studies) and ``cvtplan.missions``.  Names are
@@ -33,7 +33,8 @@ _EXPORTS = {
     "design": "cvtplan._api", "curves": "cvtplan._api", "sensitivity": "cvtplan._api",
     "run_sweep": "cvtplan._api", "check": "cvtplan._api", "sweep": "cvtplan._api",
     "optimize": "cvtplan._api", "mpc": "cvtplan._api", "preview": "cvtplan._api",
-    "calibrate": "cvtplan._api", "validate": "cvtplan._api",
+    "calibrate": "cvtplan._api", "validate": "cvtplan._api", "policy": "cvtplan._api",
+    "reproduce": "cvtplan._api",
     "InputError": "cvtplan._api", "InfeasibleError": "cvtplan._api", "ConvergenceError": "cvtplan._api",
 }
 

@@ -18,7 +18,7 @@ from cvtplan.ocp.solvers.solve import SolverOptions
 
 __all__ = ["plan", "PlanOptions", "PlanResult", "SolverOptions", "load_mission", "Mission",
            "load_params", "paper_preset", "Parameters", "design", "curves", "sensitivity",
-           "run_sweep", "sweep", "check", "optimize", "mpc", "preview", "calibrate", "validate",
+           "run_sweep", "sweep", "check", "optimize", "mpc", "preview", "calibrate", "validate", "policy", "reproduce",
            "InputError", "InfeasibleError", "ConvergenceError"]
 
 
@@ -228,3 +228,54 @@ def validate(logs, params: str | os.PathLike):
     ``.all_inside`` says whether every log is inside."""
     from cvtplan.ocp.studies.commands import validate_study
     return validate_study(list(logs), params)
+
+
+def policy(params: Parameters | str | os.PathLike | None = None, *, speeds=None, forces=None):
+    """``cvtplan policy``: the battery-optimal CVT ratio tabulated against wheel speed and
+    traction force, for a controller (docs/policy.md).
+
+    ``speeds`` / ``forces``: None (the default grid), a node count, or the nodes (strictly
+    increasing; speeds from 0), as ``--speeds`` / ``--forces``.  Returns the
+    :class:`~cvtplan.ocp.controllers.policy.Policy`: ``.to_json()`` is policy.json,
+    ``.to_csv()`` policy.csv, ``.to_c_header()`` policy.h, ``.write(dir)`` all three.
+    """
+    from cvtplan.ocp.controllers.policy import (
+        DEFAULT_FORCE_POINTS,
+        DEFAULT_SPEED_POINTS,
+        Policy,
+        cvt_configuration,
+        default_forces,
+        default_speeds,
+        parse_axis,
+    )
+
+    def text(axis):
+        if axis is None or isinstance(axis, str):
+            return axis
+        if isinstance(axis, int):
+            return str(axis)
+        return ",".join(repr(float(x)) for x in axis)
+
+    p = _params(params)
+    cfg = cvt_configuration(p)
+    s = parse_axis(text(speeds), "speeds", "m/s",
+                   lambda n: default_speeds(cfg, DEFAULT_SPEED_POINTS if n is None else n), nonnegative=True)
+    f = parse_axis(text(forces), "forces", "N",
+                   lambda n: default_forces(cfg, DEFAULT_FORCE_POINTS if n is None else n))
+    return Policy.build(p, s, f)
+
+
+def reproduce(params: Parameters | str | os.PathLike | None = None, *, progress: bool = False):
+    """``cvtplan reproduce``: every figure and claim of the paper, nothing written.
+
+    Returns a report of the claims (each with paper value, computed value, unit, status):
+    ``.to_json()`` is reproduction.json, ``.markdown`` reproduction.md, ``.figures`` the
+    matplotlib figures by file name (``reproduce --out DIR`` saves them as PNG).
+    """
+    from cvtplan.ocp.studies import reproduction_report
+    from cvtplan.ocp.studies.commands import Report
+
+    claims, figs, doc, report = reproduction_report.reproduction(
+        _params(params), (lambda msg: print(f"reproduce: {msg}", file=sys.stderr, flush=True)) if progress
+        else (lambda msg: None))
+    return Report(claims, doc, figures=figs, markdown=report, claims=claims)

@@ -195,6 +195,15 @@ def test_sensitivity_curves_design_both_ways(inputs):
     assert d["cvt"].mass_kg == json.loads(d.to_json())["cvt"]["mass_kg"]
 
 
+def test_policy_both_ways(inputs):
+    forces = [-100.0 + 20.0 * k for k in range(16)]
+    pol = cvtplan.policy(speeds=16, forces=forces)
+    assert main(["policy", "short.csv", "-q", "--out", "pol", "--speeds", "16",
+                 "--forces=" + ",".join(map(repr, forces))]) == 0
+    same_document((inputs / "pol" / "policy.json").read_text(), pol.to_json())
+    assert pol.shape == (16, 16)
+
+
 def _logs(tmp_path) -> list[str]:
     names = []
     for k, a in enumerate((0.6, 0.8)):
@@ -221,7 +230,7 @@ def test_calibrate_and_validate_both_ways(inputs):
 def test_import_cvtplan_stays_light_and_names_every_command():
     code = ("import sys, cvtplan; print(sorted(m for m in sys.modules if m.startswith('cvtplan')));"
             "print(all(callable(getattr(cvtplan, n)) for n in ('plan', 'mpc', 'preview', 'calibrate', 'validate',"
-            " 'optimize', 'check', 'sweep', 'curves', 'design', 'sensitivity')))")
+            " 'optimize', 'check', 'sweep', 'curves', 'design', 'sensitivity', 'policy', 'reproduce')))")
     r = subprocess.run([sys.executable, "-c", code], cwd=OUTSIDE_CWD, capture_output=True, text=True, check=True)
     first, second = r.stdout.splitlines()
     assert first == "['cvtplan', 'cvtplan._version']" and second == "True"
