@@ -164,8 +164,8 @@ def mpc(mission, params: Parameters | str | os.PathLike | None = None, *, horizo
     result whose ``.to_json()`` is mpc.json (``mpc --json``).
     """
     from cvtplan.missions.route import Route
-    from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions, check_horizon
-    from cvtplan.ocp.studies.commands import mpc_study, route_mpc_study
+    from cvtplan.ocp.controllers.mpc import check_horizon
+    from cvtplan.ocp.studies.commands import mpc_options, mpc_study, route_mpc_study
     from cvtplan.ocp.studies.plan_study import resolve_mission
 
     m = resolve_mission(mission)
@@ -184,7 +184,7 @@ def mpc(mission, params: Parameters | str | os.PathLike | None = None, *, horizo
         raise InputError(f"horizon_m: for a route; {m.name} is a speed mission: give horizon_s")
     if horizon_s is None:
         raise InputError("horizon_s: required for a speed mission: the preview horizon in seconds")
-    opts = MpcOptions(dt_s=dt_s, solver=SolverOptions(max_iter=max_iter, tol=STEP_TOL), progress=progress)
+    opts = mpc_options(dt_s, max_iter, progress)
     check_horizon(horizon_s, step_s, dt_s)
     return mpc_study(m, _params(params), horizon_s, step_s, opts)
 
@@ -196,11 +196,10 @@ def preview(missions, params: Parameters | str | os.PathLike | None = None, *, h
     ``missions``: a list of what :func:`plan` takes (speed missions).  Returns a report whose
     ``.rows`` are the table's rows and ``.to_json()`` is preview.json (``preview --json``).
     """
-    from cvtplan.ocp.controllers.mpc import STEP_TOL, check_horizon
-    from cvtplan.ocp.studies.commands import preview_study
+    from cvtplan.ocp.controllers.mpc import check_horizon
+    from cvtplan.ocp.studies.commands import mpc_options, preview_study
 
-    if max_iter < 1:
-        raise InputError(f"max_iter {max_iter}: must be >= 1")
+    opts = mpc_options(dt_s, max_iter, progress)
     horizons = tuple(float(h) for h in horizons_s)
     if not horizons:
         raise InputError("horizons_s: give at least one horizon in seconds")
@@ -208,8 +207,7 @@ def preview(missions, params: Parameters | str | os.PathLike | None = None, *, h
         check_horizon(h, step_s, dt_s, "horizons_s")
     p = _params(params)
     ms = [m if isinstance(m, Mission) else load_mission(m) for m in missions]
-    return preview_study(ms, p, horizons, step_s, dt_s, SolverOptions(max_iter=max_iter, tol=STEP_TOL),
-                         progress=progress)
+    return preview_study(ms, p, horizons, step_s, opts.dt_s, opts.solver, progress=progress)
 
 
 def calibrate(logs, fit: str, params: Parameters | str | os.PathLike | None = None, *, progress: bool = False):

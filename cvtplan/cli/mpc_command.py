@@ -8,16 +8,14 @@ import sys
 from cvtplan.models import interrupts
 from cvtplan.models.errors import InputError
 from cvtplan.models.params import load as load_params
-from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions, MpcResult, check_horizon
+from cvtplan.ocp.controllers.mpc import MpcOptions, MpcResult, check_horizon
 from cvtplan.ocp.output import OutputSet, check_figure_path, write_figure, write_json, write_schedule_outputs
 from cvtplan.ocp.solvers.solve import SolverOptions
-from cvtplan.ocp.studies.commands import mpc_study, preview_study, route_mpc_study
+from cvtplan.ocp.studies.commands import mpc_options, mpc_study, preview_study, route_mpc_study
 
 
 def _options(args: argparse.Namespace) -> MpcOptions:
-    if args.max_iter < 1:
-        raise InputError(f"--max-iter {args.max_iter}: must be >= 1")
-    return MpcOptions(dt_s=args.dt, solver=SolverOptions(max_iter=args.max_iter, tol=STEP_TOL), progress=not args.quiet)
+    return mpc_options(args.dt, args.max_iter, not args.quiet, "--max-iter")   # as cvtplan.mpc
 
 
 def format_mpc(res: MpcResult) -> str:

@@ -28,6 +28,8 @@ class Report:
     ``result``: what the library computed (an :class:`~cvtplan.ocp.controllers.mpc.MpcResult`,
     a :class:`~cvtplan.ocp.studies.optimize.DesignResult`, ...); its attributes are also the
     report's.  ``data``: the document; :meth:`to_json` its text, as ``--json`` writes it.
+    ``mapping``: what ``report[key]``, ``keys()``, ``items()`` read (the two robots of
+    ``design``, the derivatives of ``sensitivity``; default the result when it is a mapping).
     """
 
     def __init__(self, result: Any, data: dict, mapping: Mapping | None = None, **extra: Any):
@@ -158,6 +160,17 @@ def sensitivity_study(res, params: P.Parameters, names: Sequence[str] | None = N
 
 
 # ------------------------------------------------------------------------------ mpc, preview
+def mpc_options(dt_s: float, max_iter: int, progress: bool = False, where: str = "max_iter"):
+    """The :class:`~cvtplan.ocp.controllers.mpc.MpcOptions` of ``mpc`` and ``preview``: the
+    controller's grid ``dt_s`` and the iteration cap per solve (``where`` names it in an error)."""
+    from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions
+    from cvtplan.ocp.solvers.solve import SolverOptions
+
+    if max_iter < 1:
+        raise InputError(f"{where} {max_iter}: must be >= 1")
+    return MpcOptions(dt_s=dt_s, solver=SolverOptions(max_iter=max_iter, tol=STEP_TOL), progress=progress)
+
+
 def mpc_study(mission, params: P.Parameters, horizon_s: float, step_s: float, options) -> Report:
     """``cvtplan mpc MISSION --horizon-s H --step-s S`` on a speed mission
     (:class:`cvtplan.ocp.controllers.mpc.RecedingHorizon`); ``data`` is mpc.json."""
