@@ -103,7 +103,23 @@ def _interval_text(cal: C.Calibration, terrain: str) -> str:
     if iv is None:
         n = cal.terrain_logs().get(terrain, 0)
         return f"none ({n} log{'s' if n != 1 else ''}; an interval needs at least 2)"
-    return f"[{_pct(iv.relative[0])}, {_pct(iv.relative[1])}] from {iv.logs} logs"
+    df = "inf" if not math.isfinite(iv.df) else f"{iv.df:.3g}"
+    detail = "" if not math.isfinite(iv.scale) else f" (run-to-run scale {iv.scale:.3g} of ln charge, t df {df})"
+    return f"[{_pct(iv.relative[0])}, {_pct(iv.relative[1])}] from {iv.logs} log{'s' if iv.logs != 1 else ''}{detail}"
+
+
+def coverage_lines(cal: C.Calibration) -> list[str]:
+    """The leave-one-out check of the intervals: per terrain, runs inside the interval built
+    without them, and the median width (a share of the prediction)."""
+    if not cal.coverage:
+        return []
+    lines = ["", "Interval check (each log against the interval built from the other logs' held-out errors):",
+             f"  {'terrain':12s} {'runs':>4s} {'inside':>6s} {'coverage':>8s} {'median width':>12s}"]
+    for row in cal.coverage:
+        cov = "-" if not row.runs else f"{100 * row.inside / row.runs:.0f} %"
+        width = "-" if not math.isfinite(row.median_width) else f"{100 * row.median_width:.0f} %"
+        lines.append(f"  {row.terrain:12s} {row.runs:4d} {row.inside:6d} {cov:>8s} {width:>12s}")
+    return lines
 
 
 def report(cal: C.Calibration, params_source: str) -> str:
@@ -113,7 +129,7 @@ def report(cal: C.Calibration, params_source: str) -> str:
     lines = [f"Calibration of {len(f.keys)} keys on {len(cal.logs)} logs ({total:,.0f} s, {f.rows:,} current "
              f"samples) from {params_source}: weighted least squares, {f.evaluations} model evaluations, "
              f"residual sd {math.sqrt(f.s2):.3g} A",
-             "", "Terrains (fitted value [95 % confidence interval]):"]
+             "", "Terrains (fitted value [95 % confidence interval, delete-one-log jackknife]):"]
     rows = _terrain_rows(cal)
     width = max([len("terrain"), *(len(t) for t, _ in rows)])
     cw = [max(len(h), *(len(r[1][c]) for r in rows)) if rows else len(h) for c, (_, h) in enumerate(TABLE_COLUMNS)]
@@ -137,9 +153,11 @@ def report(cal: C.Calibration, params_source: str) -> str:
         lines.append(f"  {g.name:{nw}s}  {g.terrain:{tw}s}  {_num(g.r2, '.3f'):>6s}  {g.rms_current_A:6.2f}  "
                      f"{g.measured_charge_C:10.1f}  {g.predicted_charge_C:11.1f}  "
                      f"{_num(g.cv_predicted_charge_C, '.1f'):>10s}  {_pct(g.cv_relative_error):>9s}")
-    lines += ["", "Prediction intervals of the charge (95 %, measured / predicted - 1, from the held-out errors):"]
+    lines += ["", "Prediction intervals of a new run's charge (95 %, measured / predicted - 1; random-effects model "
+                  "of the held-out ln(measured / predicted), terrains pooled; docs/calibrate.md):"]
     for terrain in cal.intervals:
         lines.append(f"  {terrain}: {_interval_text(cal, terrain)}")
+    lines += coverage_lines(cal)
     if f.unidentifiable:
         lines += ["", "Unidentifiable from these logs (values kept at their start where singular, interval the "
                       "accepted range): " + ", ".join(f.unidentifiable)]
@@ -174,8 +192,8 @@ def markdown(cal: C.Calibration, params_source: str) -> str:
                      f"{g.measured_charge_C:.1f} | {g.predicted_charge_C:.1f} | {_num(g.cv_predicted_charge_C, '.1f')} | "
                      f"{_pct(g.cv_relative_error)} |")
     lines += ["", "## Prediction intervals", "",
-              "Relative charge error measured / predicted - 1 of a new log, 95 %, from the leave-one-log-out errors "
-              "(t-based; docs/calibrate.md).", "", "| terrain | interval | logs |", "|---|---|---|"]
+              "Relative charge error measured / predicted - 1 of a new log, 95 %, from a random-effects model of the "
+              "leave-one-log-out ln(measured / predicted), terrains pooled (docs/calibrate.md).", "", "| terrain | interval | logs |", "|---|---|---|"]
     for terrain, iv in cal.intervals.items():
         lines.append(f"| {terrain} | {_interval_text(cal, terrain) if iv is None else f'[{_pct(iv.relative[0])}, {_pct(iv.relative[1])}]'} "
                      f"| {counts.get(terrain, 0)} |")

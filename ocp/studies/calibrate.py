@@ -38,16 +38,17 @@ trust-region subproblems are solved by LSMR (:data:`TR_SOLVER`).
 **Cross-validation and prediction intervals.**  Leave-one-log-out: each log is held out, the
 keys are refitted on the others (from the full fit, except the keys of the held-out log's
 terrains, which start again from their start values), and the held-out log's charge predicted.
-The held-out relative errors e = measured / predicted - 1 of the logs of one terrain (a log's
-terrain is the one it spends most time on) give that terrain's 95 % prediction interval
-mean(e) +- t(0.975, n - 1) sd(e) sqrt(1 + 1/n), assuming normal errors, needing n >= 2 logs
-(the lower end held at -1: no log draws a negative charge).
-A new log of the terrain is then expected to draw a measured charge in predicted x (1 + [lo, hi]).
+The statistics are :mod:`cvtplan.ocp.studies.calibration_stats`: the held-out log charge ratios
+ln(measured / predicted) of every log (a log's terrain is the one it spends most time on) give
+each terrain's 95 % prediction interval by a random-effects model (per-terrain scales shrunk
+toward the pooled one, means toward the mean of all terrains), multiplicative: a new log of the
+terrain is expected to draw a measured charge in predicted x exp([lo, hi]).  The refits also give
+the keys' reported covariance and intervals, a delete-one-log jackknife (the Jacobian's, above,
+assumes independent samples, which a log's autocorrelated misfit is not).
 """
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
@@ -60,6 +61,8 @@ from cvtplan.models import design as D
 from cvtplan.models import params as P
 from cvtplan.models import powertrain as PT
 from cvtplan.models.errors import InputError, suggest
+from cvtplan.ocp.studies import calibration_stats as S
+from cvtplan.ocp.studies.calibration_stats import Interval
 
 if TYPE_CHECKING:
     from cvtplan.missions import Mission
@@ -91,13 +94,11 @@ MAX_NFEV = 400
 #: more than the model evaluations.
 TR_SOLVER = "lsmr"
 #: Confidence level of the intervals.
-LEVEL = 0.95
+LEVEL = S.LEVEL
 #: What ``--fit`` accepts besides keys: every terrain of the logs.
 TERRAIN_WORD = "terrain"
-#: What ``fit`` explains in messages.
-INTERVAL_METHOD = ("t-based 95 % prediction interval of the leave-one-log-out relative charge errors "
-                   "e = measured / predicted - 1 of the terrain's logs: mean(e) +- t(0.975, n-1) sd(e) "
-                   "sqrt(1 + 1/n)")
+#: What calibration.json says of the prediction intervals (calibration_stats).
+INTERVAL_METHOD = S.INTERVAL_METHOD
 
 CURRENT_SIDES = ("current_left_A", "current_right_A")
 
@@ -646,7 +647,10 @@ def fit(base: P.Parameters, keys: Sequence[str], logs: Sequence[Log], start: np.
 
         res = least_squares(lambda z: prob.residuals(full(z)), xi[free], jac=jac,
                             bounds=(prob.lb[free], prob.ub[free]), method="trf", x_scale="jac",
-                            ftol=1e-9, xtol=1e-9, gtol=1e-9, max_nfev=MAX_NFEV, tr_solver=TR_SOLVER)
+                            ftol=1e-9, xtol=1e-9, gtol=1e-9, max_nfev=MAX_NFEV,
+                            # scipy's bounded trf with LSMR indexes a 2-d subspace that one free
+                            # key does not have (IndexError); one column's SVD costs nothing
+                            tr_solver=TR_SOLVER if free.size >= 2 else "exact")
         x, status = full(res.x), str(res.message)
     params = with_keys(base, keys, x)
     p = len(keys)
@@ -693,40 +697,6 @@ class LogResult:
                 "cv_predicted_charge_C": self.cv_predicted_charge_C}
 
 
-@dataclass(frozen=True)
-class Interval:
-    """A terrain's prediction interval of the relative charge error measured / predicted - 1."""
-
-    terrain: str
-    relative: tuple[float, float]
-    logs: int
-    mean: float
-    sd: float
-
-    def charge_interval_C(self, predicted_C: float) -> tuple[float, float]:
-        """Where the measured charge of a new log is expected, given its prediction (C)."""
-        a, b = predicted_C * (1.0 + self.relative[0]), predicted_C * (1.0 + self.relative[1])
-        return (min(a, b), max(a, b))
-
-    def to_dict(self) -> dict:
-        return {"relative": list(self.relative), "logs": self.logs}
-
-
-def prediction_interval(terrain: str, errors: Sequence[float]) -> Interval | None:
-    """The t-based 95 % prediction interval of the held-out relative errors of one terrain's logs
-    (None below 2 logs)."""
-    from scipy import stats
-
-    e = np.asarray([x for x in errors if x is not None and math.isfinite(x)], dtype=float)
-    n = e.size
-    if n < 2:
-        return None
-    mean, sd = float(e.mean()), float(e.std(ddof=1))
-    half = float(stats.t.ppf(0.5 + LEVEL / 2, n - 1)) * sd * math.sqrt(1.0 + 1.0 / n)
-    # a log draws no negative charge: the lower end is at least -1 (a measured charge of 0)
-    return Interval(terrain, (max(mean - half, -1.0), mean + half), n, mean, sd)
-
-
 @dataclass(frozen=True, eq=False)
 class Calibration:
     """What ``cvtplan calibrate`` computes: the fit, each log, the cross-validation, the intervals."""
@@ -736,6 +706,8 @@ class Calibration:
     logs: tuple[LogResult, ...]
     intervals: dict[str, Interval | None]
     notes: tuple[str, ...]
+    coverage: tuple[S.CoverageRow, ...] = ()
+    jacobian_std_error: np.ndarray | None = None   # the fit's own s^2 (J'WJ)^-1 standard errors
 
     @property
     def params(self) -> P.Parameters:
@@ -759,19 +731,21 @@ class Calibration:
             "fit": {k: {"value": float(f.values[j]), "ci95": [float(f.ci95[j, 0]), float(f.ci95[j, 1])]}
                     for j, k in enumerate(f.keys)},
             "correlations": corr,
-            "covariance": {"keys": list(f.keys),
-                           "matrix": [[None if not np.isfinite(f.correlations[a, b] * f.std_error[a] * f.std_error[b])
-                                       else float(f.correlations[a, b] * f.std_error[a] * f.std_error[b])
-                                       for b in range(len(f.keys))] for a in range(len(f.keys))]},
+            "covariance": {"keys": list(f.keys), "matrix": covariance_matrix(f)},
             "unidentifiable": list(f.unidentifiable),
             "logs": [g.to_dict() for g in self.logs],
             "prediction_interval": {t: (None if iv is None else iv.to_dict()) for t, iv in self.intervals.items()},
+            "prediction_model": {t: (None if iv is None else iv.model_dict()) for t, iv in self.intervals.items()},
+            "interval_check": [row.to_dict() for row in self.coverage],
             "notes": list(self.notes),
             "method": {
                 "weights": "each sample by its trapezoid cell (s): each log counts by its duration",
                 "acceleration": f"central differences of the speed smoothed over {ACCEL_SMOOTH_S:g} s",
                 "residual_sd_A": math.sqrt(f.s2), "rows": f.rows, "dof": f.dof, "evaluations": f.evaluations,
                 "prediction_interval": INTERVAL_METHOD,
+                "parameter_intervals": S.PARAMETER_METHOD,
+                "interval_check": ("each log's interval built from the other logs' held-out ratios (the same "
+                                   "model), and whether the log falls inside"),
                 "relative_error": "measured / predicted - 1",
             },
         }
@@ -816,6 +790,7 @@ def calibrate(params: P.Parameters, logs: Sequence[Log], keys: Sequence[str],
     full = fit(start, keys, logs, x0)
     say(f"cvtplan calibrate: fitted in {full.evaluations} model evaluations ({full.status.rstrip('.')})")
     cv: list[float | None] = [None] * len(logs)
+    refits: list[np.ndarray | None] = [None] * len(logs)
     if len(logs) >= 2:
         for i, g in enumerate(logs):
             say(f"cvtplan calibrate: cross-validation {i + 1}/{len(logs)}: {g.name} held out")
@@ -831,6 +806,7 @@ def calibrate(params: P.Parameters, logs: Sequence[Log], keys: Sequence[str],
                 notes.append(f"{g.name}: no cross-validated prediction (too few samples in the other logs)")
                 continue
             cv[i] = predicted_charge_C(refit.params, g)
+            refits[i] = refit.values
     else:
         notes.append(f"cross-validation needs at least 2 logs ({len(logs)} given): no held-out prediction and no "
                      "prediction interval")
@@ -842,17 +818,72 @@ def calibrate(params: P.Parameters, logs: Sequence[Log], keys: Sequence[str],
                                  rms_current_A=rms, measured_charge_C=g.measured_charge_C,
                                  predicted_charge_C=charge_C(g.time_s, pred.sum(axis=1)), cv_predicted_charge_C=c,
                                  time_s=g.time_s, measured_A=g.measured, predicted_A=pred))
-    intervals: dict[str, Interval | None] = {}
-    for terrain in dict.fromkeys(r.terrain for r in results):
-        errs = [r.cv_relative_error for r in results if r.terrain == terrain]
-        iv = prediction_interval(terrain, errs) if len(logs) >= 2 else None
-        intervals[terrain] = iv
+    ratios = S.log_ratios([(r.terrain, r.measured_charge_C, r.cv_predicted_charge_C) for r in results])
+    intervals = S.random_effects_intervals(ratios) if len(logs) >= 2 else dict.fromkeys(ratios)
+    coverage = tuple(S.leave_one_out_coverage(ratios)) if len(logs) >= 2 else ()
+    for terrain, iv in intervals.items():
         if iv is None and len(logs) >= 2:
-            notes.append(f"prediction_interval.{terrain}: {len(errs)} log of {terrain}; an interval needs the held-out "
-                         f"errors of at least 2 logs of its terrain")
+            notes.append(f"prediction_interval.{terrain}: no interval: a run-to-run scale needs the held-out errors "
+                         "of at least 2 logs of one terrain")
+    naive = full.std_error
+    if len(logs) >= 2:
+        full = jackknifed(full, logs, refits, notes)
     if full.unidentifiable:
         notes.append("unidentifiable from these logs: " + ", ".join(full.unidentifiable))
-    return Calibration(start_params=start, fit=full, logs=tuple(results), intervals=intervals, notes=tuple(notes))
+    return Calibration(start_params=start, fit=full, logs=tuple(results), intervals=intervals, notes=tuple(notes),
+                       coverage=coverage, jacobian_std_error=naive)
+
+
+def informing_logs(logs: Sequence[Log], keys: Sequence[str], design_terrain: str) -> np.ndarray:
+    """logs x keys: True where a log can inform a key (:func:`key_terrain`: a terrain key the
+    logs that drive on its terrain, any other key every log)."""
+    out = np.ones((len(logs), len(keys)), dtype=bool)
+    for j, key in enumerate(keys):
+        name = key_terrain(key, design_terrain)
+        if name is not None:
+            out[:, j] = [name in set(g.terrains.tolist()) for g in logs]
+    return out
+
+
+def jackknifed(full: Fit, logs: Sequence[Log], refits: Sequence[np.ndarray | None], notes: list[str]) -> Fit:
+    """``full`` with its covariance, standard errors, intervals and correlations from the
+    delete-one-log jackknife of the cross-validation refits (calibration_stats); keys the logs
+    do not inform (singular) keep their accepted range, keys informed by fewer than 2 logs get it."""
+    keys = full.keys
+    informing = informing_logs(logs, keys, full.params.robot.design_terrain)
+    cov, G = S.jackknife_covariance(full.values, refits, informing)
+    singular = [j for j, k in enumerate(keys) if k in full.singular]
+    cov[singular, :] = np.nan
+    cov[:, singular] = np.nan
+    lb, ub = (np.array(b, dtype=float) for b in zip(*(key_bounds(k) for k in keys), strict=True))
+    ci, se = S.jackknife_intervals(full.values, cov, np.where(np.isin(np.arange(len(keys)), singular), 0, G), lb, ub)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    np.fill_diagonal(corr, [1.0 if np.isfinite(cov[j, j]) and se[j] > 0 else np.nan for j in range(len(keys))])
+    few = [k for j, k in enumerate(keys) if G[j] < 2 and k not in full.singular]
+    if few:
+        notes.append("informed by fewer than 2 logs (no run-to-run interval: the accepted range is given): "
+                     + ", ".join(few))
+    return dataclasses.replace(full, ci95=ci, std_error=se, correlations=corr)
+
+
+def covariance_matrix(f: Fit) -> list[list[float | None]]:
+    """calibration.json's ``covariance.matrix``: correlation x standard errors, null where a key has
+    none or where its standard error reaches half its accepted range (no usable linearisation)."""
+    p = len(f.keys)
+    usable = []
+    for j, k in enumerate(f.keys):
+        lo, hi = key_bounds(k)
+        se = f.std_error[j]
+        usable.append(bool(np.isfinite(se)) and (not math.isfinite(hi - lo) or se < 0.5 * (hi - lo)))
+    out = []
+    for a in range(p):
+        row = []
+        for b in range(p):
+            v = f.correlations[a, b] * f.std_error[a] * f.std_error[b]
+            row.append(float(v) if usable[a] and usable[b] and np.isfinite(v) else None)
+        out.append(row)
+    return out
 
 
 # ------------------------------------------------------------------------------ validation
@@ -888,25 +919,11 @@ class Validation:
 
 def intervals_from_dict(doc: object, source: str) -> dict[str, Interval | None]:
     """The ``prediction_interval`` table of a calibration.json (InputError naming ``source``)."""
-    table = doc.get("prediction_interval") if isinstance(doc, dict) else None
-    if not isinstance(table, dict):
-        raise InputError(f"{source}: no prediction_interval table: give the calibration.json that `cvtplan "
-                         "calibrate` writes")
-    out: dict[str, Interval | None] = {}
-    for terrain, v in table.items():
-        if v is None:
-            out[terrain] = None
-            continue
-        rel = v.get("relative") if isinstance(v, dict) else None
-        n = v.get("logs") if isinstance(v, dict) else None
-        ok = (isinstance(rel, list) and len(rel) == 2 and all(isinstance(a, (int, float)) and not isinstance(a, bool)
-                                                             and math.isfinite(a) for a in rel)
-              and rel[0] <= rel[1] and isinstance(n, int) and not isinstance(n, bool) and n >= 2)
-        if not ok:
-            raise InputError(f"{source}: prediction_interval.{terrain} = {v!r}: must be {{\"relative\": [lo, hi], "
-                             "\"logs\": N}} with lo <= hi finite and N >= 2, or null")
-        out[terrain] = Interval(terrain, (float(rel[0]), float(rel[1])), n, float("nan"), float("nan"))
-    return out
+    from cvtplan.ocp.studies import calibration_doc
+
+    if not isinstance(doc, dict):
+        raise InputError(f"{source}: no prediction_interval table: {calibration_doc.WRITES}")
+    return calibration_doc.intervals_from_doc(doc, source)
 
 
 def validate(params: P.Parameters, intervals: dict[str, Interval | None], logs: Sequence[Log],
@@ -934,27 +951,8 @@ CALIBRATION_JSON = "calibration.json"
 
 
 def read_calibration_doc(params_path: Path, params: P.Parameters) -> dict:
-    """The calibration.json beside a calibrated parameter file, checked to be the calibration
-    of exactly these parameters (an InputError otherwise)."""
-    from cvtplan.models.files import MAX_CONFIG_BYTES, decode_utf8, read_bytes
+    """The calibration.json beside a calibrated parameter file, checked whole and checked to be
+    the calibration of exactly these parameters (:func:`cvtplan.ocp.studies.calibration_doc.load`)."""
+    from cvtplan.ocp.studies import calibration_doc
 
-    path = params_path.parent / CALIBRATION_JSON
-    if not path.exists():
-        raise InputError(f"--params {params_path}: no {CALIBRATION_JSON} beside it: validate reads the prediction "
-                         f"intervals that `cvtplan calibrate --out DIR` writes there; give DIR/calibrated.toml")
-    text = decode_utf8(read_bytes(path, "calibration file", 4 * MAX_CONFIG_BYTES), str(path))
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}:{e.lineno}:{e.colno}: not valid JSON ({e.msg}); give the {CALIBRATION_JSON} that "
-                         "`cvtplan calibrate` writes") from None
-    except (RecursionError, ValueError) as e:
-        raise InputError(f"{path}: not a readable {CALIBRATION_JSON} ({type(e).__name__}); give the one that "
-                         "`cvtplan calibrate` writes") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("parameters"), dict):
-        raise InputError(f"{path}: no parameters table: give the {CALIBRATION_JSON} that `cvtplan calibrate` writes")
-    calibrated = P.from_dict(doc["parameters"], where=f"{path}: parameters: ", base_dir=path.parent)
-    if calibrated != params:
-        raise InputError(f"--params {params_path}: not the parameters calibrated in {path} (the file was edited, or "
-                         "comes from another calibration): its prediction intervals hold for those parameters only")
-    return doc
+    return calibration_doc.load(params_path, params).doc
