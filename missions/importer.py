@@ -411,7 +411,7 @@ def log_to_missions(table: Table, time_col: str, speed_cols: Sequence[str], terr
         raise InputError(f"{source}: {len(table.rows)} data rows: {NEED_TWO_SAMPLES}")
     t = _bounded_column(table, t_col, TIME_ALLOWED, MAX_ABS_TIME_S)
     sides = np.column_stack([_bounded_column(table, c, _SIDE_SPEED_ALLOWED, MAX_SPEED_M_S) for c in v_cols])
-    measured = [(name, table.header[c], _finite_column(table, c, CHANNELS[name]))
+    measured = [(name, table.header[c], _current_column(table, c))
                 for name, c in zip(CURRENT_CHANNELS.get(len(i_cols), ()), i_cols, strict=True)]
     if u_col is not None:
         measured.append(("voltage_V", table.header[u_col], _finite_column(table, u_col, "V")))
@@ -683,6 +683,18 @@ def _finite_column(table: Table, col: int, unit: str) -> np.ndarray:
     allowed = f"must be a finite number ({unit})"
     a = table.numbers(col, allowed)
     bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise table.cell_error(int(bad[0]), col, allowed)
+    return a
+
+
+def _current_column(table: Table, col: int) -> np.ndarray:
+    """A current column as floats within the mission's current range, else a cell error."""
+    from cvtplan.missions.mission import CURRENT_ALLOWED, MAX_CURRENT_A
+
+    allowed = f"must be {CURRENT_ALLOWED}"
+    a = table.numbers(col, allowed)
+    bad = np.flatnonzero(~(np.isfinite(a) & (np.abs(a) <= MAX_CURRENT_A)))
     if bad.size:
         raise table.cell_error(int(bad[0]), col, allowed)
     return a

@@ -110,11 +110,17 @@ CELL_MEAN_CHANNELS = ("current_A", "current_left_A", "current_right_A", "voltage
 #: Channels that only come together.
 CHANNEL_PAIRS = (("current_left_A", "current_right_A"), ("speed_left_m_s", "speed_right_m_s"))
 SIDE_SPEED_ALLOWED = f"a finite number within +-{MAX_SPEED_M_S:g} m/s (no ground robot drives faster)"
+#: Largest current magnitude a current channel may carry, A: far above any ground robot's motors
+#: (hundreds of A), and a bound that keeps a fit's squared residuals inside the float range.
+MAX_CURRENT_A = 1e4
+CURRENT_ALLOWED = f"a finite number within +-{MAX_CURRENT_A:g} A (no ground robot's motors draw more)"
 
 #: Per-channel rules (the CSV reader and the Mission share them).
 CHANNEL_RULES: dict[str, Rule] = {
     **{name: Rule(f"must be a finite number ({unit})", lambda a: np.isfinite(a))
        for name, unit in CHANNELS.items()},
+    **{name: Rule(f"must be {CURRENT_ALLOWED}", lambda a: np.isfinite(a) & (np.abs(a) <= MAX_CURRENT_A))
+       for name in ("current_A", "current_left_A", "current_right_A")},
     "speed_left_m_s": Rule(f"must be {SIDE_SPEED_ALLOWED}",
                            lambda a: np.isfinite(a) & (np.abs(a) <= MAX_SPEED_M_S)),
     "speed_right_m_s": Rule(f"must be {SIDE_SPEED_ALLOWED}",

@@ -75,9 +75,10 @@ def design_markdown(doc: dict) -> str:
     lines += ["", f"**Fair saving of the CVT** (each robot optimised): {_fmt(doc['saving_percent'], '.2f')} %", ""]
     if doc.get("saving_interval"):
         iv = doc["saving_interval"]
-        lines += [f"With the calibration's parameter uncertainty (95 %, linearised over {', '.join(iv['keys'])}): "
-                  f"{iv['interval_percent'][0]:.2f} to {iv['interval_percent'][1]:.2f} %; the verdict "
-                  + ("can flip inside it." if iv["verdict_can_flip"] else "holds inside it."), ""]
+        lo, hi = (_end(x) for x in iv["interval_percent"])
+        lines += [f"With the calibration's uncertainty (95 %, from {' and '.join(iv.get('sources', []))}; linearised "
+                  f"over {', '.join(iv['keys']) or 'no key'}): {lo} to {hi} %; {_verdict(iv)}.",
+                  *(f"- {u}" for u in iv.get("unknown", [])), *(f"- note: {n}" for n in iv.get("notes", [])), ""]
     be = doc["break_even"]
     lines.append(break_even_text("Break-even CVT mass", be["cvt_mass_kg"], "kg per CVT",
                                  be.get("cvt_mass_reason"), be.get("verdict")))
@@ -188,10 +189,13 @@ def optimize_command(args) -> int:
     print(f"  fair CVT saving: {sv:.2f} %" if sv is not None else "  fair CVT saving: undefined")
     if doc.get("saving_interval"):
         iv = doc["saving_interval"]
-        lo, hi = iv["interval_percent"]
-        print(f"  with the calibration's parameter uncertainty: [{lo:.2f}, {hi:.2f}] % (95 %, linearised over "
-              f"{len(iv['keys'])} fitted keys); the verdict "
-              + ("can flip inside it" if iv["verdict_can_flip"] else "holds inside it"))
+        lo, hi = (_end(x) for x in iv["interval_percent"])
+        print(f"  with the calibration's uncertainty: [{lo}, {hi}] % (95 %, from {' and '.join(iv.get('sources', []))}; "
+              f"linearised over {len(iv['keys'])} fitted keys); {_verdict(iv)}")
+        for u in iv.get("unknown", []):
+            print(f"    {u}")
+        for n in iv.get("notes", []):
+            print(f"    note: {n}")
     be = doc["break_even"]
     for label, key, unit, reason, verdict in (
             ("CVT mass", "cvt_mass_kg", "kg per CVT", "cvt_mass_reason", "verdict"),
@@ -203,3 +207,14 @@ def optimize_command(args) -> int:
         if be.get(verdict):
             print(f"    {be[verdict]}")
     return 0
+
+
+def _end(x: float | None) -> str:
+    """An end of the saving interval: 'unknown' where a perturbed plan failed."""
+    return "unknown" if x is None else f"{x:.2f}"
+
+
+def _verdict(iv: dict) -> str:
+    flip = iv.get("verdict_can_flip")
+    return ("the verdict can flip inside it" if flip else "the verdict holds inside it" if flip is False
+            else "whether the verdict holds is unknown")

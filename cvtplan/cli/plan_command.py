@@ -154,6 +154,7 @@ def plan_command(args: argparse.Namespace) -> int:
     params = load_params(args.params)
     mission = load_mission(args.mission)
     policy = plan_policy(args, params)  # a --policy-file from other parameters fails before planning
+    calibration = _calibration(args, params)   # a calibration.json beside --params, checked before planning
     opts = cli_plan_options(args, progress=not args.quiet)
     if args.method is not None:
         opts = dataclasses.replace(opts, method=args.method)
@@ -173,7 +174,7 @@ def plan_command(args: argparse.Namespace) -> int:
         if breaks:
             from cvtplan.ocp.studies.break_even import break_even_dict
             data["break_even"] = break_even_dict(*breaks)
-        uncertainty = _saving_interval(args, res, params, opts, data)
+        uncertainty = _saving_interval(calibration, res, params, opts, data)
         return res, data, endu, policy_report, breaks, uncertainty
 
     # the planner spends seconds inside C++ calls on a long mission, where Python runs no
@@ -192,10 +193,10 @@ def plan_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _saving_interval(args, res, params, opts, data) -> str | None:
-    """With a calibrated parameter file (calibration.json beside it), the saving's interval
-    from the fit's covariance (:mod:`cvtplan.ocp.studies.uncertainty`): into plan.json's
-    ``saving_interval`` and a line under the table.  None without a calibration."""
+def _calibration(args, params):
+    """The checked calibration.json beside ``--params`` (:func:`cvtplan.ocp.studies.calibration_doc.load`),
+    a note (str) when it is of other parameters, None without one; any other fault of the file
+    is an InputError naming it, before the plan starts."""
     from pathlib import Path
 
     if not args.params:
@@ -203,19 +204,26 @@ def _saving_interval(args, res, params, opts, data) -> str | None:
     path = Path(args.params)
     if not (path.parent / "calibration.json").is_file():
         return None
-    from cvtplan.models.errors import InputError
-    from cvtplan.ocp.studies.calibrate import read_calibration_doc
-    from cvtplan.ocp.studies.uncertainty import saving_interval
+    from cvtplan.ocp.studies import calibration_doc
     try:
-        doc = read_calibration_doc(path, params)
-    except InputError:
-        return ("note: the calibration.json beside --params is for other parameters (this file was edited "
-                "since, or comes from elsewhere): no saving interval from it")
+        return calibration_doc.load(path, params)
+    except calibration_doc.CalibrationMismatch:
+        return (f"note: {path.parent / 'calibration.json'} is for other parameters than --params {path} (this file "
+                "was edited since, or comes from elsewhere): no saving interval from it")
+
+
+def _saving_interval(calibration, res, params, opts, data) -> str | None:
+    """With a calibrated parameter file (calibration.json beside it), the saving's interval
+    from the calibration's covariance and prediction intervals (:mod:`cvtplan.ocp.studies.uncertainty`):
+    into plan.json's ``saving_interval`` and lines under the table.  None without a calibration."""
+    if calibration is None or isinstance(calibration, str):
+        return calibration
+    from cvtplan.ocp.studies.uncertainty import saving_interval
     if res.saving_percent is None:
         return f"note: no saving interval from the calibration: {res.saving_note}"
-    iv = saving_interval(res, params, doc, opts)
+    iv = saving_interval(res, params, calibration, opts)
     if iv is None:
-        return "note: the calibration.json beside --params has no covariance (an older calibration): no saving interval"
+        return (f"note: {calibration.path} has no covariance (an older calibration): no saving interval")
     data["saving_interval"] = iv.to_dict()
     return iv.text()
 

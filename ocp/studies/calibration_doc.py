@@ -3,8 +3,9 @@
 and ``plan``/``optimize`` with a calibrated parameter file), every refusal an InputError naming
 the file and the place in it.
 
-What is checked: valid JSON (line and column of a truncated or broken file; NaN and Infinity,
-which JSON does not have and calibrate never writes, refused); every number a float
+What is checked: valid JSON (line and column of a truncated or broken file; NaN, which JSON
+does not have and calibrate never writes, refused, and so is an infinite number outside the
+``parameters`` echo, where it means "no limit"); every number a float
 (an integer beyond the float range refused, not overflowed); ``parameters`` a parameter table;
 ``prediction_interval`` (and ``prediction_model`` when present) one entry per terrain of the
 documented shape; ``covariance`` (optional: older calibrations have none) with distinct known
@@ -61,7 +62,9 @@ class _Constant(Exception):
 
 
 def _reject_constant(name: str):
-    raise _Constant(name)
+    if name == "NaN":
+        raise _Constant(name)
+    return math.inf if name == "Infinity" else -math.inf   # a parameter's "no limit" (json.dumps writes it)
 
 
 def _position(text: str, token: str) -> tuple[int, int]:
@@ -84,7 +87,7 @@ def _check_numbers(x: object, where: str, path: Path) -> None:
         if abs(x) > sys.float_info.max:
             raise InputError(f"{path}: {where} = an integer of {len(str(abs(x)))} digits: beyond the float range "
                              f"(at most {sys.float_info.max:.4g} in magnitude); {WRITES}")
-    elif isinstance(x, float) and not math.isfinite(x):
+    elif isinstance(x, float) and not math.isfinite(x) and not where.startswith("parameters."):
         raise InputError(f"{path}: {where} = {x!r}: must be a finite number (a number written beyond the float "
                          f"range is infinite); {WRITES}")
 
@@ -243,7 +246,8 @@ def load(params_path: Path, params: P.Parameters, flag: str = "--params") -> Cal
     if not isinstance(doc.get("parameters"), dict):
         raise InputError(f"{path}: no parameters table: {WRITES}")
     calibrated = P.from_dict(doc["parameters"], where=f"{path}: parameters: ", base_dir=path.parent)
-    intervals = intervals_from_doc(doc, path)
+    # validate needs the intervals (calibrate.intervals_from_dict); plan and optimize go without them
+    intervals = intervals_from_doc(doc, path) if "prediction_interval" in doc else {}
     keys, cov = covariance_from_doc(doc, path, calibrated)
     if calibrated != params:
         raise CalibrationMismatch(f"{flag} {params_path}: not the parameters calibrated in {path} (the file was "

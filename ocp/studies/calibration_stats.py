@@ -133,7 +133,10 @@ class Interval:
 
     @property
     def log_bounds(self) -> tuple[float, float]:
-        return (math.log1p(self.relative[0]), math.log1p(self.relative[1]))
+        if math.isfinite(self.log_center) and math.isfinite(self.log_half):
+            return (self.log_center - self.log_half, self.log_center + self.log_half)
+        lo = math.log1p(self.relative[0]) if self.relative[0] > -1.0 else -math.inf
+        return (lo, math.log1p(self.relative[1]))
 
     def charge_interval_C(self, predicted_C: float) -> tuple[float, float]:
         """Where the measured charge of a new log is expected, given its prediction (C)."""
@@ -220,7 +223,8 @@ def random_effects_intervals(ratios: dict[str, Sequence[float]]) -> dict[str, In
         else:
             m, V = ybar[t], v[t]
         half = t_quantile(df[t]) * math.sqrt(scale2[t] + V)
-        out[t] = Interval(t, (math.expm1(m - half), math.expm1(m + half)), n[t], mean=ybar[t],
+        # exp(700) is near the float range's end: an interval that wide says "unbounded"
+        out[t] = Interval(t, (math.expm1(max(m - half, -700.0)), math.expm1(min(m + half, 700.0))), n[t], mean=ybar[t],
                           sd=math.sqrt(s2[t]) if n[t] >= 2 else math.nan, log_center=m, log_half=half,
                           scale=math.sqrt(scale2[t]), df=df[t])
     return out

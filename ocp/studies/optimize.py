@@ -1179,6 +1179,7 @@ def optimize(config: str | os.PathLike | DesignConfig, progress: Progress = _qui
              break_even: bool = True) -> DesignResult:
     """Both robots at their best for the config's missions and requirements (module docstring)."""
     cfgd = config if isinstance(config, DesignConfig) else load_config(config)
+    calibration = _calibration(cfgd)   # checked whole before any work
     t0 = time.perf_counter()
     designs = {r: optimize_robot(cfgd, r, progress) for r in ROBOTS}
     solve_s = time.perf_counter() - t0
@@ -1192,7 +1193,7 @@ def optimize(config: str | os.PathLike | DesignConfig, progress: Progress = _qui
                                    "the bounds): widen the bounds or relax it")
     od, oc = robots["direct"]["objective"], robots["cvt"]["objective"]
     saving = saving_percent(cfgd.objective, od, oc) if od and oc else None
-    interval = _fair_saving_interval(cfgd, designs, saving, progress)
+    interval = _fair_saving_interval(cfgd, designs, saving, calibration, progress)
     be = {"cvt_mass_kg": None, "cvt_mass_reason": "not computed", "cvt_efficiency": None,
           "cvt_efficiency_reason": "not computed"}
     if break_even:
@@ -1205,24 +1206,32 @@ def optimize(config: str | os.PathLike | DesignConfig, progress: Progress = _qui
     return DesignResult(cfgd, robots, paper, saving, be, solve_s, designs, interval)
 
 
-def _fair_saving_interval(cfgd: DesignConfig, designs: dict, saving, progress):
-    """With a calibrated parameter file as the config's ``params`` (its calibration.json beside
-    it), the fair saving's interval (:func:`cvtplan.ocp.studies.uncertainty.fair_saving_interval`);
-    None otherwise."""
+def _calibration(cfgd: DesignConfig):
+    """The checked calibration.json beside the config's ``params`` file (an InputError naming
+    it when it is malformed, before any work); None without one or when it is of other
+    parameters (:mod:`cvtplan.ocp.studies.calibration_doc`)."""
     src = read_toml(cfgd.path, "optimize config").get("params")
     if not isinstance(src, str):
         return None
     file = cfgd.path.parent / src
     if not (file.parent / "calibration.json").is_file():
         return None
-    from cvtplan.ocp.studies import calibrate as CAL
-    from cvtplan.ocp.studies import uncertainty as U
+    from cvtplan.ocp.studies import calibration_doc
     try:
-        doc = CAL.read_calibration_doc(file, P.load(file))
-    except InputError:
+        return calibration_doc.load(file, P.load(file), flag=f"{cfgd.path}: params")
+    except calibration_doc.CalibrationMismatch:
         return None
-    progress("cvtplan optimize: the fair saving's interval from the calibration's covariance")
-    return U.fair_saving_interval(cfgd, designs, saving, doc, lambda m: progress(f"cvtplan optimize: {m}"))
+
+
+def _fair_saving_interval(cfgd: DesignConfig, designs: dict, saving, calibration, progress):
+    """With a calibrated parameter file as the config's ``params`` (its calibration.json beside
+    it, checked by :func:`_calibration`), the fair saving's interval
+    (:func:`cvtplan.ocp.studies.uncertainty.fair_saving_interval`); None otherwise."""
+    if calibration is None:
+        return None
+    from cvtplan.ocp.studies import uncertainty as U
+    progress("cvtplan optimize: the fair saving's interval from the calibration's covariance and prediction intervals")
+    return U.fair_saving_interval(cfgd, designs, saving, calibration, lambda m: progress(f"cvtplan optimize: {m}"))
 
 
 def profile(cfgd: DesignConfig, rd: RobotDesign, key: str, n: int = 21) -> dict:
