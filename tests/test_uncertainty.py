@@ -61,7 +61,9 @@ def test_the_interval_is_the_linearised_covariance_of_the_saving(tmp_path, capsy
     assert s0 == pytest.approx(base.saving_percent, abs=1e-9)
     assert (hi - lo) / 2 == pytest.approx(half, rel=0.05), (iv, half)
     assert lo < s0 < hi and iv["keys"] == KEYS and iv["verdict_can_flip"] is False
-    assert "CVT saving with the calibration's parameter uncertainty" in out and "the verdict holds" in out
+    assert "CVT saving with the calibration's uncertainty" in out and "the verdict holds" in out
+    # stdout says which uncertainty it is: this hand-made file has no prediction intervals
+    assert "from the parameter covariance;" in out and "no run-to-run part" in out
 
 
 def test_a_huge_variance_says_the_verdict_can_flip(tmp_path, capsys):
@@ -106,7 +108,7 @@ def test_optimize_carries_the_interval_into_the_fair_saving(tmp_path, capsys):
     out = capsys.readouterr().out
     doc = json.loads((tmp_path / "design" / "design.json").read_text())
     iv = doc["saving_interval"]
-    assert iv["keys"] == ["terrain.asphalt.k_m_s2"] and "with the calibration's parameter uncertainty" in out
+    assert iv["keys"] == ["terrain.asphalt.k_m_s2"] and "with the calibration's uncertainty" in out
     m = load_mission(tmp_path / "m.csv")
     h = math.sqrt(var)
     # each robot's mesh held (as the code does: the refinement's own steps are as large as
@@ -128,3 +130,112 @@ def test_optimize_carries_the_interval_into_the_fair_saving(tmp_path, capsys):
     lo, hi = iv["interval_percent"]
     assert (hi - lo) / 2 == pytest.approx(1.959964 * abs(g) * h, rel=0.05), (iv, g)
     assert lo <= doc["saving_percent"] <= hi
+
+
+# ------------------------------------------------------------------------------ issue 29: files checked whole
+def _doc(keys=KEYS, matrix=None, **extra):
+    params = paper_preset()
+    return {"parameters": params.to_dict(), "covariance": {"keys": keys, "matrix": matrix}, **extra}
+
+
+BIG = 10 ** 400
+MALFORMED = {
+    "a string": ("covariance", "oops"),
+    "a list": ("covariance", [[1.0]]),
+    "a dict matrix": ("matrix", {"a": 1}),
+    "ragged rows": ("matrix", [[0.01, 0.0], [0.0]]),
+    "a 400-digit integer": ("matrix", [[BIG, 0.0], [0.0, 1.0]]),
+    "a non-numeric entry": ("matrix", [["x", 0.0], [0.0, 1.0]]),
+    "an unknown key": ("keys", ["terrain.asphalt.k_m_s2", "robot.bogus_kg"]),
+    "a non-numeric key": ("keys", ["terrain.asphalt.k_m_s2", "robot.turning"]),
+    "not positive semi-definite": ("matrix", [[0.01, 1.0], [1.0, 1.0]]),
+    "1e4 everywhere (a standard error of 100 for k in [0, 100])": ("matrix", [[1e4, 1e4], [1e4, 1e4]]),
+    "1e300": ("matrix", [[1e300, 0.0], [0.0, 1e300]]),
+    "asymmetric": ("matrix", [[0.01, 0.02], [0.0, 1.0]]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED))
+def test_a_malformed_covariance_is_refused_before_the_plan_naming_the_file(tmp_path, capsys, monkeypatch, case):
+    where, value = MALFORMED[case]
+    doc = _doc(matrix=[[0.01, 0.0], [0.0, 1.0]])
+    if where == "covariance":
+        doc["covariance"] = value
+    else:
+        doc["covariance"][where] = value
+    d = calibrated_dir(tmp_path, [[0.01, 0.0], [0.0, 1.0]])
+    (d / "calibration.json").write_text(json.dumps(doc))
+    import cvtplan.cli.plan_command as PC
+
+    def no_plan(*_a, **_k):
+        raise AssertionError("the plan started before calibration.json was checked")
+    monkeypatch.setattr(PC, "plan", no_plan)
+    code = main(["plan", str(tmp_path / "m.csv"), "--params", str(d / "calibrated.toml")])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and str(d / "calibration.json") in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("text, where", [('{"parameters": {"preset": "paper"}, "covariance": {"keys": [', "1:"),
+                                         ('{"covariance": {"keys": ["robot.base_mass_kg"], "matrix": [[NaN]]}}', "1:")])
+def test_a_truncated_or_nan_calibration_json_says_so_with_line_and_column(tmp_path, capsys, text, where):
+    d = calibrated_dir(tmp_path, [[0.01, 0.0], [0.0, 1.0]])
+    (d / "calibration.json").write_text(text)
+    code = main(["plan", str(tmp_path / "m.csv"), "--params", str(d / "calibrated.toml")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"{d / 'calibration.json'}:{where}" in err, err
+    assert "truncated" in err or "NaN is not a JSON number" in err
+    assert "other parameters" not in err
+
+
+def test_validate_refuses_a_400_digit_integer_naming_its_place(tmp_path):
+    from cvtplan.models.params import paper_preset as pp
+    d = tmp_path / "cal"
+    d.mkdir()
+    (d / "calibrated.toml").write_text(to_toml(pp()))
+    doc = {"parameters": pp().to_dict(), "prediction_interval": {"asphalt": {"relative": [-0.1, BIG], "logs": 3}}}
+    (d / "calibration.json").write_text(json.dumps(doc))
+    (tmp_path / "m.csv").write_text("time_s,speed_m_s,current_A\n0,0,1\n1,0.5,2\n2,0.5,2\n3,0.5,2\n4,0.5,2\n"
+                                    "5,0.5,2\n6,0.5,2\n7,0.5,2\n8,0.5,2\n9,0,1\n10,0,1\n")
+    import subprocess
+    import sys
+    from pathlib import Path
+    exe = Path(sys.executable).with_name("cvtplan")
+    r = subprocess.run([str(exe), "validate", str(tmp_path / "m.csv"), "--params", str(d / "calibrated.toml")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "prediction_interval.asphalt.relative[1]" in r.stderr and "401 digits" in r.stderr, r.stderr
+
+
+def test_a_perturbed_plan_that_cannot_drive_gives_an_unknown_end_not_an_exit_2(tmp_path, capsys):
+    """A mass standard error so large (40 t on the paper robot) that the plan at +1 standard
+    error cannot be driven: the mission is drivable, so plan exits 0, and the interval says which
+    end is unknown and why."""
+    d = calibrated_dir(tmp_path, [[40000.0 ** 2]], keys=["robot.base_mass_kg"])
+    js = tmp_path / "p.json"
+    assert main(["plan", str(tmp_path / "m.csv"), "--params", str(d / "calibrated.toml"), "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    iv = json.loads(js.read_text())["saving_interval"]
+    assert None in iv["interval_percent"] and iv["unknown"], iv
+    assert "unknown" in out and "robot.base_mass_kg +1 standard error" in out, out
+    if iv["interval_percent"][0] is None:
+        assert "the CVT robot cannot drive the mission" in iv["unknown"][0] or "plan failed" in iv["unknown"][0]
+
+
+def test_the_run_to_run_part_widens_the_interval_and_stdout_names_it(tmp_path, capsys):
+    """With the terrain's prediction interval in calibration.json the verdict's interval has a
+    run-to-run part: the terrain resistance scaled to the interval's two ends and re-planned;
+    the text names both sources."""
+    d = calibrated_dir(tmp_path, [[1e-6, 0.0], [0.0, 1e-6]])
+    doc = json.loads((d / "calibration.json").read_text())
+    doc["prediction_interval"] = {"asphalt": {"relative": [-0.3, 0.4], "logs": 5}}
+    (d / "calibration.json").write_text(json.dumps(doc))
+    doc2, out = planned(tmp_path, d, capsys)
+    iv = doc2["saving_interval"]
+    rr = iv["run_to_run"]
+    assert rr["terrain"] == "asphalt" and rr["log_interval"] == pytest.approx([math.log(0.7), math.log(1.4)])
+    lo, hi = iv["interval_percent"]
+    s = iv["saving_percent"]
+    # the parameter part is negligible here: the ends are the re-planned run-to-run ends
+    assert hi - lo == pytest.approx(max(rr["saving_percent"]) - min(rr["saving_percent"]), rel=0.05, abs=1e-3)
+    assert lo <= s <= hi and "asphalt's run-to-run prediction interval" in out
