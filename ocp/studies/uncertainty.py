@@ -276,6 +276,8 @@ def linearised_ends(base: float, params: Parameters, keys: list[str], cov: np.nd
             grad.append((s - base) / step)
         else:
             grad.append(0.0)
+            failures.append(_Failed((LOWER, UPPER), f"{key}: no perturbed plan measured its effect (its standard "
+                                    f"error {h:.6g} leaves the accepted range, or the plans failed)"))
     g = np.array(grad, float)
     c = np.nan_to_num(cov[np.ix_(use, use)], nan=0.0)
     half = Z95 * math.sqrt(max(float(g @ c @ g), 0.0)) if use else 0.0
@@ -287,11 +289,12 @@ def _interval(base: float, keys: list[str], use: list[int], left_out: tuple[str,
     half = 0.5 * (ends[1] - ends[0])
     dead = {e for f in failures for e in f.ends}
     lo, hi = combine(base, half, dead, rr)
-    unknown = [f"{'lower' if f.ends == (LOWER,) else 'upper' if f.ends == (UPPER,) else 'both'} end unknown: "
-               f"{f.why}" for f in failures]
+    def label(ends) -> str:
+        ends = tuple(ends)
+        return "lower end" if ends == (LOWER,) else "upper end" if ends == (UPPER,) else "both ends"
+    unknown = [f"{label(f.ends)} unknown: {f.why}" for f in failures]
     if rr is not None:
-        unknown += [f"{'lower' if u['ends'] == [LOWER] else 'upper' if u['ends'] == [UPPER] else 'both'} end "
-                    f"unknown: {u['why']}" for u in rr["unknown"]]
+        unknown += [f"{label(u['ends'])} unknown: {u['why']}" for u in rr["unknown"]]
     sources = ("the parameter covariance",) + ((f"{rr['terrain']}'s run-to-run prediction interval",) if rr else ())
     notes = tuple(extra_notes) + ((rr_note,) if rr_note else ())
     if not use:
