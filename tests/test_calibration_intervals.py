@@ -67,6 +67,15 @@ def test_a_terrain_of_one_run_borrows_the_others_scale_and_the_interval_never_re
     assert wild.relative[0] > -1.0 and wild.charge_interval_C(100.0)[0] > 0.0
 
 
+def test_a_terrain_without_runs_gets_the_new_terrain_interval():
+    """Terrain C has no held-out run: centre the mean of all terrains (0), variance the pooled scale
+    a^2 plus tau^2 (0: equal means) plus var(mu) = a^2 / 6, t on the pooled 4 df."""
+    a = 0.2
+    iv = S.random_effects_intervals({"A": [-a, 0.0, a], "B": [-a, 0.0, a], "C": []})["C"]
+    half = T975[4] * math.sqrt(a * a + a * a / 6)
+    assert iv.logs == 0 and iv.log_bounds == pytest.approx((-half, half), rel=1e-12)
+
+
 def test_no_interval_without_two_runs_of_one_terrain():
     assert S.random_effects_intervals({"A": [0.1], "B": [0.2]}) == {"A": None, "B": None}
 

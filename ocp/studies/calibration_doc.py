@@ -132,10 +132,10 @@ def intervals_from_doc(doc: dict, path: Path | str) -> dict[str, Interval | None
         rel = v.get("relative") if isinstance(v, dict) else None
         n = v.get("logs") if isinstance(v, dict) else None
         ok = (isinstance(rel, list) and len(rel) == 2 and all(_number(a) for a in rel)
-              and -1.0 <= rel[0] <= rel[1] and isinstance(n, int) and not isinstance(n, bool) and n >= 1)
+              and -1.0 <= rel[0] <= rel[1] and isinstance(n, int) and not isinstance(n, bool) and n >= 0)
         if not ok:
             raise InputError(f"{path}: prediction_interval.{terrain} = {v!r}: must be {{\"relative\": [lo, hi], "
-                             "\"logs\": N}} with -1 <= lo <= hi and N >= 1, or null")
+                             "\"logs\": N}} with -1 <= lo <= hi and N >= 0, or null")
         extra = {}
         m = models.get(terrain)
         if m is not None:

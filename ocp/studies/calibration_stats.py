@@ -176,7 +176,9 @@ def log_ratios(pairs: Sequence[tuple[str, float, float]]) -> dict[str, list[floa
 def random_effects_intervals(ratios: dict[str, Sequence[float]]) -> dict[str, Interval | None]:
     """Each terrain's prediction interval (module docstring) from ``ratios``: terrain -> the
     log charge ratios of its runs.  None for every terrain when no terrain has two runs (no
-    run-to-run scale can be estimated), and for a terrain without runs."""
+    run-to-run scale can be estimated).  A terrain without runs (an empty list) gets the
+    interval of a new terrain: centre mu^, variance s_pooled^2 + tau^2 + var(mu^), t on the pooled
+    degrees of freedom (None when tau^2 cannot be estimated: fewer than 2 terrains with runs)."""
     names = list(ratios)
     y = {t: np.asarray(list(ratios[t]), float) for t in names}
     n = {t: y[t].size for t in names}
@@ -215,6 +217,15 @@ def random_effects_intervals(ratios: dict[str, Sequence[float]]) -> dict[str, In
         W = np.array([1.0 / (v[t] + tau2) for t in live])
         mu = float(W @ np.array([ybar[t] for t in live]) / W.sum())
         var_mu = 1.0 / float(W.sum())
+    if math.isfinite(tau2):
+        # a terrain without runs of its own (a new terrain): the mean of all terrains, the
+        # between-terrain variance tau^2 on top of the pooled within-terrain scale (total_df df)
+        pooled = sum(ss.values()) / total_df
+        for t in names:
+            if n[t] == 0:
+                half = t_quantile(total_df) * math.sqrt(pooled + tau2 + var_mu)
+                out[t] = Interval(t, (math.expm1(max(mu - half, -700.0)), math.expm1(min(mu + half, 700.0))), 0,
+                                  log_center=mu, log_half=half, scale=math.sqrt(pooled), df=float(total_df))
     for t in live:
         if math.isfinite(tau2):
             B = v[t] / (v[t] + tau2) if v[t] + tau2 > 0 else 1.0
