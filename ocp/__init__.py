@@ -50,7 +50,9 @@ The studies, ``ocp/studies/`` (library code: they never import the command line)
     ``optimize.py``       co-design: each powertrain optimised for the user's missions (``cvtplan optimize``)
     ``preview.py``        the value of preview: energy against the controller's horizon
     ``calibrate.py``      the model fitted to measured motor current, cross-validated (``calibrate``, ``validate``)
-    ``uncertainty.py``    the CVT saving's interval from a calibration's covariance (plan, optimize)
+    ``calibration_stats.py``  the calibration's statistics: prediction intervals, jackknife covariance
+    ``calibration_doc.py``  calibration.json read and checked whole (validate, plan, optimize)
+    ``uncertainty.py``    the CVT saving's interval from a calibration's covariance and prediction intervals
 
 The command line, ``cvtplan/cli/`` (a package of its own, beside this one; each ``*_command``
 takes the parsed arguments and returns the exit code): ``main.py`` the parser, conventions and
