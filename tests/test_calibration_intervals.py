@@ -172,13 +172,27 @@ def test_calibrate_fits_one_free_key(tmp_path):
     from cvtplan.models.params import to_toml
 
     logs = write_synthetic_logs(tmp_path, [("g1", "gravel"), ("g2", "gravel")], n=300)
-    (tmp_path / "truth.toml").write_text(to_toml(truth_params()))
-    code, out, err = run(["calibrate", *logs, "--params", tmp_path / "truth.toml", "--fit", "robot.base_mass_kg", "--out",
+    start = truth_params()
+    (tmp_path / "truth.toml").write_text(to_toml(start.with_values({"terrain.gravel.k_m_s2": 1.3})))
+    code, out, err = run(["calibrate", *logs, "--params", tmp_path / "truth.toml", "--fit", "terrain.gravel.k_m_s2",
+                          "--out",
                           tmp_path / "out", "-q"])
     assert code == 0, err
     doc = json.loads((tmp_path / "out" / "calibration.json").read_text())
-    assert list(doc["fit"]) == ["robot.base_mass_kg"]
+    assert list(doc["fit"]) == ["terrain.gravel.k_m_s2"]
     assert all(g["cv_predicted_charge_C"] is not None for g in doc["logs"])
+
+
+def test_a_cross_validation_refit_with_one_free_key_fits():
+    """Two keys, each of one terrain; the dirt run held out leaves dirt's key without information
+    (held) and one free key in the refit: the same scipy IndexError before."""
+    truth = truth_params()
+    from test_calibrate import synthetic_mission
+    logs = [C.log_from_mission(synthetic_mission(n, t, j, truth, n=300))
+            for j, (n, t) in enumerate([("g1", "gravel"), ("g2", "gravel"), ("d1", "dirt")])]
+    start = truth.with_values({"terrain.gravel.k_m_s2": 1.3, "terrain.dirt.k_m_s2": 0.8})
+    cal = C.calibrate(start, logs, ["terrain.gravel.k_m_s2", "terrain.dirt.k_m_s2"])
+    assert all(g.cv_predicted_charge_C is not None for g in cal.logs)
 
 
 def test_a_current_beyond_the_physical_range_is_exit_2_with_line_column_and_range(tmp_path):
