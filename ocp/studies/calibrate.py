@@ -847,11 +847,16 @@ def informing_logs(logs: Sequence[Log], keys: Sequence[str], design_terrain: str
 
 def jackknifed(full: Fit, logs: Sequence[Log], refits: Sequence[np.ndarray | None], notes: list[str]) -> Fit:
     """``full`` with its covariance, standard errors, intervals and correlations from the
-    delete-one-log jackknife of the cross-validation refits (calibration_stats); keys the logs
-    do not inform (singular) keep their accepted range, keys informed by fewer than 2 logs get it."""
+    delete-one-log jackknife of the cross-validation refits (calibration_stats) plus the fit's
+    own Jacobian covariance; keys the logs do not inform (singular) keep their accepted range,
+    keys informed by fewer than 2 logs get it."""
     keys = full.keys
     informing = informing_logs(logs, keys, full.params.robot.design_terrain)
     cov, G = S.jackknife_covariance(full.values, refits, informing)
+    # plus the Jacobian's within-log part: a floor where every refit stays at a bound of the key
+    # (the jackknife then sees no spread), a few per cent of the variance elsewhere
+    naive = full.correlations * np.outer(full.std_error, full.std_error)
+    cov = cov + np.where(np.isfinite(naive), naive, 0.0)
     singular = [j for j, k in enumerate(keys) if k in full.singular]
     cov[singular, :] = np.nan
     cov[:, singular] = np.nan

@@ -42,6 +42,8 @@ G_a the number of logs that inform key a.  A log is the resampling block, so the
 the residuals within a log (seconds of model misfit) and the run-to-run scatter of the keys
 are both in it, which the Jacobian's s^2 (J'WJ)^-1 leaves out.  Intervals: t(0.975, G_a - 1).
 A key informed by fewer than two logs has no such interval (its run-to-run scatter is unseen).
+calibrate adds the Jacobian's covariance to it (:func:`cvtplan.ocp.studies.calibrate.jackknifed`):
+a floor for a key whose refits all stay at a bound, where the jackknife sees no spread.
 """
 from __future__ import annotations
 
@@ -61,8 +63,8 @@ INTERVAL_METHOD = ("random-effects model of the held-out log charge ratios y = l
 #: What calibration.json's ``method.parameter_intervals`` says.
 PARAMETER_METHOD = ("delete-one-log jackknife of the leave-one-log-out refits (the log is the block: within-log "
                     "autocorrelation and run-to-run scatter included), t(0.975, G - 1) with G the logs informing the "
-                    "key; the Jacobian's s^2 (J'WJ)^-1 where fewer than 2 logs inform a key is not used: such a key "
-                    "has no interval")
+                    "key, plus the Jacobian's s^2 (J'WJ)^-1 (a floor where every refit stays at a bound); a key "
+                    "informed by fewer than 2 logs gets its accepted range")
 
 
 def t_quantile(df: float) -> float:
