@@ -248,3 +248,26 @@ def test_borealtc_intervals_cover_held_out_runs_and_are_stable_on_subsets(tmp_pa
             lo, hi = v["ci95"]
             flo, fhi = full["fit"][key]["ci95"]
             assert lo <= fhi and flo <= hi, (k, key, v, full["fit"][key])
+
+
+def test_calibrate_reports_the_interval_check_and_writes_the_model(tmp_path):
+    """Six synthetic logs, each drawing its own factor of the model's current (run-to-run scatter
+    of 10 % in ln charge): calibration.json's prediction_model is the interval on ln charge that
+    prediction_interval gives as measured / predicted - 1, interval_check counts every log, and
+    stdout prints the check."""
+    rng = np.random.default_rng(7)
+    logs = []
+    for j, (name, terrain) in enumerate([("g1", "gravel"), ("g2", "gravel"), ("g3", "gravel"),
+                                         ("d1", "dirt"), ("d2", "dirt"), ("d3", "dirt")]):
+        logs += write_synthetic_logs(tmp_path, [(name, terrain)], seed=j, n=300, scale=math.exp(0.1 * rng.normal()))
+    code, out, err = run(["calibrate", *logs, "--params", HUSKY, "--fit", "terrain", "--out", tmp_path / "out", "-q"])
+    assert code == 0, err
+    doc = json.loads((tmp_path / "out" / "calibration.json").read_text())
+    for terrain, iv in doc["prediction_interval"].items():
+        m = doc["prediction_model"][terrain]
+        assert iv["relative"] == pytest.approx([math.expm1(m["log_center"] - m["log_half_width"]),
+                                                math.expm1(m["log_center"] + m["log_half_width"])], rel=1e-9)
+        assert -1 < iv["relative"][0] < iv["relative"][1] and m["df"] >= 2
+    rows = {r["terrain"]: r for r in doc["interval_check"]}
+    assert rows["all"]["runs"] == 6 and rows["gravel"]["runs"] == rows["dirt"]["runs"] == 3
+    assert "Interval check" in out and "delete-one-log jackknife" in out

@@ -197,6 +197,12 @@ def markdown(cal: C.Calibration, params_source: str) -> str:
     for terrain, iv in cal.intervals.items():
         lines.append(f"| {terrain} | {_interval_text(cal, terrain) if iv is None else f'[{_pct(iv.relative[0])}, {_pct(iv.relative[1])}]'} "
                      f"| {counts.get(terrain, 0)} |")
+    if cal.coverage:
+        lines += ["", "Interval check: each log against the interval built from the other logs' held-out errors.", "",
+                  "| terrain | runs | inside | median width |", "|---|---|---|---|"]
+        for row in cal.coverage:
+            width = "-" if not math.isfinite(row.median_width) else f"{100 * row.median_width:.0f} %"
+            lines.append(f"| {row.terrain} | {row.runs} | {row.inside} | {width} |")
     if f.unidentifiable:
         lines += ["", "Unidentifiable from these logs: " + ", ".join(f"`{k}`" for k in f.unidentifiable) + "."]
     if cal.notes:
