@@ -113,7 +113,7 @@ SIDE_SPEED_ALLOWED = f"a finite number within +-{MAX_SPEED_M_S:g} m/s (no ground
 #: Largest current magnitude a current channel may carry, A: far above any ground robot's motors
 #: (hundreds of A), and a bound that keeps a fit's squared residuals inside the float range.
 MAX_CURRENT_A = 1e4
-CURRENT_ALLOWED = f"a finite number within +-{MAX_CURRENT_A:g} A (no ground robot's motors draw more)"
+CURRENT_ALLOWED = f"a finite number (A), at most {MAX_CURRENT_A:g} A in magnitude (no ground robot's motors draw more)"
 
 #: Per-channel rules (the CSV reader and the Mission share them).
 CHANNEL_RULES: dict[str, Rule] = {

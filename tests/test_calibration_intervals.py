@@ -207,7 +207,7 @@ def test_a_current_beyond_the_physical_range_is_exit_2_with_line_column_and_rang
     log.write_text("\n".join(lines) + "\n")
     code, out, err = run(["calibrate", log, "--params", HUSKY, "--fit", "terrain", "--out", tmp_path / "out"])
     assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert f"{log}:6:{col + 1}" in err and "current_left_A" in err and "+-10000 A" in err, err
+    assert f"{log}:6:{col + 1}" in err and "current_left_A" in err and "at most 10000 A in magnitude" in err, err
     assert "Traceback" not in err and "Warning" not in err and not (tmp_path / "out").exists()
 
 
