@@ -239,3 +239,31 @@ def test_the_run_to_run_part_widens_the_interval_and_stdout_names_it(tmp_path, c
     # the parameter part is negligible here: the ends are the re-planned run-to-run ends
     assert hi - lo == pytest.approx(max(rr["saving_percent"]) - min(rr["saving_percent"]), rel=0.05, abs=1e-3)
     assert lo <= s <= hi and "asphalt's run-to-run prediction interval" in out
+
+
+def test_the_verdict_with_an_unknown_end():
+    from cvtplan.ocp.studies.uncertainty import SavingInterval
+
+    def flip(s, lo, hi):
+        return SavingInterval(s, (lo, hi), (), (), ()).verdict_can_flip
+    assert flip(-10, None, -5) is False           # the CVT loses whatever the lower end
+    assert flip(-1, None, 2) is True              # -1 < 0 < 2 is inside already
+    assert flip(3, None, 5) is None               # the unknown lower end decides
+    assert flip(4, 2, None) is False and flip(1, -2, None) is True and flip(-1, -2, None) is None
+    assert flip(1, None, None) is None and flip(1, -1, 2) is True and flip(1, 0.5, 2) is False
+
+
+def test_optimize_refuses_a_malformed_calibration_before_it_optimises(tmp_path, capsys, monkeypatch):
+    d = calibrated_dir(tmp_path, [[0.01, 0.0], [0.0]])     # ragged
+    (d / "m.csv").write_text(MISSION)
+    (d / "opt.toml").write_text('params = "calibrated.toml"\n[[mission]]\nmission = "m.csv"\n'
+                                '[design.direct]\n"fixed_gear.ratio" = {min = 15, max = 45}\n')
+    import cvtplan.ocp.studies.optimize as O
+
+    def no_work(*_a, **_k):
+        raise AssertionError("optimised before calibration.json was checked")
+    monkeypatch.setattr(O, "optimize_robot", no_work)
+    code = main(["optimize", str(d / "opt.toml"), "--out", str(tmp_path / "design"), "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and str(d / "calibration.json") in err and "covariance.matrix" in err, err
+    assert not (tmp_path / "design").exists()

@@ -109,14 +109,14 @@ class SavingInterval:
     def verdict_can_flip(self) -> bool | None:
         """True when 0 is inside, False when outside, None when an unknown end could hold it."""
         lo, hi = self.interval_percent
+        s = self.saving_percent
         if lo is not None and hi is not None:
             return lo < 0.0 < hi
         if lo is None and hi is None:
             return None
-        known = lo if lo is not None else hi
-        if (lo is None and known <= 0.0) or (hi is None and known >= 0.0):
-            return False if known != 0.0 else None   # the unknown end lies on the same side
-        return None
+        if lo is None:   # [unknown, hi]: all below 0 holds; S < 0 < hi flips; else it depends on lo
+            return False if hi < 0.0 else True if s < 0.0 < hi else None
+        return False if lo > 0.0 else True if lo < 0.0 < s else None
 
     def to_dict(self) -> dict:
         return {"saving_percent": self.saving_percent, "interval_percent": list(self.interval_percent),
