@@ -130,6 +130,31 @@ def test_prediction_intervals_cover_a_new_run_95_percent_of_the_time():
     assert min(hits.values()) / draws >= 0.90, hits
 
 
+def test_the_jackknife_covers_a_constant_that_varies_from_run_to_run():
+    """Known run-to-run scatter of a key: five gravel runs, each generated with its own
+    k ~ N(0.9, 0.15^2) (seeded), fitted for k; 40 draws.  The reported (jackknife over logs)
+    interval must cover the mean 0.9 in at least 34 of 40 draws (95 % nominal: 38 expected, 34 is
+    about 3 binomial sd below); the Jacobian's s^2 (J'WJ)^-1 interval, which sees only the
+    within-run noise, covers it in fewer than 60 % (the correction is needed, and it is made)."""
+    from test_calibrate import synthetic_mission
+
+    truth = truth_params()
+    hits = jacobian_hits = 0
+    draws = 40
+    for d in range(draws):
+        rng = np.random.default_rng(100 + d)
+        logs = [C.log_from_mission(synthetic_mission(
+            f"l{j}", "gravel", 1000 * d + j, truth.with_values({"terrain.gravel.k_m_s2": 0.9 + 0.15 * rng.normal()}),
+            n=300, noise_A=0.3)) for j in range(5)]
+        cal = C.calibrate(truth, logs, ["terrain.gravel.k_m_s2"])
+        lo, hi = cal.fit.ci95[0]
+        hits += lo <= 0.9 <= hi
+        v, se = cal.fit.values[0], cal.jacobian_std_error[0]
+        jacobian_hits += v - 1.96 * se <= 0.9 <= v + 1.96 * se
+    assert hits >= 34, (hits, jacobian_hits)
+    assert jacobian_hits < 0.6 * draws, (hits, jacobian_hits)
+
+
 # ------------------------------------------------------------------------------ weights: two sampling rates
 def _drive(name: str, seed: int, dt: float, scale: float, params) -> C.Log:
     """A drive of :func:`test_calibrate.kinematics` at 0.15 s, re-sampled (linearly) at ``dt``;
