@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -43,6 +43,7 @@ from cvtplan.models.params import Parameters
 if TYPE_CHECKING:
     from cvtplan.ocp.plan import PlanOptions
     from cvtplan.ocp.result import PlanResult
+    from cvtplan.ocp.studies.calibration_doc import CalibrationDoc
     from cvtplan.ocp.studies.optimize import DesignConfig
 
 #: Two-sided 95 % normal quantile.
@@ -140,14 +141,14 @@ class SavingInterval:
         return "\n".join(parts)
 
 
-def _covariance(doc) -> tuple[list[str], np.ndarray] | None:
+def _covariance(doc: CalibrationDoc) -> tuple[list[str], np.ndarray] | None:
     """(keys, matrix) of a checked CalibrationDoc (None without a covariance)."""
     if not doc.has_covariance:
         return None
     return list(doc.cov_keys), doc.cov
 
 
-def main_terrain(missions) -> str | None:
+def main_terrain(missions: Iterable[object]) -> str | None:
     """The terrain the missions spend most time on (None without a terrain per sample)."""
     share: dict[str, float] = {}
     for m in missions:
@@ -176,7 +177,7 @@ def scaled_terrains(params: Parameters, terrains: set[str], factor: float) -> Pa
     return params.with_values(changes)
 
 
-def run_to_run(doc, terrain: str | None, base: float,
+def run_to_run(doc: CalibrationDoc, terrain: str | None, base: float,
                saving_at: Callable[[float], tuple[float | None, float | None]]) -> tuple[dict | None, str | None]:
     """(the run-to-run part, or None with a note): ``saving_at(lambda)`` gives (saving, a
     measure of direct drive's charge, e.g. its battery energy) with the crossed terrains'
@@ -314,7 +315,7 @@ def _usable(keys: list[str], cov: np.ndarray, terrains: set[str], extra=lambda _
     return use, left_out, notes
 
 
-def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None, doc,
+def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None, doc: CalibrationDoc,
                          progress: Callable[[str], None] | None = None) -> SavingInterval | None:
     """``optimize``'s fair saving with the calibration's uncertainty: by the envelope theorem the
     first-order change of each robot's optimum is its change at its optimised design held
@@ -371,7 +372,7 @@ def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None
                                                                             None if hi is None else hi + shift))
 
 
-def saving_interval(res: PlanResult, params: Parameters, doc, options: PlanOptions) -> SavingInterval | None:
+def saving_interval(res: PlanResult, params: Parameters, doc: CalibrationDoc, options: PlanOptions) -> SavingInterval | None:
     """The saving's 95 % interval for the plan ``res`` (``params``: its calibrated parameters,
     ``doc``: their checked CalibrationDoc, ``options``: the plan's PlanOptions); None when the
     saving is undefined or the file has no covariance."""
