@@ -3,7 +3,7 @@
 The built-ins are TOML segment files in ``missions/data/`` read through
 ``importlib.resources``, so they are found in an installed package as well as in the
 source tree.  ``eod-paper.toml`` is generated from :data:`EOD_PAPER_HISTOGRAM` and
-:data:`EOD_PAPER_SYNTHESIS` (fixed seed) by ``python -m missions.regenerate_builtins``,
+:data:`EOD_PAPER_SYNTHESIS` (fixed seed) by ``python -m cvtplan.missions.regenerate_builtins``,
 and a test checks that the stored file is what that produces.
 """
 from __future__ import annotations
@@ -64,7 +64,7 @@ def eod_paper_mission() -> Mission:
         f"Synthesised by missions.synthesize: {s['duration_s']:g} s, accel_limit_m_s2 = "
         f"{s['accel_limit_m_s2']:g}, seed {s['seed']}, dwells of mean {s['mean_dwell_s']:g} s "
         f"(at least {s['min_dwell_s']:g} s) at speeds drawn in the middle 80 % of each bin; "
-        "regenerate with 'python -m missions.regenerate_builtins'.  Terrain: "
+        "regenerate with 'python -m cvtplan.missions.regenerate_builtins'.  Terrain: "
         f"{s['terrain']} throughout, level (the terrain of the paper's efficiency curves); "
         "stairs and obstacles appear only through their low speeds.",
         "Achieved histogram:\n" + achieved.table(),

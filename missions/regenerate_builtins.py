@@ -1,4 +1,7 @@
-"""Rewrite the generated built-in missions: ``python -m missions.regenerate_builtins``.
+"""Rewrite the generated built-in missions: ``python -m cvtplan.missions.regenerate_builtins [FOLDER]``.
+
+FOLDER defaults to the package's own ``data`` folder (a maintainer's checkout with an
+editable install); a test writes into a temporary folder and compares.
 
 Only ``eod-paper.toml`` is generated (from missions.EOD_PAPER_HISTOGRAM and
 EOD_PAPER_SYNTHESIS, fixed seed); the other built-ins are written by hand.  The tests check
@@ -24,6 +27,22 @@ def regenerate(folder: Path) -> list[Path]:
     return written
 
 
-if __name__ == "__main__":  # pragma: no cover - maintenance entry point
-    for path in regenerate(Path(__file__).resolve().parent / "data"):
+def main(argv: list[str] | None = None) -> int:
+    """The entry point: FOLDER (default: this package's ``data`` folder); prints each path written."""
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) > 1:
+        print("usage: python -m cvtplan.missions.regenerate_builtins [FOLDER]", file=sys.stderr)
+        return 2
+    folder = Path(args[0]) if args else Path(__file__).resolve().parent / "data"
+    if not folder.is_dir():
+        print(f"cvtplan.missions.regenerate_builtins: {folder}: not a folder", file=sys.stderr)
+        return 2
+    for path in regenerate(folder):
         print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
