@@ -32,6 +32,15 @@ def _count(n):
     return "-" if n is None else str(n)
 
 
+def undetermined_text(robot_doc: dict) -> str:
+    """``cvt.ratio_min undetermined: any value in 0.3-0.4087 gives this objective`` for each
+    design variable the optimum does not determine (design.json's ``undetermined``), joined
+    by "; "; "" when there is none."""
+    return "; ".join(f"{k} undetermined: any value in {v['undetermined'][0]:.4g}-{v['undetermined'][1]:.4g} "
+                     "gives this objective"
+                     for k, v in robot_doc["design"].items() if v.get("undetermined"))
+
+
 def break_even_text(label: str, value, unit: str, reason, verdict) -> str:
     """``label: value unit.`` then the verdict sentence (or the reason there is no value);
     one full stop at the end whatever the reason and the verdict end with."""
@@ -67,7 +76,8 @@ def design_markdown(doc: dict) -> str:
         _fmt(d["fixed_gear_ratio"]), _fmt(c["fixed_gear_ratio"]))
     rr = pd["cvt"]["ratio_range"]
     row("CVT ratio range", "-", f"{rr[0]:.4g}-{rr[1]:.4g}", "-",
-        f"{c['ratio_range'][0]:.4g}-{c['ratio_range'][1]:.4g}")
+        f"{c['ratio_range'][0]:.4g}-{c['ratio_range'][1]:.4g}"
+        + (f" ({undetermined_text(c)})" if undetermined_text(c) else ""))
     row("battery count", _count(pd["direct"].get("battery_count")), _count(pd["cvt"].get("battery_count")),
         _count(d["battery_count"]), _count(c["battery_count"]))
     row("design speed (m/s)", _fmt(pd["direct"].get("design_speed_m_s")), _fmt(pd["cvt"].get("design_speed_m_s")),
@@ -93,7 +103,9 @@ def design_markdown(doc: dict) -> str:
                          f"{'yes' if q['binding'] else 'no'} | "
                          f"{_fmt(q['multiplier'])} {q['multiplier_unit'] if q['multiplier'] is not None else ''} |")
         for k, v in r["design"].items():
-            lines.append(f"| bound of {k} ({v['min']:g}-{v['max']:g}) | {_fmt(v['value'])} | | "
+            value = _fmt(v["value"]) + (" (undetermined: {:.4g}-{:.4g})".format(*v["undetermined"])
+                                        if v.get("undetermined") else "")
+            lines.append(f"| bound of {k} ({v['min']:g}-{v['max']:g}) | {value} | | "
                          f"{v['binding'] or 'no'} | {_fmt(v['multiplier'])} |")
     return "\n".join(lines) + "\n"
 
@@ -152,6 +164,42 @@ def _study(config: D.DesignConfig, progress, profiled: bool):
     return doc, texts, prof
 
 
+def summary(doc: dict, path) -> str:
+    """What optimize prints once its outputs are in place: each robot's design, the fair
+    saving (and its interval), both break-even values and verdicts."""
+    out: list[str] = []
+    unit = doc["objective"]["unit"]
+    out.append(f"Design study {path}: objective {doc['objective']['kind']} ({unit})")
+    for r in D.ROBOTS:
+        x = doc[r]
+        out.append(f"  {r:6s}: objective {x['objective']:.6g} {unit}, mass {x['mass_kg']:.4g} kg, "
+              f"fixed gear {x['fixed_gear_ratio']:.4g}"
+              + (f", CVT range {x['ratio_range'][0]:.4g}-{x['ratio_range'][1]:.4g}" if x["ratio_range"] else "")
+              + (f" ({undetermined_text(x)})" if undetermined_text(x) else "")
+              + ", binding: " + (", ".join([q["name"] for q in x["requirements"] if q["binding"]]
+                                          + [f"{k} {v['binding']}" for k, v in x["design"].items() if v["binding"]])
+                                 or "none"))
+    sv = doc["saving_percent"]
+    out.append(f"  fair CVT saving: {sv:.2f} %" if sv is not None else "  fair CVT saving: undefined")
+    if doc.get("saving_interval"):
+        iv = doc["saving_interval"]
+        lo, hi = iv["interval_percent"]
+        out.append(f"  with the calibration's parameter uncertainty: [{lo:.2f}, {hi:.2f}] % (95 %, linearised over "
+              f"{len(iv['keys'])} fitted keys); the verdict "
+              + ("can flip inside it" if iv["verdict_can_flip"] else "holds inside it"))
+    be = doc["break_even"]
+    for label, key, unit, reason, verdict in (
+            ("CVT mass", "cvt_mass_kg", "kg per CVT", "cvt_mass_reason", "verdict"),
+            ("CVT efficiency (constant model)", "cvt_efficiency", "", "cvt_efficiency_reason",
+             "efficiency_verdict")):
+        value = be.get(key)
+        out.append(f"  break-even {label}: "
+              + (_fmt(value, unit=unit) if value is not None else f"none ({be.get(reason) or 'no reason given'})"))
+        if be.get(verdict):
+            out.append(f"    {be[verdict]}")
+    return "\n".join(out)
+
+
 def optimize_command(args) -> int:
     outputs = OutputSet()
     out_dir = outputs.folder(args.out, "--out", OUT_FILES)
@@ -174,32 +222,5 @@ def optimize_command(args) -> int:
             write_figure(w, design_figure(doc, prof), out_dir / "design.png")
         if json_path is not None:
             write_json(w, json_path, doc)
-    unit = doc["objective"]["unit"]
-    print(f"Design study {config.path}: objective {doc['objective']['kind']} ({unit})")
-    for r in D.ROBOTS:
-        x = doc[r]
-        print(f"  {r:6s}: objective {x['objective']:.6g} {unit}, mass {x['mass_kg']:.4g} kg, "
-              f"fixed gear {x['fixed_gear_ratio']:.4g}"
-              + (f", CVT range {x['ratio_range'][0]:.4g}-{x['ratio_range'][1]:.4g}" if x["ratio_range"] else "")
-              + ", binding: " + (", ".join([q["name"] for q in x["requirements"] if q["binding"]]
-                                          + [f"{k} {v['binding']}" for k, v in x["design"].items() if v["binding"]])
-                                 or "none"))
-    sv = doc["saving_percent"]
-    print(f"  fair CVT saving: {sv:.2f} %" if sv is not None else "  fair CVT saving: undefined")
-    if doc.get("saving_interval"):
-        iv = doc["saving_interval"]
-        lo, hi = iv["interval_percent"]
-        print(f"  with the calibration's parameter uncertainty: [{lo:.2f}, {hi:.2f}] % (95 %, linearised over "
-              f"{len(iv['keys'])} fitted keys); the verdict "
-              + ("can flip inside it" if iv["verdict_can_flip"] else "holds inside it"))
-    be = doc["break_even"]
-    for label, key, unit, reason, verdict in (
-            ("CVT mass", "cvt_mass_kg", "kg per CVT", "cvt_mass_reason", "verdict"),
-            ("CVT efficiency (constant model)", "cvt_efficiency", "", "cvt_efficiency_reason",
-             "efficiency_verdict")):
-        value = be.get(key)
-        print(f"  break-even {label}: "
-              + (_fmt(value, unit=unit) if value is not None else f"none ({be.get(reason) or 'no reason given'})"))
-        if be.get(verdict):
-            print(f"    {be[verdict]}")
+    print(summary(doc, config.path))
     return 0

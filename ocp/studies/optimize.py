@@ -370,6 +370,9 @@ class Inner:
     routes: dict = field(default_factory=dict)
     #: True when the design was found by the outer search around plan_route (no multipliers)
     bilevel: bool = False
+    #: the lowest and highest ratio the optimum uses (every mission's knots and the
+    #: requirements' steady points; the ratio is linear between knots): None without a CVT
+    ratio_used: tuple[float, float] | None = None
 
 
 def _steady_point(problem: RatioProblem, cfg_sym, terrain, speed, grade, ratio, log_mag) -> list:
@@ -567,8 +570,14 @@ class CoDesign:
         values = [float(np.clip(xs[i], tr.lbx[i], tr.ubx[i])) for i in idx]
         values += [float(self.g0[j]) for j in range(len(idx), 3)]   # direct drive: the range held
         design = dict(zip(self.keys, values, strict=True))
+        used = None
+        if self.has_cvt:
+            ratios = np.concatenate([np.ravel(sp[f"m{k}.ratio"]) for k in range(len(self.missions))]
+                                    + [np.ravel(sp[f"req_ratio{r.index}"]) for r in self.reqs
+                                       if f"req_ratio{r.index}" in sp])
+            used = (float(ratios.min()), float(ratios.max())) if ratios.size else None
         return Inner(design, mass, obj, Es, out.status, out.success, out.iterations, out.solve_s,
-                     mult, bmult, xs, {})
+                     mult, bmult, xs, {}, ratio_used=used)
 
 
 def _req_value(r) -> float:
@@ -974,6 +983,32 @@ def objective_value(kind: str, power: float | None, endurance_h: float | None, m
 
 
 UNITS = {"energy": "W", "endurance": "h", "mass": "kg"}
+#: A CVT ratio bound is undetermined when its multiplier is at most this share of the
+#: objective per unit and the values that give the same objective span more than
+#: UNDETERMINED_SPAN of its design range (:func:`undetermined_interval`).
+UNDETERMINED_MULTIPLIER = 1e-6
+UNDETERMINED_SPAN = 1e-3
+
+
+def undetermined_interval(key: str, v: DesignVariable, multiplier: float | None, objective: float,
+                          ratio_used: tuple[float, float] | None) -> list[float] | None:
+    """The values of ``cvt.ratio_min`` (``cvt.ratio_max``) that all give the optimum's
+    objective, when the optimum does not determine it; else None.
+
+    In the co-design NLP a ratio bound enters no term of the objective and no row but
+    ``bound <= ratio`` (``ratio <= bound``) of every knot and requirement point.  When its
+    multiplier (what relaxing it buys) is zero within UNDETERMINED_MULTIPLIER of the
+    objective per unit, no such row binds, so every value from the design range's min up to
+    the lowest ratio the optimum uses (for ratio_max: from the highest ratio used up to the
+    range's max) keeps the optimum feasible and optimal: the objective is flat there (the
+    flat profile of design.png) and the value IPOPT stops at is arbitrary."""
+    if key not in ("cvt.ratio_min", "cvt.ratio_max") or multiplier is None or ratio_used is None:
+        return None
+    if abs(multiplier) > UNDETERMINED_MULTIPLIER * max(abs(objective), 1e-12):
+        return None
+    lo, hi = (v.min, min(max(ratio_used[0], v.min), v.max)) if key == "cvt.ratio_min" else \
+        (max(min(ratio_used[1], v.max), v.min), v.max)
+    return [lo, hi] if hi - lo > UNDETERMINED_SPAN * (v.max - v.min) else None
 
 
 def robot_report(cfgd: DesignConfig, rd: RobotDesign, progress: Progress = _quiet) -> dict:
@@ -1002,6 +1037,8 @@ def robot_report(cfgd: DesignConfig, rd: RobotDesign, progress: Progress = _quie
             entry["multiplier"] = lam if at == "max" else -lam
         else:
             entry["multiplier"] = 0.0 if v.key in SMOOTH_KEYS else None
+        entry["undetermined"] = undetermined_interval(v.key, v, entry["multiplier"], inner.objective,
+                                                      inner.ratio_used)
         design[v.key] = entry
     reqs = []
     for r in chk["requirements"]:

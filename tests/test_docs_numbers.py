@@ -1,0 +1,101 @@
+"""Numbers a user reads off a printed table say what they mean: a design variable the
+optimum does not determine is reported as such, a parameter the model does not use is
+"not used", no "-0.0000", no share above 100 % from solver noise, no "1 stops"."""
+from __future__ import annotations
+
+import contextlib
+import io
+
+import pytest
+
+from cvtplan.cli.main import main
+from cvtplan.models.errors import InfeasibleError
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.studies import optimize as D
+
+#: 3 m/s on asphalt needs a CVT ratio below 1 at the given gear (direct drive's top speed at
+#: gear 27 is 2.56 m/s): the lowest ratio the optimum uses is well inside cvt.ratio_min's range.
+FAST_CSV = "time_s,speed_m_s\n0,0\n5,3.0\n25,3.0\n30,0.4\n50,0.4\n55,0\n60,0\n"
+CONFIG = """
+[parameters]
+motor = { max_current_A = 60.0 }
+fixed_gear = { ratio = 27.0 }
+[[mission]]
+mission = "fast.csv"
+weight = 1.0
+[design.cvt]
+"cvt.ratio_min" = { min = 0.3, max = 1.0 }
+"cvt.ratio_max" = { min = 1.0, max = 3.0 }
+"""
+
+
+def _run(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def fast_design(tmp_path_factory):
+    d = tmp_path_factory.mktemp("undetermined")
+    (d / "fast.csv").write_text(FAST_CSV)
+    (d / "opt.toml").write_text(CONFIG)
+    cfgd = D.load_config(d / "opt.toml")
+    rd = D.optimize_robot(cfgd, "cvt")
+    return cfgd, rd, D.robot_report(cfgd, rd)
+
+
+def _mean_power(params, mission) -> float | None:
+    """The planner's own answer (not the co-design NLP): mean battery power, or None when the
+    CVT robot cannot drive the mission."""
+    try:
+        return plan(mission, params, PlanOptions(tol=None)).battery_energy_J / mission.duration_s
+    except InfeasibleError:
+        return None
+
+
+def test_an_undetermined_ratio_bound_is_flat_over_the_reported_interval_and_not_beyond(fast_design):
+    """Re-planned with `plan` at cvt.ratio_min across the reported interval, the CVT robot's
+    mean power does not move; well above it the mission needs a lower ratio (infeasible or
+    dearer).  A reported interval too wide (the whole design range), or none, fails."""
+    cfgd, rd, rep = fast_design
+    entry = rep["design"]["cvt.ratio_min"]
+    assert entry["binding"] is None and entry["multiplier"] == 0.0
+    lo, hi = entry["undetermined"]
+    assert lo == 0.3 and 0.5 < hi < 0.95          # the lowest ratio the optimum uses
+    mission = cfgd.missions[0].mission
+    at_opt = _mean_power(rd.params, mission)
+    span = hi - lo
+    for value in (lo, lo + 0.5 * span, hi - 1e-3 * span):
+        p = _mean_power(rd.params.with_values({"cvt.ratio_min": value}), mission)
+        assert p == pytest.approx(at_opt, rel=1e-6), value
+    above = _mean_power(rd.params.with_values({"cvt.ratio_min": min(hi + 0.1, 1.0)}), mission)
+    assert above is None or above > at_opt * (1 + 1e-5)
+    # ratio_max sits on its bound with a positive multiplier: determined
+    assert rep["design"]["cvt.ratio_max"]["binding"] == "max" and rep["design"]["cvt.ratio_max"]["undetermined"] is None
+
+
+def test_the_undetermined_rule():
+    v = D.DesignVariable("cvt.ratio_min", 0.3, 1.0)
+    assert D.undetermined_interval("cvt.ratio_min", v, 0.0, 190.0, (0.8, 2.9)) == [0.3, 0.8]
+    assert D.undetermined_interval("cvt.ratio_min", v, 1e-3, 190.0, (0.8, 2.9)) is None   # it buys something
+    assert D.undetermined_interval("cvt.ratio_min", v, 0.0, 190.0, (0.3, 2.9)) is None    # used down to its bound
+    assert D.undetermined_interval("cvt.ratio_min", v, None, 190.0, (0.8, 2.9)) is None   # bilevel: no multiplier
+    w = D.DesignVariable("cvt.ratio_max", 1.0, 3.0)
+    assert D.undetermined_interval("cvt.ratio_max", w, 0.0, 190.0, (0.8, 2.2)) == [2.2, 3.0]
+    assert D.undetermined_interval("fixed_gear.ratio", D.DesignVariable("fixed_gear.ratio", 10, 60), 0.0, 190.0,
+                                   (0.8, 2.2)) is None   # the gear enters the physics
+
+
+def test_optimize_prints_the_undetermined_bound(fast_design):
+    from cvtplan.cli.optimize_command import design_markdown, summary
+    _, _, rep = fast_design
+    direct = {**rep, "ratio_range": None, "design": {}}
+    doc = {"objective": {"kind": "energy", "unit": "W"}, "direct": direct, "cvt": rep, "saving_percent": None,
+           "break_even": {"cvt_mass_kg": None, "cvt_efficiency": None}, "missions": [],
+           "paper_design": {"direct": direct, "cvt": rep}}
+    line = next(x for x in summary(doc, "opt.toml").splitlines() if x.strip().startswith("cvt"))
+    lo, hi = rep["design"]["cvt.ratio_min"]["undetermined"]
+    assert f"cvt.ratio_min undetermined: any value in {lo:.4g}-{hi:.4g} gives this objective" in line
+    assert f"(undetermined: {lo:.4g}-{hi:.4g})" in design_markdown(doc)
