@@ -99,3 +99,58 @@ def test_optimize_prints_the_undetermined_bound(fast_design):
     lo, hi = rep["design"]["cvt.ratio_min"]["undetermined"]
     assert f"cvt.ratio_min undetermined: any value in {lo:.4g}-{hi:.4g} gives this objective" in line
     assert f"(undetermined: {lo:.4g}-{hi:.4g})" in design_markdown(doc)
+
+
+# ------------------------------------------------------------------------------ sensitivity
+SMALL_CSV = "time_s,speed_m_s,terrain\n0,0,asphalt\n5,0.8,asphalt\n15,0.8,grass\n20,0,grass\n"
+
+
+@pytest.fixture(scope="module")
+def small_plan(tmp_path_factory):
+    from cvtplan.missions import load_mission
+    from cvtplan.models.params import paper_preset
+    p = tmp_path_factory.mktemp("sens") / "m.csv"
+    p.write_text(SMALL_CSV)
+    mission = load_mission(p)
+    return mission, plan(mission, paper_preset())
+
+
+def _unused_on_the_preset() -> list[str]:
+    from cvtplan.models.params import paper_preset
+    from cvtplan.ocp.studies.sensitivity import unused_parameters
+    return sorted(unused_parameters(paper_preset()))
+
+
+def test_the_paper_preset_does_not_use_cvt_efficiency_nor_the_track_width():
+    assert _unused_on_the_preset() == ["cvt.efficiency", "robot.track_width_m"]
+
+
+@pytest.mark.parametrize("name", _unused_on_the_preset())
+def test_a_parameter_called_not_used_does_not_move_the_plan(small_plan, name):
+    """Independently of the rule: planned again with the parameter moved, the CVT energy is
+    bit for bit the same (the same NLP, solved the same way).  A parameter that is used
+    (robot.base_mass_kg) moves it, so a rule that called it not used fails here."""
+    from cvtplan.ocp.studies.sensitivity import unused_parameters
+    mission, res = small_plan
+    section, key = name.split(".")
+    bump = 0.9 * getattr(getattr(res.params, section), key)
+    assert plan(mission, res.params.with_values({name: bump})).battery_energy_J == res.battery_energy_J
+    assert plan(mission, res.params.with_values({"robot.base_mass_kg": 120.0})).battery_energy_J \
+        != res.battery_energy_J
+    assert "cvt.efficiency" not in unused_parameters(res.params.with_values({"cvt.efficiency_model": "constant"}))
+    assert "robot.track_width_m" not in unused_parameters(res.params.with_values({"robot.turning": True}))
+
+
+def test_sensitivity_prints_not_used_instead_of_a_zero(tmp_path):
+    m = tmp_path / "m.csv"
+    m.write_text(SMALL_CSV)
+    rc, out, err = _run(["sensitivity", m, "--json", tmp_path / "s.json", "-q"])
+    assert rc == 0, err
+    row = next(x for x in out.splitlines() if x.startswith("cvt.efficiency "))
+    assert row.split()[1:] == ["0.9", "not", "used", "-"]
+    assert "cvt.efficiency not used: cvt.efficiency_model = 'paper'" in out
+    import json
+    doc = json.loads((tmp_path / "s.json").read_text())
+    assert doc["sensitivities"]["cvt.efficiency"] is None
+    assert doc["not_differentiated"]["cvt.efficiency"].startswith("not used")
+    assert doc["sensitivities"]["robot.base_mass_kg"] > 0

@@ -8,7 +8,7 @@ from cvtplan.models.params import load as load_params
 from cvtplan.ocp.options import cli_plan_options
 from cvtplan.ocp.output import OutputSet, write_json
 from cvtplan.ocp.plan import plan
-from cvtplan.ocp.studies.sensitivity import SKIPPED, sensitivities
+from cvtplan.ocp.studies.sensitivity import SKIPPED, parameter_names, sensitivities, unused_parameters
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
@@ -26,7 +26,8 @@ def sensitivity_command(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"  {name}", file=sys.stderr, flush=True)
 
-    sens = sensitivities(res, progress=progress)
+    unused = unused_parameters(params)   # listed as "not used", not as a measured zero
+    sens = sensitivities(res, names=[n for n in parameter_names(params) if n not in unused], progress=progress)
     e = res.battery_energy_J
     if json_path is not None:
         data = {
@@ -35,8 +36,8 @@ def sensitivity_command(args: argparse.Namespace) -> int:
                         "distance_m": res.mission.distance_m},
             "battery_energy_J": e,
             "sensitivities": {**{s.name: s.derivative_J_per_unit for s in sens},
-                              **{name: None for name in SKIPPED}},
-            "not_differentiated": dict(SKIPPED),
+                              **{name: None for name in {**SKIPPED, **unused}}},
+            "not_differentiated": {**SKIPPED, **unused},
             "elasticities": {s.name: (s.elasticity / e if e > 0 and s.value != float("inf") else 0.0)
                              for s in sens},
             "values": {s.name: s.value for s in sens},
@@ -53,4 +54,9 @@ def sensitivity_command(args: argparse.Namespace) -> int:
     for s in sorted(sens, key=lambda s: -abs(s.elasticity) if s.elasticity == s.elasticity else 0):
         el = s.elasticity / e if e > 0 and s.value not in (float("inf"),) else 0.0
         print(f"{s.name:34s} {s.value:12.6g} {s.derivative_J_per_unit:20.6g} {el:17.4f}")
+    for name in unused:
+        section, key = name.split(".")
+        print(f"{name:34s} {getattr(getattr(params, section), key):12.6g} {'not used':>20s} {'-':>17s}")
+    for name, why in unused.items():
+        print(f"{name} {why}")
     return 0

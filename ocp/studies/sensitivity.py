@@ -57,6 +57,23 @@ SKIPPED = {
 }
 
 
+def unused_parameters(params: Parameters) -> dict[str, str]:
+    """Parameters the model of ``params`` does not use, and why: their derivative is zero
+    because nothing depends on them, which a table of sensitivities must not present as a
+    measured zero.  ``cvt.efficiency`` enters only ``cvt.efficiency_model = "constant"``
+    (models.transmission.cvt_efficiency: "paper" is eq. 5's law, "table" the CSV);
+    ``robot.track_width_m`` only the skid-steer turning load of ``robot.turning = true``
+    (models.powertrain.side_operating_points).  Tests check that perturbing each leaves the
+    planner's NLP unchanged."""
+    out = {}
+    if params.cvt.efficiency_model != "constant":
+        out["cvt.efficiency"] = (f"not used: cvt.efficiency_model = {params.cvt.efficiency_model!r} "
+                                 "(only the 'constant' model reads it)")
+    if not params.robot.turning:
+        out["robot.track_width_m"] = "not used: robot.turning = false (only the turning load reads it)"
+    return out
+
+
 @dataclass(frozen=True)
 class Sensitivity:
     name: str
@@ -157,4 +174,4 @@ def sensitivities(res: PlanResult, names: Sequence[str] | None = None, rel_step:
     return out
 
 
-__all__ = ["Sensitivity", "sensitivities", "parameter_names", "MotorSection"]
+__all__ = ["Sensitivity", "sensitivities", "parameter_names", "unused_parameters", "MotorSection"]
