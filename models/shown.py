@@ -51,3 +51,18 @@ def short(x: float) -> str:
     x = float(x)
     g = f"{x:g}"
     return g if not math.isfinite(x) or float(g) == x else repr(x)
+
+
+def count(n: int, noun: str, plural: str | None = None) -> str:
+    """``1 stop``, ``2 stops``, ``0 stops``: a count with its noun in the right number."""
+    return f"{n} {noun if n == 1 else (plural or noun + 's')}"
+
+
+def fixed(x: float, decimals: int, sign: bool = False) -> str:
+    """``x`` with ``decimals`` decimals, never as a negative zero: a value that rounds to
+    zero reads ``0.0000`` (``+0.0000`` with ``sign``), not ``-0.0000``, which would claim a
+    sign that the digits shown cannot carry."""
+    x = float(x)
+    if math.isfinite(x) and round(x, decimals) == 0.0:
+        x = 0.0
+    return f"{x:+.{decimals}f}" if sign else f"{x:.{decimals}f}"

@@ -809,9 +809,10 @@ def _fastest_with_arrivals(cfg, route, mesh, vmax, options) -> RouteSolution:
 
 def pareto_front(route: Route, params: Parameters, options: RouteOptions, points: int, mesh=None, configs=None,
                  vmax=None) -> dict:
-    """``points`` optima of energy against trip time for each robot: budgets spaced evenly
-    from just above the robot's fastest trip to the trip time of its unbudgeted energy
-    optimum (time weight 0), each solved warm from the previous.  Returns
+    """``points`` optima of energy against trip time for each robot: the robot's fastest trip
+    itself (:func:`fastest_trip`, the trip a too-short budget's error names), then budgets
+    spaced evenly from there to the trip time of its unbudgeted energy optimum (time weight
+    0), each solved warm from the previous.  Returns
     ``{"cvt": [{"trip_time_s", "battery_energy_J"}, ...], "direct": [...]}`` in growing
     trip time (the energies are the exact re-evaluation of each optimum)."""
     if not (isinstance(points, int) and 2 <= points <= 200):
@@ -829,9 +830,12 @@ def pareto_front(route: Route, params: Parameters, options: RouteOptions, points
         cfg = configs[r]
         fast = fastest_trip(cfg, route, mesh, vmax[r], options, windows=True)
         free = solve_route(cfg, route, mesh, vmax[r], options, None, 0.0)
-        t_lo, t_hi = fast.trip_time_s * 1.002, max(free.trip_time_s, fast.trip_time_s * 1.004)
-        rows, warm = [], fast
-        for T in np.linspace(t_lo, t_hi, points):
+        t_hi = max(free.trip_time_s, fast.trip_time_s * 1.004)
+        # the front starts at the fastest trip (its budgeted NLP would sit on the edge of
+        # feasibility): the minimum-time optimum is that point, its energy the least at that time
+        rows = [{"trip_time_s": fast.trip_time_s, "battery_energy_J": _solution_energy(cfg, scheme, mesh, fast)}]
+        warm = fast
+        for T in np.linspace(fast.trip_time_s, t_hi, points)[1:]:
             sol = free if t_hi <= T else solve_route(cfg, route, mesh, vmax[r], options, float(T), 0.0, warm=warm)
             if not sol.success:
                 continue

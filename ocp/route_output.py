@@ -8,6 +8,7 @@ import io
 
 import numpy as np
 
+from cvtplan.models.shown import count
 from cvtplan.ocp.route import RouteResult
 
 
@@ -43,7 +44,7 @@ def format_route_table(res: RouteResult) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(3)]
     lines = [f"{r[0]:<{widths[0]}}  {r[1]:>{widths[1]}}  {r[2]:>{widths[2]}}".rstrip() for r in rows]
     budget = f", time budget {rt.time_budget_s:g} s" if rt.time_budget_s is not None else ""
-    head = (f"Route {rt.name!r}: {rt.length_m:.1f} m, {len(rt.legs)} legs, {len(rt.stops)} stops "
+    head = (f"Route {rt.name!r}: {rt.length_m:.1f} m, {count(len(rt.legs), 'leg')}, {count(len(rt.stops), 'stop')} "
             f"({rt.dwell_s:g} s dwell){budget}; each robot plans its own speed profile")
     sv = res.saving_percent
     if sv is None:

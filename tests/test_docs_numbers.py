@@ -154,3 +154,82 @@ def test_sensitivity_prints_not_used_instead_of_a_zero(tmp_path):
     assert doc["sensitivities"]["cvt.efficiency"] is None
     assert doc["not_differentiated"]["cvt.efficiency"].startswith("not used")
     assert doc["sensitivities"]["robot.base_mass_kg"] > 0
+
+
+# ------------------------------------------------------------------------------ routes
+ROUTE = """name = "short-route"
+[[leg]]
+length_m = 40.0
+terrain = "asphalt"
+max_speed_m_s = 1.5
+[[leg]]
+length_m = 20.0
+terrain = "grass"
+max_speed_m_s = 1.0
+[[stop]]
+after_leg = 0
+dwell_s = 5.0
+"""
+
+
+def test_the_pareto_front_starts_at_the_fastest_trip_the_budget_error_names():
+    """A budget too short is refused naming each robot's fastest feasible trip; the Pareto
+    front's first point is that same trip (it started 0.2 % above it: 557.429 s against
+    558.5 s)."""
+    import re
+
+    from cvtplan.missions.route import parse_route
+    from cvtplan.models.errors import InputError
+    from cvtplan.models.params import paper_preset
+    from cvtplan.ocp import route as R
+    route = parse_route(ROUTE, "r.toml")
+    options = R.RouteOptions(max_interval_m=5.0, min_interval_m=1.0)
+    with pytest.raises(InputError) as e:
+        R.plan_route(route, paper_preset(), options, time_budget_s=10.0)
+    m = re.search(r"fastest feasible trip, ([\d.]+) s for the CVT robot, ([\d.]+) s for direct drive", str(e.value))
+    assert m, str(e.value)
+    front = R.pareto_front(route, paper_preset(), options, 3)
+    for robot, quoted in (("cvt", m.group(1)), ("direct", m.group(2))):
+        first = front[robot][0]["trip_time_s"]
+        assert f"{first:.6g}" == quoted
+        assert front[robot][1]["trip_time_s"] > first and front[robot][1]["battery_energy_J"] <= \
+            front[robot][0]["battery_energy_J"] * (1 + 1e-6)
+
+
+def test_plan_of_a_route_with_a_calibrated_file_says_why_there_is_no_interval(tmp_path):
+    (tmp_path / "r.toml").write_text(ROUTE)
+    cal = tmp_path / "cal"
+    cal.mkdir()
+    rc, _, err = _run(["params", "--out", cal / "calibrated.toml"])
+    assert rc == 0, err
+    (cal / "calibration.json").write_text("{}")
+    rc, out, err = _run(["plan", tmp_path / "r.toml", "--params", cal / "calibrated.toml", "-q"])
+    assert rc == 0, err
+    assert out.rstrip().splitlines()[-1].startswith("note: no saving interval from the calibration: ")
+    assert "60.0 m, 2 legs, 1 stop (5 s dwell)" in out   # not "1 stops"
+    rc, out, err = _run(["plan", tmp_path / "r.toml", "-q"])   # no calibration: no note
+    assert rc == 0 and "saving interval" not in out
+
+
+def test_numbers_never_read_as_a_negative_zero_and_counts_agree_with_their_noun():
+    from cvtplan.models.shown import count, fixed
+    assert fixed(-1.8e-7, 4) == "0.0000" and fixed(-1.8e-7, 4, sign=True) == "+0.0000"
+    assert fixed(-0.0019, 4) == "-0.0019" and fixed(0.00005001, 4) == "0.0001"
+    assert count(1, "stop") == "1 stop" and count(0, "stop") == "0 stops" and count(3, "leg") == "3 legs"
+
+
+def test_preview_table_prints_no_negative_zero_and_saving_kept_is_at_most_100_within_noise():
+    from cvtplan.ocp.studies.preview import SAME_AS_OPTIMUM_REL, PreviewRow, format_table
+    opt, direct = 10160.1994, 10500.0
+
+    def row(e):
+        return PreviewRow("p", "10 s", 10.0, e, opt, direct, True, 0.1)
+
+    noise = row(opt * (1 - 1.8e-9))              # the solver's stopping point, below the optimum
+    assert noise.saving_kept_percent == 100.0
+    assert noise.excess_percent < 0               # the JSON keeps the measured difference
+    assert " -0.0000 " not in format_table([noise]) and " 0.0000 " in format_table([noise])
+    beyond = row(opt * (1 - 10 * SAME_AS_OPTIMUM_REL))   # a real beat is shown, not hidden
+    assert beyond.saving_kept_percent > 100.0
+    worse = row(opt * 1.001)
+    assert worse.saving_kept_percent == pytest.approx(100.0 * (direct - opt * 1.001) / (direct - opt))

@@ -8,6 +8,7 @@ import sys
 from cvtplan.models import interrupts
 from cvtplan.models.errors import InputError
 from cvtplan.models.params import load as load_params
+from cvtplan.models.shown import count, fixed
 from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions, MpcResult, RecedingHorizon, check_horizon
 from cvtplan.ocp.output import OutputSet, check_figure_path, write_figure, write_json, write_schedule_outputs
 from cvtplan.ocp.solvers.solve import SolverOptions
@@ -26,7 +27,7 @@ def format_mpc(res: MpcResult) -> str:
         f"Mission {res.mission.name!r} on a {res.dt_s:g} s grid: {res.mission.duration_s:g} s, "
         f"{res.mission.distance_m:.1f} m",
         f"MPC, {res.horizon_s:g} s preview, {res.step_s:g} s step: {res.battery_energy_J:,.0f} J "
-        f"({res.excess_percent:+.4f} % against the optimum)",
+        f"({fixed(res.excess_percent, 4, sign=True)} % against the optimum)",
         f"optimum (whole mission known):   {res.optimum.battery_energy_J:,.0f} J",
         "direct drive:                    " + ("cannot drive the whole mission" if d is None else f"{d:,.0f} J"),
         "limits (voltage, current, rate): " + ("respected" if res.feasible else "BROKEN on the applied schedule"),
@@ -42,14 +43,14 @@ def format_mpc(res: MpcResult) -> str:
 
 def format_route_mpc(res) -> str:
     rt = res.route
-    lines = [f"Route {rt.name!r}: {rt.length_m:.1f} m, {len(rt.legs)} legs, {len(rt.stops)} stops"
+    lines = [f"Route {rt.name!r}: {rt.length_m:.1f} m, {count(len(rt.legs), 'leg')}, {count(len(rt.stops), 'stop')}"
              + (f", time budget {rt.time_budget_s:g} s" if rt.time_budget_s is not None else ""),
              f"MPC, {res.horizon_m:g} m preview, one mesh interval (<= {res.optimum.options.max_interval_m:g} m) "
              "per step:",
              f"{'':14}{'energy (J)':>14}{'optimum (J)':>14}{'excess':>10}{'trip (s)':>10}{'optimum (s)':>13}"]
     for name, label in (("cvt", "CVT"), ("direct", "direct drive")):
         r = getattr(res, name)
-        lines.append(f"{label:14}{r.battery_energy_J:>14,.0f}{r.optimum_energy_J:>14,.0f}{r.excess_percent:>+9.4f}%"
+        lines.append(f"{label:14}{r.battery_energy_J:>14,.0f}{r.optimum_energy_J:>14,.0f}{fixed(r.excess_percent, 4, sign=True):>9s}%"
                      f"{r.trip_time_s:>10.2f}{r.optimum_trip_time_s:>13.2f}")
     ok = res.cvt.feasible and res.direct.feasible
     lines.append("limits (voltage, current): " + ("respected" if ok else "BROKEN on an applied trip"))

@@ -53,4 +53,21 @@ def route_plan_command(args: argparse.Namespace, route) -> int:
         if json_path is not None:
             write_json(w, json_path, data)
     print(format_route_table(res))
+    note = calibration_note(args)
+    if note:
+        print(note)
     return 0
+
+
+def calibration_note(args: argparse.Namespace) -> str | None:
+    """With a calibrated parameter file (calibration.json beside ``--params``), why a route's
+    plan gives no saving interval, where a speed mission's plan would: the interval is the
+    saving linearised over the fit's covariance by re-planning with each key moved
+    (docs/calibrate.md, "The verdict's uncertainty"), and that is built for speed missions
+    only.  None without a calibration."""
+    from pathlib import Path
+
+    if not args.params or not (Path(args.params).parent / "calibration.json").is_file():
+        return None
+    return ("note: no saving interval from the calibration: the interval from calibration.json's covariance "
+            "is computed for speed missions only, not yet for routes")

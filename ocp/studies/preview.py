@@ -17,6 +17,7 @@ import numpy as np
 
 from cvtplan.models import interrupts
 from cvtplan.models.params import Parameters
+from cvtplan.models.shown import fixed
 from cvtplan.ocp.controllers.mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
 from cvtplan.ocp.solvers.solve import SolverFailure
 
@@ -24,6 +25,11 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 DEFAULT_HORIZONS_S = (2.0, 5.0, 10.0, 30.0)
+#: A controller's energy at most this much (relative) below the full-mission optimum is the
+#: two solves' stopping points, not a controller beating the optimum: the tests hold every
+#: controller to the optimum within it (tests/test_mpc.py).  Its saving kept is 100 %, not
+#: 100.0000015 %.
+SAME_AS_OPTIMUM_REL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -48,10 +54,12 @@ class PreviewRow:
     @property
     def saving_kept_percent(self) -> float | None:
         """Share of the optimum's saving against direct drive that this controller keeps."""
-        d = self.direct_battery_energy_J
-        if d is None or d <= self.optimal_battery_energy_J or self.battery_energy_J is None:
+        d, e, opt = self.direct_battery_energy_J, self.battery_energy_J, self.optimal_battery_energy_J
+        if d is None or d <= opt or e is None:
             return None
-        return 100.0 * (d - self.battery_energy_J) / (d - self.optimal_battery_energy_J)
+        if opt * (1.0 - SAME_AS_OPTIMUM_REL) <= e < opt:   # solver noise below the optimum
+            e = opt
+        return 100.0 * (d - e) / (d - opt)
 
     def to_dict(self) -> dict:
         return {"mission": self.mission, "horizon": self.horizon, "horizon_s": self.horizon_s,
@@ -121,7 +129,7 @@ def preview_study(missions: Sequence, params: Parameters, horizons_s: Sequence[f
 def format_table(rows: list[PreviewRow]) -> str:
     head = ("mission", "horizon", "battery energy [J]", "above optimum [%]", "saving kept [%]", "limits")
     body = [(r.mission, r.horizon, "-" if r.battery_energy_J is None else f"{r.battery_energy_J:,.0f}",
-             "-" if r.excess_percent is None else f"{r.excess_percent:.4f}",
+             "-" if r.excess_percent is None else fixed(r.excess_percent, 4),
              "-" if r.saving_kept_percent is None else f"{r.saving_kept_percent:.2f}",
              "ok" if r.feasible else ("no schedule" if r.battery_energy_J is None else "BROKEN")) for r in rows]
     table = [head, *body]
