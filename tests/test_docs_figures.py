@@ -40,7 +40,7 @@ SOURCE = re.compile(r"<!-- source (?P<name>[\w-]+)(?: \[(?P<flags>[^\]]*)\])?: (
 FIGURE = re.compile(r"<!-- from (?P<name>[\w-]+): (?P<expr>.+?) -->")
 #: A number as quoted: an optional sign (not a range dash after a digit or a marker), digits
 #: with thousands commas, decimals.
-NUMBER = re.compile(r"(?:(?<![\d>])[-+−])?\d[\d,]*(?:\.\d+)?")
+NUMBER = re.compile(r"(?:(?<![\d>\x00])[-+−])?\d[\d,]*(?:\.\d+)?")
 
 
 @dataclass(frozen=True)
@@ -67,21 +67,39 @@ def _docs() -> list[Path]:
     return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
+def _prose(text: str) -> str:
+    """``text`` with its code blocks (fenced, or indented by 4 spaces after a blank line)
+    blanked out, offsets kept: a marker shown as an example is not a marker."""
+    out, fenced, previous = [], False, ""
+    for line in text.split("\n"):
+        code = fenced or line.startswith("```") or (line.startswith("    ") and (not previous.strip()
+                                                                              or previous.startswith("    ")))
+        if line.startswith("```"):
+            fenced = not fenced
+        if not code:   # inline code spans too: `<!-- source NAME ... -->` shown in a sentence
+            line = re.sub(r"`[^`]*`", lambda c: " " * len(c.group()), line)
+        out.append(" " * len(line) if code else line)
+        previous = line if not code or line.strip() else previous
+    return "\n".join(out)
+
+
 def parse(doc: Path, text: str) -> tuple[list[Source], list[Figure]]:
-    """The sources and the figures of one doc's text."""
+    """The sources and the figures of one doc's text (outside its code blocks)."""
     sources, figures = [], []
+    text = _prose(text)
     for m in SOURCE.finditer(text):
         flags = [f.strip() for f in (m.group("flags") or "").split(",") if f.strip()]
         setup = tuple(f.split("=", 1)[1] for f in flags if f.startswith("setup="))
         line = text[:m.start()].count("\n") + 1
-        sources.append(Source(m.group("name"), m.group("command"), setup, "slow" in flags, f"{doc.name}:{line}"))
+        where = doc.relative_to(ROOT) if doc.is_relative_to(ROOT) else doc.name
+        sources.append(Source(m.group("name"), m.group("command"), setup, "slow" in flags, f"{where}:{line}"))
     for m in FIGURE.finditer(text):
         line_start = text.rfind("\n", 0, m.start()) + 1
         before = text[line_start:m.start()]
-        before_clean = re.sub(r"<!--.*?-->", lambda c: " " * len(c.group()), before)  # earlier markers
+        before_clean = re.sub(r"<!--.*?-->", lambda c: "\x00" * len(c.group()), before)  # earlier markers
         numbers = list(NUMBER.finditer(before_clean))
         line = text[:m.start()].count("\n") + 1
-        if not numbers or len(before_clean) - numbers[-1].end() > 24:
+        if not numbers or len(before_clean.rstrip("\x00")) - numbers[-1].end() > 24:
             raise AssertionError(f"{doc.name}:{line}: no number just before the marker {m.group()}")
         n = numbers[-1]
         figures.append(Figure(m.group("name"), m.group("expr"), n.group(), doc, line,
@@ -202,14 +220,25 @@ def run_source(src: Source, folder: Path) -> dict:
 SOURCES, FIGURES = collect()
 
 
+#: Sources whose output a session fixture of the suite already has (the same command's
+#: files): not run a second time.  Name -> (fixture, the JSON from its value).
+SHARED = {"cvtplan reproduce --out rep -q > /dev/null && cat rep/reproduction.json":
+          ("reproduce_run", lambda run: json.loads((run[0] / "reproduction.json").read_text()))}
+
+
 @pytest.fixture(scope="session")
-def source_output(tmp_path_factory):
+def source_output(tmp_path_factory, request):
     """One run per source and session: name -> the command's JSON."""
     cache: dict[str, dict] = {}
 
     def get(name: str) -> dict:
         if name not in cache:
-            cache[name] = run_source(SOURCES[name], tmp_path_factory.mktemp(name) / "work")
+            src = SOURCES[name]
+            if src.command in SHARED:
+                fixture, read = SHARED[src.command]
+                cache[name] = read(request.getfixturevalue(fixture))
+            else:
+                cache[name] = run_source(src, tmp_path_factory.mktemp(name) / "work")
         return cache[name]
     return get
 
