@@ -132,6 +132,11 @@ def design_figure(doc: dict, prof: dict):
                     ax.axvspan(a, b, color=colors[robot], alpha=0.12, lw=0,
                                label="_nolegend_" if labelled else f"{ROBOT_NAMES[robot]}: infeasible")
                     labelled = True
+        for robot in prof.get(key, {}):   # a bound the optimum does not determine (docs/optimize.md)
+            flat = doc.get(robot, {}).get("design", {}).get(key, {}).get("undetermined")
+            if flat:
+                ax.axvspan(flat[0], flat[1], facecolor="none", edgecolor=colors[robot], hatch="//", alpha=0.35,
+                           lw=0, label=f"{ROBOT_NAMES[robot]}: undetermined (same objective)")
         ax.ticklabel_format(axis="y", useOffset=False)
         ys = [y for pr in prof.get(key, {}).values() for y in pr["objective"] if y is not None]
         if ys and max(ys) - min(ys) < 1e-4 * abs(max(ys)):   # flat: no solver-noise zoom
