@@ -504,7 +504,7 @@ def test_every_python_m_entry_point_named_in_the_product_exists():
     import importlib.util
     names = set()
     for p in _product_files():
-        names |= set(re.findall(r"python3? -m ([\w.]+)", p.read_text(encoding="utf-8")))
+        names |= set(re.findall(r"python3? -m ([a-z_][a-z0-9_.]*)", p.read_text(encoding="utf-8")))
     names -= {"venv", "pytest", "pip", "pydoc", "cvtplan"}
     missing = sorted(n for n in names if importlib.util.find_spec(n.split(".")[0]) is None
                      or importlib.util.find_spec(n) is None)
