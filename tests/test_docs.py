@@ -520,3 +520,31 @@ def test_regenerate_builtins_reproduces_the_stored_missions(tmp_path):
     stored = Path(regenerate_builtins.__file__).parent / "data"
     written = sorted(tmp_path.iterdir())
     assert written and all(p.read_text() == (stored / p.name).read_text() for p in written)
+
+
+def test_inline_commands_name_commands_and_options_that_exist():
+    """Every inline `cvtplan ...` of README and docs/ without placeholders (FILE, [..], ...)
+    names a command and options the parser knows: a renamed option fails here.  A mention
+    that leaves out a required argument ("`cvtplan plan`") is fine."""
+    import contextlib
+    import io
+    import shlex
+
+    from cvtplan.cli.main import build_parser
+    bad, checked = [], 0
+    for doc in _doc_files():
+        for m in re.finditer(r"`(cvtplan [^`]+)`", doc.read_text(encoding="utf-8")):
+            command = m.group(1)
+            if re.search(r"[A-Z]{2,}|\[|\.\.\.|\||<|\{|[A-Z]\.[A-Z]", command):
+                continue
+            words = shlex.split(command)[1:]
+            err = io.StringIO()
+            try:
+                with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                    build_parser(words).parse_args(words)
+            except SystemExit:
+                message = err.getvalue().strip().splitlines()[-1] if err.getvalue().strip() else ""
+                if "unrecognized arguments" in message or "invalid choice" in message:
+                    bad.append(f"{doc.relative_to(ROOT)}: `{command}`: {message}")
+            checked += 1
+    assert bad == [] and checked > 20
