@@ -50,6 +50,7 @@ class Source:
     setup: tuple[str, ...]
     slow: bool
     where: str
+    after: str | None = None   # runs in the folder of that source, once it has run
 
 
 @dataclass(frozen=True)
@@ -90,9 +91,11 @@ def parse(doc: Path, text: str) -> tuple[list[Source], list[Figure]]:
     for m in SOURCE.finditer(text):
         flags = [f.strip() for f in (m.group("flags") or "").split(",") if f.strip()]
         setup = tuple(f.split("=", 1)[1] for f in flags if f.startswith("setup="))
+        after = next((f.split("=", 1)[1] for f in flags if f.startswith("after=")), None)
         line = text[:m.start()].count("\n") + 1
         where = doc.relative_to(ROOT) if doc.is_relative_to(ROOT) else doc.name
-        sources.append(Source(m.group("name"), m.group("command"), setup, "slow" in flags, f"{where}:{line}"))
+        sources.append(Source(m.group("name"), m.group("command"), setup, "slow" in flags, f"{where}:{line}",
+                              after))
     for m in FIGURE.finditer(text):
         line_start = text.rfind("\n", 0, m.start()) + 1
         before = text[line_start:m.start()]
@@ -202,12 +205,14 @@ def setup_borealtc_logs(folder: Path) -> None:
 SETUPS = {"borealtc-runs": setup_borealtc_runs, "borealtc-logs": setup_borealtc_logs}
 
 
-def run_source(src: Source, folder: Path) -> dict:
-    """The source's command in ``folder`` (made like the checkout: examples/), its stdout as JSON."""
+def run_source(src: Source, folder: Path, fresh: bool = True) -> dict:
+    """The source's command in ``folder`` (made like the checkout: examples/, unless it is
+    the folder of the source it comes ``after``), its stdout as JSON."""
     if any(s.startswith("borealtc") for s in src.setup) and not BOREALTC.is_dir():
         pytest.skip(SKIP_NO_BOREALTC)
-    folder.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(ROOT / "examples", folder / "examples")
+    if fresh:
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copytree(ROOT / "examples", folder / "examples")
     for name in src.setup:
         SETUPS[name](folder)
     env = dict(os.environ, MPLBACKEND="Agg", PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
@@ -230,6 +235,7 @@ SHARED = {"cvtplan reproduce --out rep -q > /dev/null && cat rep/reproduction.js
 def source_output(tmp_path_factory, request):
     """One run per source and session: name -> the command's JSON."""
     cache: dict[str, dict] = {}
+    folders: dict[str, Path] = {}
 
     def get(name: str) -> dict:
         if name not in cache:
@@ -237,8 +243,12 @@ def source_output(tmp_path_factory, request):
             if src.command in SHARED:
                 fixture, read = SHARED[src.command]
                 cache[name] = read(request.getfixturevalue(fixture))
+            elif src.after is not None:
+                get(src.after)
+                cache[name] = run_source(src, folders[src.after], fresh=False)
             else:
-                cache[name] = run_source(src, tmp_path_factory.mktemp(name) / "work")
+                folders[name] = tmp_path_factory.mktemp(name) / "work"
+                cache[name] = run_source(src, folders[name])
         return cache[name]
     return get
 
@@ -247,6 +257,7 @@ def test_every_figure_names_a_declared_source_and_every_source_is_quoted():
     assert sorted({f.source for f in FIGURES} - set(SOURCES)) == []
     assert sorted(set(SOURCES) - {f.source for f in FIGURES}) == []
     assert all(set(s.setup) <= set(SETUPS) for s in SOURCES.values())
+    assert all(s.after in SOURCES and SOURCES[s.after].after is None for s in SOURCES.values() if s.after)
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=[pytest.mark.slow] if s.slow else [])
@@ -285,7 +296,13 @@ def test_markers_read_the_number_before_them_and_ranges_are_not_signs(tmp_path):
 def write(names: list[str]) -> None:
     """Re-run the named sources (all by default) and rewrite the numbers their figures quote."""
     with tempfile.TemporaryDirectory() as tmp:
-        outputs = {n: run_source(SOURCES[n], Path(tmp) / n) for n in (names or SOURCES)}
+        outputs = {}
+        for n in sorted(names or SOURCES, key=lambda n: SOURCES[n].after is not None):
+            src = SOURCES[n]
+            if src.after is not None and src.after not in outputs:
+                outputs[src.after] = run_source(SOURCES[src.after], Path(tmp) / src.after)
+            outputs[n] = (run_source(src, Path(tmp) / src.after, fresh=False) if src.after
+                          else run_source(src, Path(tmp) / n))
     for docpath in _docs():
         text = docpath.read_text(encoding="utf-8")
         _, figs = parse(docpath, text)
