@@ -136,7 +136,7 @@ def _accuracy_lines(res: PlanResult) -> list[str]:
 
 def plan_command(args: argparse.Namespace) -> int:
     from cvtplan.missions.route import route_or_none
-    from cvtplan.ocp.studies.plan_study import prepare_plan, resolve_policy
+    from cvtplan.ocp.studies.plan_study import load_calibration, prepare_plan, resolve_policy
 
     route = route_or_none(args.mission)
     if route is not None:
@@ -152,8 +152,9 @@ def plan_command(args: argparse.Namespace) -> int:
     json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
     mission = load_mission(args.mission)
-    # a --policy-file from other parameters fails before planning
+    # a --policy-file from other parameters, or a faulty calibration.json beside --params, fails before planning
     policy = resolve_policy(args.policy_file if getattr(args, "policy_file", None) is not None else args.policy, params)
+    calibration = load_calibration(args.params, params)
     opts = cli_plan_options(args, progress=not args.quiet)
     if args.method is not None:
         opts = dataclasses.replace(opts, method=args.method)
@@ -161,10 +162,11 @@ def plan_command(args: argparse.Namespace) -> int:
         opts = dataclasses.replace(opts, dp_levels=check_dp_levels(args.dp_levels, f"--dp-levels {args.dp_levels}"))
     if args.nlp_solver is not None:
         opts = dataclasses.replace(opts, solver=dataclasses.replace(opts.solver, nlp_solver=args.nlp_solver))
-    # the library call behind cvtplan.plan; the calibration.json beside --params gives the saving's interval
+    # the library call behind cvtplan.plan, with the calibration.json beside --params
     job = dataclasses.replace(prepare_plan(mission, params, opts, endurance=bool(args.endurance), policy=policy,
-                                           break_even=bool(getattr(args, "break_even", False)), progress=not args.quiet),
-                              params_path=args.params)
+                                           break_even=bool(getattr(args, "break_even", False)), calibration=False,
+                                           progress=not args.quiet),
+                              calibration=calibration)
 
     # the planner spends seconds inside C++ calls on a long mission, where Python runs no
     # signal handler: it runs in a worker thread, and SIGINT/SIGTERM are answered at once

@@ -21,7 +21,7 @@ def route_plan_command(args: argparse.Namespace, route) -> int:
     from cvtplan.ocp.route import RouteOptions
     from cvtplan.ocp.route_output import format_route_table, pareto_csv, pareto_figure, route_figure, route_schedule_csv
     from cvtplan.ocp.solvers.solve import SolverOptions
-    from cvtplan.ocp.studies.plan_study import prepare_plan
+    from cvtplan.ocp.studies.plan_study import prepare_plan, route_calibration_note
 
     for dest, flag in _SPEED_ONLY:
         if getattr(args, dest, None) not in (None, False):
@@ -54,4 +54,8 @@ def route_plan_command(args: argparse.Namespace, route) -> int:
         if json_path is not None:
             write_json(w, json_path, data)
     print(format_route_table(res))
+    note = route_calibration_note(args.params)   # report.uncertainty_text of cvtplan.plan
+    if note:
+        print(note)
     return 0
+

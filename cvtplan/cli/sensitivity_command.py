@@ -8,8 +8,7 @@ from cvtplan.models.params import load as load_params
 from cvtplan.ocp.options import cli_plan_options
 from cvtplan.ocp.output import OutputSet, write_json
 from cvtplan.ocp.plan import plan
-from cvtplan.ocp.studies.commands import sensitivity_document
-from cvtplan.ocp.studies.sensitivity import sensitivities
+from cvtplan.ocp.studies.commands import sensitivity_study
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
@@ -27,10 +26,11 @@ def sensitivity_command(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"  {name}", file=sys.stderr, flush=True)
 
-    sens = sensitivities(res, progress=progress)
+    study = sensitivity_study(res, params, progress=progress)   # as cvtplan.sensitivity
+    sens, unused = study.sensitivities, study.unused
     e = res.battery_energy_J
     if json_path is not None:
-        data = sensitivity_document(res, params, sens)
+        data = study.data
         with outputs.writing() as w:
             write_json(w, json_path, data)
     # the table only once the output is in place
@@ -39,4 +39,9 @@ def sensitivity_command(args: argparse.Namespace) -> int:
     for s in sorted(sens, key=lambda s: -abs(s.elasticity) if s.elasticity == s.elasticity else 0):
         el = s.elasticity / e if e > 0 and s.value not in (float("inf"),) else 0.0
         print(f"{s.name:34s} {s.value:12.6g} {s.derivative_J_per_unit:20.6g} {el:17.4f}")
+    for name in unused:
+        section, key = name.split(".")
+        print(f"{name:34s} {getattr(getattr(params, section), key):12.6g} {'not used':>20s} {'-':>17s}")
+    for name, why in unused.items():
+        print(f"{name} {why}")
     return 0

@@ -122,10 +122,12 @@ def check_study(config, progress: Callable[[str], None] | None = None) -> Docume
 
 
 # ------------------------------------------------------------------------------ sensitivity
-def sensitivity_document(res, params: P.Parameters, sens) -> dict:
-    """The document ``cvtplan sensitivity --json`` writes, from a plan and its sensitivities."""
+def sensitivity_document(res, params: P.Parameters, sens, unused: dict | None = None) -> dict:
+    """The document ``cvtplan sensitivity --json`` writes, from a plan and its sensitivities;
+    ``unused``: the parameters this robot does not use (listed as not differentiated)."""
     from cvtplan.ocp.studies.sensitivity import SKIPPED
 
+    unused = unused or {}
     e = res.battery_energy_J
     return {
         "parameters": params.to_dict(),
@@ -133,8 +135,8 @@ def sensitivity_document(res, params: P.Parameters, sens) -> dict:
                     "distance_m": res.mission.distance_m},
         "battery_energy_J": e,
         "sensitivities": {**{s.name: s.derivative_J_per_unit for s in sens},
-                          **{name: None for name in SKIPPED}},
-        "not_differentiated": dict(SKIPPED),
+                          **{name: None for name in {**SKIPPED, **unused}}},
+        "not_differentiated": {**SKIPPED, **unused},
         "elasticities": {s.name: (s.elasticity / e if e > 0 and s.value != float("inf") else 0.0)
                          for s in sens},
         "values": {s.name: s.value for s in sens},
@@ -149,14 +151,19 @@ def sensitivity_study(res, params: P.Parameters, names: Sequence[str] | None = N
                       progress: Callable[[str], None] | None = None) -> Report:
     """d(optimal CVT battery energy)/d(parameter) at a plan's optimum (:func:`cvtplan.ocp.studies.sensitivity.sensitivities`).
 
-    Returns a :class:`Report`: ``data`` the sensitivity document, ``sensitivities`` the list
-    of :class:`~cvtplan.ocp.studies.sensitivity.Sensitivity`, ``plan`` the plan.
+    ``names``: the parameters to differentiate (default: every parameter the robot uses;
+    the unused ones are listed as not differentiated, not as a measured zero).  Returns a
+    :class:`Report`: ``data`` the sensitivity document, ``sensitivities`` the list of
+    :class:`~cvtplan.ocp.studies.sensitivity.Sensitivity`, ``unused`` the parameters left
+    out and why, ``plan`` the plan.
     """
-    from cvtplan.ocp.studies.sensitivity import sensitivities
+    from cvtplan.ocp.studies.sensitivity import parameter_names, sensitivities, unused_parameters
 
-    sens = sensitivities(res, names=list(names) if names is not None else None, progress=progress)
-    return Report(res, sensitivity_document(res, params, sens), {x.name: x.derivative_J_per_unit for x in sens},
-                  sensitivities=sens, plan=res)
+    unused = unused_parameters(params)   # listed as "not used", not as a measured zero
+    chosen = [n for n in parameter_names(params) if n not in unused] if names is None else list(names)
+    sens = sensitivities(res, names=chosen, progress=progress)
+    return Report(res, sensitivity_document(res, params, sens, unused),
+                  {x.name: x.derivative_J_per_unit for x in sens}, sensitivities=sens, unused=unused, plan=res)
 
 
 # ------------------------------------------------------------------------------ mpc, preview

@@ -9,8 +9,9 @@
   (:func:`cvtplan.ocp.controllers.policy_eval.compare_with_plan`);
 - ``break_even``: the CVT mass and the constant CVT efficiency at which the CVT robot's
   battery energy equals direct drive's (:mod:`cvtplan.ocp.studies.break_even`);
-- the saving's interval from a calibration's covariance, when the parameters come from a
-  file with a ``calibration.json`` beside it (:mod:`cvtplan.ocp.studies.uncertainty`).
+- the saving's interval from a calibration's covariance and prediction intervals, when the
+  parameters come from a file with a ``calibration.json`` beside it
+  (:mod:`cvtplan.ocp.studies.uncertainty`).
 
 It returns a :class:`PlanReport`, whose :meth:`~PlanReport.to_json` is the plan.json
 document that ``cvtplan plan --json`` writes (docs/outputs.md).  The command line is this
@@ -133,7 +134,8 @@ class PlanJob:
     break_even: bool = False
     time_budget_s: float | None = None
     pareto: int = 0
-    calibration: bool = True
+    #: :func:`load_calibration`'s answer: the checked calibration.json, a note, or None
+    calibration: Any = None
     progress: bool = False
 
     def run(self) -> PlanReport:
@@ -141,7 +143,7 @@ class PlanJob:
             from cvtplan.ocp.route import plan_route
             res = plan_route(self.mission, self.params, self.options, time_budget_s=self.time_budget_s,
                              pareto_points=self.pareto or 0)
-            return PlanReport(res, res.to_dict())
+            return PlanReport(res, res.to_dict(), uncertainty_text=route_calibration_note(self.params_path))
         return _plan_mission(self)
 
 
@@ -174,8 +176,9 @@ def prepare_plan(mission: Mission | Route | str | os.PathLike, params: Parameter
     if not isinstance(opts, PlanOptions):
         raise InputError(f"options: a speed mission takes PlanOptions, not {type(opts).__name__}")
     pol = resolve_policy(policy, p)   # a policy file from other parameters fails before planning
+    cal = load_calibration(path, p) if calibration else None   # a faulty calibration.json too
     return PlanJob(m, p, path, opts, endurance=endurance, policy=pol, break_even=break_even,
-                   calibration=calibration, progress=progress)
+                   calibration=cal, progress=progress)
 
 
 def plan_study(mission, params=None, options=None, **kwargs) -> PlanReport:
@@ -199,8 +202,7 @@ def _plan_mission(job: PlanJob) -> PlanReport:
     if breaks:
         from cvtplan.ocp.studies.break_even import break_even_dict
         data["break_even"] = break_even_dict(*breaks)
-    uncertainty = (saving_interval_entry(job.params_path, res, params, opts, data)
-                   if job.calibration else None)
+    uncertainty = saving_interval_entry(job.calibration, res, params, opts, data)
     return PlanReport(res, data, endu, policy_report, breaks, uncertainty)
 
 
@@ -216,29 +218,49 @@ def add_plan_policy(res, policy, data: dict, quiet: bool = False) -> str:
     return cmp_.format()
 
 
-def saving_interval_entry(params_path: Path | None, res, params, opts, data) -> str | None:
-    """With a calibrated parameter file (calibration.json beside it), the saving's interval
-    from the fit's covariance (:mod:`cvtplan.ocp.studies.uncertainty`): into plan.json's
-    ``saving_interval`` and a line under the table.  None without a calibration."""
+def load_calibration(params_path: str | os.PathLike | None, params: Parameters):
+    """The checked calibration.json beside ``--params`` (:func:`cvtplan.ocp.studies.calibration_doc.load`),
+    a note (str) when it is of other parameters, None without one; any other fault of the file
+    is an InputError naming it, before the plan starts."""
     if not params_path:
         return None
     path = Path(params_path)
     if not (path.parent / "calibration.json").is_file():
         return None
-    from cvtplan.ocp.studies.calibrate import read_calibration_doc
-    from cvtplan.ocp.studies.uncertainty import saving_interval
+    from cvtplan.ocp.studies import calibration_doc
     try:
-        doc = read_calibration_doc(path, params)
-    except InputError:
-        return ("note: the calibration.json beside --params is for other parameters (this file was edited "
-                "since, or comes from elsewhere): no saving interval from it")
+        return calibration_doc.load(path, params)
+    except calibration_doc.CalibrationMismatch:
+        return (f"note: {path.parent / 'calibration.json'} is for other parameters than --params {path} (this file "
+                "was edited since, or comes from elsewhere): no saving interval from it")
+
+
+def saving_interval_entry(calibration, res, params, opts, data) -> str | None:
+    """With a calibrated parameter file (calibration.json beside it), the saving's interval
+    from the calibration's covariance and prediction intervals (:mod:`cvtplan.ocp.studies.uncertainty`):
+    into plan.json's ``saving_interval`` and lines under the table.  None without a calibration."""
+    if calibration is None or isinstance(calibration, str):
+        return calibration
+    from cvtplan.ocp.studies.uncertainty import saving_interval
     if res.saving_percent is None:
         return f"note: no saving interval from the calibration: {res.saving_note}"
-    iv = saving_interval(res, params, doc, opts)
+    iv = saving_interval(res, params, calibration, opts)
     if iv is None:
-        return "note: the calibration.json beside --params has no covariance (an older calibration): no saving interval"
+        return (f"note: {calibration.path} has no covariance (an older calibration): no saving interval")
     data["saving_interval"] = iv.to_dict()
     return iv.text()
+
+
+def route_calibration_note(params_path: str | os.PathLike | None) -> str | None:
+    """With a calibrated parameter file (calibration.json beside ``--params``), why a route's
+    plan gives no saving interval, where a speed mission's plan would: the interval is the
+    saving linearised over the fit's covariance by re-planning with each key moved
+    (docs/calibrate.md, "The verdict's uncertainty"), and that is built for speed missions
+    only.  None without a calibration."""
+    if not params_path or not (Path(params_path).parent / "calibration.json").is_file():
+        return None
+    return ("note: no saving interval from the calibration: the interval from calibration.json's covariance "
+            "is computed for speed missions only, not yet for routes")
 
 
 def plan_break_even(mission, params, opts, res, progress: bool = False):
