@@ -49,6 +49,24 @@ def text(key: str, value: object) -> str:
     return value
 
 
+#: The longest mission or route name (characters): names go into figure titles, tables and
+#: file contents; a 100,000-character name made ``plan --out`` draw a figure 1,000 screens wide
+#: (94 s instead of 3 s, nearly all of it in the PNG encoder).
+MAX_NAME_CHARS = 200
+
+
+def name(key: str, value: object) -> str:
+    """A mission's or route's ``name``: a string, not empty, one line, at most
+    :data:`MAX_NAME_CHARS` characters."""
+    s = text(key, value)
+    if not s.strip():
+        raise InputError(f"{key} = {show_value(s)}: must not be empty")
+    if len(s) > MAX_NAME_CHARS or any(c in s for c in "\n\r"):
+        raise InputError(f"{key} = {show_value(s)} ({len(s)} characters): must be one line of at most "
+                         f"{MAX_NAME_CHARS} characters")
+    return s
+
+
 def show_value(value: object) -> str:
     """A short repr for messages (fuzzed input can be huge); booleans as TOML spells them."""
     s = ("true" if value else "false") if isinstance(value, (bool, np.bool_)) else repr(value)

@@ -44,6 +44,7 @@ from pathlib import Path
 
 from cvtplan.missions import _values
 from cvtplan.missions._files import MAX_MISSION_TOML_BYTES, decode_utf8, read_bytes, toml_loads
+from cvtplan.missions.mission import MAX_ABS_TIME_S, MIN_TIME_STEP_S
 from cvtplan.models.errors import InputError, reject_unknown_keys, suggest
 
 TOP_KEYS = ("name", "description", "time_budget_s", "time_weight_W", "max_accel_m_s2", "max_decel_m_s2",
@@ -59,6 +60,14 @@ DEFAULT_MAX_ACCEL_M_S2 = 0.5
 DEFAULT_MAX_DECEL_M_S2 = 0.5
 #: The most legs a route may have.
 MAX_LEGS = 10_000
+#: The shortest leg (m): its mesh intervals (an eighth of it next to a stop) stay above a
+#: mission's shortest time step at any allowed speed (1.25 mm at 100 m/s is 12.5 us); a
+#: 1e-6-m or 1e-300-m leg is no distance a robot drives.  The longest route the planner
+#: meshes is capped by :func:`cvtplan.ocp.route.check_route_size` (200 km at 10 m intervals).
+MIN_LEG_LENGTH_M = 0.01
+#: The longest dwell of the stops together (s), ~32 years: with the longest trip the planner
+#: meshes it stays inside a mission's time range (:data:`MAX_ABS_TIME_S`, 1e10 s).
+MAX_TOTAL_DWELL_S = 1e9
 
 
 @dataclass(frozen=True)
@@ -145,15 +154,18 @@ def route_from_dict(doc: dict, source: str) -> Route:
             raise InputError(f"{source}: stop[{i}].after_leg = {s.after_leg}: stop[{seen[s.after_leg]}] is "
                              "already after that leg (one stop per leg end; add the dwells)")
         seen[s.after_leg] = i
+    total_dwell = sum(st.dwell_s for st in stops)
+    if total_dwell > MAX_TOTAL_DWELL_S:
+        i = max(range(len(stops)), key=lambda j: stops[j].dwell_s)
+        raise InputError(f"{source}: stop[{i}].dwell_s = {stops[i].dwell_s:g}: the stops' dwells together "
+                         f"({total_dwell:g} s) must be at most {MAX_TOTAL_DWELL_S:g} s")
     budget = doc.get("time_budget_s")
     if budget is not None:
-        budget = _values.positive(f"{where}time_budget_s", budget)
+        budget = _time(f"{where}time_budget_s", budget, positive=True)
     weight = _values.nonnegative(f"{where}time_weight_W", doc.get("time_weight_W", 0.0))
     acc = _values.positive(f"{where}max_accel_m_s2", doc.get("max_accel_m_s2", DEFAULT_MAX_ACCEL_M_S2))
     dec = _values.positive(f"{where}max_decel_m_s2", doc.get("max_decel_m_s2", DEFAULT_MAX_DECEL_M_S2))
-    name = _values.text(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
-    if not name.strip():
-        raise InputError(f"{where}name = {name!r}: must not be empty")
+    name = _values.name(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
     description = _values.text(f"{where}description", doc.get("description", ""))
     route = Route(name, legs, tuple(sorted(stops, key=lambda s: s.after_leg)), budget, weight, acc, dec,
                   description, source)
@@ -166,7 +178,8 @@ def _leg(table: dict, where: str) -> Leg:
     for key in ("length_m", "terrain", "max_speed_m_s"):
         if key not in table:
             raise InputError(f"{where}: missing {key}")
-    length = _values.positive(f"{where}.length_m", table["length_m"])
+    length = _values.number(f"{where}.length_m", table["length_m"], f"a finite number >= {MIN_LEG_LENGTH_M:g} m "
+                            "(a leg's length)", lambda f: f >= MIN_LEG_LENGTH_M)
     terrain = _values.text(f"{where}.terrain", table["terrain"]).strip().lower()
     if not terrain:
         raise InputError(f"{where}.terrain = {table['terrain']!r}: must be a terrain name")
@@ -187,14 +200,22 @@ def _stop(table: dict, where: str, n_legs: int) -> Stop:
     if isinstance(after, bool) or not isinstance(after, int) or not 0 <= after < n_legs:
         raise InputError(f"{where}.after_leg = {_values.show_value(after)}: must be a leg index from 0 to "
                          f"{n_legs - 1}")
-    dwell = _values.nonnegative(f"{where}.dwell_s", table.get("dwell_s", 0.0))
+    dwell = _values.number(f"{where}.dwell_s", table.get("dwell_s", 0.0),
+                           f"0, or a finite number from {MIN_TIME_STEP_S:g} s (a mission's shortest time step) to "
+                           f"{MAX_TOTAL_DWELL_S:g} s", lambda f: f == 0 or MIN_TIME_STEP_S <= f <= MAX_TOTAL_DWELL_S)
     lo = table.get("arrive_after_s")
     hi = table.get("arrive_before_s")
-    lo = None if lo is None else _values.nonnegative(f"{where}.arrive_after_s", lo)
-    hi = None if hi is None else _values.positive(f"{where}.arrive_before_s", hi)
+    lo = None if lo is None else _time(f"{where}.arrive_after_s", lo, positive=False)
+    hi = None if hi is None else _time(f"{where}.arrive_before_s", hi, positive=True)
     if lo is not None and hi is not None and hi <= lo:
         raise InputError(f"{where}.arrive_before_s = {hi:g}: must be later than arrive_after_s = {lo:g}")
     return Stop(after, dwell, lo, hi)
+
+
+def _time(key: str, value: object, positive: bool) -> float:
+    """A time of the route (budget, arrival window), s: finite, within a mission's time range."""
+    return _values.number(key, value, f"a finite number {'>' if positive else '>='} 0 and <= {MAX_ABS_TIME_S:g} s",
+                          lambda f: (f > 0 if positive else f >= 0) and f <= MAX_ABS_TIME_S)
 
 
 def _check_windows(route: Route) -> None:

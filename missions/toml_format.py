@@ -63,9 +63,7 @@ def mission_from_dict(doc: dict, source: str) -> Mission:
                          "(the shortest time step)")
     plan = SegmentPlan(segments, accel, period, where=where)
     _check_steps(plan, where)
-    name = _values.text(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
-    if not name.strip():
-        raise InputError(f"{where}name = {name!r}: must not be empty")
+    name = _values.name(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
     description = _values.text(f"{where}description", doc.get("description", ""))
     return plan.to_mission(name, description)
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from cvtplan.models.errors import InputError, reject_unknown_keys
@@ -70,48 +71,126 @@ def _integer(v: object) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def check_value(key: str, value: object, label: str) -> object:
-    """``value`` for option ``key`` if allowed (``max_interval_s`` as a float); otherwise an
-    InputError ``"<label>: must be ..."``."""
-    if key == "scheme":
-        if value not in SCHEMES:
-            raise InputError(f"{label}: must be " + " or ".join(f'"{s}"' for s in SCHEMES))
-        return value
-    if key == "degree":
-        lo, hi = DEGREE_RANGE
-        if not _integer(value) or not lo <= value <= hi:
-            raise InputError(f"{label}: must be an integer from {lo} to {hi}")
-        return value
-    if key in ("refine", "max_iter"):
-        if not _integer(value) or value < 1:
-            raise InputError(f"{label}: must be an integer >= 1")
-        return value
-    if key == "tol":
-        if value == 0 or value == "off":
+def _real(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+#: The most solver iterations one solve may be given (``max_iter``): far beyond any solve
+#: the planner makes (tens to hundreds), and inside IPOPT's 32-bit integer option (2147483648
+#: is refused by IPOPT, 4294967297 wrapped round to 1).
+MAX_ITER_CAP = 1_000_000
+#: The largest ``refine``: each mission interval split into at most this many (the interval
+#: cap, :data:`cvtplan.ocp.plan.MAX_INTERVALS`, bounds the product with the mission).
+MAX_REFINE = 10_000
+#: The most sweep worker processes (``sweep --workers``).
+MAX_WORKERS = 1024
+#: Points of a route's energy against trip-time front (``plan --pareto``), lowest and highest.
+PARETO_RANGE = (2, 200)
+#: The longest time a budget or a horizon may be (s): the time range of a mission
+#: (:data:`cvtplan.missions.mission.MAX_ABS_TIME_S`).
+MAX_TIME_S = 1e10
+#: The longest route preview (``mpc --horizon-m``), m.
+MAX_HORIZON_M = 1e9
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What one option may be: ``ok(value)`` on a value of the right type (``kind`` "int":
+    an int, not a bool; "real": a finite int or float; "choice": one of ``choices``), and
+    ``allowed``, the text after "must be" in every message about it."""
+
+    kind: str
+    allowed: str
+    ok: Callable[[object], bool] = lambda v: True
+    choices: tuple = ()
+    #: "tol": 0 or "off" mean None (no refinement)
+    off: bool = False
+
+    def check(self, value: object, label: str) -> object:
+        """``value`` if allowed (a "real" as a float, an "off" value as None); otherwise an
+        InputError ``"<label>: must be <allowed>"``."""
+        if self.off and (value == 0 or value == "off") and not isinstance(value, bool):
             return None
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
-            raise InputError(f"{label}: must be a number between 0 and 1 (the relative energy error of "
-                             "the mesh refinement), or 0 for none")
-        return float(value)
-    if key == "max_interval_s":
-        if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
-                or value <= 0):
-            raise InputError(f"{label}: must be a finite number > 0 (s)")
-        if value < MIN_INTERVAL_S:
-            raise InputError(f"{label}: must be at least {MIN_INTERVAL_S:g} s (the shortest time step of a "
-                             "mission)")
-        return float(value)
-    raise KeyError(key)
+        if self.kind == "choice":
+            good = value in self.choices
+        elif self.kind == "int":
+            good = _integer(value) and self.ok(value)
+        else:
+            good = _real(value) and self.ok(value)
+        if not good:
+            raise InputError(f"{label}: must be {self.allowed}")
+        return float(value) if self.kind == "real" else value
+
+    def parse(self, text: str) -> object:
+        """The value of a command-line word: an int ("int"), a float ("real"; ``0`` or
+        ``off`` for an "off" rule), or the word ("choice"); ``text`` itself when it does not
+        parse (then :meth:`check` refuses it, naming it)."""
+        if self.kind == "choice" or (self.off and text.strip() == "off"):
+            return text
+        try:
+            return int(text) if self.kind == "int" else float(text)
+        except ValueError:
+            return text
+
+
+def _int_range(lo: int, hi: int, what: str = "") -> Rule:
+    return Rule("int", f"an integer from {lo} to {hi}" + (f" ({what})" if what else ""),
+                lambda v: lo <= v <= hi)
+
+
+#: The one table of rules: every option of the planner, the solver, the controllers and the
+#: studies, wherever it is given (a command-line option, a sweep's ``[options]``, a check's
+#: or an optimize file's ``[planner]``, the Python options dataclasses).  Each key's ``allowed``
+#: text is what every refusal says (docs/cli.md, "Options: allowed values").
+RULES: dict[str, Rule] = {
+    "scheme": Rule("choice", " or ".join(f'"{s}"' for s in SCHEMES), choices=SCHEMES),
+    "degree": _int_range(*DEGREE_RANGE),
+    "refine": _int_range(1, MAX_REFINE),
+    "max_iter": _int_range(1, MAX_ITER_CAP, "the solver's iteration cap"),
+    "max_interval_s": Rule("real", f"a finite number of at least {MIN_INTERVAL_S:g} s (the shortest time step "
+                                   "of a mission)", lambda v: v >= MIN_INTERVAL_S),
+    "tol": Rule("real", "a number between 0 and 1 (the relative energy error of the mesh refinement), or 0 "
+                        "for none", lambda v: 0 < v < 1, off=True),
+    "dp_levels": _int_range(*DP_LEVELS_RANGE, "ratio levels of --method dp"),
+    "pareto": _int_range(*PARETO_RANGE, "points of the energy against trip-time front"),
+    "workers": _int_range(1, MAX_WORKERS, "worker processes"),
+    "time_budget_s": Rule("real", f"a finite number > 0 and <= {MAX_TIME_S:g} s", lambda v: 0 < v <= MAX_TIME_S),
+    "horizon_m": Rule("real", f"a finite number > 0 and <= {MAX_HORIZON_M:g} m (metres of route previewed)",
+                      lambda v: 0 < v <= MAX_HORIZON_M),
+}
+
+
+def check_value(key: str, value: object, label: str) -> object:
+    """``value`` for option ``key`` if allowed by :data:`RULES` (a real number as a float;
+    ``tol`` 0 or "off" as None); otherwise an InputError ``"<label>: must be ..."``."""
+    return RULES[key].check(value, label)
+
+
+class RefusedOption(Exception):
+    """A command-line option refused by its rule while the command line is parsed: not a
+    ValueError, so that argparse lets it through to the command line's one-line report
+    (``cvtplan plan: error: --max-iter -1: must be ...``, exit 2)."""
+
+
+def cli_type(key: str, flag: str) -> Callable[[str], object]:
+    """The argparse ``type`` of option ``key`` given as ``flag``: the word parsed and checked
+    by :data:`RULES` (:class:`RefusedOption` naming the flag and the word when refused)."""
+    rule = RULES[key]
+
+    def convert(text: str) -> object:
+        try:
+            return rule.check(rule.parse(text), f"{flag} {text}")
+        except InputError as e:
+            raise RefusedOption(str(e)) from None
+    convert.__name__ = key
+    return convert
 
 
 def check_dp_levels(value: object, label: str) -> int:
     """``value`` if it is an allowed number of DP ratio levels (:data:`DP_LEVELS_RANGE`), else
     an InputError ``"<label>: must be an integer from 3 to 2001"``: the one check of the
     command line (``--dp-levels 2``) and of PlanOptions.dp_levels."""
-    lo, hi = DP_LEVELS_RANGE
-    if not _integer(value) or not lo <= value <= hi:
-        raise InputError(f"{label}: must be an integer from {lo} to {hi} (ratio levels of --method dp)")
-    return value
+    return check_value("dp_levels", value, label)
 
 
 def option_values(raw: Mapping | None, where: str, section: str) -> dict[str, object]:
@@ -159,3 +238,33 @@ def cli_plan_options(args: object, keys: Sequence[str] = KEYS, progress: bool = 
         if value is not None:
             values[key] = check_value(key, value, f"{flag(key)} {value}")
     return to_plan_options(values, progress)
+
+
+def check_solver(solver: object, where: str = "SolverOptions") -> None:
+    """The :class:`~ocp.solvers.solve.SolverOptions` ``solver`` given in Python, by the same
+    rules as the command line and the files (:data:`RULES`): ``max_iter`` an integer from 1
+    to :data:`MAX_ITER_CAP` (IPOPT takes a 32-bit integer: 2147483648 is an invalid option
+    there and 4294967297 wraps round to 1), ``tol`` a finite number > 0."""
+    value = getattr(solver, "max_iter", None)
+    check_value("max_iter", value, f"{where}.max_iter = {value!r}")
+    tol = getattr(solver, "tol", None)
+    if not (_real(tol) and tol > 0):
+        raise InputError(f"{where}.tol = {tol!r}: must be a finite number > 0 (the solver's tolerance)")
+
+
+def check_python_options(opts: object, where: str) -> None:
+    """The planner options of a Python options dataclass (:class:`~ocp.plan.PlanOptions`,
+    :class:`~ocp.route.RouteOptions`, :class:`~ocp.controllers.mpc.MpcOptions`): every field
+    that is a key of :data:`RULES` by its rule (``max_interval_s`` may also be ``inf``: no
+    splitting, as the uncertainty's fixed mesh plans), and its ``solver``
+    (:func:`check_solver`).  An InputError ``"<where>.<key> = <value>: must be ..."``."""
+    for key in ("scheme", "degree", "refine", "tol"):
+        if hasattr(opts, key):
+            value = getattr(opts, key)
+            if key == "tol" and value is None:
+                continue
+            check_value(key, value, f"{where}.{key} = {value!r}")
+    if hasattr(opts, "max_interval_s") and opts.max_interval_s != math.inf:
+        check_value("max_interval_s", opts.max_interval_s, f"{where}.max_interval_s = {opts.max_interval_s!r}")
+    if hasattr(opts, "solver"):
+        check_solver(opts.solver, f"{where}.solver")

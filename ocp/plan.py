@@ -362,8 +362,8 @@ def check_interval_cap(md: MissionData, options: PlanOptions) -> int:
     ``md`` needs under ``options`` (``refine``, ``max_interval_s``), or an InputError saying
     what would bring them under :data:`MAX_INTERVALS`.  Every command that builds a
     collocation NLP applies it (plan, sensitivity, check, sweep, optimize)."""
-    if not (isinstance(options.refine, int) and options.refine >= 1):
-        raise InputError(f"refine {options.refine!r}: must be an integer >= 1")
+    from cvtplan.ocp.options import check_python_options
+    check_python_options(options, "PlanOptions")   # the option rules (ocp.options.RULES)
     if not options.max_interval_s > 0:
         raise InputError(f"max interval {options.max_interval_s!r} s: must be > 0")
     h = np.diff(md.time_s)

@@ -126,21 +126,46 @@ class RouteMesh:
         return int(self.interval_m.size)
 
 
-def _graded(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> np.ndarray:
-    """Interval lengths of one leg: at most ``dmax``, doubling from ``dmin`` at a rest end."""
-    def ramp(limit):
-        out, d = [], dmin
-        while d < dmax and sum(out) + d <= limit:
-            out.append(d)
-            d *= 2
-        return out
-    half = 0.5 * length
-    a = ramp(half) if rest_a else []
-    b = ramp(half) if rest_b else []
+def _ramp(limit: float, dmax: float, dmin: float) -> list[float]:
+    """The interval lengths next to a rest end: ``dmin``, doubling, below ``dmax``, at most ``limit`` in all."""
+    out, total, d = [], 0.0, dmin
+    while d < dmax and total + d <= limit:
+        out.append(d)
+        total += d
+        d *= 2
+    return out
+
+
+def _middle_count(length: float, a: list, b: list, dmax: float, dmin: float) -> tuple[float, float]:
+    """(the length between the ramps, how many intervals of at most ``dmax`` it gets, as a
+    float so that a huge leg is counted without overflowing).  A remainder shorter than
+    ``dmin`` beside a ramp gets none: it is spread over the leg's other intervals (an
+    interval of 1e-8 m would take nanoseconds, below a mission's shortest time step)."""
     middle = length - sum(a) - sum(b)
-    n_mid = max(int(math.ceil(middle / dmax - 1e-9)), 0 if (a or b) else 2)
+    n_mid = max(math.ceil(middle / dmax - 1e-9), 0 if (a or b) else 2)
     if middle > 1e-9 and n_mid == 0:
         n_mid = 1
+    if (a or b) and middle < dmin:
+        n_mid = 0
+    return middle, float(n_mid)
+
+
+def leg_interval_count(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> float:
+    """How many intervals :func:`_graded` makes of one leg, counted without making them."""
+    half = 0.5 * length
+    a = _ramp(half, dmax, dmin) if rest_a else []
+    b = _ramp(half, dmax, dmin) if rest_b else []
+    _, n_mid = _middle_count(length, a, b, dmax, dmin)
+    return max(len(a) + len(b) + n_mid, 2.0)
+
+
+def _graded(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> np.ndarray:
+    """Interval lengths of one leg: at most ``dmax``, doubling from ``dmin`` at a rest end."""
+    half = 0.5 * length
+    a = _ramp(half, dmax, dmin) if rest_a else []
+    b = _ramp(half, dmax, dmin) if rest_b else []
+    middle, n_mid = _middle_count(length, a, b, dmax, dmin)
+    n_mid = int(n_mid)
     mid = [middle / n_mid] * n_mid if n_mid else []
     lens = np.array(a + mid + b[::-1], float)
     if lens.size < 2:    # a leg always has a knot inside it (finite durations, module docstring)
@@ -148,12 +173,65 @@ def _graded(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float)
     return lens * (length / lens.sum())
 
 
+#: The most distance-mesh intervals one route plan builds: 200 km of route at the default
+#: 10 m (as many as a receding horizon's window may hold, ocp.controllers.mpc).
+MAX_ROUTE_INTERVALS = 20_000
+#: The route planner's peak memory, measured (peak resident size of ``cvtplan plan`` on
+#: routes of 117, 1,017, 3,017 and 10,017 intervals: 98, 153, 279 and 713 MB): a base and
+#: a share per interval (the NLP of both robots, IPOPT's factors, the ratio sub-plan).
+ROUTE_BASE_BYTES = 90 * 1024 ** 2
+ROUTE_BYTES_PER_INTERVAL = 62 * 1024
+
+
+def route_memory_bytes(intervals: float) -> float:
+    """The route planner's memory estimate for a mesh of ``intervals`` intervals (bytes)."""
+    return ROUTE_BASE_BYTES + ROUTE_BYTES_PER_INTERVAL * float(intervals)
+
+
+def _rest_ends(route: Route) -> list[bool]:
+    n_legs = len(route.legs)
+    return [route.stop_after(i) is not None or i == n_legs - 1 for i in range(n_legs)]
+
+
+def route_interval_count(route: Route, options: RouteOptions = RouteOptions()) -> tuple[float, list[float]]:
+    """(the intervals :func:`route_mesh` makes of ``route``, per leg), counted without
+    making them (floats: a 1e308-m leg is counted, not built)."""
+    rest_end = _rest_ends(route)
+    per_leg = [leg_interval_count(leg.length_m, i == 0 or rest_end[i - 1], rest_end[i], options.max_interval_m,
+                                  min(options.min_interval_m, leg.length_m / 8))
+               for i, leg in enumerate(route.legs)]
+    return float(sum(per_leg)), per_leg
+
+
+def check_route_size(route: Route, options: RouteOptions = RouteOptions()) -> int:
+    """The route planner's size pre-check, before anything is built: the number of mesh
+    intervals of ``route`` (and the options, by the rules of :mod:`cvtplan.ocp.options`),
+    or an InputError naming the route file, the longest leg and the cap
+    (:data:`MAX_ROUTE_INTERVALS`, with the memory estimate of :func:`route_memory_bytes`).
+    Every command that plans a route applies it where the route enters (plan, mpc, check,
+    sweep, optimize) and :func:`route_mesh` again."""
+    from cvtplan.ocp.options import check_python_options
+    check_python_options(options, "RouteOptions")
+    n, per_leg = route_interval_count(route, options)
+    if n <= MAX_ROUTE_INTERVALS:
+        return int(n)
+    i = int(np.argmax(per_leg))
+    gb = (ROUTE_BASE_BYTES / 1024 ** 3) + (n / 1024 ** 3) * ROUTE_BYTES_PER_INTERVAL   # no overflow at 1e307
+    longest_km = MAX_ROUTE_INTERVALS * options.max_interval_m / 1000
+    raise InputError(route.where(
+        f"leg[{i}].length_m = {route.legs[i].length_m:g}: the route would need {n:.4g} mesh intervals "
+        f"(at most {options.max_interval_m:g} m each, about {gb:.3g} GB of memory); at most {MAX_ROUTE_INTERVALS} are "
+        f"planned (about {route_memory_bytes(MAX_ROUTE_INTERVALS) / 1024 ** 3:.2g} GB): split it into routes "
+        f"of at most {longest_km:g} km"))
+
+
 def route_mesh(route: Route, cfgs: dict, params: Parameters, options: RouteOptions = RouteOptions()) -> RouteMesh:
     """The distance mesh of ``route`` (module docstring).  ``cfgs`` are the robots whose top
     speeds clip the legs' speed limits (the lowest one wins: both robots plan on one mesh
     with bounds per robot set in :func:`solve_route`)."""
+    check_route_size(route, options)
     n_legs = len(route.legs)
-    rest_end = [route.stop_after(i) is not None or i == n_legs - 1 for i in range(n_legs)]
+    rest_end = _rest_ends(route)
     s_knots, lens_all, leg_of = [0.0], [], []
     for i, leg in enumerate(route.legs):
         lens = _graded(leg.length_m, i == 0 or rest_end[i - 1], rest_end[i], options.max_interval_m,
@@ -735,6 +813,7 @@ def plan_route(route: Route, params: Parameters, options: RouteOptions = RouteOp
 
     ``time_budget_s`` overrides the route's.  ``pareto_points`` > 1 adds the energy against
     trip-time front of both robots (:func:`pareto_front`)."""
+    check_route_size(route, options)
     if params.robot.regenerative_braking:
         raise InputError("robot.regenerative_braking = true: the planner does not model charging the battery")
     key = "time_budget_s" if time_budget_s is None else "--time-budget"
@@ -780,6 +859,7 @@ def plan_route_robot(route: Route, params: Parameters, robot: str,
     at every trial design.  Errors as :func:`plan_route` (InputError for a budget or window
     the robot cannot meet, naming the fastest trip); ``warn`` False: no warning for a
     clipped speed limit."""
+    check_route_size(route, options)
     if params.robot.regenerative_braking:
         raise InputError("robot.regenerative_braking = true: the planner does not model charging the battery")
     configs = resolve(params)

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from cvtplan._version import __version__
 from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
-from cvtplan.ocp.options import CLI_DESTS, CLI_FLAGS, SCHEMES
+from cvtplan.ocp.options import CLI_DESTS, CLI_FLAGS, SCHEMES, RefusedOption, cli_type
 
 DESCRIPTION = ("Optimal CVT shift schedules for battery-powered ground robots, and whether a "
                "CVT is worth its mass against a fixed-ratio direct drive.")
@@ -74,6 +74,8 @@ def _add_planner_options(p: argparse.ArgumentParser, keys: tuple[str, ...]) -> N
     """The planner options ``keys`` on ``p``; left out, an option is None (its default)."""
     for key in keys:
         kwargs, text = _PLANNER_OPTIONS[key]
+        if "type" in kwargs:   # the word checked by the option's rule (ocp.options.RULES)
+            kwargs = {**kwargs, "type": cli_type(key, CLI_FLAGS[key])}
         action = p.add_argument(CLI_FLAGS[key], dest=CLI_DESTS[key], default=None, help=text, **kwargs)
         action.planner_key = key
 
@@ -113,7 +115,8 @@ def _add_json(p, what="the results"):
 def _add_mpc(p):
     p.add_argument("--dt", type=float, default=0.5, metavar="S",
                    help="the controller's sample grid (s, default 0.5); steps and horizons are multiples of it")
-    p.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration cap per solve (default 3000)")
+    p.add_argument("--max-iter", type=cli_type("max_iter", "--max-iter"), default=3000,
+                   help="IPOPT iteration cap per solve (default 3000)")
 
 
 def _add_common(p) -> None:
@@ -172,7 +175,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--method", default=None, choices=("collocation", "dp"),
                    help="collocation NLP (the default) or dp: dynamic programming on --dp-levels ratio levels, "
                         "a quick feasible schedule above the optimum by its grid error")
-    p.add_argument("--dp-levels", type=int, default=None, metavar="N",
+    p.add_argument("--dp-levels", type=cli_type("dp_levels", "--dp-levels"), default=None, metavar="N",
                    help="ratio levels of --method dp (default: PlanOptions.dp_levels, 81)")
     p.add_argument("--nlp-solver", default=None, choices=("auto", "interior", "ipopt"),
                    help="what solves the collocation NLP: auto (the default: the banded interior-point "
@@ -186,9 +189,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--break-even", action="store_true",
                    help="also find the CVT mass and the constant CVT efficiency at which the CVT "
                         "robot's battery energy equals direct drive's (re-plans the mission ~20 times)")
-    p.add_argument("--time-budget", type=float, default=None, metavar="S",
+    p.add_argument("--time-budget", type=cli_type("time_budget_s", "--time-budget"), default=None, metavar="S",
                    help="a route only: the trip's time budget in s (overrides the file's time_budget_s)")
-    p.add_argument("--pareto", type=int, default=None, metavar="N",
+    p.add_argument("--pareto", type=cli_type("pareto", "--pareto"), default=None, metavar="N",
                    help="a route only: N points of the energy against trip-time front of both robots "
                         "(plan.json's pareto; pareto.csv and pareto.png with --out)")
     p.set_defaults(handler=_Lazy("cvtplan.cli.plan_command", "plan_command"))
@@ -205,7 +208,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     _add_mpc(p)
     p.add_argument("--horizon-s", type=float, default=None, metavar="H",
                    help="preview horizon (s) on a speed mission (required there)")
-    p.add_argument("--horizon-m", type=float, default=None, metavar="D",
+    p.add_argument("--horizon-m", type=cli_type("horizon_m", "--horizon-m"), default=None, metavar="D",
                    help="preview distance (m) on a route (required there): speed and ratio replanned every "
                         "mesh interval over the next D metres")
     p.add_argument("--step-s", type=float, default=0.5, metavar="S",
@@ -241,7 +244,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                        description="Plan every mission and parameter combination of a sweep file "
                                    "(docs/sweep.md).")
     p.add_argument("config", help="sweep TOML file")
-    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
+    p.add_argument("--workers", type=cli_type("workers", "--workers"), default=1, help="parallel worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a Dask distributed scheduler address (needs the 'dask[distributed]' extra)")
     p.add_argument("--resume", action="store_true", help="skip cases already in the output folder")
@@ -445,7 +448,11 @@ def _main(argv: list[str]) -> int:
 
     try:
         parser = build_parser(argv)
-        args = parser.parse_args(argv)
+        try:
+            args = parser.parse_args(argv)
+        except RefusedOption as e:   # an option's rule (ocp.options.RULES): one line, exit 2
+            print(f"cvtplan {_command_word(argv) or ''}: error: {e}".replace(" : ", ": "), file=sys.stderr)
+            return 2
         _choose_backend()
         code = _run(args)
         late = interrupts.late()

@@ -222,6 +222,8 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.
     with the solver ``options.nlp_solver`` names (module docstring)."""
     if options.nlp_solver not in NLP_SOLVERS:
         raise ValueError(f"nlp_solver {options.nlp_solver!r}: must be one of {', '.join(NLP_SOLVERS)}")
+    from cvtplan.ocp.options import check_solver
+    check_solver(options)   # the option rules (ocp.options.RULES): IPOPT's 32-bit max_iter wraps round
     use_ipopt = (options.nlp_solver == "ipopt" or options.warm_start or options.derivatives != "blocks"
                  or not tr.structure.banded)
     if use_ipopt and options.nlp_solver == "interior":

@@ -80,6 +80,15 @@ def _covariance(doc: dict) -> tuple[list[str], np.ndarray] | None:
     return keys, m
 
 
+def _terrains(mission) -> set[str]:
+    """The terrain names a mission crosses; a route's are its legs' (a Route has no
+    per-sample terrain, :mod:`cvtplan.missions.route`)."""
+    legs = getattr(mission, "legs", None)
+    if legs is not None:
+        return {leg.terrain for leg in legs}
+    return {getattr(t, "name", t) for t in mission.terrain}
+
+
 def _relevant(key: str, terrains: set[str]) -> bool:
     parts = key.split(".")
     return not (parts[0] == "terrain" and len(parts) == 3 and parts[1] not in terrains)
@@ -135,7 +144,7 @@ def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None
     keys, cov = got
     from cvtplan.models.params import from_dict
     calibrated = from_dict(doc["parameters"])
-    terrains = {getattr(t, "name", t) for e in cfgd.missions for t in e.mission.terrain}
+    terrains = set().union(*(_terrains(e.mission) for e in cfgd.missions))
     use = [i for i, k in enumerate(keys) if _relevant(k, terrains) and np.isfinite(cov[i, i]) and cov[i, i] > 0.0
            and cfgd.params.value(k) == calibrated.value(k)]
     left_out = tuple(k for i, k in enumerate(keys) if i not in use)
@@ -183,7 +192,7 @@ def saving_interval(res: PlanResult, params: Parameters, doc: dict, options: Pla
     if base is None or got is None:
         return None
     keys, cov = got
-    terrains = {getattr(t, "name", t) for t in res.mission.terrain}
+    terrains = _terrains(res.mission)
     use = [i for i, k in enumerate(keys) if _relevant(k, terrains)
            and np.isfinite(cov[i, i]) and cov[i, i] > 0.0]
     left_out = tuple(k for i, k in enumerate(keys) if i not in use)
