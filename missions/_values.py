@@ -56,14 +56,14 @@ MAX_NAME_CHARS = 200
 
 
 def name(key: str, value: object) -> str:
-    """A mission's or route's ``name``: a string, not empty, one line, at most
+    """A mission's or route's ``name``: a string, not empty, at most
     :data:`MAX_NAME_CHARS` characters."""
     s = text(key, value)
     if not s.strip():
         raise InputError(f"{key} = {show_value(s)}: must not be empty")
-    if len(s) > MAX_NAME_CHARS or any(c in s for c in "\n\r"):
-        raise InputError(f"{key} = {show_value(s)} ({len(s)} characters): must be one line of at most "
-                         f"{MAX_NAME_CHARS} characters")
+    if len(s) > MAX_NAME_CHARS:
+        raise InputError(f"{key} = {show_value(s)} ({len(s)} characters): must be at most {MAX_NAME_CHARS} "
+                         "characters")
     return s
 
 

@@ -111,15 +111,21 @@ TURN_MAX_MEAN_SHARE = 0.25
 
 #: Widest track accepted for ``track_width_m`` (``--track-width-m``), m.
 MAX_TRACK_WIDTH_M = 100.0
+#: Narrowest track accepted, m: 5 cm, narrower than any wheeled or tracked ground robot the
+#: planner's models describe (a Husky's is 0.55 m); 1e-300 m turned a 1 m/s speed difference
+#: into a yaw rate of 1e300 rad/s and numpy overflow warnings.
+MIN_TRACK_WIDTH_M = 0.05
 #: Mission channel names of one or two current columns, in the order given.
 CURRENT_CHANNELS = {1: ("current_A",), 2: ("current_left_A", "current_right_A")}
 
 
 def check_track_width(track_width_m: object) -> float:
-    """``track_width_m`` as a float: a finite number > 0 and <= :data:`MAX_TRACK_WIDTH_M`."""
+    """``track_width_m`` as a float: a finite number from :data:`MIN_TRACK_WIDTH_M` to
+    :data:`MAX_TRACK_WIDTH_M`."""
     return _values.number("track width (--track-width-m)", track_width_m,
-                          f"a finite number > 0 and <= {MAX_TRACK_WIDTH_M:g} m (the distance between "
-                          "the left and right wheel or track centres)", lambda f: 0 < f <= MAX_TRACK_WIDTH_M)
+                          f"a finite number from {MIN_TRACK_WIDTH_M:g} to {MAX_TRACK_WIDTH_M:g} m (the distance "
+                          "between the left and right wheel or track centres)",
+                          lambda f: MIN_TRACK_WIDTH_M <= f <= MAX_TRACK_WIDTH_M)
 
 
 @dataclass(frozen=True)

@@ -714,10 +714,13 @@ def test_planner_refine_and_max_interval_reach_the_plan(tmp_path, capsys, monkey
 
 
 @pytest.mark.parametrize("planner, fragment", [
-    ("refine = 0", "planner.refine = 0: must be an integer >= 1"),
-    ("refine = 1.5", "planner.refine = 1.5: must be an integer >= 1"),
-    ("max_interval_s = 0.0", "planner.max_interval_s = 0.0: must be a finite number > 0 (s)"),
-    ("max_interval_s = nan", "planner.max_interval_s = nan: must be a finite number > 0 (s)"),
+    ("refine = 0", "planner.refine = 0: must be an integer from 1 to 10000"),
+    ("refine = 1.5", "planner.refine = 1.5: must be an integer from 1 to 10000"),
+    ("max_interval_s = 0.0", "planner.max_interval_s = 0.0: must be a finite number of at least 1e-06 s"),
+    ("max_interval_s = nan", "planner.max_interval_s = nan: must be a finite number of at least 1e-06 s"),
+    ("max_iter = 2147483648", "planner.max_iter = 2147483648: must be an integer from 1 to 1000000"),
+    ("max_iter = 4294967297", "planner.max_iter = 4294967297: must be an integer from 1 to 1000000"),
+    ("max_iter = -1", "planner.max_iter = -1: must be an integer from 1 to 1000000"),
 ])
 def test_bad_planner_values(tmp_path, capsys, planner, fragment):
     cfg = tmp_path / "c.toml"

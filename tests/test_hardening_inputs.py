@@ -496,7 +496,7 @@ def test_max_interval_5e_324_is_refused_before_planning(capsys, monkeypatch):
     monkeypatch.setattr(plan_command, "plan", lambda *a, **k: pytest.fail("must not plan"))
     assert main(["plan", "eod-paper", "--max-interval", "5e-324", "-q"]) == 2
     err = capsys.readouterr().err
-    assert err == ("cvtplan plan: error: --max-interval 5e-324: must be at least 1e-06 s (the shortest time "
+    assert err == ("cvtplan plan: error: --max-interval 5e-324: must be a finite number of at least 1e-06 s (the shortest time "
                    "step of a mission)\n")
 
 

@@ -45,6 +45,10 @@ def test_values_given_reach_plan_options_and_the_rest_keep_their_defaults():
     assert got.solver.tol == SolverOptions().tol
 
 
+MAX_ITER = "must be an integer from 1 to 1000000 (the solver's iteration cap)"
+MAX_INTERVAL = "must be a finite number of at least 1e-06 s (the shortest time step of a mission)"
+
+
 @pytest.mark.parametrize("key, value, allowed", [
     ("scheme", "gauss", 'must be "radau" or "legendre"'),
     ("scheme", 3, 'must be "radau" or "legendre"'),
@@ -52,12 +56,15 @@ def test_values_given_reach_plan_options_and_the_rest_keep_their_defaults():
     ("degree", 10, "must be an integer from 1 to 9"),
     ("degree", 2.0, "must be an integer from 1 to 9"),
     ("degree", True, "must be an integer from 1 to 9"),
-    ("refine", 0, "must be an integer >= 1"),
-    ("max_iter", -5, "must be an integer >= 1"),
-    ("max_iter", "many", "must be an integer >= 1"),
-    ("max_interval_s", 0.0, "must be a finite number > 0 (s)"),
-    ("max_interval_s", float("inf"), "must be a finite number > 0 (s)"),
-    ("max_interval_s", "2", "must be a finite number > 0 (s)"),
+    ("refine", 0, "must be an integer from 1 to 10000"),
+    ("max_iter", -5, MAX_ITER),
+    ("max_iter", "many", MAX_ITER),
+    ("max_iter", 2147483648, MAX_ITER),     # IPOPT: an invalid option
+    ("max_iter", 4294967297, MAX_ITER),     # IPOPT: wrapped round to 1
+    ("max_iter", 1_000_001, MAX_ITER),
+    ("max_interval_s", 0.0, MAX_INTERVAL),
+    ("max_interval_s", float("inf"), MAX_INTERVAL),
+    ("max_interval_s", "2", MAX_INTERVAL),
 ])
 def test_a_bad_value_names_the_file_the_key_and_what_is_allowed(key, value, allowed):
     with pytest.raises(InputError) as e:
@@ -82,10 +89,14 @@ def mission(tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["--degree", "12"], "--degree 12: must be an integer from 1 to 9"),
     (["--degree", "0"], "--degree 0: must be an integer from 1 to 9"),
-    (["--max-iter", "0"], "--max-iter 0: must be an integer >= 1"),
-    (["--refine", "-1"], "--refine -1: must be an integer >= 1"),
-    (["--max-interval", "0"], "--max-interval 0.0: must be a finite number > 0 (s)"),
-    (["--max-interval", "nan"], "--max-interval nan: must be a finite number > 0 (s)"),
+    (["--max-iter", "0"], f"--max-iter 0: {MAX_ITER}"),
+    (["--max-iter", "-1"], f"--max-iter -1: {MAX_ITER}"),
+    (["--max-iter", "2147483648"], f"--max-iter 2147483648: {MAX_ITER}"),
+    (["--max-iter", "4294967297"], f"--max-iter 4294967297: {MAX_ITER}"),
+    (["--max-iter", "1.5"], f"--max-iter 1.5: {MAX_ITER}"),
+    (["--refine", "-1"], "--refine -1: must be an integer from 1 to 10000"),
+    (["--max-interval", "0"], f"--max-interval 0: {MAX_INTERVAL}"),
+    (["--max-interval", "nan"], f"--max-interval nan: {MAX_INTERVAL}"),
 ])
 def test_plan_on_the_command_line_rejects_a_bad_option_before_planning(mission, capsys, monkeypatch,
                                                                        argv, message):
@@ -145,7 +156,7 @@ def test_sweep_and_check_files_use_the_same_messages(tmp_path, capsys):
     assert f"{tmp_path / 's.toml'}: options.degree = 12: must be an integer from 1 to 9" in capsys.readouterr().err
     (tmp_path / "c.toml").write_text('[planner]\nmax_iter = 0\n[[requirement]]\nquantity = "mass_kg"\nmax = 1e3\n')
     assert main(["check", str(tmp_path / "c.toml"), "-q"]) == 2
-    assert f"{tmp_path / 'c.toml'}: planner.max_iter = 0: must be an integer >= 1" in capsys.readouterr().err
+    assert f"{tmp_path / 'c.toml'}: planner.max_iter = 0: {MAX_ITER}" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

@@ -297,6 +297,9 @@ def parse_mission(path: Path, where: str, value: object, cache: dict) -> tuple:
             return key
         try:
             route = route_or_none(target)
+            if route is not None:   # the size cap where the route enters (ocp.route.check_route_size)
+                from cvtplan.ocp.route import check_route_size
+                check_route_size(route)
         except InputError as e:
             raise InputError(f"{where} = {value!r}: {e}") from None
         if route is not None:

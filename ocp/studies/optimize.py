@@ -300,6 +300,11 @@ def _check_size(path, missions: tuple[MissionEntry, ...], planner: PlanOptions) 
     total = 0
     for i, e in enumerate(missions, start=1):
         if e.is_route:   # meshed in distance by the route planner (bilevel: not in the one NLP)
+            from cvtplan.ocp.route import check_route_size
+            try:
+                check_route_size(e.mission, route_options_of(planner))
+            except InputError as err:
+                raise InputError(f"{path}: mission[{i}] ({e.name}): {err}") from None
             continue
         try:
             total += check_interval_cap(MissionData.from_mission(e.mission), planner)
@@ -677,9 +682,13 @@ def has_routes(cfgd: DesignConfig) -> bool:
 
 def route_options(cfgd: DesignConfig) -> RouteOptions:
     """The route planner's options from the config's [planner] (as ``check`` plans a route)."""
+    return route_options_of(cfgd.check.planner)
+
+
+def route_options_of(o: PlanOptions) -> RouteOptions:
+    """The route planner's options of the planner options ``o`` (scheme, degree, solver)."""
     from cvtplan.ocp.route import RouteOptions
 
-    o = cfgd.check.planner
     return RouteOptions(scheme=o.scheme, degree=o.degree, solver=o.solver)
 
 

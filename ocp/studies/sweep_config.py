@@ -205,7 +205,9 @@ def _load_missions(labels: list, base_dir: Path, where: str) -> tuple[dict, dict
         try:
             route = route_or_none(label if label in builtin_route_names() else
                                   (path if path.is_absolute() else base_dir / path))
-            if route is not None:
+            if route is not None:   # the size cap where the route enters (ocp.route.check_route_size)
+                from cvtplan.ocp.route import check_route_size
+                check_route_size(route)
                 m = route
             elif path.suffix.lower() in MISSION_FILE_SUFFIXES:
                 m = load_mission(path if path.is_absolute() else base_dir / path)
