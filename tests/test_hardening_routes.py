@@ -1,0 +1,188 @@
+"""Issue 29, items 2 and 6 (routes and options): every size a route file can ask for is
+capped before work, every planner option is checked by one rule wherever it enters, route
+errors name the route file, the leg or stop and the key, and ``optimize`` with a route and a
+calibrated parameter file gives the fair saving's interval instead of an AttributeError.
+
+The hostile route values run through every command that plans a route in
+tests/test_hardening_inputs.py (``test_every_route_command_refuses_hostile_route_values``).
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from shared_inputs import YARD_LOOP_ROUTE
+
+from cvtplan.cli.main import main
+from cvtplan.missions.route import parse_route
+from cvtplan.models.design import resolve
+from cvtplan.models.errors import InputError
+from cvtplan.models.params import paper_preset, to_toml
+from cvtplan.ocp import route as R
+from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.problem import MissionData
+from cvtplan.ocp.solvers.solve import SolverOptions
+
+LEG = '[[leg]]\nlength_m = {length}\nterrain = "asphalt"\nmax_speed_m_s = 1.5\n'
+STOP = "[[stop]]\nafter_leg = 0\ndwell_s = {dwell}\n"
+MAX_ITER = "must be an integer from 1 to 1000000 (the solver's iteration cap)"
+
+
+def route_text(length=30.0, dwell=5.0, extra=""):
+    return extra + LEG.format(length=length) + STOP.format(dwell=dwell) + LEG.format(length=30.0)
+
+
+# ------------------------------------------------------------------ the route file's limits
+@pytest.mark.parametrize("text, message", [
+    (route_text(length=1e-6), "r.toml: leg[0].length_m = 1e-06: must be a finite number >= 0.01 m"),
+    (route_text(length=1e-300), "r.toml: leg[0].length_m = 1e-300: must be a finite number >= 0.01 m"),
+    (route_text(dwell=1e10), "r.toml: stop[0].dwell_s = 10000000000.0: must be 0, or a finite number from "
+                             "1e-06 s (a mission's shortest time step) to 1e+09 s"),
+    (route_text(dwell=1e-9), "r.toml: stop[0].dwell_s = 1e-09: must be 0, or a finite number from 1e-06 s"),
+    (route_text(extra="time_budget_s = 1e11\n"), "r.toml: time_budget_s = 100000000000.0: must be a finite "
+                                                 "number > 0 and <= 1e+10 s"),
+    (route_text(extra='name = "' + "n" * 100_000 + '"\n'), "(100000 characters): must be at most 200 characters"),
+])
+def test_a_route_value_out_of_range_names_the_file_the_index_and_the_key(text, message):
+    with pytest.raises(InputError) as e:
+        parse_route(text, "r.toml")
+    assert message in str(e.value), str(e.value)
+
+
+def test_the_stops_dwells_together_are_capped_naming_the_longest():
+    text = (LEG.format(length=30.0) + STOP.format(dwell=6e8) + LEG.format(length=30.0)
+            + STOP.format(dwell=5e8).replace("after_leg = 0", "after_leg = 1"))
+    with pytest.raises(InputError, match=r"r\.toml: stop\[0\]\.dwell_s = 6e\+08: the stops' dwells together "
+                                         r"\(1\.1e\+09 s\) must be at most 1e\+09 s"):
+        parse_route(text, "r.toml")
+
+
+def test_a_200_character_name_and_a_1_cm_leg_are_accepted():
+    r = parse_route(route_text(length=0.01, extra='name = "' + "n" * 200 + '"\n'), "r.toml")
+    assert r.name == "n" * 200 and r.legs[0].length_m == 0.01
+
+
+# ------------------------------------------------------------------ the size cap
+@pytest.mark.parametrize("lengths, dwells", [
+    ((30.0, 30.0), (5.0,)), ((1000.0, 30.0), (0.0,)), ((0.01, 7.3), (2.0,)), ((15.00000002, 30.0), (1.0,)),
+    ((123.456, 0.5, 19.99), (0.0, 3.0)),
+])
+def test_the_counted_intervals_are_the_mesh_built(lengths, dwells):
+    text = "".join(LEG.format(length=x) for x in lengths) + "".join(
+        STOP.format(dwell=d).replace("after_leg = 0", f"after_leg = {i}") for i, d in enumerate(dwells))
+    route = parse_route(text, "r.toml")
+    p = paper_preset()
+    mesh = R.route_mesh(route, resolve(p), p)
+    assert R.route_interval_count(route)[0] == mesh.n == R.check_route_size(route)
+
+
+def test_no_mesh_interval_is_shorter_than_the_ramp_start():
+    """15 m + 2e-8 m between two rests: the ramps (0.5, 1, 2, 4 m) leave 2e-8 m between them,
+    which used to be an interval of its own (nanoseconds at 1 m/s, below a mission's shortest
+    time step); it is spread over the leg's intervals instead."""
+    lens = R._graded(15.0 + 2e-8, True, True, 10.0, 0.5)
+    assert lens.min() >= 0.5 * (1 - 1e-9) and lens.sum() == pytest.approx(15.0 + 2e-8, abs=1e-12)
+
+
+def test_a_leg_just_past_the_ramps_plans(tmp_path, capsys):
+    (tmp_path / "r.toml").write_text(LEG.format(length=15.00000002))
+    assert main(["plan", str(tmp_path / "r.toml"), "-q"]) == 0, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("length", [1e308, 1e17, 1e9, 3e5])
+def test_a_route_beyond_the_cap_is_refused_before_the_mesh_is_built(length, monkeypatch):
+    route = parse_route(route_text(length=length), "r.toml")
+    monkeypatch.setattr(R, "_graded", lambda *a: pytest.fail("the mesh must not be built"))
+    with pytest.raises(InputError) as e:
+        R.plan_route(route, paper_preset())
+    msg = str(e.value)
+    n = math.ceil(length / 10.0)   # the leg's intervals of at most 10 m, by hand (plus its ramps)
+    shown = float(msg.split("would need ")[1].split(" mesh")[0])
+    assert msg.startswith(f"r.toml: leg[0].length_m = {length:g}: the route would need ")
+    assert shown == pytest.approx(n, rel=1e-3) and f"at most {R.MAX_ROUTE_INTERVALS} are planned" in msg
+    assert "split it into routes of at most 200 km" in msg
+
+
+def test_the_memory_estimate_at_the_cap_is_under_the_documented_figure():
+    # measured: 713 MB at 10,017 intervals; the cap's estimate is what docs/cli.md states
+    assert R.route_memory_bytes(10_017) == pytest.approx(713 * 1024 ** 2, rel=0.05)
+    assert R.route_memory_bytes(R.MAX_ROUTE_INTERVALS) / 1024 ** 3 == pytest.approx(1.27, abs=0.05)
+
+
+# ------------------------------------------------------------------ one rule per option
+@pytest.mark.parametrize("value", ["-1", "0", "2147483648", "4294967297", "1000001", "1.5", "many"])
+def test_max_iter_on_a_route_is_refused_before_planning(tmp_path, capsys, monkeypatch, value):
+    (tmp_path / "r.toml").write_text(route_text())
+    monkeypatch.setattr(R, "plan_route", lambda *a, **k: pytest.fail("must not plan"))
+    for argv in (["plan", str(tmp_path / "r.toml")], ["mpc", str(tmp_path / "r.toml"), "--horizon-m", "20"]):
+        assert main([*argv, "--max-iter", value, "-q"]) == 2
+        err = capsys.readouterr().err
+        assert err == f"cvtplan {argv[0]}: error: --max-iter {value}: {MAX_ITER}\n"
+
+
+@pytest.mark.parametrize("table, file", [("planner", "c.toml"), ("options", "s.toml")])
+def test_max_iter_in_check_and_sweep_files_is_refused_naming_the_file_and_key(tmp_path, capsys, table, file):
+    (tmp_path / "r.toml").write_text(route_text())
+    body = ('missions = ["r.toml"]\nout = "o"\n' if table == "options" else
+            '[[requirement]]\nquantity = "trip_time_s"\nmission = "r.toml"\nmax = 1e6\n')
+    (tmp_path / file).write_text(body + f"[{table}]\nmax_iter = 4294967297\n")
+    command = "sweep" if table == "options" else "check"
+    assert main([command, str(tmp_path / file), "-q"]) == 2   # check: exit 3 (a failed requirement) before
+    err = capsys.readouterr().err
+    assert f"{tmp_path / file}: {table}.max_iter = 4294967297: {MAX_ITER}" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_python_options_take_the_same_rules(tmp_path):
+    route = parse_route(route_text(), "r.toml")
+    with pytest.raises(InputError, match=r"RouteOptions\.solver\.max_iter = 2147483648: must be an integer "):
+        R.plan_route(route, paper_preset(), R.RouteOptions(solver=SolverOptions(max_iter=2 ** 31)))
+    with pytest.raises(InputError, match=r"RouteOptions\.degree = 12: must be an integer from 1 to 9"):
+        R.plan_route(route, paper_preset(), R.RouteOptions(degree=12))
+    md = MissionData("m", np.array([0.0, 1.0, 2.0]), np.array([0.5, 0.6, 0.5]), ("asphalt",) * 3, np.zeros(3))
+    with pytest.raises(InputError, match=r"PlanOptions\.solver\.max_iter = 4294967297: must be an integer"):
+        plan(md, paper_preset(), PlanOptions(solver=SolverOptions(max_iter=2 ** 32 + 1)))
+    with pytest.raises(InputError, match=r"tol 2: must be a number between 0 and 1"):
+        plan(md, paper_preset(), PlanOptions(tol=2))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["sweep", "s.toml", "--workers", "0"], "--workers 0: must be an integer from 1 to 1024 (worker processes)"),
+    (["plan", "r.toml", "--pareto", "1"], "--pareto 1: must be an integer from 2 to 200"),
+    (["plan", "r.toml", "--time-budget", "1e300"], "--time-budget 1e300: must be a finite number > 0 and <= 1e+10"),
+    (["mpc", "r.toml", "--horizon-m", "nan"], "--horizon-m nan: must be a finite number > 0 and <= 1e+09 m"),
+    (["plan", "r.toml", "--dp-levels", "2"], "--dp-levels 2: must be an integer from 3 to 2001"),
+])
+def test_the_kin_of_max_iter_on_the_command_line(tmp_path, capsys, monkeypatch, argv, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "r.toml").write_text(route_text())
+    (tmp_path / "s.toml").write_text('missions = ["r.toml"]\nout = "o"\n')
+    assert main([*argv, "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err == f"cvtplan {argv[0]}: error: {message}" + err.split(message, 1)[1] and err.count("\n") == 1, err
+
+
+# ------------------------------------------------------------------ optimize, route, calibrated file
+def test_optimize_of_a_route_with_a_calibrated_file_gives_the_interval(tmp_path, capsys):
+    """Exit 1 before (AttributeError: 'Route' object has no attribute 'terrain'): the keys of
+    the route's terrains are differentiated, those of terrains it never crosses left out."""
+    params = paper_preset()
+    cal = tmp_path / "cal"
+    cal.mkdir()
+    (cal / "calibrated.toml").write_text(to_toml(params))
+    keys = ["terrain.asphalt.k_m_s2", "terrain.snow.k_m_s2"]
+    (cal / "calibration.json").write_text(json.dumps({"parameters": params.to_dict(), "covariance": {
+        "keys": keys, "matrix": [[0.05 ** 2, 0.0], [0.0, 0.05 ** 2]]}}))
+    (tmp_path / "route.toml").write_text(YARD_LOOP_ROUTE.replace("{budget}", "120.0").format(terrain="asphalt"))
+    (tmp_path / "opt.toml").write_text('params = "cal/calibrated.toml"\n[[mission]]\nmission = "route.toml"\n'
+                                       'weight = 1.0\n[design.direct]\n"fixed_gear.ratio" = { min = 10.0, max = 60.0 }\n'
+                                       '[design.cvt]\n"fixed_gear.ratio" = { min = 10.0, max = 60.0 }\n')
+    js = tmp_path / "design.json"
+    assert main(["optimize", str(tmp_path / "opt.toml"), "--json", str(js), "-q"]) == 0, capsys.readouterr().err
+    doc = json.loads(js.read_text())
+    iv = doc["saving_interval"]
+    assert iv["keys"] == ["terrain.asphalt.k_m_s2"] and iv["left_out"] == ["terrain.snow.k_m_s2"]
+    lo, hi = iv["interval_percent"]
+    assert lo < hi
