@@ -267,6 +267,84 @@ def test_every_file_input_of_every_command_refuses_hostile_files(tmp_path):
     assert list(out.iterdir()) == [], "nothing written, not even a temporary file"
 
 
+# ------------------------------------------------------------------ issue 29: hostile route values
+ROUTE_LEG = '[[leg]]\nlength_m = {length}\nterrain = "asphalt"\nmax_speed_m_s = 1.5\n'
+ROUTE_STOP = "[[stop]]\nafter_leg = 0\ndwell_s = {dwell}\n"
+
+
+def _route(length="30.0", dwell="5.0", top="", legs=1) -> str:
+    return top + ROUTE_LEG.format(length=length) + ROUTE_STOP.format(dwell=dwell) + ROUTE_LEG.format(length="30.0") * legs
+
+
+#: Route values that used to leak as exit 1 (OverflowError, MemoryError) or as a message about
+#: an internal artifact (``time_s[15]`` of the speed profile, "report this mission as a bug"),
+#: and what the one line must say instead (the file's name is checked too).
+HOSTILE_ROUTES = {
+    "length_1e308": (_route(length="1e308"), "leg[0].length_m = 1e+308: the route would need"),
+    "length_1e17": (_route(length="1e17"), "leg[0].length_m = 1e+17: the route would need"),
+    "length_1e9": (_route(length="1e9"), "leg[0].length_m = 1e+09: the route would need"),
+    "leg_300_km": (_route(length="3e5"), "leg[0].length_m = 300000: the route would need"),
+    "length_1e_6": (_route(length="1e-6"), "leg[0].length_m = 1e-06: must be a finite number >= 0.01 m"),
+    "length_1e_300": (_route(length="1e-300"), "leg[0].length_m = 1e-300: must be a finite number >= 0.01 m"),
+    "dwell_1e10": (_route(dwell="1e10"), "stop[0].dwell_s = 10000000000.0: must be 0, or a finite number"),
+    "dwell_1e_9": (_route(dwell="1e-9"), "stop[0].dwell_s = 1e-09: must be 0, or a finite number from 1e-06 s"),
+    "budget_1e300": (_route(top="time_budget_s = 1e300\n"), "time_budget_s = 1e+300: must be a finite number > 0"),
+    "name_100000": (_route(top='name = "' + "n" * 100_000 + '"\n'), "must be at most 200 characters"),
+    "legs_10000": (_route(legs=9_999), "the route would need"),
+}
+
+
+def route_commands(out: Path) -> dict[str, callable]:
+    """Every command that plans a route: argv for a route file (a config beside it names it)."""
+    def config(p: Path, name: str, text: str) -> str:
+        f = p.parent / name
+        f.write_text(text)
+        return str(f)
+    return {
+        "plan": lambda p: ["plan", str(p), "--out", str(out / "plan"), "-q"],
+        "mpc": lambda p: ["mpc", str(p), "--horizon-m", "20", "--out", str(out / "mpc"), "-q"],
+        "check": lambda p: ["check", config(p, "check.toml", f'[[requirement]]\nquantity = "trip_time_s"\n'
+                                                            f'mission = "{p.name}"\nmax = 1e9\n'),
+                            "--json", str(out / "check.json")],
+        "optimize": lambda p: ["optimize", config(p, "opt.toml", f'[[mission]]\nmission = "{p.name}"\nweight = 1.0\n'
+                                                                '[design.direct]\n"fixed_gear.ratio" = '
+                                                                '{ min = 10.0, max = 60.0 }\n'),
+                               "--out", str(out / "design"), "-q"],
+        "sweep": lambda p: ["sweep", config(p, "sweep.toml", f'missions = ["{p.name}"]\n'),
+                            "--out", str(out / "sweep"), "-q"],
+    }
+
+
+@posix_only
+def test_every_route_command_refuses_hostile_route_values(tmp_path):
+    """Issue 29, items 2 and 6: each hostile route value through plan, mpc, check, optimize
+    and sweep: exit 2, one line naming the route file, the leg or stop and the key, in under
+    2 s and 500 MB, nothing written (before: OverflowError, MemoryError, ``time_s[15]``)."""
+    out = tmp_path / "out"
+    out.mkdir()
+    cases, named = [], {}
+    for command, argv in route_commands(out).items():
+        for kind, (text, message) in HOSTILE_ROUTES.items():
+            cid = f"{command}_{kind}"
+            folder = tmp_path / "in" / cid
+            folder.mkdir(parents=True)
+            route = _write(folder / "route.toml", text)
+            cases.append({"id": cid, "argv": argv(route)})
+            named[cid] = (command, kind, route, message)
+    results = run_cases(cases, tmp_path / "run")
+    failures = []
+    for cid, res in results.items():
+        command, kind, route, message = named[cid]
+        try:
+            _assert_clean(res, f"{command} on {kind}")
+            assert route.name in res["stderr"] and message in res["stderr"], res["stderr"][:400]
+            assert "time_s[" not in res["stderr"] and "report this mission as a bug" not in res["stderr"]
+        except AssertionError as e:
+            failures.append(str(e).split("\nassert")[0])
+    assert not failures, "\n".join(failures)
+    assert list(out.iterdir()) == [], "nothing written, not even a temporary file"
+
+
 def cold_run(argv: list[str], tmp: Path) -> dict:
     """``python -m cvtplan ARGV`` from a fresh interpreter, under the same limits."""
     import resource
