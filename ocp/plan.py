@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -194,6 +195,59 @@ def _best_speed(cfg: Configuration, terrain: str, accel: float, grade: float, as
     return float(best_speeds(cfg, [terrain], [accel], [grade], [asked_m_s])[0])
 
 
+#: Ratios over which the least current of a point is searched (log-spaced over the CVT's range).
+_NEED_RATIOS = 401
+
+
+def least_current_A(cfg: Configuration, terrain, speed_m_s: np.ndarray, accel_m_s2: np.ndarray,
+                    grade_percent: np.ndarray) -> np.ndarray:
+    """Per point, the least motor current (A) with which ``cfg`` drives that speed at that
+    acceleration on ``terrain`` and grade, the voltage limit held: over the CVT's ratio range
+    (:data:`_NEED_RATIOS` log-spaced ratios) or at direct drive's one ratio; inf where no
+    ratio keeps the voltage.  The chain is eq. (1)'s force
+    (:func:`cvtplan.models.powertrain.traction_force_N`) and
+    :func:`cvtplan.models.powertrain.operating_point_from_force` (eqs. 2-9): what a current
+    limit must be for the point to be drivable."""
+    v = np.asarray(speed_m_s, float).ravel()[:, None]
+    a = np.broadcast_to(np.asarray(accel_m_s2, float).ravel()[:, None], v.shape)
+    g = np.broadcast_to(np.asarray(grade_percent, float).ravel()[:, None], v.shape)
+    ratios = np.geomspace(*cfg.ratio_bounds, _NEED_RATIOS)[None, :] if cfg.has_cvt else np.ones((1, 1))
+    f = PT.traction_force_N(cfg, terrain, v, a, g)
+    vv, ff, aa, rr = np.broadcast_arrays(v, f, a, ratios)
+    op = PT.operating_point_from_force(cfg, vv, ff, rr, aa)
+    current = np.where(op["motor_voltage_V"] <= cfg.motor.max_voltage_V, op["motor_current_A"], np.inf)
+    return current.min(axis=1)
+
+
+def largest_accel_m_s2(cfg: Configuration, terrain, speed_m_s: float, accel_m_s2: float, grade_percent: float) -> float:
+    """The largest acceleration up to ``accel_m_s2`` at which ``speed_m_s`` is drivable within
+    the current limit (:func:`least_current_A`, bisection to 1e-4 relative); 0 when not even
+    a steady speed is."""
+    def ok(a: float) -> bool:
+        return bool(least_current_A(cfg, terrain, [speed_m_s], [a], [grade_percent])[0] <= cfg.motor.max_current_A)
+    if not ok(0.0):
+        return 0.0
+    lo, hi = 0.0, float(accel_m_s2)
+    while hi - lo > 1e-4 * accel_m_s2:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+#: Points of a span at which the current it needs is computed (evenly picked beyond these).
+_NEED_POINTS = 200
+
+
+def _current_need(cfg: Configuration, terrain, v: np.ndarray, a: np.ndarray, grade: float) -> tuple[float, float]:
+    """(the least current limit that drives every point of an accelerating span, within
+    :data:`_NEED_POINTS` of its points; the largest acceleration drivable at its neediest
+    point within the limit there is)."""
+    pick = np.unique(np.linspace(0, v.size - 1, min(v.size, _NEED_POINTS)).round().astype(int))
+    need = least_current_A(cfg, terrain, v[pick], a[pick], np.full(pick.size, grade))
+    k = int(np.argmax(need))
+    return float(need[k]), largest_accel_m_s2(cfg, terrain, float(v[pick][k]), float(a[pick][k]), grade)
+
+
 def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.ndarray, ratio,
                       analyse: int = MAX_ANALYSED_SPANS) -> list[dict]:
     """Spans of infeasible points: times, speed asked, binding limit, and for the first
@@ -228,6 +282,11 @@ def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.nda
             "accel_m_s2": a, "_terrain": md.terrain[k],
             "limit": _binding_limit(cfg, float(speed[j]), float(force[j]), a, float(ratio_flat[j])),
         })
+        if a > 1e-9 and out[-1]["limit"].startswith("motor current") and len(out) <= analyse:
+            # an acceleration the current limit does not allow: what the limit must be there,
+            # and how hard the robot may accelerate within it (not a speed to drive at)
+            need, amax = _current_need(cfg, md.terrain[k], v, np.maximum(accel[sl], 0.0), float(md.grade_percent[k]))
+            out[-1]["need_current_A"], out[-1]["max_accel_m_s2"] = need, amax
     head = out[:analyse]
     if head:
         best = best_speeds(cfg, [s["_terrain"] for s in head], [s["accel_m_s2"] for s in head],
@@ -248,6 +307,15 @@ def _span_advice(s: dict) -> str:
         if s["accel_m_s2"] > 0:
             return f"no speed allows accelerating at {s['accel_m_s2']:.2g} m/s^2 here: accelerate more gently"
         return "no speed is drivable here: lower the grade or raise the limit"
+    if s.get("need_current_A") is not None:
+        need = s["need_current_A"]
+        raise_to = ("no current limit is enough at these speeds (the voltage limit binds first)"
+                    if not math.isfinite(need) else
+                    f"needs {math.ceil(need * 100) / 100:.2f} A there: raise motor.max_current_A to at least "
+                    f"{math.ceil(need * 100) / 100:.2f} A")
+        gentler = (f"accelerate at most {math.floor(s['max_accel_m_s2'] * 1000) / 1000:.3g} m/s^2 there"
+                   if s["max_accel_m_s2"] > 0 else "no acceleration is drivable there within the limit")
+        return f"{raise_to}, or {gentler}"
     best = distinct(s["speed_m_s"], s["best_speed_m_s"])[1]
     if s["speed_m_s"] < s["best_speed_m_s"]:
         msg = (f"slowest drivable {best} m/s (creeping needs more torque than the limit "

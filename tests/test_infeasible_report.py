@@ -104,3 +104,44 @@ def test_refine_too_high_suggests_lowering_refine():
     with pytest.raises(InputError) as e:
         P.plan(m, paper_preset(), P.PlanOptions(refine=4))
     assert "--refine) to at most 3" in str(e.value)
+
+
+# ------------------------------------------------------------------ issue 29 item 6: a start the current limit stops
+def test_an_acceleration_over_the_current_limit_is_advised_by_its_need(capsys):
+    """``motor.max_current_A = 19.33`` on eod-paper: the starts (0.05 m/s, 0.5 m/s^2) need
+    19.35 A.  The advice used to be "slowest drivable 3.109 m/s ... drive at least that fast
+    there" (no start passes 3 m/s); it must be the current the span needs, and a gentler
+    acceleration.  Both checked independently with the quasi-static feasibility
+    (:func:`cvtplan.ocp.quasi_static.optimal_ratio`) and by re-planning at the advised limit."""
+    from cvtplan.missions import load_mission
+    p = paper_preset().replace(motor=MotorSection(max_current_A=19.33))
+    with pytest.raises(InfeasibleError) as e:
+        P.plan(load_mission("eod-paper"), p)
+    msg = str(e.value)
+    first = msg.split("; t = ")[0]
+    assert "0.05 m/s asked on asphalt accelerating 0.5 m/s^2 (motor current 19.35 A > max_current_A 19.33 A)" in first
+    assert "drive at least" not in msg and "slowest drivable 3.1" not in msg
+    need = float(first.split("raise motor.max_current_A to at least ")[1].split(" A")[0])
+    amax = float(first.split("accelerate at most ")[1].split(" m/s^2")[0])
+    assert need == pytest.approx(19.35, abs=0.015)          # the issue's hand figure: 19.35 A
+    assert 0.45 < amax < 0.5
+    ok = [QS.optimal_ratio(resolve(paper_preset().replace(motor=MotorSection(max_current_A=i)))["cvt"],
+                           TERRAINS["asphalt"], np.array([0.05]), 0.5, 0.0)[1][0] for i in (need, need - 0.02)]
+    assert ok == [True, False]
+    cfg = resolve(p)["cvt"]
+    assert QS.optimal_ratio(cfg, TERRAINS["asphalt"], np.array([0.05]), amax, 0.0)[1][0]
+    assert not QS.optimal_ratio(cfg, TERRAINS["asphalt"], np.array([0.05]), amax * 1.01 + 1e-3, 0.0)[1][0]
+    res = P.plan(load_mission("eod-paper"), paper_preset().replace(motor=MotorSection(max_current_A=need)))
+    assert res.cvt_feasible
+
+
+def test_the_least_current_is_the_minimum_over_a_dense_ratio_scan():
+    cfg = resolve(paper_preset())["cvt"]
+    from cvtplan.models import powertrain as PT
+    v, a = 0.4, 0.3
+    f = PT.traction_force_N(cfg, TERRAINS["grass"], v, a, 5.0)
+    ratios = np.linspace(*cfg.ratio_bounds, 20001)      # the test's own grid, linear, 50x denser
+    op = PT.operating_point_from_force(cfg, np.full(ratios.size, v), np.full(ratios.size, f), ratios, a)
+    ref = np.min(op["motor_current_A"][op["motor_voltage_V"] <= cfg.motor.max_voltage_V])
+    got = P.least_current_A(cfg, TERRAINS["grass"], [v], [a], [5.0])[0]
+    assert got == pytest.approx(ref, rel=2e-3) and got >= ref * (1 - 1e-9)
