@@ -178,10 +178,13 @@ def cli_type(key: str, flag: str) -> Callable[[str], object]:
     rule = RULES[key]
 
     def convert(text: str) -> object:
+        value = rule.parse(text)
         try:
-            return rule.check(rule.parse(text), f"{flag} {text}")
+            checked = rule.check(value, f"{flag} {text}")
         except InputError as e:
             raise RefusedOption(str(e)) from None
+        # "off" (``--tol 0``) stays the word given: None is "not given" on the command line
+        return value if checked is None else checked
     convert.__name__ = key
     return convert
 

@@ -768,8 +768,73 @@ def fastest_trip(cfg: Configuration, route: Route, mesh: RouteMesh, vmax_knot, o
     sol = solve_route(cfg, route, mesh, vmax_knot, options, None, 0.0, fastest=True, windows=windows)
     if not sol.success:
         raise InfeasibleError(route.where(f"no trip over the route within the limits was found ({cfg.name}: "
-                                          + describe_status(sol.status, options.solver.max_iter) + ")"))
+                                          + failure_advice(cfg, route, mesh, sol, options) + ")"))
     return sol
+
+
+_LABELS = {"cvt": "the CVT robot", "direct": "direct drive"}
+
+
+def binding_limit(cfg: Configuration, route: Route, mesh: RouteMesh, sol: RouteSolution,
+                  options: RouteOptions) -> str | None:
+    """Which of ``cfg``'s own limits the solver's last point breaks most, relatively, with
+    where (the leg) and what to relax: the motor voltage (eq. 9) or current of the exact
+    physics on that point (:func:`solution_evaluation`), or, for the CVT, its ratio rate;
+    None when it breaks none (the solver failed for another reason) or the point is not
+    finite."""
+    if not (np.all(np.isfinite(sol.speed_m_s)) and np.all(np.isfinite(sol.time_s))
+            and np.all(np.diff(sol.time_s) > 0)):
+        return None
+    scheme = collocation_scheme(options.scheme, options.degree)
+    with np.errstate(all="ignore"):
+        ev = solution_evaluation(cfg, scheme, mesh, sol.speed_m_s, sol.time_s, sol.ratio)
+    moving = _moving_intervals(mesh)
+    m = cfg.motor
+    found = []   # (relative excess, text, key)
+    for q, lim, unit, key in (("motor_voltage_V", m.max_voltage_V, "V", "motor.max_voltage_V"),
+                              ("motor_current_A", m.max_current_A, "A", "motor.max_current_A")):
+        vals = np.asarray(ev.quantities[q], float)[:, moving]
+        if not np.isfinite(lim) or not np.all(np.isfinite(vals)):
+            continue
+        col = int(np.argmax(vals.max(axis=0)))
+        j = int(np.argmax(vals[:, col]))
+        peak = float(vals[j, col])
+        speed = float(sol.speed_m_s[col] + scheme.tau[j] * (sol.speed_m_s[col + 1] - sol.speed_m_s[col]))
+        if peak > lim * (1 + 1e-6):
+            found.append((peak / lim - 1, f"{q.split('_')[1]} {peak:.4g} {unit} > {key.split('.')[1]} {lim:g} {unit} "
+                                          f"on leg[{int(mesh.leg[col])}] at {speed:.3g} m/s", key,
+                          int(mesh.leg[col]), speed))
+    if cfg.has_cvt and sol.ratio is not None:
+        rate = np.abs(np.diff(sol.ratio) / np.diff(sol.time_s))
+        lim = cfg.cvt.max_ratio_rate_per_s
+        k = int(np.argmax(rate))
+        if np.isfinite(lim) and rate[k] > lim * (1 + 1e-6):
+            found.append((rate[k] / lim - 1, f"CVT ratio rate {rate[k]:.4g} /s > max_ratio_rate_per_s {lim:g} /s "
+                                             f"on leg[{int(mesh.leg[k])}]", "cvt.max_ratio_rate_per_s",
+                          int(mesh.leg[min(k, mesh.n - 1)]), None))
+    if not found:
+        return None
+    _, text, key, leg, speed = max(found, key=lambda x: x[0])
+    fast = speed is not None and speed >= 0.9 * route.legs[leg].max_speed_m_s
+    return (f"the limit {_LABELS.get(cfg.name, cfg.name)} breaks at the solver's last point: "
+            + ("motor " if not key.startswith("cvt") else "") + text + f"; relax {key}"
+            + (f", or lower leg[{leg}].max_speed_m_s" if fast else ""))
+
+
+def failure_advice(cfg: Configuration, route: Route, mesh: RouteMesh, sol: RouteSolution,
+                   options: RouteOptions) -> str:
+    """Why a route NLP of ``cfg`` failed, in words: the solver's status, and for an
+    infeasible problem the limit of this robot that binds (:func:`binding_limit`) instead
+    of the generic list (direct drive has no ``cvt.max_ratio_rate_per_s`` to relax)."""
+    status = describe_status(sol.status, options.solver.max_iter)
+    if sol.status in ("Infeasible_Problem_Detected", "Restoration_Failed"):
+        why = binding_limit(cfg, route, mesh, sol, options)
+        if why is not None:
+            return f"IPOPT returned {sol.status.replace('_', ' ').lower()}: {why}"
+        if not cfg.has_cvt:
+            status = status.replace("relax cvt.max_ratio_rate_per_s, motor.max_voltage_V or motor.max_current_A",
+                                    "relax motor.max_voltage_V or motor.max_current_A")
+    return status
 
 
 def knot_vmax(mesh: RouteMesh, leg_vmax: np.ndarray) -> np.ndarray:
@@ -840,7 +905,7 @@ def plan_route(route: Route, params: Parameters, options: RouteOptions = RouteOp
             msg = _infeasible_message(route, budget, fast, label, key)
             if "cannot all be met" not in msg or sol.status == "Infeasible_Problem_Detected":
                 raise InputError(msg)
-            raise InfeasibleError(route.where(f"{label[r]}: " + describe_status(sol.status, options.solver.max_iter)))
+            raise InfeasibleError(route.where(f"{label[r]}: " + failure_advice(configs[r], route, mesh, sol, options)))
         sols[r] = sol
     robots = {r: _robot_result(r, configs[r], route, mesh, sols[r], params, options) for r in sols}
     res = RouteResult(route, params, mesh, robots["cvt"], robots["direct"], options)
@@ -877,7 +942,7 @@ def plan_route_robot(route: Route, params: Parameters, robot: str,
         msg = _infeasible_message(route, budget, fast, {robot: label}, "time_budget_s")
         if "cannot all be met" not in msg or sol.status == "Infeasible_Problem_Detected":
             raise InputError(msg)
-        raise InfeasibleError(route.where(f"{label}: " + describe_status(sol.status, options.solver.max_iter)))
+        raise InfeasibleError(route.where(f"{label}: " + failure_advice(configs[robot], route, mesh, sol, options)))
     return _robot_result(robot, configs[robot], route, mesh, sol, params, options)
 
 

@@ -186,3 +186,31 @@ def test_optimize_of_a_route_with_a_calibrated_file_gives_the_interval(tmp_path,
     assert iv["keys"] == ["terrain.asphalt.k_m_s2"] and iv["left_out"] == ["terrain.snow.k_m_s2"]
     lo, hi = iv["interval_percent"]
     assert lo < hi
+
+
+# ------------------------------------------------------------------ advice that names this robot's limit
+def test_a_route_direct_drive_cannot_start_names_its_voltage_limit(tmp_path, capsys):
+    """``motor.max_voltage_V = 10``: direct drive cannot start from rest (the current eq. 1's
+    low-speed force needs times the winding resistance is over 10 V); the advice named
+    ``cvt.max_ratio_rate_per_s``, a limit direct drive does not have.  Relaxing the limit
+    named (to 12 V) lets the route plan."""
+    (tmp_path / "r.toml").write_text(YARD_LOOP_ROUTE.replace("{budget}", "120.0").format(terrain="grass"))
+    (tmp_path / "v10.toml").write_text("[motor]\nmax_voltage_V = 10.0\n")
+    assert main(["plan", str(tmp_path / "r.toml"), "--params", str(tmp_path / "v10.toml"), "-q"]) == 2
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert "(direct: " in err and "cvt.max_ratio_rate_per_s" not in err, err
+    assert "the limit direct drive breaks at the solver's last point: motor voltage " in err
+    volts = float(err.split("motor voltage ")[1].split(" V")[0])
+    assert volts > 10.0 and "> max_voltage_V 10 V on leg[0]" in err and err.endswith("relax motor.max_voltage_V)")
+    (tmp_path / "v12.toml").write_text("[motor]\nmax_voltage_V = 12.0\n")
+    assert main(["plan", str(tmp_path / "r.toml"), "--params", str(tmp_path / "v12.toml"), "-q"]) == 0
+
+
+def test_the_generic_advice_of_direct_drive_leaves_the_cvt_out():
+    from types import SimpleNamespace
+    sol = SimpleNamespace(status="Infeasible_Problem_Detected", speed_m_s=np.array([np.nan]), time_s=np.array([0.0]))
+    cfg = resolve(paper_preset())["direct"]
+    text = R.failure_advice(cfg, None, None, sol, R.RouteOptions())
+    assert "cvt." not in text and "relax motor.max_voltage_V or motor.max_current_A" in text
+    cvt = resolve(paper_preset())["cvt"]
+    assert "cvt.max_ratio_rate_per_s" in R.failure_advice(cvt, None, None, sol, R.RouteOptions())
