@@ -4,7 +4,7 @@ A route is a sequence of legs and the stops between them; the planner chooses th
 (:mod:`cvtplan.ocp.route`).
 
 ```toml
-name = "site-inspection-route"    # optional; default: the file name without extension
+name = "site-inspection-route"    # optional; default: the file name without extension; <= 200 chars
 description = "what and why"      # optional
 time_budget_s = 900.0             # optional: the whole trip (stops' dwell included) at most this
 time_weight_W = 0.0               # optional: the objective is energy + time_weight_W x trip time
@@ -12,7 +12,7 @@ max_accel_m_s2 = 0.5              # optional, default 0.5: the planner's acceler
 max_decel_m_s2 = 0.5              # optional, default 0.5: the planner's deceleration limit
 
 [[leg]]
-length_m = 120.0                  # > 0
+length_m = 120.0                  # >= 0.01 m (MIN_LEG_LENGTH_M)
 terrain = "asphalt"               # a terrain name, resolved against the parameters
 grade_percent = 0.0               # optional, default 0; positive uphill
 max_speed_m_s = 1.5               # > 0
@@ -20,13 +20,13 @@ min_speed_m_s = 0.2               # optional, default 0; inside the leg (not at 
 
 [[stop]]
 after_leg = 0                     # index of the leg the stop ends (from 0)
-dwell_s = 30.0                    # >= 0: the robot stands still this long
+dwell_s = 30.0                    # 0, or 1e-6 to 1e9 s: the robot stands still this long
 arrive_after_s = 60.0             # optional: arrival (before the dwell) no earlier than this
 arrive_before_s = 200.0           # optional: and no later than this
 ```
 
 The route starts and ends at rest.  Errors name the file, the table and the key
-(``route.toml: leg[2].length_m = -5: must be a finite number > 0``), legs and stops
+(``route.toml: leg[2].length_m = -5: must be a finite number >= 0.01 m``), legs and stops
 numbered from 0 as ``after_leg`` counts them; unknown keys are errors suggesting the
 nearest known one.  Terrain names are checked when the route meets the parameters
 (:func:`cvtplan.ocp.route.plan_route`), against the same table as a mission's.

@@ -11,12 +11,17 @@ key                allowed                                      CLI option
 =================  ===========================================  ==============
 ``scheme``         ``"radau"`` (Radau IIA) or ``"legendre"``    ``--scheme``
 ``degree``         collocation degree, an integer from 1 to 9   ``--degree``
-``refine``         split each mission interval into N, N >= 1   ``--refine``
-``max_iter``       IPOPT iteration cap, an integer >= 1         ``--max-iter``
+``refine``         split each mission interval into N, 1-10000  ``--refine``
+``max_iter``       iteration cap, an integer from 1 to 1000000  ``--max-iter``
 ``max_interval_s`` split intervals longer than this, >= 1e-6 s  ``--max-interval``
 ``tol``            mesh refinement's relative energy error,     ``--tol``
                    0 < tol < 1 (``0`` or ``"off"``: no refinement)
 =================  ===========================================  ==============
+
+These and the other options (``--dp-levels``, ``--pareto``, ``--workers``, ``--time-budget``,
+``--horizon-m``) have one rule each in :data:`RULES`, used by the command line's argparse
+types (:func:`cli_type`), the file readers (:func:`option_values`) and the Python options
+(:func:`check_python_options`, :func:`check_solver`).
 
 A bad value raises :class:`~models.errors.InputError` naming where it came from and the
 key (``sweep.toml: options.degree = 12: must be an integer from 1 to 9``, or on the command

@@ -214,3 +214,18 @@ def test_the_generic_advice_of_direct_drive_leaves_the_cvt_out():
     assert "cvt." not in text and "relax motor.max_voltage_V or motor.max_current_A" in text
     cvt = resolve(paper_preset())["cvt"]
     assert "cvt.max_ratio_rate_per_s" in R.failure_advice(cvt, None, None, sol, R.RouteOptions())
+
+
+def test_the_documented_caps_are_the_code_s():
+    from pathlib import Path
+
+    from cvtplan.missions import _values
+    from cvtplan.missions import route as MR
+    from cvtplan.missions.importer import MIN_TRACK_WIDTH_M
+    from cvtplan.ocp import options
+    cli = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text(encoding="utf-8")
+    assert R.MAX_ROUTE_INTERVALS == 20_000 and "| 20,000: 200 km of route at 10 m; about 1.3 GB" in cli
+    assert MR.MIN_LEG_LENGTH_M == 0.01 and "| a route's leg | at least 0.01 m" in cli
+    assert MR.MAX_TOTAL_DWELL_S == 1e9 and _values.MAX_NAME_CHARS == 200 and MIN_TRACK_WIDTH_M == 0.05
+    assert options.MAX_ITER_CAP == 1_000_000 and "an integer from 1 to 1,000,000" in cli
+    assert options.MAX_REFINE == 10_000 and options.MAX_WORKERS == 1024
