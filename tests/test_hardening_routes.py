@@ -122,13 +122,19 @@ def test_max_iter_on_a_route_is_refused_before_planning(tmp_path, capsys, monkey
         assert err == f"cvtplan {argv[0]}: error: --max-iter {value}: {MAX_ITER}\n"
 
 
-@pytest.mark.parametrize("table, file", [("planner", "c.toml"), ("options", "s.toml")])
-def test_max_iter_in_check_and_sweep_files_is_refused_naming_the_file_and_key(tmp_path, capsys, table, file):
+BODIES = {"sweep": 'missions = ["r.toml"]\nout = "o"\n',
+          "check": '[[requirement]]\nquantity = "trip_time_s"\nmission = "r.toml"\nmax = 1e6\n',
+          "optimize": '[[mission]]\nmission = "r.toml"\nweight = 1.0\n[design.direct]\n'
+                      '"fixed_gear.ratio" = { min = 10.0, max = 60.0 }\n'}
+
+
+@pytest.mark.parametrize("command, table, file", [("check", "planner", "c.toml"), ("sweep", "options", "s.toml"),
+                                                  ("optimize", "planner", "o.toml")])
+def test_max_iter_in_check_sweep_and_optimize_files_is_refused_naming_the_file_and_key(tmp_path, capsys, command,
+                                                                                       table, file):
     (tmp_path / "r.toml").write_text(route_text())
-    body = ('missions = ["r.toml"]\nout = "o"\n' if table == "options" else
-            '[[requirement]]\nquantity = "trip_time_s"\nmission = "r.toml"\nmax = 1e6\n')
-    (tmp_path / file).write_text(body + f"[{table}]\nmax_iter = 4294967297\n")
-    command = "sweep" if table == "options" else "check"
+    (tmp_path / file).write_text(f"[{table}]\nmax_iter = 4294967297\n" + BODIES[command] if command == "optimize"
+                                 else BODIES[command] + f"[{table}]\nmax_iter = 4294967297\n")
     assert main([command, str(tmp_path / file), "-q"]) == 2   # check: exit 3 (a failed requirement) before
     err = capsys.readouterr().err
     assert f"{tmp_path / file}: {table}.max_iter = 4294967297: {MAX_ITER}" in err and err.count("\n") == 1, err
