@@ -45,6 +45,7 @@ from pathlib import Path
 from cvtplan.missions import _values
 from cvtplan.missions._files import MAX_MISSION_TOML_BYTES, decode_utf8, read_bytes, toml_loads
 from cvtplan.missions.mission import MAX_ABS_TIME_S, MIN_TIME_STEP_S
+from cvtplan.missions.segments import MAX_ACCEL_M_S2
 from cvtplan.models.errors import InputError, reject_unknown_keys, suggest
 
 TOP_KEYS = ("name", "description", "time_budget_s", "time_weight_W", "max_accel_m_s2", "max_decel_m_s2",
@@ -65,6 +66,10 @@ MAX_LEGS = 10_000
 #: 1e-6-m or 1e-300-m leg is no distance a robot drives.  The longest route the planner
 #: meshes is capped by :func:`cvtplan.ocp.route.check_route_size` (200 km at 10 m intervals).
 MIN_LEG_LENGTH_M = 0.01
+#: The largest ``time_weight_W`` (W): far above any robot's power (100-1000 W), where the
+#: plan is the fastest trip already; 1e300 W swamped the energy and stalled the solver
+#: (3000 iterations, then "raise --max-iter").
+MAX_TIME_WEIGHT_W = 1e6
 #: The longest dwell of the stops together (s), ~32 years: with the longest trip the planner
 #: meshes it stays inside a mission's time range (:data:`MAX_ABS_TIME_S`, 1e10 s).
 MAX_TOTAL_DWELL_S = 1e9
@@ -162,9 +167,10 @@ def route_from_dict(doc: dict, source: str) -> Route:
     budget = doc.get("time_budget_s")
     if budget is not None:
         budget = _time(f"{where}time_budget_s", budget, positive=True)
-    weight = _values.nonnegative(f"{where}time_weight_W", doc.get("time_weight_W", 0.0))
-    acc = _values.positive(f"{where}max_accel_m_s2", doc.get("max_accel_m_s2", DEFAULT_MAX_ACCEL_M_S2))
-    dec = _values.positive(f"{where}max_decel_m_s2", doc.get("max_decel_m_s2", DEFAULT_MAX_DECEL_M_S2))
+    weight = _values.number(f"{where}time_weight_W", doc.get("time_weight_W", 0.0),
+                            f"a finite number >= 0 and <= {MAX_TIME_WEIGHT_W:g} W", lambda f: 0 <= f <= MAX_TIME_WEIGHT_W)
+    acc = _accel(f"{where}max_accel_m_s2", doc.get("max_accel_m_s2", DEFAULT_MAX_ACCEL_M_S2))
+    dec = _accel(f"{where}max_decel_m_s2", doc.get("max_decel_m_s2", DEFAULT_MAX_DECEL_M_S2))
     name = _values.name(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
     description = _values.text(f"{where}description", doc.get("description", ""))
     route = Route(name, legs, tuple(sorted(stops, key=lambda s: s.after_leg)), budget, weight, acc, dec,
@@ -210,6 +216,14 @@ def _stop(table: dict, where: str, n_legs: int) -> Stop:
     if lo is not None and hi is not None and hi <= lo:
         raise InputError(f"{where}.arrive_before_s = {hi:g}: must be later than arrive_after_s = {lo:g}")
     return Stop(after, dwell, lo, hi)
+
+
+def _accel(key: str, value: object) -> float:
+    """An acceleration limit, m/s^2: > 0 and at most a mission's (:data:`MAX_ACCEL_M_S2`).
+    Too low to reach the legs' speeds is said when the route is meshed
+    (:func:`cvtplan.ocp.route.check_reachable`)."""
+    return _values.number(key, value, f"a finite number > 0 and <= {MAX_ACCEL_M_S2:g} m/s^2",
+                          lambda f: 0 < f <= MAX_ACCEL_M_S2)
 
 
 def _time(key: str, value: object, positive: bool) -> float:

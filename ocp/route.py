@@ -265,9 +265,42 @@ def route_mesh(route: Route, cfgs: dict, params: Parameters, options: RouteOptio
     vmin = np.where(rest, 0.0, vmin)
     ters = tuple(params.terrain(route.legs[i].terrain, where=route.where(f"leg[{i}].terrain"), need_turning=False)
                  for i in range(n_legs))
-    return RouteMesh(np.array(s_knots), ds, leg_of, rest, dwell, stop, vmin, vmax,
+    mesh = RouteMesh(np.array(s_knots), ds, leg_of, rest, dwell, stop, vmin, vmax,
                      np.array([route.legs[i].grade_percent for i in leg_of], float),
                      tuple(ters[i] for i in leg_of))
+    check_reachable(route, mesh)
+    return mesh
+
+
+def check_reachable(route: Route, mesh: RouteMesh) -> None:
+    """What the route's acceleration limits cannot do on ``mesh``: reach a knot's lowest
+    speed (the leg's ``min_speed_m_s``, at least :data:`SPEED_FLOOR_M_S`) one interval
+    after a rest knot (v^2 <= 2 a ds, the acceleration constant on an interval) or stop one
+    interval after it (the deceleration limit likewise).  An InputError naming the key and
+    the least value that would do (without it IPOPT reported an infeasible problem and advised
+    relaxing the motor limits)."""
+    for k in range(1, mesh.n):
+        if mesh.rest[k]:
+            continue
+        for side, key, lim in ((k - 1, "max_accel_m_s2", route.max_accel_m_s2),
+                               (k + 1, "max_decel_m_s2", route.max_decel_m_s2)):
+            if not mesh.rest[side]:
+                continue
+            ds = float(mesh.interval_m[min(k, side)])
+            need = float(mesh.vmin[k]) ** 2 / (2 * ds)
+            if lim >= need * (1 + 1e-9):
+                continue
+            i = int(mesh.leg[min(k, side)])
+            leg = route.legs[i]
+            what = (f"leg[{i}].min_speed_m_s" if leg.min_speed_m_s > SPEED_FLOOR_M_S else
+                    "the planner's lowest speed inside a leg")
+            where = (f"from rest within the first {ds:.3g} m of leg[{i}]" if side == k - 1 else
+                     f"to rest within the last {ds:.3g} m of leg[{i}]")
+            verb = "reach" if side == k - 1 else "come down from"
+            raise InputError(route.where(
+                f"{key} = {lim:g}: too low to {verb} {float(mesh.vmin[k]):g} m/s ({what}) {where} "
+                f"(v^2 = 2 a s): must be at least {need * (1 + 1e-6):.3g} m/s^2"
+                + (f", or lower leg[{i}].min_speed_m_s" if leg.min_speed_m_s > SPEED_FLOOR_M_S else "")))
 
 
 def clipped_limits(route: Route, cfg: Configuration, params: Parameters, label: str,

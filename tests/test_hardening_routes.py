@@ -235,3 +235,31 @@ def test_the_documented_caps_are_the_code_s():
     assert MR.MAX_TOTAL_DWELL_S == 1e9 and _values.MAX_NAME_CHARS == 200 and MIN_TRACK_WIDTH_M == 0.05
     assert options.MAX_ITER_CAP == 1_000_000 and "an integer from 1 to 1,000,000" in cli
     assert options.MAX_REFINE == 10_000 and options.MAX_WORKERS == 1024
+
+
+# ------------------------------------------------------------------ what the acceleration limits cannot reach
+def test_a_min_speed_the_acceleration_limit_cannot_reach_names_the_key_and_the_least_value(tmp_path, capsys):
+    """A 1 m/s minimum speed 0.5 m after the start needs a = v^2 / (2 s) = 1 m/s^2 (by hand);
+    at the default 0.5 IPOPT reported an infeasible problem advising to relax the motor
+    limits.  At the advised value (5 % over) the route plans."""
+    text = '[[leg]]\nlength_m = 30.0\nterrain = "asphalt"\nmax_speed_m_s = 1.5\nmin_speed_m_s = 1.0\n'
+    (tmp_path / "r.toml").write_text(text)
+    assert main(["plan", str(tmp_path / "r.toml"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"cvtplan plan: error: {tmp_path / 'r.toml'}: max_accel_m_s2 = 0.5: too low to reach 1 m/s "
+                   "(leg[0].min_speed_m_s) from rest within the first 0.5 m of leg[0] (v^2 = 2 a s): must be at "
+                   "least 1 m/s^2, or lower leg[0].min_speed_m_s\n")
+    (tmp_path / "r.toml").write_text("max_accel_m_s2 = 1.05\n" + text)
+    assert main(["plan", str(tmp_path / "r.toml"), "-q"]) == 2
+    assert "max_decel_m_s2 = 0.5: too low to come down from 1 m/s" in capsys.readouterr().err
+    (tmp_path / "r.toml").write_text("max_accel_m_s2 = 1.05\nmax_decel_m_s2 = 1.05\n" + text)
+    assert main(["plan", str(tmp_path / "r.toml"), "-q"]) == 0
+
+
+@pytest.mark.parametrize("top, message", [
+    ("time_weight_W = 1e300", "time_weight_W = 1e+300: must be a finite number >= 0 and <= 1e+06 W"),
+    ("max_accel_m_s2 = 1e300", "max_accel_m_s2 = 1e+300: must be a finite number > 0 and <= 1000 m/s^2"),
+])
+def test_route_weights_and_limits_beyond_any_robot_are_refused(top, message):
+    with pytest.raises(InputError, match=message.replace("+", r"\+").replace("^", r"\^")):
+        parse_route(top + "\n" + route_text(), "r.toml")
