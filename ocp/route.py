@@ -205,8 +205,9 @@ def route_interval_count(route: Route, options: RouteOptions = RouteOptions()) -
 
 def check_route_size(route: Route, options: RouteOptions = RouteOptions()) -> int:
     """The route planner's size pre-check, before anything is built: the number of mesh
-    intervals of ``route`` (and the options, by the rules of :mod:`cvtplan.ocp.options`),
-    or an InputError naming the route file, the longest leg and the cap
+    intervals of ``route`` (and the options, by the rules of :mod:`cvtplan.ocp.options`,
+    and what the acceleration limits cannot reach, :func:`check_reachable`), or an
+    InputError naming the route file, the longest leg and the cap
     (:data:`MAX_ROUTE_INTERVALS`, with the memory estimate of :func:`route_memory_bytes`).
     Every command that plans a route applies it where the route enters (plan, mpc, check,
     sweep, optimize) and :func:`route_mesh` again."""
@@ -214,6 +215,7 @@ def check_route_size(route: Route, options: RouteOptions = RouteOptions()) -> in
     check_python_options(options, "RouteOptions")
     n, per_leg = route_interval_count(route, options)
     if n <= MAX_ROUTE_INTERVALS:
+        check_reachable(route, options)
         return int(n)
     i = int(np.argmax(per_leg))
     gb = (ROUTE_BASE_BYTES / 1024 ** 3) + (n / 1024 ** 3) * ROUTE_BYTES_PER_INTERVAL   # no overflow at 1e307
@@ -223,6 +225,38 @@ def check_route_size(route: Route, options: RouteOptions = RouteOptions()) -> in
         f"(at most {options.max_interval_m:g} m each, about {gb:.3g} GB of memory); at most {MAX_ROUTE_INTERVALS} are "
         f"planned (about {route_memory_bytes(MAX_ROUTE_INTERVALS) / 1024 ** 3:.2g} GB): split it into routes "
         f"of at most {longest_km:g} km"))
+
+
+def check_reachable(route: Route, options: RouteOptions = RouteOptions()) -> None:
+    """What the route's acceleration limits cannot do on its mesh: reach a leg's lowest speed
+    (its ``min_speed_m_s``, at least :data:`SPEED_FLOOR_M_S`) at the first knot after a rest
+    (v^2 <= 2 a ds, the acceleration constant on an interval), or stop from it at the last
+    knot before one (the deceleration limit likewise).  An InputError naming the key and the
+    least value that would do (without it IPOPT reported an infeasible problem and advised
+    relaxing the motor limits).  From the route alone (the mesh's interval lengths,
+    :func:`_graded`): it runs where the route enters, with :func:`check_route_size`."""
+    rest_end = _rest_ends(route)
+    for i, leg in enumerate(route.legs):
+        rest_a, rest_b = i == 0 or rest_end[i - 1], rest_end[i]
+        if not (rest_a or rest_b):
+            continue
+        lens = _graded(leg.length_m, rest_a, rest_b, options.max_interval_m,
+                       min(options.min_interval_m, leg.length_m / 8))
+        vmin = max(leg.min_speed_m_s, SPEED_FLOOR_M_S)
+        for on, key, lim, ds in ((rest_a, "max_accel_m_s2", route.max_accel_m_s2, float(lens[0])),
+                                 (rest_b, "max_decel_m_s2", route.max_decel_m_s2, float(lens[-1]))):
+            need = vmin ** 2 / (2 * ds)
+            if not on or lim >= need * (1 + 1e-9):
+                continue
+            what = f"leg[{i}].min_speed_m_s" if leg.min_speed_m_s > SPEED_FLOOR_M_S else \
+                "the planner's lowest speed inside a leg"
+            where = (f"from rest within the first {ds:.3g} m of leg[{i}]" if key == "max_accel_m_s2" else
+                     f"to rest within the last {ds:.3g} m of leg[{i}]")
+            verb = "reach" if key == "max_accel_m_s2" else "come down from"
+            raise InputError(route.where(
+                f"{key} = {lim:g}: too low to {verb} {vmin:g} m/s ({what}) {where} (v^2 = 2 a s): must be at "
+                f"least {need * (1 + 1e-6):.3g} m/s^2"
+                + (f", or lower leg[{i}].min_speed_m_s" if leg.min_speed_m_s > SPEED_FLOOR_M_S else "")))
 
 
 def route_mesh(route: Route, cfgs: dict, params: Parameters, options: RouteOptions = RouteOptions()) -> RouteMesh:
@@ -268,39 +302,7 @@ def route_mesh(route: Route, cfgs: dict, params: Parameters, options: RouteOptio
     mesh = RouteMesh(np.array(s_knots), ds, leg_of, rest, dwell, stop, vmin, vmax,
                      np.array([route.legs[i].grade_percent for i in leg_of], float),
                      tuple(ters[i] for i in leg_of))
-    check_reachable(route, mesh)
     return mesh
-
-
-def check_reachable(route: Route, mesh: RouteMesh) -> None:
-    """What the route's acceleration limits cannot do on ``mesh``: reach a knot's lowest
-    speed (the leg's ``min_speed_m_s``, at least :data:`SPEED_FLOOR_M_S`) one interval
-    after a rest knot (v^2 <= 2 a ds, the acceleration constant on an interval) or stop one
-    interval after it (the deceleration limit likewise).  An InputError naming the key and
-    the least value that would do (without it IPOPT reported an infeasible problem and advised
-    relaxing the motor limits)."""
-    for k in range(1, mesh.n):
-        if mesh.rest[k]:
-            continue
-        for side, key, lim in ((k - 1, "max_accel_m_s2", route.max_accel_m_s2),
-                               (k + 1, "max_decel_m_s2", route.max_decel_m_s2)):
-            if not mesh.rest[side]:
-                continue
-            ds = float(mesh.interval_m[min(k, side)])
-            need = float(mesh.vmin[k]) ** 2 / (2 * ds)
-            if lim >= need * (1 + 1e-9):
-                continue
-            i = int(mesh.leg[min(k, side)])
-            leg = route.legs[i]
-            what = (f"leg[{i}].min_speed_m_s" if leg.min_speed_m_s > SPEED_FLOOR_M_S else
-                    "the planner's lowest speed inside a leg")
-            where = (f"from rest within the first {ds:.3g} m of leg[{i}]" if side == k - 1 else
-                     f"to rest within the last {ds:.3g} m of leg[{i}]")
-            verb = "reach" if side == k - 1 else "come down from"
-            raise InputError(route.where(
-                f"{key} = {lim:g}: too low to {verb} {float(mesh.vmin[k]):g} m/s ({what}) {where} "
-                f"(v^2 = 2 a s): must be at least {need * (1 + 1e-6):.3g} m/s^2"
-                + (f", or lower leg[{i}].min_speed_m_s" if leg.min_speed_m_s > SPEED_FLOOR_M_S else "")))
 
 
 def clipped_limits(route: Route, cfg: Configuration, params: Parameters, label: str,

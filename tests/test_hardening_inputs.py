@@ -290,7 +290,7 @@ HOSTILE_ROUTES = {
     "dwell_1e_9": (_route(dwell="1e-9"), "stop[0].dwell_s = 1e-09: must be 0, or a finite number from 1e-06 s"),
     "budget_1e300": (_route(top="time_budget_s = 1e300\n"), "time_budget_s = 1e+300: must be a finite number > 0"),
     "name_100000": (_route(top='name = "' + "n" * 100_000 + '"\n'), "must be at most 200 characters"),
-    "legs_10000": (_route(legs=9_999), "the route would need"),
+    "legs_250_of_1_km": (_route(legs=0) + ROUTE_LEG.format(length="1000.0") * 250, "the route would need"),
     "time_weight_1e300": (_route(top="time_weight_W = 1e300\n"), "time_weight_W = 1e+300: must be a finite number"),
     "accel_1e_300": (_route(top="max_accel_m_s2 = 1e-300\n"), "max_accel_m_s2 = 1e-300: too low to reach 0.02 m/s"),
 }

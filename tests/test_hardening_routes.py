@@ -105,6 +105,14 @@ def test_a_route_beyond_the_cap_is_refused_before_the_mesh_is_built(length, monk
     assert "split it into routes of at most 200 km" in msg
 
 
+def test_10000_legs_are_refused_by_the_mesh_cap():
+    route = parse_route(LEG.format(length=30.0) + STOP.format(dwell=1.0) + LEG.format(length=30.0) * 9_999, "r.toml")
+    n = R.route_interval_count(route)[0]
+    assert n > R.MAX_ROUTE_INTERVALS
+    with pytest.raises(InputError, match=r"r\.toml: leg\[\d+\]\.length_m = 30: the route would need 3\.00\de\+04 mesh"):
+        R.check_route_size(route)
+
+
 def test_the_memory_estimate_at_the_cap_is_under_the_documented_figure():
     # measured: 713 MB at 10,017 intervals; the cap's estimate is what docs/cli.md states
     assert R.route_memory_bytes(10_017) == pytest.approx(713 * 1024 ** 2, rel=0.05)
