@@ -771,7 +771,11 @@ class RouteResult:
 def _robot_result(name: str, cfg: Configuration, route: Route, mesh: RouteMesh, sol: RouteSolution,
                   params: Parameters, options: RouteOptions) -> RouteRobot:
     ts, ss, vs, ters, grades = profile_arrays(mesh, sol.speed_m_s, sol.time_s)
-    mission = Mission(f"{route.name} ({name} speed profile)", ts, vs, [t.name for t in ters], grades)
+    try:
+        mission = Mission(f"{route.name} ({name} speed profile)", ts, vs, [t.name for t in ters], grades)
+    except InputError as e:   # the route's limits (missions.route, check_route_size) exclude this: a bug
+        raise RuntimeError(f"{route.source}: the planned speed profile of {name} is not a valid mission "
+                           f"({e})") from e
     md = MissionData(mission.name, ts, vs, tuple(ters), grades)
     scheme = collocation_scheme(options.scheme, options.degree)
     if cfg.has_cvt:

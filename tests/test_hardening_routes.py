@@ -271,3 +271,20 @@ def test_a_min_speed_the_acceleration_limit_cannot_reach_names_the_key_and_the_l
 def test_route_weights_and_limits_beyond_any_robot_are_refused(top, message):
     with pytest.raises(InputError, match=message.replace("+", r"\+").replace("^", r"\^")):
         parse_route(top + "\n" + route_text(), "r.toml")
+
+
+def test_a_speed_profile_that_is_no_mission_is_an_internal_error_not_a_mission_message(monkeypatch):
+    """Before, a 1e-6-m leg was reported as ``mission 'r13 (cvt speed profile)': time_s[15]``
+    (exit 2, an internal artifact named as if the user had written it); the route's limits
+    now exclude it, and should one slip through it is an internal failure naming the route."""
+    route = parse_route(route_text(), "r.toml")
+    real = R.profile_arrays
+
+    def squeezed(mesh, v, t):
+        ts, ss, vs, ters, grades = real(mesh, v, t)
+        ts = ts.copy()
+        ts[3] = ts[2] + 1e-9
+        return ts, ss, vs, ters, grades
+    monkeypatch.setattr(R, "profile_arrays", squeezed)
+    with pytest.raises(RuntimeError, match=r"^r\.toml: the planned speed profile of cvt is not a valid mission"):
+        R.plan_route(route, paper_preset())
