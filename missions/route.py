@@ -128,7 +128,7 @@ class Route:
         """The same route with another time budget (``--time-budget S``)."""
         if time_budget_s is None:
             return self
-        return replace(self, time_budget_s=_values.positive(where, time_budget_s))
+        return replace(self, time_budget_s=_time(where, time_budget_s, positive=True))
 
     def where(self, what: str) -> str:
         """``"FILE: what"``, how errors about this route begin."""

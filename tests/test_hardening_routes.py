@@ -288,3 +288,14 @@ def test_a_speed_profile_that_is_no_mission_is_an_internal_error_not_a_mission_m
     monkeypatch.setattr(R, "profile_arrays", squeezed)
     with pytest.raises(RuntimeError, match=r"^r\.toml: the planned speed profile of cvt is not a valid mission"):
         R.plan_route(route, paper_preset())
+
+
+def test_a_swept_budget_takes_the_rule_of_time_budget(tmp_path, capsys):
+    (tmp_path / "r.toml").write_text(route_text())
+    (tmp_path / "s.toml").write_text('missions = ["r.toml"]\nout = "o"\n[grid]\n"route.time_budget_s" = [100.0, 1e300]\n')
+    assert main(["sweep", str(tmp_path / "s.toml"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert ("[grid] value 2 of 2: route.time_budget_s = 1e+300: must be a finite number > 0 and <= 1e+10 s" in err
+            and err.count("\n") == 1), err
+    with pytest.raises(InputError, match=r"must be a finite number > 0 and <= 1e\+10 s"):
+        parse_route(route_text(), "r.toml").with_budget(1e300)

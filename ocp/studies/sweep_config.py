@@ -330,10 +330,9 @@ def load_sweep(config: str | os.PathLike | dict, base_dir: str | os.PathLike | N
         coerced = []
         for i, v in enumerate(values):
             vw = f"{w}[grid] value {i + 1} of {len(values)}: "
-            if key in ROUTE_KEYS:
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                    raise InputError(f"{vw}{key} = {v!r}: must be a finite number > 0 (s)")
-                c = float(v)
+            if key in ROUTE_KEYS:   # the rule of --time-budget (ocp.options.RULES)
+                from cvtplan.ocp.options import check_value
+                c = check_value("time_budget_s", v, f"{vw}{key} = {v!r}")
             else:
                 c = _coerced_value(base_params, key, v, vw, base)
             if c in coerced:
