@@ -32,6 +32,15 @@ def _count(n):
     return "-" if n is None else str(n)
 
 
+def undetermined_text(robot_doc: dict) -> str:
+    """``cvt.ratio_min undetermined: any value in 0.3-0.4087 gives this objective`` for each
+    design variable the optimum does not determine (design.json's ``undetermined``), joined
+    by "; "; "" when there is none."""
+    return "; ".join(f"{k} undetermined: any value in {v['undetermined'][0]:.4g}-{v['undetermined'][1]:.4g} "
+                     "gives this objective"
+                     for k, v in robot_doc["design"].items() if v.get("undetermined"))
+
+
 def break_even_text(label: str, value, unit: str, reason, verdict) -> str:
     """``label: value unit.`` then the verdict sentence (or the reason there is no value);
     one full stop at the end whatever the reason and the verdict end with."""
@@ -67,7 +76,8 @@ def design_markdown(doc: dict) -> str:
         _fmt(d["fixed_gear_ratio"]), _fmt(c["fixed_gear_ratio"]))
     rr = pd["cvt"]["ratio_range"]
     row("CVT ratio range", "-", f"{rr[0]:.4g}-{rr[1]:.4g}", "-",
-        f"{c['ratio_range'][0]:.4g}-{c['ratio_range'][1]:.4g}")
+        f"{c['ratio_range'][0]:.4g}-{c['ratio_range'][1]:.4g}"
+        + (f" ({undetermined_text(c)})" if undetermined_text(c) else ""))
     row("battery count", _count(pd["direct"].get("battery_count")), _count(pd["cvt"].get("battery_count")),
         _count(d["battery_count"]), _count(c["battery_count"]))
     row("design speed (m/s)", _fmt(pd["direct"].get("design_speed_m_s")), _fmt(pd["cvt"].get("design_speed_m_s")),
@@ -75,9 +85,10 @@ def design_markdown(doc: dict) -> str:
     lines += ["", f"**Fair saving of the CVT** (each robot optimised): {_fmt(doc['saving_percent'], '.2f')} %", ""]
     if doc.get("saving_interval"):
         iv = doc["saving_interval"]
-        lines += [f"With the calibration's parameter uncertainty (95 %, linearised over {', '.join(iv['keys'])}): "
-                  f"{iv['interval_percent'][0]:.2f} to {iv['interval_percent'][1]:.2f} %; the verdict "
-                  + ("can flip inside it." if iv["verdict_can_flip"] else "holds inside it."), ""]
+        lo, hi = (_end(x) for x in iv["interval_percent"])
+        lines += [f"With the calibration's uncertainty (95 %, from {' and '.join(iv.get('sources', []))}; linearised "
+                  f"over {', '.join(iv['keys']) or 'no key'}): {lo} to {hi} %; {_verdict(iv)}.",
+                  *(f"- {u}" for u in iv.get("unknown", [])), *(f"- note: {n}" for n in iv.get("notes", [])), ""]
     be = doc["break_even"]
     lines.append(break_even_text("Break-even CVT mass", be["cvt_mass_kg"], "kg per CVT",
                                  be.get("cvt_mass_reason"), be.get("verdict")))
@@ -93,7 +104,9 @@ def design_markdown(doc: dict) -> str:
                          f"{'yes' if q['binding'] else 'no'} | "
                          f"{_fmt(q['multiplier'])} {q['multiplier_unit'] if q['multiplier'] is not None else ''} |")
         for k, v in r["design"].items():
-            lines.append(f"| bound of {k} ({v['min']:g}-{v['max']:g}) | {_fmt(v['value'])} | | "
+            value = _fmt(v["value"]) + (" (undetermined: {:.4g}-{:.4g})".format(*v["undetermined"])
+                                        if v.get("undetermined") else "")
+            lines.append(f"| bound of {k} ({v['min']:g}-{v['max']:g}) | {value} | | "
                          f"{v['binding'] or 'no'} | {_fmt(v['multiplier'])} |")
     return "\n".join(lines) + "\n"
 
@@ -120,6 +133,11 @@ def design_figure(doc: dict, prof: dict):
                     ax.axvspan(a, b, color=colors[robot], alpha=0.12, lw=0,
                                label="_nolegend_" if labelled else f"{ROBOT_NAMES[robot]}: infeasible")
                     labelled = True
+        for robot in prof.get(key, {}):   # a bound the optimum does not determine (docs/optimize.md)
+            flat = doc.get(robot, {}).get("design", {}).get(key, {}).get("undetermined")
+            if flat:
+                ax.axvspan(flat[0], flat[1], facecolor="none", edgecolor=colors[robot], hatch="//", alpha=0.35,
+                           lw=0, label=f"{ROBOT_NAMES[robot]}: undetermined (same objective)")
         ax.ticklabel_format(axis="y", useOffset=False)
         ys = [y for pr in prof.get(key, {}).values() for y in pr["objective"] if y is not None]
         if ys and max(ys) - min(ys) < 1e-4 * abs(max(ys)):   # flat: no solver-noise zoom
@@ -152,6 +170,44 @@ def _study(config: D.DesignConfig, progress, profiled: bool):
     return doc, texts, prof
 
 
+def summary(doc: dict, path) -> str:
+    """What optimize prints once its outputs are in place: each robot's design, the fair
+    saving (and its interval), both break-even values and verdicts."""
+    out: list[str] = []
+    unit = doc["objective"]["unit"]
+    out.append(f"Design study {path}: objective {doc['objective']['kind']} ({unit})")
+    for r in D.ROBOTS:
+        x = doc[r]
+        out.append(f"  {r:6s}: objective {x['objective']:.6g} {unit}, mass {x['mass_kg']:.4g} kg, "
+              f"fixed gear {x['fixed_gear_ratio']:.4g}"
+              + (f", CVT range {x['ratio_range'][0]:.4g}-{x['ratio_range'][1]:.4g}" if x["ratio_range"] else "")
+              + (f" ({undetermined_text(x)})" if undetermined_text(x) else "")
+              + ", binding: " + (", ".join([q["name"] for q in x["requirements"] if q["binding"]]
+                                          + [f"{k} {v['binding']}" for k, v in x["design"].items() if v["binding"]])
+                                 or "none"))
+    sv = doc["saving_percent"]
+    out.append(f"  fair CVT saving: {sv:.2f} %" if sv is not None else "  fair CVT saving: undefined")
+    if doc.get("saving_interval"):
+        iv = doc["saving_interval"]
+        lo, hi = (_end(x) for x in iv["interval_percent"])
+        out.append(f"  with the calibration's uncertainty: [{lo}, {hi}] % (95 %, from "
+                   f"{' and '.join(iv.get('sources', []))}; linearised over {len(iv['keys'])} fitted keys); "
+                   f"{_verdict(iv)}")
+        out.extend(f"    {u}" for u in iv.get("unknown", []))
+        out.extend(f"    note: {n}" for n in iv.get("notes", []))
+    be = doc["break_even"]
+    for label, key, unit, reason, verdict in (
+            ("CVT mass", "cvt_mass_kg", "kg per CVT", "cvt_mass_reason", "verdict"),
+            ("CVT efficiency (constant model)", "cvt_efficiency", "", "cvt_efficiency_reason",
+             "efficiency_verdict")):
+        value = be.get(key)
+        out.append(f"  break-even {label}: "
+              + (_fmt(value, unit=unit) if value is not None else f"none ({be.get(reason) or 'no reason given'})"))
+        if be.get(verdict):
+            out.append(f"    {be[verdict]}")
+    return "\n".join(out)
+
+
 def optimize_command(args) -> int:
     outputs = OutputSet()
     out_dir = outputs.folder(args.out, "--out", OUT_FILES)
@@ -174,32 +230,16 @@ def optimize_command(args) -> int:
             write_figure(w, design_figure(doc, prof), out_dir / "design.png")
         if json_path is not None:
             write_json(w, json_path, doc)
-    unit = doc["objective"]["unit"]
-    print(f"Design study {config.path}: objective {doc['objective']['kind']} ({unit})")
-    for r in D.ROBOTS:
-        x = doc[r]
-        print(f"  {r:6s}: objective {x['objective']:.6g} {unit}, mass {x['mass_kg']:.4g} kg, "
-              f"fixed gear {x['fixed_gear_ratio']:.4g}"
-              + (f", CVT range {x['ratio_range'][0]:.4g}-{x['ratio_range'][1]:.4g}" if x["ratio_range"] else "")
-              + ", binding: " + (", ".join([q["name"] for q in x["requirements"] if q["binding"]]
-                                          + [f"{k} {v['binding']}" for k, v in x["design"].items() if v["binding"]])
-                                 or "none"))
-    sv = doc["saving_percent"]
-    print(f"  fair CVT saving: {sv:.2f} %" if sv is not None else "  fair CVT saving: undefined")
-    if doc.get("saving_interval"):
-        iv = doc["saving_interval"]
-        lo, hi = iv["interval_percent"]
-        print(f"  with the calibration's parameter uncertainty: [{lo:.2f}, {hi:.2f}] % (95 %, linearised over "
-              f"{len(iv['keys'])} fitted keys); the verdict "
-              + ("can flip inside it" if iv["verdict_can_flip"] else "holds inside it"))
-    be = doc["break_even"]
-    for label, key, unit, reason, verdict in (
-            ("CVT mass", "cvt_mass_kg", "kg per CVT", "cvt_mass_reason", "verdict"),
-            ("CVT efficiency (constant model)", "cvt_efficiency", "", "cvt_efficiency_reason",
-             "efficiency_verdict")):
-        value = be.get(key)
-        print(f"  break-even {label}: "
-              + (_fmt(value, unit=unit) if value is not None else f"none ({be.get(reason) or 'no reason given'})"))
-        if be.get(verdict):
-            print(f"    {be[verdict]}")
+    print(summary(doc, config.path))
     return 0
+
+
+def _end(x: float | None) -> str:
+    """An end of the saving interval: 'unknown' where a perturbed plan failed."""
+    return "unknown" if x is None else f"{x:.2f}"
+
+
+def _verdict(iv: dict) -> str:
+    flip = iv.get("verdict_can_flip")
+    return ("the verdict can flip inside it" if flip else "the verdict holds inside it" if flip is False
+            else "whether the verdict holds is unknown")

@@ -375,6 +375,9 @@ class Inner:
     routes: dict = field(default_factory=dict)
     #: True when the design was found by the outer search around plan_route (no multipliers)
     bilevel: bool = False
+    #: the lowest and highest ratio the optimum uses (every mission's knots and the
+    #: requirements' steady points; the ratio is linear between knots): None without a CVT
+    ratio_used: tuple[float, float] | None = None
 
 
 def _steady_point(problem: RatioProblem, cfg_sym, terrain, speed, grade, ratio, log_mag) -> list:
@@ -572,8 +575,14 @@ class CoDesign:
         values = [float(np.clip(xs[i], tr.lbx[i], tr.ubx[i])) for i in idx]
         values += [float(self.g0[j]) for j in range(len(idx), 3)]   # direct drive: the range held
         design = dict(zip(self.keys, values, strict=True))
+        used = None
+        if self.has_cvt:
+            ratios = np.concatenate([np.ravel(sp[f"m{k}.ratio"]) for k in range(len(self.missions))]
+                                    + [np.ravel(sp[f"req_ratio{r.index}"]) for r in self.reqs
+                                       if f"req_ratio{r.index}" in sp])
+            used = (float(ratios.min()), float(ratios.max())) if ratios.size else None
         return Inner(design, mass, obj, Es, out.status, out.success, out.iterations, out.solve_s,
-                     mult, bmult, xs, {})
+                     mult, bmult, xs, {}, ratio_used=used)
 
 
 def _req_value(r) -> float:
@@ -983,6 +992,32 @@ def objective_value(kind: str, power: float | None, endurance_h: float | None, m
 
 
 UNITS = {"energy": "W", "endurance": "h", "mass": "kg"}
+#: A CVT ratio bound is undetermined when its multiplier is at most this share of the
+#: objective per unit and the values that give the same objective span more than
+#: UNDETERMINED_SPAN of its design range (:func:`undetermined_interval`).
+UNDETERMINED_MULTIPLIER = 1e-6
+UNDETERMINED_SPAN = 1e-3
+
+
+def undetermined_interval(key: str, v: DesignVariable, multiplier: float | None, objective: float,
+                          ratio_used: tuple[float, float] | None) -> list[float] | None:
+    """The values of ``cvt.ratio_min`` (``cvt.ratio_max``) that all give the optimum's
+    objective, when the optimum does not determine it; else None.
+
+    In the co-design NLP a ratio bound enters no term of the objective and no row but
+    ``bound <= ratio`` (``ratio <= bound``) of every knot and requirement point.  When its
+    multiplier (what relaxing it buys) is zero within UNDETERMINED_MULTIPLIER of the
+    objective per unit, no such row binds, so every value from the design range's min up to
+    the lowest ratio the optimum uses (for ratio_max: from the highest ratio used up to the
+    range's max) keeps the optimum feasible and optimal: the objective is flat there (the
+    flat profile of design.png) and the value IPOPT stops at is arbitrary."""
+    if key not in ("cvt.ratio_min", "cvt.ratio_max") or multiplier is None or ratio_used is None:
+        return None
+    if abs(multiplier) > UNDETERMINED_MULTIPLIER * max(abs(objective), 1e-12):
+        return None
+    lo, hi = (v.min, min(max(ratio_used[0], v.min), v.max)) if key == "cvt.ratio_min" else \
+        (max(min(ratio_used[1], v.max), v.min), v.max)
+    return [lo, hi] if hi - lo > UNDETERMINED_SPAN * (v.max - v.min) else None
 
 
 def robot_report(cfgd: DesignConfig, rd: RobotDesign, progress: Progress = _quiet) -> dict:
@@ -1011,6 +1046,8 @@ def robot_report(cfgd: DesignConfig, rd: RobotDesign, progress: Progress = _quie
             entry["multiplier"] = lam if at == "max" else -lam
         else:
             entry["multiplier"] = 0.0 if v.key in SMOOTH_KEYS else None
+        entry["undetermined"] = undetermined_interval(v.key, v, entry["multiplier"], inner.objective,
+                                                      inner.ratio_used)
         design[v.key] = entry
     reqs = []
     for r in chk["requirements"]:
@@ -1188,6 +1225,7 @@ def optimize(config: str | os.PathLike | DesignConfig, progress: Progress = _qui
              break_even: bool = True) -> DesignResult:
     """Both robots at their best for the config's missions and requirements (module docstring)."""
     cfgd = config if isinstance(config, DesignConfig) else load_config(config)
+    calibration = _calibration(cfgd)   # checked whole before any work
     t0 = time.perf_counter()
     designs = {r: optimize_robot(cfgd, r, progress) for r in ROBOTS}
     solve_s = time.perf_counter() - t0
@@ -1201,7 +1239,7 @@ def optimize(config: str | os.PathLike | DesignConfig, progress: Progress = _qui
                                    "the bounds): widen the bounds or relax it")
     od, oc = robots["direct"]["objective"], robots["cvt"]["objective"]
     saving = saving_percent(cfgd.objective, od, oc) if od and oc else None
-    interval = _fair_saving_interval(cfgd, designs, saving, progress)
+    interval = _fair_saving_interval(cfgd, designs, saving, calibration, progress)
     be = {"cvt_mass_kg": None, "cvt_mass_reason": "not computed", "cvt_efficiency": None,
           "cvt_efficiency_reason": "not computed"}
     if break_even:
@@ -1214,24 +1252,32 @@ def optimize(config: str | os.PathLike | DesignConfig, progress: Progress = _qui
     return DesignResult(cfgd, robots, paper, saving, be, solve_s, designs, interval)
 
 
-def _fair_saving_interval(cfgd: DesignConfig, designs: dict, saving, progress):
-    """With a calibrated parameter file as the config's ``params`` (its calibration.json beside
-    it), the fair saving's interval (:func:`cvtplan.ocp.studies.uncertainty.fair_saving_interval`);
-    None otherwise."""
+def _calibration(cfgd: DesignConfig):
+    """The checked calibration.json beside the config's ``params`` file (an InputError naming
+    it when it is malformed, before any work); None without one or when it is of other
+    parameters (:mod:`cvtplan.ocp.studies.calibration_doc`)."""
     src = read_toml(cfgd.path, "optimize config").get("params")
     if not isinstance(src, str):
         return None
     file = cfgd.path.parent / src
     if not (file.parent / "calibration.json").is_file():
         return None
-    from cvtplan.ocp.studies import calibrate as CAL
-    from cvtplan.ocp.studies import uncertainty as U
+    from cvtplan.ocp.studies import calibration_doc
     try:
-        doc = CAL.read_calibration_doc(file, P.load(file))
-    except InputError:
+        return calibration_doc.load(file, P.load(file), flag=f"{cfgd.path}: params")
+    except calibration_doc.CalibrationMismatch:
         return None
-    progress("cvtplan optimize: the fair saving's interval from the calibration's covariance")
-    return U.fair_saving_interval(cfgd, designs, saving, doc, lambda m: progress(f"cvtplan optimize: {m}"))
+
+
+def _fair_saving_interval(cfgd: DesignConfig, designs: dict, saving, calibration, progress):
+    """With a calibrated parameter file as the config's ``params`` (its calibration.json beside
+    it, checked by :func:`_calibration`), the fair saving's interval
+    (:func:`cvtplan.ocp.studies.uncertainty.fair_saving_interval`); None otherwise."""
+    if calibration is None:
+        return None
+    from cvtplan.ocp.studies import uncertainty as U
+    progress("cvtplan optimize: the fair saving's interval from the calibration's covariance and prediction intervals")
+    return U.fair_saving_interval(cfgd, designs, saving, calibration, lambda m: progress(f"cvtplan optimize: {m}"))
 
 
 def profile(cfgd: DesignConfig, rd: RobotDesign, key: str, n: int = 21) -> dict:
