@@ -31,6 +31,7 @@ undrivable point is left out for direct drive, as the planner leaves it out.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,19 +50,40 @@ _BREAKS = 5
 DENSE = (_BREAKS - 1) * PANEL_NODES + _BREAKS
 
 
+#: Intervals the dense check evaluates together: its arrays are (DENSE, CHUNK_INTERVALS) per
+#: quantity, so its memory does not grow with the mission (a 24-h mission at 1 s has 86,400
+#: intervals; holding every panel point of both robots took about 0.9 GB there).
+CHUNK_INTERVALS = 4096
+
+
 @dataclass(frozen=True)
 class Verification:
-    """One robot's schedule checked on the dense grid (arrays (P, N): P points per interval,
-    in time order within each interval)."""
+    """One robot's schedule checked on the dense grid: per-interval results (arrays (N,)),
+    the peaks, and what rebuilds the grid on demand.
 
-    points: PointData               # the dense points (time, speed, acceleration, force)
-    ratio: np.ndarray               # the ratio there
-    quantities: dict                # every operating-point quantity there
-    within: np.ndarray              # per point: voltage and current within their limits
+    The check runs over :data:`CHUNK_INTERVALS` intervals at a time and keeps only what is
+    reported: per interval whether every dense point keeps the limits, its energies by the
+    Gauss-Legendre panels, the voltage and current at tau = 0+ (the right-hand limit at its
+    start knot) and the largest voltage and current.  The dense points themselves
+    (:attr:`points`, :attr:`ratio`, :attr:`quantities`, :attr:`within`, arrays (P, N) in time
+    order within each interval) are evaluated again when first asked for (for the spans of an
+    infeasible schedule, and for tests), from the same grid and the same peak instants."""
+
+    cfg: Configuration
+    mission: MissionData
+    knot_ratio: np.ndarray | None
+    peak_taus: np.ndarray           # (2, N) where the voltage and the current peak in each interval
+    interval_within: np.ndarray     # (N,) bool: every dense point within the voltage and current limits
     interval_energy_J: np.ndarray   # (N,) state-of-charge energy by the Gauss-Legendre panels
+    interval_electrical_J: np.ndarray  # (N,) integral of battery power, by the same panels
+    interval_track_J: np.ndarray    # (N,) integral of positive traction power, by the same panels
     interval_error_J: np.ndarray    # (N,) that minus the collocation quadrature's, minus
     #                                 BISECTION_FACTOR x the bisection gain of an optimum
     interval_gain_J: np.ndarray     # (N,) an optimum's bisection gain (zeros otherwise)
+    interval_peak_voltage_V: np.ndarray  # (N,) the largest motor voltage in each interval
+    interval_peak_current_A: np.ndarray  # (N,) the largest motor current in each interval
+    start_voltage_V: np.ndarray     # (N,) the motor voltage at tau = 0+ of each interval
+    start_current_A: np.ndarray     # (N,) the motor current at tau = 0+ of each interval
     peak_voltage_V: float
     peak_voltage_time_s: float
     peak_current_A: float
@@ -69,21 +91,73 @@ class Verification:
 
     @property
     def feasible(self) -> bool:
-        return bool(self.within.all())
+        return bool(self.interval_within.all())
 
     @property
     def violating_intervals(self) -> np.ndarray:
         """(N,) bool: intervals with a point beyond a limit."""
-        return ~self.within.all(axis=0)
+        return ~self.interval_within
 
     @property
     def energy_J(self) -> float:
         return float(np.sum(self.interval_energy_J))
 
     @property
+    def electrical_energy_J(self) -> float:
+        return float(np.sum(self.interval_electrical_J))
+
+    @property
+    def track_energy_J(self) -> float:
+        return float(np.sum(self.interval_track_J))
+
+    @property
     def energy_error_J(self) -> float:
         """The dense integral minus the collocation quadrature, over the whole mission."""
         return float(np.sum(self.interval_error_J))
+
+    def start_within(self, band: float = 0.0) -> np.ndarray:
+        """(N,) bool: the voltage and current at tau = 0+ of each interval at most (1 - band)
+        times their limits (``band`` 0: within them, to LIMIT_REL_TOL)."""
+        motor = self.cfg.motor
+        if band == 0.0:
+            ok = within_limit(self.start_voltage_V, motor.max_voltage_V)
+            return ok & within_limit(self.start_current_A, motor.max_current_A)
+        with np.errstate(invalid="ignore"):
+            return ((self.start_voltage_V <= (1.0 - band) * motor.max_voltage_V)
+                    & (self.start_current_A <= (1.0 - band) * motor.max_current_A))
+
+    @functools.cached_property
+    def _grid(self):
+        tau, _ = dense_taus(self.mission, self.cfg, self.knot_ratio)
+        tau = np.sort(np.concatenate([tau, self.peak_taus]), axis=0, kind="stable")
+        pts, ratio, op = _at(self.cfg, self.mission, self.knot_ratio, tau)
+        return pts, ratio, op, _within(self.cfg, op)
+
+    @property
+    def points(self) -> PointData:
+        """The dense points (time, speed, acceleration, force), (P, N)."""
+        return self._grid[0]
+
+    @property
+    def ratio(self) -> np.ndarray:
+        return self._grid[1]
+
+    @property
+    def quantities(self) -> dict:
+        """Every operating-point quantity at :attr:`points`."""
+        return self._grid[2]
+
+    @property
+    def within(self) -> np.ndarray:
+        """Per point of :attr:`points`: voltage and current within their limits."""
+        return self._grid[3]
+
+
+def _within(cfg: Configuration, op: dict) -> np.ndarray:
+    ok = within_limit(op["motor_voltage_V"], cfg.motor.max_voltage_V)
+    if np.isfinite(cfg.motor.max_current_A):
+        ok &= within_limit(op["motor_current_A"], cfg.motor.max_current_A)
+    return ok
 
 
 def _kink_taus(md: MissionData, cfg: Configuration, knot_ratio: np.ndarray | None) -> np.ndarray:
@@ -154,13 +228,14 @@ PEAK_SEARCH_BAND = 0.02
 def _peak_taus(cfg, md, knot_ratio, tau: np.ndarray, values: np.ndarray, quantity: str,
                cols: np.ndarray) -> np.ndarray:
     """(len(cols),) the fraction where ``quantity`` peaks in each interval of ``cols``
-    (``tau``, ``values``: that interval's samples): a golden-section search between the
-    neighbours of its largest sample (a peak between two samples is found, not sampled past)."""
-    n = tau.shape[1]
+    (``tau``, ``values``: that interval's samples, (P, len(cols))): a golden-section search
+    between the neighbours of its largest sample (a peak between two samples is found, not
+    sampled past)."""
+    cols = np.asarray(cols)
+    here = np.arange(cols.size)
     j = np.argmax(values, axis=0)
-    cols = np.arange(n)
-    lo = tau[np.maximum(j - 1, 0), cols]
-    hi = tau[np.minimum(j + 1, tau.shape[0] - 1), cols]
+    lo = tau[np.maximum(j - 1, 0), here]
+    hi = tau[np.minimum(j + 1, tau.shape[0] - 1), here]
     g = (np.sqrt(5.0) - 1.0) / 2.0
 
     def f(x):
@@ -178,8 +253,8 @@ def _peak_taus(cfg, md, knot_ratio, tau: np.ndarray, values: np.ndarray, quantit
         c, d = c_new, d_new
         fc, fd = f(c), f(d)
     best = np.where(fc >= fd, c, d)
-    sampled = tau[j, cols]
-    return np.where(f(best) >= values[j, cols], best, sampled)
+    sampled = tau[j, here]
+    return np.where(f(best) >= values[j, here], best, sampled)
 
 
 def dense_points(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | None = None):
@@ -187,6 +262,42 @@ def dense_points(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | N
     (time, speed, acceleration, traction force, shape (P, N)), with their tau and weights."""
     tau, wt = dense_taus(md, cfg, knot_ratio)
     return _at(cfg, md, knot_ratio, tau)[0], tau, wt
+
+
+_PEAKED = (("motor_voltage_V", "max_voltage_V"), ("motor_current_A", "max_current_A"))
+
+
+def _check_chunk(cfg: Configuration, md: MissionData, knot_ratio, tau: np.ndarray, wt: np.ndarray,
+                 cols: np.ndarray) -> dict:
+    """The dense check of the intervals ``cols`` (``tau``, ``wt``: their dense grid, (P, len(cols))):
+    per interval the energies by the panels, whether every point keeps the limits, the values
+    at tau = 0+ and the peaks, each peak searched for between the samples where it comes
+    within PEAK_SEARCH_BAND of its limit (the rest cannot reach the limit)."""
+    pts, _, op = _at(cfg, md, knot_ratio, tau, cols)
+    h = pts.interval_s
+    soc = BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
+    out = {"energy": np.sum(wt * soc, axis=0) * h,
+           "electrical": np.sum(wt * op["battery_power_W"], axis=0) * h,
+           "track": np.sum(wt * np.fmax(op["traction_power_W"], 0.0), axis=0) * h,
+           "within": _within(cfg, op).all(axis=0),
+           "start_V": op["motor_voltage_V"][0].copy(), "start_A": op["motor_current_A"][0].copy()}
+    here = np.arange(cols.size)
+    for q, lim in _PEAKED:
+        limit = getattr(cfg.motor, lim)
+        vals = op[q]
+        j = np.argmax(vals, axis=0)
+        top, at = vals[j, here], tau[j, here]
+        near = top >= (1.0 - PEAK_SEARCH_BAND) * limit if np.isfinite(limit) else np.zeros(cols.size, bool)
+        idx = np.flatnonzero(near)
+        if idx.size:
+            found = _peak_taus(cfg, md, knot_ratio, tau[:, idx], vals[:, idx], q, cols[idx])
+            _, _, op_f = _at(cfg, md, knot_ratio, found[None, :], cols[idx])
+            out["within"][idx] &= _within(cfg, op_f)[0]
+            better = op_f[q][0] > top[idx]
+            top[idx] = np.where(better, op_f[q][0], top[idx])
+            at[idx] = np.where(better, found, at[idx])
+        out[q], out[q + "_tau"], out[q + "_searched"] = top, at, near
+    return out
 
 
 def verify(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | None,
@@ -200,45 +311,44 @@ def verify(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | None,
     ``optimum_rate_weight_J_s``: the knot ratios are the planner's optimum on this mesh,
     whose objective adds this weight times the integral of the squared ratio rate (the
     rate regularisation, in J s); the error then includes what a finer mesh would still
-    save (:func:`bisection_gain_J`)."""
-    tau, wt = dense_taus(md, cfg, knot_ratio)
-    _, _, op0 = _at(cfg, md, knot_ratio, tau)
-    extra = []
-    for q, limit in (("motor_voltage_V", cfg.motor.max_voltage_V), ("motor_current_A", cfg.motor.max_current_A)):
-        top = op0[q].max(axis=0)
-        # search the intervals that come near the limit (within PEAK_SEARCH_BAND), and the
-        # one holding the mission's peak (reported); the rest cannot reach the limit
-        near = top >= (1.0 - PEAK_SEARCH_BAND) * limit if np.isfinite(limit) else np.zeros(top.size, bool)
-        near[np.argmax(top)] = True
-        cols = np.flatnonzero(near)
-        found = tau[np.argmax(op0[q], axis=0), np.arange(top.size)]
-        found[cols] = _peak_taus(cfg, md, knot_ratio, tau[:, cols], op0[q][:, cols], q, cols)
-        extra.append(found)
-    tau = np.concatenate([tau, np.vstack(extra)])
-    wt = np.concatenate([wt, np.zeros((2, tau.shape[1]))])
-    order = np.argsort(tau, axis=0, kind="stable")
-    tau, wt = np.take_along_axis(tau, order, 0), np.take_along_axis(wt, order, 0)
-    pts, ratio, op = _at(cfg, md, knot_ratio, tau)
-    h = pts.interval_s
-    within = within_limit(op["motor_voltage_V"], cfg.motor.max_voltage_V)
-    if np.isfinite(cfg.motor.max_current_A):
-        within &= within_limit(op["motor_current_A"], cfg.motor.max_current_A)
-    soc = BAT.soc_rate_W(op["battery_power_W"], cfg.battery.rated_power_W, cfg.battery.peukert_exponent)
-    per = np.sum(wt * soc, axis=0) * h
+    save (:func:`bisection_gain_J`).  The grid is evaluated :data:`CHUNK_INTERVALS`
+    intervals at a time; only per-interval results are kept."""
+    n = md.time_s.size - 1
+    tau_all, wt_all = dense_taus(md, cfg, knot_ratio)
+    parts = [_check_chunk(cfg, md, knot_ratio, tau_all[:, s:s + CHUNK_INTERVALS], wt_all[:, s:s + CHUNK_INTERVALS],
+                          np.arange(s, min(s + CHUNK_INTERVALS, n)))
+             for s in range(0, n, CHUNK_INTERVALS)]
+    r = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    h = np.diff(md.time_s)
+    peaks = {}
+    for q, _lim in _PEAKED:
+        # the mission's peak is reported: searched for in its interval even far from the limit
+        k = int(np.argmax(r[q]))
+        if not r[q + "_searched"][k]:
+            cols = np.array([k])
+            vals = _at(cfg, md, knot_ratio, tau_all[:, cols], cols)[2][q]
+            found = _peak_taus(cfg, md, knot_ratio, tau_all[:, cols], vals, q, cols)
+            v = float(_at(cfg, md, knot_ratio, found[None, :], cols)[2][q][0, 0])
+            if v > r[q][k]:
+                r[q][k], r[q + "_tau"][k] = v, found[0]
+        k = int(np.argmax(r[q]))
+        peaks[q] = (float(r[q][k]), float(md.time_s[k] + r[q + "_tau"][k] * h[k]))
+    per, el, track = r["energy"], r["electrical"], r["track"]
     colloc = np.asarray(collocation_interval_J, float)
     if mask_intervals is not None:
-        per = np.where(mask_intervals, per, 0.0)
+        per, el, track = (np.where(mask_intervals, a, 0.0) for a in (per, el, track))
         colloc = np.where(mask_intervals, colloc, 0.0)
     gain = (bisection_gain_J(cfg, md, knot_ratio, optimum_rate_weight_J_s)
             if optimum_rate_weight_J_s is not None and knot_ratio is not None else np.zeros(per.size))
-    tp = pts.time_s
-    volt, cur = op["motor_voltage_V"], op["motor_current_A"]
-    iv, ic = np.unravel_index(np.argmax(volt), volt.shape), np.unravel_index(np.argmax(cur), cur.shape)
-    return Verification(points=pts, ratio=ratio, quantities=op, within=within,
-                        interval_energy_J=per, interval_error_J=per - colloc - BISECTION_FACTOR * gain,
-                        interval_gain_J=gain,
-                        peak_voltage_V=float(volt[iv]), peak_voltage_time_s=float(tp[iv]),
-                        peak_current_A=float(cur[ic]), peak_current_time_s=float(tp[ic]))
+    return Verification(cfg=cfg, mission=md, knot_ratio=None if knot_ratio is None else np.asarray(knot_ratio, float),
+                        peak_taus=np.vstack([r["motor_voltage_V_tau"], r["motor_current_A_tau"]]),
+                        interval_within=r["within"], interval_energy_J=per, interval_electrical_J=el,
+                        interval_track_J=track, interval_error_J=per - colloc - BISECTION_FACTOR * gain,
+                        interval_gain_J=gain, interval_peak_voltage_V=r["motor_voltage_V"],
+                        interval_peak_current_A=r["motor_current_A"],
+                        start_voltage_V=r["start_V"], start_current_A=r["start_A"],
+                        peak_voltage_V=peaks["motor_voltage_V"][0], peak_voltage_time_s=peaks["motor_voltage_V"][1],
+                        peak_current_A=peaks["motor_current_A"][0], peak_current_time_s=peaks["motor_current_A"][1])
 
 
 #: Gauss-Legendre nodes per half interval in the bisection-gain estimate.
@@ -271,9 +381,18 @@ def bisection_gain_J(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray
     interval); holding the knots makes the gain a lower bound of what re-solving on the
     halved mesh finds, which :data:`BISECTION_FACTOR` makes up for.
     """
+    n = md.time_s.size - 1
+    return np.concatenate([_bisection_gain_chunk(cfg, md, knot_ratio, rate_weight_J_s,
+                                                 np.arange(s, min(s + CHUNK_INTERVALS, n)))
+                           for s in range(0, n, CHUNK_INTERVALS)])
+
+
+def _bisection_gain_chunk(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray, rate_weight_J_s: float,
+                          cols: np.ndarray) -> np.ndarray:
+    """:func:`bisection_gain_J` of the intervals ``cols``."""
     r = np.asarray(knot_ratio, float)
-    r0, r1 = r[:-1], r[1:]
-    h = np.diff(md.time_s)
+    r0, r1 = r[cols], r[cols + 1]
+    h = np.diff(md.time_s)[cols]
     rmin, rmax = cfg.cvt.ratio_min, cfg.cvt.ratio_max
     reach = cfg.cvt.max_ratio_rate_per_s * h / 2.0             # inf: no rate limit
     lo = np.maximum(np.maximum(r0, r1) - reach, rmin)
@@ -289,7 +408,7 @@ def bisection_gain_J(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray
     def energy(rm: np.ndarray) -> np.ndarray:
         ratio = np.where(first, r0 + (rm - r0) * (tau / 0.5), rm + (r1 - rm) * ((tau - 0.5) / 0.5))
         rate = np.where(first, (rm - r0) / (h / 2.0), (r1 - rm) / (h / 2.0)) * np.ones_like(tau)
-        _, _, op = _at(cfg, md, None, tau, path=(ratio, rate))
+        _, _, op = _at(cfg, md, None, tau, cols, path=(ratio, rate))
         ok = within_limit(op["motor_voltage_V"], cfg.motor.max_voltage_V)
         if np.isfinite(cfg.motor.max_current_A):
             ok &= within_limit(op["motor_current_A"], cfg.motor.max_current_A)
