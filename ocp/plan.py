@@ -397,7 +397,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
             if kinks.size and md0.time_s.size - 1 + kinks.size <= MAX_INTERVALS:
                 mission = with_knots(md0, kinks)
                 options = dataclasses.replace(options, refine=1, max_interval_s=np.inf)
-    res = _plan_on_mesh(mission, params, options, None)
+    res = _hold_start_limits(_plan_on_mesh(mission, params, options, None), options)
     passes, start_n = 0, res.solver.intervals
     while options.method == "collocation" and options.tol is not None:
         flagged = _intervals_to_split(res, float(options.tol))
@@ -412,12 +412,59 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
             break
         _log(options, f"cvtplan: mesh pass {passes}: {int(flagged.sum())} intervals split "
                       f"({res.solver.intervals} -> {md2.time_s.size - 1}); re-solving, warm started")
-        res = _plan_on_mesh(md2, params, dataclasses.replace(options, refine=1, max_interval_s=np.inf),
-                            (res.mission.time_s, res.knot_ratio))
+        res = _hold_start_limits(_plan_on_mesh(md2, params, dataclasses.replace(options, refine=1,
+                                                                                max_interval_s=np.inf),
+                                               (res.mission.time_s, res.knot_ratio), _carried_end_rows(res, md2)),
+                                 options)
     converged = options.tol is None or not _intervals_to_split(res, float(options.tol)).any()
     return dataclasses.replace(res, mesh=MeshInfo(passes=passes, start_intervals=start_n,
                                                   intervals=res.solver.intervals, tol=options.tol,
                                                   converged=converged, max_passes=options.max_mesh_passes))
+
+
+#: The limit rows at tau = 0+ (the interval ends that are not collocation points, where the
+#: ratio rate and the mission's acceleration step) are added to the NLP only where they are
+#: needed: plan solves without them, and where its dense check finds the voltage or current
+#: at tau = 0+ of an interval beyond its limit, re-solves (warm started, same mesh) with rows
+#: on every interval whose tau = 0+ value is within END_ROW_BAND of its limit.  After
+#: END_ROW_PASSES - 1 such re-solves the last one puts rows on every interval (as before this
+#: rule), so the limits hold at tau = 0+ of every interval of the returned plan.  The rows
+#: cost about a third of the NLP's constraints; the schedule they shape is the same.
+END_ROW_BAND = 5e-3
+END_ROW_PASSES = 3
+
+
+def _hold_start_limits(res: PlanResult, options: PlanOptions) -> PlanResult:
+    """``res`` re-solved with end rows (:data:`END_ROW_BAND`) until its dense check keeps the
+    limits at tau = 0+ of every interval (a collocation plan; the DP's schedule is its own)."""
+    if res.nlp_solution is None:
+        return res
+    for attempt in range(END_ROW_PASSES):
+        have = res.nlp_solution.end_rows
+        cur = np.zeros(res.knot_rate_per_s.size, bool) if have is None else have
+        c = res.cvt_check
+        if not (~c.start_within() & ~cur).any():
+            return res
+        new = (np.ones_like(cur) if attempt == END_ROW_PASSES - 1
+               else cur | ~c.start_within(END_ROW_BAND))
+        _log(options, f"cvtplan: the limits at tau = 0+ of {int(np.sum(~c.start_within() & ~cur))} intervals "
+                      f"need their rows; re-solving with rows on {int(new.sum())} intervals, warm started")
+        cvt = res.configs["cvt"]
+        x_start = initial_ratio(cvt, res.mission, options.initial_ratio)
+        res = _solve_nlp(res.mission, res.params, options, res.configs, res.scheme, res.points, res.direct,
+                         res.bound, x_start, res.knot_ratio, new)
+    return res
+
+
+def _carried_end_rows(res: PlanResult, md2: MissionData) -> np.ndarray | None:
+    """The end rows of ``res``'s mesh carried to the finer mesh ``md2``: an interval of
+    ``md2`` has them when the interval of ``res`` it starts in had them."""
+    have = None if res.nlp_solution is None else res.nlp_solution.end_rows
+    if have is None:
+        return None
+    t_old = res.mission.time_s
+    k = np.clip(np.searchsorted(t_old, md2.time_s[:-1], side="right") - 1, 0, have.size - 1)
+    return have[k]
 
 
 def _relative_error(check, energy_J: float) -> float:
@@ -440,7 +487,8 @@ def _intervals_to_split(res: PlanResult, tol: float) -> np.ndarray:
     return flagged
 
 
-def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> PlanResult:
+def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm,
+                  end: np.ndarray | None = None) -> PlanResult:
     """:func:`plan` on one mesh; ``warm`` (times, knot ratios) of a previous mesh's optimum
     starts the solve there."""
     if params.robot.regenerative_braking:
@@ -497,22 +545,32 @@ def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> Pl
         x_knots = np.clip(np.interp(knots_t, warm[0], warm[1]), rmin, rmax)
         if x_start is not None:
             x_knots[0] = x_start
-    u0 = np.diff(x_knots) / pts.interval_s
-    xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
-    problem = RatioProblem(cvt)
-    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :], initial_ratio=float(x_knots[0]))
-    i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
-    guess = {"ratio": x_knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
 
     if options.method == "dp":
         return _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start)
     if options.method != "collocation":
         raise InputError(f"method {options.method!r}: must be 'collocation' or 'dp'")
+    return _solve_nlp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start, x_knots, end)
+
+
+def _solve_nlp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start, x_knots,
+               end: np.ndarray | None) -> PlanResult:
+    """Step 6: the collocation NLP from the knot ratios ``x_knots``, solved and verified.
+    ``end``: the intervals whose limits at tau = 0+ (the interval ends that are not points)
+    have rows (:func:`cvtplan.ocp.transcription.transcribe`'s ``end_intervals``); None: no
+    end rows (:func:`_hold_start_limits` adds them where the dense check needs them)."""
+    cvt = configs["cvt"]
+    u0 = np.diff(x_knots) / pts.interval_s
+    xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
+    problem = RatioProblem(cvt, end_limits=end is not None)
+    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :], initial_ratio=float(x_knots[0]))
+    i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
+    guess = {"ratio": x_knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
 
     # 6. transcribe and solve
     _log(options, f"cvtplan: building the collocation NLP ({options.scheme} degree {options.degree})")
     tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0),
-                    rate_regularisation=options.rate_regularisation, initial_ratio=x_start)
+                    rate_regularisation=options.rate_regularisation, initial_ratio=x_start, end_intervals=end)
     x0 = np.clip(tr.layout.stack(guess), tr.lbx, tr.ubx)
     _log(options, f"cvtplan: NLP graph built in {tr.build_s:.2f} s; solving "
                   f"(--nlp-solver {options.solver.nlp_solver})")
@@ -544,7 +602,8 @@ def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> Pl
                                 knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
                                 bound=ev_bound, solver=info, nlp_objective_J=out.objective,
                                 nlp_solution=NlpSolution(out.x, out.lam_x, out.lam_g, tr.objective_scale_J,
-                                                         options.rate_regularisation, options.initial_ratio)))
+                                                         options.rate_regularisation, options.initial_ratio,
+                                                         end_rows=None if end is None else np.asarray(end, bool))))
 
 
 def _verified(res: PlanResult) -> PlanResult:

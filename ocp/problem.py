@@ -299,7 +299,7 @@ class RatioProblem:
     """
 
     def __init__(self, cfg: Configuration, current_scale_A: float = CURRENT_SCALE_A,
-                 static: tuple[StaticParameter, ...] = ()):
+                 static: tuple[StaticParameter, ...] = (), end_limits: bool = True):
         if not cfg.has_cvt and not static:
             raise ValueError("RatioProblem needs the CVT configuration (direct drive: only with static parameters)")
         if len({q.name for q in static}) != len(static):
@@ -307,6 +307,10 @@ class RatioProblem:
         self.cfg = cfg
         self.has_cvt = cfg.has_cvt
         self.static = tuple(static)
+        #: whether the transcription writes the limit rows at the interval ends that are not
+        #: points (:meth:`end_function`); plan solves first without them and adds them where
+        #: its dense check finds the limit at tau = 0+ of an interval near (ocp.plan)
+        self.end_limits = bool(end_limits)
         self.current_scale_A = current_scale_A
         self.rated_power_W = cfg.battery.rated_power_W
         self.peukert_exponent = cfg.battery.peukert_exponent
@@ -349,8 +353,8 @@ class RatioProblem:
     @property
     def end_rows(self) -> tuple[str, ...]:
         """The names of :meth:`end_function`'s row blocks (none for direct drive: ratio 1, no
-        rate; the co-design's only)."""
-        return ("end_current", "end_voltage", "end_emf") if self.has_cvt else ()
+        rate; the co-design's only; none without :attr:`end_limits`)."""
+        return ("end_current", "end_voltage", "end_emf") if self.has_cvt and self.end_limits else ()
 
     def _inputs(self, data, z):
         """The point data's quantities and the configuration with the static parameters ``z``

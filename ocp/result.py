@@ -64,6 +64,9 @@ class NlpSolution:
     energy_scale_J: float
     rate_regularisation: float
     given_initial_ratio: float | None = None   # PlanOptions.initial_ratio (None: by rule)
+    #: (N,) bool: the intervals whose limits at tau = 0+ had rows in the NLP solved (the rest
+    #: were held on the dense check, :func:`cvtplan.ocp.plan.plan`); None: no end rows at all
+    end_rows: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -201,8 +201,8 @@ def _local_function(problem: RatioProblem, scheme: CollocationScheme) -> ca.Func
 
 def _ends(problem: RatioProblem, scheme: CollocationScheme) -> np.ndarray:
     """The interval ends whose limits get rows of their own (:func:`cvtplan.ocp.problem.end_taus`;
-    none for direct drive)."""
-    return end_taus(scheme.tau) if problem.has_cvt else np.zeros(0)
+    none for direct drive, nor for a problem without ``end_limits``)."""
+    return end_taus(scheme.tau) if problem.end_rows else np.zeros(0)
 
 
 def _end_row_counts(problem: RatioProblem, scheme: CollocationScheme) -> dict[str, int]:
@@ -436,7 +436,7 @@ def static_guess(problem: RatioProblem) -> dict:
 def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
                energy_scale_J: float, rate_regularisation: float = RATE_REGULARISATION,
                initial_ratio: float | None = None, reuse: bool = True,
-               structure: Nlp | None = None) -> Transcription:
+               structure: Nlp | None = None, end_intervals: np.ndarray | None = None) -> Transcription:
     """The NLP for the collocation points ``pts`` (from :func:`cvtplan.ocp.problem.point_data`).
 
     Objective: energy / energy_scale_J + w * sum_k h_k u_k^2 / T, with T the duration.
@@ -444,6 +444,9 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
     ``upper``; their ``initial`` values are :func:`static_guess`'s.
     ``structure``: an NLP already built for this problem and interval count (a receding
     horizon re-solves one NLP with new numbers, :mod:`cvtplan.ocp.controllers.mpc`); not looked up again.
+    ``end_intervals`` (N,) bool: the intervals whose end rows (the limits at the interval ends
+    that are not points) are bounded; the others' are left free (no barrier term, no
+    multiplier: the interior method and IPOPT skip rows without a finite bound).  None: all.
     """
     t0 = time.perf_counter()
     d = scheme.degree
@@ -485,6 +488,10 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
     if counts:
         lg |= {name: -np.inf for name in counts}
         ug |= {"end_current": imax, "end_voltage": 0.0, "end_emf": _emf_bounds(ends, n)}
+        if end_intervals is not None:
+            off = ~np.broadcast_to(np.asarray(end_intervals, bool), (n,))
+            for name, m in counts.items():
+                ug[name] = np.where(off[None, :], np.inf, np.broadcast_to(ug[name], (m, n)))
     if problem.static:
         lb["static"] = np.array([[q.lower] for q in problem.static])
         ub["static"] = np.array([[q.upper] for q in problem.static])

@@ -197,13 +197,16 @@ def dense_taus(md: MissionData, cfg: Configuration, knot_ratio: np.ndarray | Non
 
 
 def _at(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | None, tau: np.ndarray,
-        cols: np.ndarray | None = None, path: tuple[np.ndarray, np.ndarray] | None = None):
+        cols: np.ndarray | None = None, path: tuple[np.ndarray, np.ndarray] | None = None,
+        pts: PointData | None = None):
     """The schedule at the fractions ``tau`` (P, N) of every interval (or (P, len(cols)) of
     the intervals ``cols``): the points (as :class:`~cvtplan.ocp.problem.PointData`), the
     ratio there and every operating-point quantity.  ``path`` (ratio, rate), each shaped
-    like ``tau``, replaces the knot ratios' linear path."""
+    like ``tau``, replaces the knot ratios' linear path; ``pts``: the points at ``tau``
+    already computed (:func:`cvtplan.ocp.problem.motion_at`), for repeated evaluations."""
     k = np.arange(md.time_s.size - 1) if cols is None else np.asarray(cols)
-    pts = motion_at(cfg, md, tau, k)
+    if pts is None:
+        pts = motion_at(cfg, md, tau, k)
     h = pts.interval_s
     if path is not None:
         ratio, rate = path
@@ -404,11 +407,12 @@ def _bisection_gain_chunk(cfg: Configuration, md: MissionData, knot_ratio: np.nd
     tau = np.concatenate([0.5 * half, 0.5 + 0.5 * half])[:, None] * np.ones((1, h.size))
     wt = np.concatenate([0.25 * w, 0.25 * w])[:, None]
     first = tau < 0.5
+    pts = motion_at(cfg, md, tau, cols)     # the same points for every midpoint tried
 
     def energy(rm: np.ndarray) -> np.ndarray:
         ratio = np.where(first, r0 + (rm - r0) * (tau / 0.5), rm + (r1 - rm) * ((tau - 0.5) / 0.5))
         rate = np.where(first, (rm - r0) / (h / 2.0), (r1 - rm) / (h / 2.0)) * np.ones_like(tau)
-        _, _, op = _at(cfg, md, None, tau, cols, path=(ratio, rate))
+        _, _, op = _at(cfg, md, None, tau, cols, path=(ratio, rate), pts=pts)
         ok = within_limit(op["motor_voltage_V"], cfg.motor.max_voltage_V)
         if np.isfinite(cfg.motor.max_current_A):
             ok &= within_limit(op["motor_current_A"], cfg.motor.max_current_A)

@@ -99,7 +99,9 @@ def _lagrangian(params: Parameters, res, x, lam_x, lam_g, sign_bounds):
     pts = point_data(cfg, res.mission, res.scheme.tau)
     sol = res.nlp_solution
     x0 = initial_ratio(cfg, res.mission, sol.given_initial_ratio)
-    tr = transcribe(RatioProblem(cfg), res.scheme, pts, sol.energy_scale_J, sol.rate_regularisation, x0)
+    # the NLP plan solved: its end rows where it had them (NlpSolution.end_rows)
+    tr = transcribe(RatioProblem(cfg, end_limits=sol.end_rows is not None), res.scheme, pts, sol.energy_scale_J,
+                    sol.rate_regularisation, x0, end_intervals=sol.end_rows)
     fg = ca.Function("fg", [tr.nlp["x"]], [tr.nlp["f"], tr.nlp["g"]])
     f, g = fg(x)
     active = np.where(sign_bounds > 0, tr.ubx, tr.lbx)
