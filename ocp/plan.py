@@ -384,9 +384,10 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
         raise InputError(f"tol {options.tol!r}: must be a number between 0 and 1 (relative energy error)")
     if not (isinstance(options.max_mesh_passes, int) and 0 <= options.max_mesh_passes <= 50):
         raise InputError(f"max mesh passes {options.max_mesh_passes!r}: must be an integer from 0 to 50")
-    if options.tol is not None and options.method == "collocation":
+    if options.tol is not None:
         # knots where the speed crosses the low-speed floor or standstill: the two kinks
-        # the mission alone tells (the CVT ratio crossing 1 is found after a solve)
+        # the mission alone tells (the CVT ratio crossing 1 is found after a solve); the DP
+        # plans on this same first mesh (its schedule evaluated as collocation's is)
         from cvtplan.ocp.verify import speed_kink_times, with_knots
         md0 = (mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)).resolved(params)
         valid = (md0.time_s.size >= 2 and isinstance(options.refine, int) and options.refine >= 1
@@ -398,6 +399,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
                 mission = with_knots(md0, kinks)
                 options = dataclasses.replace(options, refine=1, max_interval_s=np.inf)
     res = _hold_start_limits(_plan_on_mesh(mission, params, options, None), options)
+    first = res
     passes, start_n = 0, res.solver.intervals
     while options.method == "collocation" and options.tol is not None:
         flagged = _intervals_to_split(res, float(options.tol))
@@ -417,6 +419,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
                                                (res.mission.time_s, res.knot_ratio), _carried_end_rows(res, md2)),
                                  options)
     converged = options.tol is None or not _intervals_to_split(res, float(options.tol)).any()
+    res = _direct_energies_of_first_mesh(res, first)
     return dataclasses.replace(res, mesh=MeshInfo(passes=passes, start_intervals=start_n,
                                                   intervals=res.solver.intervals, tol=options.tol,
                                                   converged=converged, max_passes=options.max_mesh_passes))
@@ -618,10 +621,53 @@ def _verified(res: PlanResult) -> PlanResult:
     c = verify(res.configs["cvt"], md, res.knot_ratio, res.cvt.interval_battery_J, optimum_rate_weight_J_s=weight)
     drivable = direct.evaluation.feasible.all(axis=0)
     d = verify(res.configs["direct"], md, None, direct.evaluation.interval_battery_J, mask_intervals=drivable)
-    if not d.feasible:
-        report = infeasible_report(res.configs["direct"], md, d.points, d.within, 1.0)
-        direct = DirectResult(direct.evaluation, report, direct.config)
-    return dataclasses.replace(res, direct=direct, cvt_check=c, direct_check=d)
+    report = (infeasible_report(res.configs["direct"], md, d.points, d.within, 1.0) if not d.feasible
+              else direct.infeasible_spans)
+    direct = DirectResult(_dense_energies(direct.evaluation, d), report, direct.config)
+    return dataclasses.replace(res, cvt=_dense_energies(res.cvt, c), direct=direct, cvt_check=c, direct_check=d)
+
+
+def _direct_energies_of_first_mesh(res: PlanResult, first: PlanResult) -> PlanResult:
+    """``res`` with direct drive's energies those of the first mesh's dense check (``first``).
+
+    Direct drive's schedule has no decision, so the mesh the CVT's refinement adds knots to
+    does not re-evaluate it: its energies are the dense integral on the mesh every method
+    starts from (the mission's samples and its speed kinks), the same for ``--method dp``,
+    which plans on that mesh, to the last digit.  (Re-integrated on the finer mesh they
+    would move by the panels' own error, 1e-8 relative where an unlisted kink such as the
+    current crossing zero lies inside a panel.)  The finer mesh's per-interval energies are
+    scaled, within each first-mesh interval, to sum to its energy (the running energy of
+    schedule.csv then ends at the reported total); its feasibility verdict stays the finer
+    mesh's (more points checked)."""
+    if res.mission.time_s.size == first.mission.time_s.size:
+        return res
+    t0, t1 = first.mission.time_s, res.mission.time_s
+    parent = np.clip(np.searchsorted(t0, t1[:-1], side="right") - 1, 0, t0.size - 2)
+    ev, ev0 = res.direct.evaluation, first.direct.evaluation
+    h = np.diff(t1)
+
+    def carried(fine, coarse):
+        total = np.bincount(parent, weights=fine, minlength=t0.size - 1)
+        share = np.where(total[parent] != 0, fine / np.where(total[parent] != 0, total[parent], 1.0),
+                         h / np.bincount(parent, weights=h, minlength=t0.size - 1)[parent])
+        return coarse[parent] * share
+
+    ev = dataclasses.replace(ev, battery_energy_J=ev0.battery_energy_J, electrical_energy_J=ev0.electrical_energy_J,
+                             track_energy_J=ev0.track_energy_J,
+                             interval_battery_J=carried(ev.interval_battery_J, ev0.interval_battery_J),
+                             interval_electrical_J=carried(ev.interval_electrical_J, ev0.interval_electrical_J))
+    return dataclasses.replace(res, direct=dataclasses.replace(res.direct, evaluation=ev))
+
+
+def _dense_energies(ev, check):
+    """``ev`` (the collocation-point evaluation) with the energies of the dense check: every
+    energy a command reports about a schedule is the Gauss-Legendre integral of
+    :mod:`cvtplan.ocp.verify` (the same for the NLP's schedule, the DP's and direct drive,
+    whatever the mesh), not the collocation quadrature, which is the NLP's objective and the
+    reference of the error estimate (``check.interval_error_J``)."""
+    return dataclasses.replace(ev, battery_energy_J=check.energy_J, electrical_energy_J=check.electrical_energy_J,
+                               track_energy_J=check.track_energy_J, interval_battery_J=check.interval_energy_J,
+                               interval_electrical_J=check.interval_electrical_J)
 
 
 def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start) -> PlanResult:

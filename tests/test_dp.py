@@ -106,3 +106,45 @@ def test_plan_method_dp_is_feasible_and_above_the_collocation_optimum():
     e_ocp, e_dp = ocp.cvt.battery_energy_J, dp.cvt.battery_energy_J
     assert e_ocp <= e_dp * (1 + 2e-5) and e_dp / e_ocp - 1 < 2e-3  # the stated grid error
     assert "ratio levels" in dp.solver.status
+
+
+# ------------------------------------------------- one evaluation of every schedule (issue 28)
+#: The collocation optimum's own precision besides its mesh error estimate: the rate
+#: regularisation and the solver's tolerance move it by up to this much (docs/outputs.md,
+#: the floor tests/test_mesh.py holds the refined plans to).
+OPTIMUM_FLOOR_REL = 1e-5
+
+
+def _both(mission):
+    return plan(mission, paper_preset()), plan(mission, paper_preset(), PlanOptions(method="dp"))
+
+
+def _assert_dp_above_optimum_and_direct_unchanged(ocp, dp):
+    e_ocp, e_dp = ocp.cvt.battery_energy_J, dp.cvt.battery_energy_J
+    stated = max(abs(ocp.energy_error_J("cvt")), OPTIMUM_FLOOR_REL * e_ocp)
+    # the DP's schedule is one of the schedules the optimum is the least of: never below it
+    # beyond the optimum's stated error (before: 8.3e-4 below on yard-creep, 1.9e-4 on eod-paper)
+    assert e_dp >= e_ocp - stated, (e_dp, e_ocp, stated)
+    # each energy is the dense check's integral of its own schedule (one evaluation)
+    assert e_dp == pytest.approx(dp.cvt_check.energy_J, rel=1e-15)
+    assert e_ocp == pytest.approx(ocp.cvt_check.energy_J, rel=1e-15)
+    # direct drive has no decision: its energy does not depend on the method
+    d_ocp, d_dp = ocp.direct.evaluation.battery_energy_J, dp.direct.evaluation.battery_energy_J
+    assert d_dp == pytest.approx(d_ocp, rel=1e-9, abs=0.0), (d_dp, d_ocp)
+
+
+def test_dp_and_collocation_evaluate_their_schedules_alike_on_a_creeping_mission():
+    """A creep from rest with standstill and low-speed-floor crossings (the kinks the
+    collocation mesh gets knots at): before, the DP planned without those knots and its
+    quadrature put it 0.9 % below the optimum and moved direct drive by 0.35 %."""
+    t = np.array([0.0, 1.0, 15.0, 30.0, 45.0, 60.0])
+    v = np.array([0.0, 0.3, 0.3, 0.1, 0.4, 0.0])
+    ocp, dp = _both(MissionData("creep", t, v, ("asphalt",) * t.size, np.zeros(t.size)))
+    _assert_dp_above_optimum_and_direct_unchanged(ocp, dp)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["eod-paper", "constant-0.16", "site-inspection", "patrol"])
+def test_dp_is_never_below_the_optimum_on_the_built_in_missions(name):
+    from cvtplan.missions import load_mission
+    _assert_dp_above_optimum_and_direct_unchanged(*_both(load_mission(name)))

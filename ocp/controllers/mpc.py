@@ -198,7 +198,9 @@ class MpcResult:
 
     @property
     def battery_energy_J(self) -> float:
-        return self.cvt.battery_energy_J
+        """The applied schedule's energy as plan reports its optimum's: the dense check's
+        integral (:mod:`cvtplan.ocp.verify`), so the two compare like for like."""
+        return self.dense_check.energy_J
 
     @property
     def rate_ok(self) -> bool:
