@@ -164,13 +164,15 @@ def test_break_even_mass_agrees_with_bisection_on_plans(tmp_path):
     # direct drive must reach 3 m/s: geared low, it pays on the mission's slow parts
     cfgd = D.load_config(_write(tmp_path, TOP.replace("min = 2.0", "min = 3.0")))
     direct = D.optimize_robot(cfgd, "direct")
-    m, why, _ = D.break_even_mass(cfgd, direct.inner.objective)
+    # the gap of the report: both robots' designs re-planned with plan (as design.json)
+    direct_power = plan(cfgd.missions[0].mission, direct.params, cfgd.check.planner).direct_battery_energy_J / 80.0
+    m, why, _ = D.break_even_mass(cfgd, direct_power)
     assert why is None
     mission = cfgd.missions[0].mission
 
     def gap(mass):
         p = D.frozen_params(cfgd.params.with_values({"cvt.mass_kg": mass}), "cvt", {})
-        return plan(mission, p, ON_ITS_MESH).cvt.battery_energy_J / 80.0 - direct.inner.objective
+        return plan(mission, p, cfgd.check.planner).cvt.battery_energy_J / 80.0 - direct_power
 
     assert gap(0.0) < 0 < gap(2 * m)   # the CVT wins weightless and loses at twice the root
     ref = brentq(gap, 0.0, 2 * m, xtol=1e-9)
@@ -182,14 +184,15 @@ def test_break_even_efficiency_agrees_with_bisection_on_plans(tmp_path):
     optimised direct drive, against brentq on plans of the mission."""
     cfgd = D.load_config(_write(tmp_path, TOP.replace("min = 2.0", "min = 3.0")))
     direct = D.optimize_robot(cfgd, "direct")
-    e, why, verdict = D.break_even_efficiency(cfgd, direct.inner.objective)
+    direct_power = plan(cfgd.missions[0].mission, direct.params, cfgd.check.planner).direct_battery_energy_J / 80.0
+    e, why, verdict = D.break_even_efficiency(cfgd, direct_power)
     assert why is None and e is not None and verdict
     mission = cfgd.missions[0].mission
 
     def gap(eta):
         p = D.frozen_params(cfgd.params.with_values({"cvt.efficiency_model": "constant", "cvt.efficiency": eta}),
                             "cvt", {})
-        return plan(mission, p, ON_ITS_MESH).cvt.battery_energy_J / 80.0 - direct.inner.objective
+        return plan(mission, p, cfgd.check.planner).cvt.battery_energy_J / 80.0 - direct_power
 
     lo, hi = max(0.01, e - 0.1), min(1.0, e + 0.1)
     assert gap(lo) > 0 > gap(hi)   # a less efficient CVT loses, a more efficient one wins
@@ -300,12 +303,14 @@ def test_break_even_verdicts_give_the_gap_in_the_objectives_unit(cli_run, replan
     verdict = be["verdict"]
     assert f"at {file_mass:g} kg per CVT it" in verdict
     assert " J" not in verdict and " J" not in be["efficiency_verdict"]
-    # at the file's CVT mass the re-optimised CVT robot is the optimised one: its gap to
-    # direct drive is the difference of the two robots' optimal mean powers on the NLP's
-    # mesh, here from re-plans of the written parameter files on the mission's own mesh
-    gap = replans["own mesh"]["cvt"] - replans["own mesh"]["direct"]
+    # at the file's CVT mass the re-optimised CVT robot is the optimised one: the verdict's
+    # gap is the table's (design.json's objectives, from plans of the designs), to the three
+    # digits printed, and so the re-plans of the written parameter files' (issue 28: it was
+    # the co-design NLP's objectives, 7.7 W against a table gap of 7.42 W)
+    gap = doc["cvt"]["objective"] - doc["direct"]["objective"]
     assert abs(gap) > 0.05
-    assert _gap_in_verdict(verdict, "W", "mean battery power") == pytest.approx(abs(gap), rel=5e-3, abs=1e-3)
+    assert _gap_in_verdict(verdict, "W", "mean battery power") == float(f"{abs(gap):.3g}")
+    assert gap == pytest.approx(replans["plan"]["cvt"] - replans["plan"]["direct"], rel=1e-6, abs=1e-9)
     assert ("loses" in verdict.split("; at ")[1]) == (gap > 0)
     _gap_in_verdict(be["efficiency_verdict"], "W", "mean battery power")
     md = (out / "design.md").read_text()

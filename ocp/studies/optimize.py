@@ -1039,17 +1039,42 @@ def saving_percent(kind: str, direct: float, cvt: float) -> float:
     return 100.0 * (direct - cvt) / direct
 
 
-def _robot_gap(cfgd: DesignConfig, direct_objective: float, label: str, progress):
+def replanned_objective(cfgd: DesignConfig, robot: str, params: P.Parameters) -> float | None:
+    """``robot``'s objective on the design ``params`` as the report gives it: each mission
+    planned with ``plan`` (:func:`robot_missions`, the dense check's energies), the mix's mean
+    power, endurance or mass (:func:`objective_value`); None when a mission cannot be driven."""
+    missions = robot_missions(cfgd, robot, params)
+    power, endu = mix_totals(missions, params.battery)
+    return objective_value(cfgd.objective, power, endu, resolve(params)[robot].mass_kg)
+
+
+def _robot_gap(cfgd: DesignConfig, direct_objective: float, label: str, progress,
+               at_start: tuple[float, float] | None = None):
     """gap(params) = the CVT robot's optimised objective against direct drive's, signed so
-    that a negative gap means the CVT wins (+inf when no CVT design meets the requirements)."""
+    that a negative gap means the CVT wins (+inf when no CVT design meets the requirements).
+
+    Both objectives are those the report prints: the design the co-design NLP finds at each
+    trial value, re-planned (:func:`replanned_objective`), against ``direct_objective``,
+    direct drive's re-planned objective (the NLP's own objective sits on the missions' own
+    meshes, up to 2 % off the plans).  ``at_start`` (value, objective): the CVT robot's
+    re-planned objective already known at that trial value (the report's design: the gap
+    there is the table's to the last digit)."""
     kind = cfgd.objective
 
     def gap(p: P.Parameters, value: float) -> float:
-        try:
-            rd = optimize_robot(cfgd, "cvt", lambda msg: None, params=p)
-        except NoFeasibleDesign:
+        if at_start is not None and value == at_start[0]:
+            o = at_start[1]
+        else:
+            try:
+                rd = optimize_robot(cfgd, "cvt", lambda msg: None, params=p)
+            except NoFeasibleDesign:
+                return math.inf
+            try:
+                o = replanned_objective(cfgd, "cvt", rd.params)
+            except (InfeasibleError, InputError):
+                return math.inf
+        if o is None:
             return math.inf
-        o = rd.inner.objective
         progress(f"cvtplan optimize: break-even: {label} {value:.6g}: objective {o:.6g}")
         return (direct_objective - o) if kind == "endurance" else (o - direct_objective)
 
@@ -1084,18 +1109,21 @@ def break_even_verdict(be: BreakEven, kind: str, wins_below: bool) -> str:
             + (" (there the losing robot can no longer drive the missions)" if be.edge else "") + at + ".")
 
 
-def break_even_mass(cfgd: DesignConfig, direct_objective: float,
-                    progress: Progress = _quiet) -> tuple[float | None, str | None, str | None]:
+def break_even_mass(cfgd: DesignConfig, direct_objective: float, progress: Progress = _quiet,
+                    cvt_objective: float | None = None) -> tuple[float | None, str | None, str | None]:
     """The CVT mass (kg per CVT) at which the optimised CVT robot's objective equals the
-    optimised direct drive's (the CVT robot re-optimised at each trial mass;
-    :func:`cvtplan.ocp.studies.break_even.find_break_even`).  Returns (mass or None, reason or None, verdict)."""
+    optimised direct drive's (the CVT robot re-optimised at each trial mass and re-planned;
+    :func:`cvtplan.ocp.studies.break_even.find_break_even`).  ``direct_objective``: direct
+    drive's re-planned objective (the report's); ``cvt_objective``: the CVT robot's at the
+    file's mass when known (the report's).  Returns (mass or None, reason or None, verdict)."""
     from cvtplan.ocp.studies.break_even import MASS_RANGE_KG, find_break_even
 
     if cfgd.objective == "mass":
         return None, "the mass objective compares masses directly: no break-even mass", None
     base = cfgd.params
-    gap = _robot_gap(cfgd, direct_objective, "CVT mass", progress)
     x0 = base.cvt.mass_kg
+    gap = _robot_gap(cfgd, direct_objective, "CVT mass", progress,
+                     None if cvt_objective is None else (x0, cvt_objective))
     be = find_break_even(lambda m: gap(base.with_values({"cvt.mass_kg": float(m)}), m),
                          MASS_RANGE_KG[0], min(MASS_RANGE_KG[1], P.RANGES["cvt.mass_kg"].high), start=x0,
                          increasing=True, rtol=1e-6, what="CVT mass", unit="kg per CVT",
@@ -1106,8 +1134,8 @@ def break_even_mass(cfgd: DesignConfig, direct_objective: float,
 def break_even_efficiency(cfgd: DesignConfig, direct_objective: float,
                           progress: Progress = _quiet) -> tuple[float | None, str | None, str | None]:
     """The constant CVT efficiency (``cvt.efficiency_model = "constant"``) at which the
-    optimised CVT robot's objective equals the optimised direct drive's.  Returns
-    (efficiency or None, reason or None, verdict)."""
+    optimised CVT robot's objective equals the optimised direct drive's (both re-planned, as
+    :func:`break_even_mass`).  Returns (efficiency or None, reason or None, verdict)."""
     from cvtplan.ocp.studies.break_even import EFFICIENCY_RANGE, find_break_even
 
     if cfgd.objective == "mass":
@@ -1195,9 +1223,14 @@ def optimize(config: str | os.PathLike | DesignConfig, progress: Progress = _qui
     interval = _fair_saving_interval(cfgd, designs, saving, progress)
     be = {"cvt_mass_kg": None, "cvt_mass_reason": "not computed", "cvt_efficiency": None,
           "cvt_efficiency_reason": "not computed"}
-    if break_even:
-        d_obj = designs["direct"].inner.objective
-        m, why, verdict = break_even_mass(cfgd, d_obj, progress)
+    if break_even and robots["direct"]["objective"] is None:
+        why = "no break-even: the optimised direct drive cannot drive the missions"
+        be = {"cvt_mass_kg": None, "cvt_mass_reason": why, "cvt_efficiency": None, "cvt_efficiency_reason": why}
+    elif break_even:
+        # the report's own numbers: direct drive's re-planned objective, and at the file's
+        # CVT mass the CVT robot's (its optimised design, the one the table shows)
+        d_obj = robots["direct"]["objective"]
+        m, why, verdict = break_even_mass(cfgd, d_obj, progress, cvt_objective=robots["cvt"]["objective"])
         be["cvt_mass_kg"], be["cvt_mass_reason"], be["verdict"] = m, why, verdict
         e, why_e, verdict_e = break_even_efficiency(cfgd, d_obj, progress)
         be["cvt_efficiency"], be["cvt_efficiency_reason"], be["efficiency_verdict"] = e, why_e, verdict_e
