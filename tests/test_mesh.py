@@ -255,3 +255,75 @@ def test_limits_hold_just_after_a_knot_where_the_current_jumps(scheme):
     refined = plan(m, params, PlanOptions(scheme=scheme))
     assert refined.mesh.converged and refined.cvt_check.feasible
     assert refined.cvt_check.peak_voltage_V <= v_max * (1 + EV.LIMIT_REL_TOL)
+
+
+# ------------------------------------- the end rows only where needed, the check streamed
+def _grade_step():
+    params = paper_preset().with_values({"motor.rotor_inertia_kg_m2": 1e-3, "cvt.max_ratio_rate_per_s": 0.05})
+    t = np.array([0.0, 6.0, 10.0, 14.0, 18.0, 20.0])
+    v = 2.5 * np.array([0.0, 1.0, 1.0, 0.7, 0.7, 0.0])
+    return Mission("grade-step", t, v, ["asphalt"] * t.size, np.array([0.0, 0.0, 15.0, 15.0, 0.0, 0.0])), params
+
+
+def _start_values(res):
+    """Voltage and current at tau = 0+ of every interval, from models.powertrain directly
+    (the interval's own acceleration and ratio rate, the speed and ratio at its start knot)."""
+    md = res.mission
+    h = np.diff(md.time_s)
+    a = np.diff(md.speed_m_s) / h
+    rate = np.diff(res.knot_ratio) / h
+    ter = _Terrain(list(md.terrain[:-1]))
+    op = PT.operating_point(res.configs["cvt"], ter, md.speed_m_s[:-1], res.knot_ratio[:-1], a,
+                            md.grade_percent[:-1], rate)
+    return np.asarray(op["motor_voltage_V"]), np.asarray(op["motor_current_A"])
+
+
+def test_the_end_rows_are_added_where_a_limit_at_tau_0_is_near_and_hold_there():
+    """The grade-step mission's knot at 10 s breaks the voltage limit at tau = 0+ without the
+    end rows (0.9 % over, measured): plan adds rows there (not on every interval) and the
+    returned plan keeps the limits at tau = 0+ of every interval."""
+    m, params = _grade_step()
+    for opts in (PlanOptions(tol=None), PlanOptions()):
+        res = plan(m, params, opts)
+        rows = res.nlp_solution.end_rows
+        assert rows is not None and 0 < rows.sum() < rows.size, rows
+        k = int(np.flatnonzero(res.mission.time_s == 10.0)[0])
+        assert rows[k]
+        volt, cur = _start_values(res)
+        motor = res.configs["cvt"].motor
+        assert np.all(volt <= motor.max_voltage_V * (1 + REL)), volt.max()
+        assert np.all(cur <= motor.max_current_A * (1 + REL)), cur.max()
+
+
+def test_a_mission_far_from_the_limits_at_its_knots_has_no_end_rows(tmp_path):
+    """START never comes near the voltage limit: its NLP has the point rows and the rate row
+    only (13 per Radau-3 interval), and the limits at tau = 0+ hold on the dense check."""
+    m = tmp_path / "start.csv"
+    m.write_text(START)
+    res = plan(load_mission(m), paper_preset(), PlanOptions(tol=None))
+    assert res.nlp_solution.end_rows is None
+    assert res.solver.constraints == 13 * res.solver.intervals
+    assert res.cvt_check.start_within().all()
+
+
+def test_the_dense_check_in_chunks_equals_one_pass(monkeypatch):
+    """The check runs CHUNK_INTERVALS intervals at a time and keeps per-interval results:
+    with chunks of 3 intervals every result equals the one-chunk check's."""
+    from cvtplan.ocp import verify as V
+    m, params = _grade_step()
+    res = plan(m, params, PlanOptions(tol=None))
+    sol = res.nlp_solution
+    weight = sol.energy_scale_J * sol.rate_regularisation / res.mission.duration_s
+    cfg, md = res.configs["cvt"], res.mission
+    monkeypatch.setattr(V, "CHUNK_INTERVALS", 10**9)
+    one = V.verify(cfg, md, res.knot_ratio, res.cvt.interval_battery_J, optimum_rate_weight_J_s=weight)
+    monkeypatch.setattr(V, "CHUNK_INTERVALS", 3)
+    many = V.verify(cfg, md, res.knot_ratio, res.cvt.interval_battery_J, optimum_rate_weight_J_s=weight)
+    assert md.time_s.size - 1 > 3
+    for name in ("interval_within", "interval_energy_J", "interval_electrical_J", "interval_track_J",
+                 "interval_error_J", "interval_gain_J", "interval_peak_voltage_V", "interval_peak_current_A",
+                 "start_voltage_V", "start_current_A", "peak_taus"):
+        assert np.array_equal(getattr(one, name), getattr(many, name)), name
+    assert (one.peak_voltage_V, one.peak_current_A) == (many.peak_voltage_V, many.peak_current_A)
+    # the grid rebuilt on demand holds the same peaks
+    assert np.max(many.quantities["motor_voltage_V"]) == many.peak_voltage_V
