@@ -33,7 +33,7 @@ from cvtplan.models.shown import compared, distinct
 from cvtplan.ocp import quasi_static as QS
 from cvtplan.ocp.collocation import collocation_scheme
 from cvtplan.ocp.evaluate import evaluate, spans
-from cvtplan.ocp.problem import MissionData, RatioProblem, point_data, terrain_arrays
+from cvtplan.ocp.problem import MissionData, RatioProblem, end_taus, point_data, terrain_arrays
 from cvtplan.ocp.result import DirectResult, MeshInfo, NlpSolution, PlanResult, SolverInfo
 from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
 from cvtplan.ocp.transcription import transcribe
@@ -442,15 +442,16 @@ def _hold_start_limits(res: PlanResult, options: PlanOptions) -> PlanResult:
     limits at tau = 0+ of every interval (a collocation plan; the DP's schedule is its own)."""
     if res.nlp_solution is None:
         return res
+    ends = tuple(float(e) for e in end_taus(res.scheme.tau))
     for attempt in range(END_ROW_PASSES):
         have = res.nlp_solution.end_rows
         cur = np.zeros(res.knot_rate_per_s.size, bool) if have is None else have
         c = res.cvt_check
-        if not (~c.start_within() & ~cur).any():
+        if not (~c.ends_within(ends=ends) & ~cur).any():
             return res
         new = (np.ones_like(cur) if attempt == END_ROW_PASSES - 1
-               else cur | ~c.start_within(END_ROW_BAND))
-        _log(options, f"cvtplan: the limits at tau = 0+ of {int(np.sum(~c.start_within() & ~cur))} intervals "
+               else cur | ~c.ends_within(END_ROW_BAND, ends))
+        _log(options, f"cvtplan: the limits at tau = 0+ of {int(np.sum(~c.ends_within(ends=ends) & ~cur))} intervals "
                       f"need their rows; re-solving with rows on {int(new.sum())} intervals, warm started")
         cvt = res.configs["cvt"]
         x_start = initial_ratio(cvt, res.mission, options.initial_ratio)

@@ -84,6 +84,8 @@ class Verification:
     interval_peak_current_A: np.ndarray  # (N,) the largest motor current in each interval
     start_voltage_V: np.ndarray     # (N,) the motor voltage at tau = 0+ of each interval
     start_current_A: np.ndarray     # (N,) the motor current at tau = 0+ of each interval
+    end_voltage_V: np.ndarray       # (N,) the motor voltage at tau = 1- of each interval
+    end_current_A: np.ndarray       # (N,) the motor current at tau = 1- of each interval
     peak_voltage_V: float
     peak_voltage_time_s: float
     peak_current_A: float
@@ -115,16 +117,21 @@ class Verification:
         """The dense integral minus the collocation quadrature, over the whole mission."""
         return float(np.sum(self.interval_error_J))
 
-    def start_within(self, band: float = 0.0) -> np.ndarray:
-        """(N,) bool: the voltage and current at tau = 0+ of each interval at most (1 - band)
-        times their limits (``band`` 0: within them, to LIMIT_REL_TOL)."""
+    def ends_within(self, band: float = 0.0, ends=(0.0, 1.0)) -> np.ndarray:
+        """(N,) bool: the voltage and current at the ends ``ends`` of each interval (tau = 0+
+        and tau = 1-, each with the interval's own rate and acceleration) at most (1 - band)
+        times their limits (``band`` 0: within them, to LIMIT_REL_TOL).  Those are the
+        instants the transcription's end rows hold (:func:`cvtplan.ocp.problem.end_taus`:
+        (0,) for Radau, whose tau = 1 is a collocation point, (0, 1) for Gauss-Legendre)."""
         motor = self.cfg.motor
+        pick = [(self.start_voltage_V, self.start_current_A) if e == 0.0 else (self.end_voltage_V, self.end_current_A)
+                for e in ends]
+        volt = np.max([v for v, _ in pick], axis=0) if pick else np.full(self.start_voltage_V.shape, -np.inf)
+        cur = np.max([c for _, c in pick], axis=0) if pick else np.full(self.start_current_A.shape, -np.inf)
         if band == 0.0:
-            ok = within_limit(self.start_voltage_V, motor.max_voltage_V)
-            return ok & within_limit(self.start_current_A, motor.max_current_A)
+            return within_limit(volt, motor.max_voltage_V) & within_limit(cur, motor.max_current_A)
         with np.errstate(invalid="ignore"):
-            return ((self.start_voltage_V <= (1.0 - band) * motor.max_voltage_V)
-                    & (self.start_current_A <= (1.0 - band) * motor.max_current_A))
+            return (volt <= (1.0 - band) * motor.max_voltage_V) & (cur <= (1.0 - band) * motor.max_current_A)
 
     @functools.cached_property
     def _grid(self):
@@ -283,7 +290,8 @@ def _check_chunk(cfg: Configuration, md: MissionData, knot_ratio, tau: np.ndarra
            "electrical": np.sum(wt * op["battery_power_W"], axis=0) * h,
            "track": np.sum(wt * np.fmax(op["traction_power_W"], 0.0), axis=0) * h,
            "within": _within(cfg, op).all(axis=0),
-           "start_V": op["motor_voltage_V"][0].copy(), "start_A": op["motor_current_A"][0].copy()}
+           "start_V": op["motor_voltage_V"][0].copy(), "start_A": op["motor_current_A"][0].copy(),
+           "end_V": op["motor_voltage_V"][-1].copy(), "end_A": op["motor_current_A"][-1].copy()}
     here = np.arange(cols.size)
     for q, lim in _PEAKED:
         limit = getattr(cfg.motor, lim)
@@ -350,6 +358,7 @@ def verify(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | None,
                         interval_gain_J=gain, interval_peak_voltage_V=r["motor_voltage_V"],
                         interval_peak_current_A=r["motor_current_A"],
                         start_voltage_V=r["start_V"], start_current_A=r["start_A"],
+                        end_voltage_V=r["end_V"], end_current_A=r["end_A"],
                         peak_voltage_V=peaks["motor_voltage_V"][0], peak_voltage_time_s=peaks["motor_voltage_V"][1],
                         peak_current_A=peaks["motor_current_A"][0], peak_current_time_s=peaks["motor_current_A"][1])
 

@@ -303,7 +303,7 @@ def test_a_mission_far_from_the_limits_at_its_knots_has_no_end_rows(tmp_path):
     res = plan(load_mission(m), paper_preset(), PlanOptions(tol=None))
     assert res.nlp_solution.end_rows is None
     assert res.solver.constraints == 13 * res.solver.intervals
-    assert res.cvt_check.start_within().all()
+    assert res.cvt_check.ends_within().all()
 
 
 def test_the_dense_check_in_chunks_equals_one_pass(monkeypatch):
@@ -322,7 +322,7 @@ def test_the_dense_check_in_chunks_equals_one_pass(monkeypatch):
     assert md.time_s.size - 1 > 3
     for name in ("interval_within", "interval_energy_J", "interval_electrical_J", "interval_track_J",
                  "interval_error_J", "interval_gain_J", "interval_peak_voltage_V", "interval_peak_current_A",
-                 "start_voltage_V", "start_current_A", "peak_taus"):
+                 "start_voltage_V", "start_current_A", "end_voltage_V", "end_current_A", "peak_taus"):
         assert np.array_equal(getattr(one, name), getattr(many, name)), name
     assert (one.peak_voltage_V, one.peak_current_A) == (many.peak_voltage_V, many.peak_current_A)
     # the grid rebuilt on demand holds the same peaks
