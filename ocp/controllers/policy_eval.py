@@ -270,8 +270,44 @@ def simulate(policy: Policy, mission, params: Parameters, control_period_s: floa
     pts = point_data(cfg, md, scheme.tau)
     ratio_pts, rate_pts = _applied_on_points(cfg, md, pts, knots, rate, scheme.tau, limiter)
     ev = evaluate(cfg, scheme, pts, ratio_pts, rate_pts, inertia=True, initial_ratio=float(knots[0]))
+    ev = _dense_energies(cfg, md, knots, rate, limiter, ev)
     period = float(np.max(h)) if control_period_s is None else float(control_period_s)
     return PolicyRun(md, md.time_s, knots, target, rate, ev, _violations(cfg, pts, ev), period, limiter, cfg)
+
+
+def _dense_energies(cfg, md: MissionData, knots, rate, limiter: bool, ev):
+    """``ev`` with the energies of the applied schedule integrated as plan integrates its
+    schedules (:mod:`cvtplan.ocp.verify`'s Gauss-Legendre panels, cut at the speed kinks and
+    where the ratio crosses 1), so that the policy and the optimum are judged by one
+    evaluation.  With the limiter the ratio is clamped into each panel point's window at the
+    slew's rate (the inertia correction of the rate where the clamp acts, made on the
+    collocation points, is left out: a second-order effect on the energy)."""
+    import dataclasses
+
+    from cvtplan.models import battery as BAT
+    from cvtplan.ocp.problem import motion_at
+    from cvtplan.ocp.verify import CHUNK_INTERVALS, dense_taus
+
+    tau_all, wt_all = dense_taus(md, cfg, knots)
+    n = md.time_s.size - 1
+    soc, el, track = np.zeros(n), np.zeros(n), np.zeros(n)
+    for s in range(0, n, CHUNK_INTERVALS):
+        cols = np.arange(s, min(s + CHUNK_INTERVALS, n))
+        tau, wt = tau_all[:, cols], wt_all[:, cols]
+        pts = motion_at(cfg, md, tau, cols)
+        ratio = knots[None, cols] + tau * (knots[cols + 1] - knots[cols])[None, :]
+        r = np.broadcast_to(rate[None, cols], tau.shape)
+        if limiter:
+            ratio = feasible_ratio(cfg, pts.speed_m_s, pts.traction_force_N, pts.accel_m_s2, ratio, r)[0]
+        op = PT.operating_point_from_force(cfg, pts.speed_m_s, pts.traction_force_N, ratio, pts.accel_m_s2, r)
+        p = np.broadcast_to(np.asarray(op["battery_power_W"], float), tau.shape)
+        hk = pts.interval_s
+        soc[cols] = np.sum(wt * BAT.soc_rate_W(p, cfg.battery.rated_power_W, cfg.battery.peukert_exponent),
+                           axis=0) * hk
+        el[cols] = np.sum(wt * p, axis=0) * hk
+        track[cols] = np.sum(wt * np.fmax(np.broadcast_to(op["traction_power_W"], tau.shape), 0.0), axis=0) * hk
+    return dataclasses.replace(ev, battery_energy_J=float(np.sum(soc)), electrical_energy_J=float(np.sum(el)),
+                               track_energy_J=float(np.sum(track)), interval_battery_J=soc, interval_electrical_J=el)
 
 
 def _applied_on_points(cfg, md: MissionData, pts: PointData, knots, rate, tau, limiter: bool):
@@ -409,12 +445,11 @@ def compare_with_plan(policy: Policy, res, control_period_s: float | None = None
     cfg = res.configs["cvt"]
     e_opt = res.battery_energy_J
     if control_period_s is not None:
-        scheme = collocation_scheme("radau", 3)
-        pts = point_data(cfg, run.mission, scheme.tau)
-        k = np.clip(np.searchsorted(res.mission.time_s, run.mission.time_s[:-1], side="right") - 1, 0,
-                    res.mission.time_s.size - 2)
-        e_opt = evaluate(cfg, scheme, pts, res.ratio_at(pts.time_s), res.knot_rate_per_s[k][None, :],
-                         inertia=True, initial_ratio=float(res.knot_ratio[0])).battery_energy_J
+        # the optimum's schedule (linear between its knots, so also between the finer knots)
+        # integrated as plan's is, on the policy's mesh (:mod:`cvtplan.ocp.verify`)
+        from cvtplan.ocp.verify import verify
+        md = run.mission
+        e_opt = verify(cfg, md, res.ratio_at(md.time_s), np.zeros(md.time_s.size - 1)).energy_J
     for s in run.violations:
         tt = np.linspace(s["start_s"], s["end_s"], 9)
         q = res.sample(tt)["cvt"][s["quantity"]]
