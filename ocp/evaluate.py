@@ -1,8 +1,11 @@
 """Exact evaluation of a ratio schedule on the collocation points (numpy, no CasADi).
 
 Used for the direct-drive robot (ratio 1, no CVT), for the quasi-static bound, for the
-initial guess, and to report the optimal schedule's energies with the exact Peukert law
-(the NLP's objective carries a tiny smoothing, see :mod:`cvtplan.ocp.problem`).
+initial guess, and for the schedules' values at the collocation points with the exact
+Peukert law (the NLP's objective carries a tiny smoothing, see :mod:`cvtplan.ocp.problem`).
+The energies a command reports are not this quadrature's but the dense check's integral
+(:mod:`cvtplan.ocp.verify`; :func:`cvtplan.ocp.plan.plan` puts them in the Evaluation it
+returns): one evaluation of every schedule.
 """
 from __future__ import annotations
 

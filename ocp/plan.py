@@ -14,8 +14,13 @@
      (``SolverOptions.nlp_solver``, :mod:`cvtplan.ocp.solvers.solve`); a failure raises
      :class:`~ocp.solvers.solve.SolverFailure` with the status in words.  With
      ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`cvtplan.ocp.dp`): a
-     quick feasible schedule, above the optimum by the grid error;
-  7. the optimal schedule re-evaluated with the exact physics.
+     quick feasible schedule, above the optimum by the grid error, planned on the same first
+     mesh as the NLP (the mission's samples and its speed kinks);
+  7. both schedules checked between the collocation points (:mod:`cvtplan.ocp.verify`): the
+     limits, the peaks and every reported energy come from that one evaluation (the
+     collocation quadrature is the NLP's objective, not a reported number).  The NLP is
+     solved first without the limit rows at tau = 0+ (:data:`END_ROW_BAND`): where the check
+     finds a limit broken there, it is re-solved with those rows where a limit is near.
 """
 from __future__ import annotations
 

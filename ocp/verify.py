@@ -1,8 +1,9 @@
 """A schedule verified between its collocation points, and the error of its energy.
 
-The transcription enforces the voltage and current limits at the collocation points and at
-the interval ends that are not points (the right-hand limit at each knot, where the current
-jumps: :func:`cvtplan.ocp.problem.end_taus`), and integrates the state-of-charge rate with the collocation quadrature.  Between the
+The transcription enforces the voltage and current limits at the collocation points (and,
+where plan finds them needed, at the interval ends that are not points: the right-hand
+limit at each knot, where the current jumps, :func:`cvtplan.ocp.problem.end_taus`), and
+integrates the state-of-charge rate with the collocation quadrature.  Between the
 points the schedule is known exactly: in each interval the speed is linear in time (the
 mission's piecewise-linear profile, constant acceleration), the ratio is linear (x' = u,
 u constant per interval) and terrain and grade are the interval's.  So every quantity of
@@ -23,6 +24,10 @@ and this module does so on a dense grid in every interval:
   panels (exact for polynomials of degree 2 x 8 - 1 = 15 on each smooth piece).  The
   difference between this integral and the collocation quadrature is the interval's
   **energy error estimate**; its sum is the plan's (``energy_error_J`` in plan.json).
+
+The check is the one evaluation of a schedule: its limits, peaks and energies (the
+Gauss-Legendre integral, not the quadrature) are what plan reports.  It runs
+:data:`CHUNK_INTERVALS` intervals at a time and keeps per-interval results only.
 
 Assumptions: the integrand is smooth between the kink instants listed (other kinks, such
 as a traction force changing sign on a descent, are integrated without a panel cut, which
