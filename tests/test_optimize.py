@@ -110,9 +110,12 @@ def test_one_variable_agrees_with_a_grid_of_plans(tmp_path, monkeypatch):
     assert got <= grid_best * (1 + 1e-3)
     assert got >= true * (1 - 1e-5)          # the NLP's smoothed Peukert law: < 1e-5 relative
     assert best.inner.design["fixed_gear.ratio"] == pytest.approx(g_edge, rel=1e-5)
-    # a full plan of the optimum gives the same energy as the planner's direct path
+    # a full plan of the optimum gives the same energy as the planner's direct path: the NLP's
+    # objective is the collocation quadrature on the mission's own mesh, which plan reports
+    # as its energy (the dense check's integral) less its error estimate
     res = plan(mission, best.params, ON_ITS_MESH)
-    assert res.direct_battery_energy_J / 80.0 == pytest.approx(got, rel=1e-5)
+    quadrature = res.direct_battery_energy_J - res.energy_error_J("direct")
+    assert quadrature / 80.0 == pytest.approx(got, rel=1e-5)
     # the top-speed requirement is binding; its multiplier matches a finite difference
     mult = best.inner.multipliers[1]
     h = 1e-3
@@ -515,7 +518,10 @@ max = 110.0
         p = cfgd.params.with_values({"battery.count": n, "robot.base_mass_kg": 100.0 + (n - 8) * 1.4})
         res = plan(mission, p, ON_ITS_MESH)
         if res.configs["direct"].mass_kg <= 110.0:
-            h = res.endurance()["direct"]["endurance_h"]
+            # on the NLP's terms: the collocation quadrature on the mission's own mesh (plan's
+            # energy, the dense check's integral, less its error estimate)
+            quadrature = res.direct_battery_energy_J - res.energy_error_J("direct")
+            h = res.configs["direct"].battery.nominal_energy_J / quadrature * res.mission.duration_s / 3600.0
             if best is None or h > best[1]:
                 best = (n, h)
     assert rd.params.battery.count == best[0]
