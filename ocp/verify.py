@@ -85,6 +85,7 @@ class Verification:
     interval_error_J: np.ndarray    # (N,) that minus the collocation quadrature's, minus
     #                                 BISECTION_FACTOR x the bisection gain of an optimum
     interval_gain_J: np.ndarray     # (N,) an optimum's bisection gain (zeros otherwise)
+    interval_collocation_J: np.ndarray  # (N,) the collocation quadrature's energy (masked alike)
     interval_peak_voltage_V: np.ndarray  # (N,) the largest motor voltage in each interval
     interval_peak_current_A: np.ndarray  # (N,) the largest motor current in each interval
     start_voltage_V: np.ndarray     # (N,) the motor voltage at tau = 0+ of each interval
@@ -116,6 +117,12 @@ class Verification:
     @property
     def track_energy_J(self) -> float:
         return float(np.sum(self.interval_track_J))
+
+    @property
+    def collocation_energy_J(self) -> float:
+        """The collocation quadrature's energy of the schedule (the NLP's objective's energy
+        term, with the exact Peukert law): the reference of the error estimate."""
+        return float(np.sum(self.interval_collocation_J))
 
     @property
     def energy_error_J(self) -> float:
@@ -360,7 +367,8 @@ def verify(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | None,
                         peak_taus=np.vstack([r["motor_voltage_V_tau"], r["motor_current_A_tau"]]),
                         interval_within=r["within"], interval_energy_J=per, interval_electrical_J=el,
                         interval_track_J=track, interval_error_J=per - colloc - BISECTION_FACTOR * gain,
-                        interval_gain_J=gain, interval_peak_voltage_V=r["motor_voltage_V"],
+                        interval_gain_J=gain, interval_collocation_J=colloc,
+                        interval_peak_voltage_V=r["motor_voltage_V"],
                         interval_peak_current_A=r["motor_current_A"],
                         start_voltage_V=r["start_V"], start_current_A=r["start_A"],
                         end_voltage_V=r["end_V"], end_current_A=r["end_A"],

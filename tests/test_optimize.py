@@ -111,10 +111,10 @@ def test_one_variable_agrees_with_a_grid_of_plans(tmp_path, monkeypatch):
     assert got >= true * (1 - 1e-5)          # the NLP's smoothed Peukert law: < 1e-5 relative
     assert best.inner.design["fixed_gear.ratio"] == pytest.approx(g_edge, rel=1e-5)
     # a full plan of the optimum gives the same energy as the planner's direct path: the NLP's
-    # objective is the collocation quadrature on the mission's own mesh, which plan reports
-    # as its energy (the dense check's integral) less its error estimate
+    # objective is the collocation quadrature on the mission's own mesh (plan reports the
+    # dense check's integral; the quadrature is its check's reference)
     res = plan(mission, best.params, ON_ITS_MESH)
-    quadrature = res.direct_battery_energy_J - res.energy_error_J("direct")
+    quadrature = res.direct_check.collocation_energy_J
     assert quadrature / 80.0 == pytest.approx(got, rel=1e-5)
     # the top-speed requirement is binding; its multiplier matches a finite difference
     mult = best.inner.multipliers[1]
@@ -518,9 +518,9 @@ max = 110.0
         p = cfgd.params.with_values({"battery.count": n, "robot.base_mass_kg": 100.0 + (n - 8) * 1.4})
         res = plan(mission, p, ON_ITS_MESH)
         if res.configs["direct"].mass_kg <= 110.0:
-            # on the NLP's terms: the collocation quadrature on the mission's own mesh (plan's
-            # energy, the dense check's integral, less its error estimate)
-            quadrature = res.direct_battery_energy_J - res.energy_error_J("direct")
+            # on the NLP's terms: the collocation quadrature on the mission's own mesh (plan
+            # reports the dense check's integral)
+            quadrature = res.direct_check.collocation_energy_J
             h = res.configs["direct"].battery.nominal_energy_J / quadrature * res.mission.duration_s / 3600.0
             if best is None or h > best[1]:
                 best = (n, h)
