@@ -14,8 +14,13 @@
      (``SolverOptions.nlp_solver``, :mod:`cvtplan.ocp.solvers.solve`); a failure raises
      :class:`~ocp.solvers.solve.SolverFailure` with the status in words.  With
      ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`cvtplan.ocp.dp`): a
-     quick feasible schedule, above the optimum by the grid error;
-  7. the optimal schedule re-evaluated with the exact physics.
+     quick feasible schedule, above the optimum by the grid error, planned on the same first
+     mesh as the NLP (the mission's samples and its speed kinks);
+  7. both schedules checked between the collocation points (:mod:`cvtplan.ocp.verify`): the
+     limits, the peaks and every reported energy come from that one evaluation (the
+     collocation quadrature is the NLP's objective, not a reported number).  The NLP is
+     solved first without the limit rows at tau = 0+ (:data:`END_ROW_BAND`): where the check
+     finds a limit broken there, it is re-solved with those rows where a limit is near.
 """
 from __future__ import annotations
 
@@ -34,7 +39,7 @@ from cvtplan.models.shown import compared, distinct
 from cvtplan.ocp import quasi_static as QS
 from cvtplan.ocp.collocation import collocation_scheme
 from cvtplan.ocp.evaluate import evaluate, spans
-from cvtplan.ocp.problem import MissionData, RatioProblem, point_data, terrain_arrays
+from cvtplan.ocp.problem import MissionData, RatioProblem, end_taus, point_data, terrain_arrays
 from cvtplan.ocp.result import DirectResult, MeshInfo, NlpSolution, PlanResult, SolverInfo
 from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
 from cvtplan.ocp.transcription import transcribe
@@ -452,9 +457,10 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
         raise InputError(f"tol {options.tol!r}: must be a number between 0 and 1 (relative energy error)")
     if not (isinstance(options.max_mesh_passes, int) and 0 <= options.max_mesh_passes <= 50):
         raise InputError(f"max mesh passes {options.max_mesh_passes!r}: must be an integer from 0 to 50")
-    if options.tol is not None and options.method == "collocation":
+    if options.tol is not None:
         # knots where the speed crosses the low-speed floor or standstill: the two kinks
-        # the mission alone tells (the CVT ratio crossing 1 is found after a solve)
+        # the mission alone tells (the CVT ratio crossing 1 is found after a solve); the DP
+        # plans on this same first mesh (its schedule evaluated as collocation's is)
         from cvtplan.ocp.verify import speed_kink_times, with_knots
         md0 = (mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)).resolved(params)
         valid = (md0.time_s.size >= 2 and isinstance(options.refine, int) and options.refine >= 1
@@ -465,7 +471,8 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
             if kinks.size and md0.time_s.size - 1 + kinks.size <= MAX_INTERVALS:
                 mission = with_knots(md0, kinks)
                 options = dataclasses.replace(options, refine=1, max_interval_s=np.inf)
-    res = _plan_on_mesh(mission, params, options, None)
+    res = _hold_start_limits(_plan_on_mesh(mission, params, options, None), options)
+    first = res
     passes, start_n = 0, res.solver.intervals
     while options.method == "collocation" and options.tol is not None:
         flagged = _intervals_to_split(res, float(options.tol))
@@ -480,12 +487,61 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
             break
         _log(options, f"cvtplan: mesh pass {passes}: {int(flagged.sum())} intervals split "
                       f"({res.solver.intervals} -> {md2.time_s.size - 1}); re-solving, warm started")
-        res = _plan_on_mesh(md2, params, dataclasses.replace(options, refine=1, max_interval_s=np.inf),
-                            (res.mission.time_s, res.knot_ratio))
+        res = _hold_start_limits(_plan_on_mesh(md2, params, dataclasses.replace(options, refine=1,
+                                                                                max_interval_s=np.inf),
+                                               (res.mission.time_s, res.knot_ratio), _carried_end_rows(res, md2)),
+                                 options)
     converged = options.tol is None or not _intervals_to_split(res, float(options.tol)).any()
+    res = _direct_energies_of_first_mesh(res, first)
     return dataclasses.replace(res, mesh=MeshInfo(passes=passes, start_intervals=start_n,
                                                   intervals=res.solver.intervals, tol=options.tol,
                                                   converged=converged, max_passes=options.max_mesh_passes))
+
+
+#: The limit rows at tau = 0+ (the interval ends that are not collocation points, where the
+#: ratio rate and the mission's acceleration step) are added to the NLP only where they are
+#: needed: plan solves without them, and where its dense check finds the voltage or current
+#: at tau = 0+ of an interval beyond its limit, re-solves (warm started, same mesh) with rows
+#: on every interval whose tau = 0+ value is within END_ROW_BAND of its limit.  After
+#: END_ROW_PASSES - 1 such re-solves the last one puts rows on every interval (as before this
+#: rule), so the limits hold at tau = 0+ of every interval of the returned plan.  The rows
+#: cost about a third of the NLP's constraints; the schedule they shape is the same.
+END_ROW_BAND = 5e-3
+END_ROW_PASSES = 3
+
+
+def _hold_start_limits(res: PlanResult, options: PlanOptions) -> PlanResult:
+    """``res`` re-solved with end rows (:data:`END_ROW_BAND`) until its dense check keeps the
+    limits at tau = 0+ of every interval (a collocation plan; the DP's schedule is its own)."""
+    if res.nlp_solution is None:
+        return res
+    ends = tuple(float(e) for e in end_taus(res.scheme.tau))
+    for attempt in range(END_ROW_PASSES):
+        have = res.nlp_solution.end_rows
+        cur = np.zeros(res.knot_rate_per_s.size, bool) if have is None else have
+        c = res.cvt_check
+        if not (~c.ends_within(ends=ends) & ~cur).any():
+            return res
+        new = (np.ones_like(cur) if attempt == END_ROW_PASSES - 1
+               else cur | ~c.ends_within(END_ROW_BAND, ends))
+        _log(options, f"cvtplan: the limits at tau = 0+ of {int(np.sum(~c.ends_within(ends=ends) & ~cur))} intervals "
+                      f"need their rows; re-solving with rows on {int(new.sum())} intervals, warm started")
+        cvt = res.configs["cvt"]
+        x_start = initial_ratio(cvt, res.mission, options.initial_ratio)
+        res = _solve_nlp(res.mission, res.params, options, res.configs, res.scheme, res.points, res.direct,
+                         res.bound, x_start, res.knot_ratio, new)
+    return res
+
+
+def _carried_end_rows(res: PlanResult, md2: MissionData) -> np.ndarray | None:
+    """The end rows of ``res``'s mesh carried to the finer mesh ``md2``: an interval of
+    ``md2`` has them when the interval of ``res`` it starts in had them."""
+    have = None if res.nlp_solution is None else res.nlp_solution.end_rows
+    if have is None:
+        return None
+    t_old = res.mission.time_s
+    k = np.clip(np.searchsorted(t_old, md2.time_s[:-1], side="right") - 1, 0, have.size - 1)
+    return have[k]
 
 
 def _relative_error(check, energy_J: float) -> float:
@@ -508,7 +564,8 @@ def _intervals_to_split(res: PlanResult, tol: float) -> np.ndarray:
     return flagged
 
 
-def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> PlanResult:
+def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm,
+                  end: np.ndarray | None = None) -> PlanResult:
     """:func:`plan` on one mesh; ``warm`` (times, knot ratios) of a previous mesh's optimum
     starts the solve there."""
     if params.robot.regenerative_braking:
@@ -565,22 +622,32 @@ def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> Pl
         x_knots = np.clip(np.interp(knots_t, warm[0], warm[1]), rmin, rmax)
         if x_start is not None:
             x_knots[0] = x_start
-    u0 = np.diff(x_knots) / pts.interval_s
-    xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
-    problem = RatioProblem(cvt)
-    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :], initial_ratio=float(x_knots[0]))
-    i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
-    guess = {"ratio": x_knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
 
     if options.method == "dp":
         return _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start)
     if options.method != "collocation":
         raise InputError(f"method {options.method!r}: must be 'collocation' or 'dp'")
+    return _solve_nlp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start, x_knots, end)
+
+
+def _solve_nlp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start, x_knots,
+               end: np.ndarray | None) -> PlanResult:
+    """Step 6: the collocation NLP from the knot ratios ``x_knots``, solved and verified.
+    ``end``: the intervals whose limits at tau = 0+ (the interval ends that are not points)
+    have rows (:func:`cvtplan.ocp.transcription.transcribe`'s ``end_intervals``); None: no
+    end rows (:func:`_hold_start_limits` adds them where the dense check needs them)."""
+    cvt = configs["cvt"]
+    u0 = np.diff(x_knots) / pts.interval_s
+    xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
+    problem = RatioProblem(cvt, end_limits=end is not None)
+    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :], initial_ratio=float(x_knots[0]))
+    i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
+    guess = {"ratio": x_knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
 
     # 6. transcribe and solve
     _log(options, f"cvtplan: building the collocation NLP ({options.scheme} degree {options.degree})")
     tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0),
-                    rate_regularisation=options.rate_regularisation, initial_ratio=x_start)
+                    rate_regularisation=options.rate_regularisation, initial_ratio=x_start, end_intervals=end)
     x0 = np.clip(tr.layout.stack(guess), tr.lbx, tr.ubx)
     _log(options, f"cvtplan: NLP graph built in {tr.build_s:.2f} s; solving "
                   f"(--nlp-solver {options.solver.nlp_solver})")
@@ -612,7 +679,8 @@ def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> Pl
                                 knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
                                 bound=ev_bound, solver=info, nlp_objective_J=out.objective,
                                 nlp_solution=NlpSolution(out.x, out.lam_x, out.lam_g, tr.objective_scale_J,
-                                                         options.rate_regularisation, options.initial_ratio)))
+                                                         options.rate_regularisation, options.initial_ratio,
+                                                         end_rows=None if end is None else np.asarray(end, bool))))
 
 
 def _verified(res: PlanResult) -> PlanResult:
@@ -627,10 +695,53 @@ def _verified(res: PlanResult) -> PlanResult:
     c = verify(res.configs["cvt"], md, res.knot_ratio, res.cvt.interval_battery_J, optimum_rate_weight_J_s=weight)
     drivable = direct.evaluation.feasible.all(axis=0)
     d = verify(res.configs["direct"], md, None, direct.evaluation.interval_battery_J, mask_intervals=drivable)
-    if not d.feasible:
-        report = infeasible_report(res.configs["direct"], md, d.points, d.within, 1.0)
-        direct = DirectResult(direct.evaluation, report, direct.config)
-    return dataclasses.replace(res, direct=direct, cvt_check=c, direct_check=d)
+    report = (infeasible_report(res.configs["direct"], md, d.points, d.within, 1.0) if not d.feasible
+              else direct.infeasible_spans)
+    direct = DirectResult(_dense_energies(direct.evaluation, d), report, direct.config)
+    return dataclasses.replace(res, cvt=_dense_energies(res.cvt, c), direct=direct, cvt_check=c, direct_check=d)
+
+
+def _direct_energies_of_first_mesh(res: PlanResult, first: PlanResult) -> PlanResult:
+    """``res`` with direct drive's energies those of the first mesh's dense check (``first``).
+
+    Direct drive's schedule has no decision, so the mesh the CVT's refinement adds knots to
+    does not re-evaluate it: its energies are the dense integral on the mesh every method
+    starts from (the mission's samples and its speed kinks), the same for ``--method dp``,
+    which plans on that mesh, to the last digit.  (Re-integrated on the finer mesh they
+    would move by the panels' own error, 1e-8 relative where an unlisted kink such as the
+    current crossing zero lies inside a panel.)  The finer mesh's per-interval energies are
+    scaled, within each first-mesh interval, to sum to its energy (the running energy of
+    schedule.csv then ends at the reported total); its feasibility verdict stays the finer
+    mesh's (more points checked)."""
+    if res.mission.time_s.size == first.mission.time_s.size:
+        return res
+    t0, t1 = first.mission.time_s, res.mission.time_s
+    parent = np.clip(np.searchsorted(t0, t1[:-1], side="right") - 1, 0, t0.size - 2)
+    ev, ev0 = res.direct.evaluation, first.direct.evaluation
+    h = np.diff(t1)
+
+    def carried(fine, coarse):
+        total = np.bincount(parent, weights=fine, minlength=t0.size - 1)
+        share = np.where(total[parent] != 0, fine / np.where(total[parent] != 0, total[parent], 1.0),
+                         h / np.bincount(parent, weights=h, minlength=t0.size - 1)[parent])
+        return coarse[parent] * share
+
+    ev = dataclasses.replace(ev, battery_energy_J=ev0.battery_energy_J, electrical_energy_J=ev0.electrical_energy_J,
+                             track_energy_J=ev0.track_energy_J,
+                             interval_battery_J=carried(ev.interval_battery_J, ev0.interval_battery_J),
+                             interval_electrical_J=carried(ev.interval_electrical_J, ev0.interval_electrical_J))
+    return dataclasses.replace(res, direct=dataclasses.replace(res.direct, evaluation=ev))
+
+
+def _dense_energies(ev, check):
+    """``ev`` (the collocation-point evaluation) with the energies of the dense check: every
+    energy a command reports about a schedule is the Gauss-Legendre integral of
+    :mod:`cvtplan.ocp.verify` (the same for the NLP's schedule, the DP's and direct drive,
+    whatever the mesh), not the collocation quadrature, which is the NLP's objective and the
+    reference of the error estimate (``check.interval_error_J``)."""
+    return dataclasses.replace(ev, battery_energy_J=check.energy_J, electrical_energy_J=check.electrical_energy_J,
+                               track_energy_J=check.track_energy_J, interval_battery_J=check.interval_energy_J,
+                               interval_electrical_J=check.interval_electrical_J)
 
 
 def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start) -> PlanResult:
