@@ -4,7 +4,7 @@ A route is a sequence of legs and the stops between them; the planner chooses th
 (:mod:`cvtplan.ocp.route`).
 
 ```toml
-name = "site-inspection-route"    # optional; default: the file name without extension
+name = "site-inspection-route"    # optional; default: the file name without extension; <= 200 chars
 description = "what and why"      # optional
 time_budget_s = 900.0             # optional: the whole trip (stops' dwell included) at most this
 time_weight_W = 0.0               # optional: the objective is energy + time_weight_W x trip time
@@ -12,7 +12,7 @@ max_accel_m_s2 = 0.5              # optional, default 0.5: the planner's acceler
 max_decel_m_s2 = 0.5              # optional, default 0.5: the planner's deceleration limit
 
 [[leg]]
-length_m = 120.0                  # > 0
+length_m = 120.0                  # >= 0.01 m (MIN_LEG_LENGTH_M)
 terrain = "asphalt"               # a terrain name, resolved against the parameters
 grade_percent = 0.0               # optional, default 0; positive uphill
 max_speed_m_s = 1.5               # > 0
@@ -20,13 +20,13 @@ min_speed_m_s = 0.2               # optional, default 0; inside the leg (not at 
 
 [[stop]]
 after_leg = 0                     # index of the leg the stop ends (from 0)
-dwell_s = 30.0                    # >= 0: the robot stands still this long
+dwell_s = 30.0                    # 0, or 1e-6 to 1e9 s: the robot stands still this long
 arrive_after_s = 60.0             # optional: arrival (before the dwell) no earlier than this
 arrive_before_s = 200.0           # optional: and no later than this
 ```
 
 The route starts and ends at rest.  Errors name the file, the table and the key
-(``route.toml: leg[2].length_m = -5: must be a finite number > 0``), legs and stops
+(``route.toml: leg[2].length_m = -5: must be a finite number >= 0.01 m``), legs and stops
 numbered from 0 as ``after_leg`` counts them; unknown keys are errors suggesting the
 nearest known one.  Terrain names are checked when the route meets the parameters
 (:func:`cvtplan.ocp.route.plan_route`), against the same table as a mission's.
@@ -44,6 +44,8 @@ from pathlib import Path
 
 from cvtplan.missions import _values
 from cvtplan.missions._files import MAX_MISSION_TOML_BYTES, decode_utf8, read_bytes, toml_loads
+from cvtplan.missions.mission import MAX_ABS_TIME_S, MIN_TIME_STEP_S
+from cvtplan.missions.segments import MAX_ACCEL_M_S2
 from cvtplan.models.errors import InputError, reject_unknown_keys, suggest
 
 TOP_KEYS = ("name", "description", "time_budget_s", "time_weight_W", "max_accel_m_s2", "max_decel_m_s2",
@@ -59,6 +61,18 @@ DEFAULT_MAX_ACCEL_M_S2 = 0.5
 DEFAULT_MAX_DECEL_M_S2 = 0.5
 #: The most legs a route may have.
 MAX_LEGS = 10_000
+#: The shortest leg (m): its mesh intervals (an eighth of it next to a stop) stay above a
+#: mission's shortest time step at any allowed speed (1.25 mm at 100 m/s is 12.5 us); a
+#: 1e-6-m or 1e-300-m leg is no distance a robot drives.  The longest route the planner
+#: meshes is capped by :func:`cvtplan.ocp.route.check_route_size` (200 km at 10 m intervals).
+MIN_LEG_LENGTH_M = 0.01
+#: The largest ``time_weight_W`` (W): far above any robot's power (100-1000 W), where the
+#: plan is the fastest trip already; 1e300 W swamped the energy and stalled the solver
+#: (3000 iterations, then "raise --max-iter").
+MAX_TIME_WEIGHT_W = 1e6
+#: The longest dwell of the stops together (s), ~32 years: with the longest trip the planner
+#: meshes it stays inside a mission's time range (:data:`MAX_ABS_TIME_S`, 1e10 s).
+MAX_TOTAL_DWELL_S = 1e9
 
 
 @dataclass(frozen=True)
@@ -114,7 +128,7 @@ class Route:
         """The same route with another time budget (``--time-budget S``)."""
         if time_budget_s is None:
             return self
-        return replace(self, time_budget_s=_values.positive(where, time_budget_s))
+        return replace(self, time_budget_s=_time(where, time_budget_s, positive=True))
 
     def where(self, what: str) -> str:
         """``"FILE: what"``, how errors about this route begin."""
@@ -145,15 +159,19 @@ def route_from_dict(doc: dict, source: str) -> Route:
             raise InputError(f"{source}: stop[{i}].after_leg = {s.after_leg}: stop[{seen[s.after_leg]}] is "
                              "already after that leg (one stop per leg end; add the dwells)")
         seen[s.after_leg] = i
+    total_dwell = sum(st.dwell_s for st in stops)
+    if total_dwell > MAX_TOTAL_DWELL_S:
+        i = max(range(len(stops)), key=lambda j: stops[j].dwell_s)
+        raise InputError(f"{source}: stop[{i}].dwell_s = {stops[i].dwell_s:g}: the stops' dwells together "
+                         f"({total_dwell:g} s) must be at most {MAX_TOTAL_DWELL_S:g} s")
     budget = doc.get("time_budget_s")
     if budget is not None:
-        budget = _values.positive(f"{where}time_budget_s", budget)
-    weight = _values.nonnegative(f"{where}time_weight_W", doc.get("time_weight_W", 0.0))
-    acc = _values.positive(f"{where}max_accel_m_s2", doc.get("max_accel_m_s2", DEFAULT_MAX_ACCEL_M_S2))
-    dec = _values.positive(f"{where}max_decel_m_s2", doc.get("max_decel_m_s2", DEFAULT_MAX_DECEL_M_S2))
-    name = _values.text(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
-    if not name.strip():
-        raise InputError(f"{where}name = {name!r}: must not be empty")
+        budget = _time(f"{where}time_budget_s", budget, positive=True)
+    weight = _values.number(f"{where}time_weight_W", doc.get("time_weight_W", 0.0),
+                            f"a finite number >= 0 and <= {MAX_TIME_WEIGHT_W:g} W", lambda f: 0 <= f <= MAX_TIME_WEIGHT_W)
+    acc = _accel(f"{where}max_accel_m_s2", doc.get("max_accel_m_s2", DEFAULT_MAX_ACCEL_M_S2))
+    dec = _accel(f"{where}max_decel_m_s2", doc.get("max_decel_m_s2", DEFAULT_MAX_DECEL_M_S2))
+    name = _values.name(f"{where}name", doc["name"]) if "name" in doc else Path(source).stem
     description = _values.text(f"{where}description", doc.get("description", ""))
     route = Route(name, legs, tuple(sorted(stops, key=lambda s: s.after_leg)), budget, weight, acc, dec,
                   description, source)
@@ -166,7 +184,8 @@ def _leg(table: dict, where: str) -> Leg:
     for key in ("length_m", "terrain", "max_speed_m_s"):
         if key not in table:
             raise InputError(f"{where}: missing {key}")
-    length = _values.positive(f"{where}.length_m", table["length_m"])
+    length = _values.number(f"{where}.length_m", table["length_m"], f"a finite number >= {MIN_LEG_LENGTH_M:g} m "
+                            "(a leg's length)", lambda f: f >= MIN_LEG_LENGTH_M)
     terrain = _values.text(f"{where}.terrain", table["terrain"]).strip().lower()
     if not terrain:
         raise InputError(f"{where}.terrain = {table['terrain']!r}: must be a terrain name")
@@ -187,14 +206,30 @@ def _stop(table: dict, where: str, n_legs: int) -> Stop:
     if isinstance(after, bool) or not isinstance(after, int) or not 0 <= after < n_legs:
         raise InputError(f"{where}.after_leg = {_values.show_value(after)}: must be a leg index from 0 to "
                          f"{n_legs - 1}")
-    dwell = _values.nonnegative(f"{where}.dwell_s", table.get("dwell_s", 0.0))
+    dwell = _values.number(f"{where}.dwell_s", table.get("dwell_s", 0.0),
+                           f"0, or a finite number from {MIN_TIME_STEP_S:g} s (a mission's shortest time step) to "
+                           f"{MAX_TOTAL_DWELL_S:g} s", lambda f: f == 0 or MIN_TIME_STEP_S <= f <= MAX_TOTAL_DWELL_S)
     lo = table.get("arrive_after_s")
     hi = table.get("arrive_before_s")
-    lo = None if lo is None else _values.nonnegative(f"{where}.arrive_after_s", lo)
-    hi = None if hi is None else _values.positive(f"{where}.arrive_before_s", hi)
+    lo = None if lo is None else _time(f"{where}.arrive_after_s", lo, positive=False)
+    hi = None if hi is None else _time(f"{where}.arrive_before_s", hi, positive=True)
     if lo is not None and hi is not None and hi <= lo:
         raise InputError(f"{where}.arrive_before_s = {hi:g}: must be later than arrive_after_s = {lo:g}")
     return Stop(after, dwell, lo, hi)
+
+
+def _accel(key: str, value: object) -> float:
+    """An acceleration limit, m/s^2: > 0 and at most a mission's (:data:`MAX_ACCEL_M_S2`).
+    Too low to reach the legs' speeds is said when the route is meshed
+    (:func:`cvtplan.ocp.route.check_reachable`)."""
+    return _values.number(key, value, f"a finite number > 0 and <= {MAX_ACCEL_M_S2:g} m/s^2",
+                          lambda f: 0 < f <= MAX_ACCEL_M_S2)
+
+
+def _time(key: str, value: object, positive: bool) -> float:
+    """A time of the route (budget, arrival window), s: finite, within a mission's time range."""
+    return _values.number(key, value, f"a finite number {'>' if positive else '>='} 0 and <= {MAX_ABS_TIME_S:g} s",
+                          lambda f: (f > 0 if positive else f >= 0) and f <= MAX_ABS_TIME_S)
 
 
 def _check_windows(route: Route) -> None:

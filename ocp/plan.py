@@ -14,12 +14,18 @@
      (``SolverOptions.nlp_solver``, :mod:`cvtplan.ocp.solvers.solve`); a failure raises
      :class:`~ocp.solvers.solve.SolverFailure` with the status in words.  With
      ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`cvtplan.ocp.dp`): a
-     quick feasible schedule, above the optimum by the grid error;
-  7. the optimal schedule re-evaluated with the exact physics.
+     quick feasible schedule, above the optimum by the grid error, planned on the same first
+     mesh as the NLP (the mission's samples and its speed kinks);
+  7. both schedules checked between the collocation points (:mod:`cvtplan.ocp.verify`): the
+     limits, the peaks and every reported energy come from that one evaluation (the
+     collocation quadrature is the NLP's objective, not a reported number).  The NLP is
+     solved first without the limit rows at tau = 0+ (:data:`END_ROW_BAND`): where the check
+     finds a limit broken there, it is re-solved with those rows where a limit is near.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,7 +39,7 @@ from cvtplan.models.shown import compared, distinct
 from cvtplan.ocp import quasi_static as QS
 from cvtplan.ocp.collocation import collocation_scheme
 from cvtplan.ocp.evaluate import evaluate, spans
-from cvtplan.ocp.problem import MissionData, RatioProblem, point_data, terrain_arrays
+from cvtplan.ocp.problem import MissionData, RatioProblem, end_taus, point_data, terrain_arrays
 from cvtplan.ocp.result import DirectResult, MeshInfo, NlpSolution, PlanResult, SolverInfo
 from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
 from cvtplan.ocp.transcription import transcribe
@@ -194,6 +200,59 @@ def _best_speed(cfg: Configuration, terrain: str, accel: float, grade: float, as
     return float(best_speeds(cfg, [terrain], [accel], [grade], [asked_m_s])[0])
 
 
+#: Ratios over which the least current of a point is searched (log-spaced over the CVT's range).
+_NEED_RATIOS = 401
+
+
+def least_current_A(cfg: Configuration, terrain, speed_m_s: np.ndarray, accel_m_s2: np.ndarray,
+                    grade_percent: np.ndarray) -> np.ndarray:
+    """Per point, the least motor current (A) with which ``cfg`` drives that speed at that
+    acceleration on ``terrain`` and grade, the voltage limit held: over the CVT's ratio range
+    (:data:`_NEED_RATIOS` log-spaced ratios) or at direct drive's one ratio; inf where no
+    ratio keeps the voltage.  The chain is eq. (1)'s force
+    (:func:`cvtplan.models.powertrain.traction_force_N`) and
+    :func:`cvtplan.models.powertrain.operating_point_from_force` (eqs. 2-9): what a current
+    limit must be for the point to be drivable."""
+    v = np.asarray(speed_m_s, float).ravel()[:, None]
+    a = np.broadcast_to(np.asarray(accel_m_s2, float).ravel()[:, None], v.shape)
+    g = np.broadcast_to(np.asarray(grade_percent, float).ravel()[:, None], v.shape)
+    ratios = np.geomspace(*cfg.ratio_bounds, _NEED_RATIOS)[None, :] if cfg.has_cvt else np.ones((1, 1))
+    f = PT.traction_force_N(cfg, terrain, v, a, g)
+    vv, ff, aa, rr = np.broadcast_arrays(v, f, a, ratios)
+    op = PT.operating_point_from_force(cfg, vv, ff, rr, aa)
+    current = np.where(op["motor_voltage_V"] <= cfg.motor.max_voltage_V, op["motor_current_A"], np.inf)
+    return current.min(axis=1)
+
+
+def largest_accel_m_s2(cfg: Configuration, terrain, speed_m_s: float, accel_m_s2: float, grade_percent: float) -> float:
+    """The largest acceleration up to ``accel_m_s2`` at which ``speed_m_s`` is drivable within
+    the current limit (:func:`least_current_A`, bisection to 1e-4 relative); 0 when not even
+    a steady speed is."""
+    def ok(a: float) -> bool:
+        return bool(least_current_A(cfg, terrain, [speed_m_s], [a], [grade_percent])[0] <= cfg.motor.max_current_A)
+    if not ok(0.0):
+        return 0.0
+    lo, hi = 0.0, float(accel_m_s2)
+    while hi - lo > 1e-4 * accel_m_s2:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+#: Points of a span at which the current it needs is computed (evenly picked beyond these).
+_NEED_POINTS = 200
+
+
+def _current_need(cfg: Configuration, terrain, v: np.ndarray, a: np.ndarray, grade: float) -> tuple[float, float]:
+    """(the least current limit that drives every point of an accelerating span, within
+    :data:`_NEED_POINTS` of its points; the largest acceleration drivable at its neediest
+    point within the limit there is)."""
+    pick = np.unique(np.linspace(0, v.size - 1, min(v.size, _NEED_POINTS)).round().astype(int))
+    need = least_current_A(cfg, terrain, v[pick], a[pick], np.full(pick.size, grade))
+    k = int(np.argmax(need))
+    return float(need[k]), largest_accel_m_s2(cfg, terrain, float(v[pick][k]), float(a[pick][k]), grade)
+
+
 def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.ndarray, ratio,
                       analyse: int = MAX_ANALYSED_SPANS) -> list[dict]:
     """Spans of infeasible points: times, speed asked, binding limit, and for the first
@@ -228,6 +287,11 @@ def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.nda
             "accel_m_s2": a, "_terrain": md.terrain[k],
             "limit": _binding_limit(cfg, float(speed[j]), float(force[j]), a, float(ratio_flat[j])),
         })
+        if a > 1e-9 and out[-1]["limit"].startswith("motor current") and len(out) <= analyse:
+            # an acceleration the current limit does not allow: what the limit must be there,
+            # and how hard the robot may accelerate within it (not a speed to drive at)
+            need, amax = _current_need(cfg, md.terrain[k], v, np.maximum(accel[sl], 0.0), float(md.grade_percent[k]))
+            out[-1]["need_current_A"], out[-1]["max_accel_m_s2"] = need, amax
     head = out[:analyse]
     if head:
         best = best_speeds(cfg, [s["_terrain"] for s in head], [s["accel_m_s2"] for s in head],
@@ -248,6 +312,15 @@ def _span_advice(s: dict) -> str:
         if s["accel_m_s2"] > 0:
             return f"no speed allows accelerating at {s['accel_m_s2']:.2g} m/s^2 here: accelerate more gently"
         return "no speed is drivable here: lower the grade or raise the limit"
+    if s.get("need_current_A") is not None:
+        need = s["need_current_A"]
+        raise_to = ("no current limit is enough at these speeds (the voltage limit binds first)"
+                    if not math.isfinite(need) else
+                    f"needs {math.ceil(need * 100) / 100:.2f} A there: raise motor.max_current_A to at least "
+                    f"{math.ceil(need * 100) / 100:.2f} A")
+        gentler = (f"accelerate at most {math.floor(s['max_accel_m_s2'] * 1000) / 1000:.3g} m/s^2 there"
+                   if s["max_accel_m_s2"] > 0 else "no acceleration is drivable there within the limit")
+        return f"{raise_to}, or {gentler}"
     best = distinct(s["speed_m_s"], s["best_speed_m_s"])[1]
     if s["speed_m_s"] < s["best_speed_m_s"]:
         msg = (f"slowest drivable {best} m/s (creeping needs more torque than the limit "
@@ -362,8 +435,8 @@ def check_interval_cap(md: MissionData, options: PlanOptions) -> int:
     ``md`` needs under ``options`` (``refine``, ``max_interval_s``), or an InputError saying
     what would bring them under :data:`MAX_INTERVALS`.  Every command that builds a
     collocation NLP applies it (plan, sensitivity, check, sweep, optimize)."""
-    if not (isinstance(options.refine, int) and options.refine >= 1):
-        raise InputError(f"refine {options.refine!r}: must be an integer >= 1")
+    from cvtplan.ocp.options import check_python_options
+    check_python_options(options, "PlanOptions")   # the option rules (ocp.options.RULES)
     if not options.max_interval_s > 0:
         raise InputError(f"max interval {options.max_interval_s!r} s: must be > 0")
     h = np.diff(md.time_s)
@@ -384,9 +457,10 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
         raise InputError(f"tol {options.tol!r}: must be a number between 0 and 1 (relative energy error)")
     if not (isinstance(options.max_mesh_passes, int) and 0 <= options.max_mesh_passes <= 50):
         raise InputError(f"max mesh passes {options.max_mesh_passes!r}: must be an integer from 0 to 50")
-    if options.tol is not None and options.method == "collocation":
+    if options.tol is not None:
         # knots where the speed crosses the low-speed floor or standstill: the two kinks
-        # the mission alone tells (the CVT ratio crossing 1 is found after a solve)
+        # the mission alone tells (the CVT ratio crossing 1 is found after a solve); the DP
+        # plans on this same first mesh (its schedule evaluated as collocation's is)
         from cvtplan.ocp.verify import speed_kink_times, with_knots
         md0 = (mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)).resolved(params)
         valid = (md0.time_s.size >= 2 and isinstance(options.refine, int) and options.refine >= 1
@@ -397,7 +471,8 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
             if kinks.size and md0.time_s.size - 1 + kinks.size <= MAX_INTERVALS:
                 mission = with_knots(md0, kinks)
                 options = dataclasses.replace(options, refine=1, max_interval_s=np.inf)
-    res = _plan_on_mesh(mission, params, options, None)
+    res = _hold_start_limits(_plan_on_mesh(mission, params, options, None), options)
+    first = res
     passes, start_n = 0, res.solver.intervals
     while options.method == "collocation" and options.tol is not None:
         flagged = _intervals_to_split(res, float(options.tol))
@@ -412,12 +487,61 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
             break
         _log(options, f"cvtplan: mesh pass {passes}: {int(flagged.sum())} intervals split "
                       f"({res.solver.intervals} -> {md2.time_s.size - 1}); re-solving, warm started")
-        res = _plan_on_mesh(md2, params, dataclasses.replace(options, refine=1, max_interval_s=np.inf),
-                            (res.mission.time_s, res.knot_ratio))
+        res = _hold_start_limits(_plan_on_mesh(md2, params, dataclasses.replace(options, refine=1,
+                                                                                max_interval_s=np.inf),
+                                               (res.mission.time_s, res.knot_ratio), _carried_end_rows(res, md2)),
+                                 options)
     converged = options.tol is None or not _intervals_to_split(res, float(options.tol)).any()
+    res = _direct_energies_of_first_mesh(res, first)
     return dataclasses.replace(res, mesh=MeshInfo(passes=passes, start_intervals=start_n,
                                                   intervals=res.solver.intervals, tol=options.tol,
                                                   converged=converged, max_passes=options.max_mesh_passes))
+
+
+#: The limit rows at tau = 0+ (the interval ends that are not collocation points, where the
+#: ratio rate and the mission's acceleration step) are added to the NLP only where they are
+#: needed: plan solves without them, and where its dense check finds the voltage or current
+#: at tau = 0+ of an interval beyond its limit, re-solves (warm started, same mesh) with rows
+#: on every interval whose tau = 0+ value is within END_ROW_BAND of its limit.  After
+#: END_ROW_PASSES - 1 such re-solves the last one puts rows on every interval (as before this
+#: rule), so the limits hold at tau = 0+ of every interval of the returned plan.  The rows
+#: cost about a third of the NLP's constraints; the schedule they shape is the same.
+END_ROW_BAND = 5e-3
+END_ROW_PASSES = 3
+
+
+def _hold_start_limits(res: PlanResult, options: PlanOptions) -> PlanResult:
+    """``res`` re-solved with end rows (:data:`END_ROW_BAND`) until its dense check keeps the
+    limits at tau = 0+ of every interval (a collocation plan; the DP's schedule is its own)."""
+    if res.nlp_solution is None:
+        return res
+    ends = tuple(float(e) for e in end_taus(res.scheme.tau))
+    for attempt in range(END_ROW_PASSES):
+        have = res.nlp_solution.end_rows
+        cur = np.zeros(res.knot_rate_per_s.size, bool) if have is None else have
+        c = res.cvt_check
+        if not (~c.ends_within(ends=ends) & ~cur).any():
+            return res
+        new = (np.ones_like(cur) if attempt == END_ROW_PASSES - 1
+               else cur | ~c.ends_within(END_ROW_BAND, ends))
+        _log(options, f"cvtplan: the limits at tau = 0+ of {int(np.sum(~c.ends_within(ends=ends) & ~cur))} intervals "
+                      f"need their rows; re-solving with rows on {int(new.sum())} intervals, warm started")
+        cvt = res.configs["cvt"]
+        x_start = initial_ratio(cvt, res.mission, options.initial_ratio)
+        res = _solve_nlp(res.mission, res.params, options, res.configs, res.scheme, res.points, res.direct,
+                         res.bound, x_start, res.knot_ratio, new)
+    return res
+
+
+def _carried_end_rows(res: PlanResult, md2: MissionData) -> np.ndarray | None:
+    """The end rows of ``res``'s mesh carried to the finer mesh ``md2``: an interval of
+    ``md2`` has them when the interval of ``res`` it starts in had them."""
+    have = None if res.nlp_solution is None else res.nlp_solution.end_rows
+    if have is None:
+        return None
+    t_old = res.mission.time_s
+    k = np.clip(np.searchsorted(t_old, md2.time_s[:-1], side="right") - 1, 0, have.size - 1)
+    return have[k]
 
 
 def _relative_error(check, energy_J: float) -> float:
@@ -440,7 +564,8 @@ def _intervals_to_split(res: PlanResult, tol: float) -> np.ndarray:
     return flagged
 
 
-def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> PlanResult:
+def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm,
+                  end: np.ndarray | None = None) -> PlanResult:
     """:func:`plan` on one mesh; ``warm`` (times, knot ratios) of a previous mesh's optimum
     starts the solve there."""
     if params.robot.regenerative_braking:
@@ -497,22 +622,32 @@ def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> Pl
         x_knots = np.clip(np.interp(knots_t, warm[0], warm[1]), rmin, rmax)
         if x_start is not None:
             x_knots[0] = x_start
-    u0 = np.diff(x_knots) / pts.interval_s
-    xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
-    problem = RatioProblem(cvt)
-    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :], initial_ratio=float(x_knots[0]))
-    i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
-    guess = {"ratio": x_knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
 
     if options.method == "dp":
         return _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start)
     if options.method != "collocation":
         raise InputError(f"method {options.method!r}: must be 'collocation' or 'dp'")
+    return _solve_nlp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start, x_knots, end)
+
+
+def _solve_nlp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start, x_knots,
+               end: np.ndarray | None) -> PlanResult:
+    """Step 6: the collocation NLP from the knot ratios ``x_knots``, solved and verified.
+    ``end``: the intervals whose limits at tau = 0+ (the interval ends that are not points)
+    have rows (:func:`cvtplan.ocp.transcription.transcribe`'s ``end_intervals``); None: no
+    end rows (:func:`_hold_start_limits` adds them where the dense check needs them)."""
+    cvt = configs["cvt"]
+    u0 = np.diff(x_knots) / pts.interval_s
+    xc0 = x_knots[None, :-1] + scheme.tau[:, None] * (np.diff(x_knots))[None, :]
+    problem = RatioProblem(cvt, end_limits=end is not None)
+    ev0 = evaluate(cvt, scheme, pts, xc0, u0[None, :], initial_ratio=float(x_knots[0]))
+    i0 = ev0.quantities["motor_current_A"] / problem.current_scale_A
+    guess = {"ratio": x_knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc0)), "current_scaled": i0}
 
     # 6. transcribe and solve
     _log(options, f"cvtplan: building the collocation NLP ({options.scheme} degree {options.degree})")
     tr = transcribe(problem, scheme, pts, energy_scale_J=max(ev_bound.battery_energy_J, 1.0),
-                    rate_regularisation=options.rate_regularisation, initial_ratio=x_start)
+                    rate_regularisation=options.rate_regularisation, initial_ratio=x_start, end_intervals=end)
     x0 = np.clip(tr.layout.stack(guess), tr.lbx, tr.ubx)
     _log(options, f"cvtplan: NLP graph built in {tr.build_s:.2f} s; solving "
                   f"(--nlp-solver {options.solver.nlp_solver})")
@@ -544,7 +679,8 @@ def _plan_on_mesh(mission, params: Parameters, options: PlanOptions, warm) -> Pl
                                 knot_ratio=knots, knot_rate_per_s=rate, cvt=ev, direct=direct_result,
                                 bound=ev_bound, solver=info, nlp_objective_J=out.objective,
                                 nlp_solution=NlpSolution(out.x, out.lam_x, out.lam_g, tr.objective_scale_J,
-                                                         options.rate_regularisation, options.initial_ratio)))
+                                                         options.rate_regularisation, options.initial_ratio,
+                                                         end_rows=None if end is None else np.asarray(end, bool))))
 
 
 def _verified(res: PlanResult) -> PlanResult:
@@ -559,10 +695,53 @@ def _verified(res: PlanResult) -> PlanResult:
     c = verify(res.configs["cvt"], md, res.knot_ratio, res.cvt.interval_battery_J, optimum_rate_weight_J_s=weight)
     drivable = direct.evaluation.feasible.all(axis=0)
     d = verify(res.configs["direct"], md, None, direct.evaluation.interval_battery_J, mask_intervals=drivable)
-    if not d.feasible:
-        report = infeasible_report(res.configs["direct"], md, d.points, d.within, 1.0)
-        direct = DirectResult(direct.evaluation, report, direct.config)
-    return dataclasses.replace(res, direct=direct, cvt_check=c, direct_check=d)
+    report = (infeasible_report(res.configs["direct"], md, d.points, d.within, 1.0) if not d.feasible
+              else direct.infeasible_spans)
+    direct = DirectResult(_dense_energies(direct.evaluation, d), report, direct.config)
+    return dataclasses.replace(res, cvt=_dense_energies(res.cvt, c), direct=direct, cvt_check=c, direct_check=d)
+
+
+def _direct_energies_of_first_mesh(res: PlanResult, first: PlanResult) -> PlanResult:
+    """``res`` with direct drive's energies those of the first mesh's dense check (``first``).
+
+    Direct drive's schedule has no decision, so the mesh the CVT's refinement adds knots to
+    does not re-evaluate it: its energies are the dense integral on the mesh every method
+    starts from (the mission's samples and its speed kinks), the same for ``--method dp``,
+    which plans on that mesh, to the last digit.  (Re-integrated on the finer mesh they
+    would move by the panels' own error, 1e-8 relative where an unlisted kink such as the
+    current crossing zero lies inside a panel.)  The finer mesh's per-interval energies are
+    scaled, within each first-mesh interval, to sum to its energy (the running energy of
+    schedule.csv then ends at the reported total); its feasibility verdict stays the finer
+    mesh's (more points checked)."""
+    if res.mission.time_s.size == first.mission.time_s.size:
+        return res
+    t0, t1 = first.mission.time_s, res.mission.time_s
+    parent = np.clip(np.searchsorted(t0, t1[:-1], side="right") - 1, 0, t0.size - 2)
+    ev, ev0 = res.direct.evaluation, first.direct.evaluation
+    h = np.diff(t1)
+
+    def carried(fine, coarse):
+        total = np.bincount(parent, weights=fine, minlength=t0.size - 1)
+        share = np.where(total[parent] != 0, fine / np.where(total[parent] != 0, total[parent], 1.0),
+                         h / np.bincount(parent, weights=h, minlength=t0.size - 1)[parent])
+        return coarse[parent] * share
+
+    ev = dataclasses.replace(ev, battery_energy_J=ev0.battery_energy_J, electrical_energy_J=ev0.electrical_energy_J,
+                             track_energy_J=ev0.track_energy_J,
+                             interval_battery_J=carried(ev.interval_battery_J, ev0.interval_battery_J),
+                             interval_electrical_J=carried(ev.interval_electrical_J, ev0.interval_electrical_J))
+    return dataclasses.replace(res, direct=dataclasses.replace(res.direct, evaluation=ev))
+
+
+def _dense_energies(ev, check):
+    """``ev`` (the collocation-point evaluation) with the energies of the dense check: every
+    energy a command reports about a schedule is the Gauss-Legendre integral of
+    :mod:`cvtplan.ocp.verify` (the same for the NLP's schedule, the DP's and direct drive,
+    whatever the mesh), not the collocation quadrature, which is the NLP's objective and the
+    reference of the error estimate (``check.interval_error_J``)."""
+    return dataclasses.replace(ev, battery_energy_J=check.energy_J, electrical_energy_J=check.electrical_energy_J,
+                               track_energy_J=check.track_energy_J, interval_battery_J=check.interval_energy_J,
+                               interval_electrical_J=check.interval_electrical_J)
 
 
 def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound, x_start) -> PlanResult:
