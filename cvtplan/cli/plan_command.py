@@ -11,6 +11,7 @@ from cvtplan.models import interrupts
 from cvtplan.models.params import load as load_params
 from cvtplan.ocp.options import check_dp_levels, cli_plan_options
 from cvtplan.ocp.output import OutputSet, write_schedule_outputs
+from cvtplan.ocp.plan import plan
 
 if TYPE_CHECKING:
     from cvtplan.ocp.result import PlanResult
@@ -166,7 +167,7 @@ def plan_command(args: argparse.Namespace) -> int:
     job = dataclasses.replace(prepare_plan(mission, params, opts, endurance=bool(args.endurance), policy=policy,
                                            break_even=bool(getattr(args, "break_even", False)), calibration=False,
                                            progress=not args.quiet),
-                              calibration=calibration)
+                              calibration=calibration, planner=lambda m, p, o: plan(m, p, o))
 
     # the planner spends seconds inside C++ calls on a long mission, where Python runs no
     # signal handler: it runs in a worker thread, and SIGINT/SIGTERM are answered at once

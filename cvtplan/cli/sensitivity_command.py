@@ -8,7 +8,8 @@ from cvtplan.models.params import load as load_params
 from cvtplan.ocp.options import cli_plan_options
 from cvtplan.ocp.output import OutputSet, write_json
 from cvtplan.ocp.plan import plan
-from cvtplan.ocp.studies.commands import sensitivity_study
+from cvtplan.ocp.studies.commands import sensitivity_document, sensitivity_names
+from cvtplan.ocp.studies.sensitivity import sensitivities
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
@@ -26,11 +27,11 @@ def sensitivity_command(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"  {name}", file=sys.stderr, flush=True)
 
-    study = sensitivity_study(res, params, progress=progress)   # as cvtplan.sensitivity
-    sens, unused = study.sensitivities, study.unused
+    names, unused = sensitivity_names(params)   # as cvtplan.sensitivity (ocp.studies.commands)
+    sens = sensitivities(res, names=names, progress=progress)
     e = res.battery_energy_J
     if json_path is not None:
-        data = study.data
+        data = sensitivity_document(res, params, sens, unused)
         with outputs.writing() as w:
             write_json(w, json_path, data)
     # the table only once the output is in place

@@ -147,6 +147,15 @@ def sensitivity_document(res, params: P.Parameters, sens, unused: dict | None = 
     }
 
 
+def sensitivity_names(params: P.Parameters) -> tuple[list[str], dict]:
+    """The parameters ``sensitivity`` differentiates (every one the robot uses) and those it
+    leaves out, each with why (listed as "not used", not as a measured zero)."""
+    from cvtplan.ocp.studies.sensitivity import parameter_names, unused_parameters
+
+    unused = unused_parameters(params)
+    return [n for n in parameter_names(params) if n not in unused], unused
+
+
 def sensitivity_study(res, params: P.Parameters, names: Sequence[str] | None = None,
                       progress: Callable[[str], None] | None = None) -> Report:
     """d(optimal CVT battery energy)/d(parameter) at a plan's optimum (:func:`cvtplan.ocp.studies.sensitivity.sensitivities`).
@@ -157,11 +166,10 @@ def sensitivity_study(res, params: P.Parameters, names: Sequence[str] | None = N
     :class:`~cvtplan.ocp.studies.sensitivity.Sensitivity`, ``unused`` the parameters left
     out and why, ``plan`` the plan.
     """
-    from cvtplan.ocp.studies.sensitivity import parameter_names, sensitivities, unused_parameters
+    from cvtplan.ocp.studies.sensitivity import sensitivities
 
-    unused = unused_parameters(params)   # listed as "not used", not as a measured zero
-    chosen = [n for n in parameter_names(params) if n not in unused] if names is None else list(names)
-    sens = sensitivities(res, names=chosen, progress=progress)
+    chosen, unused = sensitivity_names(params)
+    sens = sensitivities(res, names=chosen if names is None else list(names), progress=progress)
     return Report(res, sensitivity_document(res, params, sens, unused),
                   {x.name: x.derivative_J_per_unit for x in sens}, sensitivities=sens, unused=unused, plan=res)
 

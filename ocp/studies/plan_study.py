@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -137,6 +138,9 @@ class PlanJob:
     #: :func:`load_calibration`'s answer: the checked calibration.json, a note, or None
     calibration: Any = None
     progress: bool = False
+    #: what plans a speed mission, ``planner(mission, params, options)``: None is
+    #: :func:`cvtplan.ocp.plan.plan` (the command line passes the one it names)
+    planner: Callable | None = None
 
     def run(self) -> PlanReport:
         if isinstance(self.mission, Route):
@@ -192,7 +196,7 @@ def _plan_mission(job: PlanJob) -> PlanReport:
     from cvtplan.ocp.plan import plan
 
     mission, params, opts = job.mission, job.params, job.options
-    res = plan(mission, params, opts)
+    res = (job.planner or plan)(mission, params, opts)
     data = res.to_dict()
     endu = res.endurance() if job.endurance else None
     if endu:
