@@ -19,6 +19,7 @@ from cvtplan.models import params as P
 from cvtplan.models import sizing as S
 from cvtplan.models.design import Configuration, resolve
 from cvtplan.models.errors import InputError
+from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp import output as _io
 from cvtplan.ocp import quasi_static as Q
 from cvtplan.ocp.studies.commands import curves_study, design_json
@@ -103,7 +104,9 @@ def curves_command(args: argparse.Namespace) -> int:
     plot_path = outputs.file(getattr(args, "plot", None), "--plot", check=_io.check_figure_path)
     speeds = parse_speeds(args.speeds) if getattr(args, "speeds", None) is not None else None
     params = P.load(getattr(args, "params", None))
-    study = curves_study(params, getattr(args, "terrain", None), speeds, "--terrain")   # cvtplan.curves
+    terrain = args.terrain if getattr(args, "terrain", None) is not None else params.robot.design_terrain
+    terrain_by_name(terrain, "--terrain")         # checked before the work
+    study = curves_study(params, terrain, speeds, "--terrain", configs=resolve(params))   # cvtplan.curves
     configs, curves = study.configs, study.result
     with outputs.writing() as w:                  # all in place at the end, or none
         if json_path is not None:

@@ -305,11 +305,13 @@ def curves_json(params: P.Parameters, configs: dict, curves) -> dict:
     return out
 
 
-def curves_study(params: P.Parameters, terrain: str | None = None, speeds_m_s=None, where: str = "terrain") -> Report:
+def curves_study(params: P.Parameters, terrain: str | None = None, speeds_m_s=None, where: str = "terrain",
+                 configs: dict | None = None) -> Report:
     """``cvtplan curves``: quasi-static efficiency against speed for both robots (Figs. 2-4).
 
     ``terrain``: a Table I name (default ``robot.design_terrain``; ``where`` names it in an
-    error); ``speeds_m_s``: default :func:`default_speeds`.  Returns a :class:`Report` of the
+    error); ``speeds_m_s``: default :func:`default_speeds`; ``configs``: the two robots when
+    already resolved (:func:`cvtplan.models.design.resolve`).  Returns a :class:`Report` of the
     :class:`~cvtplan.ocp.quasi_static.Curves` (``configs`` the two robots); ``data`` is
     ``curves --json``'s document (:func:`curves_json`).
     """
@@ -318,7 +320,7 @@ def curves_study(params: P.Parameters, terrain: str | None = None, speeds_m_s=No
     from cvtplan.ocp import quasi_static as Q
 
     terrain = terrain_by_name(terrain if terrain is not None else params.robot.design_terrain, where)
-    configs = resolve(params)
+    configs = resolve(params) if configs is None else configs
     top = (Q.top_speed_m_s(configs["direct"], terrain), Q.top_speed_m_s(configs["cvt"], terrain))
     speeds = default_speeds(top, params.robot.design_speed_m_s) if speeds_m_s is None else \
         np.asarray(speeds_m_s, dtype=float)
