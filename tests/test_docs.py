@@ -387,9 +387,10 @@ def _import_log(folder: Path, log: str, out: str) -> None:
     if not BOREALTC.is_dir():
         pytest.skip(SKIP_NO_BOREALTC)
     terrain = log.split("-")[0]
-    subprocess.run([sys.executable, "-m", "cvtplan", "mission", "import", str(BOREALTC / log), "--time-col", "time",
+    r = subprocess.run([sys.executable, "-m", "cvtplan", "mission", "import", str(BOREALTC / log), "--time-col", "time",
                     "--speed-cols", "velL,velR", "--current-cols", "curL,curR", "--track-width-m", "0.555",
-                    "--terrain", terrain, "--out", str(folder / out), "-q"], check=True, capture_output=True)
+                    "--terrain", terrain, "--out", str(folder / out), "-q"], cwd=OUTSIDE_CWD, capture_output=True, text=True)
+    assert r.returncode == 0, f"importing {log} exited {r.returncode}: {r.stderr[-2000:]}"
 
 
 def _setup_logs(folder: Path) -> None:
