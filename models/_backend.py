@@ -74,6 +74,15 @@ def where(cond: Value, a: Value, b: Value) -> Value:
     return unwrap(np.where(cond, a, b))
 
 
+def tanh(x: Value) -> Value:
+    return _casadi().tanh(x) if is_symbolic(x) else unwrap(np.tanh(x))
+
+
+def sqrt(x: Value) -> Value:
+    """Square root of a non-negative argument (callers guarantee it)."""
+    return _casadi().sqrt(x) if is_symbolic(x) else unwrap(np.sqrt(x))
+
+
 def power(x: Value, p: Value) -> Value:
     """``x ** p`` for a non-negative base (callers guarantee it)."""
     return x**p

@@ -56,7 +56,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cvtplan.models.errors import InputError, suggest
-from cvtplan.models.terrain import TERRAIN_ALIASES, TERRAINS, Terrain
+from cvtplan.models.terrain import TERRAIN_ALIASES, TERRAINS, TURNING_LAWS, Terrain
 
 if TYPE_CHECKING:
     from cvtplan.models.transmission import EfficiencyTable
@@ -132,6 +132,9 @@ RANGES: dict[str, Range] = {
     "robot.low_speed_floor_m_s": Range(1e-4, 100.0, "m/s", low_closed=True),
     "robot.standstill_speed_m_s": Range(0.0, 100.0, "m/s", low_closed=True),
     "robot.track_width_m": Range(0.01, 20.0, "m", low_closed=True),
+    "robot.wheelbase_m": Range(0.01, 20.0, "m", low_closed=True),
+    "robot.turning_slip_scale": Range(1e-4, 10.0, "", low_closed=True,
+                                      why="tan of a slip angle, 0.006 to 84 degrees"),
     "motor.motor_constant_Nm_per_A": Range(1e-4, 100.0, "N m/A", low_closed=True),
     "motor.no_load_current_A": Range(1e-6, 1e4, "A", low_closed=True),
     "motor.armature_resistance_ohm": Range(1e-6, 1e4, "ohm", low_closed=True),
@@ -229,12 +232,25 @@ class RobotParams:
     #: Distance between the left and right tracks (wheels), W.  Assumed 0.5 m for the paper's
     #: robot: the paper gives none; 0.5 m is the width class of a 100 kg tracked robot.
     track_width_m: float = 0.5
+    #: The turning law (models.terrain.TURNING_LAWS): "coulomb", the moment m c_t sign(omega), or
+    #: "slip", each wheel's lateral force saturating in its slip angle (Wong & Chiang 2001;
+    #: Kozlowski & Pazderski 2004).
+    turning_law: str = "coulomb"
+    #: The slip law's L: the distance between the front and rear wheels (for tracks, their contact
+    #: length).  Assumed 0.5 m for the paper's robot, like its track width.
+    wheelbase_m: float = 0.5
+    #: The slip law's s_0: the slip tan(alpha) at which a wheel's lateral force reaches tanh(1) =
+    #: 76 % of the lateral friction.  Assumed 0.1 (about 6 degrees).
+    turning_slip_scale: float = 0.1
 
     def __post_init__(self):
         if isinstance(self.design_terrain, str):  # terrain names are case-insensitive
             object.__setattr__(self, "design_terrain", self.design_terrain.strip().lower())
         _ranged(self, "robot", "base_mass_kg", "wheel_radius_m", "design_speed_m_s",
-                "low_speed_floor_m_s", "accessory_power_W", "standstill_speed_m_s", "track_width_m")
+                "low_speed_floor_m_s", "accessory_power_W", "standstill_speed_m_s", "track_width_m",
+                "wheelbase_m", "turning_slip_scale")
+        _check(self.turning_law in TURNING_LAWS, "robot.turning_law", self.turning_law,
+               "one of " + ", ".join(f'"{x}"' for x in TURNING_LAWS) + suggest(str(self.turning_law), TURNING_LAWS))
         _integer(self, "robot", "motor_count")
         # whether the name is known needs the file's [terrain.NAME] tables: Parameters.validated
         _check(isinstance(self.design_terrain, str) and TERRAIN_NAME.fullmatch(self.design_terrain) is not None,

@@ -34,6 +34,9 @@ clockwise positive, seen from above) give the side speeds and forces
   v_L = V - omega W / 2              v_R = V + omega W / 2
   F_L = F / 2 - M_r / W              F_R = F / 2 + M_r / W,      M_r = m c_t sign(omega)
 
+(or, with ``robot.turning_law = "slip"``, M_r = m c_t tanh(omega L / (2 s_0 sqrt(V^2 + v_f^2))),
+the lateral force of each wheel saturating in its slip angle: :mod:`cvtplan.models.terrain`)
+
 where F is the longitudinal force of the whole robot (resistance, m a and grade:
 :func:`body_traction_force_N`, which is :func:`traction_force_N` with the resistance turned
 against the motion when reversing).  Then F_L v_L + F_R v_R = F V + M_r omega exactly: the
@@ -250,15 +253,17 @@ def side_speeds_m_s(speed_m_s: Value, yaw_rate_rad_s: Value, track_width_m: Valu
 
 
 def side_forces_N(force_N: Value, mass_kg: Value, yaw_rate_rad_s: Value, turning_m2_s2: Value,
-                  track_width_m: Value) -> tuple[Value, Value]:
-    """``(F_L, F_R)`` = (F / 2 - M_r / W, F / 2 + M_r / W), N, with M_r = m c_t sign(omega).
+                  track_width_m: Value, law: T.TurningLaw | None = None, speed_m_s: Value = 0.0) -> tuple[Value, Value]:
+    """``(F_L, F_R)`` = (F / 2 - M_r / W, F / 2 + M_r / W), N, with M_r = m c_t sign(omega), or the
+    slip law's moment at body speed ``speed_m_s`` when ``law`` is given
+    (:func:`cvtplan.models.terrain.turning_moment_Nm`).
 
     F is the longitudinal force of the whole robot (:func:`body_traction_force_N`); the sides
     share it equally and form the couple M_r (:func:`cvtplan.models.terrain.turning_moment_Nm`)
     that overcomes the turning resistance.  With :func:`side_speeds_m_s`,
     F_L v_L + F_R v_R = F V + M_r omega = F V + m c_t |omega| exactly.
     """
-    couple = T.turning_moment_Nm(mass_kg, yaw_rate_rad_s, turning_m2_s2) / track_width_m
+    couple = T.turning_moment_Nm(mass_kg, yaw_rate_rad_s, turning_m2_s2, law, speed_m_s) / track_width_m
     return 0.5 * force_N - couple, 0.5 * force_N + couple
 
 
@@ -294,7 +299,8 @@ def _side(cfg: Configuration, speed: Value, force: Value, accel: Value, cvt_rati
 
 def side_operating_points(cfg: Configuration, speed_m_s: Value, yaw_rate_rad_s: Value, force_N: Value, turning_m2_s2: Value,
                           track_width_m: Value | None = None, cvt_ratio: Value = 1.0, accel_m_s2: Value = 0.0,
-                          yaw_accel_rad_s2: Value = 0.0, cvt_ratio_rate_per_s: Value = 0.0) -> dict:
+                          yaw_accel_rad_s2: Value = 0.0, cvt_ratio_rate_per_s: Value = 0.0,
+                          law: T.TurningLaw | None = None) -> dict:
     """Each side's motors of a skid-steer robot: speed, force, motor current, voltage and power.
 
     Returns ``{"left": {...}, "right": {...}, "battery_power_W", "turning_moment_Nm",
@@ -324,6 +330,8 @@ def side_operating_points(cfg: Configuration, speed_m_s: Value, yaw_rate_rad_s: 
       current, as in the straight chain; its surplus is lost in the brakes and friction.
     - Floats, numpy arrays (a whole log at once) and CasADi symbols (the sign tests become
       ``if_else``).
+    - ``law``: the turning law (default the robot's, :func:`cvtplan.models.terrain.turning_law`
+      of ``cfg.robot``: Coulomb's sign(omega) unless ``robot.turning_law = "slip"``).
     """
     n = cfg.robot.motor_count
     if n % 2:
@@ -332,7 +340,8 @@ def side_operating_points(cfg: Configuration, speed_m_s: Value, yaw_rate_rad_s: 
     w = cfg.robot.track_width_m if track_width_m is None else track_width_m
     m = cfg.mass_kg
     v_l, v_r = side_speeds_m_s(speed_m_s, yaw_rate_rad_s, w)
-    f_l, f_r = side_forces_N(force_N, m, yaw_rate_rad_s, turning_m2_s2, w)
+    law = T.turning_law(cfg.robot) if law is None else law
+    f_l, f_r = side_forces_N(force_N, m, yaw_rate_rad_s, turning_m2_s2, w, law, speed_m_s)
     a_l, a_r = side_speeds_m_s(accel_m_s2, yaw_accel_rad_s2, w)
     left = _side(cfg, v_l, f_l, a_l, cvt_ratio, cvt_ratio_rate_per_s)
     right = _side(cfg, v_r, f_r, a_r, cvt_ratio, cvt_ratio_rate_per_s)
@@ -343,13 +352,13 @@ def side_operating_points(cfg: Configuration, speed_m_s: Value, yaw_rate_rad_s: 
         "left": left,
         "right": right,
         "battery_power_W": total,
-        "turning_moment_Nm": T.turning_moment_Nm(m, yaw_rate_rad_s, turning_m2_s2),
-        "turning_power_W": T.turning_power_W(m, yaw_rate_rad_s, turning_m2_s2),
+        "turning_moment_Nm": T.turning_moment_Nm(m, yaw_rate_rad_s, turning_m2_s2, law, speed_m_s),
+        "turning_power_W": T.turning_power_W(m, yaw_rate_rad_s, turning_m2_s2, law, speed_m_s),
     }
 
 
 def turning_equivalent(speed_m_s: Value, yaw_rate_rad_s: Value, force_N: Value, mass_kg: Value, turning_m2_s2: Value,
-                       track_width_m: Value) -> tuple[Value, Value]:
+                       track_width_m: Value, law: T.TurningLaw | None = None) -> tuple[Value, Value]:
     """``(u, F_eq)``: one speed and force for a symmetric one-motor representation of a turn.
 
     u = (|v_L| + |v_R|) / 2 = max(|V|, |omega| W / 2), the mean side speed magnitude (as
@@ -362,8 +371,11 @@ def turning_equivalent(speed_m_s: Value, yaw_rate_rad_s: Value, force_N: Value, 
     but not the right losses (the motor losses are not linear in speed and force): an
     approximation; :func:`side_operating_points` is the two-sided model.  At u = 0 (no motion,
     no power) F_eq = F, finite.  Feed ``operating_point_from_force(cfg, u, F_eq, ...)``.
+    ``law``: the turning law of the power (default Coulomb's m c_t |omega|; with the slip law,
+    M_r omega at body speed V, :func:`cvtplan.models.terrain.turning_power_W`).  On the spot the
+    slip law's moment is below m c_t by tanh's shortfall, so F_eq is then too.
     """
     u = B.fmax(B.fabs(speed_m_s), 0.5 * B.fabs(yaw_rate_rad_s) * track_width_m)
-    power = force_N * speed_m_s + T.turning_power_W(mass_kg, yaw_rate_rad_s, turning_m2_s2)
+    power = force_N * speed_m_s + T.turning_power_W(mass_kg, yaw_rate_rad_s, turning_m2_s2, law, speed_m_s)
     f_eq = B.where(u > EQUIVALENT_SPEED_MIN_M_S, power / B.fmax(u, EQUIVALENT_SPEED_MIN_M_S), force_N + 0.0 * u)
     return u, f_eq

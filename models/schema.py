@@ -22,7 +22,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from cvtplan.models import params as P
-from cvtplan.models.terrain import TERRAINS
+from cvtplan.models.terrain import TERRAINS, TURNING_LAWS
 from cvtplan.models.transmission import EFFICIENCY_MODELS
 
 #: One line per key: what it means, with the paper's equation or table where it has one.
@@ -42,6 +42,13 @@ DESCRIPTIONS: dict[str, str] = {
                      "turning_m2_s2 (see Terrains and turning); false keeps the paper's model",
     "robot.track_width_m": "distance W between the left and right tracks (wheels), for turning; 0.5 m "
                            "assumed for the paper's robot (the paper gives none)",
+    "robot.turning_law": "how the turning moment builds up: \"coulomb\", m c_t sign(omega) (the whole moment "
+                         "at any yaw rate), or \"slip\", each wheel's lateral force saturating in its slip "
+                         "angle, m c_t tanh(omega L / (2 s_0 sqrt(V^2 + v_f^2))) (see Terrains and turning)",
+    "robot.wheelbase_m": "distance L between the front and rear wheels (for tracks, their contact length), "
+                         "for the slip law; 0.5 m assumed for the paper's robot",
+    "robot.turning_slip_scale": "the slip law's s_0: the slip tan(alpha) at which a wheel's lateral force "
+                                "reaches 76 % (tanh 1) of the lateral friction; 0.1 assumed",
     "motor.motor_constant_Nm_per_A": "motor constant K (eq. 9); give all four constants or none (sized, eq. 18)",
     "motor.no_load_current_A": "no-load current I_0 (eq. 10); sized by eq. (19) when left out",
     "motor.armature_resistance_ohm": "armature resistance R_a (eq. 9); sized by eq. (20) when left out",
@@ -97,6 +104,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "sizing.efficiency_point": P.EFFICIENCY_POINTS,
     "sizing.cvt_motor": P.CVT_MOTORS,
     "cvt.efficiency_model": EFFICIENCY_MODELS,
+    "robot.turning_law": TURNING_LAWS,
 }
 
 #: Keys checked in ``__post_init__`` rather than through RANGES (what they accept, and unit).
@@ -195,6 +203,27 @@ driving at V, and what else a turn costs (the sides' longitudinal slip, bulldozi
 ground) is absorbed by c_t when it is fitted to measured current. c_t is a fitted
 coefficient, not a friction coefficient: four wheels at +-L/2 give mu_t g L / 2 by the same
 derivation. Turning is off by default, so that every number of the paper stays as it is.
+
+**The slip law** (`robot.turning_law = "slip"`). Coulomb's sign(omega) brings the whole
+moment at the smallest yaw rate: one encoder step of side-speed difference while driving
+straight costs what a turn on the spot costs. A rolling wheel's lateral force builds up with
+its slip angle and saturates at the ground's lateral friction (the shear-displacement law of
+Wong & Chiang 2001; the per-wheel lateral friction of Kozlowski & Pazderski, "Modeling and
+control of a 4-wheel skid-steering mobile robot", Int. J. Appl. Math. Comput. Sci. 14(4),
+2004). Four wheels at +-L/2 along the robot (L = `robot.wheelbase_m`), each carrying m g / 4,
+slide sideways at omega L / 2 while the robot moves forwards at V; with the slip
+tan(alpha) = (omega L / 2) / u, u = sqrt(V^2 + v_f^2), and each wheel's lateral force
+mu_t (m g / 4) tanh(tan(alpha) / s_0),
+
+    M_r = m c_t tanh(omega L / (2 s_0 u))       P_turn = M_r omega   (W)
+
+with c_t = mu_t g L / 2, s_0 = `robot.turning_slip_scale` and v_f =
+`robot.low_speed_floor_m_s` (it keeps u > 0: the law is smooth, with finite derivatives, at
+V = omega = 0). Straight (omega = 0) there is no moment; on the spot (V = 0) the moment is
+m c_t to 1e-6 once |omega| L / 2 exceeds 7.3 s_0 v_f; a gentle curve at speed costs
+m c_t omega L / (2 s_0 V), little. The sides' forces, motors and the planner's equivalent are
+those above with this M_r. Assumptions besides Coulomb's: the slip angle at the body's forward
+speed (not each side's), equal wheel loads, no shift of the instantaneous centres of rotation.
 
 In Python, every terrain constant is a key of `Parameters.with_values`, such as
 `"terrain.snow.k_m_s2"` or `"terrain.asphalt.b_m2_s3"` (the first key of a Table I terrain

@@ -32,6 +32,37 @@ to measured current.  c_t is a fitted coefficient, not a friction coefficient: f
 +-L/2 carrying m g / 4 each give mu_t g L / 2 by the same derivation
 (:func:`turning_coefficient_m2_s2`).  At omega = 0 static friction can hold any moment in
 [-M_r, M_r]; the functions return 0 there.  Table I gives no turning coefficient.
+
+**The slip law** (``robot.turning_law = "slip"``; :func:`slip_turning_fraction`).  Coulomb's
+sign(omega) brings the whole moment at the smallest yaw rate: one encoder step of side-speed
+difference while driving straight costs as much as a turn on the spot.  A rolling wheel does
+not slide sideways at once: its lateral force builds up with its slip angle and saturates at
+the ground's lateral friction.  Wong & Chiang (2001) write the shear stress of a contact element
+as mu p (1 - exp(-j / K)) of its lateral shear displacement j (Janosi & Hanamoto), and j grows
+with tan(alpha) times the distance the element has rolled in contact, so the lateral force is a
+saturating function of the slip angle; Kozlowski & Pazderski (2004, "Modeling and control of a
+4-wheel skid-steering mobile robot", Int. J. Appl. Math. Comput. Sci. 14(4)) give each wheel of
+a skid-steer robot the lateral force mu N_i sgn(v_y,i) and smooth the sign for control.  Here,
+for four wheels at x_i = +-L/2 along the robot (L = ``robot.wheelbase_m``; for tracks, their
+contact length, lumped at its ends), each carrying m g / 4, turning about the centre at yaw rate
+omega while the body moves forwards at V:
+
+    v_y,i = omega x_i,      tan(alpha_i) = v_y,i / u,      u = sqrt(V^2 + v_f^2)
+    F_y,i = -mu_t N_i tanh(tan(alpha_i) / s_0)
+    M_r   = sum_i x_i (-F_y,i) = m c_t tanh(omega L / (2 s_0 u))     (c_t = mu_t g L / 2)
+
+with s_0 = ``robot.turning_slip_scale`` the slip (tan alpha) at which the force reaches
+tanh(1) = 76 % of friction, and v_f = ``robot.low_speed_floor_m_s`` the regularising speed (the
+same low-speed floor as the rolling resistance's), so that u > 0 and the law is smooth at
+V = omega = 0: there dM_r/d(omega) = m c_t L / (2 s_0 v_f), finite.  tanh has the slope and the
+saturation of 1 - exp(-|z|) without its kink at 0.  Limits: omega = 0 (straight) gives no
+moment; V = 0 (on the spot) gives m c_t tanh(omega L / (2 s_0 v_f)), the Coulomb moment m c_t
+sign(omega) once |omega| L / 2 is a few times s_0 v_f (to 1e-6 beyond 7.3 s_0 v_f); a gentle
+curve at speed (|omega| L / 2 << s_0 V) costs m c_t omega L / (2 s_0 V), little.  The power is
+P_turn = M_r omega = m c_t omega tanh(...) >= 0.  Assumptions beyond Coulomb's: the slip angle
+is taken at the body's forward speed V (the wheels' longitudinal speeds V -+ omega W / 2 are
+left out of it: on the spot the slip is 90 degrees), equal normal loads, no shift of the
+instantaneous centres of rotation.  The Coulomb law stays the default (``"coulomb"``).
 """
 from __future__ import annotations
 
@@ -211,19 +242,67 @@ def turning_coefficient_m2_s2(lateral_resistance: Value, length_m: Value, contac
     raise InputError(f"contact = {contact!r}: must be \"track\" or \"wheels\"")
 
 
-def turning_moment_Nm(mass_kg: Value, yaw_rate_rad_s: Value, turning_m2_s2: Value) -> Value:
-    """The yaw moment resisting a skid-steer turn: M_r = m c_t sign(omega) (N m).
+#: The turning laws of ``robot.turning_law``: Coulomb's sign(omega) (the default) and the slip law.
+TURNING_LAWS = ("coulomb", "slip")
+
+
+@dataclass(frozen=True)
+class TurningLaw:
+    """How the turning moment builds up with the turn: ``law`` one of :data:`TURNING_LAWS`; the
+    slip law's wheelbase L (m), slip scale s_0 and regularising speed v_f (m/s) (module
+    docstring).  :func:`turning_law` builds it from a robot's parameters."""
+
+    law: str = "coulomb"
+    wheelbase_m: float = 0.5
+    slip_scale: float = 0.1
+    speed_floor_m_s: float = 0.05
+
+    def fraction(self, yaw_rate_rad_s: Value, speed_m_s: Value = 0.0) -> Value:
+        """M_r / (m c_t): sign(omega) (Coulomb) or :func:`slip_turning_fraction` (slip)."""
+        if self.law == "coulomb":
+            return sign(yaw_rate_rad_s)
+        return slip_turning_fraction(yaw_rate_rad_s, speed_m_s, self.wheelbase_m, self.slip_scale,
+                                     self.speed_floor_m_s)
+
+
+#: Coulomb's law, what every function takes when given no law.
+COULOMB = TurningLaw()
+
+
+def turning_law(robot) -> TurningLaw:
+    """The :class:`TurningLaw` of a robot's parameters (``robot.turning_law``, ``wheelbase_m``,
+    ``turning_slip_scale``, ``low_speed_floor_m_s``)."""
+    return TurningLaw(robot.turning_law, robot.wheelbase_m, robot.turning_slip_scale, robot.low_speed_floor_m_s)
+
+
+def slip_turning_fraction(yaw_rate_rad_s: Value, speed_m_s: Value, wheelbase_m: Value, slip_scale: Value,
+                          speed_floor_m_s: Value) -> Value:
+    """The slip law's M_r / (m c_t) = tanh(omega L / (2 s_0 sqrt(V^2 + v_f^2))) (module docstring:
+    each wheel's lateral force saturating in its slip angle; Wong & Chiang 2001, Kozlowski &
+    Pazderski 2004).  Odd in omega, even in V, smooth everywhere (v_f > 0), in (-1, 1)."""
+    u = B.sqrt(speed_m_s * speed_m_s + speed_floor_m_s * speed_floor_m_s)
+    return B.tanh(yaw_rate_rad_s * wheelbase_m / (2.0 * slip_scale * u))
+
+
+def turning_moment_Nm(mass_kg: Value, yaw_rate_rad_s: Value, turning_m2_s2: Value, law: TurningLaw | None = None,
+                      speed_m_s: Value = 0.0) -> Value:
+    """The yaw moment resisting a skid-steer turn (N m): M_r = m c_t sign(omega) (Coulomb, the
+    default), or m c_t tanh(omega L / (2 s_0 u)) at body speed V (the slip law, ``law``).
 
     M_r = mu_t m g L / 4 with uniform ground pressure (Wong & Chiang 2001; Morales et al. 2009),
     lumped into c_t = mu_t g L / 4 (module docstring).  It opposes the turn, so the sides must
     supply it; 0 at omega = 0.
     """
-    return mass_kg * turning_m2_s2 * sign(yaw_rate_rad_s)
+    return mass_kg * turning_m2_s2 * (law or COULOMB).fraction(yaw_rate_rad_s, speed_m_s)
 
 
-def turning_power_W(mass_kg: Value, yaw_rate_rad_s: Value, turning_m2_s2: Value) -> Value:
-    """The power a skid-steer turn dissipates: P_turn = M_r omega = m c_t |omega| (W).
+def turning_power_W(mass_kg: Value, yaw_rate_rad_s: Value, turning_m2_s2: Value, law: TurningLaw | None = None,
+                    speed_m_s: Value = 0.0) -> Value:
+    """The power a skid-steer turn dissipates: P_turn = M_r omega (W): m c_t |omega| (Coulomb),
+    m c_t omega tanh(...) (slip law); >= 0 either way.
 
     The turning counterpart of eq. (1)'s m (k V + b); lost in the ground, never recovered.
     """
-    return mass_kg * turning_m2_s2 * B.fabs(yaw_rate_rad_s)
+    if law is None or law.law == "coulomb":
+        return mass_kg * turning_m2_s2 * B.fabs(yaw_rate_rad_s)
+    return turning_moment_Nm(mass_kg, yaw_rate_rad_s, turning_m2_s2, law, speed_m_s) * yaw_rate_rad_s

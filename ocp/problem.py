@@ -46,6 +46,7 @@ import numpy as np
 from cvtplan.models import battery as BAT
 from cvtplan.models import motor as M
 from cvtplan.models import powertrain as PT
+from cvtplan.models import terrain as T
 from cvtplan.models.design import Configuration
 from cvtplan.models.errors import InputError
 from cvtplan.models.params import Parameters
@@ -177,7 +178,9 @@ def motion_at(cfg: Configuration, md: MissionData, tau: np.ndarray, cols: np.nda
     Turning (``robot.turning`` on and a mission with a turning rate): the speed and force are
     the one-motor equivalent of both sides (:func:`cvtplan.models.powertrain.turning_equivalent`:
     the mean side speed u = max(V, |omega| W / 2) and the force that gives the sides' power
-    F V + m c_t |omega| at u), and the acceleration is that of u (for the rotors' inertia).
+    F V + M_r omega at u, M_r by the robot's turning law, ``robot.turning_law``: Coulomb's
+    m c_t sign(omega) or the slip law of :mod:`cvtplan.models.terrain`), and the acceleration is
+    that of u (for the rotors' inertia).
     Assumption: the turning rate is linear between samples, like the speed; the power is
     exact, the motor losses of a turn while driving are approximate (see there).
     """
@@ -199,7 +202,8 @@ def motion_at(cfg: Configuration, md: MissionData, tau: np.ndarray, cols: np.nda
         yp = y[None, k] + ti * dy
         c_t = np.array([_turning(md.terrain[i]) for i in k])[None, :]
         half_w = 0.5 * cfg.robot.track_width_m
-        u, force = PT.turning_equivalent(vp, yp, force, cfg.mass_kg, c_t, cfg.robot.track_width_m)
+        u, force = PT.turning_equivalent(vp, yp, force, cfg.mass_kg, c_t, cfg.robot.track_width_m,
+                                         T.turning_law(cfg.robot))
         turning_wins = half_w * np.abs(yp) > vp
         ap = np.where(turning_wins, half_w * np.sign(yp) * dy / h[None, :], ap)
         vp = np.broadcast_to(u, tp.shape)

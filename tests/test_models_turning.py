@@ -259,3 +259,106 @@ def test_casadi_evaluation_equals_numpy():
     got = fn(*pts.T)
     for name, g, e in zip(("I_L", "I_R", "V_L", "V_R", "P_bat", "P_turn", "u", "F_eq"), got, expected, strict=True):
         assert np.allclose(np.asarray(g).ravel(), e, rtol=1e-12, atol=1e-12), name
+
+
+# ------------------------------------------------------------------ the slip law (issue 26)
+# m c_t = 100 N m; L = 0.5 m, s_0 = 0.1, v_f = 0.05 m/s.  Expected values worked out by hand:
+# M_r = m c_t tanh(z), z = omega L / (2 s_0 u), u = sqrt(V^2 + v_f^2).
+#   V = 0.2, omega = 0.1:   u = sqrt(0.0425) = 0.2061553,  z = 0.05 / 0.0412311 = 1.2126781,
+#                           tanh z = 0.8374810 -> 83.74810 N m, P = 8.374810 W
+#   V = 1.0, omega = 0.5:   u = 1.0012492, z = 1.2484404, tanh z = 0.8478457 -> 84.78457 N m
+#   V = 0,   omega = 0.004: u = 0.05, z = 0.2, tanh 0.2 = 0.1973753 -> 19.73753 N m
+#   V = 2.0, omega = 0.01:  u = 2.0006249, z = 0.0124961, tanh z = 0.0124954 -> 1.249545 N m
+SLIP = T.TurningLaw("slip", wheelbase_m=0.5, slip_scale=0.1, speed_floor_m_s=0.05)
+
+
+@pytest.mark.parametrize("speed, omega, moment", [
+    (0.2, 0.1, 83.74810414), (1.0, 0.5, 84.78457326), (0.0, 0.004, 19.73753202), (2.0, 0.01, 1.249544519),
+    (-0.2, 0.1, 83.74810414),        # reversing: the slip angle's magnitude is that of V's
+])
+def test_slip_law_hand_values(speed, omega, moment):
+    assert T.turning_moment_Nm(MASS, omega, C_T, SLIP, speed) == pytest.approx(moment, rel=1e-9)
+    assert T.turning_power_W(MASS, omega, C_T, SLIP, speed) == pytest.approx(moment * omega, rel=1e-9)
+    assert T.slip_turning_fraction(omega, speed, 0.5, 0.1, 0.05) == pytest.approx(moment / 100.0, rel=1e-9)
+
+
+def test_slip_law_is_odd_in_omega_and_even_in_speed():
+    rng = np.random.default_rng(26)
+    v, w = rng.uniform(-2, 2, 300), rng.uniform(-3, 3, 300)
+    m = T.turning_moment_Nm(MASS, w, C_T, SLIP, v)
+    assert np.allclose(T.turning_moment_Nm(MASS, -w, C_T, SLIP, v), -m, rtol=0, atol=1e-12)
+    assert np.allclose(T.turning_moment_Nm(MASS, w, C_T, SLIP, -v), m, rtol=0, atol=1e-12)
+    p = T.turning_power_W(MASS, w, C_T, SLIP, v)
+    assert np.all(p >= 0) and np.allclose(p, T.turning_power_W(MASS, -w, C_T, SLIP, v), rtol=0, atol=1e-12)
+    # never beyond Coulomb's moment, which it approaches
+    assert np.all(np.abs(m) <= MASS * C_T)
+
+
+def test_slip_law_limits():
+    # straight: no moment at any speed
+    for v in (0.0, 0.05, 0.3, -1.0):
+        assert T.turning_moment_Nm(MASS, 0.0, C_T, SLIP, v) == 0.0
+    # on the spot: the full Coulomb moment (today's saturated value) once omega L / 2 >> s_0 v_f
+    for w in (0.3, 1.0, -2.0):
+        coulomb = T.turning_moment_Nm(MASS, w, C_T)
+        assert abs(coulomb) == 100.0
+        assert T.turning_moment_Nm(MASS, w, C_T, SLIP, 0.0) == pytest.approx(coulomb, rel=1e-10)
+        assert T.turning_power_W(MASS, w, C_T, SLIP, 0.0) == pytest.approx(T.turning_power_W(MASS, w, C_T),
+                                                                           rel=1e-10)
+    # a gentle curve at speed: linear, m c_t omega L / (2 s_0 V) = 100 * 0.02 * 0.5 / (0.2 * 2) = 2.5 N m
+    assert T.turning_moment_Nm(MASS, 0.02, C_T, SLIP, 2.0) == pytest.approx(2.5, rel=2e-3)
+    # the moment grows with the yaw rate and falls with the speed
+    w = np.linspace(0.0, 2.0, 50)
+    assert np.all(np.diff(T.turning_moment_Nm(MASS, w, C_T, SLIP, 0.5)) > 0)
+    v = np.linspace(0.0, 2.0, 50)
+    assert np.all(np.diff(T.turning_moment_Nm(MASS, 0.3, C_T, SLIP, v)) < 0)
+
+
+def test_slip_law_is_smooth_at_rest_with_casadi():
+    v, w = ca.SX.sym("v"), ca.SX.sym("w")
+    m = T.turning_moment_Nm(MASS, w, C_T, SLIP, v)
+    p = T.turning_power_W(MASS, w, C_T, SLIP, v)
+    x = ca.vertcat(v, w)
+    fn = ca.Function("law", [x], [ca.jacobian(ca.vertcat(m, p), x), ca.hessian(p, x)[0]])
+    for at in ([0.0, 0.0], [0.0, 1e-9], [1e-9, 0.0], [0.3, -0.2]):
+        jac, hess = (np.asarray(a) for a in fn(at))
+        assert np.all(np.isfinite(jac)) and np.all(np.isfinite(hess)), at
+    jac, hess = (np.asarray(a) for a in fn([0.0, 0.0]))
+    # dM/domega at rest = m c_t L / (2 s_0 v_f) = 100 * 0.5 / 0.01 = 5000 N m s; dM/dV = 0
+    assert jac[0, 1] == pytest.approx(5000.0, rel=1e-12) and jac[0, 0] == 0.0
+    # P = M omega: d2P/domega2 = 2 dM/domega = 10000 at rest
+    assert hess[1, 1] == pytest.approx(10000.0, rel=1e-12)
+    # CasADi and numpy agree
+    g = ca.Function("m", [v, w], [m])
+    for a, b in ((0.2, 0.1), (0.0, 0.004), (-1.0, 0.7)):
+        assert float(g(a, b)) == pytest.approx(T.turning_moment_Nm(MASS, b, C_T, SLIP, a), rel=1e-14)
+
+
+def test_slip_law_in_the_sides_and_the_planner_equivalent():
+    # V = 0.2, omega = 0.1, F = 60 N: M_r = 83.74810 N m, F_L,R = 30 -+ 83.74810 / 0.5
+    f_l, f_r = PT.side_forces_N(60.0, MASS, 0.1, C_T, WIDTH, SLIP, 0.2)
+    assert (f_l, f_r) == pytest.approx((30.0 - 167.4962083, 30.0 + 167.4962083), rel=1e-9)
+    u, f = PT.turning_equivalent(0.2, 0.1, 60.0, MASS, C_T, WIDTH, SLIP)
+    # u = max(0.2, 0.025); F_eq = (60 * 0.2 + 8.374810) / 0.2
+    assert (u, f) == pytest.approx((0.2, (12.0 + 8.374810414) / 0.2), rel=1e-9)
+    # the robot's own law by default: robot.turning_law = "slip"
+    robot = RobotParams(motor_count=2, accessory_power_W=ACC, track_width_m=WIDTH, low_speed_floor_m_s=0.05,
+                        standstill_speed_m_s=0.001, turning_law="slip", wheelbase_m=0.5, turning_slip_scale=0.1)
+    assert T.turning_law(robot) == SLIP
+    cfg = Configuration("direct", False, MASS, MotorParams(K, I0, RA, W0, 48.0), GR, robot, CvtParams(),
+                        BatteryParams(), None)
+    op = PT.side_operating_points(cfg, 0.2, 0.1, 60.0, C_T)
+    assert op["turning_moment_Nm"] == pytest.approx(83.74810414, rel=1e-9)
+    assert op["right"]["force_N"] == pytest.approx(197.4962083, rel=1e-9)
+    # the default robot keeps Coulomb's law (every paper number stays)
+    assert T.turning_law(RobotParams()).law == "coulomb"
+    assert PT.side_operating_points(CFG, 0.2, 0.1, 60.0, C_T)["turning_moment_Nm"] == 100.0
+
+
+def test_turning_law_is_a_checked_key():
+    with pytest.raises(InputError, match=r"robot.turning_law.*coulomb.*slip"):
+        RobotParams(turning_law="slipp")
+    with pytest.raises(InputError, match="robot.turning_slip_scale"):
+        RobotParams(turning_slip_scale=0.0)
+    with pytest.raises(InputError, match="robot.wheelbase_m"):
+        RobotParams(wheelbase_m=-1.0)
