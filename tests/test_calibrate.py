@@ -168,8 +168,9 @@ def test_calibrate_writes_every_output_and_the_contract_json(calibrated):
     root, logs, out, err = calibrated
     d = root / "out"
     assert sorted(p.name for p in d.iterdir()) == sorted(
-        ["calibrated.toml", "calibration.json", "calibration.md", "current.png", "parity.png", "charge.png"])
-    for png in ("current.png", "parity.png", "charge.png"):
+        ["calibrated.toml", "calibration.json", "calibration.md", "current.png", "parity.png", "charge.png",
+         "heldout.png", "residuals.png"])
+    for png in ("current.png", "parity.png", "charge.png", "heldout.png", "residuals.png"):
         assert (d / png).stat().st_size > 5000
     doc = json.loads((d / "calibration.json").read_text())
     assert json.loads((root / "cal.json").read_text()) == doc

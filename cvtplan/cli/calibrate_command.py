@@ -7,7 +7,9 @@ DIR/calibrated.toml``: the report, the outputs and the figures of :mod:`cvtplan.
 ``calibration.json`` (docs/outputs.md), ``calibration.md`` (the fitted terrains in the layout of
 the paper's Table I), ``current.png`` (measured and predicted current of each log over time),
 ``parity.png`` (predicted against measured current) and ``charge.png`` (each log's held-out
-charge error with its terrain's prediction interval).  The parameter schema has no table for a
+charge error with its terrain's prediction interval), ``heldout.png`` (measured against held-out
+charge, with the intervals) and ``residuals.png`` (each log's held-out current residual over time;
+:mod:`cvtplan.cli.calibrate_figures`; ``validate --out DIR`` writes the same two).  The parameter schema has no table for a
 prediction interval, so the intervals live in ``calibration.json`` beside ``calibrated.toml``;
 ``validate`` reads them from the folder of the ``--params`` file it is given.
 """
@@ -21,6 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from cvtplan.cli import calibrate_figures as F
 from cvtplan.models import interrupts
 from cvtplan.models import params as P
 from cvtplan.models.errors import InputError
@@ -31,7 +34,10 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 #: What ``calibrate --out DIR`` writes.
-OUT_FILES = ("calibrated.toml", "calibration.json", "calibration.md", "current.png", "parity.png", "charge.png")
+OUT_FILES = ("calibrated.toml", "calibration.json", "calibration.md", "current.png", "parity.png", "charge.png",
+             "heldout.png", "residuals.png")
+#: What ``validate --out DIR`` writes.
+VALIDATE_FILES = ("heldout.png", "residuals.png")
 #: The calibration document ``validate`` reads beside its ``--params`` file.
 CALIBRATION_JSON = "calibration.json"
 #: ``validate``'s exit code when a log is outside its interval (as ``check``'s on a failure).
@@ -290,6 +296,28 @@ def charge_figure(cal: C.Calibration) -> Figure:
     return fig
 
 
+def heldout_points(cal: C.Calibration) -> list[F.ChargePoint]:
+    """Each cross-validated log's measured charge against its held-out prediction, with its
+    terrain's prediction interval (when the calibration gives one)."""
+    out = []
+    for g in cal.logs:
+        c = g.cv_predicted_charge_C
+        if c is None:
+            continue
+        iv = cal.intervals.get(g.terrain)
+        out.append(F.ChargePoint(g.name, g.terrain, g.measured_charge_C, c,
+                                 None if iv is None else iv.charge_interval_C(c)))
+    return out
+
+
+def heldout_traces(cal: C.Calibration) -> list[F.Trace]:
+    """Each log's summed current, measured and held out (the calibrated prediction when the log
+    has no held-out one)."""
+    return [F.Trace(g.name, g.terrain, g.time_s, g.measured_A.sum(axis=1),
+                    (g.predicted_A if g.cv_predicted_A is None else g.cv_predicted_A).sum(axis=1))
+            for g in cal.logs]
+
+
 # ------------------------------------------------------------------------------ commands
 def calibrate_command(args: argparse.Namespace) -> int:
     """``cvtplan calibrate M.csv... --params F --fit KEYS --out DIR [--json F]``."""
@@ -313,6 +341,11 @@ def calibrate_command(args: argparse.Namespace) -> int:
             write_figure(w, current_figure(cal), out_dir / "current.png")
             write_figure(w, parity_figure(cal), out_dir / "parity.png")
             write_figure(w, charge_figure(cal), out_dir / "charge.png")
+            write_figure(w, F.heldout_figure(heldout_points(cal), "Held out (leave one log out)"),
+                         out_dir / "heldout.png")
+            write_figure(w, F.residual_figure(heldout_traces(cal), "Residual current of each log, held out "
+                                                                   "(measured - predicted, both sides)"),
+                         out_dir / "residuals.png")
         if json_path is not None:
             write_json(w, json_path, doc)
     if cal.fit.unidentifiable:
@@ -351,6 +384,7 @@ def validate_command(args: argparse.Namespace) -> int:
     outside its interval."""
     outputs = OutputSet()
     json_path = outputs.file(args.json, "--json")
+    out_dir = outputs.folder(getattr(args, "out", None), "--out", VALIDATE_FILES)
     if args.params is None:
         raise InputError("--params is required: give the calibrated.toml that `cvtplan calibrate --out DIR` wrote "
                          "(its calibration.json beside it holds the prediction intervals)")
@@ -360,9 +394,17 @@ def validate_command(args: argparse.Namespace) -> int:
     logs = _load_logs(args.logs)
     v = interrupts.responsive(C.validate, params, intervals, logs, str(params_path.parent / CALIBRATION_JSON))
     doc = {"parameters": params.to_dict(), **v.to_dict()}
+    traces = ([F.Trace(g.name, g.terrain, g.time_s, g.measured.sum(axis=1),
+                       C.predicted_current_A(params, g).sum(axis=1)) for g in logs] if out_dir is not None else [])
     with outputs.writing() as w:
         if json_path is not None:
             write_json(w, json_path, doc)
+        if out_dir is not None:
+            points = [F.ChargePoint(x.name, x.terrain, x.measured_charge_C, x.predicted_charge_C, x.interval_C)
+                      for x in v.logs]
+            write_figure(w, F.heldout_figure(points, f"Validated with {params_path.name}"), out_dir / "heldout.png")
+            write_figure(w, F.residual_figure(traces, "Residual current of each log (measured - predicted, both "
+                                                      "sides)"), out_dir / "residuals.png")
     print(validation_report(v, str(params_path)))
     return 0 if v.all_inside else EXIT_OUTSIDE
 

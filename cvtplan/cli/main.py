@@ -291,6 +291,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("logs", nargs="+", metavar="M.csv", help="mission files with measured current")
     p.add_argument("--params", metavar="F", default=None,
                    help="the calibrated.toml that cvtplan calibrate wrote (its calibration.json must be beside it)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write heldout.png (measured against predicted charge, with the intervals) and "
+                        "residuals.png (each log's current residual over time) here")
     _add_json(p, "every log's verdict")
     p.set_defaults(handler=_Lazy("cvtplan.cli.calibrate_command", "validate_command"))
 

@@ -59,6 +59,7 @@ import numpy as np
 from cvtplan.models import design as D
 from cvtplan.models import params as P
 from cvtplan.models import powertrain as PT
+from cvtplan.models import terrain as T
 from cvtplan.models.errors import InputError, suggest
 
 if TYPE_CHECKING:
@@ -290,20 +291,58 @@ class _Configs:
 _CONFIGS = _Configs()
 
 
-def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrain") -> tuple[np.ndarray, np.ndarray]:
+#: The force step (N) of the derivative of a side's current with respect to its force
+#: (:func:`_side_currents` with ``derivatives``): the chain is piecewise linear in the force.
+FORCE_STEP_N = 1e-4
+
+
+@dataclass(frozen=True)
+class _Sensitivities:
+    """Per sample: each side's dI/dF_side (A/N), and the side forces' derivatives with respect to
+    a terrain's k, b and turning coefficient (the left side's turning derivative is -``turning``)."""
+
+    left: np.ndarray
+    right: np.ndarray
+    k: np.ndarray
+    b: np.ndarray
+    turning: np.ndarray
+
+
+def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrain",
+                   derivatives: bool = False) -> tuple:
+    """(I_left, I_right) per sample, and with ``derivatives`` a :class:`_Sensitivities`: the side
+    forces are linear in a terrain's k, b and c_t (eqs. 1-2 as a force, the turning couple), so
+    their derivatives are the physics functions evaluated at unit constants; dI/dF_side is one
+    more pass of the chain with both side forces moved by :data:`FORCE_STEP_N`."""
     cfg = _CONFIGS(params)
     W = params.robot.track_width_m
     V, om, a, ya = samples.body(W)
     per_side = 0.5 * cfg.robot.motor_count
+    law = T.turning_law(cfg.robot)
     il, ir = np.empty_like(V), np.empty_like(V)
+    if derivatives:
+        sens = _Sensitivities(*(np.zeros_like(V) for _ in range(5)))
     for name, m in zip(samples.names, samples.masks, strict=True):
         ter = params.terrain(str(name), where=where)
         ct = (ter.turning_m2_s2 or 0.0) if params.robot.turning else 0.0
         force = PT.body_traction_force_N(cfg, ter, V[m], a[m], samples.grade[m])
-        op = PT.side_operating_points(cfg, V[m], om[m], force, ct, W, accel_m_s2=a[m], yaw_accel_rad_s2=ya[m])
+        op = PT.side_operating_points(cfg, V[m], om[m], force, ct, W, accel_m_s2=a[m], yaw_accel_rad_s2=ya[m],
+                                      law=law)
         il[m] = per_side * op["left"]["motor_current_A"]
         ir[m] = per_side * op["right"]["motor_current_A"]
-    return il, ir
+        if derivatives:
+            h = FORCE_STEP_N
+            up = PT.side_operating_points(cfg, V[m], om[m], force + 2.0 * h, ct, W, accel_m_s2=a[m],
+                                          yaw_accel_rad_s2=ya[m], law=law)
+            sens.left[m] = (per_side * up["left"]["motor_current_A"] - il[m]) / h
+            sens.right[m] = (per_side * up["right"]["motor_current_A"] - ir[m]) / h
+            zero = np.zeros(int(m.sum()))
+            base = PT.body_traction_force_N(cfg, T.Terrain("unit", 0.0, 0.0), V[m], zero, zero)
+            sens.k[m] = 0.5 * (PT.body_traction_force_N(cfg, T.Terrain("unit", 1.0, 0.0), V[m], zero, zero) - base)
+            sens.b[m] = 0.5 * (PT.body_traction_force_N(cfg, T.Terrain("unit", 0.0, 1.0), V[m], zero, zero) - base)
+            if params.robot.turning:
+                sens.turning[m] = T.turning_moment_Nm(cfg.mass_kg, om[m], 1.0, law, V[m]) / W
+    return (il, ir, sens) if derivatives else (il, ir)
 
 
 def side_currents_A(params: P.Parameters, log: Log) -> tuple[np.ndarray, np.ndarray]:
@@ -348,10 +387,30 @@ class _Rows:
     def count(self) -> int:
         return int(self.index.size)
 
-    def predicted(self, params: P.Parameters) -> np.ndarray:
-        il, ir = _side_currents(params, self.samples)
+    def _layout(self, il: np.ndarray, ir: np.ndarray) -> np.ndarray:
         a, b = il[self.index], ir[self.index]
         return np.where(self.kind == 0, a, np.where(self.kind == 1, b, a + b))
+
+    def predicted(self, params: P.Parameters) -> np.ndarray:
+        return self._layout(*_side_currents(params, self.samples))
+
+    def terrain_columns(self, params: P.Parameters, keys: Sequence[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray]:
+        """(residuals, their derivatives with respect to the terrain keys ``keys``, (terrain,
+        key) pairs of terrains that are not the design terrain): analytic in the force, whose
+        dependence on k, b and c_t is linear (:func:`_side_currents`)."""
+        il, ir, sens = _side_currents(params, self.samples, derivatives=True)
+        r = self.sqrt_w * (self._layout(il, ir) - self.measured)
+        J = np.zeros((self.count, len(keys)))
+        sample_terrain = self.samples.names[self.samples.index]
+        for j, (name, key) in enumerate(keys):
+            on = sample_terrain == name
+            if key == "turning_m2_s2":
+                dl, dr = -sens.left * sens.turning, sens.right * sens.turning
+            else:
+                f = sens.k if key == "k_m_s2" else sens.b
+                dl, dr = sens.left * f, sens.right * f
+            J[:, j] = self.sqrt_w * self._layout(np.where(on, dl, 0.0), np.where(on, dr, 0.0))
+        return r, J
 
     def residuals(self, params: P.Parameters) -> np.ndarray:
         return self.sqrt_w * (self.predicted(params) - self.measured)
@@ -534,21 +593,44 @@ class _Problem:
         self._last = (x.copy(), r)
         return r
 
+    def analytic(self, j: int) -> tuple[str, str] | None:
+        """(terrain, key) when column ``j`` is a terrain key of a terrain that is not the design
+        terrain (its derivative is analytic, :meth:`_Rows.terrain_columns`), else None."""
+        key = self.keys[j]
+        name = key_terrain(key, self.base.robot.design_terrain)
+        return None if name is None or not key.startswith("terrain.") else (name, key.rpartition(".")[2])
+
     def jacobian(self, x: np.ndarray, r0: np.ndarray | None = None, columns: np.ndarray | None = None) -> np.ndarray:
-        """Forward differences of the columns ``columns`` (default all), one evaluation per group of
-        columns whose rows do not overlap (:func:`_column_groups`)."""
+        """The Jacobian of the columns ``columns`` (default all): analytic for the terrain keys of
+        the terrains other than the design terrain (one extra pass of the chain for all of them,
+        :meth:`_Rows.terrain_columns`), forward differences for the others, one evaluation per
+        group of columns whose rows do not overlap (:func:`_column_groups`)."""
         cols = np.arange(x.size) if columns is None else np.asarray(columns)
+        exact = [g for g, j in enumerate(cols) if self.analytic(int(j)) is not None]
+        numeric = np.array([g for g in range(cols.size) if g not in set(exact)], dtype=int)
+        params = with_keys(self.base, self.keys, x)
+        J = None
+        if exact:
+            self.evaluations += 1
+            r, Je = self.rows.terrain_columns(params, [self.analytic(int(cols[g])) for g in exact])
+            self._last = (x.copy(), r)
+            r0 = r
+            J = np.zeros((r0.size, cols.size))
+            J[:, exact] = Je
         if r0 is None:
             r0 = self.residuals(x)
-        J = np.zeros((r0.size, cols.size))
-        key = tuple(cols.tolist())
+        if J is None:
+            J = np.zeros((r0.size, cols.size))
+        if numeric.size == 0:
+            return J
+        key = tuple(cols[numeric].tolist())
         if key not in self._groups:
-            self._groups[key] = _column_groups(self.sparsity[:, cols])
+            self._groups[key] = _column_groups(self.sparsity[:, cols[numeric]])
         for group in self._groups[key]:
             xp = x.copy()
             steps = {}
             for g in group:
-                j = cols[g]
+                j = cols[numeric[g]]
                 h = 1.4901161193847656e-08 * max(1.0, abs(x[j]))
                 if x[j] + h > self.ub[j]:
                     h = -h
@@ -557,8 +639,8 @@ class _Problem:
             self.evaluations += 1
             dr = self.rows.residuals(with_keys(self.base, self.keys, xp)) - r0
             for g, h in steps.items():
-                rows = self.sparsity[:, cols[g]]
-                J[rows, g] = dr[rows] / h
+                rows = self.sparsity[:, cols[numeric[g]]]
+                J[rows, numeric[g]] = dr[rows] / h
         return J
 
 
@@ -680,6 +762,9 @@ class LogResult:
     time_s: np.ndarray
     measured_A: np.ndarray       # as log.measured: (n, 2) left and right, or (n, 1)
     predicted_A: np.ndarray      # the same layout
+    #: the held-out prediction (the refit without this log), the same layout; None without
+    #: cross-validation
+    cv_predicted_A: np.ndarray | None = None
 
     @property
     def cv_relative_error(self) -> float | None:
@@ -816,6 +901,7 @@ def calibrate(params: P.Parameters, logs: Sequence[Log], keys: Sequence[str],
     full = fit(start, keys, logs, x0)
     say(f"cvtplan calibrate: fitted in {full.evaluations} model evaluations ({full.status.rstrip('.')})")
     cv: list[float | None] = [None] * len(logs)
+    cv_current: list[np.ndarray | None] = [None] * len(logs)
     if len(logs) >= 2:
         for i, g in enumerate(logs):
             say(f"cvtplan calibrate: cross-validation {i + 1}/{len(logs)}: {g.name} held out")
@@ -830,18 +916,19 @@ def calibrate(params: P.Parameters, logs: Sequence[Log], keys: Sequence[str],
             except InputError:   # too few samples without this log
                 notes.append(f"{g.name}: no cross-validated prediction (too few samples in the other logs)")
                 continue
-            cv[i] = predicted_charge_C(refit.params, g)
+            cv_current[i] = predicted_current_A(refit.params, g)
+            cv[i] = charge_C(g.time_s, cv_current[i].sum(axis=1))
     else:
         notes.append(f"cross-validation needs at least 2 logs ({len(logs)} given): no held-out prediction and no "
                      "prediction interval")
     results = []
-    for g, c in zip(logs, cv, strict=True):
+    for g, c, cvc in zip(logs, cv, cv_current, strict=True):
         pred = predicted_current_A(full.params, g)
         r2, rms = _r2_rms(g.measured, pred, g.weight_s)
         results.append(LogResult(name=g.name, source=g.source, terrain=g.terrain, duration_s=g.duration_s, r2=r2,
                                  rms_current_A=rms, measured_charge_C=g.measured_charge_C,
                                  predicted_charge_C=charge_C(g.time_s, pred.sum(axis=1)), cv_predicted_charge_C=c,
-                                 time_s=g.time_s, measured_A=g.measured, predicted_A=pred))
+                                 time_s=g.time_s, measured_A=g.measured, predicted_A=pred, cv_predicted_A=cvc))
     intervals: dict[str, Interval | None] = {}
     for terrain in dict.fromkeys(r.terrain for r in results):
         errs = [r.cv_relative_error for r in results if r.terrain == terrain]
