@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 from conftest import CHECKOUT, OUTSIDE_CWD
 
 from cvtplan.missions import Mission, save_csv
