@@ -242,6 +242,9 @@ class RobotParams:
     #: The slip law's s_0: the slip tan(alpha) at which a wheel's lateral force reaches tanh(1) =
     #: 76 % of the lateral friction.  Assumed 0.1 (about 6 degrees).
     turning_slip_scale: float = 0.1
+    #: Turning: each side's rolling resistance (eqs. 1-2, half the mass) at its own ground speed
+    #: (models.powertrain.side_traction_forces_N) instead of the body's at V.  Off by default.
+    side_rolling_resistance: bool = False
 
     def __post_init__(self):
         if isinstance(self.design_terrain, str):  # terrain names are case-insensitive
@@ -262,6 +265,8 @@ class RobotParams:
         _check(isinstance(self.regenerative_braking, bool), "robot.regenerative_braking",
                self.regenerative_braking, "true or false")
         _check(isinstance(self.turning, bool), "robot.turning", self.turning, "true or false")
+        _check(isinstance(self.side_rolling_resistance, bool), "robot.side_rolling_resistance",
+               self.side_rolling_resistance, "true or false")
         _check(not self.turning or self.motor_count % 2 == 0, "robot.motor_count", self.motor_count,
                "even when robot.turning = true (skid steering drives each side with motor_count / 2 motors)")
 

@@ -267,6 +267,43 @@ def side_forces_N(force_N: Value, mass_kg: Value, yaw_rate_rad_s: Value, turning
     return 0.5 * force_N - couple, 0.5 * force_N + couple
 
 
+_split_forces = side_forces_N
+
+
+def side_traction_forces_N(cfg: Configuration, terrain: Terrain, speed_m_s: Value, yaw_rate_rad_s: Value,
+                           accel_m_s2: Value = 0.0, grade_percent: Value = 0.0, turning_m2_s2: Value = 0.0,
+                           track_width_m: Value | None = None, law: T.TurningLaw | None = None) -> tuple[Value, Value]:
+    """``(F_L, F_R)``, N: each side's longitudinal force, the turning couple included.
+
+    Default: the body's force F (:func:`body_traction_force_N`, the resistance of eqs. 1-2 at the
+    body speed V) shared equally, with the couple M_r / W (:func:`side_forces_N`).  With
+    ``robot.side_rolling_resistance = true``, each side rolls at its own ground speed v_s
+    (:func:`side_speeds_m_s`) and meets half of eqs. (1)-(2) at that speed, against its own
+    motion: F_s = [sign(v_s) F_res(|v_s|) + m a + m g sin(theta)] / 2 -+ M_r / W.  That is each
+    wheel's rolling resistance at its own longitudinal velocity, mu_s N_i sgn(v_x,i), of
+    Kozlowski & Pazderski (2004, "Modeling and control of a 4-wheel skid-steering mobile robot")
+    with eq. (1)'s speed dependence: turning on the spot (V = 0) the sides still roll, at
+    |omega| W / 2, and eq. (1)'s m b (a power, a force m b / v) makes a slow turn cost more force
+    than a fast one.  Straight (v_L = v_R = V) both are the body's.  ``law``: the turning law
+    (default the robot's).
+    """
+    w = cfg.robot.track_width_m if track_width_m is None else track_width_m
+    law = T.turning_law(cfg.robot) if law is None else law
+    m = cfg.mass_kg
+    if not cfg.robot.side_rolling_resistance:
+        force = body_traction_force_N(cfg, terrain, speed_m_s, accel_m_s2, grade_percent)
+        return side_forces_N(force, m, yaw_rate_rad_s, turning_m2_s2, w, law, speed_m_s)
+    v_l, v_r = side_speeds_m_s(speed_m_s, yaw_rate_rad_s, w)
+    common = m * accel_m_s2 + grade_force_N(m, grade_percent)
+    couple = T.turning_moment_Nm(m, yaw_rate_rad_s, turning_m2_s2, law, speed_m_s) / w
+    floor = cfg.robot.low_speed_floor_m_s
+
+    def rolling(v):
+        return T.sign(v) * T.resistance_force_N(m, B.fabs(v), terrain.k_m_s2, terrain.b_m2_s3, floor)
+
+    return 0.5 * (rolling(v_l) + common) - couple, 0.5 * (rolling(v_r) + common) + couple
+
+
 def _side(cfg: Configuration, speed: Value, force: Value, accel: Value, cvt_ratio: Value,
           cvt_ratio_rate_per_s: Value) -> dict[str, Value]:
     """One side through :func:`operating_point_from_force`, mirrored when it moves backwards."""
@@ -300,7 +337,7 @@ def _side(cfg: Configuration, speed: Value, force: Value, accel: Value, cvt_rati
 def side_operating_points(cfg: Configuration, speed_m_s: Value, yaw_rate_rad_s: Value, force_N: Value, turning_m2_s2: Value,
                           track_width_m: Value | None = None, cvt_ratio: Value = 1.0, accel_m_s2: Value = 0.0,
                           yaw_accel_rad_s2: Value = 0.0, cvt_ratio_rate_per_s: Value = 0.0,
-                          law: T.TurningLaw | None = None) -> dict:
+                          law: T.TurningLaw | None = None, side_forces_N: tuple[Value, Value] | None = None) -> dict:
     """Each side's motors of a skid-steer robot: speed, force, motor current, voltage and power.
 
     Returns ``{"left": {...}, "right": {...}, "battery_power_W", "turning_moment_Nm",
@@ -332,6 +369,8 @@ def side_operating_points(cfg: Configuration, speed_m_s: Value, yaw_rate_rad_s: 
       ``if_else``).
     - ``law``: the turning law (default the robot's, :func:`cvtplan.models.terrain.turning_law`
       of ``cfg.robot``: Coulomb's sign(omega) unless ``robot.turning_law = "slip"``).
+    - ``side_forces_N``: (F_L, F_R) given instead of F (:func:`side_traction_forces_N`, which
+      also knows ``robot.side_rolling_resistance``); ``force_N`` is then not used.
     """
     n = cfg.robot.motor_count
     if n % 2:
@@ -341,7 +380,10 @@ def side_operating_points(cfg: Configuration, speed_m_s: Value, yaw_rate_rad_s: 
     m = cfg.mass_kg
     v_l, v_r = side_speeds_m_s(speed_m_s, yaw_rate_rad_s, w)
     law = T.turning_law(cfg.robot) if law is None else law
-    f_l, f_r = side_forces_N(force_N, m, yaw_rate_rad_s, turning_m2_s2, w, law, speed_m_s)
+    if side_forces_N is None:
+        f_l, f_r = _split_forces(force_N, m, yaw_rate_rad_s, turning_m2_s2, w, law, speed_m_s)
+    else:
+        f_l, f_r = side_forces_N
     a_l, a_r = side_speeds_m_s(accel_m_s2, yaw_accel_rad_s2, w)
     left = _side(cfg, v_l, f_l, a_l, cvt_ratio, cvt_ratio_rate_per_s)
     right = _side(cfg, v_r, f_r, a_r, cvt_ratio, cvt_ratio_rate_per_s)
@@ -358,7 +400,8 @@ def side_operating_points(cfg: Configuration, speed_m_s: Value, yaw_rate_rad_s: 
 
 
 def turning_equivalent(speed_m_s: Value, yaw_rate_rad_s: Value, force_N: Value, mass_kg: Value, turning_m2_s2: Value,
-                       track_width_m: Value, law: T.TurningLaw | None = None) -> tuple[Value, Value]:
+                       track_width_m: Value, law: T.TurningLaw | None = None,
+                       side_resistance: tuple[Value, Value, Value] | None = None) -> tuple[Value, Value]:
     """``(u, F_eq)``: one speed and force for a symmetric one-motor representation of a turn.
 
     u = (|v_L| + |v_R|) / 2 = max(|V|, |omega| W / 2), the mean side speed magnitude (as
@@ -374,8 +417,17 @@ def turning_equivalent(speed_m_s: Value, yaw_rate_rad_s: Value, force_N: Value, 
     ``law``: the turning law of the power (default Coulomb's m c_t |omega|; with the slip law,
     M_r omega at body speed V, :func:`cvtplan.models.terrain.turning_power_W`).  On the spot the
     slip law's moment is below m c_t by tanh's shortfall, so F_eq is then too.
+    ``side_resistance`` = (k, b, v_f): ``robot.side_rolling_resistance`` on, the sides' rolling
+    power sum_s F_res(|v_s|) |v_s| / 2 replaces the body's F_res(|V|) |V| in the power
+    (:func:`side_traction_forces_N`; ``force_N`` is still the body's, resistance at V included).
     """
     u = B.fmax(B.fabs(speed_m_s), 0.5 * B.fabs(yaw_rate_rad_s) * track_width_m)
     power = force_N * speed_m_s + T.turning_power_W(mass_kg, yaw_rate_rad_s, turning_m2_s2, law, speed_m_s)
+    if side_resistance is not None:   # each side's rolling at its own speed instead of the body's
+        k, b, floor = side_resistance
+        v_l, v_r = side_speeds_m_s(speed_m_s, yaw_rate_rad_s, track_width_m)
+        power = power + 0.5 * (T.track_power_W(mass_kg, B.fabs(v_l), k, b, floor)
+                               + T.track_power_W(mass_kg, B.fabs(v_r), k, b, floor)) \
+            - T.track_power_W(mass_kg, B.fabs(speed_m_s), k, b, floor)
     f_eq = B.where(u > EQUIVALENT_SPEED_MIN_M_S, power / B.fmax(u, EQUIVALENT_SPEED_MIN_M_S), force_N + 0.0 * u)
     return u, f_eq

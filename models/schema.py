@@ -49,6 +49,9 @@ DESCRIPTIONS: dict[str, str] = {
                          "for the slip law; 0.5 m assumed for the paper's robot",
     "robot.turning_slip_scale": "the slip law's s_0: the slip tan(alpha) at which a wheel's lateral force "
                                 "reaches 76 % (tanh 1) of the lateral friction; 0.1 assumed",
+    "robot.side_rolling_resistance": "turning: each side meets half of eqs. (1)-(2) at its own ground speed "
+                                     "V -+ omega W / 2 (so a turn on the spot rolls too) instead of the body's "
+                                     "at V (see Terrains and turning)",
     "motor.motor_constant_Nm_per_A": "motor constant K (eq. 9); give all four constants or none (sized, eq. 18)",
     "motor.no_load_current_A": "no-load current I_0 (eq. 10); sized by eq. (19) when left out",
     "motor.armature_resistance_ohm": "armature resistance R_a (eq. 9); sized by eq. (20) when left out",
@@ -111,6 +114,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
 _OTHER_RULES: dict[str, tuple[str, str]] = {
     "robot.regenerative_braking": ("true or false", ""),
     "robot.turning": ("true or false", ""),
+    "robot.side_rolling_resistance": ("true or false", ""),
     "robot.design_terrain": ("one of " + ", ".join(f'"{t}"' for t in TERRAINS)
                              + " (Table I), or the NAME of a [terrain.NAME] table", ""),
     "sizing.tolerance_kg": ("a finite number > 0", "kg"),
@@ -224,6 +228,14 @@ m c_t to 1e-6 once |omega| L / 2 exceeds 7.3 s_0 v_f; a gentle curve at speed co
 m c_t omega L / (2 s_0 V), little. The sides' forces, motors and the planner's equivalent are
 those above with this M_r. Assumptions besides Coulomb's: the slip angle at the body's forward
 speed (not each side's), equal wheel loads, no shift of the instantaneous centres of rotation.
+
+**Rolling at each side's speed** (`robot.side_rolling_resistance = true`). By default the
+rolling resistance of eqs. (1)-(2) is the body's, at V, shared equally by the sides: a turn on
+the spot (V = 0) rolls nothing. With this setting each side meets half of it at its own ground
+speed v_s = V -+ omega W / 2, against its own motion, F_s = [sign(v_s) F_res(|v_s|) + m a +
+m g sin(theta)] / 2 -+ M_r / W: each wheel's rolling resistance at its own longitudinal velocity,
+as Kozlowski & Pazderski (2004) write it, with eq. (1)'s speed dependence. Straight driving is
+unchanged. The planner's equivalent takes the sides' rolling power instead of the body's.
 
 In Python, every terrain constant is a key of `Parameters.with_values`, such as
 `"terrain.snow.k_m_s2"` or `"terrain.asphalt.b_m2_s3"` (the first key of a Table I terrain

@@ -202,8 +202,10 @@ def motion_at(cfg: Configuration, md: MissionData, tau: np.ndarray, cols: np.nda
         yp = y[None, k] + ti * dy
         c_t = np.array([_turning(md.terrain[i]) for i in k])[None, :]
         half_w = 0.5 * cfg.robot.track_width_m
+        sides = ((ter_pn.k_m_s2, ter_pn.b_m2_s3, cfg.robot.low_speed_floor_m_s)
+                 if cfg.robot.side_rolling_resistance else None)
         u, force = PT.turning_equivalent(vp, yp, force, cfg.mass_kg, c_t, cfg.robot.track_width_m,
-                                         T.turning_law(cfg.robot))
+                                         T.turning_law(cfg.robot), sides)
         turning_wins = half_w * np.abs(yp) > vp
         ap = np.where(turning_wins, half_w * np.sign(yp) * dy / h[None, :], ap)
         vp = np.broadcast_to(u, tp.shape)

@@ -362,3 +362,51 @@ def test_turning_law_is_a_checked_key():
         RobotParams(turning_slip_scale=0.0)
     with pytest.raises(InputError, match="robot.wheelbase_m"):
         RobotParams(wheelbase_m=-1.0)
+
+
+# ------------------------------------------------------------------ rolling at each side's speed
+def _side_rolling_cfg():
+    robot = RobotParams(motor_count=2, accessory_power_W=ACC, track_width_m=WIDTH, low_speed_floor_m_s=0.05,
+                        standstill_speed_m_s=0.001, side_rolling_resistance=True)
+    return Configuration("direct", False, MASS, MotorParams(K, I0, RA, W0, 48.0), GR, robot, CvtParams(),
+                         BatteryParams(), None)
+
+
+def test_side_rolling_resistance_by_hand():
+    """Asphalt (k 1.18, b 0.15), 50 kg, W = 0.5 m, Coulomb c_t = 2 (couple 100 / 0.5 = 200 N).
+    On the spot at omega = 0.4 the sides roll at -+0.1 m/s: eqs. (1)-(2) at 0.1 m/s give
+    (50 (1.18 * 0.1 + 0.15) + 0.01268 * 50 * 0.1^2.06) / 0.1 = 134.0552 N for the whole robot,
+    67.0276 N per side against its motion; F_L,R = -+(67.0276 + 200)."""
+    asphalt = T.TERRAINS["asphalt"]
+    cfg = _side_rolling_cfg()
+    f_l, f_r = PT.side_traction_forces_N(cfg, asphalt, 0.0, 0.4, 0.0, 0.0, C_T)
+    assert (f_l, f_r) == pytest.approx((-267.0276, 267.0276), rel=1e-6)
+    # the body's model rolls nothing on the spot: only the couple
+    assert PT.side_traction_forces_N(CFG, asphalt, 0.0, 0.4, 0.0, 0.0, C_T) == pytest.approx((-200.0, 200.0),
+                                                                                           rel=1e-15)
+    # straight driving is the body's either way: F / 2 each, m a and grade included
+    for cfg_ in (cfg, CFG):
+        f = PT.body_traction_force_N(CFG, asphalt, 0.7, 0.3, 5.0)
+        assert PT.side_traction_forces_N(cfg_, asphalt, 0.7, 0.0, 0.3, 5.0, C_T) == pytest.approx((f / 2, f / 2),
+                                                                                                rel=1e-14)
+    # the planner's equivalent has the sides' power: 2 x 0.1 x 267.0276 = 53.40552 W at u = 0.1
+    res = (asphalt.k_m_s2, asphalt.b_m2_s3, 0.05)
+    u, feq = PT.turning_equivalent(0.0, 0.4, 0.0, MASS, C_T, WIDTH, None, res)
+    assert (u, feq) == pytest.approx((0.1, 534.0552), rel=1e-6)
+    # and power is exact while driving and turning: F_L v_L + F_R v_R = F_eq u
+    v, w = 0.3, 0.5
+    f_l, f_r = PT.side_traction_forces_N(cfg, asphalt, v, w, 0.0, 0.0, C_T)
+    v_l, v_r = PT.side_speeds_m_s(v, w, WIDTH)
+    u, feq = PT.turning_equivalent(v, w, PT.body_traction_force_N(cfg, asphalt, v), MASS, C_T, WIDTH, None, res)
+    assert feq * u == pytest.approx(f_l * v_l + f_r * v_r, rel=1e-12)
+
+
+def test_side_rolling_makes_a_slow_spin_cost_more_force_than_a_fast_one():
+    # eq. (1)'s m b is a power: the force m b / v falls with the side speed v = omega W / 2
+    asphalt = T.TERRAINS["asphalt"]
+    cfg = _side_rolling_cfg()
+    slow = PT.side_traction_forces_N(cfg, asphalt, 0.0, 0.3, turning_m2_s2=0.0)[1]
+    fast = PT.side_traction_forces_N(cfg, asphalt, 0.0, 0.9, turning_m2_s2=0.0)[1]
+    # 25 (1.18 + 0.15 / 0.075) = 79.5 N against 25 (1.18 + 0.15 / 0.225) = 46.17 N (+ eq. 2's track loss)
+    assert slow == pytest.approx(79.5 + 0.5 * 0.01268 * 50 * 0.075 ** 1.06, rel=1e-9)
+    assert fast == pytest.approx(25 * (1.18 + 0.15 / 0.225) + 0.5 * 0.01268 * 50 * 0.225 ** 1.06, rel=1e-9)

@@ -279,7 +279,9 @@ class _Configs:
 
     def __call__(self, params: P.Parameters) -> D.Configuration:
         d = params.robot.design_terrain
-        key = dataclasses.replace(params, terrains=tuple(t for t in params.terrains if t.name == d))
+        # the sizing loop drives straight on the design terrain: its turning coefficient is not in it
+        key = dataclasses.replace(params, terrains=tuple(dataclasses.replace(t, turning_m2_s2=None)
+                                                         for t in params.terrains if t.name == d))
         cfg = self._cache.get(key)
         if cfg is None:
             if len(self._cache) >= self._size:
@@ -298,22 +300,22 @@ FORCE_STEP_N = 1e-4
 
 @dataclass(frozen=True)
 class _Sensitivities:
-    """Per sample: each side's dI/dF_side (A/N), and the side forces' derivatives with respect to
-    a terrain's k, b and turning coefficient (the left side's turning derivative is -``turning``)."""
+    """Per sample: each side's dI/dF_side (A/N), and each side force's derivatives with respect to
+    a terrain's k, b and turning coefficient."""
 
     left: np.ndarray
     right: np.ndarray
-    k: np.ndarray
-    b: np.ndarray
-    turning: np.ndarray
+    k: tuple[np.ndarray, np.ndarray]
+    b: tuple[np.ndarray, np.ndarray]
+    turning: tuple[np.ndarray, np.ndarray]
 
 
 def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrain",
                    derivatives: bool = False) -> tuple:
     """(I_left, I_right) per sample, and with ``derivatives`` a :class:`_Sensitivities`: the side
-    forces are linear in a terrain's k, b and c_t (eqs. 1-2 as a force, the turning couple), so
-    their derivatives are the physics functions evaluated at unit constants; dI/dF_side is one
-    more pass of the chain with both side forces moved by :data:`FORCE_STEP_N`."""
+    forces (:func:`cvtplan.models.powertrain.side_traction_forces_N`) are linear in a terrain's
+    k, b and c_t, so their derivatives are the same function at unit constants; dI/dF_side is
+    one more pass of the chain with both side forces moved by :data:`FORCE_STEP_N`."""
     cfg = _CONFIGS(params)
     W = params.robot.track_width_m
     V, om, a, ya = samples.body(W)
@@ -321,28 +323,37 @@ def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrai
     law = T.turning_law(cfg.robot)
     il, ir = np.empty_like(V), np.empty_like(V)
     if derivatives:
-        sens = _Sensitivities(*(np.zeros_like(V) for _ in range(5)))
+        cols = [np.zeros_like(V) for _ in range(8)]
     for name, m in zip(samples.names, samples.masks, strict=True):
         ter = params.terrain(str(name), where=where)
         ct = (ter.turning_m2_s2 or 0.0) if params.robot.turning else 0.0
-        force = PT.body_traction_force_N(cfg, ter, V[m], a[m], samples.grade[m])
-        op = PT.side_operating_points(cfg, V[m], om[m], force, ct, W, accel_m_s2=a[m], yaw_accel_rad_s2=ya[m],
-                                      law=law)
-        il[m] = per_side * op["left"]["motor_current_A"]
-        ir[m] = per_side * op["right"]["motor_current_A"]
+        Vm, om_m = V[m], om[m]
+        f_l, f_r = PT.side_traction_forces_N(cfg, ter, Vm, om_m, a[m], samples.grade[m], ct, W, law)
+
+        def chain(fl, fr, Vm=Vm, om_m=om_m, m=m):
+            op = PT.side_operating_points(cfg, Vm, om_m, 0.0, 0.0, W, accel_m_s2=a[m], yaw_accel_rad_s2=ya[m],
+                                          law=law, side_forces_N=(fl, fr))
+            return per_side * op["left"]["motor_current_A"], per_side * op["right"]["motor_current_A"]
+
+        il[m], ir[m] = chain(f_l, f_r)
         if derivatives:
             h = FORCE_STEP_N
-            up = PT.side_operating_points(cfg, V[m], om[m], force + 2.0 * h, ct, W, accel_m_s2=a[m],
-                                          yaw_accel_rad_s2=ya[m], law=law)
-            sens.left[m] = (per_side * up["left"]["motor_current_A"] - il[m]) / h
-            sens.right[m] = (per_side * up["right"]["motor_current_A"] - ir[m]) / h
-            zero = np.zeros(int(m.sum()))
-            base = PT.body_traction_force_N(cfg, T.Terrain("unit", 0.0, 0.0), V[m], zero, zero)
-            sens.k[m] = 0.5 * (PT.body_traction_force_N(cfg, T.Terrain("unit", 1.0, 0.0), V[m], zero, zero) - base)
-            sens.b[m] = 0.5 * (PT.body_traction_force_N(cfg, T.Terrain("unit", 0.0, 1.0), V[m], zero, zero) - base)
-            if params.robot.turning:
-                sens.turning[m] = T.turning_moment_Nm(cfg.mass_kg, om[m], 1.0, law, V[m]) / W
-    return (il, ir, sens) if derivatives else (il, ir)
+            ul, ur = chain(f_l + h, f_r + h)
+            cols[0][m], cols[1][m] = (ul - il[m]) / h, (ur - ir[m]) / h
+            z = np.zeros(int(m.sum()))
+
+            def forces(k, b, c, Vm=Vm, om_m=om_m, z=z):
+                return PT.side_traction_forces_N(cfg, T.Terrain("unit", k, b), Vm, om_m, z, z, c, W, law)
+
+            l0, r0 = forces(0.0, 0.0, 0.0)
+            for j, unit in ((2, (1.0, 0.0, 0.0)), (4, (0.0, 1.0, 0.0)), (6, (0.0, 0.0, 1.0))):
+                if j == 6 and not params.robot.turning:
+                    continue
+                lu, ru = forces(*unit)
+                cols[j][m], cols[j + 1][m] = lu - l0, ru - r0
+    if not derivatives:
+        return il, ir
+    return il, ir, _Sensitivities(cols[0], cols[1], (cols[2], cols[3]), (cols[4], cols[5]), (cols[6], cols[7]))
 
 
 def side_currents_A(params: P.Parameters, log: Log) -> tuple[np.ndarray, np.ndarray]:
@@ -382,33 +393,31 @@ class _Rows:
         w = np.concatenate(w)
         self.weight = w / w.mean()
         self.sqrt_w = np.sqrt(self.weight)
+        self._gather = self.kind * self.samples.offsets[-1] + self.index
 
     @property
     def count(self) -> int:
         return int(self.index.size)
 
     def _layout(self, il: np.ndarray, ir: np.ndarray) -> np.ndarray:
-        a, b = il[self.index], ir[self.index]
-        return np.where(self.kind == 0, a, np.where(self.kind == 1, b, a + b))
+        # one gather from [left, right, left + right] (kind 0, 1, 2)
+        return np.concatenate([il, ir, il + ir])[self._gather]
 
     def predicted(self, params: P.Parameters) -> np.ndarray:
         return self._layout(*_side_currents(params, self.samples))
 
     def terrain_columns(self, params: P.Parameters, keys: Sequence[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray]:
         """(residuals, their derivatives with respect to the terrain keys ``keys``, (terrain,
-        key) pairs of terrains that are not the design terrain): analytic in the force, whose
-        dependence on k, b and c_t is linear (:func:`_side_currents`)."""
+        key) pairs, :meth:`_Problem.analytic`): analytic in the force, whose dependence on k, b
+        and c_t is linear (:func:`_side_currents`)."""
         il, ir, sens = _side_currents(params, self.samples, derivatives=True)
         r = self.sqrt_w * (self._layout(il, ir) - self.measured)
         J = np.zeros((self.count, len(keys)))
         sample_terrain = self.samples.names[self.samples.index]
         for j, (name, key) in enumerate(keys):
             on = sample_terrain == name
-            if key == "turning_m2_s2":
-                dl, dr = -sens.left * sens.turning, sens.right * sens.turning
-            else:
-                f = sens.k if key == "k_m_s2" else sens.b
-                dl, dr = sens.left * f, sens.right * f
+            fl, fr = {"k_m_s2": sens.k, "b_m2_s3": sens.b, "turning_m2_s2": sens.turning}[key]
+            dl, dr = sens.left * fl, sens.right * fr
             J[:, j] = self.sqrt_w * self._layout(np.where(on, dl, 0.0), np.where(on, dr, 0.0))
         return r, J
 
@@ -594,11 +603,17 @@ class _Problem:
         return r
 
     def analytic(self, j: int) -> tuple[str, str] | None:
-        """(terrain, key) when column ``j`` is a terrain key of a terrain that is not the design
-        terrain (its derivative is analytic, :meth:`_Rows.terrain_columns`), else None."""
+        """(terrain, key) when column ``j``'s derivative is analytic (:meth:`_Rows.terrain_columns`):
+        a terrain key, except the design terrain's k and b; else None."""
         key = self.keys[j]
-        name = key_terrain(key, self.base.robot.design_terrain)
-        return None if name is None or not key.startswith("terrain.") else (name, key.rpartition(".")[2])
+        if not key.startswith("terrain."):
+            return None
+        name, tkey = key.split(".")[1], key.rpartition(".")[2]
+        # the design terrain's k and b move the robot through the sizing loop (differenced); its
+        # turning coefficient does not (the sizing drives straight)
+        if name == self.base.robot.design_terrain and tkey != "turning_m2_s2":
+            return None
+        return name, tkey
 
     def jacobian(self, x: np.ndarray, r0: np.ndarray | None = None, columns: np.ndarray | None = None) -> np.ndarray:
         """The Jacobian of the columns ``columns`` (default all): analytic for the terrain keys of
