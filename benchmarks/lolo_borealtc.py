@@ -1,7 +1,7 @@
 """Leave-one-log-out table of `cvtplan calibrate` on the BorealTC logs (issue 26, item 2).
 
     python benchmarks/lolo_borealtc.py [--data DIR] [--params examples/husky.toml] [--fit terrain]
-                                       [--before] [--blas-threads N] [--dump FILE.npz]
+                                       [--blas-threads N] [--dump FILE.npz]
 
 Imports every ``*.csv`` of ``--data`` (default: the BorealTC folder the tests use; read, never
 copied) as `cvtplan mission import` does (time, velL/velR, curL/curR, track 0.555 m, the file's
@@ -10,11 +10,11 @@ examples/husky.toml) with :func:`cvtplan.ocp.studies.calibrate.calibrate`, whose
 refits the keys without each log in turn, and prints each held-out log's measured and predicted
 charge and error, then the median |charge error| per terrain (by the log's terrain) and over all
 logs, and the wall time of the calibration (one run; CPU time beside it).  ``--dump`` saves every
-sample's kinematics, measured and calibrated current (for residual analysis).  ``--before``
-also calibrates the model as it was before issue 26 (the same parameters with
-``robot.turning_law = "coulomb"``, ``--fit terrain``) and prints its table first.  The error is
+sample's kinematics, measured and calibrated current (for residual analysis).  The error is
 predicted / measured - 1 (the issue's convention; ``calibration.json``'s relative error is
-measured / predicted - 1).
+measured / predicted - 1).  The script uses only the calibration's public functions of before
+issue 26 too: the "before" table of docs/calibrate.md is this script run in an install of the
+commit before (e801f61) with its examples/husky.toml.
 """
 from __future__ import annotations
 
@@ -77,7 +77,6 @@ def main() -> int:
     ap.add_argument("--fit", default="terrain")
     ap.add_argument("--blas-threads", default=None)
     ap.add_argument("--dump", type=Path, default=None)
-    ap.add_argument("--before", action="store_true", help="first the model before issue 26 (Coulomb turning)")
     a = ap.parse_args()
     if not a.data.is_dir():
         print(f"no BorealTC logs in {a.data}", file=sys.stderr)
@@ -85,21 +84,14 @@ def main() -> int:
     params = P.load(a.params)
     with tempfile.TemporaryDirectory(prefix="lolo-") as tmp:
         logs = load_logs(a.data, Path(tmp))
-        runs = []
-        if a.before:
-            d = params.to_dict()
-            before = P.from_dict({**d, "robot": {**d["robot"], "turning_law": "coulomb"}}, base_dir=a.params.parent)
-            runs.append(("before (Coulomb turning, --fit terrain)", before, "terrain"))
-        runs.append((f"{a.params.name}, --fit {a.fit}", params, a.fit))
-        for label, p, spec in runs:
-            keys = C.fit_keys(spec, p, logs)
-            print(f"== {label}: {len(logs)} logs, {sum(g.duration_s for g in logs):.0f} s, {len(keys)} keys")
-            t0, c0 = time.perf_counter(), time.process_time()
-            cal = C.calibrate(p, logs, keys)
-            t1, c1 = time.perf_counter(), time.process_time()
-            print(table(cal))
-            print(f"calibration with {len(logs)} cross-validation refits: {t1 - t0:.1f} s wall, {c1 - c0:.1f} s "
-                  "CPU\n")
+        keys = C.fit_keys(a.fit, params, logs)
+        print(f"{a.params.name}, --fit {a.fit}: {len(logs)} logs, {sum(g.duration_s for g in logs):.0f} s, "
+              f"{len(keys)} keys")
+        t0, c0 = time.perf_counter(), time.process_time()
+        cal = C.calibrate(params, logs, keys)
+        t1, c1 = time.perf_counter(), time.process_time()
+        print(table(cal))
+        print(f"calibration with {len(logs)} cross-validation refits: {t1 - t0:.1f} s wall, {c1 - c0:.1f} s CPU")
         if a.dump is not None:
             out = {}
             for g, r in zip(logs, cal.logs, strict=True):

@@ -153,8 +153,12 @@ GRAVEL_DIRT = [("gravel-a", "gravel"), ("gravel-b", "gravel"), ("gravel-c", "gra
 def calibrated(tmp_path_factory):
     """One `cvtplan calibrate` of six synthetic logs (three per terrain): (folder, logs, stdout, stderr)."""
     root = tmp_path_factory.mktemp("calibrate")
-    logs = write_synthetic_logs(root, GRAVEL_DIRT, n=400)
-    code, out, err = run(["calibrate", *logs, "--params", HUSKY, "--fit", "terrain,motor.no_load_current_A", "--out",
+    # the Husky with Coulomb's turning law, which these synthetic drives were made for (their
+    # straight stretches are exactly straight)
+    husky = root / "husky-coulomb.toml"
+    husky.write_text(HUSKY.read_text().replace('turning_law = "slip"', 'turning_law = "coulomb"'))
+    logs = write_synthetic_logs(root, GRAVEL_DIRT, P.load(husky).with_values(TRUTH), n=400)
+    code, out, err = run(["calibrate", *logs, "--params", husky, "--fit", "terrain,motor.no_load_current_A", "--out",
                           root / "out", "--json", root / "cal.json"])
     assert code == 0, err
     return root, logs, out, err

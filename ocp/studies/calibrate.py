@@ -84,6 +84,10 @@ NULL_COMPONENT = 0.1
 #: Starting value of a turning coefficient the parameters do not give (m^2/s^2): c_t = mu_t g L / 2
 #: for mu_t = 0.4 and L = 0.5 m (models.terrain.turning_coefficient_m2_s2, four wheels).
 DEFAULT_TURNING_START_M2_S2 = 1.0
+#: The solver's tolerances (ftol, xtol, gtol of least_squares): the fit's, and the cross-validation
+#: refits' (their held-out charge moves by far less than 0.1 % between the two).
+FIT_TOLERANCE = 1e-9
+REFIT_TOLERANCE = 1e-6
 #: Cap of model evaluations per fit (each is one pass over every sample).
 MAX_NFEV = 400
 #: The trust-region subproblems are solved by LSMR (iterative, one pass over the Jacobian per
@@ -394,6 +398,8 @@ class _Rows:
         self.weight = w / w.mean()
         self.sqrt_w = np.sqrt(self.weight)
         self._gather = self.kind * self.samples.offsets[-1] + self.index
+        #: each row's terrain name
+        self.row_terrain = self.samples.names[self.samples.index][self.index]
 
     @property
     def count(self) -> int:
@@ -413,12 +419,17 @@ class _Rows:
         il, ir, sens = _side_currents(params, self.samples, derivatives=True)
         r = self.sqrt_w * (self._layout(il, ir) - self.measured)
         J = np.zeros((self.count, len(keys)))
-        sample_terrain = self.samples.names[self.samples.index]
+        idx, kind = self.index, self.kind
+        # per row: the weighted dI/dF of the sides it holds (left, right, or both for one channel)
+        gl = self.sqrt_w * np.where(kind != 1, sens.left[idx], 0.0)
+        gr = self.sqrt_w * np.where(kind != 0, sens.right[idx], 0.0)
+        by_key = {"k_m_s2": sens.k, "b_m2_s3": sens.b, "turning_m2_s2": sens.turning}
+        cols = {key: gl * fl[idx] + gr * fr[idx] for key, (fl, fr) in by_key.items()
+                if any(k == key for _, k in keys)}
+        row_terrain = self.row_terrain
         for j, (name, key) in enumerate(keys):
-            on = sample_terrain == name
-            fl, fr = {"k_m_s2": sens.k, "b_m2_s3": sens.b, "turning_m2_s2": sens.turning}[key]
-            dl, dr = sens.left * fl, sens.right * fr
-            J[:, j] = self.sqrt_w * self._layout(np.where(on, dl, 0.0), np.where(on, dr, 0.0))
+            on = row_terrain == name
+            J[on, j] = cols[key][on]
         return r, J
 
     def residuals(self, params: P.Parameters) -> np.ndarray:
@@ -716,7 +727,7 @@ def fit(base: P.Parameters, keys: Sequence[str], logs: Sequence[Log], start: np.
     starts instead (a warm start), keys without information in these logs excepted: those (a zero
     Jacobian column there, e.g. the keys of a terrain no log drives on, or a turning coefficient of
     logs that never turn) are held at ``start``.  ``uncertainty=False`` skips the intervals and
-    correlations (the cross-validation refits).
+    correlations and stops at :data:`REFIT_TOLERANCE` (the cross-validation refits).
     """
     keys = tuple(keys)
     x0 = start_values(base, keys)[0] if start is None else np.asarray(start, dtype=float)
@@ -726,6 +737,7 @@ def fit(base: P.Parameters, keys: Sequence[str], logs: Sequence[Log], start: np.
                          "keys; give longer logs or fewer --fit keys")
     from scipy.optimize import least_squares
 
+    tol = FIT_TOLERANCE if uncertainty else REFIT_TOLERANCE
     xi = (x0 if initial is None else np.asarray(initial, dtype=float)).copy()
     held = _zero_columns(prob.jacobian(xi))
     xi[held] = x0[held]
@@ -743,7 +755,7 @@ def fit(base: P.Parameters, keys: Sequence[str], logs: Sequence[Log], start: np.
 
         res = least_squares(lambda z: prob.residuals(full(z)), xi[free], jac=jac,
                             bounds=(prob.lb[free], prob.ub[free]), method="trf", x_scale="jac",
-                            ftol=1e-9, xtol=1e-9, gtol=1e-9, max_nfev=MAX_NFEV, tr_solver=TR_SOLVER)
+                            ftol=tol, xtol=tol, gtol=tol, max_nfev=MAX_NFEV, tr_solver=TR_SOLVER)
         x, status = full(res.x), str(res.message)
     params = with_keys(base, keys, x)
     p = len(keys)
