@@ -38,8 +38,9 @@ DESCRIPTIONS: dict[str, str] = {
     "robot.low_speed_floor_m_s": "below it the resisting force of eqs. (1)-(2) is held constant",
     "robot.standstill_speed_m_s": "below it the robot stands still, motors off, drawing only accessory power",
     "robot.regenerative_braking": "braking current may flow back (the models accept it; the planner rejects true)",
-    "robot.turning": "skid steering: a turn costs the turning moment m c_t sign(omega) of the terrain's "
-                     "turning_m2_s2 (see Terrains and turning); false keeps the paper's model",
+    "robot.turning": "skid steering: a turn costs the turning moment of the terrain's turning_m2_s2, "
+                     "m c_t sign(omega) or by the slip law (turning_law; see Terrains and turning); false "
+                     "keeps the paper's model",
     "robot.track_width_m": "distance W between the left and right tracks (wheels), for turning; 0.5 m "
                            "assumed for the paper's robot (the paper gives none)",
     "robot.turning_law": "how the turning moment builds up: \"coulomb\", m c_t sign(omega) (the whole moment "

@@ -70,8 +70,16 @@ def synthetic_mission(name: str, terrain: str, seed: int, params: P.Parameters, 
     return Mission(name, t, np.abs(0.5 * (vl + vr)), [terrain] * n, channels=ch)
 
 
+def husky_coulomb() -> P.Parameters:
+    """examples/husky.toml with Coulomb's turning law, which the synthetic drives here were made
+    for (their straight stretches are exactly straight); tests/test_calibrate_model.py has the
+    slip law's."""
+    d = P.load(HUSKY).to_dict()
+    return P.from_dict({**d, "robot": {**d["robot"], "turning_law": "coulomb"}})
+
+
 def truth_params() -> P.Parameters:
-    return P.load(HUSKY).with_values(TRUTH)
+    return husky_coulomb().with_values(TRUTH)
 
 
 def write_synthetic_logs(folder: Path, names_terrains, params: P.Parameters | None = None, seed: int = 0,
@@ -96,7 +104,7 @@ def test_synthetic_logs_give_back_the_parameters_within_their_intervals():
     miss one of the seven keys (draw 0 misses two, by 2 % and 19 % of a half-width): the rate is
     the next test's; this draw is inside on every key."""
     truth = truth_params()
-    start = P.load(HUSKY).with_values(START)
+    start = husky_coulomb().with_values(START)
     keys = list(TRUTH)
     f = C.fit(start, keys, _draw(41, truth))
     x = np.array([TRUTH[k] for k in keys])
@@ -110,7 +118,7 @@ def test_synthetic_logs_give_back_the_parameters_within_their_intervals():
 
 def test_the_95_percent_intervals_cover_the_truth_about_95_percent_of_the_time():
     truth = truth_params()
-    start = P.load(HUSKY).with_values(START)
+    start = husky_coulomb().with_values(START)
     keys = list(TRUTH)
     x = np.array([TRUTH[k] for k in keys])
     hits = []
@@ -157,7 +165,7 @@ def calibrated(tmp_path_factory):
     # straight stretches are exactly straight)
     husky = root / "husky-coulomb.toml"
     husky.write_text(HUSKY.read_text().replace('turning_law = "slip"', 'turning_law = "coulomb"'))
-    logs = write_synthetic_logs(root, GRAVEL_DIRT, P.load(husky).with_values(TRUTH), n=400)
+    logs = write_synthetic_logs(root, GRAVEL_DIRT, n=400)
     code, out, err = run(["calibrate", *logs, "--params", husky, "--fit", "terrain,motor.no_load_current_A", "--out",
                           root / "out", "--json", root / "cal.json"])
     assert code == 0, err

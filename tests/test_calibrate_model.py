@@ -94,13 +94,15 @@ def test_the_slip_law_goes_through_the_calibration():
 
 def test_the_analytic_jacobian_is_the_forward_difference_one():
     truth = slip_params()
-    logs = logs_of(truth)
-    keys = [k for k in SLIP if k.startswith("terrain.")] + ["robot.turning_slip_scale"]
+    # an asphalt log too: the design terrain, whose k and b move the robot's mass through the sizing
+    # loop (differenced), while its turning coefficient does not (analytic)
+    logs = logs_of(truth) + [C.log_from_mission(log("asphalt0", "asphalt", 7, truth))]
+    keys = ([k for k in SLIP if k.startswith("terrain.")] + ["robot.turning_slip_scale"]
+            + [f"terrain.asphalt.{k}" for k in ("k_m_s2", "b_m2_s3", "turning_m2_s2")])
     x = np.array([truth.value(k) for k in keys]) * 1.1
-    prob = C._Problem(truth, keys, logs) if hasattr(C, "_Problem") else None
-    assert prob is not None
+    prob = C._Problem(truth, keys, logs)
     J = prob.jacobian(x)
-    assert [prob.analytic(j) is not None for j in range(len(keys))] == [True] * 6 + [False]
+    assert [prob.analytic(j) is not None for j in range(len(keys))] == [True] * 6 + [False] * 3 + [True]
     # every column by forward differences of the residuals, here
     r0 = prob.residuals(x)
     for j, key in enumerate(keys):
