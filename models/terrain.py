@@ -75,6 +75,7 @@ from cvtplan.models.errors import InputError, suggest
 
 if TYPE_CHECKING:
     from cvtplan.models._backend import Value
+    from cvtplan.models.params import RobotParams
 
 #: Standard gravity, m/s^2 (also :data:`cvtplan.models.powertrain.GRAVITY_M_S2`).
 GRAVITY_M_S2 = 9.80665
@@ -269,7 +270,7 @@ class TurningLaw:
 COULOMB = TurningLaw()
 
 
-def turning_law(robot) -> TurningLaw:
+def turning_law(robot: RobotParams) -> TurningLaw:
     """The :class:`TurningLaw` of a robot's parameters (``robot.turning_law``, ``wheelbase_m``,
     ``turning_slip_scale``, ``low_speed_floor_m_s``)."""
     return TurningLaw(robot.turning_law, robot.wheelbase_m, robot.turning_slip_scale, robot.low_speed_floor_m_s)
