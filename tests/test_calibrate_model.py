@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import CHECKOUT, OUTSIDE_CWD
 
 from cvtplan.missions import Mission, save_csv
@@ -153,3 +154,34 @@ def test_calibrate_and_validate_write_the_heldout_figures(tmp_path):
                           tmp_path / "val"])
     assert code in (0, 3), err
     assert sorted(p.name for p in (tmp_path / "val").iterdir()) == ["heldout.png", "residuals.png"]
+
+
+def test_the_planner_takes_the_robots_turning_law():
+    """plan, check, sweep and optimize see a turn through ocp.problem.motion_at: a gentle curve at
+    0.5 m/s and 0.05 rad/s on asphalt adds m c_t omega f / u to the equivalent force, f =
+    tanh(omega L / (2 s_0 sqrt(V^2 + v_f^2))) under the slip law (0.0636 for the Husky's L = 0.512 m,
+    s_0 = 0.4, v_f = 0.05 m/s) and 1 under Coulomb's."""
+    import math
+
+    from cvtplan.models import design as D
+    from cvtplan.ocp.problem import MissionData, motion_at
+
+    slip = P.load(HUSKY)
+    assert slip.robot.turning_law == "slip"
+    d = slip.to_dict()
+    coulomb = P.from_dict({**d, "robot": {**d["robot"], "turning_law": "coulomb"}})
+    t = np.array([0.0, 10.0, 20.0])
+    out = {}
+    for name, params in (("slip", slip), ("coulomb", coulomb)):
+        cfg = D.resolve(params)["direct"]
+        md = MissionData("curve", t, np.full(3, 0.5), ("asphalt",) * 3, np.zeros(3), np.full(3, 0.05)).resolved(params)
+        flat = MissionData("line", t, np.full(3, 0.5), ("asphalt",) * 3, np.zeros(3), None).resolved(params)
+        tau = np.array([[0.5]])
+        extra = motion_at(cfg, md, tau).traction_force_N - motion_at(cfg, flat, tau).traction_force_N
+        out[name] = (float(extra.ravel()[0]), cfg.mass_kg, params.terrain("asphalt").turning_m2_s2)
+    f = math.tanh(0.05 * 0.512 / (2 * 0.4 * math.hypot(0.5, 0.05)))
+    assert f == pytest.approx(0.0636, abs=1e-4)
+    extra, m, c_t = out["slip"]
+    assert extra == pytest.approx(m * c_t * 0.05 * f / 0.5, rel=1e-9)
+    extra, m, c_t = out["coulomb"]
+    assert extra == pytest.approx(m * c_t * 0.05 / 0.5, rel=1e-9)
