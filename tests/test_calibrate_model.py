@@ -71,7 +71,9 @@ def test_the_slip_law_goes_through_the_calibration():
     Coulomb law charges the whole turning couple m c_t / W to the sides, the slip law
     tanh(omega L / (2 s_0 V)) of it; by hand from the couple and the two predicted currents."""
     slip = slip_params()
-    coulomb = P.load(HUSKY).with_values({k: v for k, v in SLIP.items() if k.startswith("terrain.")})
+    d = P.load(HUSKY).to_dict()
+    coulomb = P.from_dict({**d, "robot": {**d["robot"], "turning_law": "coulomb"}}).with_values(
+        {k: v for k, v in SLIP.items() if k.startswith("terrain.")})
     n = 20
     t = np.arange(n) * 0.15
     vl, vr = np.full(n, 0.5 - 0.008), np.full(n, 0.5 + 0.008)
