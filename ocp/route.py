@@ -126,21 +126,46 @@ class RouteMesh:
         return int(self.interval_m.size)
 
 
-def _graded(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> np.ndarray:
-    """Interval lengths of one leg: at most ``dmax``, doubling from ``dmin`` at a rest end."""
-    def ramp(limit):
-        out, d = [], dmin
-        while d < dmax and sum(out) + d <= limit:
-            out.append(d)
-            d *= 2
-        return out
-    half = 0.5 * length
-    a = ramp(half) if rest_a else []
-    b = ramp(half) if rest_b else []
+def _ramp(limit: float, dmax: float, dmin: float) -> list[float]:
+    """The interval lengths next to a rest end: ``dmin``, doubling, below ``dmax``, at most ``limit`` in all."""
+    out, total, d = [], 0.0, dmin
+    while d < dmax and total + d <= limit:
+        out.append(d)
+        total += d
+        d *= 2
+    return out
+
+
+def _middle_count(length: float, a: list, b: list, dmax: float, dmin: float) -> tuple[float, float]:
+    """(the length between the ramps, how many intervals of at most ``dmax`` it gets, as a
+    float so that a huge leg is counted without overflowing).  A remainder shorter than
+    ``dmin`` beside a ramp gets none: it is spread over the leg's other intervals (an
+    interval of 1e-8 m would take nanoseconds, below a mission's shortest time step)."""
     middle = length - sum(a) - sum(b)
-    n_mid = max(int(math.ceil(middle / dmax - 1e-9)), 0 if (a or b) else 2)
+    n_mid = max(math.ceil(middle / dmax - 1e-9), 0 if (a or b) else 2)
     if middle > 1e-9 and n_mid == 0:
         n_mid = 1
+    if (a or b) and middle < dmin:
+        n_mid = 0
+    return middle, float(n_mid)
+
+
+def leg_interval_count(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> float:
+    """How many intervals :func:`_graded` makes of one leg, counted without making them."""
+    half = 0.5 * length
+    a = _ramp(half, dmax, dmin) if rest_a else []
+    b = _ramp(half, dmax, dmin) if rest_b else []
+    _, n_mid = _middle_count(length, a, b, dmax, dmin)
+    return max(len(a) + len(b) + n_mid, 2.0)
+
+
+def _graded(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> np.ndarray:
+    """Interval lengths of one leg: at most ``dmax``, doubling from ``dmin`` at a rest end."""
+    half = 0.5 * length
+    a = _ramp(half, dmax, dmin) if rest_a else []
+    b = _ramp(half, dmax, dmin) if rest_b else []
+    middle, n_mid = _middle_count(length, a, b, dmax, dmin)
+    n_mid = int(n_mid)
     mid = [middle / n_mid] * n_mid if n_mid else []
     lens = np.array(a + mid + b[::-1], float)
     if lens.size < 2:    # a leg always has a knot inside it (finite durations, module docstring)
@@ -148,12 +173,99 @@ def _graded(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float)
     return lens * (length / lens.sum())
 
 
+#: The most distance-mesh intervals one route plan builds: 200 km of route at the default
+#: 10 m (as many as a receding horizon's window may hold, ocp.controllers.mpc).
+MAX_ROUTE_INTERVALS = 20_000
+#: The route planner's peak memory, measured (peak resident size of ``cvtplan plan`` on
+#: routes of 117, 1,017, 3,017 and 10,017 intervals: 98, 153, 279 and 713 MB): a base and
+#: a share per interval (the NLP of both robots, IPOPT's factors, the ratio sub-plan).
+ROUTE_BASE_BYTES = 90 * 1024 ** 2
+ROUTE_BYTES_PER_INTERVAL = 62 * 1024
+
+
+def route_memory_bytes(intervals: float) -> float:
+    """The route planner's memory estimate for a mesh of ``intervals`` intervals (bytes)."""
+    return ROUTE_BASE_BYTES + ROUTE_BYTES_PER_INTERVAL * float(intervals)
+
+
+def _rest_ends(route: Route) -> list[bool]:
+    n_legs = len(route.legs)
+    return [route.stop_after(i) is not None or i == n_legs - 1 for i in range(n_legs)]
+
+
+def route_interval_count(route: Route, options: RouteOptions = RouteOptions()) -> tuple[float, list[float]]:
+    """(the intervals :func:`route_mesh` makes of ``route``, per leg), counted without
+    making them (floats: a 1e308-m leg is counted, not built)."""
+    rest_end = _rest_ends(route)
+    per_leg = [leg_interval_count(leg.length_m, i == 0 or rest_end[i - 1], rest_end[i], options.max_interval_m,
+                                  min(options.min_interval_m, leg.length_m / 8))
+               for i, leg in enumerate(route.legs)]
+    return float(sum(per_leg)), per_leg
+
+
+def check_route_size(route: Route, options: RouteOptions = RouteOptions()) -> int:
+    """The route planner's size pre-check, before anything is built: the number of mesh
+    intervals of ``route`` (and the options, by the rules of :mod:`cvtplan.ocp.options`,
+    and what the acceleration limits cannot reach, :func:`check_reachable`), or an
+    InputError naming the route file, the longest leg and the cap
+    (:data:`MAX_ROUTE_INTERVALS`, with the memory estimate of :func:`route_memory_bytes`).
+    Every command that plans a route applies it where the route enters (plan, mpc, check,
+    sweep, optimize) and :func:`route_mesh` again."""
+    from cvtplan.ocp.options import check_python_options
+    check_python_options(options, "RouteOptions")
+    n, per_leg = route_interval_count(route, options)
+    if n <= MAX_ROUTE_INTERVALS:
+        check_reachable(route, options)
+        return int(n)
+    i = int(np.argmax(per_leg))
+    gb = (ROUTE_BASE_BYTES / 1024 ** 3) + (n / 1024 ** 3) * ROUTE_BYTES_PER_INTERVAL   # no overflow at 1e307
+    longest_km = MAX_ROUTE_INTERVALS * options.max_interval_m / 1000
+    raise InputError(route.where(
+        f"leg[{i}].length_m = {route.legs[i].length_m:g}: the route would need {n:.4g} mesh intervals "
+        f"(at most {options.max_interval_m:g} m each, about {gb:.3g} GB of memory); at most {MAX_ROUTE_INTERVALS} are "
+        f"planned (about {route_memory_bytes(MAX_ROUTE_INTERVALS) / 1024 ** 3:.2g} GB): split it into routes "
+        f"of at most {longest_km:g} km"))
+
+
+def check_reachable(route: Route, options: RouteOptions = RouteOptions()) -> None:
+    """What the route's acceleration limits cannot do on its mesh: reach a leg's lowest speed
+    (its ``min_speed_m_s``, at least :data:`SPEED_FLOOR_M_S`) at the first knot after a rest
+    (v^2 <= 2 a ds, the acceleration constant on an interval), or stop from it at the last
+    knot before one (the deceleration limit likewise).  An InputError naming the key and the
+    least value that would do (without it IPOPT reported an infeasible problem and advised
+    relaxing the motor limits).  From the route alone (the mesh's interval lengths,
+    :func:`_graded`): it runs where the route enters, with :func:`check_route_size`."""
+    rest_end = _rest_ends(route)
+    for i, leg in enumerate(route.legs):
+        rest_a, rest_b = i == 0 or rest_end[i - 1], rest_end[i]
+        if not (rest_a or rest_b):
+            continue
+        lens = _graded(leg.length_m, rest_a, rest_b, options.max_interval_m,
+                       min(options.min_interval_m, leg.length_m / 8))
+        vmin = max(leg.min_speed_m_s, SPEED_FLOOR_M_S)
+        for on, key, lim, ds in ((rest_a, "max_accel_m_s2", route.max_accel_m_s2, float(lens[0])),
+                                 (rest_b, "max_decel_m_s2", route.max_decel_m_s2, float(lens[-1]))):
+            need = vmin ** 2 / (2 * ds)
+            if not on or lim >= need * (1 + 1e-9):
+                continue
+            what = f"leg[{i}].min_speed_m_s" if leg.min_speed_m_s > SPEED_FLOOR_M_S else \
+                "the planner's lowest speed inside a leg"
+            where = (f"from rest within the first {ds:.3g} m of leg[{i}]" if key == "max_accel_m_s2" else
+                     f"to rest within the last {ds:.3g} m of leg[{i}]")
+            verb = "reach" if key == "max_accel_m_s2" else "come down from"
+            raise InputError(route.where(
+                f"{key} = {lim:g}: too low to {verb} {vmin:g} m/s ({what}) {where} (v^2 = 2 a s): must be at "
+                f"least {need * (1 + 1e-6):.3g} m/s^2"
+                + (f", or lower leg[{i}].min_speed_m_s" if leg.min_speed_m_s > SPEED_FLOOR_M_S else "")))
+
+
 def route_mesh(route: Route, cfgs: dict, params: Parameters, options: RouteOptions = RouteOptions()) -> RouteMesh:
     """The distance mesh of ``route`` (module docstring).  ``cfgs`` are the robots whose top
     speeds clip the legs' speed limits (the lowest one wins: both robots plan on one mesh
     with bounds per robot set in :func:`solve_route`)."""
+    check_route_size(route, options)
     n_legs = len(route.legs)
-    rest_end = [route.stop_after(i) is not None or i == n_legs - 1 for i in range(n_legs)]
+    rest_end = _rest_ends(route)
     s_knots, lens_all, leg_of = [0.0], [], []
     for i, leg in enumerate(route.legs):
         lens = _graded(leg.length_m, i == 0 or rest_end[i - 1], rest_end[i], options.max_interval_m,
@@ -187,9 +299,10 @@ def route_mesh(route: Route, cfgs: dict, params: Parameters, options: RouteOptio
     vmin = np.where(rest, 0.0, vmin)
     ters = tuple(params.terrain(route.legs[i].terrain, where=route.where(f"leg[{i}].terrain"), need_turning=False)
                  for i in range(n_legs))
-    return RouteMesh(np.array(s_knots), ds, leg_of, rest, dwell, stop, vmin, vmax,
+    mesh = RouteMesh(np.array(s_knots), ds, leg_of, rest, dwell, stop, vmin, vmax,
                      np.array([route.legs[i].grade_percent for i in leg_of], float),
                      tuple(ters[i] for i in leg_of))
+    return mesh
 
 
 def clipped_limits(route: Route, cfg: Configuration, params: Parameters, label: str,
@@ -658,7 +771,11 @@ class RouteResult:
 def _robot_result(name: str, cfg: Configuration, route: Route, mesh: RouteMesh, sol: RouteSolution,
                   params: Parameters, options: RouteOptions) -> RouteRobot:
     ts, ss, vs, ters, grades = profile_arrays(mesh, sol.speed_m_s, sol.time_s)
-    mission = Mission(f"{route.name} ({name} speed profile)", ts, vs, [t.name for t in ters], grades)
+    try:
+        mission = Mission(f"{route.name} ({name} speed profile)", ts, vs, [t.name for t in ters], grades)
+    except InputError as e:   # the route's limits (missions.route, check_route_size) exclude this: a bug
+        raise RuntimeError(f"{route.source}: the planned speed profile of {name} is not a valid mission "
+                           f"({e})") from e
     md = MissionData(mission.name, ts, vs, tuple(ters), grades)
     scheme = collocation_scheme(options.scheme, options.degree)
     if cfg.has_cvt:
@@ -690,8 +807,73 @@ def fastest_trip(cfg: Configuration, route: Route, mesh: RouteMesh, vmax_knot, o
     sol = solve_route(cfg, route, mesh, vmax_knot, options, None, 0.0, fastest=True, windows=windows)
     if not sol.success:
         raise InfeasibleError(route.where(f"no trip over the route within the limits was found ({cfg.name}: "
-                                          + describe_status(sol.status, options.solver.max_iter) + ")"))
+                                          + failure_advice(cfg, route, mesh, sol, options) + ")"))
     return sol
+
+
+_LABELS = {"cvt": "the CVT robot", "direct": "direct drive"}
+
+
+def binding_limit(cfg: Configuration, route: Route, mesh: RouteMesh, sol: RouteSolution,
+                  options: RouteOptions) -> str | None:
+    """Which of ``cfg``'s own limits the solver's last point breaks most, relatively, with
+    where (the leg) and what to relax: the motor voltage (eq. 9) or current of the exact
+    physics on that point (:func:`solution_evaluation`), or, for the CVT, its ratio rate;
+    None when it breaks none (the solver failed for another reason) or the point is not
+    finite."""
+    if not (np.all(np.isfinite(sol.speed_m_s)) and np.all(np.isfinite(sol.time_s))
+            and np.all(np.diff(sol.time_s) > 0)):
+        return None
+    scheme = collocation_scheme(options.scheme, options.degree)
+    with np.errstate(all="ignore"):
+        ev = solution_evaluation(cfg, scheme, mesh, sol.speed_m_s, sol.time_s, sol.ratio)
+    moving = _moving_intervals(mesh)
+    m = cfg.motor
+    found = []   # (relative excess, text, key)
+    for q, lim, unit, key in (("motor_voltage_V", m.max_voltage_V, "V", "motor.max_voltage_V"),
+                              ("motor_current_A", m.max_current_A, "A", "motor.max_current_A")):
+        vals = np.asarray(ev.quantities[q], float)[:, moving]
+        if not np.isfinite(lim) or not np.all(np.isfinite(vals)):
+            continue
+        col = int(np.argmax(vals.max(axis=0)))
+        j = int(np.argmax(vals[:, col]))
+        peak = float(vals[j, col])
+        speed = float(sol.speed_m_s[col] + scheme.tau[j] * (sol.speed_m_s[col + 1] - sol.speed_m_s[col]))
+        if peak > lim * (1 + 1e-6):
+            found.append((peak / lim - 1, f"{q.split('_')[1]} {peak:.4g} {unit} > {key.split('.')[1]} {lim:g} {unit} "
+                                          f"on leg[{int(mesh.leg[col])}] at {speed:.3g} m/s", key,
+                          int(mesh.leg[col]), speed))
+    if cfg.has_cvt and sol.ratio is not None:
+        rate = np.abs(np.diff(sol.ratio) / np.diff(sol.time_s))
+        lim = cfg.cvt.max_ratio_rate_per_s
+        k = int(np.argmax(rate))
+        if np.isfinite(lim) and rate[k] > lim * (1 + 1e-6):
+            found.append((rate[k] / lim - 1, f"CVT ratio rate {rate[k]:.4g} /s > max_ratio_rate_per_s {lim:g} /s "
+                                             f"on leg[{int(mesh.leg[k])}]", "cvt.max_ratio_rate_per_s",
+                          int(mesh.leg[min(k, mesh.n - 1)]), None))
+    if not found:
+        return None
+    _, text, key, leg, speed = max(found, key=lambda x: x[0])
+    fast = speed is not None and speed >= 0.9 * route.legs[leg].max_speed_m_s
+    return (f"the limit {_LABELS.get(cfg.name, cfg.name)} breaks at the solver's last point: "
+            + ("motor " if not key.startswith("cvt") else "") + text + f"; relax {key}"
+            + (f", or lower leg[{leg}].max_speed_m_s" if fast else ""))
+
+
+def failure_advice(cfg: Configuration, route: Route, mesh: RouteMesh, sol: RouteSolution,
+                   options: RouteOptions) -> str:
+    """Why a route NLP of ``cfg`` failed, in words: the solver's status, and for an
+    infeasible problem the limit of this robot that binds (:func:`binding_limit`) instead
+    of the generic list (direct drive has no ``cvt.max_ratio_rate_per_s`` to relax)."""
+    status = describe_status(sol.status, options.solver.max_iter)
+    if sol.status in ("Infeasible_Problem_Detected", "Restoration_Failed"):
+        why = binding_limit(cfg, route, mesh, sol, options)
+        if why is not None:
+            return f"IPOPT returned {sol.status.replace('_', ' ').lower()}: {why}"
+        if not cfg.has_cvt:
+            status = status.replace("relax cvt.max_ratio_rate_per_s, motor.max_voltage_V or motor.max_current_A",
+                                    "relax motor.max_voltage_V or motor.max_current_A")
+    return status
 
 
 def knot_vmax(mesh: RouteMesh, leg_vmax: np.ndarray) -> np.ndarray:
@@ -735,6 +917,7 @@ def plan_route(route: Route, params: Parameters, options: RouteOptions = RouteOp
 
     ``time_budget_s`` overrides the route's.  ``pareto_points`` > 1 adds the energy against
     trip-time front of both robots (:func:`pareto_front`)."""
+    check_route_size(route, options)
     if params.robot.regenerative_braking:
         raise InputError("robot.regenerative_braking = true: the planner does not model charging the battery")
     key = "time_budget_s" if time_budget_s is None else "--time-budget"
@@ -761,7 +944,7 @@ def plan_route(route: Route, params: Parameters, options: RouteOptions = RouteOp
             msg = _infeasible_message(route, budget, fast, label, key)
             if "cannot all be met" not in msg or sol.status == "Infeasible_Problem_Detected":
                 raise InputError(msg)
-            raise InfeasibleError(route.where(f"{label[r]}: " + describe_status(sol.status, options.solver.max_iter)))
+            raise InfeasibleError(route.where(f"{label[r]}: " + failure_advice(configs[r], route, mesh, sol, options)))
         sols[r] = sol
     robots = {r: _robot_result(r, configs[r], route, mesh, sols[r], params, options) for r in sols}
     res = RouteResult(route, params, mesh, robots["cvt"], robots["direct"], options)
@@ -780,6 +963,7 @@ def plan_route_robot(route: Route, params: Parameters, robot: str,
     at every trial design.  Errors as :func:`plan_route` (InputError for a budget or window
     the robot cannot meet, naming the fastest trip); ``warn`` False: no warning for a
     clipped speed limit."""
+    check_route_size(route, options)
     if params.robot.regenerative_braking:
         raise InputError("robot.regenerative_braking = true: the planner does not model charging the battery")
     configs = resolve(params)
@@ -797,7 +981,7 @@ def plan_route_robot(route: Route, params: Parameters, robot: str,
         msg = _infeasible_message(route, budget, fast, {robot: label}, "time_budget_s")
         if "cannot all be met" not in msg or sol.status == "Infeasible_Problem_Detected":
             raise InputError(msg)
-        raise InfeasibleError(route.where(f"{label}: " + describe_status(sol.status, options.solver.max_iter)))
+        raise InfeasibleError(route.where(f"{label}: " + failure_advice(configs[robot], route, mesh, sol, options)))
     return _robot_result(robot, configs[robot], route, mesh, sol, params, options)
 
 

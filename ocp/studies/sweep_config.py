@@ -205,7 +205,9 @@ def _load_missions(labels: list, base_dir: Path, where: str) -> tuple[dict, dict
         try:
             route = route_or_none(label if label in builtin_route_names() else
                                   (path if path.is_absolute() else base_dir / path))
-            if route is not None:
+            if route is not None:   # the size cap where the route enters (ocp.route.check_route_size)
+                from cvtplan.ocp.route import check_route_size
+                check_route_size(route)
                 m = route
             elif path.suffix.lower() in MISSION_FILE_SUFFIXES:
                 m = load_mission(path if path.is_absolute() else base_dir / path)
@@ -328,10 +330,9 @@ def load_sweep(config: str | os.PathLike | dict, base_dir: str | os.PathLike | N
         coerced = []
         for i, v in enumerate(values):
             vw = f"{w}[grid] value {i + 1} of {len(values)}: "
-            if key in ROUTE_KEYS:
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                    raise InputError(f"{vw}{key} = {v!r}: must be a finite number > 0 (s)")
-                c = float(v)
+            if key in ROUTE_KEYS:   # the rule of --time-budget (ocp.options.RULES)
+                from cvtplan.ocp.options import check_value
+                c = check_value("time_budget_s", v, f"{vw}{key} = {v!r}")
             else:
                 c = _coerced_value(base_params, key, v, vw, base)
             if c in coerced:

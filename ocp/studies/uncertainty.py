@@ -229,6 +229,15 @@ def combine(base: float, half_param: float, param_unknown: set[str], rr: dict | 
     return lo, hi
 
 
+def _terrains(mission) -> set[str]:
+    """The terrain names a mission crosses; a route's are its legs' (a Route has no
+    per-sample terrain, :mod:`cvtplan.missions.route`)."""
+    legs = getattr(mission, "legs", None)
+    if legs is not None:
+        return {leg.terrain for leg in legs}
+    return {getattr(t, "name", t) for t in mission.terrain}
+
+
 def _relevant(key: str, terrains: set[str]) -> bool:
     parts = key.split(".")
     return not (parts[0] == "terrain" and len(parts) == 3 and parts[1] not in terrains)
@@ -330,7 +339,7 @@ def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None
         return None
     keys, cov = got
     calibrated = doc.params
-    terrains = {getattr(t, "name", t) for e in cfgd.missions for t in e.mission.terrain}
+    terrains = set().union(*(_terrains(e.mission) for e in cfgd.missions))
     use, left_out, notes = _usable(keys, cov, terrains, lambda k: cfgd.params.value(k) == calibrated.value(k))
 
     def objective(robot: str, params: Parameters, planned: list | None = None) -> float | None:
@@ -383,7 +392,7 @@ def saving_interval(res: PlanResult, params: Parameters, doc: CalibrationDoc, op
     if base is None or got is None:
         return None
     keys, cov = got
-    terrains = {getattr(t, "name", t) for t in res.mission.terrain}
+    terrains = _terrains(res.mission)
     use, left_out, notes = _usable(keys, cov, terrains)
     fixed = dataclasses.replace(options, tol=None, refine=1, max_interval_s=math.inf, progress=False)
 
