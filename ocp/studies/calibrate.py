@@ -60,6 +60,7 @@ import numpy as np
 from cvtplan.models import design as D
 from cvtplan.models import params as P
 from cvtplan.models import powertrain as PT
+from cvtplan.models import terrain as T
 from cvtplan.models.errors import InputError, suggest
 from cvtplan.ocp.studies import calibration_stats as S
 from cvtplan.ocp.studies.calibration_stats import Interval
@@ -86,6 +87,10 @@ NULL_COMPONENT = 0.1
 #: Starting value of a turning coefficient the parameters do not give (m^2/s^2): c_t = mu_t g L / 2
 #: for mu_t = 0.4 and L = 0.5 m (models.terrain.turning_coefficient_m2_s2, four wheels).
 DEFAULT_TURNING_START_M2_S2 = 1.0
+#: The solver's tolerances (ftol, xtol, gtol of least_squares): the fit's, and the cross-validation
+#: refits' (their held-out charge moves by far less than 0.1 % between the two).
+FIT_TOLERANCE = 1e-9
+REFIT_TOLERANCE = 1e-6
 #: Cap of model evaluations per fit (each is one pass over every sample).
 MAX_NFEV = 400
 #: The trust-region subproblems are solved by LSMR (iterative, one pass over the Jacobian per
@@ -279,7 +284,9 @@ class _Configs:
 
     def __call__(self, params: P.Parameters) -> D.Configuration:
         d = params.robot.design_terrain
-        key = dataclasses.replace(params, terrains=tuple(t for t in params.terrains if t.name == d))
+        # the sizing loop drives straight on the design terrain: its turning coefficient is not in it
+        key = dataclasses.replace(params, terrains=tuple(dataclasses.replace(t, turning_m2_s2=None)
+                                                         for t in params.terrains if t.name == d))
         cfg = self._cache.get(key)
         if cfg is None:
             if len(self._cache) >= self._size:
@@ -291,20 +298,67 @@ class _Configs:
 _CONFIGS = _Configs()
 
 
-def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrain") -> tuple[np.ndarray, np.ndarray]:
+#: The force step (N) of the derivative of a side's current with respect to its force
+#: (:func:`_side_currents` with ``derivatives``): the chain is piecewise linear in the force.
+FORCE_STEP_N = 1e-4
+
+
+@dataclass(frozen=True)
+class _Sensitivities:
+    """Per sample: each side's dI/dF_side (A/N), and each side force's derivatives with respect to
+    a terrain's k, b and turning coefficient."""
+
+    left: np.ndarray
+    right: np.ndarray
+    k: tuple[np.ndarray, np.ndarray]
+    b: tuple[np.ndarray, np.ndarray]
+    turning: tuple[np.ndarray, np.ndarray]
+
+
+def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrain",
+                   derivatives: bool = False) -> tuple:
+    """(I_left, I_right) per sample, and with ``derivatives`` a :class:`_Sensitivities`: the side
+    forces (:func:`cvtplan.models.powertrain.side_traction_forces_N`) are linear in a terrain's
+    k, b and c_t, so their derivatives are the same function at unit constants; dI/dF_side is
+    one more pass of the chain with both side forces moved by :data:`FORCE_STEP_N`."""
     cfg = _CONFIGS(params)
     W = params.robot.track_width_m
     V, om, a, ya = samples.body(W)
     per_side = 0.5 * cfg.robot.motor_count
+    law = T.turning_law(cfg.robot)
     il, ir = np.empty_like(V), np.empty_like(V)
+    if derivatives:
+        cols = [np.zeros_like(V) for _ in range(8)]
     for name, m in zip(samples.names, samples.masks, strict=True):
         ter = params.terrain(str(name), where=where)
         ct = (ter.turning_m2_s2 or 0.0) if params.robot.turning else 0.0
-        force = PT.body_traction_force_N(cfg, ter, V[m], a[m], samples.grade[m])
-        op = PT.side_operating_points(cfg, V[m], om[m], force, ct, W, accel_m_s2=a[m], yaw_accel_rad_s2=ya[m])
-        il[m] = per_side * op["left"]["motor_current_A"]
-        ir[m] = per_side * op["right"]["motor_current_A"]
-    return il, ir
+        Vm, om_m = V[m], om[m]
+        f_l, f_r = PT.side_traction_forces_N(cfg, ter, Vm, om_m, a[m], samples.grade[m], ct, W, law)
+
+        def chain(fl, fr, Vm=Vm, om_m=om_m, m=m):
+            op = PT.side_operating_points(cfg, Vm, om_m, 0.0, 0.0, W, accel_m_s2=a[m], yaw_accel_rad_s2=ya[m],
+                                          law=law, side_forces_N=(fl, fr))
+            return per_side * op["left"]["motor_current_A"], per_side * op["right"]["motor_current_A"]
+
+        il[m], ir[m] = chain(f_l, f_r)
+        if derivatives:
+            h = FORCE_STEP_N
+            ul, ur = chain(f_l + h, f_r + h)
+            cols[0][m], cols[1][m] = (ul - il[m]) / h, (ur - ir[m]) / h
+            z = np.zeros(int(m.sum()))
+
+            def forces(k, b, c, Vm=Vm, om_m=om_m, z=z):
+                return PT.side_traction_forces_N(cfg, T.Terrain("unit", k, b), Vm, om_m, z, z, c, W, law)
+
+            l0, r0 = forces(0.0, 0.0, 0.0)
+            for j, unit in ((2, (1.0, 0.0, 0.0)), (4, (0.0, 1.0, 0.0)), (6, (0.0, 0.0, 1.0))):
+                if j == 6 and not params.robot.turning:
+                    continue
+                lu, ru = forces(*unit)
+                cols[j][m], cols[j + 1][m] = lu - l0, ru - r0
+    if not derivatives:
+        return il, ir
+    return il, ir, _Sensitivities(cols[0], cols[1], (cols[2], cols[3]), (cols[4], cols[5]), (cols[6], cols[7]))
 
 
 def side_currents_A(params: P.Parameters, log: Log) -> tuple[np.ndarray, np.ndarray]:
@@ -344,15 +398,40 @@ class _Rows:
         w = np.concatenate(w)
         self.weight = w / w.mean()
         self.sqrt_w = np.sqrt(self.weight)
+        self._gather = self.kind * self.samples.offsets[-1] + self.index
+        #: each row's terrain name
+        self.row_terrain = self.samples.names[self.samples.index][self.index]
 
     @property
     def count(self) -> int:
         return int(self.index.size)
 
+    def _layout(self, il: np.ndarray, ir: np.ndarray) -> np.ndarray:
+        # one gather from [left, right, left + right] (kind 0, 1, 2)
+        return np.concatenate([il, ir, il + ir])[self._gather]
+
     def predicted(self, params: P.Parameters) -> np.ndarray:
-        il, ir = _side_currents(params, self.samples)
-        a, b = il[self.index], ir[self.index]
-        return np.where(self.kind == 0, a, np.where(self.kind == 1, b, a + b))
+        return self._layout(*_side_currents(params, self.samples))
+
+    def terrain_columns(self, params: P.Parameters, keys: Sequence[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray]:
+        """(residuals, their derivatives with respect to the terrain keys ``keys``, (terrain,
+        key) pairs, :meth:`_Problem.analytic`): analytic in the force, whose dependence on k, b
+        and c_t is linear (:func:`_side_currents`)."""
+        il, ir, sens = _side_currents(params, self.samples, derivatives=True)
+        r = self.sqrt_w * (self._layout(il, ir) - self.measured)
+        J = np.zeros((self.count, len(keys)))
+        idx, kind = self.index, self.kind
+        # per row: the weighted dI/dF of the sides it holds (left, right, or both for one channel)
+        gl = self.sqrt_w * np.where(kind != 1, sens.left[idx], 0.0)
+        gr = self.sqrt_w * np.where(kind != 0, sens.right[idx], 0.0)
+        by_key = {"k_m_s2": sens.k, "b_m2_s3": sens.b, "turning_m2_s2": sens.turning}
+        cols = {key: gl * fl[idx] + gr * fr[idx] for key, (fl, fr) in by_key.items()
+                if any(k == key for _, k in keys)}
+        row_terrain = self.row_terrain
+        for j, (name, key) in enumerate(keys):
+            on = row_terrain == name
+            J[on, j] = cols[key][on]
+        return r, J
 
     def residuals(self, params: P.Parameters) -> np.ndarray:
         return self.sqrt_w * (self.predicted(params) - self.measured)
@@ -535,21 +614,50 @@ class _Problem:
         self._last = (x.copy(), r)
         return r
 
+    def analytic(self, j: int) -> tuple[str, str] | None:
+        """(terrain, key) when column ``j``'s derivative is analytic (:meth:`_Rows.terrain_columns`):
+        a terrain key, except the design terrain's k and b; else None."""
+        key = self.keys[j]
+        if not key.startswith("terrain."):
+            return None
+        name, tkey = key.split(".")[1], key.rpartition(".")[2]
+        # the design terrain's k and b move the robot through the sizing loop (differenced); its
+        # turning coefficient does not (the sizing drives straight)
+        if name == self.base.robot.design_terrain and tkey != "turning_m2_s2":
+            return None
+        return name, tkey
+
     def jacobian(self, x: np.ndarray, r0: np.ndarray | None = None, columns: np.ndarray | None = None) -> np.ndarray:
-        """Forward differences of the columns ``columns`` (default all), one evaluation per group of
-        columns whose rows do not overlap (:func:`_column_groups`)."""
+        """The Jacobian of the columns ``columns`` (default all): analytic for the terrain keys of
+        the terrains other than the design terrain (one extra pass of the chain for all of them,
+        :meth:`_Rows.terrain_columns`), forward differences for the others, one evaluation per
+        group of columns whose rows do not overlap (:func:`_column_groups`)."""
         cols = np.arange(x.size) if columns is None else np.asarray(columns)
+        exact = [g for g, j in enumerate(cols) if self.analytic(int(j)) is not None]
+        numeric = np.array([g for g in range(cols.size) if g not in set(exact)], dtype=int)
+        params = with_keys(self.base, self.keys, x)
+        J = None
+        if exact:
+            self.evaluations += 1
+            r, Je = self.rows.terrain_columns(params, [self.analytic(int(cols[g])) for g in exact])
+            self._last = (x.copy(), r)
+            r0 = r
+            J = np.zeros((r0.size, cols.size))
+            J[:, exact] = Je
         if r0 is None:
             r0 = self.residuals(x)
-        J = np.zeros((r0.size, cols.size))
-        key = tuple(cols.tolist())
+        if J is None:
+            J = np.zeros((r0.size, cols.size))
+        if numeric.size == 0:
+            return J
+        key = tuple(cols[numeric].tolist())
         if key not in self._groups:
-            self._groups[key] = _column_groups(self.sparsity[:, cols])
+            self._groups[key] = _column_groups(self.sparsity[:, cols[numeric]])
         for group in self._groups[key]:
             xp = x.copy()
             steps = {}
             for g in group:
-                j = cols[g]
+                j = cols[numeric[g]]
                 h = 1.4901161193847656e-08 * max(1.0, abs(x[j]))
                 if x[j] + h > self.ub[j]:
                     h = -h
@@ -558,8 +666,8 @@ class _Problem:
             self.evaluations += 1
             dr = self.rows.residuals(with_keys(self.base, self.keys, xp)) - r0
             for g, h in steps.items():
-                rows = self.sparsity[:, cols[g]]
-                J[rows, g] = dr[rows] / h
+                rows = self.sparsity[:, cols[numeric[g]]]
+                J[rows, numeric[g]] = dr[rows] / h
         return J
 
 
@@ -620,7 +728,7 @@ def fit(base: P.Parameters, keys: Sequence[str], logs: Sequence[Log], start: np.
     starts instead (a warm start), keys without information in these logs excepted: those (a zero
     Jacobian column there, e.g. the keys of a terrain no log drives on, or a turning coefficient of
     logs that never turn) are held at ``start``.  ``uncertainty=False`` skips the intervals and
-    correlations (the cross-validation refits).
+    correlations and stops at :data:`REFIT_TOLERANCE` (the cross-validation refits).
     """
     keys = tuple(keys)
     x0 = start_values(base, keys)[0] if start is None else np.asarray(start, dtype=float)
@@ -630,6 +738,7 @@ def fit(base: P.Parameters, keys: Sequence[str], logs: Sequence[Log], start: np.
                          "keys; give longer logs or fewer --fit keys")
     from scipy.optimize import least_squares
 
+    tol = FIT_TOLERANCE if uncertainty else REFIT_TOLERANCE
     xi = (x0 if initial is None else np.asarray(initial, dtype=float)).copy()
     held = _zero_columns(prob.jacobian(xi))
     xi[held] = x0[held]
@@ -647,7 +756,7 @@ def fit(base: P.Parameters, keys: Sequence[str], logs: Sequence[Log], start: np.
 
         res = least_squares(lambda z: prob.residuals(full(z)), xi[free], jac=jac,
                             bounds=(prob.lb[free], prob.ub[free]), method="trf", x_scale="jac",
-                            ftol=1e-9, xtol=1e-9, gtol=1e-9, max_nfev=MAX_NFEV,
+                            ftol=tol, xtol=tol, gtol=tol, max_nfev=MAX_NFEV,
                             # scipy's bounded trf with LSMR indexes a 2-d subspace that one free
                             # key does not have (IndexError); one column's SVD costs nothing
                             tr_solver=TR_SOLVER if free.size >= 2 else "exact")
@@ -684,6 +793,9 @@ class LogResult:
     time_s: np.ndarray
     measured_A: np.ndarray       # as log.measured: (n, 2) left and right, or (n, 1)
     predicted_A: np.ndarray      # the same layout
+    #: the held-out prediction (the refit without this log), the same layout; None without
+    #: cross-validation
+    cv_predicted_A: np.ndarray | None = None
 
     @property
     def cv_relative_error(self) -> float | None:
@@ -790,6 +902,7 @@ def calibrate(params: P.Parameters, logs: Sequence[Log], keys: Sequence[str],
     full = fit(start, keys, logs, x0)
     say(f"cvtplan calibrate: fitted in {full.evaluations} model evaluations ({full.status.rstrip('.')})")
     cv: list[float | None] = [None] * len(logs)
+    cv_current: list[np.ndarray | None] = [None] * len(logs)
     refits: list[np.ndarray | None] = [None] * len(logs)
     if len(logs) >= 2:
         for i, g in enumerate(logs):
@@ -805,19 +918,20 @@ def calibrate(params: P.Parameters, logs: Sequence[Log], keys: Sequence[str],
             except InputError:   # too few samples without this log
                 notes.append(f"{g.name}: no cross-validated prediction (too few samples in the other logs)")
                 continue
-            cv[i] = predicted_charge_C(refit.params, g)
+            cv_current[i] = predicted_current_A(refit.params, g)
+            cv[i] = charge_C(g.time_s, cv_current[i].sum(axis=1))
             refits[i] = refit.values
     else:
         notes.append(f"cross-validation needs at least 2 logs ({len(logs)} given): no held-out prediction and no "
                      "prediction interval")
     results = []
-    for g, c in zip(logs, cv, strict=True):
+    for g, c, cvc in zip(logs, cv, cv_current, strict=True):
         pred = predicted_current_A(full.params, g)
         r2, rms = _r2_rms(g.measured, pred, g.weight_s)
         results.append(LogResult(name=g.name, source=g.source, terrain=g.terrain, duration_s=g.duration_s, r2=r2,
                                  rms_current_A=rms, measured_charge_C=g.measured_charge_C,
                                  predicted_charge_C=charge_C(g.time_s, pred.sum(axis=1)), cv_predicted_charge_C=c,
-                                 time_s=g.time_s, measured_A=g.measured, predicted_A=pred))
+                                 time_s=g.time_s, measured_A=g.measured, predicted_A=pred, cv_predicted_A=cvc))
     ratios = S.log_ratios([(r.terrain, r.measured_charge_C, r.cv_predicted_charge_C) for r in results])
     intervals = S.random_effects_intervals(ratios) if len(logs) >= 2 else dict.fromkeys(ratios)
     coverage = tuple(S.leave_one_out_coverage(ratios)) if len(logs) >= 2 else ()
