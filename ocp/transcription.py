@@ -36,7 +36,9 @@ same global indices in every interval, so their derivative entries sum as a shar
 With none declared the NLP is the planner's as before.  :class:`JointNlp` joins several
 transcriptions that share them into one NLP with rows and terms of its caller's (the
 co-design of :mod:`cvtplan.ocp.studies.optimize`).  Such NLPs are not banded
-(:attr:`Nlp.banded`): :func:`cvtplan.ocp.solvers.solve.solve` gives them to IPOPT.
+(:attr:`Nlp.banded`) but bordered banded (:attr:`Nlp.border`: the shared variables set
+apart, :mod:`cvtplan.ocp.solvers.bordered_nlp`): :func:`cvtplan.ocp.solvers.solve.solve` gives
+them to the interior method with the Schur complement of the band, IPOPT as fallback.
 """
 from __future__ import annotations
 
@@ -91,6 +93,10 @@ class Nlp:
     #: the static parameters (layout block ``static``, shared by every interval)
     static: tuple[StaticParameter, ...] = ()
     has_cvt: bool = True
+    #: the global indices of the variables that every interval sees (the co-design's design
+    #: variables): the dense border of a bordered band (:mod:`cvtplan.ocp.solvers.bordered_nlp`);
+    #: None: no bordered structure declared
+    border: np.ndarray | None = None
 
     @property
     def banded(self) -> bool:
@@ -512,7 +518,8 @@ class JointNlp:
     Use: ``JointNlp(parts, weights)``, then :meth:`add_variable` (all before :attr:`x` is
     first read), :meth:`var`, :meth:`energy_J`, :meth:`add_parameter`, :meth:`add_rows`,
     :meth:`add_objective`, and :meth:`transcription` for an NLP that
-    :func:`cvtplan.ocp.solvers.solve.solve` takes (it has no banded blocks: IPOPT solves it).
+    :func:`cvtplan.ocp.solvers.solve.solve` takes (no interval blocks of its own: a bordered band,
+:attr:`Nlp.border` the static parameters and the caller's variables).
     The objective is sum_k weights[k] f_k + the added terms, f_k the planner's objective of
     part k; the parts' rows come first, in their own order (names ``KEY.ROW``), then the
     added rows.  The interval derivatives are the parts' blocks (:func:`assemble_blocks`);
@@ -653,8 +660,12 @@ class JointNlp:
         ubg += [hi for _e, _lo, hi in self._rows]
         pv = np.concatenate([tr.p for tr in self.parts.values()] + [v for _n, _s, v in self._params])
         first = next(iter(self.parts.values()))
+        # the border: the static parameters and the caller's variables (shared by the parts)
+        shared = (["static"] if self.static else []) + list(self._bounds)
+        border = (np.concatenate([self.layout.indices(name).ravel() for name in shared]) if shared
+                  else np.zeros(0, dtype=np.int64))
         st = Nlp(self.layout, self.rows, sum(tr.n_intervals for tr in self.parts.values()), first.scheme,
                  int(p.numel()), time.perf_counter() - self._t0, {}, None,
                  ({"x": x, "p": p, "f": f, "g": g}, functions), static=self.static,
-                 has_cvt=first.structure.has_cvt)
+                 has_cvt=first.structure.has_cvt, border=border)
         return Transcription(st, pv, lbx, ubx, np.concatenate(lbg), np.concatenate(ubg), 1.0, st.build_s)

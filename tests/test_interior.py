@@ -125,8 +125,8 @@ def test_plan_names_the_solver_and_both_agree_within_1e_6():
 def test_auto_falls_back_to_ipopt_when_the_interior_point_method_stops_short(monkeypatch):
     """The interior-point method held to 2 iterations cannot converge: IPOPT then solves the
     same NLP, the result says so, and its energy is IPOPT's."""
-    real = PN.solve_interior
-    monkeypatch.setattr(PN, "solve_interior", lambda tr, x0, **kw: real(tr, x0, **{**kw, "max_iter": 2}))
+    real = IP.solve
+    monkeypatch.setattr(IP, "solve", lambda nlp, x0, **kw: real(nlp, x0, **{**kw, "max_iter": 2}))
     md = _mission(30.0)
     res = plan(md, PARAMS)
     assert res.solver.nlp_solver == "ipopt (interior: Maximum_Iterations_Exceeded)"

@@ -366,19 +366,6 @@ def test_a_nan_at_the_start_is_a_clean_status():
     assert out.iterations == 0
 
 
-def test_an_equality_row_is_a_clean_failure_status():
-    """HS 71 has the equality x'x = 40: not supported (module docstring); IPOPT solves it."""
-    x = ca.SX.sym("x", 4)
-    P = dict(x=x, f=x[0] * x[3] * (x[0] + x[1] + x[2]) + x[2], g=ca.vertcat(x[0] * x[1] * x[2] * x[3], ca.sumsqr(x)),
-             lbg=[25, 40], ubg=[INF, 40], lbx=1, ubx=5, x0=[1, 5, 5, 1], f_star=17.0140173)
-    out = _solve(P)
-    assert out.status == IP.EQUALITY_ROWS
-    assert out.iterations == 0
-    np.testing.assert_array_equal(out.x, P["x0"])
-    f, _, _, status = _ipopt(P)
-    assert status == "Solve_Succeeded" and f == pytest.approx(17.0140173, rel=1e-8)
-
-
 # ------------------------------------------------------------------ the barrier parameter
 MU_MIN = min(IP.MU_MIN, TOL / 10)            # the solve's floor of mu
 
@@ -434,7 +421,7 @@ class _Stub:
 
 def _point(adaptive=True):
     x = ca.SX.sym("x", 2)
-    ip = IP._InteriorPoint(CasadiNlp(x, ca.sumsqr(x), x[0] + x[1], lbx=0, ubx=5, lbg=-INF, ubg=1), TOL, adaptive)
+    ip = IP.InteriorPoint(CasadiNlp(x, ca.sumsqr(x), x[0] + x[1], lbx=0, ubx=5, lbg=-INF, ubg=1), TOL, adaptive)
     return ip
 
 
@@ -445,7 +432,7 @@ def test_the_switch_rule_and_the_monotone_start_by_hand():
     ip.history = [(1.0, 0.5)]
     d, Z = np.array([1.0, 2.0]), np.array([0.5, 0.25])
     opt = _Stub(error=lambda mu: 1e9)                      # the barrier problem not solved: no eq. (7) cut
-    ip._update_mu(None, 2.0, np.array([0.6]), d, Z, opt)
+    ip.update_mu(None, 2.0, np.array([0.6]), d, Z, opt)
     assert not ip.free_mode and ip.mu == pytest.approx(0.4)
 
 
@@ -458,7 +445,7 @@ def test_the_probing_rule_by_hand():
     d, Z = np.array([1.0, 2.0]), np.array([0.5, 0.25])
     aff = _Stub(a_pri=0.5, a_dual=0.5, dd=-d, dZ=-Z)
     newton = _Stub(direction=lambda r3, mu, tau: aff)
-    ip._update_mu(newton, 0.5, np.array([0.6]), d, Z, _Stub(error=lambda mu: 1e9))
+    ip.update_mu(newton, 0.5, np.array([0.6]), d, Z, _Stub(error=lambda mu: 1e9))
     assert ip.free_mode
     assert ip.mu == pytest.approx(0.5 / 64, rel=1e-15)
     assert ip.mu_max == pytest.approx(IP.MU_MAX_FACTOR * 0.5)
@@ -471,18 +458,18 @@ def test_the_bound_push_of_section_3_6():
     lo = np.array([2.0, -INF, 0.0, -INF, -INF])
     hi = np.array([50.0, 5.0, 0.6, INF, INF])
     # 2 + min(0.02, 0.48); 5 - min(0.05, inf); 0.6 - min(0.01, 0.006); free; free
-    np.testing.assert_allclose(IP._push(v, lo, hi), [2.02, 4.95, 0.594, 0.3, 7.0], rtol=1e-15)
+    np.testing.assert_allclose(IP.push_inside(v, lo, hi), [2.02, 4.95, 0.594, 0.3, 7.0], rtol=1e-15)
     # a large bound: the push is relative to it (0.01 x 200)
-    np.testing.assert_allclose(IP._push(np.array([150.0]), np.array([-INF]), np.array([200.0])), [150.0])
-    np.testing.assert_allclose(IP._push(np.array([199.0]), np.array([-INF]), np.array([200.0])), [198.0])
+    np.testing.assert_allclose(IP.push_inside(np.array([150.0]), np.array([-INF]), np.array([200.0])), [150.0])
+    np.testing.assert_allclose(IP.push_inside(np.array([199.0]), np.array([-INF]), np.array([200.0])), [198.0])
 
 
 def test_the_fraction_to_the_boundary_rule_of_eq_15():
     v, dv = np.array([1.0, 2.0, 0.5]), np.array([-2.0, 1.0, -0.1])
     # min(1, 0.99 x 1 / 2, 0.99 x 0.5 / 0.1) = 0.495
-    assert IP._max_step(v, dv, 0.99) == pytest.approx(0.495, rel=1e-15)
-    assert IP._max_step(v, np.array([0.0, 1.0, 3.0]), 0.99) == 1.0
-    assert IP._max_step(v, np.array([-0.1, 0.0, 0.0]), 0.99) == 1.0            # 9.9 capped at 1
+    assert IP.max_step(v, dv, 0.99) == pytest.approx(0.495, rel=1e-15)
+    assert IP.max_step(v, np.array([0.0, 1.0, 3.0]), 0.99) == 1.0
+    assert IP.max_step(v, np.array([-0.1, 0.0, 0.0]), 0.99) == 1.0            # 9.9 capped at 1
     # the step lands at (1 - tau) of the distance
-    a = IP._max_step(v, dv, 0.99)
+    a = IP.max_step(v, dv, 0.99)
     assert np.min((v + a * dv) / v) == pytest.approx(0.01, rel=1e-12)

@@ -45,6 +45,10 @@ class BandedNlp(Protocol):
     ubg: np.ndarray
     bandwidth: int              # half-bandwidth of H + J^T diag(sigma_g) J in the banded order
     pos: np.ndarray             # (nx,) int: variable i is row/column pos[i] of the banded matrix
+    # An NLP may also have ``border`` (int, default 0): the last ``border`` positions of the
+    # banded order are a dense border (variables coupled to everything: design parameters
+    # shared by every interval); the band then covers the first nx - border positions and
+    # ``border_columns(ev)`` gives the matrix's columns at the border positions.
 
     def values(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """f(x) and g(x)."""
@@ -59,6 +63,11 @@ class BandedNlp(Protocol):
         order: a new (bandwidth + 1, nx) array ``ab`` with ``ab[bandwidth + i - j, j]`` the
         entry (i, j), i <= j (the caller adds its diagonal terms and factorises it in place)."""
         ...
+
+
+def border_of(nlp) -> int:
+    """The NLP's border size (0: a plain band)."""
+    return int(getattr(nlp, "border", 0))
 
 
 def dense_to_band(M: np.ndarray, bandwidth: int) -> np.ndarray:
@@ -77,14 +86,16 @@ class CasadiNlp:
     ``x``, ``f``, ``g``: SX or MX expressions (``g`` may be empty); the bounds default to
     unbounded.  ``bandwidth``: the half-bandwidth of H + J^T diag(sigma) J in the order
     ``order`` (``order[k]`` the variable at banded position k; default the given order);
-    None: dense (bandwidth nx - 1).  A stated bandwidth is checked against the sparsity
-    of the expressions (ValueError if an entry lies outside it).  The derivatives are
+    None: dense (bandwidth nx - 1).  ``border``: the last ``border`` variables of ``order``
+    form a dense border (the band covers the others; :class:`BandedNlp`).  A stated bandwidth
+    is checked against the sparsity of the expressions (ValueError if an entry between two
+    variables of the band lies outside it).  The derivatives are
     CasADi's (``ca.jacobian``, ``ca.hessian``); the matrix is formed dense, so this is for
     problems of up to a few hundred variables.
     """
 
     def __init__(self, x, f, g=None, lbx=None, ubx=None, lbg=None, ubg=None,
-                 bandwidth: int | None = None, order=None):
+                 bandwidth: int | None = None, order=None, border: int = 0):
         sym = type(x)
         g = sym(0, 1) if g is None else g
         self.nx, self.ng = int(x.numel()), int(g.numel())
@@ -104,9 +115,11 @@ class CasadiNlp:
         grad_f = ca.gradient(f, x)
         M = H + ca.mtimes([J.T, ca.diag(sigma), J])
         rows, cols = M.sparsity().get_triplet()
-        reach = max((abs(int(self.pos[i]) - int(self.pos[j])) for i, j in zip(rows, cols, strict=True)),
-                    default=0)
-        self.bandwidth = max(self.nx - 1, 0) if bandwidth is None else int(bandwidth)
+        self.border = int(border)
+        nb = self.nx - self.border
+        reach = max((abs(int(self.pos[i]) - int(self.pos[j])) for i, j in zip(rows, cols, strict=True)
+                     if self.pos[i] < nb and self.pos[j] < nb), default=0)
+        self.bandwidth = max(nb - 1, 0) if bandwidth is None else int(bandwidth)
         if reach > self.bandwidth:
             raise ValueError(f"H + J^T S J reaches {reach} off the diagonal: beyond the bandwidth {self.bandwidth}")
         self._values = ca.Function("values", [x], [f, g])
@@ -123,5 +136,10 @@ class CasadiNlp:
                           np.asarray(ca.densify(M), float))
 
     def band(self, ev: Evaluation) -> np.ndarray:
-        M = ev.hessian[np.ix_(self.order, self.order)]
+        nb = self.nx - self.border
+        M = ev.hessian[np.ix_(self.order[:nb], self.order[:nb])]
         return dense_to_band(M, self.bandwidth)
+
+    def border_columns(self, ev: Evaluation) -> np.ndarray:
+        """The columns of H + J^T diag(sigma_g) J at the border positions, rows in the banded order."""
+        return ev.hessian[np.ix_(self.order, self.order[self.nx - self.border:])]

@@ -108,8 +108,17 @@ MU_MIN = 1e-11                                     # IPOPT's mu_min (and tol / 1
 MU_MAX_FACTOR = 1e3                                # NWW: mu_max_fact
 MONOTONE_INIT_FACTOR = 0.8                         # NWW: adaptive_mu_monotone_init_factor
 
+#: The equality rows' regularisation delta_c (W&B eq. (13)'s lower-right block -delta_c I): the
+#: rows are condensed onto dx with weight 1 / delta_c, as an active inequality row is with
+#: Sigma_s, and the step then refined (REFINE_STEPS) against delta_c = 0.
+DELTA_C = 1e-9
+REFINE_STEPS = 2
+#: A warm start's pushes (IPOPT's warm_start_bound_push, warm_start_slack_bound_push,
+#: warm_start_mult_bound_push) and initial barrier (mu_init), as in
+#: :data:`cvtplan.ocp.solvers.solve.WARM_START_OPTIONS`.
+WARM_BOUND_PUSH, WARM_MULT_PUSH, WARM_MU_INIT = 1e-6, 1e-6, 1e-3
+
 SUCCESS = "Solve_Succeeded"
-EQUALITY_ROWS = "Not_Supported_Equality_Rows"
 DEBUG = False    # True: one line per iteration on stdout (a development aid)
 
 
@@ -145,7 +154,7 @@ class InteriorOutcome:
     trace: tuple = ()        # IterationRecord per accepted step
 
 
-def _push(v, lo, hi, push=None):
+def push_inside(v, lo, hi, push=None):
     """W&B Sec. 3.6: v moved at least p_L = min(kappa_1 max(1, |lo|), kappa_2 (hi - lo)) above lo
     and p_U (the same with hi) below hi (kappa_1 = ``push``, BOUND_PUSH by default; kappa_2 =
     BOUND_FRAC); an infinite bound moves nothing."""
@@ -160,7 +169,7 @@ def _push(v, lo, hi, push=None):
     return np.where(np.isfinite(hi), np.minimum(v, hi - pu), v)
 
 
-def _max_step(v, dv, tau):
+def max_step(v, dv, tau):
     """The fraction-to-the-boundary rule, W&B eq. (15): the largest alpha in (0, 1] with
     v + alpha dv >= (1 - tau) v, for v > 0."""
     neg = dv < 0
@@ -170,21 +179,43 @@ def _max_step(v, dv, tau):
         return float(min(1.0, np.min(-tau * v[neg] / dv[neg])))
 
 
+@dataclass(frozen=True)
+class WarmStart:
+    """A primal-dual start near a solution (IPOPT's ``warm_start_init_point``): the previous
+    solve's multipliers in CasADi's signs (``lam_x`` > 0 at an upper bound, ``lam_g`` the
+    rows' y of f + y'g).  The bound duals start at the split of ``lam_x`` (and of ``lam_g``
+    for the slacks) pushed to at least ``mult_push``, x and s are pushed only ``bound_push``
+    inside their bounds, and the monotone barrier (the free mode's fallback) starts at
+    ``mu_init``: the barrier begins near the previous solution's instead of at 0.1."""
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    mu_init: float = WARM_MU_INIT
+    bound_push: float = WARM_BOUND_PUSH
+    mult_push: float = WARM_MULT_PUSH
+
+
 def solve(nlp: BandedNlp, x0: np.ndarray, tol: float = 1e-8, max_iter: int = 3000,
-          callback=None, adaptive: bool = True, setup_s: float = 0.0) -> InteriorOutcome:
+          callback=None, adaptive: bool = True, setup_s: float = 0.0,
+          warm: WarmStart | None = None) -> InteriorOutcome:
     """Solve ``nlp`` from ``x0`` (see the module docstring).
 
     ``adaptive``: the free mode (Mehrotra's probing rule) while the iterates make progress,
     the monotone rule from then on (NWW 2009); False: the monotone rule throughout.
     ``callback(iteration, objective)`` is called once per iteration (progress output; an
     exception raised there ends the solve).  ``setup_s`` (the caller's time to make
-    ``nlp``) is added to the outcome's ``setup_s``.
+    ``nlp``) is added to the outcome's ``setup_s``.  ``warm``: a primal-dual warm start
+    (:class:`WarmStart`); None: the cold start of W&B Sec. 3.6.
     """
-    return _InteriorPoint(nlp, tol, adaptive, setup_s).run(np.asarray(x0, float), max_iter, callback)
+    return InteriorPoint(nlp, tol, adaptive, setup_s).run(np.asarray(x0, float), max_iter, callback, warm)
 
 
-class _InteriorPoint:
-    """One solve: the problem's bounds and the iterate (x, s, y, Z), advanced by :meth:`step`."""
+class InteriorPoint:
+    """One solve: the problem's bounds and the iterate (x, s, y, Z), advanced by :meth:`step`.
+
+    Equality rows (g_L = g_U) have no slack: their s is the bound itself, their rows are
+    condensed with weight 1 / DELTA_C (module docstring).  A :class:`BandedNlp` with a
+    ``border`` (the last ``border`` positions of the banded order dense: variables shared by
+    every interval) is factorised by the Schur complement of its banded block."""
 
     def __init__(self, nlp: BandedNlp, tol: float, adaptive: bool, setup_s: float = 0.0):
         self.t0 = time.perf_counter()
@@ -192,27 +223,41 @@ class _InteriorPoint:
         self.tol = tol
         xL, xU = np.asarray(nlp.lbx, float), np.asarray(nlp.ubx, float)
         gL, gU = np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float)
-        self.equality_rows = bool(np.any(gL == gU))
+        self.eq = eq = (gL == gU) & np.isfinite(gL)
         self.fixed = fixed = xL == xU
         self.free = free = ~fixed
         # IPOPT's bound_relax_factor (W&B eq. (35)): every bound relaxed by 1e-8 (relative), so that a row
         # that holds with equality identically (the current at standstill) has an interior
         self.xL = np.where(free, xL - BOUND_RELAX * np.maximum(1.0, np.abs(xL)), xL)
         self.xU = np.where(free, xU + BOUND_RELAX * np.maximum(1.0, np.abs(xU)), xU)
-        self.gL = gL - BOUND_RELAX * np.maximum(1.0, np.abs(gL))
-        self.gU = gU + BOUND_RELAX * np.maximum(1.0, np.abs(gU))
-        self.bounds = _Bounds(self.xL, self.xU, self.gL, self.gU, free)
-        # the banded storage (LAPACK upper, flattened): the diagonal, and the entries in the
-        # rows and columns of the fixed variables (set to the identity there)
+        self.gL = np.where(eq, gL, gL - BOUND_RELAX * np.maximum(1.0, np.abs(gL)))
+        self.gU = np.where(eq, gU, gU + BOUND_RELAX * np.maximum(1.0, np.abs(gU)))
+        # the equality rows' slacks are their bound (no barrier term): no bound entries
+        self.bounds = _Bounds(self.xL, self.xU, np.where(eq, -np.inf, self.gL), np.where(eq, np.inf, self.gU),
+                              free)
+        self.sig_e = np.where(eq, 1.0 / DELTA_C, 0.0)
+        self.ieq = np.flatnonzero(eq)
+        # the banded storage (LAPACK upper, flattened) of the first nb = nx - border positions:
+        # the diagonal, and the entries in the rows and columns of the fixed variables (set to
+        # the identity there); the border's (dense) block is handled in _factorise
         u, nx = nlp.bandwidth, nlp.nx
+        self.border = border = int(getattr(nlp, "border", 0))
+        self.nb = nb = nx - border
         pos = np.asarray(nlp.pos)
-        self.diag_flat = u * nx + pos
-        pf = pos[fixed]
-        col = (np.arange(u + 1)[:, None] * nx + pf[None, :]).ravel()          # column p: all rows
+        self.in_band = pos < nb
+        self.diag_flat = u * nb + pos[self.in_band]
+        pf = pos[fixed & self.in_band]
+        col = (np.arange(u + 1)[:, None] * nb + pf[None, :]).ravel()          # column p: all rows
         j = pf[None, :] + np.arange(u + 1)[:, None]                           # row p: (p, j), j >= p
-        ok = j < nx
-        row = ((u + pf[None, :] - j) * nx + j)[ok]
+        ok = j < nb
+        row = ((u + pf[None, :] - j) * nb + j)[ok]
         self.fixed_flat = np.unique(np.concatenate([col, row]))
+        self.pos_band = pos[self.in_band]
+        self.pos_border = pos[~self.in_band] - nb
+        self.fixed_border = np.zeros(border, bool)
+        self.fixed_border[self.pos_border] = fixed[~self.in_band]
+        self.fixed_bpos = np.zeros(nb, bool)
+        self.fixed_bpos[pf] = True
         self.mu = MU_INIT
         self.mu_min = min(MU_MIN, tol / 10.0)
         self.mu_max = None
@@ -228,19 +273,34 @@ class _InteriorPoint:
         self.setup_s = setup_s + time.perf_counter() - self.t0
         self.t0 = time.perf_counter()
 
+    def sigma_g(self, sig: np.ndarray) -> np.ndarray:
+        """The rows' weights in J^T diag(sigma_g) J: Z / d of each inequality row's slack bounds,
+        1 / DELTA_C on the equality rows."""
+        return self.bounds.to_s_abs(sig) + self.sig_e
+
     # -- the iteration -----------------------------------------------------------------
-    def run(self, x0: np.ndarray, max_iter: int, callback) -> InteriorOutcome:
+    def run(self, x0: np.ndarray, max_iter: int, callback, warm: WarmStart | None = None) -> InteriorOutcome:
         nlp, b = self.nlp, self.bounds
-        if self.equality_rows:
-            return self._outcome(x0, np.zeros(nlp.ng), np.zeros(b.size), EQUALITY_ROWS, 0)
-        x = np.where(self.fixed, self.xL, _push(x0, np.where(self.free, self.xL, -np.inf),
-                                                np.where(self.free, self.xU, np.inf)))
+        push = BOUND_PUSH if warm is None else warm.bound_push
+        spush = SLACK_PUSH if warm is None else warm.bound_push
+        x = np.where(self.fixed, self.xL, push_inside(x0, np.where(self.free, self.xL, -np.inf),
+                                                np.where(self.free, self.xU, np.inf), push))
         _, g = nlp.values(x)
-        self.x, self.s = x, _push(g, self.gL, self.gU, SLACK_PUSH)
-        self.y, self.Z = np.zeros(nlp.ng), np.ones(b.size)       # bound duals start at 1 (IPOPT's bound_mult_init_val)
+        s = push_inside(g, self.gL, self.gU, spush)
+        s[self.eq] = self.gL[self.eq]
+        self.x, self.s = x, s
+        if warm is None:
+            self.y, self.Z = np.zeros(nlp.ng), np.ones(b.size)   # bound duals start at 1 (IPOPT's bound_mult_init_val)
+        else:
+            # the multipliers split into the bound duals of each side (CasADi's signs: lam > 0 at an
+            # upper bound), pushed to at least mult_push (IPOPT's warm_start_mult_bound_push)
+            lx, lg = np.asarray(warm.lam_x, float), np.asarray(warm.lam_g, float)
+            self.y = np.array(lg, float)
+            self.Z = np.maximum(np.concatenate([-lx[b.ixL], lx[b.ixU], -lg[b.isL], lg[b.isU]]), warm.mult_push)
+            self.mu = warm.mu_init
         self.d = b.distances(self.x, self.s)
         self.sum_log_d = float(np.sum(np.log(self.d)))
-        self.ev = nlp.evaluate(self.x, self.y, b.to_s_abs(self.Z / self.d))
+        self.ev = nlp.evaluate(self.x, self.y, self.sigma_g(self.Z / self.d))
         theta0 = float(np.sum(np.abs(g - self.s)))
         # W&B eq. (21) and the switching rule's threshold (the paragraph before eq. (19))
         self.theta_max, self.theta_min = THETA_MAX_FACT * max(1.0, theta0), THETA_MIN_FACT * max(1.0, theta0)
@@ -252,7 +312,6 @@ class _InteriorPoint:
 
     def step(self, it: int, callback, last: bool) -> str | None:
         """One Newton step with line search; a status when the solve ends here, else None."""
-        b = self.bounds
         self.it = it
         s, y, Z, ev = self.s, self.y, self.Z, self.ev
         f, g, grad, J = ev.f, ev.g, ev.grad, ev.J
@@ -271,12 +330,12 @@ class _InteriorPoint:
             return "Maximum_Iterations_Exceeded"
 
         sig = Z / d
-        sig_s = b.to_s_abs(sig)
+        sig_s = self.sigma_g(sig)
         chol = self._factorise(ev, sig)
         if chol is None:
             return "Error_In_Step_Computation"
         newton = _Newton(self, chol, J, grad, jty, d, sig, sig_s)
-        self._update_mu(newton, f, prim, d, Z, opt)
+        self.update_mu(newton, f, prim, d, Z, opt)
         mu = self.mu
         tau = max(TAU_MIN, 1.0 - mu)           # W&B eq. (8)
         step = newton.direction(prim, mu, tau)
@@ -306,23 +365,41 @@ class _InteriorPoint:
 
     # -- pieces ------------------------------------------------------------------------
     def _factorise(self, ev: Evaluation, sig):
-        """Cholesky factor of the condensed matrix H + Sigma_x + J^T Sigma_s J + delta_w I,
-        delta_w from W&B's inertia correction (Sec. 3.1, Algorithm IC: delta_w^0 first,
-        then kappa_w^- times the last delta_w; raised by bar kappa_w^+ while no delta_w has
-        been needed yet, else by kappa_w^+); the rows and columns of fixed variables are
-        the identity's."""
-        nlp = self.nlp
+        """The factorised condensed matrix H + Sigma_x + J^T Sigma_s J + delta_w I
+        (:class:`_Factor`), delta_w from W&B's inertia correction (Sec. 3.1, Algorithm IC:
+        delta_w^0 first, then kappa_w^- times the last delta_w; raised by bar kappa_w^+ while
+        no delta_w has been needed yet, else by kappa_w^+); the rows and columns of fixed
+        variables are the identity's.  With a border: the banded block's Cholesky factor and
+        the Cholesky factor of its Schur complement (the bordered band: both positive
+        definite exactly when the whole matrix is, so the inertia test is unchanged)."""
+        nlp, nb = self.nlp, self.nb
         ab0 = np.ascontiguousarray(nlp.band(ev), dtype=float).reshape(-1)
         ab0[self.fixed_flat] = 0.0
         diag = np.where(self.free, self.bounds.to_x_abs(sig), 1.0)
+        if self.border:
+            cols = np.array(nlp.border_columns(ev), dtype=float)       # (nx, border), banded order
+            fb = self.fixed_border
+            cols[:nb][self.fixed_bpos] = 0.0
+            cols[:, fb] = 0.0
+            cols[nb:][fb] = 0.0
+            C0, D0 = cols[:nb], cols[nb:]
+            dborder = np.empty(self.border)
+            dborder[self.pos_border] = diag[~self.in_band]
+            free_border = ~fb
         delta = 0.0
         while True:
             ab = ab0.copy()
-            ab[self.diag_flat] += diag + np.where(self.free, delta, 0.0)
+            ab[self.diag_flat] += diag[self.in_band] + np.where(self.free[self.in_band], delta, 0.0)
             self.factorisations += 1
             try:
-                chol = sla.cholesky_banded(ab.reshape(nlp.bandwidth + 1, nlp.nx), lower=False,
-                                           overwrite_ab=True, check_finite=False)
+                chol = (sla.cholesky_banded(ab.reshape(nlp.bandwidth + 1, nb), lower=False, overwrite_ab=True,
+                                            check_finite=False) if nb else np.zeros((nlp.bandwidth + 1, 0)))
+                factor = _Factor(chol, nb)
+                if self.border:
+                    D = D0 + np.diag(dborder + np.where(free_border, delta, 0.0))
+                    X = sla.cho_solve_banded((chol, False), C0, check_finite=False) if nb else C0
+                    S = D - C0.T @ X
+                    factor = _Factor(chol, nb, C0, X, sla.cho_factor(S, lower=False, check_finite=False))
             except sla.LinAlgError:
                 if delta == 0.0:
                     delta = DELTA_W0 if self.delta_last == 0.0 else max(DELTA_MIN, KAPPA_W_MINUS * self.delta_last)
@@ -336,16 +413,16 @@ class _InteriorPoint:
                 self.regularised += 1
                 self.delta_w_max = max(self.delta_w_max, delta)
             self.delta_w = delta
-            return chol
+            return factor
 
     def _monotone_from(self, d, Z) -> None:
         """The switch to the monotone mode (NWW; IPOPT's fixed_mu_oracle average_compl)."""
         self.free_mode = False
         self.monotone_at = self.it
-        self.mu = max(self.mu_min, MONOTONE_INIT_FACTOR * float(np.mean(d * Z)))
+        self.mu = max(self.mu_min, MONOTONE_INIT_FACTOR * float(np.mean(d * Z)) if Z.size else 0.0)
         self.filter = np.empty((0, 2))
 
-    def _update_mu(self, newton, f, prim, d, Z, opt: _Optimality) -> None:
+    def update_mu(self, newton, f, prim, d, Z, opt: _Optimality) -> None:
         """The barrier weight of this step: the free mode's probing rule (NWW; Mehrotra's
         sigma = (mu_aff / mu_avg)^3) while the (f, theta) filter of the free-mode iterates
         accepts this one, else W&B eq. (7) once E_mu <= kappa_epsilon mu; the line-search
@@ -363,9 +440,11 @@ class _InteriorPoint:
                 mu_avg = float(np.mean(d * Z)) if Z.size else 0.0
                 if self.mu_max is None:
                     self.mu_max = MU_MAX_FACTOR * mu_avg
-                aff = newton.direction(prim, 0.0, 1.0)          # the affine-scaling probe
-                compl_aff = float(np.mean((d + aff.a_pri * aff.dd) * (Z + aff.a_dual * aff.dZ)))
-                sigma = min(1.0, (compl_aff / mu_avg) ** 3) if mu_avg > 0 else 0.0
+                sigma = 0.0                                     # no bounds: no barrier
+                if mu_avg > 0:
+                    aff = newton.direction(prim, 0.0, 1.0)      # the affine-scaling probe
+                    compl_aff = float(np.mean((d + aff.a_pri * aff.dd) * (Z + aff.a_dual * aff.dZ)))
+                    sigma = min(1.0, (compl_aff / mu_avg) ** 3)
                 self.mu = min(max(self.mu_min, sigma * mu_avg), self.mu_max)
         if not self.free_mode:
             while self.mu > self.mu_min and opt.error(self.mu) <= KAPPA_EPS * self.mu:
@@ -391,10 +470,11 @@ class _Optimality:
     """The scaled optimality error E_mu of W&B eq. (5) at one iterate, for any barrier
     weight mu (s_d, s_c as after W&B eq. (6))."""
 
-    def __init__(self, ip: _InteriorPoint, grad_jty, y, Z, d, prim):
+    def __init__(self, ip: InteriorPoint, grad_jty, y, Z, d, prim):
         b = ip.bounds
         lag_x = np.where(ip.free, grad_jty + b.to_x(Z), 0.0)
         lag_s = -y + b.to_s(Z)
+        lag_s[ip.ieq] = 0.0                    # an equality row has no slack
         z_sum = float(np.sum(Z))
         s_d = max(S_MAX, (np.abs(y).sum() + z_sum) / max(ip.nlp.ng + b.size, 1)) / S_MAX
         self.s_c = max(S_MAX, z_sum / max(b.size, 1)) / S_MAX
@@ -417,10 +497,33 @@ class _Step:
     a_dual: float
 
 
+class _Factor:
+    """A factorised condensed matrix in the banded order: the banded block's Cholesky factor
+    and, with a border, the border columns C, X = A^-1 C and the Cholesky factor of the
+    Schur complement S = D - C^T A^-1 C (the block elimination of a bordered band, or
+    arrowhead matrix: the Schur complement approach of Zavala, Laird & Biegler, "Interior-
+    point decomposition approaches for parallel solution of large-scale nonlinear parameter
+    estimation problems", Chem. Eng. Sci. 63(19), 2008; Gondzio & Grothey, "Exploiting
+    structure in parallel implementation of interior point methods for optimization",
+    Comput. Manag. Sci. 6(2), 2009)."""
+
+    def __init__(self, chol, nb: int, C=None, X=None, schur=None):
+        self.chol, self.nb, self.C, self.X, self.schur = chol, nb, C, X, schur
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        """The solution of the factorised system for the right-hand side r (banded order)."""
+        nb = self.nb
+        t = sla.cho_solve_banded((self.chol, False), r[:nb], check_finite=False) if nb else r[:0]
+        if self.schur is None:
+            return t
+        dz = sla.cho_solve(self.schur, r[nb:] - self.C.T @ t, check_finite=False)
+        return np.concatenate([t - self.X @ dz, dz])
+
+
 class _Newton:
     """The factorised Newton system at one iterate: steps for any mu and residual."""
 
-    def __init__(self, ip: _InteriorPoint, chol, J, grad, jty, d, sig, sig_s):
+    def __init__(self, ip: InteriorPoint, chol, J, grad, jty, d, sig, sig_s):
         self.ip, self.chol, self.J = ip, chol, J
         self.d, self.sig, self.sig_s = d, sig, sig_s
         self.inv_d = 1.0 / d
@@ -430,29 +533,54 @@ class _Newton:
 
     def direction(self, r3: np.ndarray, mu: float, tau: float) -> _Step:
         """The Newton step of the barrier problem with weight mu and constraint residual r3
-        (W&B eq. (13) condensed onto dx; the slack, multiplier and bound-dual steps from dx)."""
-        ip, nlp, b = self.ip, self.ip.nlp, self.ip.bounds
+        (W&B eq. (13) condensed onto dx; the slack, multiplier and bound-dual steps from dx).
+        The equality rows' multiplier steps come from the regularised system (delta_c =
+        DELTA_C), refined REFINE_STEPS times against delta_c = 0 (each pass leaves the rows'
+        linearised residual delta_c times smaller)."""
+        ip, b = self.ip, self.ip.bounds
         mu_d = mu * self.inv_d
         r1 = self.gj + mu * self.bx
         r2 = mu * self.bs - ip.y
+        ieq = ip.ieq
+        r2[ieq] = 0.0
         rhs = -(r1 + self.J.T @ (self.sig_s * r3 + r2))
-        rhs_b = np.zeros(nlp.nx)
-        rhs[ip.fixed] = 0.0
-        rhs_b[nlp.pos] = rhs
-        dx = sla.cho_solve_banded((self.chol, False), rhs_b, check_finite=False)[nlp.pos]
-        dx[ip.fixed] = 0.0
+        dx = self._solve(rhs)
         ds = self.J @ dx + r3
         dy = self.sig_s * ds + r2
+        if ieq.size:
+            JE = self.J[ieq]
+            dyE = last = dy[ieq]
+            for _ in range(REFINE_STEPS):
+                # the rows' linearised residual is delta_c last: K_reg e = (0, -delta_c last),
+                # condensed: (H + Sigma + J' S J) ex = -J_E' last, ey = J_E ex / delta_c + last
+                ex = self._solve(-(JE.T @ last))
+                last = self.sig_s[ieq] * (JE @ ex) + last
+                dx = dx + ex
+                dyE = dyE + last
+            ds = self.J @ dx + r3
+            dy = self.sig_s * ds + r2
+            dy[ieq] = dyE
+            ds[ieq] = 0.0
         dd = b.steps(dx, ds)
         dZ = mu_d - ip.Z - self.sig * dd
-        return _Step(dx, ds, dy, dZ, dd, _max_step(self.d, dd, tau), _max_step(ip.Z, dZ, tau))
+        return _Step(dx, ds, dy, dZ, dd, max_step(self.d, dd, tau), max_step(ip.Z, dZ, tau))
+
+    def _solve(self, rhs: np.ndarray) -> np.ndarray:
+        """dx from the condensed matrix for the right-hand side rhs (fixed variables: 0)."""
+        ip, nlp = self.ip, self.ip.nlp
+        rhs = np.where(ip.fixed, 0.0, rhs)
+        rhs_b = np.empty(nlp.nx)
+        rhs_b[nlp.pos] = rhs
+        dx = self.chol.solve(rhs_b)[nlp.pos]
+        dx[ip.fixed] = 0.0
+        return dx
 
 
 class _LineSearch:
     """W&B's filter line search with second-order corrections (Sec. 2.3, 2.4, Algorithm A,
     with IPOPT's constants), for one step."""
 
-    def __init__(self, ip: _InteriorPoint, newton: _Newton, f, prim, d, grad, step: _Step, tau: float,
+    def __init__(self, ip: InteriorPoint, newton: _Newton, f, prim, d, grad, step: _Step, tau: float,
                  sum_log_d: float):
         self.ip, self.newton, self.prim, self.step, self.tau = ip, newton, prim, step, tau
         mu = ip.mu
@@ -496,7 +624,7 @@ class _LineSearch:
         yt = ip.y + alpha * step.dy
         # the bound duals' step (W&B eq. (14c)), kept within kappa_Sigma of mu / distance (W&B eq. (16))
         Zt = np.clip(ip.Z + step.a_dual * step.dZ, ip.mu / (KAPPA_SIGMA * dt), KAPPA_SIGMA * ip.mu / dt)
-        ev = ip.nlp.evaluate(xt, yt, b.to_s_abs(Zt / dt))
+        ev = ip.nlp.evaluate(xt, yt, ip.sigma_g(Zt / dt))
         if not (np.isfinite(ev.f) and np.all(np.isfinite(ev.g))):
             ip.invalid_trials += 1             # rejected: the step is cut back
             return None

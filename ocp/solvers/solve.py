@@ -216,19 +216,43 @@ def _solver(tr: Transcription, options: SolverOptions):
     return st.solvers[key]
 
 
+def interior_structure(tr: Transcription):
+    """The banded NLP the interior method solves ``tr`` as: the planner's blocks
+    (:class:`cvtplan.ocp.solvers.planner_nlp.PlannerNlp`), a bordered band
+    (:class:`cvtplan.ocp.solvers.bordered_nlp.BorderedNlp`, ``Nlp.border`` declared), or None
+    when it takes neither (IPOPT then)."""
+    from cvtplan.ocp.solvers.bordered_nlp import BorderedNlp, NotBanded
+    from cvtplan.ocp.solvers.planner_nlp import PlannerNlp
+
+    st = tr.structure
+    if st.banded:
+        return PlannerNlp(tr)
+    if st.border is not None:
+        try:
+            return BorderedNlp(tr, st.border)
+        except NotBanded:
+            return None
+    return None
+
+
 def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.ndarray | None = None,
           lam_g0: np.ndarray | None = None) -> SolveOutcome:
     """Solve ``tr`` from ``x0`` (and, for a warm start, the multipliers ``lam_x0``, ``lam_g0``)
     with the solver ``options.nlp_solver`` names (module docstring)."""
     if options.nlp_solver not in NLP_SOLVERS:
         raise ValueError(f"nlp_solver {options.nlp_solver!r}: must be one of {', '.join(NLP_SOLVERS)}")
-    use_ipopt = (options.nlp_solver == "ipopt" or options.warm_start or options.derivatives != "blocks"
-                 or not tr.structure.banded)
-    if use_ipopt and options.nlp_solver == "interior":
-        raise ValueError("nlp_solver 'interior' solves from a cold start with the banded interval blocks only")
-    if use_ipopt:
+    nlp = None
+    if options.nlp_solver != "ipopt" and options.derivatives == "blocks":
+        t0 = time.perf_counter()
+        nlp = interior_structure(tr)
+        setup_s = time.perf_counter() - t0
+    if nlp is None and options.nlp_solver == "interior":
+        raise ValueError("nlp_solver 'interior' solves (bordered) banded NLPs with the interval blocks only")
+    if nlp is None:
         return _solve_ipopt(tr, x0, options, lam_x0, lam_g0)
-    out = solve_banded(tr, x0, options)
+    warm = options.warm_start and lam_x0 is not None and lam_g0 is not None
+    out = solve_banded(tr, x0, options, nlp=nlp, setup_s=setup_s,
+                       lam_x0=lam_x0 if warm else None, lam_g0=lam_g0 if warm else None)
     if out.success or options.nlp_solver == "interior":
         return out
     first = out.status
@@ -236,11 +260,20 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.
     return dataclasses.replace(out, solver=f"ipopt (interior: {first})")
 
 
-def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
-    """The banded interior-point method of :mod:`cvtplan.ocp.solvers.interior` on ``tr`` from ``x0``."""
-    from cvtplan.ocp.solvers.interior import SUCCESS as IP_SUCCESS
-    from cvtplan.ocp.solvers.planner_nlp import solve_interior
+def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions, nlp=None, setup_s: float = 0.0,
+                 lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveOutcome:
+    """The banded interior-point method of :mod:`cvtplan.ocp.solvers.interior` on ``tr`` from ``x0``
+    (``nlp``: its banded form, :func:`interior_structure` by default; ``lam_x0``, ``lam_g0``: a
+    primal-dual warm start, :class:`cvtplan.ocp.solvers.interior.WarmStart`)."""
+    from cvtplan.ocp.solvers import interior
+    from cvtplan.ocp.solvers.bordered_nlp import parameter_multipliers
 
+    if nlp is None:
+        t0 = time.perf_counter()
+        nlp = interior_structure(tr)
+        setup_s = time.perf_counter() - t0
+        if nlp is None:
+            raise ValueError("the interior method takes no NLP of this structure")
     callback = None
     if options.progress:
         interrupts.say(f"  interior point: {tr.layout.size} variables, {tr.lbg.size} constraints")
@@ -248,12 +281,16 @@ def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> S
         def callback(it: int, f: float) -> None:
             if it % 5 == 0:
                 interrupts.say(f"  interior-point iteration {it:4d}: objective {f * tr.objective_scale_J:14.1f} J")
-    r = solve_interior(tr, x0, tol=options.tol * INTERIOR_TOL_FACTOR, max_iter=options.max_iter,
-                       callback=callback)
+    warm = interior.WarmStart(lam_x0, lam_g0) if lam_x0 is not None and lam_g0 is not None else None
+    r = interior.solve(nlp, x0, tol=options.tol * INTERIOR_TOL_FACTOR, max_iter=options.max_iter,
+                       callback=callback, setup_s=setup_s, warm=warm)
+    lam_p = None
+    if tr.structure.border is not None and r.status == interior.SUCCESS:
+        lam_p = parameter_multipliers(tr, r.x, r.lam_g)
     return SolveOutcome(x=r.x, g=r.g, lam_x=r.lam_x, lam_g=r.lam_g, objective=r.objective * tr.objective_scale_J,
-                        status=r.status, success=r.status == IP_SUCCESS, iterations=r.iterations,
+                        status=r.status, success=r.status == interior.SUCCESS, iterations=r.iterations,
                         solve_s=r.solve_s, setup_s=r.setup_s, variables=tr.layout.size, constraints=int(tr.lbg.size),
-                        solver="interior")
+                        solver="interior", lam_p=lam_p)
 
 
 def _solve_ipopt(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.ndarray | None = None,
