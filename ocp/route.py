@@ -270,8 +270,9 @@ def _interval_function(cfg: Configuration, scheme: CollocationScheme, current_sc
 @dataclass
 class RouteNlp(TR.Transcription):
     """The route NLP: a :class:`cvtplan.ocp.transcription.Transcription` whose structure has
-    no interval blocks (``structure.blocks`` None: :func:`cvtplan.ocp.solvers.solve.solve`
-    gives it to IPOPT), plus its variable map."""
+    no planner blocks but a global graph of its own interval blocks and an empty border
+    (:func:`cvtplan.ocp.solvers.solve.solve` gives it to the interior method as a band,
+    :mod:`cvtplan.ocp.solvers.bordered_nlp`, IPOPT as fallback), plus its variable map."""
 
     index: dict
     n: int
@@ -333,8 +334,10 @@ def build_route_nlp(cfg: Configuration, scheme: CollocationScheme, mesh: RouteMe
                                                                      X, lf, lg, ngl * n)
             nlp = {"x": X, "p": p_flat, "f": f, "g": g}
             functions = TR.ipopt_functions(X, p_flat, lf, lg, f2, grad_f, g2, jac_g, hess_l)
+        # no variable is shared by every interval: a plain band for the interior method
+        # (:mod:`cvtplan.ocp.solvers.bordered_nlp`; time continuity is an equality row)
         hit = types.SimpleNamespace(nlp=nlp, functions=functions, solvers={}, blocks=None, ng=ngl * n,
-                                    rows_per=ngl)
+                                    rows_per=ngl, banded=False, border=None if expand else np.zeros(0, dtype=np.int64))
         while len(_NLP_CACHE) >= 16:  # a few structures kept (both robots, Pareto, MPC windows reuse them)
             _NLP_CACHE.pop(next(iter(_NLP_CACHE)))
         _NLP_CACHE[key] = hit
@@ -538,7 +541,7 @@ def solve_route(cfg: Configuration, route: Route, mesh: RouteMesh, vmax_knot: np
     if x0 is None:
         x0 = _guess(cfg, mesh, vmax_knot, route, budget_s, nlp, scheme) if warm is None else warm.x
     x0 = np.clip(x0, nlp.lbx, nlp.ubx)
-    out = solve(nlp, x0, dataclasses.replace(options.solver, nlp_solver="ipopt", progress=options.progress))
+    out = solve(nlp, x0, dataclasses.replace(options.solver, progress=options.progress))
     xs = out.x
     v = xs[nlp.index["v"]]
     t = xs[nlp.index["t"]] * t_scale

@@ -168,24 +168,32 @@ class _Structure:
 
 def _order(nx, ng, jr, jc, hr, hc, border) -> tuple[np.ndarray, int]:
     """The banded order (pos) and its half-bandwidth from the sparsity of H + J^T J, the
-    border last (reverse Cuthill-McKee on the rest)."""
+    border last: the narrower of reverse Cuthill-McKee on the rest and the order of each
+    variable's mean row (rows numbered interval by interval, as the route's are, put each
+    interval's variables together and a shared knot between its two intervals)."""
     J = sparse.csr_matrix((np.ones(jr.size), (jr, jc)), shape=(ng, nx))
     H = sparse.csr_matrix((np.ones(hr.size), (hr, hc)), shape=(nx, nx))
     M = (H + H.T + J.T @ J).tocsr()
     band = np.ones(nx, bool)
     band[border] = False
     inner = np.flatnonzero(band)
-    Mi = M[inner][:, inner].tocsr()
-    perm = csgraph.reverse_cuthill_mckee(Mi, symmetric_mode=True)
+    Mi = M[inner][:, inner].tocoo()
+    rows_of = np.bincount(jc, weights=jr, minlength=nx) / np.maximum(np.bincount(jc, minlength=nx), 1)
+    candidates = [csgraph.reverse_cuthill_mckee(Mi.tocsr(), symmetric_mode=True),
+                  np.lexsort((inner, rows_of[inner]))]
+    best = None
+    for perm in candidates:
+        pi = np.empty(inner.size, dtype=np.int64)
+        pi[perm] = np.arange(inner.size)
+        u = int(np.max(np.abs(pi[Mi.row] - pi[Mi.col]), initial=0))
+        if best is None or u < best[1]:
+            best = (perm, u)
+    perm, u = best
+    if u > MAX_BANDWIDTH:
+        raise NotBanded(f"half-bandwidth {u} beyond {MAX_BANDWIDTH} once the border is set apart")
     order = np.concatenate([inner[perm], border])
     pos = np.empty(nx, dtype=np.int64)
     pos[order] = np.arange(nx)
-    coo = Mi.tocoo()
-    pi = np.empty(inner.size, dtype=np.int64)
-    pi[perm] = np.arange(inner.size)
-    u = int(np.max(np.abs(pi[coo.row] - pi[coo.col]), initial=0))
-    if u > MAX_BANDWIDTH:
-        raise NotBanded(f"half-bandwidth {u} beyond {MAX_BANDWIDTH} once the border is set apart")
     return pos, u
 
 

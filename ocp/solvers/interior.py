@@ -183,7 +183,7 @@ def max_step(v, dv, tau):
 class WarmStart:
     """A primal-dual start near a solution (IPOPT's ``warm_start_init_point``): the previous
     solve's multipliers in CasADi's signs (``lam_x`` > 0 at an upper bound, ``lam_g`` the
-    rows' y of f + y'g).  The bound duals start at the split of ``lam_x`` (and of ``lam_g``
+    rows' y of f + y'g; NaN where there is none: that entry starts cold).  The bound duals start at the split of ``lam_x`` (and of ``lam_g``
     for the slacks) pushed to at least ``mult_push``, x and s are pushed only ``bound_push``
     inside their bounds, and the monotone barrier (the free mode's fallback) starts at
     ``mu_init``: the barrier begins near the previous solution's instead of at 0.1."""
@@ -295,8 +295,13 @@ class InteriorPoint:
             # the multipliers split into the bound duals of each side (CasADi's signs: lam > 0 at an
             # upper bound), pushed to at least mult_push (IPOPT's warm_start_mult_bound_push)
             lx, lg = np.asarray(warm.lam_x, float), np.asarray(warm.lam_g, float)
-            self.y = np.array(lg, float)
-            self.Z = np.maximum(np.concatenate([-lx[b.ixL], lx[b.ixU], -lg[b.isL], lg[b.isU]]), warm.mult_push)
+            self.y = np.where(np.isnan(lg), 0.0, lg)
+            self.d = b.distances(self.x, self.s)
+            # and at least mu_init / d: no bound further from the central path than mu_init;
+            # a NaN multiplier (no previous value: a receding horizon's new tail) starts cold, at 1
+            split = np.concatenate([-lx[b.ixL], lx[b.ixU], -lg[b.isL], lg[b.isU]])
+            self.Z = np.where(np.isnan(split), 1.0,
+                              np.maximum(split, np.maximum(warm.mult_push, warm.mu_init / self.d)))
             self.mu = warm.mu_init
         self.d = b.distances(self.x, self.s)
         self.sum_log_d = float(np.sum(np.log(self.d)))

@@ -225,9 +225,9 @@ def interior_structure(tr: Transcription):
     from cvtplan.ocp.solvers.planner_nlp import PlannerNlp
 
     st = tr.structure
-    if st.banded:
+    if getattr(st, "banded", False):
         return PlannerNlp(tr)
-    if st.border is not None:
+    if getattr(st, "border", None) is not None:
         try:
             return BorderedNlp(tr, st.border)
         except NotBanded:
@@ -285,7 +285,7 @@ def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions, nlp=
     r = interior.solve(nlp, x0, tol=options.tol * INTERIOR_TOL_FACTOR, max_iter=options.max_iter,
                        callback=callback, setup_s=setup_s, warm=warm)
     lam_p = None
-    if tr.structure.border is not None and r.status == interior.SUCCESS:
+    if getattr(tr.structure, "border", None) is not None and r.status == interior.SUCCESS:
         lam_p = parameter_multipliers(tr, r.x, r.lam_g)
     return SolveOutcome(x=r.x, g=r.g, lam_x=r.lam_x, lam_g=r.lam_g, objective=r.objective * tr.objective_scale_J,
                         status=r.status, success=r.status == interior.SUCCESS, iterations=r.iterations,
@@ -305,7 +305,8 @@ def _solve_ipopt(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_
     if options.progress:
         interrupts.say(f"  IPOPT: {tr.layout.size} variables, {tr.lbg.size} constraints")
         sys.stderr.flush()
-    duals = {k: v for k, v in (("lam_x0", lam_x0), ("lam_g0", lam_g0)) if v is not None}
+    # (a NaN multiplier, no previous value, is IPOPT's default 0)
+    duals = {k: np.nan_to_num(v, nan=0.0) for k, v in (("lam_x0", lam_x0), ("lam_g0", lam_g0)) if v is not None}
     sol = solver(x0=x0, p=tr.p, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg, **duals)
     solve_s = time.perf_counter() - t1
     st = solver.stats()
