@@ -202,8 +202,8 @@ def test_ipopt_warm_started_steps_on_request():
     a = RecedingHorizon(PARAMS, 5.0, 0.5).run(m)
     b = RecedingHorizon(PARAMS, 5.0, 0.5, MpcOptions(solver=SolverOptions(nlp_solver="ipopt"))).run(
         m, optimum=a.optimum)
-    assert MpcOptions(solver=SolverOptions(nlp_solver="ipopt")).dual_warm_start
-    assert not MpcOptions(warm_duals=False).dual_warm_start
+    assert MpcOptions(solver=SolverOptions(nlp_solver="ipopt")).ipopt_warm_start
+    assert not MpcOptions().ipopt_warm_start
     assert np.median(b.step_iterations) <= 10
     assert math.isclose(a.battery_energy_J, b.battery_energy_J, rel_tol=1e-5)
 

@@ -32,13 +32,11 @@ controller would:
    the same start if it does not converge) to plan's tolerance (:data:`STEP_TOL`).  The
    first step starts from the planner's own initial guess (the quasi-static ratio made
    rate-feasible, and its currents; held over the padding); each later step from the
-   previous solution shifted by one step, the newly previewed tail from that guess, with
-   the multipliers shifted alike (zero on the new tail): a primal-dual warm start
-   (``warm_duals``; :class:`cvtplan.ocp.solvers.interior.WarmStart`, as IPOPT's
-   ``warm_start_init_point``: small bound pushes, the bound duals from the multipliers, a
-   small initial barrier), a fraction of a cold start's iterations.
-   ``MpcOptions(solver=SolverOptions(nlp_solver="ipopt"))`` solves the
-   steps with IPOPT warm-started the same way, but a different solver from plan's,
+   previous solution shifted by one step, the newly previewed tail from that guess (a
+   primal warm start: the interior method pushes it inside the bounds and starts its
+   barrier afresh).  ``MpcOptions(solver=SolverOptions(nlp_solver="ipopt"))`` solves the
+   steps with IPOPT warm-started with the multipliers too (``warm_duals``), fewer
+   iterations per step (benchmarks/bench_mpc.py), but a different solver from plan's,
    which stops elsewhere on a flat optimum: a whole-mission horizon of tests/test_mpc.py's
    300-s mission ends 1.2e-6 above plan's energy with it (7.3e-4 with this module's
    earlier defaults: IPOPT warm-started to tolerance 1e-6, from a slightly different
@@ -120,19 +118,19 @@ class MpcOptions:
     #: Each step starts from the previous step's solution shifted by one step; False: from
     #: the planner's initial guess on the window (a cold start, the benchmark's reference).
     warm_start: bool = True
-    #: A primal-dual warm start (``SolverOptions.warm_start``): the multipliers shifted with
-    #: the primal point, small bound pushes and a small initial barrier, for the interior
-    #: method (:class:`cvtplan.ocp.solvers.interior.WarmStart`) and IPOPT alike
-    #: (``warm_start_init_point``); False: from the primal point alone, the barrier afresh.
+    #: With ``solver.nlp_solver="ipopt"`` only: IPOPT's warm start
+    #: (``SolverOptions.warm_start``: the multipliers too, small bound pushes and initial
+    #: barrier); False: IPOPT from the primal point alone.  Ignored by the interior method,
+    #: which takes a primal start only.
     warm_duals: bool = True
     #: False: build a new NLP and IPOPT solver every step (the benchmark's reference).
     reuse_nlp: bool = True
     progress: bool = False
 
     @property
-    def dual_warm_start(self) -> bool:
-        """Each step after the first is a primal-dual warm start (``warm_duals`` and ``warm_start``)."""
-        return self.warm_duals and self.warm_start
+    def ipopt_warm_start(self) -> bool:
+        """Each step is IPOPT's primal-dual warm start (``nlp_solver="ipopt"``, ``warm_duals``)."""
+        return self.solver.nlp_solver == "ipopt" and self.warm_duals and self.warm_start
 
 
 def _multiple(value: float, dt: float) -> int | None:
@@ -377,7 +375,7 @@ class RecedingHorizon:
         guess = _padded(_plan_guess(cvt, scheme, problem, md, pts, x_start), nh)
 
         structure = cached_nlp(problem, scheme, nh)[0] if o.reuse_nlp else None
-        duals = o.dual_warm_start
+        duals = o.ipopt_warm_start
         sopts = dataclasses.replace(o.solver, warm_start=duals, progress=False)
         applied = np.empty(n + 1)
         applied[0] = np.nan
@@ -408,10 +406,8 @@ class RecedingHorizon:
                 gtail = {k: (v[:, tail] if k == "ratio" else v[:, tail.start - 1:tail.stop - 1])
                          for k, v in guess.items()}
                 x0 = lay.stack({k: _shift(px[k], m, gtail[k]) for k in px})
-                # the new tail has no multipliers: NaN, a cold start there (interior.WarmStart), 0 for IPOPT
-                fill = 0.0 if o.solver.nlp_solver == "ipopt" else np.nan
-                lx0 = lay.stack({k: _shift(plx[k], m, np.full_like(gtail[k], fill)) for k in plx})
-                lg0 = rows.stack({k: _shift(v, m, np.full((v.shape[0], m), fill)) for k, v in plg.items()})
+                lx0 = lay.stack({k: _shift(plx[k], m, np.zeros_like(gtail[k])) for k in plx})
+                lg0 = rows.stack({k: _shift(v, m, np.zeros((v.shape[0], m))) for k, v in plg.items()})
             x0 = np.clip(x0, tr.lbx, tr.ubx)
             out = solve(tr, x0, sopts, lx0 if duals else None, lg0 if duals else None)
             if not out.success:

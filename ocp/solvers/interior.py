@@ -192,6 +192,9 @@ class WarmStart:
     mu_init: float = WARM_MU_INIT
     bound_push: float = WARM_BOUND_PUSH
     mult_push: float = WARM_MULT_PUSH
+    #: the bound duals also at least mu_init / distance (no pair further below the central
+    #: path of mu_init than that)
+    center: bool = False
 
 
 def solve(nlp: BandedNlp, x0: np.ndarray, tol: float = 1e-8, max_iter: int = 3000,
@@ -297,11 +300,10 @@ class InteriorPoint:
             lx, lg = np.asarray(warm.lam_x, float), np.asarray(warm.lam_g, float)
             self.y = np.where(np.isnan(lg), 0.0, lg)
             self.d = b.distances(self.x, self.s)
-            # and at least mu_init / d: no bound further from the central path than mu_init;
             # a NaN multiplier (no previous value: a receding horizon's new tail) starts cold, at 1
             split = np.concatenate([-lx[b.ixL], lx[b.ixU], -lg[b.isL], lg[b.isU]])
-            self.Z = np.where(np.isnan(split), 1.0,
-                              np.maximum(split, np.maximum(warm.mult_push, warm.mu_init / self.d)))
+            floor = np.maximum(warm.mult_push, warm.mu_init / self.d) if warm.center else warm.mult_push
+            self.Z = np.where(np.isnan(split), 1.0, np.maximum(split, floor))
             self.mu = warm.mu_init
         self.d = b.distances(self.x, self.s)
         self.sum_log_d = float(np.sum(np.log(self.d)))
