@@ -1,32 +1,40 @@
-"""Benchmark the co-design: one optimize NLP against one plan of the same mission.
+"""Benchmark the co-design on the interior method against IPOPT, side by side in one process.
 
-    python benchmarks/bench_optimize.py [--hours 1] [--repeats 1]
+    python benchmarks/bench_optimize.py [--config examples/optimize.toml] [--repeats 3] [--hours 0]
+                                        [--husky-logs 0]
 
-The 1-h stop-and-go mission of bench_plan.py (1 s samples, asphalt).  ``plan`` is the
-whole call (pre-check, bound, guess, build, solve, evaluation); the co-design is the CVT
-robot with three continuous design variables (``fixed_gear.ratio``, ``cvt.ratio_min``,
-``cvt.ratio_max``) and a top-speed requirement, one NLP over the mission
-(:class:`cvtplan.ocp.studies.optimize.CoDesign`: build and solve), in the same process.  Goal: the
-co-design takes at most 3x the plan.  Prints both times and the ratio (measured: 18.7 s against
-11.4 s, 1.6x, on the shared 2-core machine).
+Three measurements, each with the NLP solver of the whole study set to ``auto`` (the
+banded interior-point method: the co-design as a bordered band, the Schur complement of
+its banded block; IPOPT as fallback) and to ``ipopt`` (``--nlp-solver ipopt``: every NLP,
+co-design and re-plans, by IPOPT), alternating, medians of ``--repeats``:
+
+* the co-design NLPs of ``--config`` (one :class:`cvtplan.ocp.studies.optimize.CoDesign`
+  per robot at the frozen start design: build + solve) and the designs' largest difference;
+* the whole study (:func:`cvtplan.ocp.studies.optimize.optimize`: the designs, the
+  re-planned missions, break-even);
+* ``--hours H`` > 0: the co-design of the 1-h stop-and-go mission of bench_plan.py (CVT
+  robot, three design variables, a top-speed requirement);
+* ``--husky-logs K`` > 0: a Husky co-design over the first K BorealTC logs (the directory
+  in $CVTPLAN_BOREALTC_DIR), the wall time of the whole study.
+
+Machines are shared and noisy: compare the ratios printed (ipopt / auto).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import os
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from cvtplan.missions import load_mission  # noqa: E402
-from cvtplan.models.params import paper_preset  # noqa: E402
-from cvtplan.ocp.plan import PlanOptions, plan  # noqa: E402
-from cvtplan.ocp.studies import optimize as D  # noqa: E402
+from cvtplan.ocp.studies import optimize as D
 
-CONFIG = """
+CONFIG_1H = """
 [[mission]]
 mission = "bench.csv"
 weight = 1.0
@@ -54,35 +62,92 @@ def write_mission(folder: Path, hours: float) -> Path:
     return path
 
 
+def with_solver(cfgd: D.DesignConfig, nlp_solver: str) -> D.DesignConfig:
+    """The study with every NLP (co-design, re-plans) solved by ``nlp_solver``."""
+    pl = cfgd.check.planner
+    pl = dataclasses.replace(pl, solver=dataclasses.replace(pl.solver, nlp_solver=nlp_solver))
+    return dataclasses.replace(cfgd, check=dataclasses.replace(cfgd.check, planner=pl))
+
+
+def codesigns(cfgd: D.DesignConfig) -> tuple[float, dict]:
+    """Build and solve each robot's co-design NLP at the frozen start: (seconds, designs)."""
+    t0 = time.perf_counter()
+    out = {}
+    for robot in cfgd.design:
+        cd = D.CoDesign(cfgd, robot, D.frozen_params(cfgd.params, robot, {}), {})
+        inner = cd.solve()
+        assert inner.success, inner.status
+        out[robot] = (inner.design, inner.objective, inner.iterations)
+    return time.perf_counter() - t0, out
+
+
+def side_by_side(label: str, fn, repeats: int) -> dict:
+    times = {"auto": [], "ipopt": []}
+    last = {}
+    for _ in range(repeats):
+        for solver in ("auto", "ipopt"):
+            dt, res = fn(solver)
+            times[solver].append(dt)
+            last[solver] = res
+    a, i = statistics.median(times["auto"]), statistics.median(times["ipopt"])
+    print(f"{label}: interior {a:8.2f} s, IPOPT {i:8.2f} s, ratio {i / a:5.2f}x")
+    return last
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--hours", type=float, default=1.0)
-    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--config", default=str(Path(__file__).resolve().parent.parent / "examples" / "optimize.toml"))
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--hours", type=float, default=0.0)
+    ap.add_argument("--husky-logs", type=int, default=0)
+    ap.add_argument("--whole", action=argparse.BooleanOptionalAction, default=True,
+                    help="also time the whole study (default on)")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp)
-        mpath = write_mission(folder, args.hours)
-        (folder / "opt.toml").write_text(CONFIG)
-        cfgd = D.load_config(folder / "opt.toml")
-        mission = load_mission(mpath)
-        plans, codes = [], []
-        for _ in range(args.repeats):
+    base = D.load_config(args.config)
+    D.optimize(with_solver(base, "auto"))               # warm-up: imports, caches
+    last = side_by_side(f"co-design NLPs of {Path(args.config).name}",
+                        lambda s: codesigns(with_solver(base, s)), args.repeats)
+    for robot in last["auto"]:
+        da, db = last["auto"][robot][0], last["ipopt"][robot][0]
+        diff = max(abs(da[k] - db[k]) / max(abs(db[k]), 1.0) for k in da)
+        print(f"  {robot}: design {', '.join(f'{k} = {v:.7g}' for k, v in da.items())}; largest relative "
+              f"difference to IPOPT's {diff:.2e}; objective {last['auto'][robot][1]:.9g} vs "
+              f"{last['ipopt'][robot][1]:.9g}; iterations {last['auto'][robot][2]} vs {last['ipopt'][robot][2]}")
+    if args.whole:
+        def whole(s):
             t0 = time.perf_counter()
-            res = plan(mission, paper_preset(), PlanOptions())
-            plans.append(time.perf_counter() - t0)
-            fp = D.frozen_params(cfgd.params, "cvt", {})
-            t0 = time.perf_counter()
-            cd = D.CoDesign(cfgd, "cvt", fp, {})
-            inner = cd.solve()
-            codes.append(time.perf_counter() - t0)
-            assert inner.success, inner.status
-        p, c = statistics.median(plans), statistics.median(codes)
-        print(f"mission {args.hours:g} h, {res.solver.intervals} intervals")
-        print(f"plan:      {p:8.2f} s (IPOPT {res.solver.iterations} iterations)")
-        print(f"co-design: {c:8.2f} s (IPOPT {inner.iterations} iterations, 3 design variables; "
-              f"design {', '.join(f'{k} = {v:.4g}' for k, v in inner.design.items())})")
-        print(f"ratio co-design / plan: {c / p:.2f} (goal <= 3)")
+            r = D.optimize(with_solver(base, s))
+            return time.perf_counter() - t0, r
+        side_by_side(f"whole study {Path(args.config).name}", whole, args.repeats)
+    if args.hours > 0:
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp)
+            write_mission(folder, args.hours)
+            (folder / "opt.toml").write_text(CONFIG_1H)
+            cfg1 = D.load_config(folder / "opt.toml")
+            side_by_side(f"co-design NLP, {args.hours:g}-h mission", lambda s: codesigns(with_solver(cfg1, s)),
+                         args.repeats)
+    if args.husky_logs > 0:
+        husky(args.husky_logs)
     return 0
+
+
+def husky(k: int) -> None:
+    """A Husky co-design on the first k BorealTC logs, interior method (the default path)."""
+    folder = Path(os.environ.get("CVTPLAN_BOREALTC_DIR", ""))
+    logs = sorted(folder.glob("*.csv"))[:k]
+    if len(logs) < k:
+        print(f"husky: fewer than {k} logs in {folder} (set CVTPLAN_BOREALTC_DIR)")
+        return
+    husky_toml = Path(__file__).resolve().parent.parent / "examples" / "husky.toml"
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "husky-opt.toml"
+        missions = "".join(f'[[mission]]\nmission = "{p}"\nweight = 1.0\n' for p in logs)
+        cfg.write_text(f'params = "{husky_toml}"\n{missions}[design.direct]\n"fixed_gear.ratio" = {{ min = 10.0, '
+                       f'max = 60.0 }}\n[design.cvt]\n"fixed_gear.ratio" = {{ min = 10.0, max = 60.0 }}\n')
+        t0 = time.perf_counter()
+        D.optimize(D.load_config(cfg))
+        print(f"husky co-design on {k} BorealTC logs: {time.perf_counter() - t0:.1f} s (whole study, interior)")
 
 
 if __name__ == "__main__":

@@ -46,10 +46,10 @@ leg and the key and the robot's top steady speed there,
 :func:`cvtplan.ocp.quasi_static.top_speed_m_s`); a leg the robot cannot drive at its
 ``min_speed_m_s`` (or at all) is an InputError.
 
-Solver: the NLP has equality rows (time continuity) that the banded interior-point
-method does not take, so it goes through :func:`cvtplan.ocp.solvers.solve.solve` with
-its IPOPT path (an NLP object without interval blocks; the same SolverOptions, status
-words and failure advice).  A time budget shorter than the fastest trip is an InputError
+Solver: :func:`cvtplan.ocp.solvers.solve.solve` with the planner's SolverOptions: the banded
+interior-point method (the NLP as a plain band of its own interval blocks,
+:mod:`cvtplan.ocp.solvers.bordered_nlp`; time continuity is an equality row), IPOPT as its
+fallback and with ``nlp_solver="ipopt"`` (the same status words and failure advice).  A time budget shorter than the fastest trip is an InputError
 naming the fastest feasible trip time (found by the same NLP minimising the trip time,
 :func:`fastest_trip`); an arrival window earlier than the fastest arrival likewise.
 """

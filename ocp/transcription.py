@@ -100,9 +100,11 @@ class Nlp:
 
     @property
     def banded(self) -> bool:
-        """True when the banded interior-point method can take this NLP: interval blocks
-        coupled only through shared knots.  Static parameters couple every interval (a dense
-        border of the KKT matrix) and direct drive has no ratio blocks: those go to IPOPT."""
+        """True when the planner's block evaluator (:class:`cvtplan.ocp.solvers.planner_nlp.PlannerNlp`)
+        can take this NLP: interval blocks coupled only through shared knots.  Static
+        parameters couple every interval (a dense border of the KKT matrix: a joint NLP's
+        :attr:`border`, :mod:`cvtplan.ocp.solvers.bordered_nlp`) and direct drive has no
+        ratio blocks."""
         return self.blocks is not None and self.has_cvt and not self.static
 
     @property

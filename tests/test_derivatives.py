@@ -274,3 +274,107 @@ def test_finite_differences_agree_with_the_solvers_derivatives(case):
     hv = _symmetric_from_band(nlp, nlp.band(ev)) @ v
     fd = (lagrangian_gradient(x + t * v) - lagrangian_gradient(x - t * v)) / (2 * t)
     _close(fd, hv, "H v by differences", 1e-6, 1e-7)
+
+
+# ------------------------------------------------------------------ the bordered variants
+# The co-design (ocp.studies.optimize.CoDesign: several missions' intervals, the design
+# variables shared by all, the sizing fixed point) and the route NLP (ocp.route: distance the
+# independent variable, time a state) reach the interior method as a bordered band
+# (ocp.solvers.bordered_nlp.BorderedNlp, built from the same interval blocks through IPOPT's
+# functions).  Reference: CasADi differentiating each NLP's global graph (f, g of x and p)
+# itself, and central differences of that graph.
+
+def _codesign(tmp_path):
+    from shared_inputs import SHORT_MISSION_CSV
+
+    from cvtplan.ocp.studies import optimize as D
+    (tmp_path / "short.csv").write_text(SHORT_MISSION_CSV)
+    (tmp_path / "opt.toml").write_text(
+        '[parameters]\nmotor = { max_current_A = 60.0 }\n[[mission]]\nmission = "short.csv"\nweight = 1.0\n'
+        '[[requirement]]\nquantity = "top_speed_m_s"\nrobot = "cvt"\nterrain = "asphalt"\nmin = 2.0\n'
+        '[design.cvt]\n"fixed_gear.ratio" = { min = 10.0, max = 60.0 }\n"cvt.ratio_min" = { min = 0.3, max = 1.0 }\n'
+        '"cvt.ratio_max" = { min = 1.0, max = 3.0 }\n')
+    cfgd = D.load_config(tmp_path / "opt.toml")
+    cd = D.CoDesign(cfgd, "cvt", D.frozen_params(cfgd.params, "cvt", {}), {})
+    return cd.tr, cd.guess()
+
+
+def _route(monkeypatch):
+    from cvtplan.missions.route import Leg, Route, Stop
+    from cvtplan.ocp import route as R
+    seen = []
+
+    def stop(tr, x0, options, *a, **k):
+        seen.append((tr, x0))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(R, "solve", stop)
+    route = Route("stop", (Leg(50.0, "asphalt", 1.5), Leg(40.0, "grass", 1.0, 3.0)), (Stop(0, 5.0),),
+                  time_weight_W=10.0)
+    with pytest.raises(KeyboardInterrupt):
+        R.plan_route(route, paper_preset(), R.RouteOptions())
+    monkeypatch.undo()
+    return seen[0]
+
+
+@pytest.fixture(params=["codesign", "route"])
+def bordered(request, tmp_path, monkeypatch):
+    from cvtplan.ocp.solvers.solve import interior_structure
+    tr, x0 = _codesign(tmp_path) if request.param == "codesign" else _route(monkeypatch)
+    nlp = interior_structure(tr)
+    assert nlp is not None and type(nlp).__name__ == "BorderedNlp"
+    rng = np.random.default_rng(7)
+    lo, hi = np.asarray(tr.lbx, float), np.asarray(tr.ubx, float)
+    span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    x = np.clip(np.asarray(x0, float) + 0.01 * span * rng.standard_normal(x0.size), lo, hi)
+    x = np.where(lo < hi, np.clip(x, lo + 1e-3 * span, hi - 1e-3 * span), lo)
+    y = rng.standard_normal(nlp.ng)
+    sigma = rng.random(nlp.ng) * 3.0
+    g = tr.structure.nlp
+    ref = ca.Function("ref", [g["x"], g["p"]], [g["f"], g["g"], ca.gradient(g["f"], g["x"]), ca.jacobian(g["g"], g["x"])])
+    yy = ca.MX.sym("y", nlp.ng)
+    H = ca.Function("H", [g["x"], g["p"], yy], [ca.hessian(g["f"] + ca.dot(yy, g["g"]), g["x"])[0]])
+    return request.param, tr, nlp, x, y, sigma, ref, H
+
+
+def test_the_bordered_nlps_derivatives_equal_casadis_of_the_graph(bordered):
+    name, tr, nlp, x, y, sigma, ref, H = bordered
+    f, g, grad, J = ref(x, tr.p)
+    ev = nlp.evaluate(x, y, sigma)
+    _close(ev.f, float(f), f"{name} f")
+    _close(ev.g, np.asarray(g).ravel(), f"{name} g")
+    _close(ev.grad, np.asarray(grad).ravel(), f"{name} grad f")
+    _close(_dense(ev.J), _dense(J), f"{name} J")
+    Jd = _dense(J)
+    M = _dense(H(x, tr.p, y)) + Jd.T @ np.diag(sigma) @ Jd
+    # the band and the border columns, back in the variables' order
+    nb, u, pos = nlp.nx - nlp.border, nlp.bandwidth, nlp.pos
+    ab, cols = nlp.band(ev), nlp.border_columns(ev)
+    B = np.zeros((nlp.nx, nlp.nx))
+    for k in range(u + 1):
+        i = np.arange(nb - k)
+        B[i, i + k] = ab[u - k, k:]
+        B[i + k, i] = ab[u - k, k:]
+    B[:, nb:] = cols
+    B[nb:, :] = cols.T
+    _close(B[np.ix_(pos, pos)], M, f"{name} H + J' S J")
+    # nothing of M lies outside the band and the border
+    P = M[np.ix_(np.argsort(pos), np.argsort(pos))][:nb, :nb]
+    r, c = np.nonzero(P)
+    assert np.all(np.abs(r - c) <= u)
+    if name == "codesign":
+        assert nlp.border >= 4 and np.any(tr.lbg == tr.ubg)       # gear, mass, range, req ratio; the sizing row
+    else:
+        assert nlp.border == 0 and np.any(tr.lbg == tr.ubg)       # time continuity
+
+
+def test_central_differences_agree_with_the_bordered_nlps_derivatives(bordered):
+    name, tr, nlp, x, y, sigma, ref, H = bordered
+    ev = nlp.evaluate(x, y, sigma)
+    rng = np.random.default_rng(11)
+    v = rng.standard_normal(x.size) * (tr.lbx < tr.ubx)
+    eps = 1e-6
+    fp, gp = nlp.values(x + eps * v)
+    fm, gm = nlp.values(x - eps * v)
+    assert (fp - fm) / (2 * eps) == pytest.approx(ev.grad @ v, rel=1e-5, abs=1e-8)
+    np.testing.assert_allclose((gp - gm) / (2 * eps), ev.J @ v, rtol=1e-5, atol=1e-6 * max(1.0, np.abs(ev.J @ v).max()))

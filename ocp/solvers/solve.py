@@ -7,14 +7,21 @@ Which solver runs (``SolverOptions.nlp_solver``):
 * ``"auto"`` (default): the banded interior-point method; if it does not converge, IPOPT
   from the same start, and the outcome says so (``SolveOutcome.solver``).  A primal
   start near a solution (the receding horizon's steps, :mod:`cvtplan.ocp.controllers.mpc`)
-  is just ``x0``: the interior method pushes it inside the bounds.  IPOPT's primal-dual
-  warm start (``warm_start=True``) and ``derivatives="casadi"`` always use IPOPT.
+  is just ``x0``: the interior method pushes it inside the bounds.  ``warm_start=True``
+  with the multipliers ``lam_x0``, ``lam_g0``: a primal-dual warm start
+  (:class:`cvtplan.ocp.solvers.interior.WarmStart`; IPOPT's ``warm_start_init_point`` on
+  the IPOPT path).  ``derivatives="casadi"`` always uses IPOPT.
 * ``"interior"``: the banded interior-point method only.
 * ``"ipopt"``: IPOPT only (MUMPS), the reference path.
 
-An NLP the banded method cannot take (``Nlp.banded`` false: static design parameters shared
-by every interval, direct drive, or a :class:`cvtplan.ocp.transcription.JointNlp` of several
-missions, i.e. the co-design) goes to IPOPT under ``"auto"``; ``"interior"`` refuses it.
+What the interior method solves (:func:`interior_structure`): the planner's transcription
+(``Nlp.banded``: :class:`cvtplan.ocp.solvers.planner_nlp.PlannerNlp`), and any NLP with a
+global graph that declares a border (``Nlp.border``: the co-design of
+:class:`cvtplan.ocp.transcription.JointNlp`, the design variables shared by every interval;
+the route NLP, an empty border) as a bordered band
+(:class:`cvtplan.ocp.solvers.bordered_nlp.BorderedNlp`), equality rows included.  An NLP
+of neither kind, or whose band would be too wide (a row over a whole mission), goes to
+IPOPT under ``"auto"``; ``"interior"`` refuses it.
 
 Why the default: on the planner's NLP both are the same algorithm family (primal-dual
 barrier, filter line search), the banded method solves each Newton system by a banded
@@ -168,8 +175,6 @@ _ADVICE_INTERIOR = {
     "Search_Direction_Becomes_Too_Small": "its line search found no acceptable step; try --nlp-solver ipopt "
                                           "(IPOPT has a feasibility restoration phase) or --degree 2",
     "Error_In_Step_Computation": "the Newton system could not be made positive definite; try --nlp-solver ipopt",
-    "Not_Supported_Equality_Rows": "it takes no equality rows (cvt.max_ratio_rate_per_s = 0 makes the rate "
-                                   "rows equalities); use --nlp-solver ipopt",
 }
 
 

@@ -27,10 +27,11 @@ widest range the design bounds allow.
 
 The co-design adds only these rows, the requirements below and the objective; the interval
 derivatives are the planner's blocks (:func:`cvtplan.ocp.transcription.assemble_blocks`), and
-it is solved by :func:`cvtplan.ocp.solvers.solve.solve` with the planner's IPOPT options
-(:func:`~cvtplan.ocp.solvers.solve.ipopt_options`, tolerance :data:`CODESIGN_TOL`).  The
-dispatch gives it to IPOPT: the static parameters couple every interval, which the banded
-interior-point method of :mod:`cvtplan.ocp.solvers.interior` does not take.
+it is solved by :func:`cvtplan.ocp.solvers.solve.solve` with the planner's solver options
+(tolerance :data:`CODESIGN_TOL`): the banded interior-point method of
+:mod:`cvtplan.ocp.solvers.interior` with the design variables as the dense border of the
+band (:attr:`cvtplan.ocp.transcription.Nlp.border`, the Schur complement of the banded block),
+IPOPT as fallback and with ``nlp_solver="ipopt"``.
 
 Requirements are constraints of the same NLP:
   * ``top_speed_m_s`` (min v): one extra steady point at speed v on the requirement's
@@ -398,8 +399,8 @@ class CoDesign:
     with the fixed gear ratio and the mass as static parameters) joined into one NLP that
     shares them (:class:`cvtplan.ocp.transcription.JointNlp`), plus the CVT's ratio range,
     the requirements, the sizing fixed point and the objective (module docstring).  Solved
-    by :func:`cvtplan.ocp.solvers.solve.solve`, which gives it to IPOPT (static parameters
-    couple every interval: the banded interior-point method does not take them)."""
+    by :func:`cvtplan.ocp.solvers.solve.solve`: the interior method on the bordered band
+    (the static parameters and the co-design's own variables the border), IPOPT as fallback."""
 
     def __init__(self, cfgd: DesignConfig, robot: str, params: P.Parameters, smooth: dict,
                  battery_extra_kg: float = 0.0):
