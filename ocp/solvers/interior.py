@@ -21,7 +21,28 @@ filter line-search algorithm for large-scale nonlinear programming", Math. Progr
     from dx as in W&B Sec. 2.2.  This matrix is
     positive definite exactly when the KKT matrix has the inertia W&B Sec. 3.1 asks for,
     so the Cholesky factorisation is the inertia test and delta_w is raised by W&B's
-    Algorithm IC (Sec. 3.1; delta_c is never needed: there are no equality rows);
+    Algorithm IC (Sec. 3.1);
+  * equality rows c(x) = 0 (g_L = g_U) have no slack: W&B eq. (13)'s block -delta_c I is
+    kept with delta_c = DELTA_C = 1e-9, so their multiplier step is dy = (J dx + c) / delta_c
+    and the rows condense onto dx exactly as an inequality row does, with weight 1 / delta_c
+    in place of Sigma_s (the regularised system's Cholesky factor is again the inertia test:
+    [W, J'; J, -delta_c I] has inertia (n, m, 0) exactly when W + J' J / delta_c is positive
+    definite).  The step is then refined REFINE_STEPS times against delta_c = 0 (iterative
+    refinement with the same factor; each pass leaves the rows' linearised residual
+    delta_c times smaller).  delta_c also keeps a rank-deficient Jacobian solvable (IPOPT's
+    jacobian_regularization_value is 1e-8);
+  * a *bordered band*: an NLP may set its last ``border`` positions apart (variables every
+    interval sees: the co-design's design variables).  The condensed matrix is then the
+    arrowhead [A, C; C', D] with A banded: A is factorised by the banded Cholesky, the
+    Schur complement S = D - C' A^-1 C (dense, border x border) by a dense Cholesky, and a
+    step solves A t = r_A, S dz = r_D - C't, dx_A = t - A^-1 C dz (block elimination of a
+    bordered system, as in the Schur complement decomposition of Zavala, Laird & Biegler,
+    Chem. Eng. Sci. 63, 2008, for NLPs with parameters shared by all blocks, and the
+    bordered block-angular structure of Gondzio & Grothey, Comput. Manag. Sci. 6, 2009).
+    The whole matrix is positive definite exactly when A and S are, so the inertia test is
+    unchanged;
+  * a primal-dual warm start (:class:`WarmStart`, IPOPT's ``warm_start_init_point``): the
+    bound duals from the previous multipliers, small pushes, a small initial barrier;
   * bounds are relaxed by 1e-8 (IPOPT's ``bound_relax_factor``, W&B eq. (35)), the start
     pushed inside them by kappa_1 = ``bound_push``, kappa_2 = ``bound_frac`` (W&B Sec. 3.6);
     bound duals start at 1 and y at 0 (IPOPT's defaults, not W&B eq. (36)'s least squares);
@@ -67,12 +88,11 @@ variables of :mod:`cvtplan.ocp.problem` remove the kinks), the rows are scaled t
 and there is no feasibility restoration phase (W&B Sec. 3.3, IPOPT's answer to a line
 search that finds no acceptable step: here that is a failure status).
 
-It supports inequality rows and bounds, and variables fixed by equal bounds (IPOPT's
-``fixed_variable_treatment make_parameter``).  An NLP with an equality row (g_L = g_U)
-returns the status ``Not_Supported_Equality_Rows`` at once (a slack confined to the 2e-8
-of the relaxed bounds is no interior, and an equality row would need the indefinite KKT
-matrix, not the Cholesky factor, for its multiplier); the planner then solves the same NLP
-with IPOPT (:mod:`cvtplan.ocp.solvers.solve`).
+It supports inequality and equality rows, bounds, and variables fixed by equal bounds
+(IPOPT's ``fixed_variable_treatment make_parameter``).  Without a restoration phase a
+problem whose line search stalls away from feasibility ends in a failure status (HS 27
+from its standard start is one); the planner then solves the same NLP with IPOPT
+(:mod:`cvtplan.ocp.solvers.solve`).
 """
 from __future__ import annotations
 
