@@ -27,6 +27,7 @@ The NLP solvers, ``ocp/solvers/``
     ``interior.py``       the banded primal-dual interior-point method (the default NLP solver)
     ``banded.py``         what it asks of an NLP (``BandedNlp``), and ``CasadiNlp`` for any small CasADi NLP
     ``planner_nlp.py``    the planner's transcription as a banded NLP, ``solve_interior``
+    ``bordered_nlp.py``   any NLP with a global graph and a border (co-design, route) as a bordered band
 
 The controllers a robot runs, ``ocp/controllers/``
     ``policy.py``         ``Policy``: the optimal ratio tabulated against speed and force, slewed
