@@ -158,13 +158,14 @@ def _buffer(fn: ca.Function, args: list, results: list):
 
 
 def solve_interior(tr, x0: np.ndarray, tol: float = 1e-8, max_iter: int = 3000,
-                   callback=None, adaptive: bool = True) -> interior.InteriorOutcome:
+                   callback=None, adaptive: bool = True, warm: interior.WarmStart | None = None
+                   ) -> interior.InteriorOutcome:
     """Solve the transcription ``tr`` from ``x0`` with the banded interior-point method
-    (:func:`cvtplan.ocp.solvers.interior.solve`; ``adaptive``, ``callback`` as there).
+    (:func:`cvtplan.ocp.solvers.interior.solve`; ``adaptive``, ``callback``, ``warm`` as there).
     The outcome's ``setup_s`` is the time to make the block evaluator (and, once per NLP
     structure, its mapped functions)."""
     t0 = time.perf_counter()
     nlp = PlannerNlp(tr)
     setup_s = time.perf_counter() - t0
     return interior.solve(nlp, x0, tol=tol, max_iter=max_iter, callback=callback, adaptive=adaptive,
-                          setup_s=setup_s)
+                          setup_s=setup_s, warm=warm)

@@ -246,10 +246,11 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.
     with the solver ``options.nlp_solver`` names (module docstring)."""
     if options.nlp_solver not in NLP_SOLVERS:
         raise ValueError(f"nlp_solver {options.nlp_solver!r}: must be one of {', '.join(NLP_SOLVERS)}")
-    nlp = None
+    nlp, setup_s = None, 0.0
     if options.nlp_solver != "ipopt" and options.derivatives == "blocks":
         t0 = time.perf_counter()
-        nlp = interior_structure(tr)
+        # the planner's blocks: made inside planner_nlp.solve_interior (solve_banded)
+        nlp = "planner" if getattr(tr.structure, "banded", False) else interior_structure(tr)
         setup_s = time.perf_counter() - t0
     if nlp is None and options.nlp_solver == "interior":
         raise ValueError("nlp_solver 'interior' solves (bordered) banded NLPs with the interval blocks only")
@@ -270,9 +271,11 @@ def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions, nlp=
     """The banded interior-point method of :mod:`cvtplan.ocp.solvers.interior` on ``tr`` from ``x0``
     (``nlp``: its banded form, :func:`interior_structure` by default; ``lam_x0``, ``lam_g0``: a
     primal-dual warm start, :class:`cvtplan.ocp.solvers.interior.WarmStart`)."""
-    from cvtplan.ocp.solvers import interior
+    from cvtplan.ocp.solvers import interior, planner_nlp
     from cvtplan.ocp.solvers.bordered_nlp import parameter_multipliers
 
+    if nlp is None and getattr(tr.structure, "banded", False):
+        nlp = "planner"
     if nlp is None:
         t0 = time.perf_counter()
         nlp = interior_structure(tr)
@@ -287,8 +290,13 @@ def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions, nlp=
             if it % 5 == 0:
                 interrupts.say(f"  interior-point iteration {it:4d}: objective {f * tr.objective_scale_J:14.1f} J")
     warm = interior.WarmStart(lam_x0, lam_g0) if lam_x0 is not None and lam_g0 is not None else None
-    r = interior.solve(nlp, x0, tol=options.tol * INTERIOR_TOL_FACTOR, max_iter=options.max_iter,
-                       callback=callback, setup_s=setup_s, warm=warm)
+    tol = options.tol * INTERIOR_TOL_FACTOR
+    if isinstance(nlp, str):          # "planner": the planner's blocks (PlannerNlp), made there
+        r = planner_nlp.solve_interior(tr, x0, tol=tol, max_iter=options.max_iter, callback=callback,
+                                       **({"warm": warm} if warm is not None else {}))
+    else:
+        r = interior.solve(nlp, x0, tol=tol, max_iter=options.max_iter, callback=callback, setup_s=setup_s,
+                           warm=warm)
     lam_p = None
     if getattr(tr.structure, "border", None) is not None and r.status == interior.SUCCESS:
         lam_p = parameter_multipliers(tr, r.x, r.lam_g)
