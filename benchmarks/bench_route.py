@@ -7,7 +7,9 @@ with grades of -6..6 %, speed limits of 0.8-2.0 m/s, five stops of 30 s and a ti
 15 % above the kinematic minimum.  Timed: :func:`cvtplan.ocp.route.plan_route` (both
 robots' route NLPs, the CVT's ratio sub-problem by ``plan``, direct drive's evaluation),
 median of ``--repeats`` runs after one warm-up run (the NLP structures are cached per
-robot and mesh size: a re-plan of the same route reuses them).  Baseline: the same NLPs
+robot and mesh size: a re-plan of the same route reuses them); the route NLPs are solved by
+the banded interior-point method (time continuity as equality rows), against the same
+NLPs by IPOPT (``nlp_solver="ipopt"``) in the same run.  Baseline: the same NLPs
 with CasADi's own derivatives of the expanded SX graph (``RouteOptions(expand=True)``,
 the reference path), same IPOPT.  Machines are shared and noisy: compare within one run.
 """
@@ -21,6 +23,7 @@ import time
 from cvtplan.missions.route import Leg, Route, Stop
 from cvtplan.models.params import paper_preset
 from cvtplan.ocp import route as R
+from cvtplan.ocp.solvers.solve import SolverOptions
 
 
 def bench_route() -> Route:
@@ -63,6 +66,11 @@ def main():
         print(f"  {r.name:6s}: {r.battery_energy_J:,.0f} J, trip {r.trip_time_s:.1f} s, NLP {r.solution.status} "
               f"{r.solution.iterations} it, solve {r.solution.solve_s:.2f} s, build {r.solution.build_s:.2f} s")
     print(f"plan_route, both robots (median of {args.repeats}): {t_med:.2f} s")
+    t_ip, ip = run(route, params, R.RouteOptions(solver=SolverOptions(nlp_solver="ipopt")), args.repeats)
+    print(f"--nlp-solver ipopt (the same NLPs by IPOPT): {t_ip:.2f} s; ratio IPOPT / interior {t_ip / t_med:.2f}; "
+          f"energies agree to {abs(ip.cvt.battery_energy_J - res.cvt.battery_energy_J) / res.cvt.battery_energy_J:.1e} "
+          f"(CVT), {abs(ip.direct.battery_energy_J - res.direct.battery_energy_J) / res.direct.battery_energy_J:.1e} "
+          "(direct)")
     t_base, base = run(route, params, R.RouteOptions(expand=True), args.repeats)
     print(f"baseline (expanded SX graph, CasADi derivatives): {t_base:.2f} s; ratio {t_med / t_base:.2f}; "
           f"energies agree to {abs(base.cvt.battery_energy_J - res.cvt.battery_energy_J) / res.cvt.battery_energy_J:.1e} "
