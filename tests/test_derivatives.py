@@ -284,19 +284,30 @@ def test_finite_differences_agree_with_the_solvers_derivatives(case):
 # functions).  Reference: CasADi differentiating each NLP's global graph (f, g of x and p)
 # itself, and central differences of that graph.
 
-def _codesign(tmp_path):
+def _codesign(tmp_path, extra: str = ""):
     from shared_inputs import SHORT_MISSION_CSV
 
     from cvtplan.ocp.studies import optimize as D
     (tmp_path / "short.csv").write_text(SHORT_MISSION_CSV)
     (tmp_path / "opt.toml").write_text(
         '[parameters]\nmotor = { max_current_A = 60.0 }\n[[mission]]\nmission = "short.csv"\nweight = 1.0\n'
-        '[[requirement]]\nquantity = "top_speed_m_s"\nrobot = "cvt"\nterrain = "asphalt"\nmin = 2.0\n'
+        '[[requirement]]\nquantity = "top_speed_m_s"\nrobot = "cvt"\nterrain = "asphalt"\nmin = 2.0\n' + extra +
         '[design.cvt]\n"fixed_gear.ratio" = { min = 10.0, max = 60.0 }\n"cvt.ratio_min" = { min = 0.3, max = 1.0 }\n'
         '"cvt.ratio_max" = { min = 1.0, max = 3.0 }\n')
     cfgd = D.load_config(tmp_path / "opt.toml")
     cd = D.CoDesign(cfgd, "cvt", D.frozen_params(cfgd.params, "cvt", {}), {})
     return cd.tr, cd.guess()
+
+
+def test_a_codesign_with_a_row_over_a_whole_mission_goes_to_ipopt(tmp_path):
+    """An endurance requirement is one row over the mission's energy: no narrow band (its
+    J^T J is dense), so the interior method refuses it before forming it and IPOPT solves."""
+    from cvtplan.ocp.solvers.solve import SolverOptions, interior_structure, solve
+    tr, x0 = _codesign(tmp_path, '[[requirement]]\nquantity = "endurance_h"\nrobot = "cvt"\n'
+                                 'mission = "short.csv"\nmin = 1.0\n')
+    assert interior_structure(tr) is None
+    out = solve(tr, x0, SolverOptions(tol=1e-9))
+    assert out.solver == "ipopt" and out.success
 
 
 def _route(monkeypatch):

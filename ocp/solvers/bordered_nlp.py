@@ -171,11 +171,16 @@ def _order(nx, ng, jr, jc, hr, hc, border) -> tuple[np.ndarray, int]:
     border last: the narrower of reverse Cuthill-McKee on the rest and the order of each
     variable's mean row (rows numbered interval by interval, as the route's are, put each
     interval's variables together and a shared knot between its two intervals)."""
+    band = np.ones(nx, bool)
+    band[border] = False
+    # a row over more band variables than a band of MAX_BANDWIDTH can hold (a mission's
+    # energy in one row) is refused before J^T J is formed (it would be dense)
+    per_row = np.bincount(jr[band[jc]], minlength=ng)
+    if per_row.size and per_row.max() > 2 * MAX_BANDWIDTH + 1:
+        raise NotBanded(f"a row over {per_row.max()} variables of the band")
     J = sparse.csr_matrix((np.ones(jr.size), (jr, jc)), shape=(ng, nx))
     H = sparse.csr_matrix((np.ones(hr.size), (hr, hc)), shape=(nx, nx))
     M = (H + H.T + J.T @ J).tocsr()
-    band = np.ones(nx, bool)
-    band[border] = False
     inner = np.flatnonzero(band)
     Mi = M[inner][:, inner].tocoo()
     rows_of = np.bincount(jc, weights=jr, minlength=nx) / np.maximum(np.bincount(jc, minlength=nx), 1)

@@ -419,12 +419,11 @@ class InteriorPoint:
             ab[self.diag_flat] += diag[self.in_band] + np.where(self.free[self.in_band], delta, 0.0)
             self.factorisations += 1
             try:
-                chol = (sla.cholesky_banded(ab.reshape(nlp.bandwidth + 1, nb), lower=False, overwrite_ab=True,
-                                            check_finite=False) if nb else np.zeros((nlp.bandwidth + 1, 0)))
+                chol = _pbtrf(ab.reshape(nlp.bandwidth + 1, nb)) if nb else np.zeros((nlp.bandwidth + 1, 0))
                 factor = _Factor(chol, nb)
                 if self.border:
                     D = D0 + np.diag(dborder + np.where(free_border, delta, 0.0))
-                    X = sla.cho_solve_banded((chol, False), C0, check_finite=False) if nb else C0
+                    X = _pbtrs(chol, C0) if nb else C0
                     S = D - C0.T @ X
                     factor = _Factor(chol, nb, C0, X, sla.cho_factor(S, lower=False, check_finite=False))
             except sla.LinAlgError:
@@ -524,6 +523,27 @@ class _Step:
     a_dual: float
 
 
+_DPBTRF, _DPBTRS = sla.get_lapack_funcs(("pbtrf", "pbtrs"), dtype=np.float64)
+
+
+def _pbtrf(ab: np.ndarray) -> np.ndarray:
+    """LAPACK's banded Cholesky factor (upper storage) of ``ab`` (scipy.linalg.cholesky_banded
+    without its argument checks); LinAlgError where ``ab`` is not positive definite."""
+    c, info = _DPBTRF(ab, lower=0, overwrite_ab=1)
+    if info != 0:
+        raise sla.LinAlgError(f"{info}-th leading minor not positive definite" if info > 0 else "dpbtrf")
+    return c
+
+
+def _pbtrs(c: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The solution of the banded system factorised by :func:`_pbtrf` (scipy.linalg.cho_solve_banded
+    without its argument checks)."""
+    x, info = _DPBTRS(c, b, lower=0)
+    if info != 0:
+        raise ValueError(f"dpbtrs: illegal value in argument {-info}")
+    return x
+
+
 class _Factor:
     """A factorised condensed matrix in the banded order: the banded block's Cholesky factor
     and, with a border, the border columns C, X = A^-1 C and the Cholesky factor of the
@@ -540,7 +560,7 @@ class _Factor:
     def solve(self, r: np.ndarray) -> np.ndarray:
         """The solution of the factorised system for the right-hand side r (banded order)."""
         nb = self.nb
-        t = sla.cho_solve_banded((self.chol, False), r[:nb], check_finite=False) if nb else r[:0]
+        t = _pbtrs(self.chol, r[:nb]) if nb else r[:0]
         if self.schur is None:
             return t
         dz = sla.cho_solve(self.schur, r[nb:] - self.C.T @ t, check_finite=False)
