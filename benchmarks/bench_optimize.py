@@ -129,25 +129,35 @@ def main() -> int:
                          args.repeats)
     if args.husky_logs > 0:
         husky(args.husky_logs)
+        husky(args.husky_logs, "ipopt")
     return 0
 
 
-def husky(k: int) -> None:
-    """A Husky co-design on the first k BorealTC logs, interior method (the default path)."""
+def husky(k: int, nlp_solver: str = "auto") -> None:
+    """A Husky co-design on k BorealTC logs (asphalt-pro_00 and sandy_loam-pro_00 first),
+    imported as `cvtplan mission import` does, with examples/husky.toml's parameters:
+    the wall time of the whole study on the default path (interior)."""
+    from cvtplan.cli.main import main as cli
+
     folder = Path(os.environ.get("CVTPLAN_BOREALTC_DIR", ""))
-    logs = sorted(folder.glob("*.csv"))[:k]
-    if len(logs) < k:
-        print(f"husky: fewer than {k} logs in {folder} (set CVTPLAN_BOREALTC_DIR)")
+    names = ["asphalt-pro_00", "sandy_loam-pro_00", "asphalt-pro_01", "sandy_loam-pro_01"][:k]
+    if not all((folder / f"{n}.csv").exists() for n in names):
+        print(f"husky: the logs {names} are not in {folder} (set CVTPLAN_BOREALTC_DIR)")
         return
     husky_toml = Path(__file__).resolve().parent.parent / "examples" / "husky.toml"
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = Path(tmp) / "husky-opt.toml"
-        missions = "".join(f'[[mission]]\nmission = "{p}"\nweight = 1.0\n' for p in logs)
+        tmp = Path(tmp)
+        for n in names:
+            assert cli(["mission", "import", str(folder / f"{n}.csv"), "--time-col", "time", "--speed-cols",
+                    "velL,velR", "--track-width-m", "0.555", "--terrain", n.split("-")[0],
+                    "--out", str(tmp / f"{n}.csv"), "-q"]) == 0
+        missions = "".join(f'[[mission]]\nmission = "{n}.csv"\nweight = 1.0\n' for n in names)
+        cfg = tmp / "husky-opt.toml"
         cfg.write_text(f'params = "{husky_toml}"\n{missions}[design.direct]\n"fixed_gear.ratio" = {{ min = 10.0, '
                        f'max = 60.0 }}\n[design.cvt]\n"fixed_gear.ratio" = {{ min = 10.0, max = 60.0 }}\n')
         t0 = time.perf_counter()
-        D.optimize(D.load_config(cfg))
-        print(f"husky co-design on {k} BorealTC logs: {time.perf_counter() - t0:.1f} s (whole study, interior)")
+        D.optimize(with_solver(D.load_config(cfg), nlp_solver))
+        print(f"husky co-design on {k} BorealTC logs: {time.perf_counter() - t0:.1f} s (whole study, {nlp_solver})")
 
 
 if __name__ == "__main__":
