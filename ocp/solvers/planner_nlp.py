@@ -19,8 +19,12 @@ from scipy import sparse
 from cvtplan.ocp.solvers import interior
 from cvtplan.ocp.solvers.banded import Evaluation
 
-#: Threads of the mapped interval evaluations.
+#: Threads of the mapped interval evaluations, from THREAD_MIN_INTERVALS intervals on (fewer:
+#: one serial map; a receding-horizon window of 20 intervals evaluated in 0.16 ms serially
+#: against 2.6 ms with two threads, measured 2026-12-25 on the shared 2-core VM: the threads'
+#: start-up costs more than the work).
 MAP_THREADS = 2
+THREAD_MIN_INTERVALS = 1000
 
 
 class PlannerNlp:
@@ -143,7 +147,10 @@ def _mapped(b: dict, n: int, pair_a: np.ndarray, pair_b: np.ndarray):
     newton = ca.Function("interval_newton", [w, q, wt, lam_g, sigma],
                          [ca.densify(e) for e in ca.cse([g, f, jnz, gr, pairs])])
     # two threads (the machines this runs on have two cores or more: 7.2 -> 4.3 ms per
-    # 1-h evaluation); every input is per interval (the weights repeated)
+    # 1-h evaluation) on long missions, serial on short ones (THREAD_MIN_INTERVALS); every
+    # input is per interval (the weights repeated)
+    if n < THREAD_MIN_INTERVALS:
+        return loc.map(n, "serial"), newton.map(n, "serial")
     return loc.map(n, "thread", MAP_THREADS), newton.map(n, "thread", MAP_THREADS)
 
 
