@@ -19,8 +19,12 @@ from scipy import sparse
 from cvtplan.ocp.solvers import interior
 from cvtplan.ocp.solvers.banded import Evaluation
 
-#: Threads of the mapped interval evaluations.
+#: Threads of the mapped interval evaluations, from THREAD_MIN_INTERVALS intervals on (fewer:
+#: one serial map; a receding-horizon window of 20 intervals evaluated in 0.16 ms serially
+#: against 2.6 ms with two threads, measured 2026-12-25 on the shared 2-core VM: the threads'
+#: start-up costs more than the work).
 MAP_THREADS = 2
+THREAD_MIN_INTERVALS = 1000
 
 
 class PlannerNlp:
@@ -143,7 +147,10 @@ def _mapped(b: dict, n: int, pair_a: np.ndarray, pair_b: np.ndarray):
     newton = ca.Function("interval_newton", [w, q, wt, lam_g, sigma],
                          [ca.densify(e) for e in ca.cse([g, f, jnz, gr, pairs])])
     # two threads (the machines this runs on have two cores or more: 7.2 -> 4.3 ms per
-    # 1-h evaluation); every input is per interval (the weights repeated)
+    # 1-h evaluation) on long missions, serial on short ones (THREAD_MIN_INTERVALS); every
+    # input is per interval (the weights repeated)
+    if n < THREAD_MIN_INTERVALS:
+        return loc.map(n, "serial"), newton.map(n, "serial")
     return loc.map(n, "thread", MAP_THREADS), newton.map(n, "thread", MAP_THREADS)
 
 
@@ -158,13 +165,14 @@ def _buffer(fn: ca.Function, args: list, results: list):
 
 
 def solve_interior(tr, x0: np.ndarray, tol: float = 1e-8, max_iter: int = 3000,
-                   callback=None, adaptive: bool = True) -> interior.InteriorOutcome:
+                   callback=None, adaptive: bool = True, warm: interior.WarmStart | None = None
+                   ) -> interior.InteriorOutcome:
     """Solve the transcription ``tr`` from ``x0`` with the banded interior-point method
-    (:func:`cvtplan.ocp.solvers.interior.solve`; ``adaptive``, ``callback`` as there).
+    (:func:`cvtplan.ocp.solvers.interior.solve`; ``adaptive``, ``callback``, ``warm`` as there).
     The outcome's ``setup_s`` is the time to make the block evaluator (and, once per NLP
     structure, its mapped functions)."""
     t0 = time.perf_counter()
     nlp = PlannerNlp(tr)
     setup_s = time.perf_counter() - t0
     return interior.solve(nlp, x0, tol=tol, max_iter=max_iter, callback=callback, adaptive=adaptive,
-                          setup_s=setup_s)
+                          setup_s=setup_s, warm=warm)

@@ -7,14 +7,21 @@ Which solver runs (``SolverOptions.nlp_solver``):
 * ``"auto"`` (default): the banded interior-point method; if it does not converge, IPOPT
   from the same start, and the outcome says so (``SolveOutcome.solver``).  A primal
   start near a solution (the receding horizon's steps, :mod:`cvtplan.ocp.controllers.mpc`)
-  is just ``x0``: the interior method pushes it inside the bounds.  IPOPT's primal-dual
-  warm start (``warm_start=True``) and ``derivatives="casadi"`` always use IPOPT.
+  is just ``x0``: the interior method pushes it inside the bounds.  ``warm_start=True``
+  with the multipliers ``lam_x0``, ``lam_g0``: a primal-dual warm start
+  (:class:`cvtplan.ocp.solvers.interior.WarmStart`; IPOPT's ``warm_start_init_point`` on
+  the IPOPT path).  ``derivatives="casadi"`` always uses IPOPT.
 * ``"interior"``: the banded interior-point method only.
 * ``"ipopt"``: IPOPT only (MUMPS), the reference path.
 
-An NLP the banded method cannot take (``Nlp.banded`` false: static design parameters shared
-by every interval, direct drive, or a :class:`cvtplan.ocp.transcription.JointNlp` of several
-missions, i.e. the co-design) goes to IPOPT under ``"auto"``; ``"interior"`` refuses it.
+What the interior method solves (:func:`interior_structure`): the planner's transcription
+(``Nlp.banded``: :class:`cvtplan.ocp.solvers.planner_nlp.PlannerNlp`), and any NLP with a
+global graph that declares a border (``Nlp.border``: the co-design of
+:class:`cvtplan.ocp.transcription.JointNlp`, the design variables shared by every interval;
+the route NLP, an empty border) as a bordered band
+(:class:`cvtplan.ocp.solvers.bordered_nlp.BorderedNlp`), equality rows included.  An NLP
+of neither kind, or whose band would be too wide (a row over a whole mission), goes to
+IPOPT under ``"auto"``; ``"interior"`` refuses it.
 
 Why the default: on the planner's NLP both are the same algorithm family (primal-dual
 barrier, filter line search), the banded method solves each Newton system by a banded
@@ -168,8 +175,6 @@ _ADVICE_INTERIOR = {
     "Search_Direction_Becomes_Too_Small": "its line search found no acceptable step; try --nlp-solver ipopt "
                                           "(IPOPT has a feasibility restoration phase) or --degree 2",
     "Error_In_Step_Computation": "the Newton system could not be made positive definite; try --nlp-solver ipopt",
-    "Not_Supported_Equality_Rows": "it takes no equality rows (cvt.max_ratio_rate_per_s = 0 makes the rate "
-                                   "rows equalities); use --nlp-solver ipopt",
 }
 
 
@@ -216,6 +221,25 @@ def _solver(tr: Transcription, options: SolverOptions):
     return st.solvers[key]
 
 
+def interior_structure(tr: Transcription):
+    """The banded NLP the interior method solves ``tr`` as: the planner's blocks
+    (:class:`cvtplan.ocp.solvers.planner_nlp.PlannerNlp`), a bordered band
+    (:class:`cvtplan.ocp.solvers.bordered_nlp.BorderedNlp`, ``Nlp.border`` declared), or None
+    when it takes neither (IPOPT then)."""
+    from cvtplan.ocp.solvers.bordered_nlp import BorderedNlp, NotBanded
+    from cvtplan.ocp.solvers.planner_nlp import PlannerNlp
+
+    st = tr.structure
+    if getattr(st, "banded", False):
+        return PlannerNlp(tr)
+    if getattr(st, "border", None) is not None:
+        try:
+            return BorderedNlp(tr, st.border)
+        except NotBanded:
+            return None
+    return None
+
+
 def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.ndarray | None = None,
           lam_g0: np.ndarray | None = None) -> SolveOutcome:
     """Solve ``tr`` from ``x0`` (and, for a warm start, the multipliers ``lam_x0``, ``lam_g0``)
@@ -224,13 +248,19 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.
         raise ValueError(f"nlp_solver {options.nlp_solver!r}: must be one of {', '.join(NLP_SOLVERS)}")
     from cvtplan.ocp.options import check_solver
     check_solver(options)   # the option rules (ocp.options.RULES): IPOPT's 32-bit max_iter wraps round
-    use_ipopt = (options.nlp_solver == "ipopt" or options.warm_start or options.derivatives != "blocks"
-                 or not tr.structure.banded)
-    if use_ipopt and options.nlp_solver == "interior":
-        raise ValueError("nlp_solver 'interior' solves from a cold start with the banded interval blocks only")
-    if use_ipopt:
+    nlp, setup_s = None, 0.0
+    if options.nlp_solver != "ipopt" and options.derivatives == "blocks":
+        t0 = time.perf_counter()
+        # the planner's blocks: made inside planner_nlp.solve_interior (solve_banded)
+        nlp = "planner" if getattr(tr.structure, "banded", False) else interior_structure(tr)
+        setup_s = time.perf_counter() - t0
+    if nlp is None and options.nlp_solver == "interior":
+        raise ValueError("nlp_solver 'interior' solves (bordered) banded NLPs with the interval blocks only")
+    if nlp is None:
         return _solve_ipopt(tr, x0, options, lam_x0, lam_g0)
-    out = solve_banded(tr, x0, options)
+    warm = options.warm_start and lam_x0 is not None and lam_g0 is not None
+    out = solve_banded(tr, x0, options, nlp=nlp, setup_s=setup_s,
+                       lam_x0=lam_x0 if warm else None, lam_g0=lam_g0 if warm else None)
     if out.success or options.nlp_solver == "interior":
         return out
     first = out.status
@@ -238,11 +268,22 @@ def solve(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.
     return dataclasses.replace(out, solver=f"ipopt (interior: {first})")
 
 
-def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> SolveOutcome:
-    """The banded interior-point method of :mod:`cvtplan.ocp.solvers.interior` on ``tr`` from ``x0``."""
-    from cvtplan.ocp.solvers.interior import SUCCESS as IP_SUCCESS
-    from cvtplan.ocp.solvers.planner_nlp import solve_interior
+def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions, nlp=None, setup_s: float = 0.0,
+                 lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveOutcome:
+    """The banded interior-point method of :mod:`cvtplan.ocp.solvers.interior` on ``tr`` from ``x0``
+    (``nlp``: its banded form, :func:`interior_structure` by default; ``lam_x0``, ``lam_g0``: a
+    primal-dual warm start, :class:`cvtplan.ocp.solvers.interior.WarmStart`)."""
+    from cvtplan.ocp.solvers import interior, planner_nlp
+    from cvtplan.ocp.solvers.bordered_nlp import parameter_multipliers
 
+    if nlp is None and getattr(tr.structure, "banded", False):
+        nlp = "planner"
+    if nlp is None:
+        t0 = time.perf_counter()
+        nlp = interior_structure(tr)
+        setup_s = time.perf_counter() - t0
+        if nlp is None:
+            raise ValueError("the interior method takes no NLP of this structure")
     callback = None
     if options.progress:
         interrupts.say(f"  interior point: {tr.layout.size} variables, {tr.lbg.size} constraints")
@@ -250,12 +291,21 @@ def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions) -> S
         def callback(it: int, f: float) -> None:
             if it % 5 == 0:
                 interrupts.say(f"  interior-point iteration {it:4d}: objective {f * tr.objective_scale_J:14.1f} J")
-    r = solve_interior(tr, x0, tol=options.tol * INTERIOR_TOL_FACTOR, max_iter=options.max_iter,
-                       callback=callback)
+    warm = interior.WarmStart(lam_x0, lam_g0) if lam_x0 is not None and lam_g0 is not None else None
+    tol = options.tol * INTERIOR_TOL_FACTOR
+    if isinstance(nlp, str):          # "planner": the planner's blocks (PlannerNlp), made there
+        r = planner_nlp.solve_interior(tr, x0, tol=tol, max_iter=options.max_iter, callback=callback,
+                                       **({"warm": warm} if warm is not None else {}))
+    else:
+        r = interior.solve(nlp, x0, tol=tol, max_iter=options.max_iter, callback=callback, setup_s=setup_s,
+                           warm=warm)
+    lam_p = None
+    if getattr(tr.structure, "border", None) is not None and r.status == interior.SUCCESS:
+        lam_p = parameter_multipliers(tr, r.x, r.lam_g)
     return SolveOutcome(x=r.x, g=r.g, lam_x=r.lam_x, lam_g=r.lam_g, objective=r.objective * tr.objective_scale_J,
-                        status=r.status, success=r.status == IP_SUCCESS, iterations=r.iterations,
+                        status=r.status, success=r.status == interior.SUCCESS, iterations=r.iterations,
                         solve_s=r.solve_s, setup_s=r.setup_s, variables=tr.layout.size, constraints=int(tr.lbg.size),
-                        solver="interior")
+                        solver="interior", lam_p=lam_p)
 
 
 def _solve_ipopt(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_x0: np.ndarray | None = None,
@@ -270,7 +320,8 @@ def _solve_ipopt(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_
     if options.progress:
         interrupts.say(f"  IPOPT: {tr.layout.size} variables, {tr.lbg.size} constraints")
         sys.stderr.flush()
-    duals = {k: v for k, v in (("lam_x0", lam_x0), ("lam_g0", lam_g0)) if v is not None}
+    # (a NaN multiplier, no previous value, is IPOPT's default 0)
+    duals = {k: np.nan_to_num(v, nan=0.0) for k, v in (("lam_x0", lam_x0), ("lam_g0", lam_g0)) if v is not None}
     sol = solver(x0=x0, p=tr.p, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg, **duals)
     solve_s = time.perf_counter() - t1
     st = solver.stats()
