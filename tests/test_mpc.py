@@ -300,7 +300,7 @@ def test_cli_writes_the_json_schema_and_the_output_set(tmp_path, files, capsys):
     (["--horizon-s", "5", "--step-s", "0.7"], ["--step-s 0.7", "multiple of the sample grid --dt 0.5"]),
     (["--horizon-s", "5.2", "--step-s", "0.5"], ["--horizon-s 5.2", "multiple"]),
     (["--horizon-s", "5", "--dt", "0"], ["--dt 0", "> 0"]),
-    (["--horizon-s", "5", "--max-iter", "0"], ["--max-iter 0", ">= 1"]),
+    (["--horizon-s", "5", "--max-iter", "0"], ["--max-iter 0", "an integer from 1 to"]),
 ])
 def test_bad_input_exits_2_with_what_is_allowed(tmp_path, files, capsys, argv, fragments):
     m, _ = files
