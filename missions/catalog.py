@@ -2,7 +2,12 @@
 
 The built-ins are TOML segment files in ``missions/data/`` read through
 ``importlib.resources``, so they are found in an installed package as well as in the
-source tree.  ``eod-paper.toml`` is generated from :data:`EOD_PAPER_HISTOGRAM` and
+source tree.  Routes are missions wherever a name is taken: the built-in routes of
+``missions/data/routes/`` (:mod:`cvtplan.missions.route`) are listed with the speed missions
+(:func:`builtin_summaries`, ``cvtplan missions``), unknown names are matched against both
+(:func:`known_names`), and :func:`load_mission` returns a :class:`~cvtplan.missions.route.Route`
+for a route's name or a route file.  A command that needs a speed profile loads through
+:func:`load_speed_mission`, which names the route and says which commands plan routes.  ``eod-paper.toml`` is generated from :data:`EOD_PAPER_HISTOGRAM` and
 :data:`EOD_PAPER_SYNTHESIS` (fixed seed) by ``python -m missions.regenerate_builtins``,
 and a test checks that the stored file is what that produces.
 """
@@ -16,6 +21,7 @@ from pathlib import Path
 
 from cvtplan.missions.csv_format import load_csv, parse_csv
 from cvtplan.missions.mission import Mission
+from cvtplan.missions.route import Route, builtin_route_names, route_or_none
 from cvtplan.missions.synth import SpeedHistogram, measured_percents, synthesize
 from cvtplan.missions.toml_format import load_toml, parse_toml
 from cvtplan.models.errors import InputError, suggest
@@ -83,13 +89,19 @@ def builtin_names() -> tuple[str, ...]:
                         if Path(e.name).suffix in _PARSERS))
 
 
+def known_names() -> tuple[str, ...]:
+    """Every name a mission argument takes: the built-in missions, then the built-in routes."""
+    return builtin_names() + builtin_route_names()
+
+
 def _builtin_resource(name: str):
     for suffix in _PARSERS:
         entry = _data_dir().joinpath(name + suffix)
         if entry.is_file():
             return entry, suffix
-    raise InputError(f"unknown mission {name!r}{suggest(name, builtin_names())}; built-in missions: "
-                     f"{', '.join(builtin_names())}; or give a .csv or .toml file")
+    raise InputError(f"unknown mission {name!r}{suggest(name, known_names())}; built-in missions: "
+                     f"{', '.join(builtin_names())}; built-in routes: {', '.join(builtin_route_names())}; "
+                     "or give a .csv or .toml file")
 
 
 def load_builtin(name: str) -> Mission:
@@ -97,10 +109,36 @@ def load_builtin(name: str) -> Mission:
     return _PARSERS[suffix](entry.read_bytes(), f"built-in mission {name} (missions/data/{entry.name})")
 
 
-def load_mission(name_or_path: str | os.PathLike) -> Mission:
-    """A built-in mission by name, or a mission file by its extension (.csv or .toml)."""
+#: The commands that plan a route (the others need a speed mission).
+ROUTE_COMMANDS = ("plan", "mpc", "check", "sweep")
+
+
+def load_mission(name_or_path: str | os.PathLike) -> Mission | Route:
+    """A built-in mission or route by name, or a mission file by its extension (.csv or
+    .toml).  A built-in route's name, or a TOML file with ``[[leg]]`` tables, gives its
+    :class:`~cvtplan.missions.route.Route` (docs/missions.md, "Routes"); anything else a
+    :class:`~cvtplan.missions.mission.Mission`."""
     if not isinstance(name_or_path, (str, os.PathLike)):
         raise InputError(f"mission {name_or_path!r}: give a built-in name or a file path")
+    route = route_or_none(name_or_path)
+    if route is not None:
+        return route
+    return _load_speed(name_or_path)
+
+
+def load_speed_mission(name_or_path: str | os.PathLike, what: str = "this command") -> Mission:
+    """:func:`load_mission` for a use that needs a speed profile: a route (a built-in route's
+    name or a route file) is refused with an InputError naming it, ``what`` and the commands
+    that plan routes (:data:`ROUTE_COMMANDS`)."""
+    mission = load_mission(name_or_path)
+    if isinstance(mission, Route):
+        raise InputError(f"{mission.source}: a route (legs and stops; the planner chooses the speed), not a "
+                         f"speed mission: {what} takes a speed mission (a route is planned by "
+                         f"{', '.join('cvtplan ' + c for c in ROUTE_COMMANDS)})")
+    return mission
+
+
+def _load_speed(name_or_path: str | os.PathLike) -> Mission:
     path = Path(name_or_path)
     suffix = path.suffix.lower()
     if suffix in MISSION_SUFFIXES:
@@ -116,20 +154,31 @@ def load_mission(name_or_path: str | os.PathLike) -> Mission:
 
 @dataclass(frozen=True)
 class BuiltinSummary:
-    """One line of ``cvtplan missions`` (the summary is the description's first line)."""
+    """One line of ``cvtplan missions`` (the summary is the description's first line).
+
+    ``kind`` is ``"mission"`` (a speed profile: ``duration_s`` is its length) or ``"route"``
+    (legs and stops: ``duration_s`` is its time budget, None when the route has a time
+    weight instead; ``distance_m`` is the sum of its legs)."""
 
     name: str
-    duration_s: float
+    duration_s: float | None
     distance_m: float
     terrains: tuple[str, ...]
     summary: str
+    kind: str = "mission"
 
 
 def builtin_summaries() -> list[BuiltinSummary]:
+    """The built-in missions, then the built-in routes, each by name."""
     out = []
     for name in builtin_names():
         m = load_builtin(name)
         summary = m.description.strip().split("\n")[0]
         out.append(BuiltinSummary(name, m.duration_s, m.distance_m, m.terrains_used, summary))
+    for name in builtin_route_names():
+        r = load_mission(name)
+        terrains = tuple(dict.fromkeys(leg.terrain for leg in r.legs))
+        out.append(BuiltinSummary(name, r.time_budget_s, r.length_m, terrains,
+                                  r.description.strip().split("\n")[0], "route"))
     return out
 

@@ -378,7 +378,13 @@ def check_interval_cap(md: MissionData, options: PlanOptions) -> int:
 def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> PlanResult:
     """Optimal CVT schedule over ``mission`` and direct drive on the same mission, on a mesh
     refined until its limits hold between the collocation points and its energy error
-    estimate is within ``options.tol`` (:class:`PlanOptions`, :mod:`cvtplan.ocp.verify`)."""
+    estimate is within ``options.tol`` (:class:`PlanOptions`, :mod:`cvtplan.ocp.verify`).
+    A route (:func:`cvtplan.load_mission` of a route's name) is planned by
+    :func:`cvtplan.ocp.route.plan_route` instead: InputError here."""
+    from cvtplan.missions.route import Route
+    if isinstance(mission, Route):
+        raise InputError(f"{mission.source}: a route, not a speed mission: plan it with "
+                         "cvtplan.ocp.route.plan_route(route, params) (the command `cvtplan plan` takes either)")
     if options.tol is not None and not (isinstance(options.tol, float | int) and not isinstance(options.tol, bool)
                                         and 0 < options.tol < 1):
         raise InputError(f"tol {options.tol!r}: must be a number between 0 and 1 (relative energy error)")

@@ -1,6 +1,8 @@
 """The mission commands through cli.main.main: exit codes, output files, and no file left
 behind after an error."""
 
+from pathlib import Path
+
 import pytest
 from conftest import BOREALTC, SKIP_NO_BOREALTC  # noqa: E402  (one location and skip wording for the data)
 
@@ -25,6 +27,65 @@ def test_missions_lists_every_built_in(capsys):
     for name in ("eod-paper", "constant-0.16", "site-inspection", "patrol"):
         assert name in out, out
     assert "60.0 min" in out and "576 m" in out, "constant-0.16: one hour, 576 m"
+
+
+def _route_files():
+    """The built-in route files read directly (tomllib), independently of the route reader."""
+    import tomllib
+    from importlib import resources
+    folder = resources.files("cvtplan.missions").joinpath("data", "routes")
+    return {Path(e.name).stem: tomllib.loads(e.read_text(encoding="utf-8")) for e in folder.iterdir()
+            if e.name.endswith(".toml")}
+
+
+def test_missions_lists_the_built_in_routes_too(capsys):
+    routes = _route_files()
+    assert set(routes) == {"site-inspection-route", "patrol-hill-route"}
+    assert main(["missions"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    for name, doc in routes.items():
+        row = next(line for line in lines if line.split()[0] == name)
+        length = sum(leg["length_m"] for leg in doc["leg"])          # 1060 m and 1200 m
+        assert row.split()[1] == "route" and f"  {length:.0f} m  " in row, row
+        budget = doc.get("time_budget_s")
+        assert (f"{budget / 60:.1f} min max" if budget else "free") in row, row
+        assert doc["description"].strip().split("\n")[0] in row
+    assert next(line for line in lines if line.startswith("patrol ")).split()[1] == "mission"
+
+
+def test_load_mission_loads_a_route_by_name_or_file():
+    from cvtplan.missions import Route, load_route
+    r = load_mission("site-inspection-route")
+    assert isinstance(r, Route) and r == load_route("site-inspection-route")
+    doc = _route_files()["patrol-hill-route"]
+    from importlib import resources
+    path = resources.files("cvtplan.missions").joinpath("data", "routes", "patrol-hill-route.toml")
+    f = load_mission(Path(str(path)))
+    assert isinstance(f, Route) and f.name == doc["name"] and len(f.legs) == len(doc["leg"])
+    assert not isinstance(load_mission("patrol"), Route)
+
+
+def test_an_unknown_name_is_matched_against_routes_too(capsys):
+    assert main(["plan", "patrol-hill"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "did you mean 'patrol-hill-route' or 'patrol'?" in err, err
+    assert "built-in routes: patrol-hill-route, site-inspection-route" in err
+
+
+@pytest.mark.parametrize("command", [["sensitivity", "site-inspection-route"],
+                                     ["preview", "site-inspection-route", "--horizons", "5"]])
+def test_a_command_that_needs_a_speed_profile_names_the_route(capsys, command):
+    assert main(command) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "site-inspection-route" in err, err
+    assert f"cvtplan {command[0]} takes a speed mission" in err and "cvtplan plan" in err, err
+
+
+def test_the_planner_names_a_route_given_as_a_mission():
+    import cvtplan
+    with pytest.raises(cvtplan.InputError, match="a route, not a speed mission.*plan_route"):
+        cvtplan.plan(cvtplan.load_mission("patrol-hill-route"), cvtplan.paper_preset())
 
 
 SYNTH = ["mission", "synth", "--bins", "0,0.5,1,2", "--percents", "50,30,10", "--standstill-percent", "10",

@@ -48,9 +48,9 @@ def _progress(args: argparse.Namespace) -> Callable[[str], None]:
 
 
 def _load_logs(paths: list[str]) -> list[C.Log]:
-    from cvtplan.missions import load_mission
+    from cvtplan.missions.catalog import load_speed_mission
 
-    return [C.log_from_mission(load_mission(p), str(p)) for p in paths]
+    return [C.log_from_mission(load_speed_mission(p, "a log of calibrate or validate"), str(p)) for p in paths]
 
 
 def _num(x: float | None, spec: str = ".4g") -> str:

@@ -27,8 +27,9 @@ _SAVERS = {".csv": save_csv, ".toml": save_toml}
 
 
 def add_subcommands(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("missions", help="list the built-in missions",
-                              description="List the built-in missions (usable wherever a mission path is).")
+    p = subparsers.add_parser("missions", help="list the built-in missions and routes",
+                              description="List the built-in missions and routes (usable wherever a mission "
+                                          "path is).")
     p.set_defaults(handler=list_command)
 
     m = subparsers.add_parser("mission", help="make mission files: synthesise one or import a robot log "
@@ -160,13 +161,21 @@ def _names(option: str, text: str) -> list[str]:
     return names
 
 
+def _duration(s) -> str:
+    if s.duration_s is None:
+        return "free"   # a route with a time weight: the planner chooses the trip time
+    return f"{s.duration_s / 60:.1f} min" + (" max" if s.kind == "route" else "")
+
+
 def list_command(args: argparse.Namespace) -> int:
-    rows = [(s.name, f"{s.duration_s / 60:.1f} min", f"{s.distance_m:.0f} m", ", ".join(s.terrains),
-             s.summary) for s in builtin_summaries()]
-    header = ("name", "duration", "distance", "terrains", "description")
-    widths = [max(len(r[k]) for r in rows + [header]) for k in range(4)]
+    """The built-in missions, then the built-in routes (kind ``route``: its duration is the
+    time budget, its distance the legs' sum); every name works wherever a mission is taken."""
+    rows = [(s.name, s.kind, _duration(s), f"{s.distance_m:.0f} m", ", ".join(s.terrains), s.summary)
+            for s in builtin_summaries()]
+    header = ("name", "kind", "duration", "distance", "terrains", "description")
+    widths = [max(len(r[k]) for r in rows + [header]) for k in range(5)]
     for r in [header, *rows]:
-        print("  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + "  " + r[4])
+        print("  ".join(c.ljust(w) for c, w in zip(r[:5], widths, strict=True)) + "  " + r[5])
     return 0
 
 

@@ -120,7 +120,7 @@ def _horizons(text: str) -> tuple[float, ...]:
 
 
 def preview_command(args: argparse.Namespace) -> int:
-    from cvtplan.missions import load_mission
+    from cvtplan.missions.catalog import load_speed_mission
     from cvtplan.ocp.studies import preview as PV
 
     outputs = OutputSet()
@@ -132,7 +132,7 @@ def preview_command(args: argparse.Namespace) -> int:
     for h in horizons:
         check_horizon(h, args.step_s, args.dt, "--horizons")
     params = load_params(args.params)
-    missions = [load_mission(m) for m in args.missions]
+    missions = [load_speed_mission(m, "cvtplan preview") for m in args.missions]
     rows = interrupts.responsive(PV.preview_study, missions, params, horizons, args.step_s,
                                  MpcOptions(dt_s=opts.dt_s, solver=opts.solver), progress=not args.quiet)
     data = {"parameters": params.to_dict(), "step_s": args.step_s, "grid_dt_s": args.dt,

@@ -54,7 +54,7 @@ def add_subcommand(sub) -> None:
 
 
 def policy_command(args) -> int:
-    from cvtplan.missions import load_mission
+    from cvtplan.missions.catalog import load_speed_mission
     from cvtplan.models.files import OutputSet
     from cvtplan.models.params import load as load_params
     from cvtplan.ocp.controllers.policy import (
@@ -75,7 +75,7 @@ def policy_command(args) -> int:
     forces = parse_axis(args.forces, "--forces", "N",
                         lambda n: default_forces(cfg, DEFAULT_FORCE_POINTS if n is None else n))
     given = list(getattr(args, "missions", None) or [])
-    missions = [(name, load_mission(name)) for name in given]   # a bad mission fails before any work
+    missions = [(name, load_speed_mission(name, "cvtplan policy")) for name in given]   # a bad mission fails before any work
     if not args.quiet:
         print("cvtplan: building the table", file=sys.stderr)
     pol = Policy.build(params, speeds, forces)

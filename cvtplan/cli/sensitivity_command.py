@@ -12,12 +12,12 @@ from cvtplan.ocp.studies.sensitivity import SKIPPED, sensitivities
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
-    from cvtplan.missions import load_mission
+    from cvtplan.missions.catalog import load_speed_mission
 
     outputs = OutputSet()
     json_path = outputs.file(args.json, "--json")  # checked before any work
     params = load_params(args.params)
-    mission = load_mission(args.mission)
+    mission = load_speed_mission(args.mission, "cvtplan sensitivity")
     res = plan(mission, params, cli_plan_options(args, ("max_iter", "max_interval_s"), progress=not args.quiet))
     if not args.quiet:
         print("cvtplan: sensitivities by the envelope theorem (two NLP builds per parameter)", file=sys.stderr)
