@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 
 from cvtplan.missions._files import MAX_MISSION_CSV_BYTES, read_bytes, write_text_atomic
-from cvtplan.missions._table import Table, table_from_bytes
 from cvtplan.missions.mission import (
     CHANNEL_RULES,
     CHANNELS,
@@ -37,6 +36,7 @@ from cvtplan.missions.mission import (
     first_not_increasing,
     first_short_step,
 )
+from cvtplan.missions.table import Table, table_from_bytes
 from cvtplan.models.errors import InputError, suggest
 
 #: Terrain of every sample when a CSV has no ``terrain`` column: the paper's design terrain.

@@ -74,7 +74,6 @@ import numpy as np
 
 from cvtplan.missions import _values
 from cvtplan.missions._files import MAX_LOG_BYTES, read_bytes
-from cvtplan.missions._table import Table, table_from_bytes
 from cvtplan.missions.mission import (
     CELL_MEAN_CHANNELS,
     CHANNELS,
@@ -86,6 +85,7 @@ from cvtplan.missions.mission import (
     Mission,
     resample_channel,
 )
+from cvtplan.missions.table import Table, table_from_bytes
 from cvtplan.models.errors import InputError, suggest
 from cvtplan.models.shown import distinct
 from cvtplan.models.terrain import TERRAIN_ALIASES, TERRAINS
@@ -644,7 +644,7 @@ def _resample(s: LogSamples, a: int, b: int, dt: float, name: str, standstill_ga
         samples_written=mission.sample_count,
         # what the grid leaves of the log's end; a difference of rounding (the grid's last
         # point a hair past the end) is no tail
-        tail_dropped_s=_tail_s(span, float(grid[-1]), dt),
+        tail_dropped_s=tail_s(span, float(grid[-1]), dt),
         reversing_episodes=_runs(reversing),
         reversing_s=float(weight_s[reversing].sum()),
         reversing_distance_m=rev_dist,
@@ -726,7 +726,7 @@ def _terrain_labels(table: Table, rows: np.ndarray, terrain: str | None, terrain
     return np.array(filled, dtype=np.str_), how, unlabelled
 
 
-def _tail_s(span_s: float, last_grid_s: float, period_s: float) -> float:
+def tail_s(span_s: float, last_grid_s: float, period_s: float) -> float:
     """The log time after the resampling grid's last point, 0 when that is rounding only
     (within 1e-9 of the period)."""
     tail = span_s - last_grid_s

@@ -149,7 +149,7 @@ def _kind(p: Path) -> str:
         p.suffix.lower(), "ROS bag")
 
 
-class _Bag:
+class Bag:
     """An open bag; rosbags errors become one-line InputErrors naming the file."""
 
     def __init__(self, path: str | os.PathLike):
@@ -249,7 +249,7 @@ def _check_yaml_depth(data: bytes, path: Path) -> None:
 
 
 class _Guard:
-    def __init__(self, bag: _Bag):
+    def __init__(self, bag: Bag):
         self.bag = bag
 
     def __enter__(self):
@@ -284,7 +284,7 @@ class TopicSummary:
 def bag_topics(path: str | os.PathLike) -> list[TopicSummary]:
     """Every topic of the bag with its type, message count, receive-time span, and whether
     (and how) :func:`import_bag` can read it."""
-    with _Bag(path) as bag:
+    with Bag(path) as bag:
         out = []
         for name, info in sorted(bag.topics().items()):
             msgtype = info.msgtype or "(several types)"
@@ -309,7 +309,7 @@ def bag_topics(path: str | os.PathLike) -> list[TopicSummary]:
         return out
 
 
-def _first_joint_names(bag: _Bag, topic: str) -> list[str]:
+def _first_joint_names(bag: Bag, topic: str) -> list[str]:
     for _, msg in bag.messages(topic):
         return list(msg.name)
     return []
@@ -354,7 +354,7 @@ def read_bag_samples(path: str | os.PathLike, topic: str, terrain: str, field: s
     mapped_terrain = checked_log_terrain("terrain", terrain)
     if track_width_m is not None:
         track_width_m = check_track_width(track_width_m)
-    with _Bag(path) as bag:
+    with Bag(path) as bag:
         topics = bag.topics()
         if topic not in topics:
             raise InputError(f"{path}: no topic {topic!r}{suggest(topic, topics)}; its topics: "
@@ -372,17 +372,17 @@ def read_bag_samples(path: str | os.PathLike, topic: str, terrain: str, field: s
         if battery_topic is not None:
             _check_battery_topic(path, topics, battery_topic)
         turn = _yaw_reader(msgtype)
-        fast = _fast_decoder(msgtype, bag.reader.is2) if field is None else None
+        fast = fast_decoder(msgtype, bag.reader.is2) if field is None else None
         stamps: list[int] = []
         values: list = []
         yaws: list[float] = []
         for k, (receive_ns, raw, deserialize) in enumerate(bag.raw_messages(topic)):
             quick = fast(raw) if fast is not None else None
             # the fast path must read the first message as rosbags does
-            if quick is not None and k == 0 and quick != _slow_fields(bag.decode(deserialize), msgtype, header):
+            if quick is not None and k == 0 and quick != slow_fields(bag.decode(deserialize), msgtype, header):
                 fast, quick = None, None
             if quick is None:
-                quick = _slow_fields(bag.decode(deserialize), msgtype, header, whole=field is not None)
+                quick = slow_fields(bag.decode(deserialize), msgtype, header, whole=field is not None)
             stamp_ns, payload = quick
             stamps.append(int(receive_ns) if stamp_ns is None else stamp_ns)
             values.append(extract(payload, k))
@@ -448,7 +448,7 @@ def _check_battery_topic(path, topics: dict, battery_topic: str) -> None:
         raise InputError(f"--battery-topic {battery_topic}: the topic is {msgtype}, not {BATTERY_STATE}")
 
 
-def _read_battery(bag: _Bag, path, topic: str, header: bool):
+def _read_battery(bag: Bag, path, topic: str, header: bool):
     """The battery topic's current and voltage (module docstring), as a function of the
     speed topic's first kept stamp (ns, the time origin) giving the LogChannels."""
     where_msg = f"{path}: topic {topic}"
@@ -569,7 +569,7 @@ def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_
     checked = [False]
 
     def speed(msg, k):
-        if isinstance(msg, tuple):  # the default fields (speed, turning), read by the fast path or _slow_fields
+        if isinstance(msg, tuple):  # the default fields (speed, turning), read by the fast path or slow_fields
             return msg[0]
         value = msg
         if not checked[0]:
@@ -593,7 +593,7 @@ def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_
 
 
 
-def _slow_fields(msg, msgtype: str, header: bool, whole: bool = False):
+def slow_fields(msg, msgtype: str, header: bool, whole: bool = False):
     """(header stamp ns or None, payload) of a deserialised message: the payload is the
     default speed field and the turning rate as a pair of floats, (joint names, velocities)
     for JointState, or the message itself when ``--field`` is given (then read by the
@@ -628,8 +628,8 @@ class _Slow(Exception):
     """The fast path cannot read this message; deserialise it."""
 
 
-def _fast_decoder(msgtype: str, cdr: bool):
-    """A function reading (stamp ns or None, payload) as :func:`_slow_fields` does, straight
+def fast_decoder(msgtype: str, cdr: bool):
+    """A function reading (stamp ns or None, payload) as :func:`slow_fields` does, straight
     from the serialized bytes (ROS 1, or little-endian CDR for ROS 2), for the default
     fields; it returns None for any message it cannot read for certain, which is then
     deserialised by rosbags.  Deserialising every message costs most of an import; these

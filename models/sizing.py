@@ -68,7 +68,7 @@ def gearbox_mass_kg(ratio: Value, motor_mass: Value) -> Value:
 
 
 @dataclass(frozen=True)
-class _Motor:
+class SizedMotor:
     motor_constant_Nm_per_A: float
     no_load_current_A: float
     armature_resistance_ohm: float
@@ -146,7 +146,7 @@ def _show(x) -> str:
     return f"{x:.6g}" if _is_real(x) else repr(x)
 
 
-def _sized_motor(p_req: float, max_voltage_V: float) -> _Motor:
+def size_motor(p_req: float, max_voltage_V: float) -> SizedMotor:
     """Eqs. (18)-(21) at ``p_req`` (> 0), checked: every constant > 0 and in the range a
     ``[motor]`` value must meet (models.params.RANGES), else an InfeasibleError that says
     what to change."""
@@ -177,7 +177,7 @@ def _sized_motor(p_req: float, max_voltage_V: float) -> _Motor:
                 f"outside the range a [motor] value must meet ({problem}): the fits do not cover "
                 "this design; change robot.design_speed_m_s, robot.base_mass_kg or "
                 "motor.max_voltage_V, or give the [motor] constants")
-    return _Motor(k, i0, ra, w0)
+    return SizedMotor(k, i0, ra, w0)
 
 
 def _check_sized_ratio(ratio, w_eff, wheel_speed, design: str, sized_motor: bool) -> None:
@@ -282,7 +282,7 @@ def size_drive(
                     "the base mass or the fixed gear ratio")
             m_motor = motor_mass_kg(p_req)
             if motor is None:
-                mot = _sized_motor(p_req, max_voltage_V)
+                mot = size_motor(p_req, max_voltage_V)
             else:
                 mot = motor
             w_eff = max_efficiency_speed_rad_s(

@@ -65,18 +65,18 @@ def ratio_grid(cfg: Configuration, n_ratios: int) -> np.ndarray:
 #: Physics points (intervals x levels x window x quadrature points) evaluated in one numpy
 #: call by the exact segment costs; memory ~ this x 8 bytes x the temporaries of the physics
 #: (about 25).  One interval with more points than this is evaluated in blocks of levels.
-_CHUNK_POINTS = 1_000_000
+CHUNK_POINTS = 1_000_000
 
 #: Memory the DP may use, in bytes: a larger problem is refused before any work
 #: (:func:`check_dp_size`), naming its estimate, this cap and the option to lower.
 MAX_DP_BYTES = 2 * 1024 ** 3
 #: What one (levels x window) cell of the recursion holds at once (its index, mask, bias,
 #: ratio-change, total and slope arrays and their temporaries), bytes; with
-#: :data:`_FIXED_BYTES` (the chunked physics evaluations) and the choice table (levels x
+#: :data:`FIXED_BYTES` (the chunked physics evaluations) and the choice table (levels x
 #: intervals, 2 bytes each) it is :func:`dp_memory_bytes`.  Measured peaks (ru_maxrss
 #: above the process before the DP) are below this estimate (tests/test_hardening_inputs.py).
 _CELL_BYTES = 96
-_FIXED_BYTES = 400 * 1024 ** 2
+FIXED_BYTES = 400 * 1024 ** 2
 
 
 def _levels_window(cfg: Configuration, mission: MissionData, n_ratios: int,
@@ -94,9 +94,9 @@ def dp_memory_bytes(levels: int, window: int, intervals: int) -> int:
     ``window`` levels (W, at most 2 G - 1) and ``intervals`` intervals (N), in bytes:
     G W x :data:`_CELL_BYTES` + N (G + 1) x 2 (the choice table and the backtracked path)
     + N x 4 quadrature points x 8 bytes x 30 (the exact energy of the chosen schedule)
-    + :data:`_FIXED_BYTES`."""
+    + :data:`FIXED_BYTES`."""
     return int(levels * window * _CELL_BYTES + intervals * (levels + 1) * 2 + intervals * 4 * 8 * 30
-               + _FIXED_BYTES)
+               + FIXED_BYTES)
 
 
 def _gb(n: float) -> str:
@@ -164,7 +164,7 @@ def solve_dp(cfg: Configuration, mission: MissionData, n_ratios: int = 81,
     to_c = np.clip(to, 0, G - 1)
     r_from = grid[:, None]
     r_to = grid[to_c]
-    chunk = max(1, _CHUNK_POINTS // (G * W * tau.size))
+    chunk = max(1, CHUNK_POINTS // (G * W * tau.size))
     cost_to_go = np.zeros(G)
     choice = np.zeros((n, G), dtype=np.int16 if G < 32000 else np.int32)
     for c1 in range(n, 0, -chunk):
@@ -297,7 +297,7 @@ def _solve_nodes(cfg, mission, grid, quadrature_points, initial_ratio) -> DPResu
     cost_to_go = np.zeros(G)
     rows = np.arange(G)
     chunk = max(1, _CHUNK_NODES // G)
-    per_call = max(1, _CHUNK_POINTS // (G * min(G, to.shape[1]) * tau.size))  # exact intervals per call
+    per_call = max(1, CHUNK_POINTS // (G * min(G, to.shape[1]) * tau.size))  # exact intervals per call
 
     def exact_stages(group):
         """The exact segment costs of intervals ``group`` on the window, (len, G, W); a window
@@ -391,19 +391,19 @@ def path_energy_J(cfg: Configuration, mission: MissionData, knots: np.ndarray, q
 
 def _exact_stages(cfg, ter, mission, v, h, acc, ks, tau, wq, r_from, r_to, rate_max):
     """:func:`_stage_costs` of intervals ``ks``, (len(ks), G, W), evaluated in pieces of at
-    most :data:`_CHUNK_POINTS` physics points: several intervals per call, or one interval
+    most :data:`CHUNK_POINTS` physics points: several intervals per call, or one interval
     in blocks of levels when it alone has more."""
     G, W = r_to.shape
     q = tau.size
     out = np.empty((ks.size, G, W))
     per_interval = G * W * q
-    if per_interval <= _CHUNK_POINTS:
-        step = _CHUNK_POINTS // per_interval
+    if per_interval <= CHUNK_POINTS:
+        step = CHUNK_POINTS // per_interval
         for a in range(0, ks.size, step):
             out[a:a + step] = _stage_costs(cfg, ter, mission, v, h, acc, ks[a:a + step], tau, wq, r_from, r_to,
                                            rate_max)
         return out
-    rows = max(1, _CHUNK_POINTS // (W * q))
+    rows = max(1, CHUNK_POINTS // (W * q))
     for i in range(ks.size):
         for a in range(0, G, rows):
             out[i, a:a + rows] = _stage_costs(cfg, ter, mission, v, h, acc, ks[i:i + 1], tau, wq,

@@ -239,7 +239,7 @@ def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.nda
     return out
 
 
-def _span_advice(s: dict) -> str:
+def span_advice(s: dict) -> str:
     """What the user can change for one infeasible span (the drivable speed shown with the
     digits that tell it from the speed asked, :func:`cvtplan.models.shown.distinct`)."""
     if s["best_speed_m_s"] is None:
@@ -267,7 +267,7 @@ def span_text(s: dict) -> str:
     return (f"t = {start}-{end} s: {asked} m/s asked on {s['terrain']}"
             + (f" at {s['grade_percent']:g} % grade" if s["grade_percent"] else "")
             + (f" accelerating {s['accel_m_s2']:.2g} m/s^2" if abs(s["accel_m_s2"]) > 1e-9 else "")
-            + f" ({s['limit']}); {_span_advice(s)}")
+            + f" ({s['limit']}); {span_advice(s)}")
 
 
 def format_spans(report: list[dict], what: str, limit_n: int = 5) -> str:
@@ -331,7 +331,7 @@ def initial_ratio(cvt: Configuration, md: MissionData, given: float | None = Non
     return float(QS.optimal_ratio_for_force(cvt, np.array([md.speed_m_s[0]]), np.array([f0]), 0.0)[0][0])
 
 
-def _intervals_needed(h: np.ndarray, refine: int, max_interval_s: float) -> int:
+def intervals_needed(h: np.ndarray, refine: int, max_interval_s: float) -> int:
     return int(np.sum(np.maximum(refine, np.ceil(h / max_interval_s - 1e-9))))
 
 
@@ -341,7 +341,7 @@ def _too_many_intervals_hint(h: np.ndarray, options: PlanOptions) -> str:
     The mission's own samples are always kept, so a longer maximum interval helps only
     while the count with no splitting at all (``refine`` per sample) is within the cap.
     """
-    if _intervals_needed(h, options.refine, np.inf) > MAX_INTERVALS:
+    if intervals_needed(h, options.refine, np.inf) > MAX_INTERVALS:
         if options.refine > 1 and h.size <= MAX_INTERVALS:
             return (f"lower refine (plan --refine) to at most {MAX_INTERVALS // h.size}, or plan a "
                     "shorter mission")
@@ -350,7 +350,7 @@ def _too_many_intervals_hint(h: np.ndarray, options: PlanOptions) -> str:
     lo, hi = float(options.max_interval_s), float(np.max(h))  # hi always fits (count = refine * N)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if _intervals_needed(h, options.refine, mid) > MAX_INTERVALS:
+        if intervals_needed(h, options.refine, mid) > MAX_INTERVALS:
             lo = mid
         else:
             hi = mid
@@ -367,7 +367,7 @@ def check_interval_cap(md: MissionData, options: PlanOptions) -> int:
     if not options.max_interval_s > 0:
         raise InputError(f"max interval {options.max_interval_s!r} s: must be > 0")
     h = np.diff(md.time_s)
-    n_split = _intervals_needed(h, options.refine, options.max_interval_s)
+    n_split = intervals_needed(h, options.refine, options.max_interval_s)
     if n_split > MAX_INTERVALS:
         raise InputError(f"the mission would need {n_split} collocation intervals ({md.duration_s:g} s at "
                          f"most {options.max_interval_s:g} s each, refine {options.refine}); at most "
@@ -397,7 +397,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
         md0 = (mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)).resolved(params)
         valid = (md0.time_s.size >= 2 and isinstance(options.refine, int) and options.refine >= 1
                  and options.max_interval_s > 0 and not params.robot.regenerative_braking)
-        if valid and _intervals_needed(np.diff(md0.time_s), options.refine, options.max_interval_s) <= MAX_INTERVALS:
+        if valid and intervals_needed(np.diff(md0.time_s), options.refine, options.max_interval_s) <= MAX_INTERVALS:
             md0 = md0.refined(options.refine, options.max_interval_s)
             kinks = speed_kink_times(md0, resolve(params)["cvt"])
             if kinks.size and md0.time_s.size - 1 + kinks.size <= MAX_INTERVALS:

@@ -836,12 +836,12 @@ def pareto_front(route: Route, params: Parameters, options: RouteOptions, points
             if not sol.success:
                 continue
             warm = sol
-            rows.append({"trip_time_s": sol.trip_time_s, "battery_energy_J": _solution_energy(cfg, scheme, mesh, sol)})
+            rows.append({"trip_time_s": sol.trip_time_s, "battery_energy_J": solution_energy(cfg, scheme, mesh, sol)})
         out[r] = rows
     return out
 
 
-def _solution_energy(cfg, scheme, mesh, sol: RouteSolution) -> float:
+def solution_energy(cfg, scheme, mesh, sol: RouteSolution) -> float:
     """The exact energy of an NLP optimum (its own ratios for the CVT)."""
     return solution_evaluation(cfg, scheme, mesh, sol.speed_m_s, sol.time_s, sol.ratio).battery_energy_J
 

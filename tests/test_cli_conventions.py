@@ -15,7 +15,7 @@ from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 import cvtplan
 from cvtplan.cli import core_commands
 from cvtplan.cli import main as cli
-from cvtplan.cli.main import _leaf_parsers, build_parser, main
+from cvtplan.cli.main import build_parser, leaf_parsers, main
 from cvtplan.models import params as P
 from cvtplan.models import schema
 
@@ -45,7 +45,7 @@ def test_the_walk_finds_every_command():
     assert set(COMMANDS) == {"plan", "sensitivity", "sweep", "check", "curves", "design", "params",
                              "reproduce", "policy", "missions", "mission synth", "mission import", "mission topics",
                              "optimize", "mpc", "preview", "calibrate", "validate"}
-    assert len(list(_leaf_parsers(build_parser()))) == len(COMMANDS)
+    assert len(list(leaf_parsers(build_parser()))) == len(COMMANDS)
 
 
 @pytest.mark.parametrize("words,parser", LEAVES, ids=COMMANDS)

@@ -73,7 +73,7 @@ def tiny(tmp_path, monkeypatch):
 def test_an_interrupt_from_the_iteration_callback_exits_130(tiny, capsys, monkeypatch, how):
     """Injected at IPOPT's third iteration: a SIGINT sent to this process (the handler raises
     inside CasADi's callback) or a KeyboardInterrupt raised there directly."""
-    real = solve._Progress.eval
+    real = solve.ProgressCallback.eval
     calls = []
 
     def interrupting(self, arg):
@@ -84,7 +84,7 @@ def test_an_interrupt_from_the_iteration_callback_exits_130(tiny, capsys, monkey
             raise KeyboardInterrupt
         return real(self, arg)
 
-    monkeypatch.setattr(solve._Progress, "eval", interrupting)
+    monkeypatch.setattr(solve.ProgressCallback, "eval", interrupting)
     rc = main(["plan", "tiny.toml", "--out", "res", "--json", "plan.json", "--nlp-solver", "ipopt"])
     cap = capsys.readouterr()
     assert calls[-1] == 2, "IPOPT was iterating"

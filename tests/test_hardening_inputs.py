@@ -542,12 +542,12 @@ def test_the_dp_evaluates_its_exact_segments_a_bounded_chunk_at_a_time(monkeypat
     temporaries; a chunk of 50,000 points keeps the peak near 10 MB."""
     cfg = resolve(paper_preset())["cvt"]
     md = _stop_and_go(80)
-    monkeypatch.setattr(DP, "_CHUNK_POINTS", 50_000)
+    monkeypatch.setattr(DP, "CHUNK_POINTS", 50_000)
     res, peak = _peak_bytes(lambda: DP.solve_dp(cfg, md, n_ratios=61))
     assert peak < 60 * MB, f"peak {peak / MB:.0f} MB"
-    monkeypatch.setattr(DP, "_CHUNK_POINTS", 1_000)  # one interval in blocks of levels
+    monkeypatch.setattr(DP, "CHUNK_POINTS", 1_000)  # one interval in blocks of levels
     tiny = DP.solve_dp(cfg, md, n_ratios=61)
-    monkeypatch.setattr(DP, "_CHUNK_POINTS", 10 ** 9)  # everything at once
+    monkeypatch.setattr(DP, "CHUNK_POINTS", 10 ** 9)  # everything at once
     whole = DP.solve_dp(cfg, md, n_ratios=61)
     for other in (tiny, whole):
         assert other.knot_ratio.tolist() == res.knot_ratio.tolist()
@@ -556,7 +556,7 @@ def test_the_dp_evaluates_its_exact_segments_a_bounded_chunk_at_a_time(monkeypat
 
 def test_a_dp_too_large_for_its_memory_cap_is_refused_naming_the_option(tmp_path, capsys, monkeypatch):
     mission = _write(tmp_path / "m.csv", "time_s,speed_m_s\n0,0\n2,1\n4,1.5\n6,0.5\n8,1\n10,0\n")
-    monkeypatch.setattr(DP, "MAX_DP_BYTES", DP._FIXED_BYTES + 10 * MB)
+    monkeypatch.setattr(DP, "MAX_DP_BYTES", DP.FIXED_BYTES + 10 * MB)
     assert main(["plan", str(mission), "--method", "dp", "--dp-levels", "2001", "-q"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err

@@ -71,7 +71,7 @@ def test_spans_beyond_the_analysed_ones_have_no_best_speed():
     assert len(rep) > 3
     assert all(s["best_speed_m_s"] is not None for s in rep[:3])
     assert all(s["best_speed_m_s"] is None for s in rep[3:])
-    assert "relax a limit" in P._span_advice(rep[4])
+    assert "relax a limit" in P.span_advice(rep[4])
 
 
 def test_too_many_intervals_hint_names_a_max_interval_that_fits():
@@ -83,8 +83,8 @@ def test_too_many_intervals_hint_names_a_max_interval_that_fits():
     assert "--max-interval" in msg
     value = float(msg.split("to at least ")[1].split(" s")[0])
     # that value does fit, and a 1 % shorter one does not
-    assert P._intervals_needed(np.diff(t), 1, value) <= P.MAX_INTERVALS
-    assert P._intervals_needed(np.diff(t), 1, value * 0.99) > P.MAX_INTERVALS
+    assert P.intervals_needed(np.diff(t), 1, value) <= P.MAX_INTERVALS
+    assert P.intervals_needed(np.diff(t), 1, value * 0.99) > P.MAX_INTERVALS
 
 
 def test_too_many_samples_does_not_suggest_max_interval():

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from conftest import CHECKOUT
 
-from cvtplan.cli.main import _leaf_parsers, build_parser
+from cvtplan.cli.main import build_parser, leaf_parsers
 
 #: The console script installed beside this interpreter (what `pip install .` put on PATH).
 SCRIPT = Path(sys.executable).with_name("cvtplan")
@@ -62,7 +62,7 @@ SLOW = {"reproduce", "sweep", "optimize", "preview", "plan --break-even"}
 
 
 def test_every_command_has_a_case():
-    leaves = {" ".join(p.prog.split()[1:]) for p in _leaf_parsers(build_parser())}
+    leaves = {" ".join(p.prog.split()[1:]) for p in leaf_parsers(build_parser())}
     assert len(leaves) >= 16, leaves
     assert leaves <= {c.split(" --")[0] for c in CASES}, sorted(leaves - set(CASES))
 

@@ -195,3 +195,75 @@ def test_the_private_name_check_sees_each_form(tmp_path):
     inside = tmp_path / "y.py"
     inside.write_text("from cvtplan.models import _backend as B\nfrom cvtplan.models._backend import Value\n")
     assert _foreign_private_names(inside, "cvtplan.models.motor") == []
+
+
+# --------------------------------------------------------------------- tests: public names only
+TESTS = ROOT / "tests"
+
+#: Test files allowed to reach into private names for now: the interior-point and derivative
+#: tests that are being rewritten on another branch.  To be emptied once that is merged.
+PRIVATE_ALLOWED_TESTS = {"test_interior.py", "test_interior_problems.py", "test_derivatives.py"}
+
+
+def _private_by_string(path: Path) -> list[str]:
+    """Private names of cvtplan modules reached by a string: ``setattr(M, "_x", ...)``,
+    ``monkeypatch.setattr(M, "_x", ...)``, ``getattr``/``hasattr``/``delattr`` likewise, with
+    ``M`` bound by a cvtplan import; and dotted strings ``"cvtplan.m._x"`` (monkeypatch's
+    string form)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    bound = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("cvtplan"):
+            bound.update(a.asname or a.name for a in node.names)
+        elif isinstance(node, ast.Import):
+            bound.update(a.asname or a.name.split(".")[0] for a in node.names if a.name.startswith("cvtplan"))
+    found = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call) or not node.args:
+            continue
+        fn = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
+        target = node.args[0]
+        if (fn in ("setattr", "delattr") and isinstance(target, ast.Constant) and isinstance(target.value, str)
+                and target.value.startswith("cvtplan.") and any(map(_private, target.value.split(".")))):
+            found.append(f"line {node.lineno}: {target.value!r}")
+        if len(node.args) < 2:
+            continue
+        name = node.args[1]
+        root = target
+        while isinstance(root, ast.Attribute):
+            root = root.value
+        if (fn in ("setattr", "getattr", "hasattr", "delattr") and isinstance(root, ast.Name)
+                and root.id in bound and isinstance(name, ast.Constant) and isinstance(name.value, str)
+                and _private(name.value)):
+            found.append(f"line {node.lineno}: {fn}({ast.unparse(target)}, {name.value!r})")
+    return found
+
+
+def _test_private_reaches(path: Path) -> list[str]:
+    return _foreign_private_names(path, f"tests.{path.stem}") + _private_by_string(path)
+
+
+def test_tests_use_public_names_only():
+    """The tests use what a user can use: no ``module._name`` of cvtplan, no import of a
+    private name or through a private module, no ``setattr(module, "_name")`` (a name a test
+    needs is made public in the source, or the behaviour is tested through the public one)."""
+    wrong = {p.name: _test_private_reaches(p) for p in sorted(TESTS.glob("*.py"))
+             if p.name not in PRIVATE_ALLOWED_TESTS}
+    assert {k: v for k, v in wrong.items() if v} == {}
+    assert all((TESTS / name).is_file() for name in PRIVATE_ALLOWED_TESTS), "allow-list names a missing file"
+
+
+def test_the_test_check_sees_each_form(tmp_path):
+    f = tmp_path / "test_x.py"
+    f.write_text("import cvtplan.ocp.dp as DP\nfrom cvtplan.ocp.solvers import solve\n"
+                 "from cvtplan.missions._table import read_table\nfrom cvtplan.cli.main import _one_line\n"
+                 "import os, argparse\n"
+                 "def test(monkeypatch):\n"
+                 "    solve._Progress.eval\n    DP.FIXED_BYTES\n    os._exit\n    argparse._SubParsersAction\n"
+                 "    monkeypatch.setattr(DP, '_CHUNK_POINTS', 1)\n    monkeypatch.setattr(DP, 'CHUNK_POINTS', 1)\n"
+                 "    getattr(solve.SolverOptions, '_x')\n    monkeypatch.setattr('cvtplan.ocp.dp._f', 1)\n"
+                 "    monkeypatch.setattr(os, '_exit', 1)\n    self_made._private_of_a_local\n")
+    found = [s.split(":", 1)[1].strip() for s in _test_private_reaches(f)]
+    assert found == ["from cvtplan.missions._table import read_table", "from cvtplan.cli.main import _one_line",
+                     "solve._Progress", "setattr(DP, '_CHUNK_POINTS')", "getattr(solve.SolverOptions, '_x')",
+                     "'cvtplan.ocp.dp._f'"], found

@@ -117,7 +117,7 @@ def test_i0_ra_a_hair_over_the_voltage_limit_reads_over_it():
     p_req = 100.0
     i0ra = S.no_load_current_A(p_req) * S.armature_resistance_ohm(p_req)
     with pytest.raises(InfeasibleError) as e:
-        S._sized_motor(p_req, i0ra * (1 - 1e-9))
+        S.size_motor(p_req, i0ra * (1 - 1e-9))
     msg = str(e.value)
     shown = float(msg.split("I0 Ra = ")[1].split(" V")[0])
     vmax = float(msg.split("V_max = ")[1].split(" V")[0])

@@ -431,17 +431,17 @@ def test_bag_battery_current_is_kept_discharge_positive_and_turning_from_angular
 
 def test_bag_fast_and_slow_readers_agree_on_the_turning_rate(rb, tmp_path, monkeypatch):
     import cvtplan.missions.rosbag as rosbag
-    real = rosbag._slow_fields
+    real = rosbag.slow_fields
     for kind in ("ros1", "mcap"):
         for speed_type in ("nav_msgs/msg/Odometry", "geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist"):
             bag = battery_bag(rb, tmp_path / f"{kind}-{speed_type.split('/')[-1]}", kind, speed_type=speed_type)
             calls = []
             with monkeypatch.context() as mp:
-                mp.setattr(rosbag, "_slow_fields", lambda *a, calls=calls, **k: calls.append(1) or real(*a, **k))
+                mp.setattr(rosbag, "slow_fields", lambda *a, calls=calls, **k: calls.append(1) or real(*a, **k))
                 fast = rosbag.read_bag_samples(bag, "/odom", "asphalt")
             assert len(calls) == 1, "the byte reader read every message but the checked first"
             with monkeypatch.context() as mp:
-                mp.setattr(rosbag, "_fast_decoder", lambda *a: None)
+                mp.setattr(rosbag, "fast_decoder", lambda *a: None)
                 slow = rosbag.read_bag_samples(bag, "/odom", "asphalt")
             (yaw_fast,), (yaw_slow,) = fast.channels, slow.channels
             assert yaw_fast.values.tolist() == yaw_slow.values.tolist() == [0.0, 0.1, 0.2, 0.30000000000000004, 0.4]

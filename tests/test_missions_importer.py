@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cvtplan.missions import LOG_TERRAIN_MAP, import_log
-from cvtplan.missions._table import table_from_bytes
 from cvtplan.missions.importer import TURN_MAX_MEAN_SHARE, TURN_MIN_SIDE_M_S, log_to_mission, nice_period_s
+from cvtplan.missions.table import table_from_bytes
 from cvtplan.models.errors import InputError
 from cvtplan.models.terrain import known_terrain_names
 
@@ -315,10 +315,10 @@ def test_a_gap_split_into_missions(tmp_path):
 def test_a_tail_of_rounding_is_no_tail(tmp_path):
     """(-1.46e-11 s tail dropped) was printed where the grid's last point passed the log's
     end by rounding: that is no tail."""
-    from cvtplan.missions.importer import _tail_s
-    assert _tail_s(10.0, 10.0 + 1.46e-11, 0.15) == 0.0
-    assert _tail_s(10.0, 10.0 - 1e-13, 0.15) == 0.0
-    assert _tail_s(10.0, 9.9, 0.15) == pytest.approx(0.1)
+    from cvtplan.missions.importer import tail_s
+    assert tail_s(10.0, 10.0 + 1.46e-11, 0.15) == 0.0
+    assert tail_s(10.0, 10.0 - 1e-13, 0.15) == 0.0
+    assert tail_s(10.0, 9.9, 0.15) == pytest.approx(0.1)
     log = tmp_path / "log.csv"
     log.write_text("time,velL,velR\n" + "".join(f"{0.1 * i!r},0.2,0.2\n" for i in range(31)))
     _, report = import_log(log, "time", ["velL", "velR"], terrain="asphalt")

@@ -431,20 +431,20 @@ def test_the_fast_byte_reader_agrees_with_rosbags_on_every_message(tmp_path, kin
             continue
         fast = rb.read_bag_samples(bag, topic, "asphalt", **extra)
         with monkeypatch.context() as m:
-            m.setattr(rb, "_fast_decoder", lambda *a: None)
+            m.setattr(rb, "fast_decoder", lambda *a: None)
             slow = rb.read_bag_samples(bag, topic, "asphalt", **extra)
         assert fast.time_s.tolist() == slow.time_s.tolist()
         assert fast.sides_m_s.tolist() == slow.sides_m_s.tolist()
         assert fast.sides_m_s[:, 0] == pytest.approx(speeds, abs=0), "and both are the values written"
     # JointState: the missing joint is found by both paths at the same message.
-    for decoder in (rb._fast_decoder, lambda *a: None):
+    for decoder in (rb.fast_decoder, lambda *a: None):
         with monkeypatch.context() as m:
-            m.setattr(rb, "_fast_decoder", decoder)
+            m.setattr(rb, "fast_decoder", decoder)
             with pytest.raises(InputError, match=r"message 1 \(from 0\): no joint 'l'"):
                 rb.read_bag_samples(bag, "/js", "asphalt", joints=["l", "r"], wheel_radius_m=0.2)
-    js_fast = rb._fast_decoder("sensor_msgs/msg/JointState", kind != "ros1")
+    js_fast = rb.fast_decoder("sensor_msgs/msg/JointState", kind != "ros1")
     calls = []
-    with rb._Bag(bag) as b:
+    with rb.Bag(bag) as b:
         for k, (_, raw, deserialize) in enumerate(b.raw_messages("/js")):
             msg = deserialize()
             got = js_fast(raw)
@@ -459,8 +459,8 @@ def test_the_fast_path_is_used(tmp_path, monkeypatch):
     import cvtplan.missions.rosbag as rb
     bag = write_bag(tmp_path / "run", "mcap", simple_topic([0, 1, 2, 3], [1, 1, 1, 1]))
     count = []
-    real = rb._slow_fields
-    monkeypatch.setattr(rb, "_slow_fields", lambda *a, **k: count.append(1) or real(*a, **k))
+    real = rb.slow_fields
+    monkeypatch.setattr(rb, "slow_fields", lambda *a, **k: count.append(1) or real(*a, **k))
     rb.read_bag_samples(bag, "/odom", "asphalt")
     assert len(count) == 1, "only the first message is deserialised, to check the fast path"
 
@@ -485,7 +485,7 @@ def test_an_interrupt_while_reading_a_bag_exits_130_and_writes_nothing(tmp_path,
             raise KeyboardInterrupt
         return read
 
-    monkeypatch.setattr(rb, "_fast_decoder", interrupted)
+    monkeypatch.setattr(rb, "fast_decoder", interrupted)
     out = tmp_path / "out"
     out.mkdir()
     assert main(["mission", "import", str(bag), "--topic", "/odom", "--terrain", "asphalt",

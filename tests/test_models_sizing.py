@@ -67,7 +67,7 @@ def analytic_max_efficiency_speed(k, i0, ra, w0, v_max):
 def test_max_efficiency_speed_on_the_full_voltage_curve():
     k, i0, ra = 0.0391471, 1.0674, 41.245 * 230.0**-1.005
     w0 = (i0 * ra - 28.8) / (-k)
-    mot = S._Motor(k, i0, ra, w0)
+    mot = S.SizedMotor(k, i0, ra, w0)
     got = S.max_efficiency_speed_rad_s(mot, 28.8, "max_voltage")
     assert got == pytest.approx(analytic_max_efficiency_speed(k, i0, ra, w0, 28.8), rel=1e-8), \
         "omega_eff,max equals the analytic maximiser"

@@ -153,7 +153,7 @@ def test_speed_profile_planned_again_as_a_speed_mission_gives_the_same_schedule(
     assert np.max(np.abs(again.knot_ratio - res.cvt.knot_ratio)) <= 1e-6
     # the route NLP's own ratio optimum is that sub-problem's up to its regularisation weight
     sch = collocation_scheme()
-    assert abs(R._solution_energy(res.cvt.config, sch, res.mesh, res.cvt.solution) - e0) <= 1e-4 * e0
+    assert abs(R.solution_energy(res.cvt.config, sch, res.mesh, res.cvt.solution) - e0) <= 1e-4 * e0
 
 
 def test_plan_json_of_a_route(tmp_path):

@@ -9,7 +9,7 @@ import pytest
 from cvtplan.cli.main import main
 from cvtplan.models.params import CvtParams, paper_preset
 from cvtplan.ocp.plan import plan_profile
-from cvtplan.ocp.studies.sensitivity import _pinned, sensitivities
+from cvtplan.ocp.studies.sensitivity import pinned_parameters, sensitivities
 
 T = np.arange(0.0, 121.0)
 V = np.clip(0.8 + 0.7 * np.sin(2 * np.pi * T / 60), 0.0, None)
@@ -31,7 +31,7 @@ def test_matches_resolved_finite_difference(solved, name):
     res, sens = solved
     s = sens[name]
     # a sized motor constant or gear is perturbed as a given one (ocp.studies.sensitivity)
-    base = _pinned(PARAMS, res) if name.startswith("motor.") or name == "fixed_gear.ratio" else PARAMS
+    base = pinned_parameters(PARAMS, res) if name.startswith("motor.") or name == "fixed_gear.ratio" else PARAMS
     h = 1e-3 * max(abs(s.value), 1.0)
     lo = max(s.value - h, 0.0)
     e_hi = plan_profile(T, V, params=base.with_values({name: s.value + h})).battery_energy_J

@@ -59,7 +59,7 @@ def signal_in_solver(monkeypatch, signum: int, after_records: int, nlp_solver: s
             state["sent"] += 1
             os.kill(os.getpid(), signum)
 
-    real_eval = ocp.solvers.solve._Progress.eval
+    real_eval = ocp.solvers.solve.ProgressCallback.eval
 
     def eval_(self, arg):
         maybe_send(self.count)
@@ -77,7 +77,7 @@ def signal_in_solver(monkeypatch, signum: int, after_records: int, nlp_solver: s
         return dataclasses.replace(opts, progress=True,
                                    solver=dataclasses.replace(opts.solver, nlp_solver=nlp_solver))
 
-    monkeypatch.setattr(ocp.solvers.solve._Progress, "eval", eval_)
+    monkeypatch.setattr(ocp.solvers.solve.ProgressCallback, "eval", eval_)
     monkeypatch.setattr(planner_nlp, "solve_interior", interior)
     monkeypatch.setattr(S.Sweep, "plan_options", plan_options)
 
@@ -297,7 +297,7 @@ def test_a_grid_over_the_cap_exits_2_naming_the_axes_before_building_anything(tm
     cfg = make_project(tmp_path, f'out = "out"\nmissions = ["m.csv"]\n[grid]\n"cvt.mass_kg" = [{values}]\n'
                                  f'"robot.base_mass_kg" = [{values}]\n"battery.voltage_V" = [{values}]\n')
     built = []
-    monkeypatch.setattr(sweep_config, "_coerced_value", lambda *a: built.append(a))
+    monkeypatch.setattr(sweep_config, "coerced_value", lambda *a: built.append(a))
     assert main(["sweep", str(cfg)]) == 2
     err = capsys.readouterr().err.strip()
     assert "1,000,000,000 cases" in err and "at most 100,000" in err and "\n" not in err
@@ -325,9 +325,9 @@ def test_a_grid_at_the_cap_is_checked_without_expanding_it(tmp_path, monkeypatch
            "grid": {"cvt.mass_kg": values, "robot.base_mass_kg": [50.0 + i for i in range(100)]}}
     write = make_project(tmp_path)
     built, cases = [], []
-    real_value, real_case = sweep_config._coerced_value, S.Cases._grid_case
-    monkeypatch.setattr(sweep_config, "_coerced_value", lambda *a: built.append(a[1]) or real_value(*a))
-    monkeypatch.setattr(S.Cases, "_grid_case", lambda self, *a: cases.append(a) or real_case(self, *a))
+    real_value, real_case = sweep_config.coerced_value, S.Cases.grid_case
+    monkeypatch.setattr(sweep_config, "coerced_value", lambda *a: built.append(a[1]) or real_value(*a))
+    monkeypatch.setattr(S.Cases, "grid_case", lambda self, *a: cases.append(a) or real_case(self, *a))
     sw = S.load_sweep(cfg, base_dir=write.parent)
     assert len(sw.cases) == 100_000 and len(built) == 1100 and cases == []
     # lazily built cases are the grid's, in order (the first key slowest)

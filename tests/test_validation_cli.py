@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
-from cvtplan.cli.main import _one_line, main
+from cvtplan.cli.main import main, one_line
 from cvtplan.models.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,7 +93,7 @@ def test_rejected_input_is_one_clean_line(results, case):
 
 
 def test_one_line_joins_a_multi_line_message():
-    assert _one_line("first\n  second\n\nthird") == "first second third"
+    assert one_line("first\n  second\n\nthird") == "first second third"
 
 
 def test_a_multi_line_error_is_printed_on_one_line(monkeypatch, capsys):

@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from cvtplan.cli.core_commands import _output_path
+from cvtplan.cli.core_commands import output_path
 from cvtplan.cli.main import main
 from cvtplan.models.errors import InputError
 from cvtplan.models.files import OutputSet, write_text_atomic
@@ -120,11 +120,11 @@ def test_figure_formats_are_matplotlibs():
 
 
 def test_output_path_of_check_py_is_the_file_check(place):
-    assert _output_path(None, "--json") is None
+    assert output_path(None, "--json") is None
     with pytest.raises(InputError, match=r"^--json 'out': is a directory; give a file name$"):
-        _output_path("out", "--json")  # the check command's wording, until it calls check_output_file
+        output_path("out", "--json")  # the check command's wording, until it calls check_output_file
     with pytest.raises(InputError, match=r"^--json afile/x.json: afile is a file, not a folder$"):
-        _output_path("afile/x.json", "--json")
+        output_path("afile/x.json", "--json")
 
 
 def test_atomic_write_under_a_file_says_so(place):

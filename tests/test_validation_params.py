@@ -201,7 +201,7 @@ def test_sized_motor_outside_the_motor_ranges_is_infeasible():
     # P_req just below eq. (18)'s root: K > 0 but tiny, omega0 = V/K far beyond 1e6 rad/s
     p = S.EQ18_ROOT_W * (1 - 1e-9)
     with pytest.raises(InfeasibleError, match=r"give motor_constant_Nm_per_A = .*outside the range a \[motor\] value"):
-        S._sized_motor(p, 28.8)
+        S.size_motor(p, 28.8)
 
 
 @pytest.mark.parametrize("text", [

@@ -33,7 +33,7 @@ def _progress(msg: str) -> None:
     interrupts.say(msg)
 
 
-def _output_path(value: str | None, option: str) -> Path | None:
+def output_path(value: str | None, option: str) -> Path | None:
     """Check an output file path up front: :func:`cvtplan.ocp.output.check_output_file`, kept for
     the check command with its former wording for a folder ("is a directory"); new code calls
     ``_io.check_output_file`` directly."""

@@ -129,7 +129,7 @@ def _add_common(p) -> None:
                        help="print the traceback of an internal failure (as CVTPLAN_DEBUG=1)")
 
 
-def _leaf_parsers(parser):
+def leaf_parsers(parser):
     """Every parser that runs a command: the subparsers without subparsers of their own."""
     subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     if not subs:
@@ -137,7 +137,7 @@ def _leaf_parsers(parser):
         return
     for action in subs:
         for child in dict.fromkeys(action.choices.values()):
-            yield from _leaf_parsers(child)
+            yield from leaf_parsers(child)
 
 
 #: The mission commands' one-line help, so that the top-level listing (``cvtplan --help``)
@@ -341,7 +341,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     else:  # listed in the top-level help only; never parsed (argv names another command)
         for name, text in MISSION_COMMANDS.items():
             sub.add_parser(name, help=text)
-    for leaf in _leaf_parsers(parser):
+    for leaf in leaf_parsers(parser):
         _add_common(leaf)
     return parser
 
@@ -419,7 +419,7 @@ def _choose_backend() -> None:
         sys.modules["matplotlib"].use("Agg")
 
 
-def _one_line(message) -> str:
+def one_line(message) -> str:
     """The message on one line (a multi-line text from a library would break the contract)."""
     return " ".join(part.strip() for part in str(message).splitlines() if part.strip())
 
@@ -508,7 +508,7 @@ def _run(args) -> int:
     except (InputError, InfeasibleError, ConvergenceError) as e:
         if _stopped_by_interrupt(e):
             raise KeyboardInterrupt from None
-        print(f"cvtplan {args.command}: error: {_one_line(e)}", file=sys.stderr)
+        print(f"cvtplan {args.command}: error: {one_line(e)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `cvtplan curves | head`: the reader left, nothing is wrong
         with contextlib.suppress(OSError):
@@ -519,7 +519,7 @@ def _run(args) -> int:
             raise KeyboardInterrupt from None
         if os.environ.get("CVTPLAN_DEBUG") or getattr(args, "verbose", False):
             raise
-        print(f"cvtplan {args.command}: internal error: {type(e).__name__}: {_one_line(e)} "
+        print(f"cvtplan {args.command}: internal error: {type(e).__name__}: {one_line(e)} "
               "(set CVTPLAN_DEBUG=1 for a traceback)", file=sys.stderr)
         return 1
 

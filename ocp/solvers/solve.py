@@ -107,7 +107,7 @@ INTERIOR_TOL_FACTOR = 1e-2
 NLP_SOLVERS = ("auto", "interior", "ipopt")
 
 
-class _Progress(ca.Callback):
+class ProgressCallback(ca.Callback):
     """Prints the objective every few IPOPT iterations to stderr (long solves show progress)."""
 
     def __init__(self, nx, ng, scale_J, every=5):
@@ -210,7 +210,7 @@ def _solver(tr: Transcription, options: SolverOptions):
             "error_on_fail": False, **(st.functions if options.derivatives == "blocks" else {})}
     cb = None
     if options.progress:
-        cb = _Progress(tr.layout.size, int(tr.lbg.size), tr.objective_scale_J)
+        cb = ProgressCallback(tr.layout.size, int(tr.lbg.size), tr.objective_scale_J)
         opts["iteration_callback"] = cb
     st.solvers[key] = (ca.nlpsol("ocp", "ipopt", st.nlp, opts), cb)
     return st.solvers[key]

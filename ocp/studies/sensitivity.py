@@ -69,7 +69,7 @@ class Sensitivity:
         return self.value * self.derivative_J_per_unit
 
 
-def _pinned(params: Parameters, res) -> Parameters:
+def pinned_parameters(params: Parameters, res) -> Parameters:
     """The parameter set with the sized motor and gear written in as given values."""
     cfg = res.configs["cvt"]
     m = cfg.motor
@@ -117,7 +117,7 @@ def sensitivities(res: PlanResult, names: Sequence[str] | None = None, rel_step:
     sol = res.nlp_solution
     x, lam_x, lam_g = sol.x, sol.lam_x, sol.lam_g
     sign = np.sign(lam_x)
-    pinned = _pinned(base, res)
+    pinned = pinned_parameters(base, res)
     out = []
     for name in names or parameter_names(base):
         value = _value(base, name)

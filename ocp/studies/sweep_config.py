@@ -333,7 +333,7 @@ def load_sweep(config: str | os.PathLike | dict, base_dir: str | os.PathLike | N
                     raise InputError(f"{vw}{key} = {v!r}: must be a finite number > 0 (s)")
                 c = float(v)
             else:
-                c = _coerced_value(base_params, key, v, vw, base)
+                c = coerced_value(base_params, key, v, vw, base)
             if c in coerced:
                 raise InputError(f"{w}[grid] {key}: value {v!r} is listed twice")
             coerced.append(c)
@@ -389,7 +389,7 @@ def _check_case_count(w: str, axes: dict, labels: list, case_missions: list) -> 
     return total
 
 
-def _coerced_value(base: Parameters, key: str, value, where: str, base_dir: Path | None = None):
+def coerced_value(base: Parameters, key: str, value, where: str, base_dir: Path | None = None):
     """``value`` for ``key`` as the TOML reader coerces it, checked against its section with the
     base's other values (sections are validated one at a time: models.params)."""
     section, name = key.split(".")
@@ -496,17 +496,17 @@ class Cases(Sequence):
             j, r = divmod(j, size)
             idx.append(r)
         values = {k: self._grid[k][r] for k, r in zip(self._keys, reversed(idx), strict=True)}
-        return self._grid_case(label, values)
+        return self.grid_case(label, values)
 
     def __iter__(self):
         for label in self._labels:
             if self._n_grid == 0:
                 break
             for combo in itertools.product(*self._grid.values()):
-                yield self._grid_case(label, dict(zip(self._keys, combo, strict=True)))
+                yield self.grid_case(label, dict(zip(self._keys, combo, strict=True)))
         yield from self._explicit
 
-    def _grid_case(self, label: str, values: dict) -> Case:
+    def grid_case(self, label: str, values: dict) -> Case:
         changes, parts = {}, dict(self._fixed)
         for section, (keys, table) in self._sections.items():
             combo = tuple(values[k] for k in keys)
