@@ -143,7 +143,7 @@ def leaf_parsers(parser):
 #: The mission commands' one-line help, so that the top-level listing (``cvtplan --help``)
 #: need not import :mod:`missions` and numpy; a test holds them equal to cli.mission_commands's.
 MISSION_COMMANDS = {
-    "missions": "list the built-in missions",
+    "missions": "list the built-in missions and routes",
     "mission": "make mission files: synthesise one or import a robot log (CSV or ROS bag)",
 }
 
