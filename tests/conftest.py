@@ -62,6 +62,21 @@ def pytest_configure(config):
             f"current folder first on sys.path), or set {CHECKOUT_ENV}=1 to test an editable install")
 
 
+#: Session fixtures too expensive to compute once per xdist worker -> the xdist group of every
+#: test that uses one.  With ``-n`` and ``--dist loadgroup`` (pyproject addopts) a group's tests
+#: all run on one worker, so the fixture runs once in the session, while the other workers take
+#: the rest of the suite.
+EXPENSIVE_SESSION_FIXTURES = {"reproduce_run": "reproduce"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Group the tests that share an expensive session fixture (:data:`EXPENSIVE_SESSION_FIXTURES`)."""
+    for item in items:
+        groups = {g for f, g in EXPENSIVE_SESSION_FIXTURES.items() if f in getattr(item, "fixturenames", ())}
+        for g in sorted(groups):
+            item.add_marker(pytest.mark.xdist_group(g))
+
+
 def borealtc_logs() -> list[Path]:
     """The BorealTC log files, sorted; [] when the data folder is absent."""
     return sorted(BOREALTC.glob("*.csv")) if BOREALTC.is_dir() else []
