@@ -1,4 +1,5 @@
 import contextlib
+import functools
 import io
 import json
 import os
@@ -69,11 +70,58 @@ def pytest_configure(config):
 EXPENSIVE_SESSION_FIXTURES = {"reproduce_run": "reproduce"}
 
 
+@functools.cache
+def module_scoped_fixtures(path: Path) -> frozenset[str]:
+    """The fixtures a test module defines with ``scope="module"`` (or "class"/"package").
+    Under xdist a module-scoped fixture runs once per worker that gets one of its tests, so
+    the tests using one are grouped on one worker (the module's other tests spread freely)."""
+    import ast
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.FunctionDef):
+            for d in node.decorator_list:
+                if isinstance(d, ast.Call) and ast.unparse(d.func) in ("pytest.fixture", "fixture") and any(
+                        k.arg == "scope" and isinstance(k.value, ast.Constant) and k.value.value != "function"
+                        for k in d.keywords):
+                    names.add(node.name)
+    return frozenset(names)
+
+
+def xdist_groups(item) -> set[str]:
+    """The xdist groups a test would take alone: one per expensive session fixture it uses,
+    and its module's name when it uses a fixture of that module with a wider scope than the
+    function.  (xdist joins several groups into one new name: :func:`xdist_group_of` picks one.)"""
+    used = set(getattr(item, "fixturenames", ()))
+    groups = {g for f, g in EXPENSIVE_SESSION_FIXTURES.items() if f in used}
+    path = Path(str(item.fspath))
+    if path.suffix == ".py" and used & module_scoped_fixtures(path):
+        groups.add(path.stem)
+    return groups
+
+
+def xdist_group_of(item, session_group_of_module: dict[str, str]) -> str | None:
+    """The one group of a test: its session fixture's group; else, for a test using a
+    module-scoped fixture, the session group that module's other tests take (so the module
+    fixture too is computed once), or the module's own group."""
+    groups = xdist_groups(item)
+    session = sorted(groups & set(EXPENSIVE_SESSION_FIXTURES.values()))
+    if session:
+        return session[0]
+    if groups:
+        stem = Path(str(item.fspath)).stem
+        return session_group_of_module.get(stem, stem)
+    return None
+
+
 def pytest_collection_modifyitems(config, items):
-    """Group the tests that share an expensive session fixture (:data:`EXPENSIVE_SESSION_FIXTURES`)."""
+    """Group the tests that share an expensive fixture (:func:`xdist_group_of`)."""
+    by_module = {}
     for item in items:
-        groups = {g for f, g in EXPENSIVE_SESSION_FIXTURES.items() if f in getattr(item, "fixturenames", ())}
-        for g in sorted(groups):
+        for g in sorted(xdist_groups(item) & set(EXPENSIVE_SESSION_FIXTURES.values())):
+            by_module.setdefault(Path(str(item.fspath)).stem, g)
+    for item in items:
+        g = xdist_group_of(item, by_module)
+        if g is not None:
             item.add_marker(pytest.mark.xdist_group(g))
 
 

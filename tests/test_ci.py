@@ -3,7 +3,8 @@ is set up for parallel workers."""
 import re
 import tomllib
 
-from conftest import CHECKOUT, EXPENSIVE_SESSION_FIXTURES
+import pytest
+from conftest import CHECKOUT, EXPENSIVE_SESSION_FIXTURES, module_scoped_fixtures, xdist_groups
 
 README = CHECKOUT / "README.md"
 CI = CHECKOUT / ".ci" / "run"
@@ -42,7 +43,26 @@ def test_expensive_session_fixtures_are_grouped_on_one_worker(request):
     the fixture once); the other tests carry none."""
     items = request.session.items
     for item in items:
-        marks = {m.args[0] for m in item.iter_markers("xdist_group")}
+        marks = [m.args[0] for m in item.iter_markers("xdist_group")]
         wanted = {g for f, g in EXPENSIVE_SESSION_FIXTURES.items() if f in item.fixturenames}
-        assert wanted <= marks, item.nodeid
+        assert len(marks) <= 1, (item.nodeid, marks)      # xdist would join several into a new group
+        assert wanted <= set(marks), item.nodeid
     assert "reproduce_run" in EXPENSIVE_SESSION_FIXTURES
+
+
+def test_module_scoped_fixtures_are_found(tmp_path):
+    f = tmp_path / "test_m.py"
+    f.write_text("import pytest\n@pytest.fixture(scope='module')\ndef plans():\n    pass\n"
+                 "@pytest.fixture\ndef tiny():\n    pass\n@pytest.fixture(scope='function')\ndef other():\n    pass\n"
+                 "@pytest.fixture(scope='session', params=[1])\ndef wide(request):\n    pass\n")
+    assert module_scoped_fixtures(f) == {"plans", "wide"}
+
+
+def test_this_module_groups_a_test_using_a_module_fixture(request, shared_here):
+    assert request.node.get_closest_marker("xdist_group").args[0] == "test_ci"
+    assert xdist_groups(request.node) == {"test_ci"}
+
+
+@pytest.fixture(scope="module")
+def shared_here():
+    return 1

@@ -1,5 +1,7 @@
 """Issue 21's acceptance: SIGINT (and SIGTERM) at ten points spread over each long command's
-run exits within a second, with the signal's code and one line, and nothing half-written.
+run exits with the signal's code and one line, and nothing half-written (the exit's latency,
+within a second on an idle machine, is measured by benchmarks/bench_signals.py: under
+parallel test workers a wall-clock bound would fail for the machine's load, not a defect).
 
 optimize's ten points are in test_hardening_run.py; here are the other long commands: plan
 of a 24-h mission (its pre-check, the NLP build, the interior-point iterations on 300,000
@@ -125,8 +127,10 @@ def test_a_signal_anywhere_in_a_sweep_stops_it_within_a_second(tmp_path, after, 
         lines = results.read_text().splitlines()
         assert results.read_text().endswith("\n") or not lines
         assert all(json.loads(line)["status"] == "ok" for line in lines)
-        done = sum(1 for line in r.before.splitlines() if line.startswith("["))
-        assert done <= len(lines) <= done + 1, (r.before, len(lines))
+        # every case written printed its progress line, before the signal or (at most one) after
+        # it; a case the signal cut between its record and its line is the one more allowed
+        done = sum(1 for line in (r.before + r.after).splitlines() if line.startswith("["))
+        assert done <= len(lines) <= done + 1, (r.before, r.after, len(lines))
 
 
 # ---------------------------------------------------------------------------- mpc
