@@ -77,7 +77,10 @@ def test_a_horizon_over_the_whole_mission_is_plans_optimum():
 def test_cli_writes_table_json_csv_and_figure(tmp_path, capsys):
     m = _csv(tmp_path / "m.csv", stop_and_go())
     out, png = tmp_path / "out", tmp_path / "fig.png"
-    assert main(["preview", str(m), "--horizons", "2,5", "--params", str(ROOT / "examples" / "cvt-rate-limited.toml"),
+    # a 1-s control step (the default 0.5 s is the study's, test_study_rows_on_a_short_mission):
+    # the outputs are what this test reads, from half the receding-horizon solves
+    assert main(["preview", str(m), "--horizons", "2,5", "--step-s", "1",
+                 "--params", str(ROOT / "examples" / "cvt-rate-limited.toml"),
                  "--out", str(out), "--plot", str(png), "-q"]) == 0
     cap = capsys.readouterr()
     assert cap.err == "" and "full mission" in cap.out and "above optimum [%]" in cap.out

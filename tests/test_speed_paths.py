@@ -46,9 +46,32 @@ def test_a_sweep_of_20_cases_of_one_mission_builds_its_nlp_once(tmp_path):
 BOREAL = BOREALTC
 
 
+#: The solver paths are compared on the first minutes of each mission: agreement to 1e-6
+#: needs the mission's features (its terrains, grades, stops, creeping and noise), not its
+#: whole length (the full built-ins are planned end to end in test_plan, test_mesh, test_mpc).
+HEAD_S = {"builtin": 600.0, "borealtc": 120.0}
+
+
+def head(mission, seconds: float):
+    """The first ``seconds`` of ``mission`` (its samples up to the first at or past it)."""
+    from cvtplan.missions import Mission
+    k = int(np.searchsorted(mission.time_s, mission.time_s[0] + seconds)) + 1
+    return Mission(mission.name, mission.time_s[:k], mission.speed_m_s[:k], list(mission.terrain[:k]),
+                   mission.grade_percent[:k])
+
+
+def test_head_keeps_the_first_samples_only():
+    from cvtplan.missions import Mission
+    m = Mission("m", np.array([0.0, 1.0, 2.5, 4.0]), np.array([0.0, 1.0, 2.0, 0.0]),
+                ["asphalt", "grass", "dirt", "dirt"], np.array([0.0, 1.0, 2.0, 3.0]))
+    h = head(m, 2.0)
+    assert h.time_s.tolist() == [0.0, 1.0, 2.5] and list(h.terrain) == ["asphalt", "grass", "dirt"]
+    assert h.grade_percent.tolist() == [0.0, 1.0, 2.0] and head(m, 10.0).time_s.size == 4
+
+
 def _builtin(name):
     from cvtplan.missions import load_mission
-    return load_mission(name)
+    return head(load_mission(name), HEAD_S["builtin"])
 
 
 def _boreal(name, tmp_path):
@@ -57,7 +80,7 @@ def _boreal(name, tmp_path):
     assert main(["mission", "import", str(BOREAL / name), "--time-col", "time", "--speed-cols", "velL,velR",
                  "--terrain", "asphalt", "--out", str(out)]) == 0
     from cvtplan.missions import load_mission
-    return load_mission(out)
+    return head(load_mission(out), HEAD_S["borealtc"])
 
 
 def _energies_on_every_path(mission, params):
