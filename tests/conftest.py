@@ -64,7 +64,7 @@ def pytest_configure(config):
 
 
 #: Session fixtures too expensive to compute once per xdist worker -> the xdist group of every
-#: test that uses one.  With ``-n`` and ``--dist loadgroup`` (pyproject addopts) a group's tests
+#: test that uses one.  With ``-n`` and ``--dist loadgroup`` (the README test command) a group's tests
 #: all run on one worker, so the fixture runs once in the session, while the other workers take
 #: the rest of the suite.
 EXPENSIVE_SESSION_FIXTURES = {"reproduce_run": "reproduce"}

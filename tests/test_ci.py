@@ -22,6 +22,7 @@ def test_ci_runs_exactly_the_readme_test_command():
     command = readme_test_command()
     assert command.startswith("pip install '.[test]' && pytest -q"), command
     assert re.search(r"pytest -q .*-n (auto|\d+)\b", command), "parallel workers"
+    assert "--dist loadgroup" in command, "the groups of tests/conftest.py kept on one worker each"
     lines = [ln.strip() for ln in CI.read_text(encoding="utf-8").splitlines()]
     assert command in lines, ".ci/run must run the README's command verbatim"
     assert "set -euo pipefail" in lines, "a failing test fails CI"
@@ -35,7 +36,7 @@ def test_the_test_extra_brings_the_parallel_runner():
     doc = tomllib.loads(PYPROJECT.read_text(encoding="utf-8"))
     extra = doc["project"]["optional-dependencies"]["test"]
     assert any(re.match(r"pytest-xdist\b", d) for d in extra), extra
-    assert "--dist loadgroup" in doc["tool"]["pytest"]["ini_options"]["addopts"]
+    # not in addopts: a plain `pytest tests/test_x.py` runs without xdist options
 
 
 def test_expensive_session_fixtures_are_grouped_on_one_worker(request):
