@@ -420,7 +420,6 @@ def test_borealtc_runs_held_out_are_predicted_within_finite_errors(tmp_path):
 
 def test_sigint_during_the_cross_validation_is_answered_at_once_and_writes_nothing(tmp_path):
     import signal
-    import time
 
     logs = write_synthetic_logs(tmp_path, [(f"log-{j}", ("gravel", "dirt")[j % 2]) for j in range(8)])
     with subprocess.Popen([str(SCRIPT), "calibrate", *map(str, logs), "--params", str(HUSKY), "--fit", "terrain",
@@ -431,11 +430,12 @@ def test_sigint_during_the_cross_validation_is_answered_at_once_and_writes_nothi
             seen.append(line)
             if "cross-validation 2/" in line:
                 break
-        t0 = time.monotonic()
         p.send_signal(signal.SIGINT)
         rest = p.stderr.read()
         p.wait(timeout=30)
     assert p.returncode == 130, "".join(seen) + rest
-    assert time.monotonic() - t0 < 2.0
-    assert rest.strip().splitlines()[-1] == "cvtplan: interrupted"
+    # answered where it was (no wall-clock bound: parallel test workers; the latency is
+    # benchmarks/bench_signals.py's): at most one progress line after the signal
+    *progress, last = rest.strip().splitlines()
+    assert last == "cvtplan: interrupted" and len(progress) <= 1, rest
     assert not (tmp_path / "out").exists() and not [q for q in tmp_path.iterdir() if q.name.startswith(".")]

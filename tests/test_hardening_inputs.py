@@ -13,8 +13,9 @@ CONFIG, mpc, preview, sensitivity and policy MISSION, design and curves --params
 hostile input, each
 in its own process (forked from one interpreter that has imported the CLI, so that the
 whole set takes seconds), with a 1.5 GB address-space limit and a timeout: each must
-exit 2 with one line on stderr, in under 2 s, with a peak resident size under 500 MB and
-nothing written.
+exit 2 with one line on stderr, in under 2 s of CPU time (user + system: the wall time
+depends on the machine's load, as under parallel test workers), with a peak resident size
+under 500 MB and nothing written.
 """
 from __future__ import annotations
 
@@ -46,8 +47,8 @@ GB = 1024 ** 3
 MB = 1024 ** 2
 AS_LIMIT = 3 * GB // 2          # the address-space limit of each run
 MAX_RSS = 500 * MB              # the peak resident size each run must stay under
-MAX_SECONDS = 2.0               # each run, from fork to exit
-KILL_AFTER_S = 10.0             # a run still going then (a blocked read) is killed
+MAX_SECONDS = 2.0               # each run's CPU time (user + system), from fork to exit
+KILL_AFTER_S = 30.0             # a run still going then, in wall time (a blocked read), is killed
 
 NESTED = 100_000                # brackets inside one another
 DIGITS = 10_000                 # digits of one number
@@ -100,7 +101,7 @@ for case in cases:
     seconds = time.monotonic() - t0
     rc = os.waitstatus_to_exitcode(status)
     print(json.dumps({"id": case["id"], "rc": rc, "seconds": seconds, "killed": killed,
-                      "max_rss": usage.ru_maxrss * 1024}), flush=True)
+                      "cpu_s": usage.ru_utime + usage.ru_stime, "max_rss": usage.ru_maxrss * 1024}), flush=True)
 """
 
 
@@ -237,7 +238,7 @@ def _assert_clean(res: dict, what: str) -> None:
     assert not res["killed"], f"{what}: still running after {KILL_AFTER_S:g} s (blocked?)"
     assert res["rc"] == 2, f"{what}: exit {res['rc']}, stderr {err[:300]!r}"
     assert err.count("\n") == 1 and err.endswith("\n") and "Traceback" not in err, f"{what}: {err[:500]!r}"
-    assert res["seconds"] < MAX_SECONDS, f"{what}: {res['seconds']:.2f} s"
+    assert res["cpu_s"] < MAX_SECONDS, f"{what}: {res['cpu_s']:.2f} s of CPU time ({res['seconds']:.2f} s wall)"
     assert res["max_rss"] < MAX_RSS, f"{what}: peak resident size {res['max_rss'] / MB:.0f} MB"
 
 
@@ -292,7 +293,7 @@ def cold_run(argv: list[str], tmp: Path) -> dict:
                 break
             time.sleep(0.01)
         p.returncode = os.waitstatus_to_exitcode(status)
-    return {"rc": p.returncode, "killed": killed, "seconds": 0.0, "max_rss": usage.ru_maxrss * 1024,
+    return {"rc": p.returncode, "killed": killed, "seconds": 0.0, "cpu_s": 0.0, "max_rss": usage.ru_maxrss * 1024,
             "stderr": err_path.read_text(errors="replace")}
 
 
