@@ -13,6 +13,7 @@ latency against :data:`ANSWER_S`.
 """
 from __future__ import annotations
 
+import os
 import selectors
 import signal
 import subprocess
@@ -43,40 +44,65 @@ class Stopped:
 def interrupt_at(argv: list[str], cwd: Path, after: str, delay_s: float, signum: int,
                  start_timeout_s: float = 300.0) -> Stopped:
     """Run ``cvtplan ARGV`` in ``cwd``; ``delay_s`` after the first stderr line holding
-    ``after``, send ``signum``; wait for the exit (30 s at most) and time it."""
+    ``after``, send ``signum``; wait for the exit (30 s at most) and time it.
+
+    stderr is read from the pipe's file descriptor with no buffer in between, so that every
+    line read before the signal is in ``before`` and every later one in ``after`` (a buffered
+    reader holds lines that ``select`` no longer reports, which ``communicate`` then skips)."""
     p = subprocess.Popen([sys.executable, "-m", "cvtplan", *argv], cwd=cwd, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    seen, sent = [], None
+                         stderr=subprocess.PIPE, bufsize=0)
+    fd = p.stderr.fileno()
     sel = selectors.DefaultSelector()
-    sel.register(p.stderr, selectors.EVENT_READ)
+    sel.register(fd, selectors.EVENT_READ)
+    state = {"buf": b"", "eof": False}
+
+    def pull(timeout: float) -> bool:
+        """Read what the pipe holds (waiting up to ``timeout``); True when something came."""
+        if state["eof"] or not sel.select(timeout=timeout):
+            return False
+        chunk = os.read(fd, 65536)
+        state["buf"] += chunk
+        state["eof"] = not chunk
+        return bool(chunk)
+
+    def whole_lines() -> list[str]:
+        *lines, state["buf"] = state["buf"].split(b"\n")
+        return [line.decode(errors="replace") + "\n" for line in lines]
+
+    seen, sent = [], None
     deadline = time.monotonic() + start_timeout_s
     try:
-        while sent is None and time.monotonic() < deadline:
-            if not sel.select(timeout=1.0):
-                continue
-            line = p.stderr.readline()
-            if not line:
-                break
-            seen.append(line)
-            if after in line:
+        while sent is None and not state["eof"] and time.monotonic() < deadline:
+            pull(1.0)
+            lines = whole_lines()
+            seen += lines
+            if any(after in line for line in lines):
                 time.sleep(delay_s)
-                while sel.select(timeout=0):   # what came during the delay came before the signal
-                    more = p.stderr.readline()
-                    if not more:
-                        break
-                    seen.append(more)
+                while pull(0):             # what came during the delay came before the signal
+                    pass
+                seen += whole_lines()
                 p.send_signal(signum)
                 sent = time.monotonic()
         assert sent is not None, f"no line {after!r} from cvtplan {' '.join(argv)}: {''.join(seen)}"
+        end = sent + 30.0
+        while not state["eof"] and time.monotonic() < end:
+            pull(min(1.0, max(0.0, end - time.monotonic())))
         try:
-            out, rest = p.communicate(timeout=30)
+            p.wait(timeout=max(0.1, end - time.monotonic()))
         except subprocess.TimeoutExpired:
             pytest.fail(f"{signal.Signals(signum).name} not answered in 30 s after {after!r} + {delay_s} s")
         took = time.monotonic() - sent
+        while pull(0.1):                   # what the pipe still holds after the exit
+            pass
+        rest = state["buf"].decode(errors="replace")
+        out = p.stdout.read().decode(errors="replace")
     finally:
+        sel.close()
         if p.poll() is None:
             p.kill()
-            p.communicate()
+            p.wait()
+        p.stdout.close()
+        p.stderr.close()
     return Stopped(p.returncode, took, out, "".join(seen), rest)
 
 
@@ -90,8 +116,8 @@ def assert_stopped(r: Stopped, signum: int, starts: str | None = None) -> None:
     assert r.rc == CODE[signum], err
     if starts is None:
         assert err.endswith(LAST_LINE[signum]), err
-    else:
-        assert r.after.startswith(starts), err
+    else:   # the line that starts so, after at most the one progress line allowed below
+        assert any(line.startswith(starts) for line in r.after.splitlines()[:2]), err
     # a progress line may still come between the signal and its handler (a race, not a
     # defect); nothing else: no warning, no solver output, no second message
     *progress, _ = r.after.splitlines()
