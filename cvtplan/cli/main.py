@@ -142,7 +142,7 @@ def leaf_parsers(parser):
 
 def command_parsers() -> dict[str, argparse.ArgumentParser]:
     """Every command's parser, by its words: ``{"plan": ..., "mission import": ...}``."""
-    return {leaf.prog.split(" ", 1)[1]: leaf for leaf in _leaf_parsers(build_parser())}
+    return {leaf.prog.split(" ", 1)[1]: leaf for leaf in leaf_parsers(build_parser())}
 
 
 #: The mission commands' one-line help, so that the top-level listing (``cvtplan --help``)
