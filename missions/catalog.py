@@ -7,8 +7,9 @@ source tree.  Routes are missions wherever a name is taken: the built-in routes 
 (:func:`builtin_summaries`, ``cvtplan missions``), unknown names are matched against both
 (:func:`known_names`), and :func:`load_mission` returns a :class:`~cvtplan.missions.route.Route`
 for a route's name or a route file.  A command that needs a speed profile loads through
-:func:`load_speed_mission`, which names the route and says which commands plan routes.  ``eod-paper.toml`` is generated from :data:`EOD_PAPER_HISTOGRAM` and
-:data:`EOD_PAPER_SYNTHESIS` (fixed seed) by ``python -m missions.regenerate_builtins``,
+:func:`load_speed_mission`, which names the route and says which commands plan routes.
+``eod-paper.toml`` is generated from :data:`EOD_PAPER_HISTOGRAM` and
+:data:`EOD_PAPER_SYNTHESIS` (fixed seed) by ``python -m cvtplan.missions.regenerate_builtins``,
 and a test checks that the stored file is what that produces.
 """
 from __future__ import annotations
@@ -70,7 +71,7 @@ def eod_paper_mission() -> Mission:
         f"Synthesised by missions.synthesize: {s['duration_s']:g} s, accel_limit_m_s2 = "
         f"{s['accel_limit_m_s2']:g}, seed {s['seed']}, dwells of mean {s['mean_dwell_s']:g} s "
         f"(at least {s['min_dwell_s']:g} s) at speeds drawn in the middle 80 % of each bin; "
-        "regenerate with 'python -m missions.regenerate_builtins'.  Terrain: "
+        "regenerate with 'python -m cvtplan.missions.regenerate_builtins'.  Terrain: "
         f"{s['terrain']} throughout, level (the terrain of the paper's efficiency curves); "
         "stairs and obstacles appear only through their low speeds.",
         "Achieved histogram:\n" + achieved.table(),
