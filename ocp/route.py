@@ -833,7 +833,7 @@ def pareto_front(route: Route, params: Parameters, options: RouteOptions, points
         t_hi = max(free.trip_time_s, fast.trip_time_s * 1.004)
         # the front starts at the fastest trip (its budgeted NLP would sit on the edge of
         # feasibility): the minimum-time optimum is that point, its energy the least at that time
-        rows = [{"trip_time_s": fast.trip_time_s, "battery_energy_J": _solution_energy(cfg, scheme, mesh, fast)}]
+        rows = [{"trip_time_s": fast.trip_time_s, "battery_energy_J": solution_energy(cfg, scheme, mesh, fast)}]
         warm = fast
         for T in np.linspace(fast.trip_time_s, t_hi, points)[1:]:
             sol = free if t_hi <= T else solve_route(cfg, route, mesh, vmax[r], options, float(T), 0.0, warm=warm)
