@@ -61,7 +61,7 @@ import contextlib
 import os
 import sqlite3
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -169,7 +169,7 @@ class Bag:
             self.reader = any_reader([self.path], default_typestore=default_types)
             self.reader.open()
 
-    def guard(self):
+    def guard(self) -> _Guard:
         return _Guard(self)
 
     def close(self) -> None:
@@ -188,24 +188,24 @@ class Bag:
         with self.guard():
             return {name: info for name, info in self.reader.topics.items()}
 
-    def connections(self, topic: str):
+    def connections(self, topic: str) -> list:
         return [c for c in self.reader.connections if c.topic == topic]
 
-    def messages(self, topic: str):
+    def messages(self, topic: str) -> Iterator[tuple[int, object]]:
         """(receive time ns, message) of ``topic``, in receive order."""
         conns = self.connections(topic)
         with self.guard():
             for conn, stamp_ns, raw in self.reader.messages(connections=conns):
                 yield stamp_ns, self.reader.deserialize(raw, conn.msgtype)
 
-    def raw_messages(self, topic: str):
+    def raw_messages(self, topic: str) -> Iterator[tuple[int, bytes, Callable[[], object]]]:
         """(receive time ns, serialized bytes, deserialize function) of ``topic``."""
         conns = self.connections(topic)
         with self.guard():
             for conn, stamp_ns, raw in self.reader.messages(connections=conns):
                 yield stamp_ns, raw, lambda raw=raw, t=conn.msgtype: self.reader.deserialize(raw, t)
 
-    def decode(self, fn):
+    def decode(self, fn: Callable[[], object]) -> object:
         """``fn()`` (a deserialisation) with the bag's errors as InputErrors."""
         with self.guard():
             return fn()
@@ -593,7 +593,7 @@ def _extractor(path, topic: str, msgtype: str, field: str | None, joints, wheel_
 
 
 
-def slow_fields(msg, msgtype: str, header: bool, whole: bool = False):
+def slow_fields(msg: object, msgtype: str, header: bool, whole: bool = False) -> tuple:
     """(header stamp ns or None, payload) of a deserialised message: the payload is the
     default speed field and the turning rate as a pair of floats, (joint names, velocities)
     for JointState, or the message itself when ``--field`` is given (then read by the
@@ -628,7 +628,7 @@ class _Slow(Exception):
     """The fast path cannot read this message; deserialise it."""
 
 
-def fast_decoder(msgtype: str, cdr: bool):
+def fast_decoder(msgtype: str, cdr: bool) -> Callable | None:
     """A function reading (stamp ns or None, payload) as :func:`slow_fields` does, straight
     from the serialized bytes (ROS 1, or little-endian CDR for ROS 2), for the default
     fields; it returns None for any message it cannot read for certain, which is then

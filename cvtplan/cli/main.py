@@ -23,7 +23,7 @@ import importlib
 import os
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from cvtplan._version import __version__
@@ -129,7 +129,7 @@ def _add_common(p) -> None:
                        help="print the traceback of an internal failure (as CVTPLAN_DEBUG=1)")
 
 
-def leaf_parsers(parser):
+def leaf_parsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
     """Every parser that runs a command: the subparsers without subparsers of their own."""
     subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     if not subs:
@@ -455,7 +455,7 @@ def _choose_backend() -> None:
         sys.modules["matplotlib"].use("Agg")
 
 
-def one_line(message) -> str:
+def one_line(message: object) -> str:
     """The message on one line (a multi-line text from a library would break the contract)."""
     return " ".join(part.strip() for part in str(message).splitlines() if part.strip())
 

@@ -86,7 +86,7 @@ class Sensitivity:
         return self.value * self.derivative_J_per_unit
 
 
-def pinned_parameters(params: Parameters, res) -> Parameters:
+def pinned_parameters(params: Parameters, res: PlanResult) -> Parameters:
     """The parameter set with the sized motor and gear written in as given values."""
     cfg = res.configs["cvt"]
     m = cfg.motor

@@ -389,7 +389,7 @@ def _check_case_count(w: str, axes: dict, labels: list, case_missions: list) -> 
     return total
 
 
-def coerced_value(base: Parameters, key: str, value, where: str, base_dir: Path | None = None):
+def coerced_value(base: Parameters, key: str, value: object, where: str, base_dir: Path | None = None) -> object:
     """``value`` for ``key`` as the TOML reader coerces it, checked against its section with the
     base's other values (sections are validated one at a time: models.params)."""
     section, name = key.split(".")
