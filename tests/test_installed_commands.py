@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from conftest import CHECKOUT
 
-from cvtplan.cli.main import _leaf_parsers, build_parser
+from cvtplan.cli.main import build_parser, leaf_parsers
 
 #: The console script installed beside this interpreter (what `pip install .` put on PATH).
 SCRIPT = Path(sys.executable).with_name("cvtplan")
@@ -28,7 +28,8 @@ CASES: dict[str, tuple[list[str], int, list[str]]] = {
     "plan --break-even": (["examples/yard-creep.csv", "--break-even", "--json", "be.json", "-q"], 0, ["be.json"]),
     "mpc": (["examples/yard-transit.csv", "--horizon-s", "5", "--step-s", "2", "--json", "mpc.json", "-q"], 0,
             ["mpc.json"]),
-    "preview": (["examples/yard-creep.csv", "--horizons", "2,5", "--out", "preview", "-q"], 0, ["preview"]),
+    "preview": (["examples/yard-creep.csv", "--horizons", "2,5", "--step-s", "1", "--out", "preview", "-q"], 0,
+                ["preview"]),
     "sensitivity": (["examples/yard-creep.csv", "--json", "sens.json", "-q"], 0, ["sens.json"]),
     "sweep": (["examples/sweep.toml", "--out", "sweep", "-q"], 0,
               ["sweep/results.jsonl", "sweep/summary.csv", "sweep/sweep.json", "sweep/saving.png"]),
@@ -62,7 +63,7 @@ SLOW = {"reproduce", "sweep", "optimize", "preview", "plan --break-even"}
 
 
 def test_every_command_has_a_case():
-    leaves = {" ".join(p.prog.split()[1:]) for p in _leaf_parsers(build_parser())}
+    leaves = {" ".join(p.prog.split()[1:]) for p in leaf_parsers(build_parser())}
     assert len(leaves) >= 16, leaves
     assert leaves <= {c.split(" --")[0] for c in CASES}, sorted(leaves - set(CASES))
 

@@ -155,7 +155,7 @@ def test_speed_profile_planned_again_as_a_speed_mission_gives_the_same_schedule(
     # (both by the collocation quadrature: plan reports the dense check's integral)
     sch = collocation_scheme()
     e0_quadrature = again.cvt_check.collocation_energy_J
-    assert abs(R._solution_energy(res.cvt.config, sch, res.mesh, res.cvt.solution) - e0_quadrature) <= 1e-4 * e0
+    assert abs(R.solution_energy(res.cvt.config, sch, res.mesh, res.cvt.solution) - e0_quadrature) <= 1e-4 * e0
 
 
 def test_plan_json_of_a_route(tmp_path):
