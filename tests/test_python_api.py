@@ -15,26 +15,13 @@ import sys
 import numpy as np
 import pytest
 from conftest import OUTSIDE_CWD
+from shared_inputs import YARD_LOOP_ROUTE
 
 import cvtplan
 from cvtplan.cli.main import main
 
 SHORT = "time_s,speed_m_s\n0,0\n5,0.5\n10,0.5\n15,0\n"
-ROUTE = """name = "yard-loop"
-time_budget_s = 90
-[[leg]]
-length_m = 30.0
-terrain = "asphalt"
-max_speed_m_s = 1.5
-[[stop]]
-after_leg = 0
-dwell_s = 5.0
-[[leg]]
-length_m = 30.0
-terrain = "grass"
-grade_percent = 2.0
-max_speed_m_s = 1.0
-"""
+ROUTE = YARD_LOOP_ROUTE.format(budget=90, terrain="grass")
 CHECK = """[parameters]
 motor = { max_current_A = 40.0 }
 [[requirement]]
