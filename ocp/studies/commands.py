@@ -11,15 +11,32 @@ from __future__ import annotations
 import math
 import os
 import tomllib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, ItemsView, Iterable, KeysView, Mapping, Sequence, ValuesView
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cvtplan.models import params as P
 from cvtplan.models.errors import InputError
 from cvtplan.ocp.output import Document, to_json_text
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from cvtplan.missions import Mission
+    from cvtplan.missions.route import Route
+    from cvtplan.models.design import Configuration
+    from cvtplan.ocp.controllers.mpc import MpcOptions
+    from cvtplan.ocp.problem import MissionData
+    from cvtplan.ocp.quasi_static import Curves
+    from cvtplan.ocp.result import PlanResult
+    from cvtplan.ocp.route import RouteOptions
+    from cvtplan.ocp.solvers.solve import SolverOptions
+    from cvtplan.ocp.studies.calibrate import Log, Validation
+    from cvtplan.ocp.studies.check import CheckConfig
+    from cvtplan.ocp.studies.optimize import DesignConfig
+    from cvtplan.ocp.studies.sensitivity import Sensitivity
 
 
 class Report:
@@ -51,13 +68,13 @@ class Report:
     def __contains__(self, key) -> bool:
         return key in self.mapping
 
-    def keys(self):
+    def keys(self) -> KeysView:
         return self.mapping.keys()
 
-    def items(self):
+    def items(self) -> ItemsView:
         return self.mapping.items()
 
-    def values(self):
+    def values(self) -> ValuesView:
         return self.mapping.values()
 
     def to_dict(self) -> dict:
@@ -77,7 +94,7 @@ def _quiet(msg: str) -> None:
 
 
 # ------------------------------------------------------------------------------ optimize
-def optimize_study(config, progress: Callable[[str], None] | None = None, profiled: bool = False) -> Report:
+def optimize_study(config: str | os.PathLike | DesignConfig, progress: Callable[[str], None] | None = None, profiled: bool = False) -> Report:
     """``cvtplan optimize CONFIG``: each powertrain designed at its best (:func:`cvtplan.ocp.studies.optimize.optimize`).
 
     ``config``: an optimize TOML path or a loaded :class:`DesignConfig`.  Returns a
@@ -108,7 +125,7 @@ def optimize_study(config, progress: Callable[[str], None] | None = None, profil
 
 
 # ------------------------------------------------------------------------------ check
-def check_study(config, progress: Callable[[str], None] | None = None) -> Document:
+def check_study(config: str | os.PathLike | CheckConfig, progress: Callable[[str], None] | None = None) -> Document:
     """``cvtplan check CONFIG``: every requirement's verdict (:func:`cvtplan.ocp.studies.check.run_check`).
 
     ``config``: a check TOML path or a loaded config.  Returns the document ``check --json``
@@ -122,7 +139,7 @@ def check_study(config, progress: Callable[[str], None] | None = None) -> Docume
 
 
 # ------------------------------------------------------------------------------ sensitivity
-def sensitivity_document(res, params: P.Parameters, sens, unused: dict | None = None) -> dict:
+def sensitivity_document(res: PlanResult, params: P.Parameters, sens: Sequence[Sensitivity], unused: dict | None = None) -> dict:
     """The document ``cvtplan sensitivity --json`` writes, from a plan and its sensitivities;
     ``unused``: the parameters this robot does not use (listed as not differentiated)."""
     from cvtplan.ocp.studies.sensitivity import SKIPPED
@@ -156,7 +173,7 @@ def sensitivity_names(params: P.Parameters) -> tuple[list[str], dict]:
     return [n for n in parameter_names(params) if n not in unused], unused
 
 
-def sensitivity_study(res, params: P.Parameters, names: Sequence[str] | None = None,
+def sensitivity_study(res: PlanResult, params: P.Parameters, names: Sequence[str] | None = None,
                       progress: Callable[[str], None] | None = None) -> Report:
     """d(optimal CVT battery energy)/d(parameter) at a plan's optimum (:func:`cvtplan.ocp.studies.sensitivity.sensitivities`).
 
@@ -175,7 +192,7 @@ def sensitivity_study(res, params: P.Parameters, names: Sequence[str] | None = N
 
 
 # ------------------------------------------------------------------------------ mpc, preview
-def mpc_options(dt_s: float, max_iter: int, progress: bool = False, where: str = "max_iter"):
+def mpc_options(dt_s: float, max_iter: int, progress: bool = False, where: str = "max_iter") -> MpcOptions:
     """The :class:`~cvtplan.ocp.controllers.mpc.MpcOptions` of ``mpc`` and ``preview``: the
     controller's grid ``dt_s`` and the iteration cap per solve (``where`` names it in an error)."""
     from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions
@@ -186,7 +203,8 @@ def mpc_options(dt_s: float, max_iter: int, progress: bool = False, where: str =
     return MpcOptions(dt_s=dt_s, solver=SolverOptions(max_iter=max_iter, tol=STEP_TOL), progress=progress)
 
 
-def mpc_study(mission, params: P.Parameters, horizon_s: float, step_s: float, options) -> Report:
+def mpc_study(mission: Mission | MissionData, params: P.Parameters, horizon_s: float, step_s: float,
+              options: MpcOptions) -> Report:
     """``cvtplan mpc MISSION --horizon-s H --step-s S`` on a speed mission
     (:class:`cvtplan.ocp.controllers.mpc.RecedingHorizon`); ``data`` is mpc.json."""
     from cvtplan.ocp.controllers.mpc import RecedingHorizon
@@ -195,7 +213,7 @@ def mpc_study(mission, params: P.Parameters, horizon_s: float, step_s: float, op
     return Report(res, res.to_dict())
 
 
-def route_mpc_study(route, params: P.Parameters, horizon_m: float, options) -> Report:
+def route_mpc_study(route: Route, params: P.Parameters, horizon_m: float, options: RouteOptions | None) -> Report:
     """``cvtplan mpc ROUTE --horizon-m D`` (:func:`cvtplan.ocp.controllers.route_mpc.run_route_mpc`)."""
     from cvtplan.ocp.controllers.route_mpc import run_route_mpc
 
@@ -203,8 +221,8 @@ def route_mpc_study(route, params: P.Parameters, horizon_m: float, options) -> R
     return Report(res, res.to_dict())
 
 
-def preview_study(missions, params: P.Parameters, horizons_s: Sequence[float], step_s: float, dt_s: float,
-                  solver, progress: bool = False) -> Report:
+def preview_study(missions: Sequence[Mission | MissionData], params: P.Parameters, horizons_s: Sequence[float], step_s: float, dt_s: float,
+                  solver: SolverOptions, progress: bool = False) -> Report:
     """``cvtplan preview MISSION...``: energy against the preview horizon
     (:func:`cvtplan.ocp.studies.preview.preview_study`); ``data`` is preview.json, ``rows`` its rows."""
     from cvtplan.ocp.controllers.mpc import MpcOptions
@@ -219,7 +237,7 @@ def preview_study(missions, params: P.Parameters, horizons_s: Sequence[float], s
 
 
 # ------------------------------------------------------------------------------ calibrate, validate
-def load_logs(paths) -> list:
+def load_logs(paths: Iterable[str | os.PathLike]) -> list[Log]:
     """Mission files with measured current as calibration logs (:func:`cvtplan.ocp.studies.calibrate.log_from_mission`)."""
     from cvtplan.missions import load_mission
     from cvtplan.ocp.studies import calibrate as C
@@ -227,7 +245,7 @@ def load_logs(paths) -> list:
     return [C.log_from_mission(load_mission(p), str(p)) for p in paths]
 
 
-def calibrate_study(logs, fit: str, params: P.Parameters,
+def calibrate_study(logs: Iterable[str | os.PathLike], fit: str, params: P.Parameters,
                     progress: Callable[[str], None] | None = None) -> Report:
     """``cvtplan calibrate M.csv... --fit KEYS``: the fit (:func:`cvtplan.ocp.studies.calibrate.calibrate`);
     ``data`` is calibration.json."""
@@ -240,7 +258,7 @@ def calibrate_study(logs, fit: str, params: P.Parameters,
     return Report(cal, cal.to_dict())
 
 
-def validate_study(logs, params_path: str | os.PathLike) -> Report:
+def validate_study(logs: Iterable[str | os.PathLike], params_path: str | os.PathLike) -> Report:
     """``cvtplan validate M.csv... --params DIR/calibrated.toml``: each log's charge against
     its terrain's interval (:func:`cvtplan.ocp.studies.calibrate.validate`); ``data`` the document."""
     from cvtplan.ocp.studies import calibrate as C
@@ -256,7 +274,7 @@ def validate_study(logs, params_path: str | os.PathLike) -> Report:
     return Report(v, validation_document(params, v))
 
 
-def validation_document(params: P.Parameters, v) -> dict:
+def validation_document(params: P.Parameters, v: Validation) -> dict:
     """The document ``cvtplan validate --json`` writes: the parameters and each log's verdict."""
     return {"parameters": params.to_dict(), **v.to_dict()}
 
@@ -267,7 +285,7 @@ _NICE_STEPS_M_S = (0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0)
 _DEFAULT_GRID_MAX_INTERVALS = 60
 
 
-def resolved_entry(cfg) -> dict:
+def resolved_entry(cfg: Configuration) -> dict:
     """``mass_kg``, ``motor`` and ``fixed_gear_ratio``, reported for every config (docs/outputs.md)."""
     return cfg.resolved()
 
@@ -287,7 +305,7 @@ def _nulled(values, feasible) -> list:
     return [float(x) if ok else None for x, ok in zip(np.asarray(values, dtype=float), feasible, strict=True)]
 
 
-def curves_json(params: P.Parameters, configs: dict, curves) -> dict:
+def curves_json(params: P.Parameters, configs: dict, curves: Curves) -> dict:
     """The document ``cvtplan curves --json`` writes (docs/outputs.md)."""
     out = {"parameters": params.to_dict(), "terrain": curves.terrain,
            "speeds_m_s": curves.speeds_m_s}
@@ -305,8 +323,8 @@ def curves_json(params: P.Parameters, configs: dict, curves) -> dict:
     return out
 
 
-def curves_study(params: P.Parameters, terrain: str | None = None, speeds_m_s=None, where: str = "terrain",
-                 configs: dict | None = None) -> Report:
+def curves_study(params: P.Parameters, terrain: str | None = None, speeds_m_s: ArrayLike | None = None,
+                 where: str = "terrain", configs: dict | None = None) -> Report:
     """``cvtplan curves``: quasi-static efficiency against speed for both robots (Figs. 2-4).
 
     ``terrain``: a Table I name (default ``robot.design_terrain``; ``where`` names it in an

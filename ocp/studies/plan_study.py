@@ -40,8 +40,10 @@ from cvtplan.models.params import load as load_params
 if TYPE_CHECKING:
     from cvtplan.ocp.controllers.policy import Policy
     from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.result import PlanResult
     from cvtplan.ocp.route import RouteOptions
     from cvtplan.ocp.studies.break_even import BreakEven
+    from cvtplan.ocp.studies.calibration_doc import CalibrationDoc
 
 #: The options of a speed mission that a route does not take (a route is meshed in distance),
 #: by their keyword in :func:`plan_study`.
@@ -185,7 +187,8 @@ def prepare_plan(mission: Mission | Route | str | os.PathLike, params: Parameter
                    calibration=cal, progress=progress)
 
 
-def plan_study(mission, params=None, options=None, **kwargs) -> PlanReport:
+def plan_study(mission: Mission | Route | str | os.PathLike, params: Parameters | str | os.PathLike | None = None,
+               options: PlanOptions | RouteOptions | None = None, **kwargs: Any) -> PlanReport:
     """``cvtplan plan`` as one call: :func:`prepare_plan` (same arguments) then :meth:`PlanJob.run`."""
     return prepare_plan(mission, params, options, **kwargs).run()
 
@@ -210,7 +213,7 @@ def _plan_mission(job: PlanJob) -> PlanReport:
     return PlanReport(res, data, endu, policy_report, breaks, uncertainty)
 
 
-def add_plan_policy(res, policy, data: dict, quiet: bool = False) -> str:
+def add_plan_policy(res: PlanResult, policy: Policy, data: dict, quiet: bool = False) -> str:
     """Drive ``policy`` over the plan's mission; put plan.json's ``"policy"`` entry into
     ``data`` and return the comparison's text (printed after the plan's table)."""
     from cvtplan.ocp.controllers.policy_eval import compare_with_plan
@@ -222,7 +225,7 @@ def add_plan_policy(res, policy, data: dict, quiet: bool = False) -> str:
     return cmp_.format()
 
 
-def load_calibration(params_path: str | os.PathLike | None, params: Parameters):
+def load_calibration(params_path: str | os.PathLike | None, params: Parameters) -> CalibrationDoc | str | None:
     """The checked calibration.json beside ``--params`` (:func:`cvtplan.ocp.studies.calibration_doc.load`),
     a note (str) when it is of other parameters, None without one; any other fault of the file
     is an InputError naming it, before the plan starts."""
@@ -239,7 +242,8 @@ def load_calibration(params_path: str | os.PathLike | None, params: Parameters):
                 "was edited since, or comes from elsewhere): no saving interval from it")
 
 
-def saving_interval_entry(calibration, res, params, opts, data) -> str | None:
+def saving_interval_entry(calibration: CalibrationDoc | str | None, res: PlanResult, params: Parameters,
+                          opts: PlanOptions, data: dict) -> str | None:
     """With a calibrated parameter file (calibration.json beside it), the saving's interval
     from the calibration's covariance and prediction intervals (:mod:`cvtplan.ocp.studies.uncertainty`):
     into plan.json's ``saving_interval`` and lines under the table.  None without a calibration."""
@@ -267,7 +271,8 @@ def route_calibration_note(params_path: str | os.PathLike | None) -> str | None:
             "is computed for speed missions only, not yet for routes")
 
 
-def plan_break_even(mission, params, opts, res, progress: bool = False):
+def plan_break_even(mission: Mission, params: Parameters, opts: PlanOptions, res: PlanResult,
+                    progress: bool = False) -> tuple[BreakEven, BreakEven]:
     """The break-even CVT mass and constant CVT efficiency (ocp.studies.break_even), with progress."""
     from cvtplan.ocp.studies.break_even import break_even_cvt_efficiency, break_even_cvt_mass_kg
 
