@@ -72,7 +72,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cvtplan.missions import _values
+from cvtplan.missions import values as _values
 from cvtplan.missions._files import MAX_LOG_BYTES, read_bytes
 from cvtplan.missions.mission import (
     CELL_MEAN_CHANNELS,

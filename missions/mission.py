@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cvtplan.missions import _values
+from cvtplan.missions import values as _values
 from cvtplan.models.errors import InputError, suggest
 from cvtplan.models.terrain import NAME_RULE, TERRAIN_ALIASES, TERRAINS, known_terrain_names, valid_terrain_name
 

@@ -67,7 +67,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cvtplan.missions import _values
+from cvtplan.missions import values as _values
 from cvtplan.missions._files import MAX_CONFIG_BYTES, check_input_file, read_bytes
 from cvtplan.missions.importer import (
     DEFAULT_MAX_GAP_S,

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
-from cvtplan.missions import _values
+from cvtplan.missions import values as _values
 from cvtplan.missions._files import MAX_MISSION_TOML_BYTES, decode_utf8, read_bytes, toml_loads
 from cvtplan.missions.mission import MAX_ABS_TIME_S, MIN_TIME_STEP_S
 from cvtplan.missions.segments import MAX_ACCEL_M_S2

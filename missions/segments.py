@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cvtplan.missions import _values
+from cvtplan.missions import values as _values
 from cvtplan.missions.mission import (
     MAX_ABS_GRADE_PERCENT,
     MAX_ABS_TIME_S,

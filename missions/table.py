@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cvtplan.missions._files import decode_utf8
-from cvtplan.missions._values import show_value
+from cvtplan.missions.values import show_value
 from cvtplan.models.errors import InputError, suggest
 
 # A plain decimal number: no underscores, hex, "inf" or "nan" (float() would accept those).

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cvtplan.missions import _values
+from cvtplan.missions import values as _values
 from cvtplan.missions._files import MAX_MISSION_TOML_BYTES, decode_utf8, read_bytes, toml_loads, write_text_atomic
 from cvtplan.missions.mission import MIN_TIME_STEP_S, Mission, first_short_step
 from cvtplan.missions.segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan

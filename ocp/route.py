@@ -151,7 +151,7 @@ def _middle_count(length: float, a: list, b: list, dmax: float, dmin: float) -> 
 
 
 def leg_interval_count(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> float:
-    """How many intervals :func:`_graded` makes of one leg, counted without making them."""
+    """How many intervals :func:`graded_lengths` makes of one leg, counted without making them."""
     half = 0.5 * length
     a = _ramp(half, dmax, dmin) if rest_a else []
     b = _ramp(half, dmax, dmin) if rest_b else []
@@ -159,7 +159,7 @@ def leg_interval_count(length: float, rest_a: bool, rest_b: bool, dmax: float, d
     return max(len(a) + len(b) + n_mid, 2.0)
 
 
-def _graded(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> np.ndarray:
+def graded_lengths(length: float, rest_a: bool, rest_b: bool, dmax: float, dmin: float) -> np.ndarray:
     """Interval lengths of one leg: at most ``dmax``, doubling from ``dmin`` at a rest end."""
     half = 0.5 * length
     a = _ramp(half, dmax, dmin) if rest_a else []
@@ -234,13 +234,13 @@ def check_reachable(route: Route, options: RouteOptions = RouteOptions()) -> Non
     knot before one (the deceleration limit likewise).  An InputError naming the key and the
     least value that would do (without it IPOPT reported an infeasible problem and advised
     relaxing the motor limits).  From the route alone (the mesh's interval lengths,
-    :func:`_graded`): it runs where the route enters, with :func:`check_route_size`."""
+    :func:`graded_lengths`): it runs where the route enters, with :func:`check_route_size`."""
     rest_end = _rest_ends(route)
     for i, leg in enumerate(route.legs):
         rest_a, rest_b = i == 0 or rest_end[i - 1], rest_end[i]
         if not (rest_a or rest_b):
             continue
-        lens = _graded(leg.length_m, rest_a, rest_b, options.max_interval_m,
+        lens = graded_lengths(leg.length_m, rest_a, rest_b, options.max_interval_m,
                        min(options.min_interval_m, leg.length_m / 8))
         vmin = max(leg.min_speed_m_s, SPEED_FLOOR_M_S)
         for on, key, lim, ds in ((rest_a, "max_accel_m_s2", route.max_accel_m_s2, float(lens[0])),
@@ -268,7 +268,7 @@ def route_mesh(route: Route, cfgs: dict, params: Parameters, options: RouteOptio
     rest_end = _rest_ends(route)
     s_knots, lens_all, leg_of = [0.0], [], []
     for i, leg in enumerate(route.legs):
-        lens = _graded(leg.length_m, i == 0 or rest_end[i - 1], rest_end[i], options.max_interval_m,
+        lens = graded_lengths(leg.length_m, i == 0 or rest_end[i - 1], rest_end[i], options.max_interval_m,
                        min(options.min_interval_m, leg.length_m / 8))
         lens_all.append(lens)
         leg_of += [i] * lens.size

@@ -103,7 +103,7 @@ def test_the_analytic_jacobian_is_the_forward_difference_one():
     keys = ([k for k in SLIP if k.startswith("terrain.")] + ["robot.turning_slip_scale"]
             + [f"terrain.asphalt.{k}" for k in ("k_m_s2", "b_m2_s3", "turning_m2_s2")])
     x = np.array([truth.value(k) for k in keys]) * 1.1
-    prob = C._Problem(truth, keys, logs)
+    prob = C.FitProblem(truth, keys, logs)
     J = prob.jacobian(x)
     assert [prob.analytic(j) is not None for j in range(len(keys))] == [True] * 6 + [False] * 3 + [True]
     # every column by forward differences of the residuals, here

@@ -82,7 +82,7 @@ def test_no_mesh_interval_is_shorter_than_the_ramp_start():
     """15 m + 2e-8 m between two rests: the ramps (0.5, 1, 2, 4 m) leave 2e-8 m between them,
     which used to be an interval of its own (nanoseconds at 1 m/s, below a mission's shortest
     time step); it is spread over the leg's intervals instead."""
-    lens = R._graded(15.0 + 2e-8, True, True, 10.0, 0.5)
+    lens = R.graded_lengths(15.0 + 2e-8, True, True, 10.0, 0.5)
     assert lens.min() >= 0.5 * (1 - 1e-9) and lens.sum() == pytest.approx(15.0 + 2e-8, abs=1e-12)
 
 
@@ -94,7 +94,7 @@ def test_a_leg_just_past_the_ramps_plans(tmp_path, capsys):
 @pytest.mark.parametrize("length", [1e308, 1e17, 1e9, 3e5])
 def test_a_route_beyond_the_cap_is_refused_before_the_mesh_is_built(length, monkeypatch):
     route = parse_route(route_text(length=length), "r.toml")
-    monkeypatch.setattr(R, "_graded", lambda *a: pytest.fail("the mesh must not be built"))
+    monkeypatch.setattr(R, "graded_lengths", lambda *a: pytest.fail("the mesh must not be built"))
     with pytest.raises(InputError) as e:
         R.plan_route(route, paper_preset())
     msg = str(e.value)
@@ -233,14 +233,14 @@ def test_the_generic_advice_of_direct_drive_leaves_the_cvt_out():
 def test_the_documented_caps_are_the_code_s():
     from pathlib import Path
 
-    from cvtplan.missions import _values
     from cvtplan.missions import route as MR
+    from cvtplan.missions import values as mission_values
     from cvtplan.missions.importer import MIN_TRACK_WIDTH_M
     from cvtplan.ocp import options
     cli = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text(encoding="utf-8")
     assert R.MAX_ROUTE_INTERVALS == 20_000 and "| 20,000: 200 km of route at 10 m; about 1.3 GB" in cli
     assert MR.MIN_LEG_LENGTH_M == 0.01 and "| a route's leg | at least 0.01 m" in cli
-    assert MR.MAX_TOTAL_DWELL_S == 1e9 and _values.MAX_NAME_CHARS == 200 and MIN_TRACK_WIDTH_M == 0.05
+    assert MR.MAX_TOTAL_DWELL_S == 1e9 and mission_values.MAX_NAME_CHARS == 200 and MIN_TRACK_WIDTH_M == 0.05
     assert options.MAX_ITER_CAP == 1_000_000 and "an integer from 1 to 1,000,000" in cli
     assert options.MAX_REFINE == 10_000 and options.MAX_WORKERS == 1024
 

@@ -415,7 +415,7 @@ class _Rows:
 
     def terrain_columns(self, params: P.Parameters, keys: Sequence[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray]:
         """(residuals, their derivatives with respect to the terrain keys ``keys``, (terrain,
-        key) pairs, :meth:`_Problem.analytic`): analytic in the force, whose dependence on k, b
+        key) pairs, :meth:`FitProblem.analytic`): analytic in the force, whose dependence on k, b
         and c_t is linear (:func:`_side_currents`)."""
         il, ir, sens = _side_currents(params, self.samples, derivatives=True)
         r = self.sqrt_w * (self._layout(il, ir) - self.measured)
@@ -596,7 +596,7 @@ def _column_groups(sparsity: np.ndarray) -> list[list[int]]:
     return [m for m, _ in groups]
 
 
-class _Problem:
+class FitProblem:
     def __init__(self, base: P.Parameters, keys: Sequence[str], logs: Sequence[Log]):
         self.base, self.keys = base, tuple(keys)
         self.rows = _Rows(logs)
@@ -732,7 +732,7 @@ def fit(base: P.Parameters, keys: Sequence[str], logs: Sequence[Log], start: np.
     """
     keys = tuple(keys)
     x0 = start_values(base, keys)[0] if start is None else np.asarray(start, dtype=float)
-    prob = _Problem(base, keys, logs)
+    prob = FitProblem(base, keys, logs)
     if prob.rows.count <= len(keys):
         raise InputError(f"{prob.rows.count} current samples for {len(keys)} keys: the fit needs more samples than "
                          "keys; give longer logs or fewer --fit keys")
