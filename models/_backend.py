@@ -74,6 +74,10 @@ def where(cond: Value, a: Value, b: Value) -> Value:
     return unwrap(np.where(cond, a, b))
 
 
+def exp(x: Value) -> Value:
+    return _casadi().exp(x) if is_symbolic(x) else unwrap(np.exp(x))
+
+
 def tanh(x: Value) -> Value:
     return _casadi().tanh(x) if is_symbolic(x) else unwrap(np.tanh(x))
 

@@ -135,6 +135,9 @@ RANGES: dict[str, Range] = {
     "robot.wheelbase_m": Range(0.01, 20.0, "m", low_closed=True),
     "robot.turning_slip_scale": Range(1e-4, 10.0, "", low_closed=True,
                                       why="tan of a slip angle, 0.006 to 84 degrees"),
+    "robot.turning_kinetic_ratio": Range(0.01, 1.0, "", low_closed=True,
+                                         why="the sliding friction as a fraction of the static one"),
+    "robot.turning_decay_speed_m_s": Range(1e-3, 100.0, "m/s", low_closed=True),
     "motor.motor_constant_Nm_per_A": Range(1e-4, 100.0, "N m/A", low_closed=True),
     "motor.no_load_current_A": Range(1e-6, 1e4, "A", low_closed=True),
     "motor.armature_resistance_ohm": Range(1e-6, 1e4, "ohm", low_closed=True),
@@ -242,6 +245,12 @@ class RobotParams:
     #: The slip law's s_0: the slip tan(alpha) at which a wheel's lateral force reaches tanh(1) =
     #: 76 % of the lateral friction.  Assumed 0.1 (about 6 degrees).
     turning_slip_scale: float = 0.1
+    #: The slip law's falling friction (models.terrain, "Falling friction"): the lateral friction
+    #: at fast sideways sliding as a fraction r_k of the static one.  1 (the default): no fall.
+    turning_kinetic_ratio: float = 1.0
+    #: The sliding speed v_d (m/s) over which the lateral friction falls from static to r_k of it
+    #: (exp(-(v_y / v_d)^2)).  Used only when turning_kinetic_ratio < 1.
+    turning_decay_speed_m_s: float = 0.1
     #: Turning: each side's rolling resistance (eqs. 1-2, half the mass) at its own ground speed
     #: (models.powertrain.side_traction_forces_N) instead of the body's at V.  Off by default.
     side_rolling_resistance: bool = False
@@ -251,7 +260,7 @@ class RobotParams:
             object.__setattr__(self, "design_terrain", self.design_terrain.strip().lower())
         _ranged(self, "robot", "base_mass_kg", "wheel_radius_m", "design_speed_m_s",
                 "low_speed_floor_m_s", "accessory_power_W", "standstill_speed_m_s", "track_width_m",
-                "wheelbase_m", "turning_slip_scale")
+                "wheelbase_m", "turning_slip_scale", "turning_kinetic_ratio", "turning_decay_speed_m_s")
         _check(self.turning_law in TURNING_LAWS, "robot.turning_law", self.turning_law,
                "one of " + ", ".join(f'"{x}"' for x in TURNING_LAWS) + suggest(str(self.turning_law), TURNING_LAWS))
         _integer(self, "robot", "motor_count")

@@ -50,6 +50,12 @@ DESCRIPTIONS: dict[str, str] = {
                          "for the slip law; 0.5 m assumed for the paper's robot",
     "robot.turning_slip_scale": "the slip law's s_0: the slip tan(alpha) at which a wheel's lateral force "
                                 "reaches 76 % (tanh 1) of the lateral friction; 0.1 assumed",
+    "robot.turning_kinetic_ratio": "the slip law's falling friction: the lateral friction at fast sideways "
+                                   "sliding as a fraction r_k of the static one (see Terrains and turning); "
+                                   "1, the default, keeps it constant",
+    "robot.turning_decay_speed_m_s": "the sideways sliding speed v_d over which the lateral friction falls "
+                                     "toward r_k of its static value, exp(-(v_y / v_d)^2); used when "
+                                     "turning_kinetic_ratio < 1",
     "robot.side_rolling_resistance": "turning: each side meets half of eqs. (1)-(2) at its own ground speed "
                                      "V -+ omega W / 2 (so a turn on the spot rolls too) instead of the body's "
                                      "at V (see Terrains and turning)",
@@ -229,6 +235,21 @@ m c_t to 1e-6 once |omega| L / 2 exceeds 7.3 s_0 v_f; a gentle curve at speed co
 m c_t omega L / (2 s_0 V), little. The sides' forces, motors and the planner's equivalent are
 those above with this M_r. Assumptions besides Coulomb's: the slip angle at the body's forward
 speed (not each side's), equal wheel loads, no shift of the instantaneous centres of rotation.
+
+**Falling friction** (`robot.turning_kinetic_ratio` < 1, slip law only). Friction that slides
+fast is lower than friction that barely slides: the Stribeck curve (Armstrong-Helouvry, Dupont &
+Canudas de Wit, "A survey of models, analysis tools and compensation methods for the control of
+machines with friction", Automatica 30(7), 1994) and the friction of a tyre or track on soil that
+decreases with slip velocity (Wong, "Theory of Ground Vehicles", 3rd ed., 2001; the falling
+branch of Pacejka's magic formula). Each wheel's lateral friction falls with its sideways
+sliding speed v_y = omega L / 2 from its static value toward r_k of it:
+
+    M_r = m c_t tanh(omega L / (2 s_0 u)) [r_k + (1 - r_k) exp(-(omega L / (2 v_d))^2)]
+
+with r_k = `robot.turning_kinetic_ratio` and v_d = `robot.turning_decay_speed_m_s`. The Gaussian
+(Stribeck exponent 2) is smooth at omega = 0 (no |omega|); r_k = 1, the default, is the slip law
+above. Then a fast turn on the spot costs less moment than a slow one, as measured on snow
+(docs/calibrate.md). One r_k and v_d for every terrain: c_t stays the terrain's friction.
 
 **Rolling at each side's speed** (`robot.side_rolling_resistance = true`). By default the
 rolling resistance of eqs. (1)-(2) is the body's, at V, shared equally by the sides: a turn on

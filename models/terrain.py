@@ -63,6 +63,22 @@ P_turn = M_r omega = m c_t omega tanh(...) >= 0.  Assumptions beyond Coulomb's: 
 is taken at the body's forward speed V (the wheels' longitudinal speeds V -+ omega W / 2 are
 left out of it: on the spot the slip is 90 degrees), equal normal loads, no shift of the
 instantaneous centres of rotation.  The Coulomb law stays the default (``"coulomb"``).
+
+**Falling friction** (slip law with ``robot.turning_kinetic_ratio`` r_k < 1;
+:func:`falling_friction_factor`).  Friction that slides fast is lower than friction that barely
+slides: the Stribeck curve (Armstrong-Helouvry, Dupont & Canudas de Wit, Automatica 30(7), 1994,
+mu(v) = mu_k + (mu_s - mu_k) exp(-(v / v_s)^delta)), and the shear strength of a tyre or track on
+soil that decreases with slip velocity (Wong, "Theory of Ground Vehicles", 3rd ed., 2001; the
+falling branch of Pacejka's magic formula beyond its peak).  Each wheel's lateral friction falls
+with its sideways sliding speed v_y = omega L / 2:
+
+    M_r = m c_t tanh(omega L / (2 s_0 u)) [r_k + (1 - r_k) exp(-(omega L / (2 v_d))^2)]
+
+(v_d = ``robot.turning_decay_speed_m_s``), Stribeck's exponent delta = 2, so smooth at omega = 0
+(no |omega|).  A fast turn on the spot then needs less moment than a slow one (BorealTC's snow
+runs: docs/calibrate.md).  Assumptions: the fall depends on the lateral sliding speed only (not
+on the longitudinal slip of the sides), one r_k and v_d for every terrain; r_k = 1 (the
+default) is the slip law above unchanged.
 """
 from __future__ import annotations
 
@@ -257,13 +273,20 @@ class TurningLaw:
     wheelbase_m: float = 0.5
     slip_scale: float = 0.1
     speed_floor_m_s: float = 0.05
+    kinetic_ratio: float = 1.0
+    decay_speed_m_s: float = 0.1
 
     def fraction(self, yaw_rate_rad_s: Value, speed_m_s: Value = 0.0) -> Value:
-        """M_r / (m c_t): sign(omega) (Coulomb) or :func:`slip_turning_fraction` (slip)."""
+        """M_r / (m c_t): sign(omega) (Coulomb) or :func:`slip_turning_fraction` (slip), times
+        :func:`falling_friction_factor` with the slip law when ``kinetic_ratio`` < 1."""
         if self.law == "coulomb":
             return sign(yaw_rate_rad_s)
-        return slip_turning_fraction(yaw_rate_rad_s, speed_m_s, self.wheelbase_m, self.slip_scale,
-                                     self.speed_floor_m_s)
+        f = slip_turning_fraction(yaw_rate_rad_s, speed_m_s, self.wheelbase_m, self.slip_scale,
+                                  self.speed_floor_m_s)
+        if self.kinetic_ratio >= 1.0:
+            return f
+        return f * falling_friction_factor(yaw_rate_rad_s * self.wheelbase_m / 2.0, self.kinetic_ratio,
+                                           self.decay_speed_m_s)
 
 
 #: Coulomb's law, what every function takes when given no law.
@@ -273,7 +296,18 @@ COULOMB = TurningLaw()
 def turning_law(robot: RobotParams) -> TurningLaw:
     """The :class:`TurningLaw` of a robot's parameters (``robot.turning_law``, ``wheelbase_m``,
     ``turning_slip_scale``, ``low_speed_floor_m_s``)."""
-    return TurningLaw(robot.turning_law, robot.wheelbase_m, robot.turning_slip_scale, robot.low_speed_floor_m_s)
+    return TurningLaw(robot.turning_law, robot.wheelbase_m, robot.turning_slip_scale, robot.low_speed_floor_m_s,
+                      robot.turning_kinetic_ratio, robot.turning_decay_speed_m_s)
+
+
+def falling_friction_factor(sliding_speed_m_s: Value, kinetic_ratio: Value, decay_speed_m_s: Value) -> Value:
+    """mu(v_y) / mu_static = r_k + (1 - r_k) exp(-(v_y / v_d)^2): the lateral friction falling
+    with the sideways sliding speed v_y from its static value to r_k of it (module docstring,
+    "Falling friction"; the Stribeck curve with exponent 2, Armstrong-Helouvry, Dupont & Canudas
+    de Wit 1994; Wong 2001's friction decreasing with slip velocity).  Even in v_y, smooth
+    (v_y^2, no |v_y|), 1 at v_y = 0, in (r_k, 1]."""
+    q = sliding_speed_m_s / decay_speed_m_s
+    return kinetic_ratio + (1.0 - kinetic_ratio) * B.exp(-q * q)
 
 
 def slip_turning_fraction(yaw_rate_rad_s: Value, speed_m_s: Value, wheelbase_m: Value, slip_scale: Value,

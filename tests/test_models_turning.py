@@ -355,6 +355,56 @@ def test_slip_law_in_the_sides_and_the_planner_equivalent():
     assert PT.side_operating_points(CFG, 0.2, 0.1, 60.0, C_T)["turning_moment_Nm"] == 100.0
 
 
+# Falling friction (r_k = 0.4, v_d = 0.1 m/s, with SLIP's L = 0.5, s_0 = 0.1, v_f = 0.05), by hand:
+# factor = r_k + (1 - r_k) exp(-(omega L / (2 v_d))^2)
+#   V = 0,   omega = 1.0: z = 50, tanh = 1; q = 2.5, exp(-6.25) = 0.0019304541 -> 0.4011582725 -> 40.11582725 N m
+#   V = 0.2, omega = 0.1: tanh z = 0.8374810414; q = 0.25, exp(-0.0625) = 0.9394130628
+#                         -> 0.9636478377 -> 80.70367946 N m
+FALLING = T.TurningLaw("slip", wheelbase_m=0.5, slip_scale=0.1, speed_floor_m_s=0.05, kinetic_ratio=0.4,
+                       decay_speed_m_s=0.1)
+
+
+@pytest.mark.parametrize("speed, omega, moment", [(0.0, 1.0, 40.11582725), (0.2, 0.1, 80.70367946),
+                                                  (0.0, -1.0, -40.11582725)])
+def test_falling_friction_hand_values(speed, omega, moment):
+    assert T.turning_moment_Nm(MASS, omega, C_T, FALLING, speed) == pytest.approx(moment, rel=1e-9)
+    assert T.turning_power_W(MASS, omega, C_T, FALLING, speed) == pytest.approx(moment * omega, rel=1e-9)
+    assert T.falling_friction_factor(omega * 0.25, 0.4, 0.1) == pytest.approx(
+        moment / (100.0 * np.tanh(omega * 0.5 / (0.2 * np.hypot(speed, 0.05)))), rel=1e-9)
+
+
+def test_falling_friction_limits_and_default():
+    # r_k = 1 (the default) is the slip law exactly; a fast spin tends to r_k of Coulomb's moment
+    assert T.TurningLaw("slip", 0.5, 0.1, 0.05, 1.0, 0.1) == SLIP
+    assert T.turning_law(RobotParams(turning_law="slip", wheelbase_m=0.5, turning_slip_scale=0.1)).kinetic_ratio == 1.0
+    assert T.turning_moment_Nm(MASS, 5.0, C_T, FALLING, 0.0) == pytest.approx(40.0, rel=1e-12)
+    # a spin on the spot: the moment falls with the spin rate once the wheels slide fast
+    w = np.linspace(0.5, 2.0, 30)
+    assert np.all(np.diff(T.turning_moment_Nm(MASS, w, C_T, FALLING, 0.0)) < 0)
+    # straight: no moment; odd in omega
+    assert T.turning_moment_Nm(MASS, 0.0, C_T, FALLING, 0.3) == 0.0
+    with pytest.raises(InputError, match="robot.turning_kinetic_ratio"):
+        RobotParams(turning_kinetic_ratio=1.5)
+    with pytest.raises(InputError, match="robot.turning_decay_speed_m_s"):
+        RobotParams(turning_decay_speed_m_s=0.0)
+
+
+def test_falling_friction_is_smooth_at_rest_with_casadi():
+    v, w = ca.SX.sym("v"), ca.SX.sym("w")
+    m = T.turning_moment_Nm(MASS, w, C_T, FALLING, v)
+    p = T.turning_power_W(MASS, w, C_T, FALLING, v)
+    x = ca.vertcat(v, w)
+    fn = ca.Function("law", [x], [ca.jacobian(ca.vertcat(m, p), x), ca.hessian(p, x)[0]])
+    for at in ([0.0, 0.0], [0.0, 1e-9], [1e-9, 0.0], [0.3, -0.2]):
+        jac, hess = (np.asarray(a) for a in fn(at))
+        assert np.all(np.isfinite(jac)) and np.all(np.isfinite(hess)), at
+    # at rest the factor is 1 with zero slope: dM/domega = m c_t L / (2 s_0 v_f) = 5000 as without the fall
+    jac, _ = (np.asarray(a) for a in fn([0.0, 0.0]))
+    assert jac[0, 1] == pytest.approx(5000.0, rel=1e-12) and jac[0, 0] == 0.0
+    g = ca.Function("m", [v, w], [m])
+    assert float(g(0.2, 0.1)) == pytest.approx(80.70367946, rel=1e-9)
+
+
 def test_turning_law_is_a_checked_key():
     with pytest.raises(InputError, match=r"robot.turning_law.*coulomb.*slip"):
         RobotParams(turning_law="slipp")
