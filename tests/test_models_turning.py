@@ -389,6 +389,22 @@ def test_falling_friction_limits_and_default():
         RobotParams(turning_decay_speed_m_s=0.0)
 
 
+def test_falling_friction_reaches_the_sides_and_the_planner():
+    # the robot's keys build the law that side_operating_points and turning_equivalent use
+    robot = RobotParams(motor_count=2, accessory_power_W=ACC, track_width_m=WIDTH, low_speed_floor_m_s=0.05,
+                        standstill_speed_m_s=0.001, turning_law="slip", wheelbase_m=0.5, turning_slip_scale=0.1,
+                        turning_kinetic_ratio=0.4, turning_decay_speed_m_s=0.1)
+    assert T.turning_law(robot) == FALLING
+    # V = 0.2, omega = 0.1, F = 60 N: M_r = 80.70367946 N m; F_eq = (60 * 0.2 + 8.070367946) / 0.2
+    u, f = PT.turning_equivalent(0.2, 0.1, 60.0, MASS, C_T, WIDTH, T.turning_law(robot))
+    assert (u, f) == pytest.approx((0.2, 100.3518397), rel=1e-9)
+    cfg = Configuration("direct", False, MASS, MotorParams(K, I0, RA, W0, 48.0), GR, robot, CvtParams(),
+                        BatteryParams(), None)
+    op = PT.side_operating_points(cfg, 0.2, 0.1, 60.0, C_T)
+    assert op["turning_moment_Nm"] == pytest.approx(80.70367946, rel=1e-9)
+    assert op["right"]["force_N"] == pytest.approx(30.0 + 80.70367946 / WIDTH, rel=1e-9)
+
+
 def test_falling_friction_is_smooth_at_rest_with_casadi():
     v, w = ca.SX.sym("v"), ca.SX.sym("w")
     m = T.turning_moment_Nm(MASS, w, C_T, FALLING, v)
