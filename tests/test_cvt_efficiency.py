@@ -53,10 +53,18 @@ def test_paper_model_reproduces_main_on_eod_paper(tmp_path, capsys):
     assert rc == 0, err
     doc = json.loads(js.read_text())
     assert doc["parameters"]["cvt"]["efficiency_model"] == "paper"
-    assert doc["cvt"]["battery_energy_J"] == pytest.approx(MAIN_EOD_PAPER["cvt"], rel=1e-9)
+    # main's figures were the collocation quadrature; plan now reports the dense check's integral
+    # of the same schedule (ocp.verify): the quadrature of the planned schedules is compared
+    from cvtplan.missions import load_mission
+    from cvtplan.ocp.plan import PlanOptions, plan
+    res = plan(load_mission("eod-paper"), paper_preset(), PlanOptions(tol=None))
     # 1e-9: the sizing loop's maximum-efficiency speed is now a golden-section search (was
     # scipy's bounded Brent), the same maximiser within 1e-9 rad/s (models.sizing)
-    assert doc["direct"]["battery_energy_J"] == pytest.approx(MAIN_EOD_PAPER["direct"], rel=1e-9)
+    assert res.direct_check.collocation_energy_J == pytest.approx(MAIN_EOD_PAPER["direct"], rel=1e-9)
+    assert doc["cvt"]["battery_energy_J"] == pytest.approx(res.cvt_check.energy_J, rel=1e-12)
+    # the CVT's NLP now solves without the limit rows at tau = 0+ where no limit is near there
+    # (ocp.plan): another iteration path to the same optimum, within the solver's tolerance
+    assert res.cvt_check.collocation_energy_J == pytest.approx(MAIN_EOD_PAPER["cvt"], rel=1e-6)
     assert doc["quasi_static_bound_J"] == pytest.approx(MAIN_EOD_PAPER["bound"], rel=1e-9)
 
 

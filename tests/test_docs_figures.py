@@ -215,7 +215,10 @@ def run_source(src: Source, folder: Path, fresh: bool = True) -> dict:
         shutil.copytree(ROOT / "examples", folder / "examples")
     for name in src.setup:
         SETUPS[name](folder)
-    env = dict(os.environ, MPLBACKEND="Agg", PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    # one BLAS thread: a least-squares fit's last printed digit may depend on the threads'
+    # summation order (the calibration's 8.0 against 8.1 %), and the quoted figure is to the digit
+    env = dict(os.environ, MPLBACKEND="Agg", PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+               OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     r = subprocess.run(["bash", "-c", src.command], cwd=folder, env=env, capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, f"{src.where}: `{src.command}` exited {r.returncode}: {r.stderr[-2000:]}"
     return json.loads(r.stdout)

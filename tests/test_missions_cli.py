@@ -82,10 +82,13 @@ def test_a_command_that_needs_a_speed_profile_names_the_route(capsys, command):
     assert f"cvtplan {command[0]} takes a speed mission" in err and "cvtplan plan" in err, err
 
 
-def test_the_planner_names_a_route_given_as_a_mission():
+def test_the_speed_planner_names_a_route_given_as_a_mission():
+    """The speed-mission planner (cvtplan.ocp.plan.plan) refuses a route naming plan_route;
+    cvtplan.plan itself takes routes (tests/test_python_api.py)."""
     import cvtplan
+    from cvtplan.ocp.plan import plan
     with pytest.raises(cvtplan.InputError, match="a route, not a speed mission.*plan_route"):
-        cvtplan.plan(cvtplan.load_mission("patrol-hill-route"), cvtplan.paper_preset())
+        plan(cvtplan.load_mission("patrol-hill-route"), cvtplan.paper_preset())
 
 
 SYNTH = ["mission", "synth", "--bins", "0,0.5,1,2", "--percents", "50,30,10", "--standstill-percent", "10",

@@ -387,6 +387,7 @@ def test_readme_names_the_claims_that_are_not_reproduced(doc):
     from pathlib import Path
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
     section = readme.split("### What `cvtplan reproduce` matches, and what it does not", 1)[1].split("\n### ", 1)[0]
+    section = re.sub(r"<!--.*?-->", "", section, flags=re.S)   # the figure markers of tests/test_docs_figures.py
     named = set(re.findall(r"^\| `([a-z0-9_.]+)` \|", section, flags=re.M))
     failing = {c["id"] for c in doc["claims"] if c["status"] == "fail"}
     assert named == failing

@@ -148,7 +148,8 @@ def test_kill_9_while_calibrate_writes_then_a_rerun_leaves_no_staging(tmp_path):
     r = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
     assert sorted(q.name for q in (tmp_path / "out").iterdir()) == sorted(
-        ["calibrated.toml", "calibration.json", "calibration.md", "current.png", "parity.png", "charge.png"])
+        ["calibrated.toml", "calibration.json", "calibration.md", "current.png", "parity.png", "charge.png",
+         "heldout.png", "residuals.png"])
     assert [q.name for q in tmp_path.iterdir() if q.name.startswith(".")] == []
 
 

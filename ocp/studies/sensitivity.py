@@ -44,6 +44,8 @@ SKIPPED = {
     "robot.standstill_speed_m_s": "a threshold: the energy jumps where a sample crosses it",
     "robot.regenerative_braking": "not a number (true/false)",
     "robot.turning": "not a number (true/false)",
+    "robot.turning_law": "not a number (a choice)",
+    "robot.side_rolling_resistance": "not a number (true/false)",
     "robot.design_terrain": "not a number (a terrain name)",
     "robot.motor_count": "an integer that changes the drive's structure (one motor per side)",
     "sizing.power_basis": "not a number (a choice)",
