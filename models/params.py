@@ -167,7 +167,11 @@ TERRAIN_RANGES: dict[str, Range] = {
     "k_m_s2": Range(0.0, 100.0, "m/s^2", low_closed=True),
     "b_m2_s3": Range(0.0, 100.0, "m^2/s^3", low_closed=True),
     "turning_m2_s2": Range(0.0, 100.0, "m^2/s^2", low_closed=True),
+    "slip_scale": Range(1e-4, 10.0, "", low_closed=True),
 }
+
+#: Terrain keys that may be left out (None: not given; ``slip_scale`` then the robot's).
+OPTIONAL_TERRAIN_KEYS = ("turning_m2_s2", "slip_scale")
 
 #: The keys of a ``[terrain.NAME]`` table, in file order; the first two are required for a
 #: terrain that is not in Table I.
@@ -453,8 +457,9 @@ class SizingParams:
 def _terrain_dict(t: Terrain) -> dict:
     """One terrain as a ``[terrain.NAME]`` table (a turning coefficient not given left out)."""
     out = {"k_m_s2": t.k_m_s2, "b_m2_s3": t.b_m2_s3}
-    if t.turning_m2_s2 is not None:
-        out["turning_m2_s2"] = t.turning_m2_s2
+    for key in OPTIONAL_TERRAIN_KEYS:
+        if getattr(t, key) is not None:
+            out[key] = getattr(t, key)
     return out
 
 
@@ -470,7 +475,7 @@ def _terrain_value(name: str, key: str, value: object, where: str) -> float | No
     """A terrain constant as a float, checked against :data:`TERRAIN_RANGES`; None (or NaN) for
     ``turning_m2_s2`` means "not given" (Python callers only: a file leaves the key out)."""
     dotted = f"terrain.{name}.{key}"
-    if key == "turning_m2_s2" and (value is None or (_is_number(value) and math.isnan(value))):
+    if key in OPTIONAL_TERRAIN_KEYS and (value is None or (_is_number(value) and math.isnan(value))):
         return None
     if not _is_number(value) or math.isnan(value):
         raise InputError(f"{where}{dotted} = {value!r}: must be a number")
@@ -545,7 +550,7 @@ class Parameters:
             ter = table[key]
         elif key in TERRAIN_ALIASES:   # a log's ground name: its Table I terrain's constants
             base = table[TERRAIN_ALIASES[key]]
-            ter = Terrain(key, base.k_m_s2, base.b_m2_s3, base.turning_m2_s2)
+            ter = dataclasses.replace(base, name=key)
         else:
             known = (*table, *(a for a in TERRAIN_ALIASES if a not in table))
             raise InputError(f"{where}: unknown terrain {str(name)!r}{suggest(key, known)}; known terrains: "

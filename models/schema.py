@@ -152,6 +152,8 @@ TERRAIN_DESCRIPTIONS: dict[str, str] = {
     "b_m2_s3": "b of eq. (1)",
     "turning_m2_s2": "turning coefficient c_t = mu_t g L / 4 of skid steering: a turn dissipates m c_t "
                      "watts per rad/s of yaw rate",
+    "slip_scale": "the slip law's s_0 on this ground (robot.turning_law = \"slip\"): the slip tan(alpha) at "
+                  "which a wheel's lateral force reaches 76 % of friction",
 }
 
 #: Defaults of the keys of a ``[terrain.NAME]`` table.
@@ -159,10 +161,11 @@ TERRAIN_DEFAULTS: dict[str, str] = {
     "k_m_s2": "Table I's for a Table I name; required for a new one",
     "b_m2_s3": "Table I's for a Table I name; required for a new one",
     "turning_m2_s2": "not given (Table I gives none)",
+    "slip_scale": "robot.turning_slip_scale",
 }
 
 #: An example terrain table, shown in both documents (the Husky's snow of examples/husky.toml).
-TERRAIN_EXAMPLE = {"name": "snow", "k_m_s2": 1.53, "b_m2_s3": 0.66, "turning_m2_s2": 2.0}
+TERRAIN_EXAMPLE = {"name": "snow", "k_m_s2": 1.53, "b_m2_s3": 0.66, "turning_m2_s2": 2.0, "slip_scale": 0.4}
 
 #: The terrain and turning section of docs/parameters.md (after the key tables).
 TERRAIN_TEXT = """\
@@ -235,6 +238,14 @@ m c_t to 1e-6 once |omega| L / 2 exceeds 7.3 s_0 v_f; a gentle curve at speed co
 m c_t omega L / (2 s_0 V), little. The sides' forces, motors and the planner's equivalent are
 those above with this M_r. Assumptions besides Coulomb's: the slip angle at the body's forward
 speed (not each side's), equal wheel loads, no shift of the instantaneous centres of rotation.
+
+**Per-terrain slip scale** (`terrain.NAME.slip_scale`, optional). Where the lateral force
+saturates is set by the ground: in Wong & Chiang's shear law mu p (1 - exp(-j / K)) by the
+shear deformation modulus K, a property of the soil or snow measured by shear tests (Janosi &
+Hanamoto 1961; Wong, "Theory of Ground Vehicles", 3rd ed., 2001), small on firm ground and
+larger on deformable ground. A `[terrain.NAME]` may give its own s_0 as `slip_scale`; a terrain
+that does not takes `robot.turning_slip_scale`. `cvtplan calibrate --fit terrain` fits it per
+terrain under the slip law (docs/calibrate.md).
 
 **Falling friction** (`robot.turning_kinetic_ratio` < 1, slip law only). Friction that slides
 fast is lower than friction that barely slides: the Stribeck curve (Armstrong-Helouvry, Dupont &

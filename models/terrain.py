@@ -64,6 +64,15 @@ is taken at the body's forward speed V (the wheels' longitudinal speeds V -+ ome
 left out of it: on the spot the slip is 90 degrees), equal normal loads, no shift of the
 instantaneous centres of rotation.  The Coulomb law stays the default (``"coulomb"``).
 
+**Per-terrain slip scale** (``terrain.NAME.slip_scale``, optional).  s_0 is where a wheel's
+lateral force saturates, and in Wong & Chiang's shear law the saturation is set by the ground's
+shear deformation modulus K (j / K in mu p (1 - exp(-j / K))): K is a property of the ground,
+measured per soil and snow by shear tests (Janosi & Hanamoto 1961; Wong, "Theory of Ground
+Vehicles", 3rd ed., 2001, its tables of terrain values), small on firm ground (the force builds
+up within a short slip) and larger on deformable ground.  A terrain may therefore give its own
+s_0; one that does not takes ``robot.turning_slip_scale``.  Same law, same keys on every terrain;
+``cvtplan calibrate --fit terrain`` fits it per terrain under the slip law.
+
 **Falling friction** (slip law with ``robot.turning_kinetic_ratio`` r_k < 1;
 :func:`falling_friction_factor`).  Friction that slides fast is lower than friction that barely
 slides: the Stribeck curve (Armstrong-Helouvry, Dupont & Canudas de Wit, Automatica 30(7), 1994,
@@ -82,9 +91,12 @@ default) is the slip law above unchanged.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from cvtplan.models import _backend as B
 from cvtplan.models.errors import InputError, suggest
@@ -113,11 +125,15 @@ class Terrain:
     k_m_s2: float
     b_m2_s3: float
     turning_m2_s2: float | None = None
+    #: the slip law's s_0 on this ground (``terrain.NAME.slip_scale``), None for the robot's
+    #: ``robot.turning_slip_scale`` (module docstring, "Per-terrain slip scale")
+    slip_scale: float | None = None
 
     def __post_init__(self):
-        c = self.turning_m2_s2
-        if isinstance(c, float) and math.isnan(c):
-            object.__setattr__(self, "turning_m2_s2", None)
+        for key in ("turning_m2_s2", "slip_scale"):
+            c = getattr(self, key)
+            if isinstance(c, float) and math.isnan(c):
+                object.__setattr__(self, key, None)
 
     @property
     def has_turning(self) -> bool:
@@ -194,7 +210,7 @@ def terrain_by_name(name: str | Terrain, where: str = "terrain") -> Terrain:
         return TERRAINS[key]
     if key in TERRAIN_ALIASES:
         base = TERRAINS[TERRAIN_ALIASES[key]]
-        return Terrain(key, base.k_m_s2, base.b_m2_s3, base.turning_m2_s2)
+        return dataclasses.replace(base, name=key)
     known = known_terrain_names()
     raise InputError(
         f"{where}: unknown terrain {name!r}{suggest(key, known)}; "
@@ -293,11 +309,21 @@ class TurningLaw:
 COULOMB = TurningLaw()
 
 
-def turning_law(robot: RobotParams) -> TurningLaw:
+def turning_law(robot: RobotParams, terrain: Terrain | None = None) -> TurningLaw:
     """The :class:`TurningLaw` of a robot's parameters (``robot.turning_law``, ``wheelbase_m``,
-    ``turning_slip_scale``, ``low_speed_floor_m_s``)."""
-    return TurningLaw(robot.turning_law, robot.wheelbase_m, robot.turning_slip_scale, robot.low_speed_floor_m_s,
+    ``turning_slip_scale``, ``low_speed_floor_m_s``) on ``terrain``: the terrain's own slip scale
+    (``terrain.NAME.slip_scale``) when it gives one, else the robot's."""
+    s0 = robot.turning_slip_scale
+    if terrain is not None and terrain.slip_scale is not None:
+        s0 = terrain.slip_scale
+    return TurningLaw(robot.turning_law, robot.wheelbase_m, s0, robot.low_speed_floor_m_s,
                       robot.turning_kinetic_ratio, robot.turning_decay_speed_m_s)
+
+
+def slip_scales(robot: RobotParams, terrains: list[Terrain | str]) -> np.ndarray:
+    """The slip scale s_0 of each of ``terrains`` (:func:`turning_law`; a name is looked up by
+    :func:`terrain_by_name`), as an array."""
+    return np.array([turning_law(robot, terrain_by_name(t)).slip_scale for t in terrains], dtype=float)
 
 
 def falling_friction_factor(sliding_speed_m_s: Value, kinetic_ratio: Value, decay_speed_m_s: Value) -> Value:

@@ -204,8 +204,10 @@ def motion_at(cfg: Configuration, md: MissionData, tau: np.ndarray, cols: np.nda
         half_w = 0.5 * cfg.robot.track_width_m
         sides = ((ter_pn.k_m_s2, ter_pn.b_m2_s3, cfg.robot.low_speed_floor_m_s)
                  if cfg.robot.side_rolling_resistance else None)
-        u, force = PT.turning_equivalent(vp, yp, force, cfg.mass_kg, c_t, cfg.robot.track_width_m,
-                                         T.turning_law(cfg.robot), sides)
+        # the slip law's s_0 of each interval's terrain (terrain.NAME.slip_scale, else the robot's)
+        law = dataclasses.replace(T.turning_law(cfg.robot),
+                                  slip_scale=T.slip_scales(cfg.robot, [md.terrain[i] for i in k])[None, :])
+        u, force = PT.turning_equivalent(vp, yp, force, cfg.mass_kg, c_t, cfg.robot.track_width_m, law, sides)
         turning_wins = half_w * np.abs(yp) > vp
         ap = np.where(turning_wins, half_w * np.sign(yp) * dy / h[None, :], ap)
         vp = np.broadcast_to(u, tp.shape)

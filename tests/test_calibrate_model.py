@@ -160,7 +160,7 @@ def test_calibrate_and_validate_write_the_heldout_figures(tmp_path):
 
 def test_the_planner_takes_the_robots_turning_law():
     """plan, check, sweep and optimize see a turn through ocp.problem.motion_at: a gentle curve at
-    0.5 m/s and 0.05 rad/s on asphalt adds m c_t omega f / u to the equivalent force, f =
+    0.5 m/s and 0.05 rad/s on flooring (which takes the robot's slip scale) adds m c_t omega f / u to the equivalent force, f =
     tanh(omega L / (2 s_0 sqrt(V^2 + v_f^2))) under the slip law (0.0636 for the Husky's L = 0.512 m,
     s_0 = 0.4, v_f = 0.05 m/s) and 1 under Coulomb's."""
     import math
@@ -176,11 +176,11 @@ def test_the_planner_takes_the_robots_turning_law():
     out = {}
     for name, params in (("slip", slip), ("coulomb", coulomb)):
         cfg = D.resolve(params)["direct"]
-        md = MissionData("curve", t, np.full(3, 0.5), ("asphalt",) * 3, np.zeros(3), np.full(3, 0.05)).resolved(params)
-        flat = MissionData("line", t, np.full(3, 0.5), ("asphalt",) * 3, np.zeros(3), None).resolved(params)
+        md = MissionData("curve", t, np.full(3, 0.5), ("flooring",) * 3, np.zeros(3), np.full(3, 0.05)).resolved(params)
+        flat = MissionData("line", t, np.full(3, 0.5), ("flooring",) * 3, np.zeros(3), None).resolved(params)
         tau = np.array([[0.5]])
         extra = motion_at(cfg, md, tau).traction_force_N - motion_at(cfg, flat, tau).traction_force_N
-        out[name] = (float(extra.ravel()[0]), cfg.mass_kg, params.terrain("asphalt").turning_m2_s2)
+        out[name] = (float(extra.ravel()[0]), cfg.mass_kg, params.terrain("flooring").turning_m2_s2)
     f = math.tanh(0.05 * 0.512 / (2 * 0.4 * math.hypot(0.5, 0.05)))
     assert f == pytest.approx(0.0636, abs=1e-4)
     extra, m, c_t = out["slip"]

@@ -102,7 +102,10 @@ def _terrain_rows(cal: C.Calibration) -> list[tuple[str, list[str]]]:
 
 
 def _other_keys(cal: C.Calibration) -> list[int]:
-    return [j for j, k in enumerate(cal.fit.keys) if not k.startswith("terrain.")]
+    """The fitted keys outside the Table I layout: robot and motor keys, and terrain keys other
+    than its columns (a terrain's ``slip_scale``)."""
+    table = {key for key, _ in TABLE_COLUMNS}
+    return [j for j, k in enumerate(cal.fit.keys) if not (k.startswith("terrain.") and k.rpartition(".")[2] in table)]
 
 
 def _interval_text(cal: C.Calibration, terrain: str) -> str:

@@ -285,7 +285,7 @@ class _Configs:
     def __call__(self, params: P.Parameters) -> D.Configuration:
         d = params.robot.design_terrain
         # the sizing loop drives straight on the design terrain: its turning coefficient is not in it
-        key = dataclasses.replace(params, terrains=tuple(dataclasses.replace(t, turning_m2_s2=None)
+        key = dataclasses.replace(params, terrains=tuple(dataclasses.replace(t, turning_m2_s2=None, slip_scale=None)
                                                          for t in params.terrains if t.name == d))
         cfg = self._cache.get(key)
         if cfg is None:
@@ -325,12 +325,12 @@ def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrai
     W = params.robot.track_width_m
     V, om, a, ya = samples.body(W)
     per_side = 0.5 * cfg.robot.motor_count
-    law = T.turning_law(cfg.robot)
     il, ir = np.empty_like(V), np.empty_like(V)
     if derivatives:
         cols = [np.zeros_like(V) for _ in range(8)]
     for name, m in zip(samples.names, samples.masks, strict=True):
         ter = params.terrain(str(name), where=where)
+        law = T.turning_law(cfg.robot, ter)   # the terrain's slip scale, when it gives one
         ct = (ter.turning_m2_s2 or 0.0) if params.robot.turning else 0.0
         Vm, om_m = V[m], om[m]
         f_l, f_r = PT.side_traction_forces_N(cfg, ter, Vm, om_m, a[m], samples.grade[m], ct, W, law)
@@ -475,6 +475,15 @@ def _all_keys() -> list[str]:
     return [f"{s}.{f.name}" for s, cls in P.SECTIONS.items() for f in fields(cls)]
 
 
+def terrain_word_keys(params: P.Parameters) -> tuple[str, ...]:
+    """The keys of each terrain that ``--fit terrain`` fits: k and b; the turning coefficient
+    with ``robot.turning`` (a terrain's ``slip_scale`` is fitted only when named:
+    ``--fit terrain,terrain.NAME.slip_scale``)."""
+    if not params.robot.turning:
+        return ("k_m_s2", "b_m2_s3")
+    return ("k_m_s2", "b_m2_s3", "turning_m2_s2")
+
+
 def fit_keys(spec: str, params: P.Parameters, logs: Sequence[Log]) -> list[str]:
     """The keys of ``--fit``: comma-separated parameter keys (``section.key`` of a float key, or
     ``terrain.NAME.KEY``), and the word ``terrain`` for k and b (and the turning coefficient when
@@ -489,7 +498,7 @@ def fit_keys(spec: str, params: P.Parameters, logs: Sequence[Log]) -> list[str]:
             raise InputError(f"--fit {spec!r}: an empty item; give keys separated by single commas")
         if item == TERRAIN_WORD:
             names = list(dict.fromkeys(n for g in logs for n in g.terrains.tolist()))
-            tkeys = ("k_m_s2", "b_m2_s3", "turning_m2_s2") if params.robot.turning else ("k_m_s2", "b_m2_s3")
+            tkeys = terrain_word_keys(params)
             out += [f"terrain.{n}.{k}" for n in names for k in tkeys]
             continue
         section, _, rest = item.partition(".")
@@ -509,7 +518,7 @@ def fit_keys(spec: str, params: P.Parameters, logs: Sequence[Log]) -> list[str]:
                                  "continuous numbers can be fitted")
             known = [*numeric, TERRAIN_WORD, *params.terrain_keys()]
             raise InputError(f"--fit {item}: unknown parameter key{suggest(item, known)}; give a numeric key of "
-                             "docs/parameters.md (section.key), terrain.NAME.k_m_s2|b_m2_s3|turning_m2_s2, or the "
+                             "docs/parameters.md (section.key), terrain.NAME.k_m_s2|b_m2_s3|turning_m2_s2|slip_scale, or the "
                              "word terrain")
         value = params.value(item)
         if value is None:
@@ -537,11 +546,15 @@ def key_bounds(key: str) -> tuple[float, float]:
 
 def start_values(params: P.Parameters, keys: Sequence[str]) -> tuple[np.ndarray, list[str]]:
     """(the keys' starting values, notes): a turning coefficient the parameters do not give
-    starts at :data:`DEFAULT_TURNING_START_M2_S2`; a start outside its bounds is moved in."""
+    starts at :data:`DEFAULT_TURNING_START_M2_S2`, a slip scale not given at the robot's
+    ``turning_slip_scale`` (what the terrain takes without one); a start outside its bounds is
+    moved in."""
     x, notes = [], []
     for key in keys:
         v = params.value(key)
-        if v is None:
+        if v is None and key.endswith(".slip_scale"):   # the robot's, which the terrain then takes
+            v = params.robot.turning_slip_scale
+        elif v is None:
             v = DEFAULT_TURNING_START_M2_S2
             notes.append(f"{key} is not given in the parameters: fitted from {v:g} m^2/s^2")
         lo, hi = key_bounds(key)
@@ -624,6 +637,8 @@ class FitProblem:
         # the design terrain's k and b move the robot through the sizing loop (differenced); its
         # turning coefficient does not (the sizing drives straight)
         if name == self.base.robot.design_terrain and tkey != "turning_m2_s2":
+            return None
+        if tkey == "slip_scale":   # inside tanh: not linear in the force, differenced
             return None
         return name, tkey
 
