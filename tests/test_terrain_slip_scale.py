@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from conftest import CHECKOUT
+from test_calibrate_model import SLIP, log, slip_params
 
 from cvtplan.models import InputError
 from cvtplan.models import design as D
@@ -16,7 +17,6 @@ from cvtplan.models import params as P
 from cvtplan.models import terrain as T
 from cvtplan.ocp.problem import MissionData, motion_at
 from cvtplan.ocp.studies import calibrate as C
-from test_calibrate_model import SLIP, log, slip_params
 
 HUSKY = CHECKOUT / "examples" / "husky.toml"
 

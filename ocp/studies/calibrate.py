@@ -335,7 +335,7 @@ def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrai
         Vm, om_m = V[m], om[m]
         f_l, f_r = PT.side_traction_forces_N(cfg, ter, Vm, om_m, a[m], samples.grade[m], ct, W, law)
 
-        def chain(fl, fr, Vm=Vm, om_m=om_m, m=m):
+        def chain(fl, fr, Vm=Vm, om_m=om_m, m=m, law=law):
             op = PT.side_operating_points(cfg, Vm, om_m, 0.0, 0.0, W, accel_m_s2=a[m], yaw_accel_rad_s2=ya[m],
                                           law=law, side_forces_N=(fl, fr))
             return per_side * op["left"]["motor_current_A"], per_side * op["right"]["motor_current_A"]
@@ -347,7 +347,7 @@ def _side_currents(params: P.Parameters, samples: _Samples, where: str = "terrai
             cols[0][m], cols[1][m] = (ul - il[m]) / h, (ur - ir[m]) / h
             z = np.zeros(int(m.sum()))
 
-            def forces(k, b, c, Vm=Vm, om_m=om_m, z=z):
+            def forces(k, b, c, Vm=Vm, om_m=om_m, z=z, law=law):
                 return PT.side_traction_forces_N(cfg, T.Terrain("unit", k, b), Vm, om_m, z, z, c, W, law)
 
             l0, r0 = forces(0.0, 0.0, 0.0)
