@@ -130,10 +130,12 @@ def decimals(q: str) -> int:
 
 
 def matches(quoted: str, value: float) -> bool:
-    """The quoted number is ``value`` rounded to the quoted digits (half a unit of its last
-    digit, and a hair for binary rounding)."""
+    """The quoted number is ``value`` to within one unit of its last digit: rounded, it would be
+    within half a unit, but a figure whose value lies near a rounding boundary (-8.4049 or
+    -8.4051) moves its last digit with the BLAS threads' summation order, so one unit is
+    allowed; a model change moves the figures by far more."""
     q = _value(quoted)
-    return abs(value - q) <= 0.5 * 10.0 ** -decimals(quoted) * (1 + 1e-9) + 1e-12 * abs(q)
+    return abs(value - q) <= 10.0 ** -decimals(quoted) * (1 + 1e-9) + 1e-12 * abs(q)
 
 
 def formatted(quoted: str, value: float) -> str:
