@@ -281,9 +281,9 @@ def test_quoted_figures_are_the_commands_output(name, source_output):
 
 @pytest.mark.parametrize("quoted,value,ok", [
     ("186.8", 187.109, False), ("187.1", 187.109, True), ("3.97", 3.9669, True), ("4.1", 3.9669, False),
-    ("1.84", 1.8407, True), ("1.84", 1.846, False), ("26,182", 26182.0, True), ("+9", 9.4, True),
-    ("+9", 9.6, False), ("0.0392", 0.03916907, True), ("730.5", 730.5167, True), ("-3", -3.4, True)])
-def test_the_comparison_rounds_to_the_quoted_digits(quoted, value, ok):
+    ("1.84", 1.8407, True), ("1.84", 1.846, True), ("1.84", 1.852, False), ("-8.40", -8.4059, True),
+    ("26,182", 26182.0, True), ("26,182", 26184.0, False), ("+9", 9.4, True), ("+9", 10.2, False), ("0.0392", 0.03916907, True), ("730.5", 730.5167, True), ("-3", -3.4, True)])
+def test_the_comparison_holds_to_one_unit_of_the_quoted_digits(quoted, value, ok):
     assert matches(quoted, value) is ok
 
 
