@@ -34,8 +34,8 @@ if "--blas-threads" in sys.argv:   # before numpy loads OpenBLAS, which reads it
 from cvtplan.cli.main import main as cli_main
 from cvtplan.missions import load_mission, save_csv
 from cvtplan.missions.importer import import_log
-from cvtplan.models import params as P
 from cvtplan.ocp.studies import calibrate as C
+from cvtplan.parameters import params as P
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = Path(os.environ.get("CVTPLAN_BOREALTC_DIR") or ROOT.parent / "shared" / "data" / "borealtc")

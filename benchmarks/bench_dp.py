@@ -1,4 +1,4 @@
-"""Benchmark ocp.dp: the node recursion (the default) against the exact segment recursion.
+"""Benchmark ocp.verification.dp: the node recursion (the default) against the exact segment recursion.
 
     python benchmarks/bench_dp.py [--repeats 3] [--hours 1,6] [--levels 81,287]
 
@@ -21,8 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_plan import PARAMS, mission  # noqa: E402
 
 from cvtplan.models.design import resolve  # noqa: E402
-from cvtplan.models.params import MotorSection  # noqa: E402
-from cvtplan.ocp.dp import solve_dp  # noqa: E402
+from cvtplan.ocp.verification.dp import solve_dp  # noqa: E402
+from cvtplan.parameters.params import MotorSection  # noqa: E402
 
 
 def timed(repeats, *args, **kwargs):

@@ -28,9 +28,9 @@ import time
 import numpy as np  # noqa: E402
 
 from cvtplan.missions import Mission, load_mission  # noqa: E402
-from cvtplan.models.params import CvtParams, MotorSection, paper_preset  # noqa: E402
 from cvtplan.ocp.controllers.mpc import MpcOptions, RecedingHorizon  # noqa: E402
 from cvtplan.ocp.solvers.solve import SolverOptions  # noqa: E402
+from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset  # noqa: E402
 
 PARAMS = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.1),
                                 motor=MotorSection(rotor_inertia_kg_m2=1e-4))

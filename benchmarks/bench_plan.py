@@ -23,10 +23,10 @@ import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cvtplan.models.design import resolve  # noqa: E402
-from cvtplan.models.params import CvtParams, MotorSection, paper_preset  # noqa: E402
-from cvtplan.ocp.collocation import collocation_scheme  # noqa: E402
+from cvtplan.ocp.formulation.collocation import collocation_scheme  # noqa: E402
+from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W  # noqa: E402
 from cvtplan.ocp.plan import PlanOptions, plan  # noqa: E402
-from cvtplan.ocp.problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W  # noqa: E402
+from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset  # noqa: E402
 
 
 def mission(duration_s: float) -> MissionData:

@@ -15,13 +15,13 @@ import time
 
 import numpy as np  # noqa: E402
 
+from cvtplan.messages.errors import InfeasibleError  # noqa: E402
 from cvtplan.models.design import resolve  # noqa: E402
-from cvtplan.models.errors import InfeasibleError  # noqa: E402
-from cvtplan.models.params import paper_preset  # noqa: E402
-from cvtplan.ocp import quasi_static as QS  # noqa: E402
-from cvtplan.ocp.collocation import collocation_scheme  # noqa: E402
+from cvtplan.ocp.formulation.collocation import collocation_scheme  # noqa: E402
+from cvtplan.ocp.formulation.problem import MissionData, point_data  # noqa: E402
 from cvtplan.ocp.plan import PlanOptions, infeasible_report, plan  # noqa: E402
-from cvtplan.ocp.problem import MissionData, point_data  # noqa: E402
+from cvtplan.ocp.verification import quasi_static as QS  # noqa: E402
+from cvtplan.parameters.params import paper_preset  # noqa: E402
 
 
 def noisy_log(minutes: float = 10.0, rate_hz: float = 100.0, seed: int = 1) -> MissionData:

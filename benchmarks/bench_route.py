@@ -1,10 +1,10 @@
-"""Benchmark the route planner (ocp.route): a 10-km route, 20 legs, 5 stops, both robots.
+"""Benchmark the route planner (ocp.routes.route): a 10-km route, 20 legs, 5 stops, both robots.
 
     python benchmarks/bench_route.py [--repeats 3]
 
 The route (:func:`bench_route`) alternates asphalt, gravel, grass and dirt legs of 300-700 m
 with grades of -6..6 %, speed limits of 0.8-2.0 m/s, five stops of 30 s and a time budget
-15 % above the kinematic minimum.  Timed: :func:`cvtplan.ocp.route.plan_route` (both
+15 % above the kinematic minimum.  Timed: :func:`cvtplan.ocp.routes.route.plan_route` (both
 robots' route NLPs, the CVT's ratio sub-problem by ``plan``, direct drive's evaluation),
 median of ``--repeats`` runs after one warm-up run (the NLP structures are cached per
 robot and mesh size: a re-plan of the same route reuses them); the route NLPs are solved by
@@ -21,9 +21,9 @@ import statistics
 import time
 
 from cvtplan.missions.route import Leg, Route, Stop
-from cvtplan.models.params import paper_preset
-from cvtplan.ocp import route as R
+from cvtplan.ocp.routes import route as R
 from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.parameters.params import paper_preset
 
 
 def bench_route() -> Route:

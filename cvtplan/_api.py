@@ -8,13 +8,13 @@ import os
 import sys
 from pathlib import Path
 
+from cvtplan.messages.errors import ConvergenceError, InfeasibleError, InputError
 from cvtplan.missions import Mission, load_mission
-from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
-from cvtplan.models.params import Parameters, paper_preset
-from cvtplan.models.params import load as _load_params
+from cvtplan.ocp.outputs.result import PlanResult
 from cvtplan.ocp.plan import PlanOptions
-from cvtplan.ocp.result import PlanResult
 from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.parameters.params import Parameters, paper_preset
+from cvtplan.parameters.params import load as _load_params
 
 __all__ = ["plan", "PlanOptions", "PlanResult", "SolverOptions", "load_mission", "Mission",
            "load_params", "paper_preset", "Parameters", "design", "curves", "sensitivity",
@@ -49,8 +49,8 @@ def curves(params: Parameters | str | os.PathLike | None = None, terrain: str | 
     ``terrain``: a Table I name (default: ``robot.design_terrain``).  ``speeds_m_s``
     (default: 0 to 10 % past the faster top speed) gives the speeds; infeasible speeds are
     marked in each robot's ``"feasible"`` array.  The CVT ratio at each speed is the
-    pointwise optimum (:func:`cvtplan.ocp.quasi_static.optimal_ratio`).  Returns a report of
-    the :class:`~cvtplan.ocp.quasi_static.Curves` (``c.cvt["cvt_ratio"]``, ...); ``.to_json()``
+    pointwise optimum (:func:`cvtplan.ocp.verification.quasi_static.optimal_ratio`).  Returns a report of
+    the :class:`~cvtplan.ocp.verification.quasi_static.Curves` (``c.cvt["cvt_ratio"]``, ...); ``.to_json()``
     is ``curves --json``'s document.
     """
     from cvtplan.ocp.studies.commands import curves_study
@@ -120,7 +120,7 @@ def sweep(config, out_dir: str | os.PathLike | None = None, *, workers: int = 1,
 
 
 def _say(progress: bool):
-    from cvtplan.models import interrupts
+    from cvtplan.runtime import interrupts
     return (lambda msg: interrupts.say(msg)) if progress else None
 
 
@@ -173,7 +173,7 @@ def mpc(mission, params: Parameters | str | os.PathLike | None = None, *, horizo
         raise InputError(f"max_iter {max_iter}: must be >= 1")
     if isinstance(m, Route):
         from cvtplan.ocp.controllers.route_mpc import check_horizon_m
-        from cvtplan.ocp.route import RouteOptions
+        from cvtplan.ocp.routes.route import RouteOptions
         if horizon_s is not None:
             raise InputError(f"horizon_s: not for a route ({m.source}): give the preview in metres, horizon_m")
         if horizon_m is None:

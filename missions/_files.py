@@ -1,8 +1,8 @@
-"""Reading and writing files for the mission modules: the public :mod:`cvtplan.models.files`
+"""Reading and writing files for the mission modules: the public :mod:`cvtplan.runtime.files`
 (one implementation for every package), under the names these modules import."""
 from __future__ import annotations
 
-from cvtplan.models.files import (  # noqa: F401  (re-exported)
+from cvtplan.runtime.files import (  # noqa: F401  (re-exported)
     MAX_CONFIG_BYTES,
     MAX_LOG_BYTES,
     MAX_MISSION_CSV_BYTES,

@@ -20,12 +20,12 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.missions.csv_format import load_csv, parse_csv
 from cvtplan.missions.mission import Mission
 from cvtplan.missions.route import Route, builtin_route_names, route_or_none
 from cvtplan.missions.synth import SpeedHistogram, measured_percents, synthesize
 from cvtplan.missions.toml_format import load_toml, parse_toml
-from cvtplan.models.errors import InputError, suggest
 
 MISSION_SUFFIXES = {".csv": load_csv, ".toml": load_toml}
 _PARSERS = {".csv": parse_csv, ".toml": parse_toml}

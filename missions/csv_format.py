@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.missions._files import MAX_MISSION_CSV_BYTES, read_bytes, write_text_atomic
 from cvtplan.missions.mission import (
     CHANNEL_RULES,
@@ -37,7 +38,6 @@ from cvtplan.missions.mission import (
     first_short_step,
 )
 from cvtplan.missions.table import Table, table_from_bytes
-from cvtplan.models.errors import InputError, suggest
 
 #: Terrain of every sample when a CSV has no ``terrain`` column: the paper's design terrain.
 DEFAULT_TERRAIN = "asphalt"

@@ -72,6 +72,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError, suggest
+from cvtplan.messages.shown import distinct
 from cvtplan.missions import values as _values
 from cvtplan.missions._files import MAX_LOG_BYTES, read_bytes
 from cvtplan.missions.mission import (
@@ -86,8 +88,6 @@ from cvtplan.missions.mission import (
     resample_channel,
 )
 from cvtplan.missions.table import Table, table_from_bytes
-from cvtplan.models.errors import InputError, suggest
-from cvtplan.models.shown import distinct
 from cvtplan.models.terrain import TERRAIN_ALIASES, TERRAINS
 
 #: Log terrain labels (lower case) accepted by ``--terrain`` and ``--terrain-col``: Table I's

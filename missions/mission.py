@@ -36,8 +36,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.missions import values as _values
-from cvtplan.models.errors import InputError, suggest
 from cvtplan.models.terrain import NAME_RULE, TERRAIN_ALIASES, TERRAINS, known_terrain_names, valid_terrain_name
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -216,7 +216,7 @@ def terrain_problem(name: object) -> str | None:
     is wrong.  Any well-formed name is a terrain here: a Table I terrain, a log's ground name
     (:data:`cvtplan.models.terrain.TERRAIN_ALIASES`) or a ``[terrain.NAME]`` of a parameter
     file; which one, and its constants, is decided where the mission meets the parameters
-    (:meth:`cvtplan.models.params.Parameters.terrain`), which refuses an unknown name."""
+    (:meth:`cvtplan.parameters.params.Parameters.terrain`), which refuses an unknown name."""
     key = str(name).strip().lower()
     if valid_terrain_name(key):
         return None

@@ -67,6 +67,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.missions import values as _values
 from cvtplan.missions._files import MAX_CONFIG_BYTES, check_input_file, read_bytes
 from cvtplan.missions.importer import (
@@ -86,7 +87,6 @@ from cvtplan.missions.importer import (
     side_channels,
 )
 from cvtplan.missions.mission import MAX_SPEED_M_S, NEED_TWO_SAMPLES, Mission
-from cvtplan.models.errors import InputError, suggest
 
 #: Message type -> (default speed field, has a header).
 SPEED_FIELDS: dict[str, tuple[str, bool]] = {
@@ -216,10 +216,10 @@ class Bag:
 
 
 def check_bag_files(path: Path) -> None:
-    """The files rosbags will open, checked before it opens them (models.files.check_input_file):
+    """The files rosbags will open, checked before it opens them (runtime.files.check_input_file):
     a bag file, or every file of a ROS 2 bag folder, must be a regular file (a named pipe would
     block, ``/dev/zero`` never ends), and a folder's metadata.yaml at most
-    :data:`~cvtplan.models.files.MAX_CONFIG_BYTES` (it is read whole).  Storage files may be
+    :data:`~cvtplan.runtime.files.MAX_CONFIG_BYTES` (it is read whole).  Storage files may be
     of any size: they are read by their index, message by message."""
     if not path.is_dir():
         check_input_file(path, _kind(path), None)

@@ -1,7 +1,7 @@
 """Route files (docs/missions.md, "Routes"): what an autonomous robot must drive, not how fast.
 
 A route is a sequence of legs and the stops between them; the planner chooses the speed
-(:mod:`cvtplan.ocp.route`).
+(:mod:`cvtplan.ocp.routes.route`).
 
 ```toml
 name = "site-inspection-route"    # optional; default: the file name without extension; <= 200 chars
@@ -29,7 +29,7 @@ The route starts and ends at rest.  Errors name the file, the table and the key
 (``route.toml: leg[2].length_m = -5: must be a finite number >= 0.01 m``), legs and stops
 numbered from 0 as ``after_leg`` counts them; unknown keys are errors suggesting the
 nearest known one.  Terrain names are checked when the route meets the parameters
-(:func:`cvtplan.ocp.route.plan_route`), against the same table as a mission's.
+(:func:`cvtplan.ocp.routes.route.plan_route`), against the same table as a mission's.
 
 A TOML document is a route when it has ``[[leg]]`` tables (:func:`is_route_document`); a
 mission TOML has ``[[segment]]`` tables instead.  Built-in routes live in
@@ -42,11 +42,11 @@ from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
+from cvtplan.messages.errors import InputError, reject_unknown_keys, suggest
 from cvtplan.missions import values as _values
 from cvtplan.missions._files import MAX_MISSION_TOML_BYTES, decode_utf8, read_bytes, toml_loads
 from cvtplan.missions.mission import MAX_ABS_TIME_S, MIN_TIME_STEP_S
 from cvtplan.missions.segments import MAX_ACCEL_M_S2
-from cvtplan.models.errors import InputError, reject_unknown_keys, suggest
 
 TOP_KEYS = ("name", "description", "time_budget_s", "time_weight_W", "max_accel_m_s2", "max_decel_m_s2",
             "leg", "stop")
@@ -64,7 +64,7 @@ MAX_LEGS = 10_000
 #: The shortest leg (m): its mesh intervals (an eighth of it next to a stop) stay above a
 #: mission's shortest time step at any allowed speed (1.25 mm at 100 m/s is 12.5 us); a
 #: 1e-6-m or 1e-300-m leg is no distance a robot drives.  The longest route the planner
-#: meshes is capped by :func:`cvtplan.ocp.route.check_route_size` (200 km at 10 m intervals).
+#: meshes is capped by :func:`cvtplan.ocp.routes.route.check_route_size` (200 km at 10 m intervals).
 MIN_LEG_LENGTH_M = 0.01
 #: The largest ``time_weight_W`` (W): far above any robot's power (100-1000 W), where the
 #: plan is the fastest trip already; 1e300 W swamped the energy and stalled the solver
@@ -221,7 +221,7 @@ def _stop(table: dict, where: str, n_legs: int) -> Stop:
 def _accel(key: str, value: object) -> float:
     """An acceleration limit, m/s^2: > 0 and at most a mission's (:data:`MAX_ACCEL_M_S2`).
     Too low to reach the legs' speeds is said when the route is meshed
-    (:func:`cvtplan.ocp.route.check_reachable`)."""
+    (:func:`cvtplan.ocp.routes.route.check_reachable`)."""
     return _values.number(key, value, f"a finite number > 0 and <= {MAX_ACCEL_M_S2:g} m/s^2",
                           lambda f: 0 < f <= MAX_ACCEL_M_S2)
 

@@ -30,6 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import values as _values
 from cvtplan.missions.mission import (
     MAX_ABS_GRADE_PERCENT,
@@ -41,7 +42,6 @@ from cvtplan.missions.mission import (
     Mission,
     checked_terrain,
 )
-from cvtplan.models.errors import InputError
 
 DEFAULT_SAMPLE_PERIOD_S = 1.0
 

@@ -30,10 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import values as _values
 from cvtplan.missions.mission import MAX_ABS_TIME_S, MAX_SAMPLES, MAX_SPEED_M_S, SPEED_ALLOWED, Mission, checked_terrain
 from cvtplan.missions.segments import DEFAULT_SAMPLE_PERIOD_S, TIME_SPAN_ALLOWED, Segment, SegmentPlan, accel_limit
-from cvtplan.models.errors import InputError
 
 #: Percentages must add up to 100 within this (so rounded tables are accepted as given).
 PERCENT_SUM_TOLERANCE = 0.1

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.missions._files import decode_utf8
 from cvtplan.missions.values import show_value
-from cvtplan.models.errors import InputError, suggest
 
 # A plain decimal number: no underscores, hex, "inf" or "nan" (float() would accept those).
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")

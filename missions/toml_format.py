@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError, reject_unknown_keys
 from cvtplan.missions import values as _values
 from cvtplan.missions._files import MAX_MISSION_TOML_BYTES, decode_utf8, read_bytes, toml_loads, write_text_atomic
 from cvtplan.missions.mission import MIN_TIME_STEP_S, Mission, first_short_step
 from cvtplan.missions.segments import DEFAULT_SAMPLE_PERIOD_S, Segment, SegmentPlan
-from cvtplan.models.errors import InputError, reject_unknown_keys
 
 TOP_KEYS = ("name", "description", "accel_limit_m_s2", "sample_period_s", "segment")
 SEGMENT_KEYS = ("duration_s", "distance_m", "speed_m_s", "terrain", "grade_percent")

@@ -1,6 +1,6 @@
 """Checked conversion of user-given scalars (TOML values, function arguments).
 
-Every check raises :class:`cvtplan.models.errors.InputError` naming the key, the value and what is
+Every check raises :class:`cvtplan.messages.errors.InputError` naming the key, the value and what is
 allowed, in the form ``key = value: must be ...``.  Booleans are not numbers here (TOML
 ``true`` is not a speed), and integers too large for a float are "not finite".
 """
@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cvtplan.models.errors import InputError
+from cvtplan.messages.errors import InputError
 
 _NUMBER_TYPES = (int, float, np.integer, np.floating)
 

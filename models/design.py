@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cvtplan.models.params import BatteryParams, CvtParams, MotorParams, Parameters, RobotParams
 from cvtplan.models.sizing import SizingResult, size_drive
+from cvtplan.parameters.params import BatteryParams, CvtParams, MotorParams, Parameters, RobotParams
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ Eq. (12) is then P_m,in = V (V - V_emf) / R_a = V I, and eq. (13) eta = P_m,out 
 
 The functions take the shaft torque rather than the power so that they stay finite at zero
 speed (P / omega is never formed).  ``motor`` is any object with the attributes of
-:class:`cvtplan.models.params.MotorParams` (floats or CasADi symbols).
+:class:`cvtplan.parameters.params.MotorParams` (floats or CasADi symbols).
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 
 
 class MotorConstants(Protocol):
-    """What eqs. 9-13 read of a motor: its four constants (models.params.MotorParams, or the
+    """What eqs. 9-13 read of a motor: its four constants (parameters.params.MotorParams, or the
     sizing loop's motor while it iterates)."""
 
     motor_constant_Nm_per_A: float

@@ -51,11 +51,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from cvtplan.messages.errors import InputError
 from cvtplan.models import _backend as B
 from cvtplan.models import motor as M
 from cvtplan.models import terrain as T
 from cvtplan.models import transmission as TR
-from cvtplan.models.errors import InputError
 
 if TYPE_CHECKING:
     from cvtplan.models._backend import Value
@@ -150,7 +150,7 @@ def battery_power_from_current_W(cfg: Configuration, current_A: Value, speed_rad
     """P_bat = n V I + P_acc (eq. 12 per motor; Section II-D), ``moving`` 0 at standstill.
 
     The one definition of the battery power: :func:`operating_point_from_force` and the
-    planner (:mod:`cvtplan.ocp.problem`) both call it.  Assumption (Section II-D): the battery
+    planner (:mod:`cvtplan.ocp.formulation.problem`) both call it.  Assumption (Section II-D): the battery
     supplies exactly the motors' input power plus the accessory load (no converter loss).
     """
     p_motor = M.input_power_W(current_A, speed_rad_s, cfg.motor)

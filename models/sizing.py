@@ -21,12 +21,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cvtplan.messages.errors import ConvergenceError, InfeasibleError
+from cvtplan.messages.shown import distinct
 from cvtplan.models import motor as M
-from cvtplan.models import params as P
 from cvtplan.models import terrain as T
 from cvtplan.models import transmission as TR
-from cvtplan.models.errors import ConvergenceError, InfeasibleError
-from cvtplan.models.shown import distinct
+from cvtplan.parameters import params as P
 
 if TYPE_CHECKING:
     from cvtplan.models._backend import Value
@@ -148,7 +148,7 @@ def _show(x) -> str:
 
 def size_motor(p_req: float, max_voltage_V: float) -> SizedMotor:
     """Eqs. (18)-(21) at ``p_req`` (> 0), checked: every constant > 0 and in the range a
-    ``[motor]`` value must meet (models.params.RANGES), else an InfeasibleError that says
+    ``[motor]`` value must meet (parameters.params.RANGES), else an InfeasibleError that says
     what to change."""
     k = motor_constant_Nm_per_A(p_req)
     i0 = no_load_current_A(p_req)
@@ -181,7 +181,7 @@ def size_motor(p_req: float, max_voltage_V: float) -> SizedMotor:
 
 
 def _check_sized_ratio(ratio, w_eff, wheel_speed, design: str, sized_motor: bool) -> None:
-    """GR_F of eq. (23) must lie in models.params.GEAR_RATIO_RANGE (eq. (5) stays positive)."""
+    """GR_F of eq. (23) must lie in parameters.params.GEAR_RATIO_RANGE (eq. (5) stays positive)."""
     problem = P.range_problem("fixed_gear.ratio", ratio)
     if problem is None:
         return
@@ -315,7 +315,7 @@ def size_drive(
             change = abs(new_mass - mass)
             mass = new_mass
     except (OverflowError, ZeroDivisionError) as e:
-        # Python floats raise on ** overflow (1e300 ** 2); the ranges of models.params keep
+        # Python floats raise on ** overflow (1e300 ** 2); the ranges of parameters.params keep
         # a parameter file clear of this, so only direct calls with extreme values get here.
         raise InfeasibleError(
             f"sizing: eqs. (17)-(26) overflow ({e}) at robot mass {mass:.6g} kg, {design}: "

@@ -86,12 +86,12 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.models import _backend as B
-from cvtplan.models.errors import InputError, suggest
 
 if TYPE_CHECKING:
     from cvtplan.models._backend import Value
-    from cvtplan.models.params import RobotParams
+    from cvtplan.parameters.params import RobotParams
 
 #: Standard gravity, m/s^2 (also :data:`cvtplan.models.powertrain.GRAVITY_M_S2`).
 GRAVITY_M_S2 = 9.80665
@@ -185,7 +185,7 @@ def terrain_by_name(name: str | Terrain, where: str = "terrain") -> Terrain:
     unknown names suggest near ones.
 
     A :class:`Terrain` is returned as it is: a terrain resolved from a parameter file (its own
-    ``[terrain.NAME]`` tables, :meth:`cvtplan.models.params.Parameters.terrain`) passes through.
+    ``[terrain.NAME]`` tables, :meth:`cvtplan.parameters.params.Parameters.terrain`) passes through.
     """
     if isinstance(name, Terrain):
         return name

@@ -23,7 +23,7 @@ These and the other options (``--dp-levels``, ``--pareto``, ``--workers``, ``--t
 types (:func:`cli_type`), the file readers (:func:`option_values`) and the Python options
 (:func:`check_python_options`, :func:`check_solver`).
 
-A bad value raises :class:`~models.errors.InputError` naming where it came from and the
+A bad value raises :class:`~messages.errors.InputError` naming where it came from and the
 key (``sweep.toml: options.degree = 12: must be an integer from 1 to 9``, or on the command
 line ``--degree 12: must be an integer from 1 to 9``).  This module imports no numerical
 library at import time (the CLI reads :data:`SCHEMES` while building its parser).
@@ -36,16 +36,16 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from cvtplan.models.errors import InputError, reject_unknown_keys
+from cvtplan.messages.errors import InputError, reject_unknown_keys
 
 if TYPE_CHECKING:
     from cvtplan.ocp.plan import PlanOptions
 
 #: The options a user sets, in the order they are reported (sweep.json, the case ids).
 KEYS = ("scheme", "degree", "refine", "max_iter", "max_interval_s", "tol")
-#: Collocation schemes (ocp.collocation).
+#: Collocation schemes (ocp.formulation.collocation).
 SCHEMES = ("radau", "legendre")
-#: Collocation degrees, lowest and highest (ocp.collocation.collocation_scheme).
+#: Collocation degrees, lowest and highest (ocp.formulation.collocation.collocation_scheme).
 DEGREE_RANGE = (1, 9)
 #: The shortest ``max_interval_s`` (s): the shortest time step of a mission
 #: (:data:`cvtplan.missions.mission.MIN_TIME_STEP_S`); shorter pieces mean nothing, and
@@ -262,7 +262,7 @@ def check_solver(solver: object, where: str = "SolverOptions") -> None:
 
 def check_python_options(opts: object, where: str) -> None:
     """The planner options of a Python options dataclass (:class:`~ocp.plan.PlanOptions`,
-    :class:`~ocp.route.RouteOptions`, :class:`~ocp.controllers.mpc.MpcOptions`): every field
+    :class:`~ocp.routes.route.RouteOptions`, :class:`~ocp.controllers.mpc.MpcOptions`): every field
     that is a key of :data:`RULES` by its rule (``max_interval_s`` may also be ``inf``: no
     splitting, as the uncertainty's fixed mesh plans), and its ``solver``
     (:func:`check_solver`).  An InputError ``"<where>.<key> = <value>: must be ..."``."""

@@ -4,19 +4,19 @@
   1. resolve the two robots (sizing loop as needed);
   2. a feasibility pre-check with the quasi-static model: time spans that no ratio within
      [ratio_min, ratio_max] can drive under the voltage and current limits stop the
-     planner with an :class:`~models.errors.InfeasibleError` naming the spans;
+     planner with an :class:`~messages.errors.InfeasibleError` naming the spans;
   3. direct drive on the same collocation points (its energy covers the drivable part);
   4. the quasi-static bound (pointwise optimum, no rate limit, no rotor inertia);
   5. the initial guess: the quasi-static ratio made rate-feasible;
-  6. the direct-collocation NLP (the condensed transcription of :mod:`cvtplan.ocp.transcription`,
+  6. the direct-collocation NLP (the condensed transcription of :mod:`cvtplan.ocp.formulation.transcription`,
      reused across plans of the same structure) solved by the banded interior-point
      method of :mod:`cvtplan.ocp.solvers.interior`, with IPOPT as the fallback and the reference
      (``SolverOptions.nlp_solver``, :mod:`cvtplan.ocp.solvers.solve`); a failure raises
      :class:`~ocp.solvers.solve.SolverFailure` with the status in words.  With
-     ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`cvtplan.ocp.dp`): a
+     ``method="dp"`` instead dynamic programming on a ratio grid (:mod:`cvtplan.ocp.verification.dp`): a
      quick feasible schedule, above the optimum by the grid error, planned on the same first
      mesh as the NLP (the mission's samples and its speed kinks);
-  7. both schedules checked between the collocation points (:mod:`cvtplan.ocp.verify`): the
+  7. both schedules checked between the collocation points (:mod:`cvtplan.ocp.verification.verify`): the
      limits, the peaks and every reported energy come from that one evaluation (the
      collocation quadrature is the NLP's objective, not a reported number).  The NLP is
      solved first without the limit rows at tau = 0+ (:data:`END_ROW_BAND`): where the check
@@ -30,19 +30,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cvtplan.models import interrupts
+from cvtplan.messages.errors import InfeasibleError, InputError
+from cvtplan.messages.shown import compared, distinct
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration, resolve
-from cvtplan.models.errors import InfeasibleError, InputError
-from cvtplan.models.params import Parameters
-from cvtplan.models.shown import compared, distinct
-from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp.collocation import collocation_scheme
-from cvtplan.ocp.evaluate import evaluate, spans
-from cvtplan.ocp.problem import MissionData, RatioProblem, end_taus, point_data, terrain_arrays
-from cvtplan.ocp.result import DirectResult, MeshInfo, NlpSolution, PlanResult, SolverInfo
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, end_taus, point_data, terrain_arrays
+from cvtplan.ocp.formulation.transcription import transcribe
+from cvtplan.ocp.outputs.result import DirectResult, MeshInfo, NlpSolution, PlanResult, SolverInfo
 from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
-from cvtplan.ocp.transcription import transcribe
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.ocp.verification.evaluate import evaluate, spans
+from cvtplan.parameters.params import Parameters
+from cvtplan.runtime import interrupts
 
 #: The mesh refinement stops (not converged, with a warning) rather than let the mesh grow
 #: beyond this many times the first mesh's intervals (plus MESH_GROWTH_FREE): a low-degree scheme (Radau 1) may
@@ -64,17 +64,17 @@ class PlanOptions:
     degree: int = 3
     refine: int = 1                 # split each mission interval into this many
     max_interval_s: float = 2.0     # and split intervals longer than this (sparse missions)
-    rate_regularisation: float = 1e-2  # see ocp.transcription.RATE_REGULARISATION
-    initial_ratio: float | None = None  # None: the quasi-static optimum at the start (ocp.problem)
+    rate_regularisation: float = 1e-2  # see ocp.formulation.transcription.RATE_REGULARISATION
+    initial_ratio: float | None = None  # None: the quasi-static optimum at the start (ocp.formulation.problem)
     solver: SolverOptions = field(default_factory=SolverOptions)
     progress: bool = False
     #: "collocation" (the NLP, default) or "dp": dynamic programming on a grid of
-    #: ``dp_levels`` ratio levels (ocp.dp), for quick studies; its schedule is feasible and
-    #: its energy above the collocation optimum by the grid error (ocp.dp.GRID_ERROR_NOTE).
+    #: ``dp_levels`` ratio levels (ocp.verification.dp), for quick studies; its schedule is feasible and
+    #: its energy above the collocation optimum by the grid error (ocp.verification.dp.GRID_ERROR_NOTE).
     method: str = "collocation"
     dp_levels: int = 81
     #: Mesh refinement (``plan --tol``): after each solve the schedule is checked between the
-    #: collocation points (:mod:`cvtplan.ocp.verify`); intervals where a limit is broken there,
+    #: collocation points (:mod:`cvtplan.ocp.verification.verify`); intervals where a limit is broken there,
     #: or whose energy error estimate is large, are split and the plan re-solved, warm
     #: started, until the limits hold on the dense check and the estimated energy error of
     #: both robots is at most ``tol`` relative, or ``max_mesh_passes`` re-solves were made.
@@ -112,7 +112,7 @@ _SEARCH_TOP_M_S = QS.TOP_SPEED_CAP_M_S
 
 def _edge(pred, inside: np.ndarray, outside: np.ndarray, tol: float, points: int = 65) -> np.ndarray:
     """Per row, the last point where ``pred`` holds between ``inside`` (true) and ``outside``
-    (false), within ``tol``: :func:`cvtplan.ocp.quasi_static.last_true` for many brackets at once.
+    (false), within ``tol``: :func:`cvtplan.ocp.verification.quasi_static.last_true` for many brackets at once.
     ``pred`` takes an (S, P) array of speeds and returns (S, P) booleans."""
     inside, outside = inside.astype(float).copy(), outside.astype(float).copy()
     frac = np.linspace(0.0, 1.0, points)[None, :]
@@ -137,7 +137,7 @@ def best_speeds(cfg: Configuration, terrains, accels, grades, asked_m_s) -> np.n
     """The drivable speed nearest to the one asked, per span (all spans in one search).
 
     Too fast: the top speed (highest speed at which that acceleration is possible on that
-    terrain and grade, as :func:`cvtplan.ocp.quasi_static.top_speed_m_s`).  Too slow (a current
+    terrain and grade, as :func:`cvtplan.ocp.verification.quasi_static.top_speed_m_s`).  Too slow (a current
     limit against the large low-speed force of eq. 1): the slowest drivable speed, found
     by a scan and an edge search.  Every step is one vectorised quasi-static call over
     all spans and speeds together.
@@ -305,7 +305,7 @@ def infeasible_report(cfg: Configuration, md: MissionData, pts, feasible: np.nda
 
 def span_advice(s: dict) -> str:
     """What the user can change for one infeasible span (the drivable speed shown with the
-    digits that tell it from the speed asked, :func:`cvtplan.models.shown.distinct`)."""
+    digits that tell it from the speed asked, :func:`cvtplan.messages.shown.distinct`)."""
     if s["best_speed_m_s"] is None:
         return "slow the mission down there or relax a limit"
     if s["best_speed_m_s"] <= 0.0:
@@ -387,7 +387,7 @@ def rate_feasible(times: np.ndarray, target: np.ndarray, max_rate: float, lo: fl
 
 
 def initial_ratio(cvt: Configuration, md: MissionData, given: float | None = None) -> float | None:
-    """The ratio the schedule must start at (see :mod:`cvtplan.ocp.problem`), None if free.
+    """The ratio the schedule must start at (see :mod:`cvtplan.ocp.formulation.problem`), None if free.
 
     ``given`` if set; from rest None (free); in motion the quasi-static optimum at the first
     sample (steady, no rotor inertia).
@@ -451,13 +451,13 @@ def check_interval_cap(md: MissionData, options: PlanOptions) -> int:
 def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> PlanResult:
     """Optimal CVT schedule over ``mission`` and direct drive on the same mission, on a mesh
     refined until its limits hold between the collocation points and its energy error
-    estimate is within ``options.tol`` (:class:`PlanOptions`, :mod:`cvtplan.ocp.verify`).
+    estimate is within ``options.tol`` (:class:`PlanOptions`, :mod:`cvtplan.ocp.verification.verify`).
     A route (:func:`cvtplan.load_mission` of a route's name) is planned by
-    :func:`cvtplan.ocp.route.plan_route` instead: InputError here."""
+    :func:`cvtplan.ocp.routes.route.plan_route` instead: InputError here."""
     from cvtplan.missions.route import Route
     if isinstance(mission, Route):
         raise InputError(f"{mission.source}: a route, not a speed mission: plan it with "
-                         "cvtplan.ocp.route.plan_route(route, params) (the command `cvtplan plan` takes either)")
+                         "cvtplan.ocp.routes.route.plan_route(route, params) (the command `cvtplan plan` takes either)")
     if options.tol is not None and not (isinstance(options.tol, float | int) and not isinstance(options.tol, bool)
                                         and 0 < options.tol < 1):
         raise InputError(f"tol {options.tol!r}: must be a number between 0 and 1 (relative energy error)")
@@ -467,7 +467,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
         # knots where the speed crosses the low-speed floor or standstill: the two kinks
         # the mission alone tells (the CVT ratio crossing 1 is found after a solve); the DP
         # plans on this same first mesh (its schedule evaluated as collocation's is)
-        from cvtplan.ocp.verify import speed_kink_times, with_knots
+        from cvtplan.ocp.verification.verify import speed_kink_times, with_knots
         md0 = (mission if isinstance(mission, MissionData) else MissionData.from_mission(mission)).resolved(params)
         valid = (md0.time_s.size >= 2 and isinstance(options.refine, int) and options.refine >= 1
                  and options.max_interval_s > 0 and not params.robot.regenerative_braking)
@@ -485,7 +485,7 @@ def plan(mission, params: Parameters, options: PlanOptions = PlanOptions()) -> P
         if not flagged.any() or passes >= options.max_mesh_passes:
             break
         passes += 1
-        from cvtplan.ocp.verify import split_points, with_knots
+        from cvtplan.ocp.verification.verify import split_points, with_knots
         md2 = with_knots(res.mission, split_points(res.mission, res.configs["cvt"], res.knot_ratio, flagged,
                                                    res.cvt_check.violating_intervals))
         if md2.time_s.size - 1 > min(MAX_INTERVALS, MESH_GROWTH_CAP * start_n + MESH_GROWTH_FREE):
@@ -640,7 +640,7 @@ def _solve_nlp(md, params, options, configs, scheme, pts, direct_result, ev_boun
                end: np.ndarray | None) -> PlanResult:
     """Step 6: the collocation NLP from the knot ratios ``x_knots``, solved and verified.
     ``end``: the intervals whose limits at tau = 0+ (the interval ends that are not points)
-    have rows (:func:`cvtplan.ocp.transcription.transcribe`'s ``end_intervals``); None: no
+    have rows (:func:`cvtplan.ocp.formulation.transcription.transcribe`'s ``end_intervals``); None: no
     end rows (:func:`_hold_start_limits` adds them where the dense check needs them)."""
     cvt = configs["cvt"]
     u0 = np.diff(x_knots) / pts.interval_s
@@ -690,10 +690,10 @@ def _solve_nlp(md, params, options, configs, scheme, pts, direct_result, ev_boun
 
 
 def _verified(res: PlanResult) -> PlanResult:
-    """``res`` with both robots checked between the collocation points (:mod:`cvtplan.ocp.verify`).
+    """``res`` with both robots checked between the collocation points (:mod:`cvtplan.ocp.verification.verify`).
     Direct drive's undrivable spans are those of the dense check: a start from rest can
     break a limit between two points that both keep it."""
-    from cvtplan.ocp.verify import verify
+    from cvtplan.ocp.verification.verify import verify
     md, direct = res.mission, res.direct
     sol = res.nlp_solution
     weight = (None if sol is None else
@@ -742,7 +742,7 @@ def _direct_energies_of_first_mesh(res: PlanResult, first: PlanResult) -> PlanRe
 def _dense_energies(ev, check):
     """``ev`` (the collocation-point evaluation) with the energies of the dense check: every
     energy a command reports about a schedule is the Gauss-Legendre integral of
-    :mod:`cvtplan.ocp.verify` (the same for the NLP's schedule, the DP's and direct drive,
+    :mod:`cvtplan.ocp.verification.verify` (the same for the NLP's schedule, the DP's and direct drive,
     whatever the mesh), not the collocation quadrature, which is the NLP's objective and the
     reference of the error estimate (``check.interval_error_J``)."""
     return dataclasses.replace(ev, battery_energy_J=check.energy_J, electrical_energy_J=check.electrical_energy_J,
@@ -754,8 +754,8 @@ def _plan_dp(md, params, options, configs, scheme, pts, direct_result, ev_bound,
     """Step 6 by dynamic programming on a ratio grid instead of the NLP (``--method dp``)."""
     import time
 
-    from cvtplan.ocp.dp import GRID_ERROR_NOTE, check_dp_size, solve_dp
     from cvtplan.ocp.options import check_dp_levels
+    from cvtplan.ocp.verification.dp import GRID_ERROR_NOTE, check_dp_size, solve_dp
     check_dp_levels(options.dp_levels, f"dp levels {options.dp_levels!r}")
     cvt = configs["cvt"]
     if md.turning_active(cvt):
@@ -788,7 +788,7 @@ def plan_profile(time_s, speed_m_s, terrain="asphalt", grade_percent=0.0, params
     times, non-negative speeds, Table I terrains); bad values raise InputError.
     """
     from cvtplan.missions import Mission
-    from cvtplan.models.params import paper_preset
+    from cvtplan.parameters.params import paper_preset
 
     t = np.asarray(time_s, dtype=float)
     ter = [terrain] * t.size if isinstance(terrain, str) else list(terrain)

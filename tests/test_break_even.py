@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from cvtplan.cli.main import main
+from cvtplan.messages.errors import InfeasibleError
 from cvtplan.missions import Mission
-from cvtplan.models.errors import InfeasibleError
-from cvtplan.models.params import paper_preset
 from cvtplan.ocp.plan import PlanOptions, plan
 from cvtplan.ocp.studies.break_even import BreakEven, break_even_cvt_efficiency, break_even_cvt_mass_kg, find_break_even
+from cvtplan.parameters.params import paper_preset
 
 T = np.arange(0.0, 121.0)
 V = np.clip(0.3 + 0.25 * np.sin(2 * np.pi * T / 60), 0.0, None)  # creeping: the CVT wins

@@ -14,8 +14,8 @@ import pytest
 from conftest import BOREALTC, CHECKOUT, OUTSIDE_CWD, SKIP_NO_BOREALTC
 
 from cvtplan.missions import Mission, load_mission, save_csv
-from cvtplan.models import params as P
 from cvtplan.ocp.studies import calibrate as C
+from cvtplan.parameters import params as P
 
 SCRIPT = Path(sys.executable).with_name("cvtplan")
 HUSKY = CHECKOUT / "examples" / "husky.toml"

@@ -13,8 +13,8 @@ import pytest
 from conftest import CHECKOUT, OUTSIDE_CWD
 
 from cvtplan.missions import Mission, save_csv
-from cvtplan.models import params as P
 from cvtplan.ocp.studies import calibrate as C
+from cvtplan.parameters import params as P
 
 SCRIPT = Path(sys.executable).with_name("cvtplan")
 HUSKY = CHECKOUT / "examples" / "husky.toml"
@@ -159,14 +159,14 @@ def test_calibrate_and_validate_write_the_heldout_figures(tmp_path):
 
 
 def test_the_planner_takes_the_robots_turning_law():
-    """plan, check, sweep and optimize see a turn through ocp.problem.motion_at: a gentle curve at
+    """plan, check, sweep and optimize see a turn through ocp.formulation.problem.motion_at: a gentle curve at
     0.5 m/s and 0.05 rad/s on asphalt adds m c_t omega f / u to the equivalent force, f =
     tanh(omega L / (2 s_0 sqrt(V^2 + v_f^2))) under the slip law (0.0636 for the Husky's L = 0.512 m,
     s_0 = 0.4, v_f = 0.05 m/s) and 1 under Coulomb's."""
     import math
 
     from cvtplan.models import design as D
-    from cvtplan.ocp.problem import MissionData, motion_at
+    from cvtplan.ocp.formulation.problem import MissionData, motion_at
 
     slip = P.load(HUSKY)
     assert slip.robot.turning_law == "slip"

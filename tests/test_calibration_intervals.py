@@ -194,7 +194,7 @@ def test_the_same_drive_logged_at_two_sampling_rates_gives_the_same_fit_and_inte
 def test_calibrate_fits_one_free_key(tmp_path):
     """One --fit key (and so one free key in every cross-validation refit): scipy's bounded trf with
     LSMR raised IndexError on a one-column problem."""
-    from cvtplan.models.params import to_toml
+    from cvtplan.parameters.params import to_toml
 
     logs = write_synthetic_logs(tmp_path, [("g1", "gravel"), ("g2", "gravel")], n=300)
     start = truth_params()

@@ -12,14 +12,15 @@ from scipy.optimize import minimize_scalar
 
 from cvtplan.cli.main import main
 from cvtplan.missions import load_mission
-from cvtplan.models import paper_preset, resolve
 from cvtplan.models import powertrain as PT
+from cvtplan.models import resolve
 from cvtplan.models import terrain as T
-from cvtplan.models.params import from_dict
 from cvtplan.models.terrain import TERRAINS
-from cvtplan.ocp.output import to_json_text
+from cvtplan.ocp.outputs.output import to_json_text
 from cvtplan.ocp.plan import PlanOptions, plan
 from cvtplan.ocp.studies import check as C
+from cvtplan.parameters import paper_preset
+from cvtplan.parameters.params import from_dict
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "check.toml"
 
@@ -443,7 +444,7 @@ def test_direct_infeasible_mission(tmp_path, capsys):
 def test_an_undrivable_mission_feasible_says_why_as_plan_does(tmp_path, capsys):
     """A false mission_feasible carries a note: the spans, the limit each breaks and the
     drivable speed there, in plan's words (for the CVT robot, plan's very message)."""
-    from cvtplan.models.errors import InfeasibleError
+    from cvtplan.messages.errors import InfeasibleError
     path = short_mission(tmp_path / "fast.csv", 6.0)          # beyond the CVT's 4.2 and direct's 2.56 m/s
     cfg = tmp_path / "c.toml"
     cfg.write_text('[[requirement]]\nquantity = "mission_feasible"\nmission = "fast.csv"\nequals = true\n'
@@ -499,7 +500,7 @@ def test_direct_drive_too_slow_for_its_current_limit_reads_as_plan_says(tmp_path
 
 def test_a_speed_a_hair_over_the_top_speed_reads_over_it(tmp_path, capsys, robots):
     """The reason a quasi-static value cannot be had shows the speed asked above the top speed."""
-    from cvtplan.ocp.quasi_static import top_speed_m_s
+    from cvtplan.ocp.verification.quasi_static import top_speed_m_s
     top = top_speed_m_s(robots["direct"], TERRAINS["asphalt"], 0.0, 10.0)
     cfg = tmp_path / "c.toml"
     cfg.write_text('[[requirement]]\nquantity = "powertrain_efficiency_at"\nrobot = "direct"\n'

@@ -16,8 +16,8 @@ import cvtplan
 from cvtplan.cli import core_commands
 from cvtplan.cli import main as cli
 from cvtplan.cli.main import build_parser, leaf_parsers, main
-from cvtplan.models import params as P
-from cvtplan.models import schema
+from cvtplan.parameters import params as P
+from cvtplan.parameters import schema
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -104,7 +104,7 @@ def test_plan_without_out_imports_no_matplotlib(tmp_path):
 
 
 def test_plan_figures_leave_the_backend_alone(tmp_path):
-    code = ("import matplotlib\nmatplotlib.use('svg')\nimport cvtplan.ocp.plan_figures, cvtplan.ocp.quasi_static_figures\n"
+    code = ("import matplotlib\nmatplotlib.use('svg')\nimport cvtplan.ocp.outputs.plan_figures, cvtplan.ocp.outputs.quasi_static_figures\n"
             "print(matplotlib.get_backend())")
     r = subprocess.run([sys.executable, "-c", code], cwd=OUTSIDE_CWD, capture_output=True, text=True, check=True,
                        env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "MPLCONFIGDIR": str(tmp_path)})

@@ -70,7 +70,7 @@ def test_plan_writes_outputs_and_contract(tmp_path, small_mission, capsys):
     assert last["cvt_battery_energy_J"] == pytest.approx(e_c, rel=1e-12)
     assert last["direct_battery_energy_J"] == pytest.approx(e_d, rel=1e-12)
     # the parameter echo loads back as the same parameter set
-    from cvtplan.models.params import from_dict, paper_preset
+    from cvtplan.parameters.params import from_dict, paper_preset
     assert from_dict(data["parameters"]) == paper_preset()
 
 
@@ -192,7 +192,7 @@ def test_pure_turning_on_the_spot_costs_energy_with_the_turning_model(tmp_path, 
     drive, so the energy is at least that power's integral (a lossless drive's)."""
     from conftest import CHECKOUT
 
-    from cvtplan.models.params import load
+    from cvtplan.parameters.params import load
 
     src = BOREALTC / log
     mission = tmp_path / "m.csv"
@@ -265,7 +265,7 @@ def test_tiny_time_step_is_a_clean_input_error(tmp_path, capfd, step):
 
 
 def test_plan_profile_names_the_array_index():
-    from cvtplan.models.errors import InputError
+    from cvtplan.messages.errors import InputError
     from cvtplan.ocp.plan import plan_profile
     with pytest.raises(InputError, match=r"time_s\[1\] = 1e-300: must be at least 1e-06 s"):
         plan_profile([0.0, 1e-300, 10.0], [0.0, 1.0, 1.0])

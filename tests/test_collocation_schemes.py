@@ -9,11 +9,11 @@ import pytest
 
 from cvtplan.models import battery as BAT
 from cvtplan.models import powertrain as PT
-from cvtplan.models.params import CvtParams, MotorSection, paper_preset
 from cvtplan.models.terrain import TERRAINS
-from cvtplan.ocp.collocation import collocation_scheme
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData
 from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.problem import MissionData
+from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 ALL = [(s, d) for s in ("radau", "legendre") for d in range(1, 10)]
 

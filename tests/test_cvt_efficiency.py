@@ -15,11 +15,11 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from cvtplan.cli.main import main
-from cvtplan.models.params import CvtParams, from_dict, load, paper_preset, table3_preset, to_toml
 from cvtplan.models.terrain import TERRAINS
-from cvtplan.ocp import quasi_static as QS
 from cvtplan.ocp.plan import plan_profile
 from cvtplan.ocp.studies.sensitivity import sensitivities
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.parameters.params import CvtParams, from_dict, load, paper_preset, table3_preset, to_toml
 
 T = np.arange(0.0, 121.0)
 V = np.clip(0.8 + 0.7 * np.sin(2 * np.pi * T / 60), 0.0, None)
@@ -54,7 +54,7 @@ def test_paper_model_reproduces_main_on_eod_paper(tmp_path, capsys):
     doc = json.loads(js.read_text())
     assert doc["parameters"]["cvt"]["efficiency_model"] == "paper"
     # main's figures were the collocation quadrature; plan now reports the dense check's integral
-    # of the same schedule (ocp.verify): the quadrature of the planned schedules is compared
+    # of the same schedule (ocp.verification.verify): the quadrature of the planned schedules is compared
     from cvtplan.missions import load_mission
     from cvtplan.ocp.plan import PlanOptions, plan
     res = plan(load_mission("eod-paper"), paper_preset(), PlanOptions(tol=None))

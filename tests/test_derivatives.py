@@ -1,14 +1,14 @@
 """The planner NLP's derivatives against an independent reference (dymos' check_partials).
 
 The reference is one global CasADi SX expression of the objective and every constraint,
-written here from the problem statement (ocp.problem's docstring, ocp.transcription's
+written here from the problem statement (ocp.formulation.problem's docstring, ocp.formulation.transcription's
 docstring) over all intervals with a symbolic global x: the ratio linear on each interval,
 the rate (x_{k+1} - x_k) / h_k, the powertrain chain of ``RatioProblem.physics`` at the
 collocation points t_k + tau_j h_k, the four scaled path rows, the current and voltage
 limits at the interval ends that are not points (tau = 0; Gauss-Legendre also tau = 1) with
 the interval's own rate, the quadrature
 sum_j B_j h_k of the eps-shifted Peukert rate P_R ((P + eps)/P_R)^N - P_R (eps/P_R)^N, and
-the regularisation w sum_k h_k u_k^2 / T.  It uses none of ocp.transcription's interval
+the regularisation w sum_k h_k u_k^2 / T.  It uses none of ocp.formulation.transcription's interval
 blocks, maps or derivative functions (only its Layout / RowLayout, to put the entries in
 the same order).  CasADi's ``jacobian``/``hessian`` of that expression is then compared,
 at random points and random multipliers, with
@@ -24,7 +24,7 @@ Cases: Radau and Gauss-Legendre, eq. (5)'s CVT efficiency (the epigraph variable
 the objective) and a constant one, the CVT robot with the direct-drive robot's motor
 (``sizing.cvt_motor = "shared"``) and with its own resized motor, rotor inertia, a finite
 ratio-rate limit, the turning model on and off, a free and a given initial ratio.  (The
-direct-drive robot itself has no NLP: its ratio is fixed, ocp.evaluate evaluates it.)
+direct-drive robot itself has no NLP: its ratio is fixed, ocp.verification.evaluate evaluates it.)
 """
 from __future__ import annotations
 
@@ -33,12 +33,12 @@ import numpy as np
 import pytest
 
 from cvtplan.models.design import resolve
-from cvtplan.models.params import CvtParams, MotorSection, RobotParams, SizingParams, paper_preset
 from cvtplan.models.terrain import Terrain
-from cvtplan.ocp.collocation import collocation_scheme
-from cvtplan.ocp.problem import MissionData, RatioProblem, point_data
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, point_data
+from cvtplan.ocp.formulation.transcription import transcribe
 from cvtplan.ocp.solvers.planner_nlp import PlannerNlp
-from cvtplan.ocp.transcription import transcribe
+from cvtplan.parameters.params import CvtParams, MotorSection, RobotParams, SizingParams, paper_preset
 
 ENERGY_SCALE_J = 1234.5
 REGULARISATION = 0.37          # large, so that a wrong regularisation term shows
@@ -94,7 +94,7 @@ def _reference(problem: RatioProblem, scheme, pts, tr) -> ca.Function:
     S, IP = lay.indices("log_ratio_magnitude"), lay.indices("current_scaled")
     i_scale, v_max = problem.current_scale_A, cfg.motor.max_voltage_V
     p_r, expo = cfg.battery.rated_power_W, cfg.battery.peukert_exponent
-    eps = 1e-6 * p_r                               # ocp.problem: eps = 1e-6 P_R
+    eps = 1e-6 * p_r                               # ocp.formulation.problem: eps = 1e-6 P_R
     duration = float(np.sum(pts.interval_s))
     g = [None] * rows.size
     energy, reg = 0, 0
@@ -278,7 +278,7 @@ def test_finite_differences_agree_with_the_solvers_derivatives(case):
 
 # ------------------------------------------------------------------ the bordered variants
 # The co-design (ocp.studies.optimize.CoDesign: several missions' intervals, the design
-# variables shared by all, the sizing fixed point) and the route NLP (ocp.route: distance the
+# variables shared by all, the sizing fixed point) and the route NLP (ocp.routes.route: distance the
 # independent variable, time a state) reach the interior method as a bordered band
 # (ocp.solvers.bordered_nlp.BorderedNlp, built from the same interval blocks through IPOPT's
 # functions).  Reference: CasADi differentiating each NLP's global graph (f, g of x and p)
@@ -312,7 +312,7 @@ def test_a_codesign_with_a_row_over_a_whole_mission_goes_to_ipopt(tmp_path):
 
 def _route(monkeypatch):
     from cvtplan.missions.route import Leg, Route, Stop
-    from cvtplan.ocp import route as R
+    from cvtplan.ocp.routes import route as R
     seen = []
 
     def stop(tr, x0, options, *a, **k):

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
-from cvtplan.models import params as P
-from cvtplan.models import schema
+from cvtplan.parameters import params as P
+from cvtplan.parameters import schema
 
 ROOT = Path(__file__).resolve().parents[1]
-REGENERATE = "python -m cvtplan.models.schema docs/parameters.md examples/robot.toml"
+REGENERATE = "python -m cvtplan.parameters.schema docs/parameters.md examples/robot.toml"
 
 
 def test_parameters_md_is_generated_from_the_code():
@@ -155,11 +155,11 @@ def test_python_m_cvtplan_runs_the_cli():
 
 def test_facade_names_are_the_implementation():
     import cvtplan
+    import cvtplan.ocp.outputs.result
     import cvtplan.ocp.plan
-    import cvtplan.ocp.result
     from cvtplan import missions, ocp
     # cvtplan.plan is the command's call (a name, a path or a Mission; docs/python.md), over ocp.plan.plan
-    assert cvtplan.PlanOptions is ocp.plan.PlanOptions and cvtplan.PlanResult is ocp.result.PlanResult
+    assert cvtplan.PlanOptions is ocp.plan.PlanOptions and cvtplan.PlanResult is ocp.outputs.result.PlanResult
     assert cvtplan.load_mission is missions.load_mission and cvtplan.Mission is missions.Mission
     assert cvtplan.paper_preset() == P.paper_preset()
     assert set(cvtplan.__all__) <= set(dir(cvtplan))

@@ -9,7 +9,7 @@ import io
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.models.errors import InfeasibleError
+from cvtplan.messages.errors import InfeasibleError
 from cvtplan.ocp.plan import PlanOptions, plan
 from cvtplan.ocp.studies import optimize as D
 
@@ -108,7 +108,7 @@ SMALL_CSV = "time_s,speed_m_s,terrain\n0,0,asphalt\n5,0.8,asphalt\n15,0.8,grass\
 @pytest.fixture(scope="module")
 def small_plan(tmp_path_factory):
     from cvtplan.missions import load_mission
-    from cvtplan.models.params import paper_preset
+    from cvtplan.parameters.params import paper_preset
     p = tmp_path_factory.mktemp("sens") / "m.csv"
     p.write_text(SMALL_CSV)
     mission = load_mission(p)
@@ -116,8 +116,8 @@ def small_plan(tmp_path_factory):
 
 
 def _unused_on_the_preset() -> list[str]:
-    from cvtplan.models.params import paper_preset
     from cvtplan.ocp.studies.sensitivity import unused_parameters
+    from cvtplan.parameters.params import paper_preset
     return sorted(unused_parameters(paper_preset()))
 
 
@@ -178,10 +178,10 @@ def test_the_pareto_front_starts_at_the_fastest_trip_the_budget_error_names():
     558.5 s)."""
     import re
 
+    from cvtplan.messages.errors import InputError
     from cvtplan.missions.route import parse_route
-    from cvtplan.models.errors import InputError
-    from cvtplan.models.params import paper_preset
-    from cvtplan.ocp import route as R
+    from cvtplan.ocp.routes import route as R
+    from cvtplan.parameters.params import paper_preset
     route = parse_route(ROUTE, "r.toml")
     options = R.RouteOptions(max_interval_m=5.0, min_interval_m=1.0)
     with pytest.raises(InputError) as e:
@@ -212,7 +212,7 @@ def test_plan_of_a_route_with_a_calibrated_file_says_why_there_is_no_interval(tm
 
 
 def test_numbers_never_read_as_a_negative_zero_and_counts_agree_with_their_noun():
-    from cvtplan.models.shown import count, fixed
+    from cvtplan.messages.shown import count, fixed
     assert fixed(-1.8e-7, 4) == "0.0000" and fixed(-1.8e-7, 4, sign=True) == "+0.0000"
     assert fixed(-0.0019, 4) == "-0.0019" and fixed(0.00005001, 4) == "0.0001"
     assert count(1, "stop") == "1 stop" and count(0, "stop") == "0 stops" and count(3, "leg") == "3 legs"

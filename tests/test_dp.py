@@ -1,4 +1,4 @@
-"""cvtplan.ocp.dp: the vectorised windowed DP equals a brute-force enumeration; plan --method dp."""
+"""cvtplan.ocp.verification.dp: the vectorised windowed DP equals a brute-force enumeration; plan --method dp."""
 from __future__ import annotations
 
 import itertools
@@ -10,11 +10,11 @@ import pytest
 from cvtplan.models import battery as BAT
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import resolve
-from cvtplan.models.params import CvtParams, MotorSection, paper_preset
 from cvtplan.models.terrain import TERRAINS
-from cvtplan.ocp.dp import path_energy_J, ratio_grid, solve_dp
+from cvtplan.ocp.formulation.problem import MissionData
 from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.problem import MissionData
+from cvtplan.ocp.verification.dp import path_energy_J, ratio_grid, solve_dp
+from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 
 def _params(rate=math.inf, inertia=0.0):
@@ -25,7 +25,7 @@ def _params(rate=math.inf, inertia=0.0):
 def _path_energy(cfg, md, path):
     """The energy of one knot schedule, by a plain loop over models.powertrain with the DP's
     documented rule (4-point Gauss-Legendre per interval; +inf past the rate or voltage
-    limit): written here, not ocp.dp's path_energy_J."""
+    limit): written here, not ocp.verification.dp's path_energy_J."""
     t, v = md.time_s, md.speed_m_s
     xg, wg = np.polynomial.legendre.leggauss(4)
     s, wts = 0.5 * (xg + 1.0), 0.5 * wg
@@ -68,7 +68,7 @@ def test_dp_equals_brute_force_enumeration(rate):
     assert nodes.battery_energy_J >= ref * (1 - 1e-12)
     # and its energy is that schedule's, evaluated here
     assert nodes.battery_energy_J == pytest.approx(_path_energy(cfg, md, nodes.knot_ratio), rel=1e-13)
-    # ocp.dp's own path energy agrees with the loop on a schedule off the grid
+    # ocp.verification.dp's own path energy agrees with the loop on a schedule off the grid
     path = np.array([1.1, 1.05, 1.0, 0.93])
     e_path = _path_energy(cfg, md, path)
     assert math.isfinite(e_path) and path_energy_J(cfg, md, path) == pytest.approx(e_path, rel=1e-13)

@@ -72,7 +72,7 @@ COMMANDS = {
 #: (``check`` prints its table first; its output is still all or nothing).
 PRINTS_AFTER_WRITING = set(COMMANDS) - {"check"}
 
-#: Commands whose outputs are an ocp.output.OutputSet (the others write one file atomically).
+#: Commands whose outputs are an ocp.outputs.output.OutputSet (the others write one file atomically).
 OUTPUT_SETS = {"plan", "reproduce", "curves", "design", "sensitivity"}
 
 EXIT = {"ENOSPC": 2, "EROFS": 2, "SIGINT": 130, "SIGTERM": 143}
@@ -119,8 +119,8 @@ def _reproduction_with_tiny_figures(params, log):
 def cached_work(monkeypatch):
     """The commands' computations run once per session, and small figures: what is tested
     here is the writing (the real figures are written in the end-to-end tests below)."""
-    from cvtplan.ocp import quasi_static_figures as figures
-    from cvtplan.ocp import result
+    from cvtplan.ocp.outputs import quasi_static_figures as figures
+    from cvtplan.ocp.outputs import result
     monkeypatch.setattr(plan_command, "plan", _memo("plan", plan_command.plan))
     monkeypatch.setattr(sensitivity_command, "plan", _memo("sens-plan", sensitivity_command.plan))
     monkeypatch.setattr(sensitivity_command, "sensitivities",

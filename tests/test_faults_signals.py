@@ -15,10 +15,10 @@ from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
 from cvtplan.cli import core_commands, plan_command, sensitivity_command
 from cvtplan.cli.main import main
-from cvtplan.models import interrupts
 from cvtplan.ocp.solvers import solve
 from cvtplan.ocp.studies import check as check_module
 from cvtplan.ocp.studies import reproduction_report
+from cvtplan.runtime import interrupts
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -126,7 +126,7 @@ def test_casadi_s_warning_about_the_interrupt_is_dropped(tiny, capsys, monkeypat
     """A SIGINT that CasADi catches itself (outside the callback) makes the solve fail with
     "nonipopt exception thrown" after a WARNING written to sys.stderr in pieces (as observed
     with casadi 3.8): still reported as the interrupt it is, without the warning."""
-    from cvtplan.models.errors import ConvergenceError
+    from cvtplan.messages.errors import ConvergenceError
 
     def plan_as_casadi_does(*args, **kwargs):
         try:

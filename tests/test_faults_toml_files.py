@@ -1,6 +1,6 @@
 """Parameter and check files as editors save them: a UTF-8 byte-order mark is accepted (as
 for missions), and a document nested too deeply for the TOML parser is one line, exit 2
-(not "internal error: RecursionError", exit 1).  models.files.read_toml reads them all."""
+(not "internal error: RecursionError", exit 1).  runtime.files.read_toml reads them all."""
 from __future__ import annotations
 
 import json
@@ -8,9 +8,9 @@ import json
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.models import load as load_params
-from cvtplan.models.errors import InputError
-from cvtplan.models.files import read_toml
+from cvtplan.messages.errors import InputError
+from cvtplan.parameters import load as load_params
+from cvtplan.runtime.files import read_toml
 
 BOM = "\ufeff"
 

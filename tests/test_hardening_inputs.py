@@ -1,6 +1,6 @@
 """Issue 21, items 2 and 3: hostile input files and values are exit 2 with one line.
 
-Item 2: every input file is read through one checked open (cvtplan.models.files.open_input,
+Item 2: every input file is read through one checked open (cvtplan.runtime.files.open_input,
 check_input_file for the files of a ROS bag): a folder, ``/dev/zero``, a named pipe (which
 would block forever) or a file over its kind's size limit is refused before a byte is read.
 Item 3: what used to leak as exit 1 (OverflowError, MemoryError, RecursionError, apsw's
@@ -33,12 +33,12 @@ from conftest import OUTSIDE_CWD
 
 from cvtplan.cli import plan_command
 from cvtplan.cli.main import main
-from cvtplan.models import files
+from cvtplan.messages.errors import InputError
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import paper_preset
-from cvtplan.ocp import dp as DP
-from cvtplan.ocp.problem import MissionData
+from cvtplan.ocp.formulation.problem import MissionData
+from cvtplan.ocp.verification import dp as DP
+from cvtplan.parameters.params import paper_preset
+from cvtplan.runtime import files
 
 posix_only = pytest.mark.skipif(not hasattr(os, "fork") or not hasattr(os, "mkfifo"),
                                 reason="needs fork and named pipes (POSIX)")
@@ -107,7 +107,7 @@ for case in cases:
 
 #: What the commands import when they run, loaded by the runner before the runs.
 PRELOAD = ("numpy", "cvtplan.missions", "cvtplan.missions.rosbag", "rosbags.highlevel", "rosbags.typesys",
-           "cvtplan.models.params", "cvtplan.models.design", "cvtplan.cli.plan_command",
+           "cvtplan.parameters.params", "cvtplan.models.design", "cvtplan.cli.plan_command",
            "cvtplan.ocp.studies.sweep_config", "cvtplan.ocp.studies.check", "cvtplan.cli.sweep_command",
            "cvtplan.cli.check_command", "cvtplan.cli.optimize_command", "cvtplan.cli.mpc_command",
            "cvtplan.cli.policy_command", "cvtplan.cli.sensitivity_command", "cvtplan.cli.core_commands",

@@ -16,14 +16,14 @@ import pytest
 from shared_inputs import YARD_LOOP_ROUTE
 
 from cvtplan.cli.main import main
+from cvtplan.messages.errors import InputError
 from cvtplan.missions.route import parse_route
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import paper_preset, to_toml
-from cvtplan.ocp import route as R
+from cvtplan.ocp.formulation.problem import MissionData
 from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.problem import MissionData
+from cvtplan.ocp.routes import route as R
 from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.parameters.params import paper_preset, to_toml
 
 LEG = '[[leg]]\nlength_m = {length}\nterrain = "asphalt"\nmax_speed_m_s = 1.5\n'
 STOP = "[[stop]]\nafter_leg = 0\ndwell_s = {dwell}\n"

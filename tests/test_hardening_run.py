@@ -22,8 +22,8 @@ import pytest
 from signal_points import assert_stopped, files_under, interrupt_at, point_id
 
 from cvtplan.cli.main import build_parser, main
-from cvtplan.models import params as P
 from cvtplan.ocp import plan as plan_module
+from cvtplan.parameters import params as P
 
 TINY = '[[segment]]\nduration_s = 20\nspeed_m_s = 0.6\nterrain = "asphalt"\n'
 #: A sparse mission of 10^6 s: 500,000 intervals at the planner's 2-s maximum interval.
@@ -185,7 +185,7 @@ def test_a_sweep_interrupted_while_ipopt_runs_drops_casadi_s_warning(tmp_path, m
     its WARNING to sys.stderr in pieces and fails the solve (as casadi 3.8 does)."""
     from test_sweep import make_project
 
-    from cvtplan.models.errors import ConvergenceError
+    from cvtplan.messages.errors import ConvergenceError
     cfg = make_project(tmp_path)
 
     def plan_as_casadi_does(*args, **kwargs):
@@ -241,7 +241,7 @@ def test_a_cvt_efficiency_that_leaves_the_robot_unable_to_move_is_refused_on_loa
 
 
 def test_the_efficiency_floor_holds_for_the_api_and_for_tables(tmp_path):
-    from cvtplan.models.errors import InputError
+    from cvtplan.messages.errors import InputError
     with pytest.raises(InputError, match=r"^cvt\.efficiency = 0\.001: must be a finite number >= 0\.01"):
         P.paper_preset().with_values({"cvt.efficiency_model": "constant", "cvt.efficiency": 1e-3})
     assert P.paper_preset().with_values({"cvt.efficiency": 0.01}).cvt.efficiency == 0.01

@@ -4,13 +4,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cvtplan.messages.errors import InfeasibleError, InputError
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InfeasibleError, InputError
-from cvtplan.models.params import MotorSection, paper_preset
 from cvtplan.models.terrain import TERRAINS
 from cvtplan.ocp import plan as P
-from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp.problem import MissionData
+from cvtplan.ocp.formulation.problem import MissionData
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.parameters.params import MotorSection, paper_preset
 
 
 def _brute_best_speed(cfg, terrain, accel, grade, asked):
@@ -61,8 +61,8 @@ def test_a_noisy_log_reports_many_spans_with_bounded_analysis(monkeypatch):
 def test_spans_beyond_the_analysed_ones_have_no_best_speed():
     md = _noisy(10.0)
     cfg = resolve(paper_preset())["cvt"]
-    from cvtplan.ocp.collocation import collocation_scheme
-    from cvtplan.ocp.problem import point_data
+    from cvtplan.ocp.formulation.collocation import collocation_scheme
+    from cvtplan.ocp.formulation.problem import point_data
     pts = point_data(cfg, md, collocation_scheme().tau)
     shape = pts.speed_m_s.shape
     r, ok = QS.optimal_ratio_for_force(cfg, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
@@ -112,7 +112,7 @@ def test_an_acceleration_over_the_current_limit_is_advised_by_its_need(capsys):
     19.35 A.  The advice used to be "slowest drivable 3.109 m/s ... drive at least that fast
     there" (no start passes 3 m/s); it must be the current the span needs, and a gentler
     acceleration.  Both checked independently with the quasi-static feasibility
-    (:func:`cvtplan.ocp.quasi_static.optimal_ratio`) and by re-planning at the advised limit."""
+    (:func:`cvtplan.ocp.verification.quasi_static.optimal_ratio`) and by re-planning at the advised limit."""
     from cvtplan.missions import load_mission
     p = paper_preset().replace(motor=MotorSection(max_current_A=19.33))
     with pytest.raises(InfeasibleError) as e:

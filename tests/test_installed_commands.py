@@ -73,7 +73,7 @@ def calibration(tmp_path_factory) -> Path:
     """Three synthetic logs with current (asphalt, the paper preset) and their calibration, made once."""
     from test_calibrate import write_synthetic_logs  # the calibration tests' own log writer
 
-    from cvtplan.models.params import paper_preset
+    from cvtplan.parameters.params import paper_preset
 
     root = tmp_path_factory.mktemp("calibration")
     logs = write_synthetic_logs(root, [(n, "asphalt") for n in CAL_LOGS], paper_preset(), n=300, sides=False)

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.models.params import CvtParams, MotorSection, paper_preset
+from cvtplan.ocp.formulation.problem import MissionData
 from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.problem import MissionData
 from cvtplan.ocp.solvers import interior as IP
 from cvtplan.ocp.solvers import planner_nlp as PN
 from cvtplan.ocp.solvers import solve as SOLVE
+from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 
 def _mission(seconds=40.0, stop=True):
@@ -173,7 +173,7 @@ def test_where_the_solvers_part_the_default_is_not_the_worse(name):
     default's schedule is feasible and at least as good, and the DP schedule (a feasible
     grid schedule, exact energy) stays above it."""
     from cvtplan.missions import load_mission
-    from cvtplan.ocp.dp import solve_dp
+    from cvtplan.ocp.verification.dp import solve_dp
     md = load_mission(name)
     params = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.05),
                                     motor=MotorSection(rotor_inertia_kg_m2=1e-4))

@@ -177,9 +177,9 @@ def test_no_module_takes_another_modules_private_names():
 
 def test_the_private_name_check_sees_each_form(tmp_path):
     f = tmp_path / "x.py"
-    f.write_text("from cvtplan.ocp.transcription import _scatter, build_nlp\n"
+    f.write_text("from cvtplan.ocp.formulation.transcription import _scatter, build_nlp\n"
                  "from cvtplan.ocp.studies import check as CK\n"
-                 "import cvtplan.models.params\n"
+                 "import cvtplan.parameters.params\n"
                  "from cvtplan.models._backend import Value\n"
                  "from cvtplan.models import _backend\n"
                  "from cvtplan.ocp import output as _io\nimport os\n"
@@ -187,10 +187,10 @@ def test_the_private_name_check_sees_each_form(tmp_path):
                  "class A:\n    def f(self):\n        return self._x, A._y\n")
     found = _foreign_private_names(f, "cvtplan.ocp.studies.x")
     assert [s.split(":", 1)[1].strip() for s in found] == [
-        "from cvtplan.ocp.transcription import _scatter",
+        "from cvtplan.ocp.formulation.transcription import _scatter",
         "from cvtplan.models._backend import Value",
         "from cvtplan.models import _backend",
-        "CK._number", "cvtplan.models.params._toml_value"]
+        "CK._number", "cvtplan.parameters.params._toml_value"]
     # inside its own package, a private module is the package's own
     inside = tmp_path / "y.py"
     inside.write_text("from cvtplan.models import _backend as B\nfrom cvtplan.models._backend import Value\n")
@@ -255,15 +255,15 @@ def test_tests_use_public_names_only():
 
 def test_the_test_check_sees_each_form(tmp_path):
     f = tmp_path / "test_x.py"
-    f.write_text("import cvtplan.ocp.dp as DP\nfrom cvtplan.ocp.solvers import solve\n"
+    f.write_text("import cvtplan.ocp.verification.dp as DP\nfrom cvtplan.ocp.solvers import solve\n"
                  "from cvtplan.missions._table import read_table\nfrom cvtplan.cli.main import _one_line\n"
                  "import os, argparse\n"
                  "def test(monkeypatch):\n"
                  "    solve._Progress.eval\n    DP.FIXED_BYTES\n    os._exit\n    argparse._SubParsersAction\n"
                  "    monkeypatch.setattr(DP, '_CHUNK_POINTS', 1)\n    monkeypatch.setattr(DP, 'CHUNK_POINTS', 1)\n"
-                 "    getattr(solve.SolverOptions, '_x')\n    monkeypatch.setattr('cvtplan.ocp.dp._f', 1)\n"
+                 "    getattr(solve.SolverOptions, '_x')\n    monkeypatch.setattr('cvtplan.ocp.verification.dp._f', 1)\n"
                  "    monkeypatch.setattr(os, '_exit', 1)\n    self_made._private_of_a_local\n")
     found = [s.split(":", 1)[1].strip() for s in _test_private_reaches(f)]
     assert found == ["from cvtplan.missions._table import read_table", "from cvtplan.cli.main import _one_line",
                      "solve._Progress", "setattr(DP, '_CHUNK_POINTS')", "getattr(solve.SolverOptions, '_x')",
-                     "'cvtplan.ocp.dp._f'"], found
+                     "'cvtplan.ocp.verification.dp._f'"], found

@@ -1,5 +1,5 @@
 """Limits that hold between the collocation points, and energies with a stated error
-(ocp/verify.py, plan's mesh refinement, ``plan --tol``).
+(ocp/verification/verify.py, plan's mesh refinement, ``plan --tol``).
 
 The reference for "between the points" is written here from models.powertrain alone: the
 schedule's knot ratios interpolated linearly, the mission's speed linearly, on a uniform
@@ -14,17 +14,17 @@ import numpy as np
 import pytest
 
 from cvtplan.cli.main import main
+from cvtplan.messages.errors import ConvergenceError, InfeasibleError
 from cvtplan.missions import Mission, load_mission
 from cvtplan.models import powertrain as PT
-from cvtplan.models.errors import ConvergenceError, InfeasibleError
-from cvtplan.models.params import MotorSection, paper_preset
 from cvtplan.models.terrain import TERRAINS, Terrain
-from cvtplan.ocp import evaluate as EV
 from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.verification import evaluate as EV
+from cvtplan.parameters.params import MotorSection, paper_preset
 
 #: The mission of the issue: a start from rest to 0.5 m/s in one second, and a stop.
 START = "time_s,speed_m_s\n0,0\n10,0\n11,0.5\n20,0.5\n21,0\n30,0\n"
-REL = 1e-6   # the planner's limit tolerance (ocp.evaluate.LIMIT_REL_TOL), stated here
+REL = 1e-6   # the planner's limit tolerance (ocp.verification.evaluate.LIMIT_REL_TOL), stated here
 
 
 class _Terrain:
@@ -309,7 +309,7 @@ def test_a_mission_far_from_the_limits_at_its_knots_has_no_end_rows(tmp_path):
 def test_the_dense_check_in_chunks_equals_one_pass(monkeypatch):
     """The check runs CHUNK_INTERVALS intervals at a time and keeps per-interval results:
     with chunks of 3 intervals every result equals the one-chunk check's."""
-    from cvtplan.ocp import verify as V
+    from cvtplan.ocp.verification import verify as V
     m, params = _grade_step()
     res = plan(m, params, PlanOptions(tol=None))
     sol = res.nlp_solution

@@ -1,5 +1,5 @@
 """Messages that compare two numbers keep the point of the comparison: the two numbers are
-shown with the digits that tell them apart (cvtplan.models.shown), so "a > b" never reads
+shown with the digits that tell them apart (cvtplan.messages.shown), so "a > b" never reads
 "28.8 V > 28.8 V".  Expected texts are written out by hand; elsewhere the numbers shown
 are read back and compared as numbers."""
 from __future__ import annotations
@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cvtplan.models.errors import InfeasibleError, InputError
-from cvtplan.models.shown import compared, distinct
+from cvtplan.messages.errors import InfeasibleError, InputError
+from cvtplan.messages.shown import compared, distinct
 
 
 # ------------------------------------------------------------------------ the helper
@@ -83,28 +83,29 @@ def test_a_log_just_shorter_than_the_sample_period_reads_shorter(tmp_path):
 
 
 def test_a_table_ratio_a_hair_below_the_previous_reads_below(tmp_path):
-    from cvtplan.models.transmission import read_efficiency_table
+    from cvtplan.parameters.tables import read_efficiency_table
     p = tmp_path / "eta.csv"
     p.write_text("ratio,efficiency\n0.5,0.9\n1.0000002,0.9\n1.0000001,0.9\n2.5,0.9\n")
     with pytest.raises(InputError) as e:
-        read_efficiency_table(p, 0.57, 2.0)
+        read_efficiency_table(p, 0.57, 2.0, 0.01)
     msg = str(e.value)
     assert "eta.csv:4:1: ratio 1.0000001: must be above the previous row's 1.0000002" in msg, msg
 
 
 def test_a_table_torque_a_hair_below_the_previous_reads_below(tmp_path):
-    from cvtplan.models.transmission import read_efficiency_table
+    from cvtplan.parameters.tables import read_efficiency_table
     p = tmp_path / "eta.csv"
     p.write_text("ratio,input_torque_Nm,efficiency\n0.5,1.0000002,0.9\n0.5,1.0000001,0.9\n")
     with pytest.raises(InputError) as e:
-        read_efficiency_table(p, 0.57, 2.0)
+        read_efficiency_table(p, 0.57, 2.0, 0.01)
     assert "input_torque_Nm 1.0000001: must be above the previous row's 1.0000002" in str(e.value)
 
 
 def test_shares_a_hair_over_one_read_over_one():
-    from cvtplan.models import paper_preset, resolve
+    from cvtplan.models import resolve
     from cvtplan.models.terrain import TERRAINS
     from cvtplan.ocp.studies.effective import effective_efficiency
+    from cvtplan.parameters import paper_preset
     cfg = resolve(paper_preset())["cvt"]
     with pytest.raises(InputError) as e:
         effective_efficiency(cfg, TERRAINS["asphalt"], [0.0, 1.0, 2.0], [0.5, 0.5 + 3e-9], 0.0)

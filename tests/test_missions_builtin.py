@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import EOD_PAPER_HISTOGRAM, builtin_names, eod_paper_mission, load_mission, to_toml_text
-from cvtplan.models.errors import InputError
 
 REPO = Path(__file__).resolve().parents[1]
 BUILTINS = ["constant-0.16", "eod-paper", "patrol", "site-inspection"]

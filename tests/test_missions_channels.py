@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from conftest import BOREALTC, OUTSIDE_CWD, SKIP_NO_BOREALTC
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import Mission, SegmentPlan, import_log, parse_csv, to_csv_text
 from cvtplan.missions.segments import Segment
-from cvtplan.models.errors import InputError
 
 #: The console script installed beside this interpreter (as tests/test_installed_commands.py).
 SCRIPT = Path(sys.executable).with_name("cvtplan")
@@ -258,7 +258,7 @@ def test_csv_channel_errors_name_file_line_and_column(text, message):
 
 
 def test_a_csv_with_channels_is_a_mission_every_command_reads():
-    from cvtplan.ocp.problem import MissionData
+    from cvtplan.ocp.formulation.problem import MissionData
     m = parse_csv("time_s,speed_m_s,current_A,yaw_rate_rad_s\n0,0,1,0\n1,1,2,0.5\n2,1,2,0\n", "c.csv")
     data = MissionData.from_mission(m)
     assert data.speed_m_s.tolist() == [0, 1, 1]

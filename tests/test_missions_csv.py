@@ -7,9 +7,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import DEFAULT_TERRAIN, Mission, load_csv, parse_csv, save_csv, to_csv_text
 from cvtplan.missions.mission import MIN_TIME_STEP_S
-from cvtplan.models.errors import InputError
 from cvtplan.models.terrain import TERRAINS
 
 HEADER = "time_s,speed_m_s\n"

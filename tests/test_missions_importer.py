@@ -8,10 +8,10 @@ from conftest import BOREALTC, SKIP_NO_BOREALTC  # noqa: E402  (one location and
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import LOG_TERRAIN_MAP, import_log
 from cvtplan.missions.importer import TURN_MAX_MEAN_SHARE, TURN_MIN_SIDE_M_S, log_to_mission, nice_period_s
 from cvtplan.missions.table import table_from_bytes
-from cvtplan.models.errors import InputError
 from cvtplan.models.terrain import known_terrain_names
 
 LOGS = sorted(BOREALTC.glob("*.csv")) if BOREALTC.is_dir() else []

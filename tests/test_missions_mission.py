@@ -5,8 +5,8 @@ Expected values are worked out by hand in the comments from the piecewise-linear
 import numpy as np
 import pytest
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import Mission
-from cvtplan.models.errors import InputError
 
 
 def mission(t, v, terrain=None, grade=None, name="m"):

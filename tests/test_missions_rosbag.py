@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from cvtplan.cli.main import main
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import load_mission
 from cvtplan.missions.importer import import_log
-from cvtplan.models.errors import InputError
 
 rosbags = pytest.importorskip("rosbags", reason="the optional extra 'rosbag' (rosbags) is not installed")
 from conftest import BOREALTC, SKIP_NO_BOREALTC  # noqa: E402  (one skip wording for absent test data)
@@ -185,8 +185,8 @@ def test_a_single_mcap_or_db3_file_reads_as_its_folder(bags):
 @needs_logs
 @pytest.mark.parametrize("kind", KINDS)
 def test_bag_import_cli_writes_a_mission_that_plans(bags, tmp_path, capsys, kind):
-    from cvtplan.models import paper_preset
     from cvtplan.ocp.plan import PlanOptions, plan
+    from cvtplan.parameters import paper_preset
     out = tmp_path / "snow.csv"
     code = main(["mission", "import", str(bags[LOGS[0], kind]), "--topic", "/joint_states", "--joints",
                  "left_wheel,right_wheel", "--wheel-radius-m", str(WHEEL_RADIUS_M), "--terrain", "snow",

@@ -3,8 +3,8 @@ measured by Mission.speed_histogram, matches the target; acceleration stays boun
 import numpy as np
 import pytest
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import SpeedHistogram, parse_toml, synthesize, to_toml_text
-from cvtplan.models.errors import InputError
 
 CASES = {
     "eod-like": ([0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 2.4], [28, 20, 11, 6, 4, 3, 2, 1], 25.0),

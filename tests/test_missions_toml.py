@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import Mission, Segment, SegmentPlan, parse_csv, parse_toml, save_toml, to_toml_text
-from cvtplan.models.errors import InputError
 from cvtplan.models.terrain import TERRAINS
 
 STOP_GO_STOP = """

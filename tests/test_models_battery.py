@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cvtplan.models import battery as BAT
-from cvtplan.models.params import BatteryParams
+from cvtplan.parameters.params import BatteryParams
 
 # Table II battery.
 V_BAT, C_AH, R_H, N = 28.8, 7.2, 20.0, 1.1

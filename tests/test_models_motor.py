@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cvtplan.models import motor as M
-from cvtplan.models.params import MotorParams
+from cvtplan.parameters.params import MotorParams
 
 # Table III.
 K, I0, RA, W0 = 0.039, 1.04, 0.17, 714.0

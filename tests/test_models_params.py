@@ -1,11 +1,12 @@
-"""Parameter files (models/params.py) against the TOML schema of INTERFACE.md."""
+"""Parameter files (parameters/params.py) against the TOML schema of INTERFACE.md."""
 import math
 import tomllib
 
 import pytest
 
-from cvtplan.models import InputError, Parameters, load, paper_preset, to_toml
-from cvtplan.models.params import MotorSection, SizingParams, table3_preset
+from cvtplan.messages import InputError
+from cvtplan.parameters import Parameters, load, paper_preset, to_toml
+from cvtplan.parameters.params import MotorSection, SizingParams, table3_preset
 
 
 def write(tmp_path, text, name="params.toml"):

@@ -13,11 +13,12 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from cvtplan.models import paper_preset, resolve
 from cvtplan.models import powertrain as PT
+from cvtplan.models import resolve
 from cvtplan.models.design import Configuration
-from cvtplan.models.params import BatteryParams, CvtParams, MotorParams, RobotParams
 from cvtplan.models.terrain import TERRAINS
+from cvtplan.parameters import paper_preset
+from cvtplan.parameters.params import BatteryParams, CvtParams, MotorParams, RobotParams
 
 K, I0, RA, W0 = 0.039, 1.04, 0.17, 714.0
 GR_F = 27.0

@@ -7,9 +7,11 @@ sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
 from test_models_powertrain import (DIRECT, GR_F, I0, K, MASS_DIRECT, N_MOTORS, RA, R_W, TABLE_I, W0,  # noqa
                                     eta5, make_cfg, paper_chain)
 
-from cvtplan.models import ConvergenceError, InputError, paper_preset, resolve
+from cvtplan.messages import ConvergenceError, InputError
+from cvtplan.models import resolve
+from cvtplan.parameters import paper_preset
 from cvtplan.models import powertrain as PT
-from cvtplan.models.params import SizingParams, from_dict
+from cvtplan.parameters.params import SizingParams, from_dict
 from cvtplan.models.terrain import TERRAINS
 
 

@@ -4,9 +4,11 @@ import math
 
 import pytest
 
-from cvtplan.models import ConvergenceError, InfeasibleError, InputError, paper_preset, resolve
+from cvtplan.messages import ConvergenceError, InfeasibleError, InputError
+from cvtplan.models import resolve
 from cvtplan.models import sizing as S
-from cvtplan.models.params import MotorSection, SizingParams, table3_preset
+from cvtplan.parameters import paper_preset
+from cvtplan.parameters.params import MotorSection, SizingParams, table3_preset
 
 P = 230.0  # a required power near Table III's (ERRATA: 225-236 W)
 

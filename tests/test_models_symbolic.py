@@ -12,11 +12,12 @@ import pytest
 
 from cvtplan.models import battery as BAT
 from cvtplan.models import motor as M
-from cvtplan.models import paper_preset, resolve
 from cvtplan.models import powertrain as PT
+from cvtplan.models import resolve
 from cvtplan.models import terrain as T
 from cvtplan.models import transmission as TR
 from cvtplan.models.terrain import TERRAINS
+from cvtplan.parameters import paper_preset
 
 RNG_SEED = 20240611
 POINTS = 40

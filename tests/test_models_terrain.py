@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cvtplan.messages.errors import InputError
 from cvtplan.models import terrain as T
-from cvtplan.models.errors import InputError
 
 # Table I, typed in from the paper: (k [m/s^2], b [m^2/s^3]).
 TABLE_I = {

@@ -1,5 +1,5 @@
 """Terrains of the user's own ([terrain.NAME] tables), the turning keys of [robot], and the
-Husky parameter file (models/params.py, models/schema.py, examples/husky.toml)."""
+Husky parameter file (parameters/params.py, parameters/schema.py, examples/husky.toml)."""
 import json
 import math
 import tomllib
@@ -8,11 +8,13 @@ from pathlib import Path
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.models import InputError, load, paper_preset, resolve, to_toml
+from cvtplan.messages import InputError
+from cvtplan.models import resolve
 from cvtplan.models import terrain as T
-from cvtplan.models.params import from_dict
 from cvtplan.models.terrain import TERRAINS, Terrain
-from cvtplan.ocp.output import to_json_text
+from cvtplan.ocp.outputs.output import to_json_text
+from cvtplan.parameters import load, paper_preset, to_toml
+from cvtplan.parameters.params import from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 HUSKY = ROOT / "examples" / "husky.toml"

@@ -12,11 +12,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from cvtplan.models import InputError
+from cvtplan.messages import InputError
 from cvtplan.models import powertrain as PT
 from cvtplan.models import terrain as T
 from cvtplan.models.design import Configuration
-from cvtplan.models.params import BatteryParams, CvtParams, MotorParams, RobotParams
+from cvtplan.parameters.params import BatteryParams, CvtParams, MotorParams, RobotParams
 
 # A robot with round numbers: K = 0.05 N m/A, I_0 = 1 A, R_a = 0.5 ohm, omega_0 = 500 rad/s
 # (so R_h = K omega_0 / I_0 = 25 ohm and K omega / R_h = omega / 500), GR_F = 20, r_w = 0.1 m,

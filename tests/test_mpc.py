@@ -12,13 +12,13 @@ import pytest
 from cvtplan.cli.main import main
 from cvtplan.missions import Mission, builtin_names, load_mission
 from cvtplan.models import powertrain as PT
-from cvtplan.models.params import CvtParams, MotorSection, paper_preset
-from cvtplan.ocp import transcription as TR
-from cvtplan.ocp.collocation import collocation_scheme
 from cvtplan.ocp.controllers.mpc import MpcOptions, RecedingHorizon, controller_mission
+from cvtplan.ocp.formulation import transcription as TR
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import terrain_arrays
 from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.problem import terrain_arrays
 from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 RATE = 0.05
 PARAMS = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=RATE),
@@ -209,7 +209,7 @@ def test_ipopt_warm_started_steps_on_request():
 
 
 def test_applied_schedule_keeps_every_limit(ladder):
-    """Re-checked from the knots with models.powertrain (not ocp.evaluate): the rate between
+    """Re-checked from the knots with models.powertrain (not ocp.verification.evaluate): the rate between
     knots, and the motor voltage and current at the collocation points."""
     _, runs = ladder
     for r in runs:
@@ -314,7 +314,7 @@ def test_bad_input_exits_2_with_what_is_allowed(tmp_path, files, capsys, argv, f
 
 
 def test_steps_must_divide_into_the_grid_api():
-    from cvtplan.models.errors import InputError
+    from cvtplan.messages.errors import InputError
     with pytest.raises(InputError, match="multiple"):
         RecedingHorizon(PARAMS, 5.0, 0.3)
     assert math.isclose(RecedingHorizon(PARAMS, 0.9, 0.3, MpcOptions(dt_s=0.1)).step_intervals, 3)

@@ -14,12 +14,12 @@ from shared_inputs import SHORT_MISSION_CSV
 from cvtplan.cli.main import main
 from cvtplan.models.design import resolve
 from cvtplan.models.terrain import TERRAINS
-from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp.collocation import collocation_scheme
-from cvtplan.ocp.evaluate import evaluate
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, point_data
 from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.problem import MissionData, point_data
 from cvtplan.ocp.studies import optimize as D
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.ocp.verification.evaluate import evaluate
 
 #: The co-design NLP works on the missions' own mesh (no mesh refinement yet): the
 #: reference plans it is compared with use that same mesh.

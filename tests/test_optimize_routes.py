@@ -1,6 +1,6 @@
 """``cvtplan optimize`` with routes as missions (issue 20, section 5): the bilevel search of
 the design around the route planner, checked against independent re-plans of the written
-parameter files with :func:`cvtplan.ocp.route.plan_route` and a grid of trial gears."""
+parameter files with :func:`cvtplan.ocp.routes.route.plan_route` and a grid of trial gears."""
 from __future__ import annotations
 
 import contextlib
@@ -13,9 +13,9 @@ from shared_inputs import SHORT_MISSION_CSV, YARD_LOOP_ROUTE
 
 from cvtplan.cli.main import main
 from cvtplan.missions.route import load_route
-from cvtplan.models import params as P
-from cvtplan.ocp.route import RouteOptions, plan_route
+from cvtplan.ocp.routes.route import RouteOptions, plan_route
 from cvtplan.ocp.studies import optimize as D
+from cvtplan.parameters import params as P
 
 ROUTE = YARD_LOOP_ROUTE.replace("{budget}", "120.0")
 #: the route's reference duration in the mix: its time budget (docs/optimize.md)

@@ -9,8 +9,9 @@ import pytest
 
 from cvtplan.cli import plan_command, sensitivity_command
 from cvtplan.cli.main import main
-from cvtplan.models.errors import InputError
-from cvtplan.ocp import collocation, options
+from cvtplan.messages.errors import InputError
+from cvtplan.ocp import options
+from cvtplan.ocp.formulation import collocation
 from cvtplan.ocp.plan import PlanOptions
 from cvtplan.ocp.solvers.solve import SolverOptions
 

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cvtplan.cli.main import INPUT_DESTS, OUTPUT_DESTS, command_parsers, main
-from cvtplan.models.params import paper_preset, to_toml
+from cvtplan.parameters.params import paper_preset, to_toml
 
 PARAMS_TEXT = to_toml(paper_preset())
 MISSION_TEXT = "time_s,speed_m_s\n0,0\n1,0.4\n2,0.8\n3,0.8\n4,0.4\n5,0\n"

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from cvtplan.models.errors import InfeasibleError, InputError
-from cvtplan.models.params import CvtParams, MotorSection, paper_preset
-from cvtplan.ocp.dp import solve_dp
+from cvtplan.messages.errors import InfeasibleError, InputError
+from cvtplan.ocp.formulation.problem import MissionData
 from cvtplan.ocp.plan import PlanOptions, plan, rate_feasible
-from cvtplan.ocp.problem import MissionData
-from cvtplan.ocp.resimulate import resimulate_energy_J
 from cvtplan.ocp.solvers.solve import SolverFailure, SolverOptions
+from cvtplan.ocp.verification.dp import solve_dp
+from cvtplan.ocp.verification.resimulate import resimulate_energy_J
+from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 
 def sine_mission(duration_s=300.0, period_s=100.0, mean=0.8, amp=0.7, dt=1.0, terrain="asphalt"):
@@ -156,7 +156,7 @@ def test_one_sample_mission_rejected():
 
 
 def test_regeneration_rejected_clearly():
-    from cvtplan.models.params import RobotParams
+    from cvtplan.parameters.params import RobotParams
     p = paper_preset().replace(robot=RobotParams(regenerative_braking=True))
     with pytest.raises(InputError, match="regenerative_braking"):
         plan(sine_mission(), p)
@@ -215,7 +215,7 @@ def test_too_slow_for_a_current_limit_is_reported_as_such():
     # independently: at the reported speed some ratio keeps the current within 12 A, just below it none
     from cvtplan.models.design import resolve
     from cvtplan.models.terrain import TERRAINS
-    from cvtplan.ocp.quasi_static import optimal_ratio
+    from cvtplan.ocp.verification.quasi_static import optimal_ratio
     cfg = resolve(p)["cvt"]
     _, ok = optimal_ratio(cfg, TERRAINS["asphalt"], np.array([slowest * 1.002, slowest * 0.99]))
     assert ok.tolist() == [True, False]
@@ -278,8 +278,8 @@ def test_halving_the_grid_moves_the_energy_by_less_than_the_readme_says(name):
     battery energy of both robots by less than 0.05 % on these built-in missions (measured
     2026-12-18: eod-paper 0.011 % CVT and 0.033 % direct, patrol 0.006 % and 0.021 %)."""
     from cvtplan.missions import load_mission
-    from cvtplan.models.params import paper_preset
     from cvtplan.ocp.plan import PlanOptions, plan
+    from cvtplan.parameters.params import paper_preset
     m = load_mission(name)
     coarse = plan(m, paper_preset(), PlanOptions(tol=None))      # the mission's own mesh, unrefined
     fine = plan(m, paper_preset(), PlanOptions(refine=2, tol=None))

@@ -1,5 +1,5 @@
 """Reported numbers at the edges: a plan riding the voltage limit, and direct drive on a
-mission it cannot drive (in full or at all).  One tolerance (ocp.evaluate.LIMIT_REL_TOL)
+mission it cannot drive (in full or at all).  One tolerance (ocp.verification.evaluate.LIMIT_REL_TOL)
 decides "within a limit" for the feasibility test, the table, plan.json and check; values
 that are undefined are null in JSON and "-" in the table, with the reason beside them."""
 from __future__ import annotations
@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.models import paper_preset, resolve
+from cvtplan.models import resolve
 from cvtplan.models.terrain import TERRAINS
-from cvtplan.ocp import evaluate as EV
-from cvtplan.ocp import quasi_static as QS
 from cvtplan.ocp.solvers import solve as SOLVE
+from cvtplan.ocp.verification import evaluate as EV
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.parameters import paper_preset
 
 V_MAX = 28.8   # the paper's motor voltage limit (Table III), V
 
@@ -224,9 +225,9 @@ def _bisect_edge(ok, lo: float, hi: float) -> float:
 def test_a_speed_a_hair_beyond_reach_reads_beyond_it(excess):
     """The CVT top speed on level asphalt asked (1 + excess) times over: the message must not
     print the speed asked and the best reachable alike, nor a voltage over 28.8 V as 28.8 V."""
-    from cvtplan.models.errors import InfeasibleError
+    from cvtplan.messages.errors import InfeasibleError
     from cvtplan.ocp.plan import plan_profile
-    from cvtplan.ocp.quasi_static import optimal_ratio
+    from cvtplan.ocp.verification.quasi_static import optimal_ratio
     cfg = resolve(paper_preset())["cvt"]
     top = _bisect_edge(lambda v: bool(optimal_ratio(cfg, TERRAINS["asphalt"], np.array([v]))[1][0]), 1.0, 10.0)
     asked = top * (1 + excess)
@@ -246,10 +247,10 @@ def test_a_speed_a_hair_beyond_reach_reads_beyond_it(excess):
 def test_a_crawl_a_hair_too_slow_reads_too_slow(short):
     """Under a 12 A limit, the slowest speed the CVT robot can hold on asphalt asked
     (1 - short) times: slowest drivable above the speed asked, the current above 12 A."""
-    from cvtplan.models.errors import InfeasibleError
-    from cvtplan.models.params import MotorSection
+    from cvtplan.messages.errors import InfeasibleError
     from cvtplan.ocp.plan import plan_profile
-    from cvtplan.ocp.quasi_static import optimal_ratio
+    from cvtplan.ocp.verification.quasi_static import optimal_ratio
+    from cvtplan.parameters.params import MotorSection
     p = paper_preset().replace(motor=MotorSection(max_current_A=12.0))
     cfg = resolve(p)["cvt"]
     slowest = _bisect_edge(lambda v: bool(optimal_ratio(cfg, TERRAINS["asphalt"], np.array([v]))[1][0]), 0.01, 1.0)

@@ -10,15 +10,15 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from cvtplan.cli.main import build_parser, main
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import load_mission
-from cvtplan.models import paper_preset
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InputError
 from cvtplan.models.terrain import terrain_by_name
-from cvtplan.ocp import quasi_static as QS
 from cvtplan.ocp.controllers.policy import MAX_POINTS, MAX_POINTS_PER_AXIS, MIN_POINTS_PER_AXIS, Policy, parameter_hash
 from cvtplan.ocp.controllers.policy_eval import interpolation_check
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.parameters import paper_preset
 
 PARAMS = paper_preset()
 
@@ -352,7 +352,7 @@ def test_full_disk_on_the_last_file_leaves_the_previous_set_intact(tmp_path, mon
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     import builtins
 
-    import cvtplan.models.files as F  # every command's writer (OutputSet)
+    import cvtplan.runtime.files as F  # every command's writer (OutputSet)
     calls = {"n": 0}
     real_open = builtins.open
 

@@ -6,8 +6,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from cvtplan.models import paper_preset
 from cvtplan.ocp.controllers.policy import Policy
+from cvtplan.parameters import paper_preset
 
 GCC = shutil.which("gcc") or ("/usr/bin/gcc" if shutil.os.path.exists("/usr/bin/gcc") else None)
 pytestmark = pytest.mark.skipif(GCC is None, reason="no C compiler (gcc) on this machine")

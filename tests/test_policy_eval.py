@@ -7,15 +7,15 @@ import pytest
 from conftest import BOREALTC, SKIP_NO_BOREALTC, borealtc_logs  # one skip wording for absent test data
 
 from cvtplan.cli.main import main
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import Mission, load_mission
-from cvtplan.models import paper_preset
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InputError
 from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp.controllers.policy import Policy
 from cvtplan.ocp.controllers.policy_eval import PolicyComparison, compare_with_plan, simulate
 from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.parameters import paper_preset
 
 PRESET = paper_preset()
 LIMITED = PRESET.replace(cvt=dataclasses.replace(PRESET.cvt, max_ratio_rate_per_s=0.05),

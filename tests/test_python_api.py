@@ -92,7 +92,7 @@ def test_plan_both_ways_with_endurance_and_break_even(inputs):
 
 
 def test_plan_takes_a_name_a_path_or_a_mission_and_params_as_a_file_or_an_object(inputs):
-    from cvtplan.models.params import to_toml
+    from cvtplan.parameters.params import to_toml
     p = cvtplan.paper_preset().with_values({"robot.base_mass_kg": 90.0})
     (inputs / "p.toml").write_text(to_toml(p))
     by_path = cvtplan.plan(inputs / "short.csv", "p.toml")
@@ -111,7 +111,7 @@ def test_plan_with_a_policy_both_ways(inputs):
 
 
 def test_plan_with_a_calibrated_parameter_file_carries_the_saving_interval(inputs):
-    from cvtplan.models.params import paper_preset, to_toml
+    from cvtplan.parameters.params import paper_preset, to_toml
     d = inputs / "cal"
     d.mkdir()
     params = paper_preset()

@@ -1,4 +1,4 @@
-"""Quasi-static optimum (ocp/quasi_static.py): a true minimum against a brute-force scan, the
+"""Quasi-static optimum (ocp/verification/quasi_static.py): a true minimum against a brute-force scan, the
 shapes of Figs. 2 and 4 with the paper preset, top speeds, and the limits."""
 import dataclasses
 import math
@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from cvtplan.models import paper_preset, resolve
 from cvtplan.models import powertrain as PT
+from cvtplan.models import resolve
 from cvtplan.models.terrain import TERRAINS
-from cvtplan.ocp import quasi_static as Q
+from cvtplan.ocp.verification import quasi_static as Q
+from cvtplan.parameters import paper_preset
 
 # The brute-force candidates: a dense geometric grid of the CVT range plus exactly 1.0.
 SCAN_RATIOS = np.unique(np.concatenate([np.geomspace(0.57, 2.0, 20001), [1.0]]))

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.ocp import quasi_static as Q
 from cvtplan.ocp.studies import claims as RC
 from cvtplan.ocp.studies import reproduce as R
+from cvtplan.ocp.verification import quasi_static as Q
 
 REQUIRED_IDS = [
     "table3.no_load_speed_rad_s", "table3.no_load_current_A", "table3.armature_resistance_ohm",
@@ -81,8 +81,8 @@ def table3_root():
     from scipy.optimize import brentq, minimize_scalar
 
     from cvtplan.models import sizing as S
-    from cvtplan.models.params import paper_preset
     from cvtplan.models.terrain import terrain_by_name
+    from cvtplan.parameters.params import paper_preset
 
     p = paper_preset()
     ter, n, vmax = terrain_by_name(p.robot.design_terrain), p.robot.motor_count, p.motor.max_voltage_V
@@ -163,8 +163,8 @@ def test_fig2_crossover_near_half_a_metre_per_second(claims):
     from scipy.optimize import brentq
 
     from cvtplan.models.design import resolve
-    from cvtplan.models.params import paper_preset
     from cvtplan.models.terrain import terrain_by_name
+    from cvtplan.parameters.params import paper_preset
 
     robots, ter = resolve(paper_preset()), terrain_by_name("asphalt")
 
@@ -268,7 +268,7 @@ def test_figures_non_trivial(out, name):
 def test_claim_registry_is_extensible():
     specs = list(RC.CLAIMS)
     spec = RC.ClaimSpec("test.answer", 42.0, "1", 0.01, "relative", lambda st: (42.2, "a test claim"))
-    from cvtplan.models.params import paper_preset
+    from cvtplan.parameters.params import paper_preset
 
     (c,) = RC.run_claims(R.Study(paper_preset()), [spec])  # lazy: the study computes nothing here
     assert (c.id, c.computed, c.status, c.tolerance_kind) == ("test.answer", 42.2, "pass", "relative")
@@ -329,13 +329,13 @@ def _lowest_voltage_V(cfg, terrain, v):
 @pytest.mark.parametrize("name", ["direct", "cvt"])
 def test_top_speed_agrees_with_an_independent_root(name):
     """Without a current limit the top speed is where the least reachable motor voltage
-    equals V_max: Brent's method on that, independent of ocp.quasi_static."""
+    equals V_max: Brent's method on that, independent of ocp.verification.quasi_static."""
     from scipy.optimize import brentq
 
     from cvtplan.models.design import resolve
-    from cvtplan.models.params import paper_preset
     from cvtplan.models.terrain import terrain_by_name
-    from cvtplan.ocp import quasi_static as Q
+    from cvtplan.ocp.verification import quasi_static as Q
+    from cvtplan.parameters.params import paper_preset
 
     cfg = resolve(paper_preset())[name]
     t = terrain_by_name("asphalt")
@@ -350,9 +350,9 @@ def test_top_speed_with_a_current_limit_at_crawl_speeds():
     import dataclasses
 
     from cvtplan.models.design import resolve
-    from cvtplan.models.params import paper_preset
     from cvtplan.models.terrain import terrain_by_name
-    from cvtplan.ocp import quasi_static as Q
+    from cvtplan.ocp.verification import quasi_static as Q
+    from cvtplan.parameters.params import paper_preset
 
     p = paper_preset()
     base = resolve(p)["direct"]

@@ -15,13 +15,13 @@ from scipy.integrate import quad
 from scipy.optimize import brentq, minimize_scalar
 from test_reproduce import REQUIRED_IDS  # noqa: E402  (the INTERFACE.md claim ids, listed once)
 
+from cvtplan.messages.errors import InputError
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import paper_preset
 from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp.studies import claims as RC
 from cvtplan.ocp.studies import effective as E
 from cvtplan.ocp.studies import reproduce as R
+from cvtplan.parameters.params import paper_preset
 
 EXTRA_IDS = ["sec5.effective_efficiency_gain_percent", "fig7.crossover_speed_m_s"]
 

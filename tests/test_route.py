@@ -12,20 +12,20 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from cvtplan.cli.main import main
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import load_csv, save_csv
 from cvtplan.missions.route import Leg, Route, Stop, load_route, parse_route
 from cvtplan.models import battery as BAT
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import paper_preset
 from cvtplan.models.terrain import terrain_by_name
-from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp import route as R
-from cvtplan.ocp.collocation import collocation_scheme
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, point_data
 from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.problem import MissionData, point_data
-from cvtplan.ocp.route_dp import solve_route_dp
+from cvtplan.ocp.routes import route as R
+from cvtplan.ocp.routes.route_dp import solve_route_dp
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.parameters.params import paper_preset
 
 PARAMS = paper_preset()
 SMALL = R.RouteOptions(max_interval_m=5.0, min_interval_m=1.0)

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from cvtplan.cli.main import main
+from cvtplan.messages.errors import InputError
 from cvtplan.missions.route import parse_route
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import paper_preset
-from cvtplan.ocp import route as R
-from cvtplan.ocp.collocation import collocation_scheme
 from cvtplan.ocp.controllers.route_mpc import run_route_mpc
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.routes import route as R
+from cvtplan.parameters.params import paper_preset
 
 PARAMS = paper_preset()
 SMALL = R.RouteOptions(max_interval_m=5.0, min_interval_m=1.0)

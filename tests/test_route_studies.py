@@ -9,8 +9,8 @@ from shared_inputs import YARD_LOOP_ROUTE
 
 from cvtplan.cli.main import main
 from cvtplan.models.design import resolve
-from cvtplan.models.params import paper_preset
 from cvtplan.ocp.studies.check import load_config, run_check
+from cvtplan.parameters.params import paper_preset
 
 ROUTE = YARD_LOOP_ROUTE
 #: the kinematic bound: every leg at its speed limit, plus the dwell

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.models.params import CvtParams, paper_preset
 from cvtplan.ocp.plan import plan_profile
 from cvtplan.ocp.studies.sensitivity import pinned_parameters, sensitivities
+from cvtplan.parameters.params import CvtParams, paper_preset
 
 T = np.arange(0.0, 121.0)
 V = np.clip(0.8 + 0.7 * np.sin(2 * np.pi * T / 60), 0.0, None)
@@ -74,7 +74,7 @@ def test_cli_sensitivity_json(tmp_path):
     # every parameter of the schema is listed; those that cannot be differentiated are null
     from dataclasses import fields
 
-    from cvtplan.models.params import SECTIONS
+    from cvtplan.parameters.params import SECTIONS
     names = {f"{sec}.{f.name}" for sec, cls in SECTIONS.items() for f in fields(cls)}
     assert set(data["sensitivities"]) == names
     assert data["sensitivities"]["robot.design_terrain"] is None

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from conftest import BOREALTC, SKIP_NO_BOREALTC  # one skip wording for absent test data
 
-from cvtplan.models.params import CvtParams, MotorSection, paper_preset
-from cvtplan.ocp import transcription as T
+from cvtplan.ocp.formulation import transcription as T
+from cvtplan.ocp.formulation.problem import MissionData
 from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.problem import MissionData
 from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 
 def _mission(seconds=180.0):

@@ -21,7 +21,7 @@ import pytest
 from conftest import CHECKOUT
 
 from cvtplan.cli.main import main
-from cvtplan.models.files import STALE_UNOWNED_S, host_tag
+from cvtplan.runtime.files import STALE_UNOWNED_S, host_tag
 
 MISSION_TEXT = "time_s,speed_m_s\n0,0\n1,0.4\n2,0.8\n3,0.8\n4,0.4\n5,0\n"
 SCRIPT = Path(sys.executable).with_name("cvtplan")

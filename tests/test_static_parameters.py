@@ -1,4 +1,4 @@
-"""Static design parameters of the transcription (ocp.problem.StaticParameter): pinned at a
+"""Static design parameters of the transcription (ocp.formulation.problem.StaticParameter): pinned at a
 value, the NLP's optimum is the planner's on the configuration with that value."""
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from cvtplan.models.design import resolve
-from cvtplan.models.params import paper_preset
-from cvtplan.ocp.collocation import collocation_scheme
-from cvtplan.ocp.problem import MissionData, RatioProblem, StaticParameter, point_data
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, StaticParameter, point_data
+from cvtplan.ocp.formulation.transcription import static_guess, transcribe
 from cvtplan.ocp.solvers.solve import SolverOptions, solve
-from cvtplan.ocp.transcription import static_guess, transcribe
+from cvtplan.parameters.params import paper_preset
 
 
 def _mission() -> MissionData:

@@ -15,9 +15,9 @@ import pytest
 
 from cvtplan import ocp
 from cvtplan.cli.main import main
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import paper_preset
+from cvtplan.messages.errors import InputError
 from cvtplan.ocp.studies import sweep as S
+from cvtplan.parameters.params import paper_preset
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -99,7 +99,7 @@ def steady_state_energy_J(params, kind: str) -> float:
     optimal schedule holds the steady-state optimum, so no collocation is involved here."""
     from cvtplan.models.design import resolve
     from cvtplan.models.terrain import TERRAINS
-    from cvtplan.ocp.quasi_static import steady_state
+    from cvtplan.ocp.verification.quasi_static import steady_state
 
     cfg = resolve(params)[kind]
     p_w = float(steady_state(cfg, TERRAINS["asphalt"], np.array([CONSTANT_SPEED_M_S]))["battery_power_W"][0])

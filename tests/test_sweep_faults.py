@@ -18,7 +18,7 @@ from test_sweep import CONFIG, energies, lines_of, make_project
 from cvtplan import ocp
 from cvtplan.cli import sweep_command
 from cvtplan.cli.main import main
-from cvtplan.models.errors import InputError
+from cvtplan.messages.errors import InputError
 from cvtplan.ocp.solvers import planner_nlp
 from cvtplan.ocp.studies import sweep as S
 from cvtplan.ocp.studies import sweep_config

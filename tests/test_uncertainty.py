@@ -14,8 +14,8 @@ import math
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.models.params import paper_preset, to_toml
 from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.parameters.params import paper_preset, to_toml
 
 MISSION = "time_s,speed_m_s\n0,0\n5,0.8\n40,0.8\n45,0\n50,0\n55,1.2\n80,1.2\n85,0\n"
 KEYS = ["terrain.asphalt.k_m_s2", "robot.base_mass_kg"]
@@ -97,7 +97,7 @@ def test_optimize_carries_the_interval_into_the_fair_saving(tmp_path, capsys):
     import shutil
 
     from cvtplan.missions import load_mission
-    from cvtplan.models.params import load
+    from cvtplan.parameters.params import load
 
     var = 0.05 ** 2
     d = calibrated_dir(tmp_path, [[var]], keys=["terrain.asphalt.k_m_s2"])
@@ -189,7 +189,7 @@ def test_a_truncated_or_nan_calibration_json_says_so_with_line_and_column(tmp_pa
 
 
 def test_validate_refuses_a_400_digit_integer_naming_its_place(tmp_path):
-    from cvtplan.models.params import paper_preset as pp
+    from cvtplan.parameters.params import paper_preset as pp
     d = tmp_path / "cal"
     d.mkdir()
     (d / "calibrated.toml").write_text(to_toml(pp()))

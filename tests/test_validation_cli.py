@@ -14,7 +14,7 @@ import pytest
 from conftest import OUTSIDE_CWD  # a working directory outside the checkout
 
 from cvtplan.cli.main import main, one_line
-from cvtplan.models.errors import InputError
+from cvtplan.messages.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 

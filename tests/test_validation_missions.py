@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cvtplan.cli.main import main
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import Mission, load_mission, parse_csv, parse_toml, synthesize
 from cvtplan.missions.importer import log_to_mission
 from cvtplan.missions.mission import MAX_ABS_TIME_S, MAX_SPEED_M_S
 from cvtplan.missions.table import read_table
-from cvtplan.models.errors import InputError
 
 SEG = '[[segment]]\nduration_s = 10\nspeed_m_s = 1\nterrain = "asphalt"\n'
 

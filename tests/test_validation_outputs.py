@@ -1,6 +1,6 @@
-"""Output paths are checked before any work (ocp.output.check_output_file, check_output_dir,
+"""Output paths are checked before any work (ocp.outputs.output.check_output_file, check_output_dir,
 check_figure_path): a bad one is one line, exit 2, and no output file at all.  Outputs are
-written all or nothing (models.files.OutputSet; every fault at every point:
+written all or nothing (runtime.files.OutputSet; every fault at every point:
 test_faults_outputs.py)."""
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pytest
 
 from cvtplan.cli.core_commands import output_path
 from cvtplan.cli.main import main
-from cvtplan.models.errors import InputError
-from cvtplan.models.files import OutputSet, write_text_atomic
-from cvtplan.ocp import output as _io
+from cvtplan.messages.errors import InputError
+from cvtplan.ocp.outputs import output as _io
+from cvtplan.runtime.files import OutputSet, write_text_atomic
 
 
 def run(argv, capsys):

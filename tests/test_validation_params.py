@@ -10,11 +10,13 @@ import math
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.models import ConvergenceError, InfeasibleError, InputError, load, paper_preset, resolve
-from cvtplan.models import params as P
+from cvtplan.messages import ConvergenceError, InfeasibleError, InputError
+from cvtplan.models import resolve
 from cvtplan.models import sizing as S
-from cvtplan.models.params import CvtParams, MotorSection, from_dict, table3_preset
-from cvtplan.ocp.output import to_json_text
+from cvtplan.ocp.outputs.output import to_json_text
+from cvtplan.parameters import load, paper_preset
+from cvtplan.parameters import params as P
+from cvtplan.parameters.params import CvtParams, MotorSection, from_dict, table3_preset
 
 
 def write(tmp_path, text, name="params.toml"):

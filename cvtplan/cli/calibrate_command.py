@@ -2,7 +2,7 @@
 DIR/calibrated.toml``: the report, the outputs and the figures of :mod:`cvtplan.ocp.studies.calibrate`
 (docs/calibrate.md).
 
-``calibrate`` writes, all or nothing (:class:`cvtplan.ocp.output.OutputSet`), into ``DIR``:
+``calibrate`` writes, all or nothing (:class:`cvtplan.ocp.outputs.output.OutputSet`), into ``DIR``:
 ``calibrated.toml`` (the full parameter set with the fitted values, loadable by every command),
 ``calibration.json`` (docs/outputs.md), ``calibration.md`` (the fitted terrains in the layout of
 the paper's Table I), ``current.png`` (measured and predicted current of each log over time),
@@ -24,12 +24,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cvtplan.cli import calibrate_figures as F
-from cvtplan.models import interrupts
-from cvtplan.models import params as P
-from cvtplan.models.errors import InputError
-from cvtplan.ocp.output import OutputSet, write_figure, write_json
+from cvtplan.messages.errors import InputError
+from cvtplan.ocp.outputs.output import OutputSet, write_figure, write_json
 from cvtplan.ocp.studies import calibrate as C
 from cvtplan.ocp.studies.commands import validation_document
+from cvtplan.parameters import params as P
+from cvtplan.runtime import interrupts
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -3,7 +3,7 @@ measured charge against its held-out prediction (with the prediction interval wh
 one), and ``residuals.png``, each log's current residual over time.  Written by ``cvtplan
 calibrate --out DIR`` (the leave-one-log-out predictions) and ``cvtplan validate --out DIR`` (the
 calibrated model's predictions of new logs); drawn with matplotlib's Agg backend
-(:func:`cvtplan.ocp.output.write_figure`).  docs/calibrate.md describes them.
+(:func:`cvtplan.ocp.outputs.output.write_figure`).  docs/calibrate.md describes them.
 """
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 
-from cvtplan.ocp import output as _io
+from cvtplan.ocp.outputs import output as _io
 from cvtplan.ocp.studies import check as C
 from cvtplan.ocp.studies.commands import check_study
 

@@ -2,7 +2,7 @@
 
 Each ``<name>_command(args)`` validates all of its input before it writes anything (a bad
 value leaves no output file), prints a readable report on stdout, progress on stderr, and
-returns the exit code.  Bad input raises :class:`cvtplan.models.errors.InputError`, which the CLI
+returns the exit code.  Bad input raises :class:`cvtplan.messages.errors.InputError`, which the CLI
 turns into one line and exit code 2.
 """
 from __future__ import annotations
@@ -13,16 +13,16 @@ from pathlib import Path
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions.mission import MAX_SPEED_M_S, SPEED_ALLOWED
-from cvtplan.models import interrupts
-from cvtplan.models import params as P
 from cvtplan.models import sizing as S
 from cvtplan.models.design import Configuration, resolve
-from cvtplan.models.errors import InputError
 from cvtplan.models.terrain import terrain_by_name
-from cvtplan.ocp import output as _io
-from cvtplan.ocp import quasi_static as Q
+from cvtplan.ocp.outputs import output as _io
 from cvtplan.ocp.studies.commands import curves_study, design_json
+from cvtplan.ocp.verification import quasi_static as Q
+from cvtplan.parameters import params as P
+from cvtplan.runtime import interrupts
 
 
 def _progress(msg: str) -> None:
@@ -30,7 +30,7 @@ def _progress(msg: str) -> None:
 
 
 def output_path(value: str | None, option: str) -> Path | None:
-    """Check an output file path up front: :func:`cvtplan.ocp.output.check_output_file`, kept for
+    """Check an output file path up front: :func:`cvtplan.ocp.outputs.output.check_output_file`, kept for
     the check command with its former wording for a folder ("is a directory"); new code calls
     ``_io.check_output_file`` directly."""
     if value is not None and Path(value).is_dir():
@@ -112,7 +112,7 @@ def curves_command(args: argparse.Namespace) -> int:
         if json_path is not None:
             _io.write_json(w, json_path, study.data)
         if plot_path is not None:
-            from cvtplan.ocp import quasi_static_figures as figures
+            from cvtplan.ocp.outputs import quasi_static_figures as figures
             _io.write_figure(w, figures.curves_figure(curves), plot_path)
     print(curves_table(configs, curves))          # only once the outputs are in place
     if json_path is not None:

@@ -9,7 +9,7 @@ more) are imported.  A signal in that start-up phase, before any work is done or
 is opened, exits with the documented code and one line (docs/cli.md, "Signals"): 130
 ``cvtplan: interrupted`` for SIGINT, 143 ``cvtplan: terminated`` for SIGTERM, no traceback.
 From the moment :func:`cvtplan.cli.main.main` runs, its own handlers
-(:mod:`cvtplan.models.interrupts`) take over with the same codes.
+(:mod:`cvtplan.runtime.interrupts`) take over with the same codes.
 
 A signal the parent process ignores (``nohup``, a background job of a non-interactive
 shell) stays ignored.  The package ``cvtplan`` (whose ``__init__`` imports only the version)
@@ -22,7 +22,7 @@ import _signal
 import os
 import sys
 
-#: The exit code and the word of each signal in the start-up phase (as cvtplan.models.interrupts).
+#: The exit code and the word of each signal in the start-up phase (as cvtplan.runtime.interrupts).
 _START_UP = {_signal.SIGINT: (130, "interrupted"), _signal.SIGTERM: (143, "terminated")}
 
 

@@ -27,7 +27,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from cvtplan._version import __version__
-from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
+from cvtplan.messages.errors import ConvergenceError, InfeasibleError, InputError
 from cvtplan.ocp.options import CLI_DESTS, CLI_FLAGS, SCHEMES, RefusedOption, cli_type
 
 DESCRIPTION = ("Optimal CVT shift schedules for battery-powered ground robots, and whether a "
@@ -364,15 +364,15 @@ def params_command(args: argparse.Namespace) -> int:
         if args.params is not None:
             raise InputError("--template and --params: the template is always the paper preset; "
                              "give one of them")
-        from cvtplan.models.schema import template_toml
+        from cvtplan.parameters.schema import template_toml
         text = template_toml()
     else:
-        from cvtplan.models.params import load, to_toml
+        from cvtplan.parameters.params import load, to_toml
         text = to_toml(load(args.params))
     if args.out is None:
         sys.stdout.write(text)
         return 0
-    from cvtplan.ocp import output as _io
+    from cvtplan.ocp.outputs import output as _io
     path = _io.check_output_file(args.out, "--out")
     _io.write_text_atomic(path, text)
     if not args.quiet:
@@ -418,7 +418,7 @@ def _json_to_stdout(args) -> int:
 
 
 #: The command-line arguments (argparse dests) that name input files, and what each is.  Every
-#: file a command reads is an input (models.files.watching notes each as it is checked); these
+#: file a command reads is an input (runtime.files.watching notes each as it is checked); these
 #: are noted before the command starts, so that an output naming one fails before any work.
 INPUT_DESTS = {"mission": "mission file", "missions": "mission file", "logs": "log", "log": "log",
                "config": "config file", "params": "parameter file", "policy_file": "policy file",
@@ -445,7 +445,7 @@ def _declared_inputs(args) -> list[tuple[str, str]]:
 
 
 def _dispatch(args) -> int:
-    from cvtplan.models import files
+    from cvtplan.runtime import files
 
     for path, what in _declared_inputs(args):
         files.note_input(path, what)
@@ -467,7 +467,7 @@ def one_line(message: object) -> str:
 
 
 def _interrupted() -> int:
-    from cvtplan.models import interrupts
+    from cvtplan.runtime import interrupts
 
     interrupts.finishing()   # a second signal no longer cuts the report short
     word, code = interrupts.outcome()
@@ -483,7 +483,7 @@ def _late_note(signum: int) -> str:
 
 
 def _main(argv: list[str]) -> int:
-    from cvtplan.models import interrupts
+    from cvtplan.runtime import interrupts
 
     try:
         parser = build_parser(argv)
@@ -512,12 +512,12 @@ def _main(argv: list[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from cvtplan.models import files, interrupts
-    from cvtplan.ocp.output import interrupt_warnings_dropped
+    from cvtplan.ocp.outputs.output import interrupt_warnings_dropped
+    from cvtplan.runtime import files, interrupts
 
     final = argv is None   # the console command: the process ends when this returns
     argv = sys.argv[1:] if argv is None else list(argv)
-    # SIGINT exits 130, SIGTERM 143, with one line and no output file (models.interrupts);
+    # SIGINT exits 130, SIGTERM 143, with one line and no output file (runtime.interrupts);
     # an interrupt that CasADi turned into a failed solve is still an interrupt.  After the
     # exit code is known, a signal exits with it at once (``final``).
     with interrupts.handling(final=final), interrupt_warnings_dropped(), files.watching():
@@ -534,7 +534,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _stopped_by_interrupt(e: BaseException) -> bool:
     """An interrupt was received, or IPOPT stopped because its iteration callback raised
     KeyboardInterrupt ("User_Requested_Stop", also through a wrapping error's cause)."""
-    from cvtplan.models import interrupts
+    from cvtplan.runtime import interrupts
 
     seen = set()
     while e is not None and id(e) not in seen:
@@ -546,8 +546,8 @@ def _stopped_by_interrupt(e: BaseException) -> bool:
 
 
 def _run(args) -> int:
-    # No np.errstate here: bad input is rejected where it is read (models.params ranges,
-    # missions caps, ocp.output path checks) before any arithmetic, and tests calling main()
+    # No np.errstate here: bad input is rejected where it is read (parameters.params ranges,
+    # missions caps, ocp.outputs.output path checks) before any arithmetic, and tests calling main()
     # must still see any numpy warning (filterwarnings = error).
     try:
         return int(_dispatch(args) or 0)

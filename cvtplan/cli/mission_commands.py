@@ -12,6 +12,7 @@ import argparse
 import contextlib
 from pathlib import Path
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions.catalog import builtin_summaries
 from cvtplan.missions.csv_format import save_csv, to_csv_text
 from cvtplan.missions.importer import DEFAULT_MAX_GAP_S, GAP_RULES, TERRAIN_MAP_TEXT, import_log_pieces
@@ -19,9 +20,8 @@ from cvtplan.missions.mission import SPEED_ALLOWED, Mission
 from cvtplan.missions.rosbag import SUPPORTED_TYPES, bag_topics, import_bag_pieces, is_bag
 from cvtplan.missions.synth import measured_percents, speed_edge, synthesize
 from cvtplan.missions.toml_format import save_toml
-from cvtplan.models.errors import InputError
-from cvtplan.models.files import atomic_output, check_output_file
 from cvtplan.models.terrain import TERRAINS
+from cvtplan.runtime.files import atomic_output, check_output_file
 
 _SAVERS = {".csv": save_csv, ".toml": save_toml}
 
@@ -258,7 +258,7 @@ def piece_paths(out: str, count: int) -> list[Path]:
 
 def _write_pieces(pieces, out: str) -> int:
     """All or nothing: every piece into a temporary file beside its target, renamed into
-    place only when all are written (models.files.atomic_output, nested)."""
+    place only when all are written (runtime.files.atomic_output, nested)."""
     paths = piece_paths(out, len(pieces))
     for p in paths:
         check_output_file(p, "--out")

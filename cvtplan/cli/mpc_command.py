@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import load as load_params
-from cvtplan.models.shown import count, fixed
+from cvtplan.messages.errors import InputError
+from cvtplan.messages.shown import count, fixed
 from cvtplan.ocp.controllers.mpc import MpcOptions, MpcResult, check_horizon
-from cvtplan.ocp.output import OutputSet, check_figure_path, write_figure, write_json, write_schedule_outputs
+from cvtplan.ocp.outputs.output import OutputSet, check_figure_path, write_figure, write_json, write_schedule_outputs
 from cvtplan.ocp.solvers.solve import SolverOptions
 from cvtplan.ocp.studies.commands import mpc_options, mpc_study, preview_study, route_mpc_study
+from cvtplan.parameters.params import load as load_params
+from cvtplan.runtime import interrupts
 
 
 def _options(args: argparse.Namespace) -> MpcOptions:
@@ -58,7 +58,7 @@ def format_route_mpc(res) -> str:
 
 def route_mpc_command(args: argparse.Namespace, route) -> int:
     from cvtplan.ocp.controllers.route_mpc import check_horizon_m
-    from cvtplan.ocp.route import RouteOptions
+    from cvtplan.ocp.routes.route import RouteOptions
 
     if args.horizon_s is not None:
         raise InputError(f"--horizon-s: not for a route ({route.source}): give the preview in metres, --horizon-m")

@@ -1,6 +1,6 @@
 """``cvtplan optimize CONFIG [--out DIR] [--json F]``: the outputs of :mod:`cvtplan.ocp.studies.optimize`.
 
-Every output is checked before any work and written all-or-nothing (:class:`cvtplan.ocp.output.OutputSet`):
+Every output is checked before any work and written all-or-nothing (:class:`cvtplan.ocp.outputs.output.OutputSet`):
 ``design.json``, ``optimized-direct.toml``, ``optimized-cvt.toml`` (parameter files every
 command loads), ``design.md`` (the file's own design, each optimised design and the fair
 saving side by side) and ``design.png`` (the objective against each design variable
@@ -10,10 +10,10 @@ Before anything is written, each parameter file's text is read back and checked 
 """
 from __future__ import annotations
 
-from cvtplan.models import interrupts
-from cvtplan.ocp.output import OutputSet, write_figure, write_json
+from cvtplan.ocp.outputs.output import OutputSet, write_figure, write_json
 from cvtplan.ocp.studies import optimize as D
 from cvtplan.ocp.studies.commands import optimize_study
+from cvtplan.runtime import interrupts
 
 #: The robots as the figure's legend names them.
 ROBOT_NAMES = {"direct": "direct drive", "cvt": "CVT"}

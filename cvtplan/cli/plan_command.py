@@ -7,14 +7,14 @@ import sys
 from typing import TYPE_CHECKING
 
 from cvtplan.missions import load_mission
-from cvtplan.models import interrupts
-from cvtplan.models.params import load as load_params
 from cvtplan.ocp.options import check_dp_levels, cli_plan_options
-from cvtplan.ocp.output import OutputSet, write_schedule_outputs
+from cvtplan.ocp.outputs.output import OutputSet, write_schedule_outputs
 from cvtplan.ocp.plan import plan
+from cvtplan.parameters.params import load as load_params
+from cvtplan.runtime import interrupts
 
 if TYPE_CHECKING:
-    from cvtplan.ocp.result import PlanResult
+    from cvtplan.ocp.outputs.result import PlanResult
     from cvtplan.ocp.studies.break_even import BreakEven
 
 
@@ -145,7 +145,7 @@ def plan_command(args: argparse.Namespace) -> int:
         return route_plan_command(args, route)
     for flag, value in (("--time-budget", getattr(args, "time_budget", None)), ("--pareto", getattr(args, "pareto", None))):
         if value is not None:
-            from cvtplan.models.errors import InputError
+            from cvtplan.messages.errors import InputError
             raise InputError(f"{flag}: only for a route ({args.mission} is a speed mission)")
 
     outputs = OutputSet()                               # every output checked before any work

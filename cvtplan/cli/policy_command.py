@@ -55,8 +55,6 @@ def add_subcommand(sub) -> None:
 
 def policy_command(args) -> int:
     from cvtplan.missions.catalog import load_speed_mission
-    from cvtplan.models.files import OutputSet
-    from cvtplan.models.params import load as load_params
     from cvtplan.ocp.controllers.policy import (
         FILES,
         Policy,
@@ -65,6 +63,8 @@ def policy_command(args) -> int:
         default_speeds,
         parse_axis,
     )
+    from cvtplan.parameters.params import load as load_params
+    from cvtplan.runtime.files import OutputSet
 
     OutputSet().folder(args.out, "--out", FILES)  # checked before any work (written by Policy.write)
     out_dir = args.out

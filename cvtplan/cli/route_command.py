@@ -1,13 +1,13 @@
-"""``cvtplan plan ROUTE``: speed and ratio planned together over a route (ocp.route)."""
+"""``cvtplan plan ROUTE``: speed and ratio planned together over a route (ocp.routes.route)."""
 from __future__ import annotations
 
 import argparse
 import sys
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import load as load_params
-from cvtplan.ocp.output import OutputSet, write_figure, write_json
+from cvtplan.messages.errors import InputError
+from cvtplan.ocp.outputs.output import OutputSet, write_figure, write_json
+from cvtplan.parameters.params import load as load_params
+from cvtplan.runtime import interrupts
 
 #: plan's options that a route does not take (the route has its own distance mesh).
 _SPEED_ONLY = (("refine", "--refine"), ("max_interval", "--max-interval"), ("method", "--method"),
@@ -18,8 +18,14 @@ _SPEED_ONLY = (("refine", "--refine"), ("max_interval", "--max-interval"), ("met
 def route_plan_command(args: argparse.Namespace, route) -> int:
     import dataclasses
 
-    from cvtplan.ocp.route import RouteOptions
-    from cvtplan.ocp.route_output import format_route_table, pareto_csv, pareto_figure, route_figure, route_schedule_csv
+    from cvtplan.ocp.routes.route import RouteOptions
+    from cvtplan.ocp.routes.route_output import (
+        format_route_table,
+        pareto_csv,
+        pareto_figure,
+        route_figure,
+        route_schedule_csv,
+    )
     from cvtplan.ocp.solvers.solve import SolverOptions
     from cvtplan.ocp.studies.plan_study import prepare_plan, route_calibration_note
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cvtplan.models.params import load as load_params
 from cvtplan.ocp.options import cli_plan_options
-from cvtplan.ocp.output import OutputSet, write_json
+from cvtplan.ocp.outputs.output import OutputSet, write_json
 from cvtplan.ocp.plan import plan
 from cvtplan.ocp.studies.commands import sensitivity_document, sensitivity_names
 from cvtplan.ocp.studies.sensitivity import sensitivities
+from cvtplan.parameters.params import load as load_params
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:

@@ -1,8 +1,8 @@
 """Receding-horizon (model-predictive) ratio control with a known speed preview.
 
 A controller on the robot knows the commanded speed only ``horizon_s`` seconds ahead.
-:class:`RecedingHorizon` runs the planner's own problem (:mod:`cvtplan.ocp.problem`, the
-condensed collocation of :mod:`cvtplan.ocp.transcription`) with the planner's own solver as a
+:class:`RecedingHorizon` runs the planner's own problem (:mod:`cvtplan.ocp.formulation.problem`, the
+condensed collocation of :mod:`cvtplan.ocp.formulation.transcription`) with the planner's own solver as a
 controller would:
 
 1. **Grid.**  The mission is resampled on the uniform grid ``k dt_s``
@@ -13,7 +13,7 @@ controller would:
    grid (no mesh refinement: ``tol=None``), with plan's default solver and tolerance, so
    the two are compared on one mission.
 2. **One NLP.**  The horizon's NLP (``horizon_s / dt_s`` intervals, at most the mission's)
-   is built once (:func:`cvtplan.ocp.transcription.cached_nlp`); every step re-solves it
+   is built once (:func:`cvtplan.ocp.formulation.transcription.cached_nlp`); every step re-solves it
    with new parameters (the window's speeds, accelerations, forces, interval lengths) and
    bounds (the measured ratio fixed through lbx = ubx on the first knot).
 3. **End of the mission.**  Past the mission's end the preview is padded with standstill
@@ -56,9 +56,9 @@ not), the solver's tolerance, or another local optimum (the NLP is not convex): 
 at most 1e-8 below plan's energy on the 300-s mission (tests hold it to 1e-6).
 
 The applied schedule (knots of every step's first ``step_s``) is re-evaluated with the
-planner's exact physics (:func:`cvtplan.ocp.evaluate.evaluate`, exact Peukert law, as plan
+planner's exact physics (:func:`cvtplan.ocp.verification.evaluate.evaluate`, exact Peukert law, as plan
 evaluates its own), and its limits checked: voltage and current (to
-:data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`) and the rate limit.  The time of every step
+:data:`cvtplan.ocp.verification.evaluate.LIMIT_REL_TOL`) and the rate limit.  The time of every step
 (parameters, bounds, warm start and solve) is recorded.
 """
 from __future__ import annotations
@@ -72,17 +72,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
-from cvtplan.models.shown import distinct, short
-from cvtplan.ocp.collocation import collocation_scheme
-from cvtplan.ocp.evaluate import Evaluation, evaluate
+from cvtplan.messages.errors import InputError
+from cvtplan.messages.shown import distinct, short
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, PointData, RatioProblem
+from cvtplan.ocp.formulation.transcription import RATE_REGULARISATION, Transcription, build_nlp, cached_nlp, transcribe
+from cvtplan.ocp.outputs.result import PlanResult
 from cvtplan.ocp.plan import PlanOptions, initial_ratio, plan, rate_feasible
-from cvtplan.ocp.problem import MissionData, PointData, RatioProblem
-from cvtplan.ocp.result import PlanResult
 from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
-from cvtplan.ocp.transcription import RATE_REGULARISATION, Transcription, build_nlp, cached_nlp, transcribe
+from cvtplan.ocp.verification.evaluate import Evaluation, evaluate
+from cvtplan.parameters.params import Parameters
+from cvtplan.runtime import interrupts
 
 _POINT_FIELDS = ("time_s", "speed_m_s", "accel_m_s2", "traction_force_N", "moving")
 
@@ -199,7 +199,7 @@ class MpcResult:
     @property
     def battery_energy_J(self) -> float:
         """The applied schedule's energy as plan reports its optimum's: the dense check's
-        integral (:mod:`cvtplan.ocp.verify`), so the two compare like for like."""
+        integral (:mod:`cvtplan.ocp.verification.verify`), so the two compare like for like."""
         return self.dense_check.energy_J
 
     @property
@@ -210,8 +210,8 @@ class MpcResult:
     @functools.cached_property
     def dense_check(self):
         """The applied schedule checked between the collocation points
-        (:func:`cvtplan.ocp.verify.verify`, as plan's are)."""
-        from cvtplan.ocp.verify import verify
+        (:func:`cvtplan.ocp.verification.verify.verify`, as plan's are)."""
+        from cvtplan.ocp.verification.verify import verify
         return verify(self.optimum.configs["cvt"], self.mission, self.knot_ratio, self.cvt.interval_battery_J)
 
     @property
@@ -281,7 +281,7 @@ def _plan_guess(cvt, scheme, problem: RatioProblem, md: MissionData, pts: PointD
     the same points): the quasi-static ratio (the grid's best point when the rotor has
     inertia, as there), made rate-feasible from ``x_start``, and the currents it draws.  A
     horizon over the whole mission then starts where the planner starts."""
-    from cvtplan.ocp import quasi_static as QS
+    from cvtplan.ocp.verification import quasi_static as QS
     shape = pts.speed_m_s.shape
     qs, _ = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
                                        pts.accel_m_s2.ravel(), refine=cvt.motor.rotor_inertia_kg_m2 == 0.0)
@@ -364,7 +364,7 @@ class RecedingHorizon:
         # mission data padded past the end with standstill (module docstring, 3)
         pad = np.zeros((d, nh))
         ext = {name: np.concatenate([getattr(pts, name), pad], axis=1) for name in _POINT_FIELDS}
-        # and at the interval ends that are not points (their limit rows, ocp.transcription)
+        # and at the interval ends that are not points (their limit rows, ocp.formulation.transcription)
         ext_end = {name: np.concatenate([getattr(pts.ends, name), np.zeros((pts.ends.time_s.shape[0], nh))], axis=1)
                    for name in _POINT_FIELDS}
         ext_h = np.concatenate([pts.interval_s, np.full(nh, o.dt_s)])

@@ -9,7 +9,7 @@ resistance estimated on board).  The policy is the battery-power-minimising rati
 
 with the chain of :mod:`cvtplan.models.powertrain` (eqs. 1-13, the typo fixes; steady state: no
 rotor inertia, no ratio rate), computed exactly by
-:func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force` at every grid point.  Eq. (5) makes the
+:func:`cvtplan.ocp.verification.quasi_static.optimal_ratio_for_force` at every grid point.  Eq. (5) makes the
 optimum sit exactly on GR = 1 over a plateau; the table holds exactly 1.0 there.
 
 Terrain-agnostic.  The optimum depends on the terrain, the grade and the acceleration only
@@ -37,7 +37,7 @@ off in), which is still an optimum at those nodes.
 
 Undrivable cells.  A grid point where no ratio keeps within the limits is marked
 ``drivable = False``; its table value is the ratio of least limit violation (what
-:func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force` returns there), so the policy applies the
+:func:`cvtplan.ocp.verification.quasi_static.optimal_ratio_for_force` returns there), so the policy applies the
 ratio nearest to drivable rather than failing.
 
 Rate limit.  Applied causally by :meth:`Policy.slew`: a first-order lag toward the table
@@ -65,11 +65,9 @@ from pathlib import Path
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError
 from cvtplan.models import transmission as TR
 from cvtplan.models.design import Configuration, resolve
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
-from cvtplan.ocp import quasi_static as QS
 from cvtplan.ocp.controllers.policy_limits import (  # noqa: F401  (the grid limits, re-exported)
     DEFAULT_FORCE_POINTS,
     DEFAULT_SPEED_POINTS,
@@ -77,6 +75,8 @@ from cvtplan.ocp.controllers.policy_limits import (  # noqa: F401  (the grid lim
     MAX_POINTS_PER_AXIS,
     MIN_POINTS_PER_AXIS,
 )
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.parameters.params import Parameters
 
 FORMAT_NAME = "cvtplan-policy"
 FORMAT_VERSION = 1
@@ -278,7 +278,7 @@ class Policy:
     def build(cls, params: Parameters, speeds_m_s=None, forces_N=None) -> Policy:
         """The table on the given nodes (default: :func:`default_speeds`, :func:`default_forces`).
 
-        Each value is :func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force` at its node with no
+        Each value is :func:`cvtplan.ocp.verification.quasi_static.optimal_ratio_for_force` at its node with no
         rotor inertia (accel 0): the steady optimum.  At standstill (speed nodes below
         ``robot.standstill_speed_m_s``) the motors are off and every ratio draws the same
         (the accessory load), so those nodes hold the optimum of the lowest moving speed:
@@ -356,7 +356,7 @@ class Policy:
 
     def to_dict(self) -> dict:
         """policy.json's document, with ``content_sha256`` (:func:`content_hash`) over all of it."""
-        from cvtplan.ocp.output import to_json_text
+        from cvtplan.ocp.outputs.output import to_json_text
         doc = self._document()
         doc["content_sha256"] = content_hash(json.loads(to_json_text(doc)))
         return doc
@@ -375,7 +375,7 @@ class Policy:
         }
 
     def to_json(self) -> str:
-        from cvtplan.ocp.output import to_json_text
+        from cvtplan.ocp.outputs.output import to_json_text
         return to_json_text(self.to_dict())
 
     def to_csv(self) -> str:
@@ -396,9 +396,9 @@ class Policy:
 
     def write(self, out_dir) -> list[Path]:
         """policy.csv, policy.json and policy.h into ``out_dir``, all or none
-        (:class:`cvtplan.models.files.OutputSet`: staged beside the target, renamed into place
+        (:class:`cvtplan.runtime.files.OutputSet`: staged beside the target, renamed into place
         once all are written; a new folder appears only then)."""
-        from cvtplan.models.files import OutputSet
+        from cvtplan.runtime.files import OutputSet
 
         outputs = OutputSet()
         d = outputs.folder(out_dir, "--out", FILES)
@@ -472,10 +472,10 @@ class Policy:
     @classmethod
     def load(cls, path, params: Parameters | None = None) -> Policy:
         """Read policy.json; with ``params``, an InputError unless it was made from them."""
-        from cvtplan.models.files import decode_utf8, read_bytes
+        from cvtplan.runtime.files import decode_utf8, read_bytes
 
         p = Path(path)
-        from cvtplan.models.files import MAX_POLICY_BYTES
+        from cvtplan.runtime.files import MAX_POLICY_BYTES
         text = decode_utf8(read_bytes(p, "policy file", MAX_POLICY_BYTES), str(p))
         try:
             data = json.loads(text)

@@ -33,9 +33,9 @@ rate, and the slew's ratio is applied as it is: it then may break a limit, and t
 lists the spans.
 
 The first ratio is the table's value at the first measurement.  The schedule is then
-evaluated exactly as the planner evaluates its own (:func:`cvtplan.ocp.evaluate.evaluate` on
+evaluated exactly as the planner evaluates its own (:func:`cvtplan.ocp.verification.evaluate.evaluate` on
 Radau collocation points, degree 3): rotor inertia J d(omega_m)/dt including the ratio
-rate, the voltage and current limits (to :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`), the Peukert
+rate, the voltage and current limits (to :data:`cvtplan.ocp.verification.evaluate.LIMIT_REL_TOL`), the Peukert
 state-of-charge energy (eqs. 14-16).
 
 On the planner's own knots the policy's schedule is a candidate of the planner's own
@@ -58,15 +58,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
-from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp.collocation import collocation_scheme
 from cvtplan.ocp.controllers.policy import Policy
-from cvtplan.ocp.evaluate import evaluate, spans, within_limit
-from cvtplan.ocp.problem import MissionData, PointData, point_data, terrain_arrays
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, PointData, point_data, terrain_arrays
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.ocp.verification.evaluate import evaluate, spans, within_limit
+from cvtplan.parameters.params import Parameters
 
 #: Log-spaced ratios over [ratio_min, ratio_max] on which :func:`feasible_ratio` looks for the
 #: nearest feasible ratio before bisecting to the window's edge.
@@ -84,7 +84,7 @@ class PolicyRun:
     knot_ratio: np.ndarray        # (N+1,) the ratio the CVT holds at each controller step
     target_ratio: np.ndarray      # (N,) the table's value at each step
     rate_per_s: np.ndarray        # (N,)
-    evaluation: object            # ocp.evaluate.Evaluation
+    evaluation: object            # ocp.verification.evaluate.Evaluation
     violations: list              # [{"start_s", "end_s", "limit", "peak", "max"}]
     control_period_s: float       # the longest controller step
     limiter: bool = False         # True without a rate limit: the ratio is clamped into each instant's window
@@ -145,10 +145,10 @@ def feasible_ratio(cfg, speed_m_s, force_N, accel_m_s2, ratio, rate_per_s=0.0) -
     [ratio_min, ratio_max] at which the motor voltage and current are within
     ``max_voltage_V`` and ``max_current_A`` (:func:`cvtplan.models.powertrain.operating_point_from_force`;
     with rotor inertia, at the acceleration and the ratio rate ``rate_per_s`` given).  A ratio
-    already within the limits (to :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`) is kept; any other
+    already within the limits (to :data:`cvtplan.ocp.verification.evaluate.LIMIT_REL_TOL`) is kept; any other
     becomes the window's ratio nearest to it (in ln ratio; the window's edge to
     :data:`WINDOW_BISECTIONS` bisections, on the inside).  Where the window is empty, the
-    ratio of least limit violation (:func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force`).
+    ratio of least limit violation (:func:`cvtplan.ocp.verification.quasi_static.optimal_ratio_for_force`).
 
     Returns (ratio, window_exists), arrays of the broadcast shape.
     """
@@ -277,7 +277,7 @@ def simulate(policy: Policy, mission, params: Parameters, control_period_s: floa
 
 def _dense_energies(cfg, md: MissionData, knots, rate, limiter: bool, ev):
     """``ev`` with the energies of the applied schedule integrated as plan integrates its
-    schedules (:mod:`cvtplan.ocp.verify`'s Gauss-Legendre panels, cut at the speed kinks and
+    schedules (:mod:`cvtplan.ocp.verification.verify`'s Gauss-Legendre panels, cut at the speed kinks and
     where the ratio crosses 1), so that the policy and the optimum are judged by one
     evaluation.  With the limiter the ratio is clamped into each panel point's window at the
     slew's rate (the inertia correction of the rate where the clamp acts, made on the
@@ -285,8 +285,8 @@ def _dense_energies(cfg, md: MissionData, knots, rate, limiter: bool, ev):
     import dataclasses
 
     from cvtplan.models import battery as BAT
-    from cvtplan.ocp.problem import motion_at
-    from cvtplan.ocp.verify import CHUNK_INTERVALS, dense_taus
+    from cvtplan.ocp.formulation.problem import motion_at
+    from cvtplan.ocp.verification.verify import CHUNK_INTERVALS, dense_taus
 
     tau_all, wt_all = dense_taus(md, cfg, knots)
     n = md.time_s.size - 1
@@ -434,7 +434,7 @@ class PolicyComparison:
 
 
 def compare_with_plan(policy: Policy, res, control_period_s: float | None = None) -> PolicyComparison:
-    """:func:`simulate` on the plan's mission, beside the plan (an :class:`cvtplan.ocp.result.PlanResult`).
+    """:func:`simulate` on the plan's mission, beside the plan (an :class:`cvtplan.ocp.outputs.result.PlanResult`).
 
     By default the controller acts at the plan's knots and the optimum's energy is the plan's.
     With ``control_period_s`` the optimum's energy is its schedule (piecewise linear between
@@ -446,8 +446,8 @@ def compare_with_plan(policy: Policy, res, control_period_s: float | None = None
     e_opt = res.battery_energy_J
     if control_period_s is not None:
         # the optimum's schedule (linear between its knots, so also between the finer knots)
-        # integrated as plan's is, on the policy's mesh (:mod:`cvtplan.ocp.verify`)
-        from cvtplan.ocp.verify import verify
+        # integrated as plan's is, on the policy's mesh (:mod:`cvtplan.ocp.verification.verify`)
+        from cvtplan.ocp.verification.verify import verify
         md = run.mission
         e_opt = verify(cfg, md, res.ratio_at(md.time_s), np.zeros(md.time_s.size - 1)).energy_J
     for s in run.violations:

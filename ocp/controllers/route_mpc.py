@@ -2,10 +2,10 @@
 route ahead (issue 20, section 5; ``cvtplan mpc ROUTE.toml --horizon-m D``, docs/mpc.md).
 
 The controller steps in **distance**, one knot of the route's mesh
-(:func:`cvtplan.ocp.route.route_mesh`, intervals of at most ``max_interval_m``) per step.
+(:func:`cvtplan.ocp.routes.route.route_mesh`, intervals of at most ``max_interval_m``) per step.
 At knot k, from the measured state (position s_k, speed v_k, time used t_k and, for the
-CVT robot, the ratio x_k) it solves the route OCP of :mod:`cvtplan.ocp.route` (the same
-NLP builder, :func:`cvtplan.ocp.route.solve_route` on :func:`cvtplan.ocp.route.window_mesh`)
+CVT robot, the ratio x_k) it solves the route OCP of :mod:`cvtplan.ocp.routes.route` (the same
+NLP builder, :func:`cvtplan.ocp.routes.route.solve_route` on :func:`cvtplan.ocp.routes.route.window_mesh`)
 over the knots from s_k to the first knot at or beyond s_k + D (at least one interval),
 with the legs, speed limits, stops and arrival windows inside that window, and applies
 its first interval: (v, t, x) at knot k+1 becomes the next measured state.  The plant is
@@ -13,7 +13,7 @@ the model itself (no disturbance), so the figures measure what the limited previ
 
 Terminal treatment (a window ending before the route's end, knot k1):
 
-* **time**: t(k1) <= T*(k1), the full-route optimum's (:func:`cvtplan.ocp.route.plan_route`)
+* **time**: t(k1) <= T*(k1), the full-route optimum's (:func:`cvtplan.ocp.routes.route.plan_route`)
   passing time at that knot.  That keeps the rest of the trip feasible in the sense that
   matters (the controller is never behind the schedule that meets the budget and every
   arrival window), and it is the time share the optimum itself gives the window: a
@@ -27,13 +27,13 @@ Terminal treatment (a window ending before the route's end, knot k1):
   time bound of the next window makes it pay that back.
 
 With a horizon covering the whole route the first window *is* the full-route NLP (same
-mesh, same scales, :func:`cvtplan.ocp.route.route_scales`, so the same ratio-rate
+mesh, same scales, :func:`cvtplan.ocp.routes.route.route_scales`, so the same ratio-rate
 regularisation weight), and every later window is the tail of it from a state on the
 optimum: by Bellman's principle of optimality the applied trip is the optimum (the tests
 check 1e-6).  A shorter horizon can only cost energy (the applied trip is feasible for the
 full-route problem, whose optimum is the minimum), which the tests check too.
 
-Energies: the exact physics (:func:`cvtplan.ocp.route.solution_evaluation`) of the applied
+Energies: the exact physics (:func:`cvtplan.ocp.routes.route.solution_evaluation`) of the applied
 knot speeds, times and ratios, against the same evaluation of the full-route NLP optimum
 (``optimum_energy_J``).  For direct drive that is plan_route's energy; for the CVT,
 plan_route reports the ratio re-planned by :func:`cvtplan.ocp.plan.plan` on the optimum's
@@ -49,14 +49,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cvtplan.messages.errors import InfeasibleError, InputError
 from cvtplan.missions.route import Route
-from cvtplan.models import interrupts
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InfeasibleError, InputError
-from cvtplan.models.params import Parameters
-from cvtplan.ocp import route as R
-from cvtplan.ocp.collocation import collocation_scheme
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.routes import route as R
 from cvtplan.ocp.solvers.solve import describe_status
+from cvtplan.parameters.params import Parameters
+from cvtplan.runtime import interrupts
 
 #: Relative slack on the time bounds of a window (the optimum's passing time is itself a
 #: solver output, met to IPOPT's tolerance).
@@ -221,7 +221,7 @@ def run_route_mpc(route: Route, params: Parameters, horizon_m: float, options: R
                   optimum: R.RouteResult | None = None) -> RouteMpcResult:
     """Both robots driven over ``route`` by the receding-horizon controller (module
     docstring) with a ``horizon_m`` preview; ``optimum`` the full-route
-    :func:`cvtplan.ocp.route.plan_route` result (computed if None: a budget it cannot
+    :func:`cvtplan.ocp.routes.route.plan_route` result (computed if None: a budget it cannot
     meet is its InputError)."""
     horizon_m = check_horizon_m(horizon_m)
     res = optimum if optimum is not None else R.plan_route(route, params, options or R.RouteOptions())

@@ -1,9 +1,9 @@
 """Any transcription with a global derivative graph as a bordered banded NLP
 (:class:`cvtplan.ocp.solvers.banded.BandedNlp` with a ``border``).
 
-The co-design (:class:`cvtplan.ocp.transcription.JointNlp`: several missions' intervals, the
+The co-design (:class:`cvtplan.ocp.formulation.transcription.JointNlp`: several missions' intervals, the
 design variables shared by all of them, the sizing fixed point) and the route NLP
-(:func:`cvtplan.ocp.route.build_route_nlp`: distance as the independent variable, time a
+(:func:`cvtplan.ocp.routes.route.build_route_nlp`: distance as the independent variable, time a
 state) are NLPs whose condensed Newton matrix H + J^T diag(sigma) J is banded once a few
 *border* variables are set apart: the variables that every interval sees.  Ordered
 [band variables; border variables], the matrix is an arrowhead (bordered band)
@@ -16,7 +16,7 @@ elimination: A = L L^T banded, S = D - C^T A^-1 C dense, O(n u^2 + n u b + b^3) 
 border columns; Zavala, Laird & Biegler 2008; Gondzio & Grothey 2009).
 
 :class:`BorderedNlp` takes the transcription's global functions (IPOPT's ``grad_f``,
-``jac_g``, ``hess_lag`` built from the interval blocks, :func:`cvtplan.ocp.transcription.ipopt_functions`),
+``jac_g``, ``hess_lag`` built from the interval blocks, :func:`cvtplan.ocp.formulation.transcription.ipopt_functions`),
 so the interior method evaluates exactly the derivatives IPOPT does.  The band order of
 the non-border variables is found from the sparsity of H + J^T J alone (reverse
 Cuthill-McKee, scipy.sparse.csgraph), with no knowledge of the layout; a structure whose
@@ -62,7 +62,7 @@ def _pairs(r: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 class BorderedNlp:
-    """The transcription ``tr`` (an :class:`cvtplan.ocp.transcription.Nlp` with a global graph)
+    """The transcription ``tr`` (an :class:`cvtplan.ocp.formulation.transcription.Nlp` with a global graph)
     with ``border`` (global variable indices) as the dense border of the banded order.
 
     One CasADi call per Newton step (f, grad f, g and the nonzeros of J and of the upper

@@ -84,7 +84,7 @@ filter line-search algorithm for large-scale nonlinear programming", Math. Progr
     = 100) below ``tol``.
 
 Assumptions: the objective and constraints are twice differentiable (the epigraph
-variables of :mod:`cvtplan.ocp.problem` remove the kinks), the rows are scaled to order one,
+variables of :mod:`cvtplan.ocp.formulation.problem` remove the kinks), the rows are scaled to order one,
 and there is no feasibility restoration phase (W&B Sec. 3.3, IPOPT's answer to a line
 search that finds no acceptable step: here that is a failure status).
 

@@ -1,6 +1,6 @@
 """The planner's NLP as a banded NLP (:class:`cvtplan.ocp.solvers.banded.BandedNlp`), and its solve.
 
-The condensed transcription (:mod:`cvtplan.ocp.transcription`) has, per interval k, the local
+The condensed transcription (:mod:`cvtplan.ocp.formulation.transcription`) has, per interval k, the local
 variables w_k = (x_k, x_{k+1}, S_k, I+_k) and local constraint rows; neighbouring
 intervals share only the knot ratio.  Ordered interval by interval
 (x_0, S_0, I+_0, x_1, S_1, ...), H + J^T diag(sigma) J is banded with half-bandwidth
@@ -28,7 +28,7 @@ THREAD_MIN_INTERVALS = 1000
 
 
 class PlannerNlp:
-    """The NLP of one :class:`cvtplan.ocp.transcription.Transcription`, evaluated block by block.
+    """The NLP of one :class:`cvtplan.ocp.formulation.transcription.Transcription`, evaluated block by block.
 
     Holds the mapped interval functions (made once per NLP structure and kept with it),
     this transcription's parameter values and bounds, and the index maps from local block

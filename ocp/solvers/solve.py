@@ -17,7 +17,7 @@ Which solver runs (``SolverOptions.nlp_solver``):
 What the interior method solves (:func:`interior_structure`): the planner's transcription
 (``Nlp.banded``: :class:`cvtplan.ocp.solvers.planner_nlp.PlannerNlp`), and any NLP with a
 global graph that declares a border (``Nlp.border``: the co-design of
-:class:`cvtplan.ocp.transcription.JointNlp`, the design variables shared by every interval;
+:class:`cvtplan.ocp.formulation.transcription.JointNlp`, the design variables shared by every interval;
 the route NLP, an empty border) as a bordered band
 (:class:`cvtplan.ocp.solvers.bordered_nlp.BorderedNlp`), equality rows included.  An NLP
 of neither kind, or whose band would be too wide (a row over a whole mission), goes to
@@ -39,9 +39,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import ConvergenceError
-from cvtplan.ocp.transcription import Transcription
+from cvtplan.messages.errors import ConvergenceError
+from cvtplan.ocp.formulation.transcription import Transcription
+from cvtplan.runtime import interrupts
 
 #: IPOPT return statuses that mean a usable optimum.
 SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
@@ -71,7 +71,7 @@ class SolverOptions:
     expand: bool = False
     progress: bool = False
     #: "blocks": IPOPT gets the per-interval derivative blocks built by
-    #: :func:`cvtplan.ocp.transcription.build_nlp` (the default, fastest); "casadi": CasADi
+    #: :func:`cvtplan.ocp.formulation.transcription.build_nlp` (the default, fastest); "casadi": CasADi
     #: differentiates the mapped graph itself (the reference path, same optimum).
     derivatives: str = "blocks"
     #: IPOPT starts from the given primal-dual point (``solve``'s ``lam_x0``/``lam_g0``) with

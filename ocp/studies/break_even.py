@@ -27,13 +27,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from cvtplan.models.errors import InfeasibleError
-from cvtplan.models.params import Parameters
+from cvtplan.messages.errors import InfeasibleError
+from cvtplan.parameters.params import Parameters
 
 if TYPE_CHECKING:
     from cvtplan.missions import Mission
+    from cvtplan.ocp.outputs.result import PlanResult
     from cvtplan.ocp.plan import PlanOptions
-    from cvtplan.ocp.result import PlanResult
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ quantised wheel speeds swing by +-0.1 m/s^2 from sample to sample.  The motor eq
 those of :mod:`cvtplan.models`, written once there.
 
 **Fit.**  Weighted nonlinear least squares, :func:`scipy.optimize.least_squares` (trust-region
-reflective, bounded by each key's accepted range, :data:`cvtplan.models.params.RANGES` and
+reflective, bounded by each key's accepted range, :data:`cvtplan.parameters.params.RANGES` and
 ``TERRAIN_RANGES``).  Why scipy and not CasADi: a handful of parameters (a few per terrain),
 and the model passes through the parameter resolution (``Parameters.with_values``, validation,
 the sizing loop of ``design.resolve``), which is Python, not symbolic; a finite-difference
@@ -57,13 +57,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.models import design as D
-from cvtplan.models import params as P
 from cvtplan.models import powertrain as PT
 from cvtplan.models import terrain as T
-from cvtplan.models.errors import InputError, suggest
 from cvtplan.ocp.studies import calibration_stats as S
 from cvtplan.ocp.studies.calibration_stats import Interval
+from cvtplan.parameters import params as P
 
 if TYPE_CHECKING:
     from cvtplan.missions import Mission

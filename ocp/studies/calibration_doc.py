@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cvtplan.models import params as P
-from cvtplan.models.errors import InputError
+from cvtplan.messages.errors import InputError
 from cvtplan.ocp.studies.calibration_stats import Interval
+from cvtplan.parameters import params as P
 
 #: The calibration document beside a calibrated.toml.
 CALIBRATION_JSON = "calibration.json"
@@ -228,7 +228,7 @@ def _short(v: object, n: int = 60) -> str:
 
 def read(path: Path) -> dict:
     """The checked JSON object of ``path`` (only its syntax and numbers)."""
-    from cvtplan.models.files import MAX_CONFIG_BYTES, decode_utf8, read_bytes
+    from cvtplan.runtime.files import MAX_CONFIG_BYTES, decode_utf8, read_bytes
 
     text = decode_utf8(read_bytes(path, "calibration file", 4 * MAX_CONFIG_BYTES), str(path))
     return parse(text, path)

@@ -41,7 +41,7 @@ silently ignored.
 
 Quantities
 ----------
-Quasi-static (steady driving, :mod:`cvtplan.ocp.quasi_static`; keys ``robot``, ``terrain``,
+Quasi-static (steady driving, :mod:`cvtplan.ocp.verification.quasi_static`; keys ``robot``, ``terrain``,
 ``grade_percent``, and ``speed_m_s`` for the ``_at`` ones):
 
 - ``top_speed_m_s``: the highest steady speed within the voltage and current limits.
@@ -65,11 +65,11 @@ distinct quasi-static question (quantity, robot, terrain, grade, speed) is compu
 - ``battery_energy_Wh``: the Peukert-weighted battery energy of the mission.
 - ``saving_percent``: the CVT's saving against direct drive (no ``robot``).
 - ``endurance_h``: how long the robot runs the mission repeated on a full pack
-  (:meth:`cvtplan.ocp.result.PlanResult.endurance`).
+  (:meth:`cvtplan.ocp.outputs.result.PlanResult.endurance`).
 - ``peak_motor_voltage_V``, ``peak_motor_current_A``: the largest value over the
-  collocation points and the dense check between them (:mod:`cvtplan.ocp.verify`; a start
+  collocation points and the dense check between them (:mod:`cvtplan.ocp.verification.verify`; a start
   from rest peaks between two points).  A plan that rides a motor limit may compute a peak a hair above
-  it; a peak within the planner's tolerance (:data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`, 1e-6
+  it; a peak within the planner's tolerance (:data:`cvtplan.ocp.verification.evaluate.LIMIT_REL_TOL`, 1e-6
   relative, the same test that makes the plan feasible) is reported as the limit itself,
   with a note giving the computed value, so ``max = 28.8`` on a 28.8 V motor passes
   exactly when the plan is feasible.
@@ -80,7 +80,7 @@ distinct quasi-static question (quantity, robot, terrain, grade, speed) is compu
 
 Routes (docs/missions.md, "Routes"): ``mission`` may name a route (a built-in route name or
 a route .toml file with ``[[leg]]`` tables).  Both robots are then planned with their own
-optimal speed profiles (:func:`cvtplan.ocp.route.plan_route`, with the [planner] scheme,
+optimal speed profiles (:func:`cvtplan.ocp.routes.route.plan_route`, with the [planner] scheme,
 degree and max_iter), and the requirements on it are ``trip_time_s`` (the planned trip,
 stops' dwell included; a route quantity only: on a speed mission it is a config error),
 ``battery_energy_Wh``, ``saving_percent``, ``endurance_h`` (the trip repeated on a full
@@ -121,19 +121,19 @@ from pathlib import Path
 
 import numpy as np
 
+from cvtplan.messages.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
+from cvtplan.messages.shown import compared, distinct
 from cvtplan.missions.mission import GRADE_ALLOWED, MAX_ABS_GRADE_PERCENT, MAX_SPEED_M_S, SPEED_ALLOWED
-from cvtplan.models import params as P
 from cvtplan.models.design import Configuration, resolve
-from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError, reject_unknown_keys, suggest
-from cvtplan.models.params import read_toml
-from cvtplan.models.shown import compared, distinct
 from cvtplan.models.terrain import Terrain, terrain_by_name
-from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp.evaluate import LIMIT_REL_TOL
+from cvtplan.ocp.formulation.problem import MissionData
 from cvtplan.ocp.options import CLI_FLAGS, KEYS, plan_options
 from cvtplan.ocp.plan import PlanOptions, infeasible_report, infeasible_text, plan, span_text
-from cvtplan.ocp.problem import MissionData
-from cvtplan.ocp.verify import dense_points, verify
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.ocp.verification.evaluate import LIMIT_REL_TOL
+from cvtplan.ocp.verification.verify import dense_points, verify
+from cvtplan.parameters import params as P
+from cvtplan.parameters.params import read_toml
 
 ROBOTS = ("cvt", "direct")
 #: Requirement keys every quantity accepts.
@@ -146,7 +146,7 @@ PLAN_OPTION_KEYS = {flag: f"[planner] {key}" for key, flag in CLI_FLAGS.items()}
 #: The steepest slope angle :func:`max_grade_percent` searches (degrees either way): the
 #: mission grade cap, +-100 %.
 MAX_GRADE_ANGLE_DEG = math.degrees(math.atan(MAX_ABS_GRADE_PERCENT / 100.0))
-#: The highest speed a top-speed search looks at (:data:`cvtplan.ocp.quasi_static.TOP_SPEED_CAP_M_S`).
+#: The highest speed a top-speed search looks at (:data:`cvtplan.ocp.verification.quasi_static.TOP_SPEED_CAP_M_S`).
 TOP_SPEED_CAP_M_S = QS.TOP_SPEED_CAP_M_S
 
 
@@ -297,8 +297,8 @@ def parse_mission(path: Path, where: str, value: object, cache: dict) -> tuple:
             return key
         try:
             route = route_or_none(target)
-            if route is not None:   # the size cap where the route enters (ocp.route.check_route_size)
-                from cvtplan.ocp.route import check_route_size
+            if route is not None:   # the size cap where the route enters (ocp.routes.route.check_route_size)
+                from cvtplan.ocp.routes.route import check_route_size
                 check_route_size(route)
         except InputError as e:
             raise InputError(f"{where} = {value!r}: {e}") from None
@@ -430,7 +430,7 @@ def load_config(path: str | os.PathLike) -> CheckConfig:
 def max_grade_percent(cfg: Configuration, terrain: Terrain, speed_m_s: float) -> float | None:
     """The steepest steady grade (percent) drivable at ``speed_m_s``; None if none is.
 
-    Bisection (:func:`cvtplan.ocp.quasi_static.last_true`) on the slope angle: a steeper slope
+    Bisection (:func:`cvtplan.ocp.verification.quasi_static.last_true`) on the slope angle: a steeper slope
     only adds climbing force, so feasibility is monotone in the angle.
     """
     edge = math.radians(MAX_GRADE_ANGLE_DEG)
@@ -502,7 +502,7 @@ class _MissionCase:
 
     def feasible(self) -> dict[str, tuple[bool, str | None]]:
         """Per robot: (every instant within the limits, judged on the dense check between
-        the collocation points, :mod:`cvtplan.ocp.verify`; None, or why not: the spans, their
+        the collocation points, :mod:`cvtplan.ocp.verification.verify`; None, or why not: the spans, their
         binding limits and what to change, as plan says)."""
         if self._feasible is None:
             md = MissionData.from_mission(self.mission, self.params).refined(self.options.refine,
@@ -525,7 +525,7 @@ class _MissionCase:
 
 class _RouteCase:
     """One route with the config's parameters: both robots planned (speed and ratio,
-    :func:`cvtplan.ocp.route.plan_route`) at most once, on first need."""
+    :func:`cvtplan.ocp.routes.route.plan_route`) at most once, on first need."""
 
     def __init__(self, route, params: P.Parameters, options: PlanOptions, progress):
         self.route, self.params, self.options, self.progress = route, params, options, progress
@@ -533,7 +533,7 @@ class _RouteCase:
 
     def result(self):
         """(RouteResult, None), or (None, reason) when no plan meets the route's budget or windows."""
-        from cvtplan.ocp.route import RouteOptions, plan_route
+        from cvtplan.ocp.routes.route import RouteOptions, plan_route
 
         if self._plan is None:
             self.progress(f"cvtplan check: planning route {self.route.name!r}")
@@ -610,7 +610,7 @@ def _mission_value(req: Requirement, case: _MissionCase) -> tuple[object, str | 
         value = res.peak(req.robot, quantity)
         raw = float(np.max(ev.quantities[quantity]))
         check = res.cvt_check if req.robot == "cvt" else res.direct_check
-        if check is not None:   # the dense peak between the points (ocp.verify)
+        if check is not None:   # the dense peak between the points (ocp.verification.verify)
             raw = max(raw, check.peak_voltage_V if quantity == "motor_voltage_V" else check.peak_current_A)
         note = (f"rides the motor's limit: {raw!r} {req.quantity.unit} computed, within the planner's "
                 f"relative tolerance {LIMIT_REL_TOL:g}" if raw != value else None)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cvtplan.models.errors import InfeasibleError
+from cvtplan.messages.errors import InfeasibleError
 from cvtplan.ocp.studies import effective as EF
 from cvtplan.ocp.studies.reproduce import (
     EOD_MISSION,

@@ -17,9 +17,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cvtplan.models import params as P
-from cvtplan.models.errors import InputError
-from cvtplan.ocp.output import Document, to_json_text
+from cvtplan.messages.errors import InputError
+from cvtplan.ocp.outputs.output import Document, to_json_text
+from cvtplan.parameters import params as P
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -28,15 +28,15 @@ if TYPE_CHECKING:
     from cvtplan.missions.route import Route
     from cvtplan.models.design import Configuration
     from cvtplan.ocp.controllers.mpc import MpcOptions
-    from cvtplan.ocp.problem import MissionData
-    from cvtplan.ocp.quasi_static import Curves
-    from cvtplan.ocp.result import PlanResult
-    from cvtplan.ocp.route import RouteOptions
+    from cvtplan.ocp.formulation.problem import MissionData
+    from cvtplan.ocp.outputs.result import PlanResult
+    from cvtplan.ocp.routes.route import RouteOptions
     from cvtplan.ocp.solvers.solve import SolverOptions
     from cvtplan.ocp.studies.calibrate import Log, Validation
     from cvtplan.ocp.studies.check import CheckConfig
     from cvtplan.ocp.studies.optimize import DesignConfig
     from cvtplan.ocp.studies.sensitivity import Sensitivity
+    from cvtplan.ocp.verification.quasi_static import Curves
 
 
 class Report:
@@ -330,12 +330,12 @@ def curves_study(params: P.Parameters, terrain: str | None = None, speeds_m_s: A
     ``terrain``: a Table I name (default ``robot.design_terrain``; ``where`` names it in an
     error); ``speeds_m_s``: default :func:`default_speeds`; ``configs``: the two robots when
     already resolved (:func:`cvtplan.models.design.resolve`).  Returns a :class:`Report` of the
-    :class:`~cvtplan.ocp.quasi_static.Curves` (``configs`` the two robots); ``data`` is
+    :class:`~cvtplan.ocp.verification.quasi_static.Curves` (``configs`` the two robots); ``data`` is
     ``curves --json``'s document (:func:`curves_json`).
     """
     from cvtplan.models.design import resolve
     from cvtplan.models.terrain import terrain_by_name
-    from cvtplan.ocp import quasi_static as Q
+    from cvtplan.ocp.verification import quasi_static as Q
 
     terrain = terrain_by_name(terrain if terrain is not None else params.robot.design_terrain, where)
     configs = resolve(params) if configs is None else configs

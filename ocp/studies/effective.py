@@ -33,11 +33,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError
+from cvtplan.messages.shown import distinct
 from cvtplan.models.design import Configuration
-from cvtplan.models.errors import InputError
-from cvtplan.models.shown import distinct
 from cvtplan.models.terrain import Terrain
-from cvtplan.ocp import quasi_static as Q
+from cvtplan.ocp.verification import quasi_static as Q
 
 if TYPE_CHECKING:
     from cvtplan.missions.synth import SpeedHistogram

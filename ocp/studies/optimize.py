@@ -4,12 +4,12 @@ Formulation (simultaneous co-design)
 ------------------------------------
 The smooth design variables (``fixed_gear.ratio``, ``cvt.ratio_min``, ``cvt.ratio_max``)
 are decision variables of ONE direct-collocation NLP spanning every mission of the mix.
-Each mission is the planner's own transcription (:func:`cvtplan.ocp.transcription.transcribe`
-of :class:`cvtplan.ocp.problem.RatioProblem`, eqs. 1-16: the same interval function, rows,
-current scale, rate regularisation :data:`~cvtplan.ocp.transcription.RATE_REGULARISATION`)
-with two static parameters (:class:`cvtplan.ocp.problem.StaticParameter`, as dymos'
+Each mission is the planner's own transcription (:func:`cvtplan.ocp.formulation.transcription.transcribe`
+of :class:`cvtplan.ocp.formulation.problem.RatioProblem`, eqs. 1-16: the same interval function, rows,
+current scale, rate regularisation :data:`~cvtplan.ocp.formulation.transcription.RATE_REGULARISATION`)
+with two static parameters (:class:`cvtplan.ocp.formulation.problem.StaticParameter`, as dymos'
 ``add_parameter(opt=True)``): the fixed gear ratio GR_F and the robot mass m, inputs of every
-interval.  :class:`cvtplan.ocp.transcription.JointNlp` joins the missions' transcriptions into
+interval.  :class:`cvtplan.ocp.formulation.transcription.JointNlp` joins the missions' transcriptions into
 one NLP sharing GR_F and m; the direct-drive robot is the same transcription without ratio
 variables (ratio 1).  Mission k's objective is the planner's with the energy scale T_k P_s
 (P_s = 10 % of the battery's rated power, at least 1 W), weighted by its share w_k, so the
@@ -26,11 +26,11 @@ knot ratios (the ratio is linear between knots, so knots suffice); the knots' bo
 widest range the design bounds allow.
 
 The co-design adds only these rows, the requirements below and the objective; the interval
-derivatives are the planner's blocks (:func:`cvtplan.ocp.transcription.assemble_blocks`), and
+derivatives are the planner's blocks (:func:`cvtplan.ocp.formulation.transcription.assemble_blocks`), and
 it is solved by :func:`cvtplan.ocp.solvers.solve.solve` with the planner's solver options
 (tolerance :data:`CODESIGN_TOL`): the banded interior-point method of
 :mod:`cvtplan.ocp.solvers.interior` with the design variables as the dense border of the
-band (:attr:`cvtplan.ocp.transcription.Nlp.border`, the Schur complement of the banded block),
+band (:attr:`cvtplan.ocp.formulation.transcription.Nlp.border`, the Schur complement of the banded block),
 IPOPT as fallback and with ``nlp_solver="ipopt"``.
 
 Requirements are constraints of the same NLP:
@@ -52,7 +52,7 @@ motor itself is designed) by scipy's bounded scalar search; each inner NLP is wa
 from the last solution.
 
 Routes as missions (bilevel): a route (:mod:`cvtplan.missions.route`) is planned by the route
-OCP (:func:`cvtplan.ocp.route.plan_route_robot`, each robot with its own optimal speed
+OCP (:func:`cvtplan.ocp.routes.route.plan_route_robot`, each robot with its own optimal speed
 profile), whose interval function is built from a numeric configuration; so with a route in
 the mix the smooth design is searched by an outer bounded method (:func:`_bilevel`: scipy's
 bounded Brent for one variable, bounded Powell for several) whose every evaluation solves
@@ -80,26 +80,26 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from cvtplan.messages.errors import InfeasibleError, InputError, reject_unknown_keys, suggest
+from cvtplan.messages.shown import short
 from cvtplan.models import motor as M
-from cvtplan.models import params as P
 from cvtplan.models import powertrain as PT
 from cvtplan.models import sizing as SZ
 from cvtplan.models import terrain as TER
 from cvtplan.models import transmission as TR
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InfeasibleError, InputError, reject_unknown_keys, suggest
-from cvtplan.models.params import read_toml
-from cvtplan.models.shown import short
-from cvtplan.ocp.collocation import collocation_scheme
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, StaticParameter, point_data
+from cvtplan.ocp.formulation.transcription import RATE_REGULARISATION, JointNlp, transcribe
 from cvtplan.ocp.plan import MAX_INTERVALS, PlanOptions, check_interval_cap
-from cvtplan.ocp.problem import MissionData, RatioProblem, StaticParameter, point_data
 from cvtplan.ocp.solvers.solve import solve
 from cvtplan.ocp.studies import check as CK
-from cvtplan.ocp.transcription import RATE_REGULARISATION, JointNlp, transcribe
+from cvtplan.parameters import params as P
+from cvtplan.parameters.params import read_toml
 
 if TYPE_CHECKING:
     from cvtplan.missions.route import Route
-    from cvtplan.ocp.route import RouteOptions
+    from cvtplan.ocp.routes.route import RouteOptions
     from cvtplan.ocp.studies.break_even import BreakEven
 
 #: A progress callback: takes one message (stderr lines of the command).
@@ -301,7 +301,7 @@ def _check_size(path, missions: tuple[MissionEntry, ...], planner: PlanOptions) 
     total = 0
     for i, e in enumerate(missions, start=1):
         if e.is_route:   # meshed in distance by the route planner (bilevel: not in the one NLP)
-            from cvtplan.ocp.route import check_route_size
+            from cvtplan.ocp.routes.route import check_route_size
             try:
                 check_route_size(e.mission, route_options_of(planner))
             except InputError as err:
@@ -383,7 +383,7 @@ class Inner:
 
 def _steady_point(problem: RatioProblem, cfg_sym, terrain, speed, grade, ratio, log_mag) -> list:
     """Current and voltage rows (<= 0) at a steady point (top speed or grade requirement), with
-    the planner's physics (:meth:`cvtplan.ocp.problem.RatioProblem.physics`) on ``cfg_sym``."""
+    the planner's physics (:meth:`cvtplan.ocp.formulation.problem.RatioProblem.physics`) on ``cfg_sym``."""
     force = PT.traction_force_N(cfg_sym, terrain, speed, 0.0, grade)
     cvt = problem.has_cvt
     ph = problem.physics(ratio if cvt else 1.0, 0.0, log_mag if cvt else 0.0, 0.0, speed, 0.0, force, 1.0,
@@ -403,9 +403,9 @@ CODESIGN_TOL = 1e-9
 
 class CoDesign:
     """The co-design NLP of one robot over the mission mix, for one frozen parameter set:
-    the planner's transcription of each mission (:func:`cvtplan.ocp.transcription.transcribe`
+    the planner's transcription of each mission (:func:`cvtplan.ocp.formulation.transcription.transcribe`
     with the fixed gear ratio and the mass as static parameters) joined into one NLP that
-    shares them (:class:`cvtplan.ocp.transcription.JointNlp`), plus the CVT's ratio range,
+    shares them (:class:`cvtplan.ocp.formulation.transcription.JointNlp`), plus the CVT's ratio range,
     the requirements, the sizing fixed point and the objective (module docstring).  Solved
     by :func:`cvtplan.ocp.solvers.solve.solve`: the interior method on the bordered band
     (the static parameters and the co-design's own variables the border), IPOPT as fallback."""
@@ -697,7 +697,7 @@ def route_options(cfgd: DesignConfig) -> RouteOptions:
 
 def route_options_of(o: PlanOptions) -> RouteOptions:
     """The route planner's options of the planner options ``o`` (scheme, degree, solver)."""
-    from cvtplan.ocp.route import RouteOptions
+    from cvtplan.ocp.routes.route import RouteOptions
 
     return RouteOptions(scheme=o.scheme, degree=o.degree, solver=o.solver)
 
@@ -714,10 +714,10 @@ def reference_duration_s(route: Route) -> float:
 
 def route_plans(cfgd: DesignConfig, robot: str, params: P.Parameters) -> tuple[dict | None, str | None]:
     """Every route mission of the mix planned for ``robot`` on ``params`` with its own optimal
-    speed profile (:func:`cvtplan.ocp.route.plan_route_robot`, exactly as ``plan_route``):
+    speed profile (:func:`cvtplan.ocp.routes.route.plan_route_robot`, exactly as ``plan_route``):
     ({mission index: {battery_energy_J, trip_time_s}}, None), or (None, reason) when a route
     cannot be driven within its budget, windows or the robot's limits."""
-    from cvtplan.ocp.route import plan_route_robot
+    from cvtplan.ocp.routes.route import plan_route_robot
 
     out = {}
     for k, e in enumerate(cfgd.missions):
@@ -954,7 +954,7 @@ def robot_missions(cfgd: DesignConfig, robot: str, params: P.Parameters, meshes:
     fixed = dataclasses.replace(cfgd.check.planner, tol=None, refine=1, max_interval_s=math.inf)
     for k, e in enumerate(cfgd.missions):
         if e.is_route:   # each robot on its own optimal speed profile (plan_route's)
-            from cvtplan.ocp.route import plan_route_robot
+            from cvtplan.ocp.routes.route import plan_route_robot
 
             rr = plan_route_robot(e.mission, params, robot, route_options(cfgd))
             if planned is not None:

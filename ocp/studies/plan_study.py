@@ -1,7 +1,7 @@
 """``cvtplan plan`` as one library call: the plan and what the command adds to it.
 
 :func:`plan_study` plans a speed mission (:func:`cvtplan.ocp.plan.plan`) or a route
-(:func:`cvtplan.ocp.route.plan_route`) and adds, on request, what ``cvtplan plan`` adds:
+(:func:`cvtplan.ocp.routes.route.plan_route`) and adds, on request, what ``cvtplan plan`` adds:
 
 - ``endurance``: how long each robot runs the mission repeated on a full pack
   (:meth:`PlanResult.endurance`);
@@ -30,18 +30,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import Mission, load_mission
 from cvtplan.missions.route import Route, route_or_none
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
-from cvtplan.models.params import load as load_params
+from cvtplan.parameters.params import Parameters
+from cvtplan.parameters.params import load as load_params
+from cvtplan.runtime import interrupts
 
 if TYPE_CHECKING:
     from cvtplan.ocp.controllers.policy import Policy
+    from cvtplan.ocp.outputs.result import PlanResult
     from cvtplan.ocp.plan import PlanOptions
-    from cvtplan.ocp.result import PlanResult
-    from cvtplan.ocp.route import RouteOptions
+    from cvtplan.ocp.routes.route import RouteOptions
     from cvtplan.ocp.studies.break_even import BreakEven
     from cvtplan.ocp.studies.calibration_doc import CalibrationDoc
 
@@ -88,8 +88,8 @@ def resolve_policy(policy: Policy | bool | str | os.PathLike | None, params: Par
 class PlanReport:
     """A plan with what ``cvtplan plan`` adds to it.
 
-    ``result``: the :class:`~cvtplan.ocp.result.PlanResult` (a speed mission) or the
-    :class:`~cvtplan.ocp.route.RouteResult` (a route); every attribute of it is also an
+    ``result``: the :class:`~cvtplan.ocp.outputs.result.PlanResult` (a speed mission) or the
+    :class:`~cvtplan.ocp.routes.route.RouteResult` (a route); every attribute of it is also an
     attribute of the report (``report.battery_energy_J``, ``report.sample(t)``,
     ``report.plot(path)``, ``report.to_csv()``).  ``data``: the plan.json document.
     ``endurance``, ``policy_text`` (the policy's comparison, as printed), ``break_even``
@@ -106,7 +106,7 @@ class PlanReport:
 
     @property
     def is_route(self) -> bool:
-        from cvtplan.ocp.route import RouteResult
+        from cvtplan.ocp.routes.route import RouteResult
         return isinstance(self.result, RouteResult)
 
     def to_dict(self) -> dict:
@@ -115,7 +115,7 @@ class PlanReport:
 
     def to_json(self) -> str:
         """The plan.json document as the text ``cvtplan plan --json`` writes."""
-        from cvtplan.ocp.output import to_json_text
+        from cvtplan.ocp.outputs.output import to_json_text
         return to_json_text(self.data)
 
     def __getattr__(self, name: str):
@@ -146,7 +146,7 @@ class PlanJob:
 
     def run(self) -> PlanReport:
         if isinstance(self.mission, Route):
-            from cvtplan.ocp.route import plan_route
+            from cvtplan.ocp.routes.route import plan_route
             res = plan_route(self.mission, self.params, self.options, time_budget_s=self.time_budget_s,
                              pareto_points=self.pareto or 0)
             return PlanReport(res, res.to_dict(), uncertainty_text=route_calibration_note(self.params_path))
@@ -172,10 +172,10 @@ def prepare_plan(mission: Mission | Route | str | os.PathLike, params: Parameter
                 raise InputError(f"{key}: only for a route ({getattr(m, 'name', m)} is a speed mission)")
     p, path = resolve_params(params)
     if route:
-        from cvtplan.ocp.route import RouteOptions
+        from cvtplan.ocp.routes.route import RouteOptions
         opts = RouteOptions(progress=progress) if options is None else options
         if not isinstance(opts, RouteOptions):
-            raise InputError(f"options: a route takes RouteOptions (cvtplan.ocp.route), not {type(opts).__name__}")
+            raise InputError(f"options: a route takes RouteOptions (cvtplan.ocp.routes.route), not {type(opts).__name__}")
         return PlanJob(m, p, path, opts, time_budget_s=time_budget_s, pareto=pareto or 0, progress=progress)
     from cvtplan.ocp.plan import PlanOptions
     opts = PlanOptions(progress=progress) if options is None else options

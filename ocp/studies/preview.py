@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cvtplan.models import interrupts
-from cvtplan.models.params import Parameters
-from cvtplan.models.shown import fixed
+from cvtplan.messages.shown import fixed
 from cvtplan.ocp.controllers.mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
 from cvtplan.ocp.solvers.solve import SolverFailure
+from cvtplan.parameters.params import Parameters
+from cvtplan.runtime import interrupts
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

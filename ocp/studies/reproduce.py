@@ -31,13 +31,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import brentq
 
+from cvtplan.messages.errors import ConvergenceError, InfeasibleError, InputError
 from cvtplan.models import battery as BAT
 from cvtplan.models.design import Configuration, resolve
-from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
-from cvtplan.models.params import EFFICIENCY_POINTS, POWER_BASES, BatteryParams, Parameters
 from cvtplan.models.terrain import TERRAINS, Terrain, terrain_by_name
-from cvtplan.ocp import quasi_static as Q
 from cvtplan.ocp.studies import effective as EF
+from cvtplan.ocp.verification import quasi_static as Q
+from cvtplan.parameters.params import EFFICIENCY_POINTS, POWER_BASES, BatteryParams, Parameters
 
 if TYPE_CHECKING:
     from cvtplan.missions.mission import Mission

@@ -9,9 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cvtplan.models import params as P
-from cvtplan.models.errors import InfeasibleError
-from cvtplan.models.params import Parameters
+from cvtplan.messages.errors import InfeasibleError
 from cvtplan.ocp.studies import effective as EF
 from cvtplan.ocp.studies.claims import Claim, format_number, run_claims
 from cvtplan.ocp.studies.reproduce import (
@@ -24,6 +22,8 @@ from cvtplan.ocp.studies.reproduce import (
     Study,
     batteries_removed,
 )
+from cvtplan.parameters import params as P
+from cvtplan.parameters.params import Parameters
 
 
 def _unit(c: Claim) -> str:
@@ -255,7 +255,7 @@ def _resolved(cfg) -> dict:
 def reproduction(params: Parameters, log: Callable[[str], None]) -> tuple[list[Claim], dict, dict, str]:
     """Everything ``reproduce`` writes, computed and nothing written: the claims, the
     figures by file name, the ``reproduction.json`` document and the markdown report."""
-    from cvtplan.ocp import quasi_static_figures as F
+    from cvtplan.ocp.outputs import quasi_static_figures as F
     from cvtplan.ocp.studies import reproduce as R
 
     study = R.Study(params, log=log)

@@ -29,15 +29,15 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from cvtplan.messages.errors import InputError
 from cvtplan.models.design import resolve
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import MOTOR_CONSTANT_KEYS, SECTIONS, FixedGearParams, MotorSection, Parameters
+from cvtplan.ocp.formulation.problem import RatioProblem, point_data
+from cvtplan.ocp.formulation.transcription import transcribe
 from cvtplan.ocp.plan import initial_ratio
-from cvtplan.ocp.problem import RatioProblem, point_data
-from cvtplan.ocp.transcription import transcribe
+from cvtplan.parameters.params import MOTOR_CONSTANT_KEYS, SECTIONS, FixedGearParams, MotorSection, Parameters
 
 if TYPE_CHECKING:
-    from cvtplan.ocp.result import PlanResult
+    from cvtplan.ocp.outputs.result import PlanResult
 
 #: Parameters not differentiated, and why (reported as null in the JSON).
 SKIPPED = {

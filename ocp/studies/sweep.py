@@ -27,7 +27,7 @@ A TOML file; relative paths in it are relative to the file itself::
     max_interval_s = 2.0              # split mission intervals longer than this (sparse missions)
 
 Routes (docs/missions.md, "Routes"): a built-in route name or a route .toml file in
-``missions`` is planned with both robots' speeds and ratios (:func:`cvtplan.ocp.route.plan_route`,
+``missions`` is planned with both robots' speeds and ratios (:func:`cvtplan.ocp.routes.route.plan_route`,
 with the [options] scheme, degree and max_iter).  The grid key ``"route.time_budget_s" =
 [values]`` (:data:`cvtplan.ocp.studies.sweep_config.ROUTE_KEYS`) re-plans every route with
 each time budget; every mission of such a sweep must be a route (a speed mission is exit 2
@@ -41,14 +41,14 @@ grid keys in file order, the first one varying slowest), followed by the explici
 A ``[[case]]`` with no parameter keys is the base parameter set itself (a reference).
 Everything is checked before anything runs: unknown keys (with the nearest known ones
 suggested), every grid value, every combination, the missions (loaded), the options and
-the output folder.  A problem raises :class:`~models.errors.InputError` naming the file
+the output folder.  A problem raises :class:`~messages.errors.InputError` naming the file
 and the key; the command line turns it into one line and exit code 2, and nothing is
 written.
 
 Size: the cases are counted from the list sizes before any value is read, and a sweep of
 more than :data:`MAX_CASES` (100,000) cases is an error naming each axis and its size.
 The grid is never expanded as a whole: the case list is built lazily, case by case.  A
-parameter section validates its own keys only (no check in :mod:`cvtplan.models.params` spans two
+parameter section validates its own keys only (no check in :mod:`cvtplan.parameters.params` spans two
 sections), so the combinations are checked per section: a 1000 x 100 grid over two
 sections is about 2,000 checks, not 100,000 (it loads in about 0.3 s here); the
 combinations of keys within one section are each checked (10^5 of them take about 1.5 s).
@@ -143,14 +143,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from cvtplan.models import files as _files
-from cvtplan.models.errors import InputError
-
-# The sweep is split by concern: sweep_config (the file, the cases), sweep_workers (running
-# them), sweep_outputs (results.jsonl, the summary set), sweep_guard (signals, the lock).
-# Their public names are this module's.
-from cvtplan.models.params import Parameters  # noqa: F401
-from cvtplan.ocp.output import clean  # noqa: F401
+from cvtplan.messages.errors import InputError
+from cvtplan.ocp.outputs.output import clean  # noqa: F401
 from cvtplan.ocp.studies.sweep_config import (  # noqa: F401
     CONFIG_KEYS,
     MAX_CASES,
@@ -183,6 +177,12 @@ from cvtplan.ocp.studies.sweep_outputs import (  # noqa: F401
     write_outputs,
 )
 from cvtplan.ocp.studies.sweep_workers import THREAD_ENV, iterate_tasks, run_case, run_task, sweep_hints  # noqa: F401
+
+# The sweep is split by concern: sweep_config (the file, the cases), sweep_workers (running
+# them), sweep_outputs (results.jsonl, the summary set), sweep_guard (signals, the lock).
+# Their public names are this module's.
+from cvtplan.parameters.params import Parameters  # noqa: F401
+from cvtplan.runtime import files as _files
 
 DASK_HINT = 'pip install "dask[distributed]"'
 

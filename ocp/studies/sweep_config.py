@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cvtplan.models.errors import InputError, reject_unknown_keys, suggest
-from cvtplan.models.params import SECTIONS, Parameters, from_dict, paper_preset, read_toml
-from cvtplan.models.params import load as load_params
+from cvtplan.messages.errors import InputError, reject_unknown_keys, suggest
 from cvtplan.ocp.options import KEYS, option_values, to_plan_options
-from cvtplan.ocp.output import clean
+from cvtplan.ocp.outputs.output import clean
+from cvtplan.parameters.params import SECTIONS, Parameters, from_dict, paper_preset, read_toml
+from cvtplan.parameters.params import load as load_params
 
 if TYPE_CHECKING:
     from cvtplan.missions.mission import Mission
@@ -42,7 +42,7 @@ MISSION_FILE_SUFFIXES = (".csv", ".toml")
 
 
 #: Grid keys that set a route's own value, not a parameter: each value re-plans every route
-#: of ``missions`` with that time budget (:func:`cvtplan.ocp.route.plan_route`); every mission
+#: of ``missions`` with that time budget (:func:`cvtplan.ocp.routes.route.plan_route`); every mission
 #: of a sweep with such a key must be a route.
 ROUTE_KEYS = ("route.time_budget_s",)
 
@@ -205,8 +205,8 @@ def _load_missions(labels: list, base_dir: Path, where: str) -> tuple[dict, dict
         try:
             route = route_or_none(label if label in builtin_route_names() else
                                   (path if path.is_absolute() else base_dir / path))
-            if route is not None:   # the size cap where the route enters (ocp.route.check_route_size)
-                from cvtplan.ocp.route import check_route_size
+            if route is not None:   # the size cap where the route enters (ocp.routes.route.check_route_size)
+                from cvtplan.ocp.routes.route import check_route_size
                 check_route_size(route)
                 m = route
             elif path.suffix.lower() in MISSION_FILE_SUFFIXES:
@@ -392,7 +392,7 @@ def _check_case_count(w: str, axes: dict, labels: list, case_missions: list) -> 
 
 def coerced_value(base: Parameters, key: str, value: object, where: str, base_dir: Path | None = None) -> object:
     """``value`` for ``key`` as the TOML reader coerces it, checked against its section with the
-    base's other values (sections are validated one at a time: models.params)."""
+    base's other values (sections are validated one at a time: parameters.params)."""
     section, name = key.split(".")
     d = {"preset": base.preset, section: {**base.to_dict()[section], name: value}}
     return param_value(from_dict(d, where=where, base_dir=base_dir), key)
@@ -402,7 +402,7 @@ def _section_combinations(base: Parameters, grid: dict, w: str) -> dict:
     """Every combination of the grid values within each parameter section, validated:
     ``{section: (keys, {values tuple: section object})}``.
 
-    A parameter section validates its own keys only (models.params: each section's
+    A parameter section validates its own keys only (parameters.params: each section's
     ``__post_init__``; Parameters itself has no check across sections), so a grid of
     1000 x 1000 values in two sections is checked with 2000 builds, not 10^6.
     """

@@ -13,8 +13,8 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
+from cvtplan.messages.errors import InputError
+from cvtplan.runtime import interrupts
 
 #: The lock file of the output folder while a sweep runs.
 LOCK = "sweep.lock"
@@ -71,7 +71,7 @@ class StopSignals:
         return False
 
     def _handler(self, signum, frame):
-        interrupts.note(signum)   # CasADi's warning about it is then dropped (ocp.output)
+        interrupts.note(signum)   # CasADi's warning about it is then dropped (ocp.outputs.output)
         if self.signum is None:
             self.signum = signum
         if self.depth == 0:

@@ -16,12 +16,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.files import check_not_input, remove_stale_staging, staging_prefix
-from cvtplan.ocp.output import to_json_text
+from cvtplan.messages.errors import InputError
+from cvtplan.ocp.outputs.output import to_json_text
 from cvtplan.ocp.studies.sweep_config import Sweep, case_value, show_value
 from cvtplan.ocp.studies.sweep_guard import StopSignals, os_reason, utc_now
+from cvtplan.runtime import interrupts
+from cvtplan.runtime.files import check_not_input, remove_stale_staging, staging_prefix
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -16,8 +16,8 @@ import traceback
 from collections.abc import Iterable, Iterator
 from typing import TYPE_CHECKING
 
-from cvtplan.models.errors import ConvergenceError, InfeasibleError, InputError
-from cvtplan.ocp.output import clean
+from cvtplan.messages.errors import ConvergenceError, InfeasibleError, InputError
+from cvtplan.ocp.outputs.output import clean
 from cvtplan.ocp.studies.sweep_config import Case, Sweep
 from cvtplan.ocp.studies.sweep_guard import held_signals, raise_if_stopped, utc_now
 
@@ -70,10 +70,10 @@ def run_case(task: dict) -> dict:
 
 
 def _run_route(task: dict, rec: dict) -> None:
-    """A route case: both robots' speed and ratio planned (:func:`cvtplan.ocp.route.plan_route`)
+    """A route case: both robots' speed and ratio planned (:func:`cvtplan.ocp.routes.route.plan_route`)
     with the case's ``route.time_budget_s`` (else the route's own); ``rec["route"]`` carries the
     budget, and per robot the trip time and battery energy."""
-    from cvtplan.ocp.route import RouteOptions, plan_route
+    from cvtplan.ocp.routes.route import RouteOptions, plan_route
 
     opts = task["options"]
     try:

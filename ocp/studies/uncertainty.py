@@ -36,13 +36,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
+from cvtplan.messages.errors import InputError
+from cvtplan.parameters.params import Parameters
+from cvtplan.runtime import interrupts
 
 if TYPE_CHECKING:
+    from cvtplan.ocp.outputs.result import PlanResult
     from cvtplan.ocp.plan import PlanOptions
-    from cvtplan.ocp.result import PlanResult
     from cvtplan.ocp.studies.calibration_doc import CalibrationDoc
     from cvtplan.ocp.studies.optimize import DesignConfig
 
@@ -71,7 +71,7 @@ class _Failed(Exception):
 
 def _saving_or_fail(compute: Callable[[], float | None], what: str) -> float:
     """compute(), a saving; a failure named by which end of the saving it leaves unknown."""
-    from cvtplan.models.errors import ConvergenceError, InfeasibleError
+    from cvtplan.messages.errors import ConvergenceError, InfeasibleError
 
     try:
         s = compute()
@@ -191,7 +191,7 @@ def run_to_run(doc: CalibrationDoc, terrain: str | None, base: float,
                       "terrain (calibrate with at least 2 logs of it, or of two terrains)")
     y_lo, y_hi = iv.log_bounds
     d = ELASTICITY_STEP
-    from cvtplan.models.errors import ConvergenceError, InfeasibleError
+    from cvtplan.messages.errors import ConvergenceError, InfeasibleError
     try:
         (_, up), (_, down) = saving_at(math.exp(d)), saving_at(math.exp(-d))
     except (InfeasibleError, InputError, ConvergenceError) as e:

@@ -15,10 +15,10 @@ import numpy as np
 
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration
-from cvtplan.models.params import Parameters
-from cvtplan.ocp.evaluate import Evaluation, at_limit
-from cvtplan.ocp.problem import MissionData, terrain_arrays
-from cvtplan.ocp.verify import Verification
+from cvtplan.ocp.formulation.problem import MissionData, terrain_arrays
+from cvtplan.ocp.verification.evaluate import Evaluation, at_limit
+from cvtplan.ocp.verification.verify import Verification
+from cvtplan.parameters.params import Parameters
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,7 @@ class PlanResult:
     solver: SolverInfo
     nlp_objective_J: float
     nlp_solution: NlpSolution | None = None
-    #: both robots checked between the collocation points (:mod:`cvtplan.ocp.verify`)
+    #: both robots checked between the collocation points (:mod:`cvtplan.ocp.verification.verify`)
     cvt_check: Verification | None = None
     direct_check: Verification | None = None
     mesh: MeshInfo | None = None
@@ -150,12 +150,12 @@ class PlanResult:
     @property
     def cvt_feasible(self) -> bool:
         """The optimal schedule within every limit at every collocation point and on the dense
-        check between them (to :data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL` relative)."""
+        check between them (to :data:`cvtplan.ocp.verification.evaluate.LIMIT_REL_TOL` relative)."""
         return bool(self.cvt.feasible.all()) and (self.cvt_check is None or self.cvt_check.feasible)
 
     def energy_error_J(self, robot: str) -> float | None:
         """The estimated error of ``robot``'s reported battery energy (dense Gauss-Legendre
-        integral of the schedule minus the collocation quadrature, :mod:`cvtplan.ocp.verify`);
+        integral of the schedule minus the collocation quadrature, :mod:`cvtplan.ocp.verification.verify`);
         None for direct drive on a mission it cannot drive, or without a check."""
         check = self.cvt_check if robot == "cvt" else self.direct_check
         if check is None or (robot == "direct" and not self.direct.feasible):
@@ -164,7 +164,7 @@ class PlanResult:
 
     def cvt_violation_spans(self) -> list[tuple[float, float]]:
         """Time spans where the CVT schedule breaks a limit on the dense check."""
-        from cvtplan.ocp.evaluate import spans
+        from cvtplan.ocp.verification.evaluate import spans
         c = self.cvt_check
         if c is None or c.feasible:
             return []
@@ -188,7 +188,7 @@ class PlanResult:
         """The largest ``motor_voltage_V`` or ``motor_current_A`` of ``robot`` ("cvt" or
         "direct") over the collocation points and the dense check between them; None for direct drive on a mission it cannot
         drive.  A peak above the motor's limit by no more than LIMIT_REL_TOL is reported as
-        the limit (:func:`cvtplan.ocp.evaluate.at_limit`): the schedule rides it."""
+        the limit (:func:`cvtplan.ocp.verification.evaluate.at_limit`): the schedule rides it."""
         if robot == "direct" and not self.direct.feasible:
             return None
         ev = self.cvt if robot == "cvt" else self.direct.evaluation
@@ -318,7 +318,7 @@ class PlanResult:
         }
 
     def to_json(self) -> str:
-        from cvtplan.ocp.output import to_json_text
+        from cvtplan.ocp.outputs.output import to_json_text
         return to_json_text(self.to_dict())
 
     def to_csv(self, t_s=None) -> str:
@@ -347,5 +347,5 @@ class PlanResult:
         return buf.getvalue()
 
     def plot(self, path=None):
-        from cvtplan.ocp.plan_figures import plan_figure
+        from cvtplan.ocp.outputs.plan_figures import plan_figure
         return plan_figure(self, path)

@@ -1,11 +1,11 @@
 """Dynamic programming over (distance, speed): the route OCP's independent check.
 
-On the route OCP's own distance mesh (:func:`cvtplan.ocp.route.route_mesh`), the speed at
+On the route OCP's own distance mesh (:func:`cvtplan.ocp.routes.route.route_mesh`), the speed at
 every knot takes one of ``levels`` values evenly spaced within the knot's bounds (0 at a
 rest knot).  A transition v_k -> v_{k+1} over ds_k has constant acceleration (as the OCP:
 h = 2 ds / (v_k + v_{k+1})); its cost is the exact Peukert energy (eqs. 14-16) by the
 scheme's quadrature at its collocation points, the ratio there being direct drive's 1 or
-the CVT's pointwise optimum (:func:`cvtplan.ocp.quasi_static.optimal_ratio_for_force`, no
+the CVT's pointwise optimum (:func:`cvtplan.ocp.verification.quasi_static.optimal_ratio_for_force`, no
 rate limit, rotor inertia at the interval's acceleration), plus ``time_weight_W`` x h.  A
 transition breaking the acceleration limits, or a motor limit at a point, is excluded.
 The stops' dwell adds a constant.  Bellman's recursion over the knots (forward, O(N L^2)).
@@ -33,10 +33,10 @@ from cvtplan.missions.route import Route
 from cvtplan.models import battery as BAT
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration
-from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp.collocation import collocation_scheme
-from cvtplan.ocp.evaluate import within_limit
-from cvtplan.ocp.route import RouteMesh
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.routes.route import RouteMesh
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.ocp.verification.evaluate import within_limit
 
 #: The part of the stated grid error the two grids share (module docstring), relative.
 GRID_FLOOR_REL = 1e-3

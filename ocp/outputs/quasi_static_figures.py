@@ -2,7 +2,7 @@
 
 Plain functions of the data that return a :class:`matplotlib.figure.Figure`; no pyplot
 state, so they are safe in tests and in parallel runs.  Saving is left to
-:func:`cvtplan.ocp.output.save_figure_atomic`.  Infeasible points (beyond a top speed) are not
+:func:`cvtplan.ocp.outputs.output.save_figure_atomic`.  Infeasible points (beyond a top speed) are not
 drawn: each curve ends at its robot's top speed, which is marked.
 """
 from __future__ import annotations

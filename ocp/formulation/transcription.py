@@ -1,4 +1,4 @@
-"""Direct-collocation transcription of :class:`cvtplan.ocp.problem.RatioProblem` into an NLP.
+"""Direct-collocation transcription of :class:`cvtplan.ocp.formulation.problem.RatioProblem` into an NLP.
 
 The mission's own time grid gives the N intervals.  The ratio is continuous and piecewise
 linear: with one constant rate u_k per interval (so the rate bound holds everywhere, not
@@ -22,14 +22,14 @@ differentiates the mapped graph (SX speed per evaluation without ``expand``'s se
 
 Constraint rows are named (:class:`RowLayout`: ``current``, ``voltage``, ``log_upper``,
 ``log_lower`` per point; ``end_current``, ``end_voltage``, ``end_emf`` at the interval ends
-that are not points, :func:`cvtplan.ocp.problem.end_taus`; ``rate`` per interval) and read by
+that are not points, :func:`cvtplan.ocp.formulation.problem.end_taus`; ``rate`` per interval) and read by
 name.  The end rows hold the voltage and current limits at tau = 0 of every interval (and at
 tau = 1 for Gauss-Legendre), with the interval's own rate and acceleration: there the ratio
 rate and the mission's acceleration step, so the current and voltage jump at a knot, and no
 collocation point holds the right-hand limit (:meth:`RatioProblem.end_function`).  They are
 the interval's own rows (the NLP stays banded) and add no variables.
 
-Static design parameters (:class:`cvtplan.ocp.problem.StaticParameter`, the problem's
+Static design parameters (:class:`cvtplan.ocp.formulation.problem.StaticParameter`, the problem's
 ``static``; dymos' ``add_parameter(opt=True)``, rockit's ``register_variable``) are the layout
 block ``static``, appended to every interval's local variables: their index maps repeat the
 same global indices in every interval, so their derivative entries sum as a shared knot's do.
@@ -48,8 +48,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from cvtplan.ocp.collocation import CollocationScheme, Layout, RowLayout
-from cvtplan.ocp.problem import PointData, RatioProblem, StaticParameter, end_taus
+from cvtplan.ocp.formulation.collocation import CollocationScheme, Layout, RowLayout
+from cvtplan.ocp.formulation.problem import PointData, RatioProblem, StaticParameter, end_taus
 
 #: Weight of the ratio-rate regularisation, relative to the energy scale, per (1/s)^2 s
 #: over the mission duration.  It only decides where the energy is indifferent to the
@@ -208,7 +208,7 @@ def _local_function(problem: RatioProblem, scheme: CollocationScheme) -> ca.Func
 
 
 def _ends(problem: RatioProblem, scheme: CollocationScheme) -> np.ndarray:
-    """The interval ends whose limits get rows of their own (:func:`cvtplan.ocp.problem.end_taus`;
+    """The interval ends whose limits get rows of their own (:func:`cvtplan.ocp.formulation.problem.end_taus`;
     none for direct drive, nor for a problem without ``end_limits``)."""
     return end_taus(scheme.tau) if problem.end_rows else np.zeros(0)
 
@@ -239,7 +239,7 @@ def interval_blocks(loc: ca.Function) -> dict:
     of the Hessian of lam_f f + lam_g' g in w, of (w, q, weights, lam_f, lam_g)) and their
     local nonzero positions ``jac_rc``, ``hess_rc``: built once, symbolically, on the small
     block, for :func:`assemble_blocks` to map and scatter.  The planner's intervals
-    (:func:`build_nlp`) and the route's (:mod:`cvtplan.ocp.route`) are built this way."""
+    (:func:`build_nlp`) and the route's (:mod:`cvtplan.ocp.routes.route`) are built this way."""
     w, q, wt = loc.sx_in()
     g_loc, f_loc = loc(w, q, wt)
     lam_f = ca.SX.sym("lam_f")
@@ -445,7 +445,7 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
                energy_scale_J: float, rate_regularisation: float = RATE_REGULARISATION,
                initial_ratio: float | None = None, reuse: bool = True,
                structure: Nlp | None = None, end_intervals: np.ndarray | None = None) -> Transcription:
-    """The NLP for the collocation points ``pts`` (from :func:`cvtplan.ocp.problem.point_data`).
+    """The NLP for the collocation points ``pts`` (from :func:`cvtplan.ocp.formulation.problem.point_data`).
 
     Objective: energy / energy_scale_J + w * sum_k h_k u_k^2 / T, with T the duration.
     The problem's static parameters (``problem.static``) are bounded by their ``lower`` and
@@ -479,7 +479,7 @@ def transcribe(problem: RatioProblem, scheme: CollocationScheme, pts: PointData,
     rmin, rmax = problem.ratio_bounds
     rate = problem.max_rate if np.isfinite(problem.max_rate) else np.inf
     imax = problem.cfg.motor.max_current_A / problem.current_scale_A
-    # the initial ratio is given (see ocp.problem); None leaves it free
+    # the initial ratio is given (see ocp.formulation.problem); None leaves it free
     knot_lb, knot_ub = np.full((1, n + 1), rmin), np.full((1, n + 1), rmax)
     if initial_ratio is not None:
         knot_lb[0, 0] = knot_ub[0, 0] = initial_ratio

@@ -2,7 +2,7 @@
 
 The transcription enforces the voltage and current limits at the collocation points (and,
 where plan finds them needed, at the interval ends that are not points: the right-hand
-limit at each knot, where the current jumps, :func:`cvtplan.ocp.problem.end_taus`), and
+limit at each knot, where the current jumps, :func:`cvtplan.ocp.formulation.problem.end_taus`), and
 integrates the state-of-charge rate with the collocation quadrature.  Between the
 points the schedule is known exactly: in each interval the speed is linear in time (the
 mission's piecewise-linear profile, constant acceleration), the ratio is linear (x' = u,
@@ -44,8 +44,8 @@ import numpy as np
 from cvtplan.models import battery as BAT
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration
-from cvtplan.ocp.evaluate import within_limit
-from cvtplan.ocp.problem import MissionData, PointData, motion_at
+from cvtplan.ocp.formulation.problem import MissionData, PointData, motion_at
+from cvtplan.ocp.verification.evaluate import within_limit
 
 #: Gauss-Legendre nodes per panel.
 PANEL_NODES = 8
@@ -133,7 +133,7 @@ class Verification:
         """(N,) bool: the voltage and current at the ends ``ends`` of each interval (tau = 0+
         and tau = 1-, each with the interval's own rate and acceleration) at most (1 - band)
         times their limits (``band`` 0: within them, to LIMIT_REL_TOL).  Those are the
-        instants the transcription's end rows hold (:func:`cvtplan.ocp.problem.end_taus`:
+        instants the transcription's end rows hold (:func:`cvtplan.ocp.formulation.problem.end_taus`:
         (0,) for Radau, whose tau = 1 is a collocation point, (0, 1) for Gauss-Legendre)."""
         motor = self.cfg.motor
         pick = [(self.start_voltage_V, self.start_current_A) if e == 0.0 else (self.end_voltage_V, self.end_current_A)
@@ -219,10 +219,10 @@ def _at(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | None, tau:
         cols: np.ndarray | None = None, path: tuple[np.ndarray, np.ndarray] | None = None,
         pts: PointData | None = None):
     """The schedule at the fractions ``tau`` (P, N) of every interval (or (P, len(cols)) of
-    the intervals ``cols``): the points (as :class:`~cvtplan.ocp.problem.PointData`), the
+    the intervals ``cols``): the points (as :class:`~cvtplan.ocp.formulation.problem.PointData`), the
     ratio there and every operating-point quantity.  ``path`` (ratio, rate), each shaped
     like ``tau``, replaces the knot ratios' linear path; ``pts``: the points at ``tau``
-    already computed (:func:`cvtplan.ocp.problem.motion_at`), for repeated evaluations."""
+    already computed (:func:`cvtplan.ocp.formulation.problem.motion_at`), for repeated evaluations."""
     k = np.arange(md.time_s.size - 1) if cols is None else np.asarray(cols)
     if pts is None:
         pts = motion_at(cfg, md, tau, k)
@@ -280,7 +280,7 @@ def _peak_taus(cfg, md, knot_ratio, tau: np.ndarray, values: np.ndarray, quantit
 
 
 def dense_points(cfg: Configuration, md: MissionData, knot_ratio: np.ndarray | None = None):
-    """The dense points of :func:`dense_taus` as :class:`~cvtplan.ocp.problem.PointData`
+    """The dense points of :func:`dense_taus` as :class:`~cvtplan.ocp.formulation.problem.PointData`
     (time, speed, acceleration, traction force, shape (P, N)), with their tau and weights."""
     tau, wt = dense_taus(md, cfg, knot_ratio)
     return _at(cfg, md, knot_ratio, tau)[0], tau, wt

@@ -29,7 +29,7 @@ class CollocationScheme:
 
 def collocation_scheme(scheme: str = "radau", degree: int = 3) -> CollocationScheme:
     """Lagrange-basis coefficients for the chosen scheme and degree (1 to 9)."""
-    from cvtplan.models.errors import InputError
+    from cvtplan.messages.errors import InputError
     if scheme not in SCHEMES:
         raise InputError(f"collocation scheme {scheme!r}: must be one of {', '.join(SCHEMES)}")
     if not (isinstance(degree, int) and 1 <= degree <= 9):

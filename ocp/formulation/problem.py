@@ -43,14 +43,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from cvtplan.messages.errors import InputError
 from cvtplan.models import battery as BAT
 from cvtplan.models import motor as M
 from cvtplan.models import powertrain as PT
 from cvtplan.models import terrain as T
 from cvtplan.models.design import Configuration
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
 from cvtplan.models.terrain import Terrain, terrain_by_name
+from cvtplan.parameters.params import Parameters
 
 PEUKERT_EPS_FRACTION = 1e-6
 
@@ -326,7 +326,7 @@ class RatioProblem:
 
     @property
     def point_rows(self) -> tuple[str, ...]:
-        """The names of the point function's rows (:data:`cvtplan.ocp.transcription.POINT_ROWS`
+        """The names of the point function's rows (:data:`cvtplan.ocp.formulation.transcription.POINT_ROWS`
         for the CVT, its ``current`` and ``voltage`` for direct drive)."""
         return ("current", "voltage", "log_upper", "log_lower") if self.has_cvt else ("current", "voltage")
 
@@ -375,8 +375,8 @@ class RatioProblem:
         """SX function (x, u, s, i+ scaled, data[4][, z]) -> (constraints <= 0, objective rate).
 
         The constraint rows are, in this order, those named by :attr:`point_rows`
-        (:data:`cvtplan.ocp.transcription.POINT_ROWS`: current, voltage, log_upper,
-        log_lower); the data those of :data:`cvtplan.ocp.transcription.POINT_DATA`; ``z``
+        (:data:`cvtplan.ocp.formulation.transcription.POINT_ROWS`: current, voltage, log_upper,
+        log_lower); the data those of :data:`cvtplan.ocp.formulation.transcription.POINT_DATA`; ``z``
         (only with static parameters) their values.  Direct drive ignores x, u and s (ratio 1).
         """
         x, u, s, ip_s = (ca.SX.sym(n) for n in ("ratio", "rate", "log_mag", "current_scaled"))

@@ -2,9 +2,9 @@
 
 Used for the direct-drive robot (ratio 1, no CVT), for the quasi-static bound, for the
 initial guess, and for the schedules' values at the collocation points with the exact
-Peukert law (the NLP's objective carries a tiny smoothing, see :mod:`cvtplan.ocp.problem`).
+Peukert law (the NLP's objective carries a tiny smoothing, see :mod:`cvtplan.ocp.formulation.problem`).
 The energies a command reports are not this quadrature's but the dense check's integral
-(:mod:`cvtplan.ocp.verify`; :func:`cvtplan.ocp.plan.plan` puts them in the Evaluation it
+(:mod:`cvtplan.ocp.verification.verify`; :func:`cvtplan.ocp.plan.plan` puts them in the Evaluation it
 returns): one evaluation of every schedule.
 """
 from __future__ import annotations
@@ -16,18 +16,18 @@ import numpy as np
 from cvtplan.models import battery as BAT
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration
-from cvtplan.ocp.collocation import CollocationScheme
-from cvtplan.ocp.problem import PointData
+from cvtplan.ocp.formulation.collocation import CollocationScheme
+from cvtplan.ocp.formulation.problem import PointData
 
 #: Relative tolerance of every "within a limit" test on a plan: a motor voltage or current
 #: ``x`` is within its maximum ``L`` when ``x <= L (1 + LIMIT_REL_TOL)``.  The NLP states
 #: the limits as rows scaled to order one, ``(V - V_max) / V_max <= 0`` and the current
-#: epigraph in units of 10 A (:mod:`cvtplan.ocp.problem`), and IPOPT reports success for a point
+#: epigraph in units of 10 A (:mod:`cvtplan.ocp.formulation.problem`), and IPOPT reports success for a point
 #: whose scaled violation is at most its ``acceptable_constr_viol_tol`` (set to this same
 #: 1e-6 in :mod:`cvtplan.ocp.solvers.solve`; a fully converged solve meets ``tol`` = 1e-8).  So an
 #: optimal schedule that rides a limit may end up to 1e-6 of it above the limit (29 uV
 #: on 28.8 V), which is numerical noise, not a violation.  The feasibility test here, the
-#: plan's table and plan.json (:class:`cvtplan.ocp.result.PlanResult`) and ``cvtplan check`` all
+#: plan's table and plan.json (:class:`cvtplan.ocp.outputs.result.PlanResult`) and ``cvtplan check`` all
 #: use this one number; reported peaks within it above a limit are reported as the limit
 #: (:func:`at_limit`).
 LIMIT_REL_TOL = 1e-6

@@ -58,8 +58,8 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import BinaryIO
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
+from cvtplan.messages.errors import InputError
+from cvtplan.runtime import interrupts
 
 # ------------------------------------------------------------------------------ reading
 _MIB = 1024 ** 2
@@ -715,7 +715,7 @@ class OutputSet:
 
     def file(self, path: str | os.PathLike | None, option: str, check: Callable[[str | os.PathLike | None, str], Path | None] = check_output_file) -> Path | None:
         """Register an output file (``--json F``); ``check`` (default :func:`check_output_file`)
-        may be a stricter check, e.g. ``cvtplan.ocp.output.check_figure_path``."""
+        may be a stricter check, e.g. ``cvtplan.ocp.outputs.output.check_figure_path``."""
         p = check(path, option)
         if p is None:
             return None
@@ -729,7 +729,7 @@ class OutputSet:
 
         On an error or an interrupt in the block nothing is put in place and every staged
         file is removed; a signal received earlier but swallowed by a library (see
-        :mod:`cvtplan.models.interrupts`) also stops the commit.
+        :mod:`cvtplan.runtime.interrupts`) also stops the commit.
         """
         stage = _Staging(self)
         try:

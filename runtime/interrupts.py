@@ -11,9 +11,9 @@ The CLI (``cvtplan.cli.main.main``) runs every command inside :func:`handling`:
   warning), and lets :func:`raise_if_received` stop a commit of results that the interrupt
   made meaningless.
 * Inside :func:`held` a signal is delivered only at the end, so that the renames that put a
-  set of outputs in place (:class:`cvtplan.models.files.OutputSet`) are never cut in the middle.
+  set of outputs in place (:class:`cvtplan.runtime.files.OutputSet`) are never cut in the middle.
 * Once a command's outputs are in place (:func:`outputs_complete`, called by the writers of
-  :mod:`cvtplan.models.files`), a signal no longer stops it: it is recorded (:func:`late`), the
+  :mod:`cvtplan.runtime.files`), a signal no longer stops it: it is recorded (:func:`late`), the
   command finishes its report, and the CLI says that the interrupt came after the outputs
   were complete.  After the CLI has its exit code (:func:`handling` with ``final=True``), a
   signal exits at once with that code instead of killing the process with no message.

@@ -9,7 +9,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from cvtplan.ocp.output import save_figure_atomic
+from cvtplan.ocp.outputs.output import save_figure_atomic
 
 #: Legends to the right of their panel, outside the axes, so that none sits on a curve or
 #: on a limit line (ratio bounds at the panel's edges, V_max near its top).

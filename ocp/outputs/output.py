@@ -1,5 +1,5 @@
 """Output helpers of the ``ocp`` commands: JSON encoding, figures, and the checks and
-all-or-nothing writes of :mod:`cvtplan.models.files`.
+all-or-nothing writes of :mod:`cvtplan.runtime.files`.
 
 Every command checks its output paths first, so that a bad one is an InputError before any
 computation and before any other output is written:
@@ -22,8 +22,8 @@ import sys
 import threading
 from pathlib import Path
 
-from cvtplan.models.errors import InputError
-from cvtplan.models.files import (  # noqa: F401  (re-exported for the commands)
+from cvtplan.messages.errors import InputError
+from cvtplan.runtime.files import (  # noqa: F401  (re-exported for the commands)
     OutputSet,
     atomic_output,
     check_output_dir,
@@ -146,7 +146,7 @@ class _DropInterruptWarnings:
         self._lock = threading.Lock()
 
     def write(self, s):
-        from cvtplan.models import interrupts
+        from cvtplan.runtime import interrupts
         if interrupts.is_abandoned(threading.current_thread()):
             return len(s)   # a worker left running after an interrupt: its command has ended
         with self._lock:

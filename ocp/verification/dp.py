@@ -38,11 +38,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError
 from cvtplan.models import battery as BAT
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration
-from cvtplan.models.errors import InputError
-from cvtplan.ocp.problem import MissionData, terrain_arrays
+from cvtplan.ocp.formulation.problem import MissionData, terrain_arrays
 
 #: The grid error the tests hold the DP to (relative, above the collocation optimum).
 GRID_ERROR_NOTE = "DP on a ratio grid: above the continuous optimum by < 1e-4 (161 levels, no rate limit), " \
@@ -198,7 +198,7 @@ def _backtrack(cost_to_go: np.ndarray, choice: np.ndarray, grid: np.ndarray,
     its cost and the knot ratios of the recursion's choices from there."""
     if initial_ratio is None:
         start = int(np.argmin(cost_to_go))
-    else:  # the planner's given initial ratio (ocp.problem), on the grid
+    else:  # the planner's given initial ratio (ocp.formulation.problem), on the grid
         start = int(np.argmin(np.abs(grid - initial_ratio)))
     if not np.isfinite(cost_to_go[start]):
         raise ValueError("dynamic programming found no feasible schedule on this ratio grid")

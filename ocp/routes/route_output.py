@@ -8,8 +8,8 @@ import io
 
 import numpy as np
 
-from cvtplan.models.shown import count
-from cvtplan.ocp.route import RouteResult
+from cvtplan.messages.shown import count
+from cvtplan.ocp.routes.route import RouteResult
 
 
 def format_route_table(res: RouteResult) -> str:

@@ -5,11 +5,11 @@ a knot, each leg is split into intervals of at most ``max_interval_m``, graded f
 (from ``min_interval_m``, doubling) next to every rest knot (the start, each stop, the
 end).  The decision variables are, per knot k, the speed v_k, the time t_k at which the
 robot passes it (time as a state) and, for the CVT robot, the ratio x_k; per interval
-the epigraph variables of :class:`cvtplan.ocp.problem.RatioProblem` at the collocation
+the epigraph variables of :class:`cvtplan.ocp.formulation.problem.RatioProblem` at the collocation
 points (I+ >= I, I+ >= 0 for both robots; s >= |ln GR| for the CVT).
 
 Within interval k (length ds_k) the acceleration is constant, so the speed is linear
-in *time*, exactly as a speed mission between two samples (:mod:`cvtplan.ocp.problem`):
+in *time*, exactly as a speed mission between two samples (:mod:`cvtplan.ocp.formulation.problem`):
 
     h_k = 2 ds_k / (v_k + v_{k+1}),   a_k = (v_{k+1} - v_k) / h_k = (v_{k+1}^2 - v_k^2) / (2 ds_k),
 
@@ -17,7 +17,7 @@ and the speed at the point t_k + tau_j h_k is v_k + tau_j (v_{k+1} - v_k).  Both
 explicit in the two knot speeds: no dense coupling, no 1/v singularity at a stop (a knot
 at rest has v = 0; the intervals beside it have h finite because the knot on their other
 side is inside a leg, with speed >= :data:`SPEED_FLOOR_M_S` or the leg's min speed).  The
-ratio is linear in time on each interval as in :mod:`cvtplan.ocp.transcription` (rate
+ratio is linear in time on each interval as in :mod:`cvtplan.ocp.formulation.transcription` (rate
 u_k = (x_{k+1} - x_k) / h_k).  Time is the state t_{k+1} = t_k + d_k + h_k (d_k the dwell
 of a stop at knot k), so the time budget is a bound on the final time and an arrival
 window a bound on t at the stop's knot: the problem stays banded.  Since the speed is
@@ -31,19 +31,19 @@ Physics and limits: :meth:`RatioProblem.physics` (the one chain of
 :mod:`cvtplan.models.powertrain`; for direct drive it is called with the direct-drive
 configuration, ratio 1 and rate 0), the traction force of
 :func:`cvtplan.models.powertrain.traction_force_N`, the smoothed Peukert rate of
-:func:`cvtplan.ocp.problem.smooth_soc_rate_W`, the Radau/Legendre points and weights of
-:mod:`cvtplan.ocp.collocation`; limits: motor voltage and current, ratio range and
+:func:`cvtplan.ocp.formulation.problem.smooth_soc_rate_W`, the Radau/Legendre points and weights of
+:mod:`cvtplan.ocp.formulation.collocation`; limits: motor voltage and current, ratio range and
 ratio rate (the CVT), the leg's speed limits at the knots (so everywhere: the speed is
 linear between knots), and the route's acceleration and deceleration limits
 (``max_accel_m_s2``, ``max_decel_m_s2``, :mod:`cvtplan.missions.route`: the parameter file
 has none).  No jerk limit: the acceleration is piecewise constant on the mesh.
 
 Objective: battery energy + ``time_weight_W`` x trip time (+ for the CVT the ratio-rate
-regularisation of the speed planner, :data:`cvtplan.ocp.transcription.TR.RATE_REGULARISATION`).
+regularisation of the speed planner, :data:`cvtplan.ocp.formulation.transcription.TR.RATE_REGULARISATION`).
 
 Speed limit above what a robot can reach: **clipped with a warning** (stderr, naming the
 leg and the key and the robot's top steady speed there,
-:func:`cvtplan.ocp.quasi_static.top_speed_m_s`); a leg the robot cannot drive at its
+:func:`cvtplan.ocp.verification.quasi_static.top_speed_m_s`); a leg the robot cannot drive at its
 ``min_speed_m_s`` (or at all) is an InputError.
 
 Solver: :func:`cvtplan.ocp.solvers.solve.solve` with the planner's SolverOptions: the banded
@@ -64,20 +64,20 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from cvtplan.messages.errors import InfeasibleError, InputError
 from cvtplan.missions.mission import Mission
 from cvtplan.missions.route import Route
 from cvtplan.models import battery as BAT
-from cvtplan.models import interrupts
 from cvtplan.models import powertrain as PT
 from cvtplan.models.design import Configuration, resolve
-from cvtplan.models.errors import InfeasibleError, InputError
-from cvtplan.models.params import Parameters
-from cvtplan.ocp import quasi_static as QS
-from cvtplan.ocp import transcription as TR
-from cvtplan.ocp.collocation import CollocationScheme, collocation_scheme
-from cvtplan.ocp.evaluate import Evaluation, evaluate
-from cvtplan.ocp.problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W
+from cvtplan.ocp.formulation import transcription as TR
+from cvtplan.ocp.formulation.collocation import CollocationScheme, collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W
 from cvtplan.ocp.solvers.solve import SolverOptions, describe_status, solve
+from cvtplan.ocp.verification import quasi_static as QS
+from cvtplan.ocp.verification.evaluate import Evaluation, evaluate
+from cvtplan.parameters.params import Parameters
+from cvtplan.runtime import interrupts
 
 #: The lowest speed (m/s) inside a leg (any knot not at rest): keeps every interval's
 #: duration finite.  Far below any speed an energy optimum picks (the low-speed force of
@@ -341,7 +341,7 @@ def _physics(cfg: Configuration, ratio, rate, log_mag, current_pos, speed, accel
 def _interval_function(cfg: Configuration, scheme: CollocationScheme, current_scale_A: float) -> ca.Function:
     """One interval: w = (v_a, v_b, t_a, t_b[, x_a, x_b, s(d)], i+(d)); q = (ds, dwell_a,
     k_m_s2, b_m2_s3, grade); weights = (1/E_scale, W/E_scale, t_scale, reg weight) -> (g, f):
-    the inputs of :func:`cvtplan.ocp.transcription.interval_blocks`."""
+    the inputs of :func:`cvtplan.ocp.formulation.transcription.interval_blocks`."""
     d = scheme.degree
     cvt = cfg.has_cvt
     va, vb, ta, tb = (ca.SX.sym(n) for n in ("va", "vb", "ta", "tb"))
@@ -382,7 +382,7 @@ def _interval_function(cfg: Configuration, scheme: CollocationScheme, current_sc
 
 @dataclass
 class RouteNlp(TR.Transcription):
-    """The route NLP: a :class:`cvtplan.ocp.transcription.Transcription` whose structure has
+    """The route NLP: a :class:`cvtplan.ocp.formulation.transcription.Transcription` whose structure has
     no planner blocks but a global graph of its own interval blocks and an empty border
     (:func:`cvtplan.ocp.solvers.solve.solve` gives it to the interior method as a band,
     :mod:`cvtplan.ocp.solvers.bordered_nlp`, IPOPT as fallback), plus its variable map."""
@@ -439,7 +439,7 @@ def build_route_nlp(cfg: Configuration, scheme: CollocationScheme, mesh: RouteMe
             W = ca.reshape(X[iw.ravel(order="F").tolist()], iw.shape[0], n)
             G, F = loc.map(n, "serial")(W, P, WT)
             nlp, functions = {"x": X, "p": p_flat, "f": ca.sum2(F), "g": ca.vec(G)}, {}
-        else:        # the planner's interval blocks, mapped and scattered (ocp.transcription)
+        else:        # the planner's interval blocks, mapped and scattered (ocp.formulation.transcription)
             blocks = TR.interval_blocks(loc)
             ig = np.arange(ngl * n).reshape(ngl, n, order="F")   # interval k's rows follow interval k-1's
             lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ngl * n)
@@ -1039,7 +1039,7 @@ def solution_energy(cfg, scheme, mesh, sol: RouteSolution) -> float:
 
 def solution_evaluation(cfg: Configuration, scheme: CollocationScheme, mesh: RouteMesh, speed_m_s: np.ndarray,
                         time_s: np.ndarray, ratio: np.ndarray | None) -> Evaluation:
-    """The exact physics (:func:`cvtplan.ocp.evaluate.evaluate`) of knot speeds, passing
+    """The exact physics (:func:`cvtplan.ocp.verification.evaluate.evaluate`) of knot speeds, passing
     times and (the CVT) ratios over ``mesh``: the speed and the ratio linear in time on
     each interval, a dwell at rest holding the ratio."""
     md = _mission_data(mesh, speed_m_s, time_s, "pareto")

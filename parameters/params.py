@@ -55,7 +55,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cvtplan.models.errors import InputError, suggest
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.models.terrain import TERRAIN_ALIASES, TERRAINS, TURNING_LAWS, Terrain
 
 if TYPE_CHECKING:
@@ -389,14 +389,23 @@ class CvtParams:
         if self.efficiency_model == "table":
             _check(self.efficiency_table is not None, "cvt.efficiency_table", self.efficiency_table,
                    'a CSV file path (columns ratio,efficiency) when cvt.efficiency_model = "table"')
-            _ = self.table  # read and validated now (errors name file:line:column)
+            # read and validated now (errors name file:line:column), kept with the parameters:
+            # the physics evaluates it and never opens the file
+            object.__setattr__(self, "_table", self._read_table())
+
+    def _read_table(self) -> EfficiencyTable:
+        from cvtplan.parameters.tables import efficiency_table
+
+        return efficiency_table(self.efficiency_table, self.ratio_min, self.ratio_max, MIN_CVT_EFFICIENCY)
 
     @property
     def table(self) -> EfficiencyTable | None:
-        """The efficiency table (models.transmission.EfficiencyTable), read once per file."""
-        from cvtplan.models.transmission import efficiency_table
-
-        return efficiency_table(self.efficiency_table, self.ratio_min, self.ratio_max)
+        """The efficiency table (models.transmission.EfficiencyTable): read when the parameters
+        were made if ``efficiency_model = "table"``; otherwise read here, once per file."""
+        if self.efficiency_table is None:
+            return None
+        table = self.__dict__.get("_table")
+        return table if table is not None else self._read_table()
 
 
 @dataclass(frozen=True)
@@ -799,10 +808,10 @@ def _terrain_tables(table: object, where: str) -> dict[str, dict]:
 
 
 def read_toml(path: str | Path, what: str) -> dict:
-    """A TOML file as a dict: :func:`cvtplan.models.files.read_toml` (a missing, unreadable, binary
+    """A TOML file as a dict: :func:`cvtplan.runtime.files.read_toml` (a missing, unreadable, binary
     or malformed file is an InputError naming it; TOML syntax errors keep tomllib's line and
     column; a UTF-8 byte-order mark is accepted; a document nested too deeply is refused)."""
-    from cvtplan.models.files import read_toml as _read
+    from cvtplan.runtime.files import read_toml as _read
 
     return _read(path, what)
 
