@@ -18,7 +18,8 @@ import time
 from bench_plan import PARAMS, mission
 
 from cvtplan.ocp import plan as plan_module
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 
 CHECKED = plan_module._verified
 

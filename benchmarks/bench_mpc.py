@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 
 from cvtplan.missions import Mission, load_mission  # noqa: E402
 from cvtplan.ocp.controllers.mpc import MpcOptions, RecedingHorizon  # noqa: E402
-from cvtplan.ocp.solvers.solve import SolverOptions  # noqa: E402
+from cvtplan.ocp.options import SolverOptions  # noqa: E402
 from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset  # noqa: E402
 
 PARAMS = paper_preset().replace(cvt=CvtParams(max_ratio_rate_per_s=0.1),

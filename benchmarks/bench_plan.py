@@ -25,7 +25,8 @@ import numpy as np  # noqa: E402
 from cvtplan.models.design import resolve  # noqa: E402
 from cvtplan.ocp.formulation.collocation import collocation_scheme  # noqa: E402
 from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W  # noqa: E402
-from cvtplan.ocp.plan import PlanOptions, plan  # noqa: E402
+from cvtplan.ocp.options import PlanOptions  # noqa: E402
+from cvtplan.ocp.plan import plan
 from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset  # noqa: E402
 
 
@@ -53,7 +54,7 @@ def run_ours(md: MissionData):
 
 def run_ipopt(md: MissionData):
     """The same transcription solved by IPOPT with the derivative blocks (--nlp-solver ipopt)."""
-    from cvtplan.ocp.solvers.solve import SolverOptions
+    from cvtplan.ocp.options import SolverOptions
     res = plan(md, PARAMS, PlanOptions(solver=SolverOptions(nlp_solver="ipopt")))
     return res.solver.build_s, res.solver.solve_s, res.solver.iterations, res.cvt.battery_energy_J
 
@@ -123,7 +124,7 @@ def run_baseline(md: MissionData):
 
 def run_reference(md: MissionData):
     """The same transcription with CasADi differentiating the mapped graph (no blocks)."""
-    from cvtplan.ocp.solvers.solve import SolverOptions
+    from cvtplan.ocp.options import SolverOptions
     res = plan(md, PARAMS, PlanOptions(solver=SolverOptions(derivatives="casadi", nlp_solver="ipopt")))
     return res.solver.build_s, res.solver.solve_s, res.solver.iterations, res.cvt.battery_energy_J
 

@@ -24,7 +24,8 @@ import numpy as np
 from cvtplan.missions import builtin_names, import_log, load_mission  # noqa: E402
 from cvtplan.ocp.controllers.policy import Policy, cvt_configuration, default_forces, default_speeds  # noqa: E402
 from cvtplan.ocp.controllers.policy_eval import compare_with_plan, interpolation_check  # noqa: E402
-from cvtplan.ocp.plan import PlanOptions, plan  # noqa: E402
+from cvtplan.ocp.options import PlanOptions  # noqa: E402
+from cvtplan.ocp.plan import plan
 from cvtplan.parameters import paper_preset  # noqa: E402
 
 

@@ -19,7 +19,8 @@ from cvtplan.messages.errors import InfeasibleError  # noqa: E402
 from cvtplan.models.design import resolve  # noqa: E402
 from cvtplan.ocp.formulation.collocation import collocation_scheme  # noqa: E402
 from cvtplan.ocp.formulation.problem import MissionData, point_data  # noqa: E402
-from cvtplan.ocp.plan import PlanOptions, infeasible_report, plan  # noqa: E402
+from cvtplan.ocp.options import PlanOptions  # noqa: E402
+from cvtplan.ocp.plan import infeasible_report, plan
 from cvtplan.ocp.verification import quasi_static as QS  # noqa: E402
 from cvtplan.parameters.params import paper_preset  # noqa: E402
 

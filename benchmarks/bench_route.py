@@ -21,8 +21,8 @@ import statistics
 import time
 
 from cvtplan.missions.route import Leg, Route, Stop
+from cvtplan.ocp.options import SolverOptions
 from cvtplan.ocp.routes import route as R
-from cvtplan.ocp.solvers.solve import SolverOptions
 from cvtplan.parameters.params import paper_preset
 
 

@@ -10,9 +10,8 @@ from pathlib import Path
 
 from cvtplan.messages.errors import ConvergenceError, InfeasibleError, InputError
 from cvtplan.missions import Mission, load_mission
+from cvtplan.ocp.options import PlanOptions, SolverOptions
 from cvtplan.ocp.outputs.result import PlanResult
-from cvtplan.ocp.plan import PlanOptions
-from cvtplan.ocp.solvers.solve import SolverOptions
 from cvtplan.parameters.params import Parameters, paper_preset
 from cvtplan.parameters.params import load as _load_params
 

@@ -2,8 +2,8 @@
 (``cvtplan plan --degree 2``), a sweep's ``[options]`` and a check's ``[planner]``.
 
 The options a user sets are :data:`KEYS`; their defaults are the field defaults of
-:class:`cvtplan.ocp.plan.PlanOptions` (``scheme``, ``degree``, ``refine``, ``max_interval_s``) and
-:class:`cvtplan.ocp.solvers.solve.SolverOptions` (``max_iter``), read from the dataclasses
+:class:`cvtplan.ocp.options.PlanOptions` (``scheme``, ``degree``, ``refine``, ``max_interval_s``) and
+:class:`cvtplan.ocp.options.SolverOptions` (``max_iter``), read from the dataclasses
 (:func:`planner_defaults`), never repeated.  Allowed values:
 
 =================  ===========================================  ==============
@@ -33,13 +33,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
 
 from cvtplan.messages.errors import InputError, reject_unknown_keys
-
-if TYPE_CHECKING:
-    from cvtplan.ocp.plan import PlanOptions
 
 #: The options a user sets, in the order they are reported (sweep.json, the case ids).
 KEYS = ("scheme", "degree", "refine", "max_iter", "max_interval_s", "tol")
@@ -64,12 +60,60 @@ CLI_DESTS = {"scheme": "scheme", "degree": "degree", "refine": "refine", "max_it
 
 def planner_defaults() -> dict[str, object]:
     """``{key: default}`` for :data:`KEYS`, from the PlanOptions and SolverOptions fields."""
-    from cvtplan.ocp.plan import PlanOptions
-    from cvtplan.ocp.solvers.solve import SolverOptions
-
     plan_fields = {f.name: f.default for f in dataclasses.fields(PlanOptions)}
     solver_fields = {f.name: f.default for f in dataclasses.fields(SolverOptions)}
     return {k: solver_fields[k] if k == "max_iter" else plan_fields[k] for k in KEYS}
+
+
+# --------------------------------------------------------------------- the options dataclasses
+@dataclass(frozen=True)
+class SolverOptions:
+    """How the NLP is solved (:mod:`cvtplan.ocp.solvers.solve`)."""
+
+    max_iter: int = 3000
+    tol: float = 1e-8
+    linear_solver: str = "mumps"
+    mu_strategy: str = "adaptive"
+    expand: bool = False
+    progress: bool = False
+    #: "blocks": IPOPT gets the per-interval derivative blocks built by
+    #: :func:`cvtplan.ocp.formulation.transcription.build_nlp` (the default, fastest); "casadi": CasADi
+    #: differentiates the mapped graph itself (the reference path, same optimum).
+    derivatives: str = "blocks"
+    #: IPOPT starts from the given primal-dual point (``solve``'s ``lam_x0``/``lam_g0``) with
+    #: small bound pushes and a small initial barrier: a re-solve near a known solution
+    #: (the receding horizon's IPOPT option, :mod:`cvtplan.ocp.controllers.mpc`).  IPOPT only.
+    warm_start: bool = False
+    #: "auto", "interior" or "ipopt" (the module docstring says which runs when).
+    nlp_solver: str = "auto"
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """How the mission is transcribed and solved."""
+
+    scheme: str = "radau"
+    degree: int = 3
+    refine: int = 1                 # split each mission interval into this many
+    max_interval_s: float = 2.0     # and split intervals longer than this (sparse missions)
+    rate_regularisation: float = 1e-2  # see ocp.formulation.transcription.RATE_REGULARISATION
+    initial_ratio: float | None = None  # None: the quasi-static optimum at the start (ocp.formulation.problem)
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    progress: bool = False
+    #: "collocation" (the NLP, default) or "dp": dynamic programming on a grid of
+    #: ``dp_levels`` ratio levels (ocp.verification.dp), for quick studies; its schedule is feasible and
+    #: its energy above the collocation optimum by the grid error (ocp.verification.dp.GRID_ERROR_NOTE).
+    method: str = "collocation"
+    dp_levels: int = 81
+    #: Mesh refinement (``plan --tol``): after each solve the schedule is checked between the
+    #: collocation points (:mod:`cvtplan.ocp.verification.verify`); intervals where a limit is broken there,
+    #: or whose energy error estimate is large, are split and the plan re-solved, warm
+    #: started, until the limits hold on the dense check and the estimated energy error of
+    #: both robots is at most ``tol`` relative, or ``max_mesh_passes`` re-solves were made.
+    #: None: no refinement (the dense check and the error estimate are still reported).
+    tol: float | None = 1e-4
+    max_mesh_passes: int = 8
+
 
 
 def _integer(v: object) -> bool:
@@ -219,11 +263,8 @@ def option_values(raw: Mapping | None, where: str, section: str) -> dict[str, ob
 
 
 def to_plan_options(values: Mapping[str, object], progress: bool = False) -> PlanOptions:
-    """A :class:`~ocp.plan.PlanOptions` from validated ``values`` (keys of :data:`KEYS`; a key
+    """A :class:`~ocp.options.PlanOptions` from validated ``values`` (keys of :data:`KEYS`; a key
     left out keeps its default)."""
-    from cvtplan.ocp.plan import PlanOptions
-    from cvtplan.ocp.solvers.solve import SolverOptions
-
     plan_kw = {k: v for k, v in values.items() if k != "max_iter"}
     solver = SolverOptions(max_iter=values["max_iter"]) if "max_iter" in values else SolverOptions()
     return PlanOptions(**plan_kw, solver=solver, progress=progress)
@@ -249,7 +290,7 @@ def cli_plan_options(args: object, keys: Sequence[str] = KEYS, progress: bool = 
 
 
 def check_solver(solver: object, where: str = "SolverOptions") -> None:
-    """The :class:`~ocp.solvers.solve.SolverOptions` ``solver`` given in Python, by the same
+    """The :class:`~ocp.options.SolverOptions` ``solver`` given in Python, by the same
     rules as the command line and the files (:data:`RULES`): ``max_iter`` an integer from 1
     to :data:`MAX_ITER_CAP` (IPOPT takes a 32-bit integer: 2147483648 is an invalid option
     there and 4294967297 wraps round to 1), ``tol`` a finite number > 0."""
@@ -261,7 +302,7 @@ def check_solver(solver: object, where: str = "SolverOptions") -> None:
 
 
 def check_python_options(opts: object, where: str) -> None:
-    """The planner options of a Python options dataclass (:class:`~ocp.plan.PlanOptions`,
+    """The planner options of a Python options dataclass (:class:`~ocp.options.PlanOptions`,
     :class:`~ocp.routes.route.RouteOptions`, :class:`~ocp.controllers.mpc.MpcOptions`): every field
     that is a key of :data:`RULES` by its rule (``max_interval_s`` may also be ``inf``: no
     splitting, as the uncertainty's fixed mesh plans), and its ``solver``

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,8 +37,9 @@ from cvtplan.models.design import Configuration, resolve
 from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, end_taus, point_data, terrain_arrays
 from cvtplan.ocp.formulation.transcription import transcribe
+from cvtplan.ocp.options import PlanOptions
 from cvtplan.ocp.outputs.result import DirectResult, MeshInfo, NlpSolution, PlanResult, SolverInfo
-from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
+from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, describe_status, solve
 from cvtplan.ocp.verification import quasi_static as QS
 from cvtplan.ocp.verification.evaluate import evaluate, spans
 from cvtplan.parameters.params import Parameters
@@ -54,33 +55,6 @@ MESH_GROWTH_FREE = 500
 #: The most collocation intervals one plan builds (a 24-h mission at 1 s is 86,400; peak
 #: memory per interval at 24 h is in benchmarks/README.md).
 MAX_INTERVALS = 200_000
-
-
-@dataclass(frozen=True)
-class PlanOptions:
-    """How the mission is transcribed and solved."""
-
-    scheme: str = "radau"
-    degree: int = 3
-    refine: int = 1                 # split each mission interval into this many
-    max_interval_s: float = 2.0     # and split intervals longer than this (sparse missions)
-    rate_regularisation: float = 1e-2  # see ocp.formulation.transcription.RATE_REGULARISATION
-    initial_ratio: float | None = None  # None: the quasi-static optimum at the start (ocp.formulation.problem)
-    solver: SolverOptions = field(default_factory=SolverOptions)
-    progress: bool = False
-    #: "collocation" (the NLP, default) or "dp": dynamic programming on a grid of
-    #: ``dp_levels`` ratio levels (ocp.verification.dp), for quick studies; its schedule is feasible and
-    #: its energy above the collocation optimum by the grid error (ocp.verification.dp.GRID_ERROR_NOTE).
-    method: str = "collocation"
-    dp_levels: int = 81
-    #: Mesh refinement (``plan --tol``): after each solve the schedule is checked between the
-    #: collocation points (:mod:`cvtplan.ocp.verification.verify`); intervals where a limit is broken there,
-    #: or whose energy error estimate is large, are split and the plan re-solved, warm
-    #: started, until the limits hold on the dense check and the estimated energy error of
-    #: both robots is at most ``tol`` relative, or ``max_mesh_passes`` re-solves were made.
-    #: None: no refinement (the dense check and the error estimate are still reported).
-    tol: float | None = 1e-4
-    max_mesh_passes: int = 8
 
 
 def _log(opts: PlanOptions, msg: str) -> None:

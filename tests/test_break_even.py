@@ -16,7 +16,8 @@ import pytest
 from cvtplan.cli.main import main
 from cvtplan.messages.errors import InfeasibleError
 from cvtplan.missions import Mission
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.studies.break_even import BreakEven, break_even_cvt_efficiency, break_even_cvt_mass_kg, find_break_even
 from cvtplan.parameters.params import paper_preset
 

@@ -16,8 +16,9 @@ from cvtplan.models import powertrain as PT
 from cvtplan.models import resolve
 from cvtplan.models import terrain as T
 from cvtplan.models.terrain import TERRAINS
+from cvtplan.ocp.options import PlanOptions
 from cvtplan.ocp.outputs.output import to_json_text
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.studies import check as C
 from cvtplan.parameters import paper_preset
 from cvtplan.parameters.params import from_dict

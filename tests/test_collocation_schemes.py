@@ -12,7 +12,8 @@ from cvtplan.models import powertrain as PT
 from cvtplan.models.terrain import TERRAINS
 from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.formulation.problem import MissionData
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 ALL = [(s, d) for s in ("radau", "legendre") for d in range(1, 10)]

@@ -56,7 +56,8 @@ def test_paper_model_reproduces_main_on_eod_paper(tmp_path, capsys):
     # main's figures were the collocation quadrature; plan now reports the dense check's integral
     # of the same schedule (ocp.verification.verify): the quadrature of the planned schedules is compared
     from cvtplan.missions import load_mission
-    from cvtplan.ocp.plan import PlanOptions, plan
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.plan import plan
     res = plan(load_mission("eod-paper"), paper_preset(), PlanOptions(tol=None))
     # 1e-9: the sizing loop's maximum-efficiency speed is now a golden-section search (was
     # scipy's bounded Brent), the same maximiser within 1e-9 rad/s (models.sizing)

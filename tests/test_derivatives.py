@@ -302,7 +302,8 @@ def _codesign(tmp_path, extra: str = ""):
 def test_a_codesign_with_a_row_over_a_whole_mission_goes_to_ipopt(tmp_path):
     """An endurance requirement is one row over the mission's energy: no narrow band (its
     J^T J is dense), so the interior method refuses it before forming it and IPOPT solves."""
-    from cvtplan.ocp.solvers.solve import SolverOptions, interior_structure, solve
+    from cvtplan.ocp.options import SolverOptions
+    from cvtplan.ocp.solvers.solve import interior_structure, solve
     tr, x0 = _codesign(tmp_path, '[[requirement]]\nquantity = "endurance_h"\nrobot = "cvt"\n'
                                  'mission = "short.csv"\nmin = 1.0\n')
     assert interior_structure(tr) is None

@@ -159,7 +159,7 @@ def test_facade_names_are_the_implementation():
     import cvtplan.ocp.plan
     from cvtplan import missions, ocp
     # cvtplan.plan is the command's call (a name, a path or a Mission; docs/python.md), over ocp.plan.plan
-    assert cvtplan.PlanOptions is ocp.plan.PlanOptions and cvtplan.PlanResult is ocp.outputs.result.PlanResult
+    assert cvtplan.PlanOptions is ocp.options.PlanOptions and cvtplan.PlanResult is ocp.outputs.result.PlanResult
     assert cvtplan.load_mission is missions.load_mission and cvtplan.Mission is missions.Mission
     assert cvtplan.paper_preset() == P.paper_preset()
     assert set(cvtplan.__all__) <= set(dir(cvtplan))

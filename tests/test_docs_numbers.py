@@ -10,7 +10,8 @@ import pytest
 
 from cvtplan.cli.main import main
 from cvtplan.messages.errors import InfeasibleError
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.studies import optimize as D
 
 #: 3 m/s on asphalt needs a CVT ratio below 1 at the given gear (direct drive's top speed at

@@ -12,7 +12,8 @@ from cvtplan.models import powertrain as PT
 from cvtplan.models.design import resolve
 from cvtplan.models.terrain import TERRAINS
 from cvtplan.ocp.formulation.problem import MissionData
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.verification.dp import path_energy_J, ratio_grid, solve_dp
 from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 

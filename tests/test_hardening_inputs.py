@@ -591,7 +591,8 @@ def test_dp_levels_are_checked_once_before_planning(capsys, monkeypatch, levels)
 
 
 def test_the_python_option_gives_the_same_rule():
-    from cvtplan.ocp.plan import PlanOptions, plan
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.plan import plan
     md = MissionData("m", np.array([0.0, 1.0, 2.0]), np.array([0.5, 0.6, 0.5]), ("asphalt",) * 3, np.zeros(3))
     for levels in (2, 2002, 81.0):
         with pytest.raises(InputError) as e:

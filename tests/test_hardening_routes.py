@@ -20,9 +20,9 @@ from cvtplan.messages.errors import InputError
 from cvtplan.missions.route import parse_route
 from cvtplan.models.design import resolve
 from cvtplan.ocp.formulation.problem import MissionData
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions, SolverOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.routes import route as R
-from cvtplan.ocp.solvers.solve import SolverOptions
 from cvtplan.parameters.params import paper_preset, to_toml
 
 LEG = '[[leg]]\nlength_m = {length}\nterrain = "asphalt"\nmax_speed_m_s = 1.5\n'

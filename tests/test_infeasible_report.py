@@ -9,6 +9,7 @@ from cvtplan.models.design import resolve
 from cvtplan.models.terrain import TERRAINS
 from cvtplan.ocp import plan as P
 from cvtplan.ocp.formulation.problem import MissionData
+from cvtplan.ocp.options import PlanOptions
 from cvtplan.ocp.verification import quasi_static as QS
 from cvtplan.parameters.params import MotorSection, paper_preset
 
@@ -102,7 +103,7 @@ def test_refine_too_high_suggests_lowering_refine():
     t = np.arange(0.0, 60_001.0)
     m = MissionData("hour", t, np.ones(t.size), ("asphalt",) * t.size, np.zeros(t.size))
     with pytest.raises(InputError) as e:
-        P.plan(m, paper_preset(), P.PlanOptions(refine=4))
+        P.plan(m, paper_preset(), PlanOptions(refine=4))
     assert "--refine) to at most 3" in str(e.value)
 
 

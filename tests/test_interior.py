@@ -12,7 +12,8 @@ import pytest
 
 from cvtplan.cli.main import main
 from cvtplan.ocp.formulation.problem import MissionData
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.solvers import interior as IP
 from cvtplan.ocp.solvers import planner_nlp as PN
 from cvtplan.ocp.solvers import solve as SOLVE

@@ -18,7 +18,8 @@ from cvtplan.messages.errors import ConvergenceError, InfeasibleError
 from cvtplan.missions import Mission, load_mission
 from cvtplan.models import powertrain as PT
 from cvtplan.models.terrain import TERRAINS, Terrain
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.verification import evaluate as EV
 from cvtplan.parameters.params import MotorSection, paper_preset
 

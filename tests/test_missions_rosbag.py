@@ -185,7 +185,8 @@ def test_a_single_mcap_or_db3_file_reads_as_its_folder(bags):
 @needs_logs
 @pytest.mark.parametrize("kind", KINDS)
 def test_bag_import_cli_writes_a_mission_that_plans(bags, tmp_path, capsys, kind):
-    from cvtplan.ocp.plan import PlanOptions, plan
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.plan import plan
     from cvtplan.parameters import paper_preset
     out = tmp_path / "snow.csv"
     code = main(["mission", "import", str(bags[LOGS[0], kind]), "--topic", "/joint_states", "--joints",

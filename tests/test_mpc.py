@@ -16,8 +16,8 @@ from cvtplan.ocp.controllers.mpc import MpcOptions, RecedingHorizon, controller_
 from cvtplan.ocp.formulation import transcription as TR
 from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.formulation.problem import terrain_arrays
-from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.ocp.options import PlanOptions, SolverOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 RATE = 0.05
@@ -351,7 +351,8 @@ def test_sigint_during_the_steps_exits_130_and_writes_nothing(tmp_path, files, c
 def test_the_reference_optimum_is_the_planners_own_solve():
     """Solved to the planner's tolerance, not the steps' looser one: plan() on the grid."""
     from cvtplan.ocp.controllers.mpc import controller_mission
-    from cvtplan.ocp.plan import PlanOptions, plan
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.plan import plan
     md = controller_mission(stop_and_go(), 0.5)
     ours = RecedingHorizon(PARAMS, 5.0, 0.5).optimum(md)
     theirs = plan(md, PARAMS, PlanOptions(max_interval_s=np.inf, tol=None))   # on the grid, unrefined

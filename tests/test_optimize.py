@@ -16,7 +16,8 @@ from cvtplan.models.design import resolve
 from cvtplan.models.terrain import TERRAINS
 from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.formulation.problem import MissionData, point_data
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.studies import optimize as D
 from cvtplan.ocp.verification import quasi_static as QS
 from cvtplan.ocp.verification.evaluate import evaluate

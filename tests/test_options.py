@@ -12,8 +12,7 @@ from cvtplan.cli.main import main
 from cvtplan.messages.errors import InputError
 from cvtplan.ocp import options
 from cvtplan.ocp.formulation import collocation
-from cvtplan.ocp.plan import PlanOptions
-from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.ocp.options import PlanOptions, SolverOptions
 
 MISSION = "time_s,speed_m_s\n0,0\n5,0.5\n10,0.5\n15,0\n"
 

@@ -9,8 +9,9 @@ import pytest
 
 from cvtplan.messages.errors import InfeasibleError, InputError
 from cvtplan.ocp.formulation.problem import MissionData
-from cvtplan.ocp.plan import PlanOptions, plan, rate_feasible
-from cvtplan.ocp.solvers.solve import SolverFailure, SolverOptions
+from cvtplan.ocp.options import PlanOptions, SolverOptions
+from cvtplan.ocp.plan import plan, rate_feasible
+from cvtplan.ocp.solvers.solve import SolverFailure
 from cvtplan.ocp.verification.dp import solve_dp
 from cvtplan.ocp.verification.resimulate import resimulate_energy_J
 from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
@@ -278,7 +279,8 @@ def test_halving_the_grid_moves_the_energy_by_less_than_the_readme_says(name):
     battery energy of both robots by less than 0.05 % on these built-in missions (measured
     2026-12-18: eod-paper 0.011 % CVT and 0.033 % direct, patrol 0.006 % and 0.021 %)."""
     from cvtplan.missions import load_mission
-    from cvtplan.ocp.plan import PlanOptions, plan
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.plan import plan
     from cvtplan.parameters.params import paper_preset
     m = load_mission(name)
     coarse = plan(m, paper_preset(), PlanOptions(tol=None))      # the mission's own mesh, unrefined

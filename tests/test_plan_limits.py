@@ -55,7 +55,8 @@ def test_the_tolerance_is_ipopts_acceptable_constraint_violation(monkeypatch):
         raise Stop
 
     monkeypatch.setattr(SOLVE.ca, "nlpsol", fake_nlpsol)
-    from cvtplan.ocp.plan import PlanOptions, plan_profile
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.plan import plan_profile
     with pytest.raises(Stop):
         plan_profile([0.0, 10.0], [0.5, 0.5], options=PlanOptions(solver=SOLVE.SolverOptions(nlp_solver="ipopt")))
     assert seen["acceptable_constr_viol_tol"] == EV.LIMIT_REL_TOL
@@ -132,7 +133,8 @@ def test_direct_drive_partly_out_of_reach(ramp, capsys):
     """On the mission's own mesh (--tol 0: no refinement, so the collocation points below
     are the mission's), direct drive's drivable part ends inside the last interval."""
     d, _ = ramp
-    from cvtplan.ocp.plan import PlanOptions, plan_profile
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.plan import plan_profile
     res = plan_profile([0.0, 10.0], [0.0, 3.0], options=PlanOptions(tol=None))
     assert main(["plan", str(d / "ramp.csv"), "--quiet", "--tol", "0", "--json", str(d / "plan0.json")]) == 0
     data = json.loads((d / "plan0.json").read_text())

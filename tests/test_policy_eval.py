@@ -14,7 +14,8 @@ from cvtplan.models.design import resolve
 from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp.controllers.policy import Policy
 from cvtplan.ocp.controllers.policy_eval import PolicyComparison, compare_with_plan, simulate
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.parameters import paper_preset
 
 PRESET = paper_preset()

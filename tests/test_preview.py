@@ -11,7 +11,8 @@ from test_mpc import PARAMS, RATE, _csv, stop_and_go
 from cvtplan.cli.main import main
 from cvtplan.missions.importer import import_log
 from cvtplan.ocp.controllers.mpc import MpcOptions, RecedingHorizon, controller_mission
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.studies.preview import preview_study
 from cvtplan.parameters.params import CvtParams, load
 

@@ -21,7 +21,8 @@ from cvtplan.models.design import resolve
 from cvtplan.models.terrain import terrain_by_name
 from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.formulation.problem import MissionData, point_data
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.ocp.routes import route as R
 from cvtplan.ocp.routes.route_dp import solve_route_dp
 from cvtplan.ocp.verification import quasi_static as QS

@@ -9,8 +9,8 @@ from conftest import BOREALTC, SKIP_NO_BOREALTC  # one skip wording for absent t
 
 from cvtplan.ocp.formulation import transcription as T
 from cvtplan.ocp.formulation.problem import MissionData
-from cvtplan.ocp.plan import PlanOptions, plan
-from cvtplan.ocp.solvers.solve import SolverOptions
+from cvtplan.ocp.options import PlanOptions, SolverOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.parameters.params import CvtParams, MotorSection, paper_preset
 
 

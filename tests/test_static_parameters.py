@@ -11,7 +11,8 @@ from cvtplan.models.design import resolve
 from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, StaticParameter, point_data
 from cvtplan.ocp.formulation.transcription import static_guess, transcribe
-from cvtplan.ocp.solvers.solve import SolverOptions, solve
+from cvtplan.ocp.options import SolverOptions
+from cvtplan.ocp.solvers.solve import solve
 from cvtplan.parameters.params import paper_preset
 
 

@@ -14,7 +14,8 @@ import math
 import pytest
 
 from cvtplan.cli.main import main
-from cvtplan.ocp.plan import PlanOptions, plan
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import plan
 from cvtplan.parameters.params import paper_preset, to_toml
 
 MISSION = "time_s,speed_m_s\n0,0\n5,0.8\n40,0.8\n45,0\n50,0\n55,1.2\n80,1.2\n85,0\n"

@@ -8,8 +8,8 @@ import sys
 from cvtplan.messages.errors import InputError
 from cvtplan.messages.shown import count, fixed
 from cvtplan.ocp.controllers.mpc import MpcOptions, MpcResult, check_horizon
+from cvtplan.ocp.options import SolverOptions
 from cvtplan.ocp.outputs.output import OutputSet, check_figure_path, write_figure, write_json, write_schedule_outputs
-from cvtplan.ocp.solvers.solve import SolverOptions
 from cvtplan.ocp.studies.commands import mpc_options, mpc_study, preview_study, route_mpc_study
 from cvtplan.parameters.params import load as load_params
 from cvtplan.runtime import interrupts

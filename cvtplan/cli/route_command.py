@@ -18,6 +18,7 @@ _SPEED_ONLY = (("refine", "--refine"), ("max_interval", "--max-interval"), ("met
 def route_plan_command(args: argparse.Namespace, route) -> int:
     import dataclasses
 
+    from cvtplan.ocp.options import SolverOptions
     from cvtplan.ocp.routes.route import RouteOptions
     from cvtplan.ocp.routes.route_output import (
         format_route_table,
@@ -26,7 +27,6 @@ def route_plan_command(args: argparse.Namespace, route) -> int:
         route_figure,
         route_schedule_csv,
     )
-    from cvtplan.ocp.solvers.solve import SolverOptions
     from cvtplan.ocp.studies.plan_study import prepare_plan, route_calibration_note
 
     for dest, flag in _SPEED_ONLY:

@@ -77,9 +77,10 @@ from cvtplan.messages.shown import distinct, short
 from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.formulation.problem import MissionData, PointData, RatioProblem
 from cvtplan.ocp.formulation.transcription import RATE_REGULARISATION, Transcription, build_nlp, cached_nlp, transcribe
+from cvtplan.ocp.options import PlanOptions, SolverOptions
 from cvtplan.ocp.outputs.result import PlanResult
-from cvtplan.ocp.plan import PlanOptions, initial_ratio, plan, rate_feasible
-from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
+from cvtplan.ocp.plan import initial_ratio, plan, rate_feasible
+from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, describe_status, solve
 from cvtplan.ocp.verification.evaluate import Evaluation, evaluate
 from cvtplan.parameters.params import Parameters
 from cvtplan.runtime import interrupts

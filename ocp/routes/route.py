@@ -73,7 +73,8 @@ from cvtplan.models.design import Configuration, resolve
 from cvtplan.ocp.formulation import transcription as TR
 from cvtplan.ocp.formulation.collocation import CollocationScheme, collocation_scheme
 from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, point_data, smooth_soc_rate_W
-from cvtplan.ocp.solvers.solve import SolverOptions, describe_status, solve
+from cvtplan.ocp.options import SolverOptions
+from cvtplan.ocp.solvers.solve import describe_status, solve
 from cvtplan.ocp.verification import quasi_static as QS
 from cvtplan.ocp.verification.evaluate import Evaluation, evaluate
 from cvtplan.parameters.params import Parameters
@@ -782,7 +783,8 @@ def _robot_result(name: str, cfg: Configuration, route: Route, mesh: RouteMesh, 
     md = MissionData(mission.name, ts, vs, tuple(ters), grades)
     scheme = collocation_scheme(options.scheme, options.degree)
     if cfg.has_cvt:
-        from cvtplan.ocp.plan import PlanOptions, plan
+        from cvtplan.ocp.options import PlanOptions
+        from cvtplan.ocp.plan import plan
         res = plan(md, params, PlanOptions(scheme=options.scheme, degree=options.degree, refine=1,
                                            max_interval_s=math.inf, tol=None, solver=options.solver,
                                            rate_regularisation=options.rate_regularisation))

@@ -41,6 +41,7 @@ import numpy as np
 
 from cvtplan.messages.errors import ConvergenceError
 from cvtplan.ocp.formulation.transcription import Transcription
+from cvtplan.ocp.options import SolverOptions
 from cvtplan.runtime import interrupts
 
 #: IPOPT return statuses that mean a usable optimum.
@@ -60,26 +61,6 @@ _ADVICE = {
     "Invalid_Number_Detected": "a NaN or inf appeared in the model; report this mission as a bug",
     "User_Requested_Stop": "the solve was interrupted",
 }
-
-
-@dataclass(frozen=True)
-class SolverOptions:
-    max_iter: int = 3000
-    tol: float = 1e-8
-    linear_solver: str = "mumps"
-    mu_strategy: str = "adaptive"
-    expand: bool = False
-    progress: bool = False
-    #: "blocks": IPOPT gets the per-interval derivative blocks built by
-    #: :func:`cvtplan.ocp.formulation.transcription.build_nlp` (the default, fastest); "casadi": CasADi
-    #: differentiates the mapped graph itself (the reference path, same optimum).
-    derivatives: str = "blocks"
-    #: IPOPT starts from the given primal-dual point (``solve``'s ``lam_x0``/``lam_g0``) with
-    #: small bound pushes and a small initial barrier: a re-solve near a known solution
-    #: (the receding horizon's IPOPT option, :mod:`cvtplan.ocp.controllers.mpc`).  IPOPT only.
-    warm_start: bool = False
-    #: "auto", "interior" or "ipopt" (the module docstring says which runs when).
-    nlp_solver: str = "auto"
 
 
 @dataclass(frozen=True)

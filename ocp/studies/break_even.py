@@ -32,8 +32,8 @@ from cvtplan.parameters.params import Parameters
 
 if TYPE_CHECKING:
     from cvtplan.missions import Mission
+    from cvtplan.ocp.options import PlanOptions
     from cvtplan.ocp.outputs.result import PlanResult
-    from cvtplan.ocp.plan import PlanOptions
 
 
 @dataclass(frozen=True)
@@ -222,7 +222,7 @@ def break_even_cvt_mass_kg(mission: Mission, params: Parameters, options: PlanOp
     increases with the mass; a mass the CVT robot cannot drive the mission with counts as
     the CVT losing.
     """
-    from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.options import PlanOptions
 
     options = options or PlanOptions()
     res, direct_J = _direct_energy(mission, params, options, base)
@@ -245,7 +245,7 @@ def break_even_cvt_efficiency(mission: Mission, params: Parameters, options: Pla
     when the user's model is another); the gap decreases as the efficiency rises; an
     efficiency at which the CVT robot cannot drive the mission counts as the CVT losing.
     """
-    from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.options import PlanOptions
 
     options = options or PlanOptions()
     res, direct_J = _direct_energy(mission, params, options, base)

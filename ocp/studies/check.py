@@ -127,8 +127,8 @@ from cvtplan.missions.mission import GRADE_ALLOWED, MAX_ABS_GRADE_PERCENT, MAX_S
 from cvtplan.models.design import Configuration, resolve
 from cvtplan.models.terrain import Terrain, terrain_by_name
 from cvtplan.ocp.formulation.problem import MissionData
-from cvtplan.ocp.options import CLI_FLAGS, KEYS, plan_options
-from cvtplan.ocp.plan import PlanOptions, infeasible_report, infeasible_text, plan, span_text
+from cvtplan.ocp.options import CLI_FLAGS, KEYS, PlanOptions, plan_options
+from cvtplan.ocp.plan import infeasible_report, infeasible_text, plan, span_text
 from cvtplan.ocp.verification import quasi_static as QS
 from cvtplan.ocp.verification.evaluate import LIMIT_REL_TOL
 from cvtplan.ocp.verification.verify import dense_points, verify

@@ -29,9 +29,9 @@ if TYPE_CHECKING:
     from cvtplan.models.design import Configuration
     from cvtplan.ocp.controllers.mpc import MpcOptions
     from cvtplan.ocp.formulation.problem import MissionData
+    from cvtplan.ocp.options import SolverOptions
     from cvtplan.ocp.outputs.result import PlanResult
     from cvtplan.ocp.routes.route import RouteOptions
-    from cvtplan.ocp.solvers.solve import SolverOptions
     from cvtplan.ocp.studies.calibrate import Log, Validation
     from cvtplan.ocp.studies.check import CheckConfig
     from cvtplan.ocp.studies.optimize import DesignConfig
@@ -196,7 +196,7 @@ def mpc_options(dt_s: float, max_iter: int, progress: bool = False, where: str =
     """The :class:`~cvtplan.ocp.controllers.mpc.MpcOptions` of ``mpc`` and ``preview``: the
     controller's grid ``dt_s`` and the iteration cap per solve (``where`` names it in an error)."""
     from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions
-    from cvtplan.ocp.solvers.solve import SolverOptions
+    from cvtplan.ocp.options import SolverOptions
 
     if max_iter < 1:
         raise InputError(f"{where} {max_iter}: must be >= 1")

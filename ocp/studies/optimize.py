@@ -91,7 +91,8 @@ from cvtplan.models.design import resolve
 from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.formulation.problem import MissionData, RatioProblem, StaticParameter, point_data
 from cvtplan.ocp.formulation.transcription import RATE_REGULARISATION, JointNlp, transcribe
-from cvtplan.ocp.plan import MAX_INTERVALS, PlanOptions, check_interval_cap
+from cvtplan.ocp.options import PlanOptions
+from cvtplan.ocp.plan import MAX_INTERVALS, check_interval_cap
 from cvtplan.ocp.solvers.solve import solve
 from cvtplan.ocp.studies import check as CK
 from cvtplan.parameters import params as P

@@ -39,8 +39,8 @@ from cvtplan.runtime import interrupts
 
 if TYPE_CHECKING:
     from cvtplan.ocp.controllers.policy import Policy
+    from cvtplan.ocp.options import PlanOptions
     from cvtplan.ocp.outputs.result import PlanResult
-    from cvtplan.ocp.plan import PlanOptions
     from cvtplan.ocp.routes.route import RouteOptions
     from cvtplan.ocp.studies.break_even import BreakEven
     from cvtplan.ocp.studies.calibration_doc import CalibrationDoc
@@ -177,7 +177,7 @@ def prepare_plan(mission: Mission | Route | str | os.PathLike, params: Parameter
         if not isinstance(opts, RouteOptions):
             raise InputError(f"options: a route takes RouteOptions (cvtplan.ocp.routes.route), not {type(opts).__name__}")
         return PlanJob(m, p, path, opts, time_budget_s=time_budget_s, pareto=pareto or 0, progress=progress)
-    from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.options import PlanOptions
     opts = PlanOptions(progress=progress) if options is None else options
     if not isinstance(opts, PlanOptions):
         raise InputError(f"options: a speed mission takes PlanOptions, not {type(opts).__name__}")

@@ -25,7 +25,7 @@ from cvtplan.parameters.params import load as load_params
 
 if TYPE_CHECKING:
     from cvtplan.missions.mission import Mission
-    from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.options import PlanOptions
 
 
 CONFIG_KEYS = ("name", "out", "params", "missions", "grid", "case", "options")

@@ -22,7 +22,7 @@ from cvtplan.ocp.studies.sweep_config import Case, Sweep
 from cvtplan.ocp.studies.sweep_guard import held_signals, raise_if_stopped, utc_now
 
 if TYPE_CHECKING:
-    from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.options import PlanOptions
 
 
 def run_case(task: dict) -> dict:

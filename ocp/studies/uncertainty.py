@@ -41,8 +41,8 @@ from cvtplan.parameters.params import Parameters
 from cvtplan.runtime import interrupts
 
 if TYPE_CHECKING:
+    from cvtplan.ocp.options import PlanOptions
     from cvtplan.ocp.outputs.result import PlanResult
-    from cvtplan.ocp.plan import PlanOptions
     from cvtplan.ocp.studies.calibration_doc import CalibrationDoc
     from cvtplan.ocp.studies.optimize import DesignConfig
 
