@@ -14,6 +14,7 @@ from cvtplan.ocp.options import PlanOptions, SolverOptions
 from cvtplan.ocp.outputs.result import PlanResult
 from cvtplan.parameters.params import Parameters, paper_preset
 from cvtplan.parameters.params import load as _load_params
+from cvtplan.runtime import interrupts
 
 __all__ = ["plan", "PlanOptions", "PlanResult", "SolverOptions", "load_mission", "Mission",
            "load_params", "paper_preset", "Parameters", "design", "curves", "sensitivity",
@@ -77,7 +78,7 @@ def plan(mission, params: Parameters | str | os.PathLike | None = None, options=
     """
     from cvtplan.ocp.studies.plan_study import plan_study
     return plan_study(mission, params, options, endurance=endurance, policy=policy, break_even=break_even,
-                      time_budget_s=time_budget_s, pareto=pareto, calibration=calibration, progress=progress)
+                      time_budget_s=time_budget_s, pareto=pareto, calibration=calibration, progress=_say(progress))
 
 
 def sensitivity(mission, params: Parameters | str | os.PathLike | None = None, options=None, *,
@@ -99,7 +100,7 @@ def sensitivity(mission, params: Parameters | str | os.PathLike | None = None, o
     if isinstance(mission, PlanResult):
         res = mission
     else:
-        res = plan(mission, params, options if options is not None else PlanOptions(progress=progress)).result
+        res = plan(mission, params, options if options is not None else PlanOptions(progress=_say(progress))).result
     say = (lambda name: print(f"  {name}", file=sys.stderr, flush=True)) if progress else None
     return sensitivity_study(res, res.params, names, say)
 
@@ -119,8 +120,8 @@ def sweep(config, out_dir: str | os.PathLike | None = None, *, workers: int = 1,
 
 
 def _say(progress: bool):
-    from cvtplan.runtime import interrupts
-    return (lambda msg: interrupts.say(msg)) if progress else None
+    """The progress callback of ``progress=True``: the command line's printer (stderr)."""
+    return interrupts.say if progress else None
 
 
 def check(config: str | os.PathLike, *, progress: bool = False) -> dict:
@@ -136,7 +137,7 @@ def check(config: str | os.PathLike, *, progress: bool = False) -> dict:
     from cvtplan.ocp.studies.commands import check_study
     cfg = load_config(Path(config))
     if progress:
-        cfg = dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, progress=True))
+        cfg = dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, progress=interrupts.say))
     return check_study(cfg, (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else None)
 
 
@@ -178,12 +179,12 @@ def mpc(mission, params: Parameters | str | os.PathLike | None = None, *, horizo
         if horizon_m is None:
             raise InputError(f"horizon_m: required for a route ({m.source}): the preview distance in metres")
         return route_mpc_study(m, _params(params), check_horizon_m(horizon_m),
-                               RouteOptions(progress=progress, solver=SolverOptions(max_iter=max_iter)))
+                               RouteOptions(progress=_say(progress), solver=SolverOptions(max_iter=max_iter)))
     if horizon_m is not None:
         raise InputError(f"horizon_m: for a route; {m.name} is a speed mission: give horizon_s")
     if horizon_s is None:
         raise InputError("horizon_s: required for a speed mission: the preview horizon in seconds")
-    opts = mpc_options(dt_s, max_iter, progress)
+    opts = mpc_options(dt_s, max_iter, _say(progress))
     check_horizon(horizon_s, step_s, dt_s)
     return mpc_study(m, _params(params), horizon_s, step_s, opts)
 
@@ -198,7 +199,7 @@ def preview(missions, params: Parameters | str | os.PathLike | None = None, *, h
     from cvtplan.ocp.controllers.mpc import check_horizon
     from cvtplan.ocp.studies.commands import mpc_options, preview_study
 
-    opts = mpc_options(dt_s, max_iter, progress)
+    opts = mpc_options(dt_s, max_iter, _say(progress))
     horizons = tuple(float(h) for h in horizons_s)
     if not horizons:
         raise InputError("horizons_s: give at least one horizon in seconds")
@@ -206,7 +207,7 @@ def preview(missions, params: Parameters | str | os.PathLike | None = None, *, h
         check_horizon(h, step_s, dt_s, "horizons_s")
     p = _params(params)
     ms = [m if isinstance(m, Mission) else load_mission(m) for m in missions]
-    return preview_study(ms, p, horizons, step_s, opts.dt_s, opts.solver, progress=progress)
+    return preview_study(ms, p, horizons, step_s, opts.dt_s, opts.solver, progress=_say(progress))
 
 
 def calibrate(logs, fit: str, params: Parameters | str | os.PathLike | None = None, *, progress: bool = False):

@@ -34,8 +34,12 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from cvtplan.messages.errors import InputError, reject_unknown_keys
+
+if TYPE_CHECKING:
+    from cvtplan.runtime.progress import Progress
 
 #: The options a user sets, in the order they are reported (sweep.json, the case ids).
 KEYS = ("scheme", "degree", "refine", "max_iter", "max_interval_s", "tol")
@@ -75,7 +79,9 @@ class SolverOptions:
     linear_solver: str = "mumps"
     mu_strategy: str = "adaptive"
     expand: bool = False
-    progress: bool = False
+    #: Progress lines of the solve (its size, every few iterations' objective) go to this
+    #: callback (:mod:`cvtplan.runtime.progress`); None: none.
+    progress: Progress | None = None
     #: "blocks": IPOPT gets the per-interval derivative blocks built by
     #: :func:`cvtplan.ocp.formulation.transcription.build_nlp` (the default, fastest); "casadi": CasADi
     #: differentiates the mapped graph itself (the reference path, same optimum).
@@ -99,7 +105,8 @@ class PlanOptions:
     rate_regularisation: float = 1e-2  # see ocp.formulation.transcription.RATE_REGULARISATION
     initial_ratio: float | None = None  # None: the quasi-static optimum at the start (ocp.formulation.problem)
     solver: SolverOptions = field(default_factory=SolverOptions)
-    progress: bool = False
+    #: Progress lines of the plan (and of its solves) go to this callback; None: none.
+    progress: Progress | None = None
     #: "collocation" (the NLP, default) or "dp": dynamic programming on a grid of
     #: ``dp_levels`` ratio levels (ocp.verification.dp), for quick studies; its schedule is feasible and
     #: its energy above the collocation optimum by the grid error (ocp.verification.dp.GRID_ERROR_NOTE).
@@ -262,7 +269,7 @@ def option_values(raw: Mapping | None, where: str, section: str) -> dict[str, ob
     return out
 
 
-def to_plan_options(values: Mapping[str, object], progress: bool = False) -> PlanOptions:
+def to_plan_options(values: Mapping[str, object], progress: Progress | None = None) -> PlanOptions:
     """A :class:`~ocp.options.PlanOptions` from validated ``values`` (keys of :data:`KEYS`; a key
     left out keeps its default)."""
     plan_kw = {k: v for k, v in values.items() if k != "max_iter"}
@@ -271,12 +278,12 @@ def to_plan_options(values: Mapping[str, object], progress: bool = False) -> Pla
 
 
 def plan_options(raw: Mapping | None, where: str, section: str = "options",
-                 progress: bool = False) -> PlanOptions:
+                 progress: Progress | None = None) -> PlanOptions:
     """Validate a file's planner table and return the PlanOptions (see :func:`option_values`)."""
     return to_plan_options(option_values(raw, where, section), progress)
 
 
-def cli_plan_options(args: object, keys: Sequence[str] = KEYS, progress: bool = False,
+def cli_plan_options(args: object, keys: Sequence[str] = KEYS, progress: Progress | None = None,
                      flag: Callable[[str], str] = CLI_FLAGS.__getitem__) -> PlanOptions:
     """The PlanOptions of the command-line options ``keys`` (argparse namespace ``args``; an
     option left out, ``None``, keeps its default); a bad value is an InputError naming the

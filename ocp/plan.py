@@ -43,7 +43,6 @@ from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, describe_status,
 from cvtplan.ocp.verification import quasi_static as QS
 from cvtplan.ocp.verification.evaluate import evaluate, spans
 from cvtplan.parameters.params import Parameters
-from cvtplan.runtime import interrupts
 
 #: The mesh refinement stops (not converged, with a warning) rather than let the mesh grow
 #: beyond this many times the first mesh's intervals (plus MESH_GROWTH_FREE): a low-degree scheme (Radau 1) may
@@ -59,7 +58,7 @@ MAX_INTERVALS = 200_000
 
 def _log(opts: PlanOptions, msg: str) -> None:
     if opts.progress:
-        interrupts.say(msg)
+        opts.progress(msg)
 
 
 def _flat(a: np.ndarray) -> np.ndarray:

@@ -74,7 +74,7 @@ def signal_in_solver(monkeypatch, signum: int, after_records: int, nlp_solver: s
 
     def plan_options(self):  # IPOPT's iteration callback exists only with solver progress on
         opts = real_options(self)
-        return dataclasses.replace(opts, progress=True,
+        return dataclasses.replace(opts, progress=lambda _line: None,
                                    solver=dataclasses.replace(opts.solver, nlp_solver=nlp_solver))
 
     monkeypatch.setattr(ocp.solvers.solve.ProgressCallback, "eval", eval_)

@@ -14,6 +14,7 @@ import numpy as np
 from cvtplan.ocp.outputs import output as _io
 from cvtplan.ocp.studies import check as C
 from cvtplan.ocp.studies.commands import check_study
+from cvtplan.runtime import interrupts
 
 
 def _fmt(x, unit: str = "") -> str:
@@ -79,7 +80,7 @@ def check_command(args: argparse.Namespace) -> int:
             print(msg, file=sys.stderr, flush=True)
 
     if not args.quiet:
-        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=True))
+        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, progress=interrupts.say))
     doc = check_study(config, progress)   # cvtplan.check
     with outputs.writing() as w:                        # in place before the report, or not at all
         if json_path is not None:

@@ -16,7 +16,7 @@ from cvtplan.runtime import interrupts
 
 
 def _options(args: argparse.Namespace) -> MpcOptions:
-    return mpc_options(args.dt, args.max_iter, not args.quiet, "--max-iter")   # as cvtplan.mpc
+    return mpc_options(args.dt, args.max_iter, None if args.quiet else interrupts.say, "--max-iter")   # as cvtplan.mpc
 
 
 def format_mpc(res: MpcResult) -> str:
@@ -71,7 +71,7 @@ def route_mpc_command(args: argparse.Namespace, route) -> int:
     out_dir = outputs.folder(args.out, "--out", ("mpc.json",))
     json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
-    opts = RouteOptions(progress=not args.quiet, solver=SolverOptions(max_iter=args.max_iter))
+    opts = RouteOptions(progress=None if args.quiet else interrupts.say, solver=SolverOptions(max_iter=args.max_iter))
     report = interrupts.responsive(route_mpc_study, route, params, horizon_m, opts)   # cvtplan.mpc
     res, data = report.result, report.data
     with outputs.writing() as w:
@@ -134,7 +134,7 @@ def preview_command(args: argparse.Namespace) -> int:
     params = load_params(args.params)
     missions = [load_speed_mission(m, "cvtplan preview") for m in args.missions]
     report = interrupts.responsive(preview_study, missions, params, horizons, args.step_s, opts.dt_s, opts.solver,
-                                   progress=not args.quiet)   # cvtplan.preview
+                                   progress=None if args.quiet else interrupts.say)   # cvtplan.preview
     rows, data = report.rows, report.data
     if not args.quiet:
         print("cvtplan preview: writing the outputs", file=sys.stderr)

@@ -156,7 +156,7 @@ def plan_command(args: argparse.Namespace) -> int:
     # a --policy-file from other parameters, or a faulty calibration.json beside --params, fails before planning
     policy = resolve_policy(args.policy_file if getattr(args, "policy_file", None) is not None else args.policy, params)
     calibration = load_calibration(args.params, params)
-    opts = cli_plan_options(args, progress=not args.quiet)
+    opts = cli_plan_options(args, progress=None if args.quiet else interrupts.say)
     if args.method is not None:
         opts = dataclasses.replace(opts, method=args.method)
     if args.dp_levels is not None:
@@ -166,7 +166,7 @@ def plan_command(args: argparse.Namespace) -> int:
     # the library call behind cvtplan.plan, with the calibration.json beside --params
     job = dataclasses.replace(prepare_plan(mission, params, opts, endurance=bool(args.endurance), policy=policy,
                                            break_even=bool(getattr(args, "break_even", False)), calibration=False,
-                                           progress=not args.quiet),
+                                           progress=None if args.quiet else interrupts.say),
                               calibration=calibration, planner=lambda m, p, o: plan(m, p, o))
 
     # the planner spends seconds inside C++ calls on a long mission, where Python runs no

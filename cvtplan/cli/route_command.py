@@ -37,7 +37,7 @@ def route_plan_command(args: argparse.Namespace, route) -> int:
     out_dir = outputs.folder(args.out, "--out", names)
     json_path = outputs.file(args.json, "--json")
     params = load_params(args.params)
-    opts = RouteOptions(progress=not args.quiet)
+    opts = RouteOptions(progress=None if args.quiet else interrupts.say)
     if args.degree is not None:
         opts = dataclasses.replace(opts, degree=int(args.degree))
     if args.scheme is not None:

@@ -10,6 +10,7 @@ from cvtplan.ocp.plan import plan
 from cvtplan.ocp.studies.commands import sensitivity_document, sensitivity_names
 from cvtplan.ocp.studies.sensitivity import sensitivities
 from cvtplan.parameters.params import load as load_params
+from cvtplan.runtime import interrupts
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
@@ -19,7 +20,7 @@ def sensitivity_command(args: argparse.Namespace) -> int:
     json_path = outputs.file(args.json, "--json")  # checked before any work
     params = load_params(args.params)
     mission = load_speed_mission(args.mission, "cvtplan sensitivity")
-    res = plan(mission, params, cli_plan_options(args, ("max_iter", "max_interval_s"), progress=not args.quiet))
+    res = plan(mission, params, cli_plan_options(args, ("max_iter", "max_interval_s"), progress=None if args.quiet else interrupts.say))
     if not args.quiet:
         print("cvtplan: sensitivities by the envelope theorem (two NLP builds per parameter)", file=sys.stderr)
 

@@ -83,7 +83,7 @@ from cvtplan.ocp.plan import initial_ratio, plan, rate_feasible
 from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, describe_status, solve
 from cvtplan.ocp.verification.evaluate import Evaluation, evaluate
 from cvtplan.parameters.params import Parameters
-from cvtplan.runtime import interrupts
+from cvtplan.runtime.progress import Progress
 
 _POINT_FIELDS = ("time_s", "speed_m_s", "accel_m_s2", "traction_force_N", "moving")
 
@@ -126,7 +126,8 @@ class MpcOptions:
     warm_duals: bool = True
     #: False: build a new NLP and IPOPT solver every step (the benchmark's reference).
     reuse_nlp: bool = True
-    progress: bool = False
+    #: Progress lines go to this callback (:mod:`cvtplan.runtime.progress`); None: none.
+    progress: Progress | None = None
 
     @property
     def ipopt_warm_start(self) -> bool:
@@ -335,7 +336,7 @@ class RecedingHorizon:
 
     def _log(self, msg: str) -> None:
         if self.options.progress:
-            interrupts.say(msg)
+            self.options.progress(msg)
 
     def optimum(self, md: MissionData) -> PlanResult:
         """The planner's full-mission optimum on the controller's grid (no further splitting, no
@@ -379,7 +380,7 @@ class RecedingHorizon:
 
         structure = cached_nlp(problem, scheme, nh)[0] if o.reuse_nlp else None
         duals = o.ipopt_warm_start
-        sopts = dataclasses.replace(o.solver, warm_start=duals, progress=False)
+        sopts = dataclasses.replace(o.solver, warm_start=duals, progress=None)
         applied = np.empty(n + 1)
         applied[0] = np.nan
         times, iters, fallbacks = [], [], 0
@@ -441,7 +442,7 @@ class RecedingHorizon:
         max_iter = self.options.solver.max_iter
         if solver == "ipopt" and (first in RETRYABLE or first == "Maximum_Iterations_Exceeded"):
             out = solve(tr, x0, dataclasses.replace(self.options.solver, mu_strategy="monotone", nlp_solver="ipopt",
-                                                    warm_start=False, progress=False))
+                                                    warm_start=False, progress=None))
             if out.success:
                 return out
         where = f"the MPC step at t = {md.time_s[k0]:g} s ({self.horizon_s:g} s horizon)"

@@ -56,7 +56,7 @@ from cvtplan.ocp.formulation.collocation import collocation_scheme
 from cvtplan.ocp.routes import route as R
 from cvtplan.ocp.solvers.solve import describe_status
 from cvtplan.parameters.params import Parameters
-from cvtplan.runtime import interrupts
+from cvtplan.runtime.progress import Progress
 
 #: Relative slack on the time bounds of a window (the optimum's passing time is itself a
 #: solver output, met to IPOPT's tolerance).
@@ -165,7 +165,7 @@ def _slice_x(full: R.RouteSolution, full_index: dict, win_index: dict, k0: int, 
 
 
 def _run_robot(name: str, route: Route, res: R.RouteResult, horizon_m: float, vmax: np.ndarray,
-               scales: tuple[float, float], progress: bool) -> RouteMpcRobot:
+               scales: tuple[float, float], progress: Progress | None) -> RouteMpcRobot:
     robot = getattr(res, name)
     cfg, mesh, opts = robot.config, res.mesh, res.options
     scheme = collocation_scheme(opts.scheme, opts.degree)
@@ -208,7 +208,7 @@ def _run_robot(name: str, route: Route, res: R.RouteResult, horizon_m: float, vm
         if x is not None:
             x[k + 1] = sol.ratio[1]
         if progress and (k % 25 == 0 or k == n - 1):
-            interrupts.say(f"cvtplan mpc: {name}: step {k + 1}/{n} at {mesh.distance_m[k + 1]:.1f} m")
+            progress(f"cvtplan mpc: {name}: step {k + 1}/{n} at {mesh.distance_m[k + 1]:.1f} m")
     ev = R.solution_evaluation(cfg, scheme, mesh, v, t, x)
     opt = R.solution_evaluation(cfg, scheme, mesh, full.speed_m_s, full.time_s, full.ratio)
     return RouteMpcRobot(name, mesh.distance_m.copy(), v, t, x, ev.battery_energy_J,
@@ -230,7 +230,7 @@ def run_route_mpc(route: Route, params: Parameters, horizon_m: float, options: R
     label = {"cvt": "the CVT robot", "direct": "direct drive"}
     robots = {}
     for name in ("cvt", "direct"):
-        vmax = R.knot_vmax(res.mesh, R.clipped_limits(route, configs[name], params, label[name], warn=False))
+        vmax = R.knot_vmax(res.mesh, R.clipped_limits(route, configs[name], params, label[name], warn=None))
         scales = R.route_scales(configs[name], route, res.mesh, vmax, res.options, route.time_budget_s)
         robots[name] = _run_robot(name, route, res, horizon_m, vmax, scales, res.options.progress)
     return RouteMpcResult(route, params, horizon_m, res, robots["cvt"], robots["direct"])

@@ -79,6 +79,7 @@ from cvtplan.ocp.verification import quasi_static as QS
 from cvtplan.ocp.verification.evaluate import Evaluation, evaluate
 from cvtplan.parameters.params import Parameters
 from cvtplan.runtime import interrupts
+from cvtplan.runtime.progress import Progress
 
 #: The lowest speed (m/s) inside a leg (any knot not at rest): keeps every interval's
 #: duration finite.  Far below any speed an energy optimum picks (the low-speed force of
@@ -100,7 +101,11 @@ class RouteOptions:
     degree: int = 3
     rate_regularisation: float = TR.RATE_REGULARISATION
     solver: SolverOptions = field(default_factory=SolverOptions)
-    progress: bool = False
+    #: Progress lines go to this callback (:mod:`cvtplan.runtime.progress`); None: none.
+    progress: Progress | None = None
+    #: Warnings (a leg's speed limit clipped to what the robot reaches) go to this callback;
+    #: by default the command line's stderr printer, also under ``-q``; None: none.
+    warn: Progress | None = interrupts.say
     #: True: the NLP as one expanded SX graph (CasADi's derivatives of the whole graph, the
     #: reference and the benchmark's baseline); False: the MX map of the SX interval function.
     expand: bool = False
@@ -307,9 +312,9 @@ def route_mesh(route: Route, cfgs: dict, params: Parameters, options: RouteOptio
 
 
 def clipped_limits(route: Route, cfg: Configuration, params: Parameters, label: str,
-                   warn: bool = True) -> np.ndarray:
+                   warn: Progress | None = None) -> np.ndarray:
     """Per leg the max speed ``cfg`` plans with: the file's, clipped to the robot's top
-    steady speed there (a warning says so), or an InputError when the leg's min speed
+    steady speed there (a warning to ``warn`` says so, when given), or an InputError when the leg's min speed
     (or any speed) is beyond the robot."""
     out = []
     for i, leg in enumerate(route.legs):
@@ -322,8 +327,8 @@ def clipped_limits(route: Route, cfg: Configuration, params: Parameters, label: 
                                          + f"): its top steady speed there is {top:.3g} m/s within the motor "
                                          "limits"))
         if leg.max_speed_m_s > top:
-            if warn:
-                interrupts.say(route.where(f"leg[{i}].max_speed_m_s = {leg.max_speed_m_s:g}: above what {label} "
+            if warn is not None:
+                warn(route.where(f"leg[{i}].max_speed_m_s = {leg.max_speed_m_s:g}: above what {label} "
                                            f"can reach there; planned with its top steady speed {top:.4g} m/s"))
             out.append(top * (1 - 1e-6))
         else:
@@ -930,7 +935,7 @@ def plan_route(route: Route, params: Parameters, options: RouteOptions = RouteOp
     budget = route.time_budget_s
     configs = resolve(params)
     label = {"cvt": "the CVT robot", "direct": "direct drive"}
-    vmax_leg = {r: clipped_limits(route, configs[r], params, label[r]) for r in ("cvt", "direct")}
+    vmax_leg = {r: clipped_limits(route, configs[r], params, label[r], options.warn) for r in ("cvt", "direct")}
     mesh = route_mesh(route, configs, params, options)
     vmax = {r: knot_vmax(mesh, vmax_leg[r]) for r in vmax_leg}
     if budget is not None:
@@ -941,7 +946,7 @@ def plan_route(route: Route, params: Parameters, options: RouteOptions = RouteOp
     sols = {}
     for r in ("cvt", "direct"):
         if options.progress:
-            interrupts.say(f"cvtplan: route {route.name!r}: planning speed"
+            options.progress(f"cvtplan: route {route.name!r}: planning speed"
                            + (" and ratio" if r == "cvt" else "") + f" for {label[r]} ({mesh.n} intervals)")
         sol = solve_route(configs[r], route, mesh, vmax[r], options, budget, route.time_weight_W)
         if not sol.success:
@@ -973,7 +978,7 @@ def plan_route_robot(route: Route, params: Parameters, robot: str,
         raise InputError("robot.regenerative_braking = true: the planner does not model charging the battery")
     configs = resolve(params)
     label = {"cvt": "the CVT robot", "direct": "direct drive"}[robot]
-    vmax_leg = clipped_limits(route, configs[robot], params, label, warn=warn)
+    vmax_leg = clipped_limits(route, configs[robot], params, label, options.warn if warn else None)
     mesh = route_mesh(route, configs, params, options)
     vmax = knot_vmax(mesh, vmax_leg)
     budget = route.time_budget_s
@@ -1010,7 +1015,7 @@ def pareto_front(route: Route, params: Parameters, options: RouteOptions, points
     route = dataclasses.replace(route, time_budget_s=None, time_weight_W=0.0)
     if mesh is None:
         label = {"cvt": "the CVT robot", "direct": "direct drive"}
-        vmax_leg = {r: clipped_limits(route, configs[r], params, label[r], warn=False) for r in ("cvt", "direct")}
+        vmax_leg = {r: clipped_limits(route, configs[r], params, label[r], warn=None) for r in ("cvt", "direct")}
         mesh = route_mesh(route, configs, params, options)
         vmax = {r: knot_vmax(mesh, vmax_leg[r]) for r in vmax_leg}
     scheme = collocation_scheme(options.scheme, options.degree)

@@ -42,7 +42,6 @@ import numpy as np
 from cvtplan.messages.errors import ConvergenceError
 from cvtplan.ocp.formulation.transcription import Transcription
 from cvtplan.ocp.options import SolverOptions
-from cvtplan.runtime import interrupts
 
 #: IPOPT return statuses that mean a usable optimum.
 SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
@@ -96,11 +95,12 @@ NLP_SOLVERS = ("auto", "interior", "ipopt")
 
 
 class ProgressCallback(ca.Callback):
-    """Prints the objective every few IPOPT iterations to stderr (long solves show progress)."""
+    """Reports the objective every few IPOPT iterations to ``progress`` (long solves show progress)."""
 
-    def __init__(self, nx, ng, scale_J, every=5):
+    def __init__(self, nx, ng, scale_J, progress, every=5):
         ca.Callback.__init__(self)
         self.nx, self.ng, self.scale_J, self.every, self.count = nx, ng, scale_J, every, 0
+        self.progress = progress
         self.construct("progress", {})
 
     def get_n_in(self):
@@ -128,7 +128,7 @@ class ProgressCallback(ca.Callback):
     def eval(self, arg):
         if self.count % self.every == 0:
             f = float(arg[ca.nlpsol_out().index("f")]) * self.scale_J
-            interrupts.say(f"  IPOPT iteration {self.count:4d}: objective {f:14.1f} J")
+            self.progress(f"  IPOPT iteration {self.count:4d}: objective {f:14.1f} J")
         self.count += 1
         return [0]
 
@@ -196,7 +196,7 @@ def _solver(tr: Transcription, options: SolverOptions):
             "error_on_fail": False, **(st.functions if options.derivatives == "blocks" else {})}
     cb = None
     if options.progress:
-        cb = ProgressCallback(tr.layout.size, int(tr.lbg.size), tr.objective_scale_J)
+        cb = ProgressCallback(tr.layout.size, int(tr.lbg.size), tr.objective_scale_J, options.progress)
         opts["iteration_callback"] = cb
     st.solvers[key] = (ca.nlpsol("ocp", "ipopt", st.nlp, opts), cb)
     return st.solvers[key]
@@ -267,11 +267,11 @@ def solve_banded(tr: Transcription, x0: np.ndarray, options: SolverOptions, nlp=
             raise ValueError("the interior method takes no NLP of this structure")
     callback = None
     if options.progress:
-        interrupts.say(f"  interior point: {tr.layout.size} variables, {tr.lbg.size} constraints")
+        options.progress(f"  interior point: {tr.layout.size} variables, {tr.lbg.size} constraints")
 
         def callback(it: int, f: float) -> None:
             if it % 5 == 0:
-                interrupts.say(f"  interior-point iteration {it:4d}: objective {f * tr.objective_scale_J:14.1f} J")
+                options.progress(f"  interior-point iteration {it:4d}: objective {f * tr.objective_scale_J:14.1f} J")
     warm = interior.WarmStart(lam_x0, lam_g0) if lam_x0 is not None and lam_g0 is not None else None
     tol = options.tol * INTERIOR_TOL_FACTOR
     if isinstance(nlp, str):          # "planner": the planner's blocks (PlannerNlp), made there
@@ -299,7 +299,7 @@ def _solve_ipopt(tr: Transcription, x0: np.ndarray, options: SolverOptions, lam_
     setup = time.perf_counter() - t0
     t1 = time.perf_counter()
     if options.progress:
-        interrupts.say(f"  IPOPT: {tr.layout.size} variables, {tr.lbg.size} constraints")
+        options.progress(f"  IPOPT: {tr.layout.size} variables, {tr.lbg.size} constraints")
         sys.stderr.flush()
     # (a NaN multiplier, no previous value, is IPOPT's default 0)
     duals = {k: np.nan_to_num(v, nan=0.0) for k, v in (("lam_x0", lam_x0), ("lam_g0", lam_g0)) if v is not None}

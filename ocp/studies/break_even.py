@@ -184,7 +184,7 @@ EFFICIENCY_RANGE = (0.01, 1.0)
 def _gap_of(mission, options, direct_J: float):
     from cvtplan.ocp.plan import plan
 
-    opts = dataclasses.replace(options, progress=False)
+    opts = dataclasses.replace(options, progress=None)
 
     def run(params: Parameters) -> float:
         try:
@@ -200,7 +200,7 @@ def _gap_of(mission, options, direct_J: float):
 def _direct_energy(mission, params, options, base):
     from cvtplan.ocp.plan import plan
 
-    res = base if base is not None else plan(mission, params, dataclasses.replace(options, progress=False))
+    res = base if base is not None else plan(mission, params, dataclasses.replace(options, progress=None))
     return res, res.direct_battery_energy_J
 
 

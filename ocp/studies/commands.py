@@ -20,6 +20,7 @@ import numpy as np
 from cvtplan.messages.errors import InputError
 from cvtplan.ocp.outputs.output import Document, to_json_text
 from cvtplan.parameters import params as P
+from cvtplan.runtime.progress import Progress
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -192,7 +193,7 @@ def sensitivity_study(res: PlanResult, params: P.Parameters, names: Sequence[str
 
 
 # ------------------------------------------------------------------------------ mpc, preview
-def mpc_options(dt_s: float, max_iter: int, progress: bool = False, where: str = "max_iter") -> MpcOptions:
+def mpc_options(dt_s: float, max_iter: int, progress: Progress | None = None, where: str = "max_iter") -> MpcOptions:
     """The :class:`~cvtplan.ocp.controllers.mpc.MpcOptions` of ``mpc`` and ``preview``: the
     controller's grid ``dt_s`` and the iteration cap per solve (``where`` names it in an error)."""
     from cvtplan.ocp.controllers.mpc import STEP_TOL, MpcOptions
@@ -222,7 +223,7 @@ def route_mpc_study(route: Route, params: P.Parameters, horizon_m: float, option
 
 
 def preview_study(missions: Sequence[Mission | MissionData], params: P.Parameters, horizons_s: Sequence[float], step_s: float, dt_s: float,
-                  solver: SolverOptions, progress: bool = False) -> Report:
+                  solver: SolverOptions, progress: Progress | None = None) -> Report:
     """``cvtplan preview MISSION...``: energy against the preview horizon
     (:func:`cvtplan.ocp.studies.preview.preview_study`); ``data`` is preview.json, ``rows`` its rows."""
     from cvtplan.ocp.controllers.mpc import MpcOptions

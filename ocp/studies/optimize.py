@@ -420,7 +420,7 @@ class CoDesign:
         self.cfg = resolve(params)[robot]
         self.has_cvt = robot == "cvt"
         self.power_scale_W = max(self.cfg.battery.rated_power_W * 0.1, 1.0)
-        self.options = dataclasses.replace(opts.solver, tol=CODESIGN_TOL, expand=EXPAND, progress=False,
+        self.options = dataclasses.replace(opts.solver, tol=CODESIGN_TOL, expand=EXPAND, progress=None,
                                            derivatives="blocks" if DERIVATIVE_BLOCKS else "casadi",
                                            warm_start=False)
         self._design_bounds()

@@ -24,7 +24,6 @@ check its inputs before it runs the planner in a worker thread.
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +34,7 @@ from cvtplan.missions import Mission, load_mission
 from cvtplan.missions.route import Route, route_or_none
 from cvtplan.parameters.params import Parameters
 from cvtplan.parameters.params import load as load_params
-from cvtplan.runtime import interrupts
+from cvtplan.runtime.progress import Progress
 
 if TYPE_CHECKING:
     from cvtplan.ocp.controllers.policy import Policy
@@ -139,7 +138,7 @@ class PlanJob:
     pareto: int = 0
     #: :func:`load_calibration`'s answer: the checked calibration.json, a note, or None
     calibration: Any = None
-    progress: bool = False
+    progress: Progress | None = None
     #: what plans a speed mission, ``planner(mission, params, options)``: None is
     #: :func:`cvtplan.ocp.plan.plan` (the command line passes the one it names)
     planner: Callable | None = None
@@ -157,7 +156,7 @@ def prepare_plan(mission: Mission | Route | str | os.PathLike, params: Parameter
                  options: PlanOptions | RouteOptions | None = None, *, endurance: bool = False,
                  policy: Policy | bool | str | os.PathLike | None = None, break_even: bool = False,
                  time_budget_s: float | None = None, pareto: int | None = None, calibration: bool = True,
-                 progress: bool = False) -> PlanJob:
+                 progress: Progress | None = None) -> PlanJob:
     """Load and check every input of :func:`plan_study` (its arguments), plan nothing."""
     m = resolve_mission(mission)
     route = isinstance(m, Route)
@@ -204,7 +203,7 @@ def _plan_mission(job: PlanJob) -> PlanReport:
     endu = res.endurance() if job.endurance else None
     if endu:
         data["endurance"] = endu
-    policy_report = add_plan_policy(res, job.policy, data, not job.progress) if job.policy is not None else None
+    policy_report = add_plan_policy(res, job.policy, data, job.progress) if job.policy is not None else None
     breaks = plan_break_even(mission, params, opts, res, job.progress) if job.break_even else None
     if breaks:
         from cvtplan.ocp.studies.break_even import break_even_dict
@@ -213,13 +212,13 @@ def _plan_mission(job: PlanJob) -> PlanReport:
     return PlanReport(res, data, endu, policy_report, breaks, uncertainty)
 
 
-def add_plan_policy(res: PlanResult, policy: Policy, data: dict, quiet: bool = False) -> str:
+def add_plan_policy(res: PlanResult, policy: Policy, data: dict, progress: Progress | None = None) -> str:
     """Drive ``policy`` over the plan's mission; put plan.json's ``"policy"`` entry into
     ``data`` and return the comparison's text (printed after the plan's table)."""
     from cvtplan.ocp.controllers.policy_eval import compare_with_plan
 
-    if not quiet:
-        print("cvtplan: driving the causal policy over the mission", file=sys.stderr)
+    if progress:
+        progress("cvtplan: driving the causal policy over the mission")
     cmp_ = compare_with_plan(policy, res)
     data["policy"] = cmp_.to_dict()
     return cmp_.format()
@@ -272,15 +271,15 @@ def route_calibration_note(params_path: str | os.PathLike | None) -> str | None:
 
 
 def plan_break_even(mission: Mission, params: Parameters, opts: PlanOptions, res: PlanResult,
-                    progress: bool = False) -> tuple[BreakEven, BreakEven]:
+                    progress: Progress | None = None) -> tuple[BreakEven, BreakEven]:
     """The break-even CVT mass and constant CVT efficiency (ocp.studies.break_even), with progress."""
     from cvtplan.ocp.studies.break_even import break_even_cvt_efficiency, break_even_cvt_mass_kg
 
     if progress:
-        interrupts.say("cvtplan: break-even CVT mass (one plan per trial mass)")
+        progress("cvtplan: break-even CVT mass (one plan per trial mass)")
     mass = break_even_cvt_mass_kg(mission, params, opts, base=res)
     if progress:
-        interrupts.say("cvtplan: break-even constant CVT efficiency (one plan per trial efficiency)")
+        progress("cvtplan: break-even constant CVT efficiency (one plan per trial efficiency)")
     eff = break_even_cvt_efficiency(mission, params, opts, base=res)
     return mass, eff
 

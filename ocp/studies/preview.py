@@ -19,7 +19,7 @@ from cvtplan.messages.shown import fixed
 from cvtplan.ocp.controllers.mpc import MpcOptions, RecedingHorizon, check_horizon, controller_mission
 from cvtplan.ocp.solvers.solve import SolverFailure
 from cvtplan.parameters.params import Parameters
-from cvtplan.runtime import interrupts
+from cvtplan.runtime.progress import Progress
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -94,7 +94,7 @@ def _direct(ref) -> float | None:
 
 def preview_study(missions: Sequence, params: Parameters, horizons_s: Sequence[float] = DEFAULT_HORIZONS_S,
                   step_s: float = 0.5,
-                  options: MpcOptions | None = None, progress: bool = False) -> list[PreviewRow]:
+                  options: MpcOptions | None = None, progress: Progress | None = None) -> list[PreviewRow]:
     """Rows for every mission: the policy (horizon 0, when available), every horizon, and
     the full-mission optimum.  A horizon longer than a mission is run as given (the
     preview then covers the rest of the mission at every step)."""
@@ -105,14 +105,14 @@ def preview_study(missions: Sequence, params: Parameters, horizons_s: Sequence[f
     for mission in missions:
         md = controller_mission(mission, options.dt_s)
         if progress:
-            interrupts.say(f"cvtplan preview: {md.name!r}: the full-mission optimum")
+            progress(f"cvtplan preview: {md.name!r}: the full-mission optimum")
         ref = RecedingHorizon(params, max(horizons_s), step_s, options).optimum(md)
         pol = _policy_row(md, params, ref, cache)
         if pol is not None:
             rows.append(pol)
         for h in sorted(horizons_s):
             if progress:
-                interrupts.say(f"cvtplan preview: {md.name!r}: {h:g} s horizon")
+                progress(f"cvtplan preview: {md.name!r}: {h:g} s horizon")
             try:
                 r = RecedingHorizon(params, h, step_s, options).run(md, optimum=ref)
             except SolverFailure as e:  # a step with no schedule within the limits

@@ -38,7 +38,6 @@ import numpy as np
 
 from cvtplan.messages.errors import InputError
 from cvtplan.parameters.params import Parameters
-from cvtplan.runtime import interrupts
 
 if TYPE_CHECKING:
     from cvtplan.ocp.options import PlanOptions
@@ -394,7 +393,7 @@ def saving_interval(res: PlanResult, params: Parameters, doc: CalibrationDoc, op
     keys, cov = got
     terrains = _terrains(res.mission)
     use, left_out, notes = _usable(keys, cov, terrains)
-    fixed = dataclasses.replace(options, tol=None, refine=1, max_interval_s=math.inf, progress=False)
+    fixed = dataclasses.replace(options, tol=None, refine=1, max_interval_s=math.inf, progress=None)
 
     def saving_at(moved, _key, _h):
         return plan(res.mission, moved, fixed).saving_percent
@@ -403,7 +402,7 @@ def saving_interval(res: PlanResult, params: Parameters, doc: CalibrationDoc, op
         r = plan(res.mission, scaled_terrains(params, terrains, lam), fixed)
         return r.saving_percent, (r.direct.evaluation.battery_energy_J if r.direct.feasible else None)
 
-    say = (lambda m: interrupts.say(f"cvtplan: {m}")) if options.progress else None
+    say = (lambda m, to=options.progress: to(f"cvtplan: {m}")) if options.progress else None
     ends, grad, failures = linearised_ends(base, params, keys, cov, use, saving_at, say)
     if say is not None:
         say("saving interval: run-to-run scatter of the main terrain")
