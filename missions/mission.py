@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -42,6 +42,15 @@ from cvtplan.models.terrain import NAME_RULE, TERRAIN_ALIASES, TERRAINS, known_t
 
 if TYPE_CHECKING:  # pragma: no cover
     from cvtplan.missions.segments import SegmentPlan
+
+@runtime_checkable
+class _Expanded(Protocol):
+    """What a Mission asks of its ``segment_plan`` (a :class:`cvtplan.missions.segments.SegmentPlan`):
+    the samples it expands to."""
+
+    @property
+    def samples(self) -> Mission: ...
+
 
 #: Largest mission accepted (samples).  It guards against a typo such as
 #: ``duration_s = 1e12`` turning into an out-of-memory crash: 2 million samples is
@@ -363,8 +372,9 @@ class Mission:
             raise InputError(f"{where}: measured channels ({', '.join(self.channels)}) and a segment_plan: "
                              "a segment plan is a made-up profile, so it carries no measurements")
         if self.segment_plan is not None:
-            from cvtplan.missions.segments import SegmentPlan  # segments builds Missions: import on use
-            if not isinstance(self.segment_plan, SegmentPlan):
+            # a SegmentPlan (cvtplan.missions.segments, which builds Missions and so is not
+            # imported here): what a Mission reads of it is its samples
+            if not isinstance(self.segment_plan, _Expanded):
                 raise InputError(f"{where}: segment_plan must be a SegmentPlan or None")
             if not self._matches_plan():
                 raise InputError(f"{where}: the samples are not the expansion of its segment_plan")

@@ -1312,7 +1312,8 @@ def _fair_saving_interval(cfgd: DesignConfig, designs: dict, saving, calibration
         return None
     from cvtplan.ocp.studies import uncertainty as U
     progress("cvtplan optimize: the fair saving's interval from the calibration's covariance and prediction intervals")
-    return U.fair_saving_interval(cfgd, designs, saving, calibration, lambda m: progress(f"cvtplan optimize: {m}"))
+    model = U.DesignModel(ROBOTS, robot_missions, mix_totals, objective_value, resolve, saving_percent)
+    return U.fair_saving_interval(cfgd, designs, saving, calibration, model, lambda m: progress(f"cvtplan optimize: {m}"))
 
 
 def profile(cfgd: DesignConfig, rd: RobotDesign, key: str, n: int = 21) -> dict:

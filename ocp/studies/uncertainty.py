@@ -323,16 +323,30 @@ def _usable(keys: list[str], cov: np.ndarray, terrains: set[str], extra=lambda _
     return use, left_out, notes
 
 
+@dataclass(frozen=True)
+class DesignModel:
+    """What :func:`fair_saving_interval` asks of the co-design: its robots, each robot's
+    missions planned on a design, their totals, the objective and the saving.
+    :mod:`cvtplan.ocp.studies.optimize` gives its own (so that this module imports it not)."""
+
+    robots: tuple[str, ...]
+    robot_missions: Callable
+    mix_totals: Callable
+    objective_value: Callable
+    resolve: Callable
+    saving_percent: Callable
+
+
 def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None, doc: CalibrationDoc,
-                         progress: Callable[[str], None] | None = None) -> SavingInterval | None:
+                         model: DesignModel, progress: Callable[[str], None] | None = None) -> SavingInterval | None:
     """``optimize``'s fair saving with the calibration's uncertainty: by the envelope theorem the
     first-order change of each robot's optimum is its change at its optimised design held
     (one plan per mission, robot and key, no re-optimisation).  ``cfgd``: the optimize config;
     ``designs``: its optimised RobotDesigns; ``doc``: the checked CalibrationDoc of the config's
-    parameter file (:mod:`cvtplan.ocp.studies.calibration_doc`).  Keys whose value the config
-    overrides are left out (the covariance is the calibration's, of its values)."""
-    from cvtplan.ocp.studies import optimize as D
-
+    parameter file (:mod:`cvtplan.ocp.studies.calibration_doc`); ``model``: the co-design's
+    functions (:class:`DesignModel`).  Keys whose value the config overrides are left out (the
+    covariance is the calibration's, of its values)."""
+    D = model
     got = _covariance(doc)
     if saving is None or got is None:
         return None
@@ -351,7 +365,7 @@ def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None
     # refinement's steps are as large as one standard error's effect)
     meshes: dict = {}
     base = {}
-    for r in D.ROBOTS:
+    for r in D.robots:
         planned: list = []
         base[r] = objective(r, designs[r].params, planned)
         meshes[r] = [res.mission for res in planned]
@@ -360,7 +374,7 @@ def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None
     held = D.saving_percent(cfgd.objective, base["direct"], base["cvt"])
 
     def saving_with(change: Callable[[Parameters], Parameters]) -> tuple[float | None, float | None]:
-        obj = {r: objective(r, change(designs[r].params)) for r in D.ROBOTS}
+        obj = {r: objective(r, change(designs[r].params)) for r in D.robots}
         if not obj["direct"] or not obj["cvt"]:
             return None, obj["direct"]
         return D.saving_percent(cfgd.objective, obj["direct"], obj["cvt"]), obj["direct"]
