@@ -1,26 +1,43 @@
 """The optimal-control side of cvtplan: the planner, its solvers, the controllers and the studies.
 
-Layout: each folder is a room, and a room imports only the rooms above it in this list
-(``tests/test_layout.py``): ``cvtplan.models``, ``cvtplan.missions``, the planner core,
-``ocp/solvers/``, ``ocp/controllers/``, ``ocp/studies/``, and at the top ``cvtplan/cli/``.
+Layout: each folder is a room, and a room imports only the rooms below it in this list
+(``tests/test_layout.py``), with no import circles between modules.  Below ``cvtplan.ocp``:
+``cvtplan.messages`` (errors and the words of messages), ``cvtplan.runtime`` (signals, the
+progress callback and its printer, input and output files), ``cvtplan.models`` (the physics:
+equations only) with ``cvtplan.parameters`` (the parameter sets, their schema, the CVT
+efficiency table's reader), and ``cvtplan.missions``.  Then, in ``ocp/``: ``options.py``,
+``ocp/formulation/``, ``ocp/solvers/``, ``ocp/verification/``, ``ocp/outputs/``, ``plan.py``,
+``ocp/routes/``, ``ocp/controllers/``, ``ocp/studies/``, and at the top ``cvtplan/cli/``.
+Progress reaches every room as an injected callback (``progress``, :mod:`cvtplan.runtime.progress`):
+only the command line and ``cvtplan.*`` name the printer.
 
-The planner core, ``ocp/``
-    ``problem.py``        the formulation: decision variables, constraints, objective
+The planner, ``ocp/``
+    ``options.py``        ``PlanOptions`` and ``SolverOptions``, and the one loader/validator of the
+                          options users set (CLI, sweep, check); light: the CLI's parser reads it
+    ``plan.py``           ``plan()``: the orchestration
+
+The formulation, ``ocp/formulation/``
+    ``problem.py``        the problem: decision variables, constraints, objective
     ``collocation.py``    collocation points and weights (Radau IIA, Gauss-Legendre)
     ``transcription.py``  the NLP on the collocation grid
-    ``result.py``         ``PlanResult``: the schedule, energies, ``endurance()``
-    ``plan.py``           ``plan()`` and ``PlanOptions``: the orchestration
-    ``plan_figures.py``   the figure of a plan (beside what it draws)
+
+The verification, ``ocp/verification/`` (a schedule checked independently of the NLP)
     ``evaluate.py``       a schedule evaluated on the mission (limits, energy)
     ``verify.py``         the schedule checked between the collocation points, its energy error
-    ``quasi_static.py``   the pointwise optimum (Figs. 2-4); ``quasi_static_figures.py`` its figures
+    ``resimulate.py``     scipy re-simulation of a schedule
+    ``quasi_static.py``   the pointwise optimum (Figs. 2-4)
     ``dp.py``             dynamic programming, the independent check of the optimum
-    ``route.py``          routes: speed and ratio planned together under a time budget (``plan_route``)
+
+The outputs and figures, ``ocp/outputs/``
+    ``result.py``         ``PlanResult``: the schedule, energies, ``endurance()``, its files
+    ``plan_figures.py``   the figure of a plan
+    ``quasi_static_figures.py``  the figures of the quasi-static optimum
+    ``output.py``         all-or-nothing output files (JSON, CSV, figures) and stderr hygiene
+
+The routes, ``ocp/routes/`` (the second OCP: distance the independent variable)
+    ``route.py``          speed and ratio planned together under a time budget (``plan_route``)
     ``route_dp.py``       dynamic programming over (distance, speed), the route OCP's independent check
     ``route_output.py``   a route plan's table, verdict, figure and Pareto files
-    ``resimulate.py``     scipy re-simulation of a schedule
-    ``options.py``        the planner options users set: one loader/validator (CLI, sweep, check)
-    ``output.py``         all-or-nothing output files (JSON, CSV, figures) and stderr hygiene
 
 The NLP solvers, ``ocp/solvers/``
     ``solve.py``          ``SolverOptions``, the solve (which solver runs), IPOPT, failures in words

@@ -1,9 +1,16 @@
 """The rooms of the package and the directions their imports may take.
 
-``cvtplan.models`` (physics) <- ``cvtplan.missions`` <- the planner core (``cvtplan.ocp``'s own
-modules, with ``cvtplan.ocp.solvers``) <- ``cvtplan.ocp.controllers`` <- ``cvtplan.ocp.studies``
-<- ``cvtplan.cli``: a room imports only the rooms to its left (and itself).  The map in
-``ocp/__init__.py`` names every module there is."""
+From the ground up: ``cvtplan.messages`` (errors and the words of messages) <-
+``cvtplan.runtime`` (signals, progress, files) <- ``cvtplan.models`` (the physics) with
+``cvtplan.parameters`` (the parameter sets it is given) <- ``cvtplan.missions`` <- the planner
+core: ``ocp/options.py``, ``ocp/formulation/``, ``ocp/solvers/``, ``ocp/verification/``,
+``ocp/outputs/``, ``ocp/plan.py``, ``ocp/routes/`` <- ``ocp/controllers/`` <- ``ocp/studies/``
+<- ``cvtplan/cli/``: a room imports only the rooms to its left (and itself).  The physics and
+its parameters share a floor: the parameters are validated against the terrain table and the
+efficiency models of ``models/terrain.py`` and ``models/transmission.py`` (and only those), and
+the sizing and the resolution of a configuration take parameter sets.  No module imports
+another that imports it back (:func:`cycles`, over every import but ``if TYPE_CHECKING:``).
+The map in ``ocp/__init__.py`` names every module there is."""
 from __future__ import annotations
 
 import ast
@@ -16,69 +23,223 @@ from cvtplan import ocp
 ROOT = Path(__file__).resolve().parents[1]
 OCP = ROOT / "ocp"
 
-#: room -> its source folder and the rooms it may import.
-ROOMS = {
-    "models": (ROOT / "models", {"models"}),
-    "missions": (ROOT / "missions", {"models", "missions"}),
-    "core": (OCP, {"models", "missions", "core", "solvers"}),
-    "solvers": (OCP / "solvers", {"models", "core", "solvers"}),
-    "controllers": (OCP / "controllers", {"models", "missions", "core", "solvers", "controllers"}),
-    "studies": (OCP / "studies", {"models", "missions", "core", "solvers", "controllers", "studies"}),
-    "cli": (ROOT / "cvtplan" / "cli", set()),   # the top: may import every room
-}
+#: The product's top-level folders (and cvtplan/ itself) and the package each installs as.
+TOP = {"cvtplan": "cvtplan", "messages": "cvtplan.messages", "runtime": "cvtplan.runtime",
+       "models": "cvtplan.models", "parameters": "cvtplan.parameters", "missions": "cvtplan.missions",
+       "ocp": "cvtplan.ocp"}
+
+#: The rooms, from the ground up: room -> the rooms it may import (itself included).
+ORDER = ["messages", "runtime", "models", "parameters", "missions", "options", "formulation", "solvers",
+         "verification", "outputs", "planner", "routes", "controllers", "studies", "cli"]
+ALLOWED = {room: set(ORDER[:i + 1]) for i, room in enumerate(ORDER)}
+ALLOWED["models"] = {"messages", "models", "parameters"}     # the physics: no files, no progress
+ALLOWED["options"] = {"messages", "runtime", "options"}     # light: the command line's parser reads it
+ALLOWED["formulation"] = {"messages", "models", "parameters", "missions", "options", "formulation"}
+ALLOWED["solvers"] = {"messages", "options", "formulation", "solvers"}
+ALLOWED["verification"] = {"messages", "models", "parameters", "missions", "options", "formulation",
+                           "verification"}
+#: The modules of the physics the parameters may read (the terrain table, the efficiency models).
+PHYSICS_READ_BY_PARAMETERS = {"cvtplan.models.terrain", "cvtplan.models.transmission"}
 
 
-def _room_of_module(dotted: str) -> str | None:
+def product_modules() -> dict[str, Path]:
+    """Every module of the product by its dotted name (a package by its ``__init__.py``)."""
+    out = {}
+    for top, package in TOP.items():
+        for p in sorted((ROOT / top).rglob("*.py")):
+            parts = list(p.relative_to(ROOT / top).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join([package, *parts])] = p
+    return out
+
+
+MODULES = product_modules()
+
+
+def room_of(dotted: str) -> str | None:
+    """The room of a dotted module name (None: not the product's, or cvtplan's own API)."""
     parts = dotted.split(".")
     if parts[0] != "cvtplan" or len(parts) < 2:
         return None
-    if parts[1] in ("models", "missions", "cli"):
+    if parts[1] in ("messages", "runtime", "models", "parameters", "missions", "cli"):
         return parts[1]
     if parts[1] == "ocp":
-        if len(parts) > 2 and parts[2] in ("solvers", "controllers", "studies"):
+        if len(parts) > 2 and parts[2] in ("formulation", "solvers", "verification", "outputs", "routes",
+                                           "controllers", "studies"):
             return parts[2]
-        return "core"
+        if len(parts) > 2 and parts[2] == "options":
+            return "options"
+        return "planner"
     return None
 
 
-def _imported_rooms(path: Path) -> dict[str, set[str]]:
-    """room -> the modules of that room a file imports (absolute imports: the package uses no
-    relative ones, so that a module's imports say where they come from)."""
-    out: dict[str, set[str]] = {}
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        names = []
+def _type_checking(node: ast.AST) -> bool:
+    return isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+
+
+def imports(path: Path, modules: dict[str, Path] | None = None, type_checking: bool = True) -> set[str]:
+    """The cvtplan modules a file imports (lazy imports inside functions included; those under
+    ``if TYPE_CHECKING:`` only with ``type_checking``): ``from P import m`` names module
+    ``P.m`` when that is a module, else ``P``.  The package uses no relative imports, so that a
+    module's imports say where they come from."""
+    modules = MODULES if modules is None else modules
+    found: set[str] = set()
+
+    def visit(node: ast.AST) -> None:
+        if not type_checking and _type_checking(node):
+            return
         if isinstance(node, ast.ImportFrom):
             assert node.level == 0, f"{path.name}: relative import from {'.' * node.level}{node.module or ''}"
-            names = [f"{node.module}.{a.name}" for a in node.names]
-            names = [node.module if _room_of_module(node.module or "") not in (None, "core") or
-                     not n.startswith("cvtplan.ocp.") or n.split(".")[2] in ("solvers", "controllers", "studies")
-                     else n for n in names]
+            for a in node.names:
+                full = f"{node.module}.{a.name}"
+                found.add(full if full in modules else node.module or "")
         elif isinstance(node, ast.Import):
-            names = [a.name for a in node.names]
-        for n in names:
-            room = _room_of_module(n or "")
-            if room:
-                out.setdefault(room, set()).add(n)
+            found.update(a.name for a in node.names)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(ast.parse(path.read_text(encoding="utf-8")))
+    return {m for m in found if m.startswith("cvtplan")}
+
+
+def _imported_rooms(path: Path) -> dict[str, set[str]]:
+    """room -> the modules of that room a file imports."""
+    out: dict[str, set[str]] = {}
+    for m in imports(path):
+        room = room_of(m)
+        if room:
+            out.setdefault(room, set()).add(m)
     return out
 
 
 def _files(room: str) -> list[Path]:
-    folder, _ = ROOMS[room]
-    return sorted(folder.glob("*.py"))
+    return [p for m, p in MODULES.items() if room_of(m) == room]
 
 
-@pytest.mark.parametrize("room", [r for r in ROOMS if r != "cli"])
+@pytest.mark.parametrize("room", [r for r in ORDER if r != "cli"])
 def test_each_room_imports_only_the_rooms_below_it(room):
-    allowed = ROOMS[room][1]
+    allowed = ALLOWED[room]
     wrong = {f"{p.relative_to(ROOT)}": sorted(m for r, ms in _imported_rooms(p).items() if r not in allowed for m in ms)
              for p in _files(room)}
     assert {k: v for k, v in wrong.items() if v} == {}
 
 
+def test_the_physics_reads_no_files_parameters_or_progress_but_through_their_rooms():
+    """models/ holds the equations: no module of it imports the file readers or the progress
+    and signal machinery (cvtplan.runtime) at all, and parameters only from cvtplan.parameters;
+    the parameters read of the physics only the terrain table and the efficiency models, which
+    import no parameters but for their type hints (so that the two share a floor, not a circle)."""
+    physics = {m: p for m, p in MODULES.items() if room_of(m) == "models"}
+    assert set(physics) >= {f"cvtplan.models.{m}" for m in ("terrain", "transmission", "motor", "battery",
+                                                            "powertrain", "sizing", "design")}
+    assert not any(n in physics for n in ("cvtplan.models.params", "cvtplan.models.files",
+                                          "cvtplan.models.interrupts", "cvtplan.models.schema"))
+    for m, p in physics.items():
+        assert {room_of(d) for d in imports(p)} <= {"messages", "models", "parameters"}, m
+        text = p.read_text(encoding="utf-8")
+        for word in ("open(", "read_text(", "read_bytes(", "print(", "sys.stderr"):
+            assert word not in text, f"{m}: {word}"
+    reads = {d for m, p in MODULES.items() if room_of(m) == "parameters" for d in imports(p)
+             if room_of(d) == "models"}
+    assert reads <= PHYSICS_READ_BY_PARAMETERS, reads
+    for m in PHYSICS_READ_BY_PARAMETERS:
+        assert not {d for d in imports(MODULES[m], type_checking=False) if room_of(d) == "parameters"}, m
+
+
+def test_progress_is_injected():
+    """The planner, the solvers, the controllers and the studies never print progress: they
+    call the ``progress`` callback they are given.  Only the command line and cvtplan's
+    Python interface name the printer, ``cvtplan.runtime.interrupts.say`` (and a route's
+    options, whose clipped-limit warnings go to stderr by default)."""
+    allowed = {"cvtplan._api", "cvtplan.ocp.routes.route", "cvtplan.runtime.interrupts"}
+    users = []
+    for m, p in MODULES.items():
+        tree = ast.parse(p.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and node.attr in ("say", "final_line")
+                    and isinstance(node.value, ast.Name) and node.value.id == "interrupts") or \
+                    (isinstance(node, ast.ImportFrom) and node.module == "cvtplan.runtime.interrupts"
+                     and any(a.name in ("say", "final_line") for a in node.names)):
+                users.append(m)
+                break
+    assert sorted(u for u in users if u not in allowed and room_of(u) != "cli") == []
+    assert {"cvtplan.ocp.solvers.solve", "cvtplan.ocp.plan", "cvtplan.ocp.controllers.mpc"} & set(users) == set()
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles of ``graph`` (module -> the modules it imports): its strongly
+    connected components of more than one module, and the modules that import themselves
+    (Tarjan's algorithm, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    found = []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph.get(root, ()))))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, children = work[-1]
+            w = next(children, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(sorted(graph.get(w, ())))))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1 or v in graph.get(v, ()):
+                    found.append(sorted(comp))
+    return found
+
+
+def import_graph(modules: dict[str, Path] | None = None) -> dict[str, set[str]]:
+    """module -> the product modules it imports at run time (``if TYPE_CHECKING:`` left out;
+    importing a package's module is not importing the package's ``__init__``)."""
+    modules = MODULES if modules is None else modules
+    return {m: {d for d in imports(p, modules, type_checking=False) if d in modules and d != m}
+            for m, p in modules.items()}
+
+
+def test_no_import_circles():
+    assert cycles(import_graph()) == []
+
+
+def test_the_cycle_check_sees_a_circle(tmp_path):
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+    # through a lazy import inside a function, but not through a TYPE_CHECKING one
+    (tmp_path / "x.py").write_text("def f():\n    from cvtplan.pkg import y\n")
+    (tmp_path / "y.py").write_text("from cvtplan.pkg.x import f\n")
+    (tmp_path / "z.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                                   "    from cvtplan.pkg import y\n")
+    (tmp_path / "w.py").write_text("from cvtplan.pkg import z\n")
+    mods = {f"cvtplan.pkg.{n}": tmp_path / f"{n}.py" for n in "xyzw"}
+    assert cycles(import_graph(mods)) == [["cvtplan.pkg.x", "cvtplan.pkg.y"]]
+
+
 def test_the_command_line_is_one_package():
     """Every command module lives in cvtplan/cli (the mission commands too); none elsewhere."""
-    stray = [p.relative_to(ROOT) for p in [*OCP.rglob("*.py"), *(ROOT / "missions").rglob("*.py")]
-             if p.stem.endswith("_command") or p.stem.endswith("_commands") or p.stem == "cli"]
+    stray = [p.relative_to(ROOT) for m, p in MODULES.items() if not m.startswith("cvtplan.cli")
+             and (p.stem.endswith("_command") or p.stem.endswith("_commands") or p.stem == "cli")]
     assert stray == []
     assert (ROOT / "cvtplan" / "cli" / "mission_commands.py").exists()
 
@@ -88,16 +249,30 @@ def test_the_layout_map_names_every_module():
     modules = [p.relative_to(OCP).as_posix() for p in OCP.rglob("*.py") if p.name != "__init__.py"]
     missing = [m for m in modules if f"``{Path(m).name}``" not in doc]
     assert missing == []
-    for room in ("ocp/solvers/", "ocp/controllers/", "ocp/studies/", "cvtplan/cli/"):
+    for room in ("ocp/formulation/", "ocp/solvers/", "ocp/verification/", "ocp/outputs/", "ocp/routes/",
+                 "ocp/controllers/", "ocp/studies/", "cvtplan/cli/", "cvtplan.messages", "cvtplan.runtime",
+                 "cvtplan.models", "cvtplan.parameters"):
         assert room in doc
+
+
+def test_every_room_is_placed():
+    """Every product module has a room (cvtplan's own API and entry modules aside), and the
+    order names every room once."""
+    assert len(ORDER) == len(set(ORDER)) and set(ALLOWED) == set(ORDER)
+    placed = {room_of(m) for m in MODULES}
+    assert placed - {None} == set(ORDER)
+    assert sorted(m for m in MODULES if room_of(m) is None) == [
+        "cvtplan", "cvtplan.__main__", "cvtplan._api", "cvtplan._version"]
 
 
 def test_the_check_sees_an_upward_import(tmp_path):
     f = tmp_path / "x.py"
-    f.write_text("from cvtplan.cli.sweep_command import format_progress\nfrom cvtplan.ocp import output\n"
-                 "import cvtplan.ocp.controllers.mpc\nfrom cvtplan.ocp.studies import check\n")
+    f.write_text("from cvtplan.cli.sweep_command import format_progress\nfrom cvtplan.ocp.outputs import output\n"
+                 "import cvtplan.ocp.controllers.mpc\nfrom cvtplan.ocp.studies import check\n"
+                 "from cvtplan.ocp import plan\nfrom cvtplan.ocp.options import PlanOptions\n"
+                 "def f():\n    from cvtplan.runtime import interrupts\n")
     rooms = _imported_rooms(f)
-    assert set(rooms) == {"cli", "core", "controllers", "studies"}
+    assert set(rooms) == {"cli", "outputs", "controllers", "studies", "planner", "options", "runtime"}
     g = tmp_path / "y.py"
     g.write_text("from ..plan import plan\n")
     with pytest.raises(AssertionError, match="relative import"):
@@ -106,7 +281,8 @@ def test_the_check_sees_an_upward_import(tmp_path):
 
 # --------------------------------------------------------------------- private names
 #: The package folders and their dotted names.
-PACKAGES = {"models": ROOT / "models", "missions": ROOT / "missions", "ocp": OCP,
+PACKAGES = {"messages": ROOT / "messages", "runtime": ROOT / "runtime", "models": ROOT / "models",
+            "parameters": ROOT / "parameters", "missions": ROOT / "missions", "ocp": OCP,
             "cli": ROOT / "cvtplan" / "cli"}
 
 
@@ -183,7 +359,7 @@ def test_the_private_name_check_sees_each_form(tmp_path):
                  "from cvtplan.models._backend import Value\n"
                  "from cvtplan.models import _backend\n"
                  "from cvtplan.ocp import output as _io\nimport os\n"
-                 "CK._number(1)\nos._exit\nCK.__name__\ncvtplan.models.params._toml_value(1)\n_io.write\n"
+                 "CK._number(1)\nos._exit\nCK.__name__\ncvtplan.parameters.params._toml_value(1)\n_io.write\n"
                  "class A:\n    def f(self):\n        return self._x, A._y\n")
     found = _foreign_private_names(f, "cvtplan.ocp.studies.x")
     assert [s.split(":", 1)[1].strip() for s in found] == [
