@@ -32,16 +32,25 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
+from cvtplan.messages.errors import InputError, suggest
 from cvtplan.missions import values as _values
-from cvtplan.models.errors import InputError, suggest
 from cvtplan.models.terrain import NAME_RULE, TERRAIN_ALIASES, TERRAINS, known_terrain_names, valid_terrain_name
 
 if TYPE_CHECKING:  # pragma: no cover
     from cvtplan.missions.segments import SegmentPlan
+
+@runtime_checkable
+class _Expanded(Protocol):
+    """What a Mission asks of its ``segment_plan`` (a :class:`cvtplan.missions.segments.SegmentPlan`):
+    the samples it expands to."""
+
+    @property
+    def samples(self) -> Mission: ...
+
 
 #: Largest mission accepted (samples).  It guards against a typo such as
 #: ``duration_s = 1e12`` turning into an out-of-memory crash: 2 million samples is
@@ -216,7 +225,7 @@ def terrain_problem(name: object) -> str | None:
     is wrong.  Any well-formed name is a terrain here: a Table I terrain, a log's ground name
     (:data:`cvtplan.models.terrain.TERRAIN_ALIASES`) or a ``[terrain.NAME]`` of a parameter
     file; which one, and its constants, is decided where the mission meets the parameters
-    (:meth:`cvtplan.models.params.Parameters.terrain`), which refuses an unknown name."""
+    (:meth:`cvtplan.parameters.params.Parameters.terrain`), which refuses an unknown name."""
     key = str(name).strip().lower()
     if valid_terrain_name(key):
         return None
@@ -363,8 +372,9 @@ class Mission:
             raise InputError(f"{where}: measured channels ({', '.join(self.channels)}) and a segment_plan: "
                              "a segment plan is a made-up profile, so it carries no measurements")
         if self.segment_plan is not None:
-            from cvtplan.missions.segments import SegmentPlan  # segments builds Missions: import on use
-            if not isinstance(self.segment_plan, SegmentPlan):
+            # a SegmentPlan (cvtplan.missions.segments, which builds Missions and so is not
+            # imported here): what a Mission reads of it is its samples
+            if not isinstance(self.segment_plan, _Expanded):
                 raise InputError(f"{where}: segment_plan must be a SegmentPlan or None")
             if not self._matches_plan():
                 raise InputError(f"{where}: the samples are not the expansion of its segment_plan")

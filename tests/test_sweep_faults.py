@@ -18,7 +18,7 @@ from test_sweep import CONFIG, energies, lines_of, make_project
 from cvtplan import ocp
 from cvtplan.cli import sweep_command
 from cvtplan.cli.main import main
-from cvtplan.models.errors import InputError
+from cvtplan.messages.errors import InputError
 from cvtplan.ocp.solvers import planner_nlp
 from cvtplan.ocp.studies import sweep as S
 from cvtplan.ocp.studies import sweep_config
@@ -74,7 +74,7 @@ def signal_in_solver(monkeypatch, signum: int, after_records: int, nlp_solver: s
 
     def plan_options(self):  # IPOPT's iteration callback exists only with solver progress on
         opts = real_options(self)
-        return dataclasses.replace(opts, progress=True,
+        return dataclasses.replace(opts, progress=lambda _line: None,
                                    solver=dataclasses.replace(opts.solver, nlp_solver=nlp_solver))
 
     monkeypatch.setattr(ocp.solvers.solve.ProgressCallback, "eval", eval_)

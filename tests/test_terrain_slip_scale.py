@@ -11,12 +11,12 @@ import pytest
 from conftest import CHECKOUT
 from test_calibrate_model import SLIP, log, slip_params
 
-from cvtplan.models import InputError
+from cvtplan.messages.errors import InputError
 from cvtplan.models import design as D
-from cvtplan.models import params as P
 from cvtplan.models import terrain as T
-from cvtplan.ocp.problem import MissionData, motion_at
+from cvtplan.ocp.formulation.problem import MissionData, motion_at
 from cvtplan.ocp.studies import calibrate as C
+from cvtplan.parameters import params as P
 
 HUSKY = CHECKOUT / "examples" / "husky.toml"
 

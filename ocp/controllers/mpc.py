@@ -1,8 +1,8 @@
 """Receding-horizon (model-predictive) ratio control with a known speed preview.
 
 A controller on the robot knows the commanded speed only ``horizon_s`` seconds ahead.
-:class:`RecedingHorizon` runs the planner's own problem (:mod:`cvtplan.ocp.problem`, the
-condensed collocation of :mod:`cvtplan.ocp.transcription`) with the planner's own solver as a
+:class:`RecedingHorizon` runs the planner's own problem (:mod:`cvtplan.ocp.formulation.problem`, the
+condensed collocation of :mod:`cvtplan.ocp.formulation.transcription`) with the planner's own solver as a
 controller would:
 
 1. **Grid.**  The mission is resampled on the uniform grid ``k dt_s``
@@ -13,7 +13,7 @@ controller would:
    grid (no mesh refinement: ``tol=None``), with plan's default solver and tolerance, so
    the two are compared on one mission.
 2. **One NLP.**  The horizon's NLP (``horizon_s / dt_s`` intervals, at most the mission's)
-   is built once (:func:`cvtplan.ocp.transcription.cached_nlp`); every step re-solves it
+   is built once (:func:`cvtplan.ocp.formulation.transcription.cached_nlp`); every step re-solves it
    with new parameters (the window's speeds, accelerations, forces, interval lengths) and
    bounds (the measured ratio fixed through lbx = ubx on the first knot).
 3. **End of the mission.**  Past the mission's end the preview is padded with standstill
@@ -56,9 +56,9 @@ not), the solver's tolerance, or another local optimum (the NLP is not convex): 
 at most 1e-8 below plan's energy on the 300-s mission (tests hold it to 1e-6).
 
 The applied schedule (knots of every step's first ``step_s``) is re-evaluated with the
-planner's exact physics (:func:`cvtplan.ocp.evaluate.evaluate`, exact Peukert law, as plan
+planner's exact physics (:func:`cvtplan.ocp.verification.evaluate.evaluate`, exact Peukert law, as plan
 evaluates its own), and its limits checked: voltage and current (to
-:data:`cvtplan.ocp.evaluate.LIMIT_REL_TOL`) and the rate limit.  The time of every step
+:data:`cvtplan.ocp.verification.evaluate.LIMIT_REL_TOL`) and the rate limit.  The time of every step
 (parameters, bounds, warm start and solve) is recorded.
 """
 from __future__ import annotations
@@ -72,17 +72,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
-from cvtplan.models.shown import distinct, short
-from cvtplan.ocp.collocation import collocation_scheme
-from cvtplan.ocp.evaluate import Evaluation, evaluate
-from cvtplan.ocp.plan import PlanOptions, initial_ratio, plan, rate_feasible
-from cvtplan.ocp.problem import MissionData, PointData, RatioProblem
-from cvtplan.ocp.result import PlanResult
-from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, SolverOptions, describe_status, solve
-from cvtplan.ocp.transcription import RATE_REGULARISATION, Transcription, build_nlp, cached_nlp, transcribe
+from cvtplan.messages.errors import InputError
+from cvtplan.messages.shown import distinct, short
+from cvtplan.ocp.formulation.collocation import collocation_scheme
+from cvtplan.ocp.formulation.problem import MissionData, PointData, RatioProblem
+from cvtplan.ocp.formulation.transcription import RATE_REGULARISATION, Transcription, build_nlp, cached_nlp, transcribe
+from cvtplan.ocp.options import PlanOptions, SolverOptions
+from cvtplan.ocp.outputs.result import PlanResult
+from cvtplan.ocp.plan import initial_ratio, plan, rate_feasible
+from cvtplan.ocp.solvers.solve import RETRYABLE, SolverFailure, describe_status, solve
+from cvtplan.ocp.verification.evaluate import Evaluation, evaluate
+from cvtplan.parameters.params import Parameters
+from cvtplan.runtime.progress import Progress
 
 _POINT_FIELDS = ("time_s", "speed_m_s", "accel_m_s2", "traction_force_N", "moving")
 
@@ -125,7 +126,8 @@ class MpcOptions:
     warm_duals: bool = True
     #: False: build a new NLP and IPOPT solver every step (the benchmark's reference).
     reuse_nlp: bool = True
-    progress: bool = False
+    #: Progress lines go to this callback (:mod:`cvtplan.runtime.progress`); None: none.
+    progress: Progress | None = None
 
     @property
     def ipopt_warm_start(self) -> bool:
@@ -199,7 +201,7 @@ class MpcResult:
     @property
     def battery_energy_J(self) -> float:
         """The applied schedule's energy as plan reports its optimum's: the dense check's
-        integral (:mod:`cvtplan.ocp.verify`), so the two compare like for like."""
+        integral (:mod:`cvtplan.ocp.verification.verify`), so the two compare like for like."""
         return self.dense_check.energy_J
 
     @property
@@ -210,8 +212,8 @@ class MpcResult:
     @functools.cached_property
     def dense_check(self):
         """The applied schedule checked between the collocation points
-        (:func:`cvtplan.ocp.verify.verify`, as plan's are)."""
-        from cvtplan.ocp.verify import verify
+        (:func:`cvtplan.ocp.verification.verify.verify`, as plan's are)."""
+        from cvtplan.ocp.verification.verify import verify
         return verify(self.optimum.configs["cvt"], self.mission, self.knot_ratio, self.cvt.interval_battery_J)
 
     @property
@@ -281,7 +283,7 @@ def _plan_guess(cvt, scheme, problem: RatioProblem, md: MissionData, pts: PointD
     the same points): the quasi-static ratio (the grid's best point when the rotor has
     inertia, as there), made rate-feasible from ``x_start``, and the currents it draws.  A
     horizon over the whole mission then starts where the planner starts."""
-    from cvtplan.ocp import quasi_static as QS
+    from cvtplan.ocp.verification import quasi_static as QS
     shape = pts.speed_m_s.shape
     qs, _ = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
                                        pts.accel_m_s2.ravel(), refine=cvt.motor.rotor_inertia_kg_m2 == 0.0)
@@ -334,7 +336,7 @@ class RecedingHorizon:
 
     def _log(self, msg: str) -> None:
         if self.options.progress:
-            interrupts.say(msg)
+            self.options.progress(msg)
 
     def optimum(self, md: MissionData) -> PlanResult:
         """The planner's full-mission optimum on the controller's grid (no further splitting, no
@@ -364,7 +366,7 @@ class RecedingHorizon:
         # mission data padded past the end with standstill (module docstring, 3)
         pad = np.zeros((d, nh))
         ext = {name: np.concatenate([getattr(pts, name), pad], axis=1) for name in _POINT_FIELDS}
-        # and at the interval ends that are not points (their limit rows, ocp.transcription)
+        # and at the interval ends that are not points (their limit rows, ocp.formulation.transcription)
         ext_end = {name: np.concatenate([getattr(pts.ends, name), np.zeros((pts.ends.time_s.shape[0], nh))], axis=1)
                    for name in _POINT_FIELDS}
         ext_h = np.concatenate([pts.interval_s, np.full(nh, o.dt_s)])
@@ -378,7 +380,7 @@ class RecedingHorizon:
 
         structure = cached_nlp(problem, scheme, nh)[0] if o.reuse_nlp else None
         duals = o.ipopt_warm_start
-        sopts = dataclasses.replace(o.solver, warm_start=duals, progress=False)
+        sopts = dataclasses.replace(o.solver, warm_start=duals, progress=None)
         applied = np.empty(n + 1)
         applied[0] = np.nan
         times, iters, fallbacks = [], [], 0
@@ -440,7 +442,7 @@ class RecedingHorizon:
         max_iter = self.options.solver.max_iter
         if solver == "ipopt" and (first in RETRYABLE or first == "Maximum_Iterations_Exceeded"):
             out = solve(tr, x0, dataclasses.replace(self.options.solver, mu_strategy="monotone", nlp_solver="ipopt",
-                                                    warm_start=False, progress=False))
+                                                    warm_start=False, progress=None))
             if out.success:
                 return out
         where = f"the MPC step at t = {md.time_s[k0]:g} s ({self.horizon_s:g} s horizon)"

@@ -27,13 +27,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from cvtplan.models.errors import InfeasibleError
-from cvtplan.models.params import Parameters
+from cvtplan.messages.errors import InfeasibleError
+from cvtplan.parameters.params import Parameters
 
 if TYPE_CHECKING:
     from cvtplan.missions import Mission
-    from cvtplan.ocp.plan import PlanOptions
-    from cvtplan.ocp.result import PlanResult
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.outputs.result import PlanResult
 
 
 @dataclass(frozen=True)
@@ -184,7 +184,7 @@ EFFICIENCY_RANGE = (0.01, 1.0)
 def _gap_of(mission, options, direct_J: float):
     from cvtplan.ocp.plan import plan
 
-    opts = dataclasses.replace(options, progress=False)
+    opts = dataclasses.replace(options, progress=None)
 
     def run(params: Parameters) -> float:
         try:
@@ -200,7 +200,7 @@ def _gap_of(mission, options, direct_J: float):
 def _direct_energy(mission, params, options, base):
     from cvtplan.ocp.plan import plan
 
-    res = base if base is not None else plan(mission, params, dataclasses.replace(options, progress=False))
+    res = base if base is not None else plan(mission, params, dataclasses.replace(options, progress=None))
     return res, res.direct_battery_energy_J
 
 
@@ -222,7 +222,7 @@ def break_even_cvt_mass_kg(mission: Mission, params: Parameters, options: PlanOp
     increases with the mass; a mass the CVT robot cannot drive the mission with counts as
     the CVT losing.
     """
-    from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.options import PlanOptions
 
     options = options or PlanOptions()
     res, direct_J = _direct_energy(mission, params, options, base)
@@ -245,7 +245,7 @@ def break_even_cvt_efficiency(mission: Mission, params: Parameters, options: Pla
     when the user's model is another); the gap decreases as the efficiency rises; an
     efficiency at which the CVT robot cannot drive the mission counts as the CVT losing.
     """
-    from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.options import PlanOptions
 
     options = options or PlanOptions()
     res, direct_J = _direct_energy(mission, params, options, base)

@@ -1,7 +1,7 @@
 """``cvtplan plan`` as one library call: the plan and what the command adds to it.
 
 :func:`plan_study` plans a speed mission (:func:`cvtplan.ocp.plan.plan`) or a route
-(:func:`cvtplan.ocp.route.plan_route`) and adds, on request, what ``cvtplan plan`` adds:
+(:func:`cvtplan.ocp.routes.route.plan_route`) and adds, on request, what ``cvtplan plan`` adds:
 
 - ``endurance``: how long each robot runs the mission repeated on a full pack
   (:meth:`PlanResult.endurance`);
@@ -24,24 +24,23 @@ check its inputs before it runs the planner in a worker thread.
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cvtplan.messages.errors import InputError
 from cvtplan.missions import Mission, load_mission
 from cvtplan.missions.route import Route, route_or_none
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
-from cvtplan.models.params import load as load_params
+from cvtplan.parameters.params import Parameters
+from cvtplan.parameters.params import load as load_params
+from cvtplan.runtime.progress import Progress
 
 if TYPE_CHECKING:
     from cvtplan.ocp.controllers.policy import Policy
-    from cvtplan.ocp.plan import PlanOptions
-    from cvtplan.ocp.result import PlanResult
-    from cvtplan.ocp.route import RouteOptions
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.outputs.result import PlanResult
+    from cvtplan.ocp.routes.route import RouteOptions
     from cvtplan.ocp.studies.break_even import BreakEven
     from cvtplan.ocp.studies.calibration_doc import CalibrationDoc
 
@@ -88,8 +87,8 @@ def resolve_policy(policy: Policy | bool | str | os.PathLike | None, params: Par
 class PlanReport:
     """A plan with what ``cvtplan plan`` adds to it.
 
-    ``result``: the :class:`~cvtplan.ocp.result.PlanResult` (a speed mission) or the
-    :class:`~cvtplan.ocp.route.RouteResult` (a route); every attribute of it is also an
+    ``result``: the :class:`~cvtplan.ocp.outputs.result.PlanResult` (a speed mission) or the
+    :class:`~cvtplan.ocp.routes.route.RouteResult` (a route); every attribute of it is also an
     attribute of the report (``report.battery_energy_J``, ``report.sample(t)``,
     ``report.plot(path)``, ``report.to_csv()``).  ``data``: the plan.json document.
     ``endurance``, ``policy_text`` (the policy's comparison, as printed), ``break_even``
@@ -106,7 +105,7 @@ class PlanReport:
 
     @property
     def is_route(self) -> bool:
-        from cvtplan.ocp.route import RouteResult
+        from cvtplan.ocp.routes.route import RouteResult
         return isinstance(self.result, RouteResult)
 
     def to_dict(self) -> dict:
@@ -115,7 +114,7 @@ class PlanReport:
 
     def to_json(self) -> str:
         """The plan.json document as the text ``cvtplan plan --json`` writes."""
-        from cvtplan.ocp.output import to_json_text
+        from cvtplan.ocp.outputs.output import to_json_text
         return to_json_text(self.data)
 
     def __getattr__(self, name: str):
@@ -139,14 +138,14 @@ class PlanJob:
     pareto: int = 0
     #: :func:`load_calibration`'s answer: the checked calibration.json, a note, or None
     calibration: Any = None
-    progress: bool = False
+    progress: Progress | None = None
     #: what plans a speed mission, ``planner(mission, params, options)``: None is
     #: :func:`cvtplan.ocp.plan.plan` (the command line passes the one it names)
     planner: Callable | None = None
 
     def run(self) -> PlanReport:
         if isinstance(self.mission, Route):
-            from cvtplan.ocp.route import plan_route
+            from cvtplan.ocp.routes.route import plan_route
             res = plan_route(self.mission, self.params, self.options, time_budget_s=self.time_budget_s,
                              pareto_points=self.pareto or 0)
             return PlanReport(res, res.to_dict(), uncertainty_text=route_calibration_note(self.params_path))
@@ -157,7 +156,7 @@ def prepare_plan(mission: Mission | Route | str | os.PathLike, params: Parameter
                  options: PlanOptions | RouteOptions | None = None, *, endurance: bool = False,
                  policy: Policy | bool | str | os.PathLike | None = None, break_even: bool = False,
                  time_budget_s: float | None = None, pareto: int | None = None, calibration: bool = True,
-                 progress: bool = False) -> PlanJob:
+                 progress: Progress | None = None) -> PlanJob:
     """Load and check every input of :func:`plan_study` (its arguments), plan nothing."""
     m = resolve_mission(mission)
     route = isinstance(m, Route)
@@ -172,12 +171,12 @@ def prepare_plan(mission: Mission | Route | str | os.PathLike, params: Parameter
                 raise InputError(f"{key}: only for a route ({getattr(m, 'name', m)} is a speed mission)")
     p, path = resolve_params(params)
     if route:
-        from cvtplan.ocp.route import RouteOptions
+        from cvtplan.ocp.routes.route import RouteOptions
         opts = RouteOptions(progress=progress) if options is None else options
         if not isinstance(opts, RouteOptions):
-            raise InputError(f"options: a route takes RouteOptions (cvtplan.ocp.route), not {type(opts).__name__}")
+            raise InputError(f"options: a route takes RouteOptions (cvtplan.ocp.routes.route), not {type(opts).__name__}")
         return PlanJob(m, p, path, opts, time_budget_s=time_budget_s, pareto=pareto or 0, progress=progress)
-    from cvtplan.ocp.plan import PlanOptions
+    from cvtplan.ocp.options import PlanOptions
     opts = PlanOptions(progress=progress) if options is None else options
     if not isinstance(opts, PlanOptions):
         raise InputError(f"options: a speed mission takes PlanOptions, not {type(opts).__name__}")
@@ -204,7 +203,7 @@ def _plan_mission(job: PlanJob) -> PlanReport:
     endu = res.endurance() if job.endurance else None
     if endu:
         data["endurance"] = endu
-    policy_report = add_plan_policy(res, job.policy, data, not job.progress) if job.policy is not None else None
+    policy_report = add_plan_policy(res, job.policy, data, job.progress) if job.policy is not None else None
     breaks = plan_break_even(mission, params, opts, res, job.progress) if job.break_even else None
     if breaks:
         from cvtplan.ocp.studies.break_even import break_even_dict
@@ -213,13 +212,13 @@ def _plan_mission(job: PlanJob) -> PlanReport:
     return PlanReport(res, data, endu, policy_report, breaks, uncertainty)
 
 
-def add_plan_policy(res: PlanResult, policy: Policy, data: dict, quiet: bool = False) -> str:
+def add_plan_policy(res: PlanResult, policy: Policy, data: dict, progress: Progress | None = None) -> str:
     """Drive ``policy`` over the plan's mission; put plan.json's ``"policy"`` entry into
     ``data`` and return the comparison's text (printed after the plan's table)."""
     from cvtplan.ocp.controllers.policy_eval import compare_with_plan
 
-    if not quiet:
-        print("cvtplan: driving the causal policy over the mission", file=sys.stderr)
+    if progress:
+        progress("cvtplan: driving the causal policy over the mission")
     cmp_ = compare_with_plan(policy, res)
     data["policy"] = cmp_.to_dict()
     return cmp_.format()
@@ -272,15 +271,15 @@ def route_calibration_note(params_path: str | os.PathLike | None) -> str | None:
 
 
 def plan_break_even(mission: Mission, params: Parameters, opts: PlanOptions, res: PlanResult,
-                    progress: bool = False) -> tuple[BreakEven, BreakEven]:
+                    progress: Progress | None = None) -> tuple[BreakEven, BreakEven]:
     """The break-even CVT mass and constant CVT efficiency (ocp.studies.break_even), with progress."""
     from cvtplan.ocp.studies.break_even import break_even_cvt_efficiency, break_even_cvt_mass_kg
 
     if progress:
-        interrupts.say("cvtplan: break-even CVT mass (one plan per trial mass)")
+        progress("cvtplan: break-even CVT mass (one plan per trial mass)")
     mass = break_even_cvt_mass_kg(mission, params, opts, base=res)
     if progress:
-        interrupts.say("cvtplan: break-even constant CVT efficiency (one plan per trial efficiency)")
+        progress("cvtplan: break-even constant CVT efficiency (one plan per trial efficiency)")
     eff = break_even_cvt_efficiency(mission, params, opts, base=res)
     return mass, eff
 

@@ -36,13 +36,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cvtplan.models import interrupts
-from cvtplan.models.errors import InputError
-from cvtplan.models.params import Parameters
+from cvtplan.messages.errors import InputError
+from cvtplan.parameters.params import Parameters
 
 if TYPE_CHECKING:
-    from cvtplan.ocp.plan import PlanOptions
-    from cvtplan.ocp.result import PlanResult
+    from cvtplan.ocp.options import PlanOptions
+    from cvtplan.ocp.outputs.result import PlanResult
     from cvtplan.ocp.studies.calibration_doc import CalibrationDoc
     from cvtplan.ocp.studies.optimize import DesignConfig
 
@@ -71,7 +70,7 @@ class _Failed(Exception):
 
 def _saving_or_fail(compute: Callable[[], float | None], what: str) -> float:
     """compute(), a saving; a failure named by which end of the saving it leaves unknown."""
-    from cvtplan.models.errors import ConvergenceError, InfeasibleError
+    from cvtplan.messages.errors import ConvergenceError, InfeasibleError
 
     try:
         s = compute()
@@ -191,7 +190,7 @@ def run_to_run(doc: CalibrationDoc, terrain: str | None, base: float,
                       "terrain (calibrate with at least 2 logs of it, or of two terrains)")
     y_lo, y_hi = iv.log_bounds
     d = ELASTICITY_STEP
-    from cvtplan.models.errors import ConvergenceError, InfeasibleError
+    from cvtplan.messages.errors import ConvergenceError, InfeasibleError
     try:
         (_, up), (_, down) = saving_at(math.exp(d)), saving_at(math.exp(-d))
     except (InfeasibleError, InputError, ConvergenceError) as e:
@@ -324,16 +323,30 @@ def _usable(keys: list[str], cov: np.ndarray, terrains: set[str], extra=lambda _
     return use, left_out, notes
 
 
+@dataclass(frozen=True)
+class DesignModel:
+    """What :func:`fair_saving_interval` asks of the co-design: its robots, each robot's
+    missions planned on a design, their totals, the objective and the saving.
+    :mod:`cvtplan.ocp.studies.optimize` gives its own (so that this module imports it not)."""
+
+    robots: tuple[str, ...]
+    robot_missions: Callable
+    mix_totals: Callable
+    objective_value: Callable
+    resolve: Callable
+    saving_percent: Callable
+
+
 def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None, doc: CalibrationDoc,
-                         progress: Callable[[str], None] | None = None) -> SavingInterval | None:
+                         model: DesignModel, progress: Callable[[str], None] | None = None) -> SavingInterval | None:
     """``optimize``'s fair saving with the calibration's uncertainty: by the envelope theorem the
     first-order change of each robot's optimum is its change at its optimised design held
     (one plan per mission, robot and key, no re-optimisation).  ``cfgd``: the optimize config;
     ``designs``: its optimised RobotDesigns; ``doc``: the checked CalibrationDoc of the config's
-    parameter file (:mod:`cvtplan.ocp.studies.calibration_doc`).  Keys whose value the config
-    overrides are left out (the covariance is the calibration's, of its values)."""
-    from cvtplan.ocp.studies import optimize as D
-
+    parameter file (:mod:`cvtplan.ocp.studies.calibration_doc`); ``model``: the co-design's
+    functions (:class:`DesignModel`).  Keys whose value the config overrides are left out (the
+    covariance is the calibration's, of its values)."""
+    D = model
     got = _covariance(doc)
     if saving is None or got is None:
         return None
@@ -352,7 +365,7 @@ def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None
     # refinement's steps are as large as one standard error's effect)
     meshes: dict = {}
     base = {}
-    for r in D.ROBOTS:
+    for r in D.robots:
         planned: list = []
         base[r] = objective(r, designs[r].params, planned)
         meshes[r] = [res.mission for res in planned]
@@ -361,7 +374,7 @@ def fair_saving_interval(cfgd: DesignConfig, designs: dict, saving: float | None
     held = D.saving_percent(cfgd.objective, base["direct"], base["cvt"])
 
     def saving_with(change: Callable[[Parameters], Parameters]) -> tuple[float | None, float | None]:
-        obj = {r: objective(r, change(designs[r].params)) for r in D.ROBOTS}
+        obj = {r: objective(r, change(designs[r].params)) for r in D.robots}
         if not obj["direct"] or not obj["cvt"]:
             return None, obj["direct"]
         return D.saving_percent(cfgd.objective, obj["direct"], obj["cvt"]), obj["direct"]
@@ -394,7 +407,7 @@ def saving_interval(res: PlanResult, params: Parameters, doc: CalibrationDoc, op
     keys, cov = got
     terrains = _terrains(res.mission)
     use, left_out, notes = _usable(keys, cov, terrains)
-    fixed = dataclasses.replace(options, tol=None, refine=1, max_interval_s=math.inf, progress=False)
+    fixed = dataclasses.replace(options, tol=None, refine=1, max_interval_s=math.inf, progress=None)
 
     def saving_at(moved, _key, _h):
         return plan(res.mission, moved, fixed).saving_percent
@@ -403,7 +416,7 @@ def saving_interval(res: PlanResult, params: Parameters, doc: CalibrationDoc, op
         r = plan(res.mission, scaled_terrains(params, terrains, lam), fixed)
         return r.saving_percent, (r.direct.evaluation.battery_energy_J if r.direct.feasible else None)
 
-    say = (lambda m: interrupts.say(f"cvtplan: {m}")) if options.progress else None
+    say = (lambda m, to=options.progress: to(f"cvtplan: {m}")) if options.progress else None
     ends, grad, failures = linearised_ends(base, params, keys, cov, use, saving_at, say)
     if say is not None:
         say("saving interval: run-to-run scatter of the main terrain")
