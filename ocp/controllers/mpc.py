@@ -276,11 +276,12 @@ def _shift(a: np.ndarray, m: int, tail: np.ndarray) -> np.ndarray:
 
 
 def _plan_guess(cvt, scheme, problem: RatioProblem, md: MissionData, pts: PointData,
-                x_start: float | None) -> dict:
+                x_start: float | None) -> tuple[dict, np.ndarray]:
     """The planner's initial guess on the mission (:func:`cvtplan.ocp.plan.plan`, its step 5, on
     the same points): the quasi-static ratio (the grid's best point when the rotor has
     inertia, as there), made rate-feasible from ``x_start``, and the currents it draws.  A
-    horizon over the whole mission then starts where the planner starts."""
+    horizon over the whole mission then starts where the planner starts.  Also returns the
+    quasi-static target at the knots."""
     from cvtplan.ocp import quasi_static as QS
     shape = pts.speed_m_s.shape
     qs, _ = QS.optimal_ratio_for_force(cvt, pts.speed_m_s.ravel(), pts.traction_force_N.ravel(),
@@ -291,7 +292,38 @@ def _plan_guess(cvt, scheme, problem: RatioProblem, md: MissionData, pts: PointD
     xc = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
     ev = evaluate(cvt, scheme, pts, xc, (np.diff(knots) / pts.interval_s)[None, :], initial_ratio=float(knots[0]))
     return {"ratio": knots[None, :], "log_ratio_magnitude": np.abs(np.log(xc)),
-            "current_scaled": ev.quantities["motor_current_A"] / problem.current_scale_A}
+            "current_scaled": ev.quantities["motor_current_A"] / problem.current_scale_A}, target
+
+
+def _tail_guess(cvt, scheme, problem: RatioProblem, ext: dict, ext_h: np.ndarray, knot_t: np.ndarray,
+                target: np.ndarray, k: int, m: int, last_ratio: float) -> dict:
+    """The guess on intervals k .. k+m-1 of the padded mission, continuing a schedule that
+    ends at ``last_ratio`` on knot k: the knots rate-feasible from there toward the quasi-static
+    target (:func:`cvtplan.ocp.plan.rate_feasible`, as the planner's guess), and the currents
+    they draw at those points (:func:`cvtplan.models.powertrain.operating_point_from_force`),
+    so that the warm start's new tail satisfies its own rows as the shifted part does."""
+    from cvtplan.models import powertrain as PT
+    rmin, rmax = cvt.ratio_bounds
+    sl = slice(k, k + m)
+    if not np.any(ext["moving"][:, sl]):
+        knots = np.full(m + 1, last_ratio)       # standstill: the ratio held (the padding's optimum)
+    else:
+        knots = rate_feasible(knot_t[k:k + m + 1], target[k:k + m + 1], cvt.cvt.max_ratio_rate_per_s, rmin, rmax,
+                              start=last_ratio)
+    rate = np.diff(knots) / ext_h[k:k + m]
+    xc = knots[None, :-1] + scheme.tau[:, None] * np.diff(knots)[None, :]
+    op = PT.operating_point_from_force(cvt, ext["speed_m_s"][:, sl], ext["traction_force_N"][:, sl], xc,
+                                       ext["accel_m_s2"][:, sl], rate[None, :])
+    current = np.broadcast_to(np.asarray(op["motor_current_A"], float), xc.shape)
+    return {"ratio": knots[None, 1:], "log_ratio_magnitude": np.abs(np.log(xc)),
+            "current_scaled": current / problem.current_scale_A}
+
+
+def _shift_hold(a: np.ndarray, m: int) -> np.ndarray:
+    """Columns of ``a`` moved left by ``m``, the last column repeated ``m`` times: the shifted
+    multipliers of a receding horizon, the new tail's taken as the old tail's (the same rows
+    and bounds one step further on)."""
+    return np.concatenate([a[:, m:], np.repeat(a[:, -1:], m, axis=1)], axis=1)
 
 
 def _padded(guess: dict, intervals: int) -> dict:
@@ -374,10 +406,13 @@ class RecedingHorizon:
 
         # the planner's own initial guess on the mission, held over the padding (module docstring, 5)
         x_start = initial_ratio(cvt, md, None)
-        guess = _padded(_plan_guess(cvt, scheme, problem, md, pts, x_start), nh)
+        guess, target = _plan_guess(cvt, scheme, problem, md, pts, x_start)
+        guess = _padded(guess, nh)
+        target = np.concatenate([target, np.repeat(target[-1:], nh)])       # the padding: hold
+        knot_t = np.concatenate([md.time_s, md.time_s[-1] + o.dt_s * np.arange(1, nh + 1)])
 
         structure = cached_nlp(problem, scheme, nh)[0] if o.reuse_nlp else None
-        duals = o.ipopt_warm_start
+        duals = o.warm_duals and o.warm_start
         sopts = dataclasses.replace(o.solver, warm_start=duals, progress=False)
         applied = np.empty(n + 1)
         applied[0] = np.nan
@@ -399,17 +434,18 @@ class RecedingHorizon:
             tr = transcribe(problem, scheme, pw, energy_scale_J=mean_power_W * dur,
                             rate_regularisation=o.rate_regularisation, initial_ratio=x_now, structure=st)
             lay, rows = tr.layout, tr.rows
-            tail = slice(k0 + nh - m + 1, k0 + nh + 1)
             if prev is None or not o.warm_start:
                 x0 = lay.stack({k: v[:, k0:k0 + nh + (k == "ratio")] for k, v in guess.items()})
                 lx0 = lg0 = None
             else:
+                # the previous solution shifted by one step, its new tail continued from its
+                # last knot (module docstring, 5); the multipliers shifted, the tail's the last's
                 px, plx, plg = prev
-                gtail = {k: (v[:, tail] if k == "ratio" else v[:, tail.start - 1:tail.stop - 1])
-                         for k, v in guess.items()}
+                gtail = _tail_guess(cvt, scheme, problem, ext, ext_h, knot_t, target, k0 + nh - m, m,
+                                    float(px["ratio"][0, -1]))
                 x0 = lay.stack({k: _shift(px[k], m, gtail[k]) for k in px})
-                lx0 = lay.stack({k: _shift(plx[k], m, np.zeros_like(gtail[k])) for k in plx})
-                lg0 = rows.stack({k: _shift(v, m, np.zeros((v.shape[0], m))) for k, v in plg.items()})
+                lx0 = lay.stack({k: _shift_hold(v, m) for k, v in plx.items()})
+                lg0 = rows.stack({k: _shift_hold(v, m) for k, v in plg.items()})
             x0 = np.clip(x0, tr.lbx, tr.ubx)
             out = solve(tr, x0, sopts, lx0 if duals else None, lg0 if duals else None)
             if not out.success:

@@ -119,6 +119,8 @@ S_MAX = 100.0                                      # W&B, after eq. (6)
 DELTA_W0, DELTA_MIN, DELTA_MAX = 1e-4, 1e-20, 1e40
 KAPPA_W_MINUS, KAPPA_W_PLUS, KAPPA_W_PLUS_FIRST = 1.0 / 3.0, 8.0, 100.0
 BOUND_RELAX = 1e-8                                 # W&B eq. (35)
+EPS = np.finfo(float).eps
+SLACK_MOVE = EPS ** 0.75                           # IPOPT's slack_move (W&B Sec. 3.5)
 GAMMA_THETA, GAMMA_PHI, GAMMA_ALPHA = 1e-5, 1e-8, 0.05   # W&B eqs. (18b), (18a), (23)
 DELTA_SW, S_THETA, S_PHI, ETA_PHI = 1.0, 1.1, 2.3, 1e-8  # W&B eqs. (19), (20)
 THETA_MAX_FACT, THETA_MIN_FACT = 1e4, 1e-4        # W&B eq. (21), the paragraph before eq. (19)
@@ -171,6 +173,7 @@ class InteriorOutcome:
     soc_steps: int = 0       # accepted second-order corrections
     invalid_trials: int = 0  # trial points where f or g was not finite (the step was cut back)
     monotone_at: int = -1    # the iteration at which the free mode ended (-1: it did not)
+    slacks_moved: int = 0    # bounds moved by the safe-slack rule (IPOPT's slack_move)
     trace: tuple = ()        # IterationRecord per accepted step
 
 
@@ -209,12 +212,17 @@ class WarmStart:
     ``mu_init``: the barrier begins near the previous solution's instead of at 0.1."""
     lam_x: np.ndarray
     lam_g: np.ndarray
-    mu_init: float = WARM_MU_INIT
+    mu_init: float | None = WARM_MU_INIT
     bound_push: float = WARM_BOUND_PUSH
     mult_push: float = WARM_MULT_PUSH
     #: the bound duals also at least mu_init / distance (no pair further below the central
     #: path of mu_init than that)
     center: bool = False
+    #: False: the monotone mode from mu_init throughout (no free mode)
+    free_mode: bool = True
+    #: the largest barrier weight of the solve (the free mode's mu_max and the monotone
+    #: mode's start); None: NWW's (mu_max_fact times the first average complementarity)
+    mu_max: float | None = None
 
 
 def solve(nlp: BandedNlp, x0: np.ndarray, tol: float = 1e-8, max_iter: int = 3000,
@@ -284,6 +292,7 @@ class InteriorPoint:
         self.mu = MU_INIT
         self.mu_min = min(MU_MIN, tol / 10.0)
         self.mu_max = None
+        self.mu_cap = np.inf                  # the monotone mode's largest start (a warm start's mu_max)
         self.free_mode = adaptive
         self.history: list[tuple[float, float]] = []               # free-mode (f, theta) pairs
         self.filter = np.empty((0, 2))
@@ -291,6 +300,7 @@ class InteriorPoint:
         self.factorisations = 0
         self.regularised, self.delta_w_max, self.delta_w = 0, 0.0, 0.0
         self.soc_steps, self.invalid_trials, self.monotone_at = 0, 0, -1
+        self.slacks_moved = 0
         self.trace: list[IterationRecord] = []
         self.it = 0
         self.setup_s = setup_s + time.perf_counter() - self.t0
@@ -322,9 +332,15 @@ class InteriorPoint:
             self.d = b.distances(self.x, self.s)
             # a NaN multiplier (no previous value: a receding horizon's new tail) starts cold, at 1
             split = np.concatenate([-lx[b.ixL], lx[b.ixU], -lg[b.isL], lg[b.isU]])
-            floor = np.maximum(warm.mult_push, warm.mu_init / self.d) if warm.center else warm.mult_push
+            floor = np.maximum(warm.mult_push, (warm.mu_init or 0.0) / self.d) if warm.center else warm.mult_push
             self.Z = np.where(np.isnan(split), 1.0, np.maximum(split, floor))
-            self.mu = warm.mu_init
+            self.free_mode = self.free_mode and warm.free_mode
+            if warm.mu_max is not None:
+                self.mu_max = self.mu_cap = warm.mu_max
+            if warm.mu_init is not None:
+                self.mu = warm.mu_init
+            else:       # the start's own average complementarity
+                self.mu = float(np.clip(np.mean(self.d * self.Z), self.mu_min, MU_INIT)) if b.size else self.mu_min
         self.d = b.distances(self.x, self.s)
         self.sum_log_d = float(np.sum(np.log(self.d)))
         self.ev = nlp.evaluate(self.x, self.y, self.sigma_g(self.Z / self.d))
@@ -388,6 +404,9 @@ class InteriorPoint:
                   f"{'f' if f_type else 'h'}{' soc' if soc else ''}{' free' if self.free_mode else ''}")
         self.x, self.s, self.y, self.Z, self.ev = trial.x, trial.s, trial.y, trial.Z, trial.ev
         self.d, self.sum_log_d = trial.d, trial.sum_log_d
+        if trial.moved is not None:
+            self.bounds.move(*trial.moved)
+            self.slacks_moved += trial.moved[0].size
         return None
 
     # -- pieces ------------------------------------------------------------------------
@@ -445,7 +464,7 @@ class InteriorPoint:
         """The switch to the monotone mode (NWW; IPOPT's fixed_mu_oracle average_compl)."""
         self.free_mode = False
         self.monotone_at = self.it
-        self.mu = max(self.mu_min, MONOTONE_INIT_FACTOR * float(np.mean(d * Z)) if Z.size else 0.0)
+        self.mu = max(self.mu_min, min(MONOTONE_INIT_FACTOR * float(np.mean(d * Z)) if Z.size else 0.0, self.mu_cap))
         self.filter = np.empty((0, 2))
 
     def update_mu(self, newton, f, prim, d, Z, opt: _Optimality) -> None:
@@ -489,7 +508,8 @@ class InteriorPoint:
                                solve_s=time.perf_counter() - self.t0, factorisations=self.factorisations,
                                setup_s=self.setup_s, regularised=self.regularised, delta_w_max=self.delta_w_max,
                                soc_steps=self.soc_steps, invalid_trials=self.invalid_trials,
-                               monotone_at=self.monotone_at, trace=tuple(self.trace))
+                               monotone_at=self.monotone_at, slacks_moved=self.slacks_moved,
+                               trace=tuple(self.trace))
 
 
 class _Optimality:
@@ -666,8 +686,19 @@ class _LineSearch:
         ip, b = self.ip, self.ip.bounds
         xt, st = ip.x + alpha * step.dx, ip.s + alpha * step.ds
         dt = b.distances(xt, st)
-        if np.any(dt <= 0.0):
-            return None
+        moved = None
+        s_min = EPS * min(1.0, ip.mu)
+        if np.any(dt < s_min):
+            # IPOPT's safe slack (CalculateSafeSlack, slack_move): a distance that rounding
+            # has taken below eps min(1, mu) -- the fraction-to-the-boundary rule with tau =
+            # 1 - mu leaves only (1 - tau) d, below the bound's own precision -- is set to
+            # min(max(mu / z, s_min), max(dt, 0) + slack_move max(1, |bound|)) and the bound
+            # moved by the difference when the trial is accepted (W&B Sec. 3.5)
+            small = np.flatnonzero(dt < s_min)
+            new = np.minimum(np.maximum(ip.mu / ip.Z[small], s_min),
+                             np.maximum(dt[small], 0.0) + SLACK_MOVE * np.maximum(1.0, np.abs(b.values()[small])))
+            moved = (small, new - dt[small])
+            dt[small] = new
         yt = ip.y + alpha * step.dy
         # the bound duals' step (W&B eq. (14c)), kept within kappa_Sigma of mu / distance (W&B eq. (16))
         Zt = np.clip(ip.Z + step.a_dual * step.dZ, ip.mu / (KAPPA_SIGMA * dt), KAPPA_SIGMA * ip.mu / dt)
@@ -676,7 +707,8 @@ class _LineSearch:
             ip.invalid_trials += 1             # rejected: the step is cut back
             return None
         sum_log = float(np.sum(np.log(dt)))
-        return _Trial(xt, st, yt, Zt, ev, float(np.sum(np.abs(ev.g - st))), ev.f - ip.mu * sum_log, dt, sum_log)
+        return _Trial(xt, st, yt, Zt, ev, float(np.sum(np.abs(ev.g - st))), ev.f - ip.mu * sum_log, dt, sum_log,
+                      moved)
 
     def run(self):
         """(the accepted trial, the step used, alpha, f-type), or None."""
@@ -731,6 +763,7 @@ class _Trial:
     phi: float
     d: np.ndarray            # the bound distances there
     sum_log_d: float
+    moved: tuple | None = None   # (entries, amounts): bounds moved by the safe-slack rule
 
 
 class _Bounds:
@@ -752,6 +785,19 @@ class _Bounds:
     def distances(self, x, s):
         return np.concatenate([x[self.ixL] - self.xL[self.ixL], self.xU[self.ixU] - x[self.ixU],
                                s[self.isL] - self.gL[self.isL], self.gU[self.isU] - s[self.isU]])
+
+    def values(self):
+        """The bounds themselves, in the order of :meth:`distances`."""
+        return np.concatenate([self.xL[self.ixL], self.xU[self.ixU], self.gL[self.isL], self.gU[self.isU]])
+
+    def move(self, entries: np.ndarray, amounts: np.ndarray) -> None:
+        """Bounds (entries in the order of :meth:`distances`) moved outward by ``amounts`` (IPOPT's
+        slack_move: the lower bounds down, the upper bounds up)."""
+        for part, arr, idx, sign in ((self.parts[0], self.xL, self.ixL, -1.0), (self.parts[1], self.xU, self.ixU, 1.0),
+                                     (self.parts[2], self.gL, self.isL, -1.0), (self.parts[3], self.gU, self.isU, 1.0)):
+            sel = (entries >= part.start) & (entries < part.stop)
+            if sel.any():
+                arr[idx[entries[sel] - part.start]] += sign * amounts[sel]
 
     def steps(self, dx, ds):
         """How the distances change along (dx, ds)."""
