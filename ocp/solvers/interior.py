@@ -42,7 +42,12 @@ filter line-search algorithm for large-scale nonlinear programming", Math. Progr
     The whole matrix is positive definite exactly when A and S are, so the inertia test is
     unchanged;
   * a primal-dual warm start (:class:`WarmStart`, IPOPT's ``warm_start_init_point``): the
-    bound duals from the previous multipliers, small pushes, a small initial barrier;
+    bound duals from the previous multipliers, small pushes, and the barrier kept at most
+    near the previous solution's complementarity (free and monotone mode alike);
+  * distances that rounding takes to zero (the fraction-to-the-boundary rule with tau =
+    1 - mu leaves (1 - tau) d, below a bound's precision) are reset and their bound moved
+    outward (IPOPT's ``slack_move`` and its CalculateSafeSlack, W&B Sec. 3.5), where the
+    trial point would otherwise be rejected and the step halved, iteration after iteration;
   * bounds are relaxed by 1e-8 (IPOPT's ``bound_relax_factor``, W&B eq. (35)), the start
     pushed inside them by kappa_1 = ``bound_push``, kappa_2 = ``bound_frac`` (W&B Sec. 3.6);
     bound duals start at 1 and y at 0 (IPOPT's defaults, not W&B eq. (36)'s least squares);
@@ -135,10 +140,10 @@ MONOTONE_INIT_FACTOR = 0.8                         # NWW: adaptive_mu_monotone_i
 #: Sigma_s, and the step then refined (REFINE_STEPS) against delta_c = 0.
 DELTA_C = 1e-9
 REFINE_STEPS = 2
-#: A warm start's pushes (IPOPT's warm_start_bound_push, warm_start_slack_bound_push,
-#: warm_start_mult_bound_push) and initial barrier (mu_init), as in
-#: :data:`cvtplan.ocp.solvers.solve.WARM_START_OPTIONS`.
-WARM_BOUND_PUSH, WARM_MULT_PUSH, WARM_MU_INIT = 1e-6, 1e-6, 1e-3
+#: A warm start's pushes (IPOPT's warm_start_bound_push and warm_start_slack_bound_push,
+#: warm_start_mult_bound_push) and largest barrier weight (:class:`WarmStart`; measured on
+#: benchmarks/bench_mpc.py's windows among pushes 1e-6..1e-10 and mu_max 1e-6..1e-9).
+WARM_BOUND_PUSH, WARM_MULT_PUSH, WARM_MU_MAX = 1e-8, 1e-9, 1e-9
 
 SUCCESS = "Solve_Succeeded"
 DEBUG = False    # True: one line per iteration on stdout (a development aid)
@@ -204,25 +209,53 @@ def max_step(v, dv, tau):
 
 @dataclass(frozen=True)
 class WarmStart:
-    """A primal-dual start near a solution (IPOPT's ``warm_start_init_point``): the previous
-    solve's multipliers in CasADi's signs (``lam_x`` > 0 at an upper bound, ``lam_g`` the
-    rows' y of f + y'g; NaN where there is none: that entry starts cold).  The bound duals start at the split of ``lam_x`` (and of ``lam_g``
-    for the slacks) pushed to at least ``mult_push``, x and s are pushed only ``bound_push``
-    inside their bounds, and the monotone barrier (the free mode's fallback) starts at
-    ``mu_init``: the barrier begins near the previous solution's instead of at 0.1."""
+    """A primal-dual warm start near a solution: the previous solve's point with its multipliers
+    (IPOPT's ``warm_start_init_point``), for a re-solve of a nearby problem (a receding
+    horizon's shifted window, :mod:`cvtplan.ocp.controllers.mpc`).
+
+    ``lam_x``, ``lam_g``: the multipliers in CasADi's signs (``lam_x`` > 0 at an upper bound,
+    ``lam_g`` the rows' y of f + y'g); NaN where there is none (that entry starts cold, at 1).
+
+    * **The point.**  x and the slacks s are pushed only ``bound_push`` inside their bounds
+      (W&B Sec. 3.6's rule with kappa_1 = ``bound_push``: IPOPT's warm_start_bound_push,
+      warm_start_slack_bound_push); y is ``lam_g``; the bound duals are the split of
+      ``lam_x`` (and of ``lam_g`` for the slacks) into the side each acts on, at least
+      ``mult_push`` (IPOPT's warm_start_mult_bound_push).  The pushes are small (1e-8,
+      1e-9) because the interior method stops at tol 1e-10 here: a push of 1e-6 puts a
+      complementarity error of 1e-6 on every inactive bound, which then takes iterations to
+      remove again (IPOPT's 1e-6 is for its tolerance 1e-8).
+    * **The barrier.**  It starts near the previous solution's complementarity, not at 0.1:
+      mu is at most ``mu_max`` (None: the start's own average complementarity) throughout,
+      in the free mode (NWW's mu_max) and at the switch to the monotone mode (whose start,
+      0.8 times the average complementarity, would otherwise undo the warm start: the pushed
+      multipliers of inactive bounds raise that average far above the solution's mu).  The
+      first monotone mu is ``mu_init`` (None: the start's average complementarity), capped
+      by ``mu_max``.  This is the warm-start rule of IPOPT's options (a small mu_init with
+      warm_start_init_point) made to hold in the adaptive mode too; Gondzio & Grothey
+      ("Reoptimization with the primal-dual interior point method", SIAM J. Optim. 13(3),
+      842-864, 2003) and Yildirim & Wright ("Warm-start strategies in interior-point
+      methods for linear programming", SIAM J. Optim. 12(3), 782-810, 2002) show why a
+      start near the solution must keep a barrier as small as the complementarity it
+      starts with: the Newton step is then nearly the one of the converged problem.
+    * **Safeguards.**  The free mode's probing rule (NWW 2009) still chooses mu below the cap
+      (a poor start, e.g. a window whose new tail changes the plan, is solved as a cold
+      start would be, only from a better point); bounds that rounding brings to zero
+      distance are moved (IPOPT's slack_move, in the line search); and a solve that fails
+      falls back to IPOPT from the same start (:func:`cvtplan.ocp.solvers.solve.solve`).
+
+    Measured (benchmarks/bench_mpc.py; docs/mpc.md): the MPC's shifted windows take a
+    median of 2 iterations against 14-15 from the planner's guess.
+    """
     lam_x: np.ndarray
     lam_g: np.ndarray
-    mu_init: float | None = WARM_MU_INIT
+    mu_init: float | None = None
     bound_push: float = WARM_BOUND_PUSH
     mult_push: float = WARM_MULT_PUSH
-    #: the bound duals also at least mu_init / distance (no pair further below the central
-    #: path of mu_init than that)
-    center: bool = False
     #: False: the monotone mode from mu_init throughout (no free mode)
     free_mode: bool = True
     #: the largest barrier weight of the solve (the free mode's mu_max and the monotone
-    #: mode's start); None: NWW's (mu_max_fact times the first average complementarity)
-    mu_max: float | None = None
+    #: mode's start); None: the start's average complementarity
+    mu_max: float | None = WARM_MU_MAX
 
 
 def solve(nlp: BandedNlp, x0: np.ndarray, tol: float = 1e-8, max_iter: int = 3000,
@@ -332,15 +365,11 @@ class InteriorPoint:
             self.d = b.distances(self.x, self.s)
             # a NaN multiplier (no previous value: a receding horizon's new tail) starts cold, at 1
             split = np.concatenate([-lx[b.ixL], lx[b.ixU], -lg[b.isL], lg[b.isU]])
-            floor = np.maximum(warm.mult_push, (warm.mu_init or 0.0) / self.d) if warm.center else warm.mult_push
-            self.Z = np.where(np.isnan(split), 1.0, np.maximum(split, floor))
+            self.Z = np.where(np.isnan(split), 1.0, np.maximum(split, warm.mult_push))
             self.free_mode = self.free_mode and warm.free_mode
-            if warm.mu_max is not None:
-                self.mu_max = self.mu_cap = warm.mu_max
-            if warm.mu_init is not None:
-                self.mu = warm.mu_init
-            else:       # the start's own average complementarity
-                self.mu = float(np.clip(np.mean(self.d * self.Z), self.mu_min, MU_INIT)) if b.size else self.mu_min
+            avg = float(np.mean(self.d * self.Z)) if b.size else 0.0     # the start's average complementarity
+            self.mu_max = self.mu_cap = max(self.mu_min, avg if warm.mu_max is None else warm.mu_max)
+            self.mu = min(self.mu_cap, max(self.mu_min, avg if warm.mu_init is None else warm.mu_init))
         self.d = b.distances(self.x, self.s)
         self.sum_log_d = float(np.sum(np.log(self.d)))
         self.ev = nlp.evaluate(self.x, self.y, self.sigma_g(self.Z / self.d))
