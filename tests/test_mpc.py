@@ -173,9 +173,11 @@ def test_a_horizon_too_short_for_a_shift_fails_naming_the_step():
     assert r.feasible and r.battery_energy_J >= r.optimum.battery_energy_J * (1 - 1e-6)
 
 
-def test_every_step_is_solved_by_plans_solver_from_a_primal_start(monkeypatch):
-    """The default: solve() with plan's solver options (nlp_solver "auto", plan's tolerance),
-    no IPOPT warm start and no multipliers; the interior method converges on every step."""
+def test_every_step_is_solved_by_plans_solver_from_a_primal_dual_start(monkeypatch):
+    """The default: solve() with plan's solver options (nlp_solver "auto", plan's tolerance);
+    the first step from the planner's guess without multipliers, every later one with the
+    previous step's multipliers shifted (a primal-dual warm start); the interior method
+    converges on every step."""
     import cvtplan.ocp.controllers.mpc as MPC
     real, seen = MPC.solve, []
 
@@ -188,10 +190,39 @@ def test_every_step_is_solved_by_plans_solver_from_a_primal_start(monkeypatch):
     monkeypatch.setattr(MPC, "solve", spy)
     r = RecedingHorizon(PARAMS, 5.0, 1.0).run(stop_and_go())
     assert len(seen) == 80 and r.fallback_steps == 0
-    for options, lx, lg, solver in seen:
+    for i, (options, lx, lg, solver) in enumerate(seen):
         assert options.nlp_solver == "auto" and options.tol == SolverOptions().tol
-        assert not options.warm_start and lx is None and lg is None
+        assert options.warm_start
+        if i == 0:
+            assert lx is None and lg is None
+        else:
+            assert lx is not None and lg is not None and np.all(np.isfinite(lx)) and np.all(np.isfinite(lg))
         assert solver == "interior"
+
+
+def test_a_shifted_step_takes_at_most_half_the_iterations_of_a_cold_one():
+    """Issue 28, item 3: on the rate-limited 300-s mission with a 10-s horizon, the steps warm
+    started from the shifted primal-dual solution take at most half the median iterations of
+    the same steps from the planner's guess (cold: ``warm_start=False``), and never more at
+    the 90th percentile; both reach the same applied energy (the same NLPs, 1e-6)."""
+    m = head(mission_300(), 120.0)
+    warm = RecedingHorizon(RATE_LIMITED, 10.0, 0.5).run(m)
+    cold = RecedingHorizon(RATE_LIMITED, 10.0, 0.5, MpcOptions(warm_start=False)).run(m, optimum=warm.optimum)
+    w, c = warm.step_iterations[1:], cold.step_iterations[1:]      # step 0 is the same cold solve
+    assert warm.fallback_steps == 0 and cold.fallback_steps == 0
+    assert np.median(w) <= 0.5 * np.median(c), (np.median(w), np.median(c))
+    assert np.percentile(w, 90) <= np.percentile(c, 90)
+    assert math.isclose(warm.battery_energy_J, cold.battery_energy_J, rel_tol=1e-6)
+
+
+def test_the_interior_methods_warm_start_needs_the_multipliers():
+    """The same steps from the shifted primal point alone (``warm_duals=False``: bound duals at
+    1, the barrier from its cold start) take more iterations than with the multipliers:
+    the multipliers, not the primal point alone, are what pays."""
+    m = head(mission_300(), 60.0)
+    a = RecedingHorizon(RATE_LIMITED, 10.0, 0.5).run(m)
+    b = RecedingHorizon(RATE_LIMITED, 10.0, 0.5, MpcOptions(warm_duals=False)).run(m, optimum=a.optimum)
+    assert np.median(a.step_iterations[1:]) < np.median(b.step_iterations[1:])
 
 
 def test_ipopt_warm_started_steps_on_request():

@@ -32,15 +32,21 @@ controller would:
    the same start if it does not converge) to plan's tolerance (:data:`STEP_TOL`).  The
    first step starts from the planner's own initial guess (the quasi-static ratio made
    rate-feasible, and its currents; held over the padding); each later step from the
-   previous solution shifted by one step, the newly previewed tail from that guess (a
-   primal warm start: the interior method pushes it inside the bounds and starts its
-   barrier afresh).  ``MpcOptions(solver=SolverOptions(nlp_solver="ipopt"))`` solves the
-   steps with IPOPT warm-started with the multipliers too (``warm_duals``), fewer
-   iterations per step (benchmarks/bench_mpc.py), but a different solver from plan's,
-   which stops elsewhere on a flat optimum: a whole-mission horizon of tests/test_mpc.py's
-   300-s mission ends 1.2e-6 above plan's energy with it (7.3e-4 with this module's
-   earlier defaults: IPOPT warm-started to tolerance 1e-6, from a slightly different
-   guess; the interior method from that guess ends within 1e-14 of plan).
+   previous solution shifted by one step, a primal-dual warm start
+   (:class:`cvtplan.ocp.solvers.interior.WarmStart`): the shifted point, its newly
+   previewed tail continued from the last knot (rate-feasible toward the quasi-static
+   target, held at standstill, its currents from the powertrain model), and the previous
+   multipliers shifted with the last interval's repeated on the new tail; the interior
+   method keeps its barrier near the start's complementarity instead of restarting it at
+   0.1.  ``warm_duals=False``: the shifted primal point alone (bound duals at 1, the
+   barrier from its cold start); ``warm_start=False``: every window from the planner's
+   guess (the benchmark's cold reference).  ``MpcOptions(solver=SolverOptions(nlp_solver=
+   "ipopt"))`` solves the steps with IPOPT warm-started from the same primal-dual point,
+   a different solver from plan's, which stops elsewhere on a flat optimum: a
+   whole-mission horizon of tests/test_mpc.py's 300-s mission ends 1.2e-6 above plan's
+   energy with it (7.3e-4 with this module's earlier defaults: IPOPT warm-started to
+   tolerance 1e-6, from a slightly different guess; the interior method from that guess
+   ends within 1e-14 of plan).
 6. **Apply.**  The first ``step_s`` of the window's schedule is applied; the ratio it
    ends at is the next step's measured ratio (the model is the plant: no disturbance).
 
@@ -118,10 +124,9 @@ class MpcOptions:
     #: Each step starts from the previous step's solution shifted by one step; False: from
     #: the planner's initial guess on the window (a cold start, the benchmark's reference).
     warm_start: bool = True
-    #: With ``solver.nlp_solver="ipopt"`` only: IPOPT's warm start
-    #: (``SolverOptions.warm_start``: the multipliers too, small bound pushes and initial
-    #: barrier); False: IPOPT from the primal point alone.  Ignored by the interior method,
-    #: which takes a primal start only.
+    #: With ``warm_start``: the previous multipliers too (a primal-dual warm start:
+    #: the interior method's :class:`cvtplan.ocp.solvers.interior.WarmStart`, IPOPT's
+    #: ``warm_start_init_point``); False: the shifted primal point alone.
     warm_duals: bool = True
     #: False: build a new NLP and IPOPT solver every step (the benchmark's reference).
     reuse_nlp: bool = True
