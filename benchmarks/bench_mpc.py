@@ -13,7 +13,8 @@ its median, 95th percentile and maximum are printed as a fraction of the step pe
 
 In the same run, on the first ``--head-s`` seconds of the mission, the median step time of
 the default (NLP reused: built once, re-solved with new parameters and bounds; interior
-point from the shifted previous solution) against: IPOPT warm-started from the shifted
+point from the shifted previous solution and its multipliers) against: the shifted primal
+point alone (``warm_duals=False``); IPOPT warm-started from the shifted
 primal-dual point (``MpcOptions(solver=SolverOptions(nlp_solver="ipopt"))``, the steps'
 solver before they used plan's); the interior method from the planner's guess on every
 window (no warm start); and a new NLP built every step.  The ratios of the median step
@@ -64,7 +65,8 @@ def main() -> int:
 
     short = head(m, a.head_s)
     variants = {
-        "interior point, primal warm start (default)": MpcOptions(),
+        "interior point, primal-dual warm start (default)": MpcOptions(),
+        "interior point, primal warm start (warm_duals=False)": MpcOptions(warm_duals=False),
         "IPOPT, primal-dual warm start": MpcOptions(solver=SolverOptions(nlp_solver="ipopt")),
         "interior point, no warm start": MpcOptions(warm_start=False),
         "interior point, new NLP every step": MpcOptions(reuse_nlp=False),
@@ -77,9 +79,10 @@ def main() -> int:
         print(f"  first {a.head_s:g} s, {name}: median step {1e3 * med[name]:.2f} ms, "
               f"iterations median {np.median(rr.step_iterations):.0f}, energy {rr.battery_energy_J:,.1f} J "
               f"({rr.excess_percent:+.5f} %)")
-    base = med["interior point, primal warm start (default)"]
+    base = med["interior point, primal-dual warm start (default)"]
     print(f"  interior point / IPOPT warm start = {base / med['IPOPT, primal-dual warm start']:.2f}x; "
           f"no warm start / warm start = {med['interior point, no warm start'] / base:.2f}x; "
+          f"primal / primal-dual warm start = {med['interior point, primal warm start (warm_duals=False)'] / base:.2f}x; "
           f"rebuilding every step / reusing = {med['interior point, new NLP every step'] / base:.2f}x")
     return 0
 

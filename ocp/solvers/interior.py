@@ -42,7 +42,12 @@ filter line-search algorithm for large-scale nonlinear programming", Math. Progr
     The whole matrix is positive definite exactly when A and S are, so the inertia test is
     unchanged;
   * a primal-dual warm start (:class:`WarmStart`, IPOPT's ``warm_start_init_point``): the
-    bound duals from the previous multipliers, small pushes, a small initial barrier;
+    bound duals from the previous multipliers, small pushes, and the barrier kept at most
+    near the previous solution's complementarity (free and monotone mode alike);
+  * distances that rounding takes to zero (the fraction-to-the-boundary rule with tau =
+    1 - mu leaves (1 - tau) d, below a bound's precision) are reset and their bound moved
+    outward (IPOPT's ``slack_move`` and its CalculateSafeSlack, W&B Sec. 3.5), where the
+    trial point would otherwise be rejected and the step halved, iteration after iteration;
   * bounds are relaxed by 1e-8 (IPOPT's ``bound_relax_factor``, W&B eq. (35)), the start
     pushed inside them by kappa_1 = ``bound_push``, kappa_2 = ``bound_frac`` (W&B Sec. 3.6);
     bound duals start at 1 and y at 0 (IPOPT's defaults, not W&B eq. (36)'s least squares);
@@ -119,6 +124,8 @@ S_MAX = 100.0                                      # W&B, after eq. (6)
 DELTA_W0, DELTA_MIN, DELTA_MAX = 1e-4, 1e-20, 1e40
 KAPPA_W_MINUS, KAPPA_W_PLUS, KAPPA_W_PLUS_FIRST = 1.0 / 3.0, 8.0, 100.0
 BOUND_RELAX = 1e-8                                 # W&B eq. (35)
+EPS = np.finfo(float).eps
+SLACK_MOVE = EPS ** 0.75                           # IPOPT's slack_move (W&B Sec. 3.5)
 GAMMA_THETA, GAMMA_PHI, GAMMA_ALPHA = 1e-5, 1e-8, 0.05   # W&B eqs. (18b), (18a), (23)
 DELTA_SW, S_THETA, S_PHI, ETA_PHI = 1.0, 1.1, 2.3, 1e-8  # W&B eqs. (19), (20)
 THETA_MAX_FACT, THETA_MIN_FACT = 1e4, 1e-4        # W&B eq. (21), the paragraph before eq. (19)
@@ -133,10 +140,10 @@ MONOTONE_INIT_FACTOR = 0.8                         # NWW: adaptive_mu_monotone_i
 #: Sigma_s, and the step then refined (REFINE_STEPS) against delta_c = 0.
 DELTA_C = 1e-9
 REFINE_STEPS = 2
-#: A warm start's pushes (IPOPT's warm_start_bound_push, warm_start_slack_bound_push,
-#: warm_start_mult_bound_push) and initial barrier (mu_init), as in
-#: :data:`cvtplan.ocp.solvers.solve.WARM_START_OPTIONS`.
-WARM_BOUND_PUSH, WARM_MULT_PUSH, WARM_MU_INIT = 1e-6, 1e-6, 1e-3
+#: A warm start's pushes (IPOPT's warm_start_bound_push and warm_start_slack_bound_push,
+#: warm_start_mult_bound_push) and largest barrier weight (:class:`WarmStart`; measured on
+#: benchmarks/bench_mpc.py's windows among pushes 1e-6..1e-10 and mu_max 1e-6..1e-9).
+WARM_BOUND_PUSH, WARM_MULT_PUSH, WARM_MU_MAX = 1e-8, 1e-9, 1e-9
 
 SUCCESS = "Solve_Succeeded"
 DEBUG = False    # True: one line per iteration on stdout (a development aid)
@@ -171,6 +178,7 @@ class InteriorOutcome:
     soc_steps: int = 0       # accepted second-order corrections
     invalid_trials: int = 0  # trial points where f or g was not finite (the step was cut back)
     monotone_at: int = -1    # the iteration at which the free mode ended (-1: it did not)
+    slacks_moved: int = 0    # bounds moved by the safe-slack rule (IPOPT's slack_move)
     trace: tuple = ()        # IterationRecord per accepted step
 
 
@@ -201,20 +209,53 @@ def max_step(v, dv, tau):
 
 @dataclass(frozen=True)
 class WarmStart:
-    """A primal-dual start near a solution (IPOPT's ``warm_start_init_point``): the previous
-    solve's multipliers in CasADi's signs (``lam_x`` > 0 at an upper bound, ``lam_g`` the
-    rows' y of f + y'g; NaN where there is none: that entry starts cold).  The bound duals start at the split of ``lam_x`` (and of ``lam_g``
-    for the slacks) pushed to at least ``mult_push``, x and s are pushed only ``bound_push``
-    inside their bounds, and the monotone barrier (the free mode's fallback) starts at
-    ``mu_init``: the barrier begins near the previous solution's instead of at 0.1."""
+    """A primal-dual warm start near a solution: the previous solve's point with its multipliers
+    (IPOPT's ``warm_start_init_point``), for a re-solve of a nearby problem (a receding
+    horizon's shifted window, :mod:`cvtplan.ocp.controllers.mpc`).
+
+    ``lam_x``, ``lam_g``: the multipliers in CasADi's signs (``lam_x`` > 0 at an upper bound,
+    ``lam_g`` the rows' y of f + y'g); NaN where there is none (that entry starts cold, at 1).
+
+    * **The point.**  x and the slacks s are pushed only ``bound_push`` inside their bounds
+      (W&B Sec. 3.6's rule with kappa_1 = ``bound_push``: IPOPT's warm_start_bound_push,
+      warm_start_slack_bound_push); y is ``lam_g``; the bound duals are the split of
+      ``lam_x`` (and of ``lam_g`` for the slacks) into the side each acts on, at least
+      ``mult_push`` (IPOPT's warm_start_mult_bound_push).  The pushes are small (1e-8,
+      1e-9) because the interior method stops at tol 1e-10 here: a push of 1e-6 puts a
+      complementarity error of 1e-6 on every inactive bound, which then takes iterations to
+      remove again (IPOPT's 1e-6 is for its tolerance 1e-8).
+    * **The barrier.**  It starts near the previous solution's complementarity, not at 0.1:
+      mu is at most ``mu_max`` (None: the start's own average complementarity) throughout,
+      in the free mode (NWW's mu_max) and at the switch to the monotone mode (whose start,
+      0.8 times the average complementarity, would otherwise undo the warm start: the pushed
+      multipliers of inactive bounds raise that average far above the solution's mu).  The
+      first monotone mu is ``mu_init`` (None: the start's average complementarity), capped
+      by ``mu_max``.  This is the warm-start rule of IPOPT's options (a small mu_init with
+      warm_start_init_point) made to hold in the adaptive mode too; Gondzio & Grothey
+      ("Reoptimization with the primal-dual interior point method", SIAM J. Optim. 13(3),
+      842-864, 2003) and Yildirim & Wright ("Warm-start strategies in interior-point
+      methods for linear programming", SIAM J. Optim. 12(3), 782-810, 2002) show why a
+      start near the solution must keep a barrier as small as the complementarity it
+      starts with: the Newton step is then nearly the one of the converged problem.
+    * **Safeguards.**  The free mode's probing rule (NWW 2009) still chooses mu below the cap
+      (a poor start, e.g. a window whose new tail changes the plan, is solved as a cold
+      start would be, only from a better point); bounds that rounding brings to zero
+      distance are moved (IPOPT's slack_move, in the line search); and a solve that fails
+      falls back to IPOPT from the same start (:func:`cvtplan.ocp.solvers.solve.solve`).
+
+    Measured (benchmarks/bench_mpc.py; docs/mpc.md): the MPC's shifted windows take a
+    median of 2 iterations against 14-15 from the planner's guess.
+    """
     lam_x: np.ndarray
     lam_g: np.ndarray
-    mu_init: float = WARM_MU_INIT
+    mu_init: float | None = None
     bound_push: float = WARM_BOUND_PUSH
     mult_push: float = WARM_MULT_PUSH
-    #: the bound duals also at least mu_init / distance (no pair further below the central
-    #: path of mu_init than that)
-    center: bool = False
+    #: False: the monotone mode from mu_init throughout (no free mode)
+    free_mode: bool = True
+    #: the largest barrier weight of the solve (the free mode's mu_max and the monotone
+    #: mode's start); None: the start's average complementarity
+    mu_max: float | None = WARM_MU_MAX
 
 
 def solve(nlp: BandedNlp, x0: np.ndarray, tol: float = 1e-8, max_iter: int = 3000,
@@ -284,6 +325,7 @@ class InteriorPoint:
         self.mu = MU_INIT
         self.mu_min = min(MU_MIN, tol / 10.0)
         self.mu_max = None
+        self.mu_cap = np.inf                  # the monotone mode's largest start (a warm start's mu_max)
         self.free_mode = adaptive
         self.history: list[tuple[float, float]] = []               # free-mode (f, theta) pairs
         self.filter = np.empty((0, 2))
@@ -291,6 +333,7 @@ class InteriorPoint:
         self.factorisations = 0
         self.regularised, self.delta_w_max, self.delta_w = 0, 0.0, 0.0
         self.soc_steps, self.invalid_trials, self.monotone_at = 0, 0, -1
+        self.slacks_moved = 0
         self.trace: list[IterationRecord] = []
         self.it = 0
         self.setup_s = setup_s + time.perf_counter() - self.t0
@@ -322,9 +365,11 @@ class InteriorPoint:
             self.d = b.distances(self.x, self.s)
             # a NaN multiplier (no previous value: a receding horizon's new tail) starts cold, at 1
             split = np.concatenate([-lx[b.ixL], lx[b.ixU], -lg[b.isL], lg[b.isU]])
-            floor = np.maximum(warm.mult_push, warm.mu_init / self.d) if warm.center else warm.mult_push
-            self.Z = np.where(np.isnan(split), 1.0, np.maximum(split, floor))
-            self.mu = warm.mu_init
+            self.Z = np.where(np.isnan(split), 1.0, np.maximum(split, warm.mult_push))
+            self.free_mode = self.free_mode and warm.free_mode
+            avg = float(np.mean(self.d * self.Z)) if b.size else 0.0     # the start's average complementarity
+            self.mu_max = self.mu_cap = max(self.mu_min, avg if warm.mu_max is None else warm.mu_max)
+            self.mu = min(self.mu_cap, max(self.mu_min, avg if warm.mu_init is None else warm.mu_init))
         self.d = b.distances(self.x, self.s)
         self.sum_log_d = float(np.sum(np.log(self.d)))
         self.ev = nlp.evaluate(self.x, self.y, self.sigma_g(self.Z / self.d))
@@ -388,6 +433,9 @@ class InteriorPoint:
                   f"{'f' if f_type else 'h'}{' soc' if soc else ''}{' free' if self.free_mode else ''}")
         self.x, self.s, self.y, self.Z, self.ev = trial.x, trial.s, trial.y, trial.Z, trial.ev
         self.d, self.sum_log_d = trial.d, trial.sum_log_d
+        if trial.moved is not None:
+            self.bounds.move(*trial.moved)
+            self.slacks_moved += trial.moved[0].size
         return None
 
     # -- pieces ------------------------------------------------------------------------
@@ -445,7 +493,7 @@ class InteriorPoint:
         """The switch to the monotone mode (NWW; IPOPT's fixed_mu_oracle average_compl)."""
         self.free_mode = False
         self.monotone_at = self.it
-        self.mu = max(self.mu_min, MONOTONE_INIT_FACTOR * float(np.mean(d * Z)) if Z.size else 0.0)
+        self.mu = max(self.mu_min, min(MONOTONE_INIT_FACTOR * float(np.mean(d * Z)) if Z.size else 0.0, self.mu_cap))
         self.filter = np.empty((0, 2))
 
     def update_mu(self, newton, f, prim, d, Z, opt: _Optimality) -> None:
@@ -489,7 +537,8 @@ class InteriorPoint:
                                solve_s=time.perf_counter() - self.t0, factorisations=self.factorisations,
                                setup_s=self.setup_s, regularised=self.regularised, delta_w_max=self.delta_w_max,
                                soc_steps=self.soc_steps, invalid_trials=self.invalid_trials,
-                               monotone_at=self.monotone_at, trace=tuple(self.trace))
+                               monotone_at=self.monotone_at, slacks_moved=self.slacks_moved,
+                               trace=tuple(self.trace))
 
 
 class _Optimality:
@@ -666,8 +715,19 @@ class _LineSearch:
         ip, b = self.ip, self.ip.bounds
         xt, st = ip.x + alpha * step.dx, ip.s + alpha * step.ds
         dt = b.distances(xt, st)
-        if np.any(dt <= 0.0):
-            return None
+        moved = None
+        s_min = EPS * min(1.0, ip.mu)
+        if np.any(dt < s_min):
+            # IPOPT's safe slack (CalculateSafeSlack, slack_move): a distance that rounding
+            # has taken below eps min(1, mu) -- the fraction-to-the-boundary rule with tau =
+            # 1 - mu leaves only (1 - tau) d, below the bound's own precision -- is set to
+            # min(max(mu / z, s_min), max(dt, 0) + slack_move max(1, |bound|)) and the bound
+            # moved by the difference when the trial is accepted (W&B Sec. 3.5)
+            small = np.flatnonzero(dt < s_min)
+            new = np.minimum(np.maximum(ip.mu / ip.Z[small], s_min),
+                             np.maximum(dt[small], 0.0) + SLACK_MOVE * np.maximum(1.0, np.abs(b.values()[small])))
+            moved = (small, new - dt[small])
+            dt[small] = new
         yt = ip.y + alpha * step.dy
         # the bound duals' step (W&B eq. (14c)), kept within kappa_Sigma of mu / distance (W&B eq. (16))
         Zt = np.clip(ip.Z + step.a_dual * step.dZ, ip.mu / (KAPPA_SIGMA * dt), KAPPA_SIGMA * ip.mu / dt)
@@ -676,7 +736,8 @@ class _LineSearch:
             ip.invalid_trials += 1             # rejected: the step is cut back
             return None
         sum_log = float(np.sum(np.log(dt)))
-        return _Trial(xt, st, yt, Zt, ev, float(np.sum(np.abs(ev.g - st))), ev.f - ip.mu * sum_log, dt, sum_log)
+        return _Trial(xt, st, yt, Zt, ev, float(np.sum(np.abs(ev.g - st))), ev.f - ip.mu * sum_log, dt, sum_log,
+                      moved)
 
     def run(self):
         """(the accepted trial, the step used, alpha, f-type), or None."""
@@ -731,6 +792,7 @@ class _Trial:
     phi: float
     d: np.ndarray            # the bound distances there
     sum_log_d: float
+    moved: tuple | None = None   # (entries, amounts): bounds moved by the safe-slack rule
 
 
 class _Bounds:
@@ -752,6 +814,19 @@ class _Bounds:
     def distances(self, x, s):
         return np.concatenate([x[self.ixL] - self.xL[self.ixL], self.xU[self.ixU] - x[self.ixU],
                                s[self.isL] - self.gL[self.isL], self.gU[self.isU] - s[self.isU]])
+
+    def values(self):
+        """The bounds themselves, in the order of :meth:`distances`."""
+        return np.concatenate([self.xL[self.ixL], self.xU[self.ixU], self.gL[self.isL], self.gU[self.isU]])
+
+    def move(self, entries: np.ndarray, amounts: np.ndarray) -> None:
+        """Bounds (entries in the order of :meth:`distances`) moved outward by ``amounts`` (IPOPT's
+        slack_move: the lower bounds down, the upper bounds up)."""
+        for part, arr, idx, sign in ((self.parts[0], self.xL, self.ixL, -1.0), (self.parts[1], self.xU, self.ixU, 1.0),
+                                     (self.parts[2], self.gL, self.isL, -1.0), (self.parts[3], self.gU, self.isU, 1.0)):
+            sel = (entries >= part.start) & (entries < part.stop)
+            if sel.any():
+                arr[idx[entries[sel] - part.start]] += sign * amounts[sel]
 
     def steps(self, dx, ds):
         """How the distances change along (dx, ds)."""
