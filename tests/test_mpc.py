@@ -218,10 +218,10 @@ def test_a_shifted_step_takes_at_most_half_the_iterations_of_a_cold_one():
 def test_the_interior_methods_warm_start_needs_the_multipliers():
     """The same steps from the shifted primal point alone (``warm_duals=False``: bound duals at
     1, the barrier from its cold start) take more iterations than with the multipliers:
-    the multipliers, not the primal point alone, are what pays (over the first 120 s; in
-    the 1.8-m/s cruise of the first 60 s alone they do not: 16 iterations against 13,
-    docs/mpc.md)."""
-    m = head(mission_300(), 120.0)
+    the multipliers, not the primal point alone, are what pays, also in the 1.8-m/s cruise
+    of the first 60 s, where the end of every window changes the plan (6 iterations against
+    13; 16 when the end intervals' multipliers are shifted inward with the rest)."""
+    m = head(mission_300(), 60.0)
     a = RecedingHorizon(RATE_LIMITED, 10.0, 0.5).run(m)
     b = RecedingHorizon(RATE_LIMITED, 10.0, 0.5, MpcOptions(warm_duals=False)).run(m, optimum=a.optimum)
     assert np.median(a.step_iterations[1:]) < np.median(b.step_iterations[1:])

@@ -36,8 +36,8 @@ controller would:
    (:class:`cvtplan.ocp.solvers.interior.WarmStart`): the shifted point, its newly
    previewed tail continued from the last knot (rate-feasible toward the quasi-static
    target, held at standstill, its currents from the powertrain model), and the previous
-   multipliers shifted (the last interval's kept last, the one before it repeated on the
-   new tail: :func:`_shift_hold`); the interior
+   multipliers shifted (the last three intervals' kept at the end, the one before them
+   repeated on the new intervals: :func:`_shift_hold`); the interior
    method keeps its barrier near the start's complementarity instead of restarting it at
    0.1.  ``warm_duals=False``: the shifted primal point alone (bound duals at 1, the
    barrier from its cold start); ``warm_start=False``: every window from the planner's
@@ -327,18 +327,28 @@ def _tail_guess(cvt, scheme, problem: RatioProblem, ext: dict, ext_h: np.ndarray
             "current_scaled": current / problem.current_scale_A}
 
 
-def _shift_hold(a: np.ndarray, m: int) -> np.ndarray:
-    """The multipliers of a receding horizon shifted by ``m`` intervals: columns moved left by
-    ``m``, the last column kept last and the one before it repeated on the new intervals.
-    The last interval's multipliers carry the end of the horizon (the free final ratio's
-    end condition), so they stay at the end instead of moving inward with the rest; the new
-    intervals take those of the interval before the end (the same rows and bounds one step
-    further on).  Measured on tests/test_mpc.py's 300-s mission (the first 120 s, 10-s
-    horizon): a median of 7 iterations per step against 17 when the last column is shifted
-    inward and repeated, and 17 from the planner's guess."""
-    if a.shape[1] <= m + 1:
+#: Intervals at the end of a window whose multipliers are kept at the end when the window
+#: moves (:func:`_shift_hold`).  Measured on tests/test_mpc.py's missions (10-s horizon, 0.5-s
+#: step) among 1, 2, 3, 5 and 10: median / 90th percentile of a step's iterations on the
+#: 300-s mission's 1.8-m/s cruise 16 / 17, 11 / 13, 6 / 9, 6 / 10, 6 / 11; on its first
+#: 120 s 7 / 17, 10 / 13, 6 / 10, 6 / 10, 7 / 11; eod-paper's first 120 s 1 / 7 throughout.
+END_LAYER_INTERVALS = 3
+
+
+def _shift_hold(a: np.ndarray, m: int, layer: int = END_LAYER_INTERVALS) -> np.ndarray:
+    """The multipliers of a receding horizon shifted by ``m`` intervals: the columns moved
+    left by ``m``, except the last ``layer`` ones, which stay at the end; the new intervals
+    before them repeat the column before the layer.  The multipliers of the last few
+    intervals carry the end of the horizon (the free final ratio: a boundary layer of the
+    optimum), so they stay where the end is instead of moving inward with the rest; the
+    intervals before the layer are the same rows and bounds one step further on.  Without
+    the layer (the last column shifted inward and repeated) a step of the 300-s mission's
+    cruise takes as many iterations as from the planner's guess (docs/mpc.md)."""
+    n = a.shape[1]
+    if n <= m + layer:
         return np.concatenate([a[:, m:], np.repeat(a[:, -1:], m, axis=1)], axis=1)
-    return np.concatenate([a[:, m:-1], np.repeat(a[:, -2:-1], m, axis=1), a[:, -1:]], axis=1)
+    return np.concatenate([a[:, m:n - layer], np.repeat(a[:, n - layer - 1:n - layer], m, axis=1), a[:, n - layer:]],
+                          axis=1)
 
 
 def _padded(guess: dict, intervals: int) -> dict:
