@@ -252,7 +252,8 @@ def _peak_taus(cfg, md, knot_ratio, tau: np.ndarray, values: np.ndarray, quantit
     """(len(cols),) the fraction where ``quantity`` peaks in each interval of ``cols``
     (``tau``, ``values``: that interval's samples, (P, len(cols))): a golden-section search
     between the neighbours of its largest sample (a peak between two samples is found, not
-    sampled past)."""
+    sampled past), one evaluation per step (Kiefer 1953: the inner point kept is the next
+    step's other inner point)."""
     cols = np.asarray(cols)
     here = np.arange(cols.size)
     j = np.argmax(values, axis=0)
@@ -267,13 +268,16 @@ def _peak_taus(cfg, md, knot_ratio, tau: np.ndarray, values: np.ndarray, quantit
     c, d = b - g * (b - a), a + g * (b - a)
     fc, fd = f(c), f(d)
     for _ in range(_PEAK_STEPS):
-        left = fc >= fd            # the maximum lies in [a, d]
+        # one new point per step (golden section keeps the other inner point): where the
+        # maximum lies in [a, d], d becomes c and a new c is placed; else c becomes d
+        left = fc >= fd
         b = np.where(left, d, b)
         a = np.where(left, a, c)
-        c_new = b - g * (b - a)
-        d_new = a + g * (b - a)
-        c, d = c_new, d_new
-        fc, fd = f(c), f(d)
+        keep, fkeep = np.where(left, c, d), np.where(left, fc, fd)
+        new = np.where(left, b - g * (b - a), a + g * (b - a))
+        fnew = f(new)
+        c, fc = np.where(left, new, keep), np.where(left, fnew, fkeep)
+        d, fd = np.where(left, keep, new), np.where(left, fkeep, fnew)
     best = np.where(fc >= fd, c, d)
     sampled = tau[j, here]
     return np.where(f(best) >= values[j, here], best, sampled)
