@@ -199,7 +199,7 @@ def test_built_ins_load_from_a_zipped_package(tmp_path):
     with zipfile.ZipFile(archive, "w") as z:   # laid out as installed: cvtplan/, cvtplan/missions/, ...
         for f in ("__init__.py", "_version.py"):
             z.write(REPO / "cvtplan" / f, f"cvtplan/{f}")
-        for package in ("missions", "models"):
+        for package in ("missions", "models", "messages", "parameters", "runtime"):   # what missions imports
             for f in (REPO / package).rglob("*"):
                 if f.is_file() and "__pycache__" not in f.parts:
                     z.write(f, "cvtplan/" + f.relative_to(REPO).as_posix())
