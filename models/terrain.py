@@ -321,9 +321,11 @@ def turning_law(robot: RobotParams, terrain: Terrain | None = None) -> TurningLa
 
 
 def slip_scales(robot: RobotParams, terrains: list[Terrain | str]) -> np.ndarray:
-    """The slip scale s_0 of each of ``terrains`` (:func:`turning_law`; a name is looked up by
-    :func:`terrain_by_name`), as an array."""
-    return np.array([turning_law(robot, terrain_by_name(t)).slip_scale for t in terrains], dtype=float)
+    """The slip scale s_0 of each of ``terrains``, as an array: the terrain's own
+    (``terrain.NAME.slip_scale``), else the robot's, as :func:`turning_law` chooses (a name is
+    looked up by :func:`terrain_by_name`)."""
+    own = (terrain_by_name(t).slip_scale for t in terrains)
+    return np.array([robot.turning_slip_scale if s is None else s for s in own], dtype=float)
 
 
 def falling_friction_factor(sliding_speed_m_s: Value, kinetic_ratio: Value, decay_speed_m_s: Value) -> Value:

@@ -65,6 +65,17 @@ class BandedNlp(Protocol):
         ...
 
 
+def bound_call(fn: ca.Function, args: list, results: list):
+    """``fn`` bound to these arrays (CasADi's ``Function.buffer``: inputs and outputs
+    evaluated in place, no copies per call); returns the call."""
+    buf, call = fn.buffer()
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a))
+    for i, r in enumerate(results):
+        buf.set_res(i, memoryview(r))
+    return lambda: (call(), buf)[0]
+
+
 def border_of(nlp) -> int:
     """The NLP's border size (0: a plain band)."""
     return int(getattr(nlp, "border", 0))

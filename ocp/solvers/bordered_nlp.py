@@ -30,7 +30,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
-from cvtplan.ocp.solvers.banded import Evaluation
+from cvtplan.ocp.solvers.banded import Evaluation, bound_call
 
 #: The widest band taken (the planner's intervals give 7 for Radau 3; the co-design's
 #: missions and the route's time state a few more).
@@ -88,8 +88,8 @@ class BorderedNlp:
         self.X, self.P, self.Y = np.zeros(self.nx), self.p.copy(), np.zeros(self.ng)
         self.F, self.GR, self.G = np.zeros(1), np.zeros(self.nx), np.zeros(self.ng)
         self.JNZ, self.HNZ = np.zeros(S.jnz), np.zeros(S.hnz)
-        self._values = _buffer(S.values, [self.X, self.P], [self.F, self.G])
-        self._newton = _buffer(S.newton, [self.X, self.P, self.Y], [self.F, self.GR, self.G, self.JNZ, self.HNZ])
+        self._values = bound_call(S.values, [self.X, self.P], [self.F, self.G])
+        self._newton = bound_call(S.newton, [self.X, self.P, self.Y], [self.F, self.GR, self.G, self.JNZ, self.HNZ])
 
     # -- the BandedNlp interface ----------------------------------------------------------
     def values(self, x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -200,16 +200,6 @@ def _order(nx, ng, jr, jc, hr, hc, border) -> tuple[np.ndarray, int]:
     pos = np.empty(nx, dtype=np.int64)
     pos[order] = np.arange(nx)
     return pos, u
-
-
-def _buffer(fn: ca.Function, args: list, results: list):
-    """fn bound to these arrays (inputs and outputs, evaluated in place); returns the call."""
-    buf, call = fn.buffer()
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a))
-    for i, r in enumerate(results):
-        buf.set_res(i, memoryview(r))
-    return lambda: (call(), buf)[0]
 
 
 def parameter_multipliers(tr, x: np.ndarray, lam_g: np.ndarray) -> np.ndarray:

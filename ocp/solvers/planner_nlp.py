@@ -17,7 +17,7 @@ import numpy as np
 from scipy import sparse
 
 from cvtplan.ocp.solvers import interior
-from cvtplan.ocp.solvers.banded import Evaluation
+from cvtplan.ocp.solvers.banded import Evaluation, bound_call
 
 #: Threads of the mapped interval evaluations, from THREAD_MIN_INTERVALS intervals on (fewer:
 #: one serial map; a receding-horizon window of 20 intervals evaluated in 0.16 ms serially
@@ -78,8 +78,8 @@ class PlannerNlp:
         self.F = np.zeros(n)
         self.JNZ, self.GR = np.zeros((n, self.jr.size)), np.zeros((n, self.nw))
         self.PAIRS = np.zeros((n, self.pair_a.size))
-        self._values = _buffer(mapped[0], [self.W, self.Q, self.WT], [self.G, self.F])
-        self._newton = _buffer(mapped[1], [self.W, self.Q, self.WT, self.LG, self.SG],
+        self._values = bound_call(mapped[0], [self.W, self.Q, self.WT], [self.G, self.F])
+        self._newton = bound_call(mapped[1], [self.W, self.Q, self.WT, self.LG, self.SG],
                                [self.G, self.F, self.JNZ, self.GR, self.PAIRS])
         # the global Jacobian as CSR: entry (k, e) is row ig[jr_e, k], column iw[jc_e, k]
         grow = self.igT[:, self.jr].ravel()
@@ -152,16 +152,6 @@ def _mapped(b: dict, n: int, pair_a: np.ndarray, pair_b: np.ndarray):
     if n < THREAD_MIN_INTERVALS:
         return loc.map(n, "serial"), newton.map(n, "serial")
     return loc.map(n, "thread", MAP_THREADS), newton.map(n, "thread", MAP_THREADS)
-
-
-def _buffer(fn: ca.Function, args: list, results: list):
-    """fn bound to these arrays (inputs and outputs, evaluated in place); returns the call."""
-    buf, call = fn.buffer()
-    for i, a in enumerate(args):
-        buf.set_arg(i, memoryview(a))
-    for i, r in enumerate(results):
-        buf.set_res(i, memoryview(r))
-    return lambda: (call(), buf)[0]
 
 
 def solve_interior(tr, x0: np.ndarray, tol: float = 1e-8, max_iter: int = 3000,
